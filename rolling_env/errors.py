@@ -1,0 +1,95 @@
+"""Exception hierarchy of rolling_env.
+
+Every error the package raises on bad input derives from :class:`RollingEnvError`, so a
+caller can catch the whole family at once, and from the matching built-in (``ValueError``,
+``FileNotFoundError``, ``ImportError``) so generic handlers keep working. Messages name
+the problem and the offending value.
+"""
+
+from __future__ import annotations
+
+
+class RollingEnvError(Exception):
+    """Base class of every error raised by rolling_env."""
+
+
+class MissingDependencyError(RollingEnvError, ImportError):
+    """An optional dependency (e.g. open3d) cannot be imported; the message says what to install."""
+
+
+# --- geometry: point cloud -> fitted surface -------------------------------------------
+
+
+class GeometryError(RollingEnvError, ValueError):
+    """The point cloud or an option of the geometry pipeline is unusable."""
+
+
+class PointCloudError(GeometryError):
+    """Empty, too small, non-finite or otherwise malformed point array."""
+
+
+class DegenerateCloudError(GeometryError):
+    """The cloud spans too few dimensions (collinear, coplanar) or an unusable scale."""
+
+
+class PointCloudFileError(GeometryError, FileNotFoundError):
+    """A file that does not exist, has an unsupported suffix or holds no points."""
+
+
+class UnknownObjectError(GeometryError, KeyError):
+    """A built-in object name that does not exist."""
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class SkeletonError(GeometryError):
+    """The curve-skeleton extraction did not produce a usable path."""
+
+
+class BranchingError(SkeletonError):
+    """The skeleton is strongly branched; only single-path objects are supported."""
+
+
+class SectionError(GeometryError):
+    """A cross-section cannot be fitted (not star-shaped about its centre, too few points)."""
+
+
+# --- kinematics ----------------------------------------------------------------------
+
+
+class KinematicsError(RollingEnvError, ValueError):
+    """Invalid state, input or parameter of the rolling-contact kinematics."""
+
+
+class SingularityError(KinematicsError):
+    """The state is at a singularity of the model (D = 0 or a sphere-chart pole)."""
+
+
+# --- environments and training -------------------------------------------------------
+
+
+class EnvConfigurationError(RollingEnvError, ValueError):
+    """Invalid environment argument, action, or reset option."""
+
+
+class ConfigError(RollingEnvError, ValueError):
+    """Invalid training/evaluation configuration (unknown algorithm, key or file)."""
+
+
+__all__ = [
+    "BranchingError",
+    "ConfigError",
+    "DegenerateCloudError",
+    "EnvConfigurationError",
+    "GeometryError",
+    "KinematicsError",
+    "MissingDependencyError",
+    "PointCloudError",
+    "PointCloudFileError",
+    "RollingEnvError",
+    "SectionError",
+    "SingularityError",
+    "SkeletonError",
+    "UnknownObjectError",
+]

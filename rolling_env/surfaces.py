@@ -1,0 +1,224 @@
+"""Fourier-series radius surfaces: the contract between geometry, kinematics and the envs.
+
+A surface is described, as in the paper (Eq. 3 and 6), by a skeleton parameter
+``v`` in (0, pi) (arc length ``t = alpha * v``, metres) and a polar angle ``u`` in the
+cross-section, with the radius
+
+    R(u, v) = a_0(v) + sum_{i=1..n} [a_i(v) sin(i u) + b_i(v) cos(i u)]     (metres).
+
+The coefficient functions are stored as one C^2 piecewise cubic in ``v`` (the layout of
+:class:`scipy.interpolate.PPoly`), so R and its derivatives are continuous in both ``u``
+and ``v``. The coefficient vector is ordered ``[a_0, a_1..a_n, b_1..b_n]``.
+
+Derivatives follow the *corrected* Eq. 5 (the printed one swaps the coefficients)::
+
+    R_u  =  sum_i i   (a_i cos(i u) - b_i sin(i u))
+    R_uu = -sum_i i^2 (a_i sin(i u) + b_i cos(i u))
+
+:class:`FourierSurface` places the sections along a straight skeleton (the z axis), which
+is exactly the paper's local chart ``f_g = [R cos u, R sin u, alpha v]``; the fitted
+surface of :mod:`rolling_env.geometry` subclasses it and bends the skeleton.
+Anything with ``radius(u, v, du=0)`` and ``alpha`` can drive the kinematics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rolling_env.errors import GeometryError
+
+FloatArray = NDArray[np.float64]
+
+
+class FourierSurface:
+    """Radius surface R(u, v) with Fourier coefficients piecewise cubic in v.
+
+    :param breaks: shape (K + 1,), strictly increasing v break points (radians) covering
+        ``v_range``.
+    :param coefficients: shape (4, K, 2n + 1); ``coefficients[m, k, j]`` multiplies
+        ``(v - breaks[k]) ** (3 - m)`` for coefficient ``j`` on interval ``k``.
+    :param alpha: metres of skeleton arc length per radian of v (``L_s / pi``).
+    :param v_range: ``(v_min, v_max)``, the v interval on which the surface is valid.
+    """
+
+    def __init__(
+        self,
+        breaks: ArrayLike,
+        coefficients: ArrayLike,
+        alpha: float,
+        v_range: tuple[float, float] = (0.0, np.pi),
+    ) -> None:
+        breaks = np.ascontiguousarray(breaks, dtype=np.float64)
+        coefficients = np.ascontiguousarray(coefficients, dtype=np.float64)
+        if breaks.ndim != 1 or breaks.size < 2 or np.any(np.diff(breaks) <= 0):
+            raise GeometryError(
+                f"breaks must be a strictly increasing 1-D array of >= 2 values, got {breaks!r}"
+            )
+        n_intervals = breaks.size - 1
+        if (
+            coefficients.ndim != 3
+            or coefficients.shape[0] != 4
+            or coefficients.shape[1] != n_intervals
+            or coefficients.shape[2] % 2 != 1
+        ):
+            raise GeometryError(
+                "coefficients must have shape (4, K, 2n + 1) with K = len(breaks) - 1 = "
+                f"{n_intervals}, got {coefficients.shape}"
+            )
+        if not (np.all(np.isfinite(breaks)) and np.all(np.isfinite(coefficients))):
+            raise GeometryError("breaks and coefficients must be finite")
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise GeometryError(f"alpha must be a positive length in metres, got {alpha!r}")
+        v_min, v_max = (float(v) for v in v_range)
+        if not (0.0 <= v_min < v_max <= np.pi):
+            raise GeometryError(f"v_range must satisfy 0 <= v_min < v_max <= pi, got {v_range!r}")
+        self.breaks: FloatArray = breaks
+        self.coefficients: FloatArray = coefficients
+        self.alpha: float = float(alpha)
+        self.v_range: tuple[float, float] = (v_min, v_max)
+        self.n_harmonics: int = (coefficients.shape[2] - 1) // 2
+        self._orders = np.arange(1, self.n_harmonics + 1, dtype=np.float64)
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def extrusion(
+        cls,
+        a0: float,
+        a: Sequence[float] = (),
+        b: Sequence[float] = (),
+        length: float = 1.0,
+        v_range: tuple[float, float] = (0.0, np.pi),
+    ) -> FourierSurface:
+        """A prism of constant cross-section ``R(u) = a0 + sum a_i sin(iu) + b_i cos(iu)``.
+
+        :param a0: mean radius (metres).
+        :param a: sine coefficients a_1..a_n (metres).
+        :param b: cosine coefficients b_1..b_n (metres), padded with zeros to ``len(a)``.
+        :param length: skeleton length L_s (metres); ``alpha = length / pi``.
+        """
+        n = max(len(a), len(b))
+        row = np.zeros(2 * n + 1)
+        row[0] = a0
+        row[1 : 1 + len(a)] = a
+        row[1 + n : 1 + n + len(b)] = b
+        coefficients = np.zeros((4, 1, 2 * n + 1))
+        coefficients[3, 0] = row
+        return cls([0.0, np.pi], coefficients, alpha=length / np.pi, v_range=v_range)
+
+    @classmethod
+    def cylinder(cls, radius: float, length: float = 1.0) -> FourierSurface:
+        """A circular cylinder of ``radius`` and ``length`` (metres)."""
+        return cls.extrusion(radius, length=length)
+
+    # ------------------------------------------------------------------ evaluation
+    def fourier_coefficients(self, v: ArrayLike, dv: int = 0) -> FloatArray:
+        """Coefficient vector ``[a_0, a_1..a_n, b_1..b_n]`` (or its v-derivative) at ``v``.
+
+        :param v: skeleton parameter, any shape (...); clamped to the break range.
+        :param dv: derivative order in v (0..3).
+        :return: shape (..., 2n + 1).
+        """
+        v = np.asarray(v, dtype=np.float64)
+        interval = np.clip(
+            np.searchsorted(self.breaks, v, side="right") - 1, 0, self.breaks.size - 2
+        )
+        x = (v - self.breaks[interval])[..., None]
+        c = self.coefficients[:, interval]  # (4, ..., 2n+1)
+        if dv == 0:
+            return ((c[0] * x + c[1]) * x + c[2]) * x + c[3]
+        if dv == 1:
+            return (3.0 * c[0] * x + 2.0 * c[1]) * x + c[2]
+        if dv == 2:
+            return 6.0 * c[0] * x + 2.0 * c[1]
+        if dv == 3:
+            return 6.0 * c[0] + 0.0 * x
+        raise GeometryError(f"dv must be 0, 1, 2 or 3, got {dv!r}")
+
+    def radius_derivatives(
+        self, u: ArrayLike, v: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """R, R_u and R_uu at (u, v) with numpy broadcasting (metres).
+
+        :param u: polar angle (radians), any shape broadcastable with ``v``.
+        :param v: skeleton parameter (radians).
+        """
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        coef = self.fourier_coefficients(v)
+        return _fourier_series(u, coef, self.n_harmonics, self._orders)
+
+    def radius(self, u: ArrayLike, v: ArrayLike, du: int = 0, dv: int = 0) -> FloatArray:
+        """R(u, v) or a partial derivative ``d^(du+dv) R / du^du dv^dv`` (metres).
+
+        :param u: polar angle (radians).
+        :param v: skeleton parameter (radians).
+        :param du: derivative order in u (0, 1 or 2).
+        :param dv: derivative order in v (0..3).
+        """
+        if du not in (0, 1, 2):
+            raise GeometryError(f"du must be 0, 1 or 2, got {du!r}")
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        coef = self.fourier_coefficients(v, dv=dv)
+        return _fourier_series(u, coef, self.n_harmonics, self._orders)[du]
+
+    def curvature(self, u: ArrayLike, v: ArrayLike) -> FloatArray:
+        """Normal curvature of the cross-section, ``S2 / S1^(3/2)`` (1/metres).
+
+        ``S1 = R^2 + R_u^2`` and ``S2 = R^2 - R R_uu + 2 R_u^2``; positive where convex.
+        """
+        r, r_u, r_uu = self.radius_derivatives(u, v)
+        s1 = r * r + r_u * r_u
+        return (r * r - r * r_uu + 2.0 * r_u * r_u) / s1**1.5
+
+    def point(self, u: ArrayLike, v: ArrayLike) -> FloatArray:
+        """3-D surface point (metres) of shape (..., 3) on a straight skeleton along z."""
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        r = self.radius(u, v)
+        return np.stack([r * np.cos(u), r * np.sin(u), self.alpha * v], axis=-1)
+
+    def normal(self, u: ArrayLike, v: ArrayLike) -> FloatArray:
+        """Outward unit normal ``f_u x f_v / |f_u x f_v|`` of shape (..., 3).
+
+        Includes the ``R_v`` term, so it is the exact normal of :meth:`point` even where the
+        section changes along v (where the paper's local frame of Eq. 7 is approximate).
+        """
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        r, r_u, _ = self.radius_derivatives(u, v)
+        r_v = self.radius(u, v, dv=1)
+        cos_u, sin_u = np.cos(u), np.sin(u)
+        n = np.stack(
+            [
+                self.alpha * (r_u * sin_u + r * cos_u),
+                self.alpha * (r * sin_u - r_u * cos_u),
+                -r * r_v,
+            ],
+            axis=-1,
+        )
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(n_harmonics={self.n_harmonics}, "
+            f"intervals={self.breaks.size - 1}, alpha={self.alpha:.6g} m, "
+            f"v_range=({self.v_range[0]:.4f}, {self.v_range[1]:.4f}))"
+        )
+
+
+def _fourier_series(
+    u: FloatArray, coef: FloatArray, n: int, orders: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """R, R_u, R_uu from coefficients ``coef`` (..., 2n+1) at angles ``u`` (...)."""
+    a0 = coef[..., 0]
+    if n == 0:
+        zero = np.zeros_like(a0)
+        return a0, zero, zero.copy()
+    a = coef[..., 1 : 1 + n]
+    b = coef[..., 1 + n :]
+    phase = u[..., None] * orders
+    sin_iu, cos_iu = np.sin(phase), np.cos(phase)
+    r = a0 + np.sum(a * sin_iu + b * cos_iu, axis=-1)
+    r_u = np.sum(orders * (a * cos_iu - b * sin_iu), axis=-1)
+    r_uu = -np.sum(orders**2 * (a * sin_iu + b * cos_iu), axis=-1)
+    return r, r_u, r_uu
