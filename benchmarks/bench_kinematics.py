@@ -1,0 +1,172 @@
+"""Throughput of the rolling-contact kinematics: right-hand sides and RK4 steps.
+
+Measures, on the fitted carrot surface (8 harmonics, ~43 v-intervals; a comparable
+extruded FourierSurface if the geometry package is unavailable):
+
+- ``state_derivative`` evaluations per second at batch sizes 1, 1024 and 65536;
+- RK4 state-steps per second (one step = 4 right-hand sides) for chart states and poses;
+- one environment control step for a single state (``rk4_step`` with 4 substeps, inputs
+  as fresh numpy arrays, the way an env calls it), in microseconds.
+
+References measured in the same process: the numpy path of the same functions (ratio
+compiled / numpy) and ``Pendulum-v1``'s unwrapped ``step`` (ratio of our single-state
+control step to it), if gymnasium is importable.
+
+Usage: ``python benchmarks/bench_kinematics.py [--repeats 5] [--quick]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from rolling_env import kinematics as kin
+
+
+def best_seconds(fn: Callable[[], object], number: int, repeats: int) -> float:
+    """Best over ``repeats`` of the mean CPU time of ``number`` calls (this process only).
+
+    CPU time rather than wall time: the machine is shared, and CPU time counts only the
+    cycles this process got, which is what "per core" throughput means.
+    """
+    best = np.inf
+    for _ in range(repeats):
+        start = time.process_time()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.process_time() - start) / number)
+    return best
+
+
+def load_surface():
+    try:
+        from rolling_env.geometry import resolve_surface
+
+        return "carrot (FittedSurface)", resolve_surface("carrot")
+    except Exception as exc:  # pragma: no cover - geometry unavailable
+        from rolling_env.surfaces import FourierSurface
+
+        rng = np.random.default_rng(0)
+        surface = FourierSurface.extrusion(
+            0.012, a=0.001 * rng.normal(size=8), b=0.001 * rng.normal(size=8), length=0.17
+        )
+        return f"extruded 8-harmonic section ({type(exc).__name__})", surface
+
+
+def random_states(surface, batch: int, rng: np.random.Generator) -> np.ndarray:
+    v_min, v_max = surface.v_range
+    return np.column_stack(
+        [
+            rng.uniform(-np.pi, np.pi, batch),
+            rng.uniform(v_min + 0.3, v_max - 0.3, batch),
+            rng.uniform(-1.0, 1.0, batch),
+            rng.uniform(-np.pi, np.pi, batch),
+            rng.uniform(-np.pi, np.pi, batch),
+        ]
+    )
+
+
+def measure(
+    surface, states: np.ndarray, omega: np.ndarray, r_s: float, dt: float, backend: str,
+    number: int, repeats: int,
+) -> dict[str, float]:  # fmt: skip
+    """Rates (per second, counted per state) of one backend at one batch size."""
+    batch = 1 if states.ndim == 1 else states.shape[0]
+    poses = kin.states_to_poses(states)
+    out, pose_out = np.empty_like(states), np.empty_like(poses)
+
+    def rhs() -> None:
+        kin.state_derivative(states, omega, surface, r_s, backend=backend)
+
+    def step() -> None:
+        kin.rk4_step(states, omega, surface, r_s, dt, 1, out=out, backend=backend)
+
+    def pose_step() -> None:
+        kin.rk4_step_pose(poses, omega, surface, r_s, dt, 1, out=pose_out, backend=backend)
+
+    return {
+        "RHS evaluations/s": batch / best_seconds(rhs, number, repeats),
+        "RK4 state-steps/s": batch / best_seconds(step, number, repeats),
+        "pose RK4 steps/s": batch / best_seconds(pose_step, number, repeats),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="fewer calls (smoke run)")
+    args = parser.parse_args()
+    scale = 0.1 if args.quick else 1.0
+    name, surface = load_surface()
+    r_s, dt = 0.01, 0.05
+    rng = np.random.default_rng(0)
+    print(f"surface: {name}; R_s = {r_s} m; numba: {kin.NUMBA_AVAILABLE}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
+        f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}"
+    )
+    print("times: best CPU time of this process (the machine is shared)")
+    print()
+
+    # warm-up (compilation or cache load) outside the timings
+    x1 = random_states(surface, 1, rng)[0]
+    w1 = np.array([0.3, -0.8, 0.2])
+    for backend in ("auto", "numpy"):
+        kin.state_derivative(x1, w1, surface, r_s, backend=backend)
+        kin.rk4_step(x1, w1, surface, r_s, dt, 4, backend=backend)
+        kin.rk4_step(x1[None], w1, surface, r_s, dt, 4, backend=backend)
+        kin.rk4_step_pose(kin.states_to_poses(x1), w1, surface, r_s, dt, 4, backend=backend)
+        kin.rk4_step_pose(kin.states_to_poses(x1[None]), w1, surface, r_s, dt, backend=backend)
+        kin.state_derivative(x1[None], w1[None], surface, r_s, backend=backend)
+
+    print("| quantity | batch | compiled | numpy | compiled / numpy |")
+    print("|---|---|---|---|---|")
+    for batch in (1, 1024, 65536):
+        states = random_states(surface, batch, rng) if batch > 1 else x1
+        omega = rng.normal(size=(batch, 3)) if batch > 1 else w1
+        number = max(1, int(scale * 2e5 / batch))
+        fast = measure(surface, states, omega, r_s, dt, "auto", number, args.repeats)
+        slow_number = max(1, number // 20) if batch == 1 else number
+        slow = measure(surface, states, omega, r_s, dt, "numpy", slow_number, args.repeats)
+        for label in fast:
+            print(
+                f"| {label} | {batch} | {fast[label]:.3g} | {slow[label]:.3g} | "
+                f"{fast[label] / slow[label]:.1f} |"
+            )
+    print()
+
+    # one env control step: fresh arrays in, 4 substeps, new array out
+    number = int(scale * 2e5)
+
+    def control_step() -> np.ndarray:
+        return kin.rk4_step(np.array(x1), np.array(w1), surface, r_s, dt, 4)
+
+    p1 = kin.states_to_poses(x1)
+
+    def control_step_pose() -> np.ndarray:
+        return kin.rk4_step_pose(p1, np.array(w1), surface, r_s, dt, 4)
+
+    ours = best_seconds(control_step, number, args.repeats)
+    ours_pose = best_seconds(control_step_pose, number, args.repeats)
+    print(f"single-state control step (rk4_step, 4 substeps): {ours * 1e6:.2f} us")
+    print(f"single-state control step (rk4_step_pose, 4 substeps): {ours_pose * 1e6:.2f} us")
+    try:
+        import gymnasium as gym
+
+        env = gym.make("Pendulum-v1").unwrapped
+        env.reset(seed=0)
+        action = np.array([0.5], dtype=np.float32)
+        pendulum = best_seconds(lambda: env.step(action), number, args.repeats)
+        print(f"reference Pendulum-v1 unwrapped step: {pendulum * 1e6:.2f} us")
+        print(f"ratio control step / Pendulum step: {ours / pendulum:.2f}")
+    except ImportError:  # pragma: no cover
+        print("gymnasium not importable: no Pendulum reference")
+
+
+if __name__ == "__main__":
+    main()

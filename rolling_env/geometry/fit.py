@@ -1,0 +1,246 @@
+"""The pipeline: raw cloud -> clean -> skeleton -> curve -> slices -> FittedSurface."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from rolling_env.errors import GeometryError, SectionError
+from rolling_env.geometry.cleaning import clean_points, estimate_noise
+from rolling_env.geometry.curve import SkeletonCurve, build_curve
+from rolling_env.geometry.fitted_surface import FittedSurface
+from rolling_env.geometry.fourier import N_MAX, N_MIN
+from rolling_env.geometry.report import FitReport
+from rolling_env.geometry.skeleton import extract_skeleton
+from rolling_env.geometry.slicing import Slices, fit_slices
+from rolling_env.geometry.smoothing import smoothing_spline
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_OPTIONS: dict[str, Any] = {
+    "nonfinite": "raise",
+    "outlier_neighbours": 16,
+    "outlier_std_ratio": 3.0,
+    "voxel_size": None,
+    "skeleton_samples": 2000,
+    "n_slices": 48,
+    "n_min": N_MIN,
+    "n_max": N_MAX,
+    "epsilon": 0.002,
+    "ridge": 1e-5,
+    "min_coverage": 0.6,
+    "min_valid_fraction": 0.5,
+    "refine_iterations": 2,
+    "coefficient_smoothing": None,
+}
+"""Options of :func:`fit_surface` and their defaults (part of the cache key)."""
+
+
+def fit_options(**options: Any) -> dict[str, Any]:
+    """Defaults updated with ``options``; unknown names raise :class:`GeometryError`."""
+    unknown = sorted(set(options) - set(DEFAULT_OPTIONS) - {"progress", "source"})
+    if unknown:
+        raise GeometryError(
+            f"unknown fit option(s) {', '.join(map(repr, unknown))}; "
+            f"valid options: {', '.join(sorted(DEFAULT_OPTIONS))}"
+        )
+    merged = dict(DEFAULT_OPTIONS)
+    merged.update({k: v for k, v in options.items() if k in DEFAULT_OPTIONS})
+    if not (isinstance(merged["n_min"], int) and isinstance(merged["n_max"], int)):
+        raise GeometryError("n_min and n_max must be integers")
+    if not 1 <= merged["n_min"] <= merged["n_max"] <= 32:
+        raise GeometryError(
+            f"need 1 <= n_min <= n_max <= 32, got n_min={merged['n_min']}, n_max={merged['n_max']}"
+        )
+    if not (isinstance(merged["n_slices"], int) and merged["n_slices"] >= 8):
+        raise GeometryError(f"n_slices must be an integer >= 8, got {merged['n_slices']!r}")
+    return merged
+
+
+@contextmanager
+def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
+    start = time.perf_counter()
+    yield
+    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - start
+
+
+def _smooth_coefficients(
+    v: FloatArray, coefficients: FloatArray, lam: float | None
+) -> tuple[FloatArray, FloatArray]:
+    """C^2 cubic smoothing splines of each coefficient over ``v``, as PPoly (breaks, c).
+
+    Every coefficient column gets its own GCV-chosen smoothing (:mod:`.smoothing`).
+
+    :return: breaks (K,), coefficients (4, K - 1, 2n + 1) in FourierSurface's layout.
+    """
+    spline = smoothing_spline(v, coefficients, lam)
+    return np.asarray(spline.x, dtype=np.float64), np.asarray(spline.c, dtype=np.float64)
+
+
+def _orient_thick_end_first(path: FloatArray, cloud: FloatArray) -> FloatArray:
+    """Reverse the path if its second half is thicker, so v = 0 is the thick end."""
+    distance, index = cKDTree(path).query(cloud)
+    half = index < path.shape[0] / 2
+    if np.any(half) and np.any(~half) and distance[half].mean() < distance[~half].mean():
+        return path[::-1].copy()
+    return path
+
+
+def _fit_to_cloud(
+    curve: SkeletonCurve, cloud: FloatArray
+) -> tuple[SkeletonCurve, tuple[FloatArray, FloatArray, FloatArray]]:
+    """Crop an overshooting curve to the cloud's foot points; tube coordinates of the cloud."""
+    t, u, rho = curve.project(cloud)
+    # Order statistics, not extremes: a handful of points may clamp to an end of an
+    # overshooting curve.
+    ordered = np.sort(t)
+    k = min(5, ordered.size // 2)
+    t_start, t_end = float(ordered[k]), float(ordered[-1 - k])
+    if t_start > 1e-3 * curve.length or t_end < (1.0 - 1e-3) * curve.length:
+        curve = curve.crop(t_start, t_end)
+        t = np.clip(t - t_start, 0.0, curve.length)
+    return curve, (t, u, rho)
+
+
+def _centres(curve: SkeletonCurve, slices: Slices) -> FloatArray:
+    """Area centroids of the fitted sections of the valid slices (metres, (K, 3)).
+
+    The centroid of the region ``r <= R(u)`` is ``(2/3) int R^3 (cos u, sin u) du /
+    int R^2 du``; it moves exactly with the section, so one refinement step re-centres the
+    skeleton whatever the section's shape (the first-harmonic offset would only do so for
+    circles).
+    """
+    chosen = slices.valid_in_run()
+    t = slices.t[chosen]
+    coefficients = slices.coefficients[chosen]
+    n = (coefficients.shape[1] - 1) // 2
+    u = np.linspace(-np.pi, np.pi, 256, endpoint=False)
+    basis = np.concatenate(
+        [
+            np.ones((u.size, 1)),
+            np.sin(np.outer(u, np.arange(1, n + 1))),
+            np.cos(np.outer(u, np.arange(1, n + 1))),
+        ],
+        axis=1,
+    )
+    radius = np.clip(coefficients @ basis.T, 0.0, None)  # (K, 256)
+    area = np.sum(radius**2, axis=1)
+    x = (2.0 / 3.0) * np.sum(radius**3 * np.cos(u), axis=1) / area
+    y = (2.0 / 3.0) * np.sum(radius**3 * np.sin(u), axis=1) / area
+    _, normal, binormal = curve.frame(t)
+    return curve.position(t) + x[:, None] * normal + y[:, None] * binormal
+
+
+def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
+    """Fit a :class:`FittedSurface` to an object point cloud (metres).
+
+    :param points: shape (N, 3).
+    :param options: see :data:`DEFAULT_OPTIONS`; also ``progress`` (tqdm bar) and
+        ``source`` (label for the report).
+    :raises GeometryError: (subclasses) for unusable input, with the offending value.
+    """
+    progress = bool(options.pop("progress", False))
+    source = str(options.pop("source", "array"))
+    opts = fit_options(**options)
+    timings: dict[str, float] = {}
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=4, desc=f"fitting {source}", unit="stage")
+
+    def step(name: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+    with _timed(timings, "clean"):
+        cloud, stats = clean_points(
+            points,
+            nonfinite=opts["nonfinite"],
+            outlier_neighbours=opts["outlier_neighbours"],
+            outlier_std_ratio=opts["outlier_std_ratio"],
+            voxel_size=opts["voxel_size"],
+        )
+    step("clean")
+    with _timed(timings, "skeleton"):
+        skeleton = extract_skeleton(cloud, n_samples=opts["skeleton_samples"])
+    step("skeleton")
+    slice_args = {
+        k: opts[k] for k in ("n_slices", "n_min", "n_max", "epsilon", "ridge", "min_coverage")
+    }
+    with _timed(timings, "curve_and_slices"):
+        noise = estimate_noise(cloud)
+        slice_args["noise"] = noise
+        path = _orient_thick_end_first(skeleton.path, cloud)
+        curve, coordinates = _fit_to_cloud(build_curve(path, cloud, trim=2.0), cloud)
+        slices = fit_slices(curve, *coordinates, **slice_args)
+        for _ in range(opts["refine_iterations"]):
+            if slices.valid_in_run().size < 5:
+                break
+            curve, coordinates = _fit_to_cloud(build_curve(_centres(curve, slices), cloud), cloud)
+            slices = fit_slices(curve, *coordinates, **slice_args)
+    step("slices")
+    chosen = slices.valid_in_run()
+    n_valid = chosen.size
+    if n_valid < max(5, opts["min_valid_fraction"] * opts["n_slices"]):
+        worst = int(
+            np.nanargmax(np.where(np.isnan(slices.star_violation), -1, slices.star_violation))
+        )
+        raise SectionError(
+            f"only {n_valid} of {opts['n_slices']} cross-sections are closed, star-shaped and "
+            f"covered (worst: slice at t = {slices.t[worst] * 1e3:.1f} mm with "
+            f"{slices.star_violation[worst]:.0%} of points off the fitted radius, coverage "
+            f"{slices.coverage[worst]:.0%}); the object's cross-sections must be star-shaped "
+            "about the skeleton"
+        )
+    with _timed(timings, "fourier_spline"):
+        alpha = curve.length / np.pi
+        v = slices.t[chosen] / alpha
+        breaks, coefficients = _smooth_coefficients(
+            v, slices.coefficients[chosen], opts["coefficient_smoothing"]
+        )
+        if not np.all(np.isfinite(coefficients)):
+            raise SectionError("the smoothed Fourier coefficients are not finite")
+    step("fit")
+    if bar is not None:
+        bar.close()
+    coverage = slices.coverage[chosen]
+    notes = list(skeleton.notes)
+    if np.min(coverage) < 0.95:
+        notes.append(
+            f"partial sections: angular coverage down to {np.min(coverage):.0%} "
+            f"(mean {np.mean(coverage):.0%}); gaps are bridged by the regularised fit"
+        )
+    report = FitReport(
+        source=source,
+        n_input=stats.n_input,
+        n_removed={
+            "non-finite": stats.n_nonfinite,
+            "duplicates": stats.n_duplicates,
+            "outliers": stats.n_outliers,
+        },
+        n_used=stats.n_output,
+        skeleton_method=skeleton.method,
+        contraction_iterations=skeleton.iterations,
+        branches=list(skeleton.branches),
+        notes=notes,
+        skeleton_length=curve.length,
+        v_range=(float(v[0]), float(v[-1])),
+        slice_v=(slices.t / alpha).tolist(),
+        slice_n=slices.n.tolist(),
+        slice_rel_rmse=slices.rel_rmse.tolist(),
+        slice_coverage=slices.coverage.tolist(),
+        slice_points=slices.n_points.tolist(),
+        slice_valid=slices.valid.tolist(),
+        timings=timings,
+        options=dict(opts),
+        noise=noise,
+    )
+    return FittedSurface(breaks, coefficients, alpha, (float(v[0]), float(v[-1])), curve, report)

@@ -1,0 +1,131 @@
+"""Rolling-contact kinematics of a sphere on a Fourier-series surface (paper Sec. III).
+
+Pure numerical code over numpy arrays (no Gymnasium). The equations are the paper's Eq. 11-13
+*corrected* (see docs/kinematics.md for the errata and their derivations) and are checked in
+the tests against an independent, coordinate-free 3-D rigid-body simulation.
+
+State and inputs
+----------------
+- ``u_g`` (rad): polar angle of the contact around the object's cross-section;
+- ``v_g`` (rad): skeleton parameter of the contact (arc length ``alpha v_g``);
+- ``u_s, v_s`` (rad): the contact on the sphere chart of Eq. 6 (latitude, longitude);
+- ``psi`` (rad): angle between the contact frames (Montana's reflection ``R_psi``);
+- ``omega = (w_x, w_y, w_z)`` (rad/s): the object's angular velocity relative to the sphere
+  in ``(x_g, y_g, z_g)``; the sphere turns at ``-(w_x x_g + w_y y_g + w_z z_g)``;
+- ``slip = (v_x, v_y)`` (m/s): velocity of the object's contact point relative to the
+  sphere's, in ``(x_g, y_g)``; ``v_z = 0``.
+
+``x_g = f_u/|f_u|`` (around the section), ``y_g = f_v/|f_v|`` (along the skeleton),
+``z_g = x_g x y_g`` (outward normal). See docs/kinematics.md for a picture.
+
+Main entry points
+-----------------
+- :func:`state_derivative` / :func:`pose_derivative`: batched right-hand sides;
+- :func:`rk4_step` / :func:`rk4_step_pose`: batched fixed-step RK4 (compiled for
+  FourierSurface, a few microseconds for one state);
+- :func:`integrate_adaptive`: scipy ``solve_ivp`` (RK45, paper tolerances by default) with
+  events for leaving the v-range and for singularities;
+- :func:`states_to_poses` / :func:`poses_to_states`: chart <-> quaternion pose;
+- :func:`singularity_margin`, :func:`singularity_flags`, :func:`singularity_map`,
+  :func:`det_q`, :func:`lie_bracket_rank`: singularities and controllability;
+- :func:`vector_fields`, :func:`slip_fields`: ``g1, g2, g3`` and ``h_x, h_y``.
+"""
+
+from __future__ import annotations
+
+from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.kinematics._kernels import NUMBA_AVAILABLE
+from rolling_env.kinematics.controllability import (
+    SingularityMap,
+    SingularityMargin,
+    det_q,
+    det_q_printed,
+    lie_bracket_matrix,
+    lie_bracket_rank,
+    singularity_flags,
+    singularity_map,
+    singularity_margin,
+)
+from rolling_env.kinematics.fields import (
+    contact_frame,
+    radius_terms,
+    shape_terms,
+    slip_fields,
+    vector_fields,
+)
+from rolling_env.kinematics.integrators import (
+    Trajectory,
+    in_v_range,
+    integrate_adaptive,
+    pose_derivative,
+    rk4_step,
+    rk4_step_pose,
+    state_derivative,
+)
+from rolling_env.kinematics.orientation import (
+    chart_to_rotation,
+    poses_to_states,
+    quaternion_to_rotation,
+    rotation_to_chart,
+    rotation_to_quaternion,
+    sphere_frame,
+    states_to_poses,
+    wrap_angle,
+)
+from rolling_env.kinematics.validation import (
+    POSE_DIM,
+    STATE_DIM,
+    ContactRangeError,
+    raise_if_singular,
+    validate_poses,
+    validate_sphere_radius,
+    validate_states,
+    validate_surface,
+    validate_timestep,
+    validate_vectors,
+)
+
+__all__ = [
+    "NUMBA_AVAILABLE",
+    "POSE_DIM",
+    "STATE_DIM",
+    "ContactRangeError",
+    "KinematicsError",
+    "SingularityError",
+    "SingularityMap",
+    "SingularityMargin",
+    "Trajectory",
+    "chart_to_rotation",
+    "contact_frame",
+    "det_q",
+    "det_q_printed",
+    "in_v_range",
+    "integrate_adaptive",
+    "lie_bracket_matrix",
+    "lie_bracket_rank",
+    "pose_derivative",
+    "poses_to_states",
+    "quaternion_to_rotation",
+    "radius_terms",
+    "raise_if_singular",
+    "rk4_step",
+    "rk4_step_pose",
+    "rotation_to_chart",
+    "rotation_to_quaternion",
+    "shape_terms",
+    "singularity_flags",
+    "singularity_map",
+    "singularity_margin",
+    "slip_fields",
+    "sphere_frame",
+    "state_derivative",
+    "states_to_poses",
+    "validate_poses",
+    "validate_sphere_radius",
+    "validate_states",
+    "validate_surface",
+    "validate_timestep",
+    "validate_vectors",
+    "vector_fields",
+    "wrap_angle",
+]

@@ -1,0 +1,122 @@
+"""Fixed-step RK4 and the adaptive solve_ivp wrapper."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rolling_env import kinematics as kin
+from rolling_env.errors import SingularityError
+from rolling_env.surfaces import FourierSurface
+
+from .cases import CONVEX, PEANUT
+
+STATE = np.array([0.3, 1.4, 0.2, -0.3, 0.5])
+OMEGA = np.array([0.6, -1.8, 0.9])
+SLIP = np.array([0.003, -0.002])
+
+
+def test_rk4_is_fourth_order() -> None:
+    surface, r_s = PEANUT.surface, PEANUT.sphere_radius
+    exact = kin.integrate_adaptive(
+        STATE, surface, r_s, 0.8, OMEGA, SLIP, method="DOP853", rtol=1e-13, atol=1e-14
+    ).states[-1]
+    errors = []
+    for substeps in (8, 16, 32):
+        got = kin.rk4_step(STATE, OMEGA, surface, r_s, 0.8, substeps, SLIP)
+        errors.append(np.max(np.abs(got - exact)))
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((ratios > 12) & (ratios < 20)), ratios
+
+
+def test_in_place_step_and_broadcast_inputs() -> None:
+    states = np.tile(STATE, (5, 1))
+    expected = kin.rk4_step(states, OMEGA, CONVEX.surface, 0.01, 0.05, 2)
+    per_row = kin.rk4_step(states, np.tile(OMEGA, (5, 1)), CONVEX.surface, 0.01, 0.05, 2)
+    np.testing.assert_array_equal(expected, per_row)
+    returned = kin.rk4_step(states, OMEGA, CONVEX.surface, 0.01, 0.05, 2, out=states)
+    assert returned is states
+    np.testing.assert_array_equal(states, expected)
+    single = STATE.copy()
+    kin.rk4_step(single, OMEGA, CONVEX.surface, 0.01, 0.05, 2, out=single)
+    np.testing.assert_array_equal(single, expected[0])
+
+
+def test_pose_and_chart_steps_agree() -> None:
+    pose = kin.states_to_poses(STATE)
+    chart = STATE.copy()
+    for _ in range(50):
+        kin.rk4_step_pose(pose, OMEGA, PEANUT.surface, 0.004, 0.01, 2, SLIP, out=pose)
+        kin.rk4_step(chart, OMEGA, PEANUT.surface, 0.004, 0.01, 2, SLIP, out=chart)
+    diff = kin.poses_to_states(pose) - chart
+    diff[3:] = kin.wrap_angle(diff[3:])
+    assert np.max(np.abs(diff)) < 1e-9
+
+
+def test_paper_tolerances_are_close_to_tight_solution() -> None:
+    loose = kin.integrate_adaptive(STATE, CONVEX.surface, 0.01, 10.0, OMEGA, t_eval=[10.0])
+    tight = kin.integrate_adaptive(
+        STATE, CONVEX.surface, 0.01, 10.0, OMEGA, rtol=1e-10, atol=1e-12, t_eval=[10.0]
+    )
+    assert loose.success and loose.event is None
+    assert np.max(np.abs(loose.states - tight.states)) < 0.05
+    assert loose.n_rhs < tight.n_rhs
+
+
+def test_event_leaving_v_range_on_a_cylinder() -> None:
+    # v_g_dot = R_s w_x / alpha on a cylinder: leaves v = 2.0 at a known time
+    surface = FourierSurface(
+        [0.0, np.pi], FourierSurface.cylinder(0.015).coefficients, alpha=0.05, v_range=(1.0, 2.0)
+    )
+    trajectory = kin.integrate_adaptive(STATE, surface, 0.01, 10.0, OMEGA, rtol=1e-10, atol=1e-12)
+    assert trajectory.event == "left_v_range"
+    np.testing.assert_allclose(trajectory.t_event, (2.0 - 1.4) / (0.01 * 0.6 / 0.05), rtol=1e-8)
+    assert not kin.in_v_range(trajectory.states[-1] + [0, 1e-3, 0, 0, 0], surface)
+    assert np.all(kin.in_v_range(trajectory.states[:-1], surface))
+
+
+def test_event_curvature_singularity() -> None:
+    peanut = FourierSurface.extrusion(0.02, b=(0.0, 0.007), length=0.17)
+    start = np.array([0.2, 1.5, 0.1, 0.1, 0.2])
+    omega = np.array([0.0, -3.0, 0.0])  # u_g increases towards the waist at u = pi/2
+    trajectory = kin.integrate_adaptive(start, peanut, 0.02, 10.0, omega, singularity_tol=1e-3)
+    assert trajectory.event == "curvature_singularity"
+    margin = kin.singularity_margin(trajectory.states[-1], peanut, 0.02).curvature
+    np.testing.assert_allclose(margin, 1e-3, atol=1e-6)
+    assert 0.2 < trajectory.states[-1, 0] < np.pi / 2
+
+
+def test_step_at_d_zero_raises_singularity_error_not_nan() -> None:
+    peanut = FourierSurface.extrusion(0.02, b=(0.0, 0.007), length=0.17)
+    waist_radius = 0.013**3 / (0.013 * 0.028 - 0.013**2)
+    at_waist = np.array([np.pi / 2, 1.0, 0.0, 0.0, 0.0])
+    for backend in ("auto", "numpy"):
+        with pytest.raises(SingularityError, match="D = R_s S2"):
+            kin.rk4_step(at_waist, OMEGA, peanut, waist_radius, 0.01, backend=backend)
+        with pytest.raises(SingularityError):
+            kin.state_derivative(
+                np.tile(at_waist, (3, 1)), OMEGA, peanut, waist_radius, backend=backend
+            )
+        with pytest.raises(SingularityError):
+            kin.rk4_step_pose(
+                kin.states_to_poses(at_waist), OMEGA, peanut, waist_radius, 0.01, backend=backend
+            )
+
+
+def test_degenerate_section_raises_singularity_error() -> None:
+    """R = R_u = 0 (a section collapsed to a point): an error, not a NaN or ZeroDivisionError."""
+    point = FourierSurface.extrusion(0.0)
+    for backend in ("auto", "numpy"):
+        with pytest.raises(SingularityError, match="1 \\+ R_s k_nu = 0"):
+            kin.rk4_step(STATE, OMEGA, point, 0.01, 0.01, backend=backend)
+        with pytest.raises(SingularityError):
+            kin.pose_derivative(kin.states_to_poses(STATE), OMEGA, point, 0.01, backend=backend)
+    assert kin.singularity_margin(STATE, point, 0.01).curvature == 0.0
+
+
+def test_adaptive_solver_raises_at_a_singular_start() -> None:
+    peanut = FourierSurface.extrusion(0.02, b=(0.0, 0.007), length=0.17)
+    waist_radius = 0.013**3 / (0.013 * 0.028 - 0.013**2)
+    at_waist = np.array([np.pi / 2, 1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(SingularityError, match="not finite at t = 0"):
+        kin.integrate_adaptive(at_waist, peanut, waist_radius, 1.0, OMEGA, singularity_tol=0.0)

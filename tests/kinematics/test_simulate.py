@@ -1,0 +1,45 @@
+"""Smoke test of the Sec. IV reproduction command (short runs on the built-in objects)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rolling_env import simulate
+
+
+@pytest.fixture(scope="module")
+def egg():
+    geometry = pytest.importorskip("rolling_env.geometry")
+    return geometry.resolve_surface("egg")
+
+
+def test_simulate_command_writes_figures_and_report(tmp_path: Path, egg) -> None:
+    status = simulate.main(["--objects", "egg", "--t-final", "1.0", "--out", str(tmp_path)])
+    assert status == 0
+    for name in ("egg_paths.png", "states.png", "radius.png", "report.md", "report.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert [r["run"] for r in report] == ["E-NS", "E-S"]
+    for run in report:
+        assert run["event"] is None and not run["singularity_met"]
+        assert np.all(np.isfinite(run["final_state"]))
+        assert run["total_variation_R_g_m"] >= abs(run["net_change_R_g_m"]) > 0.0
+        assert np.isfinite(run["total_variation_R_g_per_slice_m"])
+    np.testing.assert_allclose(report[0]["sphere_radius_m"], 0.1 * egg.alpha * np.pi)
+
+
+def test_slip_lengthens_the_path_in_its_direction(egg) -> None:
+    """The paper's observation: slip (v_x, v_y < 0) adds motion along u_g and v_g."""
+    r_s = 0.1 * egg.alpha * np.pi
+    rolling, slipping = (
+        simulate.simulate_run("egg", egg, run, r_s, 2.0) for run in simulate.EXPERIMENTS["egg"]
+    )
+
+    def travel(result: simulate.RunResult) -> np.ndarray:
+        return result.trajectory.states[-1, :2] - simulate.INITIAL_STATE[:2]
+
+    assert np.all(np.abs(travel(slipping)) > np.abs(travel(rolling)))
