@@ -1,20 +1,34 @@
-"""Registration of the Gymnasium ids (called once by ``import rolling_env``)."""
+"""Registration of the Gymnasium ids (called once by ``import rolling_env``).
+
+Every id gets a string entry point (the single env) and a string ``vector_entry_point``
+(the native batched :class:`~rolling_env.envs.RollingContactVectorEnv`), so
+``gymnasium.make_vec(id, num_envs=B)`` steps all B copies in one compiled call; pass
+``vectorization_mode="sync"`` for a ``SyncVectorEnv`` of single envs instead.
+"""
 
 from __future__ import annotations
 
 BUILTIN_OBJECTS = ("carrot", "banana", "egg")
 MAX_EPISODE_STEPS = 200
+"""Episode length of every registered id: 200 steps of 0.05 s, the paper's 10 s runs."""
+
+_VARIANTS = {
+    "RollingContact": (
+        "rolling_env.envs.rolling_contact:RollingContactEnv",
+        "rolling_env.envs.batched:RollingContactVectorEnv",
+    ),
+    "RollingContactGoal": (
+        "rolling_env.envs.rolling_contact_goal:RollingContactGoalEnv",
+        "rolling_env.envs.batched:goal_vector_env",
+    ),
+}
 
 
 def register_envs() -> None:
     """Register every ``RollingContact*`` id with string entry points (imports nothing heavy)."""
     from gymnasium.envs.registration import register, registry
 
-    variants = {
-        "RollingContact": "rolling_env.envs.rolling_contact:RollingContactEnv",
-        "RollingContactGoal": "rolling_env.envs.rolling_contact_goal:RollingContactGoalEnv",
-    }
-    for prefix, entry_point in variants.items():
+    for prefix, (entry_point, vector_entry_point) in _VARIANTS.items():
         ids = {f"{prefix}-v0": {}}
         ids.update(
             {f"{prefix}-{name.capitalize()}-v0": {"object": name} for name in BUILTIN_OBJECTS}
@@ -25,6 +39,7 @@ def register_envs() -> None:
             register(
                 id=env_id,
                 entry_point=entry_point,
+                vector_entry_point=vector_entry_point,
                 max_episode_steps=MAX_EPISODE_STEPS,
                 kwargs=kwargs,
             )

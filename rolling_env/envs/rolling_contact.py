@@ -1,0 +1,156 @@
+"""RollingContact: a sphere rolls (and may slip) on an object to a target contact (Box obs)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from rolling_env.envs.base import RollingContactBase
+
+
+class RollingContactEnv(RollingContactBase):
+    """
+    ## Description
+
+    A sphere of radius ``R_s`` (a robot fingertip) rolls, and with ``slip=True`` may slip,
+    on an object whose surface was fitted from a point cloud (paper Sec. II-III). The agent
+    commands the relative angular velocity (and slip velocity) at the contact and must move
+    the contact from a random start to a random target configuration ("contact
+    reconfiguration"). The dynamics are the corrected rolling kinematics of Eq. 11-12,
+    integrated with ``substeps`` RK4 steps per ``control_dt`` on a unit-quaternion sphere
+    orientation, so the sphere-chart poles ``cos u_s = 0`` are harmless.
+
+    The configuration is ``x = [u_g, v_g, u_s, v_s, psi]``: ``(u_g, v_g)`` the contact on
+    the object (section angle, skeleton parameter), ``(u_s, v_s)`` the contact on the sphere
+    (latitude, longitude of Eq. 6) and ``psi`` the spin angle between the contact frames.
+
+    ## Action Space
+
+    ``Box(-1, 1, (3,), float32)``, or ``(5,)`` with ``slip=True``; values outside [-1, 1]
+    are clipped, NaN/inf or a wrong shape raise :class:`EnvConfigurationError`.
+
+    | Num | Action                                         | Scale               | Unit  |
+    |-----|------------------------------------------------|---------------------|-------|
+    | 0   | ``w_x``: relative angular velocity about x_g    | ``max_angular_speed``| rad/s |
+    | 1   | ``w_y``: relative angular velocity about y_g    | ``max_angular_speed``| rad/s |
+    | 2   | ``w_z``: spin about the normal z_g              | ``max_angular_speed``| rad/s |
+    | 3   | ``v_x``: slip velocity along x_g (slip only)    | ``max_slip_speed``  | m/s   |
+    | 4   | ``v_y``: slip velocity along y_g (slip only)    | ``max_slip_speed``  | m/s   |
+
+    ``omega`` is the angular velocity of the object relative to the sphere in the object's
+    contact frame ``(x_g, y_g, z_g)`` (``x_g`` around the section, ``y_g`` along the
+    skeleton, ``z_g`` the outward normal): the sphere turns at
+    ``-(w_x x_g + w_y y_g + w_z z_g)`` relative to the object. ``(v_x, v_y)`` is the velocity
+    of the object's contact point relative to the sphere's. Rolling with ``w_x > 0`` moves
+    the contact towards larger ``v_g`` (``v_g_dot = R_s w_x / alpha``); ``w_y > 0`` moves it
+    towards smaller ``u_g``.
+
+    ## Observation Space
+
+    ``Box(-1, 1, (14 + goal_dim,), float32)``:
+
+    | Num          | Observation                                              |
+    |--------------|----------------------------------------------------------|
+    | 0-11         | configuration and local geometry features (below)         |
+    | 12 .. 11+g   | the goal encoding (``goal_dim`` g = 3 / 6 / 8 by ``task``) |
+    | 12+g         | ``wrap(u_g* - u_g) / pi``                                 |
+    | 13+g         | ``(v_g* - v_g) / (v_max - v_min)``                        |
+
+    | Num | Feature                  | Meaning                                                  |
+    |-----|--------------------------|----------------------------------------------------------|
+    | 0-1 | ``cos u_g, sin u_g``     | section angle of the contact on the object                |
+    | 2   | ``v_n``                  | ``v_g`` mapped from ``v_range`` to [-1, 1]                |
+    | 3-5 | ``n_s``                  | unit contact point on the sphere (body frame, no poles)   |
+    | 6-7 | ``cos psi, sin psi``     | spin angle                                               |
+    | 8   | ``R_s / (R_s + R_g)``    | section radius relative to the sphere                     |
+    | 9   | ``R_g,u / sqrt(S1)``     | slope of the section radius                              |
+    | 10  | ``k / (1 + abs(k))``     | ``k = R_s k_nu``, section curvature in sphere units       |
+    | 11  | ``R_s / (R_s + alpha)``  | skeleton scale relative to the sphere (constant)          |
+
+    Goal encodings (see :mod:`rolling_env.envs.tasks`): ``object``:
+    ``[cos u_g*, sin u_g*, v_n*]``; ``contacts`` adds ``n_s*``; ``full`` adds
+    ``[cos psi*, sin psi*]``.
+
+    ## Rewards
+
+    With ``d`` the task distance (metres; :mod:`rolling_env.envs.tasks`: surface metric on
+    the object, great-circle on the sphere, ``R_s`` times the wrapped spin error) and
+    ``d_max`` the largest task distance on this object:
+
+    - ``dense``: ``r = -d / d_max - action_cost * mean(action**2)``, in about [-1, 0];
+    - ``sparse``: ``r = -1`` until every task distance term is within ``goal_tolerance``,
+      then ``0``;
+    - leaving the valid v-range or reaching the singularity ``D = 0`` subtracts
+      ``off_surface_penalty`` (default 200, one full episode of the worst reward).
+
+    ## Starting State and Goals
+
+    Start and goal are drawn independently: ``u_g``, ``v_s``, ``psi`` uniform, ``v_g``
+    uniform on the valid v-range less ``v_margin`` at each end, the sphere contact uniform
+    by area on ``|u_s| <= 1.2`` rad, and contacts with ``1 + R_s k_nu < 0.25`` (near the
+    singularity ``D = 0``) redrawn. ``max_goal_distance`` restricts goals to a task
+    distance of the start. ``reset(options={"initial_state": x0, "goal": x*})`` sets either
+    explicitly (5-vectors ``[u_g, v_g, u_s, v_s, psi]``).
+
+    ## Episode End
+
+    - Termination: the contact leaves ``surface.v_range`` (``info["left_surface"]``, the
+      sphere rolled off the end of the object), or approaches ``D = 0`` (``1 + R_s k_nu <
+      0.02``, ``info["singular"]``; the state never becomes NaN), or, with
+      ``terminate_on_success=True``, the goal is reached.
+    - Truncation: 200 steps (``max_episode_steps`` of the registered ids; 10 s simulated).
+
+    ## Arguments
+
+    | Argument               | Default      | Meaning                                            |
+    |------------------------|--------------|----------------------------------------------------|
+    | ``object``             | ``"carrot"`` | built-in name, point-cloud/mesh file, FourierSurface |
+    | ``sphere_radius``      | ``0.01``     | R_s, metres (> 0)                                  |
+    | ``slip``               | ``False``    | add the slip velocities (v_x, v_y) to the action   |
+    | ``task``               | ``"contacts"``| ``"object"``, ``"contacts"`` or ``"full"``        |
+    | ``reward_type``        | ``"dense"``  | ``"dense"`` or ``"sparse"``                        |
+    | ``goal_tolerance``     | ``0.01``     | metres (> 0), per distance term                    |
+    | ``control_dt``         | ``0.05``     | seconds per step (> 0)                             |
+    | ``substeps``           | ``1``        | RK4 steps per control step (1..1000)               |
+    | ``max_angular_speed``  | ``5.0``      | rad/s (> 0) for action 1.0                         |
+    | ``max_slip_speed``     | ``0.05``     | m/s (> 0) for slip action 1.0                      |
+    | ``action_cost``        | ``0.0``      | dense-reward weight of ``mean(action**2)`` (>= 0)  |
+    | ``off_surface_penalty``| ``200.0``    | subtracted when the episode fails (>= 0)           |
+    | ``v_margin``           | ``0.1``      | fraction of the v-range free at each end, [0, 0.5) |
+    | ``max_goal_distance``  | ``None``     | metres; goals within this task distance of the start |
+    | ``terminate_on_success``| ``False``   | end the episode when the goal is reached           |
+    | ``render_mode``        | ``None``     | ``"rgb_array"`` or ``"human"``                     |
+
+    ``info`` on reset and step: ``is_success``, ``distance``, ``distance_object``,
+    ``distance_sphere`` (metres), ``spin_error`` (radians), ``singular``,
+    ``left_surface``, ``action_cost`` and ``state`` (the chart state).
+
+    ```python
+    >>> import gymnasium as gym, rolling_env
+    >>> env = gym.make("RollingContact-Carrot-v0", task="object")
+    >>> obs, info = env.reset(seed=0)
+    ```
+    """
+
+    def __init__(self, *, terminate_on_success: bool = False, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        if not isinstance(terminate_on_success, (bool, np.bool_)):
+            from rolling_env.errors import EnvConfigurationError
+
+            raise EnvConfigurationError(
+                f"terminate_on_success must be True or False, got {terminate_on_success!r}"
+            )
+        self.terminate_on_success = bool(terminate_on_success)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(self._obs_dim,), dtype=np.float32)
+
+    def _make_views(self) -> None:
+        super()._make_views()
+        self._obs_view = self._row[0, : self._obs_dim]
+
+    def _observation(self) -> np.ndarray:
+        return self._obs_view.astype(np.float32)
+
+    def _terminate_on_success(self, success: bool) -> bool:
+        return self.terminate_on_success and success

@@ -1,0 +1,280 @@
+"""The native batched rolling-contact env as a Stable-Baselines3 ``VecEnv``.
+
+SB3 cannot consume Gymnasium vector envs, so this adapter exposes
+:class:`~rolling_env.envs.batched.BatchedRollingContact` with SB3's conventions: same-step
+autoreset (the returned observation of a finished sub-env is already the first of its next
+episode; the last one is in ``infos[i]["terminal_observation"]``), ``infos[i]
+["TimeLimit.truncated"]``, float32 rewards, and ``get_attr`` / ``set_attr`` /
+``env_method`` / ``env_is_wrapped`` over sub-envs that share one configuration. SB3's
+``HerReplayBuffer`` calls ``env_method("compute_reward", achieved, desired, infos,
+indices=[0])``, which is supported.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from rolling_env.envs.batched import BatchedRollingContact
+from rolling_env.envs.registration import MAX_EPISODE_STEPS
+from rolling_env.errors import EnvConfigurationError
+
+# Methods of the single envs that make sense on the shared configuration.
+_METHODS = ("compute_reward", "compute_terminated", "compute_truncated", "render")
+
+
+class _SubEnvView:
+    """What ``get_attr`` / ``env_method`` see as one sub-env (shared by all of them)."""
+
+    def __init__(self, vec_env: RollingContactSB3VecEnv) -> None:
+        self._vec_env = vec_env
+
+    @property
+    def engine(self) -> BatchedRollingContact:
+        return self._vec_env.engine
+
+    @property
+    def config(self) -> Any:
+        return self.engine.config
+
+    @property
+    def surface(self) -> Any:
+        return self.engine.config.surface
+
+    @property
+    def render_mode(self) -> str | None:
+        return self.engine.render_mode
+
+    @property
+    def observation_space(self) -> Any:
+        return self.engine.single_observation_space
+
+    @property
+    def action_space(self) -> Any:
+        return self.engine.single_action_space
+
+    @property
+    def spec(self) -> None:
+        return None
+
+    @property
+    def metadata(self) -> dict[str, Any]:
+        return self._vec_env.metadata
+
+    @property
+    def max_episode_steps(self) -> int:
+        return self.engine.max_episode_steps
+
+    @property
+    def terminate_on_success(self) -> bool:
+        return self.engine.terminate_on_success
+
+    @property
+    def unwrapped(self) -> _SubEnvView:
+        return self
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        return self.engine.compute_reward(achieved_goal, desired_goal, info)
+
+    def compute_terminated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        from rolling_env.envs.rolling_contact_goal import _info_field
+
+        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+        return (_info_field(info, "left_surface", shape) > 0) | (
+            _info_field(info, "singular", shape) > 0
+        )
+
+    def compute_truncated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+        return np.zeros(shape, dtype=bool)
+
+
+class RollingContactSB3VecEnv(VecEnv):
+    """``num_envs`` rolling-contact envs stepped together, as an SB3 ``VecEnv``.
+
+    Rows follow :class:`~rolling_env.envs.RollingContactEnv` (or, with
+    ``goal_conditioned=True``, :class:`~rolling_env.envs.RollingContactGoalEnv`) under
+    ``TimeLimit(max_episode_steps)`` exactly; use it in place of ``DummyVecEnv`` /
+    ``make_vec_env`` (wrap it in ``VecMonitor`` for episode statistics).
+
+    :param num_envs: number of sub-envs.
+    :param goal_conditioned: Dict observations for HER.
+    :param seed: seed of the start/goal sampler (``seed()`` / ``reset()`` reseed it).
+    :param max_episode_steps: truncation length (default 200, as the registered ids).
+    :param env_kwargs: the single env's keyword arguments (``object``, ``task``, ...).
+
+    ```python
+    >>> from stable_baselines3 import PPO
+    >>> from stable_baselines3.common.vec_env import VecMonitor
+    >>> from rolling_env.envs import RollingContactSB3VecEnv
+    >>> venv = VecMonitor(RollingContactSB3VecEnv(16, seed=0, object="egg", task="object"))
+    >>> model = PPO("MlpPolicy", venv).learn(10_000)  # doctest: +SKIP
+    ```
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        goal_conditioned: bool = False,
+        seed: int | None = None,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
+        **env_kwargs: Any,
+    ) -> None:
+        self.engine = BatchedRollingContact(
+            num_envs,
+            goal_conditioned=goal_conditioned,
+            seed=seed,
+            max_episode_steps=max_episode_steps,
+            **env_kwargs,
+        )
+        self._view = _SubEnvView(self)
+        super().__init__(
+            self.engine.num_envs,
+            self.engine.single_observation_space,
+            self.engine.single_action_space,
+        )
+        self.metadata = {
+            "render_modes": ["rgb_array"],
+            "render_fps": round(1.0 / self.engine.config.control_dt),
+        }
+        self._actions: np.ndarray | None = None
+        self._started = False
+
+    # ------------------------------------------------------------------ VecEnv API
+    def reset(self) -> VecEnvObs:
+        """Reset every sub-env (using seeds from :meth:`seed` and options from
+        :meth:`set_options` once, as SB3's VecEnvs do)."""
+        engine = self.engine
+        if self._seeds[0] is not None:
+            engine.seed(self._seeds[0])
+        engine.reset_rows(np.arange(self.num_envs))
+        for i, options in enumerate(self._options):
+            if options:
+                engine.reset_rows(np.array([i]), options)
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = engine.info_dicts()
+        self._started = True
+        return engine.observations()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store (and check) the actions of the next :meth:`step_wait`."""
+        self._actions = self.engine.check_actions(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step every sub-env; finished ones are reset in the same step."""
+        if not self._started or self._actions is None:
+            raise EnvConfigurationError(
+                "call reset() and step_async(actions) before step_wait() on RollingContactSB3VecEnv"
+            )
+        engine = self.engine
+        reward, terminated, truncated = engine.step(self._actions)
+        self._actions = None
+        obs = engine.observations()
+        infos = engine.info_dicts()
+        dones = terminated | truncated
+        for i, info in enumerate(infos):
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        done_rows = np.flatnonzero(dones)
+        if done_rows.size:
+            for i in done_rows:
+                infos[i]["terminal_observation"] = _row(obs, i)
+            engine.reset_rows(done_rows)
+            fresh = engine.observations(done_rows)
+            if isinstance(obs, dict):
+                for key in obs:
+                    obs[key][done_rows] = fresh[key]
+            else:
+                obs[done_rows] = fresh
+            reset_infos = engine.info_dicts(done_rows)
+            for i, info in zip(done_rows, reset_infos):
+                self.reset_infos[i] = info
+        return obs, reward.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Nothing to release (no subprocesses, no windows)."""
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """One rgb_array frame per sub-env (rendered only for ``render_mode='rgb_array'``)."""
+        if self.engine.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        from rolling_env.envs.rendering import render_row
+
+        return [render_row(self.engine, i) for i in range(self.num_envs)]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Attribute of each selected sub-env (they share one configuration)."""
+        rows = list(self._get_indices(indices))
+        try:
+            value = getattr(self._view, attr_name)
+        except AttributeError:
+            raise AttributeError(
+                f"rolling-contact sub-envs have no attribute {attr_name!r}"
+            ) from None
+        return [value for _ in rows]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an engine attribute for all sub-envs (only all at once: they share it)."""
+        rows = list(self._get_indices(indices))
+        if sorted(rows) != list(range(self.num_envs)):
+            raise EnvConfigurationError(
+                f"set_attr({attr_name!r}) must address all {self.num_envs} sub-envs (indices="
+                f"None): the batched sub-envs share one configuration, got indices {rows}"
+            )
+        settable = ("max_episode_steps", "terminate_on_success")
+        if attr_name not in settable:
+            raise EnvConfigurationError(
+                f"set_attr supports {list(settable)} on RollingContactSB3VecEnv, got "
+                f"{attr_name!r}; build a new env to change other arguments"
+            )
+        setattr(self.engine, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        """Call a sub-env method (``compute_reward``, ``compute_terminated``,
+        ``compute_truncated``, ``render``) for each selected sub-env."""
+        rows = list(self._get_indices(indices))
+        if method_name == "render":
+            from rolling_env.envs.rendering import render_row
+
+            return [render_row(self.engine, i) for i in rows]
+        if method_name not in _METHODS:
+            raise AttributeError(
+                f"rolling-contact sub-envs have no method {method_name!r}; available: "
+                f"{list(_METHODS)}"
+            )
+        method = getattr(self._view, method_name)
+        return [method(*method_args, **method_kwargs) for _ in rows]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """Sub-envs are not Gymnasium envs, so never wrapped (use ``VecMonitor``)."""
+        return [False for _ in self._get_indices(indices)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        rows = list(super()._get_indices(indices))
+        for i in rows:
+            if not 0 <= int(i) < self.num_envs:
+                raise EnvConfigurationError(
+                    f"indices must lie in [0, {self.num_envs - 1}], got {i!r}"
+                )
+        return rows
+
+
+def _row(obs: Any, i: int) -> Any:
+    if isinstance(obs, dict):
+        return {key: value[i].copy() for key, value in obs.items()}
+    return obs[i].copy()

@@ -1,0 +1,98 @@
+"""The native batched env (gymnasium VectorEnv) against the single env."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from rolling_env.envs import RollingContactEnv, RollingContactGoalEnv, RollingContactVectorEnv
+from rolling_env.errors import EnvConfigurationError
+from rolling_env.surfaces import FourierSurface
+
+
+@pytest.mark.parametrize("goal_conditioned", [False, True])
+@pytest.mark.parametrize("slip", [False, True])
+def test_rows_follow_the_single_env_exactly(
+    goal_conditioned: bool, slip: bool, prism: FourierSurface
+) -> None:
+    """Same starts, goals and actions: same observations, rewards and episode ends."""
+    n, horizon = 4, 40
+    kwargs = {"object": prism, "task": "full", "slip": slip}
+    single_cls = RollingContactGoalEnv if goal_conditioned else RollingContactEnv
+    singles = [
+        gym.wrappers.TimeLimit(single_cls(**kwargs), max_episode_steps=horizon) for _ in range(n)
+    ]
+    first = [env.reset(seed=10 + i) for i, env in enumerate(singles)]
+    starts = np.array([info["state"] for _, info in first])
+    goals = np.array([env.unwrapped.goal_state for env in singles])
+    vec = RollingContactVectorEnv(
+        n, goal_conditioned=goal_conditioned, max_episode_steps=horizon, **kwargs
+    )
+    obs, _ = vec.reset(seed=0, options={"initial_state": starts, "goal": goals})
+    rng = np.random.default_rng(0)
+    done = np.zeros(n, bool)
+    for _ in range(horizon):
+        actions = rng.uniform(-1, 1, (n, vec.single_action_space.shape[0])).astype(np.float32)
+        obs, rewards, terminated, truncated, info = vec.step(actions)
+        for i, env in enumerate(singles):
+            if done[i]:
+                continue
+            o, r, te, tr, inf = env.step(actions[i])
+            if goal_conditioned:
+                for key in o:
+                    np.testing.assert_allclose(obs[key][i], o[key], atol=2e-7)
+            else:
+                np.testing.assert_allclose(obs[i], o, atol=2e-7)
+            assert rewards[i] == pytest.approx(r, rel=1e-9, abs=1e-12)
+            assert (terminated[i], truncated[i]) == (te, tr)
+            assert info["is_success"][i] == inf["is_success"]
+            np.testing.assert_allclose(info["state"][i], inf["state"], atol=1e-12)
+            done[i] = te or tr
+    assert done.all()  # every row reached the time limit or terminated
+
+
+def test_next_step_autoreset(prism: FourierSurface) -> None:
+    vec = RollingContactVectorEnv(2, object=prism, task="object", max_episode_steps=3)
+    vec.reset(seed=0)
+    zero = np.zeros((2, 3), np.float32)
+    for _ in range(2):
+        _, _, terminated, truncated, _ = vec.step(zero)
+        assert not (terminated.any() or truncated.any())
+    _, _, terminated, truncated, _ = vec.step(zero)
+    assert truncated.all() and not terminated.any()
+    obs, rewards, terminated, truncated, _ = vec.step(zero)  # the reset step
+    np.testing.assert_array_equal(rewards, 0.0)
+    assert not (terminated.any() or truncated.any())
+    assert obs in vec.observation_space
+
+
+def test_vector_env_with_gymnasium_wrappers(prism: FourierSurface) -> None:
+    vec = gym.wrappers.vector.RecordEpisodeStatistics(
+        RollingContactVectorEnv(3, object=prism, task="object", max_episode_steps=5)
+    )
+    vec.reset(seed=1)
+    episodes = 0
+    for _ in range(12):
+        _, _, _, _, info = vec.step(vec.action_space.sample())
+        episodes += int(info.get("_episode", np.zeros(3, bool)).sum())
+    assert episodes >= 3
+
+
+def test_batched_bad_input(prism: FourierSurface) -> None:
+    with pytest.raises(EnvConfigurationError, match="num_envs must be an integer >= 1"):
+        RollingContactVectorEnv(0, object=prism)
+    with pytest.raises(EnvConfigurationError, match="max_episode_steps"):
+        RollingContactVectorEnv(2, object=prism, max_episode_steps=-3)
+    with pytest.raises(EnvConfigurationError, match="sphere_radius"):
+        RollingContactVectorEnv(2, object=prism, sphere_radius=0)
+    vec = RollingContactVectorEnv(2, object=prism)
+    with pytest.raises(gym.error.ResetNeeded):
+        vec.step(np.zeros((2, 3), np.float32))
+    vec.reset(seed=0)
+    with pytest.raises(EnvConfigurationError, match=r"actions must have shape \(2, 3\)"):
+        vec.step(np.zeros((3, 3), np.float32))
+    with pytest.raises(EnvConfigurationError, match="actions must be finite"):
+        vec.step(np.full((2, 3), np.nan, np.float32))
+    with pytest.raises(EnvConfigurationError, match="v_g must lie"):
+        vec.reset(options={"initial_state": [0.0, 9.0, 0.0, 0.0, 0.0]})

@@ -1,0 +1,65 @@
+"""Rendering: headless rgb_array frames, human mode, RecordVideo."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rolling_env  # noqa: F401 - registers the ids
+from rolling_env.envs import RollingContactEnv, RollingContactVectorEnv
+from rolling_env.envs.rendering import display_available
+from rolling_env.errors import EnvConfigurationError
+from rolling_env.surfaces import FourierSurface
+
+
+def test_rgb_array_frames_show_the_motion(prism: FourierSurface) -> None:
+    env = RollingContactEnv(object=prism, task="contacts", render_mode="rgb_array")
+    env.reset(seed=0, options={"initial_state": [0.0, 1.0, 0.0, 0.0, 0.0]})
+    first = env.render()
+    assert first.shape == (480, 480, 3) and first.dtype == np.uint8
+    assert first.std() > 1.0  # not a blank canvas
+    for _ in range(10):
+        env.step(np.array([1.0, 1.0, 0.0], np.float32))
+    second = env.render()
+    assert second.shape == first.shape and np.any(second != first)
+    assert env.metadata["render_fps"] == 20
+    env.close()
+
+
+def test_render_without_mode_warns_and_returns_none(prism: FourierSurface) -> None:
+    env = RollingContactEnv(object=prism)
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
+
+
+@pytest.mark.skipif(display_available(), reason="a display is available here")
+def test_human_mode_without_display_is_a_clear_error(prism: FourierSurface) -> None:
+    with pytest.raises(EnvConfigurationError, match="needs a display"):
+        RollingContactEnv(object=prism, render_mode="human")
+    assert "human" not in RollingContactEnv(object=prism).metadata["render_modes"]
+
+
+def test_batched_env_renders_its_first_row(prism: FourierSurface) -> None:
+    vec = RollingContactVectorEnv(2, object=prism, render_mode="rgb_array")
+    vec.reset(seed=0)
+    (frame,) = vec.render()
+    assert frame.shape == (480, 480, 3)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy")
+def test_record_video_writes_a_file(tmp_path) -> None:
+    env = gym.wrappers.RecordVideo(
+        gym.make("RollingContact-Egg-v0", render_mode="rgb_array", task="object"),
+        str(tmp_path),
+        episode_trigger=lambda episode: episode == 0,
+        disable_logger=True,
+    )
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    env.close()
+    assert list(tmp_path.glob("*.mp4"))
