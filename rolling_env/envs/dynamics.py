@@ -2,12 +2,11 @@
 
 The envs integrate *poses* ``[u_g, v_g, q_w, q_x, q_y, q_z]`` of
 :mod:`rolling_env.kinematics` (singularity-free at the sphere-chart poles) with
-:func:`rolling_env.kinematics.rk4_step_pose` and its compiled kernel for FourierSurface
-instances. Added here, and nothing else: the single env calls that same compiled kernel on
-preallocated buffers without re-checking its (already checked) inputs, which saves most of
-the per-step cost (it is used only after a probe step agrees bit for bit with the public
-function); and for batches, a row whose step is not finite (it crossed ``D = 0``) keeps its
-pose and is flagged instead of aborting the whole batch.
+:class:`rolling_env.kinematics.PoseRK4`, the unchecked form of
+:func:`~rolling_env.kinematics.rk4_step_pose` (the envs validate actions and states
+themselves, so per-step re-checking would be wasted). Added here, and nothing else: scalar
+inputs written into preallocated buffers, and for batches, a row whose step is not finite
+(it crossed ``D = 0``) keeps its pose and is flagged instead of aborting the whole batch.
 """
 
 from __future__ import annotations
@@ -18,93 +17,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.errors import SingularityError
-from rolling_env.kinematics import rk4_step_pose
+from rolling_env.kinematics import PoseRK4
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-
-def _compiled_pose_step(stepper: PoseStepper) -> Any:
-    """The compiled single-pose RK4 behind ``rk4_step_pose``, called without its argument
-    checks (the env checks its inputs itself); None if unavailable.
-
-    Returns ``step(pose, omega, slip, out) -> failed``. It is used only if one step on a
-    probe pose gives bit for bit the result of the public :func:`rk4_step_pose`, so a
-    change of the kinematics' internals falls back to the public path instead of breaking.
-    """
-    try:
-        from rolling_env.kinematics import _kernels
-        from rolling_env.kinematics.integrators import _surface_data
-
-        data = _surface_data(stepper.surface)
-        if data.table is None:
-            return None
-        params = data.kernel_params(stepper.sphere_radius, stepper.dt)
-        kernel, substeps, ok = _kernels.pose_rk4_one, stepper.substeps, _kernels.OK
-
-        def step(pose: FloatArray, omega: FloatArray, slip: FloatArray, out: FloatArray) -> bool:
-            status, _ = kernel(pose, omega, slip, params, substeps, False, out)
-            return status != ok
-
-        v = 0.5 * sum(stepper.surface.v_range)
-        probe = np.array([0.3, v, 0.9, 0.1, -0.3, 0.2])
-        probe[2:] /= np.linalg.norm(probe[2:])
-        omega, slip = np.array([0.4, -0.7, 0.2]), np.array([0.01, -0.02])
-        mine, public = np.empty(6), np.empty(6)
-        failed = step(probe, omega, slip, mine)
-        rk4_step_pose(
-            probe, omega, stepper.surface, stepper.sphere_radius, stepper.dt, substeps, slip,
-            public, check_range=False,
-        )  # fmt: skip
-        if failed or not np.array_equal(mine, public):
-            return None  # pragma: no cover
-    except Exception:  # pragma: no cover - internals moved: use the public function
-        return None
-    return step
-
-
-def _compiled_pose_batch(stepper: PoseStepper) -> Any:
-    """The compiled batch RK4 behind ``rk4_step_pose`` without its argument checks.
-
-    Returns ``step(poses, omega, slip, out) -> row``: -1 if every row is finite, else the
-    index of the first non-finite row (rows after it are not computed). Probed against the
-    public function like :func:`_compiled_pose_step`; None if unavailable.
-    """
-    try:
-        from rolling_env.kinematics import _kernels
-        from rolling_env.kinematics.integrators import _surface_data
-
-        data = _surface_data(stepper.surface)
-        if data.table is None:
-            return None
-        params = data.kernel_params(stepper.sphere_radius, stepper.dt)
-        kernel, substeps, ok = _kernels.pose_rk4, stepper.substeps, _kernels.OK
-        zero_slip = np.zeros((1, 2))
-
-        def step(
-            poses: FloatArray, omega: FloatArray, slip: FloatArray | None, out: FloatArray
-        ) -> int:
-            v = zero_slip if slip is None else slip
-            status, row = kernel(poses, omega, v, params, substeps, False, out)
-            return -1 if status == ok else int(row)
-
-        v = 0.5 * sum(stepper.surface.v_range)
-        probe = np.array([[0.3, v, 0.9, 0.1, -0.3, 0.2], [-1.0, v, 0.2, 0.7, 0.1, -0.4]])
-        probe[:, 2:] /= np.linalg.norm(probe[:, 2:], axis=1, keepdims=True)
-        omega = np.array([[0.4, -0.7, 0.2], [-0.3, 0.1, 0.5]])
-        slip = np.array([[0.01, -0.02], [0.0, 0.01]])
-        mine, public = np.empty((2, 6)), np.empty((2, 6))
-        failed = step(probe, omega, slip, mine)
-        rk4_step_pose(
-            probe, omega, stepper.surface, stepper.sphere_radius, stepper.dt, substeps, slip,
-            public, check_range=False,
-        )  # fmt: skip
-        if failed >= 0 or not np.array_equal(mine, public):
-            return None  # pragma: no cover
-    except Exception:  # pragma: no cover - internals moved: use the public function
-        return None
-    return step
 
 
 class PoseStepper:
@@ -114,28 +30,25 @@ class PoseStepper:
     :param sphere_radius: R_s (metres).
     :param dt: control step (seconds).
     :param substeps: RK4 steps per control step.
+    :param backend: ``"auto"`` (compiled kernels where available) or ``"numpy"``.
     """
 
-    def __init__(self, surface: Any, sphere_radius: float, dt: float, substeps: int) -> None:
+    def __init__(
+        self,
+        surface: Any,
+        sphere_radius: float,
+        dt: float,
+        substeps: int,
+        backend: str = "auto",
+    ) -> None:
         self.surface = surface
         self.sphere_radius = float(sphere_radius)
         self.dt = float(dt)
         self.substeps = int(substeps)
         self._omega = np.zeros(3)
         self._slip = np.zeros(2)
-        self._kernel_one = _compiled_pose_step(self)
-        self._kernel_batch = _compiled_pose_batch(self)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_kernel_one"] = None  # closures over compiled code: rebuilt on unpickling
-        state["_kernel_batch"] = None
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._kernel_one = _compiled_pose_step(self)
-        self._kernel_batch = _compiled_pose_batch(self)
+        self._zero_slip = np.zeros((1, 2))
+        self._rk4 = PoseRK4(surface, self.sphere_radius, self.dt, self.substeps, backend)
 
     # ------------------------------------------------------------------ single pose
     def step_one(
@@ -153,23 +66,7 @@ class PoseStepper:
         omega[0], omega[1], omega[2] = w_x, w_y, w_z
         slip = self._slip
         slip[0], slip[1] = v_x, v_y
-        if self._kernel_one is not None:
-            return not self._kernel_one(pose, omega, slip, out)
-        try:
-            rk4_step_pose(
-                pose,
-                omega,
-                self.surface,
-                self.sphere_radius,
-                self.dt,
-                self.substeps,
-                slip,
-                out,
-                check_range=False,
-            )
-        except SingularityError:
-            return False
-        return True
+        return self._rk4.step_one(pose, omega, slip, out)
 
     def radius_terms_one(self, u: float, v: float) -> tuple[float, float, float]:
         """R, R_u, R_uu at one contact (plain floats; the reference path)."""
@@ -186,37 +83,16 @@ class PoseStepper:
         :return: (B,) mask of rows whose step was not finite; ``out`` holds their input pose.
         """
         failed = np.zeros(poses.shape[0], dtype=bool)
-        if self._kernel_batch is not None:
-            start = 0
-            while start < poses.shape[0]:  # a failing row stops the kernel: resume after it
-                rest_slip = None if slip is None else slip[start:]
-                bad = self._kernel_batch(poses[start:], omega[start:], rest_slip, out[start:])
-                if bad < 0:
-                    break
-                failed[start + bad] = True
-                out[start + bad] = poses[start + bad]
-                start += bad + 1
-            return failed
-        args = (self.surface, self.sphere_radius, self.dt, self.substeps)
-        try:
-            rk4_step_pose(poses, omega, *args, slip, out, check_range=False)
-            return failed
-        except SingularityError:
-            pass
-        # Rare (a row crossed D = 0): redo row by row to find and isolate the failures.
-        for i in range(poses.shape[0]):
-            try:
-                rk4_step_pose(
-                    poses[i],
-                    omega[i],
-                    *args,
-                    None if slip is None else slip[i],
-                    out[i],
-                    check_range=False,
-                )
-            except SingularityError:
-                failed[i] = True
-                out[i] = poses[i]
+        slip = self._zero_slip if slip is None else slip
+        start = 0
+        while start < poses.shape[0]:  # a failing row stops the kernel: resume after it
+            rest_slip = slip if slip.shape[0] == 1 else slip[start:]
+            bad = self._rk4.step_batch(poses[start:], omega[start:], rest_slip, out[start:])
+            if bad < 0:
+                break
+            failed[start + bad] = True
+            out[start + bad] = poses[start + bad]
+            start += bad + 1
         return failed
 
 

@@ -23,6 +23,8 @@ Main entry points
 - :func:`state_derivative` / :func:`pose_derivative`: batched right-hand sides;
 - :func:`rk4_step` / :func:`rk4_step_pose`: batched fixed-step RK4 (compiled for
   FourierSurface, a few microseconds for one state);
+- :class:`PoseRK4`: the same pose RK4 bound to one configuration, without per-call
+  argument checks, for environment hot loops;
 - :func:`integrate_adaptive`: scipy ``solve_ivp`` (RK45, paper tolerances by default) with
   events for leaving the v-range and for singularities;
 - :func:`states_to_poses` / :func:`poses_to_states`: chart <-> quaternion pose;
@@ -54,6 +56,7 @@ from rolling_env.kinematics.fields import (
     vector_fields,
 )
 from rolling_env.kinematics.integrators import (
+    PoseRK4,
     Trajectory,
     in_v_range,
     integrate_adaptive,
@@ -91,6 +94,7 @@ __all__ = [
     "STATE_DIM",
     "ContactRangeError",
     "KinematicsError",
+    "PoseRK4",
     "SingularityError",
     "SingularityMap",
     "SingularityMargin",

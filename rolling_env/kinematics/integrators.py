@@ -466,6 +466,92 @@ def rk4_step_pose(
     )
 
 
+class PoseRK4:
+    """RK4 pose stepping bound to one ``(surface, R_s, dt, substeps)``, for hot loops.
+
+    :func:`rk4_step_pose` checks and converts its arguments on every call; an environment
+    that has already validated them pays that cost on every step. This class validates the
+    configuration once and then steps preallocated float64 arrays with no per-call checks
+    (shapes and finiteness are the caller's contract), through the compiled kernel when the
+    surface has one and through :func:`rk4_step_pose` otherwise. ``v_g`` is not checked
+    against ``v_range``.
+
+    :param surface: the object surface.
+    :param sphere_radius: R_s (metres, > 0).
+    :param dt: step length (s, > 0).
+    :param substeps: RK4 steps of ``dt / substeps`` (>= 1).
+    :param backend: ``"auto"`` (compiled where available) or ``"numpy"`` (the reference path).
+    """
+
+    def __init__(
+        self,
+        surface: Any,
+        sphere_radius: float,
+        dt: float,
+        substeps: int = 1,
+        backend: str = "auto",
+    ) -> None:
+        if backend not in ("auto", "numpy"):
+            raise KinematicsError(f"backend must be 'auto' or 'numpy', got {backend!r}")
+        self.surface = surface
+        self.sphere_radius = validate_sphere_radius(sphere_radius)
+        self.dt, self.substeps = validate_timestep(dt, substeps)
+        data = _surface_data(surface)
+        self.compiled: bool = backend == "auto" and data.table is not None
+        self._params = data.kernel_params(self.sphere_radius, self.dt) if self.compiled else None
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_params"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._params = (
+            _surface_data(self.surface).kernel_params(self.sphere_radius, self.dt)
+            if self.compiled
+            else None
+        )
+
+    def step_one(
+        self, pose: FloatArray, omega: FloatArray, slip: FloatArray, out: FloatArray
+    ) -> bool:
+        """Advance one pose (6,) with omega (3,) and slip (2,) into ``out`` (6,).
+
+        :return: True if the result is finite, False if the step met a singularity
+            (``out`` then holds unspecified values).
+        """
+        if self.compiled:
+            status, _ = _kernels.pose_rk4_one(
+                pose, omega, slip, self._params, self.substeps, False, out
+            )
+            return status == _kernels.OK
+        try:
+            rk4_step_pose(
+                pose, omega, self.surface, self.sphere_radius, self.dt, self.substeps, slip,
+                out, check_range=False, backend="numpy",
+            )  # fmt: skip
+        except SingularityError:
+            return False
+        return True
+
+    def step_batch(
+        self, poses: FloatArray, omega: FloatArray, slip: FloatArray, out: FloatArray
+    ) -> int:
+        """Advance poses (B, 6) with omega (B, 3) and slip (B, 2) or (1, 2) into ``out``.
+
+        :return: -1 if every row is finite, else the index of the first row whose step met a
+            singularity (rows from it on are unspecified).
+        """
+        if self.compiled:
+            status, row = _kernels.pose_rk4(
+                poses, omega, slip, self._params, self.substeps, False, out
+            )
+            return -1 if status == _kernels.OK else int(row)
+        for i in range(poses.shape[0]):
+            if not self.step_one(poses[i], omega[i], slip[i if slip.shape[0] > 1 else 0], out[i]):
+                return i
+        return -1
+
+
 def in_v_range(states: ArrayLike, surface: Any) -> NDArray[np.bool_]:
     """Whether each state's (or pose's) ``v_g`` lies in ``surface.v_range``; shape (...)."""
     x = as_float_array(states, "states")

@@ -119,9 +119,8 @@ def test_a_non_finite_row_is_isolated_in_a_batch(compiled: bool) -> None:
     from rolling_env.envs.dynamics import PoseStepper
     from rolling_env.kinematics import states_to_poses
 
-    stepper = PoseStepper(_cardioid(), 0.005, 0.05, 1)
-    if not compiled:
-        stepper._kernel_batch = None  # the public rk4_step_pose path
+    stepper = PoseStepper(_cardioid(), 0.005, 0.05, 1, backend="auto" if compiled else "numpy")
+    assert stepper._rk4.compiled is compiled
     states = np.array(
         [[2.5, 1.0, 0.1, 0.2, 0.3], [0.0, 1.0, 0.1, 0.2, 0.3], [-2.5, 1.5, -0.2, 0.1, 0.0]]
     )
@@ -139,11 +138,17 @@ def test_a_non_finite_row_is_isolated_in_a_batch(compiled: bool) -> None:
 
 
 def test_public_fallback_of_the_single_step_matches_the_fast_path(prism: FourierSurface) -> None:
+    from rolling_env.envs.dynamics import PoseStepper
+
     fast, fallback = (
         RollingContactEnv(object=prism, slip=True),
         RollingContactEnv(object=prism, slip=True),
     )
-    fallback._stepper._kernel_one = None  # as if the kinematics' internals had moved
+    cfg = fallback.unwrapped.config
+    fallback._stepper = PoseStepper(
+        cfg.surface, cfg.sphere_radius, cfg.control_dt, cfg.substeps, backend="numpy"
+    )
+    assert fast._stepper._rk4.compiled and not fallback._stepper._rk4.compiled
     for env in (fast, fallback):
         env.reset(seed=0)
     for action in np.random.default_rng(0).uniform(-1, 1, (30, 5)).astype(np.float32):

@@ -54,7 +54,7 @@ def test_batched_env_renders_its_first_row(prism: FourierSurface) -> None:
 def test_record_video_writes_a_file(tmp_path) -> None:
     env = gym.wrappers.RecordVideo(
         gym.make("RollingContact-Egg-v0", render_mode="rgb_array", task="object"),
-        str(tmp_path),
+        str(tmp_path / "videos"),
         episode_trigger=lambda episode: episode == 0,
         disable_logger=True,
     )
@@ -62,4 +62,5 @@ def test_record_video_writes_a_file(tmp_path) -> None:
     for _ in range(10):
         env.step(env.action_space.sample())
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000

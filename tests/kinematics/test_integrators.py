@@ -120,3 +120,45 @@ def test_adaptive_solver_raises_at_a_singular_start() -> None:
     at_waist = np.array([np.pi / 2, 1.0, 0.0, 0.0, 0.0])
     with pytest.raises(SingularityError, match="not finite at t = 0"):
         kin.integrate_adaptive(at_waist, peanut, waist_radius, 1.0, OMEGA, singularity_tol=0.0)
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_prepared_pose_rk4_matches_rk4_step_pose(backend: str) -> None:
+    surface = PEANUT.surface
+    stepper = kin.PoseRK4(surface, 0.004, 0.02, substeps=3, backend=backend)
+    assert stepper.compiled is (backend == "auto")
+    rng = np.random.default_rng(3)
+    states = np.column_stack(
+        [rng.uniform(-np.pi, np.pi, 8), rng.uniform(0.5, 2.5, 8), rng.uniform(-1, 1, (8, 3))]
+    )
+    poses = kin.states_to_poses(states)
+    omega = rng.uniform(-2, 2, (8, 3))
+    slip = rng.uniform(-0.01, 0.01, (8, 2))
+    expected = kin.rk4_step_pose(poses, omega, surface, 0.004, 0.02, 3, slip, backend="numpy")
+    batch = np.empty_like(poses)
+    assert stepper.step_batch(poses, omega, slip, batch) == -1
+    np.testing.assert_allclose(batch, expected, rtol=1e-12, atol=1e-14)
+    one = np.empty(6)
+    for i in range(8):
+        assert stepper.step_one(poses[i], omega[i], slip[i], one)
+        np.testing.assert_allclose(one, expected[i], rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_prepared_pose_rk4_reports_the_singular_row(backend: str) -> None:
+    peanut = FourierSurface.extrusion(0.02, b=(0.0, 0.007), length=0.17)
+    waist_radius = 0.013**3 / (0.013 * 0.028 - 0.013**2)
+    stepper = kin.PoseRK4(peanut, waist_radius, 0.01, backend=backend)
+    poses = kin.states_to_poses(
+        np.array([[0.3, 1.0, 0.0, 0.0, 0.0], [np.pi / 2, 1.0, 0.0, 0.0, 0.0]])
+    )
+    out = np.empty_like(poses)
+    assert stepper.step_batch(poses, np.tile(OMEGA, (2, 1)), np.zeros((1, 2)), out) == 1
+    assert not stepper.step_one(poses[1], np.asarray(OMEGA, float), np.zeros(2), out[1])
+
+
+def test_prepared_pose_rk4_validates_its_configuration() -> None:
+    with pytest.raises(kin.KinematicsError, match="sphere_radius"):
+        kin.PoseRK4(PEANUT.surface, -1.0, 0.01)
+    with pytest.raises(kin.KinematicsError, match="backend"):
+        kin.PoseRK4(PEANUT.surface, 0.01, 0.01, backend="cuda")
