@@ -1,0 +1,33 @@
+"""Stable-Baselines3 baselines for the rolling-contact environments.
+
+Configuration loading and validation (:mod:`agents.config`), model building with schedules,
+action noise, VecNormalize and HER (:mod:`agents.models`, :mod:`agents.envs`), training with
+checkpoints and periodic evaluation (:mod:`agents.training`), evaluation reports
+(:mod:`agents.evaluation`) and the scripted model-based controller (:mod:`agents.scripted`).
+``train.py`` at the repository root is the command-line front end; see docs/training.md.
+"""
+
+from __future__ import annotations
+
+from agents.config import ALGORITHMS, ExperimentConfig, load_config, parse_config
+from agents.evaluation import RandomPolicy, run_episodes, summarize, write_report
+from agents.models import build_model, load_model
+from agents.scripted import ScriptedController, scripted_omega
+from agents.training import evaluate_policy_on_objects, train
+
+__all__ = [
+    "ALGORITHMS",
+    "ExperimentConfig",
+    "RandomPolicy",
+    "ScriptedController",
+    "build_model",
+    "evaluate_policy_on_objects",
+    "load_config",
+    "load_model",
+    "parse_config",
+    "run_episodes",
+    "scripted_omega",
+    "summarize",
+    "train",
+    "write_report",
+]

@@ -1,0 +1,504 @@
+"""Loading and validation of the YAML training configurations in ``configs/``.
+
+A configuration file is close to an RL Baselines3 Zoo hyperparameter file, with the
+environment made explicit and per-object overrides::
+
+    algo: ppo                       # one of ALGORITHMS
+    env:
+      id: RollingContact-v0         # any registered Gymnasium id
+      kwargs: {task: object}        # keyword arguments of gymnasium.make
+      vec_env: auto                 # auto | native | dummy
+    hyperparams:                    # Zoo keys: n_envs, n_timesteps, policy, normalize,
+      n_envs: 16                    # policy_kwargs, noise_type, noise_std, plus any
+      n_timesteps: 1.0e5            # keyword argument of the SB3 algorithm class
+      policy: MlpPolicy
+      learning_rate: lin_3e-4       # "lin_<x>": linear decay from x to 0 (Zoo convention)
+    eval:
+      eval_freq: 10000              # env steps between periodic evaluations
+      n_eval_episodes: 20
+    objects:                        # optional, deep-merged over the above for --object NAME
+      banana: {hyperparams: {n_timesteps: 2.0e5}}
+
+Every unknown key raises :class:`ConfigError` naming the key, where it was found and the
+allowed values, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import inspect
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rolling_env.errors import ConfigError
+
+ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3")
+OFF_POLICY = frozenset({"ddpg", "sac", "td3"})
+BUILTIN_OBJECTS = ("carrot", "banana", "egg")
+
+TOP_LEVEL_KEYS = ("algo", "description", "env", "eval", "hyperparams", "name", "objects")
+ENV_KEYS = ("id", "kwargs", "vec_env")
+VEC_ENV_KINDS = ("auto", "native", "dummy")
+EVAL_KEYS = (
+    "checkpoint_freq",
+    "deterministic",
+    "eval_freq",
+    "eval_objects",
+    "n_eval_envs",
+    "n_eval_episodes",
+    "n_final_eval_episodes",
+)
+#: Zoo-style keys handled by this package rather than passed to the algorithm class.
+ZOO_KEYS = ("n_envs", "n_timesteps", "noise_std", "noise_type", "normalize", "policy")
+NORMALIZE_KEYS = (
+    "clip_obs",
+    "clip_reward",
+    "epsilon",
+    "gamma",
+    "norm_obs",
+    "norm_obs_keys",
+    "norm_reward",
+)
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
+REPLAY_BUFFER_CLASSES = ("HerReplayBuffer", "ReplayBuffer")
+ACTIVATIONS = ("elu", "gelu", "leaky_relu", "relu", "silu", "tanh")
+#: Arguments of the SB3 algorithm classes that train.py sets itself.
+_RESERVED_ALGO_ARGS = frozenset(
+    {"self", "policy", "env", "tensorboard_log", "verbose", "seed", "device", "_init_setup_model"}
+)
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """Periodic and final evaluation settings (all counts in env steps or episodes).
+
+    :param eval_freq: env steps between periodic evaluations; 0 disables them.
+    :param n_eval_episodes: episodes per periodic evaluation.
+    :param n_eval_envs: parallel envs used by the evaluations.
+    :param n_final_eval_episodes: episodes per object in the final evaluation.
+    :param checkpoint_freq: env steps between checkpoints; 0 disables them.
+    :param eval_objects: objects of the final (cross-object) evaluation.
+    :param deterministic: evaluate the deterministic (mean) action.
+    """
+
+    eval_freq: int = 10_000
+    n_eval_episodes: int = 20
+    n_eval_envs: int = 10
+    n_final_eval_episodes: int = 50
+    checkpoint_freq: int = 50_000
+    eval_objects: tuple[str, ...] = BUILTIN_OBJECTS
+    deterministic: bool = True
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A fully resolved configuration: one algorithm, one environment, one object.
+
+    :param name: configuration name (the YAML file stem), used for run directories.
+    :param algo: algorithm key, one of :data:`ALGORITHMS`.
+    :param env_id: Gymnasium id.
+    :param env_kwargs: keyword arguments of ``gymnasium.make`` (includes ``object``).
+    :param vec_env: vectorisation backend, one of :data:`VEC_ENV_KINDS`.
+    :param n_envs: number of parallel training envs.
+    :param n_timesteps: training budget in env steps.
+    :param policy: SB3 policy alias (``MlpPolicy`` or ``MultiInputPolicy``).
+    :param normalize: VecNormalize keyword arguments, or None for no normalisation.
+    :param noise_type: action-noise type for off-policy algorithms, or None.
+    :param noise_std: action-noise standard deviation (fraction of the action range).
+    :param algo_kwargs: remaining keyword arguments of the SB3 algorithm class, raw YAML.
+    :param eval: evaluation settings.
+    :param object_name: the object this configuration was resolved for, or None.
+    :param source: file the configuration came from, or None.
+    """
+
+    name: str
+    algo: str
+    env_id: str
+    env_kwargs: dict[str, Any]
+    vec_env: str = "auto"
+    n_envs: int = 1
+    n_timesteps: int = 100_000
+    policy: str = "MlpPolicy"
+    normalize: dict[str, Any] | None = None
+    noise_type: str | None = None
+    noise_std: float | list[float] = 0.1
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+    object_name: str | None = None
+    source: str | None = None
+
+    @property
+    def uses_her(self) -> bool:
+        """True if the replay buffer is SB3's HerReplayBuffer (goal-conditioned env needed)."""
+        return self.algo_kwargs.get("replay_buffer_class") == "HerReplayBuffer"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved configuration in the YAML schema (object overrides already applied)."""
+        hyperparams: dict[str, Any] = {
+            "n_envs": self.n_envs,
+            "n_timesteps": self.n_timesteps,
+            "policy": self.policy,
+            "normalize": self.normalize if self.normalize is not None else False,
+        }
+        if self.noise_type is not None:
+            hyperparams["noise_type"] = self.noise_type
+            hyperparams["noise_std"] = self.noise_std
+        hyperparams.update(copy.deepcopy(self.algo_kwargs))
+        ev = self.eval
+        return {
+            "name": self.name,
+            "algo": self.algo,
+            "env": {"id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env},
+            "hyperparams": hyperparams,
+            "eval": {
+                "eval_freq": ev.eval_freq,
+                "n_eval_episodes": ev.n_eval_episodes,
+                "n_eval_envs": ev.n_eval_envs,
+                "n_final_eval_episodes": ev.n_final_eval_episodes,
+                "checkpoint_freq": ev.checkpoint_freq,
+                "eval_objects": list(ev.eval_objects),
+                "deterministic": ev.deterministic,
+            },
+        }
+
+
+def _unknown_key_error(key: str, where: str, allowed: tuple[str, ...] | list[str]) -> ConfigError:
+    close = difflib.get_close_matches(str(key), list(allowed), n=1)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    return ConfigError(
+        f"unknown key {key!r} in {where}.{hint} Allowed keys: {', '.join(sorted(allowed))}"
+    )
+
+
+def _check_keys(section: Mapping[str, Any], where: str, allowed: tuple[str, ...]) -> None:
+    for key in section:
+        if key not in allowed:
+            raise _unknown_key_error(key, where, allowed)
+
+
+def _as_mapping(value: Any, where: str) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where} must be a mapping, got {type(value).__name__}: {value!r}")
+    return dict(value)
+
+
+def _deep_merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    merged = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _deep_merge(dict(merged[key]), value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+_FLOAT_PATTERN = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def coerce_numbers(value: Any) -> Any:
+    """Turn numeric strings such as ``"3e-4"`` into floats, recursively.
+
+    PyYAML follows YAML 1.1, where ``3e-4`` and ``1.0e5`` (no dot or no exponent sign) are
+    strings; Zoo files write ``!!float 1e5``. Accepting both keeps configs readable.
+    """
+    if isinstance(value, str) and _FLOAT_PATTERN.match(value.strip()):
+        number = float(value)
+        return (
+            int(number)
+            if number.is_integer() and "." not in value and "e" not in value.lower()
+            else number
+        )
+    if isinstance(value, Mapping):
+        return {k: coerce_numbers(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [coerce_numbers(v) for v in value]
+    return value
+
+
+def _positive_int(value: Any, where: str, *, allow_zero: bool = False) -> int:
+    value = coerce_numbers(value)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where} must be an integer, got {value!r}")
+    if float(value) != int(value):
+        raise ConfigError(f"{where} must be an integer, got {value!r}")
+    low = 0 if allow_zero else 1
+    if int(value) < low:
+        raise ConfigError(f"{where} must be >= {low}, got {value!r}")
+    return int(value)
+
+
+def algorithm_class(algo: str) -> type:
+    """The Stable-Baselines3 class of an algorithm key.
+
+    :param algo: one of :data:`ALGORITHMS` (case-insensitive).
+    :return: the SB3 class, e.g. ``stable_baselines3.PPO``.
+    :raises ConfigError: for an unknown algorithm, naming the allowed ones.
+    """
+    import stable_baselines3
+
+    key = str(algo).lower()
+    if key not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {algo!r}; allowed values: {', '.join(ALGORITHMS)}")
+    return getattr(stable_baselines3, key.upper())
+
+
+def allowed_algo_kwargs(algo: str) -> tuple[str, ...]:
+    """Keyword arguments of the SB3 class that a config may set under ``hyperparams``."""
+    params = inspect.signature(algorithm_class(algo).__init__).parameters
+    return tuple(sorted(p for p in params if p not in _RESERVED_ALGO_ARGS))
+
+
+def _parse_normalize(value: Any) -> dict[str, Any] | None:
+    if value is None or value is False:
+        return None
+    if value is True:
+        return {}
+    if isinstance(value, Mapping):
+        _check_keys(value, "hyperparams.normalize", NORMALIZE_KEYS)
+        return dict(value)
+    raise ConfigError(
+        f"hyperparams.normalize must be true, false or a mapping of VecNormalize arguments "
+        f"({', '.join(NORMALIZE_KEYS)}), got {value!r}"
+    )
+
+
+def _parse_eval(section: Mapping[str, Any]) -> EvalSettings:
+    _check_keys(section, "eval", EVAL_KEYS)
+    kwargs: dict[str, Any] = {}
+    for key in ("eval_freq", "checkpoint_freq"):
+        if key in section:
+            kwargs[key] = _positive_int(section[key], f"eval.{key}", allow_zero=True)
+    for key in ("n_eval_episodes", "n_eval_envs", "n_final_eval_episodes"):
+        if key in section:
+            kwargs[key] = _positive_int(section[key], f"eval.{key}")
+    if "eval_objects" in section:
+        objects = section["eval_objects"]
+        if isinstance(objects, str) or not isinstance(objects, list | tuple) or not objects:
+            raise ConfigError(f"eval.eval_objects must be a non-empty list, got {objects!r}")
+        kwargs["eval_objects"] = tuple(str(o) for o in objects)
+    if "deterministic" in section:
+        if not isinstance(section["deterministic"], bool):
+            raise ConfigError(
+                f"eval.deterministic must be true or false, got {section['deterministic']!r}"
+            )
+        kwargs["deterministic"] = section["deterministic"]
+    return EvalSettings(**kwargs)
+
+
+def _validate_policy_kwargs(algo: str, policy: str, policy_kwargs: Any) -> None:
+    where = "hyperparams.policy_kwargs"
+    policy_kwargs = _as_mapping(policy_kwargs, where)
+    policy_class = algorithm_class(algo).policy_aliases[policy]
+    params = inspect.signature(policy_class.__init__).parameters
+    allowed = tuple(
+        sorted(p for p in params if p not in {"self", "observation_space", "action_space"})
+    )
+    allowed = tuple(p for p in allowed if p != "lr_schedule")
+    _check_keys(policy_kwargs, f"{where} (of {policy_class.__name__})", allowed)
+    activation = policy_kwargs.get("activation_fn")
+    if activation is not None and str(activation).lower() not in ACTIVATIONS:
+        raise ConfigError(
+            f"{where}.activation_fn {activation!r} is not supported; "
+            f"allowed values: {', '.join(ACTIVATIONS)}"
+        )
+    net_arch = policy_kwargs.get("net_arch")
+    if net_arch is not None:
+        layers = list(net_arch.values()) if isinstance(net_arch, Mapping) else [net_arch]
+        for arch in layers:
+            if not isinstance(arch, list) or not all(
+                isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in arch
+            ):
+                raise ConfigError(
+                    f"{where}.net_arch must be a list of positive layer sizes or a mapping "
+                    f"such as {{pi: [64, 64], vf: [64, 64]}}, got {net_arch!r}"
+                )
+
+
+def _validate_algo_kwargs(algo: str, algo_kwargs: Mapping[str, Any]) -> None:
+    allowed = allowed_algo_kwargs(algo)
+    for key in algo_kwargs:
+        if key not in allowed:
+            raise _unknown_key_error(
+                key, f"hyperparams (Zoo keys or {algo.upper()} arguments)", (*ZOO_KEYS, *allowed)
+            )
+    buffer = algo_kwargs.get("replay_buffer_class")
+    if buffer is not None and buffer not in REPLAY_BUFFER_CLASSES:
+        raise ConfigError(
+            f"hyperparams.replay_buffer_class {buffer!r} is not supported; "
+            f"allowed values: {', '.join(REPLAY_BUFFER_CLASSES)}"
+        )
+    if "replay_buffer_kwargs" in algo_kwargs:
+        _as_mapping(algo_kwargs["replay_buffer_kwargs"], "hyperparams.replay_buffer_kwargs")
+    if "learning_rate" in algo_kwargs:
+        from agents.schedules import parse_schedule
+
+        parse_schedule(algo_kwargs["learning_rate"], "hyperparams.learning_rate")
+
+
+def _resolve_object(
+    env_id: str, env_kwargs: dict[str, Any], object_name: str | None
+) -> tuple[str, dict[str, Any]]:
+    """Put ``object_name`` into the env kwargs, mapping object-specific ids to the generic one."""
+    if object_name is None:
+        return env_id, env_kwargs
+    prefix, sep, rest = env_id.partition("-")
+    if prefix.startswith("RollingContact") and sep:
+        suffix = rest.rsplit("-", 1)
+        if len(suffix) == 2 and suffix[0].lower() in BUILTIN_OBJECTS:
+            env_id = f"{prefix}-{suffix[1]}"  # RollingContact-Carrot-v0 -> RollingContact-v0
+        env_kwargs = {**env_kwargs, "object": object_name}
+        return env_id, env_kwargs
+    raise ConfigError(
+        f"--object {object_name!r} was given but env.id {env_id!r} is not a RollingContact "
+        f"environment, which is the only family with an 'object' argument"
+    )
+
+
+def _object_of(env_kwargs: Mapping[str, Any]) -> str | None:
+    value = env_kwargs.get("object")
+    return value if isinstance(value, str) else None
+
+
+def parse_config(
+    raw: Mapping[str, Any],
+    *,
+    name: str = "config",
+    object_name: str | None = None,
+    total_timesteps: int | None = None,
+    n_envs: int | None = None,
+    source: str | None = None,
+) -> ExperimentConfig:
+    """Validate a configuration mapping and resolve it for one object.
+
+    :param raw: the parsed YAML document.
+    :param name: configuration name, used for run directories.
+    :param object_name: object to resolve the configuration for (applies ``objects.<name>``
+        overrides and sets ``env.kwargs.object``), or None to keep the env as configured.
+    :param total_timesteps: overrides ``hyperparams.n_timesteps`` if given.
+    :param n_envs: overrides ``hyperparams.n_envs`` if given.
+    :param source: file name for messages and provenance.
+    :return: the resolved, validated configuration.
+    :raises ConfigError: on any unknown key, missing field or invalid value.
+    """
+    where = f" in {source}" if source else ""
+    raw = _as_mapping(raw, f"the configuration{where}")
+    _check_keys(raw, f"the top level of the configuration{where}", TOP_LEVEL_KEYS)
+    overrides = _as_mapping(raw.get("objects"), "objects")
+    base = {k: v for k, v in raw.items() if k != "objects"}
+    override_keys = tuple(k for k in TOP_LEVEL_KEYS if k not in ("objects", "algo", "name"))
+    for key, override in overrides.items():  # every entry, so a typo never waits for its object
+        _check_keys(_as_mapping(override, f"objects.{key}"), f"objects.{key}", override_keys)
+    if object_name is not None and object_name in overrides:
+        base = _deep_merge(base, _as_mapping(overrides[object_name], f"objects.{object_name}"))
+
+    if "algo" not in base:
+        raise ConfigError(f"the configuration{where} has no 'algo'; allowed values: {ALGORITHMS}")
+    algo = str(base["algo"]).lower()
+    algorithm_class(algo)  # validates the name
+
+    env = _as_mapping(base.get("env"), "env")
+    _check_keys(env, "env", ENV_KEYS)
+    if "id" not in env or not isinstance(env["id"], str):
+        raise ConfigError(f"env.id (a registered Gymnasium id) is required{where}")
+    env_kwargs = coerce_numbers(_as_mapping(env.get("kwargs"), "env.kwargs"))
+    vec_env = env.get("vec_env", "auto")
+    if vec_env not in VEC_ENV_KINDS:
+        raise ConfigError(
+            f"env.vec_env {vec_env!r} is not supported; allowed values: {', '.join(VEC_ENV_KINDS)}"
+        )
+    env_id, env_kwargs = _resolve_object(env["id"], env_kwargs, object_name)
+
+    hyper = coerce_numbers(_as_mapping(base.get("hyperparams"), "hyperparams"))
+    if total_timesteps is not None:
+        hyper["n_timesteps"] = total_timesteps
+    if n_envs is not None:
+        hyper["n_envs"] = n_envs
+    policy = hyper.pop("policy", "MlpPolicy")
+    policy_aliases = tuple(algorithm_class(algo).policy_aliases)
+    if policy not in policy_aliases:
+        raise ConfigError(
+            f"hyperparams.policy {policy!r} is not a {algo.upper()} policy; "
+            f"allowed values: {', '.join(policy_aliases)}"
+        )
+    n_envs_value = _positive_int(hyper.pop("n_envs", 1), "hyperparams.n_envs")
+    n_timesteps = _positive_int(hyper.pop("n_timesteps", 100_000), "hyperparams.n_timesteps")
+    normalize = _parse_normalize(hyper.pop("normalize", False))
+    noise_type = hyper.pop("noise_type", None)
+    noise_std = hyper.pop("noise_std", 0.1)
+    if noise_type is not None:
+        if noise_type not in NOISE_TYPES:
+            raise ConfigError(
+                f"hyperparams.noise_type {noise_type!r} is not supported; "
+                f"allowed values: {', '.join(NOISE_TYPES)}"
+            )
+        if algo not in OFF_POLICY:
+            raise ConfigError(
+                f"hyperparams.noise_type is only used by off-policy algorithms "
+                f"({', '.join(sorted(OFF_POLICY))}), not {algo!r}"
+            )
+        stds = noise_std if isinstance(noise_std, list) else [noise_std]
+        if not all(isinstance(s, int | float) and not isinstance(s, bool) and s > 0 for s in stds):
+            raise ConfigError(f"hyperparams.noise_std must be positive, got {noise_std!r}")
+    _validate_algo_kwargs(algo, hyper)
+    if "policy_kwargs" in hyper:
+        _validate_policy_kwargs(algo, policy, hyper["policy_kwargs"])
+    if hyper.get("replay_buffer_class") == "HerReplayBuffer" and policy != "MultiInputPolicy":
+        raise ConfigError(
+            f"HerReplayBuffer needs a Dict observation and hyperparams.policy: MultiInputPolicy, "
+            f"got policy {policy!r}"
+        )
+
+    return ExperimentConfig(
+        name=str(base.get("name", name)),
+        algo=algo,
+        env_id=env_id,
+        env_kwargs=env_kwargs,
+        vec_env=vec_env,
+        n_envs=n_envs_value,
+        n_timesteps=n_timesteps,
+        policy=policy,
+        normalize=normalize,
+        noise_type=noise_type,
+        noise_std=noise_std,
+        algo_kwargs=hyper,
+        eval=_parse_eval(_as_mapping(base.get("eval"), "eval")),
+        object_name=object_name if object_name is not None else _object_of(env_kwargs),
+        source=source,
+    )
+
+
+def load_config(
+    path: str | Path,
+    *,
+    object_name: str | None = None,
+    total_timesteps: int | None = None,
+    n_envs: int | None = None,
+) -> ExperimentConfig:
+    """Read a YAML configuration file and resolve it (see :func:`parse_config`).
+
+    :param path: the YAML file, e.g. ``configs/ppo.yaml``.
+    :raises ConfigError: if the file is missing, is not valid YAML or fails validation.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"configuration file {str(path)!r} does not exist")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"configuration file {str(path)!r} is not valid YAML: {exc}") from exc
+    return parse_config(
+        raw,
+        name=path.stem,
+        object_name=object_name,
+        total_timesteps=total_timesteps,
+        n_envs=n_envs,
+        source=str(path),
+    )

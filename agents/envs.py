@@ -1,0 +1,168 @@
+"""Vectorised training and evaluation environments built from a configuration.
+
+RollingContact ids use the native batched :class:`rolling_env.envs.RollingContactSB3VecEnv`
+(one numpy call steps every env) unless ``env.vec_env: dummy``; any other Gymnasium id, and
+rendering, uses SB3's DummyVecEnv of ``gymnasium.make`` envs. Every VecEnv is wrapped in a
+VecMonitor so episode returns reach the logger, then optionally in VecNormalize.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    VecEnv,
+    VecMonitor,
+    VecNormalize,
+)
+
+from agents.config import ExperimentConfig
+from rolling_env.errors import ConfigError
+
+
+def is_rolling_contact(env_id: str) -> bool:
+    """True for the ids registered by :mod:`rolling_env` (``RollingContact*``)."""
+    return env_id.startswith("RollingContact")
+
+
+def is_goal_env_id(env_id: str) -> bool:
+    """True for the goal-conditioned (Dict observation) RollingContact ids."""
+    return env_id.startswith("RollingContactGoal")
+
+
+def _native_vec_env_class() -> type | None:
+    try:
+        from rolling_env.envs import RollingContactSB3VecEnv
+    except ImportError:
+        return None
+    return RollingContactSB3VecEnv
+
+
+def _check_env_id(env_id: str) -> None:
+    if env_id not in gym.registry:
+        import rolling_env  # noqa: F401  (registers the RollingContact ids)
+    if env_id not in gym.registry:
+        close = [i for i in gym.registry if i.split("-")[0] == env_id.split("-")[0]]
+        hint = f"; similar ids: {', '.join(sorted(close))}" if close else ""
+        raise ConfigError(f"env.id {env_id!r} is not a registered Gymnasium id{hint}")
+
+
+def make_vec_env(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    n_envs: int,
+    *,
+    seed: int | None,
+    vec_env: str = "auto",
+    render_mode: str | None = None,
+) -> VecEnv:
+    """Build ``n_envs`` copies of an environment as one SB3 VecEnv (with a VecMonitor).
+
+    :param env_id: Gymnasium id.
+    :param env_kwargs: keyword arguments of ``gymnasium.make``.
+    :param n_envs: number of parallel envs.
+    :param seed: base seed (env ``i`` gets ``seed + i``), or None.
+    :param vec_env: "auto" (native batched env for RollingContact ids), "native" or "dummy".
+    :param render_mode: passed to the env (forces DummyVecEnv, which renders env 0).
+    :return: the monitored VecEnv, already seeded (call ``reset()`` to start).
+    """
+    _check_env_id(env_id)
+    native = _native_vec_env_class() if is_rolling_contact(env_id) else None
+    use_native = vec_env == "native" or (
+        vec_env == "auto" and native is not None and render_mode is None
+    )
+    if use_native:
+        if native is None or not is_rolling_contact(env_id):
+            raise ConfigError(
+                f"env.vec_env 'native' needs a RollingContact id and "
+                f"rolling_env.envs.RollingContactSB3VecEnv, got {env_id!r}"
+            )
+        kwargs = {**(gym.registry[env_id].kwargs or {}), **env_kwargs}
+        venv: VecEnv = native(n_envs, goal_conditioned=is_goal_env_id(env_id), seed=seed, **kwargs)
+    else:
+        make_kwargs = dict(env_kwargs)
+        if render_mode is not None:
+            make_kwargs["render_mode"] = render_mode
+
+        def make_one() -> gym.Env:
+            return gym.make(env_id, **make_kwargs)
+
+        venv = DummyVecEnv([make_one] * n_envs)
+        if seed is not None:
+            venv.seed(seed)
+    return VecMonitor(venv)
+
+
+def wrap_normalize(
+    venv: VecEnv,
+    normalize: dict[str, Any] | None,
+    *,
+    gamma: float,
+    stats_path: str | Path | None = None,
+    training: bool = True,
+) -> VecEnv:
+    """Optionally wrap ``venv`` in VecNormalize, fresh or with saved statistics.
+
+    :param venv: the env to wrap.
+    :param normalize: VecNormalize kwargs from the config, or None for no normalisation.
+    :param gamma: discount used by the reward normaliser (the algorithm's gamma by default).
+    :param stats_path: a ``vecnormalize.pkl`` to load, or None for fresh statistics.
+    :param training: False freezes the statistics and disables reward normalisation (eval).
+    """
+    if normalize is None:
+        if stats_path is not None and Path(stats_path).exists():
+            raise ConfigError(
+                f"{stats_path} holds VecNormalize statistics but the config disables normalize"
+            )
+        return venv
+    if stats_path is not None:
+        stats_path = Path(stats_path)
+        if not stats_path.is_file():
+            raise ConfigError(
+                f"the config normalises observations but the statistics file {str(stats_path)!r} "
+                f"does not exist (it is saved next to the model as vecnormalize.pkl)"
+            )
+        try:
+            wrapped = VecNormalize.load(str(stats_path), venv)
+        except AssertionError as exc:  # SB3 checks the spaces with assert
+            raise ConfigError(
+                f"the observation statistics {str(stats_path)!r} do not fit this env ({exc}); "
+                f"evaluate the model on the env variant it was trained on (same id, task and "
+                f"slip setting)"
+            ) from exc
+    else:
+        kwargs = {"gamma": gamma, **normalize}
+        wrapped = VecNormalize(venv, **kwargs)
+    wrapped.training = training
+    if not training:
+        wrapped.norm_reward = False
+    return wrapped
+
+
+def make_training_env(config: ExperimentConfig, *, seed: int | None) -> VecEnv:
+    """The training VecEnv of a configuration, with fresh VecNormalize statistics if enabled."""
+    venv = make_vec_env(
+        config.env_id,
+        config.env_kwargs,
+        config.n_envs,
+        seed=seed,
+        vec_env=config.vec_env,
+    )
+    gamma = float(config.algo_kwargs.get("gamma", 0.99))
+    return wrap_normalize(venv, config.normalize, gamma=gamma)
+
+
+def env_kwargs_for_object(config: ExperimentConfig, object_name: str | None) -> dict[str, Any]:
+    """The config's env kwargs with ``object`` replaced (for cross-object evaluation)."""
+    kwargs = dict(config.env_kwargs)
+    if object_name is not None:
+        if not is_rolling_contact(config.env_id):
+            raise ConfigError(
+                f"cannot evaluate {config.env_id!r} on object {object_name!r}: only "
+                f"RollingContact environments take an object"
+            )
+        kwargs["object"] = object_name
+    return kwargs

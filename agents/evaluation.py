@@ -1,0 +1,228 @@
+"""Evaluation of a policy (SB3 model, scripted controller or random) over seeded episodes.
+
+A policy is anything with SB3's ``predict(observation, state, episode_start, deterministic)``.
+Episodes are counted per sub-env as in :func:`stable_baselines3.common.evaluation.evaluate_policy`
+(env ``i`` runs ``(n + i) // n_envs`` episodes) so short episodes are not over-represented.
+Success and final distance come from the ``info`` of each episode's last step (``is_success``,
+``distance`` and, where the env reports them, ``distance_object`` and ``distance_sphere``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+
+DISTANCE_KEYS = ("distance", "distance_object", "distance_sphere", "spin_error")
+
+
+class Policy(Protocol):
+    """The part of SB3's model interface that evaluation uses."""
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+class RandomPolicy:
+    """Uniformly random actions: the floor every learned policy must beat.
+
+    :param action_space: the env's action space.
+    :param seed: seed of the action sampler.
+    """
+
+    def __init__(self, action_space: spaces.Space, seed: int | None = None) -> None:
+        self.action_space = action_space
+        self.action_space.seed(seed)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, None]:
+        first = next(iter(observation.values())) if isinstance(observation, dict) else observation
+        n_envs = len(first)
+        return np.stack([self.action_space.sample() for _ in range(n_envs)]), None
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """One finished episode.
+
+    :param episode_return: undiscounted sum of the env's (unnormalised) rewards.
+    :param length: number of steps.
+    :param is_success: ``info["is_success"]`` at the last step (False if absent).
+    :param final: the distance terms of the last ``info`` (:data:`DISTANCE_KEYS`), NaN if absent.
+    """
+
+    episode_return: float
+    length: int
+    is_success: bool
+    final: dict[str, float] = field(default_factory=dict)
+
+
+def _original_reward(venv: VecEnv, rewards: np.ndarray) -> np.ndarray:
+    get = getattr(venv, "get_original_reward", None)
+    return np.asarray(get() if get is not None else rewards, dtype=np.float64)
+
+
+def run_episodes(
+    policy: Policy,
+    venv: VecEnv,
+    n_episodes: int,
+    *,
+    seed: int | None = None,
+    deterministic: bool = True,
+) -> list[EpisodeRecord]:
+    """Run ``n_episodes`` episodes of ``policy`` in ``venv`` and record each one.
+
+    :param policy: object with SB3's ``predict``.
+    :param venv: the evaluation VecEnv (VecNormalize with ``training=False`` if used).
+    :param n_episodes: total number of episodes across the sub-envs.
+    :param seed: reset seed (sub-env ``i`` gets ``seed + i``) or None to keep the env's seeding.
+    :param deterministic: use the deterministic action of stochastic policies.
+    :return: the episode records, in completion order.
+    """
+    n_envs = venv.num_envs
+    targets = np.array([(n_episodes + i) // n_envs for i in range(n_envs)], dtype=int)
+    counts = np.zeros(n_envs, dtype=int)
+    returns = np.zeros(n_envs)
+    lengths = np.zeros(n_envs, dtype=int)
+    records: list[EpisodeRecord] = []
+    if seed is not None:
+        venv.seed(seed)
+    observations = venv.reset()
+    state = None
+    episode_starts = np.ones(n_envs, dtype=bool)
+    while (counts < targets).any():
+        actions, state = policy.predict(
+            observations, state=state, episode_start=episode_starts, deterministic=deterministic
+        )
+        observations, rewards, dones, infos = venv.step(actions)
+        returns += _original_reward(venv, rewards)
+        lengths += 1
+        for i in range(n_envs):
+            if not dones[i]:
+                continue
+            if counts[i] < targets[i]:
+                info = infos[i]
+                final = {k: float(info[k]) for k in DISTANCE_KEYS if k in info}
+                records.append(
+                    EpisodeRecord(
+                        episode_return=float(returns[i]),
+                        length=int(lengths[i]),
+                        is_success=bool(info.get("is_success", False)),
+                        final=final,
+                    )
+                )
+                counts[i] += 1
+            returns[i] = 0.0
+            lengths[i] = 0
+        episode_starts = np.asarray(dones, dtype=bool)
+    return records
+
+
+def _mean_std(values: Iterable[float]) -> tuple[float | None, float | None]:
+    array = np.asarray([v for v in values if math.isfinite(v)], dtype=np.float64)
+    if array.size == 0:
+        return None, None
+    return float(array.mean()), float(array.std())
+
+
+def summarize(records: list[EpisodeRecord]) -> dict[str, Any]:
+    """Success rate, final distances, return and length over episodes (mean and std).
+
+    :return: a JSON-serialisable mapping with keys ``n_episodes``, ``success_rate``,
+        ``return_mean``/``return_std``, ``length_mean`` and ``<distance key>_mean``/``_std``
+        for every distance the env reported.
+    """
+    if not records:
+        raise ValueError("summarize needs at least one episode record")
+    summary: dict[str, Any] = {
+        "n_episodes": len(records),
+        "success_rate": float(np.mean([r.is_success for r in records])),
+    }
+    summary["return_mean"], summary["return_std"] = _mean_std(r.episode_return for r in records)
+    summary["length_mean"], summary["length_std"] = _mean_std(float(r.length) for r in records)
+    for key in DISTANCE_KEYS:
+        if any(key in r.final for r in records):
+            mean, std = _mean_std(r.final.get(key, math.nan) for r in records)
+            summary[f"final_{key}_mean"], summary[f"final_{key}_std"] = mean, std
+    return summary
+
+
+def _fmt(mean: float | None, std: float | None, digits: int = 3) -> str:
+    if mean is None:
+        return "n/a"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def markdown_table(results: Mapping[str, Mapping[str, Any]], title: str | None = None) -> str:
+    """A Markdown table of per-object summaries (rows: objects)."""
+    lines = [f"### {title}", ""] if title else []
+    lines += [
+        "| object | episodes | success rate | final distance | final distance on object (m) "
+        "| return | episode length |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, s in results.items():
+        lines.append(
+            f"| {name} | {s['n_episodes']} | {s['success_rate']:.2f} "
+            f"| {_fmt(s.get('final_distance_mean'), s.get('final_distance_std'), 4)} "
+            f"| {_fmt(s.get('final_distance_object_mean'), s.get('final_distance_object_std'), 4)} "
+            f"| {_fmt(s['return_mean'], s['return_std'], 1)} "
+            f"| {_fmt(s['length_mean'], s['length_std'], 1)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    results: Mapping[str, Mapping[str, Any]],
+    output_dir: str | Path,
+    *,
+    stem: str = "evaluation",
+    metadata: Mapping[str, Any] | None = None,
+) -> tuple[Path, Path]:
+    """Write ``<stem>.json`` (results + metadata) and ``<stem>.md`` (a table) to ``output_dir``.
+
+    :return: the JSON and Markdown paths.
+    """
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    json_path = output_dir / f"{stem}.json"
+    md_path = output_dir / f"{stem}.md"
+    payload = {
+        "metadata": dict(metadata or {}),
+        "results": {k: dict(v) for k, v in results.items()},
+    }
+    json_path.write_text(json.dumps(payload, indent=2, default=str) + "\n")
+    title = None
+    if metadata:
+        title = ", ".join(f"{k}={v}" for k, v in metadata.items() if isinstance(v, str | int))
+    md_path.write_text(markdown_table(results, title))
+    return json_path, md_path
+
+
+__all__ = [
+    "DISTANCE_KEYS",
+    "EpisodeRecord",
+    "Policy",
+    "RandomPolicy",
+    "markdown_table",
+    "run_episodes",
+    "summarize",
+    "write_report",
+]

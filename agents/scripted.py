@@ -1,0 +1,317 @@
+"""A scripted, model-based controller: the non-learning reference for the RL baselines.
+
+It reads the true kinematic state and goal from the env and computes angular velocities
+from :mod:`rolling_env.kinematics` (the corrected Eq. 12 vector fields), nothing learned.
+
+Geometry used (pure rolling, ``p = S1^(3/2) / D = 1 / (1 + R_s k_nu)``): in metric units
+the object contact moves with ``a = (sqrt(S1) u_g_dot, alpha v_g_dot) = R_s (-p w_y, w_x)``
+and the sphere contact with ``b = (R_s u_s_dot, R_s cos u_s v_s_dot) = R_psi a``, where
+``R_psi = [[cos psi, -sin psi], [-sin psi, -cos psi]]`` is Montana's contact reflection:
+both contacts travel the same distance, and the spin psi sets the angle between their
+directions (``angle(b) = -(psi + angle(a))``). ``w_z`` moves psi directly (g3).
+
+"object" task
+    ``(w_x, w_y) -> (u_g_dot, v_g_dot)`` is diagonal and invertible wherever ``D != 0``, so
+    the law is a deadbeat feedback on the chart error ``e = (sqrt(S1) wrap(du), alpha dv)``:
+    move along ``e`` at speed ``gain |e| / control_dt``, saturated at ``max_angular_speed``;
+    ``w_z = 0``.
+
+"contacts" task (nonholonomic)
+    A length-matching pursuit. With ``r = |e_object|`` and ``q = |e_sphere|`` (great-circle
+    distance, metres), the body with the shorter remaining distance moves at an angle to its
+    goal so that both distances shrink in proportion and reach zero together (the shorter one
+    first moves away until its distance is ``kappa`` times the longer one, capped on the
+    sphere by ``0.8 pi R_s``); the other body heads straight for its goal. The spin tracks
+    the psi that maps one direction onto the other (``R_psi`` above); while the spin error
+    exceeds ``spin_first`` the controller spins in place. The speed is limited so that the
+    required turning rate stays below the angular-speed limit. Not an optimal planner, but a
+    classical, fully model-based strategy; the results table reports what it reaches.
+
+"full" (psi also constrained) is not handled: the controller raises a clear error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.errors import ConfigError
+from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
+
+FloatArray = NDArray[np.float64]
+
+SUPPORTED_TASKS = ("object", "contacts")
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Tuning of :func:`scripted_omega` (dimensionless unless stated).
+
+    :param gain: fraction of the remaining error closed per control step (deadbeat = 1).
+    :param spin_gain: fraction of the spin error closed per control step.
+    :param spin_first: spin error (rad) above which the controller spins in place first.
+    :param kappa: target ratio of the shorter to the longer remaining distance (contacts).
+    :param turn_margin: fraction of the angular-speed limit the pursuit may use for turning.
+    """
+
+    gain: float = 0.8
+    spin_gain: float = 0.8
+    spin_first: float = 0.6
+    kappa: float = 0.25
+    turn_margin: float = 0.5
+
+
+def _unit(x: FloatArray, fallback: FloatArray) -> tuple[FloatArray, FloatArray]:
+    norm = np.linalg.norm(x, axis=-1)
+    safe = norm > 1e-12
+    unit = np.where(safe[:, None], x / np.where(safe, norm, 1.0)[:, None], fallback)
+    return unit, norm
+
+
+def _rotate(x: FloatArray, angle: FloatArray) -> FloatArray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * x[:, 0] - s * x[:, 1], s * x[:, 0] + c * x[:, 1]], axis=-1)
+
+
+def sphere_error(states: FloatArray, goals: FloatArray, sphere_radius: float) -> FloatArray:
+    """Vector from the sphere contact to the goal contact, (B, 2) metres.
+
+    Components along the chart's unit tangents ``(e_u, e_v)`` at the contact; its norm is the
+    great-circle distance ``R_s * angle``.
+    """
+    u, v = states[:, 2], states[:, 3]
+    ug, vg = goals[:, 2], goals[:, 3]
+    n1 = np.stack([np.cos(u) * np.cos(v), -np.cos(u) * np.sin(v), np.sin(u)], axis=-1)
+    n2 = np.stack([np.cos(ug) * np.cos(vg), -np.cos(ug) * np.sin(vg), np.sin(ug)], axis=-1)
+    e_u = np.stack([-np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], axis=-1)
+    e_v = np.stack([-np.sin(v), -np.cos(v), np.zeros_like(v)], axis=-1)
+    cos_angle = np.sum(n1 * n2, axis=-1)
+    tangent = n2 - cos_angle[:, None] * n1
+    sin_angle = np.linalg.norm(tangent, axis=-1)
+    angle = np.arctan2(sin_angle, cos_angle)
+    direction = tangent / np.maximum(sin_angle, 1e-12)[:, None]
+    components = np.stack([np.sum(direction * e_u, -1), np.sum(direction * e_v, -1)], axis=-1)
+    return sphere_radius * angle[:, None] * components
+
+
+def object_error(
+    states: FloatArray, goals: FloatArray, surface: Any
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Chart error on the object in metres, ``(sqrt(S1) wrap(du), alpha dv)``, (B, 2).
+
+    :return: the error, and ``sqrt(S1)`` and ``S1`` at the contact (for the inverse map).
+    """
+    r, r_u, _ = radius_terms(surface, states[:, 0], states[:, 1])
+    s1 = r * r + r_u * r_u
+    du = wrap_angle(goals[:, 0] - states[:, 0])
+    dv = goals[:, 1] - states[:, 1]
+    return np.stack([np.sqrt(s1) * du, float(surface.alpha) * dv], axis=-1), np.sqrt(s1), s1
+
+
+def scripted_omega(
+    states: FloatArray,
+    goals: FloatArray,
+    surface: Any,
+    *,
+    sphere_radius: float,
+    task: str,
+    max_angular_speed: float,
+    control_dt: float,
+    gains: ControllerGains | None = None,
+) -> FloatArray:
+    """Angular velocities ``(w_x, w_y, w_z)`` (rad/s) of the scripted controller, (B, 3).
+
+    :param states: (B, 5) ``[u_g, v_g, u_s, v_s, psi]``.
+    :param goals: (B, 5) goal configurations in the same layout (unused parts ignored).
+    :param surface: the object's surface (``radius(u, v, du)``, ``alpha``).
+    :param sphere_radius: ``R_s`` (metres).
+    :param task: "object" or "contacts".
+    :param max_angular_speed: limit of each component (rad/s), as in the env.
+    :param control_dt: control period (s).
+    :param gains: tuning, default :class:`ControllerGains`.
+    :raises ConfigError: for an unsupported task.
+    """
+    if task not in SUPPORTED_TASKS:
+        raise ConfigError(
+            f"the scripted controller supports task in {SUPPORTED_TASKS}, got {task!r}"
+        )
+    g = gains or ControllerGains()
+    states = np.asarray(states, dtype=np.float64).reshape(-1, 5)
+    goals = np.asarray(goals, dtype=np.float64).reshape(-1, 5)
+    batch = states.shape[0]
+    rs = float(sphere_radius)
+    w_max = float(max_angular_speed)
+    e_obj, _, s1 = object_error(states, goals, surface)
+    r_vals = radius_terms(surface, states[:, 0], states[:, 1])
+    _, _, d = shape_terms(*r_vals, rs)
+    p = s1 * np.sqrt(s1) / d  # = 1 / (1 + R_s k_nu)
+    x_axis = np.tile([1.0, 0.0], (batch, 1))
+    dir_obj, r = _unit(e_obj, x_axis)
+    omega = np.zeros((batch, 3))
+
+    if task == "object":
+        speed = g.gain * r / control_dt
+        a = speed[:, None] * dir_obj
+    else:
+        e_sph = sphere_error(states, goals, rs)
+        dir_sph, q = _unit(e_sph, x_axis)
+        q_cap = 0.8 * np.pi * rs
+        longer = np.maximum(r, q)
+        object_longer = r >= q
+        shorter = np.where(object_longer, q, r)
+        shorter_dir = np.where(object_longer[:, None], dir_sph, dir_obj)
+        target = np.minimum(g.kappa * longer, np.where(object_longer, q_cap, np.inf))
+        # rate at which the shorter distance shrinks per unit path length (cos of its angle)
+        rate = np.clip((2.0 * shorter - target) / np.maximum(longer, 1e-12), -1.0, 1.0)
+        turn = np.arccos(rate)
+        oblique = _rotate(shorter_dir, turn)
+        d_obj = np.where(object_longer[:, None], dir_obj, oblique)
+        d_sph = np.where(object_longer[:, None], oblique, dir_sph)
+        # turning rate of the oblique direction ~ speed * sin(turn) / shorter distance
+        turn_limit = (
+            g.turn_margin * w_max * np.maximum(shorter, 1e-4) / np.maximum(np.sin(turn), 0.05)
+        )
+        speed = np.minimum(g.gain * longer / control_dt, turn_limit)
+        a = speed[:, None] * d_obj
+        psi_target = -np.arctan2(d_sph[:, 1], d_sph[:, 0]) - np.arctan2(d_obj[:, 1], d_obj[:, 0])
+        spin_error = wrap_angle(psi_target - states[:, 4])
+        spin_only = np.abs(spin_error) > g.spin_first
+        a = np.where(spin_only[:, None], 0.0, a)
+        omega[:, 2] = g.spin_gain * spin_error / control_dt
+
+    omega[:, 0] = a[:, 1] / rs
+    omega[:, 1] = -a[:, 0] / (rs * p)
+    # the rolling part is saturated jointly, which keeps its direction
+    peak = np.max(np.abs(omega[:, :2]), axis=-1)
+    omega[:, :2] *= np.minimum(1.0, w_max / np.maximum(peak, 1e-12))[:, None]
+    if task != "object":
+        fields = vector_fields(states, surface, rs)
+        drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
+        omega[:, 2] -= drift  # cancel the spin that rolling itself induces
+        omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
+    return omega
+
+
+class ScriptedController:
+    """SB3-style policy wrapper around :func:`scripted_omega` for one evaluation VecEnv.
+
+    :param read_state: returns ``(states, goals)``, both (n_envs, 5), of the current step.
+    :param surface: the object's surface.
+    :param sphere_radius: ``R_s`` (metres).
+    :param task: "object" or "contacts".
+    :param max_angular_speed: the env's action scale (rad/s).
+    :param control_dt: the env's control period (s).
+    :param action_dim: 3, or 5 with slip (slip actions are left at zero: pure rolling).
+    :param gains: controller tuning.
+    """
+
+    def __init__(
+        self,
+        read_state: Callable[[], tuple[FloatArray, FloatArray]],
+        surface: Any,
+        *,
+        sphere_radius: float,
+        task: str,
+        max_angular_speed: float,
+        control_dt: float,
+        action_dim: int = 3,
+        gains: ControllerGains | None = None,
+    ) -> None:
+        if task not in SUPPORTED_TASKS:
+            raise ConfigError(
+                f"the scripted controller supports task in {SUPPORTED_TASKS}, got {task!r}"
+            )
+        self.read_state = read_state
+        self.surface = surface
+        self.sphere_radius = sphere_radius
+        self.task = task
+        self.max_angular_speed = max_angular_speed
+        self.control_dt = control_dt
+        self.action_dim = action_dim
+        self.gains = gains or ControllerGains()
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Actions in [-1, 1] for the env's current states (the observation is not used)."""
+        states, goals = self.read_state()
+        omega = scripted_omega(
+            states,
+            goals,
+            self.surface,
+            sphere_radius=self.sphere_radius,
+            task=self.task,
+            max_angular_speed=self.max_angular_speed,
+            control_dt=self.control_dt,
+            gains=self.gains,
+        )
+        actions = np.zeros((omega.shape[0], self.action_dim), dtype=np.float32)
+        actions[:, :3] = np.clip(omega / self.max_angular_speed, -1.0, 1.0)
+        return actions, None
+
+    @classmethod
+    def for_vec_env(cls, venv: Any, gains: ControllerGains | None = None) -> ScriptedController:
+        """Attach to a VecEnv of RollingContact envs (native batched or DummyVecEnv).
+
+        :raises ConfigError: if the env exposes no kinematic state (not a RollingContact env).
+        """
+        base = venv
+        while hasattr(base, "venv"):
+            base = base.venv
+        engine = getattr(base, "engine", None)
+        config = getattr(engine, "config", None) or _first_attr(base, "config")
+        if config is None or not hasattr(config, "surface"):
+            raise ConfigError(
+                "the scripted controller needs a RollingContact env (it reads the kinematic "
+                f"state); got {type(base).__name__}"
+            )
+        read_state = _state_reader(base)
+        return cls(
+            read_state,
+            config.surface,
+            sphere_radius=config.sphere_radius,
+            task=config.task.name,
+            max_angular_speed=config.max_angular_speed,
+            control_dt=config.control_dt,
+            action_dim=config.action_dim,
+            gains=gains,
+        )
+
+
+def _first_attr(base: Any, name: str) -> Any:
+    if hasattr(base, name) and not callable(getattr(type(base), name, None)):
+        return getattr(base, name)
+    try:
+        return base.get_attr(name, indices=[0])[0]
+    except (AttributeError, KeyError, IndexError, TypeError):
+        return None
+
+
+def _state_reader(base: Any) -> Callable[[], tuple[FloatArray, FloatArray]]:
+    """States and goals of every sub-env: from the native batched engine, else get_attr."""
+    engine = getattr(base, "engine", None)
+    if engine is not None and callable(getattr(engine, "states", None)):
+
+        def read_batched() -> tuple[FloatArray, FloatArray]:
+            return (
+                np.asarray(engine.states(), dtype=np.float64),
+                np.asarray(engine.goal_states, dtype=np.float64),
+            )
+
+        return read_batched
+
+    def read_each() -> tuple[FloatArray, FloatArray]:
+        return (
+            np.asarray(base.get_attr("state"), dtype=np.float64),
+            np.asarray(base.get_attr("goal_state"), dtype=np.float64),
+        )
+
+    return read_each

@@ -1,0 +1,167 @@
+"""The scripted model-based controller (agents/scripted.py), on analytic surfaces.
+
+The controller is checked against the kinematics module it builds on: its metric
+relation between the two contact velocities against the Eq. 12 vector fields, the deadbeat
+object-task law against one exact RK4 step on a cylinder, and closed-loop convergence on a
+non-circular prism for both tasks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.scripted import (
+    ControllerGains,
+    ScriptedController,
+    object_error,
+    scripted_omega,
+    sphere_error,
+)
+from rolling_env.errors import ConfigError
+from rolling_env.kinematics import radius_terms, rk4_step, vector_fields
+from rolling_env.surfaces import FourierSurface
+
+SPHERE_RADIUS = 0.01
+DT = 0.05
+W_MAX = 10.0
+
+
+def random_states(rng, n, v_range=(0.6, 2.5)):
+    return np.stack(
+        [
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(*v_range, n),
+            rng.uniform(-1.2, 1.2, n),
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-np.pi, np.pi, n),
+        ],
+        axis=-1,
+    )
+
+
+def close_loop(surface, states, goals, task, steps=200):
+    for _ in range(steps):
+        omega = scripted_omega(
+            states,
+            goals,
+            surface,
+            sphere_radius=SPHERE_RADIUS,
+            task=task,
+            max_angular_speed=W_MAX,
+            control_dt=DT,
+        )
+        assert np.all(np.abs(omega) <= W_MAX + 1e-9)
+        states = rk4_step(states, omega, surface, SPHERE_RADIUS, DT, 2)
+    d_object = np.linalg.norm(object_error(states, goals, surface)[0], axis=-1)
+    d_sphere = np.linalg.norm(sphere_error(states, goals, SPHERE_RADIUS), axis=-1)
+    return d_object, d_sphere
+
+
+def test_contact_velocities_are_related_by_the_contact_reflection():
+    """b = R_psi a in metric units, with a, b from the kinematics' vector fields."""
+    rng = np.random.default_rng(0)
+    surface = FourierSurface.extrusion(0.03, a=[0.004], b=[0.002], length=0.2)
+    states = random_states(rng, 50)
+    omega = rng.normal(size=(50, 3))
+    x_dot = np.einsum("bij,bj->bi", vector_fields(states, surface, SPHERE_RADIUS), omega)
+    r, r_u, _ = radius_terms(surface, states[:, 0], states[:, 1])
+    a = np.stack([np.sqrt(r * r + r_u * r_u) * x_dot[:, 0], surface.alpha * x_dot[:, 1]], -1)
+    b = SPHERE_RADIUS * np.stack([x_dot[:, 2], np.cos(states[:, 2]) * x_dot[:, 3]], -1)
+    c, s = np.cos(states[:, 4]), np.sin(states[:, 4])
+    expected = np.stack([c * a[:, 0] - s * a[:, 1], -s * a[:, 0] - c * a[:, 1]], -1)
+    np.testing.assert_allclose(b, expected, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1))
+
+
+def test_sphere_error_is_the_great_circle_vector():
+    states = np.array([[0.0, 1.0, 0.0, 0.0, 0.0]])
+    goals = np.array([[0.0, 1.0, 0.3, 0.0, 0.0]])  # 0.3 rad north along the meridian
+    np.testing.assert_allclose(sphere_error(states, goals, 2.0), [[0.6, 0.0]], atol=1e-12)
+    goals = np.array([[0.0, 1.0, 0.0, -0.2, 0.0]])  # along the equator
+    np.testing.assert_allclose(np.abs(sphere_error(states, goals, 2.0)), [[0.0, 0.4]], atol=1e-12)
+
+
+def test_object_law_is_deadbeat_on_a_cylinder():
+    """On a cylinder the inverse map is exact: gain 1 lands on the goal in one step."""
+    surface = FourierSurface.cylinder(0.03, length=0.2)
+    states = np.array([[0.1, 1.5, 0.2, 0.3, 0.4], [-3.0, 1.0, -0.5, 1.0, 2.0]])
+    goals = states + np.array([[0.05, 0.02, 0, 0, 0], [-0.1, -0.01, 0, 0, 0]])
+    goals[1, 0] = np.pi - 0.05  # across the +-pi seam: the short way round
+    omega = scripted_omega(
+        states,
+        goals,
+        surface,
+        sphere_radius=SPHERE_RADIUS,
+        task="object",
+        max_angular_speed=1e3,
+        control_dt=DT,
+        gains=ControllerGains(gain=1.0),
+    )
+    assert np.all(omega[:, 2] == 0.0)
+    after = rk4_step(states, omega, surface, SPHERE_RADIUS, DT, 4)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (after[:, 0] - goals[:, 0]))), 0, atol=1e-9)
+    np.testing.assert_allclose(after[:, 1], goals[:, 1], atol=1e-12)
+
+
+@pytest.mark.parametrize("task", ["object", "contacts"])
+def test_closed_loop_converges_on_a_prism(task):
+    rng = np.random.default_rng(1)
+    surface = FourierSurface.extrusion(0.03, a=[0.004], b=[0.002], length=0.2)
+    states, goals = random_states(rng, 100), random_states(rng, 100)
+    d_object, d_sphere = close_loop(surface, states, goals, task)
+    assert np.mean(d_object < 0.01) == 1.0
+    if task == "contacts":
+        assert np.mean((d_object < 0.01) & (d_sphere < 0.01)) >= 0.95
+
+
+def test_unsupported_task_and_env():
+    surface = FourierSurface.cylinder(0.03)
+    with pytest.raises(ConfigError, match=r"task in .*'full'"):
+        scripted_omega(
+            np.zeros((1, 5)),
+            np.zeros((1, 5)),
+            surface,
+            sphere_radius=0.01,
+            task="full",
+            max_angular_speed=1.0,
+            control_dt=0.1,
+        )
+
+    class NotRolling:
+        num_envs = 1
+
+        def get_attr(self, name, indices=None):
+            raise AttributeError(name)
+
+    with pytest.raises(ConfigError, match=r"needs a RollingContact env"):
+        ScriptedController.for_vec_env(NotRolling())
+
+
+@pytest.mark.usefixtures("need_rolling_env")
+@pytest.mark.parametrize(
+    ("task", "slip", "floor"),
+    [("object", False, 0.95), ("contacts", False, 0.9), ("object", True, 0.95)],
+)
+def test_scripted_controller_solves_the_rolling_contact_env(task, slip, floor):
+    """On the real env (fitted carrot, banana, egg) through the evaluation pipeline; with
+    slip the two slip actions stay at zero (pure rolling)."""
+    from agents.config import parse_config
+    from agents.training import evaluate_policy_on_objects
+
+    raw = {
+        "algo": "ppo",
+        "env": {"id": "RollingContact-v0", "kwargs": {"task": task, "slip": slip}},
+        "hyperparams": {"n_envs": 1},
+    }
+    config = parse_config(raw, object_name="carrot")
+    results = evaluate_policy_on_objects(
+        ScriptedController.for_vec_env,
+        config,
+        objects=["carrot", "banana", "egg"],
+        n_episodes=30,
+        seed=3,
+        n_envs=30,
+    )
+    for name, summary in results.items():
+        assert summary["success_rate"] >= floor, (name, summary)

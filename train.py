@@ -1,0 +1,258 @@
+"""Train and evaluate Stable-Baselines3 baselines on the rolling-contact environments.
+
+Train (progress bar, TensorBoard + CSV logs, periodic evaluation, checkpoints, final
+evaluation on every object)::
+
+    python train.py --config configs/ppo.yaml --object carrot --seed 0
+    python train.py --config configs/quickstart.yaml            # ~2 minutes on 2 cores
+    python train.py --config configs/sac.yaml --object egg --total-timesteps 20000 --n-envs 1
+    python train.py --config configs/ppo.yaml --object banana --env-kwarg task=contacts
+    python train.py --resume runs/ppo/carrot/seed0/checkpoints/rl_model_50000_steps.zip
+
+Evaluate a saved model or the scripted controller (JSON + Markdown table, optional video)::
+
+    python train.py evaluate --model runs/ppo/carrot/seed0/final_model.zip --n-episodes 100
+    python train.py evaluate --scripted --config configs/ppo.yaml --env-kwarg task=contacts
+    python train.py evaluate --model runs/.../final_model.zip --video
+
+See docs/training.md for the configuration format and the run-directory layout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+import yaml
+
+torch.set_num_threads(1)  # several times faster than 2 threads for these small networks
+
+from agents import artifacts  # noqa: E402
+from agents.config import (  # noqa: E402
+    BUILTIN_OBJECTS,
+    ExperimentConfig,
+    load_config,
+    parse_config,
+)
+from agents.evaluation import write_report  # noqa: E402
+from agents.training import (  # noqa: E402
+    EVAL_SEED_OFFSET,
+    evaluate_policy_on_objects,
+    evaluation_objects,
+    load_trained,
+    train,
+)
+from rolling_env.errors import ConfigError, RollingEnvError  # noqa: E402
+
+
+def with_env_kwargs(config: ExperimentConfig, assignments: Sequence[str]) -> ExperimentConfig:
+    """``config`` with ``KEY=VALUE`` env keyword arguments overridden (values parsed as YAML)."""
+    if not assignments:
+        return config
+    raw = config.to_dict()
+    for assignment in assignments:
+        key, sep, value = assignment.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--env-kwarg expects KEY=VALUE, got {assignment!r}")
+        raw["env"]["kwargs"][key.strip()] = yaml.safe_load(value)
+    return parse_config(raw, name=config.name, source=config.source)
+
+
+def _train_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="train.py",
+        description="Train an SB3 baseline (use `train.py evaluate -h` for evaluation).",
+    )
+    parser.add_argument("--config", type=Path, help="YAML configuration, e.g. configs/ppo.yaml")
+    parser.add_argument(
+        "--object",
+        default=None,
+        help=f"object to train on ({', '.join(BUILTIN_OBJECTS)} or a point-cloud file); "
+        "default: the one in the config",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--total-timesteps", type=int, default=None, help="override n_timesteps")
+    parser.add_argument("--n-envs", type=int, default=None, help="override n_envs")
+    _add_env_kwarg_option(parser)
+    parser.add_argument(
+        "--run-dir", type=Path, default=None, help="default runs/<cfg>/<obj>/seed<N>"
+    )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        help="checkpoint .zip to continue from (config taken from its run directory "
+        "unless --config is given)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--no-final-eval", action="store_true", help="skip the final evaluation")
+    parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: print logs)")
+    return parser
+
+
+def _add_env_kwarg_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--env-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one env keyword argument (YAML value), e.g. --env-kwarg task=contacts",
+    )
+
+
+def _evaluate_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="train.py evaluate",
+        description="Evaluate a saved model (or the scripted controller) on several objects.",
+    )
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--model", type=Path, help="a model .zip saved by train.py")
+    source.add_argument(
+        "--scripted", action="store_true", help="evaluate the model-based scripted controller"
+    )
+    source.add_argument("--random", action="store_true", help="evaluate uniformly random actions")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="configuration whose env section is used (--scripted/--random; default "
+        "configs/quickstart.yaml); for --model the run's config.yaml is used",
+    )
+    _add_env_kwarg_option(parser)
+    parser.add_argument(
+        "--objects", nargs="+", default=None, help=f"default: {' '.join(BUILTIN_OBJECTS)}"
+    )
+    parser.add_argument("--n-episodes", type=int, default=100)
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel evaluation envs")
+    parser.add_argument("--seed", type=int, default=EVAL_SEED_OFFSET, help="evaluation seed")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions")
+    parser.add_argument("--output-dir", type=Path, default=None, help="default: next to model")
+    parser.add_argument("--stem", default="evaluation", help="output file names <stem>.json/.md")
+    parser.add_argument(
+        "--video", action="store_true", help="also record one episode per object (rgb_array)"
+    )
+    return parser
+
+
+def run_train(argv: Sequence[str]) -> int:
+    args = _train_parser().parse_args(argv)
+    if args.config is None and args.resume is None:
+        _train_parser().error("--config is required (or --resume CHECKPOINT)")
+    if args.config is not None:
+        config = load_config(
+            args.config,
+            object_name=args.object,
+            total_timesteps=args.total_timesteps,
+            n_envs=args.n_envs,
+        )
+    else:
+        raw, config_path = artifacts.read_run_config(args.resume)
+        config = parse_config(
+            raw,
+            name=config_path.parent.name,
+            object_name=args.object,
+            total_timesteps=args.total_timesteps,
+            n_envs=args.n_envs,
+            source=str(config_path),
+        )
+    config = with_env_kwargs(config, args.env_kwarg)
+    run_dir = args.run_dir
+    if run_dir is None and args.resume is not None:
+        run_dir = artifacts.run_dir_for(args.resume)
+    result = train(
+        config,
+        seed=args.seed,
+        run_dir=run_dir,
+        resume_from=args.resume,
+        progress_bar=not args.no_progress,
+        verbose=args.verbose,
+        final_eval=not args.no_final_eval,
+    )
+    print(
+        f"trained {config.algo} on {config.object_name or config.env_id} for "
+        f"{result.env_steps} env steps in {result.wall_time_s:.1f} s -> {result.model_path}"
+    )
+    for name, summary in result.final_eval.items():
+        distance = summary.get("final_distance_mean")
+        distance_text = f", final distance {distance:.4f}" if distance is not None else ""
+        print(f"  eval on {name}: success {summary['success_rate']:.2f}{distance_text}")
+    return 0
+
+
+def run_evaluate(argv: Sequence[str]) -> int:
+    args = _evaluate_parser().parse_args(argv)
+    stats_path = None
+    if args.model is not None:
+        config, make_policy = load_trained(args.model)
+        stats = artifacts.stats_path_for(args.model)
+        stats_path = stats if config.normalize is not None else None
+        label = str(args.model)
+        output_dir = args.output_dir or args.model.resolve().parent
+    else:
+        config_path = args.config or Path(__file__).parent / "configs" / "quickstart.yaml"
+        config = load_config(config_path)
+        if args.scripted:
+            from agents.scripted import ScriptedController
+
+            def make_policy(venv):
+                return ScriptedController.for_vec_env(venv)
+
+            label = "scripted"
+        else:
+            from agents.evaluation import RandomPolicy
+
+            def make_policy(venv):
+                return RandomPolicy(venv.action_space, seed=args.seed)
+
+            label = "random"
+        output_dir = args.output_dir or Path("runs") / "evaluate" / label
+    config = with_env_kwargs(config, args.env_kwarg)
+    objects = args.objects or evaluation_objects(config)
+    results = evaluate_policy_on_objects(
+        make_policy,
+        config,
+        objects=objects,
+        n_episodes=args.n_episodes,
+        seed=args.seed,
+        stats_path=stats_path,
+        n_envs=args.n_envs,
+        deterministic=not args.stochastic,
+    )
+    metadata = {
+        "policy": label,
+        "env_id": config.env_id,
+        "task": str(config.env_kwargs.get("task", "default")),
+        "seed": args.seed,
+        "n_episodes": args.n_episodes,
+    }
+    json_path, md_path = write_report(results, output_dir, stem=args.stem, metadata=metadata)
+    print(md_path.read_text())
+    print(f"wrote {json_path} and {md_path}")
+    if args.video:
+        from agents.video import record_videos
+
+        for path in record_videos(
+            make_policy, config, objects, output_dir, seed=args.seed, stats_path=stats_path
+        ):
+            print(f"wrote {path}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == "evaluate":
+            return run_evaluate(argv[1:])
+        if argv and argv[0] == "train":
+            argv = argv[1:]
+        return run_train(argv)
+    except RollingEnvError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
