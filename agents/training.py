@@ -83,7 +83,7 @@ def make_eval_env(
 
 def evaluation_objects(config: ExperimentConfig) -> list[str | None]:
     """Objects of the final evaluation (None: the env as configured, for non-RollingContact ids)."""
-    if not is_rolling_contact(config.env_id) or "object" not in config.env_kwargs:
+    if not is_rolling_contact(config.env_id):
         return [None]
     return list(config.eval.eval_objects)
 

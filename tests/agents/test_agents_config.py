@@ -170,3 +170,11 @@ def test_schedules():
     for bad in (True, "lin_x", "nan", float("inf"), 0, None):
         with pytest.raises(ConfigError):
             parse_schedule(bad)
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac_her", "quickstart"])
+def test_evaluation_covers_every_builtin_object_even_without_an_object_kwarg(name: str) -> None:
+    from agents.training import evaluation_objects
+
+    config = load_config(CONFIG_DIR / f"{name}.yaml")
+    assert evaluation_objects(config) == ["carrot", "banana", "egg"]
