@@ -151,7 +151,7 @@ def tables(root: Path, objects: Sequence[str] = OBJECTS) -> str:
                 lines.append(f"| {trained} | " + " | ".join(cells) + " |")
             lines.append("")
         lines += [
-            f"Runs on `{task}` (one process at a time, torch 1 thread, 2 shared cores).",
+            f"Runs on `{task}` (torch 1 thread per process, 2 shared cores; load: see Setup).",
             "",
             "| config | object | seeds finished | env steps per run | training wall time (s) "
             "| whole run incl. evaluations (s) | training env steps/s |",
