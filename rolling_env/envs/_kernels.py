@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from rolling_env.kinematics._kernels import radius_terms_sincos
+
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency of the kinematics
@@ -54,37 +56,6 @@ def _jit(function):
     if numba is None:  # pragma: no cover
         return function
     return numba.njit(cache=True, nogil=True)(function)
-
-
-@_jit
-def _radius_terms(sin_u, cos_u, v, breaks, table):
-    """R, R_u, R_uu at (u, v) given sin u, cos u (the interval index clamped)."""
-    lo, hi = 0, breaks.shape[0] - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if breaks[mid] <= v:
-            lo = mid
-        else:
-            hi = mid
-    c = table[lo]
-    x = v - breaks[lo]
-    n = (c.shape[1] - 1) // 2
-    r = ((c[0, 0] * x + c[1, 0]) * x + c[2, 0]) * x + c[3, 0]
-    r_u = 0.0
-    r_uu = 0.0
-    s1 = sin_u
-    c1 = cos_u
-    s = s1
-    co = c1
-    for i in range(1, n + 1):
-        a = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
-        b = ((c[0, n + i] * x + c[1, n + i]) * x + c[2, n + i]) * x + c[3, n + i]
-        term = a * s + b * co
-        r += term
-        r_u += i * (a * co - b * s)
-        r_uu -= i * i * term
-        s, co = s * c1 + co * s1, co * c1 - s * s1
-    return r, r_u, r_uu
 
 
 @_jit
@@ -196,7 +167,7 @@ def observe(
         w, x, y, z = poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]
         v_c = min(max(v, v_min), v_max)
         sin_u, cos_u = math.sin(u), math.cos(u)
-        r, r_u, r_uu = _radius_terms(sin_u, cos_u, v_c, breaks, table)
+        r, r_u, r_uu = radius_terms_sincos(sin_u, cos_u, v_c, breaks, table)
         r = max(r, 0.0)
         s1 = max(r * r + r_u * r_u, 1e-300)
         root = math.sqrt(s1)

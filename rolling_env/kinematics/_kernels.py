@@ -41,6 +41,12 @@ def _jit(function):
 @_jit
 def radius_terms(u, v, breaks, table):
     """R, R_u, R_uu at one (u, v); the interval index is clamped like FourierSurface's."""
+    return radius_terms_sincos(math.sin(u), math.cos(u), v, breaks, table)
+
+
+@_jit
+def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
+    """:func:`radius_terms` for a caller that already has ``sin u`` and ``cos u``."""
     # interval: the largest k with breaks[k] <= v, clamped to [0, K - 1]. Fitted surfaces
     # have uniform breaks, so guess from the first spacing and search only if it is wrong.
     last = breaks.shape[0] - 2
@@ -61,8 +67,8 @@ def radius_terms(u, v, breaks, table):
     r_u = 0.0
     r_uu = 0.0
     # sin(iu), cos(iu) by the Chebyshev recurrence f_(i+1) = 2 cos(u) f_i - f_(i-1)
-    two_c1 = 2.0 * math.cos(u)
-    s_prev, s = 0.0, math.sin(u)
+    two_c1 = 2.0 * cos_u
+    s_prev, s = 0.0, sin_u
     co_prev, co = 1.0, 0.5 * two_c1
     for i in range(1, n + 1):
         a = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
