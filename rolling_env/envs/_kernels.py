@@ -1,12 +1,12 @@
 """Compiled (numba) observation kernel of the batched env.
 
-After the kinematics' RK4 kernel has advanced the poses, :func:`observe` computes, per
-row and in one pass, what :meth:`BatchedRollingContact._refresh` computes with numpy:
-the section radius terms at the contact (the stock FourierSurface evaluation: piecewise
-cubic coefficients in v, Fourier series in u), the sphere contact point and chart angles
-read off the quaternion, the 12 observation features, the singularity flag and the task
-distances (tabulated surface metric, great circle, wrapped spin). The numpy path stays the
-reference (and handles surfaces without coefficient tables); the tests check both agree.
+After the kinematics' RK4 kernel has advanced the poses (and their contact terms
+``R, R_u, R_uu, sin u_g, cos u_g``), :func:`observe` computes, per row and in one pass,
+what :meth:`BatchedRollingContact._refresh` computes with numpy: the sphere contact point
+and chart angles read off the quaternion, the 12 observation features, the singularity
+flag and the task distances (tabulated surface metric, great circle, wrapped spin). The
+numpy path stays the reference (and handles surfaces without coefficient tables); the
+tests check both agree.
 """
 
 from __future__ import annotations
@@ -43,8 +43,8 @@ N_CONSTS = 13
 # Row layout written by :func:`observe` for goal dimension g: the Box observation first
 # (features 0-11, the desired-goal encoding, the two goal offsets), then, from column
 # ``14 + g``, these extras:
-X_U_S, X_V_S, X_PSI, X_SUCCESS, X_DISTANCE, X_D_OBJ, X_D_SPH, X_SPIN, X_SINGULAR, X_V = range(10)
-N_EXTRAS = 10
+X_SUCCESS, X_DISTANCE, X_D_OBJ, X_D_SPH, X_SPIN, X_SINGULAR, X_V = range(7)
+N_EXTRAS = 7
 
 
 def row_width(goal_dim: int) -> int:
@@ -60,7 +60,12 @@ def _jit(function):
 
 @_jit
 def _arc(arc, u, iv, fv, h_u, n_u):
-    tu = (u % (2.0 * math.pi)) / h_u
+    """Tabulated arc length at angle ``u`` (bilinear in the cell ``iv, fv``)."""
+    if -math.pi <= u < 0.0:  # the usual case, without a float modulo
+        u += 2.0 * math.pi
+    elif not 0.0 <= u < 2.0 * math.pi:
+        u %= 2.0 * math.pi
+    tu = u / h_u
     iu = min(int(tu), n_u - 1)
     fu = tu - iu
     low = (1.0 - fu) * arc[iv, iu] + fu * arc[iv, iu + 1]
@@ -140,12 +145,13 @@ def goal_distances(achieved, desired, arc, perimeter, consts, out):
 
 @_jit
 def observe(
-    poses, goal_states, goal_points, goal_spin, goal_codes, breaks, table, arc, perimeter,
-    consts, out,
+    poses, terms, goal_states, goal_points, goal_spin, goal_codes, breaks, table, arc, perimeter,
+    consts, out, angle_args,
 ):  # fmt: skip
     """Per-row observation and distances.
 
-    :param poses: (B, 6) poses after the step.
+    :param poses: (B, 6) poses after the step, ``u_g`` in [-pi, pi).
+    :param terms: (B, 5) their contact terms ``R, R_u, R_uu, sin u_g, cos u_g``.
     :param goal_states: (B, 5) goal chart states; ``goal_points`` (B, 3) their n_s;
         ``goal_spin`` (B, 2) their ``cos psi, sin psi``; ``goal_codes`` (B, g) their
         encodings.
@@ -154,8 +160,12 @@ def observe(
     :param consts: see the ``C_*`` indices.
     :param out: (B, :func:`row_width`) written: the Box observation (features 0-11, goal
         encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``), then the ``X_*``
-        extras (chart angles, success, distances, singular flag = 1.0 where
-        ``1 + R_s k_nu`` is below the stop margin, unclipped v_g).
+        extras (success, distances, singular flag = 1.0 where ``1 + R_s k_nu`` is below the
+        stop margin, unclipped v_g).
+    :param angle_args: (6, B) written: the ``atan2`` arguments ``(y, x)`` of the chart
+        angles ``u_s, v_s, psi`` in row pairs, so that
+        ``(u_s, v_s, psi) = arctan2(angle_args[0::2], angle_args[1::2])``: numpy's SIMD
+        ``arctan2`` over the batch is several times faster than a scalar call per row.
     """
     rs = consts[C_RS]
     v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
@@ -165,9 +175,12 @@ def observe(
     for b in range(poses.shape[0]):
         u, v = poses[b, 0], poses[b, 1]
         w, x, y, z = poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]
-        v_c = min(max(v, v_min), v_max)
-        sin_u, cos_u = math.sin(u), math.cos(u)
-        r, r_u, r_uu = radius_terms_sincos(sin_u, cos_u, v_c, breaks, table)
+        sin_u, cos_u = terms[b, 3], terms[b, 4]
+        if v_min <= v <= v_max:
+            r, r_u, r_uu = terms[b, 0], terms[b, 1], terms[b, 2]
+        else:  # off the surface (the episode ends): the geometry at the nearest valid v
+            v_c = min(max(v, v_min), v_max)
+            r, r_u, r_uu = radius_terms_sincos(sin_u, cos_u, v_c, breaks, table)
         r = max(r, 0.0)
         s1 = max(r * r + r_u * r_u, 1e-300)
         root = math.sqrt(s1)
@@ -181,8 +194,6 @@ def observe(
             cv, sv = -a20 / cu, a21 / cu
         else:  # at a pole v_s is arbitrary, as in the chart
             cv, sv = 1.0, 0.0
-        u_s = math.atan2(su, cu)
-        v_s = math.atan2(a21, -a20)
         bx, by, bz = -su * cv, su * sv, cu
         image_0 = (1.0 - 2.0 * (y * y + z * z)) * bx + 2.0 * (x * y - w * z) * by
         image_0 += 2.0 * (x * z + w * y) * bz
@@ -190,7 +201,6 @@ def observe(
         image_1 += 2.0 * (y * z - w * x) * bz
         norm = math.sqrt(image_0 * image_0 + image_1 * image_1)
         cos_psi, sin_psi = image_0 / norm, -image_1 / norm
-        psi = math.atan2(sin_psi, cos_psi)
         n_x, n_y, n_z = -a20, -a21, -a22
         o = out[b]
         o[0] = cos_u
@@ -208,7 +218,9 @@ def observe(
         gu, gv = goal_states[b, 0], goal_states[b, 1]
         for j in range(g):
             o[12 + j] = goal_codes[b, j]
-        du = (gu - u + math.pi) % (2.0 * math.pi) - math.pi
+        du = gu - u
+        if not -math.pi <= du < math.pi:
+            du = (du + math.pi) % (2.0 * math.pi) - math.pi
         o[12 + g] = min(max(du / math.pi, -1.0), 1.0)
         o[13 + g] = min(max((gv - v) / (v_max - v_min), -1.0), 1.0)
         total, d_obj, d_sph, spin, ok = _distances(
@@ -216,9 +228,9 @@ def observe(
             goal_points[b, 0], goal_points[b, 1], goal_points[b, 2],
             goal_spin[b, 0], goal_spin[b, 1], arc, perimeter, consts,
         )  # fmt: skip
-        o[e + X_U_S] = u_s
-        o[e + X_V_S] = v_s
-        o[e + X_PSI] = psi
+        angle_args[0, b], angle_args[1, b] = su, cu
+        angle_args[2, b], angle_args[3, b] = a21, -a20
+        angle_args[4, b], angle_args[5, b] = sin_psi, cos_psi
         o[e + X_SUCCESS] = 1.0 if ok else 0.0
         o[e + X_DISTANCE] = total
         o[e + X_D_OBJ] = d_obj

@@ -18,7 +18,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from rolling_env.envs import _kernels, core
-from rolling_env.envs.dynamics import PoseStepper, chart_from_quaternion_one
+from rolling_env.envs.dynamics import N_TERMS, PoseStepper, chart_from_quaternion_one
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.kinematics.orientation import states_to_poses
 
@@ -107,7 +107,8 @@ class RollingContactBase(gym.Env):
         self._poses = np.zeros((1, 6))
         self._poses[0, 1] = 0.5 * (self._v_min + self._v_max)
         self._poses[0, 2] = 1.0
-        self._next_pose = np.zeros(6)
+        self._terms = np.zeros((1, N_TERMS))  # contact terms, carried by the stepper
+        self._angle_args = np.zeros((6, 1))  # atan2 arguments of u_s, v_s, psi
         self._row = np.zeros((1, _kernels.row_width(goal_dim)))
         self._goal_state = np.zeros((1, 5))
         self._goal_point = np.zeros((1, 3))
@@ -128,6 +129,7 @@ class RollingContactBase(gym.Env):
         if tables is not None:
             self._kernel_args = (
                 self._poses,
+                self._terms,
                 self._goal_state,
                 self._goal_point,
                 self._goal_spin,
@@ -137,6 +139,7 @@ class RollingContactBase(gym.Env):
                 cfg.metric.perimeter,
                 cfg.kernel_consts,
                 self._row,
+                self._angle_args,
             )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -205,6 +208,7 @@ class RollingContactBase(gym.Env):
         self._set_goal(goal)
         self._pose[:] = states_to_poses(start)
         self._pose[0] = (self._pose[0] + math.pi) % (2.0 * math.pi) - math.pi
+        self._stepper.contact_terms(self._poses, self._terms)
         self._trajectory = []
         info = self._update(0.0, singular=False, left=False)
         if self.render_mode == "human":
@@ -237,19 +241,16 @@ class RollingContactBase(gym.Env):
         """Apply angular (and slip) velocities for ``control_dt`` seconds."""
         a = self._action_values(action)
         ws = self._w_scale
-        pose, new = self._pose, self._next_pose
+        poses, terms = self._poses, self._terms  # stepped in place
         if self._slip:
             vs = self._v_scale
             ok = self._stepper.step_one(
-                pose, new, a[0] * ws, a[1] * ws, a[2] * ws, a[3] * vs, a[4] * vs
+                poses, terms, poses, a[0] * ws, a[1] * ws, a[2] * ws, a[3] * vs, a[4] * vs
             )
         else:
-            ok = self._stepper.step_one(pose, new, a[0] * ws, a[1] * ws, a[2] * ws)
-        # A step that crossed D = 0 is not finite: keep the last finite pose and stop.
-        if ok:
-            new[0] = (new[0] + math.pi) % (2.0 * math.pi) - math.pi
-            pose[:] = new
-        v = float(pose[1])
+            ok = self._stepper.step_one(poses, terms, poses, a[0] * ws, a[1] * ws, a[2] * ws)
+        # A step that crossed D = 0 is not finite: the stepper kept the last finite pose.
+        v = float(poses[0, 1])
         left = not (self._v_min <= v <= self._v_max)
         cost = 0.0
         if self._action_cost:
@@ -266,12 +267,13 @@ class RollingContactBase(gym.Env):
         """Recompute the kernel row (observation, distances) and the info dict."""
         if self._kernel_args is not None:
             _kernels.observe(*self._kernel_args)
+            y_u, x_u, y_v, x_v, y_psi, x_psi = self._angle_args[:, 0].tolist()
+            self._chart = (math.atan2(y_u, x_u), math.atan2(y_v, x_v), math.atan2(y_psi, x_psi))
         else:
-            self._row[0] = self._row_python()
+            self._row[0], self._chart = self._row_python()
         row = self._row[0].tolist()
         e = self._extras
         u, v = float(self._pose[0]), float(self._pose[1])
-        self._chart = (row[e + _kernels.X_U_S], row[e + _kernels.X_V_S], row[e + _kernels.X_PSI])
         if self.render_mode is not None:
             self._trajectory.append((u, min(max(v, self._v_min), self._v_max)))
         return {
@@ -286,8 +288,8 @@ class RollingContactBase(gym.Env):
             "state": np.array((u, v, *self._chart)),
         }
 
-    def _row_python(self) -> list[float]:
-        """The kernel row in plain floats, for surfaces without coefficient tables."""
+    def _row_python(self) -> tuple[list[float], tuple[float, float, float]]:
+        """The kernel row and the chart angles in plain floats (surfaces without tables)."""
         u, v = float(self._pose[0]), float(self._pose[1])
         w, x, y, z = self._pose[2:].tolist()
         v_c = min(max(v, self._v_min), self._v_max)
@@ -320,9 +322,6 @@ class RollingContactBase(gym.Env):
             self._feature_11,
         ]
         extras = [
-            u_s,
-            v_s,
-            psi,
             float(goals.success_scalar(d_obj, d_sph, spin)),
             distance,
             d_obj,
@@ -331,13 +330,14 @@ class RollingContactBase(gym.Env):
             float(1.0 + k < core.SINGULARITY_STOP),
             v,
         ]
-        return [
+        row = [
             *features,
             *self._goal_code[0].tolist(),
             min(max(du / math.pi, -1.0), 1.0),
             min(max(dv, -1.0), 1.0),
             *extras,
         ]
+        return row, (u_s, v_s, psi)
 
     def _reward(self, info: dict[str, Any]) -> float:
         if self._dense:

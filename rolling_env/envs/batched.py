@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from rolling_env.envs import _kernels, core
 from rolling_env.envs.base import check_render_mode, coerce_actions
 from rolling_env.envs.dynamics import (
+    N_TERMS,
     PoseStepper,
     chart_from_quaternions,
     sphere_points_from_quaternions,
@@ -42,6 +43,8 @@ from rolling_env.kinematics.orientation import states_to_poses
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 TWO_PI = 2.0 * math.pi
+SAMPLE_CHUNK = 1024
+"""Episodes (start + goal) sampled ahead at a time by the batched envs."""
 INFO_KEYS = (
     "is_success",
     "distance",
@@ -123,16 +126,20 @@ class BatchedRollingContact:
             )
         self.poses = np.zeros((n, 6))
         self.poses[:, 2] = 1.0
-        self._next_poses = self.poses.copy()
+        # R, R_u, R_uu, sin u_g, cos u_g at each pose, carried by the stepper
+        self.terms = np.zeros((n, N_TERMS))
         self.goal_states = np.zeros((n, 5))
         self.goal_encoding = np.zeros((n, g))
         self.goal_sphere_points = np.zeros((n, 3))
         self.goal_spin = np.zeros((n, 2))
         self.elapsed = np.zeros(n, dtype=np.int64)
+        self._pool: tuple[tuple[FloatArray, ...], int] | None = None  # sampled episodes, used
         # One row per env in the layout of the compiled observation kernel: the Box
         # observation, then the extras (chart angles, success, distances, ...).
         self.block = np.zeros((n, _kernels.row_width(g)))
         self._obs_dim = core.N_FEATURES + g + 2
+        self._angle_args = np.zeros((6, n))  # see _kernels.observe
+        self._chart_rows = np.zeros((3, n))  # u_s, v_s, psi
         self._flags = np.zeros((3, n))  # singular, left_surface, action_cost
         self._make_views()
         self._v_span = cfg.v_range[1] - cfg.v_range[0]
@@ -147,7 +154,7 @@ class BatchedRollingContact:
     def _make_views(self) -> None:
         e = self._obs_dim
         self.features = self.block[:, : core.N_FEATURES]
-        self.chart = self.block[:, e + _kernels.X_U_S : e + _kernels.X_PSI + 1]  # u_s, v_s, psi
+        self.chart = self._chart_rows.T  # (B, 3) u_s, v_s, psi
         self.info = {
             "is_success": self.block[:, e + _kernels.X_SUCCESS],
             "distance": self.block[:, e + _kernels.X_DISTANCE],
@@ -164,12 +171,12 @@ class BatchedRollingContact:
     def seed(self, seed: int | None) -> None:
         """Reseed the start/goal sampler."""
         self.rng = np.random.default_rng(seed)
+        self._pool = None
 
     def reset_rows(self, rows: NDArray[np.intp], options: dict[str, Any] | None = None) -> None:
         """Start new episodes in ``rows`` (sampled, or from ``options`` as the single env)."""
         if rows.size == 0:
             return
-        cfg = self.config
         options = {} if options is None else options
         unknown = sorted(set(options) - {"initial_state", "goal"})
         if unknown:
@@ -177,20 +184,58 @@ class BatchedRollingContact:
                 f"unknown reset option(s) {unknown}; allowed: ['initial_state', 'goal']"
             )
         starts = self._option_states(options.get("initial_state"), "initial_state", rows.size)
-        if starts is None:
-            starts = core.sample_configurations(cfg, self.rng, rows.size)
         goals = self._option_states(options.get("goal"), "goal", rows.size)
-        if goals is None:
-            goals = core.sample_goals(cfg, self.rng, starts)
-        poses = states_to_poses(starts)
-        poses[:, 0] = (poses[:, 0] + math.pi) % TWO_PI - math.pi
-        self.poses[rows] = poses
-        self.goal_states[rows] = goals
-        self.goal_encoding[rows] = cfg.goals.encode(goals)
-        self.goal_sphere_points[rows] = core.sphere_points_of(goals)
-        self.goal_spin[rows] = np.column_stack([np.cos(goals[:, 4]), np.sin(goals[:, 4])])
+        if starts is None and goals is None:
+            episodes = self._draw(rows.size)
+        else:
+            if starts is None:
+                starts = core.sample_configurations(self.config, self.rng, rows.size)
+            if goals is None:
+                goals = core.sample_goals(self.config, self.rng, starts)
+            episodes = self._episodes(starts, goals)
+        (
+            self.poses[rows],
+            self.terms[rows],
+            self.goal_states[rows],
+            self.goal_encoding[rows],
+            self.goal_sphere_points[rows],
+            self.goal_spin[rows],
+        ) = episodes
         self.elapsed[rows] = 0
         self._refresh(rows, np.zeros(rows.size, bool), np.zeros(rows.size, bool), 0.0)
+
+    def _episodes(self, starts: FloatArray, goals: FloatArray) -> tuple[FloatArray, ...]:
+        """Start poses, their contact terms and the goal arrays of (n, 5) starts and goals."""
+        poses = states_to_poses(starts)
+        poses[:, 0] = (poses[:, 0] + math.pi) % TWO_PI - math.pi
+        terms = np.empty((starts.shape[0], N_TERMS))
+        self.stepper.contact_terms(poses, terms)
+        spin = np.column_stack([np.cos(goals[:, 4]), np.sin(goals[:, 4])])
+        return (
+            poses,
+            terms,
+            goals,
+            self.config.goals.encode(goals),
+            core.sphere_points_of(goals),
+            spin,
+        )
+
+    def _draw(self, count: int) -> tuple[FloatArray, ...]:
+        """The next ``count`` sampled episodes (as :meth:`_episodes`).
+
+        Starts and goals are sampled ahead in bulk, at least :data:`SAMPLE_CHUNK` at a time:
+        an autoreset of a few rows then costs a few array copies instead of a sampling pass.
+        """
+        pool, used = (None, 0) if self._pool is None else self._pool
+        if pool is None or used + count > pool[0].shape[0]:
+            left = None if pool is None else tuple(a[used:] for a in pool)
+            size = max(count, SAMPLE_CHUNK, self.num_envs)
+            starts = core.sample_configurations(self.config, self.rng, size)
+            fresh = self._episodes(starts, core.sample_goals(self.config, self.rng, starts))
+            pool = fresh if left is None else tuple(map(np.concatenate, zip(left, fresh)))
+            used = 0
+        self._pool = (pool, used + count)
+        return tuple(a[used : used + count] for a in pool)
 
     def _option_states(self, value: Any, name: str, count: int) -> FloatArray | None:
         if value is None:
@@ -214,11 +259,8 @@ class BatchedRollingContact:
         cfg = self.config
         omega = actions[:, :3] * cfg.max_angular_speed
         slip = actions[:, 3:5] * cfg.max_slip_speed if cfg.slip else None
-        singular = self.stepper.step_batch(self.poses, omega, slip, self._next_poses)
-        self.poses, self._next_poses = self._next_poses, self.poses
-        poses = self.poses
-        poses[:, 0] = (poses[:, 0] + math.pi) % TWO_PI - math.pi
-        v = poses[:, 1]
+        singular = self.stepper.step_batch(self.poses, omega, slip, self.terms, self.poses)
+        v = self.poses[:, 1]
         left = (v < cfg.v_range[0]) | (v > cfg.v_range[1])
         cost = 0.0
         if cfg.action_cost:
@@ -297,8 +339,10 @@ class BatchedRollingContact:
     def _refresh_compiled(self, rows: Any, singular: Any, left: Any, cost: Any) -> None:
         every = isinstance(rows, slice)  # all rows: the kernel writes the block in place
         out = self.block if every else np.empty((rows.size, self.block.shape[1]))
+        angle_args = self._angle_args if every else np.empty((6, rows.size))
         _kernels.observe(
             self.poses[rows],
+            self.terms[rows],
             self.goal_states[rows],
             self.goal_sphere_points[rows],
             self.goal_spin[rows],
@@ -308,9 +352,13 @@ class BatchedRollingContact:
             self.config.metric.perimeter,
             self._consts,
             out,
+            angle_args,
         )
-        if not every:
+        if every:
+            np.arctan2(angle_args[0::2], angle_args[1::2], out=self._chart_rows)
+        else:
             self.block[rows] = out
+            self._chart_rows[:, rows] = np.arctan2(angle_args[0::2], angle_args[1::2])
         info = self.info
         info["singular"][rows] = np.maximum(self._kernel_singular[rows], singular)
         info["left_surface"][rows] = left
@@ -441,17 +489,12 @@ class RollingContactVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step() on RollingContactVectorEnv")
         engine = self.engine
         actions = engine.check_actions(actions)
+        # Rows whose episode ended last step are stepped with the others (their result is
+        # discarded: cheaper than a masked step) and then reset.
+        reward, terminated, truncated = engine.step(actions)
         resetting = np.flatnonzero(self._autoreset)
         if resetting.size:
             engine.reset_rows(resetting)
-            saved = engine.poses[resetting].copy(), engine.elapsed[resetting].copy()
-        reward, terminated, truncated = engine.step(actions)
-        if resetting.size:
-            engine.poses[resetting] = saved[0]
-            engine.elapsed[resetting] = saved[1]
-            engine._refresh(
-                resetting, np.zeros(resetting.size, bool), np.zeros(resetting.size, bool), 0.0
-            )
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False

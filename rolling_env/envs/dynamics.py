@@ -2,11 +2,12 @@
 
 The envs integrate *poses* ``[u_g, v_g, q_w, q_x, q_y, q_z]`` of
 :mod:`rolling_env.kinematics` (singularity-free at the sphere-chart poles) with
-:class:`rolling_env.kinematics.PoseRK4`, the unchecked form of
+:meth:`rolling_env.kinematics.PoseRK4.step_tracked`, the unchecked form of
 :func:`~rolling_env.kinematics.rk4_step_pose` (the envs validate actions and states
-themselves, so per-step re-checking would be wasted). Added here, and nothing else: scalar
-inputs written into preallocated buffers, and for batches, a row whose step is not finite
-(it crossed ``D = 0``) keeps its pose and is flagged instead of aborting the whole batch.
+themselves, so per-step re-checking would be wasted) that carries each pose's contact
+terms ``[R, R_u, R_uu, sin u_g, cos u_g]`` from one step to the next: the observation
+reads them instead of evaluating the surface again. A row whose step is not finite (it
+crossed ``D = 0``) keeps its pose and is flagged instead of aborting the whole batch.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from rolling_env.kinematics import PoseRK4
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+N_TERMS = 5
+"""Columns of the contact terms: ``R, R_u, R_uu`` (m), ``sin u_g, cos u_g``."""
 
 
 class PoseStepper:
@@ -45,15 +48,21 @@ class PoseStepper:
         self.sphere_radius = float(sphere_radius)
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self._omega = np.zeros(3)
-        self._slip = np.zeros(2)
+        self._omega = np.zeros((1, 3))
+        self._slip = np.zeros((1, 2))
+        self._failed_one = np.zeros(1, dtype=bool)
         self._zero_slip = np.zeros((1, 2))
         self._rk4 = PoseRK4(surface, self.sphere_radius, self.dt, self.substeps, backend)
+
+    def contact_terms(self, poses: FloatArray, out: FloatArray) -> None:
+        """Contact terms (B, 5) of poses (B, 6) into ``out`` (after a reset)."""
+        self._rk4.contact_terms(poses, out)
 
     # ------------------------------------------------------------------ single pose
     def step_one(
         self,
         pose: FloatArray,
+        terms: FloatArray,
         out: FloatArray,
         w_x: float,
         w_y: float,
@@ -61,12 +70,17 @@ class PoseStepper:
         v_x: float = 0.0,
         v_y: float = 0.0,
     ) -> bool:
-        """One control step of one pose (6,) into ``out`` (6,); False if not finite."""
+        """One control step of one pose (1, 6) and its terms (1, 5) into ``out`` (may be
+        ``pose``).
+
+        :return: False if the step was not finite (``out`` and ``terms`` then keep the
+            input pose's values).
+        """
         omega = self._omega
-        omega[0], omega[1], omega[2] = w_x, w_y, w_z
+        omega[0, 0], omega[0, 1], omega[0, 2] = w_x, w_y, w_z
         slip = self._slip
-        slip[0], slip[1] = v_x, v_y
-        return self._rk4.step_one(pose, omega, slip, out)
+        slip[0, 0], slip[0, 1] = v_x, v_y
+        return self._rk4.step_tracked(pose, omega, slip, terms, out, self._failed_one) == 0
 
     def radius_terms_one(self, u: float, v: float) -> tuple[float, float, float]:
         """R, R_u, R_uu at one contact (plain floats; the reference path)."""
@@ -75,24 +89,22 @@ class PoseStepper:
 
     # ------------------------------------------------------------------ batch
     def step_batch(
-        self, poses: FloatArray, omega: FloatArray, slip: FloatArray | None, out: FloatArray
+        self,
+        poses: FloatArray,
+        omega: FloatArray,
+        slip: FloatArray | None,
+        terms: FloatArray,
+        out: FloatArray,
     ) -> BoolArray:
-        """One control step of poses (B, 6) into ``out`` (B, 6, not aliasing ``poses``).
+        """One control step of poses (B, 6) into ``out`` (B, 6; may be ``poses``).
 
         :param omega: (B, 3) rad/s; :param slip: (B, 2) m/s or None.
+        :param terms: (B, 5) contact terms of ``poses``, updated to those of ``out``.
         :return: (B,) mask of rows whose step was not finite; ``out`` holds their input pose.
         """
-        failed = np.zeros(poses.shape[0], dtype=bool)
+        failed = np.empty(poses.shape[0], dtype=bool)
         slip = self._zero_slip if slip is None else slip
-        start = 0
-        while start < poses.shape[0]:  # a failing row stops the kernel: resume after it
-            rest_slip = slip if slip.shape[0] == 1 else slip[start:]
-            bad = self._rk4.step_batch(poses[start:], omega[start:], rest_slip, out[start:])
-            if bad < 0:
-                break
-            failed[start + bad] = True
-            out[start + bad] = poses[start + bad]
-            start += bad + 1
+        self._rk4.step_tracked(poses, omega, slip, terms, out, failed)
         return failed
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -67,8 +68,8 @@ def goal_distances(
 
 def _single_pair_reward(
     config: RollingContactConfig, achieved_goal: Any, desired_goal: Any, info: Any
-) -> FloatArray | None:
-    """Fast path of :func:`goal_reward` for one pair of goals and a dict info (the step).
+) -> float | None:
+    """Fast path of :func:`goal_reward` for one pair of goals and a dict info.
 
     The same compiled distance kernel and the same float operations as the batched path,
     so the result is bit for bit the batch's; None if the inputs are not a single pair.
@@ -86,7 +87,9 @@ def _single_pair_reward(
     pair = np.empty((2, g))
     pair[0] = achieved_goal
     pair[1] = desired_goal
-    if not np.isfinite(pair).all():
+    # A NaN or inf makes the sum non-finite (so may an overflow: the general path then
+    # checks properly); cheaper than np.isfinite for a dozen values.
+    if not math.isfinite(sum(pair.ravel().tolist())):
         return None  # the general path reports it
     out = np.empty((1, 5))
     metric = config.metric
@@ -95,11 +98,11 @@ def _single_pair_reward(
     )
     info = {} if info is None else info
     if config.reward_type == "dense":
-        reward = -out[0, 0] / config.distance_scale - float(info.get("action_cost", 0.0))
+        reward = -out.item(0) / config.distance_scale - float(info.get("action_cost", 0.0))
     else:
-        reward = 0.0 if out[0, 4] > 0.0 else -1.0
+        reward = 0.0 if out.item(4) > 0.0 else -1.0
     failed = max(float(info.get("left_surface", 0.0)), float(info.get("singular", 0.0)))
-    return np.asarray(float(reward - config.off_surface_penalty * failed))
+    return reward - config.off_surface_penalty * failed
 
 
 def goal_reward(
@@ -108,7 +111,14 @@ def goal_reward(
     """Reward of goal encodings of any leading shape (see :class:`RollingContactGoalEnv`)."""
     single = _single_pair_reward(config, achieved_goal, desired_goal, info)
     if single is not None:
-        return single
+        return np.asarray(single)
+    return _batch_reward(config, achieved_goal, desired_goal, info)
+
+
+def _batch_reward(
+    config: RollingContactConfig, achieved_goal: ArrayLike, desired_goal: ArrayLike, info: Any
+) -> FloatArray:
+    """The general path of :func:`goal_reward` (any shapes, any info; checks the input)."""
     total, success = goal_distances(config, achieved_goal, desired_goal)
     shape = total.shape
     if config.reward_type == "dense":
@@ -165,8 +175,8 @@ class RollingContactGoalEnv(RollingContactBase):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        goal_dim = self.config.task.goal_dim
-        goal_box = spaces.Box(-1.0, 1.0, shape=(goal_dim,), dtype=np.float32)
+        cfg = self.config
+        goal_box = spaces.Box(-1.0, 1.0, shape=(cfg.task.goal_dim,), dtype=np.float32)
         self.observation_space = spaces.Dict(
             {
                 "observation": spaces.Box(-1.0, 1.0, shape=(core.N_FEATURES,), dtype=np.float32),
@@ -174,39 +184,103 @@ class RollingContactGoalEnv(RollingContactBase):
                 "desired_goal": goal_box,
             }
         )
+        self._reward_consts = (
+            cfg.reward_type == "dense",
+            cfg.distance_scale,
+            cfg.off_surface_penalty,
+        )
 
     def _make_views(self) -> None:
         super()._make_views()
-        row = self._row[0]
-        task = self.config.task
-        self._features_view = row[: core.N_FEATURES]
+        cfg = self.config
+        task = cfg.task
+        g = task.goal_dim
+        n = core.N_FEATURES
         # the achieved goal is made of features: cos/sin u_g, v_n (+ n_s) (+ cos/sin psi)
-        self._achieved_view = row[: 6 if task.uses_sphere else 3]
-        self._desired_view = row[core.N_FEATURES : core.N_FEATURES + task.goal_dim]
-        self._spin_view = row[6:8] if task.uses_spin else None
+        achieved = [0, 1, 2]
+        if task.uses_sphere:
+            achieved += [3, 4, 5]
+        if task.uses_spin:
+            achieved += [6, 7]
+        # one gather from the kernel row: [features | achieved goal | desired goal]
+        self._row_view = self._row[0]
+        self._gather_index = np.array([*range(n), *achieved, *range(n, n + g)])
+        self._goal_split = (n, n + g)
+        # The step reward's kernel input: float64 copies of the float32 goals the agent gets.
+        self._goal_pair = np.zeros((2, g))
+        self._goal_pair_flat = self._goal_pair.reshape(-1)
+        self._pair_distances = np.zeros((1, 5))
+        self._distance_args: tuple[Any, ...] | None = None
+        if _kernels.numba is not None:
+            self._distance_args = (
+                self._goal_pair[:1],
+                self._goal_pair[1:],
+                cfg.metric.arc_length,
+                cfg.metric.perimeter,
+                cfg.kernel_consts,
+                self._pair_distances,
+            )
+        self._pending: dict[str, np.ndarray] | None = None
 
-    def _observation(self) -> dict[str, np.ndarray]:
-        achieved = self._achieved_view.astype(np.float32)
-        if self._spin_view is not None:
-            achieved = np.concatenate([achieved, self._spin_view.astype(np.float32)])
+    def _update(self, cost: float, singular: bool, left: bool) -> dict[str, Any]:
+        # The row changes: the observation of the previous update is stale.
+        self._pending = None
+        return RollingContactBase._update(self, cost, singular, left)
+
+    def _build_observation(self) -> dict[str, np.ndarray]:
+        """The observation of the current row; also loads the goal pair for :meth:`_reward`.
+
+        One float32 gather, so the three arrays are fresh (later steps never overwrite
+        them) and do not overlap.
+        """
+        values = self._row_view[self._gather_index].astype(np.float32)
+        i, j = self._goal_split
+        self._goal_pair_flat[:] = values[i:]
         return {
-            "observation": self._features_view.astype(np.float32),
-            "achieved_goal": achieved,
-            "desired_goal": self._desired_view.astype(np.float32),
+            "observation": values[:i],
+            "achieved_goal": values[i:j],
+            "desired_goal": values[j:],
         }
 
+    def _observation(self) -> dict[str, np.ndarray]:
+        obs = self._pending
+        if obs is None:
+            obs = self._build_observation()
+        self._pending = None  # hand each observation out once
+        return obs
+
     def _reward(self, info: dict[str, Any]) -> float:
-        # The single source of truth for rewards is compute_reward, evaluated on the
-        # float32 goals the agent sees, so relabelled HER rewards match step rewards exactly.
-        obs = self._observation()
-        return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        # compute_reward on the float32 goals the agent sees is the definition, so that
+        # relabelled HER rewards match step rewards exactly. This is its single-pair path
+        # (same kernel on the same float64 values, same float operations) on preallocated
+        # buffers; the observation built here is the one the step returns.
+        obs = self._pending
+        if obs is None:
+            obs = self._pending = self._build_observation()
+        if self._distance_args is None:  # pragma: no cover - numba comes with the kinematics
+            return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        _kernels.goal_distances(*self._distance_args)
+        out = self._pair_distances
+        dense, scale, penalty = self._reward_consts
+        if dense:
+            reward = -out.item(0) / scale - info["action_cost"]
+        else:
+            reward = 0.0 if out.item(4) > 0.0 else -1.0
+        if info["left_surface"] or info["singular"]:
+            reward -= penalty  # penalty * 1.0; the batch's penalty * 0.0 is a no-op
+        if not math.isfinite(reward):  # pragma: no cover - observations are finite
+            return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        return reward
 
     # ------------------------------------------------------------------ GoalEnv API
     def compute_reward(
         self, achieved_goal: ArrayLike, desired_goal: ArrayLike, info: Any
     ) -> FloatArray | float:
         """Reward for goal encodings of any leading shape (float for a single pair)."""
-        reward = goal_reward(self.config, achieved_goal, desired_goal, info)
+        single = _single_pair_reward(self.config, achieved_goal, desired_goal, info)
+        if single is not None:
+            return single
+        reward = _batch_reward(self.config, achieved_goal, desired_goal, info)
         return float(reward) if reward.ndim == 0 else reward
 
     def compute_terminated(

@@ -35,7 +35,7 @@ def _jit(function):
         return function
     # error_model="numpy": a division by zero yields inf/NaN (caught by the status checks)
     # instead of raising ZeroDivisionError from inside the kernel.
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(function)
+    return numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(function)
 
 
 @_jit
@@ -45,10 +45,9 @@ def radius_terms(u, v, breaks, table):
 
 
 @_jit
-def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
-    """:func:`radius_terms` for a caller that already has ``sin u`` and ``cos u``."""
-    # interval: the largest k with breaks[k] <= v, clamped to [0, K - 1]. Fitted surfaces
-    # have uniform breaks, so guess from the first spacing and search only if it is wrong.
+def section_interval(v, breaks):
+    """The largest k with ``breaks[k] <= v``, clamped to [0, K - 1] (FourierSurface's rule)."""
+    # Fitted surfaces have uniform breaks: guess from the first spacing, search if wrong.
     last = breaks.shape[0] - 2
     guess = (v - breaks[0]) / (breaks[1] - breaks[0])
     lo = 0 if guess < 0.0 else (last if guess >= last else int(guess))
@@ -60,6 +59,13 @@ def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
                 lo = mid
             else:
                 hi = mid
+    return lo
+
+
+@_jit
+def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
+    """:func:`radius_terms` for a caller that already has ``sin u`` and ``cos u``."""
+    lo = section_interval(v, breaks)
     c = table[lo]
     x = v - breaks[lo]
     n = (c.shape[1] - 1) // 2
@@ -73,6 +79,42 @@ def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
     for i in range(1, n + 1):
         a = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
         b = ((c[0, n + i] * x + c[1, n + i]) * x + c[2, n + i]) * x + c[3, n + i]
+        term = a * s + b * co
+        r += term
+        r_u += i * (a * co - b * s)
+        r_uu -= i * i * term
+        s_prev, s = s, two_c1 * s - s_prev
+        co_prev, co = co, two_c1 * co - co_prev
+    return r, r_u, r_uu
+
+
+@_jit
+def section_coefficients(v, breaks, table, out):
+    """Fourier coefficients ``[a0, a1..an, b1..bn]`` of the section at ``v`` into out (2n+1,).
+
+    With :func:`fourier_radius` this is :func:`radius_terms_sincos` split in two, for
+    callers that evaluate several ``u`` on one section (the same float operations).
+    """
+    lo = section_interval(v, breaks)
+    c = table[lo]
+    x = v - breaks[lo]
+    for i in range(out.shape[0]):
+        out[i] = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
+
+
+@_jit
+def fourier_radius(sin_u, cos_u, coef):
+    """R, R_u, R_uu at ``u`` from a section's coefficients (see :func:`section_coefficients`)."""
+    n = (coef.shape[0] - 1) // 2
+    r = coef[0]
+    r_u = 0.0
+    r_uu = 0.0
+    two_c1 = 2.0 * cos_u
+    s_prev, s = 0.0, sin_u
+    co_prev, co = 1.0, 0.5 * two_c1
+    for i in range(1, n + 1):
+        a = coef[i]
+        b = coef[n + i]
         term = a * s + b * co
         r += term
         r_u += i * (a * co - b * s)
@@ -109,9 +151,8 @@ def chart_rhs(x0, x1, x2, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs)
 
 
 @_jit
-def pose_rhs(x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs):
-    """Pose derivative (see fields.pose_rhs) at one pose; returns 6 floats."""
-    r, r_u, r_uu = radius_terms(x0, x1, breaks, table)
+def _pose_rates(r, r_u, r_uu, qw, qx, qy, qz, w_x, w_y, w_z, v_x, rs):
+    """``u_g`` rate and quaternion rate of a pose from the radius terms at its contact."""
     s1 = r * r + r_u * r_u
     s2 = r * r - r * r_uu + 2.0 * r_u * r_u
     s32 = s1 * math.sqrt(s1)
@@ -124,12 +165,19 @@ def pose_rhs(x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, alp
     a_z = -w_z
     return (
         u_dot,
-        (rs * w_x - v_y) / alpha,
         -0.5 * (a_x * qx + a_y * qy + a_z * qz),
         0.5 * (a_x * qw + a_y * qz - a_z * qy),
         0.5 * (a_y * qw + a_z * qx - a_x * qz),
         0.5 * (a_z * qw + a_x * qy - a_y * qx),
     )
+
+
+@_jit
+def pose_rhs(x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs):
+    """Pose derivative (see fields.pose_rhs) at one pose; returns 6 floats."""
+    r, r_u, r_uu = radius_terms(x0, x1, breaks, table)
+    u_dot, dq0, dq1, dq2, dq3 = _pose_rates(r, r_u, r_uu, qw, qx, qy, qz, w_x, w_y, w_z, v_x, rs)
+    return u_dot, (rs * w_x - v_y) / alpha, dq0, dq1, dq2, dq3
 
 
 @_jit
@@ -251,41 +299,6 @@ def _chart_rk4_row(x0, x1, x2, x3, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, p
 
 
 @_jit
-def _pose_rk4_row(x0, x1, q0, q1, q2, q3, w_x, w_y, w_z, v_x, v_y, breaks, table, params, substeps):
-    """``substeps`` RK4 steps of one pose, renormalising the quaternion after each."""
-    alpha, rs = params[0], params[1]
-    h = params[2] / substeps
-    g = 0.5 * h
-    s = h / 6.0
-    for _ in range(substeps):
-        a = pose_rhs(x0, x1, q0, q1, q2, q3, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs)
-        k = pose_rhs(
-            x0 + g * a[0], x1 + g * a[1], q0 + g * a[2], q1 + g * a[3], q2 + g * a[4],
-            q3 + g * a[5], w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs,
-        )  # fmt: skip
-        m = pose_rhs(
-            x0 + g * k[0], x1 + g * k[1], q0 + g * k[2], q1 + g * k[3], q2 + g * k[4],
-            q3 + g * k[5], w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs,
-        )  # fmt: skip
-        e = pose_rhs(
-            x0 + h * m[0], x1 + h * m[1], q0 + h * m[2], q1 + h * m[3], q2 + h * m[4],
-            q3 + h * m[5], w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs,
-        )  # fmt: skip
-        x0 += s * (a[0] + 2.0 * (k[0] + m[0]) + e[0])
-        x1 += s * (a[1] + 2.0 * (k[1] + m[1]) + e[1])
-        q0 += s * (a[2] + 2.0 * (k[2] + m[2]) + e[2])
-        q1 += s * (a[3] + 2.0 * (k[3] + m[3]) + e[3])
-        q2 += s * (a[4] + 2.0 * (k[4] + m[4]) + e[4])
-        q3 += s * (a[5] + 2.0 * (k[5] + m[5]) + e[5])
-        norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        q0 /= norm
-        q1 /= norm
-        q2 /= norm
-        q3 /= norm
-    return x0, x1, q0, q1, q2, q3
-
-
-@_jit
 def _all_finite(values):
     for value in values:  # noqa: SIM110 (numba cannot compile all() of a generator)
         if not math.isfinite(value):
@@ -317,24 +330,248 @@ def chart_rk4(states, omega, slip, surf, substeps, check_range, out):
     return OK, -1
 
 
+# Columns of the contact terms carried by :func:`pose_rk4_tracked`.
+TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U = range(5)
+N_TERMS = 5
+
+BLOCK = 32
+"""Poses advanced together by the pose RK4: the stages of different rows are independent,
+so stepping a block stage by stage keeps the CPU pipeline full where one row at a time
+would wait on each stage's chain of dependent operations (2-3x faster)."""
+
+# Rows of the pose RK4's (N_WORK, BLOCK) work array: per pose of a block, the pose, its
+# inputs, the radius terms and trig of the current stage, the Chebyshev recurrence, the
+# current stage's rates (5: u_g and quaternion) and their RK4 weighted sum.
+(_X0, _X1, _Q0, _Q1, _Q2, _Q3, _WX, _WY, _WZ, _VX, _VDOT, _R, _RU, _RUU, _SIN, _COS) = range(16)
+_S, _C, _S_PREV, _C_PREV = range(16, 20)
+_RATES, _SUM = 20, 25
+N_WORK = 30
+
+
+@_jit
+def _wrap_angle(u):
+    """``u`` wrapped to [-pi, pi)."""
+    if -math.pi <= u < math.pi:
+        return u
+    return u - 2.0 * math.pi * math.floor((u + math.pi) / (2.0 * math.pi))
+
+
+@_jit
+def contact_terms(poses, surf, out):
+    """Contact terms of poses (B, 6) into out (B, 5): ``R, R_u, R_uu, sin u_g, cos u_g``."""
+    breaks, table, _ = unpack(surf)
+    for b in range(poses.shape[0]):
+        sin_u, cos_u = math.sin(poses[b, 0]), math.cos(poses[b, 0])
+        r, r_u, r_uu = radius_terms_sincos(sin_u, cos_u, poses[b, 1], breaks, table)
+        out[b, TERM_R], out[b, TERM_R_U], out[b, TERM_R_UU] = r, r_u, r_uu
+        out[b, TERM_SIN_U], out[b, TERM_COS_U] = sin_u, cos_u
+
+
+@_jit
+def _block_coefficients(n, v, breaks, table, out):
+    """:func:`section_coefficients` at ``v[j]`` into ``out[:, j]`` for ``j < n``."""
+    for j in range(n):
+        lo = section_interval(v[j], breaks)
+        c = table[lo]
+        x = v[j] - breaks[lo]
+        for i in range(out.shape[0]):
+            out[i, j] = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
+
+
+@_jit
+def _block_fourier(n, coef, work):
+    """:func:`fourier_radius` for ``j < n``: trig rows ``_SIN/_COS`` -> rows ``_R.._RUU``."""
+    harmonics = (coef.shape[0] - 1) // 2
+    r, r_u, r_uu = work[_R], work[_RU], work[_RUU]
+    s, co, s_prev, co_prev = work[_S], work[_C], work[_S_PREV], work[_C_PREV]
+    for j in range(n):
+        r[j] = coef[0, j]
+        r_u[j] = 0.0
+        r_uu[j] = 0.0
+        s_prev[j] = 0.0
+        s[j] = work[_SIN, j]
+        co_prev[j] = 1.0
+        co[j] = work[_COS, j]
+    for i in range(1, harmonics + 1):
+        a_row = coef[i]
+        b_row = coef[harmonics + i]
+        for j in range(n):
+            a = a_row[j]
+            b = b_row[j]
+            term = a * s[j] + b * co[j]
+            r[j] += term
+            r_u[j] += i * (a * co[j] - b * s[j])
+            r_uu[j] -= i * i * term
+            two_c1 = 2.0 * work[_COS, j]
+            s_next = two_c1 * s[j] - s_prev[j]
+            co_next = two_c1 * co[j] - co_prev[j]
+            s_prev[j] = s[j]
+            s[j] = s_next
+            co_prev[j] = co[j]
+            co[j] = co_next
+
+
+@_jit
+def _block_stage(n, scale, weight, coef, work, rs):
+    """One RK4 stage at ``pose + scale * rates`` (rates of the previous stage).
+
+    Evaluates the radius there (skipped for ``scale == 0``: rows ``_R.._RUU`` already hold
+    it), overwrites the rates and adds ``weight * rates`` to the weighted sum.
+    """
+    if scale != 0.0:
+        for j in range(n):
+            u = work[_X0, j] + scale * work[_RATES, j]
+            work[_SIN, j] = math.sin(u)
+            work[_COS, j] = math.cos(u)
+        _block_fourier(n, coef, work)
+    for j in range(n):
+        k = _pose_rates(
+            work[_R, j], work[_RU, j], work[_RUU, j],
+            work[_Q0, j] + scale * work[_RATES + 1, j],
+            work[_Q1, j] + scale * work[_RATES + 2, j],
+            work[_Q2, j] + scale * work[_RATES + 3, j],
+            work[_Q3, j] + scale * work[_RATES + 4, j],
+            work[_WX, j], work[_WY, j], work[_WZ, j], work[_VX, j], rs,
+        )  # fmt: skip
+        for c in range(5):
+            work[_RATES + c, j] = k[c]
+            if weight == 1.0 and scale == 0.0:
+                work[_SUM + c, j] = k[c]
+            else:
+                work[_SUM + c, j] += weight * k[c]
+
+
+@_jit
+def _pose_rk4_block(
+    poses, omega, slip, first, n, terms, breaks, table, params, substeps, wrap, work, coef,
+    out, failed,
+):  # fmt: skip
+    """RK4 of poses ``first .. first + n - 1`` (n <= BLOCK); see :func:`pose_rk4_tracked`.
+
+    ``v_g`` moves at the constant rate ``(R_s w_x - v_y) / alpha`` over a step, so it is
+    advanced exactly and the section coefficients are evaluated at two ``v`` per substep
+    (mid-step, shared by stages 2 and 3, and end, used by stage 4 and the next substep).
+    ``coef`` (3, 2n + 1, BLOCK) holds them.
+    """
+    alpha, rs = params[0], params[1]
+    h = params[2] / substeps
+    g = 0.5 * h
+    sixth = h / 6.0
+    for j in range(n):
+        b = first + j
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        for c in range(6):
+            work[_X0 + c, j] = poses[b, c]
+        work[_WX, j], work[_WY, j], work[_WZ, j] = omega[iw, 0], omega[iw, 1], omega[iw, 2]
+        work[_VX, j] = slip[iv, 0]
+        work[_VDOT, j] = (rs * omega[iw, 0] - slip[iv, 1]) / alpha
+        work[_R, j], work[_RU, j], work[_RUU, j] = terms[b, 0], terms[b, 1], terms[b, 2]
+        for c in range(5):  # stage 1 reads ``pose + 0 * rates``: no garbage (NaN) there
+            work[_RATES + c, j] = 0.0
+    i_start, i_mid, i_end = 0, 1, 2
+    v_stage = work[_SIN]  # scratch for the stage v_g values before trig overwrites it
+    for step in range(substeps):
+        for j in range(n):
+            v_stage[j] = work[_X1, j] + g * work[_VDOT, j]
+        _block_coefficients(n, v_stage, breaks, table, coef[i_mid])
+        for j in range(n):
+            v_stage[j] = work[_X1, j] + h * work[_VDOT, j]
+        _block_coefficients(n, v_stage, breaks, table, coef[i_end])
+        if step > 0:
+            for j in range(n):
+                work[_SIN, j] = math.sin(work[_X0, j])
+                work[_COS, j] = math.cos(work[_X0, j])
+            _block_fourier(n, coef[i_start], work)
+        _block_stage(n, 0.0, 1.0, coef[i_start], work, rs)
+        _block_stage(n, g, 2.0, coef[i_mid], work, rs)
+        _block_stage(n, g, 2.0, coef[i_mid], work, rs)
+        _block_stage(n, h, 1.0, coef[i_end], work, rs)
+        for j in range(n):
+            work[_X0, j] += sixth * work[_SUM, j]
+            work[_X1, j] += h * work[_VDOT, j]
+            q0 = work[_Q0, j] + sixth * work[_SUM + 1, j]
+            q1 = work[_Q1, j] + sixth * work[_SUM + 2, j]
+            q2 = work[_Q2, j] + sixth * work[_SUM + 3, j]
+            q3 = work[_Q3, j] + sixth * work[_SUM + 4, j]
+            norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            work[_Q0, j] = q0 / norm
+            work[_Q1, j] = q1 / norm
+            work[_Q2, j] = q2 / norm
+            work[_Q3, j] = q3 / norm
+        i_start, i_end = i_end, i_start
+    for j in range(n):
+        u = work[_X0, j]
+        if wrap:
+            u = _wrap_angle(u)
+            work[_X0, j] = u
+        work[_SIN, j] = math.sin(u)
+        work[_COS, j] = math.cos(u)
+    _block_fourier(n, coef[i_start], work)
+    n_failed = 0
+    for j in range(n):
+        b = first + j
+        finite = True
+        for c in range(6):
+            finite = finite and math.isfinite(work[_X0 + c, j])
+        failed[b] = not finite
+        if not finite:
+            n_failed += 1
+            for c in range(6):
+                out[b, c] = poses[b, c]
+            continue
+        for c in range(6):
+            out[b, c] = work[_X0 + c, j]
+        terms[b, TERM_R], terms[b, TERM_R_U] = work[_R, j], work[_RU, j]
+        terms[b, TERM_R_UU] = work[_RUU, j]
+        terms[b, TERM_SIN_U], terms[b, TERM_COS_U] = work[_SIN, j], work[_COS, j]
+    return n_failed
+
+
+@_jit
+def _pose_rk4_blocks(poses, omega, slip, surf, substeps, wrap, terms, out, failed):
+    breaks, table, params = unpack(surf)
+    work = np.empty((N_WORK, BLOCK))
+    coef = np.empty((3, table.shape[2], BLOCK))
+    n_failed = 0
+    for first in range(0, poses.shape[0], BLOCK):
+        n = min(BLOCK, poses.shape[0] - first)
+        n_failed += _pose_rk4_block(
+            poses, omega, slip, first, n, terms, breaks, table, params, substeps, wrap,
+            work, coef, out, failed,
+        )  # fmt: skip
+    return n_failed
+
+
+@_jit
+def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
+    """RK4 of poses (B, 6) for a caller that keeps their contact terms; unchecked.
+
+    The inputs are the caller's contract (finite, shapes as :func:`pose_rk4`; ``out`` may
+    be ``poses``: each block of rows is read before any of it is written). ``terms``
+    (B, 5) holds the :func:`contact_terms` of ``poses`` on entry and of ``out`` on exit, so
+    the radius at the start of a step is not evaluated again. ``out[:, 0]`` is ``u_g``
+    wrapped to [-pi, pi). A row whose step is not finite (it met ``D = 0``) keeps its pose
+    and terms and gets ``failed[b] = True``, the others False. Returns the number of
+    failed rows.
+    """
+    return _pose_rk4_blocks(poses, omega, slip, surf, substeps, True, terms, out, failed)
+
+
 @_jit
 def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
     """RK4 for poses (B, 6); the quaternion is renormalised after every substep."""
-    breaks, table, params = unpack(surf)
     for b in range(poses.shape[0]):
-        status = _check_inputs(poses, omega, slip, b, params, check_range)
+        status = _check_inputs(poses, omega, slip, b, unpack(surf)[2], check_range)
         if status != OK:
             return status, b
-        iw = b if omega.shape[0] > 1 else 0
-        iv = b if slip.shape[0] > 1 else 0
-        y = _pose_rk4_row(
-            poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5],
-            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
-            breaks, table, params, substeps,
-        )  # fmt: skip
-        out[b, 0], out[b, 1], out[b, 2], out[b, 3], out[b, 4], out[b, 5] = y
-        if not _all_finite(y):
-            return NON_FINITE, b
+    terms = np.empty((poses.shape[0], N_TERMS))
+    contact_terms(poses, surf, terms)
+    failed = np.empty(poses.shape[0], dtype=np.bool_)
+    if _pose_rk4_blocks(poses, omega, slip, surf, substeps, False, terms, out, failed):
+        for b in range(poses.shape[0]):
+            if failed[b]:
+                return NON_FINITE, b
     return OK, -1
 
 
@@ -365,16 +602,11 @@ def chart_rk4_one(x, omega, slip, surf, substeps, check_range, out):
 @_jit
 def pose_rk4_one(x, omega, slip, surf, substeps, check_range, out):
     """:func:`pose_rk4` for one pose: x (6,), omega (3,), slip (2,), out (6,)."""
-    breaks, table, params = unpack(surf)
-    status = _check_one(x, omega, slip, params, check_range)
-    if status != OK:
-        return status, 0
-    y = _pose_rk4_row(
-        x[0], x[1], x[2], x[3], x[4], x[5], omega[0], omega[1], omega[2], slip[0], slip[1],
-        breaks, table, params, substeps,
+    status, _ = pose_rk4(
+        x.reshape((1, 6)), omega.reshape((1, 3)), slip.reshape((1, 2)), surf, substeps,
+        check_range, out.reshape((1, 6)),
     )  # fmt: skip
-    out[0], out[1], out[2], out[3], out[4], out[5] = y
-    return (OK if _all_finite(y) else NON_FINITE), 0
+    return status, 0
 
 
 def fourier_tables(surface: object) -> tuple[np.ndarray, np.ndarray] | None:

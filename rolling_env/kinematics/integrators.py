@@ -551,6 +551,54 @@ class PoseRK4:
                 return i
         return -1
 
+    def contact_terms(self, poses: FloatArray, out: FloatArray) -> None:
+        """Contact terms of poses (B, 6) into ``out`` (B, 5), for :meth:`step_tracked`.
+
+        Columns ``[R, R_u, R_uu, sin u_g, cos u_g]`` at each pose's contact (m, m, m, -, -).
+        """
+        if self.compiled:
+            _kernels.contact_terms(poses, self._params, out)
+            return
+        r, r_u, r_uu = radius_terms(self.surface, poses[:, 0], poses[:, 1])
+        out[:, 0], out[:, 1], out[:, 2] = r, r_u, r_uu
+        out[:, 3], out[:, 4] = np.sin(poses[:, 0]), np.cos(poses[:, 0])
+
+    def step_tracked(
+        self,
+        poses: FloatArray,
+        omega: FloatArray,
+        slip: FloatArray,
+        terms: FloatArray,
+        out: FloatArray,
+        failed: NDArray[np.bool_],
+    ) -> int:
+        """:meth:`step_batch` for a caller that carries the contact terms of its poses.
+
+        ``terms`` (B, 5) must hold :meth:`contact_terms` of ``poses`` and is updated to
+        those of ``out`` (so the radius at the start of a step is not evaluated again).
+        ``out`` (B, 6; may be ``poses`` itself) receives the poses with ``u_g`` wrapped to
+        [-pi, pi). A row whose step met a singularity keeps its pose and terms and gets
+        ``failed[i] = True`` (the others False); the other rows are stepped normally.
+
+        :return: the number of failed rows.
+        """
+        if self.compiled:
+            return int(
+                _kernels.pose_rk4_tracked(
+                    poses, omega, slip, self._params, self.substeps, terms, out, failed
+                )
+            )
+        for i in range(poses.shape[0]):
+            pose = poses[i].copy()
+            ok = self.step_one(pose, omega[i], slip[i if slip.shape[0] > 1 else 0], out[i])
+            failed[i] = not ok
+            if ok:
+                out[i, 0] = (out[i, 0] + math.pi) % (2.0 * math.pi) - math.pi
+                self.contact_terms(out[i : i + 1], terms[i : i + 1])
+            else:
+                out[i] = pose
+        return int(np.count_nonzero(failed))
+
 
 def in_v_range(states: ArrayLike, surface: Any) -> NDArray[np.bool_]:
     """Whether each state's (or pose's) ``v_g`` lies in ``surface.v_range``; shape (...)."""

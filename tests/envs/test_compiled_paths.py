@@ -126,15 +126,26 @@ def test_a_non_finite_row_is_isolated_in_a_batch(compiled: bool) -> None:
     )
     poses = states_to_poses(states)
     omega = np.array([[1.0, -2.0, 0.5], [1.0, -2.0, 0.5], [-1.0, 1.0, 0.0]])
+    terms = np.empty((3, 5))
+    stepper.contact_terms(poses, terms)
+    start_terms = terms.copy()
     out = np.empty_like(poses)
-    failed = stepper.step_batch(poses, omega, None, out)
+    failed = stepper.step_batch(poses, omega, None, terms, out)
     np.testing.assert_array_equal(failed, [False, True, False])
     np.testing.assert_array_equal(out[1], poses[1])
+    np.testing.assert_array_equal(terms[1], start_terms[1])  # a failed row keeps its terms
     for i in (0, 2):
-        alone = np.empty((1, 6))
-        assert not stepper.step_batch(poses[i : i + 1], omega[i : i + 1], None, alone)[0]
+        alone, alone_terms = np.empty((1, 6)), start_terms[i : i + 1].copy()
+        assert not stepper.step_batch(poses[i : i + 1], omega[i : i + 1], None, alone_terms, alone)[
+            0
+        ]
         np.testing.assert_allclose(out[i], alone[0], atol=1e-15)
+        np.testing.assert_allclose(terms[i], alone_terms[0], atol=1e-15)
     assert np.all(np.isfinite(out))
+    # the carried terms are those of the new poses
+    fresh = np.empty((3, 5))
+    stepper.contact_terms(out, fresh)
+    np.testing.assert_allclose(terms, fresh, rtol=1e-12, atol=1e-15)
 
 
 def test_public_fallback_of_the_single_step_matches_the_fast_path(prism: FourierSurface) -> None:
@@ -153,8 +164,10 @@ def test_public_fallback_of_the_single_step_matches_the_fast_path(prism: Fourier
         env.reset(seed=0)
     for action in np.random.default_rng(0).uniform(-1, 1, (30, 5)).astype(np.float32):
         a, b = fast.step(action), fallback.step(action)
-        np.testing.assert_array_equal(a[0], b[0])
-        assert a[1] == b[1]
+        # the compiled RK4 advances v_g exactly and fuses multiply-adds: rounding only
+        np.testing.assert_allclose(a[0], b[0], atol=1e-6)
+        assert a[1] == pytest.approx(b[1], rel=1e-12, abs=1e-14)
+        np.testing.assert_allclose(a[4]["state"], b[4]["state"], rtol=1e-12, atol=1e-13)
 
 
 def test_degenerate_start_is_rejected() -> None:

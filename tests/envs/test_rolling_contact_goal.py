@@ -97,3 +97,92 @@ def test_bad_goals_raise(prism: FourierSurface) -> None:
         env.compute_reward(np.zeros(3), np.zeros(3), None)
     with pytest.raises(EnvConfigurationError, match="must be finite"):
         env.compute_reward(np.full(6, np.nan), np.zeros(6), {})
+
+
+@pytest.mark.parametrize("reward_type", ["dense", "sparse"])
+@pytest.mark.parametrize("task", ["object", "contacts", "full"])
+def test_step_reward_is_bitwise_compute_reward_single_and_batched(
+    task: str, reward_type: str, prism: FourierSurface
+) -> None:
+    """The step's preallocated reward path against both public compute_reward paths.
+
+    With an action cost, and an episode that ends off the surface (the penalty), so every
+    term of the reward is exercised; equality is exact, not approximate.
+    """
+    env = RollingContactGoalEnv(
+        object=prism, task=task, reward_type=reward_type, action_cost=0.3, slip=True
+    )
+    env.reset(seed=3, options={"initial_state": [0.0, 2.7, 0.2, 0.1, 0.3]})
+    rng = np.random.default_rng(0)
+    achieved, desired, infos, rewards = [], [], [], []
+    for _ in range(60):
+        action = rng.uniform(-1, 1, 5).astype(np.float32)
+        action[0] = 1.0  # towards the end of the object: the episode fails
+        obs, reward, terminated, _, info = env.step(action)
+        single = env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        assert type(reward) is float and type(single) is float
+        assert np.float64(reward).tobytes() == np.float64(single).tobytes()  # even the sign of 0
+        achieved.append(obs["achieved_goal"])
+        desired.append(obs["desired_goal"])
+        infos.append(info)
+        rewards.append(reward)
+        if terminated:
+            break
+    assert info["left_surface"] and reward <= -env.config.off_surface_penalty
+    batch = env.compute_reward(np.array(achieved), np.array(desired), np.array(infos))
+    np.testing.assert_array_equal(batch, rewards)
+    # a list of (float64 copies of) the goals takes the general path, no fast path at all
+    listed = env.compute_reward([a.tolist() for a in achieved], np.array(desired), infos)
+    np.testing.assert_array_equal(listed, rewards)
+
+
+def test_observations_are_fresh_and_disjoint(prism: FourierSurface) -> None:
+    env = RollingContactGoalEnv(object=prism, task="full")
+    first, _ = env.reset(seed=0)
+    kept = {key: value.copy() for key, value in first.items()}
+    for _ in range(3):
+        obs, *_ = env.step(env.action_space.sample())
+        for key in obs:  # no step writes into an observation handed out before
+            np.testing.assert_array_equal(first[key], kept[key])
+            assert not np.shares_memory(obs[key], first[key])
+        assert not np.shares_memory(obs["observation"], obs["achieved_goal"])
+        assert not np.shares_memory(obs["achieved_goal"], obs["desired_goal"])
+        assert all(value.dtype == np.float32 for value in obs.values())
+        assert obs in env.observation_space
+    # the achieved goal is the goal encoding of the current features
+    np.testing.assert_array_equal(obs["achieved_goal"], obs["observation"][:8])
+    first["achieved_goal"][:] = 0.0  # writing into one array leaves the others alone
+    np.testing.assert_array_equal(first["observation"], kept["observation"])
+
+
+def test_a_step_that_raises_after_the_reward_leaves_no_stale_observation(
+    prism: FourierSurface, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The observation built for the reward belongs to one update only."""
+    env, fresh = RollingContactGoalEnv(object=prism), RollingContactGoalEnv(object=prism)
+    env.reset(seed=0)
+
+    def fail(success: bool) -> bool:
+        raise RuntimeError("between the reward and the observation")
+
+    monkeypatch.setattr(env, "_terminate_on_success", fail)
+    with pytest.raises(RuntimeError):
+        env.step(np.ones(3, np.float32))
+    monkeypatch.undo()
+    obs, _ = env.reset(seed=5)
+    expected, _ = fresh.reset(seed=5)
+    for key in obs:
+        np.testing.assert_array_equal(obs[key], expected[key])
+
+
+def test_pickled_env_steps_like_the_original(prism: FourierSurface) -> None:
+    env = RollingContactGoalEnv(object=prism, task="contacts", reward_type="sparse")
+    env.reset(seed=0)
+    env.step(np.zeros(3, np.float32))
+    clone = copy.deepcopy(env)
+    for action in np.random.default_rng(1).uniform(-1, 1, (5, 3)).astype(np.float32):
+        (a, ra, *_), (b, rb, *_) = env.step(action), clone.step(action)
+        assert ra == rb
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key])
+            assert not np.shares_memory(a[key], b[key])

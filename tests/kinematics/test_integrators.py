@@ -157,6 +157,85 @@ def test_prepared_pose_rk4_reports_the_singular_row(backend: str) -> None:
     assert not stepper.step_one(poses[1], np.asarray(OMEGA, float), np.zeros(2), out[1])
 
 
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+@pytest.mark.parametrize("substeps", [1, 3])
+@pytest.mark.parametrize("size", [1, 31, 32, 33, 100])
+def test_tracked_pose_rk4_matches_rk4_step_pose(backend: str, substeps: int, size: int) -> None:
+    """step_tracked: the same RK4 as rk4_step_pose, u_g wrapped, carried terms correct.
+
+    Sizes straddle the compiled kernel's block of 32 rows; the step is made in place.
+    """
+    surface = PEANUT.surface
+    stepper = kin.PoseRK4(surface, 0.004, 0.05, substeps=substeps, backend=backend)
+    rng = np.random.default_rng(size)
+    states = np.column_stack(
+        [
+            rng.uniform(-np.pi, np.pi, size),
+            rng.uniform(0.5, 2.5, size),
+            rng.uniform(-1, 1, (size, 3)),
+        ]
+    )
+    poses = kin.states_to_poses(states)
+    omega = rng.uniform(-5, 5, (size, 3))
+    slip = rng.uniform(-0.01, 0.01, (size, 2))
+    expected = kin.rk4_step_pose(poses, omega, surface, 0.004, 0.05, substeps, slip)
+    expected[:, 0] = (expected[:, 0] + np.pi) % (2 * np.pi) - np.pi
+    terms = np.empty((size, 5))
+    stepper.contact_terms(poses, terms)
+    failed = np.ones(size, dtype=bool)
+    assert stepper.step_tracked(poses, omega, slip, terms, poses, failed) == 0
+    assert not failed.any()
+    np.testing.assert_allclose(poses, expected, rtol=1e-12, atol=1e-13)
+    assert np.all((poses[:, 0] >= -np.pi) & (poses[:, 0] < np.pi))
+    r, r_u, r_uu = kin.radius_terms(surface, poses[:, 0], poses[:, 1])
+    np.testing.assert_allclose(terms[:, 0], r, rtol=1e-12)
+    np.testing.assert_allclose(terms[:, 1], r_u, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(terms[:, 2], r_uu, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(
+        terms[:, 3:], np.column_stack([np.sin(poses[:, 0]), np.cos(poses[:, 0])]), atol=1e-15
+    )
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_tracked_pose_rk4_isolates_the_singular_row(backend: str) -> None:
+    peanut = FourierSurface.extrusion(0.02, b=(0.0, 0.007), length=0.17)
+    waist_radius = 0.013**3 / (0.013 * 0.028 - 0.013**2)
+    stepper = kin.PoseRK4(peanut, waist_radius, 0.01, backend=backend)
+    poses = kin.states_to_poses(
+        np.array([[0.3, 1.0, 0.0, 0.0, 0.0], [np.pi / 2, 1.0, 0.0, 0.0, 0.0], [0.2, 1.2, 0, 0, 0]])
+    )
+    terms = np.empty((3, 5))
+    stepper.contact_terms(poses, terms)
+    before, before_terms = poses.copy(), terms.copy()
+    out, failed = np.empty_like(poses), np.zeros(3, dtype=bool)
+    assert (
+        stepper.step_tracked(poses, np.tile(OMEGA, (3, 1)), np.zeros((1, 2)), terms, out, failed)
+        == 1
+    )
+    np.testing.assert_array_equal(failed, [False, True, False])
+    np.testing.assert_array_equal(out[1], before[1])
+    np.testing.assert_array_equal(terms[1], before_terms[1])
+    assert np.all(np.isfinite(out)) and np.all(np.isfinite(terms))
+
+
+def test_split_radius_evaluation_matches_the_fused_one() -> None:
+    """section_coefficients + fourier_radius == radius_terms_sincos (in and beyond the range)."""
+    from rolling_env.kinematics import _kernels
+
+    tables = _kernels.fourier_tables(PEANUT.surface)
+    assert tables is not None
+    breaks, table = tables
+    rng = np.random.default_rng(0)
+    coef = np.empty(table.shape[2])
+    for u, v in zip(rng.uniform(-4, 4, 200), rng.uniform(breaks[0] - 0.3, breaks[-1] + 0.3, 200)):
+        _kernels.section_coefficients(v, breaks, table, coef)
+        split = _kernels.fourier_radius(np.sin(u), np.cos(u), coef)
+        fused = _kernels.radius_terms_sincos(np.sin(u), np.cos(u), v, breaks, table)
+        np.testing.assert_allclose(split, fused, rtol=1e-13, atol=1e-16)
+        reference = kin.radius_terms(PEANUT.surface, u, v)
+        np.testing.assert_allclose(split, reference, rtol=1e-10, atol=1e-15)
+
+
 def test_prepared_pose_rk4_validates_its_configuration() -> None:
     with pytest.raises(kin.KinematicsError, match="sphere_radius"):
         kin.PoseRK4(PEANUT.surface, -1.0, 0.01)
