@@ -55,17 +55,15 @@ def row_width(goal_dim: int) -> int:
 def _jit(function):
     if numba is None:  # pragma: no cover
         return function
-    return numba.njit(cache=True, nogil=True)(function)
+    # error_model="numpy": no zero-division checks in the hot loops (the inputs are guarded)
+    return numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(function)
 
 
 @_jit
 def _arc(arc, u, iv, fv, h_u, n_u):
-    """Tabulated arc length at angle ``u`` (bilinear in the cell ``iv, fv``)."""
-    if -math.pi <= u < 0.0:  # the usual case, without a float modulo
-        u += 2.0 * math.pi
-    elif not 0.0 <= u < 2.0 * math.pi:
-        u %= 2.0 * math.pi
-    tu = u / h_u
+    """Tabulated arc length at an angle ``u`` in [-pi, pi] (bilinear in the cell ``iv, fv``)."""
+    # a select, not a branch: the sign of u is random across rows
+    tu = (u + (2.0 * math.pi if u < 0.0 else 0.0)) / h_u
     iu = min(int(tu), n_u - 1)
     fu = tu - iu
     low = (1.0 - fu) * arc[iv, iu] + fu * arc[iv, iu + 1]
@@ -87,8 +85,10 @@ def _distances(u, v, n_x, n_y, n_z, c, s, gu, gv, gx, gy, gz, gc, gs, arc, perim
     fv = tv - iv
     d_arc = abs(_arc(arc, gu, iv, fv, h_u, n_u) - _arc(arc, u, iv, fv, h_u, n_u))
     per = (1.0 - fv) * perimeter[iv] + fv * perimeter[iv + 1]
-    d_arc = min(d_arc, per - d_arc)
-    d_obj = math.hypot(d_arc, consts[C_ALPHA] * (gv - v))
+    # the shorter way round, min(d_arc, per - d_arc) without a (mispredicted) branch
+    d_arc = 0.5 * (per - abs(per - 2.0 * d_arc))
+    d_along = consts[C_ALPHA] * (gv - v)
+    d_obj = math.sqrt(d_arc * d_arc + d_along * d_along)  # metres: hypot's scaling not needed
     total = d_obj
     ok = d_obj <= tol
     d_sph = 0.0

@@ -353,7 +353,10 @@ def sample_goals(
 
 
 def validate_configuration(value: Any, name: str, config: RollingContactConfig) -> FloatArray:
-    """Check a user-given chart state ``[u_g, v_g, u_s, v_s, psi]`` (reset option)."""
+    """Check a user-given chart state ``[u_g, v_g, u_s, v_s, psi]`` (reset option).
+
+    :return: the state as float64, ``u_g`` wrapped to [-pi, pi).
+    """
     try:
         x = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -384,6 +387,9 @@ def validate_configuration(value: Any, name: str, config: RollingContactConfig) 
             f"singularity D = 0 for sphere_radius={config.sphere_radius!r} (1 + R_s k_nu = "
             f"{margin:.3g}, must be > {SINGULARITY_STOP})"
         )
+    if not -math.pi <= x[0] < math.pi:  # the compiled kernels take u_g in [-pi, pi)
+        x = x.copy()
+        x[0] = (x[0] + math.pi) % (2.0 * math.pi) - math.pi
     return x
 
 

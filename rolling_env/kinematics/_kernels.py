@@ -334,7 +334,7 @@ def chart_rk4(states, omega, slip, surf, substeps, check_range, out):
 TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U = range(5)
 N_TERMS = 5
 
-BLOCK = 32
+BLOCK = 64
 """Poses advanced together by the pose RK4: the stages of different rows are independent,
 so stepping a block stage by stage keeps the CPU pipeline full where one row at a time
 would wait on each stage's chain of dependent operations (2-3x faster)."""
@@ -343,9 +343,16 @@ would wait on each stage's chain of dependent operations (2-3x faster)."""
 # inputs, the radius terms and trig of the current stage, the Chebyshev recurrence, the
 # current stage's rates (5: u_g and quaternion) and their RK4 weighted sum.
 (_X0, _X1, _Q0, _Q1, _Q2, _Q3, _WX, _WY, _WZ, _VX, _VDOT, _R, _RU, _RUU, _SIN, _COS) = range(16)
-_S, _C, _S_PREV, _C_PREV = range(16, 20)
-_RATES, _SUM = 20, 25
-N_WORK = 30
+_S, _C, _S_PREV, _C_PREV, _SIN0, _COS0 = range(16, 22)
+_RATES, _SUM, _OFFSET = 22, 27, 32
+N_WORK = 33
+
+SMALL_ANGLE = 0.5
+"""Largest ``|d|`` (rad) for which :func:`_sincos_small` uses its series."""
+# Taylor coefficients of sin(d) / d and cos(d) in d^2, to d^16: for |d| <= 0.5 the first
+# omitted term is below 1e-20, far under the rounding of the result.
+_SIN_SERIES = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(1, 8))
+_COS_SERIES = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(1, 9))
 
 
 @_jit
@@ -368,14 +375,41 @@ def contact_terms(poses, surf, out):
 
 
 @_jit
-def _block_coefficients(n, v, breaks, table, out):
-    """:func:`section_coefficients` at ``v[j]`` into ``out[:, j]`` for ``j < n``."""
+def _sincos_small(d):
+    """``(sin d, cos d)``: a polynomial for ``|d| <= SMALL_ANGLE``, libm beyond.
+
+    The stage angles of a step are the step's start angle plus a small increment, so their
+    sines and cosines follow by angle addition from the start's, which the caller keeps:
+    a few multiply-adds instead of two libm calls per stage.
+    """
+    if abs(d) > SMALL_ANGLE:
+        return math.sin(d), math.cos(d)
+    d2 = d * d
+    s = _SIN_SERIES[6]
+    for k in range(5, -1, -1):
+        s = s * d2 + _SIN_SERIES[k]
+    c = _COS_SERIES[7]
+    for k in range(6, -1, -1):
+        c = c * d2 + _COS_SERIES[k]
+    return d + d * d2 * s, 1.0 + d2 * c
+
+
+@_jit
+def _block_coefficients(n, v, breaks, table, out, interval, offset):
+    """:func:`section_coefficients` at ``v[j]`` into ``out[:, j]`` for ``j < n``.
+
+    ``interval`` (int) and ``offset`` are (BLOCK,) scratch. Harmonic-major, so each inner
+    loop runs over the rows of the block (contiguous stores, vectorisable).
+    """
     for j in range(n):
-        lo = section_interval(v[j], breaks)
-        c = table[lo]
-        x = v[j] - breaks[lo]
-        for i in range(out.shape[0]):
-            out[i, j] = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
+        interval[j] = section_interval(v[j], breaks)
+        offset[j] = v[j] - breaks[interval[j]]
+    for i in range(out.shape[0]):
+        row = out[i]
+        for j in range(n):
+            c = table[interval[j]]
+            x = offset[j]
+            row[j] = ((c[0, i] * x + c[1, i]) * x + c[2, i]) * x + c[3, i]
 
 
 @_jit
@@ -419,10 +453,11 @@ def _block_stage(n, scale, weight, coef, work, rs):
     it), overwrites the rates and adds ``weight * rates`` to the weighted sum.
     """
     if scale != 0.0:
-        for j in range(n):
-            u = work[_X0, j] + scale * work[_RATES, j]
-            work[_SIN, j] = math.sin(u)
-            work[_COS, j] = math.cos(u)
+        for j in range(n):  # at u = u_0 + d, by angle addition from u_0's sin and cos
+            sin_d, cos_d = _sincos_small(scale * work[_RATES, j])
+            sin_0, cos_0 = work[_SIN0, j], work[_COS0, j]
+            work[_SIN, j] = sin_0 * cos_d + cos_0 * sin_d
+            work[_COS, j] = cos_0 * cos_d - sin_0 * sin_d
         _block_fourier(n, coef, work)
     for j in range(n):
         k = _pose_rates(
@@ -444,14 +479,14 @@ def _block_stage(n, scale, weight, coef, work, rs):
 @_jit
 def _pose_rk4_block(
     poses, omega, slip, first, n, terms, breaks, table, params, substeps, wrap, work, coef,
-    out, failed,
+    interval, out, failed,
 ):  # fmt: skip
     """RK4 of poses ``first .. first + n - 1`` (n <= BLOCK); see :func:`pose_rk4_tracked`.
 
     ``v_g`` moves at the constant rate ``(R_s w_x - v_y) / alpha`` over a step, so it is
     advanced exactly and the section coefficients are evaluated at two ``v`` per substep
     (mid-step, shared by stages 2 and 3, and end, used by stage 4 and the next substep).
-    ``coef`` (3, 2n + 1, BLOCK) holds them.
+    ``coef`` (3, 2n + 1, BLOCK) holds them; ``interval`` (BLOCK,) is integer scratch.
     """
     alpha, rs = params[0], params[1]
     h = params[2] / substeps
@@ -467,6 +502,7 @@ def _pose_rk4_block(
         work[_VX, j] = slip[iv, 0]
         work[_VDOT, j] = (rs * omega[iw, 0] - slip[iv, 1]) / alpha
         work[_R, j], work[_RU, j], work[_RUU, j] = terms[b, 0], terms[b, 1], terms[b, 2]
+        work[_SIN0, j], work[_COS0, j] = terms[b, TERM_SIN_U], terms[b, TERM_COS_U]
         for c in range(5):  # stage 1 reads ``pose + 0 * rates``: no garbage (NaN) there
             work[_RATES + c, j] = 0.0
     i_start, i_mid, i_end = 0, 1, 2
@@ -474,14 +510,14 @@ def _pose_rk4_block(
     for step in range(substeps):
         for j in range(n):
             v_stage[j] = work[_X1, j] + g * work[_VDOT, j]
-        _block_coefficients(n, v_stage, breaks, table, coef[i_mid])
+        _block_coefficients(n, v_stage, breaks, table, coef[i_mid], interval, work[_OFFSET])
         for j in range(n):
             v_stage[j] = work[_X1, j] + h * work[_VDOT, j]
-        _block_coefficients(n, v_stage, breaks, table, coef[i_end])
+        _block_coefficients(n, v_stage, breaks, table, coef[i_end], interval, work[_OFFSET])
         if step > 0:
             for j in range(n):
-                work[_SIN, j] = math.sin(work[_X0, j])
-                work[_COS, j] = math.cos(work[_X0, j])
+                work[_SIN0, j] = work[_SIN, j] = math.sin(work[_X0, j])
+                work[_COS0, j] = work[_COS, j] = math.cos(work[_X0, j])
             _block_fourier(n, coef[i_start], work)
         _block_stage(n, 0.0, 1.0, coef[i_start], work, rs)
         _block_stage(n, g, 2.0, coef[i_mid], work, rs)
@@ -533,12 +569,13 @@ def _pose_rk4_blocks(poses, omega, slip, surf, substeps, wrap, terms, out, faile
     breaks, table, params = unpack(surf)
     work = np.empty((N_WORK, BLOCK))
     coef = np.empty((3, table.shape[2], BLOCK))
+    interval = np.empty(BLOCK, dtype=np.int64)
     n_failed = 0
     for first in range(0, poses.shape[0], BLOCK):
         n = min(BLOCK, poses.shape[0] - first)
         n_failed += _pose_rk4_block(
             poses, omega, slip, first, n, terms, breaks, table, params, substeps, wrap,
-            work, coef, out, failed,
+            work, coef, interval, out, failed,
         )  # fmt: skip
     return n_failed
 

@@ -236,6 +236,16 @@ def test_split_radius_evaluation_matches_the_fused_one() -> None:
         np.testing.assert_allclose(split, reference, rtol=1e-10, atol=1e-15)
 
 
+def test_stage_sine_and_cosine_are_accurate_to_an_ulp() -> None:
+    """The pose RK4's stage trig (series for small increments, libm beyond)."""
+    from rolling_env.kinematics import _kernels
+
+    for d in np.concatenate([np.linspace(-0.7, 0.7, 20001), [0.0, 1e-300, 3.0, -40.0]]):
+        sin_d, cos_d = _kernels._sincos_small(d)
+        assert abs(sin_d - np.sin(d)) <= 2.3e-16 * abs(np.sin(d)) + 1e-300
+        assert abs(cos_d - np.cos(d)) <= 1.2e-16
+
+
 def test_prepared_pose_rk4_validates_its_configuration() -> None:
     with pytest.raises(kin.KinematicsError, match="sphere_radius"):
         kin.PoseRK4(PEANUT.surface, -1.0, 0.01)
