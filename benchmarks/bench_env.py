@@ -96,19 +96,27 @@ def bench_single(n_steps: int, repeats: int) -> list[tuple[str, float, float, fl
 
 
 def bench_batched(
-    sizes: list[int], n_steps: int, repeats: int
-) -> list[tuple[int, float, float, float]]:
-    """Rows ``(B, env-steps/s, RK4-only state-steps/s, env / RK4)``."""
+    cases: list[tuple[int, bool]], n_steps: int, repeats: int
+) -> list[tuple[str, int, float, float, float]]:
+    """Rows ``(variant, B, env-steps/s, RK4-only state-steps/s, env / RK4)``.
+
+    Each env first runs one episode length (200 steps) so that the timed steps include
+    the steady-state rate of autoresets. The reference is the public, argument-checking
+    :func:`rolling_env.kinematics.rk4_step_pose` on the same batch.
+    """
     from rolling_env.envs import RollingContactVectorEnv
     from rolling_env.kinematics import rk4_step_pose
 
     rows = []
-    for size in sizes:
-        env = RollingContactVectorEnv(size, seed=0, object=OBJECT)
+    for size, goal_conditioned in cases:
+        env = RollingContactVectorEnv(
+            size, goal_conditioned=goal_conditioned, seed=0, object=OBJECT
+        )
         env.reset(seed=0)
         rng = np.random.default_rng(0)
         actions = rng.uniform(-1, 1, (n_steps, size, 3)).astype(np.float32)
-        env.step(actions[0])
+        for i in range(200):
+            env.step(actions[i % n_steps])
         cfg = env.engine.config
         poses = env.engine.poses.copy()
         out = np.empty_like(poses)
@@ -130,7 +138,8 @@ def bench_batched(
         for _ in range(repeats):
             env_rate = max(env_rate, _best_rate(run_env, 1))
             rk4_rate = max(rk4_rate, _best_rate(run_rk4, 1))
-        rows.append((size, env_rate, rk4_rate, env_rate / rk4_rate))
+        variant = "Dict (goal-conditioned)" if goal_conditioned else "Box"
+        rows.append((variant, size, env_rate, rk4_rate, env_rate / rk4_rate))
     return rows
 
 
@@ -250,11 +259,16 @@ def main() -> None:
         "",
         "## Native batched env (RollingContactVectorEnv) vs its RK4 step alone",
         "",
-        "| B | env-steps/s | RK4-only state-steps/s | env / RK4 |",
-        "| ---: | ---: | ---: | ---: |",
+        "Task `contacts` (default), next-step autoreset included at its steady-state rate; "
+        "best of 5 repeats. The RK4 column is the public `rk4_step_pose` (argument checks, "
+        "contact terms computed afresh) on the same batch.",
+        "",
+        "| observation | B | env-steps/s | RK4-only state-steps/s | env / RK4 |",
+        "| --- | ---: | ---: | ---: | ---: |",
     ]
-    for size, env_rate, rk4_rate, ratio in bench_batched([1, 64, 1024, 4096], batch_steps, 3):
-        lines.append(f"| {size} | {env_rate:,.0f} | {rk4_rate:,.0f} | {ratio:.2f} |")
+    cases = [(1, False), (64, False), (1024, False), (4096, False), (4096, True)]
+    for variant, size, env_rate, rk4_rate, ratio in bench_batched(cases, batch_steps, 5):
+        lines.append(f"| {variant} | {size} | {env_rate:,.0f} | {rk4_rate:,.0f} | {ratio:.2f} |")
     if not args.skip_ppo:
         lines += [
             "",

@@ -37,14 +37,18 @@ except ImportError:  # pragma: no cover - numba is a dependency of the kinematic
     C_FEATURE_11,
     C_TOLERANCE,
     C_STOP,
-) = range(13)
-N_CONSTS = 13
+    C_GOAL_REWARD,
+) = range(14)
+N_CONSTS = 14
 
 # Row layout written by :func:`observe` for goal dimension g: the Box observation first
 # (features 0-11, the desired-goal encoding, the two goal offsets), then, from column
 # ``14 + g``, these extras:
 X_SUCCESS, X_DISTANCE, X_D_OBJ, X_D_SPH, X_SPIN, X_SINGULAR, X_V = range(7)
-N_EXTRAS = 7
+# goal-conditioned envs only (``consts[C_GOAL_REWARD] > 0``): the goal distance and success
+# of the float32 observation, as compute_reward gives them from it
+X_GOAL_DISTANCE, X_GOAL_SUCCESS = 7, 8
+N_EXTRAS = 9
 
 
 def row_width(goal_dim: int) -> int:
@@ -55,8 +59,10 @@ def row_width(goal_dim: int) -> int:
 def _jit(function):
     if numba is None:  # pragma: no cover
         return function
-    # error_model="numpy": no zero-division checks in the hot loops (the inputs are guarded)
-    return numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})(function)
+    # error_model="numpy": no zero-division checks in the hot loops (the inputs are guarded).
+    # No fastmath: the goal distance must come out bit for bit the same in observe and in
+    # goal_distances (compute_reward), so no call site may fuse operations differently.
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(function)
 
 
 @_jit
@@ -109,23 +115,39 @@ def _distances(u, v, n_x, n_y, n_z, c, s, gu, gv, gx, gy, gz, gc, gs, arc, perim
 
 
 @_jit
+def _code_distances(
+    a0, a1, a2, n_x, n_y, n_z, c, s, d0, d1, d2, g_x, g_y, g_z, g_c, g_s, arc, perimeter,
+    consts,
+):  # fmt: skip
+    """:func:`_distances` between two goal encodings (``cos u, sin u, v_n``, ``n_s``,
+    ``cos psi, sin psi``; unused parts 0): the definition behind compute_reward."""
+    half = 0.5 * (consts[C_V_MAX] - consts[C_V_MIN])
+    v_min = consts[C_V_MIN]
+    return _distances(
+        math.atan2(a1, a0), v_min + (a2 + 1.0) * half, n_x, n_y, n_z, c, s,
+        math.atan2(d1, d0), v_min + (d2 + 1.0) * half, g_x, g_y, g_z, g_c, g_s,
+        arc, perimeter, consts,
+    )  # fmt: skip
+
+
+@_jit
+def _f32(x):
+    """``x`` rounded to float32 (as the observation the agent gets), as a float64."""
+    return np.float64(np.float32(x))
+
+
+@_jit
 def goal_distances(achieved, desired, arc, perimeter, consts, out):
     """Distances between goal encodings (N, goal_dim); writes out (N, 5).
 
     Columns: total, d_obj, d_sph, spin, success. Each row is computed by the same scalar
     code whatever N is, so a batch reproduces single calls bit for bit (SB3 checks that).
     """
-    half = 0.5 * (consts[C_V_MAX] - consts[C_V_MIN])
-    v_min = consts[C_V_MIN]
     sphere = consts[C_SPHERE] > 0.0
     spin = consts[C_SPIN] > 0.0
     for b in range(achieved.shape[0]):
         a = achieved[b]
         d = desired[b]
-        u = math.atan2(a[1], a[0])
-        gu = math.atan2(d[1], d[0])
-        v = v_min + (a[2] + 1.0) * half
-        gv = v_min + (d[2] + 1.0) * half
         n_x = n_y = n_z = g_x = g_y = g_z = 0.0
         c = s = g_c = g_s = 0.0
         if sphere:
@@ -133,9 +155,10 @@ def goal_distances(achieved, desired, arc, perimeter, consts, out):
             g_x, g_y, g_z = d[3], d[4], d[5]
         if spin:
             c, s, g_c, g_s = a[6], a[7], d[6], d[7]
-        total, d_obj, d_sph, e_psi, ok = _distances(
-            u, v, n_x, n_y, n_z, c, s, gu, gv, g_x, g_y, g_z, g_c, g_s, arc, perimeter, consts
-        )
+        total, d_obj, d_sph, e_psi, ok = _code_distances(
+            a[0], a[1], a[2], n_x, n_y, n_z, c, s,
+            d[0], d[1], d[2], g_x, g_y, g_z, g_c, g_s, arc, perimeter, consts,
+        )  # fmt: skip
         out[b, 0] = total
         out[b, 1] = d_obj
         out[b, 2] = d_sph
@@ -238,10 +261,29 @@ def observe(
         o[e + X_SPIN] = spin
         o[e + X_SINGULAR] = 1.0 if 1.0 + k < consts[C_STOP] else 0.0
         o[e + X_V] = v
+        if consts[C_GOAL_REWARD] > 0.0:  # from the float32 encodings the agent observes
+            sphere = consts[C_SPHERE] > 0.0
+            spin_task = consts[C_SPIN] > 0.0
+            total, _, _, _, ok = _code_distances(
+                _f32(o[0]), _f32(o[1]), _f32(o[2]),
+                _f32(o[3]) if sphere else 0.0, _f32(o[4]) if sphere else 0.0,
+                _f32(o[5]) if sphere else 0.0,
+                _f32(o[6]) if spin_task else 0.0, _f32(o[7]) if spin_task else 0.0,
+                _f32(o[12]), _f32(o[13]), _f32(o[14]),
+                _f32(o[15]) if sphere else 0.0, _f32(o[16]) if sphere else 0.0,
+                _f32(o[17]) if sphere else 0.0,
+                _f32(o[18]) if spin_task else 0.0, _f32(o[19]) if spin_task else 0.0,
+                arc, perimeter, consts,
+            )  # fmt: skip
+            o[e + X_GOAL_DISTANCE] = total
+            o[e + X_GOAL_SUCCESS] = 1.0 if ok else 0.0
 
 
-def make_consts(config: object) -> np.ndarray:
-    """The ``consts`` array of :func:`observe` / :func:`goal_distances` for a config."""
+def make_consts(config: object, goal_reward: bool = False) -> np.ndarray:
+    """The ``consts`` array of :func:`observe` / :func:`goal_distances` for a config.
+
+    :param goal_reward: :func:`observe` also writes the ``X_GOAL_*`` extras.
+    """
     from rolling_env.envs.core import SINGULARITY_STOP
 
     metric = config.metric
@@ -256,6 +298,7 @@ def make_consts(config: object) -> np.ndarray:
     consts[C_FEATURE_11] = config.feature_constant
     consts[C_TOLERANCE] = config.goal_tolerance
     consts[C_STOP] = SINGULARITY_STOP
+    consts[C_GOAL_REWARD] = float(goal_reward)
     return consts
 
 

@@ -64,6 +64,8 @@ def coerce_actions(action: Any, shape: tuple[int, ...], name: str = "action") ->
 class RollingContactBase(gym.Env):
     """Common part of the rolling-contact envs (see the subclasses for the documentation)."""
 
+    _goal_conditioned: ClassVar[bool] = False  # the kernel also evaluates the goal reward
+
     metadata: ClassVar[dict[str, Any]] = {
         "render_modes": list(RENDER_MODES),
         "render_fps": 20,
@@ -137,7 +139,7 @@ class RollingContactBase(gym.Env):
                 *tables,
                 cfg.metric.arc_length,
                 cfg.metric.perimeter,
-                cfg.kernel_consts,
+                _kernels.make_consts(cfg, goal_reward=self._goal_conditioned),
                 self._row,
                 self._angle_args,
             )
@@ -154,6 +156,7 @@ class RollingContactBase(gym.Env):
     def _make_views(self) -> None:
         """Views into the one-row buffers (subclasses add theirs)."""
         self._pose = self._poses[0]
+        self._extras_view = self._row[0, self._extras :]
 
     # ------------------------------------------------------------------ properties
     @property
@@ -271,18 +274,17 @@ class RollingContactBase(gym.Env):
             self._chart = (math.atan2(y_u, x_u), math.atan2(y_v, x_v), math.atan2(y_psi, x_psi))
         else:
             self._row[0], self._chart = self._row_python()
-        row = self._row[0].tolist()
-        e = self._extras
-        u, v = float(self._pose[0]), float(self._pose[1])
+        extras = self._extras_view.tolist()
+        u, v = self._pose[:2].tolist()
         if self.render_mode is not None:
             self._trajectory.append((u, min(max(v, self._v_min), self._v_max)))
         return {
-            "is_success": row[e + _kernels.X_SUCCESS] > 0.0,
-            "distance": row[e + _kernels.X_DISTANCE],
-            "distance_object": row[e + _kernels.X_D_OBJ],
-            "distance_sphere": row[e + _kernels.X_D_SPH],
-            "spin_error": row[e + _kernels.X_SPIN],
-            "singular": singular or row[e + _kernels.X_SINGULAR] > 0.0,
+            "is_success": extras[_kernels.X_SUCCESS] > 0.0,
+            "distance": extras[_kernels.X_DISTANCE],
+            "distance_object": extras[_kernels.X_D_OBJ],
+            "distance_sphere": extras[_kernels.X_D_SPH],
+            "spin_error": extras[_kernels.X_SPIN],
+            "singular": singular or extras[_kernels.X_SINGULAR] > 0.0,
             "left_surface": left,
             "action_cost": cost,
             "state": np.array((u, v, *self._chart)),
@@ -329,6 +331,8 @@ class RollingContactBase(gym.Env):
             spin,
             float(1.0 + k < core.SINGULARITY_STOP),
             v,
+            0.0,  # X_GOAL_*: the goal env's reward takes compute_reward on this path
+            0.0,
         ]
         row = [
             *features,

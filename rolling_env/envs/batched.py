@@ -145,7 +145,7 @@ class BatchedRollingContact:
         self._v_span = cfg.v_range[1] - cfg.v_range[0]
         self._uses = [0, 1, 2] + [3, 4, 5] * cfg.task.uses_sphere + [6, 7] * cfg.task.uses_spin
         self._tables = _kernels.surface_tables(cfg.surface)
-        self._consts = _kernels.make_consts(cfg)
+        self._consts = _kernels.make_consts(cfg, goal_reward=self.goal_conditioned)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -269,8 +269,7 @@ class BatchedRollingContact:
         info = self.info
         failed = (info["singular"] > 0) | left
         if self.goal_conditioned:
-            obs = self.observations()
-            reward = goal_reward(cfg, obs["achieved_goal"], obs["desired_goal"], info)
+            reward = self._goal_reward()
             terminated = failed
         else:
             if cfg.reward_type == "dense":
@@ -282,6 +281,27 @@ class BatchedRollingContact:
         self.elapsed += 1
         truncated = (self.elapsed >= self.max_episode_steps) & ~terminated
         return reward, terminated, truncated
+
+    def _goal_reward(self) -> FloatArray:
+        """Step rewards of the goal variant: compute_reward of the float32 observation.
+
+        The compiled kernel has evaluated the goal distance of the float32 encodings (the
+        code of goal_distances); this is goal_reward's arithmetic on it, so the result is
+        compute_reward(obs["achieved_goal"], obs["desired_goal"], info) bit for bit.
+        """
+        cfg = self.config
+        info = self.info
+        if self._tables is None:  # surfaces without coefficient tables: numpy path
+            obs = self.observations()
+            return goal_reward(cfg, obs["achieved_goal"], obs["desired_goal"], info)
+        e = self._obs_dim
+        if cfg.reward_type == "dense":
+            distance = self.block[:, e + _kernels.X_GOAL_DISTANCE]
+            reward = -distance / cfg.distance_scale - info["action_cost"]
+        else:
+            reward = np.where(self.block[:, e + _kernels.X_GOAL_SUCCESS] > 0.0, 0.0, -1.0)
+        failed = np.maximum(info["left_surface"], info["singular"])
+        return reward - cfg.off_surface_penalty * failed
 
     def _refresh(self, rows: Any, singular: Any, left: Any, cost: Any) -> None:
         """Features, distances and info of ``rows`` (indices or a slice) from their poses."""
@@ -378,8 +398,11 @@ class BatchedRollingContact:
         return block[:, : self._obs_dim].astype(np.float32)
 
     def states(self) -> FloatArray:
-        """Chart states (B, 5) ``[u_g, v_g, u_s, v_s, psi]``."""
-        return np.column_stack([self.poses[:, :2], self.chart])
+        """Chart states (B, 5) ``[u_g, v_g, u_s, v_s, psi]`` (a new array)."""
+        states = np.empty((self.num_envs, 5))
+        states[:, :2] = self.poses[:, :2]
+        states[:, 2:] = self.chart
+        return states
 
     def info_dicts(self, rows: Any = None) -> list[dict[str, Any]]:
         """Per-row info dicts (the single env's keys, with ``state``)."""

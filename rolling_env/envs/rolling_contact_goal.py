@@ -173,6 +173,8 @@ class RollingContactGoalEnv(RollingContactBase):
     As :class:`~rolling_env.envs.RollingContactEnv`, without ``terminate_on_success``.
     """
 
+    _goal_conditioned = True
+
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         cfg = self.config
@@ -206,20 +208,9 @@ class RollingContactGoalEnv(RollingContactBase):
         self._row_view = self._row[0]
         self._gather_index = np.array([*range(n), *achieved, *range(n, n + g)])
         self._goal_split = (n, n + g)
-        # The step reward's kernel input: float64 copies of the float32 goals the agent gets.
-        self._goal_pair = np.zeros((2, g))
-        self._goal_pair_flat = self._goal_pair.reshape(-1)
-        self._pair_distances = np.zeros((1, 5))
-        self._distance_args: tuple[Any, ...] | None = None
-        if _kernels.numba is not None:
-            self._distance_args = (
-                self._goal_pair[:1],
-                self._goal_pair[1:],
-                cfg.metric.arc_length,
-                cfg.metric.perimeter,
-                cfg.kernel_consts,
-                self._pair_distances,
-            )
+        # goal distance and success of the float32 observation, written by the kernel
+        first = self._extras + _kernels.X_GOAL_DISTANCE
+        self._goal_view = self._row[0, first : first + 2]
         self._pending: dict[str, np.ndarray] | None = None
 
     def _update(self, cost: float, singular: bool, left: bool) -> dict[str, Any]:
@@ -228,14 +219,13 @@ class RollingContactGoalEnv(RollingContactBase):
         return RollingContactBase._update(self, cost, singular, left)
 
     def _build_observation(self) -> dict[str, np.ndarray]:
-        """The observation of the current row; also loads the goal pair for :meth:`_reward`.
+        """The observation of the current row.
 
         One float32 gather, so the three arrays are fresh (later steps never overwrite
         them) and do not overlap.
         """
         values = self._row_view[self._gather_index].astype(np.float32)
         i, j = self._goal_split
-        self._goal_pair_flat[:] = values[i:]
         return {
             "observation": values[:i],
             "achieved_goal": values[i:j],
@@ -251,21 +241,20 @@ class RollingContactGoalEnv(RollingContactBase):
 
     def _reward(self, info: dict[str, Any]) -> float:
         # compute_reward on the float32 goals the agent sees is the definition, so that
-        # relabelled HER rewards match step rewards exactly. This is its single-pair path
-        # (same kernel on the same float64 values, same float operations) on preallocated
-        # buffers; the observation built here is the one the step returns.
+        # relabelled HER rewards match step rewards exactly. The observation kernel has
+        # evaluated it already (the goal distance of the float32-rounded encodings, by the
+        # code goal_distances runs); this is its single-pair arithmetic on that result.
         obs = self._pending
         if obs is None:
             obs = self._pending = self._build_observation()
-        if self._distance_args is None:  # pragma: no cover - numba comes with the kinematics
+        if self._kernel_args is None:  # surfaces without coefficient tables: numpy path
             return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
-        _kernels.goal_distances(*self._distance_args)
-        out = self._pair_distances
+        distance, success = self._goal_view.tolist()
         dense, scale, penalty = self._reward_consts
         if dense:
-            reward = -out.item(0) / scale - info["action_cost"]
+            reward = -distance / scale - info["action_cost"]
         else:
-            reward = 0.0 if out.item(4) > 0.0 else -1.0
+            reward = 0.0 if success > 0.0 else -1.0
         if info["left_surface"] or info["singular"]:
             reward -= penalty  # penalty * 1.0; the batch's penalty * 0.0 is a no-op
         if not math.isfinite(reward):  # pragma: no cover - observations are finite

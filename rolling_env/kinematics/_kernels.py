@@ -337,11 +337,12 @@ N_TERMS = 5
 BLOCK = 64
 """Poses advanced together by the pose RK4: the stages of different rows are independent,
 so stepping a block stage by stage keeps the CPU pipeline full where one row at a time
-would wait on each stage's chain of dependent operations (2-3x faster)."""
+would wait on each stage's chain of dependent operations (about 2x faster here)."""
 
 # Rows of the pose RK4's (N_WORK, BLOCK) work array: per pose of a block, the pose, its
 # inputs, the radius terms and trig of the current stage, the Chebyshev recurrence, the
-# current stage's rates (5: u_g and quaternion) and their RK4 weighted sum.
+# trig of the substep's start angle, the current stage's rates (5: u_g and quaternion),
+# their RK4 weighted sum and the offsets of the stage v_g in their spline intervals.
 (_X0, _X1, _Q0, _Q1, _Q2, _Q3, _WX, _WY, _WZ, _VX, _VDOT, _R, _RU, _RUU, _SIN, _COS) = range(16)
 _S, _C, _S_PREV, _C_PREV, _SIN0, _COS0 = range(16, 22)
 _RATES, _SUM, _OFFSET = 22, 27, 32
@@ -567,12 +568,13 @@ def _pose_rk4_block(
 @_jit
 def _pose_rk4_blocks(poses, omega, slip, surf, substeps, wrap, terms, out, failed):
     breaks, table, params = unpack(surf)
-    work = np.empty((N_WORK, BLOCK))
-    coef = np.empty((3, table.shape[2], BLOCK))
-    interval = np.empty(BLOCK, dtype=np.int64)
+    width = min(BLOCK, poses.shape[0])  # small scratch for one pose (the single env)
+    work = np.empty((N_WORK, width))
+    coef = np.empty((3, table.shape[2], width))
+    interval = np.empty(width, dtype=np.int64)
     n_failed = 0
-    for first in range(0, poses.shape[0], BLOCK):
-        n = min(BLOCK, poses.shape[0] - first)
+    for first in range(0, poses.shape[0], width):
+        n = min(width, poses.shape[0] - first)
         n_failed += _pose_rk4_block(
             poses, omega, slip, first, n, terms, breaks, table, params, substeps, wrap,
             work, coef, interval, out, failed,

@@ -96,3 +96,31 @@ def test_batched_bad_input(prism: FourierSurface) -> None:
         vec.step(np.full((2, 3), np.nan, np.float32))
     with pytest.raises(EnvConfigurationError, match="v_g must lie"):
         vec.reset(options={"initial_state": [0.0, 9.0, 0.0, 0.0, 0.0]})
+
+
+@pytest.mark.parametrize("task", ["object", "contacts", "full"])
+@pytest.mark.parametrize("reward_type", ["dense", "sparse"])
+def test_goal_step_rewards_are_compute_reward_of_the_observation(
+    task: str, reward_type: str
+) -> None:
+    """The compiled kernel's goal reward equals compute_reward on the float32 goals, bit for
+    bit, including rows that left the surface (penalty); autoreset rows report 0."""
+    vec = RollingContactVectorEnv(
+        64, goal_conditioned=True, object="carrot", task=task, reward_type=reward_type,
+        action_cost=0.2, max_episode_steps=30, max_angular_speed=20.0, seed=3,
+    )  # fmt: skip
+    vec.reset(seed=3)
+    rng = np.random.default_rng(3)
+    resetting = np.zeros(64, dtype=bool)
+    penalised = stepped = 0
+    for _ in range(90):
+        actions = rng.uniform(-1, 1, (64, 3)).astype(np.float32)
+        obs, rewards, terminated, truncated, info = vec.step(actions)
+        expected = vec.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        live = ~resetting
+        np.testing.assert_array_equal(rewards[live], expected[live])
+        np.testing.assert_array_equal(rewards[resetting], 0.0)
+        penalised += int(np.count_nonzero(info["left_surface"][live]))
+        stepped += int(np.count_nonzero(live))
+        resetting = terminated | truncated
+    assert penalised > 0 and stepped > 64 * 80
