@@ -89,11 +89,35 @@ def measure(
     def pose_step() -> None:
         kin.rk4_step_pose(poses, omega, surface, r_s, dt, 1, out=pose_out, backend=backend)
 
-    return {
+    rates = {
         "RHS evaluations/s": batch / best_seconds(rhs, number, repeats),
         "RK4 state-steps/s": batch / best_seconds(step, number, repeats),
         "pose RK4 steps/s": batch / best_seconds(pose_step, number, repeats),
     }
+    if backend == "auto":  # the envs' path; its numpy fallback is a per-row Python loop
+        tracked = _tracked_step(surface, poses, omega, r_s, dt)
+        rates["pose RK4 steps/s, PoseRK4.step_tracked"] = batch / best_seconds(
+            tracked, number, repeats
+        )
+    return rates
+
+
+def _tracked_step(
+    surface, poses: np.ndarray, omega: np.ndarray, r_s: float, dt: float
+) -> Callable[[], object]:
+    """One call of the envs' pose step: unchecked, contact terms carried between steps."""
+    stepper = kin.PoseRK4(surface, r_s, dt, 1)
+    batch_poses = poses.reshape(-1, 6)
+    size = batch_poses.shape[0]
+    batch_omega = np.ascontiguousarray(np.broadcast_to(omega, (size, 3)))
+    terms, failed = np.empty((size, 5)), np.zeros(size, dtype=bool)
+    stepper.contact_terms(batch_poses, terms)
+    out, no_slip = np.empty_like(batch_poses), np.zeros((1, 2))
+
+    def step() -> None:
+        stepper.step_tracked(batch_poses, batch_omega, no_slip, terms, out, failed)
+
+    return step
 
 
 def main() -> None:
@@ -134,6 +158,9 @@ def main() -> None:
         slow_number = max(1, number // 20) if batch == 1 else number
         slow = measure(surface, states, omega, r_s, dt, "numpy", slow_number, args.repeats)
         for label in fast:
+            if label not in slow:
+                print(f"| {label} | {batch} | {fast[label]:.3g} | - | - |")
+                continue
             print(
                 f"| {label} | {batch} | {fast[label]:.3g} | {slow[label]:.3g} | "
                 f"{fast[label] / slow[label]:.1f} |"

@@ -124,3 +124,35 @@ def test_goal_step_rewards_are_compute_reward_of_the_observation(
         stepped += int(np.count_nonzero(live))
         resetting = terminated | truncated
     assert penalised > 0 and stepped > 64 * 80
+
+
+def test_same_seed_same_episodes_through_autoresets(prism: FourierSurface) -> None:
+    """Episodes sampled ahead: reseeding restarts the sequence; a reset row's first
+    observation is that of its new start (reward 0), and every value stays finite."""
+
+    def rollout(vec: RollingContactVectorEnv) -> list[np.ndarray]:
+        obs, _ = vec.reset(seed=5)
+        frames = [obs]
+        rng = np.random.default_rng(1)
+        ended = 0
+        for _ in range(12):
+            obs, rewards, terminated, truncated, info = vec.step(
+                rng.uniform(-1, 1, (vec.num_envs, 3)).astype(np.float32)
+            )
+            assert np.isfinite(obs).all() and np.isfinite(rewards).all()
+            assert np.isfinite(info["state"]).all()
+            ended += int(np.count_nonzero(terminated | truncated))
+            frames.append(obs)
+        assert ended >= 2 * vec.num_envs  # every row went through autoresets
+        return frames
+
+    vec = RollingContactVectorEnv(
+        1100, object=prism, task="object", max_episode_steps=4, seed=0
+    )  # more than one refill of the ahead-sampled episodes over the rollout
+    first, again = rollout(vec), rollout(vec)
+    fresh = rollout(RollingContactVectorEnv(1100, object=prism, task="object", max_episode_steps=4))
+    for a, b, c in zip(first, again, fresh):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    # the reset step (step 5 after truncation at step 4) shows new starts
+    assert not np.array_equal(first[4], first[5])

@@ -392,3 +392,21 @@ def test_a_real_scan_file_works_as_object() -> None:
         assert obs in env.observation_space and math.isfinite(reward)
         if terminated or truncated:
             break
+
+
+def test_reset_options_angles_outside_a_turn_are_wrapped(prism: FourierSurface) -> None:
+    """u_g given as any angle means the same contact as its value in [-pi, pi)."""
+    v = float(np.mean(prism.v_range))
+    wrapped = RollingContactEnv(object=prism)
+    plain = RollingContactEnv(object=prism)
+    obs_a, info_a = wrapped.reset(
+        options={"initial_state": [0.4 + 4 * math.pi, v, 0.1, 0.2, 0.3],
+                 "goal": [-1.0 - 2 * math.pi, v, 0.0, 0.0, 0.0]}
+    )  # fmt: skip
+    obs_b, info_b = plain.reset(
+        options={"initial_state": [0.4, v, 0.1, 0.2, 0.3], "goal": [-1.0, v, 0.0, 0.0, 0.0]}
+    )
+    assert -math.pi <= wrapped.goal_state[0] < math.pi
+    np.testing.assert_allclose(wrapped.goal_state, plain.goal_state, atol=1e-14)
+    np.testing.assert_allclose(obs_a, obs_b, atol=1e-6)
+    assert info_a["distance"] == pytest.approx(info_b["distance"], rel=1e-12, abs=1e-15)
