@@ -1,8 +1,10 @@
 """Native batched rolling-contact environments: B copies stepped by one compiled call.
 
 :class:`BatchedRollingContact` holds the state of ``num_envs`` independent episodes in
-arrays and steps them all with one call of the kinematics' batched RK4, followed by numpy
-observation, distance and reward computations. It is exposed twice:
+arrays (poses and the contact terms the kinematics carries between steps, goals, the kernel
+rows) and steps them all with one call of the kinematics' tracked pose RK4 and one call of
+the compiled observation/distance kernel, followed by numpy reward and episode bookkeeping.
+It is exposed twice:
 
 - :class:`RollingContactVectorEnv`: a :class:`gymnasium.vector.VectorEnv` (next-step
   autoreset, info as a dict of arrays);
