@@ -361,7 +361,7 @@ def _wrap_angle(u):
     """``u`` wrapped to [-pi, pi)."""
     if -math.pi <= u < math.pi:
         return u
-    return u - 2.0 * math.pi * math.floor((u + math.pi) / (2.0 * math.pi))
+    return u - 2.0 * math.pi * np.floor((u + math.pi) / (2.0 * math.pi))  # float floor
 
 
 @_jit

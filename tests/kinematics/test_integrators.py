@@ -246,6 +246,17 @@ def test_stage_sine_and_cosine_are_accurate_to_an_ulp() -> None:
         assert abs(cos_d - np.cos(d)) <= 1.2e-16
 
 
+def test_wrap_angle_keeps_non_finite_values_non_finite() -> None:
+    from rolling_env.kinematics import _kernels
+
+    for u in (0.1, np.pi, -np.pi, 3.2, -3.2, 7.0 * np.pi + 0.25, -1e6):
+        w = _kernels._wrap_angle(u)
+        assert -np.pi <= w < np.pi
+        assert np.sin(w) == pytest.approx(np.sin(u), abs=1e-9)
+        assert np.cos(w) == pytest.approx(np.cos(u), abs=1e-9)
+    assert np.isnan(_kernels._wrap_angle(np.nan)) and not np.isfinite(_kernels._wrap_angle(np.inf))
+
+
 def test_prepared_pose_rk4_validates_its_configuration() -> None:
     with pytest.raises(kin.KinematicsError, match="sphere_radius"):
         kin.PoseRK4(PEANUT.surface, -1.0, 0.01)
