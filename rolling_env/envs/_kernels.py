@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from rolling_env.kinematics._kernels import radius_terms_sincos
+from rolling_env.kinematics._kernels import fourier_tables, radius_terms_sincos
 
 try:
     import numba
@@ -167,6 +167,35 @@ def goal_distances(achieved, desired, arc, perimeter, consts, out):
 
 
 @_jit
+def sphere_read_off(w, x, y, z):
+    """Sphere contact and spin of a unit quaternion, as :func:`kinematics.poses_to_states`.
+
+    ``n_s = -A^T e_z`` gives ``u_s, v_s`` (Eq. 6) and ``A x_s = (cos psi, -sin psi, 0)``.
+
+    :return: ``(sin u_s, cos u_s, n_x, n_y, n_z, cos psi, sin psi)``; the angles are
+        ``u_s = atan2(sin u_s, cos u_s)``, ``v_s = atan2(-n_y, n_x)``,
+        ``psi = atan2(sin psi, cos psi)``.
+    """
+    a20 = 2.0 * (x * z - w * y)
+    a21 = 2.0 * (y * z + w * x)
+    a22 = 1.0 - 2.0 * (x * x + y * y)
+    su = min(1.0, max(-1.0, -a22))
+    cu = math.sqrt(a20 * a20 + a21 * a21)
+    if cu > 1e-300:
+        cv, sv = -a20 / cu, a21 / cu
+    else:  # at a pole v_s is arbitrary, as in the chart
+        cv, sv = 1.0, 0.0
+    bx, by, bz = -su * cv, su * sv, cu
+    image_0 = (1.0 - 2.0 * (y * y + z * z)) * bx + 2.0 * (x * y - w * z) * by
+    image_0 += 2.0 * (x * z + w * y) * bz
+    image_1 = 2.0 * (x * y + w * z) * bx + (1.0 - 2.0 * (x * x + z * z)) * by
+    image_1 += 2.0 * (y * z - w * x) * bz
+    norm = math.sqrt(image_0 * image_0 + image_1 * image_1)
+    cos_psi, sin_psi = image_0 / norm, -image_1 / norm
+    return su, cu, -a20, -a21, -a22, cos_psi, sin_psi
+
+
+@_jit
 def observe(
     poses, terms, goal_states, goal_points, goal_spin, goal_codes, breaks, table, arc, perimeter,
     consts, out, angle_args,
@@ -208,23 +237,7 @@ def observe(
         s1 = max(r * r + r_u * r_u, 1e-300)
         root = math.sqrt(s1)
         k = rs * (r * r - r * r_uu + 2.0 * r_u * r_u) / (s1 * root)
-        a20 = 2.0 * (x * z - w * y)
-        a21 = 2.0 * (y * z + w * x)
-        a22 = 1.0 - 2.0 * (x * x + y * y)
-        su = min(1.0, max(-1.0, -a22))
-        cu = math.sqrt(a20 * a20 + a21 * a21)
-        if cu > 1e-300:
-            cv, sv = -a20 / cu, a21 / cu
-        else:  # at a pole v_s is arbitrary, as in the chart
-            cv, sv = 1.0, 0.0
-        bx, by, bz = -su * cv, su * sv, cu
-        image_0 = (1.0 - 2.0 * (y * y + z * z)) * bx + 2.0 * (x * y - w * z) * by
-        image_0 += 2.0 * (x * z + w * y) * bz
-        image_1 = 2.0 * (x * y + w * z) * bx + (1.0 - 2.0 * (x * x + z * z)) * by
-        image_1 += 2.0 * (y * z - w * x) * bz
-        norm = math.sqrt(image_0 * image_0 + image_1 * image_1)
-        cos_psi, sin_psi = image_0 / norm, -image_1 / norm
-        n_x, n_y, n_z = -a20, -a21, -a22
+        su, cu, n_x, n_y, n_z, cos_psi, sin_psi = sphere_read_off(w, x, y, z)
         o = out[b]
         o[0] = cos_u
         o[1] = sin_u
@@ -252,7 +265,7 @@ def observe(
             goal_spin[b, 0], goal_spin[b, 1], arc, perimeter, consts,
         )  # fmt: skip
         angle_args[0, b], angle_args[1, b] = su, cu
-        angle_args[2, b], angle_args[3, b] = a21, -a20
+        angle_args[2, b], angle_args[3, b] = -n_y, n_x
         angle_args[4, b], angle_args[5, b] = sin_psi, cos_psi
         o[e + X_SUCCESS] = 1.0 if ok else 0.0
         o[e + X_DISTANCE] = total
@@ -305,16 +318,7 @@ def make_consts(config: object, goal_reward: bool = False) -> np.ndarray:
 def surface_tables(surface: object) -> tuple[np.ndarray, np.ndarray] | None:
     """``(breaks, table)`` for the stock FourierSurface evaluation, or None.
 
-    None for surfaces that override the evaluation (they take the numpy path).
+    The kinematics' :func:`~rolling_env.kinematics._kernels.fourier_tables`; None also
+    without numba (the envs then take the numpy path).
     """
-    from rolling_env.surfaces import FourierSurface
-
-    if numba is None or not isinstance(surface, FourierSurface):
-        return None
-    cls = type(surface)
-    for name in ("radius", "radius_derivatives", "fourier_coefficients"):
-        if getattr(cls, name) is not getattr(FourierSurface, name):
-            return None
-    breaks = np.ascontiguousarray(surface.breaks, dtype=np.float64)
-    table = np.ascontiguousarray(np.transpose(surface.coefficients, (1, 0, 2)), dtype=np.float64)
-    return breaks, table
+    return None if numba is None else fourier_tables(surface)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rolling_env.envs._kernels import sphere_read_off
 from rolling_env.kinematics import PoseRK4
 
 FloatArray = NDArray[np.float64]
@@ -124,35 +125,19 @@ def chart_from_quaternion_one(
 ) -> tuple[float, float, float, float, float, float, float, float]:
     """``(u_s, v_s, psi, cos psi, sin psi, n_x, n_y, n_z)`` of one unit quaternion.
 
-    Same read-off as :func:`rolling_env.kinematics.poses_to_states` (tested against it):
-    ``n_s = -A^T e_z`` gives ``u_s, v_s`` (Eq. 6) and ``A x_s = (cos psi, -sin psi, 0)``.
+    The observation kernel's read-off (:func:`._kernels.sphere_read_off`, tested against
+    :func:`rolling_env.kinematics.poses_to_states`) with the angles taken.
     """
-    a20 = 2.0 * (x * z - w * y)
-    a21 = 2.0 * (y * z + w * x)
-    a22 = 1.0 - 2.0 * (x * x + y * y)
-    su = -a22
-    su = 1.0 if su > 1.0 else (-1.0 if su < -1.0 else su)
-    cu = math.sqrt(a20 * a20 + a21 * a21)
-    if cu > 1e-300:
-        cv, sv = -a20 / cu, a21 / cu
-    else:  # at a pole v_s is arbitrary, as in the chart
-        cv, sv = 1.0, 0.0
-    bx, by, bz = -su * cv, su * sv, cu  # x_s in body coordinates
-    image_0 = (1.0 - 2.0 * (y * y + z * z)) * bx + 2.0 * (x * y - w * z) * by
-    image_0 += 2.0 * (x * z + w * y) * bz
-    image_1 = 2.0 * (x * y + w * z) * bx + (1.0 - 2.0 * (x * x + z * z)) * by
-    image_1 += 2.0 * (y * z - w * x) * bz
-    norm = math.sqrt(image_0 * image_0 + image_1 * image_1)
-    cos_psi, sin_psi = image_0 / norm, -image_1 / norm
+    su, cu, n_x, n_y, n_z, cos_psi, sin_psi = sphere_read_off(w, x, y, z)
     return (
         math.atan2(su, cu),
-        math.atan2(a21, -a20),
+        math.atan2(-n_y, n_x),
         math.atan2(sin_psi, cos_psi),
         cos_psi,
         sin_psi,
-        -a20,
-        -a21,
-        -a22,
+        n_x,
+        n_y,
+        n_z,
     )
 
 

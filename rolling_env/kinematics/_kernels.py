@@ -600,8 +600,9 @@ def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
 @_jit
 def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
     """RK4 for poses (B, 6); the quaternion is renormalised after every substep."""
+    params = unpack(surf)[2]
     for b in range(poses.shape[0]):
-        status = _check_inputs(poses, omega, slip, b, unpack(surf)[2], check_range)
+        status = _check_inputs(poses, omega, slip, b, params, check_range)
         if status != OK:
             return status, b
     terms = np.empty((poses.shape[0], N_TERMS))

@@ -176,3 +176,34 @@ def test_degenerate_start_is_rejected() -> None:
     env = RollingContactEnv(object=_cardioid(), sphere_radius=0.005)
     with pytest.raises(EnvConfigurationError, match="singularity D = 0"):
         env.reset(options={"initial_state": [0.0, 1.0, 0.0, 0.0, 0.0]})
+
+
+def test_quaternion_read_off_matches_the_kinematics() -> None:
+    """The envs' read-off of (u_s, v_s, psi) and n_s, scalar and batched, against
+    kinematics.poses_to_states, including the sphere-chart poles."""
+    from rolling_env.envs.dynamics import (
+        chart_from_quaternion_one,
+        chart_from_quaternions,
+        sphere_points_from_quaternions,
+    )
+    from rolling_env.kinematics import poses_to_states, states_to_poses
+
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(300, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    poles = states_to_poses(np.array([[0.0, 1.0, np.pi / 2, 0.0, 0.4], [0, 1, -np.pi / 2, 0, 0]]))
+    q = np.vstack([q, poles[:, 2:]])
+    poses = np.column_stack([np.zeros((q.shape[0], 2)), q])
+    expected = poses_to_states(poses)[:, 2:]
+    batched = np.column_stack(chart_from_quaternions(q))
+    one = np.array([chart_from_quaternion_one(*row)[:3] for row in q.tolist()])
+
+    def wrap(angle: np.ndarray) -> np.ndarray:
+        return np.angle(np.exp(1j * angle))
+
+    regular = np.abs(np.cos(expected[:, 0])) > 1e-6  # v_s, psi are arbitrary at a pole
+    for got in (batched, one):
+        np.testing.assert_allclose(got[:, 0], expected[:, 0], atol=1e-12)
+        np.testing.assert_allclose(wrap(got[regular, 1:] - expected[regular, 1:]), 0.0, atol=1e-9)
+    points = np.array([chart_from_quaternion_one(*row)[5:] for row in q.tolist()])
+    np.testing.assert_allclose(points, sphere_points_from_quaternions(q), atol=1e-15)
