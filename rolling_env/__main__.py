@@ -44,11 +44,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _fit(args: argparse.Namespace) -> int:
-    from rolling_env.geometry import load_points, resolve_surface
-    from rolling_env.geometry.io import is_builtin
+    from rolling_env.geometry import resolve_surface
+    from rolling_env.geometry.cache import input_points
+    from rolling_env.geometry.names import builtin_name
 
     load_options: dict[str, object] = {"n_points": args.n_points, "seed": args.seed}
-    if is_builtin(args.source):
+    if builtin_name(args.source) is not None:
         if args.noise is not None:
             load_options["noise"] = args.noise
         if args.missing_patch:
@@ -70,7 +71,7 @@ def _fit(args: argparse.Namespace) -> int:
         print(surface.report)
         print(f"{surface!r}; ready in {elapsed:.2f} s")
     if args.figure or args.show:
-        points = load_points(args.source, **load_options)
+        points, _ = input_points(args.source, **load_options)
         if args.figure:
             from rolling_env.geometry.plotting import plot_fit
 

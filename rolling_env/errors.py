@@ -55,6 +55,14 @@ class SectionError(GeometryError):
     """A cross-section cannot be fitted (not star-shaped about its centre, too few points)."""
 
 
+class SurfaceError(GeometryError):
+    """An unusable surface: non-finite coefficients or a radius that is not positive."""
+
+
+class SurfaceFileError(GeometryError):
+    """A fitted-surface .npz that is unreadable or inconsistent (the cache refits it)."""
+
+
 # --- kinematics ----------------------------------------------------------------------
 
 
@@ -91,5 +99,7 @@ __all__ = [
     "SectionError",
     "SingularityError",
     "SkeletonError",
+    "SurfaceError",
+    "SurfaceFileError",
     "UnknownObjectError",
 ]

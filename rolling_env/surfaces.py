@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rolling_env.errors import GeometryError
+from rolling_env.errors import GeometryError, SurfaceError
 
 FloatArray = NDArray[np.float64]
 
@@ -68,8 +68,7 @@ class FourierSurface:
                 "coefficients must have shape (4, K, 2n + 1) with K = len(breaks) - 1 = "
                 f"{n_intervals}, got {coefficients.shape}"
             )
-        if not (np.all(np.isfinite(breaks)) and np.all(np.isfinite(coefficients))):
-            raise GeometryError("breaks and coefficients must be finite")
+        _require_finite(breaks, coefficients)
         if not (np.isfinite(alpha) and alpha > 0):
             raise GeometryError(f"alpha must be a positive length in metres, got {alpha!r}")
         v_min, v_max = (float(v) for v in v_range)
@@ -81,6 +80,7 @@ class FourierSurface:
         self.v_range: tuple[float, float] = (v_min, v_max)
         self.n_harmonics: int = (coefficients.shape[2] - 1) // 2
         self._orders = np.arange(1, self.n_harmonics + 1, dtype=np.float64)
+        _require_positive_radius(self)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -222,3 +222,80 @@ def _fourier_series(
     r_u = np.sum(orders * (a * cos_iu - b * sin_iu), axis=-1)
     r_uu = -np.sum(orders**2 * (a * sin_iu + b * cos_iu), axis=-1)
     return r, r_u, r_uu
+
+
+# ---------------------------------------------------------------------- validation
+RADIUS_CHECK_MIN_V = 257
+"""Fewest v samples of the construction-time radius check (at least 8 per cubic interval)."""
+RADIUS_CHECK_MIN_U = 64
+"""Fewest u samples of the radius check (at least 8 per harmonic order)."""
+
+
+def _require_finite(breaks: FloatArray, coefficients: FloatArray) -> None:
+    """Raise :class:`SurfaceError` naming the first non-finite break or coefficient."""
+    for name, values in (("breaks", breaks), ("coefficients", coefficients)):
+        bad = np.argwhere(~np.isfinite(values))
+        if bad.size:
+            index = tuple(int(i) for i in bad[0])
+            raise SurfaceError(
+                f"{name} must be finite, got {name}[{', '.join(map(str, index))}] = "
+                f"{float(values[index])} ({bad.shape[0]} non-finite value(s))"
+            )
+
+
+def radius_check_grid(surface: FourierSurface) -> tuple[FloatArray, FloatArray]:
+    """The (u, v) sample grid on which construction checks ``R > 0``.
+
+    ``v`` spans ``v_range`` with at least 8 samples per cubic interval plus the break points
+    inside it; ``u`` spans [-pi, pi) with at least 8 samples per harmonic order, so a
+    section's dip between samples is far narrower than its own features.
+
+    :return: ``u`` (n_u,) and ``v`` (n_v,) in radians.
+    """
+    v_min, v_max = surface.v_range
+    n_intervals = surface.breaks.size - 1
+    v = np.linspace(v_min, v_max, max(RADIUS_CHECK_MIN_V, 8 * n_intervals + 1))
+    inside = surface.breaks[(surface.breaks > v_min) & (surface.breaks < v_max)]
+    v = np.union1d(v, inside)
+    n_u = max(RADIUS_CHECK_MIN_U, 8 * surface.n_harmonics)
+    return np.linspace(-np.pi, np.pi, n_u, endpoint=False), v
+
+
+def radius_extremes(surface: FourierSurface) -> tuple[float, float, float, float]:
+    """Smallest and largest ``R`` on :func:`radius_check_grid`, and where the smallest is.
+
+    One matrix product ``(n_v x (2n + 1)) @ ((2n + 1) x n_u)`` of the coefficient table with
+    the ``[1, sin(i u), cos(i u)]`` basis (the series of :func:`_fourier_series`): well under
+    a millisecond for a fitted surface, so it can run at every construction.
+
+    :return: ``(r_min, r_max, u_min, v_min)``: metres, metres, and the (u, v) of ``r_min``
+        in radians.
+    """
+    u, v = radius_check_grid(surface)
+    phase = np.outer(surface._orders, u)  # (n, n_u)
+    basis = np.concatenate([np.ones((1, u.size)), np.sin(phase), np.cos(phase)])
+    radius = surface.fourier_coefficients(v) @ basis  # (n_v, n_u), metres
+    i, j = np.unravel_index(int(np.argmin(radius)), radius.shape)
+    return float(radius[i, j]), float(np.max(radius)), float(u[j]), float(v[i])
+
+
+def _require_positive_radius(surface: FourierSurface) -> None:
+    """Raise :class:`SurfaceError` unless ``R(u, v) > 0`` on :func:`radius_check_grid`.
+
+    A zero or negative radius inside ``v_range`` leaves the contact frame undefined (NaN
+    normals and kinematics), so such a surface is refused where it is built.
+    """
+    r_min, r_max, u_min, v_min = radius_extremes(surface)
+    if r_min > 0.0:
+        return
+    if r_max > 0.0:
+        problem = f"the section radius crosses zero (from {r_max:.6g} m to {r_min:.6g} m)"
+    else:
+        problem = f"the section radius is not positive (largest {r_max:.6g} m)"
+    u, v = radius_check_grid(surface)
+    raise SurfaceError(
+        f"{problem}: R = {r_min:.6g} m at u = {u_min:.4f} rad, v = {v_min:.4f} rad "
+        f"(checked on a {v.size} x {u.size} (v, u) grid over v_range "
+        f"[{surface.v_range[0]:.4f}, {surface.v_range[1]:.4f}]); the radius must be positive "
+        "over v_range"
+    )

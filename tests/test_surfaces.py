@@ -3,12 +3,14 @@ differences and closed forms."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rolling_env.errors import GeometryError
+from rolling_env.errors import GeometryError, SurfaceError
 from rolling_env.surfaces import FourierSurface
 
 
@@ -137,3 +139,51 @@ def test_invalid_derivative_order() -> None:
     surface = FourierSurface.cylinder(0.01)
     with pytest.raises(GeometryError, match="du must be"):
         surface.radius(0.0, 1.0, du=3)
+
+
+# ------------------------------------------------- construction-time validation (issue 16)
+def test_non_positive_radius_is_refused_with_the_value() -> None:
+    with pytest.raises(SurfaceError, match=r"not positive.*R = -0\.01 m"):
+        FourierSurface.cylinder(-0.01)
+    with pytest.raises(SurfaceError, match="R = 0 m"):
+        FourierSurface.extrusion(0.0)
+    assert issubclass(SurfaceError, GeometryError)
+
+
+def test_a_section_whose_radius_crosses_zero_is_refused_where_it_does() -> None:
+    with pytest.raises(SurfaceError, match="crosses zero") as caught:
+        FourierSurface.extrusion(0.01, b=[-0.012], length=0.1)  # R(0) = -2 mm, R(pi) = 22 mm
+    message = str(caught.value)
+    assert "R = -0.002 m" in message and "u = 0.0000 rad" in message
+    assert "np.float64" not in message
+
+
+def _dipping_surface(v_range: tuple[float, float]) -> FourierSurface:
+    """R = a0(v) + a1 sin u with a0 = 0.02 - 0.002 v^3: negative only past v ~ 2.13."""
+    coefficients = np.zeros((4, 1, 3))
+    coefficients[0, 0, 0] = -0.002
+    coefficients[3, 0, 0] = 0.02
+    coefficients[3, 0, 1] = 0.001  # a1: an off-centre section, R = a0 + a1 sin u
+    return FourierSurface([0.0, np.pi], coefficients, alpha=0.05, v_range=v_range)
+
+
+def test_radius_is_checked_only_over_v_range_and_located_by_the_true_radius() -> None:
+    inside = _dipping_surface((0.1, 2.0))  # a0 > 0.0037 there: accepted
+    u = np.linspace(-np.pi, np.pi, 721)
+    v = np.linspace(0.1, 2.0, 400)
+    assert inside.radius(u[None, :], v[:, None]).min() > 0.0  # independent dense check
+    with pytest.raises(SurfaceError, match="crosses zero") as caught:
+        _dipping_surface((0.1, 3.0))
+    found = {k: float(x) for k, x in re.findall(r"(u|v) = (-?[\d.]+) rad", str(caught.value))}
+    # The reported place has a negative radius by FourierSurface.radius itself ...
+    assert _dipping_surface((0.1, 2.0)).radius(found["u"], found["v"]) < 0.0
+    # ... and is the minimum: v_max and the bottom of the sine (u = -pi/2).
+    assert found["v"] == pytest.approx(3.0)
+    assert found["u"] == pytest.approx(-np.pi / 2, abs=0.05)
+
+
+def test_non_finite_coefficients_are_named_with_their_index() -> None:
+    coefficients = FourierSurface.extrusion(0.02, a=[0.001]).coefficients.copy()
+    coefficients[2, 0, 1] = np.inf
+    with pytest.raises(SurfaceError, match=r"coefficients\[2, 0, 1\] = inf"):
+        FourierSurface([0.0, np.pi], coefficients, alpha=0.05)

@@ -34,7 +34,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.envs.registration import BUILTIN_OBJECTS
 from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task, get_task, sphere_point
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.surfaces import FourierSurface
@@ -82,12 +81,16 @@ _METRICS: weakref.WeakKeyDictionary[FourierSurface, ObjectMetric] = weakref.Weak
 
 
 def _memo_key(obj: str | os.PathLike[str]) -> tuple[Any, ...] | None:
+    from rolling_env.geometry.names import builtin_name
+
+    # Built-in names win over same-named files in the working directory: test them first.
+    name = builtin_name(obj)
+    if name is not None:
+        return ("builtin", name)
     path = os.fspath(obj)
     if os.path.isfile(path):
         stat = os.stat(path)
         return ("file", os.path.abspath(path), stat.st_mtime_ns, stat.st_size)
-    if isinstance(obj, str) and obj.lower() in BUILTIN_OBJECTS:
-        return ("builtin", obj.lower())
     return None
 
 

@@ -1,36 +1,53 @@
-"""On-disk cache of fitted surfaces, keyed by a hash of the input and the options.
+"""On-disk cache of fitted surfaces, keyed by a hash of the fitted points and the options.
 
 The cache directory is, in order: the ``cache_dir`` argument, the environment variable
 ``ROLLING_ENV_CACHE_DIR``, or the user cache directory (``$XDG_CACHE_HOME/rolling_env``,
 ``~/.cache/rolling_env`` on Linux, ``~/Library/Caches/rolling_env`` on macOS,
 ``%LOCALAPPDATA%\\rolling_env\\Cache`` on Windows). Entries are ``<sha256>.npz`` files
 written atomically; delete the directory to clear the cache.
+
+The key is the SHA-256 of the points that are fitted (after loading, so a built-in name,
+its file, and the array of :func:`load_points` all share one entry), the complete fit
+options and :data:`ALGORITHM_VERSION`. An entry that cannot be read or fails the checks of
+:meth:`FittedSurface.load` is refitted and replaced, with a :class:`CacheWarning` naming
+the file; a directory that cannot be written gives one :class:`CacheWarning` per process
+and fitting goes on without storing.
 """
 
 from __future__ import annotations
 
-import contextlib
+import dataclasses
 import hashlib
-import inspect
 import json
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import GeometryError
 from rolling_env.geometry.fit import fit_options, fit_surface
 from rolling_env.geometry.fitted_surface import FORMAT_VERSION, FittedSurface
-from rolling_env.geometry.io import LOAD_OPTIONS, is_builtin, load_points
+from rolling_env.geometry.io import BUILTIN_OPTIONS, LOAD_OPTIONS, _check_options, load_points
+from rolling_env.geometry.names import builtin_name
 from rolling_env.geometry.objects import builtin_object
 
 ALGORITHM_VERSION = "geometry-2"
-"""Bumped whenever the pipeline's output changes, so stale cache entries are not reused."""
+"""Version of the fitting code, part of every cache key: bump it whenever the pipeline's
+output changes, so entries written by older fitting code are refitted, not reused."""
 
 CACHE_ENV_VAR = "ROLLING_ENV_CACHE_DIR"
+
+
+class CacheWarning(UserWarning):
+    """A cache entry was unusable and is refitted, or the cache directory is not writable."""
+
+
+_UNWRITABLE_WARNED: set[str] = set()
+"""Cache directories already reported as not writable in this process (warned once)."""
 
 
 def default_cache_dir() -> Path:
@@ -46,14 +63,41 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "rolling_env"
 
 
-def cache_key(kind: str, content: bytes, options: dict[str, Any]) -> str:
-    """SHA-256 over the input's bytes, the options and the algorithm/format versions."""
+def cache_key(points: NDArray[np.float64], options: dict[str, Any]) -> str:
+    """SHA-256 over the points' shape and bytes, the fit options and the code versions.
+
+    :param points: the (N, 3) float64 C-contiguous cloud that is fitted (metres).
+    :param options: the complete fit options (:func:`~rolling_env.geometry.fit.fit_options`).
+    """
     digest = hashlib.sha256()
-    header = {"kind": kind, "algorithm": ALGORITHM_VERSION, "format": FORMAT_VERSION}
+    header = {"algorithm": ALGORITHM_VERSION, "format": FORMAT_VERSION, "shape": points.shape}
     digest.update(json.dumps(header, sort_keys=True).encode())
     digest.update(json.dumps(options, sort_keys=True, default=repr).encode())
-    digest.update(content)
+    digest.update(points.tobytes())
     return digest.hexdigest()
+
+
+def input_points(
+    obj: str | os.PathLike[str] | ArrayLike, **load_options: Any
+) -> tuple[NDArray[np.float64], str]:
+    """The cloud to fit for an ``object`` argument, and its label for the fit report.
+
+    Built-in names win over same-named files (see :mod:`rolling_env.geometry.names`).
+
+    :param obj: a built-in name, a path accepted by :func:`load_points` or an (N, 3) array.
+    :param load_options: :data:`~rolling_env.geometry.io.LOAD_OPTIONS`.
+    :return: points (N, 3) float64 C-contiguous (metres) and ``"carrot"``, the path or
+        ``"array"``.
+    """
+    name = builtin_name(obj)
+    if name is not None:
+        _check_options(load_options, BUILTIN_OPTIONS, "a built-in object")
+        points, label = builtin_object(name, **load_options).points, name
+    elif isinstance(obj, str | os.PathLike):
+        points, label = load_points(obj, **load_options), os.fspath(obj)
+    else:
+        points, label = np.asarray(obj, dtype=np.float64), "array"
+    return np.ascontiguousarray(points, dtype=np.float64), label
 
 
 def resolve_surface(
@@ -65,60 +109,61 @@ def resolve_surface(
     """A :class:`FittedSurface` for a built-in name, a file, a point array or a surface.
 
     Fits go through the on-disk cache: the first call fits and stores, later calls with
-    the same input and options load the stored surface in milliseconds.
+    the same points and options load the stored surface in milliseconds, whichever way
+    the points were given (``"carrot"``, ``rolling-env fit carrot``, ``gym.make(...,
+    object="carrot")`` or ``load_points("carrot")`` all hit one entry).
 
-    :param obj: ``"carrot"``, ``"banana"``, ``"egg"``, a path accepted by
+    :param obj: ``"carrot"``, ``"banana"``, ``"egg"`` (these names win over a same-named
+        file in the working directory: write ``./carrot`` for the file), a path accepted by
         :func:`load_points`, an (N, 3) array (metres) or a :class:`FittedSurface`
         (returned unchanged).
     :param cache_dir: cache directory (default: see :func:`default_cache_dir`).
     :param use_cache: read and write the cache (False: always fit, store nothing).
     :param options: loading options (:data:`~rolling_env.geometry.io.LOAD_OPTIONS`) and fit
         options (:data:`~rolling_env.geometry.fit.DEFAULT_OPTIONS`, ``progress``).
+    :raises GeometryError: (subclasses) for an unusable input or option; never for a bad
+        cache entry, which is refitted with a :class:`CacheWarning`.
     """
     if isinstance(obj, FittedSurface):
         return obj
     load_opts = {k: v for k, v in options.items() if k in LOAD_OPTIONS}
     fit_opts = {k: v for k, v in options.items() if k not in LOAD_OPTIONS}
     progress = fit_opts.pop("progress", False)
-    keyed_options = {"load": load_opts, "fit": fit_options(**fit_opts)}
-    points = None
-    if isinstance(obj, str | os.PathLike) and is_builtin(obj):
-        name = str(obj).lower()
-        # The built-in generator is deterministic: key on its arguments, not its output.
-        defaults = {
-            k: p.default
-            for k, p in inspect.signature(builtin_object).parameters.items()
-            if k != "name"
-        }
-        keyed_options["load"] = {**defaults, **load_opts}
-        key = cache_key(f"builtin:{name}", b"", keyed_options)
-        source = name
-    elif isinstance(obj, str | os.PathLike):
-        path = Path(obj)
-        if path.is_file():
-            content = path.read_bytes()
-        else:
-            load_points(obj, **load_opts)  # raises the specific error
-            raise GeometryError(f"cannot read {str(obj)!r}")  # pragma: no cover
-        key = cache_key(f"file{path.suffix.lower()}", content, keyed_options)
-        source = str(path)
-    else:
-        points = np.ascontiguousarray(np.asarray(obj, dtype=np.float64))
-        key = cache_key("array", points.tobytes() + str(points.shape).encode(), keyed_options)
-        source = "array"
+    points, source = input_points(obj, **load_opts)
+    source = str(fit_opts.pop("source", source))
+    if not use_cache:
+        return fit_surface(points, source=source, progress=progress, **fit_opts)
 
     directory = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
-    entry = directory / f"{key}.npz"
-    if use_cache and entry.is_file():
+    entry = directory / f"{cache_key(points, fit_options(**fit_opts))}.npz"
+    if entry.is_file():
         try:
-            return FittedSurface.load(entry)
-        except GeometryError:
-            pass  # a stale or corrupt entry is refitted and overwritten
-    if points is None:
-        points = load_points(obj, **load_opts)  # type: ignore[arg-type]
+            surface = FittedSurface.load(entry)
+        except GeometryError as exc:
+            cause = str(exc) if str(entry) in str(exc) else f"{str(entry)!r}: {exc}"
+            warnings.warn(
+                f"refitting {source}: unusable cache entry {cause}", CacheWarning, stacklevel=2
+            )
+        else:
+            surface.report = dataclasses.replace(surface.report, source=source)
+            return surface
     surface = fit_surface(points, source=source, progress=progress, **fit_opts)
-    if use_cache:
-        # A read-only cache directory must not make fitting fail.
-        with contextlib.suppress(OSError):
-            surface.save(entry)
+    _store(surface, entry)
     return surface
+
+
+def _store(surface: FittedSurface, entry: Path) -> None:
+    """Save ``surface`` at ``entry``; a directory that cannot be written warns once."""
+    try:
+        surface.save(entry)
+    except OSError as exc:
+        directory = str(entry.parent)
+        if directory not in _UNWRITABLE_WARNED:
+            _UNWRITABLE_WARNED.add(directory)
+            warnings.warn(
+                f"cannot write the surface cache in {directory!r} ({exc}); surfaces are fitted "
+                f"afresh in every process until it is writable (or set {CACHE_ENV_VAR} to a "
+                "writable directory)",
+                CacheWarning,
+                stacklevel=3,
+            )

@@ -110,8 +110,13 @@ def test_distance_kernel_matches_numpy_reference(task: str) -> None:
 
 def _cardioid() -> FourierSurface:
     """R = 0.01 (1 - cos u): R = R_u = 0 exactly at u = 0, so S1 = D = 0 and the kinematics
-    are not finite there (a degenerate section, used to provoke a failing row)."""
-    return FourierSurface.extrusion(0.01, b=[-0.01], length=0.1)
+    are not finite there (a degenerate section, used to provoke a failing row).
+
+    The constructor refuses a radius that is not positive, so the degenerate b_1 is written
+    into a valid surface's table afterwards: the kinematics must still fail cleanly."""
+    surface = FourierSurface.extrusion(0.01, b=[-0.009], length=0.1)
+    surface.coefficients[3, 0, 2] = -0.01  # [a_0, a_1, b_1]: b_1
+    return surface
 
 
 @pytest.mark.parametrize("compiled", [True, False])

@@ -1,13 +1,21 @@
-"""File loading, the on-disk cache and resolve_surface."""
+"""File loading, the on-disk cache and resolve_surface, including their faults (issue 16):
+corrupt or crafted entries, full or unwritable cache directories, one key per input, and
+built-in names against same-named paths."""
 
 from __future__ import annotations
+
+import errno
+import json
+import os
+import warnings
 
 import numpy as np
 import pytest
 
 import rolling_env.geometry.cache as cache_module
+from rolling_env.errors import PointCloudFileError, SurfaceFileError
 from rolling_env.geometry import FittedSurface, load_points, resolve_surface
-from rolling_env.geometry.cache import CACHE_ENV_VAR, default_cache_dir
+from rolling_env.geometry.cache import CACHE_ENV_VAR, CacheWarning, default_cache_dir, input_points
 from rolling_env.geometry.objects import builtin_object
 
 o3d = pytest.importorskip("open3d")
@@ -77,7 +85,8 @@ def test_cache_dir_from_environment_and_corrupt_entries(tmp_path, monkeypatch):
     surface = resolve_surface("egg", **SMALL)
     (entry,) = (tmp_path / "env-cache").glob("*.npz")
     entry.write_bytes(b"corrupt")
-    again = resolve_surface("egg", **SMALL)  # refitted and rewritten
+    with pytest.warns(CacheWarning, match="unusable cache entry"):
+        again = resolve_surface("egg", **SMALL)  # refitted and rewritten
     np.testing.assert_allclose(again.coefficients, surface.coefficients)
     assert FittedSurface.load(entry).v_range == surface.v_range
 
@@ -89,6 +98,297 @@ def test_resolve_files_and_arrays(tmp_path, egg, monkeypatch):
     from_array = resolve_surface(egg.points, cache_dir=tmp_path / "c")
     np.testing.assert_allclose(from_file.coefficients, from_array.coefficients)
     assert from_file.report.source == str(path)
-    assert len(list((tmp_path / "c").glob("*.npz"))) == 2
+    assert len(list((tmp_path / "c").glob("*.npz"))) == 1  # the same points: one entry
     monkeypatch.setattr(cache_module, "fit_surface", None)
     resolve_surface(path, cache_dir=tmp_path / "c")  # cached: fit_surface is not called
+
+
+# --------------------------------------------------------------- faults (issue 16)
+
+
+@pytest.fixture(scope="module")
+def stored_egg(tmp_path_factory):
+    """A small egg fit and the bytes of its cache entry (fitted once for the module)."""
+    directory = tmp_path_factory.mktemp("egg-cache")
+    surface = resolve_surface("egg", cache_dir=directory, **SMALL)
+    (entry,) = directory.glob("*.npz")
+    return surface, entry.name, entry.read_bytes()
+
+
+def _members(raw: bytes, tmp_path) -> dict[str, np.ndarray]:
+    scratch = tmp_path / "scratch.npz"
+    scratch.write_bytes(raw)
+    with np.load(scratch) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _crafted(members: dict[str, np.ndarray], change: str) -> dict[str, np.ndarray]:
+    """``members`` with one inconsistency of kind ``change``."""
+    members = dict(members)
+    report = json.loads(str(members["report"]))
+    if change == "negated coefficients":
+        members["coefficients"] = -members["coefficients"]
+    elif change == "coefficients x 1000":
+        members["coefficients"] = 1000.0 * members["coefficients"]
+    elif change == "nan coefficient":
+        members["coefficients"] = members["coefficients"].copy()
+        members["coefficients"][1, 2, 0] = np.nan
+    elif change == "radius crosses zero":
+        members["coefficients"] = members["coefficients"].copy()
+        members["coefficients"][3, :, 1] = 3.0 * members["coefficients"][3, :, 0]
+    elif change == "alpha x 2":
+        members["alpha"] = 2.0 * members["alpha"]
+    elif change == "report: unexpected key":
+        report["colour"] = "orange"
+    elif change == "report: string for a number":
+        report["n_used"] = "many"
+    elif change == "report: list for a dict":
+        report["n_removed"] = [1, 2]
+    elif change == "report: not JSON":
+        members["report"] = np.array("{not json")
+    elif change == "report: short per-slice list":
+        report["slice_n"] = report["slice_n"][:-1]
+    elif change == "extra member":
+        members["payload"] = np.zeros(3)
+    elif change == "missing member":
+        del members["curve_normals"]
+    elif change == "curve positions as text":
+        members["curve_positions"] = np.array(["x"] * 3)
+    else:  # pragma: no cover
+        raise AssertionError(change)
+    if change.startswith("report:") and change != "report: not JSON":
+        members["report"] = np.array(json.dumps(report))
+    return members
+
+
+CORRUPTIONS = ["truncated", "0-byte", "flipped byte", "not a zip"]
+INCONSISTENCIES = [
+    "negated coefficients",
+    "coefficients x 1000",
+    "nan coefficient",
+    "radius crosses zero",
+    "alpha x 2",
+    "report: unexpected key",
+    "report: string for a number",
+    "report: list for a dict",
+    "report: not JSON",
+    "report: short per-slice list",
+    "extra member",
+    "missing member",
+    "curve positions as text",
+]
+
+
+@pytest.mark.parametrize("fault", CORRUPTIONS + INCONSISTENCIES)
+def test_a_bad_cache_entry_is_refitted_with_a_warning_naming_the_file(
+    tmp_path, monkeypatch, stored_egg, fault
+):
+    surface, name, raw = stored_egg
+    entry = tmp_path / name
+    if fault == "truncated":
+        entry.write_bytes(raw[: len(raw) // 2])
+    elif fault == "0-byte":
+        entry.write_bytes(b"")
+    elif fault == "flipped byte":
+        flipped = bytearray(raw)
+        flipped[raw.find(surface.coefficients.tobytes()[:32]) + 5] ^= 0x01  # inside the data
+        entry.write_bytes(bytes(flipped))
+    elif fault == "not a zip":
+        entry.write_bytes(os.urandom(2000))
+    else:
+        np.savez(entry, **_crafted(_members(raw, tmp_path), fault))
+    with pytest.raises(SurfaceFileError, match=str(entry)):
+        FittedSurface.load(entry)
+    fits = []
+
+    def counting_fit(points, **options):
+        fits.append(options)
+        return surface
+
+    monkeypatch.setattr(cache_module, "fit_surface", counting_fit)
+    with pytest.warns(CacheWarning, match="unusable cache entry") as caught:
+        again = resolve_surface("egg", cache_dir=tmp_path, **SMALL)
+    assert str(entry) in str(caught[0].message)
+    assert len(fits) == 1 and again is surface
+    # The refit replaced the entry: it loads again, equal to the fit, without a warning.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        reloaded = resolve_surface("egg", cache_dir=tmp_path, **SMALL)
+    np.testing.assert_array_equal(reloaded.coefficients, surface.coefficients)
+    assert len(fits) == 1
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "scratch.npz") == [name]
+
+
+def test_every_flipped_byte_is_caught_or_harmless(tmp_path, stored_egg):
+    """One byte flipped anywhere (about 200 places): refused, or the very same surface."""
+    surface, _, raw = stored_egg
+    entry = tmp_path / "entry.npz"
+    refused = 0
+    for offset in np.linspace(0, len(raw) - 1, 200).astype(int):
+        flipped = bytearray(raw)
+        flipped[offset] ^= 0xFF
+        entry.write_bytes(bytes(flipped))
+        try:
+            loaded = FittedSurface.load(entry)
+        except SurfaceFileError:
+            refused += 1
+            continue
+        np.testing.assert_array_equal(loaded.coefficients, surface.coefficients)
+        np.testing.assert_array_equal(loaded.curve.positions, surface.curve.positions)
+        assert loaded.report == surface.report, offset
+    assert refused >= 190  # only zip metadata (times, flags) may be flipped harmlessly
+
+
+def test_a_clean_entry_loads_without_warning_and_keeps_every_report_field(tmp_path, stored_egg):
+    surface, name, raw = stored_egg
+    (tmp_path / name).write_bytes(raw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = FittedSurface.load(tmp_path / name)
+    assert loaded.report == surface.report
+
+
+def _disk_full_savez(calls):
+    real_savez = np.savez
+
+    def savez(file, *args, **kwargs):
+        calls.append(file)
+        file.write(b"PK\x03\x04 partial")  # some bytes reach the disk, then it is full
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    return savez, real_savez
+
+
+def test_full_disk_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypatch, stored_egg):
+    surface, name, raw = stored_egg
+    entry = tmp_path / name
+    entry.write_bytes(raw)
+    calls: list = []
+    savez, _ = _disk_full_savez(calls)
+    monkeypatch.setattr(np, "savez", savez)
+    with pytest.raises(OSError, match="No space left") as caught:
+        surface.save(entry)
+    assert caught.value.errno == errno.ENOSPC and calls
+    assert [p.name for p in tmp_path.iterdir()] == [name]  # no *.tmp* left behind
+    assert entry.read_bytes() == raw  # the previous entry is intact
+
+
+def test_full_cache_dir_warns_once_and_still_fits(tmp_path, monkeypatch, stored_egg):
+    surface, _, _ = stored_egg
+    calls: list = []
+    savez, _ = _disk_full_savez(calls)
+    monkeypatch.setattr(np, "savez", savez)
+    monkeypatch.setattr(cache_module, "fit_surface", lambda points, **options: surface)
+    monkeypatch.setattr(cache_module, "_UNWRITABLE_WARNED", set())
+    cache = tmp_path / "full"
+    with pytest.warns(CacheWarning, match="cannot write the surface cache") as caught:
+        assert resolve_surface("egg", cache_dir=cache, **SMALL) is surface
+        assert resolve_surface("banana", cache_dir=cache, **SMALL) is surface
+    assert len(caught) == 1 and str(cache) in str(caught[0].message)
+    assert "No space left" in str(caught[0].message)
+    assert len(calls) == 2 and list(cache.iterdir()) == []
+
+
+def test_unwritable_cache_dir_warns_once_then_works_without_caching(
+    tmp_path, monkeypatch, stored_egg
+):
+    """A cache directory that cannot be created (its parent is a file; root ignores chmod)."""
+    surface, _, _ = stored_egg
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("x")
+    monkeypatch.setattr(cache_module, "_UNWRITABLE_WARNED", set())
+    fits = []
+    monkeypatch.setattr(
+        cache_module, "fit_surface", lambda points, **options: fits.append(1) or surface
+    )
+    with pytest.warns(CacheWarning, match="cannot write") as caught:
+        for _ in range(3):
+            assert resolve_surface("egg", cache_dir=blocker / "cache", **SMALL) is surface
+    assert len(caught) == 1 and str(blocker / "cache") in str(caught[0].message)
+    assert len(fits) == 3
+    assert blocker.read_text() == "x"
+
+
+@pytest.fixture(scope="module")
+def default_egg_cache(tmp_path_factory):
+    """A cache holding the egg as ``rolling-env fit egg`` stores it (default options)."""
+    from rolling_env.__main__ import main
+
+    directory = tmp_path_factory.mktemp("cli-cache")
+    assert main(["fit", "egg", "--json", "--cache-dir", str(directory)]) == 0
+    return directory
+
+
+def _refuse_fitting(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("this entry point must reuse the cached fit")
+
+    monkeypatch.setattr(cache_module, "fit_surface", refuse)
+
+
+def test_one_cache_entry_whichever_entry_point(tmp_path, monkeypatch, default_egg_cache, egg):
+    """CLI ``fit``, ``gym.make``, ``resolve_surface`` and ``load_points`` + the cache share keys."""
+    gym = pytest.importorskip("gymnasium")
+    import rolling_env.envs.core as env_core
+    from rolling_env.__main__ import main
+
+    cloud = tmp_path / "egg.ply"
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(egg.points))
+    assert o3d.io.write_point_cloud(str(cloud), pc)
+    cache = tmp_path / "cache"
+    # The CLI passes --n-points and --seed for files; gym.make passes nothing.
+    assert main(["fit", str(cloud), "--json", "--cache-dir", str(cache)]) == 0
+    capture = list(cache.glob("*.npz"))
+    assert len(capture) == 1
+
+    _refuse_fitting(monkeypatch)
+    monkeypatch.setattr(env_core, "_SURFACES", {})
+    resolve_surface(cloud, cache_dir=cache)
+    resolve_surface(str(cloud), cache_dir=cache)
+    resolve_surface(load_points(cloud), cache_dir=cache)
+    monkeypatch.setenv(CACHE_ENV_VAR, str(cache))
+    gym.make("RollingContact-v0", object=str(cloud)).close()
+    assert list(cache.glob("*.npz")) == capture
+
+    # Built-in: `rolling-env fit egg` stored it; the other entry points reuse it.
+    monkeypatch.setenv(CACHE_ENV_VAR, str(default_egg_cache))
+    gym.make("RollingContact-Egg-v0").close()
+    resolve_surface("Egg")
+    from_points = resolve_surface(load_points("egg"))
+    assert from_points.report.source == "array"  # the label follows the caller
+    assert len(list(default_egg_cache.glob("*.npz"))) == 1
+
+
+@pytest.mark.parametrize("kind", ["file", "folder"])
+def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, default_egg_cache, kind):
+    """A file or folder named ``egg`` in the working directory does not hide the built-in."""
+    gym = pytest.importorskip("gymnasium")
+    import rolling_env.envs.core as env_core
+    from rolling_env.__main__ import main
+
+    if kind == "file":
+        (tmp_path / "egg").write_bytes(b"\x00garbage")
+    else:
+        (tmp_path / "egg").mkdir()
+        (tmp_path / "egg" / "scan.npy").write_bytes(b"")
+    before = sorted((p.name, p.stat().st_size) for p in tmp_path.rglob("*"))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv(CACHE_ENV_VAR, str(default_egg_cache))
+    monkeypatch.setattr(env_core, "_SURFACES", {})
+    _refuse_fitting(monkeypatch)
+
+    points, label = input_points("egg", n_points=500)
+    np.testing.assert_array_equal(points, builtin_object("egg", n_points=500).points)
+    assert label == "egg"
+    assert resolve_surface("egg").report.source == "egg"
+    env = gym.make("RollingContact-v0", object="egg")
+    assert env.unwrapped.config.object_name == "egg"
+    env.close()
+    assert main(["fit", "egg", "--json"]) == 0
+    # The explicit path means the path, with an error that names it.
+    expected = "not a file" if kind == "folder" else "unsupported file type"
+    for explicit in ("./egg", str(tmp_path / "egg")):
+        with pytest.raises(PointCloudFileError, match=expected) as caught:
+            resolve_surface(explicit)
+        assert "egg" in str(caught.value)
+    assert sorted((p.name, p.stat().st_size) for p in tmp_path.rglob("*")) == before

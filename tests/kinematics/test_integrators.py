@@ -105,7 +105,8 @@ def test_step_at_d_zero_raises_singularity_error_not_nan() -> None:
 
 def test_degenerate_section_raises_singularity_error() -> None:
     """R = R_u = 0 (a section collapsed to a point): an error, not a NaN or ZeroDivisionError."""
-    point = FourierSurface.extrusion(0.0)
+    point = FourierSurface.extrusion(0.01)
+    point.coefficients[3, 0, 0] = 0.0  # after construction, which refuses R = 0
     for backend in ("auto", "numpy"):
         with pytest.raises(SingularityError, match="1 \\+ R_s k_nu = 0"):
             kin.rk4_step(STATE, OMEGA, point, 0.01, 0.01, backend=backend)
