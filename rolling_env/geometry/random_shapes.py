@@ -285,7 +285,8 @@ def random_shape(
     :return: :class:`RandomObject` named ``"random-<seed>"``; ``points`` (M, 3) in metres.
     """
     if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0):
-        raise GeometryError(f"seed must be a non-negative integer, got {seed!r}")
+        shown = seed if isinstance(seed, int | np.integer) else repr(seed)
+        raise GeometryError(f"seed must be a non-negative integer, got {shown}")
     shape_stream, scan_stream = np.random.SeedSequence(int(seed)).spawn(2)
     parameters = draw_shape(np.random.default_rng(shape_stream), distribution)
     name = f"random-{int(seed)}"
