@@ -16,11 +16,13 @@ and fitting goes on without storing.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -152,10 +154,23 @@ def resolve_surface(
     return surface
 
 
+STALE_TEMPORARY_SECONDS = 3600.0
+"""Age after which a temporary file of :meth:`FittedSurface.save` counts as abandoned."""
+
+
 def _store(surface: FittedSurface, entry: Path) -> None:
-    """Save ``surface`` at ``entry``; a directory that cannot be written warns once."""
+    """Save ``surface`` at ``entry``; a directory that cannot be written warns once.
+
+    Also removes temporary files that a killed process left (older than
+    :data:`STALE_TEMPORARY_SECONDS`; younger ones may belong to a save in progress).
+    """
     try:
         surface.save(entry)
+        cutoff = time.time() - STALE_TEMPORARY_SECONDS
+        for leftover in entry.parent.glob(".*.npz.*.tmp"):
+            with contextlib.suppress(OSError):
+                if leftover.stat().st_mtime < cutoff:
+                    leftover.unlink()
     except OSError as exc:
         directory = str(entry.parent)
         if directory not in _UNWRITABLE_WARNED:

@@ -15,7 +15,7 @@ import pytest
 import rolling_env.geometry.cache as cache_module
 from rolling_env.errors import PointCloudFileError, SurfaceFileError
 from rolling_env.geometry import FittedSurface, load_points, resolve_surface
-from rolling_env.geometry.cache import CACHE_ENV_VAR, CacheWarning, default_cache_dir, input_points
+from rolling_env.geometry.cache import CACHE_ENV_VAR, CacheWarning, default_cache_dir
 from rolling_env.geometry.objects import builtin_object
 
 o3d = pytest.importorskip("open3d")
@@ -273,6 +273,20 @@ def test_full_disk_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypa
     assert entry.read_bytes() == raw  # the previous entry is intact
 
 
+def test_temporaries_of_killed_saves_are_cleaned_up(tmp_path, monkeypatch, stored_egg):
+    surface, name, _ = stored_egg
+    old, fresh = tmp_path / f".{name}.abc123.tmp", tmp_path / f".{name}.def456.tmp"
+    old.write_bytes(b"PK partial")
+    fresh.write_bytes(b"PK partial")
+    hours_ago = os.stat(old).st_mtime - 2 * 3600
+    os.utime(old, (hours_ago, hours_ago))
+    monkeypatch.setattr(cache_module, "fit_surface", lambda points, **options: surface)
+    resolve_surface("egg", cache_dir=tmp_path, **SMALL)
+    assert not old.exists()
+    assert fresh.exists()  # may belong to a save in progress in another process
+    assert (tmp_path / name).is_file()
+
+
 def test_full_cache_dir_warns_once_and_still_fits(tmp_path, monkeypatch, stored_egg):
     surface, _, _ = stored_egg
     calls: list = []
@@ -360,35 +374,46 @@ def test_one_cache_entry_whichever_entry_point(tmp_path, monkeypatch, default_eg
 
 
 @pytest.mark.parametrize("kind", ["file", "folder"])
-def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, default_egg_cache, kind):
-    """A file or folder named ``egg`` in the working directory does not hide the built-in."""
+def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, stored_egg, kind):
+    """A file or folder named ``carrot`` in the working directory does not hide the built-in."""
     gym = pytest.importorskip("gymnasium")
     import rolling_env.envs.core as env_core
     from rolling_env.__main__ import main
 
+    work, cache = tmp_path / "work", tmp_path / "cache"
+    work.mkdir()
     if kind == "file":
-        (tmp_path / "egg").write_bytes(b"\x00garbage")
+        (work / "carrot").write_bytes(b"\x00garbage")
     else:
-        (tmp_path / "egg").mkdir()
-        (tmp_path / "egg" / "scan.npy").write_bytes(b"")
-    before = sorted((p.name, p.stat().st_size) for p in tmp_path.rglob("*"))
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv(CACHE_ENV_VAR, str(default_egg_cache))
+        (work / "carrot").mkdir()
+        (work / "carrot" / "scan.npy").write_bytes(b"")
+    before = sorted((str(p), p.stat().st_size) for p in work.rglob("*"))
+    monkeypatch.chdir(work)
+    monkeypatch.setenv(CACHE_ENV_VAR, str(cache))
     monkeypatch.setattr(env_core, "_SURFACES", {})
-    _refuse_fitting(monkeypatch)
+    fitted = []
+    surface, _, _ = stored_egg  # stands in for the carrot's fit, to keep the test fast
 
-    points, label = input_points("egg", n_points=500)
-    np.testing.assert_array_equal(points, builtin_object("egg", n_points=500).points)
-    assert label == "egg"
-    assert resolve_surface("egg").report.source == "egg"
-    env = gym.make("RollingContact-v0", object="egg")
-    assert env.unwrapped.config.object_name == "egg"
+    def recording_fit(points, **options):
+        fitted.append((points, options["source"]))
+        return surface
+
+    monkeypatch.setattr(cache_module, "fit_surface", recording_fit)
+    resolve_surface("carrot")
+    (points, source), *others = fitted
+    np.testing.assert_array_equal(points, builtin_object("carrot").points)
+    assert source == "carrot" and not others
+    # gym.make, the CLI and another letter case reuse that entry: the same built-in points.
+    env = gym.make("RollingContact-v0", object="carrot")
+    assert env.unwrapped.config.object_name == "carrot"
     env.close()
-    assert main(["fit", "egg", "--json"]) == 0
+    assert main(["fit", "carrot", "--json"]) == 0
+    assert resolve_surface("Carrot").report.source == "carrot"
+    assert len(fitted) == 1 and len(list(cache.glob("*.npz"))) == 1
     # The explicit path means the path, with an error that names it.
     expected = "not a file" if kind == "folder" else "unsupported file type"
-    for explicit in ("./egg", str(tmp_path / "egg")):
+    for explicit in ("./carrot", str(work / "carrot")):
         with pytest.raises(PointCloudFileError, match=expected) as caught:
             resolve_surface(explicit)
-        assert "egg" in str(caught.value)
-    assert sorted((p.name, p.stat().st_size) for p in tmp_path.rglob("*")) == before
+        assert "carrot" in str(caught.value)  # io.py shows the path normalised
+    assert sorted((str(p), p.stat().st_size) for p in work.rglob("*")) == before
