@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import GeometryError
+from rolling_env.geometry.cleaning import as_points
 from rolling_env.geometry.fit import fit_options, fit_surface
 from rolling_env.geometry.fitted_surface import FORMAT_VERSION, FittedSurface
 from rolling_env.geometry.io import BUILTIN_OPTIONS, LOAD_OPTIONS, _check_options, load_points
@@ -131,13 +132,17 @@ def resolve_surface(
     load_opts = {k: v for k, v in options.items() if k in LOAD_OPTIONS}
     fit_opts = {k: v for k, v in options.items() if k not in LOAD_OPTIONS}
     progress = fit_opts.pop("progress", False)
+    label = fit_opts.pop("source", None)
+    complete_options = fit_options(**fit_opts)  # bad options fail before any loading
+    if not isinstance(obj, str | os.PathLike):  # a clear error for a malformed array
+        obj = as_points(obj, nonfinite=complete_options["nonfinite"])
     points, source = input_points(obj, **load_opts)
-    source = str(fit_opts.pop("source", source))
+    source = source if label is None else str(label)
     if not use_cache:
         return fit_surface(points, source=source, progress=progress, **fit_opts)
 
     directory = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
-    entry = directory / f"{cache_key(points, fit_options(**fit_opts))}.npz"
+    entry = directory / f"{cache_key(points, complete_options)}.npz"
     if entry.is_file():
         try:
             surface = FittedSurface.load(entry)

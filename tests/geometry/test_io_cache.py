@@ -239,6 +239,19 @@ def test_every_flipped_byte_is_caught_or_harmless(tmp_path, stored_egg):
     assert refused >= 190  # only zip metadata (times, flags) may be flipped harmlessly
 
 
+def test_bad_arrays_and_options_are_named_before_any_fit(tmp_path, monkeypatch):
+    from rolling_env.errors import GeometryError, PointCloudError
+
+    _refuse_fitting(monkeypatch)
+    with pytest.raises(PointCloudError, match="cannot be converted to a float array"):
+        resolve_surface([["a", "b", "c"]], cache_dir=tmp_path)
+    with pytest.raises(PointCloudError, match=r"shape \(N, 3\), got \(4, 2\)"):
+        resolve_surface(np.zeros((4, 2)), cache_dir=tmp_path)
+    with pytest.raises(GeometryError, match=r"unknown fit option.*'n_slice'"):
+        resolve_surface("egg", cache_dir=tmp_path, n_slice=10)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_clean_entry_loads_without_warning_and_keeps_every_report_field(tmp_path, stored_egg):
     surface, name, raw = stored_egg
     (tmp_path / name).write_bytes(raw)
