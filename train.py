@@ -7,7 +7,10 @@ evaluation on every object)::
     python train.py --config configs/quickstart.yaml            # ~2 minutes on 2 cores
     python train.py --config configs/sac.yaml --object egg --total-timesteps 20000 --n-envs 1
     python train.py --config configs/ppo.yaml --object banana --env-kwarg task=contacts
+    python train.py --config configs/ppo.yaml --set hyperparams.learning_rate=3e-4 \
+        env.kwargs.sphere_radius=0.015
     python train.py --resume runs/ppo/carrot/seed0/checkpoints/rl_model_50000_steps.zip
+    python train.py --resume runs/ppo/carrot/seed0          # its latest complete checkpoint
 
 Evaluate a saved model or the scripted controller (JSON + Markdown table, optional video)::
 
@@ -34,31 +37,62 @@ from agents import artifacts  # noqa: E402
 from agents.config import (  # noqa: E402
     BUILTIN_OBJECTS,
     ExperimentConfig,
+    absolute_object,
+    apply_overrides,
+    check_count,
+    check_object,
+    check_seed,
     load_config,
     parse_config,
 )
 from agents.evaluation import write_report  # noqa: E402
 from agents.training import (  # noqa: E402
     EVAL_SEED_OFFSET,
+    TrainingInterrupted,
     evaluate_policy_on_objects,
     evaluation_objects,
     load_trained,
     train,
 )
-from rolling_env.errors import ConfigError, RollingEnvError  # noqa: E402
+from rolling_env.errors import CheckpointError, ConfigError, RollingEnvError  # noqa: E402
 
 
-def with_env_kwargs(config: ExperimentConfig, assignments: Sequence[str]) -> ExperimentConfig:
-    """``config`` with ``KEY=VALUE`` env keyword arguments overridden (values parsed as YAML)."""
+def with_overrides(
+    config: ExperimentConfig, env_kwargs: Sequence[str] = (), settings: Sequence[str] = ()
+) -> ExperimentConfig:
+    """``config`` with ``--env-kwarg KEY=VALUE`` and ``--set SECTION.KEY=VALUE`` applied.
+
+    Values are parsed as YAML and the result is validated like a configuration file; the
+    overrides apply to the resolved configuration (after the ``objects.<name>`` section),
+    so the command line always wins.
+    """
+    assignments = []
+    for assignment in env_kwargs:
+        key, sep, value = assignment.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--env-kwarg expects KEY=VALUE, got {assignment!r}")
+        assignments.append(f"env.kwargs.{key.strip()}={value}")
+    assignments += list(settings)
     if not assignments:
         return config
-    raw = config.to_dict()
-    for assignment in assignments:
-        key, sep, value = assignment.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--env-kwarg expects KEY=VALUE, got {assignment!r}")
-        raw["env"]["kwargs"][key.strip()] = yaml.safe_load(value)
+    raw = apply_overrides(config.to_dict(), assignments)
     return parse_config(raw, name=config.name, source=config.source)
+
+
+def _cli_type(check):
+    """An argparse type from a validator raising ConfigError (argparse then exits 2)."""
+
+    def convert(text: str):
+        try:
+            return check(yaml.safe_load(text) if text.strip() else text)
+        except (ConfigError, yaml.YAMLError) as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return convert
+
+
+_seed = _cli_type(lambda v: check_seed(v, "the seed"))
+_count = _cli_type(lambda v: check_count(v, "the value"))
 
 
 def _train_parser() -> argparse.ArgumentParser:
@@ -73,19 +107,46 @@ def _train_parser() -> argparse.ArgumentParser:
         help=f"object to train on ({', '.join(BUILTIN_OBJECTS)} or a point-cloud file); "
         "default: the one in the config",
     )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--total-timesteps", type=int, default=None, help="override n_timesteps")
-    parser.add_argument("--n-envs", type=int, default=None, help="override n_envs")
+    parser.add_argument(
+        "--seed",
+        type=_seed,
+        default=None,
+        help="0 .. 2**31-1 (default 0; for --resume the checkpoint's seed)",
+    )
+    parser.add_argument(
+        "--total-timesteps", type=_count, default=None, help="override n_timesteps (e.g. 2e5)"
+    )
+    parser.add_argument("--n-envs", type=_count, default=None, help="override n_envs")
     _add_env_kwarg_option(parser)
     parser.add_argument(
+        "--set",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override configuration keys (YAML values, validated like the file), e.g. "
+        "--set hyperparams.learning_rate=3e-4 env.kwargs.sphere_radius=0.015",
+    )
+    parser.add_argument(
         "--run-dir", type=Path, default=None, help="default runs/<cfg>/<obj>/seed<N>"
+    )
+    existing = parser.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the files of an existing run in the run directory",
+    )
+    existing.add_argument(
+        "--new-run-dir",
+        action="store_true",
+        help="if the run directory holds a run, write to <run-dir>-2, -3, ... instead",
     )
     parser.add_argument(
         "--resume",
         type=Path,
         default=None,
-        help="checkpoint .zip to continue from (config taken from its run directory "
-        "unless --config is given)",
+        help="checkpoint .zip to continue from, or a run directory (its latest complete "
+        "checkpoint); the config is taken from its run directory unless --config is given",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--no-final-eval", action="store_true", help="skip the final evaluation")
@@ -125,9 +186,9 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--objects", nargs="+", default=None, help=f"default: {' '.join(BUILTIN_OBJECTS)}"
     )
-    parser.add_argument("--n-episodes", type=int, default=100)
-    parser.add_argument("--n-envs", type=int, default=None, help="parallel evaluation envs")
-    parser.add_argument("--seed", type=int, default=EVAL_SEED_OFFSET, help="evaluation seed")
+    parser.add_argument("--n-episodes", type=_count, default=100)
+    parser.add_argument("--n-envs", type=_count, default=None, help="parallel evaluation envs")
+    parser.add_argument("--seed", type=_seed, default=EVAL_SEED_OFFSET, help="evaluation seed")
     parser.add_argument("--stochastic", action="store_true", help="sample actions")
     parser.add_argument("--output-dir", type=Path, default=None, help="default: next to model")
     parser.add_argument("--stem", default="evaluation", help="output file names <stem>.json/.md")
@@ -137,43 +198,67 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _resume_checkpoint(path: Path) -> Path:
+    """A checkpoint given to --resume: the file itself, or a run directory's latest one."""
+    if path.is_dir():
+        latest = artifacts.latest_checkpoint(path)
+        if latest is None:
+            raise CheckpointError(
+                f"--resume {str(path)!r}: no complete checkpoint in "
+                f"{str(path / artifacts.CHECKPOINT_DIR)!r}"
+            )
+        print(f"resuming from {latest}", flush=True)
+        return latest
+    return path
+
+
 def run_train(argv: Sequence[str]) -> int:
     args = _train_parser().parse_args(argv)
     if args.config is None and args.resume is None:
         _train_parser().error("--config is required (or --resume CHECKPOINT)")
+    object_name = args.object
+    if object_name is not None:  # files keep working from any directory (config.yaml)
+        object_name = absolute_object(check_object(object_name, "--object"))
+    resume = _resume_checkpoint(args.resume) if args.resume is not None else None
     if args.config is not None:
         config = load_config(
             args.config,
-            object_name=args.object,
+            object_name=object_name,
             total_timesteps=args.total_timesteps,
             n_envs=args.n_envs,
         )
     else:
-        raw, config_path = artifacts.read_run_config(args.resume)
+        raw, config_path = artifacts.read_run_config(resume)
         config = parse_config(
             raw,
-            name=config_path.parent.name,
-            object_name=args.object,
+            name=str(raw.get("name", config_path.parent.name))
+            if isinstance(raw, dict)
+            else "config",
+            object_name=object_name,
             total_timesteps=args.total_timesteps,
             n_envs=args.n_envs,
             source=str(config_path),
         )
-    config = with_env_kwargs(config, args.env_kwarg)
-    run_dir = args.run_dir
-    if run_dir is None and args.resume is not None:
-        run_dir = artifacts.run_dir_for(args.resume)
+    config = with_overrides(config, args.env_kwarg, args.set)
+    seed = args.seed
+    if seed is None:
+        meta = artifacts.checkpoint_metadata(resume) if resume is not None else None
+        seed = int(meta["seed"]) if meta and isinstance(meta.get("seed"), int) else 0
     result = train(
         config,
-        seed=args.seed,
-        run_dir=run_dir,
-        resume_from=args.resume,
+        seed=seed,
+        run_dir=args.run_dir,
+        resume_from=resume,
         progress_bar=not args.no_progress,
         verbose=args.verbose,
         final_eval=not args.no_final_eval,
+        overwrite=args.overwrite,
+        new_run_dir=args.new_run_dir,
     )
     print(
         f"trained {config.algo} on {config.object_name or config.env_id} for "
-        f"{result.env_steps} env steps in {result.wall_time_s:.1f} s -> {result.model_path}"
+        f"{result.env_steps} env steps in {result.wall_time_s:.1f} s (run total "
+        f"{result.wall_time_total_s:.1f} s) -> {result.model_path}"
     )
     for name, summary in result.final_eval.items():
         distance = summary.get("final_distance_mean")
@@ -184,6 +269,9 @@ def run_train(argv: Sequence[str]) -> int:
 
 def run_evaluate(argv: Sequence[str]) -> int:
     args = _evaluate_parser().parse_args(argv)
+    artifacts.safe_file_stem(args.stem)  # before any work: outputs never leave --output-dir
+    if args.objects is not None:
+        args.objects = [check_object(name, "--objects entry") for name in args.objects]
     stats_path = None
     if args.model is not None:
         config, make_policy = load_trained(args.model)
@@ -209,7 +297,7 @@ def run_evaluate(argv: Sequence[str]) -> int:
 
             label = "random"
         output_dir = args.output_dir or Path("runs") / "evaluate" / label
-    config = with_env_kwargs(config, args.env_kwarg)
+    config = with_overrides(config, args.env_kwarg)
     objects = args.objects or evaluation_objects(config)
     results = evaluate_policy_on_objects(
         make_policy,
@@ -249,9 +337,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if argv and argv[0] == "train":
             argv = argv[1:]
         return run_train(argv)
+    except TrainingInterrupted as exc:
+        print(str(exc), file=sys.stderr)
+        return exc.exit_code
     except RollingEnvError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("interrupted (nothing was being trained; no files are partial)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,40 +1,148 @@
-"""Where a run keeps its files, and saving a model together with its VecNormalize statistics.
+"""Where a run keeps its files, how they are written (atomically) and found again.
 
 A run directory (default ``runs/<config>/<object>/seed<seed>/``) holds::
 
     config.yaml                      resolved configuration (what evaluate rebuilds the env from)
     final_model.zip                  the trained model
-    final_model_vecnormalize.pkl     its observation statistics (if normalize is on)
-    best_model.zip (+ _vecnormalize) best periodic evaluation
-    checkpoints/rl_model_<N>_steps.zip, rl_model_vecnormalize_<N>_steps.pkl, ...
+    final_model_vecnormalize.json    its observation statistics (if normalize is on), plain JSON
+    final_model_vecnormalize.pkl     the same statistics in SB3's pickle format
+    best_model.zip (+ _vecnormalize.json/.pkl, best_model.json with its score)
+    checkpoints/rl_model_<N>_steps.zip, rl_model_vecnormalize_<N>_steps.json/.pkl,
+        rl_model_replay_buffer_<N>_steps.pkl (off-policy), rl_model_<N>_steps.json (metadata,
+        written last: its presence marks a complete checkpoint)
     evaluations.csv                  periodic evaluation (the learning curve)
     logs/                            SB3 progress.csv and TensorBoard events
-    training_summary.json            env steps, wall time, steps per second
+    training_summary.json            status, env steps, wall time, steps per second
     eval_final.json / eval_final.md  final evaluation on every object
+    .train.lock                      held while a training process writes here
+
+Every artefact is written to a temporary file in the same directory and moved into place
+with :func:`os.replace`, so a full disk or a crash never leaves a partial file under a valid
+name; the previous version of the file stays intact.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
+import math
+import os
 import re
+import shutil
+import socket
+import tempfile
+import time
+import warnings
+import zipfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
+import numpy as np
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from rolling_env.errors import ConfigError
+from rolling_env.errors import (
+    ArtifactWriteError,
+    CheckpointError,
+    ConfigError,
+    RunDirectoryError,
+)
 
 CONFIG_FILE = "config.yaml"
 FINAL_MODEL = "final_model.zip"
 BEST_MODEL = "best_model.zip"
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_PREFIX = "rl_model"
+EVALUATIONS_FILE = "evaluations.csv"
+SUMMARY_FILE = "training_summary.json"
+LOCK_FILE = ".train.lock"
 _CHECKPOINT_PATTERN = re.compile(rf"^{CHECKPOINT_PREFIX}_(\d+)_steps\.zip$")
+#: Files and folders whose presence means a directory already holds (part of) a run.
+RUN_MARKERS = (CONFIG_FILE, FINAL_MODEL, BEST_MODEL, SUMMARY_FILE, EVALUATIONS_FILE, CHECKPOINT_DIR)
+#: Everything ``--overwrite`` removes (only these: a run directory may hold the user's files).
+_RUN_ARTIFACT_GLOBS = (
+    CONFIG_FILE,
+    "final_model*",
+    "best_model*",
+    SUMMARY_FILE,
+    "evaluations*.csv",
+    "eval_final.*",
+    CHECKPOINT_DIR,
+    "logs",
+)
+VECNORMALIZE_FORMAT = "rolling-env-vecnormalize"
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
+# ------------------------------------------------------------------------ atomic writes
+def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
+    """Write ``path`` through ``write(handle)`` on a temporary file, then rename it into place.
+
+    The temporary file lives in the same directory (``os.replace`` is atomic there), is
+    fsynced before the rename and removed on any error, so ``path`` is either its old
+    content or the complete new one.
+
+    :param path: destination file.
+    :param write: called with a binary file handle open for writing.
+    :raises ArtifactWriteError: on any OS error (full disk, permissions), naming the file.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _write_error(path, exc) from exc
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            os.fchmod(handle.fileno(), 0o666 & ~_UMASK)
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _write_error(path, exc) from exc
+        raise
+    return path
+
+
+def _write_error(path: Path, exc: OSError) -> ArtifactWriteError:
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return ArtifactWriteError(
+        f"could not write {str(path)!r}: {reason} (errno {exc.errno}); the previous version "
+        f"of the file, if any, is unchanged"
+    )
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """:func:`atomic_write` of a UTF-8 text."""
+    return atomic_write(path, lambda handle: handle.write(text.encode("utf-8")))
+
+
+def write_json(path: str | Path, payload: Any) -> Path:
+    """Atomically write ``payload`` as indented JSON (NaN/inf refused: not valid JSON)."""
+    return atomic_write_text(path, json.dumps(payload, indent=2, allow_nan=False) + "\n")
+
+
+def read_json(path: str | Path) -> Any:
+    """A JSON file, or :class:`CheckpointError` naming the file if it is unreadable."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CheckpointError(f"{str(path)!r} is not a readable JSON file: {exc}") from exc
+
+
+# ---------------------------------------------------------------------- file names
 def stats_path_for(model_path: str | Path) -> Path:
-    """The VecNormalize statistics file that belongs to a saved model.
+    """The VecNormalize statistics file (SB3 pickle) that belongs to a saved model.
 
     ``final_model.zip`` -> ``final_model_vecnormalize.pkl``; SB3 checkpoints
     ``rl_model_<N>_steps.zip`` -> ``rl_model_vecnormalize_<N>_steps.pkl``.
@@ -48,6 +156,11 @@ def stats_path_for(model_path: str | Path) -> Path:
     return model_path.with_name(name)
 
 
+def stats_json_path_for(stats_path: str | Path) -> Path:
+    """The pickle-free JSON twin of a ``*_vecnormalize*.pkl`` statistics file."""
+    return Path(stats_path).with_suffix(".json")
+
+
 def replay_buffer_path_for(model_path: str | Path) -> Path:
     """The replay buffer saved with an SB3 checkpoint (may not exist)."""
     model_path = Path(model_path)
@@ -57,35 +170,161 @@ def replay_buffer_path_for(model_path: str | Path) -> Path:
     return model_path.with_name(f"{model_path.stem}_replay_buffer.pkl")
 
 
+def metadata_path_for(model_path: str | Path) -> Path:
+    """``<model>.json``: env steps, algorithm, seed, wall time (checkpoints), score (best)."""
+    return Path(model_path).with_suffix(".json")
+
+
+def checkpoint_path(run_dir: str | Path, env_steps: int) -> Path:
+    """``run_dir/checkpoints/rl_model_<env_steps>_steps.zip``."""
+    return Path(run_dir) / CHECKPOINT_DIR / f"{CHECKPOINT_PREFIX}_{int(env_steps)}_steps.zip"
+
+
 def run_dir_for(model_path: str | Path) -> Path:
     """The run directory of a model file (its folder, or the parent of ``checkpoints/``)."""
     folder = Path(model_path).resolve().parent
     return folder.parent if folder.name == CHECKPOINT_DIR else folder
 
 
-def save_model(model: BaseAlgorithm, path: str | Path) -> Path:
-    """Save ``model`` to ``path`` (a .zip) and its VecNormalize statistics next to it."""
+# ------------------------------------------------------------------ VecNormalize stats
+def _rms_to_dict(rms: RunningMeanStd) -> dict[str, Any]:
+    return {
+        "mean": np.asarray(rms.mean, np.float64).tolist(),
+        "var": np.asarray(rms.var, np.float64).tolist(),
+        "count": float(rms.count),
+    }
+
+
+def vecnormalize_to_dict(venv: VecNormalize) -> dict[str, Any]:
+    """Settings and running statistics of a VecNormalize wrapper as plain JSON data."""
+    obs_rms: Any = None
+    if venv.norm_obs:
+        if isinstance(venv.obs_rms, dict):
+            obs_rms = {key: _rms_to_dict(rms) for key, rms in venv.obs_rms.items()}
+        else:
+            obs_rms = _rms_to_dict(venv.obs_rms)
+    return {
+        "format": VECNORMALIZE_FORMAT,
+        "version": 1,
+        "norm_obs": bool(venv.norm_obs),
+        "norm_reward": bool(venv.norm_reward),
+        "clip_obs": float(venv.clip_obs),
+        "clip_reward": float(venv.clip_reward),
+        "gamma": float(venv.gamma),
+        "epsilon": float(venv.epsilon),
+        "norm_obs_keys": list(venv.norm_obs_keys) if venv.norm_obs_keys is not None else None,
+        "obs_rms": obs_rms,
+        "ret_rms": _rms_to_dict(venv.ret_rms),
+    }
+
+
+def _rms_from_dict(data: Any, shape: tuple[int, ...], where: str) -> RunningMeanStd:
+    try:
+        mean = np.asarray(data["mean"], dtype=np.float64)
+        var = np.asarray(data["var"], dtype=np.float64)
+        count = float(data["count"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{where} is malformed: {exc!r}") from exc
+    if mean.shape != shape or var.shape != shape:
+        raise ConfigError(
+            f"the observation statistics {where} have shape {list(mean.shape)} but this env's "
+            f"observations have shape {list(shape)}: they do not fit this env; evaluate the "
+            f"model on the env variant it was trained on (same id, task and slip setting)"
+        )
+    if not (np.isfinite(mean).all() and np.isfinite(var).all() and (var >= 0).all()):
+        raise CheckpointError(f"{where} holds non-finite or negative statistics")
+    if not (math.isfinite(count) and count > 0):
+        raise CheckpointError(f"{where} holds an invalid sample count {count}")
+    rms = RunningMeanStd(shape=shape)
+    rms.mean, rms.var, rms.count = mean, var, count
+    return rms
+
+
+def vecnormalize_from_dict(data: Any, venv: VecEnv, where: str) -> VecNormalize:
+    """Rebuild a VecNormalize around ``venv`` from :func:`vecnormalize_to_dict` data.
+
+    :raises ConfigError: if the statistics do not fit ``venv``'s observations.
+    :raises CheckpointError: if the data is malformed.
+    """
+    if not isinstance(data, dict) or data.get("format") != VECNORMALIZE_FORMAT:
+        raise CheckpointError(f"{where} is not a {VECNORMALIZE_FORMAT} statistics file")
+    try:
+        wrapped = VecNormalize(
+            venv,
+            norm_obs=bool(data["norm_obs"]),
+            norm_reward=bool(data["norm_reward"]),
+            clip_obs=float(data["clip_obs"]),
+            clip_reward=float(data["clip_reward"]),
+            gamma=float(data["gamma"]),
+            epsilon=float(data["epsilon"]),
+            norm_obs_keys=data["norm_obs_keys"],
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{where} is malformed or does not fit this env: {exc!r}") from exc
+    if wrapped.norm_obs:
+        space = venv.observation_space
+        obs_rms = data["obs_rms"]
+        if isinstance(wrapped.obs_rms, dict):
+            if not isinstance(obs_rms, dict) or set(obs_rms) != set(wrapped.obs_rms):
+                raise ConfigError(
+                    f"the observation statistics {where} do not fit this env (keys "
+                    f"{sorted(obs_rms) if isinstance(obs_rms, dict) else obs_rms!r} vs "
+                    f"{sorted(wrapped.obs_rms)})"
+                )
+            wrapped.obs_rms = {
+                key: _rms_from_dict(obs_rms[key], space[key].shape, where) for key in obs_rms
+            }
+        else:
+            wrapped.obs_rms = _rms_from_dict(obs_rms, tuple(space.shape), where)
+    wrapped.ret_rms = _rms_from_dict(data["ret_rms"], (), where)
+    return wrapped
+
+
+def save_vecnormalize(venv: VecNormalize, stats_path: str | Path) -> Path:
+    """Write the statistics as SB3's pickle (``stats_path``) and as pickle-free JSON."""
+    stats_path = Path(stats_path)
+    write_json(stats_json_path_for(stats_path), vecnormalize_to_dict(venv))
+    import pickle
+
+    return atomic_write(stats_path, lambda handle: pickle.dump(venv, handle))
+
+
+# ---------------------------------------------------------------- models and configs
+def save_model(
+    model: BaseAlgorithm,
+    path: str | Path,
+    *,
+    replay_buffer: bool = False,
+    metadata: dict[str, Any] | None = None,
+) -> Path:
+    """Save ``model`` to ``path`` (a .zip) with its VecNormalize statistics, all atomically.
+
+    :param replay_buffer: also save the replay buffer (off-policy checkpoints).
+    :param metadata: written last to ``<path>.json``; its presence marks a complete save.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(str(path))
     venv = model.get_vec_normalize_env()
     if isinstance(venv, VecNormalize):
-        venv.save(str(stats_path_for(path)))
+        save_vecnormalize(venv, stats_path_for(path))
+    if replay_buffer and getattr(model, "replay_buffer", None) is not None:
+        atomic_write(replay_buffer_path_for(path), model.save_replay_buffer)  # type: ignore[attr-defined]
+    atomic_write(path, model.save)
+    if metadata is not None:
+        write_json(metadata_path_for(path), metadata)
     return path
 
 
 def save_config(config_dict: dict[str, Any], run_dir: str | Path) -> Path:
-    """Write the resolved configuration to ``run_dir/config.yaml``."""
-    path = Path(run_dir) / CONFIG_FILE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(config_dict, sort_keys=False))
-    return path
+    """Write the resolved configuration to ``run_dir/config.yaml`` (atomically)."""
+    return atomic_write_text(
+        Path(run_dir) / CONFIG_FILE, yaml.safe_dump(config_dict, sort_keys=False)
+    )
 
 
 def read_run_config(model_path: str | Path) -> tuple[dict[str, Any], Path]:
     """The raw configuration saved in the run directory of a model file.
 
-    :raises ConfigError: if the model or the config.yaml next to it is missing.
+    :raises ConfigError: if the model or the config.yaml next to it is missing or unreadable.
     """
     model_path = Path(model_path)
     if not model_path.is_file():
@@ -96,15 +335,261 @@ def read_run_config(model_path: str | Path) -> tuple[dict[str, Any], Path]:
             f"no {CONFIG_FILE} found for model {str(model_path)!r} (looked for "
             f"{str(config_path)!r}); pass --config with the configuration it was trained with"
         )
-    return yaml.safe_load(config_path.read_text()), config_path
+    try:
+        return yaml.safe_load(config_path.read_text()), config_path
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{str(config_path)!r} is not a readable YAML file: {exc}") from exc
+
+
+# --------------------------------------------------------------------- checkpoints
+def check_model_file(path: str | Path) -> Path:
+    """``path`` if it is a complete SB3 model archive (zip with ``data``, CRCs correct).
+
+    :raises CheckpointError: naming the file, for a missing, truncated or corrupt archive.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"model file {str(path)!r} does not exist")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if "data" not in archive.namelist():
+                raise CheckpointError(
+                    f"{str(path)!r} is a zip file but not a Stable-Baselines3 model (no 'data')"
+                )
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise CheckpointError(
+            f"{str(path)!r} is not a complete Stable-Baselines3 model file (truncated or "
+            f"corrupt: {exc})"
+        ) from exc
+    if bad is not None:
+        raise CheckpointError(f"{str(path)!r} is corrupt (bad CRC in member {bad!r})")
+    return path
+
+
+def checkpoint_metadata(path: str | Path) -> dict[str, Any] | None:
+    """The metadata written with a checkpoint or model, or None if absent or unreadable."""
+    meta = metadata_path_for(path)
+    if not meta.is_file():
+        return None
+    try:
+        data = read_json(meta)
+    except CheckpointError:
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
-    """The checkpoint with the most env steps in ``run_dir/checkpoints``, or None."""
+    """The usable checkpoint with the most env steps in ``run_dir/checkpoints``, or None.
+
+    A checkpoint is usable if its zip is complete and, in runs written by this version
+    (any checkpoint has a ``.json`` metadata file), its metadata exists: the metadata is
+    written last, so a checkpoint interrupted half way is skipped. Skipped files are named
+    in a warning.
+    """
     folder = Path(run_dir) / CHECKPOINT_DIR
-    found = [
-        (int(m.group(1)), p)
-        for p in folder.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip")
-        if (m := _CHECKPOINT_PATTERN.match(p.name))
-    ]
-    return max(found)[1] if found else None
+    found = sorted(
+        (
+            (int(m.group(1)), p)
+            for p in folder.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip")
+            if (m := _CHECKPOINT_PATTERN.match(p.name))
+        ),
+        reverse=True,
+    )
+    with_metadata = any(metadata_path_for(p).is_file() for _, p in found)
+    for _, path in found:
+        try:
+            check_model_file(path)
+        except CheckpointError as exc:
+            warnings.warn(f"skipping checkpoint: {exc}", stacklevel=2)
+            continue
+        if with_metadata and checkpoint_metadata(path) is None:
+            warnings.warn(
+                f"skipping checkpoint {str(path)!r}: its metadata file is missing or unreadable "
+                f"(the save did not complete)",
+                stacklevel=2,
+            )
+            continue
+        return path
+    return None
+
+
+# --------------------------------------------------------------------- run directories
+def run_state(run_dir: str | Path) -> str:
+    """``"absent"``, ``"empty"`` (no run files), ``"finished"`` or ``"unfinished"``."""
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        return "absent"
+    if not run_dir.is_dir():
+        raise RunDirectoryError(f"run directory {str(run_dir)!r} is a file, not a directory")
+    if not any((run_dir / name).exists() for name in RUN_MARKERS):
+        return "empty"
+    summary = run_dir / SUMMARY_FILE
+    if summary.is_file():
+        with contextlib.suppress(CheckpointError):
+            data = read_json(summary)
+            if isinstance(data, dict) and data.get("status", "finished") == "finished":
+                return "finished"
+    return "unfinished"
+
+
+def clear_run_artifacts(run_dir: str | Path) -> list[Path]:
+    """Remove the files a training run writes (nothing else) from ``run_dir``."""
+    removed = []
+    for pattern in _RUN_ARTIFACT_GLOBS:
+        for path in sorted(Path(run_dir).glob(pattern)):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+            removed.append(path)
+    return removed
+
+
+def suffixed_run_dir(run_dir: str | Path) -> Path:
+    """The first of ``run_dir-2``, ``run_dir-3``, ... that holds no run."""
+    run_dir = Path(run_dir)
+    for index in range(2, 10_000):
+        candidate = run_dir.with_name(f"{run_dir.name}-{index}")
+        if run_state(candidate) in ("absent", "empty") and not (candidate / LOCK_FILE).exists():
+            return candidate
+    raise RunDirectoryError(f"no free suffixed run directory next to {str(run_dir)!r}")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+class RunLock:
+    """An exclusive lock file ``run_dir/.train.lock`` (pid, host, start time).
+
+    Created atomically (a complete temporary file hard-linked to the lock name, which fails
+    if it exists). A lock left by a dead process on this host is stale and taken over with a
+    warning; a lock of a live process, or of another host, raises :class:`RunDirectoryError`.
+    """
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.path = Path(run_dir) / LOCK_FILE
+        self._held = False
+
+    def acquire(self) -> RunLock:
+        payload = {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+        for _attempt in range(3):
+            if self._try_create(payload):
+                self._held = True
+                return self
+            holder = self._holder()
+            if holder is not None and self._is_stale(holder):
+                warnings.warn(
+                    f"removing stale lock {str(self.path)!r} of process {holder.get('pid')} "
+                    f"(no longer running)",
+                    stacklevel=2,
+                )
+                with contextlib.suppress(FileNotFoundError):
+                    self.path.unlink()
+                continue
+            who = (
+                f"process {holder.get('pid')} on {holder.get('host')} since "
+                f"{holder.get('started_utc')}"
+                if holder
+                else "another process"
+            )
+            raise RunDirectoryError(
+                f"run directory {str(self.path.parent)!r} is in use by {who} (lock file "
+                f"{str(self.path)!r}); wait for it to finish, choose another --run-dir, or "
+                f"delete the lock file if that process is gone"
+            )
+        raise RunDirectoryError(f"could not take the lock {str(self.path)!r}")
+
+    def _try_create(self, payload: dict[str, Any]) -> bool:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f"{LOCK_FILE}.", dir=self.path.parent)
+        try:
+            with os.fdopen(fd, "w") as handle:
+                json.dump(payload, handle)
+            os.link(tmp, self.path)
+        except FileExistsError:
+            return False
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        return True
+
+    def _holder(self) -> dict[str, Any] | None:
+        try:
+            data = json.loads(self.path.read_text())
+        except FileNotFoundError:
+            return {}  # released meanwhile: retry
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    @staticmethod
+    def _is_stale(holder: dict[str, Any]) -> bool:
+        if not holder:
+            return True
+        pid = holder.get("pid")
+        if holder.get("host") != socket.gethostname() or not isinstance(pid, int):
+            return False
+        return not _pid_alive(pid)
+
+    def release(self) -> None:
+        if self._held:
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+            self._held = False
+
+    def __enter__(self) -> RunLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+@contextlib.contextmanager
+def locked(run_dir: str | Path) -> Iterator[RunLock]:
+    """Hold :class:`RunLock` of ``run_dir`` for the duration of the block."""
+    lock = RunLock(run_dir).acquire()
+    try:
+        yield lock
+    finally:
+        lock.release()
+
+
+# ------------------------------------------------------------------ output file names
+_SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_file_stem(stem: str, what: str = "--stem") -> str:
+    """``stem`` if it is a plain file name (no directory part), else :class:`ConfigError`."""
+    if (
+        not isinstance(stem, str)
+        or not stem
+        or stem in (".", "..")
+        or "/" in stem
+        or "\\" in stem
+        or os.sep in stem
+        or "\0" in stem
+        or stem.startswith(".")
+    ):
+        raise ConfigError(
+            f"{what} must be a plain file name without a directory part (letters, digits, "
+            f"'.', '_', '-'; not starting with '.'), got {stem!r}"
+        )
+    return stem
+
+
+def file_label(name: str) -> str:
+    """A name usable as one path component (unsafe characters become '_')."""
+    label = _SAFE_NAME.sub("_", str(name)).strip("._") or "object"
+    return label

@@ -26,10 +26,13 @@ allowed values, so a typo never silently falls back to a default.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import inspect
+import math
+import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,15 +48,6 @@ BUILTIN_OBJECTS = ("carrot", "banana", "egg")
 TOP_LEVEL_KEYS = ("algo", "description", "env", "eval", "hyperparams", "name", "objects")
 ENV_KEYS = ("id", "kwargs", "vec_env")
 VEC_ENV_KINDS = ("auto", "native", "dummy")
-EVAL_KEYS = (
-    "checkpoint_freq",
-    "deterministic",
-    "eval_freq",
-    "eval_objects",
-    "n_eval_envs",
-    "n_eval_episodes",
-    "n_final_eval_episodes",
-)
 #: Zoo-style keys handled by this package rather than passed to the algorithm class.
 ZOO_KEYS = ("n_envs", "n_timesteps", "noise_std", "noise_type", "normalize", "policy")
 NORMALIZE_KEYS = (
@@ -94,6 +88,15 @@ class EvalSettings:
     checkpoint_freq: int = 50_000
     eval_objects: tuple[str, ...] = BUILTIN_OBJECTS
     deterministic: bool = True
+
+
+#: The keys of the ``eval`` section: the fields of :class:`EvalSettings`, defined once there.
+EVAL_KEYS = tuple(f.name for f in dataclasses.fields(EvalSettings))
+#: ``eval`` keys that may be 0 (0 disables the periodic evaluation / the checkpoints).
+_EVAL_ZERO_ALLOWED = frozenset({"eval_freq", "checkpoint_freq"})
+#: Largest seed: seeds, plus the evaluation offset and the env index, stay below 2**32
+#: (numpy's limit).
+MAX_SEED = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -150,20 +153,14 @@ class ExperimentConfig:
             hyperparams["noise_type"] = self.noise_type
             hyperparams["noise_std"] = self.noise_std
         hyperparams.update(copy.deepcopy(self.algo_kwargs))
-        ev = self.eval
         return {
             "name": self.name,
             "algo": self.algo,
             "env": {"id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env},
             "hyperparams": hyperparams,
             "eval": {
-                "eval_freq": ev.eval_freq,
-                "n_eval_episodes": ev.n_eval_episodes,
-                "n_eval_envs": ev.n_eval_envs,
-                "n_final_eval_episodes": ev.n_final_eval_episodes,
-                "checkpoint_freq": ev.checkpoint_freq,
-                "eval_objects": list(ev.eval_objects),
-                "deterministic": ev.deterministic,
+                key: list(value) if isinstance(value, tuple) else value
+                for key, value in dataclasses.asdict(self.eval).items()
             },
         }
 
@@ -223,16 +220,33 @@ def coerce_numbers(value: Any) -> Any:
     return value
 
 
-def _positive_int(value: Any, where: str, *, allow_zero: bool = False) -> int:
+def _positive_int(
+    value: Any, where: str, *, allow_zero: bool = False, maximum: int | None = None
+) -> int:
+    """``value`` as an int >= 1 (>= 0 with ``allow_zero``; <= ``maximum`` if given)."""
     value = coerce_numbers(value)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{where} must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{where} must be a finite integer, got {value!r}")
     if float(value) != int(value):
         raise ConfigError(f"{where} must be an integer, got {value!r}")
     low = 0 if allow_zero else 1
     if int(value) < low:
         raise ConfigError(f"{where} must be >= {low}, got {value!r}")
+    if maximum is not None and int(value) > maximum:
+        raise ConfigError(f"{where} must be <= {maximum}, got {int(value)}")
     return int(value)
+
+
+def check_seed(value: Any, where: str = "--seed") -> int:
+    """A seed in [0, :data:`MAX_SEED`]."""
+    return _positive_int(value, where, allow_zero=True, maximum=MAX_SEED)
+
+
+def check_count(value: Any, where: str, *, allow_zero: bool = False) -> int:
+    """A count given on the command line (``1e5`` accepted), >= 1 (or >= 0)."""
+    return _positive_int(value, where, allow_zero=allow_zero)
 
 
 def algorithm_class(algo: str) -> type:
@@ -271,26 +285,126 @@ def _parse_normalize(value: Any) -> dict[str, Any] | None:
 
 
 def _parse_eval(section: Mapping[str, Any]) -> EvalSettings:
+    """The ``eval`` section, each key checked by the type of its :class:`EvalSettings` field."""
     _check_keys(section, "eval", EVAL_KEYS)
     kwargs: dict[str, Any] = {}
-    for key in ("eval_freq", "checkpoint_freq"):
-        if key in section:
-            kwargs[key] = _positive_int(section[key], f"eval.{key}", allow_zero=True)
-    for key in ("n_eval_episodes", "n_eval_envs", "n_final_eval_episodes"):
-        if key in section:
-            kwargs[key] = _positive_int(section[key], f"eval.{key}")
-    if "eval_objects" in section:
-        objects = section["eval_objects"]
-        if isinstance(objects, str) or not isinstance(objects, list | tuple) or not objects:
-            raise ConfigError(f"eval.eval_objects must be a non-empty list, got {objects!r}")
-        kwargs["eval_objects"] = tuple(str(o) for o in objects)
-    if "deterministic" in section:
-        if not isinstance(section["deterministic"], bool):
-            raise ConfigError(
-                f"eval.deterministic must be true or false, got {section['deterministic']!r}"
-            )
-        kwargs["deterministic"] = section["deterministic"]
+    for f in dataclasses.fields(EvalSettings):
+        if f.name not in section:
+            continue
+        value, where = section[f.name], f"eval.{f.name}"
+        if f.type in ("int", int):
+            kwargs[f.name] = _positive_int(value, where, allow_zero=f.name in _EVAL_ZERO_ALLOWED)
+        elif f.type in ("bool", bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where} must be true or false, got {value!r}")
+            kwargs[f.name] = value
+        else:  # tuple[str, ...]: object names or point-cloud files
+            if isinstance(value, str) or not isinstance(value, list | tuple) or not value:
+                raise ConfigError(f"{where} must be a non-empty list, got {value!r}")
+            if not all(isinstance(o, str) and o.strip() for o in value):
+                raise ConfigError(f"{where} must list object names or file paths, got {value!r}")
+            kwargs[f.name] = tuple(value)
     return EvalSettings(**kwargs)
+
+
+def is_path_like_object(name: str) -> bool:
+    """True if an object argument names a file rather than a built-in object.
+
+    Built-in names win over same-named files in the working directory; a path is anything
+    with a directory part (``./carrot``, ``scans/x.npy``, ``/abs/x.ply``, ``~/x.ply``) or a
+    name that is not built in.
+    """
+    text = str(name)
+    explicit = "/" in text or os.sep in text or text.startswith((".", "~"))
+    return explicit or text.lower() not in BUILTIN_OBJECTS
+
+
+def check_object(name: Any, where: str) -> str:
+    """A built-in object name or an existing file (an explicit path for files named like one).
+
+    :raises ConfigError: for an unknown name that is no file, naming the built-in objects.
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(f"{where} must be an object name or a file path, got {name!r}")
+    if not is_path_like_object(name):
+        return name
+    path = Path(name).expanduser()
+    if path.is_file():
+        return name
+    close = difflib.get_close_matches(name.lower(), list(BUILTIN_OBJECTS), n=1)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    state = "is a directory, not a point-cloud file" if path.is_dir() else "is no such file"
+    raise ConfigError(
+        f"{where} {name!r} is not a built-in object ({', '.join(BUILTIN_OBJECTS)}) and "
+        f"{state}.{hint}"
+    )
+
+
+def object_label(name: str | None, fallback: str) -> str:
+    """A run-directory component for an object: the name, or a file's stem.
+
+    A file whose stem is a built-in name gets a ``file-`` prefix so it never shares a run
+    directory with the built-in object.
+    """
+    from agents.artifacts import file_label
+
+    if name is None:
+        return file_label(fallback)
+    if not is_path_like_object(name):
+        return name.lower()
+    stem = file_label(Path(str(name)).stem)
+    return f"file-{stem}" if stem.lower() in BUILTIN_OBJECTS else stem
+
+
+def absolute_object(name: str | None) -> str | None:
+    """A file object as an absolute path (so a run's config works from any directory)."""
+    if name is None or not is_path_like_object(name):
+        return name
+    return str(Path(name).expanduser().resolve())
+
+
+def apply_overrides(raw: Mapping[str, Any], assignments: Sequence[str]) -> dict[str, Any]:
+    """``raw`` with ``KEY.PATH=VALUE`` assignments applied (values parsed as YAML).
+
+    ``hyperparams.learning_rate=3e-4`` sets ``raw["hyperparams"]["learning_rate"]``; missing
+    sections are created. The result is validated by :func:`parse_config` like the YAML.
+
+    :raises ConfigError: for a malformed assignment or a path through a non-mapping value.
+    """
+    result = copy.deepcopy(dict(raw))
+    for assignment in assignments:
+        key, sep, text = str(assignment).partition("=")
+        parts = [p.strip() for p in key.split(".")]
+        if not sep or not all(parts):
+            raise ConfigError(
+                f"--set expects SECTION.KEY=VALUE (e.g. hyperparams.learning_rate=3e-4), "
+                f"got {assignment!r}"
+            )
+        if parts[0] == "objects":
+            raise ConfigError(
+                f"--set {assignment!r}: command-line overrides apply to the resolved "
+                f"configuration; set the key directly (per-object sections are selected "
+                f"by --object)"
+            )
+        try:
+            value = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError as exc:
+            raise ConfigError(
+                f"--set {assignment!r}: the value is not valid YAML ({exc})"
+            ) from None
+        node: Any = result
+        for depth, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                where = ".".join(parts[: depth + 1])
+                raise ConfigError(
+                    f"--set {assignment!r}: {where} is {child!r}, not a section with keys"
+                )
+            node = child
+        node[parts[-1]] = value
+    return result
 
 
 def _validate_policy_kwargs(algo: str, policy: str, policy_kwargs: Any) -> None:
@@ -488,10 +602,22 @@ def load_config(
     :raises ConfigError: if the file is missing, is not valid YAML or fails validation.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"configuration file {str(path)!r} is a directory, not a YAML file")
     if not path.is_file():
         raise ConfigError(f"configuration file {str(path)!r} does not exist")
     try:
-        raw = yaml.safe_load(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(
+            f"configuration file {str(path)!r} is not a text file (not UTF-8); expected YAML"
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"configuration file {str(path)!r} cannot be read: {exc}") from None
+    if "\0" in text:
+        raise ConfigError(f"configuration file {str(path)!r} is a binary file; expected YAML")
+    try:
+        raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"configuration file {str(path)!r} is not valid YAML: {exc}") from exc
     return parse_config(

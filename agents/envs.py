@@ -8,6 +8,10 @@ VecMonitor so episode returns reach the logger, then optionally in VecNormalize.
 
 from __future__ import annotations
 
+import importlib
+import inspect
+import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +23,12 @@ from stable_baselines3.common.vec_env import (
     VecNormalize,
 )
 
-from agents.config import ExperimentConfig
-from rolling_env.errors import ConfigError
+from agents import artifacts
+from agents.config import ExperimentConfig, _unknown_key_error
+from rolling_env.errors import CheckpointError, ConfigError
+
+#: Keyword arguments train.py sets itself (not allowed under env.kwargs).
+_RESERVED_ENV_KWARGS = frozenset({"self", "num_envs", "goal_conditioned", "seed", "render_mode"})
 
 
 def is_rolling_contact(env_id: str) -> bool:
@@ -48,6 +56,66 @@ def _check_env_id(env_id: str) -> None:
         close = [i for i in gym.registry if i.split("-")[0] == env_id.split("-")[0]]
         hint = f"; similar ids: {', '.join(sorted(close))}" if close else ""
         raise ConfigError(f"env.id {env_id!r} is not a registered Gymnasium id{hint}")
+
+
+def _entry_point_class(env_id: str) -> Any:
+    entry = gym.registry[env_id].entry_point
+    if isinstance(entry, str):
+        module, _, name = entry.partition(":")
+        try:
+            return getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError):
+            return None
+    return entry
+
+
+def allowed_env_kwargs(env_id: str) -> tuple[str, ...] | None:
+    """Keyword arguments ``env.kwargs`` may set for ``env_id``, or None if not knowable.
+
+    Read from the signatures of the env class and its bases (``**kwargs`` passed on to the
+    next base); for the RollingContact envs the base passes them to
+    :func:`rolling_env.envs.core.make_config`, whose signature ends the chain.
+    ``max_episode_steps`` (an argument of ``gymnasium.make`` and of the native VecEnv) is
+    always allowed.
+    """
+    _check_env_id(env_id)
+    cls = _entry_point_class(env_id)
+    if not inspect.isclass(cls):
+        return None
+    names: set[str] = {"max_episode_steps"}
+    open_ended = True
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        params = inspect.signature(init).parameters.values()
+        names.update(p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            open_ended = False
+            break
+    if open_ended and is_rolling_contact(env_id):
+        from rolling_env.envs import core
+
+        params = inspect.signature(core.make_config).parameters.values()
+        names.update(p.name for p in params if p.kind is not p.VAR_KEYWORD)
+        open_ended = any(p.kind is p.VAR_KEYWORD for p in params)
+    if open_ended:
+        return None
+    return tuple(sorted(names - _RESERVED_ENV_KWARGS))
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Raise :class:`ConfigError` for an ``env.kwargs`` key ``env_id`` does not take.
+
+    Runs before any env is built (so before a point cloud is fitted); values are checked by
+    the env itself, which does so before fitting too.
+    """
+    allowed = allowed_env_kwargs(env_id)
+    if allowed is None:
+        return
+    for key in env_kwargs:
+        if key not in allowed:
+            raise _unknown_key_error(key, f"env.kwargs (arguments of {env_id})", allowed)
 
 
 def make_vec_env(
@@ -109,7 +177,9 @@ def wrap_normalize(
     :param venv: the env to wrap.
     :param normalize: VecNormalize kwargs from the config, or None for no normalisation.
     :param gamma: discount used by the reward normaliser (the algorithm's gamma by default).
-    :param stats_path: a ``vecnormalize.pkl`` to load, or None for fresh statistics.
+    :param stats_path: a ``vecnormalize.pkl`` to load, or None for fresh statistics. Its
+        pickle-free JSON twin (``vecnormalize.json``, written by train.py) is preferred: the
+        pickle is only read for runs that have no JSON file (see docs/training.md, security).
     :param training: False freezes the statistics and disables reward normalisation (eval).
     """
     if normalize is None:
@@ -119,20 +189,7 @@ def wrap_normalize(
             )
         return venv
     if stats_path is not None:
-        stats_path = Path(stats_path)
-        if not stats_path.is_file():
-            raise ConfigError(
-                f"the config normalises observations but the statistics file {str(stats_path)!r} "
-                f"does not exist (it is saved next to the model as vecnormalize.pkl)"
-            )
-        try:
-            wrapped = VecNormalize.load(str(stats_path), venv)
-        except AssertionError as exc:  # SB3 checks the spaces with assert
-            raise ConfigError(
-                f"the observation statistics {str(stats_path)!r} do not fit this env ({exc}); "
-                f"evaluate the model on the env variant it was trained on (same id, task and "
-                f"slip setting)"
-            ) from exc
+        wrapped = load_vecnormalize(stats_path, venv)
     else:
         kwargs = {"gamma": gamma, **normalize}
         wrapped = VecNormalize(venv, **kwargs)
@@ -140,6 +197,43 @@ def wrap_normalize(
     if not training:
         wrapped.norm_reward = False
     return wrapped
+
+
+def load_vecnormalize(stats_path: str | Path, venv: VecEnv) -> VecNormalize:
+    """Saved VecNormalize statistics around ``venv``: the JSON twin if present, else the pickle.
+
+    :raises ConfigError: if neither file exists or the statistics do not fit ``venv``.
+    :raises CheckpointError: if the file is truncated or corrupt (naming it).
+    """
+    stats_path = Path(stats_path)
+    json_path = artifacts.stats_json_path_for(stats_path)
+    if json_path.is_file():
+        return artifacts.vecnormalize_from_dict(
+            artifacts.read_json(json_path), venv, repr(str(json_path))
+        )
+    if not stats_path.is_file():
+        raise ConfigError(
+            f"the config normalises observations but the statistics file {str(stats_path)!r} "
+            f"does not exist (it is saved next to the model as vecnormalize.json/.pkl)"
+        )
+    warnings.warn(
+        f"loading VecNormalize statistics from the pickle {str(stats_path)!r} (no JSON twin): "
+        f"only load files from runs you trust",
+        stacklevel=2,
+    )
+    try:
+        return VecNormalize.load(str(stats_path), venv)
+    except AssertionError as exc:  # SB3 checks the spaces with assert
+        raise ConfigError(
+            f"the observation statistics {str(stats_path)!r} do not fit this env ({exc}); "
+            f"evaluate the model on the env variant it was trained on (same id, task and "
+            f"slip setting)"
+        ) from exc
+    except (EOFError, pickle.UnpicklingError, AttributeError, ValueError, TypeError) as exc:
+        raise CheckpointError(
+            f"the statistics file {str(stats_path)!r} is truncated or not a VecNormalize "
+            f"pickle: {exc!r}"
+        ) from exc
 
 
 def make_training_env(config: ExperimentConfig, *, seed: int | None) -> VecEnv:

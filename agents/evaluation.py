@@ -198,21 +198,25 @@ def write_report(
 ) -> tuple[Path, Path]:
     """Write ``<stem>.json`` (results + metadata) and ``<stem>.md`` (a table) to ``output_dir``.
 
-    :return: the JSON and Markdown paths.
+    :param stem: a plain file name (no directory part: the reports never leave
+        ``output_dir``).
+    :return: the JSON and Markdown paths (written atomically).
     """
+    from agents import artifacts
+
+    stem = artifacts.safe_file_stem(stem)
     output_dir = Path(output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
     json_path = output_dir / f"{stem}.json"
     md_path = output_dir / f"{stem}.md"
     payload = {
         "metadata": dict(metadata or {}),
         "results": {k: dict(v) for k, v in results.items()},
     }
-    json_path.write_text(json.dumps(payload, indent=2, default=str) + "\n")
+    artifacts.atomic_write_text(json_path, json.dumps(payload, indent=2, default=str) + "\n")
     title = None
     if metadata:
         title = ", ".join(f"{k}={v}" for k, v in metadata.items() if isinstance(v, str | int))
-    md_path.write_text(markdown_table(results, title))
+    artifacts.atomic_write_text(md_path, markdown_table(results, title))
     return json_path, md_path
 
 

@@ -18,9 +18,10 @@ from stable_baselines3.common.noise import (
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from agents.config import ACTIVATIONS, ExperimentConfig, algorithm_class
+from agents import artifacts
+from agents.config import ACTIVATIONS, ALGORITHMS, ExperimentConfig, algorithm_class
 from agents.schedules import parse_schedule
-from rolling_env.errors import ConfigError
+from rolling_env.errors import CheckpointError, ConfigError
 
 _ACTIVATION_CLASSES: dict[str, type[nn.Module]] = {
     "elu": nn.ELU,
@@ -155,18 +156,12 @@ def load_model(path: str | Path, algo: str, env: VecEnv | None = None) -> BaseAl
     :param env: evaluation env whose spaces must match the model's, or None.
     :raises ConfigError: if the file is missing or is not a model, or the spaces do not match.
     """
-    from stable_baselines3.common.save_util import load_from_zip_file
-
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"model file {str(path)!r} does not exist")
     cls = algorithm_class(algo)
-    try:
-        data, _, _ = load_from_zip_file(str(path), device="cpu", load_data=True)
-    except Exception as exc:  # zipfile, pickle and torch errors of a corrupt file
-        raise ConfigError(f"{str(path)!r} is not a Stable-Baselines3 model file: {exc}") from exc
-    if not data or "observation_space" not in data:
-        raise ConfigError(f"{str(path)!r} is not a Stable-Baselines3 model file")
+    data = _read_model_data(path)
+    check_model_algorithm(path, algo)
     if env is not None:
         check_spaces_match(SimpleNamespace(**data), env, str(path))
     needs_env = data.get("replay_buffer_class") is not None and "Her" in getattr(
@@ -174,8 +169,73 @@ def load_model(path: str | Path, algo: str, env: VecEnv | None = None) -> BaseAl
     )
     try:
         return cls.load(str(path), env=env if needs_env else None, device="cpu")
-    except ValueError as exc:
-        raise ConfigError(f"cannot load {str(path)!r} as {algo.upper()}: {exc}") from exc
+    except (KeyError, AttributeError, ValueError, RuntimeError, EOFError) as exc:
+        raise CheckpointError(f"cannot load {str(path)!r} as {algo.upper()}: {exc!r}") from exc
+
+
+def _read_model_data(path: Path) -> dict[str, Any]:
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    artifacts.check_model_file(path)
+    try:
+        data, _, _ = load_from_zip_file(str(path), device="cpu", load_data=True)
+    except Exception as exc:  # zipfile, pickle and torch errors of a corrupt file
+        raise CheckpointError(
+            f"{str(path)!r} is not a Stable-Baselines3 model file: {exc}"
+        ) from exc
+    if not data or "observation_space" not in data:
+        raise CheckpointError(f"{str(path)!r} is not a Stable-Baselines3 model file")
+    return data
+
+
+def model_algorithms(path: str | Path) -> frozenset[str]:
+    """The algorithm keys a saved model can belong to.
+
+    From the metadata train.py writes next to it, else from the archive: the policy class
+    (PPO/A2C share one: ``n_epochs`` tells them apart; DDPG and TD3 share everything, so both
+    are returned).
+
+    :raises CheckpointError: for a missing, partial or corrupt file.
+    """
+    path = Path(path)
+    meta = artifacts.checkpoint_metadata(path)
+    if meta is not None and meta.get("algo") in ALGORITHMS:
+        artifacts.check_model_file(path)
+        return frozenset({meta["algo"]})
+    data = _read_model_data(path)
+    policy_class = data.get("policy_class")
+    found = {
+        algo for algo in ALGORITHMS if policy_class in algorithm_class(algo).policy_aliases.values()
+    }
+    if {"ppo", "a2c"} <= found:
+        found.discard("a2c" if "n_epochs" in data else "ppo")
+    return frozenset(found)
+
+
+def check_model_algorithm(path: str | Path, algo: str) -> None:
+    """Raise :class:`CheckpointError` if the model at ``path`` was not trained with ``algo``."""
+    found = model_algorithms(path)
+    if found and algo not in found:
+        raise CheckpointError(
+            f"{str(path)!r} was trained with {'/'.join(sorted(a.upper() for a in found))} but "
+            f"the configuration says algo: {algo}; resume without --config (the run's "
+            f"config.yaml is used) or with the configuration it was trained with"
+        )
+
+
+def load_checkpoint(path: str | Path, algo: str, env: VecEnv) -> BaseAlgorithm:
+    """Load a checkpoint to continue training on ``env``.
+
+    :raises CheckpointError: if the file is partial, corrupt or of another algorithm.
+    """
+    path = Path(path)
+    check_model_algorithm(path, algo)
+    try:
+        return algorithm_class(algo).load(str(path), env=env, device="cpu")
+    except (KeyError, AttributeError, ValueError, RuntimeError, EOFError) as exc:
+        raise CheckpointError(
+            f"cannot load checkpoint {str(path)!r} as {algo.upper()}: {exc!r}"
+        ) from exc
 
 
 def space_signature(space: spaces.Space) -> Any:

@@ -1,34 +1,76 @@
 """Training and evaluation workflows behind ``train.py``.
 
-:func:`train` builds the env and model from a configuration, trains with checkpoints and
-periodic evaluation, saves the final model with its VecNormalize statistics and evaluates it
-on every object; :func:`evaluate_policy_on_objects` is the evaluation used by both training
-and ``train.py evaluate``.
+:func:`train` validates everything first (configuration, objects, the resume checkpoint, the
+run directory and its lock), then builds the env and model, trains with atomic checkpoints
+and periodic evaluation, saves the final model with its VecNormalize statistics and
+evaluates it on every object; :func:`evaluate_policy_on_objects` is the evaluation used by
+both training and ``train.py evaluate``.
+
+Faults are handled so that nothing already written is lost: an existing run is never
+overwritten silently, two processes never write one run directory, a failed check leaves
+``config.yaml`` untouched, SIGINT/SIGTERM save a final checkpoint and report the resume
+command (:class:`TrainingInterrupted`), and a resumed run continues its evaluation curve,
+wall time and best model consistently.
 """
 
 from __future__ import annotations
 
-import json
+import contextlib
+import dataclasses
 import platform
+import shlex
+import signal
+import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv
 
 from agents import artifacts
-from agents.callbacks import PeriodicEvaluation, TqdmProgressBar
-from agents.config import OFF_POLICY, ExperimentConfig, algorithm_class, parse_config
-from agents.envs import env_kwargs_for_object, is_rolling_contact, make_vec_env, wrap_normalize
+from agents.callbacks import (
+    AtomicCheckpoint,
+    PeriodicEvaluation,
+    RunClock,
+    StopFlag,
+    StopOnFlag,
+    TqdmProgressBar,
+    read_evaluation_rows,
+    write_evaluation_rows,
+)
+from agents.config import (
+    OFF_POLICY,
+    ExperimentConfig,
+    absolute_object,
+    check_object,
+    check_seed,
+    object_label,
+    parse_config,
+)
+from agents.envs import (
+    check_env_kwargs,
+    env_kwargs_for_object,
+    is_rolling_contact,
+    make_vec_env,
+    wrap_normalize,
+)
 from agents.evaluation import Policy, run_episodes, summarize, write_report
-from agents.models import build_model, check_policy_matches_env, check_spaces_match, load_model
-from rolling_env.errors import ConfigError
+from agents.models import (
+    build_model,
+    check_model_algorithm,
+    check_policy_matches_env,
+    check_spaces_match,
+    load_checkpoint,
+    load_model,
+)
+from rolling_env.errors import ArtifactWriteError, RunDirectoryError
 
 #: Seed offset of evaluation episodes, so they never coincide with training resets.
 EVAL_SEED_OFFSET = 1_000_000
@@ -43,6 +85,7 @@ class TrainingResult:
     :param env_steps: env steps trained in total (including a resumed run's earlier steps).
     :param wall_time_s: wall time of this call's ``learn`` (seconds).
     :param final_eval: per-object summaries of the final evaluation.
+    :param wall_time_total_s: training wall time of the whole run, across resumes (seconds).
     """
 
     run_dir: Path
@@ -50,11 +93,51 @@ class TrainingResult:
     env_steps: int
     wall_time_s: float
     final_eval: dict[str, dict[str, Any]]
+    wall_time_total_s: float = 0.0
+
+
+class TrainingInterrupted(Exception):
+    """SIGINT or SIGTERM ended training; a final checkpoint was saved (if any steps ran).
+
+    :param signal_number: the signal received.
+    :param env_steps: env steps trained when training stopped.
+    :param checkpoint: the checkpoint to resume from, or None.
+    :param resume_command: the exact command that continues the run.
+    """
+
+    def __init__(
+        self,
+        signal_number: int,
+        env_steps: int,
+        checkpoint: Path | None,
+        resume_command: str | None,
+    ) -> None:
+        self.signal_number = signal_number
+        self.env_steps = env_steps
+        self.checkpoint = checkpoint
+        self.resume_command = resume_command
+        name = signal.Signals(signal_number).name
+        text = f"training interrupted by {name} at {env_steps} env steps"
+        if checkpoint is not None:
+            text += f"; saved checkpoint {str(checkpoint)!r}\nresume with: {resume_command}"
+        else:
+            text += "; no checkpoint to resume from"
+        super().__init__(text)
+
+    @property
+    def exit_code(self) -> int:
+        """The shell convention for a process ended by a signal: 128 + signal number."""
+        return 128 + self.signal_number
 
 
 def default_run_dir(config: ExperimentConfig, seed: int, root: str | Path = "runs") -> Path:
-    """``runs/<config name>/<object or env id>/seed<seed>``."""
-    return Path(root) / config.name / (config.object_name or config.env_id) / f"seed{seed}"
+    """``runs/<config name>/<object>/seed<seed>``.
+
+    ``<object>`` is the built-in name, a file's stem (``/data/scan.npy`` -> ``scan``;
+    ``file-carrot`` for a file named like a built-in object) or the env id.
+    """
+    label = object_label(config.object_name, config.env_id)
+    return Path(root) / artifacts.file_label(config.name) / label / f"seed{seed}"
 
 
 def make_eval_env(
@@ -132,6 +215,140 @@ def _machine() -> str:
     return f"{platform.node()} ({platform.processor() or platform.machine()}), torch threads 1"
 
 
+def resume_command(checkpoint: Path, seed: int) -> str:
+    """The command line that continues a run from ``checkpoint``."""
+    return f"python train.py --resume {shlex.quote(str(checkpoint))} --seed {seed}"
+
+
+def validate_for_training(config: ExperimentConfig, *, final_eval: bool) -> ExperimentConfig:
+    """Check what static validation of the YAML cannot: env kwargs, objects (files exist).
+
+    :return: ``config`` with file objects made absolute (the run's config.yaml then works
+        from any directory).
+    :raises ConfigError: naming the key and the allowed values.
+    """
+    check_env_kwargs(config.env_id, config.env_kwargs)
+    env_kwargs = dict(config.env_kwargs)
+    if isinstance(env_kwargs.get("object"), str):
+        env_kwargs["object"] = absolute_object(
+            check_object(env_kwargs["object"], "env.kwargs.object")
+        )
+    eval_objects = config.eval.eval_objects
+    if final_eval and is_rolling_contact(config.env_id):
+        eval_objects = tuple(
+            absolute_object(check_object(name, "eval.eval_objects entry")) or name
+            for name in eval_objects
+        )
+    object_name = config.object_name
+    if object_name is not None and isinstance(env_kwargs.get("object"), str):
+        object_name = env_kwargs["object"]
+    return dataclasses.replace(
+        config,
+        env_kwargs=env_kwargs,
+        object_name=object_name,
+        eval=dataclasses.replace(config.eval, eval_objects=eval_objects),
+    )
+
+
+def _refusal(run_dir: Path, state: str) -> RunDirectoryError:
+    options = (
+        "pass --overwrite to replace it, --new-run-dir to write to a new suffixed directory "
+        "next to it, or choose another --run-dir"
+    )
+    if state == "finished":
+        return RunDirectoryError(
+            f"run directory {str(run_dir)!r} already holds a finished run; {options}"
+        )
+    with contextlib.suppress(Exception):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            latest = artifacts.latest_checkpoint(run_dir)
+        if latest is not None:
+            return RunDirectoryError(
+                f"run directory {str(run_dir)!r} holds an unfinished run; continue it with "
+                f"`python train.py --resume {shlex.quote(str(latest))}`, or {options}"
+            )
+    return RunDirectoryError(f"run directory {str(run_dir)!r} holds an unfinished run; {options}")
+
+
+def _claim_run_dir(
+    run_dir: Path, *, in_place: bool, overwrite: bool, new_run_dir: bool
+) -> tuple[Path, artifacts.RunLock, bool]:
+    """Lock ``run_dir`` (or a suffixed sibling) and check that it may be written.
+
+    :return: the directory, its held lock, and whether this call created the directory.
+    """
+    for _attempt in range(100):
+        artifacts.run_state(run_dir)  # a file: RunDirectoryError
+        created = not run_dir.exists()
+        lock = artifacts.RunLock(run_dir)
+        try:
+            lock.acquire()
+        except RunDirectoryError:
+            if new_run_dir and not in_place:
+                run_dir = artifacts.suffixed_run_dir(run_dir)
+                continue
+            raise
+        state = artifacts.run_state(run_dir)
+        if in_place or state in ("absent", "empty"):
+            return run_dir, lock, created
+        if overwrite:
+            artifacts.clear_run_artifacts(run_dir)
+            print(f"--overwrite: removed the previous run's files from {run_dir}", flush=True)
+            return run_dir, lock, created
+        lock.release()
+        if not new_run_dir:
+            raise _refusal(run_dir, state)
+        run_dir = artifacts.suffixed_run_dir(run_dir)
+        print(f"{state} run found; writing this run to {run_dir} instead", flush=True)
+    raise RunDirectoryError(f"could not find a free run directory next to {str(run_dir)!r}")
+
+
+@contextlib.contextmanager
+def _stop_on_signals(flag: StopFlag, enabled: bool) -> Iterator[None]:
+    """SIGINT/SIGTERM set ``flag`` (training stops after the current step); a second one
+    raises KeyboardInterrupt. Only in the main thread (signal handlers live there)."""
+    if not enabled or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signal_number: int, _frame: Any) -> None:
+        if flag:
+            raise KeyboardInterrupt
+        flag.set(signal_number)
+        name = signal.Signals(signal_number).name
+        print(
+            f"\n{name} received: stopping after this step and saving a checkpoint "
+            f"(send it again to stop at once)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def _prepare_resumed_curve(run_dir: Path, start_steps: int) -> float:
+    """Keep ``evaluations.csv`` rows up to ``start_steps`` (a copy of the whole file is kept
+    as ``evaluations_before_resume_<N>.csv`` if later rows are dropped); return the wall time
+    of the last kept row (seconds)."""
+    csv_path = run_dir / artifacts.EVALUATIONS_FILE
+    rows = read_evaluation_rows(csv_path)
+    kept = [r for r in rows if int(float(r["timesteps"])) <= start_steps]
+    if len(kept) < len(rows):
+        backup = run_dir / f"evaluations_before_resume_{start_steps}.csv"
+        artifacts.atomic_write(backup, lambda handle: handle.write(csv_path.read_bytes()))
+        write_evaluation_rows(csv_path, kept)
+    walls = [float(r["wall_time_s"]) for r in kept if r.get("wall_time_s")]
+    return max(walls) if walls else 0.0
+
+
 def train(
     config: ExperimentConfig,
     *,
@@ -141,40 +358,119 @@ def train(
     progress_bar: bool = True,
     verbose: int = 0,
     final_eval: bool = True,
+    overwrite: bool = False,
+    new_run_dir: bool = False,
+    handle_signals: bool = True,
 ) -> TrainingResult:
     """Train ``config`` with ``seed``; checkpoints, evaluations and logs go to ``run_dir``.
 
     :param config: resolved configuration.
-    :param seed: seed of the env, the model and the evaluations.
-    :param run_dir: output directory (default :func:`default_run_dir`).
+    :param seed: seed of the env, the model and the evaluations, in [0, 2**31 - 1].
+    :param run_dir: output directory (default :func:`default_run_dir`; for a resume, the
+        checkpoint's run directory).
     :param resume_from: a checkpoint ``.zip`` to continue from (its VecNormalize statistics
         and, for off-policy algorithms, replay buffer are loaded too); training continues up
         to ``config.n_timesteps`` env steps in total.
     :param progress_bar: show a tqdm progress bar.
     :param verbose: SB3 verbosity (1 also prints the logger table to stdout).
     :param final_eval: evaluate on every object of ``config.eval.eval_objects`` at the end.
+    :param overwrite: replace the run files of an existing run in ``run_dir``.
+    :param new_run_dir: if ``run_dir`` holds a run, write to ``run_dir-2``, ``-3``, ... instead.
+    :param handle_signals: SIGINT/SIGTERM save a checkpoint and raise
+        :class:`TrainingInterrupted` (main thread only).
+    :raises ConfigError: (and its subclasses RunDirectoryError, CheckpointError) before
+        anything is written, for any invalid setting, run directory or checkpoint.
+    :raises ArtifactWriteError: if a file cannot be written (the error names it).
+    :raises TrainingInterrupted: after SIGINT/SIGTERM, with the resume command.
     """
     torch.set_num_threads(1)
+    seed = check_seed(seed, "seed")
+    config = validate_for_training(config, final_eval=final_eval)
+    if resume_from is not None:
+        resume_from = artifacts.check_model_file(resume_from)
+        check_model_algorithm(resume_from, config.algo)
+        run_dir = Path(run_dir) if run_dir is not None else artifacts.run_dir_for(resume_from)
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config, seed)
+    in_place = resume_from is not None and run_dir.resolve() == artifacts.run_dir_for(resume_from)
+    run_dir, lock, created = _claim_run_dir(
+        run_dir, in_place=in_place, overwrite=overwrite, new_run_dir=new_run_dir
+    )
+    try:
+        return _train_locked(
+            config,
+            seed=seed,
+            run_dir=run_dir,
+            resume_from=resume_from,
+            progress_bar=progress_bar,
+            verbose=verbose,
+            final_eval=final_eval,
+            handle_signals=handle_signals,
+        )
+    finally:
+        lock.release()
+        if created and run_dir.is_dir() and not any(run_dir.iterdir()):
+            run_dir.rmdir()  # a run that failed its checks leaves no empty directory
+
+
+def _train_locked(
+    config: ExperimentConfig,
+    *,
+    seed: int,
+    run_dir: Path,
+    resume_from: Path | None,
+    progress_bar: bool,
+    verbose: int,
+    final_eval: bool,
+    handle_signals: bool,
+) -> TrainingResult:
     set_random_seed(seed)
-    venv = make_vec_env(  # before any file is written: bad env arguments leave no run dir
+    venv = make_vec_env(  # validates the env arguments, then fits/loads the object
         config.env_id,
         config.env_kwargs,
         config.n_envs,
         seed=seed,
         vec_env=config.vec_env,
     )
-    artifacts.save_config(config.to_dict(), run_dir)
+    try:
+        return _train_with_env(
+            config,
+            venv,
+            seed=seed,
+            run_dir=run_dir,
+            resume_from=resume_from,
+            progress_bar=progress_bar,
+            verbose=verbose,
+            final_eval=final_eval,
+            handle_signals=handle_signals,
+        )
+    finally:
+        venv.close()
+
+
+def _train_with_env(
+    config: ExperimentConfig,
+    venv: VecEnv,
+    *,
+    seed: int,
+    run_dir: Path,
+    resume_from: Path | None,
+    progress_bar: bool,
+    verbose: int,
+    final_eval: bool,
+    handle_signals: bool,
+) -> TrainingResult:
+    eval_seed = EVAL_SEED_OFFSET + seed
+    if final_eval:  # every evaluation object is built (and fitted) before training
+        for object_name in evaluation_objects(config):
+            make_eval_env(config, object_name, n_envs=1, seed=eval_seed).close()
     gamma = float(config.algo_kwargs.get("gamma", 0.99))
+    clock = RunClock()
     if resume_from is not None:
-        resume_from = Path(resume_from)
-        if not resume_from.is_file():
-            raise ConfigError(f"checkpoint {str(resume_from)!r} does not exist")
         venv = wrap_normalize(
             venv, config.normalize, gamma=gamma, stats_path=artifacts.stats_path_for(resume_from)
         )
         check_policy_matches_env(config, venv)
-        model = algorithm_class(config.algo).load(str(resume_from), env=venv, device="cpu")
+        model = load_checkpoint(resume_from, config.algo, venv)
         check_spaces_match(model, venv, str(resume_from))
         buffer = artifacts.replay_buffer_path_for(resume_from)
         if config.algo in OFF_POLICY and buffer.is_file():
@@ -184,24 +480,28 @@ def train(
         venv = wrap_normalize(venv, config.normalize, gamma=gamma)
         model = build_model(config, venv, seed=seed, verbose=verbose)
         log_dir = run_dir / "logs"
+    # every check passed: from here on the run directory is written
+    start_steps = int(model.num_timesteps)
+    if resume_from is not None:
+        meta = artifacts.checkpoint_metadata(resume_from) or {}
+        csv_wall = _prepare_resumed_curve(run_dir, start_steps)
+        clock.offset_s = float(meta.get("wall_time_s", csv_wall))
+    artifacts.save_config(config.to_dict(), run_dir)
     formats = ["csv", "tensorboard"] + (["stdout"] if verbose else [])
     model.set_logger(configure(str(log_dir), formats))
 
     n_envs = config.n_envs
-    callbacks = []
+    flag = StopFlag()
+    checkpointer = AtomicCheckpoint(
+        max(config.eval.checkpoint_freq // n_envs, 1) if config.eval.checkpoint_freq > 0 else 0,
+        run_dir,
+        replay_buffer=config.algo in OFF_POLICY,
+        metadata={"algo": config.algo, "config": config.name, "seed": seed},
+        clock=clock,
+    )
+    callbacks: list[BaseCallback] = [StopOnFlag(flag), checkpointer]
     if progress_bar:
         callbacks.append(TqdmProgressBar())
-    if config.eval.checkpoint_freq > 0:
-        callbacks.append(
-            CheckpointCallback(
-                save_freq=max(config.eval.checkpoint_freq // n_envs, 1),
-                save_path=str(run_dir / artifacts.CHECKPOINT_DIR),
-                name_prefix=artifacts.CHECKPOINT_PREFIX,
-                save_vecnormalize=True,
-                save_replay_buffer=config.algo in OFF_POLICY,
-            )
-        )
-    eval_seed = EVAL_SEED_OFFSET + seed
     if config.eval.eval_freq > 0:
         callbacks.append(
             PeriodicEvaluation(
@@ -213,24 +513,17 @@ def train(
                 ),
                 eval_freq=config.eval.eval_freq,
                 n_episodes=config.eval.n_eval_episodes,
-                csv_path=run_dir / "evaluations.csv",
+                csv_path=run_dir / artifacts.EVALUATIONS_FILE,
                 seed=eval_seed,
                 best_model_path=run_dir / artifacts.BEST_MODEL,
                 deterministic=config.eval.deterministic,
+                clock=clock,
             )
         )
 
-    remaining = config.n_timesteps - model.num_timesteps
-    start = time.perf_counter()
-    if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=CallbackList(callbacks),
-            reset_num_timesteps=resume_from is None,
-        )
-    wall = time.perf_counter() - start
-    model_path = artifacts.save_model(model, run_dir / artifacts.FINAL_MODEL)
-    summary = {
+    remaining = config.n_timesteps - start_steps
+    summary: dict[str, Any] = {
+        "status": "running",
         "config": config.name,
         "algo": config.algo,
         "env_id": config.env_id,
@@ -238,14 +531,69 @@ def train(
         "object": config.object_name,
         "seed": seed,
         "n_envs": n_envs,
-        "env_steps": int(model.num_timesteps),
-        "wall_time_s": round(wall, 2),
-        "steps_per_s": round(max(remaining, 0) / wall, 1) if wall > 0 else None,
         "resumed_from": str(resume_from) if resume_from else None,
         "machine": _machine(),
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    (run_dir / "training_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+    def write_summary(status: str, **extra: Any) -> None:
+        wall = clock.session_s()
+        summary.update(
+            status=status,
+            env_steps=int(model.num_timesteps),
+            wall_time_s=round(wall, 2),
+            wall_time_total_s=round(clock.total_s(), 2),
+            steps_per_s=round((model.num_timesteps - start_steps) / wall, 1) if wall > 0 else None,
+            date_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            **extra,
+        )
+        artifacts.write_json(run_dir / artifacts.SUMMARY_FILE, summary)
+
+    hard_stop = False
+    try:
+        with _stop_on_signals(flag, handle_signals):
+            clock.restart()
+            if remaining > 0:
+                try:
+                    model.learn(
+                        total_timesteps=remaining,
+                        callback=CallbackList(callbacks),
+                        reset_num_timesteps=resume_from is None,
+                    )
+                except KeyboardInterrupt:
+                    hard_stop = True
+                    if not flag:
+                        flag.set(signal.SIGINT)
+            wall = clock.session_s()
+            if flag:
+                if hard_stop:  # stopped inside an SB3 update: the model may be mid-step
+                    checkpoint = artifacts.latest_checkpoint(run_dir)
+                else:
+                    checkpoint = checkpointer.save(model)
+                write_summary("interrupted", checkpoint=str(checkpoint) if checkpoint else None)
+                assert flag.signal_number is not None
+                raise TrainingInterrupted(
+                    flag.signal_number,
+                    int(model.num_timesteps),
+                    checkpoint,
+                    resume_command(checkpoint, seed) if checkpoint else None,
+                )
+            model_path = artifacts.save_model(model, run_dir / artifacts.FINAL_MODEL)
+            write_summary("finished")
+    except ArtifactWriteError as exc:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            latest = artifacts.latest_checkpoint(run_dir)
+        hint = (
+            f"; the last complete checkpoint is {str(latest)!r}: after freeing space, "
+            f"{resume_command(latest, seed)}"
+            if latest is not None
+            else ""
+        )
+        raise ArtifactWriteError(
+            f"{exc}; training stopped at {int(model.num_timesteps)} env steps{hint}"
+        ) from exc
 
     results: dict[str, dict[str, Any]] = {}
     if final_eval:
@@ -272,8 +620,9 @@ def train(
                 "eval_seed": eval_seed,
             },
         )
-    venv.close()
-    return TrainingResult(run_dir, model_path, int(model.num_timesteps), wall, results)
+    return TrainingResult(
+        run_dir, model_path, int(model.num_timesteps), wall, results, round(clock.total_s(), 2)
+    )
 
 
 def load_trained(model_path: str | Path) -> tuple[ExperimentConfig, Callable[[VecEnv], Policy]]:

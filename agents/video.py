@@ -7,6 +7,7 @@ otherwise an animated GIF (Pillow), so recording never needs a display or extra 
 from __future__ import annotations
 
 import importlib.util
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -67,10 +68,19 @@ def record_videos(
             fps = int(venv.metadata.get("render_fps", 20) or 20)
         finally:
             venv.close()
-        path = output_dir / f"video_{object_name or config.env_id}{video_suffix()}"
-        if path.suffix == ".gif":
-            imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
-        else:
-            imageio.mimsave(path, frames, fps=fps)
+        from agents.config import object_label
+
+        path = output_dir / f"video_{object_label(object_name, config.env_id)}{video_suffix()}"
+        # written under a temporary name with the same suffix (imageio picks the format
+        # from it), then renamed: never a partial video under the final name
+        tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+        try:
+            if path.suffix == ".gif":
+                imageio.mimsave(tmp, frames, duration=1000 / fps, loop=0)
+            else:
+                imageio.mimsave(tmp, frames, fps=fps)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
         written.append(path)
     return written

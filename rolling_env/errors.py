@@ -77,8 +77,22 @@ class ConfigError(RollingEnvError, ValueError):
     """Invalid training/evaluation configuration (unknown algorithm, key or file)."""
 
 
+class RunDirectoryError(ConfigError):
+    """A run directory that cannot be used: a file, a finished run, or locked by another run."""
+
+
+class CheckpointError(ConfigError):
+    """A checkpoint, model or statistics file that is unreadable, partial or does not match."""
+
+
+class ArtifactWriteError(RollingEnvError, OSError):
+    """A run artefact could not be written (full disk, permissions); nothing earlier is lost."""
+
+
 __all__ = [
+    "ArtifactWriteError",
     "BranchingError",
+    "CheckpointError",
     "ConfigError",
     "DegenerateCloudError",
     "EnvConfigurationError",
@@ -88,6 +102,7 @@ __all__ = [
     "PointCloudError",
     "PointCloudFileError",
     "RollingEnvError",
+    "RunDirectoryError",
     "SectionError",
     "SingularityError",
     "SkeletonError",
