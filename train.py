@@ -24,6 +24,7 @@ See docs/training.md for the configuration format and the run-directory layout.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -84,7 +85,11 @@ def _cli_type(check):
 
     def convert(text: str):
         try:
-            return check(yaml.safe_load(text) if text.strip() else text)
+            value = yaml.safe_load(text) if text.strip() else text
+            if isinstance(value, str):  # "inf", "nan", "1e5" (YAML 1.1 strings)
+                with contextlib.suppress(ValueError):
+                    value = float(value)
+            return check(value)
         except (ConfigError, yaml.YAMLError) as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
 

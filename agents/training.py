@@ -220,7 +220,7 @@ def resume_command(checkpoint: Path, seed: int) -> str:
     return f"python train.py --resume {shlex.quote(str(checkpoint))} --seed {seed}"
 
 
-def validate_for_training(config: ExperimentConfig, *, final_eval: bool) -> ExperimentConfig:
+def validate_for_training(config: ExperimentConfig) -> ExperimentConfig:
     """Check what static validation of the YAML cannot: env kwargs, objects (files exist).
 
     :return: ``config`` with file objects made absolute (the run's config.yaml then works
@@ -234,7 +234,7 @@ def validate_for_training(config: ExperimentConfig, *, final_eval: bool) -> Expe
             check_object(env_kwargs["object"], "env.kwargs.object")
         )
     eval_objects = config.eval.eval_objects
-    if final_eval and is_rolling_contact(config.env_id):
+    if is_rolling_contact(config.env_id):
         eval_objects = tuple(
             absolute_object(check_object(name, "eval.eval_objects entry")) or name
             for name in eval_objects
@@ -385,7 +385,7 @@ def train(
     """
     torch.set_num_threads(1)
     seed = check_seed(seed, "seed")
-    config = validate_for_training(config, final_eval=final_eval)
+    config = validate_for_training(config)
     if resume_from is not None:
         resume_from = artifacts.check_model_file(resume_from)
         check_model_algorithm(resume_from, config.algo)

@@ -1,4 +1,5 @@
-"""Shared fixtures of the agents tests: one torch thread and a tiny goal-conditioned env.
+"""Shared fixtures of the agents tests: one torch thread, a tiny goal-conditioned env, a
+tiny training configuration and train.py's ``main``.
 
 ``TinyGoal-v0`` is a point on the plane that must reach a goal; it is a test double for the
 HER wiring (Dict observation, vectorised ``compute_reward``), not a production env.
@@ -6,12 +7,15 @@ HER wiring (Dict observation, vectorised ``compute_reward``), not a production e
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+import yaml
 from gymnasium import spaces
 
 import rolling_env  # noqa: F401  (registers the RollingContact ids)
@@ -91,3 +95,62 @@ def rolling_env_ready() -> bool:
 def need_rolling_env() -> None:
     if not rolling_env_ready():
         pytest.skip("the RollingContact environments are not available yet")
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def write_tiny_config(folder: Path, name: str = "tiny", **changes: Any) -> Path:
+    """A PPO configuration on Pendulum-v1 that trains 512 env steps in about a second.
+
+    ``changes`` replace top-level sections (``hyperparams`` and ``eval`` are merged).
+    """
+    config: dict[str, Any] = {
+        "algo": "ppo",
+        "env": {"id": "Pendulum-v1"},
+        "hyperparams": {
+            "n_envs": 2,
+            "n_timesteps": 512,
+            "normalize": True,
+            "n_steps": 64,
+            "batch_size": 64,
+            "n_epochs": 1,
+            "policy_kwargs": {"net_arch": [16]},
+        },
+        "eval": {
+            "eval_freq": 256,
+            "n_eval_episodes": 2,
+            "n_eval_envs": 2,
+            "checkpoint_freq": 256,
+            "n_final_eval_episodes": 2,
+        },
+    }
+    for key, value in changes.items():
+        if key in ("hyperparams", "eval") and isinstance(value, dict):
+            config[key] = {**config[key], **value}
+        else:
+            config[key] = value
+    path = folder / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_config():
+    """:func:`write_tiny_config` (a fixture: test modules do not import conftest)."""
+    return write_tiny_config
+
+
+@pytest.fixture(scope="session")
+def train_module():
+    """The repository's train.py as a module (imported from its file)."""
+    spec = importlib.util.spec_from_file_location("train_cli", REPO / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def train_main(train_module):
+    """``main`` of the repository's train.py."""
+    return train_module.main

@@ -3,53 +3,19 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
-import yaml
 
-REPO = Path(__file__).resolve().parents[2]
 TINY_GOAL_ID = "TinyGoal-v0"  # registered by conftest.py
 
 
-@pytest.fixture(scope="module")
-def train_main():
-    spec = importlib.util.spec_from_file_location("train_cli", REPO / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.main
+@pytest.fixture
+def write_config(tiny_config):
+    return tiny_config
 
 
-def write_config(tmp_path: Path, **changes) -> Path:
-    config = {
-        "algo": "ppo",
-        "env": {"id": "Pendulum-v1"},
-        "hyperparams": {
-            "n_envs": 2,
-            "n_timesteps": 512,
-            "normalize": True,
-            "n_steps": 64,
-            "batch_size": 64,
-            "n_epochs": 1,
-            "policy_kwargs": {"net_arch": [16]},
-        },
-        "eval": {
-            "eval_freq": 256,
-            "n_eval_episodes": 2,
-            "n_eval_envs": 2,
-            "checkpoint_freq": 256,
-            "n_final_eval_episodes": 2,
-        },
-    }
-    config.update(changes)
-    path = tmp_path / "tiny.yaml"
-    path.write_text(yaml.safe_dump(config))
-    return path
-
-
-def test_train_resume_and_evaluate(train_main, tmp_path, capsys):
+def test_train_resume_and_evaluate(train_main, write_config, tmp_path, capsys):
     config = write_config(tmp_path)
     run = tmp_path / "run"
     assert train_main(["--config", str(config), "--run-dir", str(run), "--no-progress"]) == 0
@@ -79,6 +45,12 @@ def test_train_resume_and_evaluate(train_main, tmp_path, capsys):
     )
     summary = json.loads((run / "training_summary.json").read_text())
     assert summary["env_steps"] == 768 and summary["resumed_from"] == str(checkpoint)
+    # the curve continues from the checkpoint: the abandoned row at 512 is replaced (and
+    # kept in a copy), the row at 256 is not evaluated twice
+    rows = list(csv.DictReader((run / "evaluations.csv").open()))
+    assert [int(r["timesteps"]) for r in rows] == [0, 256, 512, 768]
+    backup = run / "evaluations_before_resume_256.csv"
+    assert [int(r["timesteps"]) for r in csv.DictReader(backup.open())] == [0, 256, 512]
 
     out = tmp_path / "eval"
     args = ["evaluate", "--model", str(run / "final_model.zip"), "--n-episodes", "3"]
@@ -89,7 +61,7 @@ def test_train_resume_and_evaluate(train_main, tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_random_policy_and_video_on_a_goal_env(train_main, tmp_path):
+def test_random_policy_and_video_on_a_goal_env(train_main, write_config, tmp_path):
     config = write_config(tmp_path, env={"id": TINY_GOAL_ID})
     out = tmp_path / "random"
     args = ["evaluate", "--random", "--config", str(config), "--n-episodes", "2"]
@@ -112,7 +84,7 @@ def test_bad_paths_give_clear_errors(train_main, args, message, capsys):
     assert message in capsys.readouterr().err
 
 
-def test_bad_config_gives_a_clear_error(train_main, tmp_path, capsys):
+def test_bad_config_gives_a_clear_error(train_main, write_config, tmp_path, capsys):
     config = write_config(tmp_path, algo="dqn")
     assert train_main(["--config", str(config)]) == 2
     err = capsys.readouterr().err

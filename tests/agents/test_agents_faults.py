@@ -1,0 +1,548 @@
+"""Fault injection on train.py (issue 16): nothing already written is lost, errors name the cause.
+
+Repeated runs, two concurrent runs, a failed resume, SIGINT/SIGTERM to a training
+subprocess, a full disk (a write raising ENOSPC), partial checkpoints, own-scan paths, late
+validation, unsafe output names, pickle-free VecNormalize statistics and ``--set``.
+Budgets are tiny (Pendulum-v1, a few hundred env steps) so the module runs in seconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agents import artifacts
+from agents.callbacks import read_best_score
+from agents.config import EVAL_KEYS, EvalSettings, load_config, object_label, parse_config
+from agents.envs import allowed_env_kwargs, make_vec_env, wrap_normalize
+from agents.training import default_run_dir
+from rolling_env.errors import ArtifactWriteError, CheckpointError, ConfigError
+
+REPO = Path(__file__).resolve().parents[2]
+QUIET = ["--no-progress", "--no-final-eval"]
+
+
+def snapshot(run: Path) -> dict[str, bytes]:
+    """Every file of a run directory (relative path -> bytes)."""
+    return {str(p.relative_to(run)): p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()}
+
+
+def csv_steps(run: Path) -> list[int]:
+    with (run / "evaluations.csv").open() as handle:
+        return [int(r["timesteps"]) for r in csv.DictReader(handle)]
+
+
+def train_subprocess(config: Path, run: Path, *extra: str) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    command = [sys.executable, str(REPO / "train.py"), "--config", str(config)]
+    return subprocess.Popen(
+        [*command, "--run-dir", str(run), *QUIET, *extra],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def wait_for(condition, process: subprocess.Popen, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if process.poll() is not None:
+            raise AssertionError(f"training ended early: {process.communicate()}")
+        if time.monotonic() > deadline:
+            process.kill()
+            raise AssertionError("timed out waiting for the training subprocess")
+        time.sleep(0.05)
+
+
+def has_rows(run: Path, n: int):
+    return lambda: (run / "evaluations.csv").is_file() and len(csv_steps(run)) >= n
+
+
+# ------------------------------------------------------------------ 1. repeated runs
+def test_a_repeated_run_is_refused_and_overwrite_or_suffix_are_explicit(
+    train_main, tiny_config, tmp_path, capsys
+):
+    config = tiny_config(tmp_path)
+    run = tmp_path / "run"
+    args = ["--config", str(config), "--run-dir", str(run), *QUIET]
+    assert train_main(args) == 0
+    before = snapshot(run)
+    assert train_main(args) == 2
+    err = capsys.readouterr().err
+    assert "already holds a finished run" in err and "--overwrite" in err
+    assert snapshot(run) == before  # nothing replaced, nothing appended
+
+    assert train_main([*args, "--new-run-dir"]) == 0
+    assert f"writing this run to {run}-2" in capsys.readouterr().out
+    assert snapshot(run) == before and (run.parent / "run-2" / "final_model.zip").is_file()
+
+    # --overwrite removes the old run's files first: no stale checkpoints, one curve from 0
+    assert train_main([*args, "--overwrite", "--total-timesteps", "256"]) == 0
+    assert csv_steps(run) == [0, 256]
+    names = {p.name for p in (run / "checkpoints").iterdir()}
+    assert not any("512" in name for name in names), names
+    assert json.loads((run / "training_summary.json").read_text())["env_steps"] == 256
+
+
+# --------------------------------------------------------------- concurrent runs, lock
+def test_a_second_run_on_a_directory_in_use_is_refused(train_main, tiny_config, tmp_path, capsys):
+    config = tiny_config(tmp_path, hyperparams={"n_timesteps": 100_000})
+    run = tmp_path / "run"
+    first = train_subprocess(config, run)
+    try:
+        wait_for(has_rows(run, 1), first)
+        assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 2
+        err = capsys.readouterr().err
+        assert f"in use by process {first.pid}" in err and ".train.lock" in err
+    finally:
+        first.send_signal(signal.SIGTERM)
+        _, stderr = first.communicate(timeout=60)
+    # SIGTERM (as sent by a job scheduler) stops cleanly with a final checkpoint
+    assert first.returncode == 128 + signal.SIGTERM, stderr
+    assert "training interrupted by SIGTERM" in stderr and "Traceback" not in stderr
+    checkpoint = Path(stderr.split("resume with: python train.py --resume ")[1].split()[0])
+    assert artifacts.latest_checkpoint(run) == checkpoint
+    steps = csv_steps(run)
+    assert steps == sorted(set(steps))  # one writer: increasing, no interleaved rows
+    assert not (run / artifacts.LOCK_FILE).exists()
+
+
+def test_a_stale_lock_of_a_dead_process_is_taken_over(train_main, tiny_config, tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    run = tmp_path / "run"
+    run.mkdir()
+    lock = {"pid": dead.pid, "host": socket.gethostname(), "started_utc": "then"}
+    (run / artifacts.LOCK_FILE).write_text(json.dumps(lock))
+    config = tiny_config(tmp_path, hyperparams={"n_timesteps": 256})
+    with pytest.warns(UserWarning, match=f"stale lock .* of process {dead.pid}"):
+        assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 0
+    assert (run / "final_model.zip").is_file() and not (run / artifacts.LOCK_FILE).exists()
+
+
+# ------------------------------------------------------------------ 2. failed resume
+def test_a_failed_resume_leaves_config_yaml_untouched(train_main, tiny_config, tmp_path, capsys):
+    config = tiny_config(tmp_path)
+    run = tmp_path / "run"
+    assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 0
+    before = snapshot(run)
+    checkpoint = run / "checkpoints" / "rl_model_256_steps.zip"
+
+    sac = tiny_config(tmp_path, name="sac", algo="sac", hyperparams={"n_timesteps": 512})
+    sac_raw = yaml.safe_load(sac.read_text())
+    for key in ("n_steps", "n_epochs"):
+        sac_raw["hyperparams"].pop(key)
+    sac.write_text(yaml.safe_dump(sac_raw))
+    assert train_main(["--resume", str(checkpoint), "--config", str(sac), *QUIET]) == 2
+    err = capsys.readouterr().err
+    assert "was trained with PPO but the configuration says algo: sac" in err
+    assert snapshot(run) == before
+
+    truncated = run / "checkpoints" / "rl_model_9999_steps.zip"
+    truncated.write_bytes(checkpoint.read_bytes()[:1000])
+    assert train_main(["--resume", str(truncated), *QUIET]) == 2
+    err = capsys.readouterr().err
+    assert "rl_model_9999_steps.zip" in err and "truncated or corrupt" in err
+    assert (run / "config.yaml").read_bytes() == before["config.yaml"]
+
+
+# ------------------------------------------------------------------ 3. SIGINT / SIGTERM
+def test_sigint_saves_a_checkpoint_and_the_resume_is_consistent(
+    train_main, tiny_config, tmp_path, capsys
+):
+    signal_number = signal.SIGINT
+    config = tiny_config(tmp_path, hyperparams={"n_timesteps": 100_000})
+    run = tmp_path / "run"
+    process = train_subprocess(config, run, "--seed", "3")
+    wait_for(has_rows(run, 2), process)
+    process.send_signal(signal_number)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 128 + signal_number, stderr
+    assert "Traceback" not in stderr
+    assert f"training interrupted by {signal.Signals(signal_number).name}" in stderr
+    command = stderr.split("resume with: ")[1].strip().split()
+    assert command[:3] == ["python", "train.py", "--resume"] and command[-2:] == ["--seed", "3"]
+    checkpoint = Path(command[3])
+    artifacts.check_model_file(checkpoint)
+    meta = artifacts.checkpoint_metadata(checkpoint)
+    assert meta["seed"] == 3 and meta["algo"] == "ppo" and meta["wall_time_s"] > 0
+    summary = json.loads((run / "training_summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["env_steps"] == meta["env_steps"]
+
+    # resume: an (artificially) excellent best model must survive, the curve continues
+    (run / "best_model.json").write_text(
+        json.dumps({"timesteps": 0, "success_rate": 0.0, "return_mean": 1e9})
+    )
+    best_before = (run / "best_model.zip").read_bytes()
+    rows_before = list(csv.DictReader((run / "evaluations.csv").open()))
+    steps = meta["env_steps"]
+    resume = [*command[2:], "--total-timesteps", str(steps + 512), *QUIET]
+    assert train_main(resume) == 0
+    rows = list(csv.DictReader((run / "evaluations.csv").open()))
+    timesteps = [int(r["timesteps"]) for r in rows]
+    assert timesteps == sorted(set(timesteps)) and timesteps[-1] == steps + 512
+    kept = [r for r in rows_before if int(r["timesteps"]) <= steps]
+    assert rows[: len(kept)] == kept  # earlier rows unchanged
+    walls = [float(r["wall_time_s"]) for r in rows]
+    assert walls == sorted(walls) and walls[len(kept)] >= float(kept[-1]["wall_time_s"])
+    assert (run / "best_model.zip").read_bytes() == best_before
+    assert read_best_score(run / "best_model.zip") == (0.0, 1e9)
+    summary = json.loads((run / "training_summary.json").read_text())
+    assert summary["status"] == "finished" and summary["wall_time_total_s"] > meta["wall_time_s"]
+    if len(kept) < len(rows_before):  # rows after the checkpoint are kept in a copy
+        copy = run / f"evaluations_before_resume_{steps}.csv"
+        assert list(csv.DictReader(copy.open())) == rows_before
+    capsys.readouterr()
+
+
+# --------------------------------------------------------- 4. full disk, partial files
+def test_a_full_disk_during_a_checkpoint_loses_nothing(
+    train_main, tiny_config, tmp_path, monkeypatch, capsys
+):
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc to name the file being written")
+    config = tiny_config(tmp_path, hyperparams={"n_timesteps": 768})
+    run = tmp_path / "run"
+    real_writestr = zipfile.ZipFile.writestr
+
+    def writestr(self, name, data, *args, **kwargs):
+        target = os.readlink(f"/proc/self/fd/{self.fp.fileno()}")
+        if ".rl_model_512_steps.zip" in target and name == "_stable_baselines3_version":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # after data + weights
+        return real_writestr(self, name, data, *args, **kwargs)
+
+    monkeypatch.setattr(zipfile.ZipFile, "writestr", writestr)
+    assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 2
+    err = capsys.readouterr().err
+    assert "rl_model_512_steps.zip" in err and "No space left on device" in err
+    assert "the last complete checkpoint is" in err and "rl_model_256_steps.zip" in err
+    files = [p.name for p in (run / "checkpoints").iterdir()]
+    assert not [n for n in files if n.startswith(".")], files  # no temporary file left
+    assert "rl_model_512_steps.zip" not in files
+    assert artifacts.latest_checkpoint(run) == run / "checkpoints" / "rl_model_256_steps.zip"
+    assert (run / "config.yaml").is_file() and csv_steps(run) == [0, 256]
+
+    monkeypatch.undo()
+    assert train_main(["--resume", str(run), *QUIET]) == 0
+    assert json.loads((run / "training_summary.json").read_text())["env_steps"] == 768
+    assert csv_steps(run) == [0, 256, 512, 768]
+
+
+def test_atomic_write_keeps_the_old_file_when_a_write_fails(tmp_path):
+    path = tmp_path / "evaluations.csv"
+    path.write_text("old complete content\n")
+
+    def half_then_full_disk(handle):
+        handle.write(b"new partial")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    with pytest.raises(ArtifactWriteError, match=r"evaluations.csv.*No space left on device"):
+        artifacts.atomic_write(path, half_then_full_disk)
+    assert path.read_text() == "old complete content\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["evaluations.csv"]
+
+
+def test_latest_checkpoint_skips_partial_and_unreadable_files(
+    train_main, tiny_config, tmp_path, capsys
+):
+    config = tiny_config(tmp_path)
+    run = tmp_path / "run"
+    assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 0
+    folder = run / "checkpoints"
+    good = folder / "rl_model_512_steps.zip"
+    (folder / "rl_model_9000_steps.zip").write_bytes(good.read_bytes()[:-300])  # truncated
+    (folder / "rl_model_8000_steps.zip").write_bytes(b"")  # 0 bytes
+    flipped = bytearray(good.read_bytes())
+    flipped[len(flipped) // 3] ^= 0xFF  # a flipped byte inside a member: bad CRC
+    (folder / "rl_model_7000_steps.zip").write_bytes(bytes(flipped))
+    import shutil
+
+    shutil.copy(good, folder / "rl_model_6000_steps.zip")  # complete zip, no metadata
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert artifacts.latest_checkpoint(run) == good
+    text = " ".join(str(w.message) for w in caught)
+    for steps in (9000, 8000, 7000, 6000):
+        assert f"rl_model_{steps}_steps.zip" in text
+    with pytest.raises(CheckpointError, match=r"rl_model_7000_steps.zip"):
+        artifacts.check_model_file(folder / "rl_model_7000_steps.zip")
+    capsys.readouterr()
+
+
+def test_truncated_statistics_name_the_file(tiny_config, tmp_path, train_main):
+    config_path = tiny_config(tmp_path)
+    run = tmp_path / "run"
+    assert train_main(["--config", str(config_path), "--run-dir", str(run), *QUIET]) == 0
+    config = load_config(config_path)
+    stats = run / "final_model_vecnormalize.pkl"
+    stats_json = artifacts.stats_json_path_for(stats)
+    stats_json.write_text(stats_json.read_text()[:50])
+    venv = make_vec_env(config.env_id, config.env_kwargs, 1, seed=0)
+    with pytest.raises(CheckpointError, match=r"final_model_vecnormalize.json.*not a readable"):
+        wrap_normalize(venv, {}, gamma=0.99, stats_path=stats, training=False)
+    stats_json.unlink()
+    stats.write_bytes(stats.read_bytes()[:40])
+    with (
+        pytest.raises(CheckpointError, match=r"final_model_vecnormalize.pkl.*truncated"),
+        pytest.warns(UserWarning, match="pickle"),
+    ):
+        wrap_normalize(venv, {}, gamma=0.99, stats_path=stats, training=False)
+
+
+# -------------------------------------------------------------- 7. own-scan paths
+def test_run_names_come_from_the_object_and_never_nest(tmp_path):
+    raw = {"algo": "ppo", "env": {"id": "RollingContact-v0"}}
+    cases = {
+        "carrot": "carrot",
+        "/data/scans/Scan 01.npy": "Scan_01",
+        "scans/part.ply": "part",
+        "./carrot": "file-carrot",
+        "../x/egg.npy": "file-egg",
+    }
+    for name, label in cases.items():
+        assert object_label(name, "X") == label
+        config = parse_config(raw, name="ppo", object_name=name)
+        assert default_run_dir(config, 2) == Path("runs") / "ppo" / label / "seed2"
+
+
+@pytest.mark.usefixtures("need_rolling_env")
+def test_own_scan_training_with_absolute_and_relative_paths(
+    train_main, tmp_path, monkeypatch, capsys
+):
+    from rolling_env.geometry.objects import builtin_object
+
+    scans = tmp_path / "scans"
+    scans.mkdir()
+    np.save(scans / "scan.npy", builtin_object("egg", seed=3, n_points=3000).points)
+    raw = yaml.safe_load((REPO / "configs" / "quickstart.yaml").read_text())
+    raw["hyperparams"].update(n_envs=4, n_timesteps=256, n_steps=64, batch_size=128, n_epochs=1)
+    raw["eval"] = {"eval_freq": 0, "checkpoint_freq": 0, "n_final_eval_episodes": 2}
+    config = tmp_path / "qs.yaml"
+    config.write_text(yaml.safe_dump(raw))
+    monkeypatch.chdir(tmp_path)
+    assert train_main(["--config", str(config), "--object", str(scans / "scan.npy"), *QUIET]) == 0
+    run = tmp_path / "runs" / "qs" / "scan" / "seed0"
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["env"]["kwargs"]["object"] == str((scans / "scan.npy").resolve())
+    args = ["--config", str(config), "--object", "scans/scan.npy", "--seed", "1", "--no-progress"]
+    assert train_main(args) == 0
+    assert (tmp_path / "runs" / "qs" / "scan" / "seed1" / "final_model.zip").is_file()
+    assert not (tmp_path / "runs" / "qs" / "scans").exists()
+    capsys.readouterr()
+    # the run evaluates from any working directory (the object path is absolute)
+    monkeypatch.chdir(REPO)
+    model = str(run / "final_model.zip")
+    args = ["evaluate", "--model", model, "--n-episodes", "2", "--output-dir", str(tmp_path)]
+    assert train_main([*args, "--objects", str(scans / "scan.npy")]) == 0
+    assert "| " + str(scans / "scan.npy") + " | 2 |" in (tmp_path / "evaluation.md").read_text()
+
+
+# ---------------------------------------------------------- 12. validation up front
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        (
+            {
+                "env": {"id": "RollingContact-v0"},
+                "eval": {"eval_objects": ["carrot", "carot"]},
+            },
+            "'carot' is not a built-in object.*Did you mean 'carrot'",
+        ),
+        (
+            {"env": {"id": "RollingContact-v0", "kwargs": {"sphere_radus": 0.01}}},
+            "unknown key 'sphere_radus' in env.kwargs.*Did you mean 'sphere_radius'.*task",
+        ),
+        ({"hyperparams": {"n_timesteps": float("inf")}}, "n_timesteps must be a finite integer"),
+        ({"hyperparams": {"n_timesteps": float("nan")}}, "n_timesteps must be a finite integer"),
+    ],
+)
+def test_bad_settings_fail_before_anything_is_written(
+    changes, message, train_main, tiny_config, tmp_path, capsys
+):
+    if "env" in changes:
+        changes["hyperparams"] = {"normalize": False}
+    config = tiny_config(tmp_path, **changes)
+    run = tmp_path / "run"
+    start = time.perf_counter()
+    assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 2
+    assert time.perf_counter() - start < 5.0  # no training, no fitting
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert "np.float64" not in err and not run.exists()
+
+
+def test_unknown_env_kwargs_list_the_allowed_ones_and_those_are_accepted():
+    from rolling_env.envs import core
+
+    allowed = allowed_env_kwargs("RollingContact-v0")
+    import inspect
+
+    assert set(inspect.signature(core.make_config).parameters) <= set(allowed)
+    assert "terminate_on_success" in allowed
+    assert "terminate_on_success" not in allowed_env_kwargs("RollingContactGoal-v0")
+    assert allowed_env_kwargs("Pendulum-v1") == ("g", "max_episode_steps")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--seed", "-1"], "the seed must be >= 0, got -1"),
+        (["--seed", str(2**40)], "the seed must be <= 2147483647, got 1099511627776"),
+        (["--total-timesteps", "inf"], "must be a finite integer"),
+        (["--total-timesteps", "nan"], "must be a finite integer"),
+        (["--n-envs", "0"], "must be >= 1, got 0"),
+    ],
+)
+def test_bad_command_line_numbers(args, message, train_main, tiny_config, tmp_path, capsys):
+    config = tiny_config(tmp_path)
+    with pytest.raises(SystemExit) as exit_info:
+        train_main(["--config", str(config), "--run-dir", str(tmp_path / "run"), *args])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_bad_paths_name_the_problem(train_main, tiny_config, tmp_path, capsys):
+    config = tiny_config(tmp_path)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    cases = [
+        (["--config", str(config), "--run-dir", str(a_file)], "is a file, not a directory"),
+        (["--config", str(binary)], "is not a text file"),
+        (["--config", str(tmp_path)], "is a directory, not a YAML file"),
+        (["--config", str(config), "--object", "carot"], "Did you mean 'carrot'"),
+        (["--resume", str(tmp_path)], "no complete checkpoint"),
+    ]
+    for args, message in cases:
+        assert train_main([*args, *QUIET]) == 2, args
+        assert message in capsys.readouterr().err, args
+    assert a_file.read_text() == "x"
+
+
+def test_evaluate_counts_are_checked(train_main, capsys):
+    for flag in ("--n-envs", "--n-episodes"):
+        with pytest.raises(SystemExit) as exit_info:
+            train_main(["evaluate", "--random", flag, "0"])
+        assert exit_info.value.code == 2
+        assert "must be >= 1, got 0" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------- 13. security
+def test_output_names_never_leave_the_output_directory(train_main, tiny_config, tmp_path, capsys):
+    config = tiny_config(tmp_path)
+    out = tmp_path / "a" / "b"
+    for stem in ("../../x", "/tmp/x", "..", ".hidden", ""):
+        args = ["evaluate", "--random", "--config", str(config), "--output-dir", str(out)]
+        assert train_main([*args, "--stem", stem, "--n-episodes", "1"]) == 2
+        assert "--stem must be a plain file name" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("x.json")) and not out.exists()
+
+
+def test_vecnormalize_statistics_are_stored_without_pickle_and_preferred(
+    train_main, tiny_config, tmp_path, capsys
+):
+    config_path = tiny_config(tmp_path)
+    run = tmp_path / "run"
+    assert train_main(["--config", str(config_path), "--run-dir", str(run), *QUIET]) == 0
+    config = load_config(config_path)
+    stats = run / "final_model_vecnormalize.pkl"
+    venv = make_vec_env(config.env_id, config.env_kwargs, 1, seed=0)
+    with pytest.warns(UserWarning, match="pickle"):
+        from_pickle = wrap_normalize(
+            venv, {}, gamma=0.99, stats_path=_without_json(stats, tmp_path), training=False
+        )
+    from_json = wrap_normalize(venv, {}, gamma=0.99, stats_path=stats, training=False)
+    obs = np.random.default_rng(0).normal(size=(5, 3)).astype(np.float32)
+    np.testing.assert_array_equal(from_json.normalize_obs(obs), from_pickle.normalize_obs(obs))
+    assert from_json.obs_rms.count == from_pickle.obs_rms.count
+    assert from_json.clip_obs == from_pickle.clip_obs and from_json.gamma == from_pickle.gamma
+    # evaluation never unpickles the statistics when the JSON exists
+    stats.write_bytes(b"not a pickle: loading this file would fail")
+    args = ["evaluate", "--model", str(run / "final_model.zip"), "--n-episodes", "2"]
+    assert train_main([*args, "--output-dir", str(tmp_path / "ev")]) == 0
+    capsys.readouterr()
+    for name in (
+        "best_model_vecnormalize.json",
+        "checkpoints/rl_model_vecnormalize_256_steps.json",
+    ):
+        assert json.loads((run / name).read_text())["format"] == "rolling-env-vecnormalize"
+
+
+def _without_json(stats: Path, tmp_path: Path) -> Path:
+    """A copy of the pickle alone (no JSON twin next to it)."""
+    folder = tmp_path / "pickle_only"
+    folder.mkdir()
+    copy = folder / stats.name
+    copy.write_bytes(stats.read_bytes())
+    return copy
+
+
+# ------------------------------------------------------ issue 10: eval keys, once
+def test_eval_keys_come_from_the_dataclass():
+    import dataclasses
+
+    assert tuple(f.name for f in dataclasses.fields(EvalSettings)) == EVAL_KEYS
+    raw = {"algo": "ppo", "env": {"id": "Pendulum-v1"}}
+    config = parse_config(raw)
+    assert tuple(config.to_dict()["eval"]) == EVAL_KEYS
+    with pytest.raises(ConfigError, match=r"eval\.deterministic must be true or false"):
+        parse_config({**raw, "eval": {"deterministic": "yes"}})
+    with pytest.raises(ConfigError, match=r"eval\.eval_freq must be >= 0"):
+        parse_config({**raw, "eval": {"eval_freq": -1}})
+
+
+# ---------------------------------------------------------- issue 14: --set overrides
+def test_set_overrides_are_typed_validated_and_win(
+    train_module, train_main, tiny_config, tmp_path, capsys
+):
+    raw = yaml.safe_load(tiny_config(tmp_path).read_text())
+    raw["env"] = {"id": "RollingContact-v0", "kwargs": {"task": "object"}}
+    raw["objects"] = {"egg": {"hyperparams": {"learning_rate": 1.0e-3}}}
+    config_path = tmp_path / "roll.yaml"
+    config_path.write_text(yaml.safe_dump(raw))
+    module = train_module
+    config = load_config(config_path, object_name="egg")
+    settings = ["hyperparams.learning_rate=3e-4", "env.kwargs.sphere_radius=0.015"]
+    changed = module.with_overrides(config, ["slip=true"], settings)
+    assert changed.algo_kwargs["learning_rate"] == 3e-4  # beats objects.egg
+    assert changed.env_kwargs == {
+        "task": "object",
+        "object": "egg",
+        "sphere_radius": 0.015,
+        "slip": True,
+    }
+    bad = [
+        (["hyperparams.learnin_rate=1e-3"], "Did you mean 'learning_rate'"),
+        (["hyperparams.n_envs=0"], "n_envs must be >= 1"),
+        (["algo.x=1"], "algo is 'ppo', not a section"),
+        (["hyperparams"], "--set expects SECTION.KEY=VALUE"),
+        (["objects.egg.algo=sac"], "per-object sections are selected by --object"),
+        (["eval.n_eval_episodes=[1"], "not valid YAML"),
+    ]
+    for assignments, message in bad:
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            module.with_overrides(config, (), assignments)
+    # on the command line, with an unknown env kwarg: exit 2 before anything is written
+    run = tmp_path / "run"
+    args = ["--config", str(config_path), "--run-dir", str(run), *QUIET]
+    assert train_main([*args, "--set", "env.kwargs.radius=0.02"]) == 2
+    assert "unknown key 'radius' in env.kwargs" in capsys.readouterr().err
+    assert not run.exists()
