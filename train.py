@@ -349,7 +349,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted (nothing was being trained; no files are partial)", file=sys.stderr)
+        print(
+            "interrupted; every file already written is complete (writes are atomic); "
+            "a run can be continued from its latest checkpoint with --resume RUN_DIR",
+            file=sys.stderr,
+        )
         return 130
 
 

@@ -161,7 +161,7 @@ def load_model(path: str | Path, algo: str, env: VecEnv | None = None) -> BaseAl
         raise ConfigError(f"model file {str(path)!r} does not exist")
     cls = algorithm_class(algo)
     data = _read_model_data(path)
-    check_model_algorithm(path, algo)
+    check_model_algorithm(path, algo, data)
     if env is not None:
         check_spaces_match(SimpleNamespace(**data), env, str(path))
     needs_env = data.get("replay_buffer_class") is not None and "Her" in getattr(
@@ -188,21 +188,24 @@ def _read_model_data(path: Path) -> dict[str, Any]:
     return data
 
 
-def model_algorithms(path: str | Path) -> frozenset[str]:
+def model_algorithms(path: str | Path, data: dict[str, Any] | None = None) -> frozenset[str]:
     """The algorithm keys a saved model can belong to.
 
     From the metadata train.py writes next to it, else from the archive: the policy class
     (PPO/A2C share one: ``n_epochs`` tells them apart; DDPG and TD3 share everything, so both
     are returned).
 
+    :param data: the archive's data if already read (see :func:`_read_model_data`).
     :raises CheckpointError: for a missing, partial or corrupt file.
     """
     path = Path(path)
     meta = artifacts.checkpoint_metadata(path)
     if meta is not None and meta.get("algo") in ALGORITHMS:
-        artifacts.check_model_file(path)
+        if data is None:
+            artifacts.check_model_file(path)
         return frozenset({meta["algo"]})
-    data = _read_model_data(path)
+    if data is None:
+        data = _read_model_data(path)
     policy_class = data.get("policy_class")
     found = {
         algo for algo in ALGORITHMS if policy_class in algorithm_class(algo).policy_aliases.values()
@@ -212,9 +215,9 @@ def model_algorithms(path: str | Path) -> frozenset[str]:
     return frozenset(found)
 
 
-def check_model_algorithm(path: str | Path, algo: str) -> None:
+def check_model_algorithm(path: str | Path, algo: str, data: dict[str, Any] | None = None) -> None:
     """Raise :class:`CheckpointError` if the model at ``path`` was not trained with ``algo``."""
-    found = model_algorithms(path)
+    found = model_algorithms(path, data)
     if found and algo not in found:
         raise CheckpointError(
             f"{str(path)!r} was trained with {'/'.join(sorted(a.upper() for a in found))} but "

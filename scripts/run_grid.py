@@ -7,7 +7,8 @@ present) are skipped, so the command can be re-run to resume a grid. A run is no
 when the mean wall time of the finished runs of the same stage says it would end after
 ``--deadline`` (UTC, HH:MM). Every run's command, status and wall time is appended to
 ``<out>/grid_log.jsonl``; its output goes to ``<run dir>/train.log``. Creating the file
-``<out>/STOP`` stops the grid before its next run (failed runs are retried by re-running)::
+``<out>/STOP`` stops the grid before its next run (failed runs are retried by re-running:
+train.py refuses to write over an existing run, so a retry passes ``--overwrite``)::
 
     nohup python scripts/run_grid.py --out runs/grid --deadline 03:55 \\
         --stage ppo:object:0,1,2 --stage ppo:contacts:0,1,2 --stage sac:object:0,1,2 \\
@@ -89,6 +90,20 @@ def run_baselines(out: Path, tasks: Sequence[str], n_episodes: int, objects: Seq
                        "command": " ".join(command[1:])})  # fmt: skip
 
 
+def train_command(stage: Stage, obj: str, seed: int, run_dir: Path) -> list[str]:
+    """The train.py command of one grid run; a retry replaces the failed run's files."""
+    command = [
+        sys.executable, "train.py", "--config", f"configs/{stage.config}.yaml",
+        "--object", obj, "--seed", str(seed), "--env-kwarg", f"task={stage.task}",
+        "--run-dir", str(run_dir), "--no-progress",
+    ]  # fmt: skip
+    if stage.total_timesteps is not None:
+        command += ["--total-timesteps", str(stage.total_timesteps)]
+    if any((run_dir / name).exists() for name in ("config.yaml", "checkpoints")):
+        command.append("--overwrite")  # a failed or interrupted earlier attempt
+    return command
+
+
 def run_stage(out: Path, stage: Stage, deadline: dt.datetime, objects: Sequence[str]) -> None:
     walls: list[float] = []
     for seed in stage.seeds:
@@ -105,13 +120,7 @@ def run_stage(out: Path, stage: Stage, deadline: dt.datetime, objects: Sequence[
             if now + dt.timedelta(seconds=estimate) > deadline:
                 _log(out, {**record, "status": "skipped (deadline)", "estimate_s": estimate})
                 continue
-            command = [
-                sys.executable, "train.py", "--config", f"configs/{stage.config}.yaml",
-                "--object", obj, "--seed", str(seed), "--env-kwarg", f"task={stage.task}",
-                "--run-dir", str(run_dir), "--no-progress",
-            ]  # fmt: skip
-            if stage.total_timesteps is not None:
-                command += ["--total-timesteps", str(stage.total_timesteps)]
+            command = train_command(stage, obj, seed, run_dir)
             code, wall = _run(command, run_dir / "train.log")
             if code == 0:
                 walls.append(wall)

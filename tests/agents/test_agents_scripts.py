@@ -82,3 +82,13 @@ def test_grid_stage_syntax():
     assert grid.Stage.parse("ppo:object:3").total_timesteps is None
     with pytest.raises(Exception, match="CONFIG:TASK:SEEDS"):
         grid.Stage.parse("ppo-object")
+
+
+def test_grid_retries_replace_the_failed_attempt(tmp_path):
+    grid = load_script("run_grid")
+    stage = grid.Stage.parse("ppo:object:0:1e3")
+    run_dir = tmp_path / "object" / "ppo" / "egg" / "seed0"
+    first = grid.train_command(stage, "egg", 0, run_dir)
+    assert "--overwrite" not in first and first[-2:] == ["--total-timesteps", "1000"]
+    (run_dir / "checkpoints").mkdir(parents=True)  # a failed attempt left files
+    assert grid.train_command(stage, "egg", 0, run_dir)[-1] == "--overwrite"
