@@ -175,7 +175,11 @@ def _evaluate_parser() -> argparse.ArgumentParser:
         description="Evaluate a saved model (or the scripted controller) on several objects.",
     )
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--model", type=Path, help="a model .zip saved by train.py")
+    source.add_argument(
+        "--model",
+        type=Path,
+        help="a model .zip saved by train.py, or a run directory (final model)",
+    )
     source.add_argument(
         "--scripted", action="store_true", help="evaluate the model-based scripted controller"
     )
@@ -233,6 +237,7 @@ def run_train(argv: Sequence[str]) -> int:
             n_envs=args.n_envs,
         )
     else:
+        assert resume is not None  # checked above: --config or --resume
         raw, config_path = artifacts.read_run_config(resume)
         config = parse_config(
             raw,
@@ -278,6 +283,8 @@ def run_evaluate(argv: Sequence[str]) -> int:
     if args.objects is not None:
         args.objects = [check_object(name, "--objects entry") for name in args.objects]
     stats_path = None
+    if args.model is not None and args.model.is_dir():
+        args.model = args.model / artifacts.FINAL_MODEL
     if args.model is not None:
         config, make_policy = load_trained(args.model)
         stats = artifacts.stats_path_for(args.model)

@@ -272,7 +272,8 @@ def vecnormalize_from_dict(data: Any, venv: VecEnv, where: str) -> VecNormalize:
                     f"{sorted(wrapped.obs_rms)})"
                 )
             wrapped.obs_rms = {
-                key: _rms_from_dict(obs_rms[key], space[key].shape, where) for key in obs_rms
+                key: _rms_from_dict(obs_rms[key], tuple(space[key].shape), where)  # type: ignore[index]
+                for key in obs_rms
             }
         else:
             wrapped.obs_rms = _rms_from_dict(obs_rms, tuple(space.shape), where)
@@ -308,7 +309,7 @@ def save_model(
         save_vecnormalize(venv, stats_path_for(path))
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
         atomic_write(replay_buffer_path_for(path), model.save_replay_buffer)  # type: ignore[attr-defined]
-    atomic_write(path, model.save)
+    atomic_write(path, lambda handle: model.save(handle))  # type: ignore[arg-type]
     if metadata is not None:
         write_json(metadata_path_for(path), metadata)
     return path

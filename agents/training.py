@@ -396,55 +396,32 @@ def train(
         run_dir, in_place=in_place, overwrite=overwrite, new_run_dir=new_run_dir
     )
     try:
-        return _train_locked(
-            config,
+        set_random_seed(seed)
+        venv = make_vec_env(  # validates the env arguments, then fits/loads the object
+            config.env_id,
+            config.env_kwargs,
+            config.n_envs,
             seed=seed,
-            run_dir=run_dir,
-            resume_from=resume_from,
-            progress_bar=progress_bar,
-            verbose=verbose,
-            final_eval=final_eval,
-            handle_signals=handle_signals,
+            vec_env=config.vec_env,
         )
+        try:
+            return _train_with_env(
+                config,
+                venv,
+                seed=seed,
+                run_dir=run_dir,
+                resume_from=resume_from,
+                progress_bar=progress_bar,
+                verbose=verbose,
+                final_eval=final_eval,
+                handle_signals=handle_signals,
+            )
+        finally:
+            venv.close()
     finally:
         lock.release()
         if created and run_dir.is_dir() and not any(run_dir.iterdir()):
             run_dir.rmdir()  # a run that failed its checks leaves no empty directory
-
-
-def _train_locked(
-    config: ExperimentConfig,
-    *,
-    seed: int,
-    run_dir: Path,
-    resume_from: Path | None,
-    progress_bar: bool,
-    verbose: int,
-    final_eval: bool,
-    handle_signals: bool,
-) -> TrainingResult:
-    set_random_seed(seed)
-    venv = make_vec_env(  # validates the env arguments, then fits/loads the object
-        config.env_id,
-        config.env_kwargs,
-        config.n_envs,
-        seed=seed,
-        vec_env=config.vec_env,
-    )
-    try:
-        return _train_with_env(
-            config,
-            venv,
-            seed=seed,
-            run_dir=run_dir,
-            resume_from=resume_from,
-            progress_bar=progress_bar,
-            verbose=verbose,
-            final_eval=final_eval,
-            handle_signals=handle_signals,
-        )
-    finally:
-        venv.close()
 
 
 def _train_with_env(

@@ -476,7 +476,7 @@ def test_vecnormalize_statistics_are_stored_without_pickle_and_preferred(
     assert from_json.clip_obs == from_pickle.clip_obs and from_json.gamma == from_pickle.gamma
     # evaluation never unpickles the statistics when the JSON exists
     stats.write_bytes(b"not a pickle: loading this file would fail")
-    args = ["evaluate", "--model", str(run / "final_model.zip"), "--n-episodes", "2"]
+    args = ["evaluate", "--model", str(run), "--n-episodes", "2"]  # a run dir: its final model
     assert train_main([*args, "--output-dir", str(tmp_path / "ev")]) == 0
     capsys.readouterr()
     for name in (
