@@ -13,13 +13,14 @@ from agents.config import ALGORITHMS, ExperimentConfig, load_config, parse_confi
 from agents.evaluation import RandomPolicy, run_episodes, summarize, write_report
 from agents.models import build_model, load_model
 from agents.scripted import ScriptedController, scripted_omega
-from agents.training import evaluate_policy_on_objects, train
+from agents.training import TrainingInterrupted, evaluate_policy_on_objects, train
 
 __all__ = [
     "ALGORITHMS",
     "ExperimentConfig",
     "RandomPolicy",
     "ScriptedController",
+    "TrainingInterrupted",
     "build_model",
     "evaluate_policy_on_objects",
     "load_config",

@@ -99,7 +99,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
         raise _write_error(path, exc) from exc
     try:
         with os.fdopen(fd, "wb") as handle:
-            os.fchmod(handle.fileno(), 0o666 & ~_UMASK)
+            with contextlib.suppress(OSError):  # mkstemp's 0600 -> the usual umask mode
+                os.fchmod(handle.fileno(), 0o666 & ~_UMASK)
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
@@ -513,14 +514,28 @@ class RunLock:
         raise RunDirectoryError(f"could not take the lock {str(self.path)!r}")
 
     def _try_create(self, payload: dict[str, Any]) -> bool:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f"{LOCK_FILE}.", dir=self.path.parent)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f"{LOCK_FILE}.", dir=self.path.parent)
+        except OSError as exc:
+            raise RunDirectoryError(
+                f"cannot create files in run directory {str(self.path.parent)!r}: "
+                f"{exc.strerror or exc}"
+            ) from exc
         try:
             with os.fdopen(fd, "w") as handle:
                 json.dump(payload, handle)
-            os.link(tmp, self.path)
-        except FileExistsError:
-            return False
+            try:
+                os.link(tmp, self.path)  # atomic, and the lock is complete when it appears
+            except FileExistsError:
+                return False
+            except OSError:  # no hard links on this filesystem: exclusive create instead
+                try:
+                    lock_fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+                except FileExistsError:
+                    return False
+                with os.fdopen(lock_fd, "w") as handle:
+                    json.dump(payload, handle)
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)

@@ -225,11 +225,14 @@ class PeriodicEvaluation(BaseCallback):
             if self.best_model_path is not None
             else (-float("inf"), -float("inf"))
         )
+        self._own_clock = clock is None
         self.clock = clock if clock is not None else RunClock()
         self._rows: list[dict[str, Any]] = []
         self._last_eval = -1
 
     def _on_training_start(self) -> None:
+        if self._own_clock:
+            self.clock.restart()
         self.eval_env = self._make_eval_env()
         self._rows = list(read_evaluation_rows(self.csv_path))
         if self._rows and int(float(self._rows[-1]["timesteps"])) == self.num_timesteps:

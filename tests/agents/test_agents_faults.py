@@ -31,7 +31,12 @@ from agents.callbacks import read_best_score
 from agents.config import EVAL_KEYS, EvalSettings, load_config, object_label, parse_config
 from agents.envs import allowed_env_kwargs, make_vec_env, wrap_normalize
 from agents.training import default_run_dir
-from rolling_env.errors import ArtifactWriteError, CheckpointError, ConfigError
+from rolling_env.errors import (
+    ArtifactWriteError,
+    CheckpointError,
+    ConfigError,
+    RunDirectoryError,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 QUIET = ["--no-progress", "--no-final-eval"]
@@ -546,3 +551,16 @@ def test_set_overrides_are_typed_validated_and_win(
     assert train_main([*args, "--set", "env.kwargs.radius=0.02"]) == 2
     assert "unknown key 'radius' in env.kwargs" in capsys.readouterr().err
     assert not run.exists()
+
+
+def test_the_lock_is_exclusive_without_hard_links(tmp_path, monkeypatch):
+    def no_links(*_args):
+        raise PermissionError(errno.EPERM, "hard links not supported")
+
+    monkeypatch.setattr(os, "link", no_links)
+    with artifacts.locked(tmp_path / "run") as lock:
+        assert json.loads(lock.path.read_text())["pid"] == os.getpid()
+        with pytest.raises(RunDirectoryError, match=f"in use by process {os.getpid()}"):
+            artifacts.RunLock(tmp_path / "run").acquire()
+    assert not (tmp_path / "run" / artifacts.LOCK_FILE).exists()
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == []  # no temporary files
