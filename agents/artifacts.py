@@ -3,7 +3,7 @@
 A run directory (default ``runs/<config>/<object>/seed<seed>/``) holds::
 
     config.yaml                      resolved configuration (what evaluate rebuilds the env from)
-    final_model.zip                  the trained model
+    final_model.zip (+ .json)        the trained model (metadata: algorithm, seed, env steps)
     final_model_vecnormalize.json    its observation statistics (if normalize is on), plain JSON
     final_model_vecnormalize.pkl     the same statistics in SB3's pickle format
     best_model.zip (+ _vecnormalize.json/.pkl, best_model.json with its score)

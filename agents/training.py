@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import pickle
 import platform
 import shlex
 import signal
@@ -70,7 +71,7 @@ from agents.models import (
     load_checkpoint,
     load_model,
 )
-from rolling_env.errors import ArtifactWriteError, RunDirectoryError
+from rolling_env.errors import ArtifactWriteError, CheckpointError, RunDirectoryError
 
 #: Seed offset of evaluation episodes, so they never coincide with training resets.
 EVAL_SEED_OFFSET = 1_000_000
@@ -451,7 +452,13 @@ def _train_with_env(
         check_spaces_match(model, venv, str(resume_from))
         buffer = artifacts.replay_buffer_path_for(resume_from)
         if config.algo in OFF_POLICY and buffer.is_file():
-            model.load_replay_buffer(str(buffer))
+            try:
+                model.load_replay_buffer(str(buffer))
+            except (EOFError, pickle.UnpicklingError, AttributeError, ValueError) as exc:
+                raise CheckpointError(
+                    f"the replay buffer {str(buffer)!r} of the checkpoint is truncated or "
+                    f"unreadable: {exc!r}"
+                ) from exc
         log_dir = run_dir / "logs" / f"resume_{model.num_timesteps}"
     else:
         venv = wrap_normalize(venv, config.normalize, gamma=gamma)
@@ -554,7 +561,15 @@ def _train_with_env(
                     checkpoint,
                     resume_command(checkpoint, seed) if checkpoint else None,
                 )
-            model_path = artifacts.save_model(model, run_dir / artifacts.FINAL_MODEL)
+            model_path = artifacts.save_model(
+                model,
+                run_dir / artifacts.FINAL_MODEL,
+                metadata={
+                    **checkpointer.metadata,
+                    "env_steps": int(model.num_timesteps),
+                    "wall_time_s": round(clock.total_s(), 3),
+                },
+            )
             write_summary("finished")
     except ArtifactWriteError as exc:
         import warnings

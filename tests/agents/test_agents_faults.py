@@ -564,3 +564,24 @@ def test_the_lock_is_exclusive_without_hard_links(tmp_path, monkeypatch):
             artifacts.RunLock(tmp_path / "run").acquire()
     assert not (tmp_path / "run" / artifacts.LOCK_FILE).exists()
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == []  # no temporary files
+
+
+def test_a_truncated_replay_buffer_is_named_on_resume(train_main, tiny_config, tmp_path, capsys):
+    hyper = {"n_timesteps": 512, "learning_starts": 1000, "buffer_size": 1000}  # no updates
+    config = tiny_config(tmp_path, name="sac", algo="sac", hyperparams=hyper)
+    raw = yaml.safe_load(config.read_text())
+    for key in ("n_steps", "n_epochs"):
+        raw["hyperparams"].pop(key)
+    config.write_text(yaml.safe_dump(raw))
+    run = tmp_path / "run"
+    assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 0
+    buffer = run / "checkpoints" / "rl_model_replay_buffer_256_steps.pkl"
+    buffer.write_bytes(buffer.read_bytes()[:100])
+    before = snapshot(run)
+    checkpoint = run / "checkpoints" / "rl_model_256_steps.zip"
+    assert train_main(["--resume", str(checkpoint), *QUIET]) == 2
+    err = capsys.readouterr().err
+    assert "rl_model_replay_buffer_256_steps.pkl" in err and "truncated" in err
+    assert snapshot(run) == before
+    meta = artifacts.checkpoint_metadata(run / "final_model.zip")
+    assert meta["algo"] == "sac" and meta["env_steps"] == 512
