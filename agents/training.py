@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -261,8 +262,6 @@ def _refusal(run_dir: Path, state: str) -> RunDirectoryError:
             f"run directory {str(run_dir)!r} already holds a finished run; {options}"
         )
     with contextlib.suppress(Exception):
-        import warnings
-
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             latest = artifacts.latest_checkpoint(run_dir)
@@ -507,7 +506,6 @@ def _train_with_env(
 
     remaining = config.n_timesteps - start_steps
     summary: dict[str, Any] = {
-        "status": "running",
         "config": config.name,
         "algo": config.algo,
         "env_id": config.env_id,
@@ -572,8 +570,6 @@ def _train_with_env(
             )
             write_summary("finished")
     except ArtifactWriteError as exc:
-        import warnings
-
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             latest = artifacts.latest_checkpoint(run_dir)
