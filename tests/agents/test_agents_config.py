@@ -178,3 +178,36 @@ def test_evaluation_covers_every_builtin_object_even_without_an_object_kwarg(nam
 
     config = load_config(CONFIG_DIR / f"{name}.yaml")
     assert evaluation_objects(config) == ["carrot", "banana", "egg"]
+
+
+@pytest.mark.parametrize(
+    ("hyperparams", "expected"),
+    [
+        ({"gamma": 1.5}, r"hyperparams\.gamma must be in \[0\.0, 1\.0\], got 1\.5$"),
+        ({"gamma": float("nan")}, r"hyperparams\.gamma must be a finite number, got nan"),
+        ({"gae_lambda": -0.1}, r"gae_lambda must be in \[0\.0, 1\.0\], got -0\.1"),
+        ({"max_grad_norm": -1}, r"max_grad_norm must be in >= 0\.0, got -1"),
+        ({"batch_size": 0}, r"batch_size must be >= 1, got 0"),
+        ({"n_steps": 64.5}, r"n_steps must be an integer, got 64\.5"),
+        ({"n_epochs": float("inf")}, r"n_epochs must be a finite number, got inf"),
+        (
+            {"policy_kwargs": {"log_std_init": float("-inf")}},
+            r"policy_kwargs\.log_std_init must be a finite number, got -inf",
+        ),
+        ({"gamma": "high"}, r"hyperparams\.gamma must be a number, got 'high'"),
+    ],
+)
+def test_hyperparameter_values_sb3_does_not_check_are_checked(hyperparams, expected):
+    with pytest.raises(ConfigError, match=expected):
+        parse_config(base(**hyperparams))
+
+
+def test_off_policy_ranges_and_noise_are_checked():
+    raw = base(learning_starts=-1)
+    raw["algo"] = "sac"
+    with pytest.raises(ConfigError, match=r"learning_starts must be >= 0, got -1"):
+        parse_config(raw)
+    raw = base(noise_type="normal", noise_std=float("inf"))
+    raw["algo"] = "td3"
+    with pytest.raises(ConfigError, match=r"noise_std must be positive"):
+        parse_config(raw)
