@@ -260,8 +260,13 @@ def vecnormalize_from_dict(data: Any, venv: VecEnv, where: str) -> VecNormalize:
             epsilon=float(data["epsilon"]),
             norm_obs_keys=data["norm_obs_keys"],
         )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"{where} is malformed or does not fit this env: {exc!r}") from exc
+    except (KeyError, TypeError) as exc:
+        raise CheckpointError(f"{where} is malformed: {exc!r}") from exc
+    except ValueError as exc:  # VecNormalize's own check of the observation space
+        raise ConfigError(
+            f"the observation statistics {where} do not fit this env ({exc}); evaluate the "
+            f"model on the env variant it was trained on (same id, task and slip setting)"
+        ) from exc
     if wrapped.norm_obs:
         space = venv.observation_space
         obs_rms = data["obs_rms"]

@@ -585,3 +585,34 @@ def test_a_truncated_replay_buffer_is_named_on_resume(train_main, tiny_config, t
     assert snapshot(run) == before
     meta = artifacts.checkpoint_metadata(run / "final_model.zip")
     assert meta["algo"] == "sac" and meta["env_steps"] == 512
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "TinyGoal-v0"])
+def test_vecnormalize_json_round_trip_matches_the_pickle(env_id, tmp_path):
+    """Box and Dict observations: the JSON twin normalises exactly like SB3's pickle."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(make_vec_env(env_id, {}, 2, seed=0), gamma=0.9, clip_obs=5.0)
+    venv.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        venv.step(rng.uniform(-1, 1, (2, *venv.action_space.shape)).astype(np.float32))
+    stats = tmp_path / "x_vecnormalize.pkl"
+    artifacts.save_vecnormalize(venv, stats)
+    fresh = make_vec_env(env_id, {}, 1, seed=0)
+    from_json = wrap_normalize(fresh, {}, gamma=0.5, stats_path=stats, training=False)
+    with pytest.warns(UserWarning, match="pickle"):
+        from_pickle = wrap_normalize(
+            fresh, {}, gamma=0.5, stats_path=_without_json(stats, tmp_path), training=False
+        )
+    obs = fresh.reset()
+    a, b = from_json.normalize_obs(obs), from_pickle.normalize_obs(obs)
+    for key in a if isinstance(a, dict) else [None]:
+        left, right = (a[key], b[key]) if key else (a, b)
+        np.testing.assert_array_equal(left, right)
+    assert from_json.gamma == from_pickle.gamma == 0.9 and from_json.clip_obs == 5.0
+    assert from_json.ret_rms.var == from_pickle.ret_rms.var
+    # statistics of another env are refused with the project's message
+    other = make_vec_env("Pendulum-v1" if env_id != "Pendulum-v1" else "TinyGoal-v0", {}, 1, seed=0)
+    with pytest.raises(ConfigError, match="do not fit this env"):
+        wrap_normalize(other, {}, gamma=0.5, stats_path=stats, training=False)
