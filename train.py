@@ -284,7 +284,11 @@ def run_evaluate(argv: Sequence[str]) -> int:
         args.objects = [check_object(name, "--objects entry") for name in args.objects]
     stats_path = None
     if args.model is not None and args.model.is_dir():
-        args.model = args.model / artifacts.FINAL_MODEL
+        run_dir, args.model = args.model, args.model / artifacts.FINAL_MODEL
+        if not args.model.is_file():
+            latest = artifacts.latest_checkpoint(run_dir)
+            hint = f"; evaluate a checkpoint instead: --model {latest}" if latest else ""
+            raise ConfigError(f"run directory {str(run_dir)!r} has no final model{hint}")
     if args.model is not None:
         config, make_policy = load_trained(args.model)
         stats = artifacts.stats_path_for(args.model)

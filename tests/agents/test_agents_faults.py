@@ -189,6 +189,8 @@ def test_sigint_saves_a_checkpoint_and_the_resume_is_consistent(
     assert meta["seed"] == 3 and meta["algo"] == "ppo" and meta["wall_time_s"] > 0
     summary = json.loads((run / "training_summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["env_steps"] == meta["env_steps"]
+    assert train_main(["evaluate", "--model", str(run)]) == 2  # no final model yet
+    assert f"evaluate a checkpoint instead: --model {checkpoint}" in capsys.readouterr().err
 
     # resume: an (artificially) excellent best model must survive, the curve continues
     (run / "best_model.json").write_text(
