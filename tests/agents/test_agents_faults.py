@@ -618,3 +618,35 @@ def test_vecnormalize_json_round_trip_matches_the_pickle(env_id, tmp_path):
     other = make_vec_env("Pendulum-v1" if env_id != "Pendulum-v1" else "TinyGoal-v0", {}, 1, seed=0)
     with pytest.raises(ConfigError, match="do not fit this env"):
         wrap_normalize(other, {}, gamma=0.5, stats_path=stats, training=False)
+
+
+@pytest.mark.parametrize("n_signals", [1, 2])
+def test_train_api_raises_training_interrupted(n_signals, tiny_config, tmp_path, monkeypatch):
+    """In-process (the Python API): one SIGINT saves a checkpoint at the current step, a
+    second one stops at once and points at the latest periodic checkpoint."""
+    import threading
+
+    from agents.callbacks import StopOnFlag
+    from agents.training import TrainingInterrupted, train
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers need the main thread")
+    real_on_step = StopOnFlag._on_step
+
+    def on_step(self):
+        if self.num_timesteps == 300:
+            for _ in range(n_signals):
+                os.kill(os.getpid(), signal.SIGINT)
+        return real_on_step(self)
+
+    monkeypatch.setattr(StopOnFlag, "_on_step", on_step)
+    config = load_config(tiny_config(tmp_path, hyperparams={"n_timesteps": 2048}))
+    run = tmp_path / "run"
+    handler_before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(TrainingInterrupted) as info:
+        train(config, seed=0, run_dir=run, progress_bar=False, final_eval=False)
+    expected = 300 if n_signals == 1 else 256  # the periodic checkpoint before the signals
+    assert info.value.checkpoint == artifacts.checkpoint_path(run, expected)
+    assert info.value.exit_code == 130 and "--resume" in info.value.resume_command
+    assert artifacts.latest_checkpoint(run) == info.value.checkpoint
+    assert signal.getsignal(signal.SIGINT) is handler_before  # handlers restored
