@@ -9,11 +9,16 @@ checkpoints and periodic evaluation (:mod:`agents.training`), evaluation reports
 
 from __future__ import annotations
 
-from agents.config import ALGORITHMS, ExperimentConfig, load_config, parse_config
-from agents.evaluation import RandomPolicy, run_episodes, summarize, write_report
-from agents.models import build_model, load_model
-from agents.scripted import ScriptedController, scripted_omega
-from agents.training import evaluate_policy_on_objects, train
+from rolling_env._optional import require_extra
+
+# A named error ("install the [train] extra") instead of a ModuleNotFoundError from deep inside.
+require_extra("train", "the SB3 baselines (the agents package)")
+
+from agents.config import ALGORITHMS, ExperimentConfig, load_config, parse_config  # noqa: E402
+from agents.evaluation import RandomPolicy, run_episodes, summarize, write_report  # noqa: E402
+from agents.models import build_model, load_model  # noqa: E402
+from agents.scripted import ScriptedController, scripted_omega  # noqa: E402
+from agents.training import evaluate_policy_on_objects, train  # noqa: E402
 
 __all__ = [
     "ALGORITHMS",

@@ -1,7 +1,14 @@
-"""Command-line entry: ``rolling-env fit SOURCE`` or ``python -m rolling_env fit SOURCE``.
+"""Command-line entry ``rolling-env COMMAND`` (also ``python -m rolling_env COMMAND``).
 
-Fits (or loads from the cache) the surface of a built-in object or a point-cloud/mesh
-file, prints the fit report and optionally writes a PNG figure or opens an Open3D view.
+- ``fit SOURCE``: fit (or load from the cache) the surface of a built-in object or a
+  point-cloud/mesh file, print the fit report, optionally write a PNG figure or open an
+  Open3D view;
+- ``simulate``: the paper's Sec. IV rolling simulations (:mod:`rolling_env.simulate`);
+- ``train`` / ``evaluate``: the Stable-Baselines3 baselines (:mod:`agents.cli`, the code behind
+  ``train.py``); they need the ``[train]`` extra and say so when it is missing.
+
+The commands other than ``fit`` are imported only when run, so ``rolling-env fit`` works on
+the core install.
 """
 
 from __future__ import annotations
@@ -9,17 +16,28 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from rolling_env.errors import RollingEnvError
+
+#: commands that own their argument parser; ``rolling-env CMD ARGS`` hands ARGS to it.
+_DELEGATED_HELP = {
+    "train": "train a Stable-Baselines3 baseline (needs the [train] extra); see `train -h`",
+    "evaluate": "evaluate a saved model, the scripted controller or random actions ([train])",
+    "simulate": "reproduce the paper's Sec. IV rolling simulations (figures need [render])",
+}
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rolling-env",
-        description="Tools of rolling_env: fit Fourier-series surfaces to object point clouds.",
+        description="Tools of rolling_env: fit surfaces to point clouds, simulate rolling, "
+        "train and evaluate RL baselines.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
+    for name, text in _DELEGATED_HELP.items():
+        commands.add_parser(name, help=text, add_help=False)
     fit = commands.add_parser(
         "fit",
         help="fit a surface to a built-in object or a file and print the fit report",
@@ -84,8 +102,43 @@ def _fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from rolling_env import __version__
+
+    return __version__
+
+
+def _agents_command(command: str) -> Callable[[Sequence[str]], int]:
+    """The ``train``/``evaluate`` runner of :mod:`agents.cli`, imported now (it loads torch)."""
+    from rolling_env._optional import require_extra
+
+    require_extra("train", f"`rolling-env {command}`")
+    from agents.cli import main as agents_main
+
+    return lambda rest: agents_main([command, *rest], prog="rolling-env")
+
+
+def _simulate_command(rest: Sequence[str]) -> Callable[[Sequence[str]], int]:
+    if "--no-figures" not in rest and not {"-h", "--help"} & set(rest):
+        from rolling_env._optional import require
+
+        require("matplotlib", "`rolling-env simulate` figures (--no-figures: report only)")
+    from rolling_env.simulate import main as simulate_main
+
+    return simulate_main
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in _DELEGATED_HELP:
+        command, rest = argv[0], argv[1:]
+        try:
+            runner = _simulate_command(rest) if command == "simulate" else _agents_command(command)
+        except RollingEnvError as exc:
+            print(f"rolling-env {command}: error: {exc}", file=sys.stderr)
+            return 2
+        return runner(rest)
     args = _parser().parse_args(argv)
     try:
         if args.command == "fit":

@@ -1,0 +1,310 @@
+"""Command line of the SB3 baselines: ``rolling-env train`` / ``rolling-env evaluate``.
+
+The same code runs as ``python train.py ...`` in a clone of the repository (train.py is a thin
+front end of :func:`main`). Train (progress bar, TensorBoard + CSV logs, periodic evaluation,
+checkpoints, final evaluation on every object)::
+
+    rolling-env train --config configs/ppo.yaml --object carrot --seed 0
+    rolling-env train --config quickstart          # a shipped config, by name; ~2 min on 2 cores
+    rolling-env train --config sac --object egg --total-timesteps 20000 --n-envs 1
+    rolling-env train --config ppo --object banana --env-kwarg task=contacts
+    rolling-env train --resume runs/ppo/carrot/seed0/checkpoints/rl_model_50000_steps.zip
+
+Evaluate a saved model or the scripted controller (JSON + Markdown table, optional video)::
+
+    rolling-env evaluate --model runs/ppo/carrot/seed0/final_model.zip --n-episodes 100
+    rolling-env evaluate --scripted --config ppo --env-kwarg task=contacts
+    rolling-env evaluate --model runs/.../final_model.zip --video
+
+``--config`` takes a YAML file or the name of a config shipped with the package
+(:func:`shipped_config_names`: quickstart, ppo, sac, sac_her, td3), so an installed wheel works
+without the repository. See docs/training.md for the configuration format and the run-directory
+layout. This module needs the ``[train]`` extra (Stable-Baselines3, torch, TensorBoard).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+import yaml
+
+from agents import artifacts
+from agents.config import (
+    BUILTIN_OBJECTS,
+    ExperimentConfig,
+    load_config,
+    parse_config,
+)
+from agents.evaluation import write_report
+from agents.training import (
+    EVAL_SEED_OFFSET,
+    evaluate_policy_on_objects,
+    evaluation_objects,
+    load_trained,
+    train,
+)
+from rolling_env.errors import ConfigError, RollingEnvError
+
+#: where the shipped configs live: the wheel maps the repository's configs/ folder to the
+#: ``agents.configs`` resource package; a source checkout reads configs/ directly.
+_REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _shipped_configs_dir() -> Path | None:
+    if _REPO_CONFIGS.is_dir():
+        return _REPO_CONFIGS
+    try:
+        from importlib.resources import files
+
+        packaged = Path(str(files("agents.configs")))
+    except (ModuleNotFoundError, TypeError):  # pragma: no cover - broken install
+        return None
+    return packaged if packaged.is_dir() else None
+
+
+def shipped_config_names() -> list[str]:
+    """Names of the configs shipped with the package (``--config NAME``), sorted."""
+    folder = _shipped_configs_dir()
+    return sorted(p.stem for p in folder.glob("*.yaml")) if folder is not None else []
+
+
+def resolve_config(value: str | Path) -> Path:
+    """A ``--config`` value as a path: an existing file, else a shipped config of that name.
+
+    :param value: a YAML path, or a shipped name such as ``"ppo"`` / ``"ppo.yaml"``.
+    :return: the path; unchanged when it is neither (``load_config`` then says it is missing).
+    """
+    path = Path(value)
+    folder = _shipped_configs_dir()
+    if path.exists() or folder is None or path.parent != Path("."):
+        return path
+    candidate = folder / f"{path.stem}.yaml"
+    return candidate if path.suffix in ("", ".yaml") and candidate.is_file() else path
+
+
+def with_env_kwargs(config: ExperimentConfig, assignments: Sequence[str]) -> ExperimentConfig:
+    """``config`` with ``KEY=VALUE`` env keyword arguments overridden (values parsed as YAML)."""
+    if not assignments:
+        return config
+    raw = config.to_dict()
+    for assignment in assignments:
+        key, sep, value = assignment.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--env-kwarg expects KEY=VALUE, got {assignment!r}")
+        raw["env"]["kwargs"][key.strip()] = yaml.safe_load(value)
+    return parse_config(raw, name=config.name, source=config.source)
+
+
+def _train_parser(prog: str = "train.py") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description="Train an SB3 baseline (use the `evaluate` command for evaluation).",
+    )
+    parser.add_argument(
+        "--config",
+        type=resolve_config,
+        help="YAML configuration (e.g. configs/ppo.yaml) or a shipped config name "
+        f"({', '.join(shipped_config_names())})",
+    )
+    parser.add_argument(
+        "--object",
+        default=None,
+        help=f"object to train on ({', '.join(BUILTIN_OBJECTS)} or a point-cloud file); "
+        "default: the one in the config",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--total-timesteps", type=int, default=None, help="override n_timesteps")
+    parser.add_argument("--n-envs", type=int, default=None, help="override n_envs")
+    _add_env_kwarg_option(parser)
+    parser.add_argument(
+        "--run-dir", type=Path, default=None, help="default runs/<cfg>/<obj>/seed<N>"
+    )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        help="checkpoint .zip to continue from (config taken from its run directory "
+        "unless --config is given)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--no-final-eval", action="store_true", help="skip the final evaluation")
+    parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: print logs)")
+    return parser
+
+
+def _add_env_kwarg_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--env-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one env keyword argument (YAML value), e.g. --env-kwarg task=contacts",
+    )
+
+
+def _evaluate_parser(prog: str = "train.py evaluate") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description="Evaluate a saved model (or the scripted controller) on several objects.",
+    )
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--model", type=Path, help="a model .zip saved by train.py")
+    source.add_argument(
+        "--scripted", action="store_true", help="evaluate the model-based scripted controller"
+    )
+    source.add_argument("--random", action="store_true", help="evaluate uniformly random actions")
+    parser.add_argument(
+        "--config",
+        type=resolve_config,
+        default=None,
+        help="configuration (file or shipped name) whose env section is used "
+        "(--scripted/--random; default: quickstart); for --model the run's config.yaml is used",
+    )
+    _add_env_kwarg_option(parser)
+    parser.add_argument(
+        "--objects", nargs="+", default=None, help=f"default: {' '.join(BUILTIN_OBJECTS)}"
+    )
+    parser.add_argument("--n-episodes", type=int, default=100)
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel evaluation envs")
+    parser.add_argument("--seed", type=int, default=EVAL_SEED_OFFSET, help="evaluation seed")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions")
+    parser.add_argument("--output-dir", type=Path, default=None, help="default: next to model")
+    parser.add_argument("--stem", default="evaluation", help="output file names <stem>.json/.md")
+    parser.add_argument(
+        "--video", action="store_true", help="also record one episode per object (rgb_array)"
+    )
+    return parser
+
+
+def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
+    """``train`` command: parse ``argv`` (without the command word), train, print a summary."""
+    parser = _train_parser(prog)
+    args = parser.parse_args(argv)
+    if args.config is None and args.resume is None:
+        parser.error("--config is required (or --resume CHECKPOINT)")
+    if args.config is not None:
+        config = load_config(
+            args.config,
+            object_name=args.object,
+            total_timesteps=args.total_timesteps,
+            n_envs=args.n_envs,
+        )
+    else:
+        raw, config_path = artifacts.read_run_config(args.resume)
+        config = parse_config(
+            raw,
+            name=config_path.parent.name,
+            object_name=args.object,
+            total_timesteps=args.total_timesteps,
+            n_envs=args.n_envs,
+            source=str(config_path),
+        )
+    config = with_env_kwargs(config, args.env_kwarg)
+    run_dir = args.run_dir
+    if run_dir is None and args.resume is not None:
+        run_dir = artifacts.run_dir_for(args.resume)
+    result = train(
+        config,
+        seed=args.seed,
+        run_dir=run_dir,
+        resume_from=args.resume,
+        progress_bar=not args.no_progress,
+        verbose=args.verbose,
+        final_eval=not args.no_final_eval,
+    )
+    print(
+        f"trained {config.algo} on {config.object_name or config.env_id} for "
+        f"{result.env_steps} env steps in {result.wall_time_s:.1f} s -> {result.model_path}"
+    )
+    for name, summary in result.final_eval.items():
+        distance = summary.get("final_distance_mean")
+        distance_text = f", final distance {distance:.4f}" if distance is not None else ""
+        print(f"  eval on {name}: success {summary['success_rate']:.2f}{distance_text}")
+    return 0
+
+
+def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
+    """``evaluate`` command: parse ``argv`` (without the command word), evaluate, write reports."""
+    args = _evaluate_parser(prog).parse_args(argv)
+    stats_path = None
+    if args.model is not None:
+        config, make_policy = load_trained(args.model)
+        stats = artifacts.stats_path_for(args.model)
+        stats_path = stats if config.normalize is not None else None
+        label = str(args.model)
+        output_dir = args.output_dir or args.model.resolve().parent
+    else:
+        config_path = args.config or resolve_config("quickstart")
+        config = load_config(config_path)
+        if args.scripted:
+            from agents.scripted import ScriptedController
+
+            def make_policy(venv):
+                return ScriptedController.for_vec_env(venv)
+
+            label = "scripted"
+        else:
+            from agents.evaluation import RandomPolicy
+
+            def make_policy(venv):
+                return RandomPolicy(venv.action_space, seed=args.seed)
+
+            label = "random"
+        output_dir = args.output_dir or Path("runs") / "evaluate" / label
+    config = with_env_kwargs(config, args.env_kwarg)
+    objects = args.objects or evaluation_objects(config)
+    results = evaluate_policy_on_objects(
+        make_policy,
+        config,
+        objects=objects,
+        n_episodes=args.n_episodes,
+        seed=args.seed,
+        stats_path=stats_path,
+        n_envs=args.n_envs,
+        deterministic=not args.stochastic,
+    )
+    metadata = {
+        "policy": label,
+        "env_id": config.env_id,
+        "task": str(config.env_kwargs.get("task", "default")),
+        "seed": args.seed,
+        "n_episodes": args.n_episodes,
+    }
+    json_path, md_path = write_report(results, output_dir, stem=args.stem, metadata=metadata)
+    print(md_path.read_text())
+    print(f"wrote {json_path} and {md_path}")
+    if args.video:
+        from agents.video import record_videos
+
+        for path in record_videos(
+            make_policy, config, objects, output_dir, seed=args.seed, stats_path=stats_path
+        ):
+            print(f"wrote {path}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "train.py") -> int:
+    """``[train] ARGS`` trains, ``evaluate ARGS`` evaluates; returns the exit status.
+
+    :param argv: arguments without the program name (default ``sys.argv[1:]``).
+    :param prog: program name shown in usage messages (``rolling-env`` for the console script).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    torch.set_num_threads(1)  # several times faster than 2 threads for these small networks
+    try:
+        if argv and argv[0] == "evaluate":
+            return run_evaluate(argv[1:], prog=f"{prog} evaluate")
+        if argv and argv[0] == "train":
+            argv = argv[1:]
+        return run_train(argv, prog=f"{prog} train" if prog != "train.py" else prog)
+    except RollingEnvError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
