@@ -195,7 +195,8 @@ def clean_points(
     :param outlier_std_ratio: threshold of the outlier test in standard deviations.
     :param voxel_size: optional voxel down-sampling (metres) after clean-up.
     :return: the cleaned (M, 3) cloud and :class:`CleaningStats`.
-    :raises PointCloudError, DegenerateCloudError: see :func:`as_points`, :func:`check_cloud`.
+    :raises PointCloudError: see :func:`as_points`.
+    :raises DegenerateCloudError: see :func:`check_cloud`.
     """
     raw = np.asarray(points) if not isinstance(points, np.ndarray) else points
     n_input = int(raw.shape[0]) if raw.ndim >= 1 else 0

@@ -27,7 +27,8 @@ class FittedSurface(FourierSurface):
     sections on the real skeleton: ``p(u, v) = c(t) + R(u, v) (cos u N(t) + sin u B(t))``
     with ``t = alpha v`` and ``(T, N, B)`` the rotation-minimising frame.
 
-    :param breaks, coefficients, alpha, v_range: as in :class:`FourierSurface`.
+    Parameters ``breaks``, ``coefficients``, ``alpha``, ``v_range``: as in
+    :class:`FourierSurface`.
     :param curve: the arc-length skeleton curve, of length ``alpha * pi``.
     :param report: the :class:`FitReport` of the fit.
     """

@@ -1,0 +1,74 @@
+# Documentation site: `mkdocs build --strict` (CI, warnings are errors) or `mkdocs serve`.
+# Pages: docs/*.md as they are (GitHub renders the same files), the repository's README,
+# RESULTS, BENCHMARKS, CHANGELOG and CONTRIBUTING through scripts/mkdocs_hooks.py, and an API
+# reference generated from the docstrings (docs/api/). Needs the [docs] extra.
+site_name: rolling-env
+site_description: Gymnasium environments for a sphere rolling on objects known only as point clouds
+docs_dir: docs
+site_dir: site  # git-ignored
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    scheme: default
+hooks:
+  - scripts/mkdocs_hooks.py
+nav:
+  - Home: index.md
+  - Guide:
+      - Geometry: geometry.md
+      - Kinematics: kinematics.md
+      - Environments: environments.md
+      - Training: training.md
+      - RL ecosystem: ecosystem.md
+  - API reference:
+      - rolling_env: api/rolling_env.md
+      - rolling_env.geometry: api/geometry.md
+      - rolling_env.kinematics: api/kinematics.md
+      - rolling_env.envs: api/envs.md
+      - agents: api/agents.md
+  - Project:
+      - Results: project/results.md
+      - Benchmarks:
+          - Overview: project/benchmarks.md
+          - Import: project/benchmarks/import.md
+          - Geometry: project/benchmarks/geometry.md
+          - Kinematics: project/benchmarks/kinematics.md
+          - Environments: project/benchmarks/env.md
+      - Changelog: project/changelog.md
+      - Contributing: project/contributing.md
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.details
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: ["."]
+          options:
+            docstring_style: sphinx  # the docstrings use reST `:param x:` fields
+            show_source: false
+            show_root_heading: true
+            show_submodules: true
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+            merge_init_into_class: true
+            show_signature_annotations: true
+            separate_signature: true
