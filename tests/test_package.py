@@ -1,4 +1,4 @@
-"""Package-level guarantees: light import, optional open3d, registration, README <-> CI."""
+"""Package-level guarantees: light import, extras and their errors, metadata, CLI, README <-> CI."""
 
 from __future__ import annotations
 
@@ -54,6 +54,7 @@ def test_package_imports_without_open3d_and_says_what_to_install() -> None:
     assert result.returncode == 0, result.stderr
     message = result.stdout
     assert "reading a .ply file" in message
+    assert 'pip install "rolling-env[io]"' in message
     assert "pip install open3d" in message
     assert "libusb-1.0-0" in message
 
@@ -94,6 +95,9 @@ def test_readme_quick_start_has_exactly_two_commands() -> None:
     assert len(commands) == 2, commands
     assert all("\n" not in c.strip() for c in commands), "each quick-start block is one command"
     assert all("-c constraints.txt" in c for c in commands), "installs must pin torch's CPU wheel"
+    main_job, tests = commands
+    assert '-e ".[train]"' in main_job and "train.py" in main_job, main_job
+    assert '-e ".[test]"' in tests and "pytest" in tests, tests
 
 
 def test_ci_runs_the_readme_test_command() -> None:
@@ -105,3 +109,234 @@ def test_ci_runs_the_readme_test_command() -> None:
         line.strip().replace("pip install -q ", "pip install ") for line in ci_script.splitlines()
     ]
     assert test_command in ci_lines
+
+
+# --- extras: pyproject.toml, the _optional table and the errors ----------------------------
+
+
+def _pyproject() -> dict:
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def _requirement_names(requirements: list[str]) -> set[str]:
+    """Distribution names (lower case, with extras) of PEP 508 strings."""
+    return {re.match(r"[A-Za-z0-9_.\-]+(\[[^\]]*\])?", r).group(0).lower() for r in requirements}
+
+
+def test_core_dependencies_are_light() -> None:
+    core = {n.split("[")[0] for n in _requirement_names(_pyproject()["project"]["dependencies"])}
+    assert {"numpy", "scipy", "numba", "gymnasium", "pyyaml", "robust-laplacian"} <= core
+    heavy = {"open3d", "torch", "stable-baselines3", "tensorboard", "pandas", "matplotlib"}
+    assert not core & heavy, f"heavy core dependencies: {sorted(core & heavy)}"
+
+
+def test_extras_table_matches_pyproject() -> None:
+    extras = _pyproject()["project"]["optional-dependencies"]
+    for extra, modules in _optional.EXTRAS.items():
+        declared = _requirement_names(extras[extra])
+        for module in modules:
+            top, _, sub = module.partition(".")
+            distribution = top.replace("_", "-") + (f"[{sub}]" if sub else "")
+            assert distribution in declared, f"{module} of [{extra}]: {sorted(declared)}"
+    assert set(_optional.EXTRAS) <= set(extras)
+    test_extra = " ".join(extras["test"])
+    assert "rolling-env[io,train,render]" in test_extra
+    assert "rolling-env[io,train,render,sweep]" in extras["all"]
+
+
+@pytest.mark.parametrize(
+    ("module", "extra"),
+    [
+        ("open3d", "io"),
+        ("stable_baselines3", "train"),
+        ("torch", "train"),
+        ("matplotlib", "render"),
+    ],
+)
+def test_missing_extra_module_names_the_extra(
+    monkeypatch: pytest.MonkeyPatch, module: str, extra: str
+) -> None:
+    monkeypatch.setitem(sys.modules, module, None)  # `import module` now raises ImportError
+    with pytest.raises(MissingDependencyError) as info:
+        _optional.require(module, "testing a feature")
+    message = str(info.value)
+    assert f"[{extra}] extra" in message
+    assert f'pip install "rolling-env[{extra}]"' in message
+    assert f'pip install -c constraints.txt -e ".[{extra}]"' in message
+    assert "testing a feature" in message
+
+
+def test_require_extra_checks_every_module_of_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(_optional.EXTRAS, "demo", ("json", "no_such_module_xyz"))
+    with pytest.raises(MissingDependencyError, match=r"'no_such_module_xyz' \(the \[demo\] extra"):
+        _optional.require_extra("demo", "a demo feature")
+    monkeypatch.setitem(_optional.EXTRAS, "demo", ("json", "math"))
+    assert set(_optional.require_extra("demo", "a demo feature")) == {"json", "math"}
+
+
+def test_missing_core_module_says_the_install_is_broken(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "robust_laplacian", None)
+    with pytest.raises(MissingDependencyError, match="core dependency of rolling-env"):
+        _optional.require("robust_laplacian", "skeleton extraction")
+
+
+_BLOCK_TRAIN = "import sys\nsys.modules['stable_baselines3'] = None\n"
+
+
+def test_agents_without_train_extra_raises_named_error() -> None:
+    result = _run_python(
+        _BLOCK_TRAIN + "try:\n    import agents\n"
+        "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("MissingDependencyError"), result.stdout
+    assert 'pip install "rolling-env[train]"' in result.stdout
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate"])
+def test_cli_without_train_extra_exits_with_the_pip_command(command: str) -> None:
+    result = _run_python(
+        _BLOCK_TRAIN + "from rolling_env.__main__ import main\n"
+        f"raise SystemExit(main([{command!r}, '--config', 'quickstart']))\n"
+    )
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    assert f"rolling-env {command}: error:" in result.stderr
+    assert 'pip install "rolling-env[train]"' in result.stderr
+
+
+def test_reading_a_ply_without_io_extra_names_it(tmp_path: Path) -> None:
+    ply = tmp_path / "cloud.ply"
+    ply.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+        "property float z\nend_header\n0 0 0\n"
+    )
+    result = _run_python(
+        "import sys\nsys.modules['open3d'] = None\nimport rolling_env\n"
+        f"try:\n    rolling_env.load_points({str(ply)!r})\n"
+        "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("MissingDependencyError"), result.stdout
+    assert 'pip install "rolling-env[io]"' in result.stdout
+
+
+def test_rendering_without_render_extra_names_it() -> None:
+    result = _run_python(
+        "import sys\nsys.modules['matplotlib'] = None\n"
+        "import gymnasium as gym, rolling_env\n"
+        "env = gym.make('RollingContact-Egg-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "try:\n    env.render()\n"
+        "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "MissingDependencyError" in result.stdout, result.stdout
+    assert 'pip install "rolling-env[render]"' in result.stdout
+
+
+# --- metadata: version, license, packages ---------------------------------------------------
+
+
+def test_version_has_a_single_source() -> None:
+    project = _pyproject()
+    assert "version" not in project["project"]
+    assert "version" in project["project"]["dynamic"]
+    attr = project["tool"]["setuptools"]["dynamic"]["version"]["attr"]
+    assert attr == "rolling_env.__version__"
+    assert re.fullmatch(r"\d+\.\d+\.\d+([ab]|rc)?\d*", rolling_env.__version__)
+
+
+def test_installed_metadata_version_matches() -> None:
+    from importlib import metadata
+
+    try:
+        installed = metadata.version("rolling-env")
+    except metadata.PackageNotFoundError:
+        pytest.skip("rolling-env is not installed (running from a bare checkout)")
+    assert installed == rolling_env.__version__
+
+
+def test_license_is_an_spdx_string_with_a_license_file() -> None:
+    project = _pyproject()
+    assert project["project"]["license"] == "MIT"
+    assert project["project"]["license-files"] == ["LICENSE"]
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    assert not any(c.startswith("License ::") for c in project["project"]["classifiers"])
+    build = " ".join(project["build-system"]["requires"])
+    assert (
+        re.search(r"setuptools>=(\d+)", build)
+        and int(re.search(r"setuptools>=(\d+)", build).group(1)) >= 77
+    ), "SPDX license strings need setuptools >= 77"
+
+
+def test_wheel_package_list_holds_every_package_folder() -> None:
+    listed = set(_pyproject()["tool"]["setuptools"]["packages"])
+    on_disk = {
+        ".".join(init.parent.relative_to(ROOT).parts)
+        for top in ("rolling_env", "agents")
+        for init in (ROOT / top).rglob("__init__.py")
+    }
+    assert on_disk <= listed, f"packages missing from pyproject.toml: {sorted(on_disk - listed)}"
+    assert listed - on_disk == {"agents.configs"}  # configs/ mapped into the wheel
+
+
+def test_lower_bounds_cover_what_the_code_imports() -> None:
+    """gymnasium 1.0 has no AutoresetMode; SB3 < 2.6 refuses gymnasium >= 1.1."""
+    from gymnasium.vector import AutoresetMode  # noqa: F401 - the reason for the bound
+
+    deps = " ".join(_pyproject()["project"]["dependencies"])
+    train = " ".join(_pyproject()["project"]["optional-dependencies"]["train"])
+    assert "gymnasium>=1.1" in deps
+    assert "stable-baselines3>=2.6" in train
+
+
+# --- command line -----------------------------------------------------------------------------
+
+
+def test_cli_lists_every_command_and_the_version(capsys: pytest.CaptureFixture[str]) -> None:
+    from rolling_env.__main__ import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    usage = capsys.readouterr().out
+    for command in ("fit", "train", "evaluate", "simulate"):
+        assert command in usage
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert capsys.readouterr().out.strip() == f"rolling-env {rolling_env.__version__}"
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate", "simulate"])
+def test_cli_delegates_help_to_the_command(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rolling_env.__main__ import main
+
+    with pytest.raises(SystemExit) as info:
+        main([command, "--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    assert "usage:" in out
+    if command != "simulate":
+        assert f"rolling-env {command}" in out
+
+
+def test_shipped_configs_resolve_by_name() -> None:
+    from agents.cli import resolve_config, shipped_config_names
+
+    names = shipped_config_names()
+    assert {"quickstart", "ppo", "sac", "sac_her", "td3"} <= set(names)
+    assert resolve_config("ppo") == ROOT / "configs" / "ppo.yaml"
+    assert resolve_config("ppo.yaml") == ROOT / "configs" / "ppo.yaml"
+    assert resolve_config("no/such.yaml") == Path("no/such.yaml")  # load_config reports it
+
+
+def test_pyproject_ships_the_configs() -> None:
+    setuptools = _pyproject()["tool"]["setuptools"]
+    assert setuptools["package-dir"]["agents.configs"] == "configs"
+    patterns = setuptools["package-data"]["agents.configs"]
+    shipped = {p for pattern in patterns for p in (ROOT / "configs").glob(pattern)}
+    assert {p.name for p in shipped} >= {"ppo.yaml", "quickstart.yaml"}
