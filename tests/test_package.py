@@ -283,13 +283,14 @@ def test_wheel_package_list_holds_every_package_folder() -> None:
 
 
 def test_lower_bounds_cover_what_the_code_imports() -> None:
-    """gymnasium 1.0 has no AutoresetMode; SB3 < 2.6 refuses gymnasium >= 1.1."""
+    """gymnasium 1.0 has no AutoresetMode; SB3 < 2.7 has no LinearSchedule (agents/schedules.py)."""
     from gymnasium.vector import AutoresetMode  # noqa: F401 - the reason for the bound
+    from stable_baselines3.common.utils import LinearSchedule  # noqa: F401 - likewise
 
     deps = " ".join(_pyproject()["project"]["dependencies"])
     train = " ".join(_pyproject()["project"]["optional-dependencies"]["train"])
     assert "gymnasium>=1.1" in deps
-    assert "stable-baselines3>=2.6" in train
+    assert "stable-baselines3>=2.7" in train
 
 
 # --- command line -----------------------------------------------------------------------------
