@@ -49,21 +49,16 @@ from agents.training import (
 )
 from rolling_env.errors import ConfigError, RollingEnvError
 
-#: where the shipped configs live: the wheel maps the repository's configs/ folder to the
-#: ``agents.configs`` resource package; a source checkout reads configs/ directly.
-_REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+#: where the shipped configs live: the wheel installs the repository's configs/ folder as
+#: agents/configs/ (pyproject.toml maps it); a source checkout reads configs/ directly.
+_CONFIG_DIRS = (
+    Path(__file__).resolve().parent / "configs",
+    Path(__file__).resolve().parents[1] / "configs",
+)
 
 
 def _shipped_configs_dir() -> Path | None:
-    if _REPO_CONFIGS.is_dir():
-        return _REPO_CONFIGS
-    try:
-        from importlib.resources import files
-
-        packaged = Path(str(files("agents.configs")))
-    except (ModuleNotFoundError, TypeError):  # pragma: no cover - broken install
-        return None
-    return packaged if packaged.is_dir() else None
+    return next((folder for folder in _CONFIG_DIRS if folder.is_dir()), None)
 
 
 def shipped_config_names() -> list[str]:

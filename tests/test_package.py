@@ -335,6 +335,23 @@ def test_shipped_configs_resolve_by_name() -> None:
     assert resolve_config("no/such.yaml") == Path("no/such.yaml")  # load_config reports it
 
 
+def test_installed_configs_folder_is_preferred(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """A wheel has agents/configs/ (no repository around it): that folder is used."""
+    from agents import cli
+
+    packaged = tmp_path / "agents" / "configs"
+    packaged.mkdir(parents=True)
+    (packaged / "ppo.yaml").write_text("algo: ppo\n")
+    monkeypatch.setattr(cli, "_CONFIG_DIRS", (packaged, tmp_path / "missing"))
+    assert cli.shipped_config_names() == ["ppo"]
+    assert cli.resolve_config("ppo") == packaged / "ppo.yaml"
+    monkeypatch.setattr(cli, "_CONFIG_DIRS", (tmp_path / "missing",))
+    assert cli.shipped_config_names() == []
+    assert cli.resolve_config("ppo") == Path("ppo")
+
+
 def test_pyproject_ships_the_configs() -> None:
     setuptools = _pyproject()["tool"]["setuptools"]
     assert setuptools["package-dir"]["agents.configs"] == "configs"
