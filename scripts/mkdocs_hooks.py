@@ -4,7 +4,8 @@ README.md becomes the home page and RESULTS.md, BENCHMARKS.md, benchmarks/result
 CHANGELOG.md and CONTRIBUTING.md become pages under ``project/``, so the site and GitHub show
 the same files with no copies to keep in sync. Relative links are written for the files where
 they are (README links ``docs/geometry.md``, docs/training.md links ``../RESULTS.md``); this
-hook maps each link target from its repository path to its site path. A target that is
+hook maps each link target from its repository path to its site path, and drops the reST role
+prefix of docstring cross-references (``:class:`X` `` shows as ``X``). A target that is
 neither a docs file nor one of these pages is left alone, so ``mkdocs build --strict`` still
 reports it as broken.
 """
@@ -34,6 +35,8 @@ REPO_PAGES = {
 }
 _SITE_TO_REPO = {site: repo for repo, site in REPO_PAGES.items()}
 _LINK = re.compile(r"(\]\()([^)\s#]+)(#[^)\s]*)?(\))")
+#: reST roles of the docstrings (``:class:`X` ``), which Markdown renders as ":class:<code>X</code>"
+_ROLE = re.compile(r":(?:py:)?(?:class|func|meth|mod|data|attr|exc|obj|const):(?=<code>)")
 
 
 def _site_path(repo_path: str, docs_dir: str) -> str | None:
@@ -69,3 +72,8 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str
         return f"{match.group(1)}{relative}{match.group(3) or ''}{match.group(4)}"
 
     return _LINK.sub(rewrite, markdown)
+
+
+def on_page_content(html: str, page: Any, config: Any, files: Files) -> str:
+    """Drop the reST role prefixes of cross-references in docstrings, keeping the name."""
+    return _ROLE.sub("", html)
