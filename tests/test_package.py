@@ -358,3 +358,33 @@ def test_pyproject_ships_the_configs() -> None:
     patterns = setuptools["package-data"]["agents.configs"]
     shipped = {p for pattern in patterns for p in (ROOT / "configs").glob(pattern)}
     assert {p.name for p in shipped} >= {"ppo.yaml", "quickstart.yaml"}
+
+
+#: import name -> distribution name, where they differ
+_DISTRIBUTION_OF = {"yaml": "pyyaml", "sklearn": "scikit-learn"}
+#: imported by tests only inside ``try: ... except ImportError`` (optional speed-ups)
+_OPTIONAL_IN_TESTS = {"threadpoolctl"}
+
+
+def test_test_extra_declares_every_package_the_tests_import() -> None:
+    """``pip install -e ".[test]"`` is enough for the suite: no undeclared test import."""
+    import ast
+
+    project = _pyproject()["project"]
+    extras = project["optional-dependencies"]
+    declared = {n.split("[")[0] for n in _requirement_names(project["dependencies"])}
+    for extra in ("io", "train", "render", "test"):
+        declared |= {n.split("[")[0] for n in _requirement_names(extras[extra])}
+    imported: set[str] = set()
+    for path in (ROOT / "tests").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.split(".")[0])
+    local = {"rolling_env", "agents", "tests"} | {p.stem for p in (ROOT / "tests").rglob("*.py")}
+    third_party = imported - set(sys.stdlib_module_names) - local - _OPTIONAL_IN_TESTS
+    missing = {
+        m for m in third_party if _DISTRIBUTION_OF.get(m, m).replace("_", "-") not in declared
+    }
+    assert not missing, f"imported by tests but not in core or the [test] extra: {sorted(missing)}"
