@@ -55,6 +55,10 @@ class SectionError(GeometryError):
     """A cross-section cannot be fitted (not star-shaped about its centre, too few points)."""
 
 
+class GeodesicDomainError(GeometryError):
+    """A surface coordinate outside the chart (v out of range) or not finite."""
+
+
 # --- kinematics ----------------------------------------------------------------------
 
 
@@ -82,6 +86,7 @@ __all__ = [
     "ConfigError",
     "DegenerateCloudError",
     "EnvConfigurationError",
+    "GeodesicDomainError",
     "GeometryError",
     "KinematicsError",
     "MissingDependencyError",

@@ -16,6 +16,9 @@ from rolling_env.surfaces import FourierSurface
 FloatArray = NDArray[np.float64]
 
 FORMAT_VERSION = 1
+ATTACHED_PREFIX = "attached__"
+"""Key prefix of attached arrays in a saved surface (``attached__<name>__<key>``); files
+without them (older writers) load unchanged, and older readers ignore them."""
 
 
 class FittedSurface(FourierSurface):
@@ -44,6 +47,24 @@ class FittedSurface(FourierSurface):
         super().__init__(breaks, coefficients, alpha, v_range)
         self.curve = curve
         self.report = report if report is not None else FitReport()
+        self.path: Path | None = None
+        """The file this surface was last saved to or loaded from (None: never)."""
+        self._attached: dict[str, dict[str, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ attached tables
+    def attach_arrays(self, name: str, arrays: dict[str, np.ndarray]) -> None:
+        """Attach named arrays (e.g. a precomputed distance table) saved with the surface.
+
+        :param name: a short identifier (letters, digits, ``_``; no ``__``).
+        :param arrays: plain numeric or string arrays (no objects: the file is pickle-free).
+        """
+        if not name.replace("_", "").isalnum() or "__" in name:
+            raise GeometryError(f"attached-array name must be alphanumeric, got {name!r}")
+        self._attached[name] = {key: np.asarray(value) for key, value in arrays.items()}
+
+    def attached_arrays(self, name: str) -> dict[str, np.ndarray] | None:
+        """The arrays attached under ``name`` (by :meth:`attach_arrays` or a loaded file)."""
+        return self._attached.get(name)
 
     @property
     def skeleton_length(self) -> float:
@@ -113,8 +134,14 @@ class FittedSurface(FourierSurface):
             v_range=np.array(self.v_range),
             report=np.array(self.report.to_json()),
             **self.curve.arrays(),
+            **{
+                f"{ATTACHED_PREFIX}{name}__{key}": value
+                for name, arrays in self._attached.items()
+                for key, value in arrays.items()
+            },
         )
         os.replace(tmp, path)  # atomic: a concurrent reader never sees a partial file
+        self.path = path
         return path
 
     @classmethod
@@ -136,7 +163,7 @@ class FittedSurface(FourierSurface):
                 curve = SkeletonCurve.from_arrays(
                     {k: data[k] for k in ("curve_t", "curve_positions", "curve_normals")}
                 )
-                return cls(
+                surface = cls(
                     data["breaks"],
                     data["coefficients"],
                     float(data["alpha"]),
@@ -144,6 +171,12 @@ class FittedSurface(FourierSurface):
                     curve,
                     FitReport.from_json(str(data["report"])),
                 )
+                for key in data.files:
+                    if key.startswith(ATTACHED_PREFIX):
+                        name, _, item = key[len(ATTACHED_PREFIX) :].partition("__")
+                        surface._attached.setdefault(name, {})[item] = data[key]
+                surface.path = path
+                return surface
         except (KeyError, ValueError, OSError) as exc:
             if isinstance(exc, GeometryError):
                 raise
