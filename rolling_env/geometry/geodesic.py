@@ -80,8 +80,8 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "graph_nodes": 1200,
     "edge_radius": 5.0,
     "edge_pieces": 2,
-    "metric_n_u": 256,
-    "metric_n_v": 128,
+    "metric_n_u": 128,
+    "metric_n_v": 64,
 }
 """Builder defaults: coarse grid ``n_u`` x ``n_v`` intervals; graph of about
 ``graph_nodes`` nodes (spacing sqrt(area / graph_nodes)); edges to all nodes within
@@ -253,12 +253,26 @@ def _squared_sheet(rho, metric, params, u1, i1, a1, k1, b1, v1, k2, b2, v2, du):
                 hi = min(max(off + 1, -n_off), n_off) + n_off
                 inner = (1.0 - a2) * rho[col, row, row2, lo] + a2 * rho[col, row, row2, hi]
                 acc += wa * wb * wd * inner
-    um = u1 + 0.5 * du
-    um -= TWO_PI * math.floor(um / TWO_PI)
-    e, f, g = _metric_at(metric, params, um, 0.5 * (v1 + v2))
-    dv = v2 - v1
-    q = e * du * du + 2.0 * f * du * dv + g * dv * dv
-    return q * (1.0 + acc)
+    return chart_segment_squared(metric, params, u1, v1, du, v2 - v1) * (1.0 + acc)
+
+
+GAUSS_NODE = 0.5 / math.sqrt(3.0)  # two-point Gauss-Legendre nodes at 1/2 -+ this
+
+
+@_jit
+def chart_segment_squared(metric, params, u1, v1, du, dv):
+    """``Q``: squared length on X of the chart segment from (u1, v1) to (u1 + du, v1 + dv).
+
+    Two-point Gauss quadrature of ``sqrt(du^T g du)`` along the segment (exact to fourth
+    order); symmetric under exchanging the ends, 0 for a zero displacement.
+    """
+    length = 0.0
+    for node in (0.5 - GAUSS_NODE, 0.5 + GAUSS_NODE):
+        u = u1 + node * du
+        u -= TWO_PI * math.floor(u / TWO_PI)
+        e, f, g = _metric_at(metric, params, u, v1 + node * dv)
+        length += 0.5 * math.sqrt(max(e * du * du + 2.0 * f * du * dv + g * dv * dv, 0.0))
+    return length * length
 
 
 @_jit
@@ -651,9 +665,12 @@ def _relative_residual(distance: FloatArray, metric: FloatArray, params: FloatAr
     off = np.arange(-n_off, n_off + 1)[None, None, None, :]
     du = off * h_u + 0.0 * (col + row + row2)
     dv = (row2 - row) * h_v + 0.0 * du
-    u_mid = np.mod((col + 0.5 * off) * h_u, TWO_PI)
-    v_mid = v_min + 0.5 * (row + row2) * h_v
-    q = _quadratic_form(metric, params, u_mid, v_mid + 0.0 * u_mid, du, dv)
+    shape = np.broadcast_shapes(du.shape, dv.shape)
+    u_start = np.broadcast_to(col * h_u, shape).ravel()
+    v_start = np.broadcast_to(v_min + row * h_v, shape).ravel()
+    q = np.empty(u_start.size)
+    _chart_segments_squared(metric, params, u_start, v_start, du.ravel(), dv.ravel(), q)
+    q = q.reshape(shape)
     diagonal = (off == 0) & (row == row2)
     with np.errstate(divide="ignore", invalid="ignore"):
         rho = np.where(diagonal, 0.0, distance**2 / q - 1.0)
@@ -662,29 +679,11 @@ def _relative_residual(distance: FloatArray, metric: FloatArray, params: FloatAr
     return 0.5 * (rho + swapped)
 
 
-def _quadratic_form(
-    metric: FloatArray,
-    params: FloatArray,
-    u: FloatArray,
-    v: FloatArray,
-    du: FloatArray,
-    dv: FloatArray,
-) -> FloatArray:
-    """``du^T g du`` with g bilinear from the metric grid at (u, v) (numpy twin of the kernel's)."""
-    flat = [
-        np.ravel(np.broadcast_to(a, np.broadcast_shapes(u.shape, v.shape, du.shape, dv.shape)))
-        for a in (u, v, du, dv)
-    ]
-    out = np.empty(flat[0].size)
-    _quadratic_forms(metric, params, flat[0], flat[1], flat[2], flat[3], out)
-    return out.reshape(np.broadcast_shapes(u.shape, v.shape, du.shape, dv.shape))
-
-
 @_jit
-def _quadratic_forms(metric, params, u, v, du, dv, out):
+def _chart_segments_squared(metric, params, u, v, du, dv, out):
+    """:func:`chart_segment_squared` over 1-D arrays, into ``out``."""
     for n in range(out.shape[0]):
-        e, f, g = _metric_at(metric, params, u[n], v[n])
-        out[n] = e * du[n] * du[n] + 2.0 * f * du[n] * dv[n] + g * dv[n] * dv[n]
+        out[n] = chart_segment_squared(metric, params, u[n], v[n], du[n], dv[n])
 
 
 # ---------------------------------------------------------------------- numpy entry point
