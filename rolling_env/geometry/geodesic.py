@@ -1,31 +1,34 @@
 """Geodesic distances on the true surface X(u, v) (``surface.point``), tabulated once.
 
-Method (derivation and figures in docs/geometry.md, "Geodesic distances"):
+Method (the reasoning and the measured accuracy are in docs/geometry.md, "Geodesic
+distances"):
 
-1. **Graph.** The chart ``u`` in [0, 2 pi) (periodic), ``v`` in ``v_range`` is sampled on
-   rows uniform in v; each row gets a multiple of ``n_u`` nodes, chosen so the nodes are
-   about as far apart around the section as the rows are along the skeleton (the carrot's
-   section perimeter varies 9:1, so a fixed column count would be very anisotropic). Each
-   node is joined to every node within ``edge_radius`` node spacings (3-D chord, and at most
-   a quarter turn in u). The length of an edge is the arc of the normal section through
-   its ends, ``s = 2 asin(k c / 2) / k`` with ``c`` the chord and
-   ``k = |(n_2 - n_1) . (X_2 - X_1)| / c^2`` the normal curvature from the exact normals:
-   exact on circles and spheres, and the geodesic length to O(c^4) elsewhere.
-2. **All pairs on a coarse grid.** From every node of a coarse (``n_u`` x ``n_v + 1``) grid,
-   Dijkstra on the graph's *covering*: ``u`` unwrapped over ``[u_s - 3 pi/2, u_s + 3 pi/2]``,
-   so the way round the section one side and the other are separate sheets (their minimum
-   has a kink, the cut locus, which interpolation would smear). The graph distance ``D``
-   overestimates a geodesic by at most 1 / cos(half the largest angle between stencil
-   directions), under 0.5 % for ``edge_radius = 5``.
-3. **Stored residual.** With ``Q(p, q) = du^T g(m) du`` the squared length of the chart
-   displacement in the metric ``g = [[X_u.X_u, X_u.X_v], [X_u.X_v, X_v.X_v]]`` of X at the
-   chart midpoint ``m`` (exact to O(|du|^4) near the diagonal), the table stores
-   ``rho = D^2 / Q - 1`` per node pair and sheet. ``rho`` is smooth (it tends to 0 at the
-   diagonal), so interpolating it is accurate where D itself (a cone at 0) is not.
+1. **Graph.** The chart (``u`` in [0, 2 pi) periodic, ``v`` in ``v_range``) is sampled on
+   rows uniform in v, each row with about as many nodes as its section perimeter holds row
+   steps (the carrot's perimeter varies 9:1 along v, so a fixed column count would be very
+   anisotropic); rows that carry coarse nodes (step 2) get a multiple of ``n_u``. Each node
+   is joined to every node within ``edge_radius`` node spacings (3-D chord, at most a
+   quarter turn in u). An edge's length is the chart segment between its ends measured on
+   X as ``edge_pieces`` normal-section arcs ``s = 2 asin(k c / 2) / k`` (``c`` the chord,
+   ``k = |(n_2 - n_1) . (X_2 - X_1)| / c^2`` the normal curvature from the exact normals;
+   exact on circles, O(c^4) on smooth surfaces). Splitting the segment matters: a single
+   arc over a ridge of the banana's section underestimates, and Dijkstra picks such edges.
+2. **All pairs on a coarse grid.** From every node of the coarse ``n_u`` x ``(n_v + 1)``
+   grid, Dijkstra on the graph's *covering*: ``u`` unwrapped a full turn either way, so
+   the two ways round the section are separate sheets (their minimum has a kink at the cut
+   locus, which interpolation would smear). Both sheets are kept for every pair: on a bent
+   skeleton the way through the inside of the bend can be the long way in u even for small
+   ``|du|``. The graph distance ``D`` exceeds the geodesic by at most 1 / cos(half the
+   largest angle between stencil directions), about 0.5 % for ``edge_radius = 5``.
+3. **Stored residual.** With ``Q(p, q)`` the squared length on X of the chart segment from
+   p to q (two-point Gauss quadrature of ``sqrt(du^T g du)``, ``g`` the first fundamental
+   form of X), the table stores ``rho = D^2 / Q - 1`` per node pair and sheet. ``rho`` is
+   smooth and tends to 0 at the diagonal, so interpolating it is accurate where D itself
+   (a cone at 0) is not.
 4. **Query** ``d = sqrt(Q(p, q) (1 + rho~(p, q)))`` with ``rho~`` multilinear in both
-   endpoints (16 table entries per sheet); the other sheet is tried when ``|du| > pi/2``.
-   ``d(p, p) = 0`` exactly, ``d(p, q) = d(q, p)`` up to rounding (the table is symmetrised),
-   and short distances are the local metric of X.
+   endpoints (16 table entries per sheet), the smaller of the two sheets. ``d(p, p) = 0``
+   exactly, ``d(p, q) = d(q, p)`` up to rounding (the table is symmetrised), and short
+   distances are the local metric of X.
 
 The table is plain arrays (:class:`GeodesicTable`); :func:`geodesic_distance_kernel` is the
 numba kernel (callable inside other kernels), :func:`geodesic_distance` the validated numpy
