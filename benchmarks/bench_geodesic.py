@@ -28,6 +28,7 @@ from rolling_env.envs.tasks import ObjectMetric
 from rolling_env.geometry import resolve_surface
 from rolling_env.geometry.geodesic import (
     build_geodesic_table,
+    chart_mesh,
     geodesic_distance,
     geodesic_distances_kernel,
 )
@@ -62,15 +63,7 @@ def per_row_ns(function, repeats: int = 300) -> float:
 def accuracy(surface, table, grid: int, n_sources: int, rng):
     import pygeodesic.geodesic as geodesic
 
-    u = np.linspace(0.0, 2.0 * np.pi, grid, endpoint=False)
-    v = np.linspace(*surface.v_range, grid)
-    points = surface.point(u[None, :], v[:, None]).reshape(-1, 3)
-    index = np.arange(grid * grid).reshape(grid, grid)
-    right = np.roll(index, -1, axis=1)
-    a, b, c, d = index[:-1], right[:-1], index[1:], right[1:]
-    faces = np.concatenate(
-        [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
-    ).astype(np.int32)
+    points, faces, u, v = chart_mesh(surface, grid, grid)
     solver = geodesic.PyGeodesicAlgorithmExact(points, faces)
     metric = ObjectMetric(surface)
     v_min, v_max = surface.v_range

@@ -689,6 +689,28 @@ def _chart_segments_squared(metric, params, u, v, du, dv, out):
         out[n] = chart_segment_squared(metric, params, u[n], v[n], du[n], dv[n])
 
 
+def chart_mesh(
+    surface: Any, n_u: int, n_v: int
+) -> tuple[FloatArray, NDArray[np.int32], FloatArray, FloatArray]:
+    """Triangulation of X on an n_v x n_u chart grid (u periodic, v over the whole range).
+
+    For reference solvers (exact polyhedral geodesics in the tests and the benchmark).
+
+    :return: ``points`` (n_v n_u, 3) metres, vertex ``i n_u + j`` at ``(u[j], v[i])``;
+        ``faces`` (2 (n_v - 1) n_u, 3); the grid angles ``u`` (n_u,) and ``v`` (n_v,).
+    """
+    u = np.linspace(0.0, TWO_PI, n_u, endpoint=False)
+    v = np.linspace(*surface.v_range, n_v)
+    points = surface.point(u[None, :], v[:, None]).reshape(-1, 3)
+    index = np.arange(n_v * n_u).reshape(n_v, n_u)
+    right = np.roll(index, -1, axis=1)
+    a, b, c, d = index[:-1], right[:-1], index[1:], right[1:]
+    faces = np.concatenate(
+        [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
+    )
+    return points, faces.astype(np.int32), u, v
+
+
 # ---------------------------------------------------------------------- numpy entry point
 def _plain(value: float) -> str:
     return f"{float(value):.6g}"

@@ -19,6 +19,7 @@ from rolling_env.geometry.geodesic import (
     TABLE_NAME,
     GeodesicTable,
     build_geodesic_table,
+    chart_mesh,
     geodesic_distance,
     geodesic_distance_kernel,
     surface_geodesic_table,
@@ -33,20 +34,6 @@ V_MARGIN = 0.1  # the envs' default v_margin: starts and goals avoid the ends of
 def builtin(request):
     surface = resolve_surface(request.param)
     return request.param, surface, build_geodesic_table(surface)
-
-
-def reference_mesh(surface, n: int = REFERENCE_GRID):
-    """Triangulated X on an n x n chart grid (u periodic, v over the whole range)."""
-    u = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-    v = np.linspace(*surface.v_range, n)
-    points = surface.point(u[None, :], v[:, None]).reshape(-1, 3)
-    index = np.arange(n * n).reshape(n, n)
-    right = np.roll(index, -1, axis=1)
-    a, b, c, d = index[:-1], right[:-1], index[1:], right[1:]
-    faces = np.concatenate(
-        [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
-    )
-    return points, faces.astype(np.int32), u, v
 
 
 def env_like_vertices(surface, v_grid, rng, n: int):
@@ -66,7 +53,7 @@ def test_matches_exact_polyhedral_geodesics(builtin):
     """Within 2 % of MMP on a 96 x 96 triangulation: env-sampled long pairs, short pairs."""
     geodesic = pytest.importorskip("pygeodesic.geodesic")
     name, surface, table = builtin
-    points, faces, u_grid, v_grid = reference_mesh(surface)
+    points, faces, u_grid, v_grid = chart_mesh(surface, REFERENCE_GRID, REFERENCE_GRID)
     solver = geodesic.PyGeodesicAlgorithmExact(points, faces)
     rng = np.random.default_rng(11)
     n = REFERENCE_GRID
