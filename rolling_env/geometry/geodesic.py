@@ -73,9 +73,8 @@ TABLE_VERSION = 1
     P_METRIC_N_V,
     P_METRIC_H_U,
     P_METRIC_H_V,
-    P_SHEET_DU,
-) = range(12)
-N_PARAMS = 12
+) = range(11)
+N_PARAMS = 11
 
 DEFAULT_OPTIONS: dict[str, Any] = {
     "n_u": 32,
@@ -109,8 +108,7 @@ class GeodesicTable:
     :param metric: shape (metric_n_v + 1, metric_n_u + 1, 3): ``E, F, G`` (m^2) of X on a
         uniform (v, u) grid, u over [0, 2 pi] (last column repeats the first).
     :param params: shape (N_PARAMS,): ``v_min, v_max, n_u, n_v, J, h_u, h_v, metric_n_u,
-        metric_n_v, metric_h_u, metric_h_v, sheet_du`` (see the ``P_*`` indices; the other
-        way round the section is tried where ``|du| > sheet_du``).
+        metric_n_v, metric_h_u, metric_h_v`` (see the ``P_*`` indices).
     :param info: build statistics (seconds, graph size), not needed for queries.
     """
 
@@ -291,11 +289,16 @@ def geodesic_distance_kernel(rho, metric, params, u1, v1, u2, v2):
     v_max = params[P_V_MAX]
     n_u = int(params[P_N_U])
     n_v = int(params[P_N_V])
-    v1 = min(max(v1, v_min), v_max)
-    v2 = min(max(v2, v_min), v_max)
-    u1 -= TWO_PI * math.floor(u1 / TWO_PI)
+    # Written so that NaN and huge inputs land in range too: no out-of-bounds table read.
+    v1 = v1 if v1 >= v_min else v_min
+    v1 = v1 if v1 <= v_max else v_max
+    v2 = v2 if v2 >= v_min else v_min
+    v2 = v2 if v2 <= v_max else v_max
     du = u2 - u1
     du -= TWO_PI * math.floor((du + math.pi) / TWO_PI)  # [-pi, pi)
+    du = du if abs(du) <= math.pi else 0.0
+    u1 -= TWO_PI * math.floor(u1 / TWO_PI)
+    u1 = u1 if 0.0 <= u1 < TWO_PI else 0.0
     t1 = u1 / params[P_H_U]
     i1 = min(int(t1), n_u - 1)
     a1 = t1 - i1
@@ -306,10 +309,9 @@ def geodesic_distance_kernel(rho, metric, params, u1, v1, u2, v2):
     k2 = min(int(s2), n_v - 1)
     b2 = s2 - k2
     d2 = _squared_sheet(rho, metric, params, u1, i1, a1, k1, b1, v1, k2, b2, v2, du)
-    if abs(du) > params[P_SHEET_DU]:  # the other way round the section may be shorter
-        other = du - TWO_PI if du > 0.0 else du + TWO_PI
-        d2 = min(d2, _squared_sheet(rho, metric, params, u1, i1, a1, k1, b1, v1, k2, b2, v2, other))
-    return math.sqrt(max(d2, 0.0))
+    other = du - TWO_PI if du > 0.0 else du + TWO_PI  # the other way round the section
+    d2 = min(d2, _squared_sheet(rho, metric, params, u1, i1, a1, k1, b1, v1, k2, b2, v2, other))
+    return math.sqrt(d2) if d2 > 0.0 else 0.0
 
 
 @_jit
@@ -600,7 +602,6 @@ def build_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
     col = np.where(is_coarse, col_of // np.maximum(stride, 1), 0).astype(np.int64)
     # Both ways round the section are kept for every pair: on a bent skeleton the way
     # through the inside of the bend can be the long way in u even for small |du|.
-    sheet_du = 0.0
     n_off = n_u  # unwrapped column offsets kept: a full turn each way
     n_base = row_of.size
     windings = np.arange(-1, 2)
@@ -632,7 +633,7 @@ def build_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
     t_solve = time.process_time() - start - t_graph
 
     params = np.zeros(N_PARAMS)
-    params[[P_V_MIN, P_V_MAX, P_N_U, P_N_V, P_OFFSETS, P_H_U, P_H_V, P_SHEET_DU]] = [
+    params[[P_V_MIN, P_V_MAX, P_N_U, P_N_V, P_OFFSETS, P_H_U, P_H_V]] = [
         v_min,
         v_max,
         n_u,
@@ -640,7 +641,6 @@ def build_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
         n_off,
         h_u,
         h_v,
-        sheet_du,
     ]
     params[[P_METRIC_N_U, P_METRIC_N_V]] = opts["metric_n_u"], opts["metric_n_v"]
     params[P_METRIC_H_U] = TWO_PI / opts["metric_n_u"]
@@ -676,7 +676,9 @@ def _relative_residual(distance: FloatArray, metric: FloatArray, params: FloatAr
     q = q.reshape(shape)
     diagonal = (off == 0) & (row == row2)
     with np.errstate(divide="ignore", invalid="ignore"):
-        rho = np.where(diagonal, 0.0, distance**2 / q - 1.0)
+        rho = np.where(diagonal | (q <= 0.0), 0.0, distance**2 / q - 1.0)
+    if not np.all(np.isfinite(rho)):
+        raise GeometryError("the geodesic table is not finite (degenerate sections?)")
     # Symmetrise: rho(i, k -> i + o, k') and rho(i + o, k' -> i, k) are the same pair.
     swapped = rho[np.mod(col + off, n_u), row2, row, n_off - off]
     return 0.5 * (rho + swapped)

@@ -189,10 +189,12 @@ def test_out_of_range_and_non_finite_inputs_raise_named_errors(builtin):
         geodesic_distance(table, [0.0, np.nan], v_min, 0.0, v_min)
     with pytest.raises(GeodesicDomainError, match="v1 must be finite, got inf"):
         geodesic_distance(table, 0.0, np.inf, 0.0, v_min)
-    # the compiled kernel never returns NaN: it clamps v (callers validate first)
-    assert math.isfinite(
-        geodesic_distance_kernel(table.rho, table.metric, table.params, 0, -9, 1, 9)
-    )
+    # The compiled kernel (callers validate first) clamps v and wraps u, and reads no
+    # table entry out of bounds, whatever it is given: finite, never NaN.
+    bad = (-9.0, 9.0, np.nan, np.inf, -np.inf, 1e300, -1e300)
+    for u1, v1, u2, v2 in [(0.0, -9.0, 1.0, 9.0), *((x, 1.0, 0.5, x) for x in bad)]:
+        d = geodesic_distance_kernel(table.rho, table.metric, table.params, u1, v1, u2, v2)
+        assert math.isfinite(d) and d >= 0.0
 
 
 def test_kernel_inside_another_numba_kernel_matches_numpy(builtin):
