@@ -266,3 +266,26 @@ def test_table_is_cached_with_the_fitted_surface(tmp_path, monkeypatch):
     monkeypatch.undo()
     cylinder = FourierSurface.cylinder(0.02, length=0.1)
     assert surface_geodesic_table(cylinder, **small) is surface_geodesic_table(cylinder, **small)
+
+
+@pytest.mark.parametrize("name", ["carrot", "banana", "egg", "prism"])
+def test_chart_tangents_match_finite_differences_of_the_point(name):
+    """X_u, X_v of the metric (analytic chain rule) against central differences of X."""
+    from rolling_env.geometry.geodesic import _chart_tangents
+
+    if name == "prism":
+        surface = FourierSurface.extrusion(0.02, a=(0.001, 0.0), b=(0.0, 0.004), length=0.12)
+    else:
+        surface = resolve_surface(name)
+    rng = np.random.default_rng(5)
+    v_min, v_max = surface.v_range
+    u = rng.uniform(-np.pi, np.pi, 300)
+    v = rng.uniform(v_min + 0.01, v_max - 0.01, 300)
+    x_u, x_v = _chart_tangents(surface, u, v)
+    h = 1e-5
+    fd_u = (surface.point(u + h, v) - surface.point(u - h, v)) / (2 * h)
+    fd_v = (surface.point(u, v + h) - surface.point(u, v - h)) / (2 * h)
+    scale = np.linalg.norm(fd_u, axis=-1).max()
+    assert np.max(np.linalg.norm(x_u - fd_u, axis=-1)) < 1e-6 * scale
+    scale = np.linalg.norm(fd_v, axis=-1).max()
+    assert np.max(np.linalg.norm(x_v - fd_v, axis=-1)) < 1e-6 * scale
