@@ -73,7 +73,14 @@ def accuracy(surface, table, grid: int, n_sources: int, rng):
         rows = np.abs(v[None, :] - rng.uniform(v_min + margin, v_max - margin, n)[:, None])
         return rows.argmin(axis=1), rng.integers(0, grid, n)
 
-    out = {"long": [], "short": [], "long_old": [], "short_old": [], "short_len": []}
+    out = {
+        "long": [],
+        "short": [],
+        "long_old": [],
+        "short_old": [],
+        "short_len": [],
+        "long_len": [],
+    }
     for row, col in zip(*env_like(n_sources), strict=True):
         source = np.array([row * grid + col])
         reference, _ = solver.geodesicDistances(source, None)
@@ -88,8 +95,7 @@ def accuracy(surface, table, grid: int, n_sources: int, rng):
             old = metric.distance(u[col], v[row], u[cc], v[rr])[keep]
             out[key].append(ours / ref[keep] - 1.0)
             out[f"{key}_old"].append(old / ref[keep] - 1.0)
-            if key == "short":
-                out["short_len"].append(ref[keep])
+            out[f"{key}_len"].append(ref[keep])
     return {k: np.concatenate(x) for k, x in out.items()}
 
 
@@ -167,8 +173,8 @@ def main() -> None:
 
     for name, acc in accuracy_rows:
         lines.append(
-            f"| {name} | long ({acc['long'].size}) | up to full object | {stats(acc['long'])} "
-            f"| {stats(acc['long_old'])} |"
+            f"| {name} | long ({acc['long'].size}) | {acc['long_len'].min() * 1e3:.1f} - "
+            f"{acc['long_len'].max() * 1e3:.1f} | {stats(acc['long'])} | {stats(acc['long_old'])} |"
         )
         lengths = acc["short_len"] * 1e3
         lines.append(

@@ -296,7 +296,7 @@ def geodesic_distance_kernel(rho, metric, params, u1, v1, u2, v2):
     v2 = v2 if v2 <= v_max else v_max
     du = u2 - u1
     du -= TWO_PI * math.floor((du + math.pi) / TWO_PI)  # [-pi, pi)
-    du = du if abs(du) <= math.pi else 0.0
+    du = du if abs(du) < 4.0 else 0.0  # rounding may leave |du| a hair above pi; NaN -> 0
     u1 -= TWO_PI * math.floor(u1 / TWO_PI)
     u1 = u1 if 0.0 <= u1 < TWO_PI else 0.0
     t1 = u1 / params[P_H_U]

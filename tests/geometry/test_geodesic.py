@@ -100,6 +100,13 @@ def test_cylinder_is_the_unrolled_straight_line():
     error = geodesic_distance(table, u1, v1, u2, v2) / exact - 1.0
     assert np.max(np.abs(error)) < 0.01
     assert np.median(np.abs(error)) < 0.002
+    # exactly half a turn apart (the wrap of du may land a hair beyond pi): both ways tie
+    k = np.arange(160)
+    u = 2.0 * np.pi * k / 160
+    for other in (2.0 * np.pi * ((k + 80) % 160) / 160, u + np.pi, u - 3.0 * np.pi):
+        half = geodesic_distance(table, u, 1.2, other, 1.9)
+        exact = math.hypot(radius * np.pi, surface.alpha * 0.7)
+        np.testing.assert_allclose(half, exact, rtol=0.01)
     # very short separations: the local metric of X
     short = geodesic_distance(table, 1.0, 1.5, 1.0 + 1e-4, 1.5 + 2e-4)
     assert short == pytest.approx(math.hypot(radius * 1e-4, surface.alpha * 2e-4), rel=1e-3)
