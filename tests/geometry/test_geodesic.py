@@ -58,11 +58,11 @@ def test_matches_exact_polyhedral_geodesics(builtin):
     rng = np.random.default_rng(11)
     n = REFERENCE_GRID
     long_errors, short_errors, short_lengths = [], [], []
-    for k, (row, col) in enumerate(zip(*env_like_vertices(surface, v_grid, rng, 6), strict=True)):
+    for k, (row, col) in enumerate(zip(*env_like_vertices(surface, v_grid, rng, 5), strict=True)):
         source = np.array([row * n + col])
-        if k < 2:  # all vertices from this source (the expensive call), env-like targets
+        if k == 0:  # all vertices from this source (the expensive call), env-like targets
             reference, _ = solver.geodesicDistances(source, None)
-            rows, cols = env_like_vertices(surface, v_grid, rng, 400)
+            rows, cols = env_like_vertices(surface, v_grid, rng, 1000)
         else:  # short pairs: vertices within a few mm (the goal tolerance is 10 mm)
             rows = np.clip(row + rng.integers(-8, 9, 200), 0, n - 1)
             cols = (col + rng.integers(-8, 9, 200)) % n
@@ -73,7 +73,7 @@ def test_matches_exact_polyhedral_geodesics(builtin):
         ours = geodesic_distance(table, u_grid[col], v_grid[row], u_grid[cols], v_grid[rows])
         keep = (reference > 0) & (reference < 1e10)
         error = ours[keep] / reference[keep] - 1.0
-        if k < 2:
+        if k == 0:
             long_errors.append(error)
         else:
             short_errors.append(error)
