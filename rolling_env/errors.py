@@ -63,6 +63,10 @@ class SurfaceFileError(GeometryError):
     """A fitted-surface .npz that is unreadable or inconsistent (the cache refits it)."""
 
 
+class GeodesicDomainError(GeometryError):
+    """A surface coordinate outside the chart (v out of range) or not finite."""
+
+
 # --- kinematics ----------------------------------------------------------------------
 
 
@@ -104,6 +108,7 @@ __all__ = [
     "ConfigError",
     "DegenerateCloudError",
     "EnvConfigurationError",
+    "GeodesicDomainError",
     "GeometryError",
     "KinematicsError",
     "MissingDependencyError",

@@ -22,6 +22,9 @@ from rolling_env.surfaces import FourierSurface, radius_extremes
 FloatArray = NDArray[np.float64]
 
 FORMAT_VERSION = 1
+ATTACHED_PREFIX = "attached__"
+"""Key prefix of attached arrays in a saved surface (``attached__<name>__<key>``); files
+without them (older writers) load unchanged, and older readers ignore them."""
 
 # The process umask, read once at import (os.umask can only be read by setting it), so that
 # saved files get the usual permissions rather than mkstemp's owner-only 0600.
@@ -56,6 +59,24 @@ class FittedSurface(FourierSurface):
         super().__init__(breaks, coefficients, alpha, v_range)
         self.curve = curve
         self.report = report if report is not None else FitReport()
+        self.path: Path | None = None
+        """The file this surface was last saved to or loaded from (None: never)."""
+        self._attached: dict[str, dict[str, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ attached tables
+    def attach_arrays(self, name: str, arrays: dict[str, np.ndarray]) -> None:
+        """Attach named arrays (e.g. a precomputed distance table) saved with the surface.
+
+        :param name: a short identifier (letters, digits, ``_``; no ``__``).
+        :param arrays: plain numeric or string arrays (no objects: the file is pickle-free).
+        """
+        if not name.replace("_", "").isalnum() or "__" in name:
+            raise GeometryError(f"attached-array name must be alphanumeric, got {name!r}")
+        self._attached[name] = {key: np.asarray(value) for key, value in arrays.items()}
+
+    def attached_arrays(self, name: str) -> dict[str, np.ndarray] | None:
+        """The arrays attached under ``name`` (by :meth:`attach_arrays` or a loaded file)."""
+        return self._attached.get(name)
 
     @property
     def skeleton_length(self) -> float:
@@ -131,6 +152,11 @@ class FittedSurface(FourierSurface):
             "v_range": np.array(self.v_range),
             "report": np.array(self.report.to_json()),
             **self.curve.arrays(),
+            **{
+                f"{ATTACHED_PREFIX}{name}__{key}": value
+                for name, attached in self._attached.items()
+                for key, value in attached.items()
+            },
         }
         # Hidden and not *.npz, so a half-written file never looks like an entry.
         descriptor, tmp_name = tempfile.mkstemp(
@@ -142,11 +168,12 @@ class FittedSurface(FourierSurface):
                 handle.flush()
                 os.fsync(handle.fileno())
             os.chmod(tmp_name, 0o666 & ~_UMASK)
-            os.replace(tmp_name, path)
+            os.replace(tmp_name, path)  # atomic: a concurrent reader never sees a partial file
         except BaseException:
             with contextlib.suppress(OSError):
                 os.unlink(tmp_name)
             raise
+        self.path = path
         return path
 
     @classmethod
@@ -179,6 +206,11 @@ class FittedSurface(FourierSurface):
             _check_consistent(surface)
         except GeometryError as exc:
             raise SurfaceFileError(f"{str(path)!r} is not a usable fitted surface: {exc}") from exc
+        for key, value in data.items():
+            if key.startswith(ATTACHED_PREFIX):
+                name, _, item = key[len(ATTACHED_PREFIX) :].partition("__")
+                surface._attached.setdefault(name, {})[item] = value
+        surface.path = path
         return surface
 
 
@@ -199,7 +231,7 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
     """
     try:
         with np.load(path, allow_pickle=False) as archive:
-            names = set(archive.files)
+            names = {name for name in archive.files if not name.startswith(ATTACHED_PREFIX)}
             if names != SAVED_MEMBERS:
                 problems = []
                 if SAVED_MEMBERS - names:
@@ -209,7 +241,7 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
                 raise SurfaceFileError(
                     f"{str(path)!r} is not a fitted-surface file: {'; '.join(problems)}"
                 )
-            data = {name: archive[name] for name in sorted(names)}
+            data = {name: archive[name] for name in sorted(archive.files)}
     except SurfaceFileError:
         raise
     except Exception as exc:  # any failure to parse an untrusted file
