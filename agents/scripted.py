@@ -27,7 +27,20 @@ directions (``angle(b) = -(psi + angle(a))``). ``w_z`` moves psi directly (g3).
     required turning rate stays below the angular-speed limit. Not an optimal planner, but a
     classical, fully model-based strategy; the results table reports what it reaches.
 
-"full" (psi also constrained) is not handled: the controller raises a clear error.
+"full" task (psi also constrained)
+    Contacts first, then a drilling spin. ``g3 = d/dpsi`` (``w_z``, a rotation of the sphere
+    about the common normal, an axis through the contact point and the sphere's centre)
+    moves psi and leaves both contact points where they are, in this model and in any exact
+    rigid-body model. So the full configuration space fibres over the contacts
+    ``(u_g, v_g, u_s, v_s)`` with the psi circle as fibre, and the fibre is directly actuated:
+    no holonomy loop (a closed rolling path whose net effect is a spin) is needed. The
+    contacts law above brings both contacts to within ``hold_distance`` of their goals (it
+    uses psi as its steering variable, which is exactly how the brackets ``[g1, g3]``,
+    ``[g2, g3]`` of Eq. 13 make the four contact coordinates reachable with two rolling
+    inputs); once both are there the controller stops rolling and drills psi to its goal
+    (deadbeat, saturated). The law is a static feedback of the state and goal, so it needs
+    no memory, and holding is free: the kinematics is driftless, so a zero input keeps a
+    reached configuration exactly.
 """
 
 from __future__ import annotations
@@ -44,7 +57,7 @@ from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wra
 
 FloatArray = NDArray[np.float64]
 
-SUPPORTED_TASKS = ("object", "contacts")
+SUPPORTED_TASKS = ("object", "contacts", "full")
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,9 @@ class ControllerGains:
     :param spin_first: spin error (rad) above which the controller spins in place first.
     :param kappa: target ratio of the shorter to the longer remaining distance (contacts).
     :param turn_margin: fraction of the angular-speed limit the pursuit may use for turning.
+    :param hold_distance: contact error (metres, on the object and on the sphere) below which
+        the "full" task stops rolling and drills psi to its goal; far below any goal
+        tolerance a fingertip would use, so the contacts stay reached while psi is set.
     """
 
     gain: float = 0.8
@@ -63,6 +79,7 @@ class ControllerGains:
     spin_first: float = 0.6
     kappa: float = 0.25
     turn_margin: float = 0.5
+    hold_distance: float = 1e-4
 
 
 def _unit(x: FloatArray, fallback: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -129,7 +146,7 @@ def scripted_omega(
     :param goals: (B, 5) goal configurations in the same layout (unused parts ignored).
     :param surface: the object's surface (``radius(u, v, du)``, ``alpha``).
     :param sphere_radius: ``R_s`` (metres).
-    :param task: "object" or "contacts".
+    :param task: "object", "contacts" or "full".
     :param max_angular_speed: limit of each component (rad/s), as in the env.
     :param control_dt: control period (s).
     :param gains: tuning, default :class:`ControllerGains`.
@@ -193,6 +210,12 @@ def scripted_omega(
         drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
         omega[:, 2] -= drift  # cancel the spin that rolling itself induces
         omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
+    if task == "full":
+        # both contacts reached: drill about the normal (moves psi only) to the goal spin
+        drill = (r < g.hold_distance) & (q < g.hold_distance)
+        omega[drill, :2] = 0.0
+        spin_to_goal = wrap_angle(goals[drill, 4] - states[drill, 4])
+        omega[drill, 2] = np.clip(g.spin_gain * spin_to_goal / control_dt, -w_max, w_max)
     return omega
 
 
@@ -202,7 +225,7 @@ class ScriptedController:
     :param read_state: returns ``(states, goals)``, both (n_envs, 5), of the current step.
     :param surface: the object's surface.
     :param sphere_radius: ``R_s`` (metres).
-    :param task: "object" or "contacts".
+    :param task: "object", "contacts" or "full".
     :param max_angular_speed: the env's action scale (rad/s).
     :param control_dt: the env's control period (s).
     :param action_dim: 3, or 5 with slip (slip actions are left at zero: pure rolling).

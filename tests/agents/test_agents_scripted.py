@@ -2,8 +2,10 @@
 
 The controller is checked against the kinematics module it builds on: its metric
 relation between the two contact velocities against the Eq. 12 vector fields, the deadbeat
-object-task law against one exact RK4 step on a cylinder, and closed-loop convergence on a
-non-circular prism for both tasks.
+object-task law against one exact RK4 step on a cylinder, the full task's drilling step
+against the rotation of the sphere about the contact normal (quaternion pose), and
+closed-loop convergence on a non-circular prism for every task; then held success (within
+tolerance at the last step of episodes that do not end on success) on the real envs.
 """
 
 from __future__ import annotations
@@ -19,7 +21,16 @@ from agents.scripted import (
     sphere_error,
 )
 from rolling_env.errors import ConfigError
-from rolling_env.kinematics import radius_terms, rk4_step, vector_fields
+from rolling_env.kinematics import (
+    poses_to_states,
+    quaternion_to_rotation,
+    radius_terms,
+    rk4_step,
+    rk4_step_pose,
+    states_to_poses,
+    vector_fields,
+    wrap_angle,
+)
 from rolling_env.surfaces import FourierSurface
 
 SPHERE_RADIUS = 0.01
@@ -55,7 +66,8 @@ def close_loop(surface, states, goals, task, steps=200):
         states = rk4_step(states, omega, surface, SPHERE_RADIUS, DT, 2)
     d_object = np.linalg.norm(object_error(states, goals, surface)[0], axis=-1)
     d_sphere = np.linalg.norm(sphere_error(states, goals, SPHERE_RADIUS), axis=-1)
-    return d_object, d_sphere
+    spin = np.abs(wrap_angle(states[:, 4] - goals[:, 4]))
+    return d_object, d_sphere, spin
 
 
 def test_contact_velocities_are_related_by_the_contact_reflection():
@@ -104,26 +116,94 @@ def test_object_law_is_deadbeat_on_a_cylinder():
     np.testing.assert_allclose(after[:, 1], goals[:, 1], atol=1e-12)
 
 
-@pytest.mark.parametrize("task", ["object", "contacts"])
+@pytest.mark.parametrize("task", ["object", "contacts", "full"])
 def test_closed_loop_converges_on_a_prism(task):
     rng = np.random.default_rng(1)
     surface = FourierSurface.extrusion(0.03, a=[0.004], b=[0.002], length=0.2)
     states, goals = random_states(rng, 100), random_states(rng, 100)
-    d_object, d_sphere = close_loop(surface, states, goals, task)
+    d_object, d_sphere, spin = close_loop(surface, states, goals, task)
     assert np.mean(d_object < 0.01) == 1.0
     if task == "contacts":
         assert np.mean((d_object < 0.01) & (d_sphere < 0.01)) >= 0.95
+    if task == "full":  # at the tight tier: 5 mm, 0.3 rad on the sphere, 0.2 rad of spin
+        held = (d_object < 0.005) & (d_sphere < 0.3 * SPHERE_RADIUS) & (spin < 0.2)
+        assert np.mean(held) >= 0.95
+
+
+def _rotation_z(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_full_task_drills_in_place_by_the_commanded_angle():
+    """With both contacts reached, the full task spins about the contact normal only.
+
+    Geometric check, independent of the chart form of ``g3``: the sphere turns at
+    ``-w_z z_g`` relative to the object, so over a step its orientation becomes
+    ``A' = R_z(-w_z dt) A`` (A: sphere body -> contact frame). The contact point on the
+    sphere ``-R_s A^T e_z`` is fixed by it, and ``A x_s = (cos psi, -sin psi, 0)`` turns into
+    ``(cos(psi + w_z dt), -sin(psi + w_z dt), 0)``: psi grows by exactly ``w_z dt``.
+    """
+    rng = np.random.default_rng(4)
+    surface = FourierSurface.extrusion(0.03, a=[0.004], b=[0.002], length=0.2)
+    goals = random_states(rng, 40)
+    states = goals.copy()
+    states[:, 4] = wrap_angle(goals[:, 4] + rng.uniform(-np.pi, np.pi, 40))
+    states[:5, :4] += 2e-6  # within hold_distance: still drills
+    omega = scripted_omega(
+        states,
+        goals,
+        surface,
+        sphere_radius=SPHERE_RADIUS,
+        task="full",
+        max_angular_speed=W_MAX,
+        control_dt=DT,
+    )
+    np.testing.assert_array_equal(omega[:, :2], 0.0)
+    expected_rate = np.clip(0.8 * wrap_angle(goals[:, 4] - states[:, 4]) / DT, -W_MAX, W_MAX)
+    np.testing.assert_allclose(omega[:, 2], expected_rate, rtol=1e-12)
+    poses = states_to_poses(states)
+    # RK4's error on a rotation of up to 0.5 rad per step is ~(0.5 / substeps)^5 / 120
+    after = rk4_step_pose(poses, omega, surface, SPHERE_RADIUS, DT, 32)
+    for before_q, after_q, w_z in zip(poses[:, 2:], after[:, 2:], omega[:, 2]):
+        expected = _rotation_z(-w_z * DT) @ quaternion_to_rotation(before_q)
+        np.testing.assert_allclose(quaternion_to_rotation(after_q), expected, atol=1e-10)
+    new_states = poses_to_states(after)
+    np.testing.assert_allclose(new_states[:, :2], states[:, :2], atol=1e-12)
+    np.testing.assert_allclose(
+        wrap_angle(new_states[:, 3] - states[:, 3]), 0.0, atol=1e-9
+    )  # v_s (the chart's longitude) and u_s: the contact on the sphere does not move
+    np.testing.assert_allclose(new_states[:, 2], states[:, 2], atol=1e-9)
+    np.testing.assert_allclose(
+        wrap_angle(new_states[:, 4] - states[:, 4] - omega[:, 2] * DT), 0.0, atol=1e-9
+    )
+    # with a contact error above hold_distance the full task is the contacts law
+    far = states.copy()
+    far[:, 1] += 0.01  # alpha * 0.01 = 0.6 mm on the object
+    laws = [
+        scripted_omega(
+            far,
+            goals,
+            surface,
+            sphere_radius=SPHERE_RADIUS,
+            task=task,
+            max_angular_speed=W_MAX,
+            control_dt=DT,
+        )
+        for task in ("full", "contacts")
+    ]
+    np.testing.assert_array_equal(laws[0], laws[1])
 
 
 def test_unsupported_task_and_env():
     surface = FourierSurface.cylinder(0.03)
-    with pytest.raises(ConfigError, match=r"task in .*'full'"):
+    with pytest.raises(ConfigError, match=r"task in \('object', 'contacts', 'full'\).*'spin'"):
         scripted_omega(
             np.zeros((1, 5)),
             np.zeros((1, 5)),
             surface,
             sphere_radius=0.01,
-            task="full",
+            task="spin",
             max_angular_speed=1.0,
             control_dt=0.1,
         )
@@ -140,18 +220,28 @@ def test_unsupported_task_and_env():
 
 @pytest.mark.usefixtures("need_rolling_env")
 @pytest.mark.parametrize(
-    ("task", "slip", "floor"),
-    [("object", False, 0.95), ("contacts", False, 0.9), ("object", True, 0.95)],
+    ("task", "slip", "tolerance"),
+    [
+        ("object", False, 0.01),
+        ("contacts", False, 0.01),
+        ("full", False, 0.01),
+        ("object", True, 0.01),
+        ("full", False, 0.002),
+    ],
 )
-def test_scripted_controller_solves_the_rolling_contact_env(task, slip, floor):
-    """On the real env (fitted carrot, banana, egg) through the evaluation pipeline; with
-    slip the two slip actions stay at zero (pure rolling)."""
+def test_scripted_controller_holds_the_goal_in_the_rolling_contact_env(task, slip, tolerance):
+    """Held success (every task term within tolerance at the last of 200 steps; episodes do
+    not end on success) on the real env (fitted carrot, banana, egg) through the evaluation
+    pipeline. 2 mm is tighter than the issue's tight tier on every term (5 mm on the object,
+    0.3 rad = 3 mm on the sphere, 0.2 rad of spin). With slip the two slip actions stay at
+    zero (pure rolling)."""
     from agents.config import parse_config
     from agents.training import evaluate_policy_on_objects
 
+    kwargs = {"task": task, "slip": slip, "goal_tolerance": tolerance}
     raw = {
         "algo": "ppo",
-        "env": {"id": "RollingContact-v0", "kwargs": {"task": task, "slip": slip}},
+        "env": {"id": "RollingContact-v0", "kwargs": {**kwargs, "terminate_on_success": False}},
         "hyperparams": {"n_envs": 1},
     }
     config = parse_config(raw, object_name="carrot")
@@ -164,4 +254,5 @@ def test_scripted_controller_solves_the_rolling_contact_env(task, slip, floor):
         n_envs=30,
     )
     for name, summary in results.items():
-        assert summary["success_rate"] >= floor, (name, summary)
+        assert summary["length_mean"] == 200.0, (name, summary)  # nothing ended early
+        assert summary["success_rate"] >= 0.95, (name, summary)
