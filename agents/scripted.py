@@ -52,6 +52,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.planner import rolling_rates, two_roll_omega
+from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import ConfigError
 from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
 
@@ -80,6 +82,8 @@ class ControllerGains:
     kappa: float = 0.25
     turn_margin: float = 0.5
     hold_distance: float = 1e-4
+    plan_distance: float = 1e-2
+    plan_angles: int = 24
 
 
 def _unit(x: FloatArray, fallback: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -94,18 +98,25 @@ def _rotate(x: FloatArray, angle: FloatArray) -> FloatArray:
     return np.stack([c * x[:, 0] - s * x[:, 1], s * x[:, 0] + c * x[:, 1]], axis=-1)
 
 
+def sphere_chart_frame(u_s: FloatArray, v_s: FloatArray) -> tuple[FloatArray, ...]:
+    """Unit contact point ``n`` and the chart's unit tangents ``e_u, e_v`` (each (B, 3)).
+
+    ``e_u = d n / d u_s`` points to the chart's pole ``(0, 0, 1)``, ``e_v = n x e_u``.
+    """
+    n = sphere_point(u_s, v_s)
+    e_u = np.stack([-np.sin(u_s) * np.cos(v_s), np.sin(u_s) * np.sin(v_s), np.cos(u_s)], -1)
+    e_v = np.stack([-np.sin(v_s), -np.cos(v_s), np.zeros_like(v_s)], axis=-1)
+    return n, e_u, e_v
+
+
 def sphere_error(states: FloatArray, goals: FloatArray, sphere_radius: float) -> FloatArray:
     """Vector from the sphere contact to the goal contact, (B, 2) metres.
 
     Components along the chart's unit tangents ``(e_u, e_v)`` at the contact; its norm is the
     great-circle distance ``R_s * angle``.
     """
-    u, v = states[:, 2], states[:, 3]
-    ug, vg = goals[:, 2], goals[:, 3]
-    n1 = np.stack([np.cos(u) * np.cos(v), -np.cos(u) * np.sin(v), np.sin(u)], axis=-1)
-    n2 = np.stack([np.cos(ug) * np.cos(vg), -np.cos(ug) * np.sin(vg), np.sin(ug)], axis=-1)
-    e_u = np.stack([-np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], axis=-1)
-    e_v = np.stack([-np.sin(v), -np.cos(v), np.zeros_like(v)], axis=-1)
+    n1, e_u, e_v = sphere_chart_frame(states[:, 2], states[:, 3])
+    n2 = sphere_point(goals[:, 2], goals[:, 3])
     cos_angle = np.sum(n1 * n2, axis=-1)
     tangent = n2 - cos_angle[:, None] * n1
     sin_angle = np.linalg.norm(tangent, axis=-1)
@@ -113,6 +124,27 @@ def sphere_error(states: FloatArray, goals: FloatArray, sphere_radius: float) ->
     direction = tangent / np.maximum(sin_angle, 1e-12)[:, None]
     components = np.stack([np.sum(direction * e_u, -1), np.sum(direction * e_v, -1)], axis=-1)
     return sphere_radius * angle[:, None] * components
+
+
+def goal_sphere_frame(states: FloatArray, goals: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The goal-centred frame of the sphere at the contact: its angle and latitude.
+
+    The chart of Eq. 6 has its poles at ``(0, 0, +-1)``, where ``(e_u, e_v)`` and psi turn
+    arbitrarily fast. The same chart with its pole axis ``k = e_u(goal)`` instead (the
+    goal's own north direction) puts the goal on its equator, so near the goal it is well
+    conditioned. At the contact its tangent ``e_u' = (k - (k.n) n) / |...|`` makes the angle
+    ``beta`` with ``e_u`` (``e_u' = cos beta e_u + sin beta e_v``); chart components turn by
+    ``-beta`` (``c' = c e^{-i beta}``) and the spin becomes ``psi' = psi + beta``
+    (``x_s' = cos psi' x_g - sin psi' y_g``), with ``beta = 0`` at the goal.
+
+    :return: ``beta`` (B,) rad and the latitude's sine ``sin u' = k . n`` (B,).
+    """
+    n, e_u, e_v = sphere_chart_frame(states[:, 2], states[:, 3])
+    _, k, _ = sphere_chart_frame(goals[:, 2], goals[:, 3])
+    sin_lat = np.sum(k * n, axis=-1)
+    toward = k - sin_lat[:, None] * n
+    beta = np.arctan2(np.sum(toward * e_v, -1), np.sum(toward * e_u, -1))
+    return beta, np.clip(sin_lat, -1.0, 1.0)
 
 
 def object_error(
@@ -200,22 +232,39 @@ def scripted_omega(
         a = np.where(spin_only[:, None], 0.0, a)
         omega[:, 2] = g.spin_gain * spin_error / control_dt
 
-    omega[:, 0] = a[:, 1] / rs
-    omega[:, 1] = -a[:, 0] / (rs * p)
-    # the rolling part is saturated jointly, which keeps its direction
-    peak = np.max(np.abs(omega[:, :2]), axis=-1)
-    omega[:, :2] *= np.minimum(1.0, w_max / np.maximum(peak, 1e-12))[:, None]
-    if task != "object":
-        fields = vector_fields(states, surface, rs)
-        drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
-        omega[:, 2] -= drift  # cancel the spin that rolling itself induces
-        omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
-    if task == "full":
-        # both contacts reached: drill about the normal (moves psi only) to the goal spin
-        drill = (r < g.hold_distance) & (q < g.hold_distance)
-        omega[drill, :2] = 0.0
-        spin_to_goal = wrap_angle(goals[drill, 4] - states[drill, 4])
-        omega[drill, 2] = np.clip(g.spin_gain * spin_to_goal / control_dt, -w_max, w_max)
+    omega[:, :2] = rolling_rates(a, p, rs, w_max)
+    if task == "object":
+        return omega
+    fields = vector_fields(states, surface, rs)
+    drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
+    omega[:, 2] -= drift  # cancel the spin that rolling itself induces
+    omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
+    near = np.flatnonzero(np.maximum(r, q) < g.plan_distance)
+    if near.size:  # near both goals: the two-roll planner (agents.planner)
+        v_min, v_max = surface.v_range
+        margin = 0.03 * (v_max - v_min)
+        v_g = states[near, 1]
+        beta, sin_lat = goal_sphere_frame(states[near], goals[near])
+        omega[near] = two_roll_omega(
+            e_obj[near],
+            _rotate(e_sph[near], -beta),
+            states[near, 4] + beta,
+            p[near],
+            sphere_radius=rs,
+            max_angular_speed=w_max,
+            control_dt=control_dt,
+            goal_psi=goals[near, 4] if task == "full" else None,
+            v_room=(v_g - v_min - margin, v_max - margin - v_g),
+            alpha=float(surface.alpha),
+            tan_latitude=sin_lat / np.sqrt(1.0 - sin_lat * sin_lat),
+            one_roll_residual=0.5 * g.hold_distance,
+            n_angles=g.plan_angles,
+        )
+    reached = (r < g.hold_distance) & (q < g.hold_distance)
+    omega[reached, :2] = 0.0  # hold: the kinematics is driftless
+    # full task: drill about the normal (moves psi only) to the goal spin
+    spin_to_goal = wrap_angle(goals[reached, 4] - states[reached, 4]) * (task == "full")
+    omega[reached, 2] = np.clip(g.spin_gain * spin_to_goal / control_dt, -w_max, w_max)
     return omega
 
 

@@ -177,9 +177,9 @@ def test_full_task_drills_in_place_by_the_commanded_angle():
     np.testing.assert_allclose(
         wrap_angle(new_states[:, 4] - states[:, 4] - omega[:, 2] * DT), 0.0, atol=1e-9
     )
-    # with a contact error above hold_distance the full task is the contacts law
+    # far from the goals the full task is the contacts law (the pursuit)
     far = states.copy()
-    far[:, 1] += 0.01  # alpha * 0.01 = 0.6 mm on the object
+    far[:, 1] += 0.5  # alpha * 0.5 = 3.2 cm on the object: beyond plan_distance
     laws = [
         scripted_omega(
             far,
