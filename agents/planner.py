@@ -190,6 +190,26 @@ def rolling_rates(
     return rates
 
 
+def hold_spin_rate(
+    rates: FloatArray, psi: FloatArray, p: FloatArray, tan_latitude: FloatArray
+) -> FloatArray:
+    """``w_z`` (B,) that keeps psi constant while rolling at ``rates = (w_x, w_y)`` (B, 2).
+
+    In a sphere chart ``psi_dot = w_z - sin(u) v_dot`` (T_s M_s = [0, -sin u]), and the
+    sphere contact moves at ``b = conj(e^{i psi} A)`` with ``A = R_s (-p w_y + i w_x)``, so
+    ``v_dot = b_v / (R_s cos u)`` and the spin that cancels the drift is
+    ``w_z = tan(u) b_v / R_s``. In the chart of Eq. 6 this is the drift term of the vector
+    fields (``-g1[4] w_x - g2[4] w_y``); the planner uses it in the goal-centred chart.
+
+    :param psi: (B,) spin in the chart whose latitude is ``atan(tan_latitude)``.
+    :param p: (B,) ``1 / (1 + R_s k_nu)``.
+    :param tan_latitude: (B,) ``tan u`` of the sphere contact in that chart.
+    """
+    velocity_over_rs = -p * rates[:, 1] + 1j * rates[:, 0]  # A / R_s
+    b_v_over_rs = -np.imag(np.exp(1j * psi) * velocity_over_rs)
+    return tan_latitude * b_v_over_rs
+
+
 def two_roll_omega(
     e_obj: FloatArray,
     e_sph: FloatArray,
@@ -247,12 +267,12 @@ def two_roll_omega(
         rolling = todo & (np.abs(roll) > eps_roll)
         velocity = roll_gain * np.stack([roll.real, roll.imag], axis=-1)[rolling] / control_dt
         omega[rolling, :2] = rolling_rates(velocity, p[rolling], sphere_radius, w_max)
-        if tan_latitude is not None:  # hold psi while rolling: w_z = tan(u) b_v / R_s
-            rates = omega[rolling, :2]
-            speed = sphere_radius * (-p[rolling] * rates[:, 1] + 1j * rates[:, 0])
-            b_v = -np.imag(np.exp(1j * psi[rolling]) * speed)
-            hold = tan_latitude[rolling] * b_v / sphere_radius
-            omega[rolling, 2] = np.clip(hold, -w_max, w_max)
+        if tan_latitude is not None:
+            omega[rolling, 2] = np.clip(
+                hold_spin_rate(omega[rolling, :2], psi[rolling], p[rolling], tan_latitude[rolling]),
+                -w_max,
+                w_max,
+            )
         todo &= ~rolling
     spinning = todo & (np.abs(final_spin) > eps_spin)
     omega[spinning, 2] = np.clip(final_spin[spinning] / control_dt, -w_max, w_max)

@@ -17,30 +17,36 @@ directions (``angle(b) = -(psi + angle(a))``). ``w_z`` moves psi directly (g3).
     ``w_z = 0``.
 
 "contacts" task (nonholonomic)
-    A length-matching pursuit. With ``r = |e_object|`` and ``q = |e_sphere|`` (great-circle
-    distance, metres), the body with the shorter remaining distance moves at an angle to its
-    goal so that both distances shrink in proportion and reach zero together (the shorter one
-    first moves away until its distance is ``kappa`` times the longer one, capped on the
-    sphere by ``0.8 pi R_s``); the other body heads straight for its goal. The spin tracks
-    the psi that maps one direction onto the other (``R_psi`` above); while the spin error
-    exceeds ``spin_first`` the controller spins in place. The speed is limited so that the
-    required turning rate stays below the angular-speed limit. Not an optimal planner, but a
-    classical, fully model-based strategy; the results table reports what it reaches.
+    Far from the goals (``max(|e_object|, |e_sphere|) >= plan_distance``) a length-matching
+    pursuit. With ``r = |e_object|`` and ``q = |e_sphere|`` (great-circle distance, metres),
+    the body with the shorter remaining distance moves at an angle to its goal so that both
+    distances shrink in proportion and reach zero together (the shorter one first moves away
+    until its distance is ``kappa`` times the longer one, capped on the sphere by
+    ``0.8 pi R_s``); the other body heads straight for its goal. The spin tracks the psi that
+    maps one direction onto the other (``R_psi`` above); while the spin error exceeds
+    ``spin_first`` the controller spins in place. The speed is limited so that the required
+    turning rate stays below the angular-speed limit, which makes the pursuit's final
+    approach slow (a few per cent of the error per step). So near the goals the two-roll
+    planner of :mod:`agents.planner` takes over: spin, roll, spin, roll, the minimum-time
+    plan of the tangent-plane model that lands both contacts exactly, re-planned every step
+    (from 1 cm to 0.1 mm in about 11-20 steps instead of about 50). Both contacts within
+    ``hold_distance``: zero input (hold).
 
 "full" task (psi also constrained)
-    Contacts first, then a drilling spin. ``g3 = d/dpsi`` (``w_z``, a rotation of the sphere
+    The same, then a drilling spin. ``g3 = d/dpsi`` (``w_z``, a rotation of the sphere
     about the common normal, an axis through the contact point and the sphere's centre)
     moves psi and leaves both contact points where they are, in this model and in any exact
     rigid-body model. So the full configuration space fibres over the contacts
     ``(u_g, v_g, u_s, v_s)`` with the psi circle as fibre, and the fibre is directly actuated:
     no holonomy loop (a closed rolling path whose net effect is a spin) is needed. The
-    contacts law above brings both contacts to within ``hold_distance`` of their goals (it
-    uses psi as its steering variable, which is exactly how the brackets ``[g1, g3]``,
-    ``[g2, g3]`` of Eq. 13 make the four contact coordinates reachable with two rolling
-    inputs); once both are there the controller stops rolling and drills psi to its goal
-    (deadbeat, saturated). The law is a static feedback of the state and goal, so it needs
-    no memory, and holding is free: the kinematics is driftless, so a zero input keeps a
-    reached configuration exactly.
+    contacts laws use psi as their steering variable, which is exactly how the brackets
+    ``[g1, g3]``, ``[g2, g3]`` of Eq. 13 make the four contact coordinates reachable with two
+    rolling inputs; the planner adds the final spin to the goal psi to the time it
+    minimises, so it prefers plans whose last roll already has about the goal's psi. Once
+    both contacts are within ``hold_distance`` the controller stops rolling and drills psi to
+    its goal (deadbeat, saturated). The law is a static feedback of the state and goal, so
+    it needs no memory, and holding is free: the kinematics is driftless, so a zero input
+    keeps a reached configuration exactly.
 """
 
 from __future__ import annotations
@@ -72,8 +78,11 @@ class ControllerGains:
     :param kappa: target ratio of the shorter to the longer remaining distance (contacts).
     :param turn_margin: fraction of the angular-speed limit the pursuit may use for turning.
     :param hold_distance: contact error (metres, on the object and on the sphere) below which
-        the "full" task stops rolling and drills psi to its goal; far below any goal
-        tolerance a fingertip would use, so the contacts stay reached while psi is set.
+        the controller stops rolling (and in the "full" task drills psi to its goal); far
+        below any goal tolerance a fingertip would use.
+    :param plan_distance: larger contact error (metres) below which the two-roll planner
+        replaces the pursuit.
+    :param plan_angles: spin-angle grid of the planner (:func:`agents.planner.plan_two_rolls`).
     """
 
     gain: float = 0.8
