@@ -32,15 +32,23 @@ a single straight roll, and the goal psi; plans whose first roll would leave the
 v-range are excluded. It executes the first part of the best plan for one control step and
 re-plans at the next. Because the tail of a plan is itself a plan of the same family
 (grid angles stay grid angles), the optimal time-to-go of the model falls by one control
-step per step: the model's plan converges in finite time, and the model error (the
-object's and the sphere's curvature over the short near-goal rolls) is second order and
-corrected by re-planning. Far from the goal the flat model is poor on a 1 cm sphere, so
+step per step: the model's plan converges in finite time. The model's error over a roll of
+length ``L`` at distance ``d`` from the goal is ``O(d L)`` on the object (the error's scale
+``sqrt(S1)`` is taken at the contact) and ``O(d^2 L)`` on the sphere (the great-circle log
+map), both tested against the kinematics; it shrinks with the distance and re-planning
+corrects it. Far from the goal the flat model is poor on a 1 cm sphere, so
 :func:`agents.scripted.scripted_omega` uses its pursuit there and this planner only within
 ``ControllerGains.plan_distance``.
 
-Rolls are pure rolling (``w_z = 0``, no drilling while rolling): the object contact then
-follows a geodesic and the sphere contact a great circle, along which the chart psi drifts
-by exactly the turning of the chart frame, so the error directions and psi stay consistent.
+Frame. The sphere error and psi are taken in the sphere chart whose pole axis is the goal's
+own north direction (:func:`agents.scripted.goal_sphere_frame`): it puts the goal on that
+chart's equator, so near the goal the frame is well conditioned (the chart of Eq. 6 turns
+arbitrarily fast near its poles ``u_s = +-pi/2``, and a plan made in it chases the frame).
+While rolling, the spin in that chart is held (:func:`hold_spin_rate`), so the plan's psi
+stays what it planned. Degenerate pairs (``psi_1`` within ``min_spin`` of ``psi_2``, where the
+rolls grow like ``1 / |z_1 - z_2|``) are excluded; single rolls at a candidate psi count
+when the sphere error they leave is below ``one_roll_residual``; parts shorter than
+``eps_roll`` / ``eps_spin`` count as done (a roll of a few micrometres is not worth a step).
 """
 
 from __future__ import annotations
@@ -210,9 +218,8 @@ def hold_spin_rate(
     return tan_latitude * b_v_over_rs
 
 
-def two_roll_omega(
-    e_obj: FloatArray,
-    e_sph: FloatArray,
+def first_part_omega(
+    plan: TwoRollPlan,
     psi: FloatArray,
     p: FloatArray,
     *,
@@ -220,40 +227,23 @@ def two_roll_omega(
     max_angular_speed: float,
     control_dt: float,
     goal_psi: FloatArray | None = None,
-    v_room: tuple[FloatArray, FloatArray] | None = None,
-    alpha: float = 1.0,
-    n_angles: int = 24,
-    min_spin: float = 0.05,
-    one_roll_residual: float = 0.0,
+    tan_latitude: FloatArray | None = None,
     roll_gain: float = 1.0,
     eps_roll: float = 1e-5,
     eps_spin: float = 1e-4,
-    tan_latitude: FloatArray | None = None,
 ) -> FloatArray:
-    """Angular velocities (B, 3) of the first part of each row's :func:`plan_two_rolls` plan.
+    """Angular velocities (B, 3) of the first part of each row's plan (:func:`plan_two_rolls`).
 
     The parts, in order: spin to ``psi_1``; roll ``A_1``; spin to ``psi_2``; roll ``A_2``;
     (full task) spin to ``goal_psi``. A part shorter than ``eps_roll`` (metres) or
     ``eps_spin`` (rad) counts as done. A spin is deadbeat (``w_z = angle / control_dt``,
-    saturated at ``max_angular_speed``), a roll moves ``roll_gain`` times the rest of its
-    length per step at most (pure rolling, ``w_z = 0``).
+    saturated at ``max_angular_speed``); a roll moves ``roll_gain`` times the rest of its
+    length per step at most, with ``w_z`` holding psi (:func:`hold_spin_rate`, given
+    ``tan_latitude``; else ``w_z = 0``). Rows without a feasible plan (time inf) get zeros.
 
-    Arguments as :func:`plan_two_rolls`, plus :param control_dt: the control period (s).
+    :param psi: (B,) the spin the plan was made from; :param p: (B,) as in the plan.
+    :param control_dt: the control period (s).
     """
-    plan = plan_two_rolls(
-        e_obj,
-        e_sph,
-        psi,
-        p,
-        sphere_radius=sphere_radius,
-        max_angular_speed=max_angular_speed,
-        goal_psi=goal_psi,
-        v_room=v_room,
-        alpha=alpha,
-        n_angles=n_angles,
-        min_spin=min_spin,
-        one_roll_residual=one_roll_residual,
-    )
     w_max = float(max_angular_speed)
     spins = [wrap_angle(plan.psi_1 - psi), wrap_angle(plan.psi_2 - plan.psi_1)]
     rolls = [plan.roll_1, plan.roll_2]

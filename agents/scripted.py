@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.planner import rolling_rates, two_roll_omega
+from agents.planner import first_part_omega, plan_two_rolls, rolling_rates
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import ConfigError
 from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
@@ -254,21 +254,33 @@ def scripted_omega(
         margin = 0.03 * (v_max - v_min)
         v_g = states[near, 1]
         beta, sin_lat = goal_sphere_frame(states[near], goals[near])
-        omega[near] = two_roll_omega(
+        psi_planned = states[near, 4] + beta
+        goal_psi = goals[near, 4] if task == "full" else None
+        plan = plan_two_rolls(
             e_obj[near],
             _rotate(e_sph[near], -beta),
-            states[near, 4] + beta,
+            psi_planned,
+            p[near],
+            sphere_radius=rs,
+            max_angular_speed=w_max,
+            goal_psi=goal_psi,
+            v_room=(v_g - v_min - margin, v_max - margin - v_g),
+            alpha=float(surface.alpha),
+            n_angles=g.plan_angles,
+            one_roll_residual=0.5 * g.hold_distance,
+        )
+        planned = first_part_omega(
+            plan,
+            psi_planned,
             p[near],
             sphere_radius=rs,
             max_angular_speed=w_max,
             control_dt=control_dt,
-            goal_psi=goals[near, 4] if task == "full" else None,
-            v_room=(v_g - v_min - margin, v_max - margin - v_g),
-            alpha=float(surface.alpha),
-            tan_latitude=sin_lat / np.sqrt(1.0 - sin_lat * sin_lat),
-            one_roll_residual=0.5 * g.hold_distance,
-            n_angles=g.plan_angles,
+            goal_psi=goal_psi,
+            tan_latitude=sin_lat / np.sqrt(np.maximum(1.0 - sin_lat * sin_lat, 1e-12)),
         )
+        feasible = np.isfinite(plan.time)  # else the pursuit's input stands
+        omega[near[feasible]] = planned[feasible]
     reached = (r < g.hold_distance) & (q < g.hold_distance)
     omega[reached, :2] = 0.0  # hold: the kinematics is driftless
     # full task: drill about the normal (moves psi only) to the goal spin

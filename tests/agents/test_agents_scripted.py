@@ -51,17 +51,22 @@ def random_states(rng, n, v_range=(0.6, 2.5)):
     )
 
 
+def omega_of(states, goals, surface, task):
+    """The controller at the tests' sphere, speed limit and control period."""
+    return scripted_omega(
+        states,
+        goals,
+        surface,
+        sphere_radius=SPHERE_RADIUS,
+        task=task,
+        max_angular_speed=W_MAX,
+        control_dt=DT,
+    )
+
+
 def close_loop(surface, states, goals, task, steps=200):
     for _ in range(steps):
-        omega = scripted_omega(
-            states,
-            goals,
-            surface,
-            sphere_radius=SPHERE_RADIUS,
-            task=task,
-            max_angular_speed=W_MAX,
-            control_dt=DT,
-        )
+        omega = omega_of(states, goals, surface, task)
         assert np.all(np.abs(omega) <= W_MAX + 1e-9)
         states = rk4_step(states, omega, surface, SPHERE_RADIUS, DT, 2)
     d_object = np.linalg.norm(object_error(states, goals, surface)[0], axis=-1)
@@ -150,15 +155,7 @@ def test_full_task_drills_in_place_by_the_commanded_angle():
     states = goals.copy()
     states[:, 4] = wrap_angle(goals[:, 4] + rng.uniform(-np.pi, np.pi, 40))
     states[:5, :4] += 2e-6  # within hold_distance: still drills
-    omega = scripted_omega(
-        states,
-        goals,
-        surface,
-        sphere_radius=SPHERE_RADIUS,
-        task="full",
-        max_angular_speed=W_MAX,
-        control_dt=DT,
-    )
+    omega = omega_of(states, goals, surface, "full")
     np.testing.assert_array_equal(omega[:, :2], 0.0)
     expected_rate = np.clip(0.8 * wrap_angle(goals[:, 4] - states[:, 4]) / DT, -W_MAX, W_MAX)
     np.testing.assert_allclose(omega[:, 2], expected_rate, rtol=1e-12)
@@ -180,19 +177,9 @@ def test_full_task_drills_in_place_by_the_commanded_angle():
     # far from the goals the full task is the contacts law (the pursuit)
     far = states.copy()
     far[:, 1] += 0.5  # alpha * 0.5 = 3.2 cm on the object: beyond plan_distance
-    laws = [
-        scripted_omega(
-            far,
-            goals,
-            surface,
-            sphere_radius=SPHERE_RADIUS,
-            task=task,
-            max_angular_speed=W_MAX,
-            control_dt=DT,
-        )
-        for task in ("full", "contacts")
-    ]
-    np.testing.assert_array_equal(laws[0], laws[1])
+    np.testing.assert_array_equal(
+        omega_of(far, goals, surface, "full"), omega_of(far, goals, surface, "contacts")
+    )
 
 
 def test_unsupported_task_and_env():
