@@ -44,15 +44,17 @@ Frame. The sphere error and psi are taken in the sphere chart whose pole axis is
 own north direction (:func:`agents.scripted.goal_sphere_frame`): it puts the goal on that
 chart's equator, so near the goal the frame is well conditioned (the chart of Eq. 6 turns
 arbitrarily fast near its poles ``u_s = +-pi/2``, and a plan made in it chases the frame).
-While rolling, the spin in that chart is held (:func:`hold_spin_rate`), so the plan's psi
-stays what it planned. Degenerate pairs (``psi_1`` within ``min_spin`` of ``psi_2``, where the
-rolls grow like ``1 / |z_1 - z_2|``) are excluded; single rolls at a candidate psi count
-when the sphere error they leave is below ``one_roll_residual``; parts shorter than
-``eps_roll`` / ``eps_spin`` count as done (a roll of a few micrometres is not worth a step).
+While rolling, the spin in that chart is held (:func:`agents.scripted.goal_frame_hold_spin`,
+from the kinematics' vector fields), so the plan's psi stays what it planned. Degenerate
+pairs (``psi_1`` within ``min_spin`` of ``psi_2``, where the rolls grow like
+``1 / |z_1 - z_2|``) are excluded; single rolls at a candidate psi count when the sphere
+error they leave is below ``one_roll_residual``; parts shorter than ``eps_roll`` /
+``eps_spin`` count as done (a roll of a few micrometres is not worth a step).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -198,26 +200,6 @@ def rolling_rates(
     return rates
 
 
-def hold_spin_rate(
-    rates: FloatArray, psi: FloatArray, p: FloatArray, tan_latitude: FloatArray
-) -> FloatArray:
-    """``w_z`` (B,) that keeps psi constant while rolling at ``rates = (w_x, w_y)`` (B, 2).
-
-    In a sphere chart ``psi_dot = w_z - sin(u) v_dot`` (T_s M_s = [0, -sin u]), and the
-    sphere contact moves at ``b = conj(e^{i psi} A)`` with ``A = R_s (-p w_y + i w_x)``, so
-    ``v_dot = b_v / (R_s cos u)`` and the spin that cancels the drift is
-    ``w_z = tan(u) b_v / R_s``. In the chart of Eq. 6 this is the drift term of the vector
-    fields (``-g1[4] w_x - g2[4] w_y``); the planner uses it in the goal-centred chart.
-
-    :param psi: (B,) spin in the chart whose latitude is ``atan(tan_latitude)``.
-    :param p: (B,) ``1 / (1 + R_s k_nu)``.
-    :param tan_latitude: (B,) ``tan u`` of the sphere contact in that chart.
-    """
-    velocity_over_rs = -p * rates[:, 1] + 1j * rates[:, 0]  # A / R_s
-    b_v_over_rs = -np.imag(np.exp(1j * psi) * velocity_over_rs)
-    return tan_latitude * b_v_over_rs
-
-
 def first_part_omega(
     plan: TwoRollPlan,
     psi: FloatArray,
@@ -227,7 +209,7 @@ def first_part_omega(
     max_angular_speed: float,
     control_dt: float,
     goal_psi: FloatArray | None = None,
-    tan_latitude: FloatArray | None = None,
+    hold_spin: Callable[[NDArray[np.intp], FloatArray], FloatArray] | None = None,
     roll_gain: float = 1.0,
     eps_roll: float = 1e-5,
     eps_spin: float = 1e-4,
@@ -238,8 +220,9 @@ def first_part_omega(
     (full task) spin to ``goal_psi``. A part shorter than ``eps_roll`` (metres) or
     ``eps_spin`` (rad) counts as done. A spin is deadbeat (``w_z = angle / control_dt``,
     saturated at ``max_angular_speed``); a roll moves ``roll_gain`` times the rest of its
-    length per step at most, with ``w_z`` holding psi (:func:`hold_spin_rate`, given
-    ``tan_latitude``; else ``w_z = 0``). Rows without a feasible plan (time inf) get zeros.
+    length per step at most, with ``w_z = hold_spin(rows, rates)`` (the spin that keeps the
+    planning psi constant while rolling at ``rates = (w_x, w_y)``; None: ``w_z = 0``). Rows
+    without a feasible plan (time inf) get zeros.
 
     :param psi: (B,) the spin the plan was made from; :param p: (B,) as in the plan.
     :param control_dt: the control period (s).
@@ -257,12 +240,9 @@ def first_part_omega(
         rolling = todo & (np.abs(roll) > eps_roll)
         velocity = roll_gain * np.stack([roll.real, roll.imag], axis=-1)[rolling] / control_dt
         omega[rolling, :2] = rolling_rates(velocity, p[rolling], sphere_radius, w_max)
-        if tan_latitude is not None:
-            omega[rolling, 2] = np.clip(
-                hold_spin_rate(omega[rolling, :2], psi[rolling], p[rolling], tan_latitude[rolling]),
-                -w_max,
-                w_max,
-            )
+        if hold_spin is not None:
+            hold = hold_spin(np.flatnonzero(rolling), omega[rolling, :2])
+            omega[rolling, 2] = np.clip(hold, -w_max, w_max)
         todo &= ~rolling
     spinning = todo & (np.abs(final_spin) > eps_spin)
     omega[spinning, 2] = np.clip(final_spin[spinning] / control_dt, -w_max, w_max)

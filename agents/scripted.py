@@ -156,6 +156,26 @@ def goal_sphere_frame(states: FloatArray, goals: FloatArray) -> tuple[FloatArray
     return beta, np.clip(sin_lat, -1.0, 1.0)
 
 
+def goal_frame_hold_spin(
+    states: FloatArray, goals: FloatArray, rates: FloatArray, fields: FloatArray
+) -> FloatArray:
+    """``w_z`` (B,) that keeps the goal-frame spin ``psi' = psi + beta`` constant while rolling.
+
+    From the kinematics' own vector fields (so it follows the model they implement): rolling
+    at ``rates = (w_x, w_y)`` (B, 2) moves the state at ``x_dot = g1 w_x + g2 w_y``, so
+    ``psi'_dot = x_dot[psi] + d beta / dt + w_z``; ``d beta / dt`` is a central difference of
+    :func:`goal_sphere_frame` along ``x_dot`` (a step of about 1e-5 rad on the sphere).
+
+    :param fields: (B, 5, 3) :func:`rolling_env.kinematics.vector_fields` at ``states``.
+    """
+    x_dot = fields[:, :, 0] * rates[:, :1] + fields[:, :, 1] * rates[:, 1:2]
+    h = 1e-5 / np.maximum(np.linalg.norm(x_dot[:, 2:4], axis=-1), 1e-9)
+    beta_up = goal_sphere_frame(states + h[:, None] * x_dot, goals)[0]
+    beta_down = goal_sphere_frame(states - h[:, None] * x_dot, goals)[0]
+    beta_dot = wrap_angle(beta_up - beta_down) / (2.0 * h)
+    return -(x_dot[:, 4] + beta_dot)
+
+
 def object_error(
     states: FloatArray, goals: FloatArray, surface: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -253,7 +273,7 @@ def scripted_omega(
         v_min, v_max = surface.v_range
         margin = 0.03 * (v_max - v_min)
         v_g = states[near, 1]
-        beta, sin_lat = goal_sphere_frame(states[near], goals[near])
+        beta, _ = goal_sphere_frame(states[near], goals[near])
         psi_planned = states[near, 4] + beta
         goal_psi = goals[near, 4] if task == "full" else None
         plan = plan_two_rolls(
@@ -277,7 +297,9 @@ def scripted_omega(
             max_angular_speed=w_max,
             control_dt=control_dt,
             goal_psi=goal_psi,
-            tan_latitude=sin_lat / np.sqrt(np.maximum(1.0 - sin_lat * sin_lat, 1e-12)),
+            hold_spin=lambda rows, rates: goal_frame_hold_spin(
+                states[near[rows]], goals[near[rows]], rates, fields[near[rows]]
+            ),
         )
         feasible = np.isfinite(plan.time)  # else the pursuit's input stands
         omega[near[feasible]] = planned[feasible]

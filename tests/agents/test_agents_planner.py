@@ -3,7 +3,7 @@
 The plan is checked against the equations it claims to solve, the tangent-plane model
 (rolls move the object error by ``-A``, the sphere error by ``-conj(z A)``, psi held)
 against short RK4 steps of the kinematics in the goal-centred frame (exact to first order at
-the goal), the hold spin against the Eq. 12 drift, and the
+the goal), the hold spin against the goal chart's analytic drift, and the
 near-goal approach against the pursuit it replaces.
 """
 
@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.planner import hold_spin_rate, plan_two_rolls, rolling_rates
+from agents.planner import plan_two_rolls, rolling_rates
 from agents.scripted import (
     ControllerGains,
     _rotate,
+    goal_frame_hold_spin,
     goal_sphere_frame,
     object_error,
     scripted_omega,
@@ -139,15 +140,22 @@ def test_plans_that_leave_the_v_range_are_excluded():
     assert boxed.time[0] >= free.time[0]
 
 
-def test_hold_spin_rate_is_the_drift_of_the_vector_fields():
-    """In the chart of Eq. 6 the hold spin cancels ``g1[4] w_x + g2[4] w_y`` exactly."""
+def test_goal_frame_hold_spin_against_the_chart_formula():
+    """The finite-difference hold spin (from the vector fields) equals the analytic one of
+    the goal-centred chart: ``psi'_dot = w_z - sin(u') v'_dot`` (T_s M_s = [0, -sin u]), the
+    sphere contact moving at ``b' = conj(e^{i psi'} A)``, ``A = R_s (-p w_y + i w_x)``, so
+    ``w_z = tan(u') b'_v / R_s``."""
     rng = np.random.default_rng(1)
-    states, _ = _near_pairs(rng, 50, 0.0)
+    states, goals = _near_pairs(rng, 50, 0.4)
     rates = rng.normal(size=(50, 2))
     fields = vector_fields(states, SURFACE, SPHERE_RADIUS)
-    drift = fields[:, 4, 0] * rates[:, 0] + fields[:, 4, 1] * rates[:, 1]
-    hold = hold_spin_rate(rates, states[:, 4], _p(states), np.tan(states[:, 2]))
-    np.testing.assert_allclose(hold, -drift, rtol=1e-12, atol=1e-12)
+    hold = goal_frame_hold_spin(states, goals, rates, fields)
+    beta, sin_lat = goal_sphere_frame(states, goals)
+    speed = SPHERE_RADIUS * (-_p(states) * rates[:, 1] + 1j * rates[:, 0])
+    b_v = -np.imag(np.exp(1j * (states[:, 4] + beta)) * speed)
+    analytic = sin_lat / np.sqrt(1 - sin_lat**2) * b_v / SPHERE_RADIUS
+    np.testing.assert_allclose(hold, analytic, rtol=1e-6, atol=1e-8)
+    assert np.max(np.abs(analytic)) > 0.1  # the check is not trivially zero
 
 
 def test_goal_sphere_frame_is_the_chart_about_the_goals_north_direction():
@@ -177,10 +185,11 @@ def _model_step_errors(states, goals, velocity, dt):
 
     :return: per row, the errors of E_1 and E_2 relative to the step length, and psi' drift.
     """
-    e1, e2, psi_k, sin_lat = _planning_frame(states, goals)
+    e1, e2, psi_k, _ = _planning_frame(states, goals)
     p = _p(states)
     rates = rolling_rates(np.stack([velocity.real, velocity.imag], -1), p, SPHERE_RADIUS, 1e9)
-    w_z = hold_spin_rate(rates, psi_k, p, sin_lat / np.sqrt(1 - sin_lat**2))
+    fields = vector_fields(states, SURFACE, SPHERE_RADIUS)
+    w_z = goal_frame_hold_spin(states, goals, rates, fields)
     omega = np.column_stack([rates, w_z])
     poses = rk4_step_pose(states_to_poses(states), omega, SURFACE, SPHERE_RADIUS, dt, 8)
     new_e1, new_e2, new_psi_k, _ = _planning_frame(poses_to_states(poses), goals)
