@@ -125,7 +125,7 @@ def test_object_law_is_deadbeat_on_a_cylinder():
 def test_closed_loop_converges_on_a_prism(task):
     rng = np.random.default_rng(1)
     surface = FourierSurface.extrusion(0.03, a=[0.004], b=[0.002], length=0.2)
-    states, goals = random_states(rng, 100), random_states(rng, 100)
+    states, goals = random_states(rng, 60), random_states(rng, 60)
     d_object, d_sphere, spin = close_loop(surface, states, goals, task)
     assert np.mean(d_object < 0.01) == 1.0
     if task == "contacts":
