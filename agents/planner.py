@@ -147,8 +147,12 @@ def plan_two_rolls(
     gap = z_1 - z_2
     usable = np.abs(gap) >= 2.0 * np.sin(0.5 * min_spin)
     safe_gap = np.where(usable, gap, 1.0)
-    roll_1 = (e2[:, None, None] - z_2 * e1[:, None, None]) / safe_gap
-    roll_2 = (z_1 * e1[:, None, None] - e2[:, None, None]) / safe_gap
+    roll_1: ComplexArray = np.asarray(
+        (e2[:, None, None] - z_2 * e1[:, None, None]) / safe_gap, dtype=np.complex128
+    )
+    roll_2: ComplexArray = np.asarray(
+        (z_1 * e1[:, None, None] - e2[:, None, None]) / safe_gap, dtype=np.complex128
+    )
     # the diagonal psi_1 = psi_2: one roll A_1 = E_1, a plan if it leaves a small enough error
     diagonal = np.arange(candidates.shape[1])
     one_roll = np.abs(z_1[:, :, 0] * e1[:, None] - e2[:, None]) <= one_roll_residual
