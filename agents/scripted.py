@@ -17,17 +17,36 @@ directions (``angle(b) = -(psi + angle(a))``). ``w_z`` moves psi directly (g3).
     ``w_z = 0``.
 
 "contacts" task (nonholonomic)
-    A length-matching pursuit. With ``r = |e_object|`` and ``q = |e_sphere|`` (great-circle
-    distance, metres), the body with the shorter remaining distance moves at an angle to its
-    goal so that both distances shrink in proportion and reach zero together (the shorter one
-    first moves away until its distance is ``kappa`` times the longer one, capped on the
-    sphere by ``0.8 pi R_s``); the other body heads straight for its goal. The spin tracks
-    the psi that maps one direction onto the other (``R_psi`` above); while the spin error
-    exceeds ``spin_first`` the controller spins in place. The speed is limited so that the
-    required turning rate stays below the angular-speed limit. Not an optimal planner, but a
-    classical, fully model-based strategy; the results table reports what it reaches.
+    Far from the goals (``max(|e_object|, |e_sphere|) >= plan_distance``) a length-matching
+    pursuit. With ``r = |e_object|`` and ``q = |e_sphere|`` (great-circle distance, metres),
+    the body with the shorter remaining distance moves at an angle to its goal so that both
+    distances shrink in proportion and reach zero together (the shorter one first moves away
+    until its distance is ``kappa`` times the longer one, capped on the sphere by
+    ``0.8 pi R_s``); the other body heads straight for its goal. The spin tracks the psi that
+    maps one direction onto the other (``R_psi`` above); while the spin error exceeds
+    ``spin_first`` the controller spins in place. The speed is limited so that the required
+    turning rate stays below the angular-speed limit, which makes the pursuit's final
+    approach slow (a few per cent of the error per step). So near the goals the two-roll
+    planner of :mod:`agents.planner` takes over: spin, roll, spin, roll, the minimum-time
+    plan of the tangent-plane model that lands both contacts exactly, re-planned every step
+    (from 1 cm to 0.1 mm in about 11-20 steps instead of about 50). Both contacts within
+    ``hold_distance``: zero input (hold).
 
-"full" (psi also constrained) is not handled: the controller raises a clear error.
+"full" task (psi also constrained)
+    The same, then a drilling spin. ``g3 = d/dpsi`` (``w_z``, a rotation of the sphere
+    about the common normal, an axis through the contact point and the sphere's centre)
+    moves psi and leaves both contact points where they are, in this model and in any exact
+    rigid-body model. So the full configuration space fibres over the contacts
+    ``(u_g, v_g, u_s, v_s)`` with the psi circle as fibre, and the fibre is directly actuated:
+    no holonomy loop (a closed rolling path whose net effect is a spin) is needed. The
+    contacts laws use psi as their steering variable, which is exactly how the brackets
+    ``[g1, g3]``, ``[g2, g3]`` of Eq. 13 make the four contact coordinates reachable with two
+    rolling inputs; the planner adds the final spin to the goal psi to the time it
+    minimises, so it prefers plans whose last roll already has about the goal's psi. Once
+    both contacts are within ``hold_distance`` the controller stops rolling and drills psi to
+    its goal (deadbeat, saturated). The law is a static feedback of the state and goal, so
+    it needs no memory, and holding is free: the kinematics is driftless, so a zero input
+    keeps a reached configuration exactly.
 """
 
 from __future__ import annotations
@@ -39,12 +58,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.planner import first_part_omega, plan_two_rolls, rolling_rates
+from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import ConfigError
 from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
-SUPPORTED_TASKS = ("object", "contacts")
+SUPPORTED_TASKS = ("object", "contacts", "full")
 
 
 @dataclass(frozen=True)
@@ -56,6 +77,12 @@ class ControllerGains:
     :param spin_first: spin error (rad) above which the controller spins in place first.
     :param kappa: target ratio of the shorter to the longer remaining distance (contacts).
     :param turn_margin: fraction of the angular-speed limit the pursuit may use for turning.
+    :param hold_distance: contact error (metres, on the object and on the sphere) below which
+        the controller stops rolling (and in the "full" task drills psi to its goal); far
+        below any goal tolerance a fingertip would use.
+    :param plan_distance: larger contact error (metres) below which the two-roll planner
+        replaces the pursuit.
+    :param plan_angles: spin-angle grid of the planner (:func:`agents.planner.plan_two_rolls`).
     """
 
     gain: float = 0.8
@@ -63,6 +90,9 @@ class ControllerGains:
     spin_first: float = 0.6
     kappa: float = 0.25
     turn_margin: float = 0.5
+    hold_distance: float = 1e-4
+    plan_distance: float = 1e-2
+    plan_angles: int = 24
 
 
 def _unit(x: FloatArray, fallback: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -77,18 +107,25 @@ def _rotate(x: FloatArray, angle: FloatArray) -> FloatArray:
     return np.stack([c * x[:, 0] - s * x[:, 1], s * x[:, 0] + c * x[:, 1]], axis=-1)
 
 
+def sphere_chart_frame(u_s: FloatArray, v_s: FloatArray) -> tuple[FloatArray, ...]:
+    """Unit contact point ``n`` and the chart's unit tangents ``e_u, e_v`` (each (B, 3)).
+
+    ``e_u = d n / d u_s`` points to the chart's pole ``(0, 0, 1)``, ``e_v = n x e_u``.
+    """
+    n = sphere_point(u_s, v_s)
+    e_u = np.stack([-np.sin(u_s) * np.cos(v_s), np.sin(u_s) * np.sin(v_s), np.cos(u_s)], -1)
+    e_v = np.stack([-np.sin(v_s), -np.cos(v_s), np.zeros_like(v_s)], axis=-1)
+    return n, e_u, e_v
+
+
 def sphere_error(states: FloatArray, goals: FloatArray, sphere_radius: float) -> FloatArray:
     """Vector from the sphere contact to the goal contact, (B, 2) metres.
 
     Components along the chart's unit tangents ``(e_u, e_v)`` at the contact; its norm is the
     great-circle distance ``R_s * angle``.
     """
-    u, v = states[:, 2], states[:, 3]
-    ug, vg = goals[:, 2], goals[:, 3]
-    n1 = np.stack([np.cos(u) * np.cos(v), -np.cos(u) * np.sin(v), np.sin(u)], axis=-1)
-    n2 = np.stack([np.cos(ug) * np.cos(vg), -np.cos(ug) * np.sin(vg), np.sin(ug)], axis=-1)
-    e_u = np.stack([-np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], axis=-1)
-    e_v = np.stack([-np.sin(v), -np.cos(v), np.zeros_like(v)], axis=-1)
+    n1, e_u, e_v = sphere_chart_frame(states[:, 2], states[:, 3])
+    n2 = sphere_point(goals[:, 2], goals[:, 3])
     cos_angle = np.sum(n1 * n2, axis=-1)
     tangent = n2 - cos_angle[:, None] * n1
     sin_angle = np.linalg.norm(tangent, axis=-1)
@@ -96,6 +133,47 @@ def sphere_error(states: FloatArray, goals: FloatArray, sphere_radius: float) ->
     direction = tangent / np.maximum(sin_angle, 1e-12)[:, None]
     components = np.stack([np.sum(direction * e_u, -1), np.sum(direction * e_v, -1)], axis=-1)
     return sphere_radius * angle[:, None] * components
+
+
+def goal_sphere_frame(states: FloatArray, goals: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The goal-centred frame of the sphere at the contact: its angle and latitude.
+
+    The chart of Eq. 6 has its poles at ``(0, 0, +-1)``, where ``(e_u, e_v)`` and psi turn
+    arbitrarily fast. The same chart with its pole axis ``k = e_u(goal)`` instead (the
+    goal's own north direction) puts the goal on its equator, so near the goal it is well
+    conditioned. At the contact its tangent ``e_u' = (k - (k.n) n) / |...|`` makes the angle
+    ``beta`` with ``e_u`` (``e_u' = cos beta e_u + sin beta e_v``); chart components turn by
+    ``-beta`` (``c' = c e^{-i beta}``) and the spin becomes ``psi' = psi + beta``
+    (``x_s' = cos psi' x_g - sin psi' y_g``), with ``beta = 0`` at the goal.
+
+    :return: ``beta`` (B,) rad and the latitude's sine ``sin u' = k . n`` (B,).
+    """
+    n, e_u, e_v = sphere_chart_frame(states[:, 2], states[:, 3])
+    _, k, _ = sphere_chart_frame(goals[:, 2], goals[:, 3])
+    sin_lat = np.sum(k * n, axis=-1)
+    toward = k - sin_lat[:, None] * n
+    beta = np.arctan2(np.sum(toward * e_v, -1), np.sum(toward * e_u, -1))
+    return beta, np.clip(sin_lat, -1.0, 1.0)
+
+
+def goal_frame_hold_spin(
+    states: FloatArray, goals: FloatArray, rates: FloatArray, fields: FloatArray
+) -> FloatArray:
+    """``w_z`` (B,) that keeps the goal-frame spin ``psi' = psi + beta`` constant while rolling.
+
+    From the kinematics' own vector fields (so it follows the model they implement): rolling
+    at ``rates = (w_x, w_y)`` (B, 2) moves the state at ``x_dot = g1 w_x + g2 w_y``, so
+    ``psi'_dot = x_dot[psi] + d beta / dt + w_z``; ``d beta / dt`` is a central difference of
+    :func:`goal_sphere_frame` along ``x_dot`` (a step of about 1e-5 rad on the sphere).
+
+    :param fields: (B, 5, 3) :func:`rolling_env.kinematics.vector_fields` at ``states``.
+    """
+    x_dot = fields[:, :, 0] * rates[:, :1] + fields[:, :, 1] * rates[:, 1:2]
+    h = 1e-5 / np.maximum(np.linalg.norm(x_dot[:, 2:4], axis=-1), 1e-9)
+    beta_up = goal_sphere_frame(states + h[:, None] * x_dot, goals)[0]
+    beta_down = goal_sphere_frame(states - h[:, None] * x_dot, goals)[0]
+    beta_dot = wrap_angle(beta_up - beta_down) / (2.0 * h)
+    return -(x_dot[:, 4] + beta_dot)
 
 
 def object_error(
@@ -129,7 +207,7 @@ def scripted_omega(
     :param goals: (B, 5) goal configurations in the same layout (unused parts ignored).
     :param surface: the object's surface (``radius(u, v, du)``, ``alpha``).
     :param sphere_radius: ``R_s`` (metres).
-    :param task: "object" or "contacts".
+    :param task: "object", "contacts" or "full".
     :param max_angular_speed: limit of each component (rad/s), as in the env.
     :param control_dt: control period (s).
     :param gains: tuning, default :class:`ControllerGains`.
@@ -183,16 +261,53 @@ def scripted_omega(
         a = np.where(spin_only[:, None], 0.0, a)
         omega[:, 2] = g.spin_gain * spin_error / control_dt
 
-    omega[:, 0] = a[:, 1] / rs
-    omega[:, 1] = -a[:, 0] / (rs * p)
-    # the rolling part is saturated jointly, which keeps its direction
-    peak = np.max(np.abs(omega[:, :2]), axis=-1)
-    omega[:, :2] *= np.minimum(1.0, w_max / np.maximum(peak, 1e-12))[:, None]
-    if task != "object":
-        fields = vector_fields(states, surface, rs)
-        drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
-        omega[:, 2] -= drift  # cancel the spin that rolling itself induces
-        omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
+    omega[:, :2] = rolling_rates(a, p, rs, w_max)
+    if task == "object":
+        return omega
+    fields = vector_fields(states, surface, rs)
+    drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
+    omega[:, 2] -= drift  # cancel the spin that rolling itself induces
+    omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
+    near = np.flatnonzero(np.maximum(r, q) < g.plan_distance)
+    if near.size:  # near both goals: the two-roll planner (agents.planner)
+        v_min, v_max = surface.v_range
+        margin = 0.03 * (v_max - v_min)
+        v_g = states[near, 1]
+        beta, _ = goal_sphere_frame(states[near], goals[near])
+        psi_planned = states[near, 4] + beta
+        goal_psi = goals[near, 4] if task == "full" else None
+        plan = plan_two_rolls(
+            e_obj[near],
+            _rotate(e_sph[near], -beta),
+            psi_planned,
+            p[near],
+            sphere_radius=rs,
+            max_angular_speed=w_max,
+            goal_psi=goal_psi,
+            v_room=(v_g - v_min - margin, v_max - margin - v_g),
+            alpha=float(surface.alpha),
+            n_angles=g.plan_angles,
+            one_roll_residual=0.5 * g.hold_distance,
+        )
+        planned = first_part_omega(
+            plan,
+            psi_planned,
+            p[near],
+            sphere_radius=rs,
+            max_angular_speed=w_max,
+            control_dt=control_dt,
+            goal_psi=goal_psi,
+            hold_spin=lambda rows, rates: goal_frame_hold_spin(
+                states[near[rows]], goals[near[rows]], rates, fields[near[rows]]
+            ),
+        )
+        feasible = np.isfinite(plan.time)  # else the pursuit's input stands
+        omega[near[feasible]] = planned[feasible]
+    reached = (r < g.hold_distance) & (q < g.hold_distance)
+    omega[reached, :2] = 0.0  # hold: the kinematics is driftless
+    # full task: drill about the normal (moves psi only) to the goal spin
+    spin_to_goal = wrap_angle(goals[reached, 4] - states[reached, 4]) * (task == "full")
+    omega[reached, 2] = np.clip(g.spin_gain * spin_to_goal / control_dt, -w_max, w_max)
     return omega
 
 
@@ -202,7 +317,7 @@ class ScriptedController:
     :param read_state: returns ``(states, goals)``, both (n_envs, 5), of the current step.
     :param surface: the object's surface.
     :param sphere_radius: ``R_s`` (metres).
-    :param task: "object" or "contacts".
+    :param task: "object", "contacts" or "full".
     :param max_angular_speed: the env's action scale (rad/s).
     :param control_dt: the env's control period (s).
     :param action_dim: 3, or 5 with slip (slip actions are left at zero: pure rolling).
