@@ -129,7 +129,7 @@ def main() -> None:
     name, surface = load_surface()
     r_s, dt = 0.01, 0.05
     rng = np.random.default_rng(0)
-    print(f"surface: {name}; R_s = {r_s} m; numba: {kin.NUMBA_AVAILABLE}")
+    print(f"surface: {name}; R_s = {r_s} m; backends: {kin.BACKENDS}")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
         f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}"

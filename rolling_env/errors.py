@@ -73,6 +73,10 @@ class EnvConfigurationError(RollingEnvError, ValueError):
     """Invalid environment argument, action, or reset option."""
 
 
+class GoalSamplingError(EnvConfigurationError):
+    """No goal within ``max_goal_distance`` of the start could be sampled."""
+
+
 class ConfigError(RollingEnvError, ValueError):
     """Invalid training/evaluation configuration (unknown algorithm, key or file)."""
 
@@ -83,6 +87,7 @@ __all__ = [
     "DegenerateCloudError",
     "EnvConfigurationError",
     "GeometryError",
+    "GoalSamplingError",
     "KinematicsError",
     "MissingDependencyError",
     "PointCloudError",

@@ -18,12 +18,24 @@ Derivatives follow the *corrected* Eq. 5 (the printed one swaps the coefficients
 :class:`FourierSurface` places the sections along a straight skeleton (the z axis), which
 is exactly the paper's local chart ``f_g = [R cos u, R sin u, alpha v]``; the fitted
 surface of :mod:`rolling_env.geometry` subclasses it and bends the skeleton.
-Anything with ``radius(u, v, du=0)`` and ``alpha`` can drive the kinematics.
+Anything with ``radius(u, v, du=0)`` and ``alpha`` can drive the kinematics: that is the
+:class:`SurfaceLike` protocol. Optional capabilities are protocols of their own, checked
+explicitly (``isinstance(surface, HasCoefficientTables)``), never by comparing methods:
+
+- :class:`HasRadiusDerivatives`: ``R, R_u, R_uu`` in one call (else three ``radius`` calls);
+- :class:`HasVRange`: the valid ``v_range`` (else every ``v`` is valid);
+- :class:`HasCoefficientTables`: the piecewise-cubic Fourier tables that the compiled
+  kernels evaluate (``coefficient_tables()`` returns None to opt out, e.g. in a subclass
+  that changes the radius);
+- :class:`EmbeddedSurface`: the 3-D embedding ``X(u, v)`` and its first and second
+  derivatives, which a coordinate-free (exact 3-D) rolling model needs beyond the local
+  radius chart.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,6 +43,66 @@ from numpy.typing import ArrayLike, NDArray
 from rolling_env.errors import GeometryError
 
 FloatArray = NDArray[np.float64]
+
+
+@runtime_checkable
+class SurfaceLike(Protocol):
+    """What the kinematics needs from an object surface (all lengths in metres).
+
+    ``alpha`` is the skeleton arc length per radian of ``v``; ``radius(u, v, du)`` is
+    ``R`` or its ``du``-th derivative in ``u`` at the section angle ``u`` and skeleton
+    parameter ``v`` (radians), broadcasting like numpy.
+    """
+
+    @property
+    def alpha(self) -> float: ...
+
+    def radius(self, u: ArrayLike, v: ArrayLike, du: int = 0) -> FloatArray: ...
+
+
+@runtime_checkable
+class HasRadiusDerivatives(Protocol):
+    """``R, R_u, R_uu`` at ``(u, v)`` in one call (metres)."""
+
+    def radius_derivatives(
+        self, u: ArrayLike, v: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+
+
+@runtime_checkable
+class HasVRange(Protocol):
+    """The ``(v_min, v_max)`` interval (radians) on which the surface is valid."""
+
+    @property
+    def v_range(self) -> tuple[float, float]: ...
+
+
+@runtime_checkable
+class HasCoefficientTables(Protocol):
+    """The capability the compiled kernels need: the Fourier radius as tables.
+
+    ``coefficient_tables()`` returns ``(breaks, table)``: breaks (K + 1,) and table
+    (K, 4, 2n + 1) with ``table[k, m, j]`` multiplying ``(v - breaks[k]) ** (3 - m)`` for
+    coefficient ``j`` (``[a_0, a_1..a_n, b_1..b_n]``) on interval ``k``, both C-contiguous
+    float64; or None if the radius is not (or no longer, in a subclass) that series.
+    """
+
+    def coefficient_tables(self) -> tuple[FloatArray, FloatArray] | None: ...
+
+
+@runtime_checkable
+class EmbeddedSurface(Protocol):
+    """The surface as a 3-D embedding ``X(u, v)`` (metres), for models beyond the local chart.
+
+    ``point`` is ``X`` (..., 3) and ``normal`` the outward unit normal (..., 3).
+    ``embedding_derivatives`` returns ``X_u, X_v, X_uu, X_uv, X_vv``, each (..., 3): what an
+    exact 3-D rolling model needs (first and second fundamental forms). Not every embedded
+    surface has it yet; a model that needs it checks ``hasattr``.
+    """
+
+    def point(self, u: ArrayLike, v: ArrayLike) -> FloatArray: ...
+
+    def normal(self, u: ArrayLike, v: ArrayLike) -> FloatArray: ...
 
 
 class FourierSurface:
@@ -114,6 +186,15 @@ class FourierSurface:
         return cls.extrusion(radius, length=length)
 
     # ------------------------------------------------------------------ evaluation
+    def coefficient_tables(self) -> tuple[FloatArray, FloatArray] | None:
+        """``(breaks, table)`` for the compiled kernels (see :class:`HasCoefficientTables`).
+
+        A subclass that changes what :meth:`radius` returns must override this to return
+        None (or its own tables): the compiled path evaluates these tables, not the method.
+        """
+        table = np.ascontiguousarray(np.transpose(self.coefficients, (1, 0, 2)))
+        return self.breaks, table
+
     def fourier_coefficients(self, v: ArrayLike, dv: int = 0) -> FloatArray:
         """Coefficient vector ``[a_0, a_1..a_n, b_1..b_n]`` (or its v-derivative) at ``v``.
 

@@ -1,5 +1,7 @@
 """Gymnasium environments of rolling contact (registered on ``import rolling_env``).
 
+Every env is a client of one engine (:class:`~rolling_env.envs.engine.RollingContactEngine`):
+
 - :class:`RollingContactEnv`: Box observations (``RollingContact-*-v0``);
 - :class:`RollingContactGoalEnv`: Dict observations for HER (``RollingContactGoal-*-v0``);
 - :class:`RollingContactVectorEnv`: native batched env as a ``gymnasium.vector.VectorEnv``;
@@ -13,15 +15,15 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from rolling_env.envs.batched import RollingContactVectorEnv
     from rolling_env.envs.rolling_contact import RollingContactEnv
     from rolling_env.envs.rolling_contact_goal import RollingContactGoalEnv
     from rolling_env.envs.sb3_vec_env import RollingContactSB3VecEnv
+    from rolling_env.envs.vector_env import RollingContactVectorEnv
 
 _LAZY = {
     "RollingContactEnv": "rolling_env.envs.rolling_contact",
     "RollingContactGoalEnv": "rolling_env.envs.rolling_contact_goal",
-    "RollingContactVectorEnv": "rolling_env.envs.batched",
+    "RollingContactVectorEnv": "rolling_env.envs.vector_env",
     "RollingContactSB3VecEnv": "rolling_env.envs.sb3_vec_env",
 }
 

@@ -8,18 +8,19 @@ Every id gets a string entry point (the single env) and a string ``vector_entry_
 
 from __future__ import annotations
 
-BUILTIN_OBJECTS = ("carrot", "banana", "egg")
+from rolling_env.catalog import BUILTIN_OBJECTS
+
 MAX_EPISODE_STEPS = 200
 """Episode length of every registered id: 200 steps of 0.05 s, the paper's 10 s runs."""
 
 _VARIANTS = {
     "RollingContact": (
         "rolling_env.envs.rolling_contact:RollingContactEnv",
-        "rolling_env.envs.batched:RollingContactVectorEnv",
+        "rolling_env.envs.vector_env:RollingContactVectorEnv",
     ),
     "RollingContactGoal": (
         "rolling_env.envs.rolling_contact_goal:RollingContactGoalEnv",
-        "rolling_env.envs.batched:goal_vector_env",
+        "rolling_env.envs.vector_env:goal_vector_env",
     ),
 }
 

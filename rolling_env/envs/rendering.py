@@ -10,13 +10,16 @@ from __future__ import annotations
 import math
 import os
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+if TYPE_CHECKING:
+    from rolling_env.envs.engine import RollingContactEngine
+
 from rolling_env._optional import require
-from rolling_env.envs.core import RollingContactConfig
+from rolling_env.envs.config import RollingContactConfig
 from rolling_env.errors import EnvConfigurationError
 
 FRAME_SIZE = (480, 480)  # pixels (width, height)
@@ -135,10 +138,12 @@ class ContactRenderer:
         self.figure = None  # type: ignore[assignment]
 
 
-def render_row(engine: Any, row: int) -> NDArray[np.uint8]:
-    """An rgb_array frame of one row of a batched env (no trajectory is kept there)."""
-    renderer = getattr(engine, "_renderer", None)
+_RENDERERS: dict[int, ContactRenderer] = {}
+
+
+def render_row(engine: RollingContactEngine, row: int) -> NDArray[np.uint8] | None:
+    """An rgb_array frame of one row of a batched engine (no trajectory is kept there)."""
+    renderer = _RENDERERS.get(id(engine.config))
     if renderer is None:
-        renderer = ContactRenderer(engine.config)
-        engine._renderer = renderer
+        renderer = _RENDERERS[id(engine.config)] = ContactRenderer(engine.config)
     return renderer.draw(engine.poses[row], engine.goal_states[row], [])

@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
-from gymnasium import spaces
-
-from rolling_env.envs.base import RollingContactBase
+from rolling_env.envs.single_env import RollingContactSingleEnv
 
 
-class RollingContactEnv(RollingContactBase):
+class RollingContactEnv(RollingContactSingleEnv):
     """
     ## Description
 
@@ -104,28 +99,34 @@ class RollingContactEnv(RollingContactBase):
 
     ## Arguments
 
-    | Argument               | Default      | Meaning                                            |
-    |------------------------|--------------|----------------------------------------------------|
-    | ``object``             | ``"carrot"`` | built-in name, point-cloud/mesh file, FourierSurface |
-    | ``sphere_radius``      | ``0.01``     | R_s, metres (> 0)                                  |
-    | ``slip``               | ``False``    | add the slip velocities (v_x, v_y) to the action   |
-    | ``task``               | ``"contacts"``| ``"object"``, ``"contacts"`` or ``"full"``        |
-    | ``reward_type``        | ``"dense"``  | ``"dense"`` or ``"sparse"``                        |
-    | ``goal_tolerance``     | ``0.01``     | metres (> 0), per distance term                    |
-    | ``control_dt``         | ``0.05``     | seconds per step (> 0)                             |
-    | ``substeps``           | ``1``        | RK4 steps per control step (1..1000)               |
-    | ``max_angular_speed``  | ``5.0``      | rad/s (> 0) for action 1.0                         |
-    | ``max_slip_speed``     | ``0.05``     | m/s (> 0) for slip action 1.0                      |
-    | ``action_cost``        | ``0.0``      | dense-reward weight of ``mean(action**2)`` (>= 0)  |
-    | ``off_surface_penalty``| ``200.0``    | subtracted when the episode fails (>= 0)           |
-    | ``v_margin``           | ``0.1``      | fraction of the v-range free at each end, [0, 0.5) |
-    | ``max_goal_distance``  | ``None``     | metres; goals within this task distance of the start |
-    | ``terminate_on_success``| ``False``   | end the episode when the goal is reached           |
-    | ``render_mode``        | ``None``     | ``"rgb_array"`` or ``"human"``                     |
+    | Argument | Default | Unit | Allowed | Meaning |
+    | --- | --- | --- | --- | --- |
+    | object | 'carrot' | - | name, file, surface | built-in name, scan file or FourierSurface |
+    | sphere_radius | 0.01 | m | > 0 | R_s, the rolling sphere's radius |
+    | slip | False | - | bool | add the slip velocities (v_x, v_y) to the action |
+    | task | 'contacts' | - | object, contacts, full | what the goal constrains |
+    | reward_type | 'dense' | - | dense, sparse | reward shape |
+    | goal_tolerance | 0.01 | m | > 0 | success threshold per distance term |
+    | control_dt | 0.05 | s | > 0 | simulated time per step |
+    | substeps | 1 | - | 1..1000 | RK4 steps per control step |
+    | max_angular_speed | 5.0 | rad/s | > 0 | angular velocity of action 1.0 |
+    | max_slip_speed | 0.05 | m/s | > 0 | slip velocity of action 1.0 |
+    | action_cost | 0.0 | reward | >= 0 | dense-reward weight of mean(a**2) |
+    | off_surface_penalty | 200.0 | reward | >= 0 | subtracted when the episode fails |
+    | v_margin | 0.1 | - | [0, 0.5) | v-range fraction kept free at each end |
+    | max_goal_distance | None | m | None, > goal_tolerance | goals this close to the start |
+    | terminate_on_success | False | - | bool | end at the goal (Box only) |
+    | render_mode | None | - | None, rgb_array, human | Gymnasium render mode |
+    | model | 'paper' | - | paper | rolling model |
+    | backend | 'auto' | - | auto, compiled, numpy | kinematics path |
 
-    ``info`` on reset and step: ``is_success``, ``distance``, ``distance_object``,
-    ``distance_sphere`` (metres), ``spin_error`` (radians), ``singular``,
-    ``left_surface``, ``action_cost`` and ``state`` (the chart state).
+    ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
+    defaults are the paper's model on the compiled path.
+
+    ``info`` on reset and step (numpy scalars): ``is_success``, ``distance``,
+    ``distance_object``, ``distance_sphere`` (metres), ``spin_error`` (radians),
+    ``singular``, ``left_surface`` (np.bool_), ``action_cost`` and ``state`` (the chart
+    state, (5,)).
 
     ```python
     >>> import gymnasium as gym, rolling_env
@@ -133,24 +134,3 @@ class RollingContactEnv(RollingContactBase):
     >>> obs, info = env.reset(seed=0)
     ```
     """
-
-    def __init__(self, *, terminate_on_success: bool = False, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        if not isinstance(terminate_on_success, (bool, np.bool_)):
-            from rolling_env.errors import EnvConfigurationError
-
-            raise EnvConfigurationError(
-                f"terminate_on_success must be True or False, got {terminate_on_success!r}"
-            )
-        self.terminate_on_success = bool(terminate_on_success)
-        self.observation_space = spaces.Box(-1.0, 1.0, shape=(self._obs_dim,), dtype=np.float32)
-
-    def _make_views(self) -> None:
-        super()._make_views()
-        self._obs_view = self._row[0, : self._obs_dim]
-
-    def _observation(self) -> np.ndarray:
-        return self._obs_view.astype(np.float32)
-
-    def _terminate_on_success(self, success: bool) -> bool:
-        return self.terminate_on_success and success

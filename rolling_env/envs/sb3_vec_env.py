@@ -1,7 +1,7 @@
 """The native batched rolling-contact env as a Stable-Baselines3 ``VecEnv``.
 
-SB3 cannot consume Gymnasium vector envs, so this adapter exposes
-:class:`~rolling_env.envs.batched.BatchedRollingContact` with SB3's conventions: same-step
+SB3 cannot consume Gymnasium vector envs, so this adapter exposes the
+:class:`~rolling_env.envs.engine.RollingContactEngine` with SB3's conventions: same-step
 autoreset (the returned observation of a finished sub-env is already the first of its next
 episode; the last one is in ``infos[i]["terminal_observation"]``), ``infos[i]
 ["TimeLimit.truncated"]``, float32 rewards, and ``get_attr`` / ``set_attr`` /
@@ -16,6 +16,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
@@ -23,9 +24,12 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from rolling_env.envs.batched import BatchedRollingContact
+from rolling_env import checks
+from rolling_env.envs.config import RollingContactConfig, make_config
+from rolling_env.envs.engine import RollingContactEngine, failed_flags
 from rolling_env.envs.registration import MAX_EPISODE_STEPS
 from rolling_env.errors import EnvConfigurationError
+from rolling_env.surfaces import FourierSurface
 
 # Methods of the single envs that make sense on the shared configuration.
 _METHODS = ("compute_reward", "compute_terminated", "compute_truncated", "render")
@@ -38,20 +42,21 @@ class _SubEnvView:
         self._vec_env = vec_env
 
     @property
-    def engine(self) -> BatchedRollingContact:
+    def engine(self) -> RollingContactEngine:
         return self._vec_env.engine
 
     @property
-    def config(self) -> Any:
+    def config(self) -> RollingContactConfig:
         return self.engine.config
 
     @property
-    def surface(self) -> Any:
+    def surface(self) -> FourierSurface:
         return self.engine.config.surface
 
     @property
     def render_mode(self) -> str | None:
-        return self.engine.render_mode
+        mode: str | None = self.engine.config.render_mode
+        return mode
 
     @property
     def observation_space(self) -> Any:
@@ -70,7 +75,7 @@ class _SubEnvView:
         return self._vec_env.metadata
 
     @property
-    def max_episode_steps(self) -> int:
+    def max_episode_steps(self) -> int | None:
         return self.engine.max_episode_steps
 
     @property
@@ -85,12 +90,7 @@ class _SubEnvView:
         return self.engine.compute_reward(achieved_goal, desired_goal, info)
 
     def compute_terminated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        from rolling_env.envs.rolling_contact_goal import _info_field
-
-        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
-        return (_info_field(info, "left_surface", shape) > 0) | (
-            _info_field(info, "singular", shape) > 0
-        )
+        return failed_flags(achieved_goal, desired_goal, info)
 
     def compute_truncated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
         shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
@@ -129,12 +129,20 @@ class RollingContactSB3VecEnv(VecEnv):
         max_episode_steps: int = MAX_EPISODE_STEPS,
         **env_kwargs: Any,
     ) -> None:
-        self.engine = BatchedRollingContact(
+        err = EnvConfigurationError
+        num_envs = checks.integer(num_envs, "num_envs", "an integer >= 1", err, low=1)
+        max_episode_steps = checks.integer(
+            max_episode_steps, "max_episode_steps", "an integer >= 1", err, low=1
+        )
+        config = make_config(**env_kwargs)
+        self.engine = RollingContactEngine(
+            config,
             num_envs,
-            goal_conditioned=goal_conditioned,
-            seed=seed,
+            goal_conditioned=checks.boolean(goal_conditioned, "goal_conditioned", err),
+            autoreset_mode=AutoresetMode.SAME_STEP,
             max_episode_steps=max_episode_steps,
-            **env_kwargs,
+            terminate_on_success=config.terminate_on_success,
+            seed=seed,
         )
         self._view = _SubEnvView(self)
         super().__init__(
@@ -146,7 +154,7 @@ class RollingContactSB3VecEnv(VecEnv):
             "render_modes": ["rgb_array"],
             "render_fps": round(1.0 / self.engine.config.control_dt),
         }
-        self._actions: np.ndarray | None = None
+        self._has_actions = False
         self._started = False
 
     # ------------------------------------------------------------------ VecEnv API
@@ -156,10 +164,10 @@ class RollingContactSB3VecEnv(VecEnv):
         engine = self.engine
         if self._seeds[0] is not None:
             engine.seed(self._seeds[0])
-        engine.reset_rows(np.arange(self.num_envs))
+        engine.reset()
         for i, options in enumerate(self._options):
             if options:
-                engine.reset_rows(np.array([i]), options)
+                engine.reset(np.array([i]), options=options)
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = engine.info_dicts()
@@ -168,36 +176,30 @@ class RollingContactSB3VecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store (and check) the actions of the next :meth:`step_wait`."""
-        self._actions = self.engine.check_actions(actions)
+        self.engine.set_actions(actions)
+        self._has_actions = True
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step every sub-env; finished ones are reset in the same step."""
-        if not self._started or self._actions is None:
+        if not self._started or not self._has_actions:
             raise EnvConfigurationError(
                 "call reset() and step_async(actions) before step_wait() on RollingContactSB3VecEnv"
             )
         engine = self.engine
-        reward, terminated, truncated = engine.step(self._actions)
-        self._actions = None
+        reward, terminated, truncated = engine.step()
+        self._has_actions = False
         obs = engine.observations()
         infos = engine.info_dicts()
         dones = terminated | truncated
+        done_rows = engine.final_rows.tolist()
+        if done_rows:  # the step's own info and last observation; the reset's info aside
+            finals = _dicts(engine.final_infos or {}, len(done_rows))
+            for k, i in enumerate(done_rows):
+                self.reset_infos[i] = infos[i]
+                infos[i] = finals[k]
+                infos[i]["terminal_observation"] = _row(engine.final_observations, k)
         for i, info in enumerate(infos):
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-        done_rows = np.flatnonzero(dones)
-        if done_rows.size:
-            for i in done_rows:
-                infos[i]["terminal_observation"] = _row(obs, i)
-            engine.reset_rows(done_rows)
-            fresh = engine.observations(done_rows)
-            if isinstance(obs, dict):
-                for key in obs:
-                    obs[key][done_rows] = fresh[key]
-            else:
-                obs[done_rows] = fresh
-            reset_infos = engine.info_dicts(done_rows)
-            for i, info in zip(done_rows, reset_infos):
-                self.reset_infos[i] = info
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -237,6 +239,7 @@ class RollingContactSB3VecEnv(VecEnv):
                 f"{attr_name!r}; build a new env to change other arguments"
             )
         setattr(self.engine, attr_name, value)
+        self._view = _SubEnvView(self)
 
     def env_method(
         self,
@@ -272,6 +275,11 @@ class RollingContactSB3VecEnv(VecEnv):
                     f"indices must lie in [0, {self.num_envs - 1}], got {i!r}"
                 )
         return rows
+
+
+def _dicts(columns: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """Per-row dicts of a dict of (n, ...) arrays."""
+    return [{key: values[k] for key, values in columns.items()} for k in range(n)]
 
 
 def _row(obs: Any, i: int) -> Any:

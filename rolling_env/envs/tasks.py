@@ -1,18 +1,24 @@
-"""Contact-reconfiguration tasks: goal encodings and physical distances.
+"""Contact-reconfiguration tasks: goal layouts, goal encodings and physical distances.
 
 A *configuration* of the rolling contact is the kinematic state
-``x = [u_g, v_g, u_s, v_s, psi]``. A task says which part of it the goal constrains and
-encodes that part as a float vector in [-1, 1] without chart singularities:
+``x = [u_g, v_g, u_s, v_s, psi]``. A task says which *terms* of it the goal constrains; each
+term has a fixed encoding in [-1, 1] without chart singularities, and the goal vector is
+the concatenation of the task's terms in the task's order (its *layout*, data that the
+compiled kernels receive as slot offsets):
 
-============  ==================================================  =========
-task          goal encoding                                       goal_dim
-============  ==================================================  =========
-``object``    ``cos u_g, sin u_g, v_n``                           3
-``contacts``  ``+ n_s`` (unit contact point on the sphere, 3)     6
-``full``      ``+ cos psi, sin psi``                              8
-============  ==================================================  =========
+==========  ===================================================  =====  ================
+term        encoding                                              width  feature columns
+==========  ===================================================  =====  ================
+``object``  ``cos u_g, sin u_g, v_n``                             3      0-2
+``sphere``  ``n_s`` (unit contact point on the sphere)            3      3-5
+``spin``    ``cos psi, sin psi``                                  2      6-7
+==========  ===================================================  =====  ================
 
-with ``v_n = 2 (v_g - v_min) / (v_max - v_min) - 1`` and
+Registered tasks: ``object`` (object), ``contacts`` (object + sphere, goal_dim 6) and
+``full`` (object + sphere + spin, goal_dim 8). Any other combination is one :class:`Task`
+value, e.g. :data:`OBJECT_AND_SPIN` (object + spin, goal_dim 5, not registered).
+
+``v_n = 2 (v_g - v_min) / (v_max - v_min) - 1`` and
 ``n_s = [cos u_s cos v_s, -cos u_s sin v_s, sin u_s]`` (the sphere chart of Eq. 6 divided
 by R_s), which is regular at the chart poles ``u_s = +-pi/2``.
 
@@ -33,7 +39,9 @@ Distances (metres), all computed from encodings alone, so HER can relabel goals:
   radians, in [0, pi]; it enters the total as the arc length ``R_s e_psi``.
 
 The task distance is the sum of the terms the task uses, and a goal counts as reached when
-every used term (with the spin as ``R_s e_psi``) is at most the tolerance.
+every used term (with the spin as ``R_s e_psi``) is at most the tolerance. The compiled
+kernels of :mod:`rolling_env.envs.kernels` are what the envs run; :class:`GoalSpace`'s
+numpy :meth:`~GoalSpace.distances` is the readable reference the tests hold them to.
 """
 
 from __future__ import annotations
@@ -45,44 +53,98 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import EnvConfigurationError
+from rolling_env.surfaces import SurfaceLike
 
 FloatArray = NDArray[np.float64]
 
 TWO_PI = 2.0 * math.pi
+TERMS = ("object", "sphere", "spin")
+"""Goal terms, in the order of their slots in the kernels' layout array."""
+TERM_WIDTH = {"object": 3, "sphere": 3, "spin": 2}
+"""Length of each term's encoding."""
+TERM_FEATURES = {"object": (0, 1, 2), "sphere": (3, 4, 5), "spin": (6, 7)}
+"""Observation feature columns that hold each term's encoding of the current configuration."""
 
 
 @dataclass(frozen=True)
 class Task:
-    """Which part of the configuration a goal constrains.
+    """Which terms of the configuration a goal constrains, and in which order.
 
-    :param name: ``"object"``, ``"contacts"`` or ``"full"``.
-    :param uses_sphere: the goal fixes the contact point on the sphere.
-    :param uses_spin: the goal fixes the spin angle psi.
+    :param name: display name (``"object"``, ``"contacts"``, ``"full"``, ...).
+    :param terms: non-empty tuple of distinct names from :data:`TERMS`; the goal vector is
+        their encodings concatenated in this order.
     """
 
     name: str
-    uses_sphere: bool
-    uses_spin: bool
+    terms: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.terms if t not in TERMS]
+        if not self.terms or unknown or len(set(self.terms)) != len(self.terms):
+            raise EnvConfigurationError(
+                f"task terms must be a non-empty tuple of distinct names from {list(TERMS)}, "
+                f"got {self.terms!r}"
+            )
+
+    @property
+    def uses_object(self) -> bool:
+        """The goal fixes the contact point on the object."""
+        return "object" in self.terms
+
+    @property
+    def uses_sphere(self) -> bool:
+        """The goal fixes the contact point on the sphere."""
+        return "sphere" in self.terms
+
+    @property
+    def uses_spin(self) -> bool:
+        """The goal fixes the spin angle psi."""
+        return "spin" in self.terms
 
     @property
     def goal_dim(self) -> int:
         """Length of the goal encoding."""
-        return 3 + 3 * self.uses_sphere + 2 * self.uses_spin
+        return sum(TERM_WIDTH[t] for t in self.terms)
+
+    def slot(self, term: str) -> int:
+        """Offset of ``term``'s encoding in the goal vector, or -1 if the task ignores it."""
+        offset = 0
+        for t in self.terms:
+            if t == term:
+                return offset
+            offset += TERM_WIDTH[t]
+        return -1
+
+    @property
+    def slots(self) -> tuple[int, int, int]:
+        """Offsets of the object, sphere and spin encodings (-1: unused): the kernels' layout."""
+        obj, sphere, spin = (self.slot(t) for t in TERMS)
+        return obj, sphere, spin
+
+    @property
+    def achieved_columns(self) -> tuple[int, ...]:
+        """Feature columns that form the achieved goal, in goal order."""
+        return tuple(c for t in self.terms for c in TERM_FEATURES[t])
 
 
 TASKS = {
-    "object": Task("object", uses_sphere=False, uses_spin=False),
-    "contacts": Task("contacts", uses_sphere=True, uses_spin=False),
-    "full": Task("full", uses_sphere=True, uses_spin=True),
+    "object": Task("object", ("object",)),
+    "contacts": Task("contacts", ("object", "sphere")),
+    "full": Task("full", ("object", "sphere", "spin")),
 }
+OBJECT_AND_SPIN = Task("object+spin", ("object", "spin"))
+"""A task that is not a prefix of the registered ones (kept unregistered; tests use it)."""
 
 
-def get_task(name: str) -> Task:
-    """Look up a task by name or raise :class:`EnvConfigurationError` listing the choices."""
+def get_task(task: str | Task) -> Task:
+    """A :class:`Task` as is, or look one up by name; :class:`EnvConfigurationError` lists
+    the choices."""
+    if isinstance(task, Task):
+        return task
     try:
-        return TASKS[name]
+        return TASKS[task]
     except (KeyError, TypeError):
-        raise EnvConfigurationError(f"task must be one of {sorted(TASKS)}, got {name!r}") from None
+        raise EnvConfigurationError(f"task must be one of {sorted(TASKS)}, got {task!r}") from None
 
 
 def sphere_point(u_s: ArrayLike, v_s: ArrayLike) -> FloatArray:
@@ -96,12 +158,12 @@ def sphere_point(u_s: ArrayLike, v_s: ArrayLike) -> FloatArray:
 class ObjectMetric:
     """Tabulated cross-section arc length ``C(u, v)`` for the surface distance ``d_obj``.
 
-    :param surface: anything with ``radius_derivatives(u, v)``, ``alpha`` and ``v_range``.
+    :param surface: the object surface (radius derivatives, ``alpha``, ``v_range``).
     :param n_u: grid intervals over one turn of u.
     :param n_v: grid intervals over the valid v-range.
     """
 
-    def __init__(self, surface: object, n_u: int = 256, n_v: int = 64) -> None:
+    def __init__(self, surface: SurfaceLike, n_u: int = 256, n_v: int = 64) -> None:
         v_min, v_max = surface.v_range
         self.alpha = float(surface.alpha)
         self.v_min = float(v_min)
@@ -118,13 +180,10 @@ class ObjectMetric:
         arc[:, 1:] = np.cumsum(0.5 * (speed[:, 1:] + speed[:, :-1]) * self.h_u, axis=1)
         self.arc_length: FloatArray = arc  # C(u_j, v_i)
         self.perimeter: FloatArray = arc[:, -1].copy()  # P(v_i)
-        self._arc_rows = arc.tolist()
-        self._perimeter_list = self.perimeter.tolist()
         self.max_distance = float(
             math.hypot(0.5 * self.perimeter.max(), self.alpha * (self.v_max - self.v_min))
         )
 
-    # ------------------------------------------------------------------ batched
     def distance(
         self, u_1: ArrayLike, v_1: ArrayLike, u_2: ArrayLike, v_2: ArrayLike
     ) -> FloatArray:
@@ -152,29 +211,6 @@ class ObjectMetric:
         high = (1.0 - fu) * c[iv + 1, iu] + fu * c[iv + 1, iu + 1]
         return (1.0 - fv) * low + fv * high
 
-    # ------------------------------------------------------------------ scalar
-    def distance_scalar(self, u_1: float, v_1: float, u_2: float, v_2: float) -> float:
-        """Plain-float version of :meth:`distance` (used by the single env's step)."""
-        v_mid = 0.5 * (v_1 + v_2)
-        v_mid = min(max(v_mid, self.v_min), self.v_max)
-        tv = (v_mid - self.v_min) / self.h_v
-        iv = min(int(tv), self.n_v - 1)
-        fv = tv - iv
-        low_row = self._arc_rows[iv]
-        high_row = self._arc_rows[iv + 1]
-        arcs = []
-        for u in (u_1, u_2):
-            tu = (u % TWO_PI) / self.h_u
-            iu = min(int(tu), self.n_u - 1)
-            fu = tu - iu
-            low = (1.0 - fu) * low_row[iu] + fu * low_row[iu + 1]
-            high = (1.0 - fu) * high_row[iu] + fu * high_row[iu + 1]
-            arcs.append((1.0 - fv) * low + fv * high)
-        perimeter = (1.0 - fv) * self._perimeter_list[iv] + fv * self._perimeter_list[iv + 1]
-        d_arc = abs(arcs[1] - arcs[0])
-        d_arc = min(d_arc, perimeter - d_arc)
-        return math.hypot(d_arc, self.alpha * (v_2 - v_1))
-
 
 class GoalSpace:
     """Goal encodings and distances of one task on one surface and sphere.
@@ -194,7 +230,7 @@ class GoalSpace:
         self.tolerance = float(tolerance)
         self.goal_dim = task.goal_dim
         self.max_distance = (
-            metric.max_distance
+            metric.max_distance * task.uses_object
             + math.pi * self.sphere_radius * task.uses_sphere
             + math.pi * self.sphere_radius * task.uses_spin
         )
@@ -206,35 +242,32 @@ class GoalSpace:
         return np.clip(v_n, -1.0, 1.0)
 
     def encode(self, states: ArrayLike, sphere_points: ArrayLike | None = None) -> FloatArray:
-        """Goal encoding of configurations.
+        """Goal encoding of configurations, in the task's layout.
 
         :param states: shape (..., 5), ``[u_g, v_g, u_s, v_s, psi]``.
-        :param sphere_points: optional shape (..., 3) unit contact points on the sphere
-            (read off the singularity-free orientation); computed from u_s, v_s otherwise.
+        :param sphere_points: optional shape (..., 3) unit contact points on the sphere;
+            computed from u_s, v_s otherwise.
         :return: shape (..., goal_dim), float64 in [-1, 1].
         """
         states = np.asarray(states, dtype=np.float64)
-        parts = [
-            np.cos(states[..., 0:1]),
-            np.sin(states[..., 0:1]),
-            self.v_normalised(states[..., 1:2]),
-        ]
-        if self.task.uses_sphere:
-            if sphere_points is None:
-                sphere_points = sphere_point(states[..., 2], states[..., 3])
-            parts.append(np.clip(sphere_points, -1.0, 1.0))
-        if self.task.uses_spin:
-            parts += [np.cos(states[..., 4:5]), np.sin(states[..., 4:5])]
+        parts = []
+        for term in self.task.terms:
+            if term == "object":
+                parts += [
+                    np.cos(states[..., 0:1]),
+                    np.sin(states[..., 0:1]),
+                    self.v_normalised(states[..., 1:2]),
+                ]
+            elif term == "sphere":
+                if sphere_points is None:
+                    sphere_points = sphere_point(states[..., 2], states[..., 3])
+                parts.append(np.clip(sphere_points, -1.0, 1.0))
+            else:
+                parts += [np.cos(states[..., 4:5]), np.sin(states[..., 4:5])]
         return np.concatenate(parts, axis=-1)
 
-    def distances(
-        self, achieved: ArrayLike, desired: ArrayLike
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Distance terms between goal encodings of any broadcastable leading shape.
-
-        :return: ``(distance, distance_object, distance_sphere, spin_error)``; the first
-            three in metres, the spin error in radians; zeros for unused terms.
-        """
+    def check_goals(self, achieved: ArrayLike, desired: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Both goal arrays as float64 with last dimension ``goal_dim``, or raise."""
         a = np.asarray(achieved, dtype=np.float64)
         d = np.asarray(desired, dtype=np.float64)
         if a.shape[-1:] != (self.goal_dim,) or d.shape[-1:] != (self.goal_dim,):
@@ -242,78 +275,52 @@ class GoalSpace:
                 f"goals must have last dimension {self.goal_dim} for task "
                 f"{self.task.name!r}, got shapes {a.shape} and {d.shape}"
             )
-        half = self._v_half_span
-        v_a = self.metric.v_min + (a[..., 2] + 1.0) * half
-        v_d = self.metric.v_min + (d[..., 2] + 1.0) * half
-        d_obj = self.metric.distance(
-            np.arctan2(a[..., 1], a[..., 0]), v_a, np.arctan2(d[..., 1], d[..., 0]), v_d
-        )
-        zero = np.zeros_like(d_obj)
-        total = d_obj.copy()
-        d_sph = zero
-        spin = zero
-        if self.task.uses_sphere:
-            ax, ay, az = a[..., 3], a[..., 4], a[..., 5]
-            bx, by, bz = d[..., 3], d[..., 4], d[..., 5]
+        return a, d
+
+    def distances(
+        self, achieved: ArrayLike, desired: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Distance terms between goal encodings of any broadcastable leading shape (numpy
+        reference of the compiled :func:`rolling_env.envs.kernels.goal_distances`).
+
+        :return: ``(distance, distance_object, distance_sphere, spin_error)``; the first
+            three in metres, the spin error in radians; zeros for unused terms.
+        """
+        a, d = self.check_goals(achieved, desired)
+        shape = np.broadcast_shapes(a.shape[:-1], d.shape[:-1])
+        d_obj = np.zeros(shape)
+        d_sph = np.zeros(shape)
+        spin = np.zeros(shape)
+        i = self.task.slot("object")
+        if i >= 0:
+            half = self._v_half_span
+            v_a = self.metric.v_min + (a[..., i + 2] + 1.0) * half
+            v_d = self.metric.v_min + (d[..., i + 2] + 1.0) * half
+            u_a = np.arctan2(a[..., i + 1], a[..., i])
+            d_obj = self.metric.distance(u_a, v_a, np.arctan2(d[..., i + 1], d[..., i]), v_d)
+        i = self.task.slot("sphere")
+        if i >= 0:
+            ax, ay, az = a[..., i], a[..., i + 1], a[..., i + 2]
+            bx, by, bz = d[..., i], d[..., i + 1], d[..., i + 2]
             cross = np.sqrt(
                 (ay * bz - az * by) ** 2 + (az * bx - ax * bz) ** 2 + (ax * by - ay * bx) ** 2
             )
             d_sph = self.sphere_radius * np.arctan2(cross, ax * bx + ay * by + az * bz)
-            total = total + d_sph
-        if self.task.uses_spin:
-            c_a, s_a, c_d, s_d = a[..., 6], a[..., 7], d[..., 6], d[..., 7]
+        i = self.task.slot("spin")
+        if i >= 0:
+            c_a, s_a, c_d, s_d = a[..., i], a[..., i + 1], d[..., i], d[..., i + 1]
             spin = np.abs(np.arctan2(s_a * c_d - c_a * s_d, c_a * c_d + s_a * s_d))
-            total = total + self.sphere_radius * spin
+        total = d_obj + d_sph + self.sphere_radius * spin
         return total, d_obj, d_sph, spin
 
     def success(self, d_obj: ArrayLike, d_sph: ArrayLike, spin: ArrayLike) -> NDArray[np.bool_]:
-        """Every used distance term within the tolerance."""
-        ok = np.asarray(d_obj) <= self.tolerance
-        if self.task.uses_sphere:
-            ok = ok & (np.asarray(d_sph) <= self.tolerance)
-        if self.task.uses_spin:
-            ok = ok & (self.sphere_radius * np.asarray(spin) <= self.tolerance)
-        return ok
-
-    # ------------------------------------------------------------------ scalar
-    def distances_scalar(
-        self,
-        u_g: float,
-        v_g: float,
-        n_s: tuple[float, float, float],
-        psi: float,
-        goal: tuple[float, float, tuple[float, float, float], float],
-    ) -> tuple[float, float, float, float]:
-        """Plain-float :meth:`distances` between a configuration and a decoded goal.
-
-        :param goal: ``(u_g, v_g, n_s, psi)`` of the goal.
-        """
-        gu, gv, gn, gpsi = goal
-        d_obj = self.metric.distance_scalar(u_g, v_g, gu, gv)
-        total = d_obj
-        d_sph = 0.0
-        spin = 0.0
-        if self.task.uses_sphere:
-            ax, ay, az = n_s
-            bx, by, bz = gn
-            cx = ay * bz - az * by
-            cy = az * bx - ax * bz
-            cz = ax * by - ay * bx
-            d_sph = self.sphere_radius * math.atan2(
-                math.sqrt(cx * cx + cy * cy + cz * cz), ax * bx + ay * by + az * bz
-            )
-            total += d_sph
-        if self.task.uses_spin:
-            delta = psi - gpsi
-            spin = abs(math.atan2(math.sin(delta), math.cos(delta)))
-            total += self.sphere_radius * spin
-        return total, d_obj, d_sph, spin
-
-    def success_scalar(self, d_obj: float, d_sph: float, spin: float) -> bool:
-        """Plain-float :meth:`success`."""
+        """Every used distance term within the tolerance (numpy reference)."""
         tol = self.tolerance
-        return (
-            d_obj <= tol
-            and (not self.task.uses_sphere or d_sph <= tol)
-            and (not self.task.uses_spin or self.sphere_radius * spin <= tol)
-        )
+        ok = np.ones(np.broadcast_shapes(np.shape(d_obj), np.shape(d_sph)), dtype=bool)
+        if self.task.uses_object:
+            ok = ok & (np.asarray(d_obj) <= tol)
+        if self.task.uses_sphere:
+            ok = ok & (np.asarray(d_sph) <= tol)
+        if self.task.uses_spin:
+            ok = ok & (self.sphere_radius * np.asarray(spin) <= tol)
+        return ok

@@ -18,13 +18,25 @@ State and inputs
 ``x_g = f_u/|f_u|`` (around the section), ``y_g = f_v/|f_v|`` (along the skeleton),
 ``z_g = x_g x y_g`` (outward normal). See docs/kinematics.md for a picture.
 
+Modules, by concern
+-------------------
+- :mod:`.fields`: the paper model's vector fields and right-hand sides in numpy (reference);
+- :mod:`.models`: the model registry (the seam for other right-hand sides);
+- :mod:`.compiled_surface`: compiled surface evaluation, packing, the carried contact terms;
+- :mod:`.paper_rhs`, :mod:`.paper_rk4`: the paper model's compiled right-hand sides and RK4;
+- :mod:`.fixed_step`: checked fixed-step derivatives and RK4 (both backends);
+- :mod:`.pose_stepper`: :class:`PoseRK4`, the unchecked stepper of the envs;
+- :mod:`.adaptive`: :func:`integrate_adaptive` (scipy ``solve_ivp``);
+- :mod:`.orientation`, :mod:`.controllability`, :mod:`.validation`.
+
 Main entry points
 -----------------
 - :func:`state_derivative` / :func:`pose_derivative`: batched right-hand sides;
-- :func:`rk4_step` / :func:`rk4_step_pose`: batched fixed-step RK4 (compiled for
-  FourierSurface, a few microseconds for one state);
+- :func:`rk4_step` / :func:`rk4_step_pose`: batched fixed-step RK4 (compiled for surfaces
+  with coefficient tables, a few microseconds for one state);
 - :class:`PoseRK4`: the same pose RK4 bound to one configuration, without per-call
   argument checks, for environment hot loops;
+- :data:`MODELS` / :class:`RollingModel`: the replaceable right-hand side (``model=``);
 - :func:`integrate_adaptive`: scipy ``solve_ivp`` (RK45, paper tolerances by default) with
   events for leaving the v-range and for singularities;
 - :func:`states_to_poses` / :func:`poses_to_states`: chart <-> quaternion pose;
@@ -36,7 +48,8 @@ Main entry points
 from __future__ import annotations
 
 from rolling_env.errors import KinematicsError, SingularityError
-from rolling_env.kinematics._kernels import NUMBA_AVAILABLE
+from rolling_env.kinematics.adaptive import Trajectory, integrate_adaptive
+from rolling_env.kinematics.compiled_surface import BACKENDS, N_TERMS
 from rolling_env.kinematics.controllability import (
     SingularityMap,
     SingularityMargin,
@@ -55,16 +68,14 @@ from rolling_env.kinematics.fields import (
     slip_fields,
     vector_fields,
 )
-from rolling_env.kinematics.integrators import (
-    PoseRK4,
-    Trajectory,
+from rolling_env.kinematics.fixed_step import (
     in_v_range,
-    integrate_adaptive,
     pose_derivative,
     rk4_step,
     rk4_step_pose,
     state_derivative,
 )
+from rolling_env.kinematics.models import MODELS, RollingModel, get_model, register_model
 from rolling_env.kinematics.orientation import (
     chart_to_rotation,
     poses_to_states,
@@ -75,6 +86,7 @@ from rolling_env.kinematics.orientation import (
     states_to_poses,
     wrap_angle,
 )
+from rolling_env.kinematics.pose_stepper import PoseRK4
 from rolling_env.kinematics.validation import (
     POSE_DIM,
     STATE_DIM,
@@ -89,12 +101,15 @@ from rolling_env.kinematics.validation import (
 )
 
 __all__ = [
-    "NUMBA_AVAILABLE",
+    "BACKENDS",
+    "MODELS",
+    "N_TERMS",
     "POSE_DIM",
     "STATE_DIM",
     "ContactRangeError",
     "KinematicsError",
     "PoseRK4",
+    "RollingModel",
     "SingularityError",
     "SingularityMap",
     "SingularityMargin",
@@ -103,6 +118,7 @@ __all__ = [
     "contact_frame",
     "det_q",
     "det_q_printed",
+    "get_model",
     "in_v_range",
     "integrate_adaptive",
     "lie_bracket_matrix",
@@ -112,6 +128,7 @@ __all__ = [
     "quaternion_to_rotation",
     "radius_terms",
     "raise_if_singular",
+    "register_model",
     "rk4_step",
     "rk4_step_pose",
     "rotation_to_chart",

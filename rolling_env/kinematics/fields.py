@@ -28,30 +28,38 @@ With ``S1 = R^2 + R_u^2``, ``S2 = R^2 - R R_uu + 2 R_u^2`` and ``D = R_s S2 + S1
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from rolling_env.surfaces import HasRadiusDerivatives, SurfaceLike
 
 FloatArray = NDArray[np.float64]
 
 SINGULAR_EPS = 1e-12
-"""In the integrators' right-hand sides, ``|D| <= SINGULAR_EPS S1^(3/2)`` or
-``|cos u_s| <= SINGULAR_EPS`` yields NaN, which the callers turn into a SingularityError."""
+"""In the right-hand sides (numpy here, compiled in :mod:`.paper_rhs`), ``|D| <= SINGULAR_EPS
+S1^(3/2)`` or ``|cos u_s| <= SINGULAR_EPS`` yields NaN, which the callers turn into a
+SingularityError (one definition for both paths)."""
 
 
-def radius_terms(surface: Any, u: ArrayLike, v: ArrayLike) -> tuple[FloatArray, ...]:
+def radius_terms(
+    surface: SurfaceLike, u: ArrayLike, v: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``R, R_u, R_uu`` of ``surface`` at ``(u, v)`` (metres), broadcast together.
 
-    Uses ``surface.radius_derivatives(u, v)`` when present (one call), otherwise three calls
-    of ``surface.radius(u, v, du)``.
+    One ``radius_derivatives(u, v)`` call for surfaces with that capability
+    (:class:`~rolling_env.surfaces.HasRadiusDerivatives`), otherwise three calls of
+    ``surface.radius(u, v, du)``.
     """
-    derivatives = getattr(surface, "radius_derivatives", None)
-    if callable(derivatives):
-        r, r_u, r_uu = derivatives(u, v)
+    if isinstance(surface, HasRadiusDerivatives):
+        r, r_u, r_uu = surface.radius_derivatives(u, v)
     else:
         r, r_u, r_uu = (surface.radius(u, v, du=k) for k in range(3))
-    return tuple(np.asarray(x, dtype=np.float64) for x in np.broadcast_arrays(r, r_u, r_uu))
+    r, r_u, r_uu = np.broadcast_arrays(r, r_u, r_uu)
+    return (
+        np.asarray(r, dtype=np.float64),
+        np.asarray(r_u, dtype=np.float64),
+        np.asarray(r_uu, dtype=np.float64),
+    )
 
 
 def shape_terms(
@@ -89,7 +97,7 @@ def contact_frame(u: ArrayLike, r: ArrayLike, r_u: ArrayLike) -> FloatArray:
 
 
 def vector_fields(
-    states: FloatArray, surface: Any, sphere_radius: float, *, printed: bool = False
+    states: FloatArray, surface: SurfaceLike, sphere_radius: float, *, printed: bool = False
 ) -> FloatArray:
     """Input vector fields ``[g1, g2, g3]`` (corrected Eq. 12) as columns, shape (..., 5, 3).
 
@@ -121,7 +129,7 @@ def vector_fields(
     return fields
 
 
-def slip_fields(states: FloatArray, surface: Any, sphere_radius: float) -> FloatArray:
+def slip_fields(states: FloatArray, surface: SurfaceLike, sphere_radius: float) -> FloatArray:
     """Slip vector fields ``[h_x, h_y]`` (corrected Eq. 11) as columns, shape (..., 5, 2).
 
     ``x_dot`` gains ``h_x v_x + h_y v_y``. The printed Eq. 11 lacks the factor ``1/cos u_s`` in

@@ -12,7 +12,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rolling_env import checks
 from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.surfaces import HasVRange
 
 FloatArray = NDArray[np.float64]
 
@@ -99,10 +101,9 @@ def validate_v_range(v: FloatArray, surface: Any) -> None:
 
     Surfaces without a ``v_range`` attribute are taken as valid for all ``v``.
     """
-    v_range = getattr(surface, "v_range", None)
-    if v_range is None:
+    if not isinstance(surface, HasVRange):
         return
-    v_min, v_max = v_range
+    v_min, v_max = surface.v_range
     outside = (v < v_min) | (v > v_max)
     if np.any(outside):
         bad = float(np.asarray(v)[outside].flat[0])
@@ -111,35 +112,25 @@ def validate_v_range(v: FloatArray, surface: Any) -> None:
         )
 
 
+def positive_number(value: Any, name: str, requirement: str) -> float:
+    """``value`` as a finite float > 0, or :class:`KinematicsError` (``name must be
+    requirement, got value``)."""
+    return checks.positive_number(value, name, requirement, KinematicsError)
+
+
 def validate_sphere_radius(sphere_radius: Any) -> float:
     """Return ``sphere_radius`` as a positive finite float (metres).
 
     :raises KinematicsError: not a real number, not finite, or <= 0.
     """
-    try:
-        value = float(sphere_radius)
-    except (TypeError, ValueError) as exc:
-        raise KinematicsError(
-            f"sphere_radius must be a positive length in metres, got {sphere_radius!r}"
-        ) from exc
-    if not (np.isfinite(value) and value > 0.0):
-        raise KinematicsError(
-            f"sphere_radius must be a positive length in metres, got {sphere_radius!r}"
-        )
-    return value
+    return positive_number(sphere_radius, "sphere_radius", "a positive length in metres")
 
 
 def validate_timestep(dt: Any, substeps: Any = 1) -> tuple[float, int]:
     """Return ``(dt, substeps)`` checked: ``dt`` finite and > 0 (s), ``substeps`` an int >= 1."""
-    try:
-        dt_value = float(dt)
-    except (TypeError, ValueError) as exc:
-        raise KinematicsError(f"dt must be a positive time in seconds, got {dt!r}") from exc
-    if not (np.isfinite(dt_value) and dt_value > 0.0):
-        raise KinematicsError(f"dt must be a positive time in seconds, got {dt!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise KinematicsError(f"substeps must be an integer >= 1, got {substeps!r}")
-    return dt_value, int(substeps)
+    dt_value = positive_number(dt, "dt", "a positive time in seconds")
+    steps = checks.integer(substeps, "substeps", "an integer >= 1", KinematicsError, low=1)
+    return dt_value, steps
 
 
 def validate_surface(surface: Any) -> float:
@@ -151,14 +142,7 @@ def validate_surface(surface: Any) -> float:
         raise KinematicsError(
             f"surface must provide radius(u, v, du=0) (e.g. a FourierSurface), got {surface!r}"
         )
-    alpha = getattr(surface, "alpha", None)
-    try:
-        alpha_value = float(alpha)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise KinematicsError(f"surface.alpha must be a positive length, got {alpha!r}") from exc
-    if not (np.isfinite(alpha_value) and alpha_value > 0.0):
-        raise KinematicsError(f"surface.alpha must be a positive length, got {alpha!r}")
-    return alpha_value
+    return positive_number(getattr(surface, "alpha", None), "surface.alpha", "a positive length")
 
 
 def raise_if_singular(

@@ -155,26 +155,6 @@ def test_observations_are_fresh_and_disjoint(prism: FourierSurface) -> None:
     np.testing.assert_array_equal(first["observation"], kept["observation"])
 
 
-def test_a_step_that_raises_after_the_reward_leaves_no_stale_observation(
-    prism: FourierSurface, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The observation built for the reward belongs to one update only."""
-    env, fresh = RollingContactGoalEnv(object=prism), RollingContactGoalEnv(object=prism)
-    env.reset(seed=0)
-
-    def fail(success: bool) -> bool:
-        raise RuntimeError("between the reward and the observation")
-
-    monkeypatch.setattr(env, "_terminate_on_success", fail)
-    with pytest.raises(RuntimeError):
-        env.step(np.ones(3, np.float32))
-    monkeypatch.undo()
-    obs, _ = env.reset(seed=5)
-    expected, _ = fresh.reset(seed=5)
-    for key in obs:
-        np.testing.assert_array_equal(obs[key], expected[key])
-
-
 def test_pickled_env_steps_like_the_original(prism: FourierSurface) -> None:
     env = RollingContactGoalEnv(object=prism, task="contacts", reward_type="sparse")
     env.reset(seed=0)

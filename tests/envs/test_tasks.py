@@ -31,7 +31,6 @@ def test_cylinder_distance_is_the_unrolled_plane_distance() -> None:
     du = 2 * math.pi - 6.0
     expected = math.hypot(radius * du, alpha * 1.5)
     assert metric.distance(u1, v1, u2, v2) == pytest.approx(expected, rel=1e-9)
-    assert metric.distance_scalar(u1, v1, u2, v2) == pytest.approx(expected, rel=1e-9)
 
 
 def test_prism_distance_matches_numerical_arc_length(prism: FourierSurface) -> None:
@@ -74,14 +73,16 @@ def test_scalar_encoded_and_batched_paths_agree(task: str, taper: FourierSurface
     assert enc_a.shape == (200, goals.goal_dim)
     assert np.all(np.abs(enc_a) <= 1.0)
     total, d_obj, d_sph, spin = goals.distances(enc_a, enc_b)
-    for i in range(0, 200, 17):
-        n_a = tuple(sphere_point(a[i, 2], a[i, 3]).tolist())
-        n_b = tuple(sphere_point(b[i, 2], b[i, 3]).tolist())
-        scalar = goals.distances_scalar(
-            a[i, 0], a[i, 1], n_a, a[i, 4], (b[i, 0], b[i, 1], n_b, b[i, 4])
-        )
-        np.testing.assert_allclose(scalar, (total[i], d_obj[i], d_sph[i], spin[i]), atol=1e-12)
-        assert goals.success_scalar(*scalar[1:]) == bool(goals.success(d_obj[i], d_sph[i], spin[i]))
+    # the terms, each from its definition on the states
+    metric = goals.metric
+    np.testing.assert_allclose(
+        d_obj, metric.distance(a[:, 0], a[:, 1], b[:, 0], b[:, 1]), atol=1e-12
+    )
+    if goals.task.uses_sphere:
+        n_a, n_b = sphere_point(a[:, 2], a[:, 3]), sphere_point(b[:, 2], b[:, 3])
+        angle = np.arccos(np.clip(np.sum(n_a * n_b, axis=1), -1, 1))
+        np.testing.assert_allclose(d_sph, 0.01 * angle, atol=1e-9)
+    np.testing.assert_allclose(total, d_obj + d_sph + 0.01 * spin, rtol=1e-12)
     if not goals.task.uses_sphere:
         assert np.all(d_sph == 0)
     if not goals.task.uses_spin:

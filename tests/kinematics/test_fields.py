@@ -46,14 +46,14 @@ def test_compiled_and_numpy_backends_agree(case: Case) -> None:
     omega, slip = rng.normal(size=(200, 3)), 0.01 * rng.normal(size=(200, 2))
     surface, r_s = case.surface, case.sphere_radius
     for s in (None, slip):
-        fast = kin.state_derivative(states, omega, surface, r_s, s, backend="numba")
+        fast = kin.state_derivative(states, omega, surface, r_s, s, backend="compiled")
         slow = kin.state_derivative(states, omega, surface, r_s, s, backend="numpy")
         np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
-        fast = kin.rk4_step(states, omega, surface, r_s, 0.02, 3, s, backend="numba")
+        fast = kin.rk4_step(states, omega, surface, r_s, 0.02, 3, s, backend="compiled")
         slow = kin.rk4_step(states, omega, surface, r_s, 0.02, 3, s, backend="numpy")
         np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
         poses = kin.states_to_poses(states)
-        fast = kin.rk4_step_pose(poses, omega, surface, r_s, 0.02, 3, s, backend="numba")
+        fast = kin.rk4_step_pose(poses, omega, surface, r_s, 0.02, 3, s, backend="compiled")
         slow = kin.rk4_step_pose(poses, omega, surface, r_s, 0.02, 3, s, backend="numpy")
         np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
 
@@ -75,7 +75,7 @@ def test_compiled_path_reads_multi_interval_tables(uniform: bool) -> None:
     states[:3, 1] = breaks[[0, 7, -1]]  # exactly on break points
     omega = rng.normal(size=(500, 3))
     kwargs = {"check_range": False}
-    fast = kin.state_derivative(states, omega, surface, 0.01, backend="numba", **kwargs)
+    fast = kin.state_derivative(states, omega, surface, 0.01, backend="compiled", **kwargs)
     slow = kin.state_derivative(states, omega, surface, 0.01, backend="numpy", **kwargs)
     np.testing.assert_allclose(fast, slow, rtol=1e-11, atol=1e-11)
 
@@ -121,7 +121,10 @@ def test_generic_surface_with_only_radius_method() -> None:
     assert stepped.shape == (2, 3, 5) and np.all(np.isfinite(stepped))
 
 
-def test_fourier_surface_subclass_overriding_radius_takes_numpy_path() -> None:
+def test_fourier_surface_subclass_opting_out_of_tables_takes_numpy_path() -> None:
+    """The compiled path is a declared capability (coefficient_tables), not method sniffing."""
+    from rolling_env.kinematics.compiled_surface import surface_data
+
     class Scaled(FourierSurface):
         def radius_derivatives(self, u, v):
             return tuple(2.0 * x for x in super().radius_derivatives(u, v))
@@ -129,8 +132,12 @@ def test_fourier_surface_subclass_overriding_radius_takes_numpy_path() -> None:
         def radius(self, u, v, du=0, dv=0):
             return 2.0 * super().radius(u, v, du, dv)
 
+        def coefficient_tables(self):
+            return None  # the tables would not describe the doubled radius
+
     base = CONVEX.surface
     scaled = Scaled(base.breaks, 2.0 * base.coefficients, base.alpha)
+    assert not surface_data(scaled).has_tables and surface_data(base).has_tables
     doubled = FourierSurface(base.breaks, 4.0 * base.coefficients, base.alpha)
     state, omega = np.array([0.3, 1.0, 0.2, 0.1, 0.4]), np.array([0.1, 0.5, 0.2])
     np.testing.assert_allclose(

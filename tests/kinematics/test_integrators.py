@@ -218,43 +218,27 @@ def test_tracked_pose_rk4_isolates_the_singular_row(backend: str) -> None:
     assert np.all(np.isfinite(out)) and np.all(np.isfinite(terms))
 
 
-def test_split_radius_evaluation_matches_the_fused_one() -> None:
-    """section_coefficients + fourier_radius == radius_terms_sincos (in and beyond the range)."""
-    from rolling_env.kinematics import _kernels
-
-    tables = _kernels.fourier_tables(PEANUT.surface)
-    assert tables is not None
-    breaks, table = tables
-    rng = np.random.default_rng(0)
-    coef = np.empty(table.shape[2])
-    for u, v in zip(rng.uniform(-4, 4, 200), rng.uniform(breaks[0] - 0.3, breaks[-1] + 0.3, 200)):
-        _kernels.section_coefficients(v, breaks, table, coef)
-        split = _kernels.fourier_radius(np.sin(u), np.cos(u), coef)
-        fused = _kernels.radius_terms_sincos(np.sin(u), np.cos(u), v, breaks, table)
-        np.testing.assert_allclose(split, fused, rtol=1e-13, atol=1e-16)
-        reference = kin.radius_terms(PEANUT.surface, u, v)
-        np.testing.assert_allclose(split, reference, rtol=1e-10, atol=1e-15)
-
-
 def test_stage_sine_and_cosine_are_accurate_to_an_ulp() -> None:
     """The pose RK4's stage trig (series for small increments, libm beyond)."""
-    from rolling_env.kinematics import _kernels
+    from rolling_env.kinematics import paper_rk4
 
     for d in np.concatenate([np.linspace(-0.7, 0.7, 20001), [0.0, 1e-300, 3.0, -40.0]]):
-        sin_d, cos_d = _kernels._sincos_small(d)
+        sin_d, cos_d = paper_rk4._sincos_small(d)
         assert abs(sin_d - np.sin(d)) <= 2.3e-16 * abs(np.sin(d)) + 1e-300
         assert abs(cos_d - np.cos(d)) <= 1.2e-16
 
 
 def test_wrap_angle_keeps_non_finite_values_non_finite() -> None:
-    from rolling_env.kinematics import _kernels
+    from rolling_env.kinematics import paper_rk4
 
     for u in (0.1, np.pi, -np.pi, 3.2, -3.2, 7.0 * np.pi + 0.25, -1e6):
-        w = _kernels._wrap_angle(u)
+        w = paper_rk4._wrap_angle(u)
         assert -np.pi <= w < np.pi
         assert np.sin(w) == pytest.approx(np.sin(u), abs=1e-9)
         assert np.cos(w) == pytest.approx(np.cos(u), abs=1e-9)
-    assert np.isnan(_kernels._wrap_angle(np.nan)) and not np.isfinite(_kernels._wrap_angle(np.inf))
+    assert np.isnan(paper_rk4._wrap_angle(np.nan)) and not np.isfinite(
+        paper_rk4._wrap_angle(np.inf)
+    )
 
 
 def test_prepared_pose_rk4_validates_its_configuration() -> None:
@@ -262,3 +246,34 @@ def test_prepared_pose_rk4_validates_its_configuration() -> None:
         kin.PoseRK4(PEANUT.surface, -1.0, 0.01)
     with pytest.raises(kin.KinematicsError, match="backend"):
         kin.PoseRK4(PEANUT.surface, 0.01, 0.01, backend="cuda")
+
+
+def test_the_model_argument_reaches_every_integrator() -> None:
+    """The right-hand side is one replaceable part: a model passed by value is used by the
+    checked steps, the pose stepper and the adaptive solver."""
+    frozen = kin.RollingModel(
+        "frozen", "no motion (test)", numpy_rhs=lambda x, w, v, s, r, pose: np.zeros_like(x)
+    )
+    surface = CONVEX.surface
+    state = np.array([0.3, 1.0, 0.2, 0.1, 0.4])
+    assert kin.get_model("paper") is kin.MODELS["paper"]
+    moved = kin.rk4_step(state, OMEGA, surface, 0.01, 0.05)
+    np.testing.assert_array_equal(
+        kin.rk4_step(state, OMEGA, surface, 0.01, 0.05, model=frozen), state
+    )
+    assert not np.allclose(moved, state)
+    np.testing.assert_array_equal(
+        kin.state_derivative(state, OMEGA, surface, 0.01, model=frozen), np.zeros(5)
+    )
+    stepper = kin.PoseRK4(surface, 0.01, 0.05, model=frozen)
+    assert not stepper.compiled  # no compiled kernels: the numpy path
+    pose = kin.states_to_poses(state)
+    out = np.empty(6)
+    assert stepper.step_one(pose, OMEGA, np.zeros(2), out)
+    np.testing.assert_allclose(out, pose, atol=1e-15)
+    run = kin.integrate_adaptive(state, surface, 0.01, 0.1, OMEGA, model=frozen)
+    np.testing.assert_allclose(run.states[-1], state, atol=1e-15)
+    with pytest.raises(kin.KinematicsError, match="model must be one of"):
+        kin.rk4_step(state, OMEGA, surface, 0.01, 0.05, model="exact-but-missing")
+    with pytest.raises(kin.KinematicsError, match="no compiled kernels"):
+        kin.PoseRK4(surface, 0.01, 0.05, backend="compiled", model=frozen)

@@ -114,8 +114,8 @@ def test_bad_surface_backend_and_out() -> None:
     with pytest.raises(KinematicsError, match="backend must be one of"):
         kin.rk4_step(STATE, OMEGA, SURFACE, 0.01, 0.01, backend="cuda")
     wrapped = type("Wrapped", (), {"alpha": 0.05, "radius": SURFACE.radius})()
-    with pytest.raises(KinematicsError, match="backend='numba' needs"):
-        kin.rk4_step(STATE, OMEGA, wrapped, 0.01, 0.01, backend="numba")
+    with pytest.raises(KinematicsError, match="backend='compiled' needs"):
+        kin.rk4_step(STATE, OMEGA, wrapped, 0.01, 0.01, backend="compiled")
     for out in (np.empty(4), np.empty(5, dtype=np.float32), [0.0] * 5):
         with pytest.raises(KinematicsError, match="out must be a C-contiguous float64 array"):
             kin.rk4_step(STATE, OMEGA, SURFACE, 0.01, 0.01, out=out)

@@ -1,0 +1,177 @@
+"""The environment arguments, defined once: defaults, units, ranges and meanings.
+
+:class:`EnvArguments` is the single definition. Its field metadata drives
+
+- validation (:meth:`EnvArguments.validated`: every error names the argument and its range),
+- the ``## Arguments`` table of the env docstrings and of docs/environments.md
+  (:func:`arguments_table`; tests/envs/test_arguments.py checks both match it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from rolling_env import checks
+from rolling_env.errors import EnvConfigurationError
+
+REWARD_TYPES = ("dense", "sparse")
+RENDER_MODES = ("human", "rgb_array")
+
+
+def _meta(unit: str, allowed: str, meaning: str, check: str) -> dict[str, str]:
+    """Field metadata: documentation and the name of the argument's check."""
+    return {"unit": unit, "allowed": allowed, "meaning": meaning, "check": check}
+
+
+@dataclass(frozen=True)
+class EnvArguments:
+    """Keyword arguments of every rolling-contact env (single, goal, batched)."""
+
+    object: Any = field(
+        default="carrot",
+        metadata=_meta(
+            "-", "name, file, surface", "built-in name, scan file or FourierSurface", "object"
+        ),
+    )
+    sphere_radius: float = field(
+        default=0.01, metadata=_meta("m", "> 0", "R_s, the rolling sphere's radius", "positive")
+    )
+    slip: bool = field(
+        default=False, metadata=_meta("-", "bool", "add the slip velocities (v_x, v_y)", "bool")
+    )
+    task: Any = field(
+        default="contacts",
+        metadata=_meta("-", "object, contacts, full", "what the goal constrains", "task"),
+    )
+    reward_type: str = field(
+        default="dense", metadata=_meta("-", "dense, sparse", "reward shape", "reward_type")
+    )
+    goal_tolerance: float = field(
+        default=0.01, metadata=_meta("m", "> 0", "success threshold per distance term", "positive")
+    )
+    control_dt: float = field(
+        default=0.05, metadata=_meta("s", "> 0", "simulated time per step", "positive")
+    )
+    substeps: int = field(
+        default=1, metadata=_meta("-", "1..1000", "RK4 steps per control step", "substeps")
+    )
+    max_angular_speed: float = field(
+        default=5.0, metadata=_meta("rad/s", "> 0", "angular velocity of action 1.0", "positive")
+    )
+    max_slip_speed: float = field(
+        default=0.05, metadata=_meta("m/s", "> 0", "slip velocity of action 1.0", "positive")
+    )
+    action_cost: float = field(
+        default=0.0,
+        metadata=_meta("reward", ">= 0", "dense-reward weight of mean(a**2)", "non_negative"),
+    )
+    off_surface_penalty: float = field(
+        default=200.0,
+        metadata=_meta("reward", ">= 0", "subtracted when the episode fails", "non_negative"),
+    )
+    v_margin: float = field(
+        default=0.1,
+        metadata=_meta("-", "[0, 0.5)", "v-range fraction kept free at each end", "fraction"),
+    )
+    max_goal_distance: float | None = field(
+        default=None,
+        metadata=_meta(
+            "m", "None, > goal_tolerance", "goals this close to the start", "max_goal_distance"
+        ),
+    )
+    terminate_on_success: bool = field(
+        default=False, metadata=_meta("-", "bool", "end at the goal (Box only)", "bool")
+    )
+    render_mode: str | None = field(
+        default=None,
+        metadata=_meta("-", "None, rgb_array, human", "Gymnasium render mode", "render_mode"),
+    )
+    model: str = field(default="paper", metadata=_meta("-", "paper", "rolling model", "model"))
+    backend: str = field(
+        default="auto", metadata=_meta("-", "auto, compiled, numpy", "kinematics path", "backend")
+    )
+
+    def validated(self) -> EnvArguments:
+        """A copy with every value checked and normalised (floats, ints, bools)."""
+        values = {f.name: _check(f, getattr(self, f.name)) for f in dataclasses.fields(self)}
+        mgd = values["max_goal_distance"]
+        if mgd is not None and mgd <= values["goal_tolerance"]:
+            raise EnvConfigurationError(
+                f"max_goal_distance must be > goal_tolerance = {values['goal_tolerance']!r} "
+                f"(metres; a goal that close counts as reached at reset), got {mgd!r}"
+            )
+        return EnvArguments(**values)
+
+
+def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
+    """Check one argument by the ``check`` of its field metadata."""
+    name, meta = spec.name, spec.metadata
+    kind = meta["check"]
+    err = EnvConfigurationError
+    if kind == "positive":
+        return checks.positive_number(value, name, f"a finite number > 0 ({meta['unit']})", err)
+    if kind == "non_negative":
+        requirement = f"a finite number >= 0 ({meta['unit']} units)"
+        return checks.finite_number(value, name, requirement, err, low=0.0)
+    if kind == "fraction":
+        return checks.finite_number(
+            value, name, "a fraction in [0, 0.5)", err, low=0.0, high=0.5, high_inclusive=False
+        )
+    if kind == "substeps":
+        return checks.integer(value, name, "an integer in [1, 1000]", err, low=1, high=1000)
+    if kind == "bool":
+        return checks.boolean(value, name, err)
+    if kind == "max_goal_distance":
+        if value is None:
+            return None
+        return checks.positive_number(value, name, "None or a finite number > 0 (metres)", err)
+    if kind == "reward_type":
+        if value not in REWARD_TYPES:
+            raise err(f"reward_type must be one of {list(REWARD_TYPES)}, got {checks.plain(value)}")
+        return value
+    if kind == "render_mode":
+        if value is not None and value not in RENDER_MODES:
+            raise err(
+                f"render_mode must be None or one of {list(RENDER_MODES)}, got "
+                f"{checks.plain(value)}"
+            )
+        return value
+    if kind == "task":
+        from rolling_env.envs.tasks import get_task
+
+        return get_task(value)
+    if kind == "model":
+        from rolling_env.errors import KinematicsError
+        from rolling_env.kinematics.models import get_model
+
+        try:
+            return get_model(value).name
+        except KinematicsError as exc:
+            raise err(str(exc)) from None
+    if kind == "backend":
+        from rolling_env.kinematics.compiled_surface import BACKENDS
+
+        if value not in BACKENDS:
+            raise err(f"backend must be one of {list(BACKENDS)}, got {checks.plain(value)}")
+        return value
+    return value  # "object": resolved by config.resolve_object
+
+
+def arguments_table() -> str:
+    """The Markdown ``Arguments`` table (argument, default, unit, allowed, meaning)."""
+    lines = [
+        "| Argument | Default | Unit | Allowed | Meaning |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for spec in dataclasses.fields(EnvArguments):
+        meta = spec.metadata
+        default = repr(spec.default)
+        lines.append(
+            f"| {spec.name} | {default} | {meta['unit']} | {meta['allowed']} | {meta['meaning']} |"
+        )
+    return "\n".join(lines)
+
+
+ARGUMENT_NAMES = tuple(f.name for f in dataclasses.fields(EnvArguments))

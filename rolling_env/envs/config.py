@@ -1,0 +1,186 @@
+"""The validated configuration of a rolling-contact env (no Gymnasium here).
+
+:func:`make_config` checks the keyword arguments (:class:`~.arguments.EnvArguments`, one
+definition), resolves the object to a surface (memoised per file / built-in name) and
+derives what the engine needs: the surface metric, the goal space and the kernel constants.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.catalog import BUILTIN_OBJECTS
+from rolling_env.envs import kernels
+from rolling_env.envs.arguments import EnvArguments
+from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task
+from rolling_env.errors import EnvConfigurationError
+from rolling_env.surfaces import FourierSurface
+
+FloatArray = NDArray[np.float64]
+
+# Starts and goals are sampled where the sphere chart is far from its poles ...
+SAMPLE_MAX_ABS_U_S = 1.2
+# ... and where D / S1^(3/2) = 1 + R_s k_nu is at least this (D = 0 is singular).
+SINGULARITY_MARGIN = 0.25
+# The episode ends (flag "singular") below this margin, long before D = 0.
+SINGULARITY_STOP = 0.02
+
+# In-process memo of resolved surfaces (the geometry layer's disk cache already makes a
+# load cheap; this also shares one surface, and its distance table, between envs).
+_SURFACES: dict[tuple[Any, ...], FourierSurface] = {}
+_METRICS: weakref.WeakKeyDictionary[FourierSurface, ObjectMetric] = weakref.WeakKeyDictionary()
+
+
+def _memo_key(obj: str | os.PathLike[str]) -> tuple[Any, ...] | None:
+    path = os.fspath(obj)
+    if os.path.isfile(path):
+        stat = os.stat(path)
+        return ("file", os.path.abspath(path), stat.st_mtime_ns, stat.st_size)
+    if isinstance(obj, str) and obj.lower() in BUILTIN_OBJECTS:
+        return ("builtin", obj.lower())
+    return None
+
+
+def resolve_object(obj: Any) -> tuple[FourierSurface, str]:
+    """Turn the ``object`` argument into a surface and a display name.
+
+    :param obj: a :class:`FourierSurface` (used as is), a built-in name or a file path
+        (fitted through :func:`rolling_env.geometry.resolve_surface` and its disk cache).
+    """
+    if isinstance(obj, FourierSurface):
+        return obj, getattr(obj, "name", None) or type(obj).__name__
+    if isinstance(obj, (str, os.PathLike)):
+        from rolling_env.geometry import resolve_surface
+
+        key = _memo_key(obj)
+        surface = _SURFACES.get(key) if key is not None else None
+        if surface is None:
+            surface = resolve_surface(obj)
+            if key is not None:
+                _SURFACES[key] = surface
+        return surface, os.path.basename(os.fspath(obj))
+    raise EnvConfigurationError(
+        "object must be a built-in name ('carrot', 'banana', 'egg'), a point-cloud/mesh file "
+        f"path or a FourierSurface, got {obj!r}"
+    )
+
+
+@dataclass(frozen=True)
+class RollingContactConfig:
+    """Validated arguments of a rolling-contact environment and what follows from them."""
+
+    arguments: EnvArguments
+    surface: FourierSurface
+    object_name: str
+    metric: ObjectMetric
+    goals: GoalSpace
+
+    def __getattr__(self, name: str) -> Any:
+        # the arguments read as attributes of the config (config.sphere_radius, ...)
+        if name != "arguments" and name in EnvArguments.__dataclass_fields__:
+            return getattr(self.arguments, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def task(self) -> Task:
+        """The task (a :class:`Task`)."""
+        task: Task = self.arguments.task
+        return task
+
+    @property
+    def action_dim(self) -> int:
+        """3 without slip, 5 with slip."""
+        return 5 if self.arguments.slip else 3
+
+    @property
+    def v_range(self) -> tuple[float, float]:
+        """Valid v-range of the surface (radians)."""
+        return self.surface.v_range
+
+    @property
+    def distance_scale(self) -> float:
+        """Largest task distance on this object (metres): dense rewards are divided by it."""
+        return self.goals.max_distance
+
+    @property
+    def feature_constant(self) -> float:
+        """Feature 11, ``R_s / (R_s + alpha)``."""
+        rs: float = self.arguments.sphere_radius
+        return rs / (rs + self.surface.alpha)
+
+    @functools.cached_property
+    def kernel_consts(self) -> FloatArray:
+        """Constants of the compiled kernels (:func:`make_consts`, Box variant)."""
+        return make_consts(self)
+
+
+def make_consts(
+    config: RollingContactConfig,
+    *,
+    goal_reward: bool = False,
+    terminate_on_success: bool = False,
+    max_episode_steps: int | None = None,
+    clamp_terms: bool = True,
+) -> FloatArray:
+    """The ``consts`` array of :mod:`rolling_env.envs.kernels` for a config.
+
+    :param goal_reward: the step reward is the goal variant's (compute_reward of the float32
+        observation).
+    :param terminate_on_success: the episode ends at the goal (Box variant).
+    :param max_episode_steps: truncation length, None for none (the single envs: the
+        ``TimeLimit`` wrapper truncates).
+    :param clamp_terms: :func:`kernels.observe` evaluates the coefficient tables for rows
+        outside the v-range (False: the caller passes clamped terms).
+    """
+    args = config.arguments
+    metric = config.metric
+    consts = np.zeros(kernels.N_CONSTS)
+    consts[kernels.C_RS] = args.sphere_radius
+    consts[kernels.C_V_MIN], consts[kernels.C_V_MAX] = metric.v_min, metric.v_max
+    consts[kernels.C_H_V], consts[kernels.C_N_V] = metric.h_v, metric.n_v
+    consts[kernels.C_H_U], consts[kernels.C_N_U] = metric.h_u, metric.n_u
+    consts[kernels.C_ALPHA] = metric.alpha
+    slots = config.task.slots
+    consts[kernels.C_SLOT_OBJECT], consts[kernels.C_SLOT_SPHERE] = slots[0], slots[1]
+    consts[kernels.C_SLOT_SPIN] = slots[2]
+    consts[kernels.C_FEATURE_11] = config.feature_constant
+    consts[kernels.C_TOLERANCE] = args.goal_tolerance
+    consts[kernels.C_STOP] = SINGULARITY_STOP
+    consts[kernels.C_GOAL_REWARD] = float(goal_reward)
+    consts[kernels.C_DENSE] = float(args.reward_type == "dense")
+    consts[kernels.C_SCALE] = config.distance_scale
+    consts[kernels.C_PENALTY] = args.off_surface_penalty
+    consts[kernels.C_ACTION_COST] = args.action_cost
+    consts[kernels.C_TERMINATE_ON_SUCCESS] = float(terminate_on_success)
+    consts[kernels.C_MAX_STEPS] = 0.0 if max_episode_steps is None else float(max_episode_steps)
+    consts[kernels.C_CLAMP_TERMS] = float(clamp_terms)
+    consts[kernels.C_W_SCALE] = args.max_angular_speed
+    consts[kernels.C_V_SCALE] = args.max_slip_speed
+    consts[kernels.C_SLIP] = float(args.slip)
+    return consts
+
+
+def make_config(**kwargs: Any) -> RollingContactConfig:
+    """Validate environment arguments (:class:`EnvArguments`); errors name the argument."""
+    unknown = sorted(set(kwargs) - set(EnvArguments.__dataclass_fields__))
+    if unknown:
+        raise EnvConfigurationError(
+            f"unknown argument(s) {unknown}; allowed: {sorted(EnvArguments.__dataclass_fields__)}"
+        )
+    arguments = EnvArguments(**kwargs).validated()
+    surface, name = resolve_object(arguments.object)
+    metric = _METRICS.get(surface)
+    if metric is None:  # tabulated once per surface object, shared by its envs
+        metric = ObjectMetric(surface)
+        _METRICS[surface] = metric
+    goals = GoalSpace(arguments.task, metric, arguments.sphere_radius, arguments.goal_tolerance)
+    return RollingContactConfig(
+        arguments=arguments, surface=surface, object_name=name, metric=metric, goals=goals
+    )

@@ -1,0 +1,568 @@
+"""The rolling-contact engine: B episodes in arrays, stepped by compiled kernels.
+
+:class:`RollingContactEngine` is the one implementation of an environment step under every
+env of the package (the single Box and goal envs are B = 1 clients, the Gymnasium
+``VectorEnv`` and the SB3 ``VecEnv`` are thin adapters). It owns
+
+- reset sampling (ahead-sampled pools for batches; one episode at a time from a given
+  generator, as a single env or a row with its own seed does) and reset options;
+- the step: action checks and scaling (:func:`.kernels.prepare_actions`), the kinematics'
+  tracked pose RK4 (:class:`~rolling_env.kinematics.PoseRK4`, model and backend from the
+  arguments), then one compiled pass (:func:`.kernels.observe`) for observation,
+  distances, reward, termination and truncation;
+- the info schema (:data:`INFO_FIELDS`), the observations (Box or Dict layout) and
+  ``compute_reward`` (the goal variant's reward, the same compiled code as the step's);
+- autoreset, in both Gymnasium 1.x conventions (``NEXT_STEP``, ``SAME_STEP``) or none.
+
+Row ``i`` reset from a generator seeded with ``s`` is exactly the single env's
+``reset(seed=s)``, and stepping it with the same actions gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from numpy.typing import ArrayLike, NDArray
+
+from rolling_env.envs import kernels
+from rolling_env.envs.config import RollingContactConfig, make_consts
+from rolling_env.envs.kernels import N_FEATURES
+from rolling_env.envs.sampling import sample_configurations, sample_goals, validate_configuration
+from rolling_env.envs.tasks import sphere_point
+from rolling_env.errors import EnvConfigurationError
+from rolling_env.kinematics import N_TERMS, PoseRK4, states_to_poses
+from rolling_env.kinematics.compiled_surface import surface_tables
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+Rows = NDArray[np.intp]
+TWO_PI = 2.0 * math.pi
+SAMPLE_CHUNK = 1024
+"""Episodes (start + goal) sampled ahead at a time by batched engines."""
+RESET_OPTION_KEYS = ("initial_state", "goal")
+INFO_FIELDS: tuple[tuple[str, int, type], ...] = (
+    ("is_success", kernels.X_SUCCESS, np.bool_),
+    ("distance", kernels.X_DISTANCE, np.float64),
+    ("distance_object", kernels.X_D_OBJ, np.float64),
+    ("distance_sphere", kernels.X_D_SPH, np.float64),
+    ("spin_error", kernels.X_SPIN, np.float64),
+    ("singular", kernels.X_SINGULAR, np.bool_),
+    ("left_surface", kernels.X_LEFT, np.bool_),
+    ("action_cost", kernels.X_COST, np.float64),
+)
+"""The info schema: key, kernel column, dtype (metres for distances, radians for the spin
+error); every info also has ``state``, the chart state ``[u_g, v_g, u_s, v_s, psi]``."""
+INFO_KEYS = tuple(key for key, _, _ in INFO_FIELDS)
+
+
+def observation_space(config: RollingContactConfig, goal_conditioned: bool) -> spaces.Space[Any]:
+    """The single-env observation space: Box (14 + g,) or the HER Dict layout."""
+    g = config.task.goal_dim
+    if goal_conditioned:
+        goal_box = spaces.Box(-1.0, 1.0, (g,), np.float32)
+        return spaces.Dict(
+            {
+                "observation": spaces.Box(-1.0, 1.0, (N_FEATURES,), np.float32),
+                "achieved_goal": goal_box,
+                "desired_goal": goal_box,
+            }
+        )
+    return spaces.Box(-1.0, 1.0, (N_FEATURES + g + 2,), np.float32)
+
+
+def coerce_actions(action: Any, shape: tuple[int, ...], name: str = "action") -> NDArray[Any]:
+    """``action`` as a real array of ``shape``, or :class:`EnvConfigurationError`.
+
+    Non-finite values are reported by the engine's action kernel (which also clips).
+    """
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiu":
+        raise EnvConfigurationError(
+            f"{name} must be a real (float or int) array of shape {shape} in [-1, 1], got "
+            f"dtype {array.dtype} ({action!r})"
+        )
+    if array.shape != shape:
+        raise EnvConfigurationError(
+            f"{name} must have shape {shape} (values in [-1, 1]), got shape {array.shape}"
+        )
+    return array
+
+
+def _info_values(info: Any, key: str, shape: tuple[int, ...]) -> FloatArray:
+    """``info[key]`` as a float array of ``shape``: ``info`` None, one dict (scalars or
+    arrays), or a sequence/array of dicts (as SB3's HerReplayBuffer passes)."""
+    if info is None:
+        return np.zeros(shape)
+    if isinstance(info, dict):
+        return np.broadcast_to(np.asarray(info.get(key, 0.0), dtype=np.float64), shape)
+    items = np.asarray(info, dtype=object)
+    values = np.array(
+        [float(item.get(key, 0.0)) if isinstance(item, dict) else 0.0 for item in items.ravel()]
+    ).reshape(items.shape)
+    return np.broadcast_to(values, shape)
+
+
+def failed_flags(achieved_goal: Any, desired_goal: Any, info: Any) -> BoolArray:
+    """``compute_terminated``: where ``info`` flags leaving the surface or the singularity."""
+    shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+    flags: BoolArray = (_info_values(info, "left_surface", shape) > 0) | (
+        _info_values(info, "singular", shape) > 0
+    )
+    return flags
+
+
+class RollingContactEngine:
+    """``num_envs`` rolling-contact episodes stepped together.
+
+    :param config: the validated configuration (:func:`~.config.make_config`).
+    :param num_envs: batch size B (>= 1).
+    :param goal_conditioned: Dict observations and the goal variant's reward.
+    :param autoreset_mode: ``AutoresetMode.NEXT_STEP``, ``SAME_STEP`` or None (the caller
+        resets, as a single env's user does).
+    :param max_episode_steps: truncation length, or None (no truncation: a single env's
+        ``TimeLimit`` wrapper does it).
+    :param terminate_on_success: Box variant only: the episode ends at the goal.
+    :param seed: seed of the ahead-sampled episode pool.
+    """
+
+    def __init__(
+        self,
+        config: RollingContactConfig,
+        num_envs: int = 1,
+        *,
+        goal_conditioned: bool = False,
+        autoreset_mode: AutoresetMode | None = None,
+        max_episode_steps: int | None = None,
+        terminate_on_success: bool = False,
+        seed: int | None = None,
+    ) -> None:
+        if goal_conditioned and terminate_on_success:
+            raise EnvConfigurationError(
+                "terminate_on_success applies to the Box variant only (goal-conditioned "
+                "episodes never end on success, the HER convention)"
+            )
+        if autoreset_mode not in (None, AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise EnvConfigurationError(
+                "autoreset_mode must be AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or "
+                f"None, got {autoreset_mode!r}"
+            )
+        self.config = cfg = config
+        self.num_envs = n = int(num_envs)
+        self.goal_conditioned = bool(goal_conditioned)
+        self.autoreset_mode = autoreset_mode
+        self._max_episode_steps = max_episode_steps
+        self._terminate_on_success = bool(terminate_on_success)
+        self.stepper = PoseRK4(
+            cfg.surface,
+            cfg.sphere_radius,
+            cfg.control_dt,
+            cfg.substeps,
+            backend=cfg.backend,
+            model=cfg.model,
+        )
+        self.compiled = self.stepper.compiled
+        tables = surface_tables(cfg.surface) if self.compiled else None
+        # placeholders when the observation gets clamped terms from the numpy path
+        self._tables = tables if tables is not None else (np.zeros(2), np.zeros((1, 4, 1)))
+        self.rng = np.random.default_rng(seed)
+        self.row_rngs: list[np.random.Generator] | None = None
+        self.single_action_space = spaces.Box(-1.0, 1.0, (cfg.action_dim,), np.float32)
+        self.single_observation_space = observation_space(cfg, self.goal_conditioned)
+
+        g = cfg.task.goal_dim
+        self.obs_dim = N_FEATURES + g + 2
+        self._extras = self.obs_dim
+        self.poses = np.zeros((n, 6))
+        self.poses[:, 1] = np.mean(cfg.v_range)
+        self.poses[:, 2] = 1.0
+        self.terms = np.zeros((n, N_TERMS))  # R, R_u, R_uu, sin u_g, cos u_g of each pose
+        self.goals = np.zeros((n, kernels.N_GOAL))  # the G_* columns
+        self.goal_codes = np.zeros((n, g))
+        self.elapsed = np.zeros(n, dtype=np.int64)
+        self.block = np.zeros((n, kernels.row_width(g)))  # one kernels.observe row per env
+        self.angle_args = np.zeros((6, n))
+        self._actions = np.zeros((n, cfg.action_dim))
+        self._omega = np.zeros((n, 3))
+        self._slip = np.zeros((n, 2) if cfg.slip else (1, 2))
+        self._cost = np.zeros(n)
+        self._failed = np.zeros(n, dtype=bool)
+        self._pool: tuple[tuple[FloatArray, ...], int] | None = None
+        self._autoreset_rows: Rows = np.zeros(0, dtype=np.intp)
+        self.final_rows: Rows = np.zeros(0, dtype=np.intp)
+        self.final_observations: Any = None
+        self.final_infos: dict[str, Any] | None = None
+        achieved = list(cfg.task.achieved_columns)
+        self._gather = np.array([*range(N_FEATURES), *achieved, *range(N_FEATURES, N_FEATURES + g)])
+        self._splits = (N_FEATURES, N_FEATURES + g)
+        self._update_consts()
+
+    # ------------------------------------------------------------------ settings
+    def _update_consts(self) -> None:
+        self.consts = make_consts(
+            self.config,
+            goal_reward=self.goal_conditioned,
+            terminate_on_success=self._terminate_on_success,
+            max_episode_steps=self._max_episode_steps,
+            clamp_terms=self.compiled,
+        )
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """Truncation length (None: never truncates)."""
+        return self._max_episode_steps
+
+    @max_episode_steps.setter
+    def max_episode_steps(self, value: int | None) -> None:
+        from rolling_env import checks
+
+        if value is not None:
+            value = checks.integer(
+                value, "max_episode_steps", "an integer >= 1", EnvConfigurationError, low=1
+            )
+        self._max_episode_steps = value
+        self._update_consts()
+
+    @property
+    def terminate_on_success(self) -> bool:
+        """Box variant: the episode ends when the goal is reached."""
+        return self._terminate_on_success
+
+    @terminate_on_success.setter
+    def terminate_on_success(self, value: bool) -> None:
+        from rolling_env import checks
+
+        value = checks.boolean(value, "terminate_on_success", EnvConfigurationError)
+        if value and self.goal_conditioned:
+            raise EnvConfigurationError("terminate_on_success applies to the Box variant only")
+        self._terminate_on_success = value
+        self._update_consts()
+
+    # ------------------------------------------------------------------ reset
+    def seed(self, seed: int | None) -> None:
+        """Reseed the ahead-sampled pool (rows no longer keep generators of their own)."""
+        self.rng = np.random.default_rng(seed)
+        self.row_rngs = None
+        self._pool = None
+
+    def seed_rows(self, seeds: list[int | None]) -> None:
+        """Give every row a generator of its own, seeded like a single env's ``reset(seed)``:
+        from now on row ``i`` samples its episodes one at a time from ``seeds[i]``."""
+        if len(seeds) != self.num_envs:
+            raise EnvConfigurationError(
+                f"seed must be an int, None or a list of {self.num_envs} seeds, got "
+                f"{len(seeds)} seeds"
+            )
+        self.row_rngs = [np.random.default_rng(s) for s in seeds]
+        self._pool = None
+
+    def reset(
+        self,
+        rows: Rows | None = None,
+        *,
+        rng: np.random.Generator | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> None:
+        """Start new episodes in ``rows`` (all if None).
+
+        :param rng: sample one episode at a time from this generator (a single env's
+            ``np_random``); otherwise from the rows' own generators (:meth:`seed_rows`) or
+            the ahead-sampled pool.
+        :param options: ``{"initial_state": x0, "goal": x*}``, each a chart state (5,) or
+            one per row (len(rows), 5), checked as :func:`.sampling.validate_configuration`.
+        """
+        if rows is None:  # a full reset: no autoreset pending
+            self._autoreset_rows = np.zeros(0, dtype=np.intp)
+        rows = np.arange(self.num_envs) if rows is None else np.asarray(rows, dtype=np.intp)
+        if rows.size == 0:
+            return
+        cfg = self.config
+        options = {} if options is None else options
+        if not isinstance(options, dict):
+            raise EnvConfigurationError(f"options must be a dict or None, got {options!r}")
+        unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
+        if unknown:
+            raise EnvConfigurationError(
+                f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTION_KEYS)}"
+            )
+        starts = self._option_states(options.get("initial_state"), "initial_state", rows.size)
+        goals = self._option_states(options.get("goal"), "goal", rows.size)
+        generators: list[np.random.Generator] | None = None
+        if rng is not None:
+            generators = [rng] * rows.size
+        elif self.row_rngs is not None:
+            generators = [self.row_rngs[i] for i in rows.tolist()]
+        if generators is not None:  # one episode at a time, as a single env samples
+            start_rows, goal_rows = [], []
+            for i, generator in enumerate(generators):
+                start = (
+                    starts[i : i + 1]
+                    if starts is not None
+                    else sample_configurations(cfg, generator, 1)
+                )
+                goal = (
+                    goals[i : i + 1] if goals is not None else sample_goals(cfg, generator, start)
+                )
+                start_rows.append(start)
+                goal_rows.append(goal)
+            episodes = self._episodes(np.concatenate(start_rows), np.concatenate(goal_rows))
+        elif starts is None and goals is None:
+            episodes = self._draw(rows.size)
+        else:
+            if starts is None:
+                starts = sample_configurations(cfg, self.rng, rows.size)
+            if goals is None:
+                goals = sample_goals(cfg, self.rng, starts)
+            episodes = self._episodes(starts, goals)
+        self.poses[rows], self.terms[rows], self.goals[rows], self.goal_codes[rows] = episodes
+        self.elapsed[rows] = 0
+        self._cost[rows] = 0.0
+        self._failed[rows] = False
+        self._observe(rows, stepped=False)
+
+    def _option_states(self, value: Any, name: str, count: int) -> FloatArray | None:
+        """A reset option as (count, 5) checked states: one state for every row, or one
+        per row."""
+        if value is None:
+            return None
+        try:
+            shape = np.shape(value)
+        except ValueError:  # ragged: validate_configuration names the problem
+            shape = ()
+        if len(shape) == 2 and shape == (count, 5) and count > 1:
+            return np.stack([validate_configuration(row, name, self.config) for row in value])
+        if len(shape) == 2 and count > 1:
+            raise EnvConfigurationError(
+                f"options[{name!r}] must have shape (5,) or ({count}, 5), got shape {shape}"
+            )
+        if shape == (1, 5):
+            value = value[0]
+        state = validate_configuration(value, name, self.config)
+        return np.repeat(state[None], count, axis=0)
+
+    def _episodes(self, starts: FloatArray, goals: FloatArray) -> tuple[FloatArray, ...]:
+        """Start poses, their contact terms, goal rows and goal encodings of (n, 5) states."""
+        poses = states_to_poses(starts)
+        poses[:, 0] = (poses[:, 0] + math.pi) % TWO_PI - math.pi
+        terms = np.empty((starts.shape[0], N_TERMS))
+        self.stepper.contact_terms(poses, terms)
+        goal_rows = np.empty((goals.shape[0], kernels.N_GOAL))
+        goal_rows[:, :5] = goals
+        goal_rows[:, kernels.G_NX : kernels.G_NZ + 1] = sphere_point(goals[:, 2], goals[:, 3])
+        goal_rows[:, kernels.G_COS] = np.cos(goals[:, 4])
+        goal_rows[:, kernels.G_SIN] = np.sin(goals[:, 4])
+        return poses, terms, goal_rows, self.config.goals.encode(goals)
+
+    def _draw(self, count: int) -> tuple[FloatArray, ...]:
+        """The next ``count`` pooled episodes (as :meth:`_episodes`).
+
+        Starts and goals are sampled ahead in bulk, at least :data:`SAMPLE_CHUNK` at a time:
+        an autoreset of a few rows then costs a few array copies instead of a sampling pass.
+        """
+        pool, used = (None, 0) if self._pool is None else self._pool
+        if pool is None or used + count > pool[0].shape[0]:
+            left = None if pool is None else tuple(a[used:] for a in pool)
+            size = max(count, SAMPLE_CHUNK, self.num_envs)
+            starts = sample_configurations(self.config, self.rng, size)
+            fresh = self._episodes(starts, sample_goals(self.config, self.rng, starts))
+            pool = fresh if left is None else tuple(map(np.concatenate, zip(left, fresh)))
+            used = 0
+        self._pool = (pool, used + count)
+        return tuple(a[used : used + count] for a in pool)
+
+    # ------------------------------------------------------------------ step
+    def set_actions(self, actions: Any, name: str = "actions") -> None:
+        """Check ``actions`` (B, A) (or (A,) for B = 1 when ``name == "action"``), clip and
+        scale them; :class:`EnvConfigurationError` names a bad shape, dtype or value."""
+        shape = (self.config.action_dim,) if name == "action" else self._actions.shape
+        if not (
+            type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f"
+        ):
+            actions = coerce_actions(actions, shape, name)
+        np.copyto(self._actions.reshape(shape), actions, casting="unsafe")
+        bad = kernels.prepare_actions(
+            self._actions, self.consts, self._omega, self._slip, self._cost
+        )
+        if bad >= 0:
+            values = np.asarray(actions, dtype=np.float64).reshape(self._actions.shape)[bad]
+            raise EnvConfigurationError(
+                f"{name} must be finite, values in [-1, 1], got {values.tolist()!r}"
+            )
+
+    def step(self) -> tuple[FloatArray, BoolArray, BoolArray]:
+        """Step every row with the actions of :meth:`set_actions`, then autoreset.
+
+        :return: copies of (reward, terminated, truncated), each (B,); with ``SAME_STEP``
+            the finished rows' last observation and info are in :attr:`final_observations`
+            / :attr:`final_infos` (rows :attr:`final_rows`) and the rows are reset.
+        """
+        self.stepper.step_tracked(
+            self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
+        )
+        self._observe(slice(None), stepped=True)
+        mode = self.autoreset_mode
+        if mode is AutoresetMode.NEXT_STEP and self._autoreset_rows.size:
+            self.reset(self._autoreset_rows)  # were stepped with the others, result discarded
+        e = self._extras
+        reward = self.block[:, e + kernels.X_REWARD].copy()
+        terminated = self.block[:, e + kernels.X_TERMINATED] > 0.0
+        truncated = self.block[:, e + kernels.X_TRUNCATED] > 0.0
+        if mode is AutoresetMode.NEXT_STEP:
+            self._autoreset_rows = np.flatnonzero(terminated | truncated)
+        elif mode is AutoresetMode.SAME_STEP:
+            done = np.flatnonzero(terminated | truncated)
+            self.final_rows = done
+            if done.size:
+                self.final_observations = self.observations(done)
+                self.final_infos = self.infos(done)
+                self.reset(done)
+        return reward, terminated, truncated
+
+    def _observe(self, rows: Any, stepped: bool) -> None:
+        """Run :func:`.kernels.observe` on ``rows`` (indices or the full slice)."""
+        every = isinstance(rows, slice)
+        terms = self.terms[rows]
+        if not self.compiled:  # the kernel has no tables: pass terms at the clamped v_g
+            v = self.poses[rows, 1]
+            v_min, v_max = self.config.v_range
+            outside = np.flatnonzero((v < v_min) | (v > v_max))
+            if outside.size:
+                terms = terms.copy()
+                clamped = self.poses[rows][outside]
+                clamped[:, 1] = np.clip(clamped[:, 1], v_min, v_max)
+                fixed = np.empty((outside.size, N_TERMS))
+                self.stepper.contact_terms(clamped, fixed)
+                terms[outside] = fixed
+        out = self.block if every else np.empty((rows.size, self.block.shape[1]))
+        angle_args = self.angle_args if every else np.empty((6, rows.size))
+        elapsed = self.elapsed if every else self.elapsed[rows]
+        kernels.observe(
+            self.poses[rows], terms, self.goals[rows], self.goal_codes[rows], self._cost[rows],
+            self._failed[rows], elapsed, stepped, *self._tables, self.config.metric.arc_length,
+            self.config.metric.perimeter, self.consts, out, angle_args,
+        )  # fmt: skip
+        if not every:
+            self.block[rows] = out
+            self.angle_args[:, rows] = angle_args
+            self.elapsed[rows] = elapsed
+        if not stepped:  # a reset is no step: no reward, no episode end
+            e = self._extras
+            self.block[rows, e + kernels.X_REWARD] = 0.0
+            self.block[rows, e + kernels.X_TERMINATED] = 0.0
+            self.block[rows, e + kernels.X_TRUNCATED] = 0.0
+
+    # ------------------------------------------------------------------ outputs
+    def observations(self, rows: Any = slice(None)) -> Any:
+        """Observations of ``rows`` (float32, fresh arrays): (n, 14 + g) or the Dict."""
+        if self.goal_conditioned:
+            values = self.block[rows][:, self._gather].astype(np.float32)
+            i, j = self._splits
+            return {
+                "observation": values[:, :i],
+                "achieved_goal": values[:, i:j],
+                "desired_goal": values[:, j:],
+            }
+        return self.block[rows, : self.obs_dim].astype(np.float32)
+
+    def observation(self, row: int = 0) -> Any:
+        """The observation of one row (the single envs' step)."""
+        if self.goal_conditioned:
+            values = self.block[row, self._gather].astype(np.float32)
+            i, j = self._splits
+            return {
+                "observation": values[:i],
+                "achieved_goal": values[i:j],
+                "desired_goal": values[j:],
+            }
+        return self.block[row, : self.obs_dim].astype(np.float32)
+
+    def states(self, rows: Any = slice(None)) -> FloatArray:
+        """Chart states ``[u_g, v_g, u_s, v_s, psi]`` of ``rows`` (a new (n, 5) array)."""
+        poses = self.poses[rows]
+        states = np.empty((poses.shape[0], 5))
+        states[:, :2] = poses[:, :2]
+        states[:, 2:] = np.arctan2(self.angle_args[0::2, rows], self.angle_args[1::2, rows]).T
+        return states
+
+    def infos(self, rows: Any = slice(None)) -> dict[str, Any]:
+        """The info of ``rows`` as a dict of numpy arrays (:data:`INFO_FIELDS` + ``state``)."""
+        extras = self.block[rows, self._extras :]
+        info: dict[str, Any] = {
+            key: (extras[:, column] > 0.0) if dtype is np.bool_ else extras[:, column].copy()
+            for key, column, dtype in INFO_FIELDS
+        }
+        info["state"] = self.states(rows)
+        return info
+
+    def info(self, row: int = 0) -> dict[str, Any]:
+        """The info of one row as numpy scalars (np.bool_, np.float64) and ``state`` (5,)."""
+        extras = self.block[row, self._extras :]
+        info: dict[str, Any] = {
+            key: (extras[column] > 0.0) if dtype is np.bool_ else extras[column]
+            for key, column, dtype in INFO_FIELDS
+        }
+        info["state"] = self.states(slice(row, row + 1))[0]
+        return info
+
+    def info_dicts(self, rows: Any = slice(None)) -> list[dict[str, Any]]:
+        """Per-row info dicts (numpy scalars, as :meth:`info`) of ``rows``."""
+        columns = self.infos(rows)
+        n = columns["state"].shape[0]
+        return [{key: values[k] for key, values in columns.items()} for k in range(n)]
+
+    @property
+    def goal_states(self) -> FloatArray:
+        """Goal chart states (B, 5) (a view)."""
+        return self.goals[:, :5]
+
+    # ------------------------------------------------------------------ rewards
+    def compute_reward(self, achieved_goal: ArrayLike, desired_goal: ArrayLike, info: Any) -> Any:
+        """The goal variant's reward of goal encodings of any leading shape (HER).
+
+        ``info``: None, a dict (scalars or arrays) or a sequence/array of dicts. The step
+        reward of a goal-conditioned engine is this function of its float32 observation, bit
+        for bit. Returns a float for one pair of goals, else an array of the leading shape.
+        """
+        goals = self.config.goals
+        g = goals.goal_dim
+        a = np.asarray(achieved_goal, dtype=np.float64)
+        d = np.asarray(desired_goal, dtype=np.float64)
+        if a.ndim == 0 or d.ndim == 0 or a.shape[-1] != g or d.shape[-1] != g:
+            raise EnvConfigurationError(
+                f"goals must have last dimension {g} for task {goals.task.name!r}, got "
+                f"shapes {a.shape} and {d.shape}"
+            )
+        if not (np.isfinite(a).all() and np.isfinite(d).all()):
+            raise EnvConfigurationError("achieved_goal and desired_goal must be finite")
+        shape = np.broadcast_shapes(a.shape[:-1], d.shape[:-1])
+        a2 = np.ascontiguousarray(np.broadcast_to(a, (*shape, g)).reshape(-1, g))
+        d2 = np.ascontiguousarray(np.broadcast_to(d, (*shape, g)).reshape(-1, g))
+        cost = np.ascontiguousarray(_info_values(info, "action_cost", shape), dtype=np.float64)
+        failed = failed_flags(a, d, info).astype(np.float64)
+        out = np.empty(a2.shape[0])
+        metric = self.config.metric
+        kernels.goal_rewards(
+            a2, d2, cost.reshape(-1), np.ascontiguousarray(failed).reshape(-1),
+            metric.arc_length, metric.perimeter, self.consts, out,
+        )  # fmt: skip
+        return out.item() if shape == () else out.reshape(shape)
+
+    def goal_distances(
+        self, achieved_goal: ArrayLike, desired_goal: ArrayLike
+    ) -> tuple[FloatArray, BoolArray]:
+        """Task distance (metres) and success of goal encodings (..., goal_dim)."""
+        goals = self.config.goals
+        a, d = goals.check_goals(achieved_goal, desired_goal)
+        shape = np.broadcast_shapes(a.shape[:-1], d.shape[:-1])
+        g = goals.goal_dim
+        a2 = np.ascontiguousarray(np.broadcast_to(a, (*shape, g)).reshape(-1, g))
+        d2 = np.ascontiguousarray(np.broadcast_to(d, (*shape, g)).reshape(-1, g))
+        out = np.empty((a2.shape[0], 5))
+        metric = self.config.metric
+        kernels.goal_distances(
+            a2, d2, metric.arc_length, metric.perimeter, self.config.kernel_consts, out
+        )
+        return out[:, 0].reshape(shape), (out[:, 4] > 0.0).reshape(shape)

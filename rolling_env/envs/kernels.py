@@ -1,0 +1,464 @@
+"""Compiled (numba) per-row kernels of the rolling-contact engine: actions, observation,
+distances, reward, episode ends.
+
+One definition of each quantity, shared by every env (single, goal, batched, SB3):
+
+- :func:`prepare_actions`: check, clip and scale the actions; the action cost;
+- :func:`observe`: after the kinematics' RK4 has advanced the poses (and their contact
+  terms ``R, R_u, R_uu, sin u_g, cos u_g``), one pass per row writes the observation
+  features, the goal part of the Box observation, the task distances, the success and
+  singular flags, the reward and the episode ends (the row layout below);
+- :func:`goal_distances` / :func:`goal_rewards`: the same distance and reward code on goal
+  encodings, which is ``compute_reward`` (HER's relabelling); the goal-conditioned step
+  reward is this code on the float32 observation, so both agree bit for bit;
+- :func:`sphere_read_off`: sphere contact and spin angle of a unit quaternion.
+
+Observation features of a configuration (12 values, all in [-1, 1]):
+
+=====  ============================  =====================================================
+index  feature                       meaning
+=====  ============================  =====================================================
+0, 1   ``cos u_g, sin u_g``          polar angle of the contact on the object's section
+2      ``v_n``                       ``v_g`` mapped linearly from ``v_range`` to [-1, 1]
+3-5    ``n_s``                       unit contact point on the sphere (sphere body frame)
+6, 7   ``cos psi, sin psi``          spin angle between the contact frames
+8      ``R_s / (R_s + R_g)``         size of the section relative to the sphere
+9      ``R_g,u / sqrt(S1)``          slope of the section radius (sine of the normal tilt)
+10     ``k / (1 + |k|)``             ``k = R_s k_nu``: section curvature in sphere units
+11     ``R_s / (R_s + alpha)``       skeleton length scale relative to the sphere
+=====  ============================  =====================================================
+
+The goal layout (which encodings a goal holds, at which offsets) is data: the ``C_SLOT_*``
+constants (see :class:`rolling_env.envs.tasks.Task`). The numpy reference of the distances
+is :meth:`rolling_env.envs.tasks.GoalSpace.distances` (tests compare against it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.kinematics.compiled_surface import radius_terms_sincos
+
+FloatArray = NDArray[np.float64]
+F = TypeVar("F", bound=Callable[..., Any])
+
+N_FEATURES = 12
+
+# Layout of the ``consts`` array of the kernels (:func:`make_consts` fills it).
+(
+    C_RS,
+    C_V_MIN,
+    C_V_MAX,
+    C_H_V,
+    C_N_V,
+    C_H_U,
+    C_N_U,
+    C_ALPHA,
+    C_SLOT_OBJECT,
+    C_SLOT_SPHERE,
+    C_SLOT_SPIN,
+    C_FEATURE_11,
+    C_TOLERANCE,
+    C_STOP,
+    C_GOAL_REWARD,
+    C_DENSE,
+    C_SCALE,
+    C_PENALTY,
+    C_ACTION_COST,
+    C_TERMINATE_ON_SUCCESS,
+    C_MAX_STEPS,
+    C_CLAMP_TERMS,
+    C_W_SCALE,
+    C_V_SCALE,
+    C_SLIP,
+) = range(25)
+N_CONSTS = 25
+
+# Row layout written by :func:`observe` for goal dimension g: the Box observation first
+# (features 0-11, the desired-goal encoding, the two goal offsets), then, from column
+# ``14 + g``, these extras.
+(
+    X_SUCCESS,
+    X_DISTANCE,
+    X_D_OBJ,
+    X_D_SPH,
+    X_SPIN,
+    X_SINGULAR,
+    X_LEFT,
+    X_COST,
+    X_REWARD,
+    X_TERMINATED,
+    X_TRUNCATED,
+) = range(11)
+N_EXTRAS = 11
+
+# Columns of the goal array (B, 10) of :func:`observe`: the goal chart state, its sphere
+# contact point and the cosine and sine of its spin angle.
+G_U, G_V, G_US, G_VS, G_PSI, G_NX, G_NY, G_NZ, G_COS, G_SIN = range(10)
+N_GOAL = 10
+
+
+def row_width(goal_dim: int) -> int:
+    """Columns of an :func:`observe` row for goal dimension ``goal_dim``."""
+    return N_FEATURES + goal_dim + 2 + N_EXTRAS
+
+
+def _jit(function: F) -> F:
+    # error_model="numpy": no zero-division checks in the hot loops (the inputs are guarded).
+    # No fastmath: the goal distance must come out bit for bit the same in observe and in
+    # goal_distances (compute_reward), so no call site may fuse operations differently.
+    # cache=True: compiled once per machine into __pycache__ (docs/environments.md).
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(function)  # type: ignore[no-any-return]
+
+
+@_jit
+def _arc(arc: FloatArray, u: float, iv: int, fv: float, h_u: float, n_u: int) -> float:
+    """Tabulated arc length at an angle ``u`` in [-pi, pi] (bilinear in the cell ``iv, fv``)."""
+    # a select, not a branch: the sign of u is random across rows
+    tu = (u + (2.0 * math.pi if u < 0.0 else 0.0)) / h_u
+    iu = min(int(tu), n_u - 1)
+    fu = tu - iu
+    low = (1.0 - fu) * arc[iv, iu] + fu * arc[iv, iu + 1]
+    high = (1.0 - fu) * arc[iv + 1, iu] + fu * arc[iv + 1, iu + 1]
+    return (1.0 - fv) * low + fv * high
+
+
+@_jit
+def _distances(
+    u: float, v: float, n_x: float, n_y: float, n_z: float, c: float, s: float,
+    gu: float, gv: float, gx: float, gy: float, gz: float, gc: float, gs: float,
+    arc: FloatArray, perimeter: FloatArray, consts: FloatArray,
+) -> tuple[float, float, float, float, bool]:  # fmt: skip
+    """Task distance terms and success between a configuration and a goal (tasks.py).
+
+    :return: ``(total, d_obj, d_sph, e_psi, success)``; terms the task ignores are 0.
+    """
+    rs = consts[C_RS]
+    tol = consts[C_TOLERANCE]
+    total = 0.0
+    ok = True
+    d_obj = 0.0
+    d_sph = 0.0
+    spin = 0.0
+    if consts[C_SLOT_OBJECT] >= 0.0:
+        v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
+        h_v, n_v = consts[C_H_V], int(consts[C_N_V])
+        h_u, n_u = consts[C_H_U], int(consts[C_N_U])
+        v_mid = min(max(0.5 * (v + gv), v_min), v_max)
+        tv = (v_mid - v_min) / h_v
+        iv = min(int(tv), n_v - 1)
+        fv = tv - iv
+        d_arc = abs(_arc(arc, gu, iv, fv, h_u, n_u) - _arc(arc, u, iv, fv, h_u, n_u))
+        per = (1.0 - fv) * perimeter[iv] + fv * perimeter[iv + 1]
+        # the shorter way round, min(d_arc, per - d_arc) without a (mispredicted) branch
+        d_arc = 0.5 * (per - abs(per - 2.0 * d_arc))
+        d_along = consts[C_ALPHA] * (gv - v)
+        d_obj = math.sqrt(d_arc * d_arc + d_along * d_along)  # metres: no hypot scaling
+        total = d_obj
+        ok = d_obj <= tol
+    if consts[C_SLOT_SPHERE] >= 0.0:
+        cx = n_y * gz - n_z * gy
+        cy = n_z * gx - n_x * gz
+        cz = n_x * gy - n_y * gx
+        cross = math.sqrt(cx * cx + cy * cy + cz * cz)
+        d_sph = rs * math.atan2(cross, n_x * gx + n_y * gy + n_z * gz)
+        total += d_sph
+        ok = ok and d_sph <= tol
+    if consts[C_SLOT_SPIN] >= 0.0:
+        spin = abs(math.atan2(s * gc - c * gs, c * gc + s * gs))
+        total += rs * spin
+        ok = ok and rs * spin <= tol
+    return total, d_obj, d_sph, spin, ok
+
+
+@_jit
+def _code_distances(
+    a0: float, a1: float, a2: float, n_x: float, n_y: float, n_z: float, c: float, s: float,
+    d0: float, d1: float, d2: float, g_x: float, g_y: float, g_z: float, g_c: float,
+    g_s: float, arc: FloatArray, perimeter: FloatArray, consts: FloatArray,
+) -> tuple[float, float, float, float, bool]:  # fmt: skip
+    """:func:`_distances` between two goal encodings given term by term (``cos u, sin u,
+    v_n``, ``n_s``, ``cos psi, sin psi``; unused terms 0): the definition behind
+    compute_reward."""
+    half = 0.5 * (consts[C_V_MAX] - consts[C_V_MIN])
+    v_min = consts[C_V_MIN]
+    return _distances(
+        math.atan2(a1, a0), v_min + (a2 + 1.0) * half, n_x, n_y, n_z, c, s,
+        math.atan2(d1, d0), v_min + (d2 + 1.0) * half, g_x, g_y, g_z, g_c, g_s,
+        arc, perimeter, consts,
+    )  # fmt: skip
+
+
+@_jit
+def reward(distance: float, success: bool, cost: float, failed: bool, consts: FloatArray) -> float:
+    """The reward (the one definition; docs/environments.md "Rewards").
+
+    ``dense``: ``-distance / d_max - cost``; ``sparse``: 0 on success, else -1; minus
+    ``off_surface_penalty`` if the episode failed (left the surface or singular).
+    """
+    if consts[C_DENSE] > 0.0:
+        value = -distance / consts[C_SCALE] - cost
+    else:
+        value = 0.0 if success else -1.0
+    if failed:
+        value -= consts[C_PENALTY]
+    return value
+
+
+@_jit
+def _f32(x: float) -> float:
+    """``x`` rounded to float32 (as the observation the agent gets), as a float64."""
+    return np.float64(np.float32(x))  # type: ignore[no-any-return]
+
+
+@_jit
+def _term(code: FloatArray, slot: float, k: int, f32: bool) -> float:
+    """Component ``k`` of the term at ``slot`` of a goal encoding (0.0 if unused)."""
+    if slot < 0.0:
+        return 0.0
+    x = code[int(slot) + k]
+    return _f32(x) if f32 else x
+
+
+@_jit
+def _encoded_distances(
+    a: FloatArray, d: FloatArray, f32: bool, arc: FloatArray, perimeter: FloatArray,
+    consts: FloatArray,
+) -> tuple[float, float, float, float, bool]:  # fmt: skip
+    """Distances between goal encodings ``a``, ``d`` in the task's layout (the slots)."""
+    o, p, q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
+    return _code_distances(
+        _term(a, o, 0, f32), _term(a, o, 1, f32), _term(a, o, 2, f32),
+        _term(a, p, 0, f32), _term(a, p, 1, f32), _term(a, p, 2, f32),
+        _term(a, q, 0, f32), _term(a, q, 1, f32),
+        _term(d, o, 0, f32), _term(d, o, 1, f32), _term(d, o, 2, f32),
+        _term(d, p, 0, f32), _term(d, p, 1, f32), _term(d, p, 2, f32),
+        _term(d, q, 0, f32), _term(d, q, 1, f32),
+        arc, perimeter, consts,
+    )  # fmt: skip
+
+
+@_jit
+def goal_distances(
+    achieved: FloatArray, desired: FloatArray, arc: FloatArray, perimeter: FloatArray,
+    consts: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """Distances between goal encodings (N, goal_dim); writes out (N, 5).
+
+    Columns: total, d_obj, d_sph, spin, success. Each row is computed by the same scalar
+    code whatever N is, so a batch reproduces single calls bit for bit (SB3 checks that).
+    """
+    for b in range(achieved.shape[0]):
+        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
+            achieved[b], desired[b], False, arc, perimeter, consts
+        )
+        out[b, 0] = total
+        out[b, 1] = d_obj
+        out[b, 2] = d_sph
+        out[b, 3] = e_psi
+        out[b, 4] = 1.0 if ok else 0.0
+
+
+@_jit
+def goal_rewards(
+    achieved: FloatArray, desired: FloatArray, cost: FloatArray, failed: FloatArray,
+    arc: FloatArray, perimeter: FloatArray, consts: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`reward` of goal encodings (N, goal_dim) with per-row ``cost`` and ``failed``
+    (N,) (failed where > 0); writes out (N,). This is ``compute_reward``."""
+    for b in range(achieved.shape[0]):
+        total, _, _, _, ok = _encoded_distances(
+            achieved[b], desired[b], False, arc, perimeter, consts
+        )
+        out[b] = reward(total, ok, cost[b], failed[b] > 0.0, consts)
+
+
+@_jit
+def prepare_actions(
+    actions: FloatArray, consts: FloatArray, omega: FloatArray, slip: FloatArray,
+    cost: FloatArray,
+) -> int:  # fmt: skip
+    """Clip actions (B, A) to [-1, 1] in place; scale them into omega (B, 3) rad/s and, with
+    slip, slip (B, 2) m/s; ``cost[b] = action_cost * mean(a^2)``.
+
+    :return: -1, or the first row with a non-finite value (nothing after it is written).
+    """
+    width = actions.shape[1]
+    w_scale, v_scale = consts[C_W_SCALE], consts[C_V_SCALE]
+    for b in range(actions.shape[0]):
+        a = actions[b]
+        square = 0.0
+        for j in range(width):
+            x = a[j]
+            if not math.isfinite(x):
+                return b
+            x = min(max(x, -1.0), 1.0)
+            a[j] = x
+            square += x * x
+        cost[b] = consts[C_ACTION_COST] * (square / width)
+        omega[b, 0] = a[0] * w_scale
+        omega[b, 1] = a[1] * w_scale
+        omega[b, 2] = a[2] * w_scale
+        if consts[C_SLIP] > 0.0:
+            slip[b, 0] = a[3] * v_scale
+            slip[b, 1] = a[4] * v_scale
+    return -1
+
+
+@_jit
+def sphere_read_off(
+    w: float, x: float, y: float, z: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """Sphere contact and spin of a unit quaternion, as :func:`kinematics.poses_to_states`.
+
+    ``n_s = -A^T e_z`` gives ``u_s, v_s`` (Eq. 6) and ``A x_s = (cos psi, -sin psi, 0)``.
+
+    :return: ``(sin u_s, cos u_s, n_x, n_y, n_z, cos psi, sin psi)``; the angles are
+        ``u_s = atan2(sin u_s, cos u_s)``, ``v_s = atan2(-n_y, n_x)``,
+        ``psi = atan2(sin psi, cos psi)``.
+    """
+    a20 = 2.0 * (x * z - w * y)
+    a21 = 2.0 * (y * z + w * x)
+    a22 = 1.0 - 2.0 * (x * x + y * y)
+    su = min(1.0, max(-1.0, -a22))
+    cu = math.sqrt(a20 * a20 + a21 * a21)
+    if cu > 1e-300:
+        cv, sv = -a20 / cu, a21 / cu
+    else:  # at a pole v_s is arbitrary, as in the chart
+        cv, sv = 1.0, 0.0
+    bx, by, bz = -su * cv, su * sv, cu
+    image_0 = (1.0 - 2.0 * (y * y + z * z)) * bx + 2.0 * (x * y - w * z) * by
+    image_0 += 2.0 * (x * z + w * y) * bz
+    image_1 = 2.0 * (x * y + w * z) * bx + (1.0 - 2.0 * (x * x + z * z)) * by
+    image_1 += 2.0 * (y * z - w * x) * bz
+    norm = math.sqrt(image_0 * image_0 + image_1 * image_1)
+    cos_psi, sin_psi = image_0 / norm, -image_1 / norm
+    return su, cu, -a20, -a21, -a22, cos_psi, sin_psi
+
+
+@_jit
+def observe(
+    poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
+    cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
+    breaks: FloatArray, table: FloatArray, arc: FloatArray, perimeter: FloatArray,
+    consts: FloatArray, out: FloatArray, angle_args: FloatArray,
+) -> None:  # fmt: skip
+    """Per-row observation, distances, reward and episode ends.
+
+    :param poses: (B, 6) poses after the step, ``u_g`` in [-pi, pi).
+    :param terms: (B, 5) their contact terms ``R, R_u, R_uu, sin u_g, cos u_g``; if
+        ``consts[C_CLAMP_TERMS]`` is 0 they must already be those at the v-range-clamped
+        ``v_g`` (a caller without coefficient tables does that itself).
+    :param goals: (B, 10) goal rows (the ``G_*`` columns); ``goal_codes`` (B, g) their
+        encodings in the task's layout.
+    :param cost: (B,) action costs of the step; ``failed`` (B,) rows whose RK4 step was not
+        finite (the kinematics kept their pose); ``elapsed`` (B,) steps of the episode,
+        incremented here if ``stepped`` (False after a reset: no step was taken).
+    :param breaks: (K + 1,) and ``table`` (K, 4, 2n + 1): the surface coefficient tables
+        (any placeholder if the terms come clamped).
+    :param arc: (n_v + 1, n_u + 1) tabulated section arc length; ``perimeter`` (n_v + 1,).
+    :param consts: see the ``C_*`` indices.
+    :param out: (B, :func:`row_width`) written: the Box observation (features 0-11, goal
+        encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``), then the ``X_*``
+        extras.
+    :param angle_args: (6, B) written: the ``atan2`` arguments ``(y, x)`` of the chart
+        angles ``u_s, v_s, psi`` in row pairs, so that
+        ``(u_s, v_s, psi) = arctan2(angle_args[0::2], angle_args[1::2])``: numpy's SIMD
+        ``arctan2`` over the batch is several times faster than a scalar call per row.
+    """
+    rs = consts[C_RS]
+    v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
+    half = 0.5 * (v_max - v_min)
+    g = goal_codes.shape[1]
+    e = N_FEATURES + g + 2
+    clamp = consts[C_CLAMP_TERMS] > 0.0
+    goal_reward = consts[C_GOAL_REWARD] > 0.0
+    max_steps = consts[C_MAX_STEPS]
+    slot_o, slot_p, slot_q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
+    for b in range(poses.shape[0]):
+        u, v = poses[b, 0], poses[b, 1]
+        w, x, y, z = poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]
+        sin_u, cos_u = terms[b, 3], terms[b, 4]
+        left = not (v_min <= v <= v_max)
+        if clamp and left:  # off the surface (the episode ends): the nearest valid section
+            v_c = min(max(v, v_min), v_max)
+            r, r_u, r_uu = radius_terms_sincos(sin_u, cos_u, v_c, breaks, table)
+        else:
+            r, r_u, r_uu = terms[b, 0], terms[b, 1], terms[b, 2]
+        r = max(r, 0.0)
+        # floor: S1 S1^(1/2) must not underflow to 0 at a degenerate section (R = R_u = 0)
+        s1 = max(r * r + r_u * r_u, 1e-200)
+        root = math.sqrt(s1)
+        k = rs * (r * r - r * r_uu + 2.0 * r_u * r_u) / (s1 * root)
+        su, cu, n_x, n_y, n_z, cos_psi, sin_psi = sphere_read_off(w, x, y, z)
+        o = out[b]
+        o[0] = cos_u
+        o[1] = sin_u
+        o[2] = min(max((v - v_min) / half - 1.0, -1.0), 1.0)
+        o[3] = min(max(n_x, -1.0), 1.0)
+        o[4] = min(max(n_y, -1.0), 1.0)
+        o[5] = min(max(n_z, -1.0), 1.0)
+        o[6] = cos_psi
+        o[7] = sin_psi
+        o[8] = rs / (rs + r)
+        o[9] = min(max(r_u / root, -1.0), 1.0)
+        o[10] = k / (1.0 + abs(k))
+        o[11] = consts[C_FEATURE_11]
+        gr = goals[b]
+        for j in range(g):
+            o[N_FEATURES + j] = goal_codes[b, j]
+        du = gr[G_U] - u
+        if not -math.pi <= du < math.pi:
+            du = (du + math.pi) % (2.0 * math.pi) - math.pi
+        o[N_FEATURES + g] = min(max(du / math.pi, -1.0), 1.0)
+        o[N_FEATURES + g + 1] = min(max((gr[G_V] - v) / (v_max - v_min), -1.0), 1.0)
+        total, d_obj, d_sph, spin, ok = _distances(
+            u, v, n_x, n_y, n_z, cos_psi, sin_psi, gr[G_U], gr[G_V],
+            gr[G_NX], gr[G_NY], gr[G_NZ], gr[G_COS], gr[G_SIN], arc, perimeter, consts,
+        )  # fmt: skip
+        angle_args[0, b], angle_args[1, b] = su, cu
+        angle_args[2, b], angle_args[3, b] = -n_y, n_x
+        angle_args[4, b], angle_args[5, b] = sin_psi, cos_psi
+        singular = failed[b] or 1.0 + k < consts[C_STOP]
+        fail = singular or left
+        if stepped:
+            elapsed[b] += 1
+        if goal_reward:  # compute_reward of the float32 goals the agent observes
+            use_o, use_p, use_q = slot_o >= 0.0, slot_p >= 0.0, slot_q >= 0.0
+            code = goal_codes[b]
+            g_total, _, _, _, g_ok = _code_distances(
+                _f32(o[0]) if use_o else 0.0, _f32(o[1]) if use_o else 0.0,
+                _f32(o[2]) if use_o else 0.0,
+                _f32(o[3]) if use_p else 0.0, _f32(o[4]) if use_p else 0.0,
+                _f32(o[5]) if use_p else 0.0,
+                _f32(o[6]) if use_q else 0.0, _f32(o[7]) if use_q else 0.0,
+                _term(code, slot_o, 0, True), _term(code, slot_o, 1, True),
+                _term(code, slot_o, 2, True),
+                _term(code, slot_p, 0, True), _term(code, slot_p, 1, True),
+                _term(code, slot_p, 2, True),
+                _term(code, slot_q, 0, True), _term(code, slot_q, 1, True),
+                arc, perimeter, consts,
+            )  # fmt: skip
+            value = reward(g_total, g_ok, cost[b], fail, consts)
+            terminated = fail
+        else:
+            value = reward(total, ok, cost[b], fail, consts)
+            terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
+        truncated = (not terminated) and max_steps > 0.0 and elapsed[b] >= max_steps
+        o[e + X_SUCCESS] = 1.0 if ok else 0.0
+        o[e + X_DISTANCE] = total
+        o[e + X_D_OBJ] = d_obj
+        o[e + X_D_SPH] = d_sph
+        o[e + X_SPIN] = spin
+        o[e + X_SINGULAR] = 1.0 if singular else 0.0
+        o[e + X_LEFT] = 1.0 if left else 0.0
+        o[e + X_COST] = cost[b]
+        o[e + X_REWARD] = value
+        o[e + X_TERMINATED] = 1.0 if terminated else 0.0
+        o[e + X_TRUNCATED] = 1.0 if truncated else 0.0

@@ -1,0 +1,152 @@
+"""Start and goal configurations: sampling, and checks of user-given ones (reset options)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.checks import plain
+from rolling_env.envs import kernels
+from rolling_env.envs.config import (
+    SAMPLE_MAX_ABS_U_S,
+    SINGULARITY_MARGIN,
+    SINGULARITY_STOP,
+    RollingContactConfig,
+)
+from rolling_env.errors import EnvConfigurationError, GoalSamplingError
+
+FloatArray = NDArray[np.float64]
+GOAL_REDRAWS = 200
+"""Rounds of redrawing the goals farther than ``max_goal_distance`` before giving up."""
+
+
+def curvature_margin(config: RollingContactConfig, u: Any, v: Any) -> FloatArray:
+    """``D / S1^(3/2) = 1 + R_s k_nu`` at (u, v): the distance to the singularity D = 0.
+
+    NaN where the section is degenerate (``S1 = R^2 + R_u^2 = 0``); callers treat NaN as
+    singular.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        margin: FloatArray = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
+        return margin
+
+
+def sample_configurations(
+    config: RollingContactConfig, rng: np.random.Generator, n: int
+) -> FloatArray:
+    """``n`` chart states away from the v-range ends, D = 0 and the sphere-chart poles.
+
+    u_g, v_s, psi uniform; v_g uniform on the v-range shrunk by ``v_margin`` at each end;
+    the sphere contact uniform (by area) on the band ``|u_s| <= 1.2 rad``; candidates
+    with ``1 + R_s k_nu < 0.25`` are redrawn.
+
+    :return: shape (n, 5).
+    """
+    v_min, v_max = config.v_range
+    margin = config.v_margin * (v_max - v_min)
+    out = np.empty((n, 5))
+    filled = 0
+    for _ in range(100):
+        m = max(2 * (n - filled), 16)
+        cand = np.empty((m, 5))
+        cand[:, 0] = rng.uniform(-math.pi, math.pi, m)
+        cand[:, 1] = rng.uniform(v_min + margin, v_max - margin, m)
+        sin_max = math.sin(SAMPLE_MAX_ABS_U_S)
+        cand[:, 2] = np.arcsin(rng.uniform(-sin_max, sin_max, m))
+        cand[:, 3] = rng.uniform(-math.pi, math.pi, m)
+        cand[:, 4] = rng.uniform(-math.pi, math.pi, m)
+        ok = curvature_margin(config, cand[:, 0], cand[:, 1]) >= SINGULARITY_MARGIN
+        good = cand[ok][: n - filled]
+        out[filled : filled + len(good)] = good
+        filled += len(good)
+        if filled == n:
+            return out
+    raise EnvConfigurationError(
+        f"could not sample contact configurations away from the singularity D = 0 on "
+        f"{config.object_name!r} with sphere_radius={config.sphere_radius!r}: the surface is "
+        "almost everywhere concave with curvature radius near the sphere radius; use a "
+        "smaller sphere_radius"
+    )
+
+
+def task_distances(config: RollingContactConfig, a: FloatArray, b: FloatArray) -> FloatArray:
+    """Task distances (metres) between chart states a, b (n, 5), by the compiled kernel."""
+    goals = config.goals
+    out = np.empty((a.shape[0], 5))
+    kernels.goal_distances(
+        goals.encode(a), goals.encode(b), config.metric.arc_length, config.metric.perimeter,
+        config.kernel_consts, out,
+    )  # fmt: skip
+    return out[:, 0]
+
+
+def sample_goals(
+    config: RollingContactConfig, rng: np.random.Generator, starts: FloatArray
+) -> FloatArray:
+    """Goal chart states for starts (n, 5); within ``max_goal_distance`` if that is set.
+
+    Goals farther than ``max_goal_distance`` are redrawn (rejection sampling, so the goals
+    keep the distribution of :func:`sample_configurations` restricted to the ball);
+    :class:`~rolling_env.errors.GoalSamplingError` if some are still too far after
+    :data:`GOAL_REDRAWS` rounds (a goal is never silently set to the start).
+    """
+    n = starts.shape[0]
+    goals = sample_configurations(config, rng, n)
+    limit = config.max_goal_distance
+    if limit is None:
+        return goals
+    todo = np.arange(n)
+    for _ in range(GOAL_REDRAWS):
+        todo = todo[task_distances(config, starts[todo], goals[todo]) > limit]
+        if todo.size == 0:
+            return goals
+        goals[todo] = sample_configurations(config, rng, todo.size)
+    raise GoalSamplingError(
+        f"could not sample goals within max_goal_distance={plain(limit)} m of the start on "
+        f"{config.object_name!r} in {GOAL_REDRAWS} rounds of redraws (typical task distances "
+        f"are up to {config.distance_scale:.3g} m); raise max_goal_distance"
+    )
+
+
+def validate_configuration(value: Any, name: str, config: RollingContactConfig) -> FloatArray:
+    """Check a user-given chart state ``[u_g, v_g, u_s, v_s, psi]`` (reset option).
+
+    :return: the state as float64, ``u_g`` wrapped to [-pi, pi).
+    """
+    try:
+        x = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise EnvConfigurationError(
+            f"options[{name!r}] must be 5 numbers [u_g, v_g, u_s, v_s, psi], got {value!r}"
+        ) from None
+    if x.shape != (5,):
+        raise EnvConfigurationError(
+            f"options[{name!r}] must have shape (5,) = [u_g, v_g, u_s, v_s, psi], got shape "
+            f"{x.shape}"
+        )
+    if not np.all(np.isfinite(x)):
+        raise EnvConfigurationError(f"options[{name!r}] must be finite, got {x.tolist()}")
+    v_min, v_max = config.v_range
+    if not (v_min < x[1] < v_max):
+        raise EnvConfigurationError(
+            f"options[{name!r}]: v_g must lie in the open valid range ({v_min:.6g}, "
+            f"{v_max:.6g}), got {plain(x[1])}"
+        )
+    if not abs(x[2]) < 0.5 * math.pi:
+        raise EnvConfigurationError(
+            f"options[{name!r}]: u_s must lie in (-pi/2, pi/2), got {plain(x[2])}"
+        )
+    margin = float(curvature_margin(config, x[0], x[1]))
+    if not margin > SINGULARITY_STOP:  # NaN (a degenerate section) is singular too
+        raise EnvConfigurationError(
+            f"options[{name!r}]: (u_g, v_g) = ({plain(x[0])}, {plain(x[1])}) is at or beyond "
+            f"the singularity D = 0 for sphere_radius={config.sphere_radius!r} "
+            f"(1 + R_s k_nu = {margin:.3g}, must be > {SINGULARITY_STOP})"
+        )
+    if not -math.pi <= x[0] < math.pi:  # the compiled kernels take u_g in [-pi, pi)
+        x = x.copy()
+        x[0] = (x[0] + math.pi) % (2.0 * math.pi) - math.pi
+    return x

@@ -1,0 +1,153 @@
+"""The part shared by the single envs: a B = 1 client of the engine as a ``gymnasium.Env``."""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.envs import kernels
+from rolling_env.envs.arguments import RENDER_MODES
+from rolling_env.envs.config import RollingContactConfig, make_config
+from rolling_env.envs.engine import RollingContactEngine
+from rolling_env.errors import EnvConfigurationError
+from rolling_env.surfaces import FourierSurface
+
+FloatArray = NDArray[np.float64]
+TRAJECTORY_LENGTH = 1000
+"""Contacts kept for drawing the trajectory (a ring buffer: long episodes stay bounded)."""
+
+
+class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
+    """One rolling-contact episode: the engine with one row (see the subclasses' docs)."""
+
+    goal_conditioned: ClassVar[bool] = False
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 20}
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.config: RollingContactConfig = make_config(**kwargs)
+        cfg = self.config
+        self.render_mode = cfg.render_mode
+        from rolling_env.envs.rendering import display_available
+
+        # "human" is offered where a window can open; the class lists both modes.
+        modes = list(RENDER_MODES) if display_available() else ["rgb_array"]
+        self.metadata = dict(
+            self.metadata, render_modes=modes, render_fps=round(1.0 / cfg.control_dt)
+        )
+        if self.render_mode == "human" and "human" not in modes:
+            raise EnvConfigurationError(
+                "render_mode='human' needs a display (DISPLAY/WAYLAND_DISPLAY is not set); "
+                "use render_mode='rgb_array' on a headless machine"
+            )
+        self.engine = RollingContactEngine(
+            cfg,
+            1,
+            goal_conditioned=self.goal_conditioned,
+            terminate_on_success=cfg.terminate_on_success,
+        )
+        self.action_space = self.engine.single_action_space
+        self.observation_space = self.engine.single_observation_space
+        self._extras_row = self.engine.block[0, self.engine.obs_dim :]
+        self._renderer: Any = None
+        self._trajectory: deque[tuple[float, float]] = deque(maxlen=TRAJECTORY_LENGTH)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # matplotlib figures are rebuilt on the next render()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._extras_row = self.engine.block[0, self.engine.obs_dim :]
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def surface(self) -> FourierSurface:
+        """The object's surface."""
+        return self.config.surface
+
+    @property
+    def terminate_on_success(self) -> bool:
+        """Whether the episode ends when the goal is reached (Box variant)."""
+        return self.engine.terminate_on_success
+
+    @property
+    def state(self) -> FloatArray:
+        """Current chart state ``[u_g, v_g, u_s, v_s, psi]`` (copy)."""
+        return self.engine.states(slice(0, 1))[0]
+
+    @property
+    def pose(self) -> FloatArray:
+        """Current pose ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (copy)."""
+        return self.engine.poses[0].copy()
+
+    @property
+    def goal_state(self) -> FloatArray:
+        """Goal chart state (copy); components the task ignores are as sampled."""
+        return self.engine.goal_states[0].copy()
+
+    # ------------------------------------------------------------------ episode
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Sample (or take from ``options``) a start and a goal configuration.
+
+        :param options: optional ``{"initial_state": [u_g, v_g, u_s, v_s, psi], "goal":
+            [u_g, v_g, u_s, v_s, psi]}``; ``v_g`` must lie inside the valid v-range,
+            ``|u_s| < pi/2`` and the contact away from ``D = 0``.
+        """
+        super().reset(seed=seed)
+        self.engine.reset(rng=self.np_random, options=options)
+        self._trajectory.clear()
+        return self._outputs()
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Apply angular (and slip) velocities for ``control_dt`` seconds."""
+        engine = self.engine
+        engine.set_actions(action, "action")
+        engine.step()
+        obs, info = self._outputs()
+        extras = self._extras_row
+        reward = float(extras[kernels.X_REWARD])
+        terminated = bool(extras[kernels.X_TERMINATED] > 0.0)
+        return obs, reward, terminated, False, info
+
+    def _outputs(self) -> tuple[Any, dict[str, Any]]:
+        info = self.engine.info(0)
+        if self.render_mode is not None:
+            u, v = info["state"][:2].tolist()
+            v_min, v_max = self.config.v_range
+            self._trajectory.append((u, min(max(v, v_min), v_max)))
+            if self.render_mode == "human":
+                self.render()
+        return self.engine.observation(0), info
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> Any:
+        """``rgb_array``: an (H, W, 3) uint8 frame; ``human``: draw into a window."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode; pass render_mode='rgb_array' or "
+                "'human' to gymnasium.make"
+            )
+            return None
+        if self._renderer is None:
+            from rolling_env.envs.rendering import ContactRenderer
+
+            self._renderer = ContactRenderer(self.config, human=self.render_mode == "human")
+        return self._renderer.draw(
+            self.engine.poses[0],
+            self.engine.goal_states[0],
+            list(self._trajectory),
+            human=self.render_mode == "human",
+        )
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

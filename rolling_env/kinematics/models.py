@@ -1,0 +1,120 @@
+"""Rolling models: the replaceable right-hand side of the kinematics (one seam).
+
+A :class:`RollingModel` bundles what the integrators need from a model of the contact
+kinematics over the chart state ``[u_g, v_g, u_s, v_s, psi]`` (or the quaternion pose
+``[u_g, v_g, q]``) with inputs ``omega = (w_x, w_y, w_z)`` and optional ``slip = (v_x,
+v_y)``:
+
+- ``numpy_rhs``: the readable numpy right-hand side (the reference path, any surface);
+- ``compiled``: optional :class:`CompiledModel` kernels over coefficient tables (the fast
+  path), with the signatures of :mod:`rolling_env.kinematics.paper_rhs` and
+  :mod:`rolling_env.kinematics.paper_rk4`.
+
+Every integrator (:func:`~rolling_env.kinematics.rk4_step`,
+:class:`~rolling_env.kinematics.PoseRK4`, :func:`~rolling_env.kinematics.integrate_adaptive`,
+...) and the env engine take ``model=`` (a name of :data:`MODELS` or a
+:class:`RollingModel`); ``"paper"``, the paper's local model (corrected Eq. 11-13), is the
+default. A new model (e.g. an exact 3-D one) is one :func:`register_model` call; see
+docs/architecture.md, "Seams".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.errors import KinematicsError
+from rolling_env.kinematics import fields, paper_rhs, paper_rk4
+from rolling_env.surfaces import SurfaceLike
+
+FloatArray = NDArray[np.float64]
+NumpyRhs = Callable[
+    [FloatArray, FloatArray, "FloatArray | None", SurfaceLike, float, bool], FloatArray
+]
+"""``(x, omega, slip or None, surface, R_s, pose) -> x_dot``; ``pose`` selects the
+(..., 6) pose form instead of the (..., 5) chart form. NaN where singular."""
+
+
+@dataclass(frozen=True)
+class CompiledModel:
+    """The compiled kernels of a model (numba dispatchers; signatures as the paper's)."""
+
+    chart_rhs_batch: Any
+    pose_rhs_batch: Any
+    chart_rk4: Any
+    pose_rk4: Any
+    chart_rk4_one: Any
+    pose_rk4_one: Any
+    pose_rk4_tracked: Any
+    """Unchecked, blocked pose RK4 carrying the contact terms (the envs' stepper)."""
+
+
+@dataclass(frozen=True)
+class RollingModel:
+    """A rolling-contact model.
+
+    :param name: registry key (``model=`` argument).
+    :param summary: one line for docs and error messages.
+    :param numpy_rhs: the numpy right-hand side (see :data:`NumpyRhs`).
+    :param compiled: compiled kernels, or None (then only ``backend="numpy"`` works).
+    """
+
+    name: str
+    summary: str
+    numpy_rhs: NumpyRhs
+    compiled: CompiledModel | None = None
+
+
+def _paper_numpy_rhs(
+    x: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray | None,
+    surface: SurfaceLike,
+    sphere_radius: float,
+    pose: bool,
+) -> FloatArray:
+    r, r_u, r_uu = fields.radius_terms(surface, x[..., 0], x[..., 1])
+    alpha = float(surface.alpha)
+    rhs = fields.pose_rhs if pose else fields.chart_rhs
+    # Degenerate sections (R = R_u = 0) give NaN here, which the callers turn into errors.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return rhs(x, omega, slip, r, r_u, r_uu, alpha, sphere_radius)
+
+
+PAPER = RollingModel(
+    name="paper",
+    summary="the paper's local model (corrected Eq. 11-13; R, R_u, R_uu at the contact)",
+    numpy_rhs=_paper_numpy_rhs,
+    compiled=CompiledModel(
+        chart_rhs_batch=paper_rhs.chart_rhs_batch,
+        pose_rhs_batch=paper_rhs.pose_rhs_batch,
+        chart_rk4=paper_rk4.chart_rk4,
+        pose_rk4=paper_rk4.pose_rk4,
+        chart_rk4_one=paper_rk4.chart_rk4_one,
+        pose_rk4_one=paper_rk4.pose_rk4_one,
+        pose_rk4_tracked=paper_rk4.pose_rk4_tracked,
+    ),
+)
+
+MODELS: dict[str, RollingModel] = {"paper": PAPER}
+
+
+def register_model(model: RollingModel) -> None:
+    """Add ``model`` to :data:`MODELS` (its name must be new)."""
+    if model.name in MODELS:
+        raise KinematicsError(f"a rolling model named {model.name!r} is already registered")
+    MODELS[model.name] = model
+
+
+def get_model(model: str | RollingModel) -> RollingModel:
+    """A :class:`RollingModel` as is, or look one up by name in :data:`MODELS`."""
+    if isinstance(model, RollingModel):
+        return model
+    try:
+        return MODELS[model]
+    except (KeyError, TypeError):
+        raise KinematicsError(f"model must be one of {sorted(MODELS)}, got {model!r}") from None

@@ -1,0 +1,172 @@
+"""Pose RK4 bound to one configuration, without per-call checks: the envs' stepper.
+
+:class:`PoseRK4` validates ``(surface, R_s, dt, substeps, model, backend)`` once and then
+steps preallocated float64 arrays of poses ``[u_g, v_g, q_w, q_x, q_y, q_z]``, through the
+model's compiled kernels when the backend resolves to them and through
+:func:`~rolling_env.kinematics.rk4_step_pose` (numpy) otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.kinematics.compiled_surface import OK, contact_terms, surface_data, use_compiled
+from rolling_env.kinematics.fields import radius_terms
+from rolling_env.kinematics.fixed_step import rk4_step_pose
+from rolling_env.kinematics.models import CompiledModel, RollingModel, get_model
+from rolling_env.kinematics.validation import validate_sphere_radius, validate_timestep
+from rolling_env.surfaces import SurfaceLike
+
+FloatArray = NDArray[np.float64]
+
+
+class PoseRK4:
+    """RK4 pose stepping bound to one ``(surface, R_s, dt, substeps)``, for hot loops.
+
+    :func:`rk4_step_pose` checks and converts its arguments on every call; an environment
+    that has already validated them pays that cost on every step. This class validates the
+    configuration once and then steps preallocated float64 arrays with no per-call checks
+    (shapes and finiteness are the caller's contract), through the compiled kernel when the
+    surface has one and through :func:`rk4_step_pose` otherwise. ``v_g`` is not checked
+    against ``v_range``.
+
+    :param surface: the object surface.
+    :param sphere_radius: R_s (metres, > 0).
+    :param dt: step length (s, > 0).
+    :param substeps: RK4 steps of ``dt / substeps`` (>= 1).
+    :param backend: ``"auto"`` (compiled where the surface has coefficient tables),
+        ``"compiled"`` (required) or ``"numpy"`` (the reference path).
+    :param model: the rolling model (a name of
+        :data:`~rolling_env.kinematics.models.MODELS` or a RollingModel).
+    """
+
+    def __init__(
+        self,
+        surface: SurfaceLike,
+        sphere_radius: float,
+        dt: float,
+        substeps: int = 1,
+        backend: str = "auto",
+        model: str | RollingModel = "paper",
+    ) -> None:
+        self.surface = surface
+        self.model = get_model(model)
+        self.backend = backend
+        self.sphere_radius = validate_sphere_radius(sphere_radius)
+        self.dt, self.substeps = validate_timestep(dt, substeps)
+        data = surface_data(surface)
+        self.compiled: bool = (
+            use_compiled(data.has_tables, backend) and self.model.compiled is not None
+        )
+        if backend == "compiled" and not self.compiled:
+            raise KinematicsError(f"model {self.model.name!r} has no compiled kernels")
+        self._bind()
+
+    def _bind(self) -> None:
+        """The packed surface and kernels of the compiled path (rebuilt after unpickling)."""
+        self._kernels: CompiledModel | None = self.model.compiled if self.compiled else None
+        self._params: FloatArray | None = (
+            surface_data(self.surface).kernel_params(self.sphere_radius, self.dt)
+            if self.compiled
+            else None
+        )
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_params", "_kernels")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
+
+    def step_one(
+        self, pose: FloatArray, omega: FloatArray, slip: FloatArray, out: FloatArray
+    ) -> bool:
+        """Advance one pose (6,) with omega (3,) and slip (2,) into ``out`` (6,).
+
+        :return: True if the result is finite, False if the step met a singularity
+            (``out`` then holds unspecified values).
+        """
+        if self._kernels is not None:
+            status, _ = self._kernels.pose_rk4_one(
+                pose, omega, slip, self._params, self.substeps, False, out
+            )
+            return bool(status == OK)
+        try:
+            rk4_step_pose(
+                pose, omega, self.surface, self.sphere_radius, self.dt, self.substeps, slip,
+                out, check_range=False, backend="numpy", model=self.model,
+            )  # fmt: skip
+        except SingularityError:
+            return False
+        return True
+
+    def step_batch(
+        self, poses: FloatArray, omega: FloatArray, slip: FloatArray, out: FloatArray
+    ) -> int:
+        """Advance poses (B, 6) with omega (B, 3) and slip (B, 2) or (1, 2) into ``out``.
+
+        :return: -1 if every row is finite, else the index of the first row whose step met a
+            singularity (rows from it on are unspecified).
+        """
+        if self._kernels is not None:
+            status, row = self._kernels.pose_rk4(
+                poses, omega, slip, self._params, self.substeps, False, out
+            )
+            return -1 if status == OK else int(row)
+        for i in range(poses.shape[0]):
+            if not self.step_one(poses[i], omega[i], slip[i if slip.shape[0] > 1 else 0], out[i]):
+                return i
+        return -1
+
+    def contact_terms(self, poses: FloatArray, out: FloatArray) -> None:
+        """Contact terms of poses (B, 6) into ``out`` (B, 5), for :meth:`step_tracked`.
+
+        Columns ``[R, R_u, R_uu, sin u_g, cos u_g]`` at each pose's contact (m, m, m, -, -).
+        """
+        if self._params is not None:
+            contact_terms(poses, self._params, out)
+            return
+        r, r_u, r_uu = radius_terms(self.surface, poses[:, 0], poses[:, 1])
+        out[:, 0], out[:, 1], out[:, 2] = r, r_u, r_uu
+        out[:, 3], out[:, 4] = np.sin(poses[:, 0]), np.cos(poses[:, 0])
+
+    def step_tracked(
+        self,
+        poses: FloatArray,
+        omega: FloatArray,
+        slip: FloatArray,
+        terms: FloatArray,
+        out: FloatArray,
+        failed: NDArray[np.bool_],
+    ) -> int:
+        """:meth:`step_batch` for a caller that carries the contact terms of its poses.
+
+        ``terms`` (B, 5) must hold :meth:`contact_terms` of ``poses`` and is updated to
+        those of ``out`` (so the radius at the start of a step is not evaluated again).
+        ``out`` (B, 6; may be ``poses`` itself) receives the poses with ``u_g`` wrapped to
+        [-pi, pi). A row whose step met a singularity keeps its pose and terms and gets
+        ``failed[i] = True`` (the others False); the other rows are stepped normally.
+
+        :return: the number of failed rows.
+        """
+        if self._kernels is not None:
+            return int(
+                self._kernels.pose_rk4_tracked(
+                    poses, omega, slip, self._params, self.substeps, terms, out, failed
+                )
+            )
+        for i in range(poses.shape[0]):
+            pose = poses[i].copy()
+            ok = self.step_one(pose, omega[i], slip[i if slip.shape[0] > 1 else 0], out[i])
+            failed[i] = not ok
+            if ok:
+                out[i, 0] = (out[i, 0] + math.pi) % (2.0 * math.pi) - math.pi
+                self.contact_terms(out[i : i + 1], terms[i : i + 1])
+            else:
+                out[i] = pose
+        return int(np.count_nonzero(failed))
