@@ -20,6 +20,7 @@ Row ``i`` reset from a generator seeded with ``s`` is exactly the single env's
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -57,6 +58,7 @@ INFO_FIELDS: tuple[tuple[str, int, type], ...] = (
 """The info schema: key, kernel column, dtype (metres for distances, radians for the spin
 error); every info also has ``state``, the chart state ``[u_g, v_g, u_s, v_s, psi]``."""
 INFO_KEYS = tuple(key for key, _, _ in INFO_FIELDS)
+_INFO_PLAN = tuple((key, column, dtype is np.bool_) for key, column, dtype in INFO_FIELDS)
 
 
 def observation_space(config: RollingContactConfig, goal_conditioned: bool) -> spaces.Space[Any]:
@@ -209,6 +211,32 @@ class RollingContactEngine:
             max_episode_steps=self._max_episode_steps,
             clamp_terms=self.compiled,
         )
+        self._bind()
+
+    def _bind(self) -> None:
+        """The hot-loop kernel calls over all rows with their arguments bound (views, built
+        once; again after unpickling, which copies views)."""
+        metric = self.config.metric
+        self._rk4 = self.stepper.tracked_step(
+            self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
+        )
+        self._observe_all = functools.partial(
+            kernels.observe, self.poses, self.terms, self.goals, self.goal_codes, self._cost,
+            self._failed, self.elapsed, True, *self._tables, metric.arc_length,
+            metric.perimeter, self.consts, self.block, self.angle_args,
+        )  # fmt: skip
+        tail = (self._actions, self.consts, self._omega, self._slip, self._cost)
+        self._prepare_batch = functools.partial(kernels.prepare_actions, *tail)
+        self._prepare_one = functools.partial(kernels.prepare_action, *tail)
+        self._extras_row = self.block[0, self._extras :]
+
+    def __getstate__(self) -> dict[str, Any]:
+        skip = ("_rk4", "_observe_all", "_prepare_batch", "_prepare_one", "_extras_row")
+        return {k: v for k, v in self.__dict__.items() if k not in skip}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     @property
     def max_episode_steps(self) -> int | None:
@@ -377,20 +405,27 @@ class RollingContactEngine:
     def set_actions(self, actions: Any, name: str = "actions") -> None:
         """Check ``actions`` (B, A) (or (A,) for B = 1 when ``name == "action"``), clip and
         scale them; :class:`EnvConfigurationError` names a bad shape, dtype or value."""
-        shape = (self.config.action_dim,) if name == "action" else self._actions.shape
+        single = name == "action"
+        shape = self._actions.shape[1:] if single else self._actions.shape
         if not (
             type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f"
         ):
             actions = coerce_actions(actions, shape, name)
-        np.copyto(self._actions.reshape(shape), actions, casting="unsafe")
-        bad = kernels.prepare_actions(
-            self._actions, self.consts, self._omega, self._slip, self._cost
-        )
+        bad = (self._prepare_one if single else self._prepare_batch)(actions)
         if bad >= 0:
             values = np.asarray(actions, dtype=np.float64).reshape(self._actions.shape)[bad]
             raise EnvConfigurationError(
                 f"{name} must be finite, values in [-1, 1], got {values.tolist()!r}"
             )
+
+    def advance(self) -> None:
+        """Step every row with the actions of :meth:`set_actions` (no autoreset): the
+        single envs' step, whose caller resets."""
+        self._rk4()
+        if self.compiled:
+            self._observe_all()
+        else:
+            self._observe(slice(None), stepped=True)
 
     def step(self) -> tuple[FloatArray, BoolArray, BoolArray]:
         """Step every row with the actions of :meth:`set_actions`, then autoreset.
@@ -399,10 +434,7 @@ class RollingContactEngine:
             the finished rows' last observation and info are in :attr:`final_observations`
             / :attr:`final_infos` (rows :attr:`final_rows`) and the rows are reset.
         """
-        self.stepper.step_tracked(
-            self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
-        )
-        self._observe(slice(None), stepped=True)
+        self.advance()
         mode = self.autoreset_mode
         if mode is AutoresetMode.NEXT_STEP and self._autoreset_rows.size:
             self.reset(self._autoreset_rows)  # were stepped with the others, result discarded
@@ -498,17 +530,25 @@ class RollingContactEngine:
         return info
 
     def info(self, row: int = 0) -> dict[str, Any]:
-        """The info of one row as numpy scalars (np.bool_, np.float64) and ``state`` (5,)."""
-        extras = self.block[row, self._extras :]
+        """The info of one row (a single env's): Python floats and bools, ``state`` (5,)."""
+        extras = self._extras_row if row == 0 else self.block[row, self._extras :]
+        v = extras.tolist()
         info: dict[str, Any] = {
-            key: (extras[column] > 0.0) if dtype is np.bool_ else extras[column]
-            for key, column, dtype in INFO_FIELDS
+            key: v[column] > 0.0 if boolean else v[column] for key, column, boolean in _INFO_PLAN
         }
-        info["state"] = self.states(slice(row, row + 1))[0]
+        info["state"] = self.state(row)
         return info
 
+    def state(self, row: int = 0) -> FloatArray:
+        """The chart state of one row (a new (5,) array; :meth:`states` for one row)."""
+        u, v = self.poses[row, :2].tolist()
+        y_u, x_u, y_v, x_v, y_psi, x_psi = self.angle_args[:, row].tolist()
+        return np.array(
+            (u, v, math.atan2(y_u, x_u), math.atan2(y_v, x_v), math.atan2(y_psi, x_psi))
+        )
+
     def info_dicts(self, rows: Any = slice(None)) -> list[dict[str, Any]]:
-        """Per-row info dicts (numpy scalars, as :meth:`info`) of ``rows``."""
+        """Per-row info dicts of ``rows`` (numpy scalars: np.bool_, np.float64)."""
         columns = self.infos(rows)
         n = columns["state"].shape[0]
         return [{key: values[k] for key, values in columns.items()} for k in range(n)]

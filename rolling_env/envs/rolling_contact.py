@@ -123,10 +123,10 @@ class RollingContactEnv(RollingContactSingleEnv):
     ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
     defaults are the paper's model on the compiled path.
 
-    ``info`` on reset and step (numpy scalars): ``is_success``, ``distance``,
-    ``distance_object``, ``distance_sphere`` (metres), ``spin_error`` (radians),
-    ``singular``, ``left_surface`` (np.bool_), ``action_cost`` and ``state`` (the chart
-    state, (5,)).
+    ``info`` on reset and step: ``is_success``, ``distance``, ``distance_object``,
+    ``distance_sphere`` (metres), ``spin_error`` (radians), ``singular``,
+    ``left_surface``, ``action_cost`` and ``state`` (the chart state, (5,)); the batched
+    envs give the same keys as numpy arrays (np.bool_, np.float64).
 
     ```python
     >>> import gymnasium as gym, rolling_env

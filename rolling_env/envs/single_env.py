@@ -78,7 +78,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
     @property
     def state(self) -> FloatArray:
         """Current chart state ``[u_g, v_g, u_s, v_s, psi]`` (copy)."""
-        return self.engine.states(slice(0, 1))[0]
+        return self.engine.state(0)
 
     @property
     def pose(self) -> FloatArray:
@@ -109,17 +109,21 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         """Apply angular (and slip) velocities for ``control_dt`` seconds."""
         engine = self.engine
         engine.set_actions(action, "action")
-        engine.step()
+        engine.advance()
         obs, info = self._outputs()
         extras = self._extras_row
-        reward = float(extras[kernels.X_REWARD])
-        terminated = bool(extras[kernels.X_TERMINATED] > 0.0)
-        return obs, reward, terminated, False, info
+        return (
+            obs,
+            extras.item(kernels.X_REWARD),
+            extras.item(kernels.X_TERMINATED) > 0.0,
+            False,
+            info,
+        )
 
     def _outputs(self) -> tuple[Any, dict[str, Any]]:
         info = self.engine.info(0)
         if self.render_mode is not None:
-            u, v = info["state"][:2].tolist()
+            u, v = self.engine.poses[0, :2].tolist()
             v_min, v_max = self.config.v_range
             self._trajectory.append((u, min(max(v, v_min), v_max)))
             if self.render_mode == "human":

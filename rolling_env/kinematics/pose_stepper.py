@@ -8,7 +8,9 @@ model's compiled kernels when the backend resolves to them and through
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -134,6 +136,27 @@ class PoseRK4:
         r, r_u, r_uu = radius_terms(self.surface, poses[:, 0], poses[:, 1])
         out[:, 0], out[:, 1], out[:, 2] = r, r_u, r_uu
         out[:, 3], out[:, 4] = np.sin(poses[:, 0]), np.cos(poses[:, 0])
+
+    def tracked_step(
+        self,
+        poses: FloatArray,
+        omega: FloatArray,
+        slip: FloatArray,
+        terms: FloatArray,
+        out: FloatArray,
+        failed: NDArray[np.bool_],
+    ) -> Callable[[], Any]:
+        """:meth:`step_tracked` bound to fixed arrays, as a callable without arguments.
+
+        For a hot loop that steps the same preallocated arrays every time (the env engine):
+        the compiled kernel with its arguments bound, without a method call per step.
+        """
+        if self._kernels is not None:
+            return functools.partial(
+                self._kernels.pose_rk4_tracked, poses, omega, slip, self._params,
+                self.substeps, terms, out, failed,
+            )  # fmt: skip
+        return functools.partial(self.step_tracked, poses, omega, slip, terms, out, failed)
 
     def step_tracked(
         self,
