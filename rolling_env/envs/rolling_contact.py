@@ -103,7 +103,7 @@ class RollingContactEnv(RollingContactSingleEnv):
     | --- | --- | --- | --- | --- |
     | object | 'carrot' | - | name, file, surface | built-in name, scan file or FourierSurface |
     | sphere_radius | 0.01 | m | > 0 | R_s, the rolling sphere's radius |
-    | slip | False | - | bool | add the slip velocities (v_x, v_y) to the action |
+    | slip | False | - | bool | add the slip velocities (v_x, v_y) |
     | task | 'contacts' | - | object, contacts, full | what the goal constrains |
     | reward_type | 'dense' | - | dense, sparse | reward shape |
     | goal_tolerance | 0.01 | m | > 0 | success threshold per distance term |

@@ -16,11 +16,14 @@ from rolling_env.envs.config import (
     SINGULARITY_STOP,
     RollingContactConfig,
 )
+from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError, GoalSamplingError
 
 FloatArray = NDArray[np.float64]
+REJECTION_ROUNDS = 50
+"""Rounds of redrawing goals farther than ``max_goal_distance`` from the whole object."""
 GOAL_REDRAWS = 200
-"""Rounds of redrawing the goals farther than ``max_goal_distance`` before giving up."""
+"""Rounds of drawing goals near the start (:func:`sample_goals_near`) before giving up."""
 
 
 def curvature_margin(config: RollingContactConfig, u: Any, v: Any) -> FloatArray:
@@ -88,10 +91,11 @@ def sample_goals(
 ) -> FloatArray:
     """Goal chart states for starts (n, 5); within ``max_goal_distance`` if that is set.
 
-    Goals farther than ``max_goal_distance`` are redrawn (rejection sampling, so the goals
-    keep the distribution of :func:`sample_configurations` restricted to the ball);
-    :class:`~rolling_env.errors.GoalSamplingError` if some are still too far after
-    :data:`GOAL_REDRAWS` rounds (a goal is never silently set to the start).
+    Goals farther than ``max_goal_distance`` are redrawn from the whole object (rejection
+    sampling, :data:`REJECTION_ROUNDS` rounds); rows still without a goal (a limit far
+    below the typical distance) get goals drawn near their start by
+    :func:`sample_goals_near`. A goal is never silently set to the start;
+    :class:`~rolling_env.errors.GoalSamplingError` if no valid goal is found.
     """
     n = starts.shape[0]
     goals = sample_configurations(config, rng, n)
@@ -99,15 +103,72 @@ def sample_goals(
     if limit is None:
         return goals
     todo = np.arange(n)
-    for _ in range(GOAL_REDRAWS):
+    for _ in range(REJECTION_ROUNDS):
         todo = todo[task_distances(config, starts[todo], goals[todo]) > limit]
         if todo.size == 0:
             return goals
         goals[todo] = sample_configurations(config, rng, todo.size)
+    goals[todo] = sample_goals_near(config, rng, starts[todo], goals[todo])
+    return goals
+
+
+def sample_goals_near(
+    config: RollingContactConfig, rng: np.random.Generator, starts: FloatArray, goals: FloatArray
+) -> FloatArray:
+    """Goals within ``max_goal_distance`` of ``starts`` (n, 5), drawn near each start.
+
+    The limit is split evenly between the task's terms: the object contact moves by a
+    uniform displacement in a disc of that radius (metres along the section and the
+    skeleton), the sphere contact turns by up to that arc about a random tangent axis,
+    psi by up to that arc over R_s; terms the task ignores keep ``goals``' values.
+    Candidates must be valid starts (v-range margin, ``1 + R_s k_nu >= 0.25``,
+    ``|u_s| <= 1.2``) and within the limit, else they are redrawn.
+    """
+    limit = float(config.max_goal_distance or 0.0)
+    task = config.task
+    share = limit / len(task.terms)
+    rs = config.sphere_radius
+    v_min, v_max = config.v_range
+    margin = config.v_margin * (v_max - v_min)
+    out = goals.copy()
+    todo = np.arange(starts.shape[0])
+    for _ in range(GOAL_REDRAWS):
+        x, cand = starts[todo], out[todo].copy()
+        m = todo.size
+        if task.uses_object:
+            radius = share * np.sqrt(rng.uniform(0.0, 1.0, m))
+            angle = rng.uniform(-math.pi, math.pi, m)
+            r, r_u, _ = config.surface.radius_derivatives(x[:, 0], x[:, 1])
+            speed = np.maximum(np.sqrt(r * r + r_u * r_u), 1e-12)
+            cand[:, 0] = x[:, 0] + radius * np.cos(angle) / speed
+            cand[:, 0] = (cand[:, 0] + math.pi) % (2.0 * math.pi) - math.pi
+            cand[:, 1] = x[:, 1] + radius * np.sin(angle) / config.surface.alpha
+        if task.uses_sphere:
+            n = sphere_point(x[:, 2], x[:, 3])
+            axis = rng.normal(size=(m, 3))
+            axis -= np.sum(axis * n, axis=1, keepdims=True) * n  # tangent at n
+            axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
+            theta = (share / rs) * rng.uniform(0.0, 1.0, (m, 1))
+            turned = np.cos(theta) * n + np.sin(theta) * axis
+            cand[:, 2] = np.arcsin(np.clip(turned[:, 2], -1.0, 1.0))
+            cand[:, 3] = np.arctan2(-turned[:, 1], turned[:, 0])
+        if task.uses_spin:
+            cand[:, 4] = x[:, 4] + rng.uniform(-share / rs, share / rs, m)
+        valid = (
+            (cand[:, 1] >= v_min + margin)
+            & (cand[:, 1] <= v_max - margin)
+            & (np.abs(cand[:, 2]) <= SAMPLE_MAX_ABS_U_S)
+            & (curvature_margin(config, cand[:, 0], cand[:, 1]) >= SINGULARITY_MARGIN)
+        )
+        valid[valid] = task_distances(config, x[valid], cand[valid]) <= limit
+        out[todo[valid]] = cand[valid]
+        todo = todo[~valid]
+        if todo.size == 0:
+            return out
     raise GoalSamplingError(
         f"could not sample goals within max_goal_distance={plain(limit)} m of the start on "
-        f"{config.object_name!r} in {GOAL_REDRAWS} rounds of redraws (typical task distances "
-        f"are up to {config.distance_scale:.3g} m); raise max_goal_distance"
+        f"{config.object_name!r}: no valid contact (away from the v-range ends and D = 0) is "
+        "that close to some starts; raise max_goal_distance"
     )
 
 

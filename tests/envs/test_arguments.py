@@ -1,0 +1,67 @@
+"""The env arguments are defined once: validation, the docstring table and the docs agree."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from rolling_env.envs import RollingContactEnv
+from rolling_env.envs.arguments import EnvArguments, arguments_table
+from rolling_env.errors import EnvConfigurationError
+
+from .conftest import convex_prism
+
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "environments.md"
+BAD_VALUE = {
+    "positive": -1.0,
+    "non_negative": -0.5,
+    "fraction": 0.7,
+    "substeps": 0,
+    "bool": "yes",
+    "max_goal_distance": 0.0,
+    "reward_type": "shaped",
+    "render_mode": "ascii",
+    "task": "juggle",
+    "model": "exact-someday",
+    "backend": "cuda",
+    "object": 42,
+}
+
+
+def test_docstring_and_docs_show_the_generated_table() -> None:
+    table = arguments_table()
+    docstring = "\n".join(line.strip() for line in (RollingContactEnv.__doc__ or "").splitlines())
+    assert table in docstring, "paste arguments_table() into RollingContactEnv's docstring"
+    assert table in DOCS.read_text(), "paste arguments_table() into docs/environments.md"
+    names = [f.name for f in dataclasses.fields(EnvArguments)]
+    assert [row.split("|")[1].strip() for row in table.splitlines()[2:]] == names
+
+
+@pytest.mark.parametrize("spec", dataclasses.fields(EnvArguments), ids=lambda f: f.name)
+def test_every_argument_is_validated_by_its_field(spec: dataclasses.Field) -> None:
+    """Each field's check rejects a bad value with a message naming the argument."""
+    kwargs = {"object": convex_prism(), spec.name: BAD_VALUE[spec.metadata["check"]]}
+    with pytest.raises(
+        EnvConfigurationError, match=spec.name if spec.name != "object" else "object"
+    ):
+        RollingContactEnv(**kwargs)
+
+
+def test_defaults_are_the_fields_defaults() -> None:
+    env = RollingContactEnv(object=convex_prism())
+    for spec in dataclasses.fields(EnvArguments):
+        if spec.name not in ("object", "task"):
+            assert getattr(env.config, spec.name) == spec.default, spec.name
+    assert env.config.task.name == EnvArguments.task
+
+
+def test_max_goal_distance_must_exceed_the_tolerance() -> None:
+    with pytest.raises(EnvConfigurationError, match="max_goal_distance must be > goal_tolerance"):
+        RollingContactEnv(object=convex_prism(), goal_tolerance=0.01, max_goal_distance=0.01)
+
+
+def test_unknown_argument_is_named() -> None:
+    with pytest.raises(EnvConfigurationError, match=r"unknown argument\(s\) \['radius'\]"):
+        RollingContactEnv(object=convex_prism(), radius=0.01)
