@@ -114,7 +114,8 @@ def _jit(function: F) -> F:
     # No fastmath: the goal distance must come out bit for bit the same in observe and in
     # goal_distances (compute_reward), so no call site may fuse operations differently.
     # cache=True: compiled once per machine into __pycache__ (docs/environments.md).
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(function)  # type: ignore[no-any-return]
+    jitted = numba.njit(cache=True, nogil=True, error_model="numpy")
+    return jitted(function)  # type: ignore[return-value]  # a Dispatcher, called as F
 
 
 @_jit
@@ -214,7 +215,7 @@ def reward(distance: float, success: bool, cost: float, failed: bool, consts: Fl
 @_jit
 def _f32(x: float) -> float:
     """``x`` rounded to float32 (as the observation the agent gets), as a float64."""
-    return np.float64(np.float32(x))  # type: ignore[no-any-return]
+    return float(np.float64(np.float32(x)))
 
 
 @_jit

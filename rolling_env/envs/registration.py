@@ -30,7 +30,7 @@ def register_envs() -> None:
     from gymnasium.envs.registration import register, registry
 
     for prefix, (entry_point, vector_entry_point) in _VARIANTS.items():
-        ids = {f"{prefix}-v0": {}}
+        ids: dict[str, dict[str, str]] = {f"{prefix}-v0": {}}
         ids.update(
             {f"{prefix}-{name.capitalize()}-v0": {"object": name} for name in BUILTIN_OBJECTS}
         )

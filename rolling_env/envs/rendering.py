@@ -127,7 +127,8 @@ class ContactRenderer:
             plt.pause(1e-3)
             return None
         self.figure.canvas.draw()
-        return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
+        frame = np.asarray(self.figure.canvas.buffer_rgba())  # type: ignore[attr-defined]
+        return frame[..., :3].copy()
 
     def close(self) -> None:
         """Close the window (human mode) and free the figure."""

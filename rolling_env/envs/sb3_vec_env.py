@@ -207,7 +207,7 @@ class RollingContactSB3VecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         """One rgb_array frame per sub-env (rendered only for ``render_mode='rgb_array'``)."""
-        if self.engine.render_mode != "rgb_array":
+        if self.engine.config.render_mode != "rgb_array":
             return [None] * self.num_envs
         from rolling_env.envs.rendering import render_row
 

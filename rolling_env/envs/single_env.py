@@ -25,7 +25,10 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
     """One rolling-contact episode: the engine with one row (see the subclasses' docs)."""
 
     goal_conditioned: ClassVar[bool] = False
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 20}
+    metadata: dict[str, Any] = {  # noqa: RUF012 - Gymnasium's class attribute
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 20,
+    }
 
     def __init__(self, **kwargs: Any) -> None:
         self.config: RollingContactConfig = make_config(**kwargs)

@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import EnvConfigurationError
-from rolling_env.surfaces import SurfaceLike
+from rolling_env.surfaces import FourierSurface
 
 FloatArray = NDArray[np.float64]
 
@@ -163,7 +163,7 @@ class ObjectMetric:
     :param n_v: grid intervals over the valid v-range.
     """
 
-    def __init__(self, surface: SurfaceLike, n_u: int = 256, n_v: int = 64) -> None:
+    def __init__(self, surface: FourierSurface, n_u: int = 256, n_v: int = 64) -> None:
         v_min, v_max = surface.v_range
         self.alpha = float(surface.alpha)
         self.v_min = float(v_min)

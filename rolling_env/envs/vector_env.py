@@ -20,7 +20,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
-class RollingContactVectorEnv(VectorEnv):  # type: ignore[type-arg]
+class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
     """``num_envs`` rolling-contact envs stepped together, as a Gymnasium ``VectorEnv``.
 
     Same dynamics, observations, rewards and episode ends as

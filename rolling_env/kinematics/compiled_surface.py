@@ -51,17 +51,25 @@ def kernel(function: F) -> F:
     multiply-adds allowed (the kinematics has no bitwise contract with other code).
     """
     jitted = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
-    return jitted(function)  # type: ignore[no-any-return]
+    return jitted(function)  # type: ignore[return-value]  # a Dispatcher, called as F
 
 
 @kernel
-def radius_terms(u, v, breaks, table):
+def radius_terms(
+    u: float,
+    v: float,
+    breaks: FloatArray,
+    table: FloatArray,
+) -> tuple[float, float, float]:
     """R, R_u, R_uu at one (u, v); the interval index is clamped like FourierSurface's."""
     return radius_terms_sincos(math.sin(u), math.cos(u), v, breaks, table)
 
 
 @kernel
-def section_interval(v, breaks):
+def section_interval(
+    v: float,
+    breaks: FloatArray,
+) -> int:
     """The largest k with ``breaks[k] <= v``, clamped to [0, K - 1] (FourierSurface's rule)."""
     # Fitted surfaces have uniform breaks: guess from the first spacing, search if wrong.
     last = breaks.shape[0] - 2
@@ -79,7 +87,13 @@ def section_interval(v, breaks):
 
 
 @kernel
-def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
+def radius_terms_sincos(
+    sin_u: float,
+    cos_u: float,
+    v: float,
+    breaks: FloatArray,
+    table: FloatArray,
+) -> tuple[float, float, float]:
     """:func:`radius_terms` for a caller that already has ``sin u`` and ``cos u``."""
     lo = section_interval(v, breaks)
     c = table[lo]
@@ -105,7 +119,9 @@ def radius_terms_sincos(sin_u, cos_u, v, breaks, table):
 
 
 @kernel
-def unpack(surf):
+def unpack(
+    surf: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(breaks, table, params)`` views of a packed surface (see :func:`pack_surface`)."""
     k = int(surf[5])
     m = int(surf[6])
@@ -128,7 +144,11 @@ def pack_surface(
 
 
 @kernel
-def contact_terms(poses, surf, out):
+def contact_terms(
+    poses: FloatArray,
+    surf: FloatArray,
+    out: FloatArray,
+) -> None:
     """Contact terms of poses (B, 6) into out (B, 5): ``R, R_u, R_uu, sin u_g, cos u_g``."""
     breaks, table, _ = unpack(surf)
     for b in range(poses.shape[0]):
@@ -139,7 +159,14 @@ def contact_terms(poses, surf, out):
 
 
 @kernel
-def check_inputs(states, omega, slip, b, params, check_range):
+def check_inputs(
+    states: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    b: int,
+    params: FloatArray,
+    check_range: bool,
+) -> int:
     ok = True
     for j in range(states.shape[1]):
         ok = ok and math.isfinite(states[b, j])
@@ -157,7 +184,7 @@ def check_inputs(states, omega, slip, b, params, check_range):
 
 
 @kernel
-def all_finite(values):
+def all_finite(values: Any) -> bool:
     for value in values:  # noqa: SIM110 (numba cannot compile all() of a generator)
         if not math.isfinite(value):
             return False
@@ -165,7 +192,13 @@ def all_finite(values):
 
 
 @kernel
-def check_one(x, omega, slip, params, check_range):
+def check_one(
+    x: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    params: FloatArray,
+    check_range: bool,
+) -> int:
     if not (all_finite(x) and all_finite(omega) and all_finite(slip)):
         return BAD_INPUT
     if check_range and not (params[3] <= x[1] <= params[4]):

@@ -86,10 +86,10 @@ def rotation_to_quaternion(rotation: ArrayLike) -> FloatArray:
 
 def quaternion_to_rotation(q: ArrayLike) -> FloatArray:
     """Rotation matrices (..., 3, 3) of quaternions ``[w, x, y, z]`` (..., 4), normalised first."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    m = np.empty((*q.shape[:-1], 3, 3))
+    unit = np.asarray(q, np.float64)
+    unit = unit / np.linalg.norm(unit, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(unit, -1, 0)
+    m = np.empty((*unit.shape[:-1], 3, 3))
     m[..., 0, 0] = 1 - 2 * (y * y + z * z)
     m[..., 0, 1] = 2 * (x * y - w * z)
     m[..., 0, 2] = 2 * (x * z + w * y)

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import NDArray
+
 from rolling_env.kinematics.compiled_surface import (
     NON_FINITE,
     OK,
@@ -20,9 +23,25 @@ from rolling_env.kinematics.compiled_surface import (
 )
 from rolling_env.kinematics.fields import SINGULAR_EPS
 
+FloatArray = NDArray[np.float64]
+
 
 @kernel
-def chart_rhs(x0, x1, x2, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs):
+def chart_rhs(
+    x0: float,
+    x1: float,
+    x2: float,
+    x4: float,
+    w_x: float,
+    w_y: float,
+    w_z: float,
+    v_x: float,
+    v_y: float,
+    breaks: FloatArray,
+    table: FloatArray,
+    alpha: float,
+    rs: float,
+) -> tuple[float, float, float, float, float]:
     """Corrected Eq. 11-12 at one state (``v_s`` does not enter); returns 5 floats."""
     r, r_u, r_uu = radius_terms(x0, x1, breaks, table)
     s1 = r * r + r_u * r_u
@@ -48,7 +67,20 @@ def chart_rhs(x0, x1, x2, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs)
 
 
 @kernel
-def pose_rates(r, r_u, r_uu, qw, qx, qy, qz, w_x, w_y, w_z, v_x, rs):
+def pose_rates(
+    r: float,
+    r_u: float,
+    r_uu: float,
+    qw: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    w_x: float,
+    w_y: float,
+    w_z: float,
+    v_x: float,
+    rs: float,
+) -> tuple[float, float, float, float, float]:
     """``u_g`` rate and quaternion rate of a pose from the radius terms at its contact."""
     s1 = r * r + r_u * r_u
     s2 = r * r - r * r_uu + 2.0 * r_u * r_u
@@ -70,7 +102,23 @@ def pose_rates(r, r_u, r_uu, qw, qx, qy, qz, w_x, w_y, w_z, v_x, rs):
 
 
 @kernel
-def pose_rhs(x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, alpha, rs):
+def pose_rhs(
+    x0: float,
+    x1: float,
+    qw: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    w_x: float,
+    w_y: float,
+    w_z: float,
+    v_x: float,
+    v_y: float,
+    breaks: FloatArray,
+    table: FloatArray,
+    alpha: float,
+    rs: float,
+) -> tuple[float, float, float, float, float, float]:
     """Pose derivative (see fields.pose_rhs) at one pose; returns 6 floats."""
     r, r_u, r_uu = radius_terms(x0, x1, breaks, table)
     u_dot, dq0, dq1, dq2, dq3 = pose_rates(r, r_u, r_uu, qw, qx, qy, qz, w_x, w_y, w_z, v_x, rs)
@@ -78,7 +126,14 @@ def pose_rhs(x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, alp
 
 
 @kernel
-def chart_rhs_batch(states, omega, slip, surf, check_range, out):
+def chart_rhs_batch(
+    states: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    check_range: bool,
+    out: FloatArray,
+) -> tuple[int, int]:
     """x_dot for states (B, 5); omega (B or 1, 3); slip (B or 1, 2); writes out (B, 5)."""
     breaks, table, params = unpack(surf)
     alpha, rs = params[0], params[1]
@@ -101,7 +156,14 @@ def chart_rhs_batch(states, omega, slip, surf, check_range, out):
 
 
 @kernel
-def pose_rhs_batch(poses, omega, slip, surf, check_range, out):
+def pose_rhs_batch(
+    poses: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    check_range: bool,
+    out: FloatArray,
+) -> tuple[int, int]:
     """Pose derivative for poses (B, 6); writes out (B, 6)."""
     breaks, table, params = unpack(surf)
     alpha, rs = params[0], params[1]

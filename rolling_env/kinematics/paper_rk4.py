@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from rolling_env.kinematics.compiled_surface import (
     N_TERMS,
@@ -34,9 +35,26 @@ from rolling_env.kinematics.compiled_surface import (
 )
 from rolling_env.kinematics.paper_rhs import chart_rhs, pose_rates
 
+FloatArray = NDArray[np.float64]
+
 
 @kernel
-def _chart_rk4_row(x0, x1, x2, x3, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, params, substeps):
+def _chart_rk4_row(
+    x0: float,
+    x1: float,
+    x2: float,
+    x3: float,
+    x4: float,
+    w_x: float,
+    w_y: float,
+    w_z: float,
+    v_x: float,
+    v_y: float,
+    breaks: FloatArray,
+    table: FloatArray,
+    params: FloatArray,
+    substeps: int,
+) -> tuple[float, float, float, float, float]:
     """``substeps`` RK4 steps of one chart state; returns the 5 new components."""
     alpha, rs = params[0], params[1]
     h = params[2] / substeps
@@ -67,7 +85,15 @@ def _chart_rk4_row(x0, x1, x2, x3, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, p
 
 
 @kernel
-def chart_rk4(states, omega, slip, surf, substeps, check_range, out):
+def chart_rk4(
+    states: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    substeps: int,
+    check_range: bool,
+    out: FloatArray,
+) -> tuple[int, int]:
     """``substeps`` classical RK4 steps of size ``params[2] / substeps`` for states (B, 5).
 
     Inputs are held constant over the step (zero-order hold). ``out`` may alias ``states``.
@@ -113,7 +139,7 @@ _COS_SERIES = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(1, 9))
 
 
 @kernel
-def _wrap_angle(u):
+def _wrap_angle(u: float) -> float:
     """``u`` wrapped to [-pi, pi)."""
     if -math.pi <= u < math.pi:
         return u
@@ -121,7 +147,7 @@ def _wrap_angle(u):
 
 
 @kernel
-def _sincos_small(d):
+def _sincos_small(d: float) -> tuple[float, float]:
     """``(sin d, cos d)``: a polynomial for ``|d| <= SMALL_ANGLE``, libm beyond.
 
     The stage angles of a step are the step's start angle plus a small increment, so their
@@ -141,7 +167,15 @@ def _sincos_small(d):
 
 
 @kernel
-def _block_coefficients(n, v, breaks, table, out, interval, offset):
+def _block_coefficients(
+    n: int,
+    v: FloatArray,
+    breaks: FloatArray,
+    table: FloatArray,
+    out: FloatArray,
+    interval: NDArray[np.int64],
+    offset: FloatArray,
+) -> None:
     """:func:`section_coefficients` at ``v[j]`` into ``out[:, j]`` for ``j < n``.
 
     ``interval`` (int) and ``offset`` are (BLOCK,) scratch. Harmonic-major, so each inner
@@ -159,7 +193,7 @@ def _block_coefficients(n, v, breaks, table, out, interval, offset):
 
 
 @kernel
-def _block_fourier(n, coef, work):
+def _block_fourier(n: int, coef: FloatArray, work: FloatArray) -> None:
     """:func:`fourier_radius` for ``j < n``: trig rows ``_SIN/_COS`` -> rows ``_R.._RUU``."""
     harmonics = (coef.shape[0] - 1) // 2
     r, r_u, r_uu = work[_R], work[_RU], work[_RUU]
@@ -192,7 +226,9 @@ def _block_fourier(n, coef, work):
 
 
 @kernel
-def _block_stage(n, scale, weight, coef, work, rs):
+def _block_stage(
+    n: int, scale: float, weight: float, coef: FloatArray, work: FloatArray, rs: float
+) -> None:
     """One RK4 stage at ``pose + scale * rates`` (rates of the previous stage).
 
     Evaluates the radius there (skipped for ``scale == 0``: rows ``_R.._RUU`` already hold
@@ -224,9 +260,23 @@ def _block_stage(n, scale, weight, coef, work, rs):
 
 @kernel
 def _pose_rk4_block(
-    poses, omega, slip, first, n, terms, breaks, table, params, substeps, wrap, work, coef,
-    interval, out, failed,
-):  # fmt: skip
+    poses: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    first: int,
+    n: int,
+    terms: FloatArray,
+    breaks: FloatArray,
+    table: FloatArray,
+    params: FloatArray,
+    substeps: int,
+    wrap: bool,
+    work: FloatArray,
+    coef: FloatArray,
+    interval: NDArray[np.int64],
+    out: FloatArray,
+    failed: NDArray[np.bool_],
+) -> int:
     """RK4 of poses ``first .. first + n - 1`` (n <= BLOCK); see :func:`pose_rk4_tracked`.
 
     ``v_g`` moves at the constant rate ``(R_s w_x - v_y) / alpha`` over a step, so it is
@@ -311,7 +361,17 @@ def _pose_rk4_block(
 
 
 @kernel
-def _pose_rk4_blocks(poses, omega, slip, surf, substeps, wrap, terms, out, failed):
+def _pose_rk4_blocks(
+    poses: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    substeps: int,
+    wrap: bool,
+    terms: FloatArray,
+    out: FloatArray,
+    failed: NDArray[np.bool_],
+) -> int:
     breaks, table, params = unpack(surf)
     width = min(BLOCK, poses.shape[0])  # small scratch for one pose (the single env)
     work = np.empty((N_WORK, width))
@@ -328,7 +388,16 @@ def _pose_rk4_blocks(poses, omega, slip, surf, substeps, wrap, terms, out, faile
 
 
 @kernel
-def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
+def pose_rk4_tracked(
+    poses: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    substeps: int,
+    terms: FloatArray,
+    out: FloatArray,
+    failed: NDArray[np.bool_],
+) -> int:
     """RK4 of poses (B, 6) for a caller that keeps their contact terms; unchecked.
 
     The inputs are the caller's contract (finite, shapes as :func:`pose_rk4`; ``out`` may
@@ -343,7 +412,15 @@ def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
 
 
 @kernel
-def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
+def pose_rk4(
+    poses: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    substeps: int,
+    check_range: bool,
+    out: FloatArray,
+) -> tuple[int, int]:
     """RK4 for poses (B, 6); the quaternion is renormalised after every substep."""
     params = unpack(surf)[2]
     for b in range(poses.shape[0]):
@@ -361,7 +438,15 @@ def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
 
 
 @kernel
-def chart_rk4_one(x, omega, slip, surf, substeps, check_range, out):
+def chart_rk4_one(
+    x: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    substeps: int,
+    check_range: bool,
+    out: FloatArray,
+) -> tuple[int, int]:
     """:func:`chart_rk4` for one state: x (5,), omega (3,), slip (2,), out (5,)."""
     breaks, table, params = unpack(surf)
     status = check_one(x, omega, slip, params, check_range)
@@ -376,7 +461,15 @@ def chart_rk4_one(x, omega, slip, surf, substeps, check_range, out):
 
 
 @kernel
-def pose_rk4_one(x, omega, slip, surf, substeps, check_range, out):
+def pose_rk4_one(
+    x: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray,
+    surf: FloatArray,
+    substeps: int,
+    check_range: bool,
+    out: FloatArray,
+) -> tuple[int, int]:
     """:func:`pose_rk4` for one pose: x (6,), omega (3,), slip (2,), out (6,)."""
     status, _ = pose_rk4(
         x.reshape((1, 6)), omega.reshape((1, 3)), slip.reshape((1, 2)), surf, substeps,
