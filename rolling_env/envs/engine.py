@@ -202,6 +202,45 @@ class RollingContactEngine:
         self._splits = (N_FEATURES, N_FEATURES + g)
         self._update_consts()
 
+    @classmethod
+    def batched(
+        cls,
+        num_envs: Any,
+        *,
+        goal_conditioned: Any,
+        autoreset_mode: Any,
+        max_episode_steps: Any,
+        seed: int | None,
+        **env_kwargs: Any,
+    ) -> RollingContactEngine:
+        """An engine for a vector adapter, from its (unchecked) arguments and the env's
+        keyword arguments; every error names the argument."""
+        from rolling_env import checks
+        from rolling_env.envs.config import make_config
+
+        err = EnvConfigurationError
+        num_envs = checks.integer(num_envs, "num_envs", "an integer >= 1", err, low=1)
+        max_episode_steps = checks.integer(
+            max_episode_steps, "max_episode_steps", "an integer >= 1", err, low=1
+        )
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise err(
+                "autoreset_mode must be AutoresetMode.NEXT_STEP or SAME_STEP, got "
+                f"{autoreset_mode!r}"
+            ) from None
+        config = make_config(**env_kwargs)
+        return cls(
+            config,
+            num_envs,
+            goal_conditioned=checks.boolean(goal_conditioned, "goal_conditioned", err),
+            autoreset_mode=mode,
+            max_episode_steps=max_episode_steps,
+            terminate_on_success=config.terminate_on_success,
+            seed=seed,
+        )
+
     # ------------------------------------------------------------------ settings
     def _update_consts(self) -> None:
         self.consts = make_consts(

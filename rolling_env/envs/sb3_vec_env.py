@@ -24,77 +24,12 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from rolling_env import checks
-from rolling_env.envs.config import RollingContactConfig, make_config
 from rolling_env.envs.engine import RollingContactEngine, failed_flags
 from rolling_env.envs.registration import MAX_EPISODE_STEPS
 from rolling_env.errors import EnvConfigurationError
-from rolling_env.surfaces import FourierSurface
 
 # Methods of the single envs that make sense on the shared configuration.
 _METHODS = ("compute_reward", "compute_terminated", "compute_truncated", "render")
-
-
-class _SubEnvView:
-    """What ``get_attr`` / ``env_method`` see as one sub-env (shared by all of them)."""
-
-    def __init__(self, vec_env: RollingContactSB3VecEnv) -> None:
-        self._vec_env = vec_env
-
-    @property
-    def engine(self) -> RollingContactEngine:
-        return self._vec_env.engine
-
-    @property
-    def config(self) -> RollingContactConfig:
-        return self.engine.config
-
-    @property
-    def surface(self) -> FourierSurface:
-        return self.engine.config.surface
-
-    @property
-    def render_mode(self) -> str | None:
-        mode: str | None = self.engine.config.render_mode
-        return mode
-
-    @property
-    def observation_space(self) -> Any:
-        return self.engine.single_observation_space
-
-    @property
-    def action_space(self) -> Any:
-        return self.engine.single_action_space
-
-    @property
-    def spec(self) -> None:
-        return None
-
-    @property
-    def metadata(self) -> dict[str, Any]:
-        return self._vec_env.metadata
-
-    @property
-    def max_episode_steps(self) -> int | None:
-        return self.engine.max_episode_steps
-
-    @property
-    def terminate_on_success(self) -> bool:
-        return self.engine.terminate_on_success
-
-    @property
-    def unwrapped(self) -> _SubEnvView:
-        return self
-
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        return self.engine.compute_reward(achieved_goal, desired_goal, info)
-
-    def compute_terminated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        return failed_flags(achieved_goal, desired_goal, info)
-
-    def compute_truncated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
-        return np.zeros(shape, dtype=bool)
 
 
 class RollingContactSB3VecEnv(VecEnv):
@@ -129,22 +64,14 @@ class RollingContactSB3VecEnv(VecEnv):
         max_episode_steps: int = MAX_EPISODE_STEPS,
         **env_kwargs: Any,
     ) -> None:
-        err = EnvConfigurationError
-        num_envs = checks.integer(num_envs, "num_envs", "an integer >= 1", err, low=1)
-        max_episode_steps = checks.integer(
-            max_episode_steps, "max_episode_steps", "an integer >= 1", err, low=1
-        )
-        config = make_config(**env_kwargs)
-        self.engine = RollingContactEngine(
-            config,
+        self.engine = RollingContactEngine.batched(
             num_envs,
-            goal_conditioned=checks.boolean(goal_conditioned, "goal_conditioned", err),
+            goal_conditioned=goal_conditioned,
             autoreset_mode=AutoresetMode.SAME_STEP,
             max_episode_steps=max_episode_steps,
-            terminate_on_success=config.terminate_on_success,
             seed=seed,
+            **env_kwargs,
         )
-        self._view = _SubEnvView(self)
         super().__init__(
             self.engine.num_envs,
             self.engine.single_observation_space,
@@ -216,13 +143,22 @@ class RollingContactSB3VecEnv(VecEnv):
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Attribute of each selected sub-env (they share one configuration)."""
         rows = list(self._get_indices(indices))
-        try:
-            value = getattr(self._view, attr_name)
-        except AttributeError:
-            raise AttributeError(
-                f"rolling-contact sub-envs have no attribute {attr_name!r}"
-            ) from None
-        return [value for _ in rows]
+        engine = self.engine
+        shared = {
+            "engine": engine,
+            "config": engine.config,
+            "surface": engine.config.surface,
+            "render_mode": engine.config.render_mode,
+            "observation_space": engine.single_observation_space,
+            "action_space": engine.single_action_space,
+            "spec": None,
+            "metadata": self.metadata,
+            "max_episode_steps": engine.max_episode_steps,
+            "terminate_on_success": engine.terminate_on_success,
+        }
+        if attr_name not in shared:
+            raise AttributeError(f"rolling-contact sub-envs have no attribute {attr_name!r}")
+        return [shared[attr_name] for _ in rows]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         """Set an engine attribute for all sub-envs (only all at once: they share it)."""
@@ -239,7 +175,6 @@ class RollingContactSB3VecEnv(VecEnv):
                 f"{attr_name!r}; build a new env to change other arguments"
             )
         setattr(self.engine, attr_name, value)
-        self._view = _SubEnvView(self)
 
     def env_method(
         self,
@@ -260,7 +195,12 @@ class RollingContactSB3VecEnv(VecEnv):
                 f"rolling-contact sub-envs have no method {method_name!r}; available: "
                 f"{list(_METHODS)}"
             )
-        method = getattr(self._view, method_name)
+        if method_name == "compute_reward":
+            method: Any = self.engine.compute_reward
+        elif method_name == "compute_terminated":
+            method = failed_flags
+        else:
+            method = _never_truncated
         return [method(*method_args, **method_kwargs) for _ in rows]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
@@ -275,6 +215,12 @@ class RollingContactSB3VecEnv(VecEnv):
                     f"indices must lie in [0, {self.num_envs - 1}], got {i!r}"
                 )
         return rows
+
+
+def _never_truncated(achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+    """``compute_truncated``: always False (the step truncates, not the goals)."""
+    shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+    return np.zeros(shape, dtype=bool)
 
 
 def _dicts(columns: dict[str, Any], n: int) -> list[dict[str, Any]]:

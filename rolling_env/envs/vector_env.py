@@ -10,11 +10,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rolling_env import checks
-from rolling_env.envs.config import make_config
 from rolling_env.envs.engine import RollingContactEngine
 from rolling_env.envs.registration import MAX_EPISODE_STEPS
-from rolling_env.errors import EnvConfigurationError
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -60,29 +57,17 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **env_kwargs: Any,
     ) -> None:
-        err = EnvConfigurationError
-        num_envs = checks.integer(num_envs, "num_envs", "an integer >= 1", err, low=1)
-        max_episode_steps = checks.integer(
-            max_episode_steps, "max_episode_steps", "an integer >= 1", err, low=1
-        )
-        checks.boolean(goal_conditioned, "goal_conditioned", err)
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise err(
-                "autoreset_mode must be AutoresetMode.NEXT_STEP or SAME_STEP, got "
-                f"{autoreset_mode!r}"
-            ) from None
-        config = make_config(**env_kwargs)
-        self.engine = RollingContactEngine(
-            config,
+        self.engine = engine = RollingContactEngine.batched(
             num_envs,
-            goal_conditioned=bool(goal_conditioned),
-            autoreset_mode=mode,
+            goal_conditioned=goal_conditioned,
+            autoreset_mode=autoreset_mode,
             max_episode_steps=max_episode_steps,
-            terminate_on_success=config.terminate_on_success,
             seed=seed,
+            **env_kwargs,
         )
+        config = engine.config
+        num_envs = engine.num_envs
+        mode = engine.autoreset_mode
         self.num_envs = num_envs
         self.autoreset_mode = mode
         self.render_mode = config.render_mode
