@@ -15,7 +15,7 @@ that the quaternion pose of :mod:`rolling_env.kinematics.orientation` removes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,6 +26,7 @@ from rolling_env.kinematics.validation import (
     validate_states,
     validate_surface,
 )
+from rolling_env.surfaces import SurfaceLike
 
 FloatArray = NDArray[np.float64]
 
@@ -43,7 +44,9 @@ class SingularityMargin(NamedTuple):
     chart: FloatArray
 
 
-def singularity_margin(states: ArrayLike, surface: Any, sphere_radius: float) -> SingularityMargin:
+def singularity_margin(
+    states: ArrayLike, surface: SurfaceLike, sphere_radius: float
+) -> SingularityMargin:
     """Margins to ``D = 0`` and ``cos u_s = 0`` for chart states (..., 5).
 
     Poses (..., 6) are accepted too; their ``chart`` margin is then all ones (no pole).
@@ -64,7 +67,7 @@ def singularity_margin(states: ArrayLike, surface: Any, sphere_radius: float) ->
 
 
 def singularity_flags(
-    states: ArrayLike, surface: Any, sphere_radius: float, tol: float = 1e-3
+    states: ArrayLike, surface: SurfaceLike, sphere_radius: float, tol: float = 1e-3
 ) -> NDArray[np.bool_]:
     """(..., 2) booleans ``[near D = 0 or beyond, near a sphere pole]``.
 
@@ -75,7 +78,7 @@ def singularity_flags(
     return np.stack([margin.curvature <= tol, np.abs(margin.chart) <= tol], axis=-1)
 
 
-def det_q(states: ArrayLike, surface: Any, sphere_radius: float) -> FloatArray:
+def det_q(states: ArrayLike, surface: SurfaceLike, sphere_radius: float) -> FloatArray:
     """Closed-form ``det Q`` (corrected Eq. 13) for chart states (..., 5)."""
     rs = validate_sphere_radius(sphere_radius)
     alpha = validate_surface(surface)
@@ -84,7 +87,7 @@ def det_q(states: ArrayLike, surface: Any, sphere_radius: float) -> FloatArray:
     return -(rs**2) * s1**2.5 / (alpha * np.cos(x[..., 2]) * d**2)
 
 
-def det_q_printed(states: ArrayLike, surface: Any, sphere_radius: float) -> FloatArray:
+def det_q_printed(states: ArrayLike, surface: SurfaceLike, sphere_radius: float) -> FloatArray:
     """The paper's printed Eq. 13, ``-R_s S1^2 / (alpha cos u_s D^2)``; kept to show the erratum."""
     rs = validate_sphere_radius(sphere_radius)
     alpha = validate_surface(surface)
@@ -94,7 +97,7 @@ def det_q_printed(states: ArrayLike, surface: Any, sphere_radius: float) -> Floa
 
 
 def lie_bracket_matrix(
-    states: ArrayLike, surface: Any, sphere_radius: float, step: float = 1e-6
+    states: ArrayLike, surface: SurfaceLike, sphere_radius: float, step: float = 1e-6
 ) -> FloatArray:
     """Numerical ``Q = [g1, g2, g3, [g1, g3], [g2, g3]]`` (..., 5, 5), brackets by central
     differences of the vector fields along each other (no use of ``g3``'s special form).
@@ -117,7 +120,7 @@ def lie_bracket_matrix(
 
 
 def lie_bracket_rank(
-    states: ArrayLike, surface: Any, sphere_radius: float, rtol: float = 1e-8
+    states: ArrayLike, surface: SurfaceLike, sphere_radius: float, rtol: float = 1e-8
 ) -> NDArray[np.int64]:
     """Numerical rank of the distribution ``Q`` at each state (...); 5 means controllable.
 
@@ -163,7 +166,7 @@ class SingularityMap:
 
 
 def singularity_map(
-    surface: Any,
+    surface: SurfaceLike,
     sphere_radius: float,
     n_u: int = 181,
     n_v: int = 91,

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env import checks
 from rolling_env.errors import KinematicsError, SingularityError
-from rolling_env.surfaces import HasVRange
+from rolling_env.surfaces import HasVRange, SurfaceLike
 
 FloatArray = NDArray[np.float64]
 
@@ -60,7 +60,7 @@ def validate_vectors(value: ArrayLike, name: str, dim: int) -> FloatArray:
 
 
 def validate_states(
-    states: ArrayLike, surface: Any = None, *, check_range: bool = True
+    states: ArrayLike, surface: SurfaceLike | None = None, *, check_range: bool = True
 ) -> FloatArray:
     """Check chart states ``[u_g, v_g, u_s, v_s, psi]`` of shape (..., 5).
 
@@ -77,7 +77,7 @@ def validate_states(
 
 
 def validate_poses(
-    poses: ArrayLike, surface: Any = None, *, check_range: bool = True
+    poses: ArrayLike, surface: SurfaceLike | None = None, *, check_range: bool = True
 ) -> FloatArray:
     """Check poses ``[u_g, v_g, q_w, q_x, q_y, q_z]`` of shape (..., 6).
 
@@ -96,7 +96,7 @@ def validate_poses(
     return array
 
 
-def validate_v_range(v: FloatArray, surface: Any) -> None:
+def validate_v_range(v: FloatArray, surface: SurfaceLike) -> None:
     """Raise :class:`ContactRangeError` if any ``v`` lies outside ``surface.v_range``.
 
     Surfaces without a ``v_range`` attribute are taken as valid for all ``v``.
