@@ -281,47 +281,43 @@ def goal_rewards(
 
 
 @_jit
-def _prepare_row(
-    raw: Any, b: int, actions: FloatArray, consts: FloatArray, omega: FloatArray,
-    slip: FloatArray, cost: FloatArray,
-) -> bool:  # fmt: skip
-    """Row ``b`` of :func:`prepare_actions` from its raw values ``raw`` (A,); False if one
-    is not finite (nothing of the row is written then)."""
-    width = raw.shape[0]
-    for j in range(width):
-        if not math.isfinite(raw[j]):
-            return False
-    a = actions[b]
-    square = 0.0
-    for j in range(width):
-        x = min(max(np.float64(raw[j]), -1.0), 1.0)
-        a[j] = x
-        square += x * x
-    cost[b] = consts[C_ACTION_COST] * (square / width)
-    w_scale, v_scale = consts[C_W_SCALE], consts[C_V_SCALE]
-    omega[b, 0] = a[0] * w_scale
-    omega[b, 1] = a[1] * w_scale
-    omega[b, 2] = a[2] * w_scale
-    if consts[C_SLIP] > 0.0:
-        slip[b, 0] = a[3] * v_scale
-        slip[b, 1] = a[4] * v_scale
-    return True
-
-
-@_jit
 def prepare_actions(
     actions: FloatArray, consts: FloatArray, omega: FloatArray, slip: FloatArray,
     cost: FloatArray, raw: Any,
 ) -> int:  # fmt: skip
     """Clip ``raw`` actions (B, A) (any real dtype) to [-1, 1] into ``actions`` (B, A);
     scale them into omega (B, 3) rad/s and, with slip, slip (B, 2) m/s;
-    ``cost[b] = action_cost * mean(a^2)``.
+    ``cost[b] = action_cost * mean(a^2)``. ``raw`` may be ``actions`` itself.
 
-    :return: -1, or the first row with a non-finite value.
+    :return: -1, or the first row with a non-finite value (then nothing is written).
     """
-    for b in range(raw.shape[0]):
-        if not _prepare_row(raw[b], b, actions, consts, omega, slip, cost):
-            return b
+    n, width = raw.shape
+    finite = True
+    for b in range(n):  # one branch-free pass (vectorises); rows are located only if needed
+        for j in range(width):
+            x = np.float64(raw[b, j])
+            finite = finite and x - x == 0.0
+    if not finite:
+        for b in range(n):
+            for j in range(width):
+                if not math.isfinite(raw[b, j]):
+                    return b
+    action_cost, w_scale, v_scale = consts[C_ACTION_COST], consts[C_W_SCALE], consts[C_V_SCALE]
+    for b in range(n):
+        square = 0.0
+        for j in range(width):
+            x = min(max(np.float64(raw[b, j]), -1.0), 1.0)
+            actions[b, j] = x
+            square += x * x
+        cost[b] = action_cost * (square / width)
+    for b in range(n):
+        omega[b, 0] = actions[b, 0] * w_scale
+        omega[b, 1] = actions[b, 1] * w_scale
+        omega[b, 2] = actions[b, 2] * w_scale
+    if consts[C_SLIP] > 0.0:
+        for b in range(n):
+            slip[b, 0] = actions[b, 3] * v_scale
+            slip[b, 1] = actions[b, 4] * v_scale
     return -1
 
 
@@ -330,8 +326,10 @@ def prepare_action(
     actions: FloatArray, consts: FloatArray, omega: FloatArray, slip: FloatArray,
     cost: FloatArray, raw: Any,
 ) -> int:  # fmt: skip
-    """:func:`prepare_actions` for one action (A,) into row 0 (the single envs)."""
-    return -1 if _prepare_row(raw, 0, actions, consts, omega, slip, cost) else 0
+    """:func:`prepare_actions` for one action ``raw`` (A,) into row 0 (the single envs)."""
+    for j in range(raw.shape[0]):
+        actions[0, j] = raw[j]
+    return prepare_actions(actions, consts, omega, slip, cost, actions)
 
 
 @_jit
