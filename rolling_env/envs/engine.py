@@ -177,7 +177,6 @@ class RollingContactEngine:
 
         g = cfg.task.goal_dim
         self.obs_dim = N_FEATURES + g + 2
-        self._extras = self.obs_dim
         self.poses = np.zeros((n, 6))
         self.poses[:, 1] = np.mean(cfg.v_range)
         self.poses[:, 2] = 1.0
@@ -185,7 +184,8 @@ class RollingContactEngine:
         self.goals = np.zeros((n, kernels.N_GOAL))  # the G_* columns
         self.goal_codes = np.zeros((n, g))
         self.elapsed = np.zeros(n, dtype=np.int64)
-        self.block = np.zeros((n, kernels.row_width(g)))  # one kernels.observe row per env
+        self.block = np.zeros((n, kernels.row_width(g)))  # the observation row of each env
+        self.extras = np.zeros((kernels.N_EXTRAS, n))  # the X_* quantities, one row each
         self.angle_args = np.zeros((6, n))
         self._actions = np.zeros((n, cfg.action_dim))
         self._omega = np.zeros((n, 3))
@@ -262,12 +262,12 @@ class RollingContactEngine:
         self._observe_all = functools.partial(
             kernels.observe, self.poses, self.terms, self.goals, self.goal_codes, self._cost,
             self._failed, self.elapsed, True, *self._tables, metric.arc_length,
-            metric.perimeter, self.consts, self.block, self.angle_args,
+            metric.perimeter, self.consts, self.block, self.extras, self.angle_args,
         )  # fmt: skip
         tail = (self._actions, self.consts, self._omega, self._slip, self._cost)
         self._prepare_batch = functools.partial(kernels.prepare_actions, *tail)
         self._prepare_one = functools.partial(kernels.prepare_action, *tail)
-        self._extras_row = self.block[0, self._extras :]
+        self._extras_row = self.extras[:, 0]
 
     def __getstate__(self) -> dict[str, Any]:
         skip = ("_rk4", "_observe_all", "_prepare_batch", "_prepare_one", "_extras_row")
@@ -477,10 +477,9 @@ class RollingContactEngine:
         mode = self.autoreset_mode
         if mode is AutoresetMode.NEXT_STEP and self._autoreset_rows.size:
             self.reset(self._autoreset_rows)  # were stepped with the others, result discarded
-        e = self._extras
-        reward = self.block[:, e + kernels.X_REWARD].copy()
-        terminated = self.block[:, e + kernels.X_TERMINATED] > 0.0
-        truncated = self.block[:, e + kernels.X_TRUNCATED] > 0.0
+        reward = self.extras[kernels.X_REWARD].copy()
+        terminated = self.extras[kernels.X_TERMINATED] > 0.0
+        truncated = self.extras[kernels.X_TRUNCATED] > 0.0
         if mode is AutoresetMode.NEXT_STEP:
             self._autoreset_rows = np.flatnonzero(terminated | truncated)
         elif mode is AutoresetMode.SAME_STEP:
@@ -508,22 +507,21 @@ class RollingContactEngine:
                 self.stepper.contact_terms(clamped, fixed)
                 terms[outside] = fixed
         out = self.block if every else np.empty((rows.size, self.block.shape[1]))
+        extras = self.extras if every else np.empty((kernels.N_EXTRAS, rows.size))
         angle_args = self.angle_args if every else np.empty((6, rows.size))
         elapsed = self.elapsed if every else self.elapsed[rows]
         kernels.observe(
             self.poses[rows], terms, self.goals[rows], self.goal_codes[rows], self._cost[rows],
             self._failed[rows], elapsed, stepped, *self._tables, self.config.metric.arc_length,
-            self.config.metric.perimeter, self.consts, out, angle_args,
+            self.config.metric.perimeter, self.consts, out, extras, angle_args,
         )  # fmt: skip
         if not every:
             self.block[rows] = out
+            self.extras[:, rows] = extras
             self.angle_args[:, rows] = angle_args
             self.elapsed[rows] = elapsed
         if not stepped:  # a reset is no step: no reward, no episode end
-            e = self._extras
-            self.block[rows, e + kernels.X_REWARD] = 0.0
-            self.block[rows, e + kernels.X_TERMINATED] = 0.0
-            self.block[rows, e + kernels.X_TRUNCATED] = 0.0
+            self.extras[kernels.X_REWARD : kernels.X_TRUNCATED + 1, rows] = 0.0
 
     # ------------------------------------------------------------------ outputs
     def observations(self, rows: Any = slice(None)) -> Any:
@@ -560,9 +558,9 @@ class RollingContactEngine:
 
     def infos(self, rows: Any = slice(None)) -> dict[str, Any]:
         """The info of ``rows`` as a dict of numpy arrays (:data:`INFO_FIELDS` + ``state``)."""
-        extras = self.block[rows, self._extras :]
+        extras = self.extras[:, rows]
         info: dict[str, Any] = {
-            key: (extras[:, column] > 0.0) if dtype is np.bool_ else extras[:, column].copy()
+            key: (extras[column] > 0.0) if dtype is np.bool_ else extras[column].copy()
             for key, column, dtype in INFO_FIELDS
         }
         info["state"] = self.states(rows)
@@ -570,7 +568,7 @@ class RollingContactEngine:
 
     def info(self, row: int = 0) -> dict[str, Any]:
         """The info of one row (a single env's): Python floats and bools, ``state`` (5,)."""
-        extras = self._extras_row if row == 0 else self.block[row, self._extras :]
+        extras = self._extras_row if row == 0 else self.extras[:, row]
         v = extras.tolist()
         info: dict[str, Any] = {
             key: v[column] > 0.0 if boolean else v[column] for key, column, boolean in _INFO_PLAN

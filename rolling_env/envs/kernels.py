@@ -80,9 +80,10 @@ N_FEATURES = 12
 ) = range(25)
 N_CONSTS = 25
 
-# Row layout written by :func:`observe` for goal dimension g: the Box observation first
-# (features 0-11, the desired-goal encoding, the two goal offsets), then, from column
-# ``14 + g``, these extras.
+# Row layout written by :func:`observe` for goal dimension g: the Box observation (features
+# 0-11, the desired-goal encoding, the two goal offsets). The per-row scalars go to a
+# separate (N_EXTRAS, B) array, one contiguous row per quantity (what the envs read as
+# arrays: rewards, episode ends, info fields), at these rows:
 (
     X_SUCCESS,
     X_DISTANCE,
@@ -105,8 +106,8 @@ N_GOAL = 10
 
 
 def row_width(goal_dim: int) -> int:
-    """Columns of an :func:`observe` row for goal dimension ``goal_dim``."""
-    return N_FEATURES + goal_dim + 2 + N_EXTRAS
+    """Columns of an :func:`observe` observation row for goal dimension ``goal_dim``."""
+    return N_FEATURES + goal_dim + 2
 
 
 def _jit(function: F) -> F:
@@ -368,7 +369,7 @@ def observe(
     poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
     cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
     breaks: FloatArray, table: FloatArray, arc: FloatArray, perimeter: FloatArray,
-    consts: FloatArray, out: FloatArray, angle_args: FloatArray,
+    consts: FloatArray, out: FloatArray, extras: FloatArray, angle_args: FloatArray,
 ) -> None:  # fmt: skip
     """Per-row observation, distances, reward and episode ends.
 
@@ -386,8 +387,8 @@ def observe(
     :param arc: (n_v + 1, n_u + 1) tabulated section arc length; ``perimeter`` (n_v + 1,).
     :param consts: see the ``C_*`` indices.
     :param out: (B, :func:`row_width`) written: the Box observation (features 0-11, goal
-        encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``), then the ``X_*``
-        extras.
+        encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``).
+    :param extras: (N_EXTRAS, B) written: the ``X_*`` quantities of every row.
     :param angle_args: (6, B) written: the ``atan2`` arguments ``(y, x)`` of the chart
         angles ``u_s, v_s, psi`` in row pairs, so that
         ``(u_s, v_s, psi) = arctan2(angle_args[0::2], angle_args[1::2])``: numpy's SIMD
@@ -397,7 +398,6 @@ def observe(
     v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
     half = 0.5 * (v_max - v_min)
     g = goal_codes.shape[1]
-    e = N_FEATURES + g + 2
     clamp = consts[C_CLAMP_TERMS] > 0.0
     goal_reward = consts[C_GOAL_REWARD] > 0.0
     max_steps = consts[C_MAX_STEPS]
@@ -472,14 +472,14 @@ def observe(
             value = reward(total, ok, cost[b], fail, consts)
             terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
         truncated = (not terminated) and max_steps > 0.0 and elapsed[b] >= max_steps
-        o[e + X_SUCCESS] = 1.0 if ok else 0.0
-        o[e + X_DISTANCE] = total
-        o[e + X_D_OBJ] = d_obj
-        o[e + X_D_SPH] = d_sph
-        o[e + X_SPIN] = spin
-        o[e + X_SINGULAR] = 1.0 if singular else 0.0
-        o[e + X_LEFT] = 1.0 if left else 0.0
-        o[e + X_COST] = cost[b]
-        o[e + X_REWARD] = value
-        o[e + X_TERMINATED] = 1.0 if terminated else 0.0
-        o[e + X_TRUNCATED] = 1.0 if truncated else 0.0
+        extras[X_SUCCESS, b] = 1.0 if ok else 0.0
+        extras[X_DISTANCE, b] = total
+        extras[X_D_OBJ, b] = d_obj
+        extras[X_D_SPH, b] = d_sph
+        extras[X_SPIN, b] = spin
+        extras[X_SINGULAR, b] = 1.0 if singular else 0.0
+        extras[X_LEFT, b] = 1.0 if left else 0.0
+        extras[X_COST, b] = cost[b]
+        extras[X_REWARD, b] = value
+        extras[X_TERMINATED, b] = 1.0 if terminated else 0.0
+        extras[X_TRUNCATED, b] = 1.0 if truncated else 0.0

@@ -54,7 +54,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         )
         self.action_space = self.engine.single_action_space
         self.observation_space = self.engine.single_observation_space
-        self._extras_row = self.engine.block[0, self.engine.obs_dim :]
+        self._extras_row = self.engine.extras[:, 0]
         self._renderer: Any = None
         self._trajectory: deque[tuple[float, float]] = deque(maxlen=TRAJECTORY_LENGTH)
 
@@ -65,7 +65,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._extras_row = self.engine.block[0, self.engine.obs_dim :]
+        self._extras_row = self.engine.extras[:, 0]
 
     # ------------------------------------------------------------------ properties
     @property
