@@ -73,8 +73,9 @@ def allowed_env_kwargs(env_id: str) -> tuple[str, ...] | None:
     """Keyword arguments ``env.kwargs`` may set for ``env_id``, or None if not knowable.
 
     Read from the signatures of the env class and its bases (``**kwargs`` passed on to the
-    next base); for the RollingContact envs the base passes them to
-    :func:`rolling_env.envs.core.make_config`, whose signature ends the chain.
+    next base); the RollingContact envs take the fields of
+    :class:`rolling_env.envs.arguments.EnvArguments`
+    (:func:`rolling_env.envs.arguments.argument_names`).
     ``max_episode_steps`` (an argument of ``gymnasium.make`` and of the native VecEnv) is
     always allowed.
     """
@@ -94,11 +95,10 @@ def allowed_env_kwargs(env_id: str) -> tuple[str, ...] | None:
             open_ended = False
             break
     if open_ended and is_rolling_contact(env_id):
-        from rolling_env.envs import core
+        from rolling_env.envs.arguments import argument_names
 
-        params = inspect.signature(core.make_config).parameters.values()
-        names.update(p.name for p in params if p.kind is not p.VAR_KEYWORD)
-        open_ended = any(p.kind is p.VAR_KEYWORD for p in params)
+        names.update(argument_names(goal_conditioned=is_goal_env_id(env_id)))
+        open_ended = False
     if open_ended:
         return None
     return tuple(sorted(names - _RESERVED_ENV_KWARGS))

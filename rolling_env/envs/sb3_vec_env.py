@@ -1,7 +1,7 @@
 """The native batched rolling-contact env as a Stable-Baselines3 ``VecEnv``.
 
-SB3 cannot consume Gymnasium vector envs, so this adapter exposes
-:class:`~rolling_env.envs.batched.BatchedRollingContact` with SB3's conventions: same-step
+SB3 cannot consume Gymnasium vector envs, so this adapter exposes the
+:class:`~rolling_env.envs.engine.RollingContactEngine` with SB3's conventions: same-step
 autoreset (the returned observation of a finished sub-env is already the first of its next
 episode; the last one is in ``infos[i]["terminal_observation"]``), ``infos[i]
 ["TimeLimit.truncated"]``, float32 rewards, and ``get_attr`` / ``set_attr`` /
@@ -16,85 +16,26 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import (
+from gymnasium.vector import AutoresetMode
+
+from rolling_env._optional import require
+
+# A named error ("install the [train] extra") instead of a ModuleNotFoundError.
+require("stable_baselines3", "RollingContactSB3VecEnv")
+
+from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402
     VecEnv,
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
 )
 
-from rolling_env.envs.batched import BatchedRollingContact
-from rolling_env.envs.registration import MAX_EPISODE_STEPS
-from rolling_env.errors import EnvConfigurationError
+from rolling_env.envs.engine import RollingContactEngine, failed_flags  # noqa: E402
+from rolling_env.envs.registration import MAX_EPISODE_STEPS  # noqa: E402
+from rolling_env.errors import EnvConfigurationError  # noqa: E402
 
 # Methods of the single envs that make sense on the shared configuration.
 _METHODS = ("compute_reward", "compute_terminated", "compute_truncated", "render")
-
-
-class _SubEnvView:
-    """What ``get_attr`` / ``env_method`` see as one sub-env (shared by all of them)."""
-
-    def __init__(self, vec_env: RollingContactSB3VecEnv) -> None:
-        self._vec_env = vec_env
-
-    @property
-    def engine(self) -> BatchedRollingContact:
-        return self._vec_env.engine
-
-    @property
-    def config(self) -> Any:
-        return self.engine.config
-
-    @property
-    def surface(self) -> Any:
-        return self.engine.config.surface
-
-    @property
-    def render_mode(self) -> str | None:
-        return self.engine.render_mode
-
-    @property
-    def observation_space(self) -> Any:
-        return self.engine.single_observation_space
-
-    @property
-    def action_space(self) -> Any:
-        return self.engine.single_action_space
-
-    @property
-    def spec(self) -> None:
-        return None
-
-    @property
-    def metadata(self) -> dict[str, Any]:
-        return self._vec_env.metadata
-
-    @property
-    def max_episode_steps(self) -> int:
-        return self.engine.max_episode_steps
-
-    @property
-    def terminate_on_success(self) -> bool:
-        return self.engine.terminate_on_success
-
-    @property
-    def unwrapped(self) -> _SubEnvView:
-        return self
-
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        return self.engine.compute_reward(achieved_goal, desired_goal, info)
-
-    def compute_terminated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        from rolling_env.envs.rolling_contact_goal import _info_field
-
-        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
-        return (_info_field(info, "left_surface", shape) > 0) | (
-            _info_field(info, "singular", shape) > 0
-        )
-
-    def compute_truncated(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
-        return np.zeros(shape, dtype=bool)
 
 
 class RollingContactSB3VecEnv(VecEnv):
@@ -129,14 +70,14 @@ class RollingContactSB3VecEnv(VecEnv):
         max_episode_steps: int = MAX_EPISODE_STEPS,
         **env_kwargs: Any,
     ) -> None:
-        self.engine = BatchedRollingContact(
+        self.engine = RollingContactEngine.batched(
             num_envs,
             goal_conditioned=goal_conditioned,
-            seed=seed,
+            autoreset_mode=AutoresetMode.SAME_STEP,
             max_episode_steps=max_episode_steps,
+            seed=seed,
             **env_kwargs,
         )
-        self._view = _SubEnvView(self)
         super().__init__(
             self.engine.num_envs,
             self.engine.single_observation_space,
@@ -146,7 +87,7 @@ class RollingContactSB3VecEnv(VecEnv):
             "render_modes": ["rgb_array"],
             "render_fps": round(1.0 / self.engine.config.control_dt),
         }
-        self._actions: np.ndarray | None = None
+        self._has_actions = False
         self._started = False
 
     # ------------------------------------------------------------------ VecEnv API
@@ -156,10 +97,10 @@ class RollingContactSB3VecEnv(VecEnv):
         engine = self.engine
         if self._seeds[0] is not None:
             engine.seed(self._seeds[0])
-        engine.reset_rows(np.arange(self.num_envs))
+        engine.reset()
         for i, options in enumerate(self._options):
             if options:
-                engine.reset_rows(np.array([i]), options)
+                engine.reset(np.array([i]), options=options)
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = engine.info_dicts()
@@ -168,36 +109,30 @@ class RollingContactSB3VecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store (and check) the actions of the next :meth:`step_wait`."""
-        self._actions = self.engine.check_actions(actions)
+        self.engine.set_actions(actions)
+        self._has_actions = True
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step every sub-env; finished ones are reset in the same step."""
-        if not self._started or self._actions is None:
+        if not self._started or not self._has_actions:
             raise EnvConfigurationError(
                 "call reset() and step_async(actions) before step_wait() on RollingContactSB3VecEnv"
             )
         engine = self.engine
-        reward, terminated, truncated = engine.step(self._actions)
-        self._actions = None
+        reward, terminated, truncated = engine.step()
+        self._has_actions = False
         obs = engine.observations()
         infos = engine.info_dicts()
         dones = terminated | truncated
+        done_rows = engine.final_rows.tolist()
+        if done_rows:  # the step's own info and last observation; the reset's info aside
+            finals = _dicts(engine.final_infos or {}, len(done_rows))
+            for k, i in enumerate(done_rows):
+                self.reset_infos[i] = infos[i]
+                infos[i] = finals[k]
+                infos[i]["terminal_observation"] = _row(engine.final_observations, k)
         for i, info in enumerate(infos):
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-        done_rows = np.flatnonzero(dones)
-        if done_rows.size:
-            for i in done_rows:
-                infos[i]["terminal_observation"] = _row(obs, i)
-            engine.reset_rows(done_rows)
-            fresh = engine.observations(done_rows)
-            if isinstance(obs, dict):
-                for key in obs:
-                    obs[key][done_rows] = fresh[key]
-            else:
-                obs[done_rows] = fresh
-            reset_infos = engine.info_dicts(done_rows)
-            for i, info in zip(done_rows, reset_infos):
-                self.reset_infos[i] = info
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -205,7 +140,7 @@ class RollingContactSB3VecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         """One rgb_array frame per sub-env (rendered only for ``render_mode='rgb_array'``)."""
-        if self.engine.render_mode != "rgb_array":
+        if self.engine.config.render_mode != "rgb_array":
             return [None] * self.num_envs
         from rolling_env.envs.rendering import render_row
 
@@ -214,13 +149,22 @@ class RollingContactSB3VecEnv(VecEnv):
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Attribute of each selected sub-env (they share one configuration)."""
         rows = list(self._get_indices(indices))
-        try:
-            value = getattr(self._view, attr_name)
-        except AttributeError:
-            raise AttributeError(
-                f"rolling-contact sub-envs have no attribute {attr_name!r}"
-            ) from None
-        return [value for _ in rows]
+        engine = self.engine
+        shared = {
+            "engine": engine,
+            "config": engine.config,
+            "surface": engine.config.surface,
+            "render_mode": engine.config.render_mode,
+            "observation_space": engine.single_observation_space,
+            "action_space": engine.single_action_space,
+            "spec": None,
+            "metadata": self.metadata,
+            "max_episode_steps": engine.max_episode_steps,
+            "terminate_on_success": engine.terminate_on_success,
+        }
+        if attr_name not in shared:
+            raise AttributeError(f"rolling-contact sub-envs have no attribute {attr_name!r}")
+        return [shared[attr_name] for _ in rows]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         """Set an engine attribute for all sub-envs (only all at once: they share it)."""
@@ -257,7 +201,12 @@ class RollingContactSB3VecEnv(VecEnv):
                 f"rolling-contact sub-envs have no method {method_name!r}; available: "
                 f"{list(_METHODS)}"
             )
-        method = getattr(self._view, method_name)
+        if method_name == "compute_reward":
+            method: Any = self.engine.compute_reward
+        elif method_name == "compute_terminated":
+            method = failed_flags
+        else:
+            method = _never_truncated
         return [method(*method_args, **method_kwargs) for _ in rows]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
@@ -272,6 +221,17 @@ class RollingContactSB3VecEnv(VecEnv):
                     f"indices must lie in [0, {self.num_envs - 1}], got {i!r}"
                 )
         return rows
+
+
+def _never_truncated(achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+    """``compute_truncated``: always False (the step truncates, not the goals)."""
+    shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+    return np.zeros(shape, dtype=bool)
+
+
+def _dicts(columns: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """Per-row dicts of a dict of (n, ...) arrays."""
+    return [{key: values[k] for key, values in columns.items()} for k in range(n)]
 
 
 def _row(obs: Any, i: int) -> Any:

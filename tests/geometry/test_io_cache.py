@@ -356,7 +356,7 @@ def _refuse_fitting(monkeypatch):
 def test_one_cache_entry_whichever_entry_point(tmp_path, monkeypatch, default_egg_cache, egg):
     """CLI ``fit``, ``gym.make``, ``resolve_surface`` and ``load_points`` + the cache share keys."""
     gym = pytest.importorskip("gymnasium")
-    import rolling_env.envs.core as env_core
+    import rolling_env.envs.config as env_core
     from rolling_env.__main__ import main
 
     cloud = tmp_path / "egg.ply"
@@ -390,7 +390,7 @@ def test_one_cache_entry_whichever_entry_point(tmp_path, monkeypatch, default_eg
 def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, stored_egg, kind):
     """A file or folder named ``carrot`` in the working directory does not hide the built-in."""
     gym = pytest.importorskip("gymnasium")
-    import rolling_env.envs.core as env_core
+    import rolling_env.envs.config as env_core
     from rolling_env.__main__ import main
 
     work, cache = tmp_path / "work", tmp_path / "cache"
