@@ -55,6 +55,36 @@ class SectionError(GeometryError):
     """A cross-section cannot be fitted (not star-shaped about its centre, too few points)."""
 
 
+class CompactObjectError(SkeletonError):
+    """The object is not elongated (aspect ratio too low): it has no curve skeleton."""
+
+
+class LoopError(SkeletonError):
+    """The skeleton closes into a loop (a ring, a handle, a letter-shaped object)."""
+
+
+class FitQualityError(GeometryError):
+    """The fitted surface does not explain the input well enough (residual or coverage).
+
+    The message names the measured figures, the region along the skeleton and the likely
+    cause; ``quality`` holds the measurements (a :class:`rolling_env.geometry.quality.Quality`)
+    and ``surface`` the rejected surface, for inspection.
+    """
+
+    def __init__(self, message: str, quality: object = None, surface: object = None) -> None:
+        super().__init__(message)
+        self.quality = quality
+        self.surface = surface
+
+
+class FitQualityWarning(UserWarning):
+    """Warning issued instead of :class:`FitQualityError` when a fit runs with strict=False."""
+
+
+class UnitsWarning(UserWarning):
+    """A scan was converted to metres by ``units="auto"`` (its size says it was not metres)."""
+
+
 # --- kinematics ----------------------------------------------------------------------
 
 
@@ -79,11 +109,15 @@ class ConfigError(RollingEnvError, ValueError):
 
 __all__ = [
     "BranchingError",
+    "CompactObjectError",
     "ConfigError",
     "DegenerateCloudError",
     "EnvConfigurationError",
+    "FitQualityError",
+    "FitQualityWarning",
     "GeometryError",
     "KinematicsError",
+    "LoopError",
     "MissingDependencyError",
     "PointCloudError",
     "PointCloudFileError",
@@ -91,5 +125,6 @@ __all__ = [
     "SectionError",
     "SingularityError",
     "SkeletonError",
+    "UnitsWarning",
     "UnknownObjectError",
 ]

@@ -11,13 +11,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from rolling_env.errors import GeometryError, SectionError
+from rolling_env.errors import CompactObjectError, GeometryError, LoopError, SectionError
 from rolling_env.geometry.cleaning import clean_points, estimate_noise
 from rolling_env.geometry.curve import SkeletonCurve, build_curve
 from rolling_env.geometry.fitted_surface import FittedSurface
 from rolling_env.geometry.fourier import N_MAX, N_MIN
+from rolling_env.geometry.quality import cap_mask, measure, point_normals
 from rolling_env.geometry.report import FitReport
-from rolling_env.geometry.skeleton import extract_skeleton
+from rolling_env.geometry.skeleton import Skeleton, branching_error, extract_skeleton
 from rolling_env.geometry.slicing import Slices, fit_slices
 from rolling_env.geometry.smoothing import smoothing_spline
 
@@ -38,6 +39,9 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "min_valid_fraction": 0.5,
     "refine_iterations": 2,
     "coefficient_smoothing": None,
+    "min_aspect_ratio": 1.15,
+    "max_loop_fraction": 0.3,
+    "max_branch_fraction": 0.12,
 }
 """Options of :func:`fit_surface` and their defaults (part of the cache key)."""
 
@@ -108,6 +112,75 @@ def _fit_to_cloud(
     return curve, (t, u, rho)
 
 
+def _check_shape(
+    skeleton: Skeleton, curve: SkeletonCurve, rho: FloatArray, opts: dict[str, Any]
+) -> None:
+    """Refuse objects without a single open tube as their surface, naming the cause.
+
+    In this order, because each later test misreads the earlier cases: a compact body
+    (a box) contracts to a medial surface that looks branched; a ring closes its graph.
+    """
+    width = 2.0 * float(np.quantile(rho, 0.99))
+    aspect = curve.length / width
+    limit = opts["max_branch_fraction"] * skeleton.path_length
+    strong = [i for i, b in enumerate(skeleton.branches) if b > limit]
+    # A compact body contracts to a medial surface: its graph branches towards the corners
+    # and its longest path runs corner to corner, so it is also compact when a long,
+    # branched path is barely longer than the object is wide.
+    compact_limit = opts["min_aspect_ratio"] * (1.3 if strong else 1.0)
+    if aspect < compact_limit:
+        raise CompactObjectError(
+            f"the object is not elongated: its skeleton is {curve.length * 1e3:.1f} mm long and "
+            f"the object is {width * 1e3:.1f} mm across it (aspect ratio {aspect:.2f}, need >= "
+            f"{compact_limit:.2f}{' for a branched skeleton' if strong else ''}); a compact "
+            "body (a box, a ball) has no curve skeleton to roll along: use an elongated "
+            "object, or lower min_aspect_ratio if this one is a short round tube"
+        )
+    # A real hole is wider than the tube: cycles of the graph inside a thick body are not.
+    hole = max(opts["max_loop_fraction"] * skeleton.path_length, 4.0 * np.pi * np.median(rho))
+    if skeleton.loop_length > hole:
+        centre = ", ".join(f"{1e3 * x:.0f}" for x in skeleton.loop_centre)
+        raise LoopError(
+            f"the skeleton closes into a loop of {skeleton.loop_length * 1e3:.1f} mm around "
+            f"({centre}) mm (main path {skeleton.path_length * 1e3:.1f} mm): the object has a "
+            "hole through it (a ring, a handle, a letter-shaped part); only open single tubes "
+            "are supported: cut the loop open (crop the scan) and fit again"
+        )
+    if strong:
+        i = max(strong, key=lambda j: skeleton.branches[j])
+        raise branching_error(
+            skeleton.branches[i],
+            skeleton.path_length,
+            skeleton.branch_tips[i],
+            skeleton.branch_roots[i],
+        )
+
+
+def _side_only(
+    curve: SkeletonCurve,
+    coordinates: tuple[FloatArray, FloatArray, FloatArray],
+    normals: FloatArray,
+    cloud: FloatArray,
+) -> tuple[tuple[FloatArray, FloatArray, FloatArray], NDArray[np.bool_], FloatArray]:
+    """Tube coordinates of the side-surface points only, the cap mask and ``n . T``.
+
+    Cap points (normals almost along the skeleton: flat lids, the tips of blunt ends) are
+    not part of the side surface ``rho = R(u, t)``; left in, a lid fills its slice windows
+    with radii from 0 to R and an oblique slice through it can still look closed.
+
+    :return: ``(t, u, rho)`` of the side points, the cap mask of the whole cloud (N,), and
+        the signed ``n . T`` of the side points with ``n`` oriented away from the skeleton.
+    """
+    t = coordinates[0]
+    tangent, normal, binormal = curve.frame(t)
+    caps = cap_mask(normals, tangent)
+    keep = ~caps
+    radial = cloud[keep] - curve.position(t[keep])
+    sign = np.sign(np.sum(normals[keep] * radial, axis=1))
+    along = sign * np.sum(normals[keep] * tangent[keep], axis=1)
+    return (t[keep], coordinates[1][keep], coordinates[2][keep]), caps, along
+
+
 def _centres(curve: SkeletonCurve, slices: Slices) -> FloatArray:
     """Area centroids of the fitted sections of the valid slices (metres, (K, 3)).
 
@@ -170,22 +243,28 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         )
     step("clean")
     with _timed(timings, "skeleton"):
-        skeleton = extract_skeleton(cloud, n_samples=opts["skeleton_samples"])
+        skeleton = extract_skeleton(
+            cloud, n_samples=opts["skeleton_samples"], raise_branching=False
+        )
     step("skeleton")
     slice_args = {
         k: opts[k] for k in ("n_slices", "n_min", "n_max", "epsilon", "ridge", "min_coverage")
     }
     with _timed(timings, "curve_and_slices"):
         noise = estimate_noise(cloud)
+        normals = point_normals(cloud)
         slice_args["noise"] = noise
         path = _orient_thick_end_first(skeleton.path, cloud)
         curve, coordinates = _fit_to_cloud(build_curve(path, cloud, trim=2.0), cloud)
-        slices = fit_slices(curve, *coordinates, **slice_args)
+        _check_shape(skeleton, curve, coordinates[2], opts)
+        side, caps, along = _side_only(curve, coordinates, normals, cloud)
+        slices = fit_slices(curve, *side, **slice_args, normal_along=along)
         for _ in range(opts["refine_iterations"]):
             if slices.valid_in_run().size < 5:
                 break
             curve, coordinates = _fit_to_cloud(build_curve(_centres(curve, slices), cloud), cloud)
-            slices = fit_slices(curve, *coordinates, **slice_args)
+            side, caps, along = _side_only(curve, coordinates, normals, cloud)
+            slices = fit_slices(curve, *side, **slice_args, normal_along=along)
     step("slices")
     chosen = slices.valid_in_run()
     n_valid = chosen.size
@@ -243,4 +322,16 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         options=dict(opts),
         noise=noise,
     )
-    return FittedSurface(breaks, coefficients, alpha, (float(v[0]), float(v[-1])), curve, report)
+    surface = FittedSurface(breaks, coefficients, alpha, (float(v[0]), float(v[-1])), curve, report)
+    with _timed(timings, "quality"):
+        quality = measure(
+            surface,
+            cloud,
+            caps,
+            noise,
+            slices.t / alpha,
+            np.nan_to_num(slices.coefficients[:, 0]),
+            0.03,
+        )
+    surface.quality = quality
+    return surface

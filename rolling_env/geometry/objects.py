@@ -17,6 +17,7 @@ a fine triangle mesh of the exact surface and point-to-surface distances.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -334,6 +335,14 @@ def sample_shape(
         in_middle = np.abs(s / shape.length - 0.5) < 0.3
         keep = ~(in_middle & (outward @ hidden_direction > np.cos(np.radians(35.0))))
         points = points[keep]
+    return add_scan_noise(points, rng, noise, outlier_fraction)
+
+
+def add_scan_noise(
+    points: FloatArray, rng: np.random.Generator, noise: float, outlier_fraction: float
+) -> FloatArray:
+    """Isotropic Gaussian noise (std ``noise``, metres) and uniform outliers in the
+    bounding box enlarged by 20 % per side (``outlier_fraction`` of the points), shuffled."""
     points = points + rng.normal(scale=noise, size=points.shape)
     n_outliers = round(outlier_fraction * len(points))
     if n_outliers:
@@ -343,3 +352,249 @@ def sample_shape(
         points = np.concatenate([points, outliers])
         points = points[rng.permutation(len(points))]
     return points
+
+
+# --- procedural test objects for the failure modes of real scans -----------------------
+#
+# Flat-ended and compact objects (a bottle, a can, a spray can, a box) as scanned, with
+# exact ground truth. They are not built-in env objects: the fit tests and the benchmark
+# use them to check that caps are detected, the skeleton stays inside and compact bodies
+# are refused. All are watertight; lengths are metres, the long axis is x.
+
+
+@dataclass(frozen=True)
+class RevolvedShape:
+    """A solid of revolution about the x axis with flat end caps.
+
+    :param name: object name.
+    :param length: extent along x, from 0 to ``length`` (metres).
+    :param profile: ``profile(x) -> r`` (metres), vectorised, positive on [0, length]; a
+        flat disc of radius ``profile(0)`` closes x = 0 and one of ``profile(length)``
+        closes x = length. Steps of the profile are closed by flat annuli.
+    :param breaks: x positions (metres) where the profile steps (an annulus is added).
+    """
+
+    name: str
+    length: float
+    profile: Callable[[FloatArray], FloatArray]
+    breaks: tuple[float, ...] = ()
+
+    def mesh(self, n_x: int = 600, n_theta: int = 256) -> tuple[FloatArray, NDArray[np.int64]]:
+        """Watertight triangle mesh: lateral grid, cap discs and step annuli.
+
+        :return: vertices (V, 3), triangles (F, 3), wound outward.
+        """
+        theta = np.linspace(0.0, 2.0 * np.pi, n_theta, endpoint=False)
+        ring = np.stack([np.zeros_like(theta), np.cos(theta), np.sin(theta)], axis=1)
+        edges = [0.0, *self.breaks, self.length]
+        vertices: list[FloatArray] = []
+        triangles: list[NDArray[np.int64]] = []
+        rims: list[tuple[float, int, float]] = []  # (x, first vertex index, radius)
+        offset = 0
+        for lo, hi in itertools.pairwise(edges):
+            eps = 1e-9 * self.length
+            x = np.linspace(lo + eps if lo > 0 else lo, hi - eps if hi < self.length else hi, n_x)
+            r = np.asarray(self.profile(x), dtype=np.float64)
+            grid = x[:, None, None] * np.array([1.0, 0.0, 0.0]) + r[:, None, None] * ring[None]
+            vertices.append(grid.reshape(-1, 3))
+            i, j = np.meshgrid(np.arange(n_x - 1), np.arange(n_theta), indexing="ij")
+            j1 = (j + 1) % n_theta
+            a, b = offset + i * n_theta + j, offset + i * n_theta + j1
+            c, d = a + n_theta, b + n_theta
+            triangles.append(np.concatenate([np.stack([a, c, d], -1), np.stack([a, d, b], -1)]))
+            rims += [(x[0], offset, r[0]), (x[-1], offset + (n_x - 1) * n_theta, r[-1])]
+            offset += n_x * n_theta
+        j = np.arange(n_theta)
+        j1 = (j + 1) % n_theta
+        # End discs: fans around a centre vertex.
+        for (x, first, _), outward in ((rims[0], -1.0), (rims[-1], 1.0)):
+            vertices.append(np.array([[x, 0.0, 0.0]]))
+            centre = np.full(n_theta, offset)
+            fan = np.stack([centre, first + j1, first + j], -1)
+            triangles.append(fan if outward < 0 else fan[:, [0, 2, 1]])
+            offset += 1
+        # Step annuli between consecutive pieces.
+        for (_, end_first, _), (_, start_first, _) in zip(rims[1:-1:2], rims[2::2]):
+            a, b = end_first + j, end_first + j1
+            c, d = start_first + j, start_first + j1
+            triangles.append(np.concatenate([np.stack([a, c, d], -1), np.stack([a, d, b], -1)]))
+        return np.concatenate(vertices), np.concatenate(
+            [t.reshape(-1, 3) for t in triangles]
+        ).astype(np.int64)
+
+    def inside(self, points: FloatArray) -> NDArray[np.bool_]:
+        """True where ``points`` (..., 3) lie inside the solid."""
+        points = np.asarray(points, dtype=np.float64)
+        x = points[..., 0]
+        radial = np.hypot(points[..., 1], points[..., 2])
+        r = np.asarray(self.profile(np.clip(x, 0.0, self.length)), dtype=np.float64)
+        return (x >= 0.0) & (x <= self.length) & (radial < r)
+
+    def lateral_area(self, n: int = 20_001) -> float:
+        """Area of the side surface (caps and step annuli excluded), square metres."""
+        x = np.linspace(0.0, self.length, n)
+        r = np.asarray(self.profile(x), dtype=np.float64)
+        dr = np.diff(r)
+        keep = np.abs(dr) < 0.05 * self.length  # steps are annuli, not side surface
+        ds = np.hypot(np.diff(x), dr)
+        return float(np.sum((np.pi * (r[1:] + r[:-1]) * ds)[keep]))
+
+
+def _smoothstep(x: FloatArray) -> FloatArray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _fillet(x: FloatArray, radius: float, fillet: float) -> FloatArray:
+    """Profile of a flat end whose rim is rounded with radius ``fillet`` (x from the end)."""
+    x = np.asarray(x, dtype=np.float64)
+    inner = np.clip(fillet - x, 0.0, None)
+    return radius - fillet + np.sqrt(np.clip(fillet**2 - inner**2, 0.0, None))
+
+
+def _bottle_profile(x: FloatArray) -> FloatArray:
+    # 23 cm bottle: 70 mm body with a 4 mm fillet at the flat base, a 45 mm shoulder,
+    # a 28 mm neck of 26 mm diameter and a flat cap with a 1.5 mm fillet.
+    x = np.asarray(x, dtype=np.float64)
+    body, neck = 0.035, 0.013
+    r = body + (neck - body) * _smoothstep((x - 0.14) / 0.045)
+    r = np.minimum(r, _fillet(x, body, 0.004))
+    return np.minimum(r, _fillet(0.23 - x, neck, 0.0015))
+
+
+def _can_profile(x: FloatArray) -> FloatArray:
+    # 140 x 102 mm can, flat lids with 2 mm rounded rims.
+    x = np.asarray(x, dtype=np.float64)
+    return np.minimum(_fillet(x, 0.051, 0.002), _fillet(0.14 - x, 0.051, 0.002))
+
+
+def _spray_profile(x: FloatArray) -> FloatArray:
+    # 20 cm spray can: 66 mm body (flat base, 3 mm fillet), a 20 mm domed shoulder down to
+    # 62 mm, then a 50 mm cap of 63 mm diameter (a 0.5 mm ledge) with a flat top.
+    x = np.asarray(x, dtype=np.float64)
+    body = np.minimum(0.033 - 0.002 * _smoothstep((x - 0.13) / 0.02), _fillet(x, 0.033, 0.003))
+    cap = _fillet(0.2 - x, 0.0315, 0.002)
+    return np.where(x < 0.15, body, cap)
+
+
+REVOLVED_SHAPES: dict[str, RevolvedShape] = {
+    "bottle": RevolvedShape("bottle", 0.23, _bottle_profile),
+    "can": RevolvedShape("can", 0.14, _can_profile),
+    "spray_can": RevolvedShape("spray_can", 0.2, _spray_profile, breaks=(0.15,)),
+}
+"""Flat-ended procedural objects (not built-in env objects): see :func:`procedural_object`."""
+
+PROCEDURAL_NAMES: tuple[str, ...] = (*REVOLVED_SHAPES, "box")
+
+
+@dataclass
+class ProceduralTruth:
+    """Exact geometry of a procedural test object (metres).
+
+    :param name: object name; ``axis_end`` the true axis end points (2, 3).
+    :param vertices, triangles: fine watertight mesh of the exact surface.
+    :param inside: ``inside(points) -> bool`` for points (..., 3).
+    :param lateral_area: side-surface area without caps (square metres), 0 for the box.
+    """
+
+    name: str
+    axis_end: FloatArray
+    vertices: FloatArray
+    triangles: NDArray[np.int64]
+    inside: Callable[[FloatArray], NDArray[np.bool_]]
+    lateral_area: float
+
+    @property
+    def length(self) -> float:
+        """Length of the true axis (metres)."""
+        return float(np.linalg.norm(self.axis_end[1] - self.axis_end[0]))
+
+    def axis(self, n: int = 200) -> FloatArray:
+        """``n`` points on the true axis, shape (n, 3)."""
+        w = np.linspace(0.0, 1.0, n)[:, None]
+        return (1.0 - w) * self.axis_end[0] + w * self.axis_end[1]
+
+    def mesh(self) -> tuple[FloatArray, NDArray[np.int64]]:
+        """The exact surface as a triangle mesh (vertices (V, 3), triangles (F, 3))."""
+        return self.vertices, self.triangles
+
+    def distance(self, points: FloatArray) -> FloatArray:
+        """Unsigned distance (metres) from ``points`` (..., 3) to the exact surface."""
+        return mesh_distance(points, self.vertices, self.triangles)
+
+
+def _box_mesh(size: tuple[float, float, float]) -> tuple[FloatArray, NDArray[np.int64]]:
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float)
+    vertices = (corners - 0.5) * np.asarray(size)
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    triangles = [tri for a, b, c, d in faces for tri in ((a, b, c), (a, c, d))]
+    return vertices, np.array(triangles, dtype=np.int64)
+
+
+def procedural_object(
+    name: str,
+    seed: int = 0,
+    n_points: int = 20_000,
+    noise: float = 0.0005,
+    outlier_fraction: float = 0.003,
+    density_contrast: float = 3.0,
+    missing_patch: bool = False,
+) -> tuple[FloatArray, ProceduralTruth]:
+    """A flat-ended or compact test object sampled as a scan, with exact ground truth.
+
+    :param name: one of :data:`PROCEDURAL_NAMES` (``"bottle"``, ``"can"``, ``"spray_can"``,
+        ``"box"``, a 72 x 67 x 89 mm box like the YCB gelatin box).
+    :param seed, n_points, noise, outlier_fraction, density_contrast, missing_patch: as
+        :func:`builtin_object` (the missing patch is a 35-degree hole over the middle 60 %
+        of the length, facing away from the simulated sensor).
+    :return: points (M, 3) in metres and the :class:`ProceduralTruth`.
+    """
+    if not (isinstance(n_points, int | np.integer) and n_points >= 1):
+        raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
+    if not (np.isfinite(noise) and noise >= 0):
+        raise GeometryError(f"noise must be a non-negative length in metres, got {noise!r}")
+    rng = np.random.default_rng(seed)
+    if name in REVOLVED_SHAPES:
+        shape = REVOLVED_SHAPES[name]
+        vertices, triangles = shape.mesh()
+        truth = ProceduralTruth(
+            name,
+            np.array([[0.0, 0.0, 0.0], [shape.length, 0.0, 0.0]]),
+            vertices,
+            triangles,
+            shape.inside,
+            shape.lateral_area(),
+        )
+    elif name == "box":
+        size = (0.072, 0.067, 0.089)
+        vertices, triangles = _box_mesh(size)
+        half = 0.5 * np.asarray(size)
+
+        def inside(points: FloatArray) -> NDArray[np.bool_]:
+            return np.all(np.abs(np.asarray(points)) < half, axis=-1)
+
+        axis_end = np.array([[0.0, 0.0, -half[2]], [0.0, 0.0, half[2]]])
+        truth = ProceduralTruth(name, axis_end, vertices, triangles, inside, 0.0)
+    else:
+        raise UnknownObjectError(
+            f"unknown procedural object {name!r}; choose one of {', '.join(PROCEDURAL_NAMES)}"
+        )
+    tri = vertices[triangles]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    facing = 0.5 + 0.5 * normal @ _VIEW_DIRECTION
+    points = sample_mesh(
+        vertices, triangles, n_points, rng, 1.0 + (density_contrast - 1.0) * facing
+    )
+    if missing_patch:
+        lo, hi = truth.axis_end
+        axis = (hi - lo) / truth.length
+        along = (points - lo) @ axis
+        radial = points - lo - along[:, None] * axis
+        radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-300)
+        hidden = np.array([0.0, -0.6, -0.8])
+        hidden -= (hidden @ axis) * axis
+        hidden /= np.linalg.norm(hidden)
+        middle = np.abs(along / truth.length - 0.5) < 0.3
+        points = points[~(middle & (radial @ hidden > np.cos(np.radians(35.0))))]
+    return add_scan_noise(points, rng, noise, outlier_fraction), truth

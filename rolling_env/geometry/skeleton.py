@@ -56,6 +56,12 @@ class Skeleton:
     :param iterations: contraction iterations run.
     :param branches: lengths (metres) of the significant side branches of the graph.
     :param notes: human-readable remarks for the fit report.
+    :param branch_tips, branch_roots: for each entry of ``branches``, the position of its
+        tip and of the main-path vertex it leaves from (metres).
+    :param path_length: length of the principal path (metres).
+    :param loop_length: length of the longest cycle of the skeleton graph (metres, 0 if
+        none): the graph of a ring or a handle closes on itself.
+    :param loop_centre: the centroid of that cycle's vertices (metres).
     """
 
     path: FloatArray
@@ -66,6 +72,11 @@ class Skeleton:
     iterations: int
     branches: list[float] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    branch_tips: list[list[float]] = field(default_factory=list)
+    branch_roots: list[list[float]] = field(default_factory=list)
+    path_length: float = 0.0
+    loop_length: float = 0.0
+    loop_centre: list[float] = field(default_factory=list)
 
 
 def farthest_point_sampling(
@@ -145,8 +156,16 @@ def contract(
 
 def _graph_path(
     contracted: FloatArray, vertices_index: NDArray[np.int64], ring: NDArray[np.int64]
-) -> tuple[FloatArray, NDArray[np.int64], list[int], list[float]]:
-    """Skeleton graph (vertices, edges), its principal path and side-branch lengths."""
+) -> tuple[
+    FloatArray, NDArray[np.int64], list[int], list[dict[str, object]], tuple[float, FloatArray]
+]:
+    """Skeleton graph, its principal path, side branches and longest cycle.
+
+    :return: vertices, edges (of the spanning tree), the principal path (vertex indices),
+        per side branch ``{"length", "tip", "root"}`` (normalised units, vertex indices)
+        and ``(length, vertices)`` of the longest cycle closed by a graph edge that the
+        spanning tree leaves out.
+    """
     vertices = contracted[vertices_index]
     label = cKDTree(vertices).query(contracted)[1]
     a = np.repeat(label, ring.shape[1])
@@ -162,9 +181,11 @@ def _graph_path(
         sub = np.flatnonzero(part == biggest)
     else:
         sub = np.arange(n)
-    tree = minimum_spanning_tree(graph[sub][:, sub])
+    subgraph = graph[sub][:, sub]
+    tree = minimum_spanning_tree(subgraph)
     tree = tree + tree.T
-    d0 = shortest_path(tree, indices=0, directed=False)
+    tree_distance = shortest_path(tree, directed=False)
+    d0 = tree_distance[0]
     end_a = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
     da, predecessors = shortest_path(tree, indices=end_a, directed=False, return_predecessors=True)
     end_b = int(np.argmax(np.where(np.isfinite(da), da, -1)))
@@ -173,16 +194,39 @@ def _graph_path(
         path.append(int(predecessors[path[-1]]))
     on_path = np.zeros(sub.size, bool)
     on_path[path] = True
+    path_index = np.flatnonzero(on_path)
     # Length of each side branch: farthest tree distance from its attachment on the path.
-    dist_to_path = shortest_path(tree, indices=np.flatnonzero(on_path), directed=False).min(axis=0)
-    branches: list[float] = []
+    to_path = tree_distance[path_index]  # (P, V)
+    dist_to_path = to_path.min(axis=0)
+    nearest_on_path = path_index[to_path.argmin(axis=0)]
+    branches: list[dict[str, object]] = []
     off = ~on_path
     if np.any(off):
+        off_index = np.flatnonzero(off)
         n_comp, comp = connected_components(tree[off][:, off], directed=False)
-        off_depth = dist_to_path[off]
-        branches = [float(off_depth[comp == c].max()) for c in range(n_comp)]
+        for c in range(n_comp):
+            members = off_index[comp == c]
+            tip = int(members[np.argmax(dist_to_path[members])])
+            branches.append(
+                {"length": float(dist_to_path[tip]), "tip": tip, "root": int(nearest_on_path[tip])}
+            )
+    # Cycles: every graph edge missing from the spanning tree closes one.
+    loop: tuple[float, FloatArray] = (0.0, np.zeros(0, dtype=np.int64))
+    upper = sp.triu(subgraph + subgraph.T).tocoo()
+    in_tree = np.asarray(tree[upper.row, upper.col]).ravel() > 0
+    if np.any(~in_tree):
+        rows, cols, weight = upper.row[~in_tree], upper.col[~in_tree], upper.data[~in_tree]
+        cycle = tree_distance[rows, cols] + weight
+        best = int(np.argmax(cycle))
+        walk = [int(cols[best])]
+        _, pred = shortest_path(
+            tree, indices=int(rows[best]), directed=False, return_predecessors=True
+        )
+        while walk[-1] != rows[best] and walk[-1] >= 0:
+            walk.append(int(pred[walk[-1]]))
+        loop = (float(cycle[best]), np.asarray(walk, dtype=np.int64))
     edges = np.stack(np.nonzero(sp.triu(tree)), axis=1)
-    return vertices[sub], edges, path, branches
+    return vertices[sub], edges, path, branches, loop
 
 
 def extract_skeleton(
@@ -194,6 +238,7 @@ def extract_skeleton(
     min_elongation: float = 0.5,
     branch_warning: float = 0.08,
     branch_error: float = 0.25,
+    raise_branching: bool = True,
 ) -> Skeleton:
     """Curve skeleton and principal path of a cleaned cloud (metres).
 
@@ -209,6 +254,8 @@ def extract_skeleton(
         reported.
     :param branch_error: side branches longer than this fraction raise
         :class:`BranchingError`.
+    :param raise_branching: raise :class:`BranchingError` here (False: the caller checks
+        ``branches`` itself, after ruling out a compact object).
     :raises SkeletonError: the contraction produced no usable path.
     :raises BranchingError: the skeleton is strongly branched.
     """
@@ -233,7 +280,8 @@ def extract_skeleton(
     method = PATH_CONTRACTION
     n_vertices = int(np.clip(object_extent / (2.5 * spacing), 8, 200))
     vertex_index = farthest_point_sampling(contracted, n_vertices)
-    vertices, edges, path, branches = _graph_path(contracted, vertex_index, ring)
+    vertices, edges, path, branch_info, loop = _graph_path(contracted, vertex_index, ring)
+    branches = [float(b["length"]) for b in branch_info]  # type: ignore[arg-type]
     path_points = vertices[path]
     path_length = float(np.sum(np.linalg.norm(np.diff(path_points, axis=0), axis=1)))
     contracted_extent = float(np.ptp(contracted @ direction))
@@ -249,22 +297,22 @@ def extract_skeleton(
         path_points = mid + np.linspace(-span, span, 8)[:, None] * direction
         path_length = 2 * span
         branches = []
+        branch_info = []
     else:
-        significant = [b for b in branches if b > branch_warning * path_length]
-        strong = [b for b in significant if b > branch_error * path_length]
-        if strong:
-            raise BranchingError(
-                f"the skeleton is strongly branched: a side branch of "
-                f"{max(strong) * scale * 1e3:.1f} mm against a main path of "
-                f"{path_length * scale * 1e3:.1f} mm ({max(strong) / path_length:.0%}); only "
-                "single-path objects are supported"
+        significant = [b for b in branch_info if b["length"] > branch_warning * path_length]  # type: ignore[operator]
+        strong = [b for b in significant if b["length"] > branch_error * path_length]  # type: ignore[operator]
+        if strong and raise_branching:
+            raise branching_error(
+                max(float(b["length"]) for b in strong) * scale,  # type: ignore[arg-type]
+                path_length * scale,
             )
         for b in significant:
             notes.append(
-                f"side branch of {b * scale * 1e3:.1f} mm ignored (main path "
+                f"side branch of {float(b['length']) * scale * 1e3:.1f} mm ignored (main path "  # type: ignore[arg-type]
                 f"{path_length * scale * 1e3:.1f} mm); multi-branch objects are not supported yet"
             )
-        branches = significant
+        branch_info = significant
+        branches = [float(b["length"]) for b in significant]  # type: ignore[arg-type]
     return Skeleton(
         path=path_points * scale + centre,
         method=method,
@@ -274,4 +322,32 @@ def extract_skeleton(
         iterations=iterations,
         branches=[b * scale for b in branches],
         notes=notes,
+        branch_tips=[(vertices[int(b["tip"])] * scale + centre).tolist() for b in branch_info],  # type: ignore[call-overload]
+        branch_roots=[(vertices[int(b["root"])] * scale + centre).tolist() for b in branch_info],  # type: ignore[call-overload]
+        path_length=path_length * scale,
+        loop_length=loop[0] * scale,
+        loop_centre=(vertices[loop[1]].mean(axis=0) * scale + centre).tolist()
+        if loop[1].size
+        else [],
+    )
+
+
+def branching_error(
+    branch: float,
+    path_length: float,
+    tip: list[float] | None = None,
+    root: list[float] | None = None,
+) -> BranchingError:
+    """The :class:`BranchingError` for a side branch of length ``branch`` (metres)."""
+    where = ""
+    if tip is not None and root is not None:
+        where = (
+            f" (it leaves the main path at ({', '.join(f'{1e3 * x:.0f}' for x in root)}) mm "
+            f"and ends at ({', '.join(f'{1e3 * x:.0f}' for x in tip)}) mm)"
+        )
+    return BranchingError(
+        f"the skeleton is strongly branched: a side branch of {branch * 1e3:.1f} mm against "
+        f"a main path of {path_length * 1e3:.1f} mm ({branch / path_length:.0%}){where}; only "
+        "single-tube objects are supported: crop the scan to one tube (cut the branch off "
+        "with a plane) and fit again"
     )

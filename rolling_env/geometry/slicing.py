@@ -41,6 +41,8 @@ class Slices:
         exceeds three times the noise and whose window has points on both sides (it does
         not run off an open end of the data).
     :param half_width: half-width ``h`` of the slice window (metres).
+    :param tilt: first-harmonic amplitude of the normals' ``n . T`` (about the sine of the
+        slice's tilt against the object's axis), zeros if not measured.
     """
 
     t: FloatArray
@@ -52,6 +54,7 @@ class Slices:
     star_violation: FloatArray
     valid: NDArray[np.bool_]
     half_width: float
+    tilt: FloatArray | None = None
 
     def valid_run(self, max_gap: int = 2) -> slice:
         """The longest run of valid slices, bridging gaps of up to ``max_gap`` invalid ones.
@@ -89,6 +92,8 @@ def fit_slices(
     min_points_per_slice: int = 200,
     max_points_per_slice: int = 3000,
     noise: float = 0.0,
+    normal_along: FloatArray | None = None,
+    max_tilt_deg: float = 12.0,
 ) -> Slices:
     """Fit every slice along ``curve`` from tube coordinates ``(t, u, rho)`` of the cloud.
 
@@ -102,6 +107,12 @@ def fit_slices(
         skeleton (the radius error then averages over thousands of points already).
     :param noise: the cloud's noise standard deviation (metres), see
         :func:`~rolling_env.geometry.cleaning.estimate_noise`.
+    :param normal_along: optional signed ``n . T`` of each point (N,): its outward surface
+        normal along the skeleton tangent. On a slice normal to the object's axis it does
+        not vary with ``u`` (it is the taper slope); a slice tilted by ``beta`` against the
+        axis (a skeleton bent into an end cap) adds a first harmonic of amplitude about
+        ``sin(beta) cos(phi)``. Slices whose first harmonic exceeds ``sin(max_tilt_deg)``
+        are oblique and invalid.
     """
     length = curve.length
     spacing = length / (n_slices + 1)
@@ -109,6 +120,8 @@ def fit_slices(
     centres = spacing * np.arange(1, n_slices + 1)
     order = np.argsort(t)
     t_sorted, u_sorted, rho_sorted = t[order], u[order], rho[order]
+    along_sorted = None if normal_along is None else normal_along[order]
+    tilt = np.zeros(n_slices)
     width = 2 * n_max + 1
     coefficients = np.full((n_slices, width), np.nan)
     n_used = np.zeros(n_slices, dtype=np.int64)
@@ -135,6 +148,8 @@ def fit_slices(
         uk, rk = u_sorted[window], rho_sorted[window]
         weights = 1.0 - np.abs(dt) / half_width
         coverage[k] = angular_coverage(uk)
+        if along_sorted is not None:
+            tilt[k] = _first_harmonic(uk, along_sorted[window], weights)
         try:
             fit: SectionFit = fit_section(
                 uk, rk, weights, offset=dt, n_min=n_min, n_max=n_max, epsilon=epsilon, ridge=ridge
@@ -160,10 +175,26 @@ def fit_slices(
         thick = coefficients[k, 0] > 3.0 * noise
         # A window with (almost) no points on one side runs off the end of the data.
         inside = balance[k] > 0.3
-        valid[k] = closed[k] and thick and inside and coverage[k] >= min_coverage and star_shaped
+        normal_to_axis = tilt[k] < np.sin(np.radians(max_tilt_deg))
+        valid[k] = (
+            closed[k]
+            and thick
+            and inside
+            and coverage[k] >= min_coverage
+            and star_shaped
+            and normal_to_axis
+        )
     return Slices(
-        centres, coefficients, n_used, rel_rmse, coverage, counts, star, valid, half_width
+        centres, coefficients, n_used, rel_rmse, coverage, counts, star, valid, half_width, tilt
     )
+
+
+def _first_harmonic(u: FloatArray, values: FloatArray, weights: FloatArray) -> float:
+    """Amplitude of the first harmonic of ``values(u)`` (weighted least squares)."""
+    basis = np.stack([np.ones_like(u), np.cos(u), np.sin(u)], axis=1)
+    weighted = basis * weights[:, None]
+    solution = np.linalg.lstsq(weighted.T @ basis, weighted.T @ values, rcond=None)[0]
+    return float(np.hypot(solution[1], solution[2]))
 
 
 def _series(coefficients: FloatArray, u: FloatArray) -> FloatArray:

@@ -1,0 +1,196 @@
+"""Measured quality of a fit: residuals, lateral-area coverage, end caps, and the gate.
+
+Every fit measures how well the surface explains its own input, so that a wrong surface is
+never returned silently (issue 12):
+
+- the *residual* of each input point whose foot lies in ``v_range`` is its first-order
+  distance to the fitted surface ``rho = R(u, t)`` in tube coordinates,
+  ``(rho - R) / |grad(rho - R)|`` with ``|grad|^2 = 1 + (R_u / rho)^2 + (R_t / stretch)^2``
+  (``stretch = 1 - rho k.e`` the metric factor of the bent skeleton); it is exact for a
+  straight cylinder and accurate to second order in the slope elsewhere;
+- the *lateral area* is the cloud without its cap points (surface normals within
+  :data:`CAP_ANGLE_DEG` of the skeleton tangent: flat lids, the flat tips of blunt ends),
+  measured by occupied voxels so that uneven scan density does not bias it; the *coverage*
+  is the fraction of it that lies in ``v_range`` and is explained by the surface;
+- :func:`check_quality` compares these with documented thresholds and raises
+  :class:`~rolling_env.errors.FitQualityError` (or warns) naming the region and the likely
+  cause.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from rolling_env.errors import FitQualityError
+
+FloatArray = NDArray[np.float64]
+
+CAP_ANGLE_DEG = 25.0
+"""A point is a cap point if its normal is within this angle of the skeleton tangent."""
+
+NORMAL_NEIGHBOURS = 20
+
+
+def point_normals(points: FloatArray, n_neighbours: int = NORMAL_NEIGHBOURS) -> FloatArray:
+    """Unoriented unit normals (N, 3): smallest principal axis of each point's neighbours."""
+    k = min(n_neighbours, points.shape[0])
+    _, index = cKDTree(points).query(points, k=k, workers=-1)
+    normals = np.empty_like(points)
+    # Chunks keep the (chunk, k, 3) temporaries small for large clouds.
+    for start in range(0, points.shape[0], 20_000):
+        patch = points[index[start : start + 20_000]]
+        centred = patch - patch.mean(axis=1, keepdims=True)
+        covariance = np.einsum("nki,nkj->nij", centred, centred)
+        normals[start : start + 20_000] = np.linalg.eigh(covariance)[1][:, :, 0]
+    return normals
+
+
+def cap_mask(normals: FloatArray, tangents: FloatArray) -> NDArray[np.bool_]:
+    """True for points whose normal is within :data:`CAP_ANGLE_DEG` of the tangent (N,)."""
+    return np.abs(np.sum(normals * tangents, axis=1)) > np.cos(np.radians(CAP_ANGLE_DEG))
+
+
+def voxel_keys(points: FloatArray, voxel: float) -> NDArray[np.int64]:
+    """One int64 key per cube of side ``voxel`` (metres) holding each point (N,)."""
+    cells = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    shape = cells.max(axis=0) + 1
+    return (cells[:, 0] * shape[1] + cells[:, 1]) * shape[2] + cells[:, 2]
+
+
+SMOOTHING_NEIGHBOURS = 32
+"""Residuals are averaged over this many neighbours to estimate the surface's own error."""
+
+MAX_QUALITY_POINTS = 30_000
+
+
+@dataclass
+class Quality:
+    """Measured quality of a fit (lengths in metres).
+
+    :param residual_mean, residual_p95, residual_max: of the raw |residual| of the input
+        points whose foot lies in ``v_range`` (sensor noise included).
+    :param error_mean, error_p95, error_max: of the residual averaged over
+        :data:`SMOOTHING_NEIGHBOURS` neighbours: sensor noise averages out, an error of the
+        surface wider than the neighbourhood (a few mm) does not. This is what the gate tests.
+    :param coverage: covered fraction of the lateral (side, non-cap) area, 0-1.
+    :param lateral_outside: fraction of the lateral area beyond ``v_range`` at the start
+        and at the end of the skeleton.
+    :param cap_fraction: fraction of the object's area in caps (flat or blunt ends).
+    :param slice_error_p95: per-slice p95 of the averaged residual (NaN: no points in range).
+    :param slice_limit: the per-slice limit it is compared with.
+    :param worst: up to three slice indices, worst first (by p95 over limit).
+    """
+
+    residual_mean: float
+    residual_p95: float
+    residual_max: float
+    error_mean: float
+    error_p95: float
+    error_max: float
+    coverage: float
+    lateral_outside: tuple[float, float]
+    cap_fraction: float
+    slice_error_p95: FloatArray
+    slice_limit: FloatArray
+    worst: list[int]
+
+
+def residuals(surface, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Foot parameter ``v`` (N,) and signed first-order distance (N,) (metres) of ``points``.
+
+    :param surface: a :class:`~rolling_env.geometry.fitted_surface.FittedSurface`.
+    :param points: (N, 3) metres.
+    """
+    curve = surface.curve
+    t, u, rho = curve.project(points)
+    v = t / surface.alpha
+    vv = np.clip(v, *surface.v_range)
+    r, r_u, _ = surface.radius_derivatives(u, vv)
+    r_t = surface.radius(u, vv, dv=1) / surface.alpha
+    _, normal, binormal = curve.frame(t)
+    e = np.cos(u)[:, None] * normal + np.sin(u)[:, None] * binormal
+    stretch = 1.0 - rho * np.sum(curve.curvature_vector(t) * e, axis=1)
+    stretch = np.where(np.abs(stretch) > 0.1, stretch, 0.1)
+    gradient = np.sqrt(1.0 + (r_u / np.maximum(rho, 1e-12)) ** 2 + (r_t / stretch) ** 2)
+    return v, (rho - r) / gradient
+
+
+def local_limits(
+    radius: FloatArray, relative_p95: float, max_p95: float, floor: float
+) -> FloatArray:
+    """Per-slice limit of the error p95: ``relative_p95`` of the local radius, clipped to
+    ``[floor, max_p95]`` (metres)."""
+    return np.clip(relative_p95 * np.nan_to_num(radius), floor, max_p95)
+
+
+def measure(
+    surface,
+    cloud: FloatArray,
+    caps: NDArray[np.bool_],
+    noise: float,
+    slice_v: FloatArray,
+    slice_radius: FloatArray,
+    relative_p95: float = 0.03,
+    max_p95: float = 1e-3,
+    floor_p95: float = 3e-4,
+) -> Quality:
+    """Residual and coverage statistics of ``surface`` against its cleaned ``cloud``.
+
+    :param caps: cap points of the cloud (N,) (see :func:`cap_mask`).
+    :param noise: estimated sensor-noise standard deviation (metres).
+    :param slice_v: slice positions (K,); ``slice_radius`` their mean radius (K,), metres.
+    :param relative_p95, max_p95, floor_p95: per-slice limits, see :func:`local_limits`.
+    """
+    stride = max(1, cloud.shape[0] // MAX_QUALITY_POINTS)
+    cloud, caps = cloud[::stride], caps[::stride]
+    v, distance = residuals(surface, cloud)
+    v0, v1 = surface.v_range
+    in_range = (v >= v0) & (v <= v1) & ~caps
+    if np.count_nonzero(in_range) < SMOOTHING_NEIGHBOURS:
+        raw = smooth = np.array([np.inf])
+    else:
+        raw = distance[in_range]
+        index = cKDTree(cloud[in_range]).query(cloud[in_range], k=SMOOTHING_NEIGHBOURS)[1]
+        smooth = raw[index].mean(axis=1)
+    extent = float(np.max(np.ptp(cloud, axis=0)))
+    keys = voxel_keys(cloud, extent / 150.0)
+    lateral = ~caps
+    explained = in_range.copy()
+    explained[in_range] = np.abs(smooth) <= max(max_p95, 4.0 * noise)
+    all_cells = np.unique(keys[lateral]).size
+    covered = np.unique(keys[explained]).size / max(all_cells, 1)
+    before = np.unique(keys[lateral & (v < v0)]).size / max(all_cells, 1)
+    after = np.unique(keys[lateral & (v > v1)]).size / max(all_cells, 1)
+    cap_fraction = 1.0 - all_cells / max(np.unique(keys).size, 1)
+    # Per slice: the in-range points nearest to each slice position.
+    k = slice_v.size
+    slice_p95 = np.full(k, np.nan)
+    if np.isfinite(smooth).all() and k:
+        nearest = np.abs(v[in_range][:, None] - slice_v[None, :]).argmin(axis=1)
+        for i in range(k):
+            mine = np.abs(smooth[nearest == i])
+            if mine.size >= 10 and v0 <= slice_v[i] <= v1:
+                slice_p95[i] = float(np.percentile(mine, 95))
+    limit = local_limits(slice_radius, relative_p95, max_p95, floor_p95)
+    excess = np.where(np.isnan(slice_p95), -np.inf, slice_p95 / limit)
+    worst = [int(i) for i in np.argsort(-excess)[:3] if np.isfinite(excess[i])]
+    raw, smooth = np.abs(raw), np.abs(smooth)
+    return Quality(
+        residual_mean=float(raw.mean()),
+        residual_p95=float(np.percentile(raw, 95)),
+        residual_max=float(raw.max()),
+        error_mean=float(smooth.mean()),
+        error_p95=float(np.percentile(smooth, 95)),
+        error_max=float(smooth.max()),
+        coverage=float(covered),
+        lateral_outside=(float(before), float(after)),
+        cap_fraction=float(cap_fraction),
+        slice_error_p95=slice_p95,
+        slice_limit=limit,
+        worst=worst,
+    )
