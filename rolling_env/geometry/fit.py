@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -11,12 +12,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from rolling_env.errors import CompactObjectError, GeometryError, LoopError, SectionError
+from rolling_env.errors import (
+    CompactObjectError,
+    FitQualityError,
+    FitQualityWarning,
+    GeometryError,
+    LoopError,
+    SectionError,
+)
 from rolling_env.geometry.cleaning import clean_points, estimate_noise
 from rolling_env.geometry.curve import SkeletonCurve, build_curve
 from rolling_env.geometry.fitted_surface import FittedSurface
 from rolling_env.geometry.fourier import N_MAX, N_MIN
-from rolling_env.geometry.quality import cap_mask, measure, point_normals
+from rolling_env.geometry.quality import cap_mask, check_quality, measure, point_normals
 from rolling_env.geometry.report import FitReport
 from rolling_env.geometry.skeleton import Skeleton, branching_error, extract_skeleton
 from rolling_env.geometry.slicing import Slices, fit_slices
@@ -42,6 +50,10 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "min_aspect_ratio": 1.15,
     "max_loop_fraction": 0.3,
     "max_branch_fraction": 0.12,
+    "strict": True,
+    "max_error_p95": 1e-3,
+    "max_relative_error_p95": 0.03,
+    "min_lateral_coverage": 0.8,
 }
 """Options of :func:`fit_surface` and their defaults (part of the cache key)."""
 
@@ -172,7 +184,7 @@ def _side_only(
         the signed ``n . T`` of the side points with ``n`` oriented away from the skeleton.
     """
     t = coordinates[0]
-    tangent, normal, binormal = curve.frame(t)
+    tangent = curve.frame(t)[0]
     caps = cap_mask(normals, tangent)
     keep = ~caps
     radial = cloud[keep] - curve.position(t[keep])
@@ -269,16 +281,7 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
     chosen = slices.valid_in_run()
     n_valid = chosen.size
     if n_valid < max(5, opts["min_valid_fraction"] * opts["n_slices"]):
-        worst = int(
-            np.nanargmax(np.where(np.isnan(slices.star_violation), -1, slices.star_violation))
-        )
-        raise SectionError(
-            f"only {n_valid} of {opts['n_slices']} cross-sections are closed, star-shaped and "
-            f"covered (worst: slice at t = {slices.t[worst] * 1e3:.1f} mm with "
-            f"{slices.star_violation[worst]:.0%} of points off the fitted radius, coverage "
-            f"{slices.coverage[worst]:.0%}); the object's cross-sections must be star-shaped "
-            "about the skeleton"
-        )
+        raise _section_error(slices, n_valid, opts)
     with _timed(timings, "fourier_spline"):
         alpha = curve.length / np.pi
         v = slices.t[chosen] / alpha
@@ -322,6 +325,14 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         options=dict(opts),
         noise=noise,
     )
+    bridged = slices.bridged()
+    if bridged.size:
+        notes.append(
+            f"{bridged.size} invalid slice(s) inside the object bridged by the fit at v = "
+            + ", ".join(f"{slices.t[i] / alpha:.3f}" for i in bridged)
+            + " (see slice_bridged)"
+        )
+    report.slice_bridged = bridged.tolist()
     surface = FittedSurface(breaks, coefficients, alpha, (float(v[0]), float(v[-1])), curve, report)
     with _timed(timings, "quality"):
         quality = measure(
@@ -330,8 +341,64 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
             caps,
             noise,
             slices.t / alpha,
-            np.nan_to_num(slices.coefficients[:, 0]),
-            0.03,
+            slices.coefficients[:, 0],
+            relative_p95=opts["max_relative_error_p95"],
+            max_p95=opts["max_error_p95"],
         )
-    surface.quality = quality
+    report.record_quality(quality)
+    problems = check_quality(quality, surface, slices.t, opts)
+    if problems:
+        message = f"the fit of {source} is not trustworthy: {problems}"
+        report.quality_passed = False
+        report.notes.append("fit quality below the thresholds: " + problems)
+        if opts["strict"]:
+            raise FitQualityError(
+                message + "; pass strict=False to get the surface anyway, with a warning",
+                quality,
+                surface,
+            )
+        warnings.warn(message, FitQualityWarning, stacklevel=2)
     return surface
+
+
+def _section_error(slices: Slices, n_valid: int, opts: dict[str, Any]) -> SectionError:
+    """The :class:`SectionError` for too few valid slices, naming the dominant cause."""
+    fitted = ~np.isnan(slices.star_violation) & (slices.n > 0)
+    holes = fitted & (slices.coverage < opts["min_coverage"])
+    folded = fitted & (slices.star_violation >= 0.1)
+    tilted = fitted & (slices.tilt is not None) & (np.nan_to_num(slices.tilt) > 0.2)
+    causes = [
+        (
+            int(np.count_nonzero(holes)),
+            "holes in the scan: the angular coverage of "
+            f"{np.count_nonzero(holes)} slices is below {opts['min_coverage']:.0%} (lowest "
+            f"{np.min(slices.coverage[fitted]) if np.any(fitted) else 0:.0%}); scan the object "
+            "from more sides or fill the holes",
+            holes,
+        ),
+        (
+            int(np.count_nonzero(folded)),
+            f"{np.count_nonzero(folded)} sections are not star-shaped about the skeleton (a "
+            "ray from the axis crosses the surface twice: a fold, a second wall, a branch or "
+            "a junction); crop the scan to one simple tube",
+            folded,
+        ),
+        (
+            int(np.count_nonzero(tilted)),
+            f"{np.count_nonzero(tilted)} slices are oblique to the object's axis (the "
+            "skeleton bends into an end or a junction); crop the scan to one tube",
+            tilted,
+        ),
+    ]
+    count, text, mask = max(causes, key=lambda c: c[0])
+    where = ""
+    if count:
+        t = slices.t[mask]
+        where = f" between t = {t.min() * 1e3:.1f} and {t.max() * 1e3:.1f} mm along the skeleton"
+    else:
+        text = "too few points per slice; use a denser scan (more n_points)"
+    return SectionError(
+        f"only {n_valid} of {opts['n_slices']} cross-sections are closed, star-shaped and "
+        f"covered (need {max(5, int(np.ceil(opts['min_valid_fraction'] * opts['n_slices'])))})"
+        f"; likely cause{where}: {text}"
+    )

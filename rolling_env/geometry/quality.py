@@ -19,14 +19,11 @@ never returned silently (issue 12):
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
-
-from rolling_env.errors import FitQualityError
 
 FloatArray = NDArray[np.float64]
 
@@ -137,7 +134,7 @@ def measure(
     slice_radius: FloatArray,
     relative_p95: float = 0.03,
     max_p95: float = 1e-3,
-    floor_p95: float = 3e-4,
+    floor_p95: float = 6e-4,
 ) -> Quality:
     """Residual and coverage statistics of ``surface`` against its cleaned ``cloud``.
 
@@ -193,4 +190,80 @@ def measure(
         slice_error_p95=slice_p95,
         slice_limit=limit,
         worst=worst,
+    )
+
+
+def check_quality(quality: Quality, surface, slice_t: FloatArray, opts: dict) -> str:
+    """What is wrong with a fit, as one message naming region and likely cause ("" if fine).
+
+    Thresholds (fit options): the p95 of the noise-averaged error over the fitted range
+    must not exceed ``max_error_p95`` (1 mm); in every slice it must not exceed
+    ``max_relative_error_p95`` (3 %) of the local radius, clipped to [0.6 mm, 1 mm]; the
+    covered lateral area must be at least ``min_lateral_coverage`` (80 %).
+    """
+    length = surface.curve.length
+    problems: list[str] = []
+    measured = (
+        f"(residual of the input points mean {quality.residual_mean * 1e3:.2f} / p95 "
+        f"{quality.residual_p95 * 1e3:.2f} / max {quality.residual_max * 1e3:.2f} mm; "
+        f"noise-averaged error p95 {quality.error_p95 * 1e3:.2f} mm; lateral coverage "
+        f"{quality.coverage:.0%})"
+    )
+    if quality.coverage < opts["min_lateral_coverage"]:
+        start, end = quality.lateral_outside
+        side = "start" if start >= end else "end"
+        where = (
+            f"{max(start, end):.0%} of the side surface lies beyond the fitted range at the "
+            f"{side} of the skeleton (v {'<' if side == 'start' else '>'} "
+            f"{surface.v_range[0 if side == 'start' else 1]:.3f})"
+        )
+        problems.append(
+            f"only {quality.coverage:.0%} of the side surface is fitted (need "
+            f"{opts['min_lateral_coverage']:.0%}): {where}; likely cause: the sections "
+            "there are not valid (a branch, a sharp bend or junction, or holes in the scan); "
+            "crop the scan to one tube or fill the holes"
+        )
+    ratio = quality.slice_error_p95 / quality.slice_limit
+    over = np.flatnonzero(np.nan_to_num(ratio) > 1.0)
+    if quality.error_p95 > opts["max_error_p95"] or over.size:
+        worst = quality.worst[0] if quality.worst else int(np.nanargmax(ratio))
+        t = float(slice_t[worst])
+        region = (
+            f"worst at v = {t / surface.alpha:.3f} (t = {t * 1e3:.1f} mm of "
+            f"{length * 1e3:.1f} mm), p95 error {quality.slice_error_p95[worst] * 1e3:.2f} mm "
+            f"against {quality.slice_limit[worst] * 1e3:.2f} mm allowed there"
+        )
+        problems.append(
+            f"the surface misses the points by more than the limits ({over.size} slices over "
+            f"3 % of the local radius or 1 mm; overall p95 {quality.error_p95 * 1e3:.2f} mm "
+            f"against {opts['max_error_p95'] * 1e3:.2f} mm); {region}; likely cause: "
+            + _likely_cause(surface, t, float(np.nan_to_num(quality.slice_limit[worst])))
+        )
+    if not problems:
+        return ""
+    return "; ".join(problems) + " " + measured
+
+
+def _likely_cause(surface, t: float, limit: float) -> str:
+    """A guess at why the fit misses its points near arc length ``t`` (metres)."""
+    curve = surface.curve
+    radius = float(np.clip(surface.radius(0.0, t / surface.alpha), 1e-4, None))
+    lo, hi = max(t - 2 * radius, 0.0), min(t + 2 * radius, curve.length)
+    tangents = curve.frame(np.array([lo, hi]))[0]
+    turn = float(np.degrees(np.arccos(np.clip(tangents[0] @ tangents[1], -1.0, 1.0))))
+    if turn > 45.0:
+        return (
+            f"the skeleton turns {turn:.0f} degrees within {(hi - lo) * 1e3:.0f} mm there: a "
+            "junction or an L-shaped part; crop the scan to one straight-ish tube"
+        )
+    v0, v1 = surface.v_range
+    position = (t / surface.alpha - v0) / max(v1 - v0, 1e-12)
+    if position < 0.1 or position > 0.9:
+        return (
+            "an end of the object (a cap or a blunt end) that the fit bends into; crop the "
+            "scan just before that end"
+        )
+    return (
+        "the cross-sections there are not smooth star-shaped curves (corners, a fold, a "
+        "second wall or a step); the method needs a smooth tube"
     )

@@ -24,6 +24,19 @@ class FitReport:
     :param noise: estimated sensor-noise standard deviation of the cloud (metres).
     :param timings: seconds per stage.
     :param options: the fit options used.
+    :param residual_mean, residual_p95, residual_max: |residual| of the input points in
+        ``v_range`` against the surface (metres, sensor noise included).
+    :param error_mean, error_p95, error_max: the residual averaged over 32 neighbours (an
+        estimate of the surface's own error, noise averaged out), metres.
+    :param lateral_coverage: fitted fraction of the side (non-cap) surface area;
+        ``lateral_outside`` the fractions beyond ``v_range`` at the start and the end.
+    :param cap_fraction: fraction of the area in end caps (left out of the fit).
+    :param slice_error_p95: per-slice p95 of the averaged residual (metres, null: none);
+        ``worst_slices`` the worst slice indices; ``slice_bridged`` invalid slices inside
+        the object that the fit bridges.
+    :param quality_passed: False if the fit is below the quality thresholds (returned only
+        with ``strict=False``).
+    :param units: how :func:`~rolling_env.geometry.io.load_points` read the units, if known.
     """
 
     source: str = "array"
@@ -45,6 +58,31 @@ class FitReport:
     slice_valid: list[bool] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     options: dict[str, Any] = field(default_factory=dict)
+    residual_mean: float = float("nan")
+    residual_p95: float = float("nan")
+    residual_max: float = float("nan")
+    error_mean: float = float("nan")
+    error_p95: float = float("nan")
+    error_max: float = float("nan")
+    lateral_coverage: float = float("nan")
+    lateral_outside: list[float] = field(default_factory=list)
+    cap_fraction: float = float("nan")
+    slice_error_p95: list[float] = field(default_factory=list)
+    worst_slices: list[int] = field(default_factory=list)
+    slice_bridged: list[int] = field(default_factory=list)
+    quality_passed: bool = True
+    units: str = ""
+
+    def record_quality(self, quality: Any) -> None:
+        """Copy the measurements of a :class:`~rolling_env.geometry.quality.Quality`."""
+        for name in ("residual_mean", "residual_p95", "residual_max", "error_mean"):
+            setattr(self, name, float(getattr(quality, name)))
+        self.error_p95, self.error_max = float(quality.error_p95), float(quality.error_max)
+        self.lateral_coverage = float(quality.coverage)
+        self.lateral_outside = [float(x) for x in quality.lateral_outside]
+        self.cap_fraction = float(quality.cap_fraction)
+        self.slice_error_p95 = [float(x) for x in quality.slice_error_p95]
+        self.worst_slices = [int(i) for i in quality.worst]
 
     def to_json(self) -> str:
         """JSON text (NaN-free: unfitted slices carry ``null``)."""
@@ -66,6 +104,20 @@ class FitReport:
         data = json.loads(text)
         data["v_range"] = tuple(data.get("v_range", (0.0, 0.0)))
         data["slice_rel_rmse"] = [float("nan") if x is None else x for x in data["slice_rel_rmse"]]
+        for key in ("slice_error_p95",):
+            data[key] = [float("nan") if x is None else x for x in data.get(key, [])]
+        for key in (
+            "residual_mean",
+            "residual_p95",
+            "residual_max",
+            "error_mean",
+            "error_p95",
+            "error_max",
+            "lateral_coverage",
+            "cap_fraction",
+        ):
+            if data.get(key, 0.0) is None:
+                data[key] = float("nan")
         return cls(**data)
 
     def __str__(self) -> str:
@@ -80,6 +132,24 @@ class FitReport:
             f"  valid v range: [{self.v_range[0]:.3f}, {self.v_range[1]:.3f}] rad "
             f"({len(valid)} of {len(self.slice_v)} slices valid)",
         ]
+        if self.residual_mean == self.residual_mean:
+            lines.append(
+                f"  quality: residual mean {self.residual_mean * 1e3:.3f} / p95 "
+                f"{self.residual_p95 * 1e3:.3f} / max {self.residual_max * 1e3:.3f} mm; "
+                f"noise-averaged error p95 {self.error_p95 * 1e3:.3f} mm; lateral coverage "
+                f"{self.lateral_coverage:.1%}; caps {self.cap_fraction:.0%} of the area"
+                + ("" if self.quality_passed else "  ** BELOW THRESHOLDS **")
+            )
+            if self.worst_slices:
+                lines.append(
+                    "  worst slices: "
+                    + ", ".join(
+                        f"v = {self.slice_v[i]:.3f} (p95 {self.slice_error_p95[i] * 1e3:.2f} mm)"
+                        for i in self.worst_slices
+                    )
+                )
+        if self.units:
+            lines.append(f"  units: {self.units}")
         if self.branches:
             lines.append(
                 "  side branches (ignored): "

@@ -56,11 +56,14 @@ class Slices:
     half_width: float
     tilt: FloatArray | None = None
 
-    def valid_run(self, max_gap: int = 2) -> slice:
+    def valid_run(self, max_gap: int = 2, min_end_block: int = 3) -> slice:
         """The longest run of valid slices, bridging gaps of up to ``max_gap`` invalid ones.
 
-        A short gap (say, a slice through a scan hole) does not cut the object in two: the
-        run spans it and :meth:`valid_in_run` leaves the gap's slices out of the fit.
+        A short gap inside the object (say, a slice through a scan hole) does not cut it in
+        two: the run spans it and :meth:`valid_in_run` leaves the gap's slices out of the
+        fit (they are listed by :meth:`bridged`). Gaps are never bridged at the ends: a
+        block of fewer than ``min_end_block`` valid slices beyond a gap at either end of the
+        run (say, a lid slice that happened to pass) is dropped.
         """
         valid_index = np.flatnonzero(self.valid)
         if valid_index.size == 0:
@@ -70,7 +73,21 @@ class Slices:
         stops = np.concatenate([breaks, [valid_index.size - 1]])
         spans = valid_index[stops] - valid_index[starts]
         best = int(np.argmax(spans))
-        return slice(int(valid_index[starts[best]]), int(valid_index[stops[best]]) + 1)
+        run = valid_index[starts[best] : stops[best] + 1]
+        while run.size:
+            blocks = np.flatnonzero(np.diff(run) > 1)
+            if blocks.size and blocks[0] + 1 < min_end_block:
+                run = run[blocks[0] + 1 :]
+            elif blocks.size and run.size - blocks[-1] - 1 < min_end_block:
+                run = run[: blocks[-1] + 1]
+            else:
+                break
+        return slice(int(run[0]), int(run[-1]) + 1)
+
+    def bridged(self) -> NDArray[np.int64]:
+        """Indices of the invalid slices inside :meth:`valid_run` (bridged gaps)."""
+        run = self.valid_run()
+        return run.start + np.flatnonzero(~self.valid[run])
 
     def valid_in_run(self) -> NDArray[np.int64]:
         """Indices of the valid slices inside :meth:`valid_run`."""
