@@ -16,8 +16,26 @@ MIN_POINTS = 200
 """Fewest points a cloud may have after clean-up (a few slices of ~50 points each)."""
 
 MIN_EXTENT = 1e-3
-MAX_EXTENT = 100.0
-"""Accepted object size (largest bounding-box side, metres): 1 mm to 100 m."""
+MAX_EXTENT = 2.0
+"""Accepted object size (largest bounding-box side, metres): 1 mm to 2 m. The objects are
+rolled on by a fingertip: a "95 m" object is a 95 mm scan stored in millimetres."""
+
+
+UNIT_FACTORS: dict[str, float] = {"m": 1.0, "cm": 100.0, "mm": 1000.0, "in": 1.0 / 0.0254}
+"""File units accepted by ``load_points(..., units=...)``: coordinates are divided by these."""
+
+
+def units_hint(extent: float) -> str:
+    """Advice for a cloud ``extent`` file units across that is no plausible size in metres."""
+    for unit in ("mm", "cm", "in"):
+        size = extent / UNIT_FACTORS[unit]
+        if 0.01 <= size <= 1.0:
+            return (
+                f"; it looks like {unit} ({size * 1e3:.0f} mm across): divide the coordinates "
+                f"by {UNIT_FACTORS[unit]:g}, or load the file with load_points(..., "
+                f"units='{unit}') (units='auto' detects mm and cm)"
+            )
+    return ""
 
 
 def as_points(points: ArrayLike, nonfinite: str = "raise") -> FloatArray:
@@ -61,13 +79,15 @@ def check_cloud(points: FloatArray, min_points: int = MIN_POINTS) -> None:
     n = points.shape[0]
     if n < min_points:
         raise PointCloudError(
-            f"the point cloud has {n} point(s) after clean-up; at least {min_points} are needed"
+            f"the point cloud has {n} point(s) after clean-up; at least {min_points} are "
+            "needed: use a denser scan, or sample more points from a mesh (n_points)"
         )
     extent = float(np.max(np.ptp(points, axis=0)))
     if not MIN_EXTENT <= extent <= MAX_EXTENT:
         raise DegenerateCloudError(
             f"the object is {extent:.3g} m across, outside the supported range "
             f"[{MIN_EXTENT:g} m, {MAX_EXTENT:g} m]; point coordinates must be in metres"
+            + units_hint(extent)
         )
     centred = points - points.mean(axis=0)
     singular = np.linalg.svd(centred / extent, compute_uv=False) / np.sqrt(n)

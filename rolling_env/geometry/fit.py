@@ -58,6 +58,29 @@ DEFAULT_OPTIONS: dict[str, Any] = {
 """Options of :func:`fit_surface` and their defaults (part of the cache key)."""
 
 
+_OPTION_RANGES: dict[str, tuple[type, float, float]] = {
+    "outlier_neighbours": (int, 0, 200),
+    "outlier_std_ratio": (float, 0.1, 100.0),
+    "voxel_size": (float, 1e-6, 1.0),
+    "skeleton_samples": (int, 200, 20_000),
+    "n_slices": (int, 8, 1000),
+    "epsilon": (float, 1e-9, 1.0),
+    "ridge": (float, 0.0, 1.0),
+    "min_coverage": (float, 0.0, 1.0),
+    "min_valid_fraction": (float, 0.0, 1.0),
+    "refine_iterations": (int, 0, 10),
+    "coefficient_smoothing": (float, 0.0, 1e12),
+    "min_aspect_ratio": (float, 0.0, 100.0),
+    "max_loop_fraction": (float, 0.0, 100.0),
+    "max_branch_fraction": (float, 0.0, 100.0),
+    "strict": (bool, 0, 1),
+    "max_error_p95": (float, 1e-6, 1.0),
+    "max_relative_error_p95": (float, 1e-4, 10.0),
+    "min_lateral_coverage": (float, 0.0, 1.0),
+}
+"""Type and allowed closed range of each numeric fit option (None allowed where noted)."""
+
+
 def fit_options(**options: Any) -> dict[str, Any]:
     """Defaults updated with ``options``; unknown names raise :class:`GeometryError`."""
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS) - {"progress", "source"})
@@ -74,8 +97,23 @@ def fit_options(**options: Any) -> dict[str, Any]:
         raise GeometryError(
             f"need 1 <= n_min <= n_max <= 32, got n_min={merged['n_min']}, n_max={merged['n_max']}"
         )
-    if not (isinstance(merged["n_slices"], int) and merged["n_slices"] >= 8):
-        raise GeometryError(f"n_slices must be an integer >= 8, got {merged['n_slices']!r}")
+    for name, (kind, low, high) in _OPTION_RANGES.items():
+        value = merged[name]
+        if value is None and name in ("voxel_size", "coefficient_smoothing"):
+            continue
+        if kind is bool:
+            ok = isinstance(value, bool | np.bool_)
+        elif kind is int:
+            ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+        else:
+            ok = isinstance(value, int | float | np.number) and not isinstance(value, bool)
+            ok = ok and bool(np.isfinite(value))
+        ok = ok and (kind is bool or low <= value <= high)
+        if not ok:
+            what = {bool: "True or False", int: "an integer", float: "a number"}[kind]
+            span = "" if kind is bool else f" in [{low:g}, {high:g}]"
+            got = value.item() if isinstance(value, np.generic) else value
+            raise GeometryError(f"fit option {name!r} must be {what}{span}, got {got!r}")
     return merged
 
 
@@ -230,6 +268,7 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         ``source`` (label for the report).
     :raises GeometryError: (subclasses) for unusable input, with the offending value.
     """
+    units_note = str(getattr(points, "units_note", ""))
     progress = bool(options.pop("progress", False))
     source = str(options.pop("source", "array"))
     opts = fit_options(**options)
@@ -333,6 +372,9 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
             + " (see slice_bridged)"
         )
     report.slice_bridged = bridged.tolist()
+    report.units = units_note
+    if "read as" in units_note and "units='auto'" not in units_note[:30]:
+        notes.append(units_note)
     surface = FittedSurface(breaks, coefficients, alpha, (float(v[0]), float(v[-1])), curve, report)
     with _timed(timings, "quality"):
         quality = measure(

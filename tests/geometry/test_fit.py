@@ -267,9 +267,16 @@ def test_valid_run_bridges_short_gaps():
         np.arange(k, dtype=float), np.zeros((k, 17)), np.zeros(k, int), np.zeros(k),
         np.ones(k), np.zeros(k, int), np.zeros(k), valid, 1.0,
     )  # fmt: skip
-    assert slices.valid_run() == slice(1, 7)
-    np.testing.assert_array_equal(slices.valid_in_run(), [1, 2, 3, 5, 6])
+    # The end block [5, 6] beyond a gap is too short (< 3 slices): never bridged at the ends.
+    assert slices.valid_run() == slice(1, 4)
+    assert slices.valid_run(min_end_block=2) == slice(1, 7)
+    np.testing.assert_array_equal(slices.valid_in_run(), [1, 2, 3])
     assert slices.valid_run(max_gap=0) == slice(1, 4)
+    inner = valid.copy()
+    inner[[4, 7, 8, 9]] = [False, True, True, True]  # 1-3, gap 4, 5-8 ... a gap inside
+    slices.valid = inner
+    assert slices.valid_run() == slice(1, 12)
+    np.testing.assert_array_equal(slices.bridged(), [4])
 
 
 @pytest.mark.parametrize("name", ["carrot", "banana", "egg"])

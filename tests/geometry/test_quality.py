@@ -1,0 +1,144 @@
+"""Real-scan failure modes (issue 12): caps, the quality gate, refusals naming the cause."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rolling_env.errors import (
+    BranchingError,
+    CompactObjectError,
+    FitQualityError,
+    FitQualityWarning,
+    LoopError,
+)
+from rolling_env.geometry import fit_surface, load_points
+from rolling_env.geometry.objects import procedural_object
+from rolling_env.geometry.report import FitReport
+
+from .shapes import closed_torus, l_tube, open_cone
+
+MM = 1e-3
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+CAN = DATA / "ycb_masterchefcan" / "scan.obj"
+DRILL = DATA / "ycb_powerdrill" / "scan.obj"
+BOX = DATA / "ycb_gelatinbox" / "scan.obj"
+
+
+@pytest.fixture(scope="session")
+def flat_ended_fits():
+    """Procedural can, bottle and spray can (0.5 mm noise, outliers) and their fits."""
+    fits = {}
+    for name in ("can", "bottle", "spray_can"):
+        points, truth = procedural_object(name, n_points=20_000, seed=1)
+        fits[name] = (points, truth, fit_surface(points, source=name))
+    return fits
+
+
+@pytest.mark.parametrize("name", ["can", "bottle", "spray_can"])
+def test_flat_ended_objects_fit_within_targets(flat_ended_fits, name):
+    _, truth, surface = flat_ended_fits[name]
+    distance = truth.distance(surface.sample(96, 96))
+    assert distance.mean() < 0.3 * MM
+    assert np.percentile(distance, 95) < 1.0 * MM
+    report = surface.report
+    assert report.quality_passed
+    assert report.lateral_coverage >= 0.9
+    assert report.error_p95 < 1.0 * MM
+    # The skeleton is inside the object over the fitted range and never far outside at the
+    # ends (the curve stops at the lids: within 3 noise deviations of them).
+    v = np.linspace(*surface.v_range, 200)
+    assert np.all(truth.inside(surface.axis_point(v)))
+    ends = surface.curve.position(np.array([0.0, surface.curve.length]))
+    assert np.all(ends[:, 0] > -2.0 * MM) and np.all(ends[:, 0] < truth.length + 2.0 * MM)
+    assert np.all(np.hypot(ends[:, 1], ends[:, 2]) < 2.0 * MM)
+    # Lids are detected as caps, not fitted: the fitted range stops at the side wall.
+    assert report.cap_fraction > 0.02
+
+
+def test_report_carries_the_quality_figures(flat_ended_fits):
+    report = flat_ended_fits["can"][2].report
+    data = json.loads(report.to_json())
+    for key in ("residual_mean", "residual_p95", "residual_max", "lateral_coverage"):
+        assert key in data and data[key] > 0
+    assert len(data["slice_error_p95"]) == len(data["slice_v"])
+    text = str(report)
+    assert "quality: residual mean" in text and "worst slices" in text
+    assert str(FitReport.from_json(report.to_json())) == text
+
+
+@pytest.mark.skipif(not CAN.is_file(), reason=f"YCB master chef can not found at {CAN}")
+def test_ycb_can_side_wall_without_lids():
+    import open3d as o3d
+
+    from rolling_env.geometry.objects import mesh_distance
+
+    surface = fit_surface(load_points(CAN, n_points=10_000), source="can")
+    mesh = o3d.io.read_triangle_mesh(str(CAN))
+    distance = mesh_distance(
+        surface.sample(96, 96), np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+    )
+    assert distance.mean() < 0.3 * MM
+    assert np.percentile(distance, 95) < 1.0 * MM
+    assert surface.report.lateral_coverage >= 0.9
+    assert 0.13 < surface.skeleton_length < 0.15  # the can is 140 mm tall: no bend into a lid
+
+
+@pytest.mark.skipif(not DRILL.is_file(), reason=f"YCB power drill not found at {DRILL}")
+def test_ycb_drill_refused_as_branched():
+    with pytest.raises(BranchingError, match=r"side branch of [0-9.]+ mm.*leaves the main path"):
+        fit_surface(load_points(DRILL, n_points=10_000))
+
+
+@pytest.mark.skipif(not BOX.is_file(), reason=f"YCB gelatin box not found at {BOX}")
+def test_ycb_box_refused_as_compact():
+    with pytest.raises(CompactObjectError, match=r"not elongated.*aspect ratio"):
+        fit_surface(load_points(BOX, n_points=10_000))
+
+
+def test_procedural_box_refused_as_compact():
+    points, _ = procedural_object("box", n_points=10_000)
+    with pytest.raises(CompactObjectError, match=r"aspect ratio 0\.9\d.*need >= 1\.15"):
+        fit_surface(points)
+
+
+def test_torus_refused_as_a_loop():
+    with pytest.raises(LoopError, match=r"loop of 3\d\d\.\d mm.*cut the loop open"):
+        fit_surface(closed_torus(10_000))
+
+
+def test_open_cone_refused():
+    with pytest.raises(CompactObjectError, match="not elongated"):
+        fit_surface(open_cone(10_000))
+
+
+def test_l_tube_is_gated_with_region_and_cause():
+    points = l_tube(12_000)
+    with pytest.raises(
+        FitQualityError, match=r"worst at v = .*likely cause: the skeleton turns"
+    ) as info:
+        fit_surface(points)
+    assert info.value.quality.error_max > 1.0 * MM
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        surface = fit_surface(points, strict=False)
+    assert any(issubclass(w.category, FitQualityWarning) for w in caught)
+    assert not surface.report.quality_passed
+    assert any("below the thresholds" in note for note in surface.report.notes)
+
+
+def test_gate_catches_a_wrong_surface(flat_ended_fits):
+    # A surface that is right for one object is wrong for another: measured, not assumed.
+    from rolling_env.geometry.quality import measure
+
+    points, _, surface = flat_ended_fits["bottle"]
+    shifted = points + [0.0, 0.003, 0.0]
+    caps = np.zeros(len(shifted), bool)
+    quality = measure(surface, shifted, caps, 5e-4, np.array(surface.report.slice_v),
+                      np.full(48, 0.03))  # fmt: skip
+    assert quality.error_p95 > 2.0 * MM
+    assert quality.coverage < 0.8
