@@ -84,6 +84,11 @@ def load_points(source: str | os.PathLike[str], **options: Any) -> FloatArray:
         _check_options(options, BUILTIN_OPTIONS, "a built-in object")
         return builtin_object(str(source).lower(), **options).points
     _check_options(options, FILE_OPTIONS, "a file")
+    units = options.pop("units", "auto")
+    if units not in (*UNIT_FACTORS, "auto"):
+        raise GeometryError(
+            f"units must be one of {', '.join(map(repr, (*UNIT_FACTORS, 'auto')))}, got {units!r}"
+        )
     path = Path(source)
     suffix = path.suffix.lower()
     if not path.exists():
@@ -99,11 +104,6 @@ def load_points(source: str | os.PathLike[str], **options: Any) -> FloatArray:
         raise PointCloudFileError(
             f"unsupported file type {suffix or '(none)'!r} for {str(path)!r}; "
             f"supported: {', '.join(SUFFIXES)}"
-        )
-    units = options.pop("units", "auto")
-    if units not in (*UNIT_FACTORS, "auto"):
-        raise GeometryError(
-            f"units must be one of {', '.join(map(repr, (*UNIT_FACTORS, 'auto')))}, got {units!r}"
         )
     try:
         with open(path, "rb") as handle:

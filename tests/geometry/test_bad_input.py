@@ -29,7 +29,7 @@ def test_empty_and_tiny_clouds():
     with pytest.raises(PointCloudError, match=r"shape \(N, 3\)"):
         fit_surface(np.zeros((10, 2)))
     with pytest.raises(PointCloudError, match="12 point"):
-        fit_surface(np.random.default_rng(0).normal(size=(12, 3)))
+        fit_surface(0.01 * np.random.default_rng(0).normal(size=(12, 3)))
     with pytest.raises(PointCloudError, match="float"):
         fit_surface([["a", "b", "c"]])
 

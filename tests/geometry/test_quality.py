@@ -136,7 +136,7 @@ def test_gate_catches_a_wrong_surface(flat_ended_fits):
     from rolling_env.geometry.quality import measure
 
     points, _, surface = flat_ended_fits["bottle"]
-    shifted = points + [0.0, 0.003, 0.0]
+    shifted = points + np.array([0.0, 0.003, 0.0])
     caps = np.zeros(len(shifted), bool)
     quality = measure(surface, shifted, caps, 5e-4, np.array(surface.report.slice_v),
                       np.full(48, 0.03))  # fmt: skip
