@@ -158,6 +158,7 @@ def build_curve(
     n_nodes: int = 400,
     smoothing: float | None = None,
     trim: float = 0.0,
+    tangent_span: float = 0.0,
 ) -> SkeletonCurve:
     """Smooth an ordered skeleton path into an arc-length curve spanning the whole object.
 
@@ -168,6 +169,9 @@ def build_curve(
         generalised cross-validation per coordinate).
     :param trim: drop path vertices within ``trim`` section radii (median cloud-to-path
         distance) of either end before smoothing (0: keep all).
+    :param tangent_span: the straight end extensions follow the chord over this many
+        section radii at each end (0: the end tangent itself); a longer chord keeps a noisy
+        end of the path from tilting a long extension.
     :raises SkeletonError: fewer than two distinct path vertices.
     """
     keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 0])
@@ -195,8 +199,9 @@ def build_curve(
     # (within a few section radii of the tangent line).
     radius = float(np.median(cKDTree(dense).query(probe)[0]))
     pieces = [dense]
+    span = int(np.clip(tangent_span * radius / max(chord[-1], 1e-12) * dense.shape[0], 5, 500))
     for end in (0, -1):
-        inner = dense[5] if end == 0 else dense[-6]
+        inner = dense[span] if end == 0 else dense[-1 - span]
         outward = dense[end] - inner
         outward /= np.linalg.norm(outward)
         offset = cloud - dense[end]

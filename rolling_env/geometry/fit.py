@@ -81,6 +81,12 @@ _OPTION_RANGES: dict[str, tuple[type, float, float]] = {
 """Type and allowed closed range of each numeric fit option (None allowed where noted)."""
 
 
+REFINE_TANGENT_SPAN = 1.0
+"""Re-centred curves extend along the chord over one section radius at each end: the last
+section centres next to a flat lid are noisy, and their end tangent would tilt the
+extension into the lid (the first pass keeps the end tangent: built-ins unchanged)."""
+
+
 def fit_options(**options: Any) -> dict[str, Any]:
     """Defaults updated with ``options``; unknown names raise :class:`GeometryError`."""
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS) - {"progress", "source"})
@@ -162,15 +168,39 @@ def _fit_to_cloud(
     return curve, (t, u, rho)
 
 
+def _width_across(cloud: FloatArray, curve: SkeletonCurve) -> float:
+    """Largest robust extent (metres) of ``cloud`` across the curve's end-to-end chord.
+
+    The 0.5-99.5 % spread along 36 directions normal to the chord: independent of where
+    the first-pass curve lies inside the object.
+    """
+    chord = curve.position(curve.length) - curve.position(0.0)
+    chord /= max(float(np.linalg.norm(chord)), 1e-300)
+    helper = np.eye(3)[int(np.argmin(np.abs(chord)))]
+    first = np.cross(chord, helper)
+    first /= np.linalg.norm(first)
+    second = np.cross(chord, first)
+    angle = np.linspace(0.0, np.pi, 36, endpoint=False)
+    directions = np.cos(angle)[:, None] * first + np.sin(angle)[:, None] * second
+    projected = cloud[:: max(1, cloud.shape[0] // 20_000)] @ directions.T
+    spread = np.quantile(projected, 0.995, axis=0) - np.quantile(projected, 0.005, axis=0)
+    return float(spread.max())
+
+
 def _check_shape(
-    skeleton: Skeleton, curve: SkeletonCurve, rho: FloatArray, opts: dict[str, Any]
+    skeleton: Skeleton,
+    curve: SkeletonCurve,
+    coordinates: tuple[FloatArray, FloatArray, FloatArray],
+    cloud: FloatArray,
+    opts: dict[str, Any],
 ) -> None:
     """Refuse objects without a single open tube as their surface, naming the cause.
 
     In this order, because each later test misreads the earlier cases: a compact body
     (a box) contracts to a medial surface that looks branched; a ring closes its graph.
     """
-    width = 2.0 * float(np.quantile(rho, 0.99))
+    rho = coordinates[2]
+    width = _width_across(cloud, curve)
     aspect = curve.length / width
     limit = opts["max_branch_fraction"] * skeleton.path_length
     strong = [i for i, b in enumerate(skeleton.branches) if b > limit]
@@ -307,15 +337,23 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         slice_args["noise"] = noise
         path = _orient_thick_end_first(skeleton.path, cloud)
         curve, coordinates = _fit_to_cloud(build_curve(path, cloud, trim=2.0), cloud)
-        _check_shape(skeleton, curve, coordinates[2], opts)
+        _check_shape(skeleton, curve, coordinates, cloud, opts)
         side, caps, along = _side_only(curve, coordinates, normals, cloud)
         slices = fit_slices(curve, *side, **slice_args, normal_along=along)
         for _ in range(opts["refine_iterations"]):
             if slices.valid_in_run().size < 5:
                 break
-            curve, coordinates = _fit_to_cloud(build_curve(_centres(curve, slices), cloud), cloud)
-            side, caps, along = _side_only(curve, coordinates, normals, cloud)
-            slices = fit_slices(curve, *side, **slice_args, normal_along=along)
+            new_curve, new_coordinates = _fit_to_cloud(
+                build_curve(_centres(curve, slices), cloud, tangent_span=REFINE_TANGENT_SPAN), cloud
+            )
+            new_side, new_caps, new_along = _side_only(new_curve, new_coordinates, normals, cloud)
+            new_slices = fit_slices(new_curve, *new_side, **slice_args, normal_along=new_along)
+            # Re-centring must not lose valid sections: a skewed centre next to a lid can
+            # tilt the straight end extension (seen on sparse flat-ended clouds); keep the
+            # previous curve then.
+            if new_slices.valid_in_run().size < slices.valid_in_run().size:
+                break
+            curve, coordinates, caps, slices = new_curve, new_coordinates, new_caps, new_slices
     step("slices")
     chosen = slices.valid_in_run()
     n_valid = chosen.size

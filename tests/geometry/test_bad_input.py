@@ -74,7 +74,7 @@ def test_missing_unknown_and_unreadable_files(tmp_path):
         load_points(text)
     garbage = tmp_path / "garbage.ply"
     garbage.write_bytes(b"this is not a ply file\n")
-    with pytest.raises(PointCloudFileError, match="holds no points"):
+    with pytest.raises(PointCloudFileError, match=r"garbage\.ply' is not a readable PLY file"):
         load_points(garbage)
     pickled = tmp_path / "object.npy"
     np.save(pickled, np.array([{"a": 1}], dtype=object), allow_pickle=True)
