@@ -25,7 +25,16 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-YCB = ROOT.parent / "shared" / "data" / "ycb_banana" / "banana_scan.obj"
+DATA = ROOT.parent / "shared" / "data"
+YCB = DATA / "ycb_banana" / "banana_scan.obj"
+YCB_SCANS = {  # elongated scans that must fit, and scans that must be refused (issue 12)
+    "YCB banana": DATA / "ycb_banana" / "banana_scan.obj",
+    "YCB master chef can": DATA / "ycb_masterchefcan" / "scan.obj",
+}
+YCB_REFUSED = {
+    "YCB power drill": (DATA / "ycb_powerdrill" / "scan.obj", "BranchingError"),
+    "YCB gelatin box": (DATA / "ycb_gelatinbox" / "scan.obj", "CompactObjectError"),
+}
 
 ANCHOR = {  # pc-skeletor 1.0.0 contraction on YCB-banana samples (issue 3), seconds / GB
     5000: "12.5 s",
@@ -52,21 +61,30 @@ def reference():
     return time.perf_counter() - start
 
 from rolling_env.geometry import fit_surface, load_points
-from rolling_env.geometry.objects import builtin_object, mesh_distance
+from rolling_env.geometry.objects import builtin_object, mesh_distance, procedural_object
 
 source, n = sys.argv[1], int(sys.argv[2])
+inside = None
 if source == "ycb":
     import open3d as o3d
     points = load_points(sys.argv[3], n_points=n, seed=0)
     mesh = o3d.io.read_triangle_mesh(sys.argv[3])
     truth = lambda x: mesh_distance(x, np.asarray(mesh.vertices), np.asarray(mesh.triangles))
     axis = None
+elif source.startswith("proc:"):
+    points, exact = procedural_object(source[5:], n_points=n)
+    truth, axis, inside = exact.distance, exact.axis(4000), exact.inside
 else:
     obj = builtin_object(source, n_points=n)
     points, truth, axis = obj.points, obj.truth.distance, obj.truth.axis(4000)
 base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 start = time.perf_counter()
-surface = fit_surface(points)
+try:
+    surface = fit_surface(points)
+except Exception as exc:  # a refusal is a result: its type and message are recorded
+    print(json.dumps({"source": source, "n": n, "refused": type(exc).__name__,
+                      "message": str(exc), "total": time.perf_counter() - start}))
+    sys.exit(0)
 total = time.perf_counter() - start
 peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 ref = reference()  # after the fit, so that its memory does not mask the fit's peak
@@ -78,7 +96,14 @@ result = {
     "p95_mm": 1e3 * float(np.percentile(distance, 95)),
     "method": surface.report.skeleton_method, "v_range": surface.v_range,
     "length_mm": 1e3 * surface.skeleton_length,
+    "residual": [1e3 * surface.report.residual_mean, 1e3 * surface.report.residual_p95,
+                 1e3 * surface.report.residual_max],
+    "error_p95_mm": 1e3 * surface.report.error_p95,
+    "coverage": surface.report.lateral_coverage,
 }
+if inside is not None:
+    centre = surface.axis_point(np.linspace(*surface.v_range, 400))
+    result["inside"] = float(np.mean(inside(centre)))
 if axis is not None:
     from scipy.spatial import cKDTree
     v = np.linspace(*surface.v_range, 200)
@@ -134,6 +159,7 @@ def _machine() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[5000, 20000, 50000, 100000])
+    parser.add_argument("--quality-sizes", type=int, nargs="+", default=[5000, 20000, 100000])
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "geometry.md"))
     args = parser.parse_args(argv)
     command = "python benchmarks/bench_geometry.py" + (
@@ -147,6 +173,22 @@ def main(argv: list[str] | None = None) -> int:
             result = _run(CHILD, source, str(n), str(YCB))
             rows.append(result)
             print(json.dumps(result), flush=True)
+    quality_rows = []
+    for label, path in YCB_SCANS.items():
+        if path.is_file():
+            for n in args.quality_sizes:
+                quality_rows.append((label, _run(CHILD, "ycb", str(n), str(path))))
+                print(json.dumps(quality_rows[-1][1]), flush=True)
+    for name in ("can", "bottle", "spray_can"):
+        for n in args.quality_sizes:
+            quality_rows.append((f"procedural {name}", _run(CHILD, f"proc:{name}", str(n))))
+            print(json.dumps(quality_rows[-1][1]), flush=True)
+    refusals = [
+        (label, expected, _run(CHILD, "ycb", "20000", str(path)))
+        for label, (path, expected) in YCB_REFUSED.items()
+        if path.is_file()
+    ]
+    refusals.append(("procedural box", "CompactObjectError", _run(CHILD, "proc:box", "20000")))
     objects = [_run(CHILD, name, "20000") for name in ("carrot", "banana", "egg")]
     for result in objects:
         print(json.dumps(result), flush=True)
@@ -202,6 +244,42 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r.get('axis_mm', float('nan')):.2f} | {r['length_mm']:.1f} "
             f"| [{r['v_range'][0]:.3f}, {r['v_range'][1]:.3f}] | {r['total']:.2f} |"
         )
+    lines += [
+        "",
+        "## Real scans and flat-ended objects (issue 12)",
+        "",
+        "YCB points sampled from the scan mesh without added noise; procedural objects with"
+        " 0.5 mm noise, 0.3 % outliers and 3:1 density contrast. `truth` is the distance from"
+        " the fitted surface to the scan mesh or the exact surface over the fitted range;"
+        " `residual` is that of the input points (noise included); `inside` the fraction of"
+        " the skeleton over the fitted range inside the object (procedural only).",
+        "",
+        "| input | points | truth mean mm | truth p95 mm | residual mean / p95 / max mm |"
+        " error p95 mm | lateral coverage | inside | length mm | total s | peak RSS MB |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for label, r in quality_rows:
+        if "refused" in r:
+            lines.append(
+                f"| {label} | {r['n']:,} | refused: {r['refused']} | | {r['message'][:160]} "
+                f"| | | | | {r['total']:.2f} | |"
+            )
+            continue
+        lines.append(
+            f"| {label} | {r['n']:,} | {r['mean_mm']:.3f} | {r['p95_mm']:.3f} | "
+            + " / ".join(f"{x:.2f}" for x in r["residual"])
+            + f" | {r['error_p95_mm']:.3f} | {r['coverage']:.1%} | "
+            f"{r.get('inside', float('nan')):.3f} | {r['length_mm']:.1f} | {r['total']:.2f} | "
+            f"{r['peak_rss_mb']:.0f} |"
+        )
+    lines += [
+        "",
+        "| refused input (20k points) | expected | raised | message |",
+        "|---|---|---|---|",
+    ]
+    for label, expected, r in refusals:
+        raised = r.get("refused", "accepted!")
+        lines.append(f"| {label} | {expected} | {raised} | {r.get('message', '')} |")
     lines += [
         "",
         "## Cached surface",
