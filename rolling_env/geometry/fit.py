@@ -199,15 +199,21 @@ def _check_shape(
     In this order, because each later test misreads the earlier cases: a compact body
     (a box) contracts to a medial surface that looks branched; a ring closes its graph.
     """
-    rho = coordinates[2]
-    width = _width_across(cloud, curve)
-    aspect = curve.length / width
+    t, _, rho = coordinates
     limit = opts["max_branch_fraction"] * skeleton.path_length
     strong = [i for i, b in enumerate(skeleton.branches) if b > limit]
-    # A compact body contracts to a medial surface: its graph branches towards the corners
-    # and its longest path runs corner to corner, so it is also compact when a long,
-    # branched path is barely longer than the object is wide.
-    compact_limit = opts["min_aspect_ratio"] * (1.3 if strong else 1.0)
+    if strong:
+        # A compact body contracts to a medial surface: its graph branches towards the
+        # corners and its longest path runs corner to corner through the middle, so it is
+        # compact when that path is barely longer than twice its distance to the surface.
+        # (The chord-based width below would count the span of an L-shaped path instead.)
+        off_end = (t > 1e-6 * curve.length) & (t < (1.0 - 1e-6) * curve.length)
+        width = 2.0 * float(np.quantile(rho[off_end] if np.any(off_end) else rho, 0.99))
+        compact_limit = 1.3 * opts["min_aspect_ratio"]
+    else:
+        width = _width_across(cloud, curve)
+        compact_limit = opts["min_aspect_ratio"]
+    aspect = curve.length / width
     if aspect < compact_limit:
         raise CompactObjectError(
             f"the object is not elongated: its skeleton is {curve.length * 1e3:.1f} mm long and "

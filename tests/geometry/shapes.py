@@ -76,3 +76,12 @@ def open_cone(n: int = 12_000, seed: int = 0, noise: float = 0.0003) -> np.ndarr
     r = radius * x / height
     points = np.stack([x, r * np.cos(th), r * np.sin(th)], axis=1)
     return points + rng.normal(scale=noise, size=points.shape)
+
+
+def open_cone_distance(points: np.ndarray, height: float = 0.09, radius: float = 0.045):
+    """Exact distance (metres) from ``points`` (N, 3) to the :func:`open_cone` surface."""
+    x = points[:, 0]
+    r = np.hypot(points[:, 1], points[:, 2])
+    generator = np.array([height, radius]) / np.hypot(height, radius)
+    along = np.clip(x * generator[0] + r * generator[1], 0.0, np.hypot(height, radius))
+    return np.hypot(x - along * generator[0], r - along * generator[1])

@@ -20,7 +20,7 @@ from rolling_env.geometry import fit_surface, load_points
 from rolling_env.geometry.objects import procedural_object
 from rolling_env.geometry.report import FitReport
 
-from .shapes import closed_torus, l_tube, open_cone
+from .shapes import closed_torus, l_tube, open_cone, open_cone_distance
 
 MM = 1e-3
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -34,7 +34,7 @@ def flat_ended_fits():
     """Procedural can, bottle and spray can (0.5 mm noise, outliers) and their fits."""
     fits = {}
     for name in ("can", "bottle", "spray_can"):
-        points, truth = procedural_object(name, n_points=20_000, seed=1)
+        points, truth = procedural_object(name, n_points=12_000, seed=1)
         fits[name] = (points, truth, fit_surface(points, source=name))
     return fits
 
@@ -111,9 +111,20 @@ def test_torus_refused_as_a_loop():
         fit_surface(closed_torus(10_000))
 
 
-def test_open_cone_refused():
-    with pytest.raises(CompactObjectError, match="not elongated"):
-        fit_surface(open_cone(10_000))
+def test_open_cone_is_refused_or_right():
+    # Issue 16 saw an open cone fitted wrongly (half invalid, 27 % of points > 5 mm off). A
+    # funnel is a surface of revolution: it may be fitted, but then it must be right, as
+    # measured against the exact cone, and the report must agree with that measurement.
+    points = open_cone(10_000)
+    try:
+        surface = fit_surface(points)
+    except (CompactObjectError, FitQualityError):
+        return
+    distance = open_cone_distance(surface.sample(96, 96).reshape(-1, 3))
+    assert distance.mean() < 0.3 * MM
+    assert np.percentile(distance, 95) < 1.0 * MM
+    assert surface.report.lateral_coverage >= 0.9
+    assert surface.report.error_p95 < 1.0 * MM
 
 
 def test_l_tube_is_gated_with_region_and_cause():
