@@ -446,10 +446,12 @@ def _smoothstep(x: FloatArray) -> FloatArray:
 
 
 def _fillet(x: FloatArray, radius: float, fillet: float) -> FloatArray:
-    """Profile of a flat end whose rim is rounded with radius ``fillet`` (x from the end)."""
+    """Upper bound of a profile near a flat end whose rim is rounded with radius ``fillet``
+    (``x`` measured from the end; ``inf`` beyond the fillet): apply with ``np.minimum``."""
     x = np.asarray(x, dtype=np.float64)
     inner = np.clip(fillet - x, 0.0, None)
-    return radius - fillet + np.sqrt(np.clip(fillet**2 - inner**2, 0.0, None))
+    rounded = radius - fillet + np.sqrt(np.clip(fillet**2 - inner**2, 0.0, None))
+    return np.where(x < fillet, rounded, np.inf)  # no constraint away from the end
 
 
 def _bottle_profile(x: FloatArray) -> FloatArray:
@@ -465,7 +467,9 @@ def _bottle_profile(x: FloatArray) -> FloatArray:
 def _can_profile(x: FloatArray) -> FloatArray:
     # 140 x 102 mm can, flat lids with 2 mm rounded rims.
     x = np.asarray(x, dtype=np.float64)
-    return np.minimum(_fillet(x, 0.051, 0.002), _fillet(0.14 - x, 0.051, 0.002))
+    return np.minimum.reduce(
+        [np.full_like(x, 0.051), _fillet(x, 0.051, 0.002), _fillet(0.14 - x, 0.051, 0.002)]
+    )
 
 
 def _spray_profile(x: FloatArray) -> FloatArray:
@@ -473,7 +477,7 @@ def _spray_profile(x: FloatArray) -> FloatArray:
     # 62 mm, then a 50 mm cap of 63 mm diameter (a 0.5 mm ledge) with a flat top.
     x = np.asarray(x, dtype=np.float64)
     body = np.minimum(0.033 - 0.002 * _smoothstep((x - 0.13) / 0.02), _fillet(x, 0.033, 0.003))
-    cap = _fillet(0.2 - x, 0.0315, 0.002)
+    cap = np.minimum(0.0315, _fillet(0.2 - x, 0.0315, 0.002))
     return np.where(x < 0.15, body, cap)
 
 

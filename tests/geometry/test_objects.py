@@ -61,3 +61,27 @@ def test_bad_arguments():
         builtin_object("egg", noise=-1.0)
     with pytest.raises(GeometryError, match="n_points"):
         builtin_object("egg", n_points=0)
+
+
+@pytest.mark.parametrize("name", ["bottle", "can", "spray_can", "box"])
+def test_procedural_objects_have_exact_ground_truth(name):
+    from rolling_env.geometry.objects import procedural_object
+
+    points, truth = procedural_object(name, n_points=4000, noise=0.0, outlier_fraction=0.0)
+    assert truth.distance(points).max() < 1e-5
+    centre = 0.5 * (truth.axis_end[0] + truth.axis_end[1])
+    assert np.all(truth.inside(centre + 0.98 * (points - centre)))
+    assert not np.any(truth.inside(centre + 1.02 * (points - centre)))
+    noisy, _ = procedural_object(name, n_points=4000, seed=3)
+    assert 0.0003 < np.median(truth.distance(noisy)) < 0.0006  # 0.5 mm Gaussian noise
+
+
+def test_revolved_lateral_area_matches_the_mesh():
+    from rolling_env.geometry.objects import REVOLVED_SHAPES
+
+    can = REVOLVED_SHAPES["can"]
+    vertices, triangles = can.mesh()
+    tri = vertices[triangles]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    lids = 2 * np.pi * float(can.profile(np.array([0.0]))[0]) ** 2
+    assert can.lateral_area() == pytest.approx(area.sum() - lids, rel=1e-3)

@@ -153,3 +153,42 @@ def test_gate_catches_a_wrong_surface(flat_ended_fits):
                       np.full(48, 0.03))  # fmt: skip
     assert quality.error_p95 > 2.0 * MM
     assert quality.coverage < 0.8
+
+
+def test_residual_is_the_distance_along_the_normal(flat_ended_fits):
+    # Exact surface points of the bottle moved by 1 mm along the exact normal of the
+    # surface of revolution: the first-order residual must read 1 mm on the cylindrical
+    # body and on the sloping shoulder alike (the slope correction |grad| at work).
+    from rolling_env.geometry.objects import REVOLVED_SHAPES
+    from rolling_env.geometry.quality import residuals
+
+    _, _, surface = flat_ended_fits["bottle"]
+    profile = REVOLVED_SHAPES["bottle"].profile
+    rng = np.random.default_rng(0)
+    for lo, hi in ((0.03, 0.12), (0.15, 0.175)):  # body, shoulder
+        x = rng.uniform(lo, hi, 500)
+        theta = rng.uniform(0, 2 * np.pi, 500)
+        slope = (profile(x + 1e-6) - profile(x - 1e-6)) / 2e-6
+        r = profile(x)
+        radial = np.stack([np.zeros_like(x), np.cos(theta), np.sin(theta)], axis=1)
+        normal = np.stack([-slope, np.cos(theta), np.sin(theta)], axis=1)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        on_surface = np.stack([x, np.zeros_like(x), np.zeros_like(x)], axis=1) + r[:, None] * radial
+        _, base = residuals(surface, on_surface)
+        _, moved = residuals(surface, on_surface + 1e-3 * normal)
+        np.testing.assert_allclose(moved - base, 1e-3, atol=0.03e-3)
+        if lo > 0.14:
+            assert np.median(np.abs(slope)) > 0.3  # the shoulder really slopes
+
+
+def test_lids_are_cap_points():
+    from rolling_env.geometry.quality import cap_mask, point_normals
+
+    points, truth = procedural_object("can", n_points=8000, noise=0.0002, outlier_fraction=0.0)
+    tangent = np.tile([1.0, 0.0, 0.0], (len(points), 1))
+    caps = cap_mask(point_normals(points), tangent)
+    on_lid = (points[:, 0] < 0.0005) | (points[:, 0] > truth.length - 0.0005)
+    on_lid &= np.hypot(points[:, 1], points[:, 2]) < 0.045
+    on_wall = (np.abs(points[:, 0] - 0.07) < 0.06) & (np.hypot(points[:, 1], points[:, 2]) > 0.05)
+    assert caps[on_lid].mean() > 0.98
+    assert caps[on_wall].mean() < 0.01
