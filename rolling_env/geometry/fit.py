@@ -82,9 +82,16 @@ _OPTION_RANGES: dict[str, tuple[type, float, float]] = {
 
 
 REFINE_TANGENT_SPAN = 1.0
-"""Re-centred curves extend along the chord over one section radius at each end: the last
-section centres next to a flat lid are noisy, and their end tangent would tilt the
-extension into the lid (the first pass keeps the end tangent: built-ins unchanged)."""
+"""On flat-ended objects (more than :data:`FLAT_ENDED_CAPS` of the points in caps),
+re-centred curves extend along the chord over one section radius at each end: the last
+section centres next to a lid are noisy, and their end tangent would tilt the extension
+into the lid. Elsewhere the end tangent is kept (the built-ins, 0-6 % caps, unchanged)."""
+
+FLAT_ENDED_CAPS = 0.1
+
+
+def _span(caps: NDArray[np.bool_]) -> float:
+    return REFINE_TANGENT_SPAN if float(np.mean(caps)) > FLAT_ENDED_CAPS else 0.0
 
 
 def fit_options(**options: Any) -> dict[str, Any]:
@@ -350,14 +357,16 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
             if slices.valid_in_run().size < 5:
                 break
             new_curve, new_coordinates = _fit_to_cloud(
-                build_curve(_centres(curve, slices), cloud, tangent_span=REFINE_TANGENT_SPAN), cloud
+                build_curve(_centres(curve, slices), cloud, tangent_span=_span(caps)), cloud
             )
             new_side, new_caps, new_along = _side_only(new_curve, new_coordinates, normals, cloud)
             new_slices = fit_slices(new_curve, *new_side, **slice_args, normal_along=new_along)
             # Re-centring must not lose valid sections: a skewed centre next to a lid can
             # tilt the straight end extension (seen on sparse flat-ended clouds); keep the
             # previous curve then.
-            if new_slices.valid_in_run().size < slices.valid_in_run().size:
+            # A loss of one or two slices is noise (and a discrete decision there would
+            # break the fit's invariance to scale and pose): only a clear loss counts.
+            if new_slices.valid_in_run().size < 0.9 * slices.valid_in_run().size:
                 break
             curve, coordinates, caps, slices = new_curve, new_coordinates, new_caps, new_slices
     step("slices")
