@@ -54,6 +54,7 @@ DEFAULT_OPTIONS: dict[str, Any] = {
     "max_error_p95": 1e-3,
     "max_relative_error_p95": 0.03,
     "min_lateral_coverage": 0.8,
+    "min_surface_support": 0.7,
 }
 """Options of :func:`fit_surface` and their defaults (part of the cache key)."""
 
@@ -77,6 +78,7 @@ _OPTION_RANGES: dict[str, tuple[type, float, float]] = {
     "max_error_p95": (float, 1e-6, 1.0),
     "max_relative_error_p95": (float, 1e-4, 10.0),
     "min_lateral_coverage": (float, 0.0, 1.0),
+    "min_surface_support": (float, 0.0, 1.0),
 }
 """Type and allowed closed range of each numeric fit option (None allowed where noted)."""
 

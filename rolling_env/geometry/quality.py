@@ -81,6 +81,10 @@ class Quality:
     :param slice_error_p95: per-slice p95 of the averaged residual (NaN: no points in range).
     :param slice_limit: the per-slice limit it is compared with.
     :param worst: up to three slice indices, worst first (by p95 over limit).
+    :param surface_support: fraction of the fitted surface's area (over ``v_range``) with
+        input points near it (within 3 point spacings): below 1 where the surface is
+        extrapolated over holes of the scan; ``largest_gap`` the ``(u, v)`` of the
+        unsupported grid cell farthest from any point.
     """
 
     residual_mean: float
@@ -95,6 +99,8 @@ class Quality:
     slice_error_p95: FloatArray
     slice_limit: FloatArray
     worst: list[int]
+    surface_support: float = 1.0
+    largest_gap: tuple[float, float] = (0.0, 0.0)
 
 
 def residuals(surface, points: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -177,7 +183,10 @@ def measure(
     excess = np.where(np.isnan(slice_p95), -np.inf, slice_p95 / limit)
     worst = [int(i) for i in np.argsort(-excess)[:3] if np.isfinite(excess[i])]
     raw, smooth = np.abs(raw), np.abs(smooth)
+    support, gap = _support(surface, cloud)
     return Quality(
+        surface_support=support,
+        largest_gap=gap,
         residual_mean=float(raw.mean()),
         residual_p95=float(np.percentile(raw, 95)),
         residual_max=float(raw.max()),
@@ -193,13 +202,29 @@ def measure(
     )
 
 
+def _support(surface, cloud: FloatArray) -> tuple[float, tuple[float, float]]:
+    """Area fraction of the fitted surface with input points within 3 point spacings."""
+    tree = cKDTree(cloud)
+    spacing = float(np.median(tree.query(cloud[:: max(1, cloud.shape[0] // 2000)], k=2)[0][:, 1]))
+    u = np.linspace(-np.pi, np.pi, 96, endpoint=False)
+    v = np.linspace(*surface.v_range, 64)
+    grid = surface.point(u[None, :], v[:, None]).reshape(-1, 3)
+    area = np.clip(surface.radius(u[None, :], v[:, None]), 0.0, None).ravel()  # dA ~ R du dv
+    distance = tree.query(grid)[0]
+    supported = distance <= 3.0 * spacing
+    worst = int(np.argmax(distance))
+    gap = (float(u[worst % u.size]), float(v[worst // u.size]))
+    return float(np.sum(area[supported]) / max(np.sum(area), 1e-300)), gap
+
+
 def check_quality(quality: Quality, surface, slice_t: FloatArray, opts: dict) -> str:
     """What is wrong with a fit, as one message naming region and likely cause ("" if fine).
 
     Thresholds (fit options): the p95 of the noise-averaged error over the fitted range
     must not exceed ``max_error_p95`` (1 mm); in every slice it must not exceed
     ``max_relative_error_p95`` (3 %) of the local radius, clipped to [0.6 mm, 1 mm]; the
-    covered lateral area must be at least ``min_lateral_coverage`` (80 %).
+    covered lateral area must be at least ``min_lateral_coverage`` (80 %); the fitted
+    surface must have points near at least ``min_surface_support`` (70 %) of its area.
     """
     length = surface.curve.length
     problems: list[str] = []
@@ -222,6 +247,14 @@ def check_quality(quality: Quality, surface, slice_t: FloatArray, opts: dict) ->
             f"{opts['min_lateral_coverage']:.0%}): {where}; likely cause: the sections "
             "there are not valid (a branch, a sharp bend or junction, or holes in the scan); "
             "crop the scan to one tube or fill the holes"
+        )
+    if quality.surface_support < opts["min_surface_support"]:
+        u_gap, v_gap = quality.largest_gap
+        problems.append(
+            f"{1.0 - quality.surface_support:.0%} of the fitted surface has no input points "
+            f"near it (need at least {opts['min_surface_support']:.0%} supported; largest gap "
+            f"around u = {u_gap:.2f} rad, v = {v_gap:.3f}): holes in the scan, the surface "
+            "there is a guess; scan the object from more sides or fill the holes"
         )
     ratio = quality.slice_error_p95 / quality.slice_limit
     over = np.flatnonzero(np.nan_to_num(ratio) > 1.0)

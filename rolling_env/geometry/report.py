@@ -31,6 +31,7 @@ class FitReport:
     :param lateral_coverage: fitted fraction of the side (non-cap) surface area;
         ``lateral_outside`` the fractions beyond ``v_range`` at the start and the end.
     :param cap_fraction: fraction of the area in end caps (left out of the fit).
+    :param surface_support: fraction of the fitted surface with input points near it.
     :param slice_error_p95: per-slice p95 of the averaged residual (metres, null: none);
         ``worst_slices`` the worst slice indices; ``slice_bridged`` invalid slices inside
         the object that the fit bridges.
@@ -70,6 +71,7 @@ class FitReport:
     slice_error_p95: list[float] = field(default_factory=list)
     worst_slices: list[int] = field(default_factory=list)
     slice_bridged: list[int] = field(default_factory=list)
+    surface_support: float = float("nan")
     quality_passed: bool = True
     units: str = ""
 
@@ -83,6 +85,7 @@ class FitReport:
         self.cap_fraction = float(quality.cap_fraction)
         self.slice_error_p95 = [float(x) for x in quality.slice_error_p95]
         self.worst_slices = [int(i) for i in quality.worst]
+        self.surface_support = float(quality.surface_support)
 
     def to_json(self) -> str:
         """JSON text (NaN-free: unfitted slices carry ``null``)."""
@@ -115,6 +118,7 @@ class FitReport:
             "error_max",
             "lateral_coverage",
             "cap_fraction",
+            "surface_support",
         ):
             if data.get(key, 0.0) is None:
                 data[key] = float("nan")
@@ -137,7 +141,8 @@ class FitReport:
                 f"  quality: residual mean {self.residual_mean * 1e3:.3f} / p95 "
                 f"{self.residual_p95 * 1e3:.3f} / max {self.residual_max * 1e3:.3f} mm; "
                 f"noise-averaged error p95 {self.error_p95 * 1e3:.3f} mm; lateral coverage "
-                f"{self.lateral_coverage:.1%}; caps {self.cap_fraction:.0%} of the area"
+                f"{self.lateral_coverage:.1%}; surface supported by points "
+                f"{self.surface_support:.0%}; caps {self.cap_fraction:.0%} of the area"
                 + ("" if self.quality_passed else "  ** BELOW THRESHOLDS **")
             )
             if self.worst_slices:

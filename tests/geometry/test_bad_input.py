@@ -131,3 +131,22 @@ def test_strongly_branched_shape():
     branch = branch[branch[:, 1] > 0.014]
     with pytest.raises(BranchingError, match=r"side branch of [0-9.]+ mm"):
         fit_surface(np.concatenate([main, branch]))
+
+
+def test_holes_are_named_as_the_cause():
+    # Half of a tube scanned (one view of a pipe): every section covers 50 % of the angles.
+    points = sample_shape(
+        TubeShape("half", 0.2, np.inf, lambda s, th: 0.02 + 0 * s * th),
+        n_points=6000,
+        noise=0.0002,
+        outlier_fraction=0.0,
+    )
+    from rolling_env.errors import FitQualityError
+
+    # A third of the tube seen: the fit would close the tube by guessing the rest.
+    third = points[points[:, 1] > 0.01]
+    with pytest.raises(FitQualityError, match=r"of the fitted surface has no input points.*holes"):
+        fit_surface(third)
+    # Sections covered below min_coverage everywhere: too few valid slices, holes named.
+    with pytest.raises(SectionError, match=r"likely cause between t = .* holes in the scan"):
+        fit_surface(third, min_coverage=0.9)
