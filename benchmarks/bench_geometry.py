@@ -162,9 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quality-sizes", type=int, nargs="+", default=[5000, 20000, 100000])
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "geometry.md"))
     args = parser.parse_args(argv)
-    command = "python benchmarks/bench_geometry.py" + (
-        "" if argv is None or not argv else " " + " ".join(argv)
-    )
+    given = sys.argv[1:] if argv is None else argv
+    command = "python benchmarks/bench_geometry.py" + ("" if not given else " " + " ".join(given))
     machine = _machine()
     rows = []
     sources = (["ycb"] if YCB.is_file() else []) + ["banana"]
@@ -287,6 +286,8 @@ def main(argv: list[str] | None = None) -> int:
         f'- First `resolve_surface("carrot")` (fit + store): {cache["first"]:.2f} s',
         f"- Cached load: median {1e3 * cache['cached_median']:.1f} ms, max"
         f" {1e3 * cache['cached_max']:.1f} ms over 20 loads (target < 50 ms)",
+        "",
+        "Load average at the end: {:.2f} {:.2f} {:.2f}.".format(*os.getloadavg()),
         "",
         "Anchor (quoted from issue 3, not re-run): pc-skeletor 1.0.0 Laplacian contraction on"
         " YCB-banana samples took 12.5 s at 5k points, 41 s at 20k (23 s with tuned"
