@@ -463,7 +463,8 @@ def _section_error(slices: Slices, n_valid: int, opts: dict[str, Any]) -> Sectio
     fitted = ~np.isnan(slices.star_violation) & (slices.n > 0)
     holes = fitted & (slices.coverage < opts["min_coverage"])
     folded = fitted & (slices.star_violation >= 0.1)
-    tilted = fitted & (slices.tilt is not None) & (np.nan_to_num(slices.tilt) > 0.2)
+    tilt = np.zeros(slices.t.size) if slices.tilt is None else np.nan_to_num(slices.tilt)
+    tilted = fitted & (tilt > 0.2)
     causes = [
         (
             int(np.count_nonzero(holes)),
