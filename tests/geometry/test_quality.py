@@ -192,3 +192,14 @@ def test_lids_are_cap_points():
     on_wall = (np.abs(points[:, 0] - 0.07) < 0.06) & (np.hypot(points[:, 1], points[:, 2]) > 0.05)
     assert caps[on_lid].mean() > 0.98
     assert caps[on_wall].mean() < 0.01
+
+
+def test_flat_ended_object_with_a_scan_hole():
+    # A 35-degree hole over the middle 60 % of the bottle (one side never seen): bridged,
+    # still accurate, and the report shows the unsupported part of the surface.
+    points, truth = procedural_object("bottle", n_points=12_000, seed=2, missing_patch=True)
+    surface = fit_surface(points)
+    distance = truth.distance(surface.sample(64, 64))
+    assert distance.mean() < 0.3 * MM
+    assert np.percentile(distance, 95) < 1.0 * MM
+    assert 0.8 < surface.report.surface_support < 0.95
