@@ -67,6 +67,36 @@ class GeodesicDomainError(GeometryError):
     """A surface coordinate outside the chart (v out of range) or not finite."""
 
 
+class CompactObjectError(SkeletonError):
+    """The object is not elongated (aspect ratio too low): it has no curve skeleton."""
+
+
+class LoopError(SkeletonError):
+    """The skeleton closes into a loop (a ring, a handle, a letter-shaped object)."""
+
+
+class FitQualityError(GeometryError):
+    """The fitted surface does not explain the input well enough (residual or coverage).
+
+    The message names the measured figures, the region along the skeleton and the likely
+    cause; ``quality`` holds the measurements (a :class:`rolling_env.geometry.quality.Quality`)
+    and ``surface`` the rejected surface, for inspection.
+    """
+
+    def __init__(self, message: str, quality: object = None, surface: object = None) -> None:
+        super().__init__(message)
+        self.quality = quality
+        self.surface = surface
+
+
+class FitQualityWarning(UserWarning):
+    """Warning issued instead of :class:`FitQualityError` when a fit runs with strict=False."""
+
+
+class UnitsWarning(UserWarning):
+    """A scan was converted to metres by ``units="auto"`` (its size says it was not metres)."""
+
+
 # --- kinematics ----------------------------------------------------------------------
 
 
@@ -109,13 +139,17 @@ __all__ = [
     "ArtifactWriteError",
     "BranchingError",
     "CheckpointError",
+    "CompactObjectError",
     "ConfigError",
     "DegenerateCloudError",
     "EnvConfigurationError",
+    "FitQualityError",
+    "FitQualityWarning",
     "GeodesicDomainError",
     "GeometryError",
     "GoalSamplingError",
     "KinematicsError",
+    "LoopError",
     "MissingDependencyError",
     "PointCloudError",
     "PointCloudFileError",
@@ -126,5 +160,6 @@ __all__ = [
     "SkeletonError",
     "SurfaceError",
     "SurfaceFileError",
+    "UnitsWarning",
     "UnknownObjectError",
 ]

@@ -29,7 +29,7 @@ def test_empty_and_tiny_clouds():
     with pytest.raises(PointCloudError, match=r"shape \(N, 3\)"):
         fit_surface(np.zeros((10, 2)))
     with pytest.raises(PointCloudError, match="12 point"):
-        fit_surface(np.random.default_rng(0).normal(size=(12, 3)))
+        fit_surface(0.01 * np.random.default_rng(0).normal(size=(12, 3)))
     with pytest.raises(PointCloudError, match="float"):
         fit_surface([["a", "b", "c"]])
 
@@ -74,7 +74,7 @@ def test_missing_unknown_and_unreadable_files(tmp_path):
         load_points(text)
     garbage = tmp_path / "garbage.ply"
     garbage.write_bytes(b"this is not a ply file\n")
-    with pytest.raises(PointCloudFileError, match="holds no points"):
+    with pytest.raises(PointCloudFileError, match=r"garbage\.ply' is not a readable PLY file"):
         load_points(garbage)
     pickled = tmp_path / "object.npy"
     np.save(pickled, np.array([{"a": 1}], dtype=object), allow_pickle=True)
@@ -131,3 +131,22 @@ def test_strongly_branched_shape():
     branch = branch[branch[:, 1] > 0.014]
     with pytest.raises(BranchingError, match=r"side branch of [0-9.]+ mm"):
         fit_surface(np.concatenate([main, branch]))
+
+
+def test_holes_are_named_as_the_cause():
+    # Half of a tube scanned (one view of a pipe): every section covers 50 % of the angles.
+    points = sample_shape(
+        TubeShape("half", 0.2, np.inf, lambda s, th: 0.02 + 0 * s * th),
+        n_points=6000,
+        noise=0.0002,
+        outlier_fraction=0.0,
+    )
+    from rolling_env.errors import FitQualityError
+
+    # A third of the tube seen: the fit would close the tube by guessing the rest.
+    third = points[points[:, 1] > 0.01]
+    with pytest.raises(FitQualityError, match=r"of the fitted surface has no input points.*holes"):
+        fit_surface(third)
+    # Sections covered below min_coverage everywhere: too few valid slices, holes named.
+    with pytest.raises(SectionError, match=r"likely cause between t = .* holes in the scan"):
+        fit_surface(third, min_coverage=0.9)
