@@ -39,11 +39,11 @@ from typing import Any
 
 import yaml
 
+from rolling_env.catalog import BUILTIN_OBJECTS
 from rolling_env.errors import ConfigError
 
 ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3")
 OFF_POLICY = frozenset({"ddpg", "sac", "td3"})
-BUILTIN_OBJECTS = ("carrot", "banana", "egg")
 
 TOP_LEVEL_KEYS = ("algo", "description", "env", "eval", "hyperparams", "name", "objects")
 ENV_KEYS = ("id", "kwargs", "vec_env")

@@ -38,7 +38,7 @@ from rolling_env.geometry.io import BUILTIN_OPTIONS, LOAD_OPTIONS, _check_option
 from rolling_env.geometry.names import builtin_name
 from rolling_env.geometry.objects import builtin_object
 
-ALGORITHM_VERSION = "geometry-2"
+ALGORITHM_VERSION = "geometry-3"  # 3: end caps, quality gate, units (issue 12)
 """Version of the fitting code, part of every cache key: bump it whenever the pipeline's
 output changes, so entries written by older fitting code are refitted, not reused."""
 

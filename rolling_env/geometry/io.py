@@ -24,6 +24,7 @@ from rolling_env.errors import (
     UnknownObjectError,
 )
 from rolling_env.geometry.cleaning import UNIT_FACTORS
+from rolling_env.geometry.names import builtin_name
 from rolling_env.geometry.objects import BUILTIN_NAMES, builtin_object, sample_mesh
 
 FloatArray = NDArray[np.float64]
@@ -51,8 +52,12 @@ LOAD_OPTIONS = tuple(sorted(set(BUILTIN_OPTIONS) | set(FILE_OPTIONS)))
 
 
 def is_builtin(source: Any) -> bool:
-    """True if ``source`` names a built-in object (and is not an existing file)."""
-    return isinstance(source, str) and source.lower() in BUILTIN_NAMES and not Path(source).exists()
+    """True if ``source`` is exactly a built-in name; ``./carrot`` or a ``Path`` is a path.
+
+    Built-in names win over same-named files in the working directory
+    (:func:`rolling_env.geometry.names.builtin_name`).
+    """
+    return builtin_name(source) is not None
 
 
 class PointArray(np.ndarray):

@@ -24,11 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from rolling_env.catalog import BUILTIN_OBJECTS
 from rolling_env.errors import GeometryError, UnknownObjectError
 
 FloatArray = NDArray[np.float64]
 
-BUILTIN_NAMES: tuple[str, ...] = ("carrot", "banana", "egg")
+BUILTIN_NAMES: tuple[str, ...] = BUILTIN_OBJECTS  # one definition: rolling_env.catalog
 
 # Direction the simulated single-view sensor looks from (unit vector, object frame).
 _VIEW_DIRECTION = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
