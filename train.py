@@ -18,6 +18,11 @@ Evaluate a saved model or the scripted controller (JSON + Markdown table, option
     python train.py evaluate --scripted --config configs/ppo.yaml --env-kwarg task=contacts
     python train.py evaluate --model runs/.../final_model.zip --video
 
+Run a sweep (grid or Optuna search) as Ray Tune trials, locally or on a cluster::
+
+    python train.py sweep --config configs/sweeps/baselines.yaml [--address HOST:PORT]
+    python train.py sweep --resume runs/sweeps/baselines
+
 See docs/training.md for the configuration format and the run-directory layout.
 """
 
@@ -350,6 +355,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv and argv[0] == "evaluate":
             return run_evaluate(argv[1:])
+        if argv and argv[0] == "sweep":  # Ray Tune sweeps: agents/sweep.py
+            from agents.sweep import main as sweep_main
+
+            return sweep_main(argv[1:])
         if argv and argv[0] == "train":
             argv = argv[1:]
         return run_train(argv)
