@@ -180,8 +180,8 @@ def _short_value(value: Any) -> str:
 
 def variant_label(name: str, varied: Mapping[str, Any]) -> str:
     """A run-directory component for a configuration and its grid values, e.g.
-    ``ppo`` or ``ppo_learning_rate=0.0003_n_epochs=5`` (last key component only)."""
-    parts = [name] + [f"{key.split('.')[-1]}={_short_value(v)}" for key, v in varied.items()]
+    ``ppo`` or ``ppo_learning_rate-0.0003_n_epochs-5`` (last key component only)."""
+    parts = [name] + [f"{key.split('.')[-1]}-{_short_value(v)}" for key, v in varied.items()]
     return artifacts.file_label("_".join(parts))
 
 
@@ -606,6 +606,7 @@ def run_trial(params: dict[str, Any], sweep_dir: str, base: dict[str, Any] | Non
         trial["label"] = artifacts.file_label(f"{base['name']}-{trial_id}")
         trial["key"] = "/".join([trial["task"], trial["label"], *base["key"].split("/")[2:]])
     run_dir = Path(sweep_dir) / RUNS_DIR / trial["key"]
+    started_at = time.time()
     start = time.perf_counter()
     placement = _placement()
     if trial["kind"] == "baseline":
@@ -620,6 +621,8 @@ def run_trial(params: dict[str, Any], sweep_dir: str, base: dict[str, Any] | Non
             "run_dir": str(run_dir),
             "varied": json.dumps(trial["varied"], sort_keys=True),
             "trial_wall_time_s": round(time.perf_counter() - start, 2),
+            "started_at": started_at,  # epoch seconds: shows which trials ran concurrently
+            "ended_at": time.time(),
         }
     )
 
@@ -854,7 +857,11 @@ def result_rows(grid) -> list[dict[str, Any]]:
     rows = []
     for result in grid:
         metrics = dict(result.metrics or {})
-        row = {k: v for k, v in metrics.items() if k in RESULT_COLUMNS or "/" in k}
+        row = {
+            k: v
+            for k, v in metrics.items()
+            if k in RESULT_COLUMNS or "/" in k or k in ("started_at", "ended_at", "run_dir")
+        }
         row["status"] = "error" if result.error is not None else "finished"
         if result.error is not None:
             row["error"] = str(result.error).strip().splitlines()[-1][:300]

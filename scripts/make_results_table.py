@@ -1,11 +1,15 @@
-"""Summarise a results grid (``scripts/run_grid.py``) as Markdown tables.
+"""Summarise a results grid (a ``train.py sweep`` directory) as Markdown tables.
+
+The root is a sweep directory (``runs/sweeps/baselines``: its trials' run directories are
+``runs/<task>/<config>/<object>/seed<N>`` inside it, whole-trial wall times come from its
+``results.json``) or any folder laid out like that ``runs/`` folder.
 
 For every task: success on the training object per method and object (mean +- std over
 seeds; scripted and random rows from their evaluations), the cross-object transfer matrix
 of every trained configuration (trained on row, tested on column), and a runs table with
 seeds finished, env steps and wall time::
 
-    python scripts/make_results_table.py runs/grid > /tmp/tables.md
+    python scripts/make_results_table.py runs/sweeps/baselines > /tmp/tables.md
 """
 
 from __future__ import annotations
@@ -44,9 +48,15 @@ def _mean_std(values: Sequence[float], digits: int = 2) -> str:
     return f"{array.mean():.{digits}f} ± {array.std():.{digits}f}"
 
 
+def runs_root(root: Path) -> Path:
+    """The folder of ``<task>/<config>/<object>/seed<N>`` run directories under ``root``."""
+    return root / "runs" if (root / "runs").is_dir() else root
+
+
 def load_grid(root: Path) -> tuple[dict, dict]:
     """Trained runs ``{(task, config): {trained_on: [run, ...]}}`` and baselines
     ``{(task, kind): results}``."""
+    root = runs_root(root)
     runs: dict = defaultdict(lambda: defaultdict(list))
     for path in sorted(root.glob("*/*/*/seed*/eval_final.json")):
         run_dir = path.parent
@@ -62,15 +72,16 @@ def load_grid(root: Path) -> tuple[dict, dict]:
 
 
 def _total_walls(root: Path) -> dict[tuple[str, str, str, int], float]:
-    """Wall time of each whole run (training + evaluations + start-up) from grid_log.jsonl."""
+    """Wall time of each whole trial (training + evaluations + start-up) from the sweep's
+    results.json (keys ``<task>/<config>/<object>/seed<N>``)."""
     walls: dict[tuple[str, str, str, int], float] = {}
-    log = root / "grid_log.jsonl"
-    if log.is_file():
-        for line in log.read_text().splitlines():
-            entry = json.loads(line)
-            if entry.get("status") == 0 and "config" in entry:
-                key = (entry["task"], entry["config"], entry["object"], int(entry["seed"]))
-                walls[key] = float(entry["wall_time_s"])
+    results = root / "results.json"
+    if results.is_file():
+        for row in json.loads(results.read_text()):
+            parts = str(row.get("key", "")).split("/")
+            if row.get("status") == "finished" and len(parts) == 4 and "trial_wall_time_s" in row:
+                key = (parts[0], parts[1], parts[2], int(parts[3].removeprefix("seed")))
+                walls[key] = float(row["trial_wall_time_s"])
     return walls
 
 
@@ -186,7 +197,7 @@ def tables(root: Path, objects: Sequence[str] = OBJECTS) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("root", type=Path, help="grid directory, e.g. runs/grid")
+    parser.add_argument("root", type=Path, help="sweep directory, e.g. runs/sweeps/baselines")
     args = parser.parse_args(argv)
     print(tables(args.root))
     return 0

@@ -1,4 +1,4 @@
-"""The result scripts: learning-curve plot, results tables and the grid's stage syntax."""
+"""The result scripts: learning-curve plot and results tables (of a grid or sweep directory)."""
 
 from __future__ import annotations
 
@@ -75,20 +75,11 @@ def test_results_tables(tmp_path):
     assert "| banana | not run | not run | not run |" in text
 
 
-def test_grid_stage_syntax():
-    grid = load_script("run_grid")
-    stage = grid.Stage.parse("sac_her:contacts:0,1,2:4e4")
-    assert stage == grid.Stage("sac_her", "contacts", (0, 1, 2), 40_000)
-    assert grid.Stage.parse("ppo:object:3").total_timesteps is None
-    with pytest.raises(Exception, match="CONFIG:TASK:SEEDS"):
-        grid.Stage.parse("ppo-object")
-
-
-def test_grid_retries_replace_the_failed_attempt(tmp_path):
-    grid = load_script("run_grid")
-    stage = grid.Stage.parse("ppo:object:0:1e3")
-    run_dir = tmp_path / "object" / "ppo" / "egg" / "seed0"
-    first = grid.train_command(stage, "egg", 0, run_dir)
-    assert "--overwrite" not in first and first[-2:] == ["--total-timesteps", "1000"]
-    (run_dir / "checkpoints").mkdir(parents=True)  # a failed attempt left files
-    assert grid.train_command(stage, "egg", 0, run_dir)[-1] == "--overwrite"
+def test_results_tables_of_a_sweep_directory(tmp_path):
+    """A ``train.py sweep`` directory: runs under runs/, whole-trial walls from results.json."""
+    tables = load_script("make_results_table")
+    fake_run(tmp_path / "runs", "object", "ppo", "egg", 0, [0.0, 1.0])
+    rows = [{"key": "object/ppo/egg/seed0", "status": "finished", "trial_wall_time_s": 42.0}]
+    (tmp_path / "results.json").write_text(json.dumps(rows))
+    text = tables.tables(tmp_path)
+    assert "| ppo | egg | 1 (0) | 1000 | 10 | 42 | 100 |" in text
