@@ -34,6 +34,7 @@ import json
 import math
 import os
 import socket
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -728,9 +729,20 @@ def _tuner(tune, sweep: Sweep, sweep_dir: Path):
     )
 
 
-def _start_ray(ray, address: str | None, num_cpus: int | None) -> bool:
+#: The node address of a local Ray on Linux. Ray replaces 127.0.0.1 by the machine's network
+#: address (so that other machines could join); any other loopback address is kept, and keeps
+#: a local sweep's traffic on the loopback interface. (On macOS and Windows Ray uses
+#: 127.0.0.1 for a local Ray itself.)
+LOCAL_NODE_IP = "127.0.0.2" if sys.platform.startswith("linux") else None
+
+
+def _start_ray(
+    ray, address: str | None, num_cpus: int | None, node_ip_address: str | None = None
+) -> bool:
     """Connect to ``address`` or start a local Ray (at most 2 CPUs by default).
 
+    :param node_ip_address: this machine's address as the cluster knows it (only needed when
+        the nodes were started with ``--node-ip-address``).
     :return: True if this call started Ray (and the caller shuts it down).
     """
     if ray.is_initialized():
@@ -741,7 +753,7 @@ def _start_ray(ray, address: str | None, num_cpus: int | None) -> bool:
         env_vars["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), path) if p)
         ray.init(
             num_cpus=num_cpus or min(2, os.cpu_count() or 1),
-            _node_ip_address="127.0.0.1",  # a local Ray listens on loopback only
+            _node_ip_address=node_ip_address or LOCAL_NODE_IP,
             include_dashboard=False,
             object_store_memory=200 * 1024**2,
             runtime_env={"env_vars": env_vars},
@@ -750,7 +762,12 @@ def _start_ray(ray, address: str | None, num_cpus: int | None) -> bool:
     else:
         if num_cpus is not None:
             raise ConfigError("--num-cpus applies to a local Ray only; a cluster has its own")
-        ray.init(address=address, runtime_env={"env_vars": env_vars}, log_to_driver=False)
+        ray.init(
+            address=address,
+            _node_ip_address=node_ip_address,
+            runtime_env={"env_vars": env_vars},
+            log_to_driver=False,
+        )
     return True
 
 
@@ -761,6 +778,7 @@ def run_sweep(
     address: str | None = None,
     resume: bool = False,
     num_cpus: int | None = None,
+    node_ip_address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run (or, with ``resume``, continue) a sweep; write and return its results table.
 
@@ -770,6 +788,7 @@ def run_sweep(
     :param resume: continue the interrupted sweep in the sweep directory (finished trials
         are kept; trials that were running continue from their latest checkpoint).
     :param num_cpus: CPUs of a local Ray (default min(2, CPUs of the machine)).
+    :param node_ip_address: this machine's address in the cluster (see :func:`_start_ray`).
     :return: one row per trial (see :func:`result_rows`).
     :raises RunDirectoryError: for a new sweep in a directory that holds one, or a resume
         where there is none.
@@ -798,7 +817,7 @@ def run_sweep(
     sweep_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
         artifacts.atomic_write_text(stored, yaml.safe_dump(sweep.raw, sort_keys=False))
-    started = _start_ray(ray, address, num_cpus)
+    started = _start_ray(ray, address, num_cpus, node_ip_address)
     try:
         if resume:
             tuner = tune.Tuner.restore(
@@ -943,6 +962,11 @@ def main(argv: Sequence[str]) -> int:
     )
     parser.add_argument("--address", default=None, help="an existing Ray cluster (HOST:PORT); "
                         "default: start Ray in this process")  # fmt: skip
+    parser.add_argument(
+        "--node-ip-address",
+        default=None,
+        help="this machine's address in the cluster (nodes started with --node-ip-address)",
+    )
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray "
                         "(default min(2, CPUs); one trial per CPU)")  # fmt: skip
     parser.add_argument("--dry-run", action="store_true", help="validate and list the trials")
@@ -969,7 +993,12 @@ def main(argv: Sequence[str]) -> int:
         return 0
     start = time.perf_counter()
     rows = run_sweep(
-        sweep, out=out, address=args.address, resume=bool(args.resume), num_cpus=args.num_cpus
+        sweep,
+        out=out,
+        address=args.address,
+        resume=bool(args.resume),
+        num_cpus=args.num_cpus,
+        node_ip_address=args.node_ip_address,
     )
     sweep_dir = sweep.directory(out)
     print(results_markdown(rows))

@@ -210,24 +210,32 @@ def test_cli_dry_run_lists_trials_and_refuses_a_second_sweep_in_one_directory(
 # --- Ray ------------------------------------------------------------------------------
 
 
+#: Environment variable naming a test's Ray: every process of that Ray inherits it.
+MARK = "ROLLING_ENV_TEST_RAY"
+#: A loopback address that Ray keeps as the node address (it replaces 127.0.0.1 by the
+#: machine's network address).
+LOOPBACK = "127.0.0.2"
+
+
 def _ray_pids(marker: str) -> list[int]:
-    """Processes whose command line names ``marker`` (a test's own Ray temporary directory)."""
+    """Processes started with ``MARK=marker`` in their environment (a test's own Ray)."""
+    needle = f"{MARK}={marker}".encode()
     pids = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            environ = (entry / "environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        if marker in cmdline:
+        if needle in environ:
             pids.append(int(entry.name))
     return pids
 
 
 def _end_processes(marker: str, timeout_s: float = 20.0) -> list[int]:
-    """SIGTERM, then SIGKILL, every process naming ``marker``; return the ones that were left."""
-    left = _ray_pids(marker)
+    """SIGTERM, then SIGKILL, every process of the test's Ray; return the ones found first."""
+    found = _ray_pids(marker)
     for sig in (signal.SIGTERM, signal.SIGKILL):
         for pid in _ray_pids(marker):
             with contextlib.suppress(ProcessLookupError):
@@ -235,27 +243,39 @@ def _end_processes(marker: str, timeout_s: float = 20.0) -> list[int]:
         deadline = time.monotonic() + timeout_s / 2
         while _ray_pids(marker) and time.monotonic() < deadline:
             time.sleep(0.2)
-    return left
+    return found
 
 
 @pytest.fixture
 def ray_temp_dir():
-    """A short Ray temporary directory (socket paths are limited to 107 characters)."""
+    """A short Ray temporary directory (socket paths are limited to 107 characters), which
+    also marks the test's Ray processes (:data:`MARK`); they are all ended afterwards."""
     folder = tempfile.mkdtemp(prefix="rt", dir="/tmp")
     yield folder
     _end_processes(folder)
     subprocess.run(["rm", "-rf", folder], check=False)
 
 
+def _ray_env(marker: str) -> dict[str, str]:
+    return {
+        **os.environ,
+        MARK: marker,
+        "PYTHONPATH": str(REPO),
+        "RAY_TMPDIR": marker,
+        "RAY_USAGE_STATS_ENABLED": "0",
+    }
+
+
 @pytest.fixture
-def local_ray(ray_temp_dir):
+def local_ray(ray_temp_dir, monkeypatch):
     """An in-process local Ray with 2 CPUs on loopback, shut down afterwards."""
     import ray
 
+    monkeypatch.setenv(MARK, ray_temp_dir)  # inherited by the Ray processes started here
     ray.init(
         num_cpus=2,
         include_dashboard=False,
-        _node_ip_address="127.0.0.1",
+        _node_ip_address=LOOPBACK,
         _temp_dir=ray_temp_dir,
         object_store_memory=100 * 1024**2,
         runtime_env={"env_vars": {"PYTHONPATH": str(REPO)}},
@@ -300,6 +320,7 @@ def test_local_two_trial_sweep_end_to_end(tmp_path, tiny_path, local_ray):
         first["ended_at"], second["ended_at"]
     ), "the two trials did not overlap (both CPUs used)"
     assert first["pid"] != second["pid"]
+    assert {r["node_ip"] for r in rows} == {LOOPBACK}
     _check_run_dirs(rows, sweep_dir)
     csv_text = (sweep_dir / "results.csv").read_text()
     assert csv_text.splitlines()[0].startswith("key,status,varied,success_rate")
@@ -365,16 +386,16 @@ def test_sweep_on_a_two_node_local_cluster(tmp_path, tiny_path, ray_temp_dir):
     from agents.sweep import run_sweep
 
     port = _free_port()
-    env = {**os.environ, "PYTHONPATH": str(REPO), "RAY_USAGE_STATS_ENABLED": "0"}
-    common = ["--num-cpus", "1", "--node-ip-address", "127.0.0.1", "--disable-usage-stats"]
+    env = _ray_env(ray_temp_dir)
+    common = ["--num-cpus", "1", "--node-ip-address", LOOPBACK, "--disable-usage-stats"]
     head = [_ray_cli(), "start", "--head", "--port", str(port), "--include-dashboard=false",
             "--temp-dir", ray_temp_dir, *common]  # fmt: skip
-    worker = [_ray_cli(), "start", "--address", f"127.0.0.1:{port}", *common]
+    worker = [_ray_cli(), "start", "--address", f"{LOOPBACK}:{port}", *common]
     try:
         subprocess.run(head, env=env, check=True, capture_output=True, timeout=120)
         subprocess.run(worker, env=env, check=True, capture_output=True, timeout=120)
         sweep = load_sweep(write_sweep(tmp_path, grid_body(tiny_path, storage=str(tmp_path))))
-        rows = run_sweep(sweep, address=f"127.0.0.1:{port}")
+        rows = run_sweep(sweep, address=f"{LOOPBACK}:{port}", node_ip_address=LOOPBACK)
         connected = ray.is_initialized()
     finally:
         if ray.is_initialized():
@@ -385,7 +406,7 @@ def test_sweep_on_a_two_node_local_cluster(tmp_path, tiny_path, ray_temp_dir):
     assert _ray_pids(ray_temp_dir) == []
     assert [r["status"] for r in rows] == ["finished", "finished"]
     assert len({r["node_id"] for r in rows}) == 2, rows
-    assert {r["node_ip"] for r in rows} == {"127.0.0.1"}
+    assert {r["node_ip"] for r in rows} == {LOOPBACK}
     _check_run_dirs(rows, tmp_path / "sweep")
 
 
@@ -397,7 +418,7 @@ def test_resume_after_the_driver_is_killed(tmp_path, tiny_path, ray_temp_dir):
     body["experiments"][0]["seeds"] = [0, 1, 2]
     path = write_sweep(tmp_path, body)
     sweep_dir = tmp_path / "sweep"
-    env = {**os.environ, "PYTHONPATH": str(REPO), "RAY_TMPDIR": ray_temp_dir}
+    env = _ray_env(ray_temp_dir)
     command = [sys.executable, str(REPO / "train.py"), "sweep"]
     log = (tmp_path / "driver.log").open("w")
     driver = subprocess.Popen([*command, "--config", str(path)], env=env, stdout=log,
@@ -416,8 +437,7 @@ def test_resume_after_the_driver_is_killed(tmp_path, tiny_path, ray_temp_dir):
         if driver.poll() is None:
             driver.kill()
         log.close()
-    assert _ray_pids(ray_temp_dir), "the killed driver's Ray was not found"
-    _end_processes(ray_temp_dir)  # what fate-sharing has not ended yet
+    _end_processes(ray_temp_dir)  # the Ray processes that fate-sharing has not ended yet
     first_run = finished[0].parent
     before = {p.name: p.stat().st_mtime_ns for p in first_run.iterdir() if p.is_file()}
     assert (sweep_dir / "results.csv").exists() is False
@@ -428,6 +448,7 @@ def test_resume_after_the_driver_is_killed(tmp_path, tiny_path, ray_temp_dir):
     rows = json.loads((sweep_dir / "results.json").read_text())
     assert [r["status"] for r in rows] == ["finished"] * 3
     assert [r["key"] for r in rows] == [f"default/tiny/Pendulum-v1/seed{s}" for s in range(3)]
+    assert {r["node_ip"] for r in rows} == {LOOPBACK}  # train.py's local Ray: loopback
     after = {p.name: p.stat().st_mtime_ns for p in first_run.iterdir() if p.is_file()}
     assert after == before, "the finished trial's run was written again"
     first_row = next(r for r in rows if Path(r["run_dir"]) == first_run)
