@@ -98,6 +98,9 @@ def test_shipped_baselines_sweep_ports_the_grid():
         ("sac_her", "contacts"): 40_000,
     }
     baselines = {t["key"] for t in sweep.trials if t["kind"] == "baseline"}
+    smoke = load_sweep(REPO / "configs" / "sweeps" / "smoke.yaml")
+    assert len(smoke.trials) == 30
+    assert {t["config"]["hyperparams"]["n_timesteps"] for t in smoke.trials} == {2048}
     assert baselines == {
         f"{task}/{p}" for task in ("object", "contacts") for p in ("scripted", "random")
     }
@@ -378,6 +381,7 @@ def _ray_cli() -> str:
 
 
 @needs_ray
+@pytest.mark.slow  # two `ray start` nodes: 30-75 s on a loaded 2-core machine
 def test_sweep_on_a_two_node_local_cluster(tmp_path, tiny_path, ray_temp_dir):
     """`ray start --head` plus a second `ray start --address` node (1 CPU each, loopback):
     the same 2-trial sweep run with ``address`` places one trial on each node."""
@@ -411,6 +415,7 @@ def test_sweep_on_a_two_node_local_cluster(tmp_path, tiny_path, ray_temp_dir):
 
 
 @needs_ray
+@pytest.mark.slow  # two driver start-ups and 3 sequential trials: 1-3 min
 def test_resume_after_the_driver_is_killed(tmp_path, tiny_path, ray_temp_dir):
     """A driver (``train.py sweep``) killed with SIGKILL after its first trial finished;
     ``train.py sweep --resume`` completes the rest without re-running the finished trial."""
