@@ -712,6 +712,10 @@ def _tuner(tune, sweep: Sweep, sweep_dir: Path):
             search_alg=search_alg,
             num_samples=sweep.num_samples,
             max_concurrent_trials=sweep.max_concurrent,
+            # A worker process runs trial after trial: imports, numba compilation and the
+            # placement group are paid once per CPU, not once per trial (the gaps between
+            # trials halved the use of 2 CPUs without it; benchmarks/results/sweep.md).
+            reuse_actors=True,
             trial_dirname_creator=lambda trial: trial.trial_id,
         ),
         run_config=RunConfig(

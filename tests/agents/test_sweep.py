@@ -210,6 +210,17 @@ def test_cli_dry_run_lists_trials_and_refuses_a_second_sweep_in_one_directory(
         run_sweep(load_sweep(path), out=tmp_path / "fresh", resume=True)
 
 
+def test_without_ray_a_sweep_names_the_extra(tmp_path, tiny_path, train_main, capsys, monkeypatch):
+    """The file is validated without Ray; running it without Ray names the extra to install."""
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    path = write_sweep(tmp_path, grid_body(tiny_path, storage=str(tmp_path / "out")))
+    assert train_main(["sweep", "--config", str(path), "--dry-run"]) == 0
+    capsys.readouterr()
+    assert train_main(["sweep", "--config", str(path)]) == 2
+    assert '-e ".[sweep]"' in capsys.readouterr().err
+    assert not (tmp_path / "out" / "sweep" / "tune").exists()
+
+
 # --- Ray ------------------------------------------------------------------------------
 
 
