@@ -883,7 +883,10 @@ def result_rows(grid) -> list[dict[str, Any]]:
         row = {
             k: v
             for k, v in metrics.items()
-            if k in RESULT_COLUMNS or "/" in k or k in ("started_at", "ended_at", "run_dir")
+            if k in RESULT_COLUMNS
+            or k in METRICS
+            or "/" in k
+            or k in ("started_at", "ended_at", "run_dir")
         }
         row["status"] = "error" if result.error is not None else "finished"
         if result.error is not None:

@@ -232,8 +232,9 @@ LOOPBACK = "127.0.0.2"
 
 
 def _ray_pids(marker: str) -> list[int]:
-    """Processes started with ``MARK=marker`` in their environment (a test's own Ray)."""
-    needle = f"{MARK}={marker}".encode()
+    """Processes started with ``MARK=marker`` or ``RAY_TMPDIR=marker`` in their environment
+    (a test's own Ray: Ray gives its agents a new environment with RAY_TMPDIR in it)."""
+    needles = {f"{MARK}={marker}".encode(), f"RAY_TMPDIR={marker}".encode()}
     pids = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
@@ -242,7 +243,7 @@ def _ray_pids(marker: str) -> list[int]:
             environ = (entry / "environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        if needle in environ:
+        if needles.intersection(environ):
             pids.append(int(entry.name))
     return pids
 
@@ -286,6 +287,7 @@ def local_ray(ray_temp_dir, monkeypatch):
     import ray
 
     monkeypatch.setenv(MARK, ray_temp_dir)  # inherited by the Ray processes started here
+    monkeypatch.setenv("RAY_TMPDIR", ray_temp_dir)
     ray.init(
         num_cpus=2,
         include_dashboard=False,
