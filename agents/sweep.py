@@ -582,8 +582,12 @@ def _baseline_trial(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]:
     return {f"success_rate/{object_label(k, k)}": v["success_rate"] for k, v in results.items()}
 
 
-def run_trial(params: dict[str, Any], sweep_dir: str, base: dict[str, Any] | None = None,
-              metric: str = "success_rate") -> None:  # fmt: skip
+def run_trial(
+    params: dict[str, Any],
+    sweep_dir: str,
+    base: dict[str, Any] | None = None,
+    metric: str = "success_rate",
+) -> None:
     """The Ray Tune trainable: run one trial and report its metrics once, at the end.
 
     :param params: the Tune config: ``{"trial": <trial>}`` for a grid, or the sampled
@@ -605,7 +609,8 @@ def run_trial(params: dict[str, Any], sweep_dir: str, base: dict[str, Any] | Non
         trial["varied"] = values
         trial_id = tune.get_context().get_trial_id()
         trial["label"] = artifacts.file_label(f"{base['name']}-{trial_id}")
-        trial["key"] = "/".join([trial["task"], trial["label"], *base["key"].split("/")[2:]])
+        task, _label, *rest = base["key"].split("/")  # <task>/<label>/<object>/seed<N>
+        trial["key"] = "/".join([task, trial["label"], *rest])
     run_dir = Path(sweep_dir) / RUNS_DIR / trial["key"]
     started_at = time.time()
     start = time.perf_counter()

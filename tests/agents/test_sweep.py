@@ -210,6 +210,33 @@ def test_cli_dry_run_lists_trials_and_refuses_a_second_sweep_in_one_directory(
         run_sweep(load_sweep(path), out=tmp_path / "fresh", resume=True)
 
 
+def test_baseline_trials_evaluate_scripted_and_random_once_per_task(tmp_path, need_rolling_env):
+    """The ``baselines`` section: one evaluation per policy and task of the trained trials,
+    on their objects, written where make_results_table.py reads it (run without Ray)."""
+    from agents.sweep import _baseline_trial
+
+    body = {
+        "experiments": [
+            {"config": "configs/ppo.yaml", "objects": ["egg"], "set": {"env.kwargs.task": "object"}}
+        ],
+        "baselines": {"policies": ["scripted", "random"], "n_episodes": 4},
+    }
+    sweep = parse_sweep(body, source="test")
+    baselines = [t for t in sweep.trials if t["kind"] == "baseline"]
+    assert [(t["key"], t["objects"]) for t in baselines] == [
+        ("object/scripted", ["egg"]),
+        ("object/random", ["egg"]),
+    ]
+    metrics = {t["name"]: _baseline_trial(t, tmp_path / "runs" / t["key"]) for t in baselines}
+    report = json.loads((tmp_path / "runs" / "object" / "scripted" / "evaluation.json").read_text())
+    assert (
+        report["metadata"]["policy"] == "scripted" and report["results"]["egg"]["n_episodes"] == 4
+    )
+    assert metrics["scripted"]["success_rate/egg"] == report["results"]["egg"]["success_rate"]
+    # the model-based controller solves the object task; random actions rarely do
+    assert metrics["scripted"]["success_rate/egg"] > metrics["random"]["success_rate/egg"]
+
+
 def test_without_ray_a_sweep_names_the_extra(tmp_path, tiny_path, train_main, capsys, monkeypatch):
     """The file is validated without Ray; running it without Ray names the extra to install."""
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
