@@ -347,11 +347,24 @@ def test_local_two_trial_sweep_end_to_end(tmp_path, tiny_path, local_ray):
     the results table (CSV + Markdown) lists both."""
     from agents.sweep import run_sweep
 
-    sweep = load_sweep(write_sweep(tmp_path, grid_body(tiny_path, storage=str(tmp_path))))
+    junk = tmp_path / "junk.npy"  # passes the up-front checks (a file), fails in its trial
+    junk.write_text("not a point cloud")
+    body = grid_body(tiny_path, storage=str(tmp_path))
+    body["experiments"].append(
+        {
+            "config": "configs/quickstart.yaml",
+            "objects": [str(junk)],
+            "set": {"hyperparams.n_timesteps": 256, "eval.eval_objects": ["egg"]},
+        }
+    )
+    sweep = load_sweep(write_sweep(tmp_path, body))
     start = time.perf_counter()
     rows = run_sweep(sweep)
     wall = time.perf_counter() - start
     sweep_dir = tmp_path / "sweep"
+    failed = rows.pop()  # a failed trial is a row naming its error; the others still ran
+    assert failed["status"] == "error" and failed["key"] == "object/quickstart/junk/seed0"
+    assert "PointCloudFileError" in failed["error"] and str(junk) in failed["error"]
     assert [r["status"] for r in rows] == ["finished", "finished"]
     assert [r["key"] for r in rows] == [
         "default/tiny/Pendulum-v1/seed0",
@@ -367,7 +380,7 @@ def test_local_two_trial_sweep_end_to_end(tmp_path, tiny_path, local_ray):
     _check_run_dirs(rows, sweep_dir)
     csv_text = (sweep_dir / "results.csv").read_text()
     assert csv_text.splitlines()[0].startswith("key,status,varied,success_rate")
-    assert len(csv_text.splitlines()) == 3
+    assert len(csv_text.splitlines()) == 4 and csv_text.splitlines()[0].endswith(",error")
     assert "| default/tiny/Pendulum-v1/seed1 | finished |" in (sweep_dir / "results.md").read_text()
     print(f"2-trial local sweep: {wall:.1f} s")
 
