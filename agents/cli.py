@@ -19,6 +19,11 @@ Evaluate a saved model or the scripted controller (JSON + Markdown table, option
     rolling-env evaluate --scripted --config ppo --env-kwarg task=contacts
     rolling-env evaluate --model runs/.../final_model.zip --video
 
+Run a sweep (grid or Optuna search) as Ray Tune trials, locally or on a cluster::
+
+    rolling-env sweep --config configs/sweeps/baselines.yaml [--address HOST:PORT]
+    rolling-env sweep --resume runs/sweeps/baselines
+
 ``--config`` takes a YAML file or the name of a config shipped with the package
 (:func:`shipped_config_names`: quickstart, ppo, sac, sac_her, td3), so an installed wheel works
 without the repository. See docs/training.md for the configuration format and the run-directory
@@ -397,6 +402,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "train.py") -> int:
     try:
         if argv and argv[0] == "evaluate":
             return run_evaluate(argv[1:], prog=f"{prog} evaluate")
+        if argv and argv[0] == "sweep":  # Ray Tune sweeps: agents/sweep.py
+            from agents.sweep import main as sweep_main
+
+            return sweep_main(argv[1:])
         if argv and argv[0] == "train":
             argv = argv[1:]
         return run_train(argv, prog=f"{prog} train" if prog != "train.py" else prog)

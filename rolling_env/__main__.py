@@ -4,8 +4,9 @@
   point-cloud/mesh file, print the fit report, optionally write a PNG figure or open an
   Open3D view;
 - ``simulate``: the paper's Sec. IV rolling simulations (:mod:`rolling_env.simulate`);
-- ``train`` / ``evaluate``: the Stable-Baselines3 baselines (:mod:`agents.cli`, the code behind
-  ``train.py``); they need the ``[train]`` extra and say so when it is missing.
+- ``train`` / ``evaluate`` / ``sweep``: the Stable-Baselines3 baselines (:mod:`agents.cli`, the
+  code behind ``train.py``); they need the ``[train]`` extra (``sweep`` also ``[sweep]``) and
+  say so when it is missing.
 
 The commands other than ``fit`` are imported only when run, so ``rolling-env fit`` works on
 the core install.
@@ -24,6 +25,7 @@ from rolling_env.errors import RollingEnvError
 _DELEGATED_HELP = {
     "train": "train a Stable-Baselines3 baseline (needs the [train] extra); see `train -h`",
     "evaluate": "evaluate a saved model, the scripted controller or random actions ([train])",
+    "sweep": "run a grid or Optuna sweep of trainings as Ray Tune trials ([train] + [sweep])",
     "simulate": "reproduce the paper's Sec. IV rolling simulations (figures need [render])",
 }
 
@@ -110,7 +112,7 @@ def _version() -> str:
 
 
 def _agents_command(command: str) -> Callable[[Sequence[str]], int]:
-    """The ``train``/``evaluate`` runner of :mod:`agents.cli`, imported now (it loads torch)."""
+    """The ``train``/``evaluate``/``sweep`` runner of :mod:`agents.cli` (it loads torch)."""
     from rolling_env._optional import require_extra
 
     require_extra("train", f"`rolling-env {command}`")
