@@ -424,9 +424,9 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         notes.append(
             f"{bridged.size} invalid slice(s) inside the object bridged by the fit at v = "
             + ", ".join(f"{slices.t[i] / alpha:.3f}" for i in bridged)
-            + " (see slice_bridged)"
+            + " (see bridged_slices)"
         )
-    report.slice_bridged = bridged.tolist()
+    report.bridged_slices = bridged.tolist()
     report.units = units_note
     if "read as" in units_note and "units='auto'" not in units_note[:30]:
         notes.append(units_note)

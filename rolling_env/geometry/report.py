@@ -33,7 +33,7 @@ class FitReport:
     :param cap_fraction: fraction of the area in end caps (left out of the fit).
     :param surface_support: fraction of the fitted surface with input points near it.
     :param slice_error_p95: per-slice p95 of the averaged residual (metres, null: none);
-        ``worst_slices`` the worst slice indices; ``slice_bridged`` invalid slices inside
+        ``worst_slices`` the worst slice indices; ``bridged_slices`` invalid slices inside
         the object that the fit bridges.
     :param quality_passed: False if the fit is below the quality thresholds (returned only
         with ``strict=False``).
@@ -70,7 +70,7 @@ class FitReport:
     cap_fraction: float = float("nan")
     slice_error_p95: list[float] = field(default_factory=list)
     worst_slices: list[int] = field(default_factory=list)
-    slice_bridged: list[int] = field(default_factory=list)
+    bridged_slices: list[int] = field(default_factory=list)
     surface_support: float = float("nan")
     quality_passed: bool = True
     units: str = ""

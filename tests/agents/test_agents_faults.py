@@ -336,7 +336,7 @@ def test_own_scan_training_with_absolute_and_relative_paths(
 
     scans = tmp_path / "scans"
     scans.mkdir()
-    np.save(scans / "scan.npy", builtin_object("egg", seed=3, n_points=3000).points)
+    np.save(scans / "scan.npy", builtin_object("egg", seed=3, n_points=8000).points)
     raw = yaml.safe_load((REPO / "configs" / "quickstart.yaml").read_text())
     raw["hyperparams"].update(n_envs=4, n_timesteps=256, n_steps=64, batch_size=128, n_epochs=1)
     raw["eval"] = {"eval_freq": 0, "checkpoint_freq": 0, "n_final_eval_episodes": 2}
