@@ -41,18 +41,15 @@ import contextlib
 import math
 import time
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar, cast
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import GeodesicDomainError, GeometryError
-
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a declared dependency
-    numba = None
 
 FloatArray = NDArray[np.float64]
 
@@ -91,10 +88,13 @@ DEFAULT_OPTIONS: dict[str, Any] = {
 the chart segment; metric grid ``metric_n_u`` x ``metric_n_v`` intervals."""
 
 
-def _jit(function):
-    if numba is None:  # pragma: no cover
-        return function
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(function)
+_Function = TypeVar("_Function", bound=Callable[..., Any])
+
+
+def _jit(function: _Function) -> _Function:
+    """``numba.njit`` with the project's options (numba is a declared dependency)."""
+    # a numba Dispatcher is called exactly like the Python function it compiles
+    return cast(_Function, numba.njit(cache=True, nogil=True, error_model="numpy")(function))
 
 
 # ---------------------------------------------------------------------- the table
@@ -183,7 +183,8 @@ def metric_grid(surface: Any, n_u: int, n_v: int) -> FloatArray:
     u runs over [0, 2 pi] (last column = first), v over ``surface.v_range``.
     """
     u = np.linspace(0.0, TWO_PI, n_u + 1)
-    v = np.linspace(*surface.v_range, n_v + 1)
+    v_min, v_max = surface.v_range
+    v = np.linspace(v_min, v_max, n_v + 1)
     x_u, x_v = _chart_tangents(surface, u[None, :], v[:, None])
     out = np.stack([np.sum(x_u * x_u, -1), np.sum(x_u * x_v, -1), np.sum(x_v * x_v, -1)], axis=-1)
     out[:, -1] = out[:, 0]  # exact periodicity
@@ -419,7 +420,7 @@ def _graph(
     graph_nodes: int,
     edge_radius: float,
     n_sub: int,
-):
+) -> dict[str, Any]:  # arrays and int counts, keyed by name
     """Nodes and CSR edges of the fine graph (see the module docstring, step 1)."""
     v_min, v_max = surface.v_range
     # Node spacing from the surface area, so every surface gets about graph_nodes nodes.
@@ -671,9 +672,9 @@ def _relative_residual(distance: FloatArray, metric: FloatArray, params: FloatAr
     shape = np.broadcast_shapes(du.shape, dv.shape)
     u_start = np.broadcast_to(col * h_u, shape).ravel()
     v_start = np.broadcast_to(v_min + row * h_v, shape).ravel()
-    q = np.empty(u_start.size)
-    _chart_segments_squared(metric, params, u_start, v_start, du.ravel(), dv.ravel(), q)
-    q = q.reshape(shape)
+    q_flat = np.empty(u_start.size)
+    _chart_segments_squared(metric, params, u_start, v_start, du.ravel(), dv.ravel(), q_flat)
+    q = q_flat.reshape(shape)
     diagonal = (off == 0) & (row == row2)
     with np.errstate(divide="ignore", invalid="ignore"):
         rho = np.where(diagonal | (q <= 0.0), 0.0, distance**2 / q - 1.0)
@@ -702,7 +703,8 @@ def chart_mesh(
         ``faces`` (2 (n_v - 1) n_u, 3); the grid angles ``u`` (n_u,) and ``v`` (n_v,).
     """
     u = np.linspace(0.0, TWO_PI, n_u, endpoint=False)
-    v = np.linspace(*surface.v_range, n_v)
+    v_min, v_max = surface.v_range
+    v = np.linspace(v_min, v_max, n_v)
     points = surface.point(u[None, :], v[:, None]).reshape(-1, 3)
     index = np.arange(n_v * n_u).reshape(n_v, n_u)
     right = np.roll(index, -1, axis=1)
@@ -746,14 +748,18 @@ def geodesic_distance(
                 f"{name} = {_plain(a[np.argmax(bad)])} is outside the surface's v range "
                 f"[{_plain(v_min)}, {_plain(v_max)}]"
             )
-    out = np.empty(flat[0].size)
-    geodesic_distances_kernel(table.rho, table.metric, table.params, *flat, out)
+    flat_u1, flat_v1, flat_u2, flat_v2 = flat
+    out = np.empty(flat_u1.size)
+    geodesic_distances_kernel(
+        table.rho, table.metric, table.params, flat_u1, flat_v1, flat_u2, flat_v2, out
+    )
     return out.reshape(shape)
 
 
 # ---------------------------------------------------------------------- cached with the surface
 TABLE_NAME = "geodesic"
-_MEMO: weakref.WeakKeyDictionary[Any, GeodesicTable] = weakref.WeakKeyDictionary()
+# surface -> (options key, table) for surfaces that cannot carry attached arrays
+_MEMO: weakref.WeakKeyDictionary[Any, tuple[str, GeodesicTable]] = weakref.WeakKeyDictionary()
 
 
 def surface_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
@@ -766,29 +772,25 @@ def surface_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
     it. Other surfaces keep the table in memory for the life of the surface object.
     """
     opts = _validate_options(options)
+    options_key = repr(sorted(opts.items()))
     attached = getattr(surface, "attached_arrays", None)
     if attached is not None:
         stored = attached(TABLE_NAME)
-        if stored is not None and stored.get("options") is not None:
-            same = str(stored["options"]) == repr(sorted(opts.items()))
-            if same:
-                try:
-                    return GeodesicTable.from_arrays(stored)
-                except (GeometryError, KeyError):
-                    pass  # stale: rebuilt below
+        if stored is not None and str(stored.get("options")) == options_key:
+            try:
+                return GeodesicTable.from_arrays(stored)
+            except (GeometryError, KeyError):
+                pass  # stale: rebuilt below
     memo = _MEMO.get(surface)
-    if memo is not None and memo.info.get("options") == repr(sorted(opts.items())):
-        return memo
+    if memo is not None and memo[0] == options_key:
+        return memo[1]
     table = build_geodesic_table(surface, **opts)
-    table.info["options"] = repr(sorted(opts.items()))  # type: ignore[assignment]
     if attached is not None:
-        surface.attach_arrays(
-            TABLE_NAME, {**table.arrays(), "options": np.array(repr(sorted(opts.items())))}
-        )
+        surface.attach_arrays(TABLE_NAME, {**table.arrays(), "options": np.array(options_key)})
         path = getattr(surface, "path", None)
         if path is not None:
             with contextlib.suppress(OSError):  # a read-only cache must not fail the build
                 surface.save(path)
     else:
-        _MEMO[surface] = table
+        _MEMO[surface] = (options_key, table)
     return table
