@@ -186,7 +186,8 @@ def simulate_run(
 
 def _surface_mesh(surface: Any, n_u: int = 48, n_v: int = 64) -> tuple[FloatArray, ...]:
     u = np.linspace(-np.pi, np.pi, n_u)
-    v = np.linspace(*surface.v_range, n_v)
+    v_min, v_max = surface.v_range
+    v = np.linspace(v_min, v_max, n_v)
     uu, vv = np.meshgrid(u, v)
     points = surface.point(uu, vv)
     return points[..., 0], points[..., 1], points[..., 2]
