@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,6 +56,7 @@ def plot_fit(
     require("matplotlib", "plotting a fit")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.projections.polar import PolarAxes
 
     rng = np.random.default_rng(0)
     shown = points[rng.choice(len(points), min(max_points, len(points)), replace=False)] * 1e3
@@ -74,7 +76,7 @@ def plot_fit(
     shown = shown[inside]
     fig.suptitle(title or f"rolling_env fit: {surface.report.source}", fontsize=14)
 
-    def equal_3d(ax, data: FloatArray) -> None:
+    def equal_3d(ax: Any, data: FloatArray) -> None:  # a 3-D Axes (mpl_toolkits: no stubs)
         centre = 0.5 * (data.max(axis=0) + data.min(axis=0))
         half = 0.5 * np.max(np.ptp(data, axis=0))
         for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
@@ -107,18 +109,19 @@ def plot_fit(
     equal_3d(ax, body)
 
     for i, (v, colour) in enumerate(zip(chosen, colours)):
-        ax = fig.add_subplot(grid[1, 6 + i], projection="polar")
+        # projection="polar" makes a PolarAxes (set_rlim); matplotlib's stub says Axes
+        polar = cast(PolarAxes, fig.add_subplot(grid[1, 6 + i], projection="polar"))
         u, rho = _section_points(surface, points, v)
-        ax.scatter(u, rho * 1e3, s=1.5, c="0.4", alpha=0.6)
-        ax.plot(u_ring, surface.radius(u_ring, v) * 1e3, color=colour, lw=2)
+        polar.scatter(u, rho * 1e3, s=1.5, c="0.4", alpha=0.6)
+        polar.plot(u_ring, surface.radius(u_ring, v) * 1e3, color=colour, lw=2)
         n = _harmonics_near(surface, v)
-        ax.set_title(f"(d) section v = {v:.2f}\nR(u) in mm, n = {n}", fontsize=9)
+        polar.set_title(f"(d) section v = {v:.2f}\nR(u) in mm, n = {n}", fontsize=9)
         r_max = 1.15 * max(float(np.percentile(rho, 99)) * 1e3 if rho.size else 0.0, 1e-3)
-        ax.set_rlim(0, r_max)
-        ax.set_rlabel_position(100)
-        ax.set_yticks(np.round(np.linspace(0, r_max, 4)[1:3], 1))
-        ax.set_xticks(np.radians([0, 90, 180, 270]))
-        ax.tick_params(labelsize=7)
+        polar.set_rlim(0, r_max)
+        polar.set_rlabel_position(100)
+        polar.set_yticks(np.round(np.linspace(0, r_max, 4)[1:3], 1))
+        polar.set_xticks(np.radians([0, 90, 180, 270]))
+        polar.tick_params(labelsize=7)
 
     ax = fig.add_subplot(grid[0, 6:9], projection="3d")
     grid_u = np.linspace(-np.pi, np.pi, 64)
