@@ -30,8 +30,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import torch
 import yaml
@@ -58,6 +59,13 @@ from agents.training import (
     train,
 )
 from rolling_env.errors import CheckpointError, ConfigError, RollingEnvError
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from agents.evaluation import Policy
+
+_Value = TypeVar("_Value")
 
 #: where the shipped configs live: the wheel installs the repository's configs/ folder as
 #: agents/configs/ (pyproject.toml maps it); a source checkout reads configs/ directly.
@@ -113,10 +121,10 @@ def with_overrides(
     return parse_config(raw, name=config.name, source=config.source)
 
 
-def _cli_type(check):
+def _cli_type(check: Callable[[Any], _Value]) -> Callable[[str], _Value]:
     """An argparse type from a validator raising ConfigError (argparse then exits 2)."""
 
-    def convert(text: str):
+    def convert(text: str) -> _Value:
         try:
             value = yaml.safe_load(text) if text.strip() else text
             if isinstance(value, str):  # "inf", "nan", "1e5" (YAML 1.1 strings)
@@ -342,14 +350,14 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
         if args.scripted:
             from agents.scripted import ScriptedController
 
-            def make_policy(venv):
+            def make_policy(venv: VecEnv) -> Policy:
                 return ScriptedController.for_vec_env(venv)
 
             label = "scripted"
         else:
             from agents.evaluation import RandomPolicy
 
-            def make_policy(venv):
+            def make_policy(venv: VecEnv) -> Policy:
                 return RandomPolicy(venv.action_space, seed=args.seed)
 
             label = "random"

@@ -35,11 +35,14 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from rolling_env.errors import ConfigError
+
+if TYPE_CHECKING:  # SB3 (and torch) load only when a class is asked for
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3")
 OFF_POLICY = frozenset({"ddpg", "sac", "td3"})
@@ -249,7 +252,7 @@ def check_count(value: Any, where: str, *, allow_zero: bool = False) -> int:
     return _positive_int(value, where, allow_zero=allow_zero)
 
 
-def algorithm_class(algo: str) -> type:
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     """The Stable-Baselines3 class of an algorithm key.
 
     :param algo: one of :data:`ALGORITHMS` (case-insensitive).

@@ -33,6 +33,7 @@ from typing import Any
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -450,7 +451,8 @@ def _train_with_env(
         model = load_checkpoint(resume_from, config.algo, venv)
         check_spaces_match(model, venv, str(resume_from))
         buffer = artifacts.replay_buffer_path_for(resume_from)
-        if config.algo in OFF_POLICY and buffer.is_file():
+        # OFF_POLICY algorithms are the OffPolicyAlgorithm subclasses (the isinstance narrows)
+        if config.algo in OFF_POLICY and isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
             try:
                 model.load_replay_buffer(str(buffer))
             except (EOFError, pickle.UnpicklingError, AttributeError, ValueError) as exc:

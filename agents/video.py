@@ -65,7 +65,10 @@ def record_videos(
         )
         try:
             frames = record_episode(make_policy(venv), venv, seed=seed)
-            fps = int(venv.metadata.get("render_fps", 20) or 20)
+            render_fps = venv.metadata.get("render_fps")
+            fps = 20  # when the env declares no (or a zero) render_fps
+            if isinstance(render_fps, (int, float, np.integer, np.floating)) and render_fps:
+                fps = int(render_fps)
         finally:
             venv.close()
         from agents.config import object_label
