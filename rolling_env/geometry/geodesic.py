@@ -193,7 +193,9 @@ def metric_grid(surface: Any, n_u: int, n_v: int) -> FloatArray:
 
 # ---------------------------------------------------------------------- kernels
 @_jit
-def _metric_at(metric, params, u, v):
+def _metric_at(
+    metric: FloatArray, params: FloatArray, u: float, v: float
+) -> tuple[float, float, float]:
     """Bilinear E, F, G at (u in [0, 2 pi), v in range) from the metric grid."""
     tu = u / params[P_METRIC_H_U]
     n_mu = int(params[P_METRIC_N_U])
@@ -229,7 +231,21 @@ def _metric_at(metric, params, u, v):
 
 
 @_jit
-def _squared_sheet(rho, metric, params, u1, i1, a1, k1, b1, v1, k2, b2, v2, du):
+def _squared_sheet(
+    rho: NDArray[np.float32],
+    metric: FloatArray,
+    params: FloatArray,
+    u1: float,
+    i1: int,
+    a1: float,
+    k1: int,
+    b1: float,
+    v1: float,
+    k2: int,
+    b2: float,
+    v2: float,
+    du: float,
+) -> float:
     """``Q (1 + rho~)`` on the sheet where q sits at chart displacement (du, v2 - v1)."""
     n_u = int(params[P_N_U])
     n_off = int(params[P_OFFSETS])
@@ -262,7 +278,9 @@ GAUSS_NODE = 0.5 / math.sqrt(3.0)  # two-point Gauss-Legendre nodes at 1/2 -+ th
 
 
 @_jit
-def chart_segment_squared(metric, params, u1, v1, du, dv):
+def chart_segment_squared(
+    metric: FloatArray, params: FloatArray, u1: float, v1: float, du: float, dv: float
+) -> float:
     """``Q``: squared length on X of the chart segment from (u1, v1) to (u1 + du, v1 + dv).
 
     Two-point Gauss quadrature of ``sqrt(du^T g du)`` along the segment (exact to fourth
@@ -278,7 +296,15 @@ def chart_segment_squared(metric, params, u1, v1, du, dv):
 
 
 @_jit
-def geodesic_distance_kernel(rho, metric, params, u1, v1, u2, v2):
+def geodesic_distance_kernel(
+    rho: NDArray[np.float32],
+    metric: FloatArray,
+    params: FloatArray,
+    u1: float,
+    v1: float,
+    u2: float,
+    v2: float,
+) -> float:
     """Geodesic distance (metres) between (u1, v1) and (u2, v2) on the tabulated surface.
 
     Numba kernel over the plain arrays of a :class:`GeodesicTable` (``table.rho``,
@@ -316,7 +342,16 @@ def geodesic_distance_kernel(rho, metric, params, u1, v1, u2, v2):
 
 
 @_jit
-def geodesic_distances_kernel(rho, metric, params, u1, v1, u2, v2, out):
+def geodesic_distances_kernel(
+    rho: NDArray[np.float32],
+    metric: FloatArray,
+    params: FloatArray,
+    u1: FloatArray,
+    v1: FloatArray,
+    u2: FloatArray,
+    v2: FloatArray,
+    out: FloatArray,
+) -> None:
     """:func:`geodesic_distance_kernel` over 1-D arrays of equal length, into ``out``."""
     for n in range(out.shape[0]):
         out[n] = geodesic_distance_kernel(rho, metric, params, u1[n], v1[n], u2[n], v2[n])
@@ -324,8 +359,17 @@ def geodesic_distances_kernel(rho, metric, params, u1, v1, u2, v2, out):
 
 @_jit
 def _dijkstra_sources(
-    indptr, jumps, weights, cover_u, sources, source_cols, cover_slot, cover_col, u_limit, out
-):
+    indptr: NDArray[np.int64],
+    jumps: NDArray[np.int64],
+    weights: FloatArray,
+    cover_u: FloatArray,
+    sources: NDArray[np.int64],
+    source_cols: NDArray[np.int64],
+    cover_slot: NDArray[np.int64],
+    cover_col: NDArray[np.int64],
+    u_limit: float,
+    out: FloatArray,
+) -> None:
     """Graph distances from each source to every coarse node, on the covering in u.
 
     The covering holds each base node three times (windings -1, 0, 1 of u); cover node
@@ -686,7 +730,15 @@ def _relative_residual(distance: FloatArray, metric: FloatArray, params: FloatAr
 
 
 @_jit
-def _chart_segments_squared(metric, params, u, v, du, dv, out):
+def _chart_segments_squared(
+    metric: FloatArray,
+    params: FloatArray,
+    u: FloatArray,
+    v: FloatArray,
+    du: FloatArray,
+    dv: FloatArray,
+    out: FloatArray,
+) -> None:
     """:func:`chart_segment_squared` over 1-D arrays, into ``out``."""
     for n in range(out.shape[0]):
         out[n] = chart_segment_squared(metric, params, u[n], v[n], du[n], dv[n])
