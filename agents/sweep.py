@@ -36,7 +36,7 @@ import os
 import socket
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -358,7 +358,7 @@ def _parse_space(section: Any, source: str) -> tuple[tuple[str, str, tuple[Any, 
 
 def _space_extremes(space: Sequence[tuple[str, str, tuple[Any, ...]]]) -> list[dict[str, Any]]:
     """Values at the ends of every range (and every choice), to validate the space up front."""
-    extremes = []
+    extremes: list[dict[str, Any]] = []
     for key, kind, args in space:
         values = list(args) if kind == "choice" else [args[0], args[1]]
         if kind == "int":
@@ -556,11 +556,12 @@ def _baseline_trial(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]:
     config = parse_config(trial["config"], name=trial["name"])
     report = run_dir / "evaluation.json"
     if not report.is_file():
+        make_policy: Callable[[Any], Any]
         if trial["name"] == "scripted":
             make_policy = ScriptedController.for_vec_env
         else:
 
-            def make_policy(venv):
+            def make_policy(venv: Any) -> RandomPolicy:
                 return RandomPolicy(venv.action_space, seed=EVAL_SEED_OFFSET)
 
         results = evaluate_policy_on_objects(
@@ -699,6 +700,8 @@ def _tuner(tune, sweep: Sweep, sweep_dir: Path):
     from ray.tune import CheckpointConfig, FailureConfig, RunConfig, TuneConfig
 
     search_alg = None
+    metric: str | None
+    mode: str | None
     if sweep.search == "optuna":
         from ray.tune.search.optuna import OptunaSearch
 

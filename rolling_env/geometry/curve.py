@@ -11,7 +11,7 @@ angle of every slice is measured from the same material direction.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
@@ -37,7 +37,7 @@ class SkeletonCurve:
         self._position = CubicSpline(self.t, self.positions, axis=0)
         self._normal = CubicSpline(self.t, self.normals, axis=0)
 
-    def position(self, t: FloatArray, dt: int = 0) -> FloatArray:
+    def position(self, t: ArrayLike, dt: int = 0) -> FloatArray:
         """``c(t)`` or its ``dt``-th derivative, shape (..., 3); t clamped to [0, length]."""
         t = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.length)
         return self._position(t, dt)

@@ -405,13 +405,13 @@ class RevolvedShape:
             triangles.append(np.concatenate([np.stack([a, c, d], -1), np.stack([a, d, b], -1)]))
             rims += [(x[0], offset, r[0]), (x[-1], offset + (n_x - 1) * n_theta, r[-1])]
             offset += n_x * n_theta
-        j = np.arange(n_theta)
-        j1 = (j + 1) % n_theta
+        around = np.arange(n_theta)
+        around_next = (around + 1) % n_theta
         # End discs: fans around a centre vertex.
-        for (x, first, _), outward in ((rims[0], -1.0), (rims[-1], 1.0)):
-            vertices.append(np.array([[x, 0.0, 0.0]]))
+        for (x_end, first, _), outward in ((rims[0], -1.0), (rims[-1], 1.0)):
+            vertices.append(np.array([[x_end, 0.0, 0.0]]))
             centre = np.full(n_theta, offset)
-            fan = np.stack([centre, first + j1, first + j], -1)
+            fan = np.stack([centre, first + around_next, first + around], -1)
             triangles.append(fan if outward < 0 else fan[:, [0, 2, 1]])
             offset += 1
         # Step annuli between consecutive pieces.

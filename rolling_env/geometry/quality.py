@@ -207,7 +207,7 @@ def _support(surface, cloud: FloatArray) -> tuple[float, tuple[float, float]]:
     tree = cKDTree(cloud)
     spacing = float(np.median(tree.query(cloud[:: max(1, cloud.shape[0] // 2000)], k=2)[0][:, 1]))
     u = np.linspace(-np.pi, np.pi, 96, endpoint=False)
-    v = np.linspace(*surface.v_range, 64)
+    v = np.linspace(surface.v_range[0], surface.v_range[1], 64)
     grid = surface.point(u[None, :], v[:, None]).reshape(-1, 3)
     area = np.clip(surface.radius(u[None, :], v[:, None]), 0.0, None).ravel()  # dA ~ R du dv
     distance = tree.query(grid)[0]

@@ -202,7 +202,16 @@ def fit_slices(
             and normal_to_axis
         )
     return Slices(
-        centres, coefficients, n_used, rel_rmse, coverage, counts, star, valid, half_width, tilt
+        np.asarray(centres, dtype=np.float64),
+        coefficients,
+        n_used,
+        rel_rmse,
+        coverage,
+        counts,
+        star,
+        valid,
+        half_width,
+        tilt,
     )
 
 
