@@ -141,7 +141,7 @@ def test_extras_table_matches_pyproject() -> None:
             assert distribution in declared, f"{module} of [{extra}]: {sorted(declared)}"
     assert set(_optional.EXTRAS) <= set(extras)
     test_extra = " ".join(extras["test"])
-    assert "rolling-env[io,train,render]" in test_extra
+    assert "rolling-env[io,train,render,sweep]" in test_extra
     assert "rolling-env[io,train,render,sweep]" in extras["all"]
 
 
@@ -373,7 +373,7 @@ def test_test_extra_declares_every_package_the_tests_import() -> None:
     project = _pyproject()["project"]
     extras = project["optional-dependencies"]
     declared = {n.split("[")[0] for n in _requirement_names(project["dependencies"])}
-    for extra in ("io", "train", "render", "test"):
+    for extra in ("io", "train", "render", "sweep", "test"):
         declared |= {n.split("[")[0] for n in _requirement_names(extras[extra])}
     imported: set[str] = set()
     for path in (ROOT / "tests").rglob("*.py"):

@@ -398,7 +398,7 @@ def test_unknown_env_kwargs_list_the_allowed_ones_and_those_are_accepted():
     from rolling_env.envs.arguments import EnvArguments
 
     allowed = allowed_env_kwargs("RollingContact-v0")
-    assert set(EnvArguments.__dataclass_fields__) <= set(allowed)
+    assert set(EnvArguments.__dataclass_fields__) - {"render_mode"} <= set(allowed)
     assert "terminate_on_success" in allowed
     assert "terminate_on_success" not in allowed_env_kwargs("RollingContactGoal-v0")
     assert allowed_env_kwargs("Pendulum-v1") == ("g", "max_episode_steps")

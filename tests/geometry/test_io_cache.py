@@ -235,7 +235,8 @@ def test_every_flipped_byte_is_caught_or_harmless(tmp_path, stored_egg):
             continue
         np.testing.assert_array_equal(loaded.coefficients, surface.coefficients)
         np.testing.assert_array_equal(loaded.curve.positions, surface.curve.positions)
-        assert loaded.report == surface.report, offset
+        # JSON form: the report holds NaN (slices without an error estimate), and NaN != NaN
+        assert loaded.report.to_json() == surface.report.to_json(), offset
     assert refused >= 190  # only zip metadata (times, flags) may be flipped harmlessly
 
 
@@ -258,7 +259,7 @@ def test_a_clean_entry_loads_without_warning_and_keeps_every_report_field(tmp_pa
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         loaded = FittedSurface.load(tmp_path / name)
-    assert loaded.report == surface.report
+    assert loaded.report.to_json() == surface.report.to_json()  # NaN-safe comparison
 
 
 def _disk_full_savez(calls):

@@ -135,12 +135,12 @@ def test_fits_match_their_ground_truth(seed):
 def test_random_surface_goes_through_the_cache(tmp_path, monkeypatch):
     import rolling_env.geometry.cache as cache_module
 
-    first = random_surface(4, cache_dir=tmp_path, n_points=3000)
-    assert first.report.source == "random-4" and len(list(tmp_path.glob("*.npz"))) == 1
+    first = random_surface(12, cache_dir=tmp_path, n_points=3000)
+    assert first.report.source == "random-12" and len(list(tmp_path.glob("*.npz"))) == 1
 
     def refuse(*args, **kwargs):
         raise AssertionError("the second call must load the cached fit")
 
     monkeypatch.setattr(cache_module, "fit_surface", refuse)
-    again = random_surface(4, cache_dir=tmp_path, n_points=3000)
+    again = random_surface(12, cache_dir=tmp_path, n_points=3000)
     np.testing.assert_array_equal(again.coefficients, first.coefficients)
