@@ -24,6 +24,7 @@ Anything with ``radius(u, v, du=0)`` and ``alpha`` can drive the kinematics.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,6 +32,57 @@ from numpy.typing import ArrayLike, NDArray
 from rolling_env.errors import GeometryError
 
 FloatArray = NDArray[np.float64]
+
+
+class EmbeddingDerivatives(NamedTuple):
+    """The 3-D surface point ``X(u, v)`` and its exact partial derivatives, each (..., 3).
+
+    Units: ``x`` and every derivative are metres per radian^order (``u`` and ``v`` are both
+    angles). ``x_u x x_v`` points out of the object.
+    """
+
+    x: FloatArray
+    x_u: FloatArray
+    x_v: FloatArray
+    x_uu: FloatArray
+    x_uv: FloatArray
+    x_vv: FloatArray
+
+    def normal(self) -> FloatArray:
+        """Outward unit normal ``x_u x x_v / |x_u x x_v|``, shape (..., 3)."""
+        n = np.cross(self.x_u, self.x_v)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def embed_sections(
+    u: FloatArray,
+    radius_jet: FloatArray,
+    centre_jet: FloatArray,
+    normal_jet: FloatArray,
+    binormal_jet: FloatArray,
+) -> EmbeddingDerivatives:
+    """``X = C(v) + R(u, v) e(u, v)``, ``e = cos u N(v) + sin u B(v)``, and its derivatives.
+
+    The one assembly of the embedding from its parts, for straight and bent skeletons.
+
+    :param u: polar angle (radians), shape (...).
+    :param radius_jet: (..., 6) ``[R, R_u, R_v, R_uu, R_uv, R_vv]`` (metres).
+    :param centre_jet: (..., 3, 3) ``C, C_v, C_vv`` (metres per radian^k).
+    :param normal_jet, binormal_jet: (..., 3, 3) ``N, N_v, N_vv`` and ``B, B_v, B_vv``.
+    """
+    cos_u, sin_u = np.cos(u)[..., None], np.sin(u)[..., None]
+    r, r_u, r_v, r_uu, r_uv, r_vv = (radius_jet[..., k, None] for k in range(6))
+    # e and e_u = de/du at the three v-orders; e_uu = -e.
+    e = [cos_u * normal_jet[..., k, :] + sin_u * binormal_jet[..., k, :] for k in range(3)]
+    e_u = [-sin_u * normal_jet[..., k, :] + cos_u * binormal_jet[..., k, :] for k in range(3)]
+    return EmbeddingDerivatives(
+        x=centre_jet[..., 0, :] + r * e[0],
+        x_u=r_u * e[0] + r * e_u[0],
+        x_v=centre_jet[..., 1, :] + r_v * e[0] + r * e[1],
+        x_uu=(r_uu - r) * e[0] + 2.0 * r_u * e_u[0],
+        x_uv=r_uv * e[0] + r_u * e[1] + r_v * e_u[0] + r * e_u[1],
+        x_vv=centre_jet[..., 2, :] + r_vv * e[0] + 2.0 * r_v * e[1] + r * e[2],
+    )
 
 
 class FourierSurface:
@@ -197,6 +249,58 @@ class FourierSurface:
             axis=-1,
         )
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+    def radius_jet(self, u: ArrayLike, v: ArrayLike) -> FloatArray:
+        """``[R, R_u, R_v, R_uu, R_uv, R_vv]`` at (u, v), shape (..., 6) (metres).
+
+        :param u: polar angle (radians), broadcast with ``v``.
+        :param v: skeleton parameter (radians).
+        """
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        n, orders = self.n_harmonics, self._orders
+        r, r_u, r_uu = _fourier_series(u, self.fourier_coefficients(v), n, orders)
+        r_v, r_uv, _ = _fourier_series(u, self.fourier_coefficients(v, dv=1), n, orders)
+        r_vv = _fourier_series(u, self.fourier_coefficients(v, dv=2), n, orders)[0]
+        return np.stack([r, r_u, r_v, r_uu, r_uv, r_vv], axis=-1)
+
+    def skeleton_jet(self, v: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Skeleton point ``C`` and section axes ``N`` (u = 0), ``B`` (u = pi/2) with their
+        first two v-derivatives, each (..., 3, 3) (``[..., k, :]``: order k).
+
+        The straight skeleton: ``C = (0, 0, alpha v)``, ``N = e_x``, ``B = e_y``.
+        """
+        v = np.asarray(v, np.float64)
+        centre = np.zeros((*v.shape, 3, 3))
+        centre[..., 0, 2] = self.alpha * v
+        centre[..., 1, 2] = self.alpha
+        normal = np.zeros((*v.shape, 3, 3))
+        normal[..., 0, 0] = 1.0
+        binormal = np.zeros((*v.shape, 3, 3))
+        binormal[..., 0, 1] = 1.0
+        return centre, normal, binormal
+
+    def embedding_derivatives(self, u: ArrayLike, v: ArrayLike) -> EmbeddingDerivatives:
+        """:meth:`point` and its exact first and second partial derivatives at (u, v).
+
+        Analytic (from the spline coefficients and, on a bent skeleton, the frame
+        equations), no finite differences. Shapes (..., 3); see :class:`EmbeddingDerivatives`.
+        """
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        return embed_sections(u, self.radius_jet(u, v), *self.skeleton_jet(v))
+
+    def skeleton_tables(self) -> tuple[FloatArray, FloatArray]:
+        """Skeleton point and normal-spline coefficients in v, for compiled kernels.
+
+        :return: ``breaks`` (J + 1,) (radians of v) and ``table`` (J, 4, 6): per interval the
+            cubic coefficients (highest power first, like the Fourier table) of ``C(v)``
+            (columns 0-2, metres) and of the un-normalised section normal ``m(v)`` (3-5);
+            the kernel builds ``T = C_v/|C_v|``, ``N = m - (m . T) T`` normalised and
+            ``B = T x N`` from them. Straight skeleton: one interval over [0, pi].
+        """
+        table = np.zeros((1, 4, 6))
+        table[0, 2, 2] = self.alpha  # C = (0, 0, alpha v) on [0, pi]
+        table[0, 3, 3] = 1.0  # m = e_x
+        return np.array([0.0, np.pi]), table
 
     def __repr__(self) -> str:
         return (

@@ -60,6 +60,37 @@ class SkeletonCurve:
         tangent = d1 / speed
         return (d2 - np.sum(d2 * tangent, axis=-1, keepdims=True) * tangent) / speed**2
 
+    def frame_derivatives(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Exact t-derivatives (orders 0-2) of ``c``, ``N`` and ``B`` as :meth:`frame` builds them.
+
+        ``T = c'/|c'|``, ``N = w/|w|`` with ``w = m - (m . T) T`` (``m`` the normal spline) and
+        ``B = T x N``, differentiated analytically from the splines (no finite differences),
+        so they are the derivatives of :meth:`position` and :meth:`frame` themselves (not
+        of an ideal rotation-minimising frame). ``t`` is clamped to [0, length] as there.
+
+        :param t: arc length (metres), any shape (...).
+        :return: ``position``, ``normal``, ``binormal``, each (..., 3, 3): index ``[..., k, :]``
+            is the k-th derivative in t (units m^(1-k) for position, m^-k for the frame).
+        """
+        t = np.clip(np.asarray(t, dtype=np.float64), 0.0, self.length)
+        c = [self._position(t, k) for k in range(4)]
+        m = [self._normal(t, k) for k in range(3)]
+        tangent = _unit_jet(c[1], c[2], c[3])
+        w = _reject_jet(m, tangent)
+        normal = _unit_jet(*w)
+        binormal = _cross_jet(tangent, normal)
+        return np.stack(c[:3], axis=-2), np.stack(normal, axis=-2), np.stack(binormal, axis=-2)
+
+    def spline_tables(self) -> tuple[FloatArray, FloatArray]:
+        """Piecewise-cubic coefficients of the position and normal splines, for compiled code.
+
+        :return: ``breaks`` (M,) in metres (``self.t``) and ``coefficients`` (4, M - 1, 6):
+            ``coefficients[k, i, :3]`` (position) and ``[k, i, 3:]`` (normal spline ``m``)
+            multiply ``(t - breaks[i]) ** (3 - k)`` (scipy's PPoly layout).
+        """
+        coefficients = np.concatenate([self._position.c, self._normal.c], axis=-1)
+        return self.t.copy(), np.ascontiguousarray(coefficients, dtype=np.float64)
+
     def project(self, points: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Foot parameter and polar section coordinates of ``points`` (N, 3).
 
@@ -100,6 +131,39 @@ class SkeletonCurve:
     def from_arrays(cls, arrays: dict[str, FloatArray]) -> SkeletonCurve:
         """Inverse of :meth:`arrays`."""
         return cls(arrays["curve_t"], arrays["curve_positions"], arrays["curve_normals"])
+
+
+def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.sum(a * b, axis=-1, keepdims=True)
+
+
+def _unit_jet(w: FloatArray, w1: FloatArray, w2: FloatArray) -> list[FloatArray]:
+    """``n = w/|w|`` and its first two derivatives from those of ``w`` (each (..., 3))."""
+    rho = np.sqrt(_dot(w, w))
+    n = w / rho
+    rho1 = _dot(n, w1)
+    n1 = (w1 - n * rho1) / rho
+    rho2 = _dot(n1, w1) + _dot(n, w2)
+    n2 = (w2 - 2.0 * n1 * rho1 - n * rho2) / rho
+    return [n, n1, n2]
+
+
+def _reject_jet(m: list[FloatArray], tangent: list[FloatArray]) -> list[FloatArray]:
+    """``w = m - (m . T) T`` and its first two derivatives."""
+    (m0, m1, m2), (t0, t1, t2) = m, tangent
+    p0 = _dot(m0, t0)
+    p1 = _dot(m1, t0) + _dot(m0, t1)
+    p2 = _dot(m2, t0) + 2.0 * _dot(m1, t1) + _dot(m0, t2)
+    return [m0 - p0 * t0, m1 - p1 * t0 - p0 * t1, m2 - p2 * t0 - 2.0 * p1 * t1 - p0 * t2]
+
+
+def _cross_jet(a: list[FloatArray], b: list[FloatArray]) -> list[FloatArray]:
+    """``a x b`` and its first two derivatives."""
+    return [
+        np.cross(a[0], b[0]),
+        np.cross(a[1], b[0]) + np.cross(a[0], b[1]),
+        np.cross(a[2], b[0]) + 2.0 * np.cross(a[1], b[1]) + np.cross(a[0], b[2]),
+    ]
 
 
 def rotation_minimising_normals(

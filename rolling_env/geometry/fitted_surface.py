@@ -88,6 +88,24 @@ class FittedSurface(FourierSurface):
         n = np.cross(p_u, p_v)
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
+    def skeleton_jet(self, v: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``C``, ``N``, ``B`` and their first two v-derivatives, each (..., 3, 3).
+
+        The exact derivatives of the curve and frame that :meth:`point` uses
+        (:meth:`SkeletonCurve.frame_derivatives`), converted from t to ``v = t / alpha``.
+        :meth:`embedding_derivatives` (inherited) assembles ``X`` and its derivatives.
+        """
+        v = np.asarray(v, dtype=np.float64)
+        scale = (self.alpha ** np.arange(3.0))[:, None]  # d^k/dv^k = alpha^k d^k/dt^k
+        return tuple(jet * scale for jet in self.curve.frame_derivatives(self.alpha * v))  # type: ignore[return-value]
+
+    def skeleton_tables(self) -> tuple[FloatArray, FloatArray]:
+        """The curve's position and normal splines in v (see FourierSurface.skeleton_tables)."""
+        breaks, coefficients = self.curve.spline_tables()
+        powers = self.alpha ** np.arange(3.0, -1.0, -1.0)  # (t - t_i)^p = alpha^p (v - v_i)^p
+        table = np.transpose(coefficients * powers[:, None, None], (1, 0, 2))
+        return breaks / self.alpha, np.ascontiguousarray(table)
+
     def sample(self, n_u: int = 64, n_v: int = 64) -> FloatArray:
         """Surface points on an (n_v, n_u) grid over ``v_range`` and u in [-pi, pi)."""
         u = np.linspace(-np.pi, np.pi, n_u, endpoint=False)
