@@ -30,12 +30,16 @@ Main entry points
 - :func:`states_to_poses` / :func:`poses_to_states`: chart <-> quaternion pose;
 - :func:`singularity_margin`, :func:`singularity_flags`, :func:`singularity_map`,
   :func:`det_q`, :func:`lie_bracket_rank`: singularities and controllability;
-- :func:`vector_fields`, :func:`slip_fields`: ``g1, g2, g3`` and ``h_x, h_y``.
+- :func:`vector_fields`, :func:`slip_fields`: ``g1, g2, g3`` and ``h_x, h_y``;
+- :mod:`rolling_env.kinematics.exact`: the exact model on the fitted 3-D surface
+  (``exact.state_derivative``, ``exact.pose_derivative``, ``exact.principal_curvatures``,
+  ``exact.singularity_margin``, ``exact.det_q``; compiled RK4 in ``exact_kernels``).
 """
 
 from __future__ import annotations
 
 from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.kinematics import exact
 from rolling_env.kinematics._kernels import NUMBA_AVAILABLE
 from rolling_env.kinematics.controllability import (
     SingularityMap,
@@ -103,6 +107,7 @@ __all__ = [
     "contact_frame",
     "det_q",
     "det_q_printed",
+    "exact",
     "in_v_range",
     "integrate_adaptive",
     "lie_bracket_matrix",
