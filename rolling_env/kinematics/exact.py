@@ -37,6 +37,8 @@ protocol (``embedding_derivatives``, ``alpha``, ``v_range``): it never imports
 
 from __future__ import annotations
 
+import contextlib
+import weakref
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -50,12 +52,14 @@ from rolling_env.kinematics.validation import (
     validate_sphere_radius,
     validate_states,
     validate_surface,
+    validate_timestep,
     validate_v_range,
     validate_vectors,
 )
 
 FloatArray = NDArray[np.float64]
 
+BACKENDS = ("auto", "numba", "numpy")
 SINGULAR_EPS = 1e-12
 """``|det(I + R_s K)| <= SINGULAR_EPS`` or ``|cos u_s| <= SINGULAR_EPS`` yields NaN in the
 right-hand sides (reported as :class:`~rolling_env.errors.SingularityError`)."""
@@ -237,32 +241,10 @@ def _raise_if_not_finite(result: FloatArray, name: str) -> FloatArray:
     return result
 
 
-def state_derivative(
-    states: ArrayLike,
-    omega: ArrayLike,
-    surface: Any,
-    sphere_radius: float,
-    slip: ArrayLike | None = None,
-    *,
-    check_range: bool = True,
+def _chart_rates(
+    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: Any, rs: float
 ) -> FloatArray:
-    """``x_dot`` of chart states ``[u_g, v_g, u_s, v_s, psi]`` under the exact model, (..., 5).
-
-    :param states: (..., 5) chart states (radians).
-    :param omega: (..., 3) ``(w_x, w_y, w_z)``, the object's angular velocity relative to the
-        sphere in ``(x_g, y_g, z_g)`` (rad/s).
-    :param surface: an :class:`EmbeddedSurface` (FourierSurface, FittedSurface).
-    :param sphere_radius: ``R_s`` (metres, > 0).
-    :param slip: None or (..., 2) ``(v_x, v_y)``: velocity of the object's contact point
-        relative to the sphere's, in ``(x_g, y_g)`` (m/s).
-    :param check_range: raise ContactRangeError for ``v_g`` outside ``surface.v_range``.
-    :return: (broadcast batch, 5) rad/s.
-    :raises KinematicsError: bad input; :class:`SingularityError` at ``D = 0`` or a pole.
-    """
-    rs = validate_sphere_radius(sphere_radius)
-    validate_embedded_surface(surface)
-    x = validate_states(states, surface, check_range=check_range)
-    omega, slip = _inputs(x, omega, slip)
+    """Unchecked numpy chart right-hand side (NaN at singularities)."""
     geometry = contact_geometry(surface, x[..., 0], x[..., 1])
     rates = _contact_rates(geometry, omega, slip, rs)
     u_s, psi = x[..., 2], x[..., 4]
@@ -282,33 +264,13 @@ def state_derivative(
     out[..., 2] = sigma_u / rs
     out[..., 3] = v_s_dot
     out[..., 4] = omega[..., 2] - np.sin(u_s) * v_s_dot + rates.spin
-    return _raise_if_not_finite(out, "states")
+    return out
 
 
-def pose_derivative(
-    poses: ArrayLike,
-    omega: ArrayLike,
-    surface: Any,
-    sphere_radius: float,
-    slip: ArrayLike | None = None,
-    *,
-    check_range: bool = True,
+def _pose_rates(
+    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: Any, rs: float
 ) -> FloatArray:
-    """Time derivative of poses ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (..., 6), exact model.
-
-    ``q`` is the unit quaternion of ``A`` (sphere body -> ``(x_g, y_g, z_g)`` coordinates);
-    ``A_dot = [w_A]_x A`` with ``w_A`` the sphere's angular velocity minus the contact
-    frame's, ``(-w_x + (K a)_y, -w_y - (K a)_x, -w_z - Omega_g)``, in the contact frame.
-    Arguments as :func:`state_derivative`; no pole singularity. The quaternion need not
-    have unit norm: the rate is linear in ``q`` and keeps its norm, so an adaptive
-    integrator can use this right-hand side directly (normalise when reading ``A``).
-    """
-    rs = validate_sphere_radius(sphere_radius)
-    validate_embedded_surface(surface)
-    x = validate_vectors(poses, "poses", POSE_DIM)
-    if check_range:
-        validate_v_range(x[..., 1], surface)
-    omega, slip = _inputs(x, omega, slip)
+    """Unchecked numpy pose right-hand side (NaN at singularities)."""
     geometry = contact_geometry(surface, x[..., 0], x[..., 1])
     rates = _contact_rates(geometry, omega, slip, rs)
     # K a = ((I + R_s K) a - a) / R_s = (b - a) / R_s: the normal's rate along the path.
@@ -327,7 +289,219 @@ def pose_derivative(
     out[..., 3] = 0.5 * (w_ax * q_w + w_ay * q_z - w_az * q_y)
     out[..., 4] = 0.5 * (w_ay * q_w + w_az * q_x - w_ax * q_z)
     out[..., 5] = 0.5 * (w_az * q_w + w_ax * q_y - w_ay * q_x)
-    return _raise_if_not_finite(out, "poses")
+    return out
+
+
+class _Checked(NamedTuple):
+    x: FloatArray  # (B, dim)
+    omega: FloatArray  # (B, 3)
+    slip: FloatArray | None  # (B, 2) or None
+    batch: tuple[int, ...]
+    rs: float
+
+
+def _check(
+    x: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    slip: ArrayLike | None,
+    pose: bool,
+    check_range: bool,
+) -> _Checked:
+    """Validate and flatten the arguments of the public functions."""
+    rs = validate_sphere_radius(sphere_radius)
+    validate_embedded_surface(surface)
+    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
+    x = validate_vectors(x, name, dim)
+    if check_range:
+        validate_v_range(x[..., 1], surface)
+    omega, slip = _inputs(x, omega, slip)
+    batch = np.broadcast_shapes(
+        x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1]
+    )
+    size = int(np.prod(batch, dtype=np.int64))
+
+    def flat(a: FloatArray, k: int) -> FloatArray:
+        return np.ascontiguousarray(np.broadcast_to(a, (*batch, k)).reshape(size, k))
+
+    return _Checked(
+        flat(x, dim), flat(omega, 3), None if slip is None else flat(slip, 2), batch, rs
+    )
+
+
+def _backend_tables(surface: Any, backend: str) -> tuple[FloatArray, ...] | None:
+    """Compiled tables of ``surface`` for ``backend``, or None for the numpy path."""
+    if backend not in BACKENDS:
+        raise KinematicsError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return None
+    from rolling_env.kinematics import exact_kernels
+
+    tables = None
+    if exact_kernels.NUMBA_AVAILABLE:
+        try:
+            tables = _TABLES[surface]
+        except (KeyError, TypeError):
+            tables = exact_kernels.exact_tables(surface)
+            with contextlib.suppress(TypeError):  # not weak-referenceable: no caching
+                _TABLES[surface] = tables
+    if tables is None and backend == "numba":
+        raise KinematicsError(
+            f"backend='numba' needs numba and a FourierSurface/FittedSurface, got "
+            f"{type(surface).__name__}"
+        )
+    return tables
+
+
+_TABLES: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
+
+
+def _compiled_call(
+    kernel_name: str, args: _Checked, surface: Any, tables: tuple[FloatArray, ...],
+    dt: float, extra: tuple[Any, ...], dim: int,
+) -> FloatArray:  # fmt: skip
+    from rolling_env.kinematics import exact_kernels
+
+    v_range = getattr(surface, "v_range", (-np.inf, np.inf))
+    packed = exact_kernels.pack_exact_surface(tables, float(surface.alpha), args.rs, dt, v_range)
+    slip = np.zeros((1, 2)) if args.slip is None else args.slip
+    out = np.empty((args.x.shape[0], dim))
+    kernel = getattr(exact_kernels, kernel_name)
+    status, row = kernel(args.x, args.omega, slip, packed, *extra, False, out)
+    if status != exact_kernels.OK:
+        out[row] = np.nan  # reported below
+    return out
+
+
+def state_derivative(
+    states: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """``x_dot`` of chart states ``[u_g, v_g, u_s, v_s, psi]`` under the exact model, (..., 5).
+
+    :param states: (..., 5) chart states (radians).
+    :param omega: (..., 3) ``(w_x, w_y, w_z)``, the object's angular velocity relative to the
+        sphere in ``(x_g, y_g, z_g)`` (rad/s).
+    :param surface: an :class:`EmbeddedSurface` (FourierSurface, FittedSurface).
+    :param sphere_radius: ``R_s`` (metres, > 0).
+    :param slip: None or (..., 2) ``(v_x, v_y)``: velocity of the object's contact point
+        relative to the sphere's, in ``(x_g, y_g)`` (m/s).
+    :param check_range: raise ContactRangeError for ``v_g`` outside ``surface.v_range``.
+    :param backend: ``"auto"`` (compiled for FourierSurface/FittedSurface), ``"numba"`` or
+        ``"numpy"`` (the reference implementation).
+    :return: (broadcast batch, 5) rad/s.
+    :raises KinematicsError: bad input; :class:`SingularityError` at ``D = 0`` or a pole.
+    """
+    args = _check(states, omega, surface, sphere_radius, slip, False, check_range)
+    tables = _backend_tables(surface, backend)
+    if tables is None:
+        out = _chart_rates(args.x, args.omega, args.slip, surface, args.rs)
+    else:
+        out = _compiled_call("chart_rhs_batch", args, surface, tables, 1.0, (), STATE_DIM)
+    return _raise_if_not_finite(out.reshape(*args.batch, STATE_DIM), "states")
+
+
+def pose_derivative(
+    poses: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """Time derivative of poses ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (..., 6), exact model.
+
+    ``q`` is the unit quaternion of ``A`` (sphere body -> ``(x_g, y_g, z_g)`` coordinates);
+    ``A_dot = [w_A]_x A`` with ``w_A`` the sphere's angular velocity minus the contact
+    frame's, ``(-w_x + (K a)_y, -w_y - (K a)_x, -w_z - Omega_g)``, in the contact frame.
+    Arguments as :func:`state_derivative`; no pole singularity. The quaternion need not
+    have unit norm: the rate is linear in ``q`` and keeps its norm, so an adaptive
+    integrator can use this right-hand side directly (normalise when reading ``A``).
+    """
+    args = _check(poses, omega, surface, sphere_radius, slip, True, check_range)
+    tables = _backend_tables(surface, backend)
+    if tables is None:
+        out = _pose_rates(args.x, args.omega, args.slip, surface, args.rs)
+    else:
+        out = _compiled_call("pose_rhs_batch", args, surface, tables, 1.0, (), POSE_DIM)
+    return _raise_if_not_finite(out.reshape(*args.batch, POSE_DIM), "poses")
+
+
+def rk4_step(
+    states: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    dt: float,
+    substeps: int = 1,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """Classical RK4 of chart states over ``dt`` (s) in ``substeps`` steps, inputs held.
+
+    Shapes as :func:`state_derivative`; returns the new states (..., 5). Compiled for
+    FourierSurface/FittedSurface (``backend="auto"``), numpy otherwise.
+    """
+    return _rk4(
+        states, omega, surface, sphere_radius, dt, substeps, slip, False, check_range, backend
+    )
+
+
+def rk4_step_pose(
+    poses: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    dt: float,
+    substeps: int = 1,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """RK4 of poses (..., 6); the quaternion is renormalised after every substep."""
+    return _rk4(
+        poses, omega, surface, sphere_radius, dt, substeps, slip, True, check_range, backend
+    )
+
+
+def _rk4(
+    x: ArrayLike, omega: ArrayLike, surface: Any, sphere_radius: float, dt: float,
+    substeps: int, slip: ArrayLike | None, pose: bool, check_range: bool, backend: str,
+) -> FloatArray:  # fmt: skip
+    dt, substeps = validate_timestep(dt, substeps)
+    args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
+    if pose:
+        validate_poses(args.x)
+    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
+    tables = _backend_tables(surface, backend)
+    if tables is not None:
+        kernel = "pose_rk4" if pose else "chart_rk4"
+        out = _compiled_call(kernel, args, surface, tables, dt, (substeps,), dim)
+    else:
+        rates = _pose_rates if pose else _chart_rates
+        h = dt / substeps
+        out = args.x.copy()
+        for _ in range(substeps):
+            k1 = rates(out, args.omega, args.slip, surface, args.rs)
+            k2 = rates(out + 0.5 * h * k1, args.omega, args.slip, surface, args.rs)
+            k3 = rates(out + 0.5 * h * k2, args.omega, args.slip, surface, args.rs)
+            k4 = rates(out + h * k3, args.omega, args.slip, surface, args.rs)
+            out += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            if pose:
+                out[:, 2:] /= np.linalg.norm(out[:, 2:], axis=1, keepdims=True)
+    return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
 
 
 def singularity_margin(

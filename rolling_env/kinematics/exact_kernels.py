@@ -1,0 +1,456 @@
+"""Compiled (numba) kernels of the exact model (:mod:`rolling_env.kinematics.exact`).
+
+The numpy functions of :mod:`~rolling_env.kinematics.exact` are the reference; these kernels
+compute the same numbers (tested to ~1e-12) from coefficient tables, for the batched RK4.
+A surface is packed (:func:`pack_exact_surface`) into one float64 array::
+
+    [alpha, R_s, dt, v_min, v_max, K, 2n + 1, J, breaks (K + 1), table (K, 4, 2n + 1),
+     skeleton_breaks (J + 1), skeleton_table (J, 4, 6)]
+
+``table`` is the Fourier radius table of :func:`rolling_env.kinematics._kernels.fourier_tables`
+(interval-major); ``skeleton_table`` holds, per interval of the skeleton spline (in v), the
+cubic coefficients (highest power first) of the skeleton point ``C(v)`` (columns 0-2) and of
+the un-normalised section normal ``m(v)`` (3-5), stacked the same way
+(``surface.skeleton_tables()``). From them the kernel builds ``T = C_v/|C_v|``,
+``N = (m - (m . T) T)`` normalised, ``B = T x N`` and their v-derivatives up to order 2, then
+``X_u, X_v, X_uu, X_uv, X_vv`` of ``X = C + R (cos u N + sin u B)``, exactly as the surfaces'
+``embedding_derivatives``. States and status codes are those of
+:mod:`rolling_env.kinematics._kernels` (chart ``(B, 5)``, pose ``(B, 6)``; ``OK``,
+``BAD_INPUT``, ``OUT_OF_RANGE``, ``NON_FINITE``).
+
+3-vectors are passed as tuples of floats so that numba keeps them in registers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rolling_env.kinematics._kernels import (
+    NON_FINITE,
+    NUMBA_AVAILABLE,
+    OK,
+    _all_finite,
+    _check_inputs,
+    _jit,
+    fourier_tables,
+    section_interval,
+)
+
+SINGULAR_EPS = 1e-12
+"""``|det(I + R_s K)| <= SINGULAR_EPS`` or ``|cos u_s| <= SINGULAR_EPS`` counts as singular
+(the numpy reference's threshold)."""
+
+__all__ = ["NON_FINITE", "NUMBA_AVAILABLE", "OK"]
+
+HEAD = 8  # [alpha, R_s, dt, v_min, v_max, K, 2n + 1, J]
+
+
+# ----------------------------------------------------------------------------- 3-vectors
+@_jit
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@_jit
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@_jit
+def _lin(s, a, t, b):
+    """``s a + t b``."""
+    return (s * a[0] + t * b[0], s * a[1] + t * b[1], s * a[2] + t * b[2])
+
+
+@_jit
+def _lin3(s, a, t, b, r, c):
+    """``s a + t b + r c``."""
+    return (
+        s * a[0] + t * b[0] + r * c[0],
+        s * a[1] + t * b[1] + r * c[1],
+        s * a[2] + t * b[2] + r * c[2],
+    )
+
+
+@_jit
+def _unit_jet(w0, w1, w2):
+    """``n = w/|w|`` and its first two derivatives (see geometry.curve._unit_jet)."""
+    rho = math.sqrt(_dot(w0, w0))
+    n0 = _lin(1.0 / rho, w0, 0.0, w0)
+    rho1 = _dot(n0, w1)
+    n1 = _lin(1.0 / rho, w1, -rho1 / rho, n0)
+    rho2 = _dot(n1, w1) + _dot(n0, w2)
+    n2 = _lin3(1.0 / rho, w2, -2.0 * rho1 / rho, n1, -rho2 / rho, n0)
+    return n0, n1, n2
+
+
+# ----------------------------------------------------------------------------- geometry
+@_jit
+def _cubic(c, k, x):
+    """Column ``k`` of a (4, M) cubic-coefficient block at offset ``x``: value, 1st-3rd
+    derivatives."""
+    return (
+        ((c[0, k] * x + c[1, k]) * x + c[2, k]) * x + c[3, k],
+        (3.0 * c[0, k] * x + 2.0 * c[1, k]) * x + c[2, k],
+        6.0 * c[0, k] * x + 2.0 * c[1, k],
+        6.0 * c[0, k],
+    )
+
+
+@_jit
+def radius_jet(u, v, breaks, table):
+    """``R, R_u, R_v, R_uu, R_uv, R_vv`` at one (u, v) (FourierSurface.radius_jet)."""
+    lo = section_interval(v, breaks)
+    c = table[lo]
+    x = v - breaks[lo]
+    n = (c.shape[1] - 1) // 2
+    r, r_v, r_vv, _ = _cubic(c, 0, x)
+    r_u = 0.0
+    r_uu = 0.0
+    r_uv = 0.0
+    sin_u, cos_u = math.sin(u), math.cos(u)
+    two_c1 = 2.0 * cos_u
+    s_prev, s = 0.0, sin_u
+    co_prev, co = 1.0, cos_u
+    for i in range(1, n + 1):
+        a, a1, a2, _ = _cubic(c, i, x)
+        b, b1, b2, _ = _cubic(c, n + i, x)
+        term = a * s + b * co
+        r += term
+        r_u += i * (a * co - b * s)
+        r_uu -= i * i * term
+        r_v += a1 * s + b1 * co
+        r_uv += i * (a1 * co - b1 * s)
+        r_vv += a2 * s + b2 * co
+        s_prev, s = s, two_c1 * s - s_prev
+        co_prev, co = co, two_c1 * co - co_prev
+    return r, r_u, r_v, r_uu, r_uv, r_vv
+
+
+@_jit
+def skeleton_jet(v, sk_breaks, sk_table):
+    """``C_v, C_vv`` and ``N, N_v, N_vv``, ``B, B_v, B_vv`` at one v (tuples of 3-tuples)."""
+    # Clamped to the curve's ends like SkeletonCurve (only reached by RK4 stages of a step
+    # that leaves v_range).
+    v = min(max(v, sk_breaks[0]), sk_breaks[sk_breaks.shape[0] - 1])
+    lo = section_interval(v, sk_breaks)
+    c = sk_table[lo]
+    x = v - sk_breaks[lo]
+    px, py, pz = _cubic(c, 0, x), _cubic(c, 1, x), _cubic(c, 2, x)
+    mx, my, mz = _cubic(c, 3, x), _cubic(c, 4, x), _cubic(c, 5, x)
+    c1 = (px[1], py[1], pz[1])
+    c2 = (px[2], py[2], pz[2])
+    c3 = (px[3], py[3], pz[3])
+    m0 = (mx[0], my[0], mz[0])
+    m1 = (mx[1], my[1], mz[1])
+    m2 = (mx[2], my[2], mz[2])
+    t0, t1, t2 = _unit_jet(c1, c2, c3)
+    # w = m - (m . T) T and its derivatives (geometry.curve._reject_jet)
+    q0 = _dot(m0, t0)
+    q1 = _dot(m1, t0) + _dot(m0, t1)
+    q2 = _dot(m2, t0) + 2.0 * _dot(m1, t1) + _dot(m0, t2)
+    w0 = _lin(1.0, m0, -q0, t0)
+    w1 = _lin3(1.0, m1, -q1, t0, -q0, t1)
+    w2 = _lin3(1.0, m2, -q2, t0, -2.0 * q1, t1)
+    w2 = _lin(1.0, w2, -q0, t2)
+    n0, n1, n2 = _unit_jet(w0, w1, w2)
+    b0 = _cross(t0, n0)
+    b1 = _lin(1.0, _cross(t1, n0), 1.0, _cross(t0, n1))
+    b2 = _lin3(1.0, _cross(t2, n0), 2.0, _cross(t1, n1), 1.0, _cross(t0, n2))
+    return c1, c2, n0, n1, n2, b0, b1, b2
+
+
+@_jit
+def contact_geometry(u, v, breaks, table, sk_breaks, sk_table):
+    """``m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v`` at one contact (exact.contact_geometry)."""
+    r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet(u, v, breaks, table)
+    c1, c2, n0, n1, n2, b0, b1, b2 = skeleton_jet(v, sk_breaks, sk_table)
+    cu, su = math.cos(u), math.sin(u)
+    e0 = _lin(cu, n0, su, b0)
+    e1 = _lin(cu, n1, su, b1)
+    e2 = _lin(cu, n2, su, b2)
+    f0 = _lin(-su, n0, cu, b0)  # e_u
+    f1 = _lin(-su, n1, cu, b1)
+    x_u = _lin(r_u, e0, r, f0)
+    x_v = _lin3(1.0, c1, r_v, e0, r, e1)
+    x_uu = _lin(r_uu - r, e0, 2.0 * r_u, f0)
+    x_uv = _lin3(r_uv, e0, r_u, e1, r_v, f0)
+    x_uv = _lin(1.0, x_uv, r, f1)
+    x_vv = _lin3(1.0, c2, r_vv, e0, 2.0 * r_v, e1)
+    x_vv = _lin(1.0, x_vv, r, e2)
+    m11 = math.sqrt(_dot(x_u, x_u))
+    x_g = _lin(1.0 / m11, x_u, 0.0, x_u)
+    z = _cross(x_u, x_v)
+    z_g = _lin(1.0 / math.sqrt(_dot(z, z)), z, 0.0, z)
+    y_g = _cross(z_g, x_g)
+    m12 = _dot(x_v, x_g)
+    m22 = _dot(x_v, y_g)
+    ell = _dot(x_uu, z_g)
+    eff = _dot(x_uv, z_g)
+    enn = _dot(x_vv, z_g)
+    p11, p12, p22 = 1.0 / m11, -m12 / (m11 * m22), 1.0 / m22
+    k_xx = -ell * p11 * p11
+    k_xy = -p11 * (ell * p12 + eff * p22)
+    k_yy = -(ell * p12 * p12 + 2.0 * eff * p12 * p22 + enn * p22 * p22)
+    c_u = _dot(y_g, x_uu) / m11
+    c_v = _dot(y_g, x_uv) / m11
+    return m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v
+
+
+@_jit
+def _contact_rates(u, v, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
+    """``u_dot, v_dot, a_x, a_y, b_x, b_y, spin`` (exact._contact_rates) at one contact."""
+    m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v = contact_geometry(
+        u, v, breaks, table, sk_breaks, sk_table
+    )
+    b_x = -rs * w_y - v_x
+    b_y = rs * w_x - v_y
+    a11, a12, a22 = 1.0 + rs * k_xx, rs * k_xy, 1.0 + rs * k_yy
+    det = a11 * a22 - a12 * a12
+    if abs(det) <= SINGULAR_EPS:
+        det = math.nan
+    a_x = (a22 * b_x - a12 * b_y) / det
+    a_y = (a11 * b_y - a12 * b_x) / det
+    v_dot = a_y / m22
+    u_dot = (a_x - m12 * v_dot) / m11
+    return u_dot, v_dot, a_x, a_y, b_x, b_y, c_u * u_dot + c_v * v_dot
+
+
+@_jit
+def chart_rhs(x0, x1, x2, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
+    """Exact chart-state derivative at one state (``v_s`` does not enter); 5 floats."""
+    u_dot, v_dot, a_x, a_y, _, _, spin = _contact_rates(
+        x0, x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
+    )
+    cos_us = math.cos(x2)
+    if abs(cos_us) <= SINGULAR_EPS:
+        cos_us = math.nan
+    cp, sp = math.cos(x4), math.sin(x4)
+    s_x = a_x + v_x
+    s_y = a_y + v_y
+    v_s_dot = (-sp * s_x - cp * s_y) / (rs * cos_us)
+    return (
+        u_dot,
+        v_dot,
+        (cp * s_x - sp * s_y) / rs,
+        v_s_dot,
+        w_z - math.sin(x2) * v_s_dot + spin,
+    )
+
+
+@_jit
+def pose_rhs(
+    x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
+):  # fmt: skip
+    """Exact pose derivative at one pose; 6 floats (see exact.pose_derivative)."""
+    u_dot, v_dot, a_x, a_y, b_x, b_y, spin = _contact_rates(
+        x0, x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
+    )
+    ax = -w_x + (b_y - a_y) / rs
+    ay = -w_y - (b_x - a_x) / rs
+    az = -w_z - spin
+    return (
+        u_dot,
+        v_dot,
+        -0.5 * (ax * qx + ay * qy + az * qz),
+        0.5 * (ax * qw + ay * qz - az * qy),
+        0.5 * (ay * qw + az * qx - ax * qz),
+        0.5 * (az * qw + ax * qy - ay * qx),
+    )
+
+
+# ----------------------------------------------------------------------------- packing
+def exact_tables(surface: object) -> tuple[np.ndarray, ...] | None:
+    """``(breaks, table, skeleton_breaks, skeleton_table)`` or None (numpy path only).
+
+    Only for surfaces whose radius is FourierSurface's stock evaluation and whose embedding
+    is the stock assembly from ``skeleton_tables`` (FourierSurface, FittedSurface).
+    """
+    from rolling_env.surfaces import FourierSurface
+
+    tables = fourier_tables(surface)
+    if tables is None:
+        return None
+    if type(surface).embedding_derivatives is not FourierSurface.embedding_derivatives:
+        return None
+    sk_breaks, sk_table = surface.skeleton_tables()  # type: ignore[attr-defined]
+    return (
+        *tables,
+        np.ascontiguousarray(sk_breaks, dtype=np.float64),
+        np.ascontiguousarray(sk_table, dtype=np.float64),
+    )
+
+
+def pack_exact_surface(
+    tables: tuple[np.ndarray, ...], alpha: float, sphere_radius: float, dt: float,
+    v_range: tuple[float, float],
+) -> np.ndarray:  # fmt: skip
+    """One float64 array holding the tables and parameters (layout: module docstring)."""
+    breaks, table, sk_breaks, sk_table = tables
+    k, _, m = table.shape
+    head = [alpha, sphere_radius, dt, v_range[0], v_range[1], k, m, sk_table.shape[0]]
+    return np.concatenate(
+        [np.asarray(head, np.float64), breaks, table.ravel(), sk_breaks, sk_table.ravel()]
+    )
+
+
+@_jit
+def unpack(surf):
+    """``(breaks, table, skeleton_breaks, skeleton_table, params)`` views of a packed surface."""
+    k = int(surf[5])
+    m = int(surf[6])
+    j = int(surf[7])
+    start = HEAD
+    breaks = surf[start : start + k + 1]
+    start += k + 1
+    table = surf[start : start + 4 * k * m].reshape((k, 4, m))
+    start += 4 * k * m
+    sk_breaks = surf[start : start + j + 1]
+    start += j + 1
+    sk_table = surf[start : start + 24 * j].reshape((j, 4, 6))
+    return breaks, table, sk_breaks, sk_table, surf[:5]
+
+
+# ----------------------------------------------------------------------------- batches
+@_jit
+def chart_rhs_batch(states, omega, slip, surf, check_range, out):
+    """Exact ``x_dot`` for states (B, 5); omega (B|1, 3), slip (B|1, 2); out (B, 5)."""
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    rs = params[1]
+    for b in range(states.shape[0]):
+        status = _check_inputs(states, omega, slip, b, params, check_range)
+        if status != OK:
+            return status, b
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        k = chart_rhs(
+            states[b, 0], states[b, 1], states[b, 2], states[b, 4],
+            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
+            breaks, table, sk_breaks, sk_table, rs,
+        )  # fmt: skip
+        for c in range(5):
+            out[b, c] = k[c]
+        if not _all_finite(k):
+            return NON_FINITE, b
+    return OK, -1
+
+
+@_jit
+def pose_rhs_batch(poses, omega, slip, surf, check_range, out):
+    """Exact pose derivative for poses (B, 6); out (B, 6)."""
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    rs = params[1]
+    for b in range(poses.shape[0]):
+        status = _check_inputs(poses, omega, slip, b, params, check_range)
+        if status != OK:
+            return status, b
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        k = pose_rhs(
+            poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5],
+            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
+            breaks, table, sk_breaks, sk_table, rs,
+        )  # fmt: skip
+        for c in range(6):
+            out[b, c] = k[c]
+        if not _all_finite(k):
+            return NON_FINITE, b
+    return OK, -1
+
+
+@_jit
+def chart_rk4(states, omega, slip, surf, substeps, check_range, out):
+    """``substeps`` RK4 steps of size ``dt / substeps`` for states (B, 5); out may alias."""
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    rs = params[1]
+    h = params[2] / substeps
+    g = 0.5 * h
+    sixth = h / 6.0
+    for b in range(states.shape[0]):
+        status = _check_inputs(states, omega, slip, b, params, check_range)
+        if status != OK:
+            return status, b
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        w_x, w_y, w_z = omega[iw, 0], omega[iw, 1], omega[iw, 2]
+        v_x, v_y = slip[iv, 0], slip[iv, 1]
+        x0, x1, x2, x3, x4 = states[b, 0], states[b, 1], states[b, 2], states[b, 3], states[b, 4]
+        for _ in range(substeps):
+            k1 = chart_rhs(
+                x0, x1, x2, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
+            )
+            k2 = chart_rhs(
+                x0 + g * k1[0], x1 + g * k1[1], x2 + g * k1[2], x4 + g * k1[4],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            k3 = chart_rhs(
+                x0 + g * k2[0], x1 + g * k2[1], x2 + g * k2[2], x4 + g * k2[4],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            k4 = chart_rhs(
+                x0 + h * k3[0], x1 + h * k3[1], x2 + h * k3[2], x4 + h * k3[4],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            x0 += sixth * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            x1 += sixth * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            x2 += sixth * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            x3 += sixth * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            x4 += sixth * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        out[b, 0], out[b, 1], out[b, 2], out[b, 3], out[b, 4] = x0, x1, x2, x3, x4
+        if not _all_finite((x0, x1, x2, x3, x4)):
+            return NON_FINITE, b
+    return OK, -1
+
+
+@_jit
+def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
+    """RK4 for poses (B, 6); the quaternion is renormalised after every substep."""
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    rs = params[1]
+    h = params[2] / substeps
+    g = 0.5 * h
+    sixth = h / 6.0
+    for b in range(poses.shape[0]):
+        status = _check_inputs(poses, omega, slip, b, params, check_range)
+        if status != OK:
+            return status, b
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        w_x, w_y, w_z = omega[iw, 0], omega[iw, 1], omega[iw, 2]
+        v_x, v_y = slip[iv, 0], slip[iv, 1]
+        y = (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5])
+        for _ in range(substeps):
+            k1 = pose_rhs(
+                y[0], y[1], y[2], y[3], y[4], y[5],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            k2 = pose_rhs(
+                y[0] + g * k1[0], y[1] + g * k1[1], y[2] + g * k1[2], y[3] + g * k1[3],
+                y[4] + g * k1[4], y[5] + g * k1[5],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            k3 = pose_rhs(
+                y[0] + g * k2[0], y[1] + g * k2[1], y[2] + g * k2[2], y[3] + g * k2[3],
+                y[4] + g * k2[4], y[5] + g * k2[5],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            k4 = pose_rhs(
+                y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2], y[3] + h * k3[3],
+                y[4] + h * k3[4], y[5] + h * k3[5],
+                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
+            u = y[0] + sixth * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            v = y[1] + sixth * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            q0 = y[2] + sixth * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            q1 = y[3] + sixth * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            q2 = y[4] + sixth * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+            q3 = y[5] + sixth * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+            norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            y = (u, v, q0 / norm, q1 / norm, q2 / norm, q3 / norm)
+        for c in range(6):
+            out[b, c] = y[c]
+        if not _all_finite(y):
+            return NON_FINITE, b
+    return OK, -1

@@ -1,0 +1,108 @@
+"""The compiled exact kernels give the numpy reference's numbers (right-hand sides and RK4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rolling_env import kinematics as kin
+from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.geometry import resolve_surface
+from rolling_env.kinematics import exact, exact_kernels
+
+from .cases import CONVEX
+from .exact_surfaces import cone, torus_segment
+
+pytestmark = pytest.mark.skipif(not exact_kernels.NUMBA_AVAILABLE, reason="numba not installed")
+
+
+@pytest.fixture(scope="module", params=["carrot", "banana", "egg", "torus", "cone", "prism"])
+def surface(request):
+    if request.param == "torus":
+        return torus_segment(0.05, 0.12, 0.015, 0.003)
+    if request.param == "cone":
+        return cone()
+    if request.param == "prism":
+        return CONVEX.surface
+    return resolve_surface(request.param)
+
+
+def batch(surface, n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    v_min, v_max = surface.v_range
+    states = np.column_stack(
+        [
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(v_min + 0.02, v_max - 0.02, n),
+            rng.uniform(-1.3, 1.3, n),
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-np.pi, np.pi, n),
+        ]
+    )
+    return states, rng.normal(size=(n, 3)), 0.01 * rng.normal(size=(n, 2))
+
+
+def test_compiled_equals_numpy_reference(surface) -> None:
+    states, omega, slip = batch(surface)
+    poses = kin.states_to_poses(states)
+    rs = 0.01
+    for function, x in ((exact.state_derivative, states), (exact.pose_derivative, poses)):
+        for s in (None, slip):
+            reference = function(x, omega, surface, rs, s, backend="numpy")
+            compiled = function(x, omega, surface, rs, s, backend="numba")
+            np.testing.assert_allclose(
+                compiled, reference, rtol=0, atol=1e-12 * np.max(np.abs(reference))
+            )
+    for step, x in ((exact.rk4_step, states), (exact.rk4_step_pose, poses)):
+        reference = step(x, omega, surface, rs, 0.05, 4, slip, check_range=False, backend="numpy")
+        compiled = step(x, omega, surface, rs, 0.05, 4, slip, check_range=False, backend="numba")
+        np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-12)
+
+
+def test_compiled_geometry_equals_numpy(surface) -> None:
+    states, _, _ = batch(surface, 50, 1)
+    g = exact.contact_geometry(surface, states[:, 0], states[:, 1])
+    breaks, table, sk_breaks, sk_table = exact_kernels.exact_tables(surface)
+    for k, (u, v) in enumerate(states[:, :2]):
+        compiled = exact_kernels.contact_geometry(u, v, breaks, table, sk_breaks, sk_table)
+        expected = np.concatenate([g.metric[k], g.shape[k], g.connection[k]])
+        np.testing.assert_allclose(compiled, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_paths_report_singularities_and_bad_input() -> None:
+    surface = resolve_surface("banana")
+    omega = np.array([0.1, -1.0, 0.2])
+    with pytest.raises(SingularityError):
+        exact.rk4_step([0.1, 1.5, np.pi / 2, 0.0, 0.0], omega, surface, 0.01, 0.01, backend="numba")
+    with pytest.raises(KinematicsError, match="backend"):
+        exact.state_derivative([0.1, 1.5, 0.1, 0.0, 0.0], omega, surface, 0.01, backend="fast")
+    with pytest.raises(KinematicsError, match="numba"):
+        exact.state_derivative(
+            [0.1, 1.5, 0.1, 0.0, 0.0], omega, _Analytic(surface), 0.01, backend="numba"
+        )
+    with pytest.raises(KinematicsError, match="unit norm"):
+        exact.rk4_step_pose([0.1, 1.5, 2.0, 0.0, 0.0, 0.0], omega, surface, 0.01, 0.01)
+    with pytest.raises(kin.ContactRangeError):
+        exact.rk4_step_pose([0.1, 3.1, 1.0, 0.0, 0.0, 0.0], omega, surface, 0.01, 0.01)
+    # A surface the kernels cannot read still works on the numpy path.
+    x = np.array([0.1, 1.5, 0.1, 0.0, 0.0])
+    np.testing.assert_allclose(
+        exact.state_derivative(x, omega, _Analytic(surface), 0.01),
+        exact.state_derivative(x, omega, surface, 0.01),
+        rtol=1e-14,
+    )
+
+
+class _Analytic:
+    """A surface with only the embedding protocol (no coefficient tables)."""
+
+    def __init__(self, inner) -> None:
+        self._inner = inner
+        self.alpha = inner.alpha
+        self.v_range = inner.v_range
+
+    def radius(self, u, v, du=0):
+        return self._inner.radius(u, v, du)
+
+    def embedding_derivatives(self, u, v):
+        return self._inner.embedding_derivatives(u, v)
