@@ -12,7 +12,11 @@ References measured in the same process: the numpy path of the same functions (r
 compiled / numpy) and ``Pendulum-v1``'s unwrapped ``step`` (ratio of our single-state
 control step to it), if gymnasium is importable.
 
-Usage: ``python benchmarks/bench_kinematics.py [--repeats 5] [--quick]``
+A last table compares the exact model on the fitted 3-D surface
+(:mod:`rolling_env.kinematics.exact`, compiled) with the paper model (compiled), RK4
+state-steps/s in the same run (``--models-only`` runs just that table).
+
+Usage: ``python benchmarks/bench_kinematics.py [--repeats 5] [--quick] [--models-only]``
 """
 
 from __future__ import annotations
@@ -124,6 +128,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="fewer calls (smoke run)")
+    parser.add_argument(
+        "--models-only", action="store_true", help="only the exact vs paper model table"
+    )
     args = parser.parse_args()
     scale = 0.1 if args.quick else 1.0
     name, surface = load_surface()
@@ -136,6 +143,10 @@ def main() -> None:
     )
     print("times: best CPU time of this process (the machine is shared)")
     print()
+
+    if args.models_only:
+        compare_models(surface, r_s, dt, scale, args.repeats)
+        return
 
     # warm-up (compilation or cache load) outside the timings
     x1 = random_states(surface, 1, rng)[0]
@@ -193,6 +204,52 @@ def main() -> None:
         print(f"ratio control step / Pendulum step: {ours / pendulum:.2f}")
     except ImportError:  # pragma: no cover
         print("gymnasium not importable: no Pendulum reference")
+    print()
+    compare_models(surface, r_s, dt, scale, args.repeats)
+
+
+def compare_models(surface, r_s: float, dt: float, scale: float, repeats: int) -> None:
+    """RK4 state-steps/s of the exact and the paper model (both compiled), same run."""
+
+    rng = np.random.default_rng(1)
+    print("exact model (fitted 3-D surface) vs paper model, compiled, 1 RK4 substep per call")
+    print("| quantity | batch | exact | paper | exact / paper |")
+    print("|---|---|---|---|---|")
+    for batch in (1, 1024, 65536):
+        states = random_states(surface, batch, rng)
+        omega = 0.5 * rng.normal(size=(batch, 3))
+        poses = kin.states_to_poses(states)
+        if batch == 1:
+            states, poses, omega = states[0], poses[0], omega[0]
+        calls = _model_calls(surface, states, poses, omega, r_s, dt)
+        number = max(1, int(scale * 1e5 / batch))
+        for label, (exact_call, paper_call) in calls.items():
+            exact_call(), paper_call()  # warm-up: compilation or cache load
+            exact_rate = batch / best_seconds(exact_call, number, repeats)
+            paper_rate = batch / best_seconds(paper_call, number, repeats)
+            print(
+                f"| {label} | {batch} | {exact_rate:.3g} | {paper_rate:.3g} | "
+                f"{exact_rate / paper_rate:.2f} |"
+            )
+
+
+def _model_calls(
+    surface, states: np.ndarray, poses: np.ndarray, omega: np.ndarray, r_s: float, dt: float
+) -> dict[str, tuple[Callable[[], object], Callable[[], object]]]:
+    """``(exact, paper)`` RK4 calls, chart and pose, on the same states and inputs."""
+    from rolling_env.kinematics import exact
+
+    out, pose_out = np.empty_like(states), np.empty_like(poses)
+    return {
+        "RK4 state-steps/s": (
+            lambda: exact.rk4_step(states, omega, surface, r_s, dt),
+            lambda: kin.rk4_step(states, omega, surface, r_s, dt, out=out),
+        ),
+        "pose RK4 steps/s": (
+            lambda: exact.rk4_step_pose(poses, omega, surface, r_s, dt),
+            lambda: kin.rk4_step_pose(poses, omega, surface, r_s, dt, out=pose_out),
+        ),
+    }
 
 
 if __name__ == "__main__":

@@ -330,48 +330,78 @@ def _check(
     )
 
 
-def _backend_tables(surface: Any, backend: str) -> tuple[FloatArray, ...] | None:
-    """Compiled tables of ``surface`` for ``backend``, or None for the numpy path."""
+class _Compiled:
+    """The compiled tables of one surface and its packed arrays per ``(R_s, dt)``."""
+
+    __slots__ = ("packed", "tables")
+
+    def __init__(self, tables: tuple[FloatArray, ...]) -> None:
+        self.tables = tables
+        self.packed: dict[tuple[float, float], FloatArray] = {}
+
+    def pack(self, surface: Any, rs: float, dt: float) -> FloatArray:
+        packed = self.packed.get((rs, dt))
+        if packed is None:
+            from rolling_env.kinematics import exact_kernels
+
+            if len(self.packed) >= 32:  # many (R_s, dt) pairs: bound the memory
+                self.packed.clear()
+            v_range = getattr(surface, "v_range", (-np.inf, np.inf))
+            packed = exact_kernels.pack_exact_surface(
+                self.tables, float(surface.alpha), rs, dt, v_range
+            )
+            self.packed[(rs, dt)] = packed
+        return packed
+
+
+_COMPILED: weakref.WeakKeyDictionary[Any, _Compiled | None] = weakref.WeakKeyDictionary()
+
+
+def _compiled(surface: Any, backend: str) -> _Compiled | None:
+    """Compiled tables of ``surface`` for ``backend``, or None for the numpy path.
+
+    Surfaces are treated as immutable: their tables are copied on first use.
+    """
     if backend not in BACKENDS:
         raise KinematicsError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "numpy":
         return None
     from rolling_env.kinematics import exact_kernels
 
-    tables = None
+    compiled = None
     if exact_kernels.NUMBA_AVAILABLE:
         try:
-            tables = _TABLES[surface]
+            compiled = _COMPILED[surface]
         except (KeyError, TypeError):
             tables = exact_kernels.exact_tables(surface)
+            compiled = None if tables is None else _Compiled(tables)
             with contextlib.suppress(TypeError):  # not weak-referenceable: no caching
-                _TABLES[surface] = tables
-    if tables is None and backend == "numba":
+                _COMPILED[surface] = compiled
+    if compiled is None and backend == "numba":
         raise KinematicsError(
             f"backend='numba' needs numba and a FourierSurface/FittedSurface, got "
             f"{type(surface).__name__}"
         )
-    return tables
-
-
-_TABLES: weakref.WeakKeyDictionary[Any, Any] = weakref.WeakKeyDictionary()
+    return compiled
 
 
 def _compiled_call(
-    kernel_name: str, args: _Checked, surface: Any, tables: tuple[FloatArray, ...],
-    dt: float, extra: tuple[Any, ...], dim: int,
+    kernel_name: str, args: _Checked, surface: Any, compiled: _Compiled, dt: float,
+    extra: tuple[Any, ...], dim: int,
 ) -> FloatArray:  # fmt: skip
     from rolling_env.kinematics import exact_kernels
 
-    v_range = getattr(surface, "v_range", (-np.inf, np.inf))
-    packed = exact_kernels.pack_exact_surface(tables, float(surface.alpha), args.rs, dt, v_range)
-    slip = np.zeros((1, 2)) if args.slip is None else args.slip
+    packed = compiled.pack(surface, args.rs, dt)
+    slip = _NO_SLIP if args.slip is None else args.slip
     out = np.empty((args.x.shape[0], dim))
     kernel = getattr(exact_kernels, kernel_name)
     status, row = kernel(args.x, args.omega, slip, packed, *extra, False, out)
     if status != exact_kernels.OK:
-        out[row] = np.nan  # reported below
+        out[row] = np.nan  # reported by the caller as a SingularityError
     return out
+
+
+_NO_SLIP = np.zeros((1, 2))
 
 
 def state_derivative(
@@ -400,11 +430,11 @@ def state_derivative(
     :raises KinematicsError: bad input; :class:`SingularityError` at ``D = 0`` or a pole.
     """
     args = _check(states, omega, surface, sphere_radius, slip, False, check_range)
-    tables = _backend_tables(surface, backend)
-    if tables is None:
+    compiled = _compiled(surface, backend)
+    if compiled is None:
         out = _chart_rates(args.x, args.omega, args.slip, surface, args.rs)
     else:
-        out = _compiled_call("chart_rhs_batch", args, surface, tables, 1.0, (), STATE_DIM)
+        out = _compiled_call("chart_rhs_batch", args, surface, compiled, 1.0, (), STATE_DIM)
     return _raise_if_not_finite(out.reshape(*args.batch, STATE_DIM), "states")
 
 
@@ -428,11 +458,11 @@ def pose_derivative(
     integrator can use this right-hand side directly (normalise when reading ``A``).
     """
     args = _check(poses, omega, surface, sphere_radius, slip, True, check_range)
-    tables = _backend_tables(surface, backend)
-    if tables is None:
+    compiled = _compiled(surface, backend)
+    if compiled is None:
         out = _pose_rates(args.x, args.omega, args.slip, surface, args.rs)
     else:
-        out = _compiled_call("pose_rhs_batch", args, surface, tables, 1.0, (), POSE_DIM)
+        out = _compiled_call("pose_rhs_batch", args, surface, compiled, 1.0, (), POSE_DIM)
     return _raise_if_not_finite(out.reshape(*args.batch, POSE_DIM), "poses")
 
 
@@ -485,10 +515,10 @@ def _rk4(
     if pose:
         validate_poses(args.x)
     dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
-    tables = _backend_tables(surface, backend)
-    if tables is not None:
+    compiled = _compiled(surface, backend)
+    if compiled is not None:
         kernel = "pose_rk4" if pose else "chart_rk4"
-        out = _compiled_call(kernel, args, surface, tables, dt, (substeps,), dim)
+        out = _compiled_call(kernel, args, surface, compiled, dt, (substeps,), dim)
     else:
         rates = _pose_rates if pose else _chart_rates
         h = dt / substeps
