@@ -143,3 +143,16 @@ def test_det_q_matches_numerical_lie_brackets(surface) -> None:
     np.testing.assert_allclose(
         exact.det_q(states, surface, rs), lie_bracket_det(states, surface, rs), rtol=1e-6
     )
+
+
+def test_connection_round_a_cone_is_two_pi_sin_beta() -> None:
+    """x_g turns about the normal by 2 pi sin(beta) round a section of a cone of half-angle beta
+    (the geodesic curvature of a parallel: 0 on a cylinder, 2 pi on a flat disc)."""
+    surface = cone(a=0.012, b=0.004, ellipticity=0.0)
+    beta = np.arctan(0.004 / surface.alpha)  # dR/dt = b / alpha
+    u = np.linspace(0.0, 2 * np.pi, 4001)
+    c_u = exact.contact_geometry(surface, u, np.full_like(u, 1.5)).connection[:, 0]
+    turn = np.sum(0.5 * (c_u[1:] + c_u[:-1]) * np.diff(u))
+    assert abs(turn) == pytest.approx(2 * np.pi * np.sin(beta), rel=1e-9)
+    cylinder = cone(a=0.012, b=0.0, ellipticity=0.0)
+    assert np.max(np.abs(exact.contact_geometry(cylinder, u, 1.5 + 0 * u).connection)) < 1e-15
