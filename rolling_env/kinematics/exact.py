@@ -534,6 +534,84 @@ def _rk4(
     return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
 
 
+class ExactPoseRK4:
+    """Exact-model pose RK4 bound to one ``(surface, R_s, dt, substeps)``, for hot loops.
+
+    Validates the configuration once; :meth:`step_batch` then steps preallocated float64
+    arrays with no per-call checks (shapes and finiteness are the caller's contract; ``v_g``
+    is not checked against ``v_range``), through the compiled kernel where the surface has
+    tables and the numpy reference otherwise.
+
+    :param surface: an :class:`EmbeddedSurface`.
+    :param sphere_radius: ``R_s`` (metres, > 0).
+    :param dt: step length (s, > 0); ``substeps`` RK4 steps of ``dt / substeps``.
+    :param backend: ``"auto"``, ``"numba"`` or ``"numpy"``.
+    """
+
+    def __init__(
+        self, surface: Any, sphere_radius: float, dt: float, substeps: int = 1,
+        backend: str = "auto",
+    ) -> None:  # fmt: skip
+        validate_embedded_surface(surface)
+        self.surface = surface
+        self.sphere_radius = validate_sphere_radius(sphere_radius)
+        self.dt, self.substeps = validate_timestep(dt, substeps)
+        self._compiled = _compiled(surface, backend)
+        self._packed = (
+            None
+            if self._compiled is None
+            else self._compiled.pack(surface, self.sphere_radius, self.dt)
+        )
+
+    @property
+    def compiled(self) -> bool:
+        """Whether steps run through the numba kernel."""
+        return self._packed is not None
+
+    def step_batch(
+        self,
+        poses: FloatArray,
+        omega: FloatArray,
+        slip: FloatArray,
+        out: FloatArray,
+        failed: NDArray[np.bool_],
+    ) -> int:
+        """Advance poses (B, 6) with omega (B|1, 3) and slip (B|1, 2) into ``out`` (B, 6).
+
+        ``out`` may be ``poses``; ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi). A row whose
+        step met a singularity (``D = 0``) keeps its pose and gets ``failed[i] = True`` (the
+        others False). Returns the number of failed rows.
+        """
+        if self._packed is not None:
+            from rolling_env.kinematics import exact_kernels
+
+            return int(
+                exact_kernels.pose_rk4_flagged(
+                    poses, omega, slip, self._packed, self.substeps, out, failed
+                )
+            )
+        h = self.dt / self.substeps
+        y = np.array(poses, dtype=np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for _ in range(self.substeps):
+                k1 = _pose_rates(y, omega, slip, self.surface, self.sphere_radius)
+                k2 = _pose_rates(y + 0.5 * h * k1, omega, slip, self.surface, self.sphere_radius)
+                k3 = _pose_rates(y + 0.5 * h * k2, omega, slip, self.surface, self.sphere_radius)
+                k4 = _pose_rates(y + h * k3, omega, slip, self.surface, self.sphere_radius)
+                y += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+                y[:, 2:] /= np.linalg.norm(y[:, 2:], axis=1, keepdims=True)
+        failed[:] = ~np.all(np.isfinite(y), axis=1)
+        y[failed] = poses[failed]
+        y[:, 0] = np.where(failed, y[:, 0], _wrap_u(y[:, 0]))
+        out[...] = y
+        return int(np.count_nonzero(failed))
+
+
+def _wrap_u(u: FloatArray) -> FloatArray:
+    """``u`` wrapped to [-pi, pi) (the compiled kernels' convention for ``u_g``)."""
+    return u - 2.0 * np.pi * np.floor((u + np.pi) / (2.0 * np.pi))
+
+
 def singularity_margin(
     states_or_poses: ArrayLike, surface: Any, sphere_radius: float
 ) -> ExactSingularityMargin:

@@ -34,6 +34,8 @@ from rolling_env.kinematics._kernels import (
     _all_finite,
     _check_inputs,
     _jit,
+    _sincos_small,
+    _wrap_angle,
     fourier_tables,
     section_interval,
 )
@@ -102,6 +104,12 @@ def _cubic(c, k, x):
 @_jit
 def radius_jet(u, v, breaks, table):
     """``R, R_u, R_v, R_uu, R_uv, R_vv`` at one (u, v) (FourierSurface.radius_jet)."""
+    return radius_jet_sincos(math.sin(u), math.cos(u), v, breaks, table)
+
+
+@_jit
+def radius_jet_sincos(sin_u, cos_u, v, breaks, table):
+    """:func:`radius_jet` for a caller that has ``sin u`` and ``cos u``."""
     lo = section_interval(v, breaks)
     c = table[lo]
     x = v - breaks[lo]
@@ -110,7 +118,6 @@ def radius_jet(u, v, breaks, table):
     r_u = 0.0
     r_uu = 0.0
     r_uv = 0.0
-    sin_u, cos_u = math.sin(u), math.cos(u)
     two_c1 = 2.0 * cos_u
     s_prev, s = 0.0, sin_u
     co_prev, co = 1.0, cos_u
@@ -165,9 +172,14 @@ def skeleton_jet(v, sk_breaks, sk_table):
 @_jit
 def contact_geometry(u, v, breaks, table, sk_breaks, sk_table):
     """``m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v`` at one contact (exact.contact_geometry)."""
-    r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet(u, v, breaks, table)
+    return contact_geometry_sincos(math.sin(u), math.cos(u), v, breaks, table, sk_breaks, sk_table)
+
+
+@_jit
+def contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table):
+    """:func:`contact_geometry` for a caller that has ``sin u`` and ``cos u``."""
+    r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet_sincos(su, cu, v, breaks, table)
     c1, c2, n0, n1, n2, b0, b1, b2 = skeleton_jet(v, sk_breaks, sk_table)
-    cu, su = math.cos(u), math.sin(u)
     e0 = _lin(cu, n0, su, b0)
     e1 = _lin(cu, n1, su, b1)
     e2 = _lin(cu, n2, su, b2)
@@ -200,10 +212,11 @@ def contact_geometry(u, v, breaks, table, sk_breaks, sk_table):
 
 
 @_jit
-def _contact_rates(u, v, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
-    """``u_dot, v_dot, a_x, a_y, b_x, b_y, spin`` (exact._contact_rates) at one contact."""
-    m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v = contact_geometry(
-        u, v, breaks, table, sk_breaks, sk_table
+def _contact_rates(su, cu, v, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
+    """``u_dot, v_dot, a_x, a_y, b_x, b_y, spin`` (exact._contact_rates) at one contact with
+    ``sin u_g = su``, ``cos u_g = cu``."""
+    m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v = contact_geometry_sincos(
+        su, cu, v, breaks, table, sk_breaks, sk_table
     )
     b_x = -rs * w_y - v_x
     b_y = rs * w_x - v_y
@@ -222,8 +235,9 @@ def _contact_rates(u, v, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table,
 def chart_rhs(x0, x1, x2, x4, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
     """Exact chart-state derivative at one state (``v_s`` does not enter); 5 floats."""
     u_dot, v_dot, a_x, a_y, _, _, spin = _contact_rates(
-        x0, x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
-    )
+        math.sin(x0), math.cos(x0), x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table,
+        rs,
+    )  # fmt: skip
     cos_us = math.cos(x2)
     if abs(cos_us) <= SINGULAR_EPS:
         cos_us = math.nan
@@ -245,8 +259,19 @@ def pose_rhs(
     x0, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
 ):  # fmt: skip
     """Exact pose derivative at one pose; 6 floats (see exact.pose_derivative)."""
+    return pose_rhs_sincos(
+        math.sin(x0), math.cos(x0), x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y,
+        breaks, table, sk_breaks, sk_table, rs,
+    )  # fmt: skip
+
+
+@_jit
+def pose_rhs_sincos(
+    su, cu, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
+):  # fmt: skip
+    """:func:`pose_rhs` given ``sin u_g``, ``cos u_g`` instead of ``u_g``."""
     u_dot, v_dot, a_x, a_y, b_x, b_y, spin = _contact_rates(
-        x0, x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
+        su, cu, x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
     )
     ax = -w_x + (b_y - a_y) / rs
     ay = -w_y - (b_x - a_x) / rs
@@ -405,52 +430,101 @@ def chart_rk4(states, omega, slip, surf, substeps, check_range, out):
 
 
 @_jit
-def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
-    """RK4 for poses (B, 6); the quaternion is renormalised after every substep."""
-    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+def _pose_rk4_row(y, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, params, substeps):
+    """``substeps`` RK4 steps of one pose ``y`` (6-tuple); the quaternion is renormalised
+    after every substep. Returns the new 6-tuple."""
     rs = params[1]
     h = params[2] / substeps
     g = 0.5 * h
     sixth = h / 6.0
+    for _ in range(substeps):
+        # Stage angles are u_0 + small increments: their sines and cosines by angle
+        # addition from u_0's (one libm pair per substep instead of four).
+        s0, c0 = math.sin(y[0]), math.cos(y[0])
+        k1 = pose_rhs_sincos(
+            s0, c0, y[1], y[2], y[3], y[4], y[5],
+            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+        )  # fmt: skip
+        sd, cd = _sincos_small(g * k1[0])
+        k2 = pose_rhs_sincos(
+            s0 * cd + c0 * sd, c0 * cd - s0 * sd,
+            y[1] + g * k1[1], y[2] + g * k1[2], y[3] + g * k1[3], y[4] + g * k1[4],
+            y[5] + g * k1[5],
+            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+        )  # fmt: skip
+        sd, cd = _sincos_small(g * k2[0])
+        k3 = pose_rhs_sincos(
+            s0 * cd + c0 * sd, c0 * cd - s0 * sd,
+            y[1] + g * k2[1], y[2] + g * k2[2], y[3] + g * k2[3], y[4] + g * k2[4],
+            y[5] + g * k2[5],
+            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+        )  # fmt: skip
+        sd, cd = _sincos_small(h * k3[0])
+        k4 = pose_rhs_sincos(
+            s0 * cd + c0 * sd, c0 * cd - s0 * sd,
+            y[1] + h * k3[1], y[2] + h * k3[2], y[3] + h * k3[3], y[4] + h * k3[4],
+            y[5] + h * k3[5],
+            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+        )  # fmt: skip
+        u = y[0] + sixth * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        v = y[1] + sixth * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        q0 = y[2] + sixth * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        q1 = y[3] + sixth * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        q2 = y[4] + sixth * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        q3 = y[5] + sixth * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+        norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        y = (u, v, q0 / norm, q1 / norm, q2 / norm, q3 / norm)
+    return y
+
+
+@_jit
+def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
+    """RK4 for poses (B, 6); the quaternion is renormalised after every substep."""
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
     for b in range(poses.shape[0]):
         status = _check_inputs(poses, omega, slip, b, params, check_range)
         if status != OK:
             return status, b
         iw = b if omega.shape[0] > 1 else 0
         iv = b if slip.shape[0] > 1 else 0
-        w_x, w_y, w_z = omega[iw, 0], omega[iw, 1], omega[iw, 2]
-        v_x, v_y = slip[iv, 0], slip[iv, 1]
-        y = (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5])
-        for _ in range(substeps):
-            k1 = pose_rhs(
-                y[0], y[1], y[2], y[3], y[4], y[5],
-                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-            )  # fmt: skip
-            k2 = pose_rhs(
-                y[0] + g * k1[0], y[1] + g * k1[1], y[2] + g * k1[2], y[3] + g * k1[3],
-                y[4] + g * k1[4], y[5] + g * k1[5],
-                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-            )  # fmt: skip
-            k3 = pose_rhs(
-                y[0] + g * k2[0], y[1] + g * k2[1], y[2] + g * k2[2], y[3] + g * k2[3],
-                y[4] + g * k2[4], y[5] + g * k2[5],
-                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-            )  # fmt: skip
-            k4 = pose_rhs(
-                y[0] + h * k3[0], y[1] + h * k3[1], y[2] + h * k3[2], y[3] + h * k3[3],
-                y[4] + h * k3[4], y[5] + h * k3[5],
-                w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-            )  # fmt: skip
-            u = y[0] + sixth * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            v = y[1] + sixth * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            q0 = y[2] + sixth * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            q1 = y[3] + sixth * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            q2 = y[4] + sixth * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            q3 = y[5] + sixth * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-            norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-            y = (u, v, q0 / norm, q1 / norm, q2 / norm, q3 / norm)
+        y = _pose_rk4_row(
+            (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
+            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
+            breaks, table, sk_breaks, sk_table, params, substeps,
+        )  # fmt: skip
         for c in range(6):
             out[b, c] = y[c]
         if not _all_finite(y):
             return NON_FINITE, b
     return OK, -1
+
+
+@_jit
+def pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed):
+    """Unchecked RK4 of poses (B, 6) for environment loops; returns the number of failures.
+
+    Inputs are the caller's contract (finite; omega (B|1, 3), slip (B|1, 2); ``out`` may be
+    ``poses``). ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi). A row whose step is not
+    finite (it met ``D = 0``) keeps its pose and gets ``failed[b] = True``, the others False.
+    """
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    n_failed = 0
+    for b in range(poses.shape[0]):
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        y = _pose_rk4_row(
+            (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
+            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
+            breaks, table, sk_breaks, sk_table, params, substeps,
+        )  # fmt: skip
+        finite = _all_finite(y)
+        failed[b] = not finite
+        if not finite:
+            n_failed += 1
+            for c in range(6):
+                out[b, c] = poses[b, c]
+            continue
+        out[b, 0] = _wrap_angle(y[0])
+        for c in range(1, 6):
+            out[b, c] = y[c]
+    return n_failed

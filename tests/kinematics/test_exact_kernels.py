@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from rolling_env import kinematics as kin
 from rolling_env.errors import KinematicsError, SingularityError
@@ -106,3 +107,34 @@ class _Analytic:
 
     def embedding_derivatives(self, u, v):
         return self._inner.embedding_derivatives(u, v)
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_bound_pose_stepper_flags_singular_rows(backend: str) -> None:
+    """ExactPoseRK4.step_batch = rk4_step_pose (u_g wrapped); a row stepped into D = 0 keeps
+    its pose and is flagged, the others are stepped."""
+    torus = torus_segment(0.03, 0.06, 0.01, nodes=1001)
+    rs, dt = 0.025, 0.05
+    stepper = exact.ExactPoseRK4(torus, rs, dt, 2, backend=backend)
+    assert stepper.compiled == (backend == "auto")
+    # Row 1 starts on the singular curve of the torus's inner side (cos u = rho / (R_s + r)).
+    u_singular = brentq(
+        lambda u: exact.singularity_margin([u, 1.2, 0, 0, 0], torus, rs).curvature,
+        0.4,
+        0.7,
+        xtol=1e-16,
+    )
+    states = np.array(
+        [[3.0, 1.5, 0.1, 0.2, 0.3], [u_singular, 1.2, -0.3, 0.1, 1.0], [3.1, 1.6, 0.2, 0.0, 0.0]]
+    )
+    poses = kin.states_to_poses(states)
+    omega = np.array([[0.2, -1.0, 0.3], [0.0, -1.0, 0.0], [0.1, 2.0, -0.5]])
+    slip = np.zeros((1, 2))
+    out, failed = np.empty_like(poses), np.zeros(3, dtype=bool)
+    n_failed = stepper.step_batch(poses, omega, slip, out, failed)
+    assert n_failed == 1 and failed.tolist() == [False, True, False]
+    np.testing.assert_array_equal(out[1], poses[1])
+    for i in (0, 2):
+        expected = exact.rk4_step_pose(poses[i], omega[i], torus, rs, dt, 2, backend="numpy")
+        expected[0] = (expected[0] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(out[i], expected, rtol=0, atol=1e-12)
