@@ -220,6 +220,8 @@ def _inputs(
 ) -> tuple[FloatArray, FloatArray | None]:
     omega = validate_vectors(omega, "omega", 3)
     slip = None if slip is None else validate_vectors(slip, "slip", 2)
+    if x.ndim == 1 and omega.ndim == 1 and (slip is None or slip.ndim == 1):
+        return omega, slip
     try:
         np.broadcast_shapes(x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1])
     except ValueError as exc:
@@ -317,6 +319,9 @@ def _check(
     if check_range:
         validate_v_range(x[..., 1], surface)
     omega, slip = _inputs(x, omega, slip)
+    if x.ndim == 1 and omega.ndim == 1 and (slip is None or slip.ndim == 1):  # one state
+        flat_slip = None if slip is None else slip.reshape(1, 2)
+        return _Checked(x.reshape(1, dim), omega.reshape(1, 3), flat_slip, (), rs)
     batch = np.broadcast_shapes(
         x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1]
     )

@@ -68,7 +68,7 @@ def contact_at(point: Callable, u: float, v: float) -> Contact:
 def project(point: Callable, c: np.ndarray, u: float, v: float) -> Contact:
     """Closest point of ``X`` to ``c``, by Newton's method from ``(u, v)``."""
     # Finite-difference rounding (eps |X| / h ~ 1e-12 m/rad in X_u) leaves ~1e-11 rad of
-    # noise in the Newton step: converged once a step is below 1e-11 rad.
+    # noise in the solution, far below the 1e-6 tolerances it is used for.
     for _ in range(30):
         x, x_u, x_v, x_uu, x_uv, x_vv = probe(point, u, v)
         d = x - c
@@ -80,9 +80,15 @@ def project(point: Callable, c: np.ndarray, u: float, v: float) -> Contact:
             ]
         )
         step = np.linalg.solve(hess, -grad)
-        u, v = u + step[0], v + step[1]
-        if np.max(np.abs(step)) < 1e-11:
+        if np.max(np.abs(step)) < 1e-7:
+            # Newton converges quadratically: the next step would be O(|step|^2) < 1e-13
+            # rad, so take this one to first order without another evaluation.
+            du, dv = step
+            x = x + du * x_u + dv * x_v
+            x_u, x_v = x_u + du * x_uu + dv * x_uv, x_v + du * x_uv + dv * x_vv
+            u, v = u + du, v + dv
             break
+        u, v = u + step[0], v + step[1]
     else:  # pragma: no cover - a failure of the reference, not of the model
         raise RuntimeError(f"closest-point projection did not converge at c = {c}")
     normal = np.cross(x_u, x_v)

@@ -73,7 +73,7 @@ def integrate_model(surface, state0, omega, slip, pose, derivative):
         return derivative(y, omega(t), surface, RS, None if slip is None else slip(t))
 
     sol = solve_ivp(
-        rhs, (0.0, T_EVAL[-1]), y0, method="DOP853", t_eval=T_EVAL, rtol=1e-11, atol=1e-13
+        rhs, (0.0, T_EVAL[-1]), y0, method="DOP853", t_eval=T_EVAL, rtol=1e-10, atol=1e-12
     )
     assert sol.success, sol.message
     return sol.y.T
