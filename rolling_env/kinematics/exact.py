@@ -226,7 +226,8 @@ def _inputs(
         np.broadcast_shapes(x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1])
     except ValueError as exc:
         raise KinematicsError(
-            f"states {x.shape}, omega {omega.shape} and slip {np.shape(slip)} have "
+            f"states {x.shape}, omega {omega.shape} and slip "
+            f"{None if slip is None else slip.shape} have "
             "incompatible batch shapes"
         ) from exc
     return omega, slip

@@ -296,16 +296,24 @@ def exact_tables(surface: object) -> tuple[np.ndarray, ...] | None:
     from rolling_env.surfaces import FourierSurface
 
     tables = fourier_tables(surface)
-    if tables is None:
+    if tables is None or not isinstance(surface, FourierSurface):
         return None
-    if type(surface).embedding_derivatives is not FourierSurface.embedding_derivatives:
+    cls = type(surface)
+    if cls.embedding_derivatives is not FourierSurface.embedding_derivatives:
         return None
-    sk_breaks, sk_table = surface.skeleton_tables()  # type: ignore[attr-defined]
+    if _defining_class(cls, "skeleton_jet") is not _defining_class(cls, "skeleton_tables"):
+        return None  # the tables would not describe the skeleton the surface evaluates
+    sk_breaks, sk_table = surface.skeleton_tables()
     return (
         *tables,
         np.ascontiguousarray(sk_breaks, dtype=np.float64),
         np.ascontiguousarray(sk_table, dtype=np.float64),
     )
+
+
+def _defining_class(cls: type, name: str) -> type | None:
+    """The class of ``cls``'s MRO whose own namespace defines ``name``."""
+    return next((k for k in cls.__mro__ if name in vars(k)), None)
 
 
 def pack_exact_surface(

@@ -138,3 +138,22 @@ def test_bound_pose_stepper_flags_singular_rows(backend: str) -> None:
         expected = exact.rk4_step_pose(poses[i], omega[i], torus, rs, dt, 2, backend="numpy")
         expected[0] = (expected[0] + np.pi) % (2 * np.pi) - np.pi
         np.testing.assert_allclose(out[i], expected, rtol=0, atol=1e-12)
+
+
+def test_tables_only_for_the_stock_embedding() -> None:
+    """A subclass that bends the skeleton without matching tables takes the numpy path."""
+    from rolling_env.surfaces import FourierSurface
+
+    class Bent(FourierSurface):
+        def skeleton_jet(self, v):
+            centre, normal, binormal = super().skeleton_jet(v)
+            centre[..., 0, 0] += 0.01 * np.sin(v)
+            return centre, normal, binormal
+
+    bent = Bent.extrusion(0.02, length=0.1)
+    assert exact_kernels.exact_tables(bent) is None
+    assert exact_kernels.exact_tables(CONVEX.surface) is not None
+    with pytest.raises(KinematicsError, match="numba"):
+        exact.state_derivative(
+            [0.1, 1.5, 0.1, 0.0, 0.0], [0.0, 1.0, 0.0], bent, 0.01, backend="numba"
+        )
