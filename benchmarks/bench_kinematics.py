@@ -240,6 +240,12 @@ def _model_calls(
     from rolling_env.kinematics import exact
 
     out, pose_out = np.empty_like(states), np.empty_like(poses)
+    batch_poses = np.ascontiguousarray(poses.reshape(-1, 6))
+    batch_omega = np.ascontiguousarray(np.broadcast_to(omega, (batch_poses.shape[0], 3)))
+    bound_out, no_slip = np.empty_like(batch_poses), np.zeros((1, 2))
+    failed = np.zeros(batch_poses.shape[0], dtype=bool)
+    exact_stepper = exact.ExactPoseRK4(surface, r_s, dt)
+    paper_stepper = kin.PoseRK4(surface, r_s, dt)
     return {
         "RK4 state-steps/s": (
             lambda: exact.rk4_step(states, omega, surface, r_s, dt),
@@ -248,6 +254,10 @@ def _model_calls(
         "pose RK4 steps/s": (
             lambda: exact.rk4_step_pose(poses, omega, surface, r_s, dt),
             lambda: kin.rk4_step_pose(poses, omega, surface, r_s, dt, out=pose_out),
+        ),
+        "pose RK4 steps/s, unchecked (ExactPoseRK4 / PoseRK4 .step_batch)": (
+            lambda: exact_stepper.step_batch(batch_poses, batch_omega, no_slip, bound_out, failed),
+            lambda: paper_stepper.step_batch(batch_poses, batch_omega, no_slip, bound_out),
         ),
     }
 
