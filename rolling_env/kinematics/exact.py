@@ -435,13 +435,7 @@ def state_derivative(
     :return: (broadcast batch, 5) rad/s.
     :raises KinematicsError: bad input; :class:`SingularityError` at ``D = 0`` or a pole.
     """
-    args = _check(states, omega, surface, sphere_radius, slip, False, check_range)
-    compiled = _compiled(surface, backend)
-    if compiled is None:
-        out = _chart_rates(args.x, args.omega, args.slip, surface, args.rs)
-    else:
-        out = _compiled_call("chart_rhs_batch", args, surface, compiled, 1.0, (), STATE_DIM)
-    return _raise_if_not_finite(out.reshape(*args.batch, STATE_DIM), "states")
+    return _derivative(states, omega, surface, sphere_radius, slip, False, check_range, backend)
 
 
 def pose_derivative(
@@ -463,13 +457,23 @@ def pose_derivative(
     have unit norm: the rate is linear in ``q`` and keeps its norm, so an adaptive
     integrator can use this right-hand side directly (normalise when reading ``A``).
     """
-    args = _check(poses, omega, surface, sphere_radius, slip, True, check_range)
+    return _derivative(poses, omega, surface, sphere_radius, slip, True, check_range, backend)
+
+
+def _derivative(
+    x: ArrayLike, omega: ArrayLike, surface: Any, sphere_radius: float, slip: ArrayLike | None,
+    pose: bool, check_range: bool, backend: str,
+) -> FloatArray:  # fmt: skip
+    args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
+    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
     compiled = _compiled(surface, backend)
     if compiled is None:
-        out = _pose_rates(args.x, args.omega, args.slip, surface, args.rs)
+        rates = _pose_rates if pose else _chart_rates
+        out = rates(args.x, args.omega, args.slip, surface, args.rs)
     else:
-        out = _compiled_call("pose_rhs_batch", args, surface, compiled, 1.0, (), POSE_DIM)
-    return _raise_if_not_finite(out.reshape(*args.batch, POSE_DIM), "poses")
+        kernel = "pose_rhs_batch" if pose else "chart_rhs_batch"
+        out = _compiled_call(kernel, args, surface, compiled, 1.0, (), dim)
+    return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
 
 
 def rk4_step(
