@@ -177,7 +177,14 @@ def singularity_map(
     v = np.linspace(v_min, v_max, int(n_v))
     uu, vv = np.meshgrid(u, v)
     s1, _, d = shape_terms(*radius_terms(surface, uu, vv), rs)
-    margin = d / (s1 * np.sqrt(s1))
+    return map_margin(u, v, d / (s1 * np.sqrt(s1)), rs, tol)
+
+
+def map_margin(
+    u: FloatArray, v: FloatArray, margin: FloatArray, sphere_radius: float, tol: float
+) -> SingularityMap:
+    """A :class:`SingularityMap` from a curvature margin ``1 + R_s k`` (Nv, Nu) on a grid."""
+    rs = sphere_radius
     sign = np.sign(margin)
     crossings = np.zeros(margin.shape, dtype=bool)
     crossings[:, :-1] |= sign[:, :-1] != sign[:, 1:]

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.kinematics.controllability import SingularityMap, map_margin
 from rolling_env.kinematics.validation import (
     POSE_DIM,
     STATE_DIM,
@@ -647,6 +648,25 @@ def singularity_margin(
         factors=factors,
         determinant=factors[..., 0] * factors[..., 1],
     )
+
+
+def singularity_map(
+    surface: Any, sphere_radius: float, n_u: int = 181, n_v: int = 91, tol: float = 0.0
+) -> SingularityMap:
+    """Map the exact singular set ``min_i (1 + R_s k_i) = 0`` over a grid of ``X``.
+
+    ``u`` in [-pi, pi] (``n_u`` points) and ``surface.v_range`` (``n_v``); the result's
+    ``curvature_margin`` is ``1 + R_s k_1`` and ``critical_sphere_radius`` the largest safe
+    ``R_s`` on the grid, ``min 1/|k_1|`` over the points with ``k_1 < 0`` (concave in some
+    direction; inf on a convex surface).
+    """
+    rs = validate_sphere_radius(sphere_radius)
+    validate_embedded_surface(surface)
+    v_min, v_max = surface.v_range
+    u = np.linspace(-np.pi, np.pi, int(n_u))
+    v = np.linspace(v_min, v_max, int(n_v))
+    k = principal_curvatures(surface, u[None, :], v[:, None])
+    return map_margin(u, v, 1.0 + rs * k[..., 0], rs, tol)
 
 
 def det_q(states: ArrayLike, surface: Any, sphere_radius: float) -> FloatArray:

@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rolling_env import kinematics as kin
 from rolling_env.geometry import resolve_surface
 from rolling_env.kinematics import exact
 
+from .cases import CONVEX, PEANUT
 from .exact_surfaces import cone, torus_derivatives, torus_segment
 
 RHO, A0 = 0.12, 0.02
@@ -156,3 +158,23 @@ def test_connection_round_a_cone_is_two_pi_sin_beta() -> None:
     assert abs(turn) == pytest.approx(2 * np.pi * np.sin(beta), rel=1e-9)
     cylinder = cone(a=0.012, b=0.0, ellipticity=0.0)
     assert np.max(np.abs(exact.contact_geometry(cylinder, u, 1.5 + 0 * u).connection)) < 1e-15
+
+
+def test_singularity_map_critical_radius() -> None:
+    """Torus: the most concave direction is the inner equator's parallel, radius rho - r;
+    prisms: the paper model's map (k_1 = min(k_nu, 0))."""
+    torus = torus_segment(0.03, 0.06, 0.01, nodes=1001)
+    found = exact.singularity_map(torus, 0.01, n_u=361, n_v=31)
+    assert found.critical_sphere_radius == pytest.approx(0.02, rel=1e-4)
+    assert not found.singular.any()
+    assert exact.singularity_map(torus, 0.021, n_u=361, n_v=31).singular.any()
+    peanut = PEANUT.surface
+    paper = kin.singularity_map(peanut, 0.004)
+    exact_map = exact.singularity_map(peanut, 0.004)
+    assert exact_map.critical_sphere_radius == pytest.approx(
+        paper.critical_sphere_radius, rel=1e-12
+    )
+    np.testing.assert_allclose(
+        exact_map.curvature_margin, np.minimum(paper.curvature_margin, 1.0), rtol=1e-12
+    )
+    assert exact.singularity_map(CONVEX.surface, 0.01).critical_sphere_radius == np.inf
