@@ -91,9 +91,10 @@ def test_no_slip_identity(name: str, all_surfaces) -> None:
         surface = all_surfaces[name]
     states = random_states(surface, 1000, 3)
     omega = np.random.default_rng(4).normal(size=(1000, 3))
-    rates = exact.state_derivative(states, omega, surface, RS)
-    on_object, on_sphere = contact_speeds(surface, states, rates, RS)
-    assert np.max(np.abs(on_object - on_sphere) / on_sphere) < 1e-9
+    for backend in ("numpy", "auto"):
+        rates = exact.state_derivative(states, omega, surface, RS, backend=backend)
+        on_object, on_sphere = contact_speeds(surface, states, rates, RS)
+        assert np.max(np.abs(on_object - on_sphere) / on_sphere) < 1e-9
     # The paper model's rates on the real X break the identity (the 14 % / 27 %).
     if name in ("banana", "egg"):
         paper = kin.state_derivative(states, omega, surface, RS, backend="numpy")

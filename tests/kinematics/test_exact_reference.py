@@ -66,14 +66,14 @@ RUNS = {
 }
 
 
-def integrate_model(surface, state0, omega, slip, pose, derivative):
+def integrate_model(surface, state0, omega, slip, pose, derivative, t_eval=T_EVAL):
     y0 = kin.states_to_poses(state0) if pose else state0
 
     def rhs(t, y):
         return derivative(y, omega(t), surface, RS, None if slip is None else slip(t))
 
     sol = solve_ivp(
-        rhs, (0.0, T_EVAL[-1]), y0, method="DOP853", t_eval=T_EVAL, rtol=1e-10, atol=1e-12
+        rhs, (0.0, t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=1e-10, atol=1e-12
     )
     assert sol.success, sol.message
     return sol.y.T
@@ -107,3 +107,21 @@ def test_exact_model_matches_3d_rigid_body_reference(run: str) -> None:
             surface, reference, integrate_model(surface, state0, omega, slip, pose, paper)
         )
         assert max(contact, rotation) > 1e-4, (contact, rotation)
+
+
+def test_numpy_reference_path_matches_3d_reference() -> None:
+    """The same check on the numpy implementation itself (0.5 s, banana, pose, slip); the
+    runs above use the compiled kernels, equal to it to 1e-12 (test_exact_kernels.py)."""
+    surface = surface_named("banana")
+    state0 = np.array([0.6, 0.5 * sum(surface.v_range), 0.2, 0.1, 0.3])
+    t_eval = np.linspace(0.0, 0.5, 3)
+    reference = ref.simulate(surface, state0, RS, t_eval, varying, slipping)
+
+    def numpy_pose_derivative(*args):
+        return exact.pose_derivative(*args, backend="numpy")
+
+    trajectory = integrate_model(
+        surface, state0, varying, slipping, True, numpy_pose_derivative, t_eval
+    )
+    contact, rotation = errors(surface, reference, trajectory)
+    assert contact < 1e-6 and rotation < 1e-6, (contact, rotation)
