@@ -46,27 +46,45 @@ SINGULAR_EPS = 1e-12
 
 __all__ = ["NON_FINITE", "NUMBA_AVAILABLE", "OK"]
 
+
+def _inline(function):
+    """:func:`_jit` inlined into its callers at numba's IR level.
+
+    Used for the contact geometry and rates, whose many-float tuple results otherwise cross
+    a call boundary at every stage: inlined, the pose RK4 runs ~1.6x faster (6.3e5 -> 9.9e5
+    state-steps/s in one measurement) for ~10 s more one-off compilation. The radius and
+    skeleton jets stay separate functions: inlining them too halves the right-hand side's
+    cost again but multiplies the compile time (minutes on a fresh checkout)."""
+    if not NUMBA_AVAILABLE:  # pragma: no cover
+        return function
+    import numba
+
+    return numba.njit(
+        cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, inline="always"
+    )(function)
+
+
 HEAD = 8  # [alpha, R_s, dt, v_min, v_max, K, 2n + 1, J]
 
 
 # ----------------------------------------------------------------------------- 3-vectors
-@_jit
+@_inline
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@_jit
+@_inline
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@_jit
+@_inline
 def _lin(s, a, t, b):
     """``s a + t b``."""
     return (s * a[0] + t * b[0], s * a[1] + t * b[1], s * a[2] + t * b[2])
 
 
-@_jit
+@_inline
 def _lin3(s, a, t, b, r, c):
     """``s a + t b + r c``."""
     return (
@@ -76,7 +94,7 @@ def _lin3(s, a, t, b, r, c):
     )
 
 
-@_jit
+@_inline
 def _unit_jet(w0, w1, w2):
     """``n = w/|w|`` and its first two derivatives (see geometry.curve._unit_jet)."""
     rho = math.sqrt(_dot(w0, w0))
@@ -89,7 +107,7 @@ def _unit_jet(w0, w1, w2):
 
 
 # ----------------------------------------------------------------------------- geometry
-@_jit
+@_inline
 def _cubic(c, k, x):
     """Column ``k`` of a (4, M) cubic-coefficient block at offset ``x``: value, 1st-3rd
     derivatives."""
@@ -175,7 +193,7 @@ def contact_geometry(u, v, breaks, table, sk_breaks, sk_table):
     return contact_geometry_sincos(math.sin(u), math.cos(u), v, breaks, table, sk_breaks, sk_table)
 
 
-@_jit
+@_inline
 def contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table):
     """:func:`contact_geometry` for a caller that has ``sin u`` and ``cos u``."""
     r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet_sincos(su, cu, v, breaks, table)
@@ -211,7 +229,7 @@ def contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table):
     return m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v
 
 
-@_jit
+@_inline
 def _contact_rates(su, cu, v, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
     """``u_dot, v_dot, a_x, a_y, b_x, b_y, spin`` (exact._contact_rates) at one contact with
     ``sin u_g = su``, ``cos u_g = cu``."""
@@ -265,7 +283,7 @@ def pose_rhs(
     )  # fmt: skip
 
 
-@_jit
+@_inline
 def pose_rhs_sincos(
     su, cu, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
 ):  # fmt: skip
