@@ -1,0 +1,159 @@
+"""The compiled exact kernels give the numpy reference's numbers (right-hand sides and RK4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from rolling_env import kinematics as kin
+from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.geometry import resolve_surface
+from rolling_env.kinematics import exact, exact_kernels
+
+from .cases import CONVEX
+from .exact_surfaces import cone, torus_segment
+
+
+@pytest.fixture(scope="module", params=["carrot", "banana", "egg", "torus", "cone", "prism"])
+def surface(request):
+    if request.param == "torus":
+        return torus_segment(0.05, 0.12, 0.015, 0.003)
+    if request.param == "cone":
+        return cone()
+    if request.param == "prism":
+        return CONVEX.surface
+    return resolve_surface(request.param)
+
+
+def batch(surface, n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    v_min, v_max = surface.v_range
+    states = np.column_stack(
+        [
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(v_min + 0.02, v_max - 0.02, n),
+            rng.uniform(-1.3, 1.3, n),
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-np.pi, np.pi, n),
+        ]
+    )
+    return states, rng.normal(size=(n, 3)), 0.01 * rng.normal(size=(n, 2))
+
+
+def test_compiled_equals_numpy_reference(surface) -> None:
+    states, omega, slip = batch(surface)
+    poses = kin.states_to_poses(states)
+    rs = 0.01
+    for function, x in ((exact.state_derivative, states), (exact.pose_derivative, poses)):
+        for s in (None, slip):
+            reference = function(x, omega, surface, rs, s, backend="numpy")
+            compiled = function(x, omega, surface, rs, s, backend="compiled")
+            np.testing.assert_allclose(
+                compiled, reference, rtol=0, atol=1e-12 * np.max(np.abs(reference))
+            )
+    for step, x in ((exact.rk4_step, states), (exact.rk4_step_pose, poses)):
+        reference = step(x, omega, surface, rs, 0.05, 4, slip, check_range=False, backend="numpy")
+        compiled = step(x, omega, surface, rs, 0.05, 4, slip, check_range=False, backend="compiled")
+        np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-12)
+
+
+def test_compiled_geometry_equals_numpy(surface) -> None:
+    states, _, _ = batch(surface, 50, 1)
+    g = exact.contact_geometry(surface, states[:, 0], states[:, 1])
+    breaks, table, sk_breaks, sk_table = exact_kernels.exact_tables(surface)
+    for k, (u, v) in enumerate(states[:, :2]):
+        compiled = exact_kernels.contact_geometry(u, v, breaks, table, sk_breaks, sk_table)
+        expected = np.concatenate([g.metric[k], g.shape[k], g.connection[k]])
+        np.testing.assert_allclose(compiled, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_paths_report_singularities_and_bad_input() -> None:
+    surface = resolve_surface("banana")
+    omega = np.array([0.1, -1.0, 0.2])
+    with pytest.raises(SingularityError):
+        exact.rk4_step(
+            [0.1, 1.5, np.pi / 2, 0.0, 0.0], omega, surface, 0.01, 0.01, backend="compiled"
+        )
+    with pytest.raises(KinematicsError, match="backend"):
+        exact.state_derivative([0.1, 1.5, 0.1, 0.0, 0.0], omega, surface, 0.01, backend="fast")
+    with pytest.raises(KinematicsError, match="compiled"):
+        exact.state_derivative(
+            [0.1, 1.5, 0.1, 0.0, 0.0], omega, _Analytic(surface), 0.01, backend="compiled"
+        )
+    with pytest.raises(KinematicsError, match="unit norm"):
+        exact.rk4_step_pose([0.1, 1.5, 2.0, 0.0, 0.0, 0.0], omega, surface, 0.01, 0.01)
+    with pytest.raises(kin.ContactRangeError):
+        exact.rk4_step_pose([0.1, 3.1, 1.0, 0.0, 0.0, 0.0], omega, surface, 0.01, 0.01)
+    # A surface the kernels cannot read still works on the numpy path.
+    x = np.array([0.1, 1.5, 0.1, 0.0, 0.0])
+    np.testing.assert_allclose(
+        exact.state_derivative(x, omega, _Analytic(surface), 0.01),
+        exact.state_derivative(x, omega, surface, 0.01),
+        rtol=1e-14,
+    )
+
+
+class _Analytic:
+    """A surface with only the embedding protocol (no coefficient tables)."""
+
+    def __init__(self, inner) -> None:
+        self._inner = inner
+        self.alpha = inner.alpha
+        self.v_range = inner.v_range
+
+    def radius(self, u, v, du=0):
+        return self._inner.radius(u, v, du)
+
+    def embedding_derivatives(self, u, v):
+        return self._inner.embedding_derivatives(u, v)
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_bound_pose_stepper_flags_singular_rows(backend: str) -> None:
+    """ExactPoseRK4.step_batch = rk4_step_pose (u_g wrapped); a row stepped into D = 0 keeps
+    its pose and is flagged, the others are stepped."""
+    torus = torus_segment(0.03, 0.06, 0.01, nodes=1001)
+    rs, dt = 0.025, 0.05
+    stepper = exact.ExactPoseRK4(torus, rs, dt, 2, backend=backend)
+    assert stepper.compiled == (backend == "auto")
+    # Row 1 starts on the singular curve of the torus's inner side (cos u = rho / (R_s + r)).
+    u_singular = brentq(
+        lambda u: exact.singularity_margin([u, 1.2, 0, 0, 0], torus, rs).curvature,
+        0.4,
+        0.7,
+        xtol=1e-16,
+    )
+    states = np.array(
+        [[3.0, 1.5, 0.1, 0.2, 0.3], [u_singular, 1.2, -0.3, 0.1, 1.0], [3.1, 1.6, 0.2, 0.0, 0.0]]
+    )
+    poses = kin.states_to_poses(states)
+    omega = np.array([[0.2, -1.0, 0.3], [0.0, -1.0, 0.0], [0.1, 2.0, -0.5]])
+    slip = np.zeros((1, 2))
+    out, failed = np.empty_like(poses), np.zeros(3, dtype=bool)
+    n_failed = stepper.step_batch(poses, omega, slip, out, failed)
+    assert n_failed == 1 and failed.tolist() == [False, True, False]
+    np.testing.assert_array_equal(out[1], poses[1])
+    for i in (0, 2):
+        expected = exact.rk4_step_pose(poses[i], omega[i], torus, rs, dt, 2, backend="numpy")
+        expected[0] = (expected[0] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(out[i], expected, rtol=0, atol=1e-12)
+
+
+def test_tables_only_for_the_stock_embedding() -> None:
+    """A subclass that bends the skeleton without matching tables takes the numpy path."""
+    from rolling_env.surfaces import FourierSurface
+
+    class Bent(FourierSurface):
+        def skeleton_jet(self, v):
+            centre, normal, binormal = super().skeleton_jet(v)
+            centre[..., 0, 0] += 0.01 * np.sin(v)
+            return centre, normal, binormal
+
+    bent = Bent.extrusion(0.02, length=0.1)
+    assert exact_kernels.exact_tables(bent) is None
+    assert exact_kernels.exact_tables(CONVEX.surface) is not None
+    with pytest.raises(KinematicsError, match="compiled"):
+        exact.state_derivative(
+            [0.1, 1.5, 0.1, 0.0, 0.0], [0.0, 1.0, 0.0], bent, 0.01, backend="compiled"
+        )
