@@ -8,7 +8,9 @@ with the measured env so that machine load affects both alike):
 2. the native batched env (``RollingContactVectorEnv``) at several batch sizes, with the
    kinematics' batched RK4 step alone as the reference (the env's overhead over the
    integration), target >= 2e6 env-steps/s at B = 4096;
-3. SB3 PPO training throughput with ``RollingContactSB3VecEnv`` vs ``DummyVecEnv`` of
+3. the batched env with ``model="exact"`` vs ``model="paper"`` at B = 4096 (target
+   >= 1e6 env-steps/s exact; ``--models-only`` runs just this);
+4. SB3 PPO training throughput with ``RollingContactSB3VecEnv`` vs ``DummyVecEnv`` of
    single envs at equal ``n_envs``.
 
 Usage::
@@ -143,6 +145,60 @@ def bench_batched(
     return rows
 
 
+def bench_models(
+    size: int, n_steps: int, repeats: int, objects: tuple[str, ...] = ("carrot", "banana", "egg")
+) -> list[tuple[str, float, float, float]]:
+    """Rows ``(object, exact env-steps/s, paper env-steps/s, exact / paper)`` at B = ``size``.
+
+    Both models' batched Box envs (task ``contacts``) on the same object and actions, timed
+    interleaved (paper, exact, paper, exact, ...) after one episode length of warm-up so the
+    timed steps include steady-state autoresets; best of ``repeats``.
+    """
+    from rolling_env.envs import RollingContactVectorEnv
+
+    rows = []
+    for obj in objects:
+        runners = {}
+        for model in ("paper", "exact"):
+            env = RollingContactVectorEnv(size, seed=0, object=obj, model=model)
+            env.reset(seed=0)
+            actions = np.random.default_rng(0).uniform(-1, 1, (n_steps, size, 3))
+            actions = actions.astype(np.float32)
+            for i in range(200):
+                env.step(actions[i % n_steps])
+
+            def run(env=env, actions=actions) -> int:
+                for batch in actions:
+                    env.step(batch)
+                return len(actions) * batch.shape[0]
+
+            runners[model] = run
+        rates = {"paper": 0.0, "exact": 0.0}
+        for _ in range(repeats):
+            for model, run in runners.items():
+                rates[model] = max(rates[model], _best_rate(run, 1))
+        rows.append((obj, rates["exact"], rates["paper"], rates["exact"] / rates["paper"]))
+    return rows
+
+
+def model_lines(size: int, n_steps: int, repeats: int) -> list[str]:
+    """The Markdown section of :func:`bench_models`."""
+    lines = [
+        "",
+        f"## Exact vs paper model: batched Box env at B = {size} (same run, interleaved)",
+        "",
+        f"Task `contacts`, steady-state autoresets, best of {repeats} repeats of {n_steps} "
+        f"steps; load average (1 min) before this section: {os.getloadavg()[0]:.2f}. "
+        'Target: >= 1e6 env-steps/s with `model="exact"` (the v1 ids).',
+        "",
+        "| object | exact env-steps/s | paper env-steps/s | exact / paper |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    for obj, exact_rate, paper_rate, ratio in bench_models(size, n_steps, repeats):
+        lines.append(f"| {obj} | {exact_rate:,.0f} | {paper_rate:,.0f} | {ratio:.2f} |")
+    return lines
+
+
 def bench_ppo(n_envs: int, total_steps: int) -> list[tuple[str, float, float]]:
     """Rows ``(vec env, PPO env-steps/s, ratio to DummyVecEnv)`` at ``n_envs`` sub-envs.
 
@@ -227,6 +283,11 @@ def main() -> None:
     parser.add_argument("--output", help="also write the Markdown report to this file")
     parser.add_argument("--skip-ppo", action="store_true", help="skip the SB3 PPO comparison")
     parser.add_argument(
+        "--models-only",
+        action="store_true",
+        help="only the exact vs paper model comparison at B = 4096",
+    )
+    parser.add_argument(
         "--learnability",
         action="store_true",
         help="also train PPO on task='object' for each built-in object (a few minutes)",
@@ -247,6 +308,12 @@ def main() -> None:
         f"- load average at start (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs "
         "(shared machine: other jobs slow the measured env and its reference alike)",
         f"- object: built-in {OBJECT!r}, default env arguments unless stated",
+    ]
+    lines += model_lines(4096, batch_steps, repeats + 2)
+    if args.models_only:
+        _write("\n".join(lines) + "\n", args.output)
+        return
+    lines += [
         "",
         "## Single env through gymnasium.make vs Pendulum-v1 (same run, interleaved)",
         "",
@@ -289,10 +356,13 @@ def main() -> None:
             "| --- | ---: | ---: | ---: | ---: |",
             *learnability(["carrot", "banana", "egg"], 150_000),
         ]
-    report = "\n".join(lines) + "\n"
+    _write("\n".join(lines) + "\n", args.output)
+
+
+def _write(report: str, output: str | None) -> None:
     print(report)
-    if args.output:
-        with open(args.output, "w") as handle:
+    if output:
+        with open(output, "w") as handle:
             handle.write(report)
 
 

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.kinematics import Trajectory, integrate_adaptive, singularity_margin
+from rolling_env.kinematics import Trajectory, exact, integrate_adaptive, singularity_margin
 
 FloatArray = NDArray[np.float64]
 
@@ -147,11 +147,14 @@ def simulate_run(
     atol: float = 1e-5,
     n_samples: int = 2001,
     orientation: bool = False,
+    model: str = "paper",
 ) -> RunResult:
     """Integrate one run and compute its diagnostics.
 
     :param orientation: integrate the quaternion pose (no sphere-chart pole) instead of the
         paper's chart state.
+    :param model: ``"paper"`` (the paper's local model: its Sec. IV figures) or ``"exact"``
+        (rolling on the fitted 3-D surface); the singularity margin is the model's.
     """
     length = sphere_radius / SPHERE_RADIUS_NORMALISED
     slip = None if run.slip is None else np.asarray(run.slip) * length
@@ -166,9 +169,11 @@ def simulate_run(
         atol=atol,
         t_eval=np.linspace(0.0, t_final, n_samples),
         orientation=orientation,
+        model=model,
     )
     states = trajectory.states
-    margin = singularity_margin(states, surface, sphere_radius)
+    margin_of = exact.singularity_margin if model == "exact" else singularity_margin
+    margin = margin_of(states, surface, sphere_radius)
     return RunResult(
         obj=obj,
         run=run,
@@ -337,6 +342,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="integrate the quaternion pose (no sphere-chart poles) instead of chart states",
     )
+    parser.add_argument(
+        "--model",
+        choices=("paper", "exact"),
+        default="paper",
+        help="rolling model (paper: the paper's local model, its figures; exact: 3-D rolling)",
+    )
     parser.add_argument("--no-figures", action="store_true", help="report only")
     return parser
 
@@ -367,6 +378,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.rtol,
                 args.atol,
                 orientation=args.orientation,
+                model=args.model,
             )
             for run in EXPERIMENTS[obj]
         ]

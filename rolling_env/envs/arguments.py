@@ -88,7 +88,9 @@ class EnvArguments:
         default=None,
         metadata=_meta("-", "None, rgb_array, human", "Gymnasium render mode", "render_mode"),
     )
-    model: str = field(default="paper", metadata=_meta("-", "paper", "rolling model", "model"))
+    model: str = field(
+        default="paper", metadata=_meta("-", "paper, exact", "rolling model", "model")
+    )
     backend: str = field(
         default="auto", metadata=_meta("-", "auto, compiled, numpy", "kinematics path", "backend")
     )

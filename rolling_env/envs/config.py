@@ -21,6 +21,7 @@ from rolling_env.envs import kernels
 from rolling_env.envs.arguments import EnvArguments
 from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task
 from rolling_env.errors import EnvConfigurationError
+from rolling_env.kinematics.models import get_model
 from rolling_env.surfaces import FourierSurface
 
 FloatArray = NDArray[np.float64]
@@ -164,6 +165,7 @@ def make_consts(
     consts[kernels.C_W_SCALE] = args.max_angular_speed
     consts[kernels.C_V_SCALE] = args.max_slip_speed
     consts[kernels.C_SLIP] = float(args.slip)
+    consts[kernels.C_MODEL_MARGIN] = float(get_model(args.model).numpy_margin is not None)
     return consts
 
 

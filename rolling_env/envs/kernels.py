@@ -43,7 +43,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.kinematics.compiled_surface import radius_terms_sincos
+from rolling_env.kinematics.compiled_surface import TERM_MARGIN, radius_terms_sincos
 
 FloatArray = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -77,8 +77,9 @@ N_FEATURES = 12
     C_W_SCALE,
     C_V_SCALE,
     C_SLIP,
-) = range(25)
-N_CONSTS = 25
+    C_MODEL_MARGIN,
+) = range(26)
+N_CONSTS = 26
 
 # Row layout written by :func:`observe` for goal dimension g: the Box observation first
 # (features 0-11, the desired-goal encoding, the two goal offsets), then, from column
@@ -399,6 +400,7 @@ def observe(
     g = goal_codes.shape[1]
     e = N_FEATURES + g + 2
     clamp = consts[C_CLAMP_TERMS] > 0.0
+    model_margin = consts[C_MODEL_MARGIN] > 0.0
     goal_reward = consts[C_GOAL_REWARD] > 0.0
     max_steps = consts[C_MAX_STEPS]
     slot_o, slot_p, slot_q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
@@ -446,7 +448,10 @@ def observe(
         angle_args[0, b], angle_args[1, b] = su, cu
         angle_args[2, b], angle_args[3, b] = -n_y, n_x
         angle_args[4, b], angle_args[5, b] = sin_psi, cos_psi
-        singular = failed[b] or 1.0 + k < consts[C_STOP]
+        # the model's margin: the paper's 1 + R_s k_nu, or (exact model) the smallest
+        # 1 + R_s k_i over both principal curvatures, carried by its stepper
+        margin = terms[b, TERM_MARGIN] if model_margin else k
+        singular = failed[b] or 1.0 + margin < consts[C_STOP]
         fail = singular or left
         if stepped:
             elapsed[b] += 1

@@ -10,6 +10,10 @@ from __future__ import annotations
 
 from rolling_env.catalog import BUILTIN_OBJECTS
 
+VERSIONS: dict[str, dict[str, str]] = {"v0": {"model": "paper"}, "v1": {"model": "exact"}}
+"""Keyword defaults of each id version: v0 the paper's local model (unchanged), v1 exact
+rolling on the fitted 3-D surface (CHANGELOG.md; "Version History" of the env classes)."""
+
 MAX_EPISODE_STEPS = 200
 """Episode length of every registered id: 200 steps of 0.05 s, the paper's 10 s runs."""
 
@@ -30,10 +34,11 @@ def register_envs() -> None:
     from gymnasium.envs.registration import register, registry
 
     for prefix, (entry_point, vector_entry_point) in _VARIANTS.items():
-        ids: dict[str, dict[str, str]] = {f"{prefix}-v0": {}}
-        ids.update(
-            {f"{prefix}-{name.capitalize()}-v0": {"object": name} for name in BUILTIN_OBJECTS}
-        )
+        ids: dict[str, dict[str, str]] = {}
+        for version, defaults in VERSIONS.items():
+            ids[f"{prefix}-{version}"] = dict(defaults)
+            for name in BUILTIN_OBJECTS:
+                ids[f"{prefix}-{name.capitalize()}-{version}"] = {"object": name, **defaults}
         for env_id, kwargs in ids.items():
             if env_id in registry:
                 continue

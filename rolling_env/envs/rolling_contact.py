@@ -117,11 +117,16 @@ class RollingContactEnv(RollingContactSingleEnv):
     | max_goal_distance | None | m | None, > goal_tolerance | goals this close to the start |
     | terminate_on_success | False | - | bool | end at the goal (Box only) |
     | render_mode | None | - | None, rgb_array, human | Gymnasium render mode |
-    | model | 'paper' | - | paper | rolling model |
+    | model | 'paper' | - | paper, exact | rolling model |
     | backend | 'auto' | - | auto, compiled, numpy | kinematics path |
 
     ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
-    defaults are the paper's model on the compiled path.
+    class default is the paper's model on the compiled path, the v1 ids pass
+    ``model="exact"``. With ``model="exact"`` the contact moves by exact rolling on the
+    fitted 3-D surface X(u, v) (:mod:`rolling_env.kinematics.exact`), and the singularity
+    margin (termination, start sampling) is ``min_i (1 + R_s k_i)`` over both principal
+    curvatures of X instead of ``1 + R_s k_nu``; the observation layout is unchanged
+    (features 8-10 stay the section's ``R``, slope and ``k_nu``).
 
     ``info`` on reset and step: ``is_success``, ``distance``, ``distance_object``,
     ``distance_sphere`` (metres), ``spin_error`` (radians), ``singular``,
@@ -130,7 +135,15 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     ```python
     >>> import gymnasium as gym, rolling_env
-    >>> env = gym.make("RollingContact-Carrot-v0", task="object")
+    >>> env = gym.make("RollingContact-Carrot-v1", task="object")
     >>> obs, info = env.reset(seed=0)
     ```
+
+    ## Version History
+
+    - v1: exact rolling on the fitted 3-D surface (``model="exact"``: skeleton bend, taper,
+      meridian curvature and the connection term in the spin; singularity margin over both
+      principal curvatures). Observation, actions, rewards and other defaults as v0.
+    - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
+      unchanged for reproducing earlier results (configs/, RESULTS.md).
     """

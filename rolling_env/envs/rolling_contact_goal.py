@@ -55,6 +55,14 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
     ## Arguments
 
     As :class:`~rolling_env.envs.RollingContactEnv`, without ``terminate_on_success``.
+
+    ## Version History
+
+    - v1: exact rolling on the fitted 3-D surface (``model="exact"``: skeleton bend, taper,
+      meridian curvature and the connection term in the spin; singularity margin over both
+      principal curvatures). Observation, actions, rewards and other defaults as v0.
+    - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
+      unchanged for reproducing earlier results (configs/, RESULTS.md).
     """
 
     goal_conditioned: ClassVar[bool] = True

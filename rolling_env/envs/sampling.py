@@ -18,6 +18,7 @@ from rolling_env.envs.config import (
 )
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError, GoalSamplingError
+from rolling_env.kinematics.models import get_model
 
 FloatArray = NDArray[np.float64]
 REJECTION_ROUNDS = 50
@@ -27,13 +28,19 @@ GOAL_REDRAWS = 200
 
 
 def curvature_margin(config: RollingContactConfig, u: Any, v: Any) -> FloatArray:
-    """``D / S1^(3/2) = 1 + R_s k_nu`` at (u, v): the distance to the singularity D = 0.
+    """The model's distance to the singularity D = 0 at (u, v).
 
-    NaN where the section is degenerate (``S1 = R^2 + R_u^2 = 0``); callers treat NaN as
-    singular.
+    The paper model: ``D / S1^(3/2) = 1 + R_s k_nu``; the exact model: ``min_i (1 + R_s
+    k_i)`` over both principal curvatures of X (``exact.singularity_margin``). NaN where the
+    section is degenerate (``S1 = R^2 + R_u^2 = 0``); callers treat NaN as singular.
     """
+    own_margin = get_model(config.model).numpy_margin
     with np.errstate(divide="ignore", invalid="ignore"):
-        margin: FloatArray = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
+        if own_margin is not None:
+            u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+            margin: FloatArray = 1.0 + own_margin(config.surface, u, v, config.sphere_radius)
+            return margin
+        margin = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
         return margin
 
 

@@ -130,10 +130,10 @@ def integrate_adaptive(
     slip_fn = _input_function(slip, 2, "slip")
     data = surface_data(surface)
     rolling = get_model(model)
-    compiled = compiled_kernels(data, rolling, backend)
+    compiled = compiled_kernels(data, rolling, backend, surface)
     dim = POSE_DIM if orientation else STATE_DIM
     pose_flag = bool(orientation)
-    params = data.kernel_params(rs, 0.0) if compiled is not None else None
+    params = compiled.pack(surface, data, rs, 0.0) if compiled is not None else None
     deriv = np.empty((1, dim))
     counter = [0]
 

@@ -36,9 +36,13 @@ FloatArray = NDArray[np.float64]
 OK, BAD_INPUT, OUT_OF_RANGE, NON_FINITE = 0, 1, 2, 3
 
 # Columns of the contact terms carried by the tracked pose steppers.
-TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U = range(5)
-N_TERMS = 5
-"""Columns of the contact terms: ``R, R_u, R_uu`` (m), ``sin u_g, cos u_g``."""
+TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U, TERM_MARGIN = range(6)
+N_TERMS = 6
+"""Columns of the contact terms: ``R, R_u, R_uu`` (m), ``sin u_g, cos u_g``, and
+``TERM_MARGIN``: ``R_s k_min``, the smallest principal curvature of the model's contact
+geometry in sphere units (``1 + R_s k_min`` is the model's singularity margin). Only models
+whose margin is not the paper's ``1 + R_s k_nu`` (which the observation derives from
+``R, R_u, R_uu``) fill it: the exact model; the paper kernels leave it unspecified."""
 
 F = TypeVar("F", bound=Callable[..., Any])
 

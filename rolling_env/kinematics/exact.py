@@ -284,6 +284,22 @@ def _pose_rates(
     return out
 
 
+def numpy_rhs(
+    x: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray | None,
+    surface: Any,
+    sphere_radius: float,
+    pose: bool,
+) -> FloatArray:
+    """The exact model's right-hand side at the model seam
+    (:data:`~rolling_env.kinematics.models.NumpyRhs`): unchecked, NaN where singular."""
+    validate_embedded_surface(surface)
+    rates = _pose_rates if pose else _chart_rates
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return rates(x, omega, slip, surface, sphere_radius)
+
+
 class _Checked(NamedTuple):
     x: FloatArray  # (B, dim)
     omega: FloatArray  # (B, 3)
@@ -375,6 +391,12 @@ def _compiled(surface: Any, backend: str) -> _Compiled | None:
             f"backend='compiled' needs a FourierSurface/FittedSurface, got {type(surface).__name__}"
         )
     return compiled
+
+
+def compiled_tables(surface: Any) -> _Compiled | None:
+    """The compiled tables of ``surface`` (cached), or None if the kernels cannot evaluate it
+    (only FourierSurface/FittedSurface with their stock radius and embedding)."""
+    return _compiled(surface, "auto")
 
 
 def _compiled_call(

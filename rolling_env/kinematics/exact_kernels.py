@@ -31,6 +31,12 @@ import numpy as np
 from rolling_env.kinematics.compiled_surface import (
     NON_FINITE,
     OK,
+    TERM_COS_U,
+    TERM_MARGIN,
+    TERM_R,
+    TERM_R_U,
+    TERM_R_UU,
+    TERM_SIN_U,
     all_finite,
     check_inputs,
     kernel,
@@ -549,3 +555,64 @@ def pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed):
         for c in range(1, 6):
             out[b, c] = y[c]
     return n_failed
+
+
+# ----------------------------------------------------------------------------- model seam
+@kernel
+def _contact_terms_row(u, v, rs, breaks, table, sk_breaks, sk_table, out, b):
+    """Contact terms (compiled_surface.N_TERMS layout) of one contact into ``out[b]``:
+    ``R, R_u, R_uu, sin u, cos u`` and ``TERM_MARGIN = R_s k_min`` (smallest eigenvalue of
+    the shape operator, as exact.principal_curvatures)."""
+    su, cu = math.sin(u), math.cos(u)
+    r, r_u, _, r_uu, _, _ = radius_jet_sincos(su, cu, v, breaks, table)
+    geometry = contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table)
+    k_xx, k_xy, k_yy = geometry[3], geometry[4], geometry[5]
+    half_trace = 0.5 * (k_xx + k_yy)
+    k_min = half_trace - math.sqrt(0.25 * (k_xx - k_yy) ** 2 + k_xy * k_xy)
+    out[b, TERM_R], out[b, TERM_R_U], out[b, TERM_R_UU] = r, r_u, r_uu
+    out[b, TERM_SIN_U], out[b, TERM_COS_U] = su, cu
+    out[b, TERM_MARGIN] = rs * k_min
+
+
+@kernel
+def contact_terms(poses, surf, out):
+    """Contact terms of poses (B, 6) into out (B, N_TERMS), for the tracked stepper."""
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    for b in range(poses.shape[0]):
+        _contact_terms_row(
+            poses[b, 0], poses[b, 1], params[1], breaks, table, sk_breaks, sk_table, out, b
+        )
+
+
+@kernel
+def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
+    """:func:`pose_rk4_flagged` that also updates the contact terms (B, N_TERMS) of the
+    stepped rows (paper_rk4.pose_rk4_tracked's contract); returns the number of failures."""
+    n_failed = pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed)
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    for b in range(out.shape[0]):
+        if not failed[b]:
+            _contact_terms_row(
+                out[b, 0], out[b, 1], params[1], breaks, table, sk_breaks, sk_table, terms, b
+            )
+    return n_failed
+
+
+@kernel
+def chart_rk4_one(x, omega, slip, surf, substeps, check_range, out):
+    """:func:`chart_rk4` for one state: x (5,), omega (3,), slip (2,), out (5,)."""
+    status, _ = chart_rk4(
+        x.reshape((1, 5)), omega.reshape((1, 3)), slip.reshape((1, 2)), surf, substeps,
+        check_range, out.reshape((1, 5)),
+    )  # fmt: skip
+    return status, 0
+
+
+@kernel
+def pose_rk4_one(x, omega, slip, surf, substeps, check_range, out):
+    """:func:`pose_rk4` for one pose: x (6,), omega (3,), slip (2,), out (6,)."""
+    status, _ = pose_rk4(
+        x.reshape((1, 6)), omega.reshape((1, 3)), slip.reshape((1, 2)), surf, substeps,
+        check_range, out.reshape((1, 6)),
+    )  # fmt: skip
+    return status, 0

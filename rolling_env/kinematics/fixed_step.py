@@ -157,13 +157,17 @@ def _raise_status(
     )
 
 
-def compiled_kernels(data: SurfaceData, model: RollingModel, backend: str) -> CompiledModel | None:
+def compiled_kernels(
+    data: SurfaceData, model: RollingModel, backend: str, surface: SurfaceLike
+) -> CompiledModel | None:
     """The model's compiled kernels if ``backend`` selects them for this surface, else None."""
     if not use_compiled(data.has_tables, backend):
         return None
-    if model.compiled is None:
+    if model.compiled is None or not model.compiled.supports(surface, data):
         if backend == "compiled":
-            raise KinematicsError(f"model {model.name!r} has no compiled kernels")
+            raise KinematicsError(
+                f"model {model.name!r} has no compiled kernels for a {type(surface).__name__}"
+            )
         return None
     return model.compiled
 
@@ -196,10 +200,10 @@ def _derivative(
     fx, fw, fv, batch = _flatten(x, omega, slip, dim, name)
     out = np.empty((*batch, dim))
     flat_out = out.reshape(-1, dim)
-    compiled = compiled_kernels(data, rolling, backend)
+    compiled = compiled_kernels(data, rolling, backend, surface)
     if compiled is not None:
         kernel = compiled.pose_rhs_batch if pose else compiled.chart_rhs_batch
-        params = data.kernel_params(rs, 0.0)
+        params = compiled.pack(surface, data, rs, 0.0)
         status, row = kernel(fx, fw, fv, params, check_range, flat_out)
         if status != OK:
             _raise_status(status, row, fx, fw, fv, name, data, surface, rs)
@@ -280,7 +284,7 @@ def _rk4(
     rs = _sphere_radius(sphere_radius)
     data = surface_data(surface)
     rolling = get_model(model)
-    compiled = compiled_kernels(data, rolling, backend)
+    compiled = compiled_kernels(data, rolling, backend, surface)
     if (
         compiled is not None
         and type(dt) is float
@@ -301,7 +305,7 @@ def _rk4(
     flat_out = result.reshape(-1, dim)
     if compiled is not None:
         kernel = compiled.pose_rk4 if pose else compiled.chart_rk4
-        params = data.kernel_params(rs, dt)
+        params = compiled.pack(surface, data, rs, dt)
         status, row = kernel(fx, fw, fv, params, substeps, check_range, flat_out)
         if status != OK:
             _raise_status(status, row, fx, fw, fv, name, data, surface, rs)
@@ -359,7 +363,7 @@ def _rk4_one(
     if pose and abs(x[2] * x[2] + x[3] * x[3] + x[4] * x[4] + x[5] * x[5] - 1.0) > 2e-6:
         validate_poses(x)
     kernel = compiled.pose_rk4_one if pose else compiled.chart_rk4_one
-    params = data.kernel_params(rs, dt)
+    params = compiled.pack(surface, data, rs, dt)
     status, _ = kernel(x, omega, v, params, substeps, check_range, out)
     if status != OK:
         _raise_status(

@@ -14,8 +14,9 @@ Every integrator (:func:`~rolling_env.kinematics.rk4_step`,
 :class:`~rolling_env.kinematics.PoseRK4`, :func:`~rolling_env.kinematics.integrate_adaptive`,
 ...) and the env engine take ``model=`` (a name of :data:`MODELS` or a
 :class:`RollingModel`); ``"paper"``, the paper's local model (corrected Eq. 11-13), is the
-default. A new model (e.g. an exact 3-D one) is one :func:`register_model` call; see
-docs/architecture.md, "Seams".
+kinematics default; ``"exact"`` is the exact rolling on the fitted 3-D surface
+(:mod:`rolling_env.kinematics.exact`), the default of the v1 env ids. A new model is one
+:func:`register_model` call; see docs/architecture.md, "Seams".
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env.errors import KinematicsError
-from rolling_env.kinematics import fields, paper_rhs, paper_rk4
+from rolling_env.kinematics import compiled_surface, fields, paper_rhs, paper_rk4
+from rolling_env.kinematics.compiled_surface import SurfaceData
 from rolling_env.surfaces import SurfaceLike
 
 FloatArray = NDArray[np.float64]
@@ -37,6 +39,17 @@ NumpyRhs = Callable[
 ]
 """``(x, omega, slip or None, surface, R_s, pose) -> x_dot``; ``pose`` selects the
 (..., 6) pose form instead of the (..., 5) chart form. NaN where singular."""
+
+
+def _pack_radius_tables(
+    surface: SurfaceLike, data: SurfaceData, sphere_radius: float, dt: float
+) -> FloatArray:
+    """The paper kernels' packed surface (:func:`compiled_surface.pack_surface`)."""
+    return data.kernel_params(sphere_radius, dt)
+
+
+def _has_radius_tables(surface: SurfaceLike, data: SurfaceData) -> bool:
+    return data.has_tables
 
 
 @dataclass(frozen=True)
@@ -51,6 +64,15 @@ class CompiledModel:
     pose_rk4_one: Any
     pose_rk4_tracked: Any
     """Unchecked, blocked pose RK4 carrying the contact terms (the envs' stepper)."""
+    contact_terms: Any = compiled_surface.contact_terms
+    """``(poses (B, 6), packed, out (B, N_TERMS))``: the terms the tracked stepper carries."""
+    pack: Callable[[SurfaceLike, SurfaceData, float, float], FloatArray] = _pack_radius_tables
+    """``(surface, surface_data(surface), R_s, dt) -> packed surface`` for these kernels
+    (default: the radius coefficient tables, :func:`compiled_surface.pack_surface`)."""
+    supports: Callable[[SurfaceLike, SurfaceData], bool] = _has_radius_tables
+    """Whether these kernels can evaluate ``surface`` (else the numpy path)."""
+    exact_margin: bool = False
+    """Whether ``contact_terms`` fills ``TERM_MARGIN`` (the envs then use it)."""
 
 
 @dataclass(frozen=True)
@@ -61,12 +83,16 @@ class RollingModel:
     :param summary: one line for docs and error messages.
     :param numpy_rhs: the numpy right-hand side (see :data:`NumpyRhs`).
     :param compiled: compiled kernels, or None (then only ``backend="numpy"`` works).
+    :param numpy_margin: the model's own singularity margin (see the attribute), or None.
     """
 
     name: str
     summary: str
     numpy_rhs: NumpyRhs
     compiled: CompiledModel | None = None
+    numpy_margin: Callable[[SurfaceLike, FloatArray, FloatArray, float], FloatArray] | None = None
+    """``(surface, u, v, R_s) -> R_s k_min`` (the ``TERM_MARGIN`` column) for models whose
+    singularity margin is not the paper's; None for the paper model."""
 
 
 def _paper_numpy_rhs(
@@ -101,6 +127,57 @@ PAPER = RollingModel(
 )
 
 MODELS: dict[str, RollingModel] = {"paper": PAPER}
+
+
+def _exact_pack(surface: SurfaceLike, data: SurfaceData, rs: float, dt: float) -> FloatArray:
+    """The exact kernels' packed surface (radius and skeleton tables)."""
+    from rolling_env.kinematics import exact
+
+    compiled = exact.compiled_tables(surface)
+    if compiled is None:
+        raise KinematicsError("the exact kernels cannot evaluate this surface")
+    return compiled.pack(surface, rs, dt)
+
+
+def _exact_supports(surface: SurfaceLike, data: SurfaceData) -> bool:
+    from rolling_env.kinematics import exact
+
+    return data.has_tables and exact.compiled_tables(surface) is not None
+
+
+def _exact_margin(surface: SurfaceLike, u: FloatArray, v: FloatArray, rs: float) -> FloatArray:
+    """``R_s k_min``: the smaller principal curvature of X in sphere units."""
+    from rolling_env.kinematics import exact
+
+    return rs * exact.principal_curvatures(surface, u, v)[..., 0]
+
+
+def _exact_model() -> RollingModel:
+    """The exact 3-D model (:mod:`rolling_env.kinematics.exact`, numba kernels)."""
+    from rolling_env.kinematics import exact, exact_kernels
+
+    return RollingModel(
+        name="exact",
+        summary="exact rolling on the fitted 3-D surface X(u, v) (Montana's equations)",
+        numpy_rhs=exact.numpy_rhs,
+        compiled=CompiledModel(
+            chart_rhs_batch=exact_kernels.chart_rhs_batch,
+            pose_rhs_batch=exact_kernels.pose_rhs_batch,
+            chart_rk4=exact_kernels.chart_rk4,
+            pose_rk4=exact_kernels.pose_rk4,
+            chart_rk4_one=exact_kernels.chart_rk4_one,
+            pose_rk4_one=exact_kernels.pose_rk4_one,
+            pose_rk4_tracked=exact_kernels.pose_rk4_tracked,
+            contact_terms=exact_kernels.contact_terms,
+            pack=_exact_pack,
+            supports=_exact_supports,
+            exact_margin=True,
+        ),
+        numpy_margin=_exact_margin,
+    )
+
+
+MODELS["exact"] = _exact_model()
 
 
 def register_model(model: RollingModel) -> None:

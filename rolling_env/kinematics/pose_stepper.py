@@ -17,7 +17,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env.errors import KinematicsError, SingularityError
-from rolling_env.kinematics.compiled_surface import OK, contact_terms, surface_data, use_compiled
+from rolling_env.kinematics.compiled_surface import (
+    OK,
+    TERM_COS_U,
+    TERM_MARGIN,
+    TERM_R,
+    TERM_R_U,
+    TERM_R_UU,
+    TERM_SIN_U,
+    surface_data,
+    use_compiled,
+)
 from rolling_env.kinematics.fields import radius_terms
 from rolling_env.kinematics.fixed_step import rk4_step_pose
 from rolling_env.kinematics.models import CompiledModel, RollingModel, get_model
@@ -63,7 +73,9 @@ class PoseRK4:
         self.dt, self.substeps = validate_timestep(dt, substeps)
         data = surface_data(surface)
         self.compiled: bool = (
-            use_compiled(data.has_tables, backend) and self.model.compiled is not None
+            use_compiled(data.has_tables, backend)
+            and self.model.compiled is not None
+            and self.model.compiled.supports(surface, data)
         )
         if backend == "compiled" and not self.compiled:
             raise KinematicsError(f"model {self.model.name!r} has no compiled kernels")
@@ -73,8 +85,10 @@ class PoseRK4:
         """The packed surface and kernels of the compiled path (rebuilt after unpickling)."""
         self._kernels: CompiledModel | None = self.model.compiled if self.compiled else None
         self._params: FloatArray | None = (
-            surface_data(self.surface).kernel_params(self.sphere_radius, self.dt)
-            if self.compiled
+            self._kernels.pack(
+                self.surface, surface_data(self.surface), self.sphere_radius, self.dt
+            )
+            if self._kernels is not None
             else None
         )
 
@@ -130,12 +144,21 @@ class PoseRK4:
 
         Columns ``[R, R_u, R_uu, sin u_g, cos u_g]`` at each pose's contact (m, m, m, -, -).
         """
-        if self._params is not None:
-            contact_terms(poses, self._params, out)
+        if self._kernels is not None:
+            self._kernels.contact_terms(poses, self._params, out)
             return
         r, r_u, r_uu = radius_terms(self.surface, poses[:, 0], poses[:, 1])
-        out[:, 0], out[:, 1], out[:, 2] = r, r_u, r_uu
-        out[:, 3], out[:, 4] = np.sin(poses[:, 0]), np.cos(poses[:, 0])
+        out[:, TERM_R], out[:, TERM_R_U], out[:, TERM_R_UU] = r, r_u, r_uu
+        out[:, TERM_SIN_U], out[:, TERM_COS_U] = np.sin(poses[:, 0]), np.cos(poses[:, 0])
+        if self.model.numpy_margin is not None:
+            out[:, TERM_MARGIN] = self.model.numpy_margin(
+                self.surface, poses[:, 0], poses[:, 1], self.sphere_radius
+            )
+
+    @property
+    def exact_margin(self) -> bool:
+        """Whether :meth:`contact_terms` fills ``TERM_MARGIN`` (the model's own margin)."""
+        return self.model.numpy_margin is not None
 
     def tracked_step(
         self,

@@ -42,6 +42,8 @@ INFO_KEYS = {
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id: str, slip: bool) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # gymnasium's notice that a -v1 id exists (v0 itself is unchanged and kept)
+        warnings.filterwarnings("ignore", ".*is out of date", DeprecationWarning)
         env = gym.make(env_id, slip=slip)
         gym_check_env(env.unwrapped, skip_render_check=True)
         sb3_check_env(env.unwrapped, warn=True)
@@ -52,6 +54,8 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id: str, slip: boo
 def test_checker_render_modes(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # gymnasium's notice that a -v1 id exists (v0 itself is unchanged and kept)
+        warnings.filterwarnings("ignore", ".*is out of date", DeprecationWarning)
         env = gym.make(env_id, task="full", render_mode="rgb_array")
         gym_check_env(env.unwrapped)
         env.close()

@@ -1,0 +1,101 @@
+"""The exact model at the env seam: engine rows = single env = RK4 of the numpy reference."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rolling_env  # noqa: F401  (registers the ids)
+from rolling_env.envs.sampling import curvature_margin
+from rolling_env.kinematics import exact
+from rolling_env.kinematics.compiled_surface import TERM_MARGIN
+
+STEPS = 6
+ROWS = 3
+
+
+def _wrapped(u: np.ndarray) -> np.ndarray:
+    return (u + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@pytest.mark.parametrize("obj", ["carrot", "banana", "egg"])
+def test_engine_rows_single_env_and_numpy_reference_agree(obj: str) -> None:
+    """B rows of the batched v1 engine, the single v1 env and ``exact.rk4_step_pose``
+    (numpy backend: the reference, no shared kernel code) step for step."""
+    env_id = f"RollingContact-{obj.capitalize()}-v1"
+    vec = gym.make_vec(env_id, num_envs=ROWS)
+    engine = vec.unwrapped.engine
+    cfg = engine.config
+    assert engine.stepper.compiled and cfg.model == "exact"
+    seeds = [11, 12, 13]
+    vec.reset(seed=seeds)
+    singles = [gym.make(env_id) for _ in range(ROWS)]
+    for env, seed in zip(singles, seeds):
+        env.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    reference = engine.poses.copy()
+    for _ in range(STEPS):
+        actions = rng.uniform(-1.0, 1.0, (ROWS, 3)).astype(np.float32)
+        vec.step(actions)
+        for i, env in enumerate(singles):
+            env.step(actions[i])
+            np.testing.assert_allclose(env.unwrapped.engine.poses[0], engine.poses[i], atol=1e-12)
+        omega = actions.astype(np.float64) * cfg.max_angular_speed
+        reference = exact.rk4_step_pose(
+            reference, omega, cfg.surface, cfg.sphere_radius, cfg.control_dt, cfg.substeps,
+            check_range=False, backend="numpy",
+        )  # fmt: skip
+        reference[:, 0] = _wrapped(reference[:, 0])
+        np.testing.assert_allclose(engine.poses, reference, atol=1e-9)
+        # the carried singularity margin is the exact model's smallest principal curvature
+        k = exact.principal_curvatures(cfg.surface, engine.poses[:, 0], engine.poses[:, 1])
+        np.testing.assert_allclose(
+            engine.terms[:, TERM_MARGIN], cfg.sphere_radius * k[:, 0], rtol=1e-9, atol=1e-12
+        )
+    # the paper model from the same starts and actions moves elsewhere (the seam is live)
+    paper = gym.make_vec(f"RollingContact-{obj.capitalize()}-v0", num_envs=ROWS)
+    paper.reset(seed=seeds)
+    rng = np.random.default_rng(0)
+    for _ in range(STEPS):
+        paper.step(rng.uniform(-1.0, 1.0, (ROWS, 3)).astype(np.float32))
+    assert np.max(np.abs(paper.unwrapped.engine.poses - engine.poses)) > 1e-6
+
+
+def test_exact_margin_drives_sampling_and_termination() -> None:
+    """Start sampling and the singular flag use ``exact.singularity_margin`` for v1."""
+    env = gym.make("RollingContact-Egg-v1")
+    cfg = env.unwrapped.config
+    u = np.linspace(-np.pi, np.pi, 7)
+    v = np.full(7, np.mean(cfg.v_range))
+    states = np.stack([u, v, np.zeros(7), np.zeros(7), np.zeros(7)], axis=-1)
+    expected = exact.singularity_margin(states, cfg.surface, cfg.sphere_radius).curvature
+    np.testing.assert_allclose(curvature_margin(cfg, u, v), expected, rtol=1e-12)
+    paper_cfg = gym.make("RollingContact-Egg-v0").unwrapped.config
+    assert not np.allclose(curvature_margin(paper_cfg, u, v), expected)
+    # the observation kernel's singular flag reads the carried margin for v1 only
+    for env_id, flags in (
+        ("RollingContact-Egg-v1", (True, False)),
+        ("RollingContact-Egg-v0", (False, False)),
+    ):
+        engine = gym.make(env_id).unwrapped.engine
+        engine.reset(rng=np.random.default_rng(0))
+        for margin, expected_flag in zip((-0.99, 0.5), flags):
+            engine.terms[0, TERM_MARGIN] = margin  # 1 + margin vs SINGULARITY_STOP (0.02)
+            engine._observe_all()
+            assert bool(engine.infos()["singular"][0]) is expected_flag, (env_id, margin)
+
+
+@pytest.mark.parametrize("env_id", ["RollingContact-Banana-v1", "RollingContactGoal-Egg-v1"])
+def test_v1_ids_pass_the_env_checker(env_id: str) -> None:
+    env = gym.make(env_id)
+    assert env.spec is not None and env.spec.kwargs["model"] == "exact"
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_v0_ids_keep_the_paper_model() -> None:
+    for env_id in ("RollingContact-v0", "RollingContactGoal-Carrot-v0"):
+        assert gym.spec(env_id).kwargs["model"] == "paper"
+        assert gym.make(env_id).unwrapped.config.model == "paper"
+    assert gym.spec("RollingContact-v1").kwargs == {"model": "exact"}
