@@ -18,6 +18,7 @@ from rolling_env.envs.config import (
 )
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError, GoalSamplingError
+from rolling_env.kinematics.compiled_surface import N_TERMS, TERM_MARGIN, surface_data
 from rolling_env.kinematics.models import get_model
 
 FloatArray = NDArray[np.float64]
@@ -34,13 +35,23 @@ def curvature_margin(config: RollingContactConfig, u: Any, v: Any) -> FloatArray
     k_i)`` over both principal curvatures of X (``exact.singularity_margin``). NaN where the
     section is degenerate (``S1 = R^2 + R_u^2 = 0``); callers treat NaN as singular.
     """
-    own_margin = get_model(config.model).numpy_margin
+    model = get_model(config.model)
     with np.errstate(divide="ignore", invalid="ignore"):
-        if own_margin is not None:
-            u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
-            margin: FloatArray = 1.0 + own_margin(config.surface, u, v, config.sphere_radius)
+        if model.numpy_margin is None:
+            margin: FloatArray = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
             return margin
-        margin = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        surface, rs = config.surface, config.sphere_radius
+        data = surface_data(surface)
+        kernels_ = model.compiled
+        if config.backend == "numpy" or kernels_ is None or not kernels_.supports(surface, data):
+            return 1.0 + model.numpy_margin(surface, u, v, rs)
+        # the model's compiled contact terms carry the same margin (the sampler's hot part)
+        poses = np.zeros((u.size, 6))
+        poses[:, 0], poses[:, 1], poses[:, 2] = u.ravel(), v.ravel(), 1.0
+        terms = np.empty((u.size, N_TERMS))
+        kernels_.contact_terms(poses, kernels_.pack(surface, data, rs, config.control_dt), terms)
+        margin = 1.0 + terms[:, TERM_MARGIN].reshape(u.shape)
         return margin
 
 

@@ -71,7 +71,9 @@ def test_exact_margin_drives_sampling_and_termination() -> None:
     v = np.full(7, np.mean(cfg.v_range))
     states = np.stack([u, v, np.zeros(7), np.zeros(7), np.zeros(7)], axis=-1)
     expected = exact.singularity_margin(states, cfg.surface, cfg.sphere_radius).curvature
-    np.testing.assert_allclose(curvature_margin(cfg, u, v), expected, rtol=1e-12)
+    np.testing.assert_allclose(curvature_margin(cfg, u, v), expected, rtol=1e-10)
+    numpy_cfg = gym.make("RollingContact-Egg-v1", backend="numpy").unwrapped.config
+    np.testing.assert_allclose(curvature_margin(numpy_cfg, u, v), expected, rtol=1e-12)
     paper_cfg = gym.make("RollingContact-Egg-v0").unwrapped.config
     assert not np.allclose(curvature_margin(paper_cfg, u, v), expected)
     # the observation kernel's singular flag reads the carried margin for v1 only
