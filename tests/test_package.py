@@ -16,9 +16,10 @@ from rolling_env.errors import MissingDependencyError, RollingEnvError
 ROOT = Path(__file__).resolve().parents[1]
 
 GYM_IDS = [
-    f"{prefix}{suffix}-v0"
+    f"{prefix}{suffix}-{version}"
     for prefix in ("RollingContact", "RollingContactGoal")
     for suffix in ("", "-Carrot", "-Banana", "-Egg")
+    for version in ("v0", "v1")  # v1: model="exact" (CHANGELOG.md)
 ]
 
 
