@@ -43,3 +43,22 @@ def test_slip_lengthens_the_path_in_its_direction(egg) -> None:
         return result.trajectory.states[-1, :2] - simulate.INITIAL_STATE[:2]
 
     assert np.all(np.abs(travel(slipping)) > np.abs(travel(rolling)))
+
+
+def test_exact_model_run_follows_the_exact_rk4(egg) -> None:
+    """``simulate_run(model="exact")`` integrates the exact model (adaptive RK45 vs the
+    numpy reference's fixed-step RK4), not the paper's (which ends elsewhere)."""
+    from rolling_env.kinematics import exact
+
+    r_s = 0.1 * egg.alpha * np.pi
+    run = simulate.EXPERIMENTS["egg"][0]
+    result = simulate.simulate_run(
+        "egg", egg, run, r_s, 0.5, rtol=1e-10, atol=1e-12, n_samples=3, model="exact"
+    )
+    state = np.asarray(simulate.INITIAL_STATE, dtype=np.float64)
+    omega = np.asarray(run.omega, dtype=np.float64)
+    for _ in range(250):
+        state = exact.rk4_step(state, omega, egg, r_s, 0.002, backend="numpy")
+    np.testing.assert_allclose(result.trajectory.states[-1], state, atol=1e-7)
+    paper = simulate.simulate_run("egg", egg, run, r_s, 0.5, rtol=1e-9, atol=1e-11, n_samples=3)
+    assert np.max(np.abs(paper.trajectory.states[-1] - state)) > 1e-4
