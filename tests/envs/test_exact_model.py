@@ -101,3 +101,15 @@ def test_v0_ids_keep_the_paper_model() -> None:
         assert gym.spec(env_id).kwargs["model"] == "paper"
         assert gym.make(env_id).unwrapped.config.model == "paper"
     assert gym.spec("RollingContact-v1").kwargs == {"model": "exact"}
+
+
+def test_sb3_vec_env_and_goal_vector_env_take_the_exact_model() -> None:
+    from rolling_env.envs import RollingContactSB3VecEnv
+
+    sb3 = RollingContactSB3VecEnv(2, seed=0, object="banana", model="exact")
+    assert sb3.engine.config.model == "exact" and sb3.engine.stepper.model.name == "exact"
+    sb3.reset()
+    obs, reward, _, _ = sb3.step(np.zeros((2, 3), np.float32))
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+    goal = gym.make_vec("RollingContactGoal-Banana-v1", num_envs=2)
+    assert goal.unwrapped.engine.stepper.model.name == "exact"
