@@ -113,3 +113,21 @@ def test_sb3_vec_env_and_goal_vector_env_take_the_exact_model() -> None:
     assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
     goal = gym.make_vec("RollingContactGoal-Banana-v1", num_envs=2)
     assert goal.unwrapped.engine.stepper.model.name == "exact"
+
+
+def test_numpy_backend_engine_equals_the_compiled_one() -> None:
+    """The exact model's numpy path in the engine (RK4 and carried margin) = its kernels."""
+    envs = [
+        gym.make_vec("RollingContact-Carrot-v1", num_envs=2, backend=backend)
+        for backend in ("compiled", "numpy")
+    ]
+    assert [env.unwrapped.engine.stepper.compiled for env in envs] == [True, False]
+    for env in envs:
+        env.reset(seed=[3, 4])
+    actions = np.random.default_rng(1).uniform(-1.0, 1.0, (3, 2, 3)).astype(np.float32)
+    for batch in actions:
+        for env in envs:
+            env.step(batch)
+        compiled, numpy_path = (env.unwrapped.engine for env in envs)
+        np.testing.assert_allclose(numpy_path.poses, compiled.poses, atol=1e-11)
+        np.testing.assert_allclose(numpy_path.terms, compiled.terms, rtol=1e-9, atol=1e-12)
