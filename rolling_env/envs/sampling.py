@@ -18,6 +18,8 @@ from rolling_env.envs.config import (
 )
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError, GoalSamplingError
+from rolling_env.kinematics.compiled_surface import N_TERMS, TERM_MARGIN, surface_data
+from rolling_env.kinematics.models import get_model
 
 FloatArray = NDArray[np.float64]
 REJECTION_ROUNDS = 50
@@ -27,13 +29,29 @@ GOAL_REDRAWS = 200
 
 
 def curvature_margin(config: RollingContactConfig, u: Any, v: Any) -> FloatArray:
-    """``D / S1^(3/2) = 1 + R_s k_nu`` at (u, v): the distance to the singularity D = 0.
+    """The model's distance to the singularity D = 0 at (u, v).
 
-    NaN where the section is degenerate (``S1 = R^2 + R_u^2 = 0``); callers treat NaN as
-    singular.
+    The paper model: ``D / S1^(3/2) = 1 + R_s k_nu``; the exact model: ``min_i (1 + R_s
+    k_i)`` over both principal curvatures of X (``exact.singularity_margin``). NaN where the
+    section is degenerate (``S1 = R^2 + R_u^2 = 0``); callers treat NaN as singular.
     """
+    model = get_model(config.model)
     with np.errstate(divide="ignore", invalid="ignore"):
-        margin: FloatArray = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
+        if model.numpy_margin is None:
+            margin: FloatArray = 1.0 + config.sphere_radius * config.surface.curvature(u, v)
+            return margin
+        u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+        surface, rs = config.surface, config.sphere_radius
+        data = surface_data(surface)
+        kernels_ = model.compiled
+        if config.backend == "numpy" or kernels_ is None or not kernels_.supports(surface, data):
+            return 1.0 + model.numpy_margin(surface, u, v, rs)
+        # the model's compiled contact terms carry the same margin (the sampler's hot part)
+        poses = np.zeros((u.size, 6))
+        poses[:, 0], poses[:, 1], poses[:, 2] = u.ravel(), v.ravel(), 1.0
+        terms = np.empty((u.size, N_TERMS))
+        kernels_.contact_terms(poses, kernels_.pack(surface, data, rs, config.control_dt), terms)
+        margin = 1.0 + terms[:, TERM_MARGIN].reshape(u.shape)
         return margin
 
 

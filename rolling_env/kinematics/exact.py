@@ -1,0 +1,694 @@
+"""Exact rolling kinematics of a sphere on the fitted 3-D surface (numpy reference).
+
+The paper's model (:mod:`rolling_env.kinematics.fields`) treats the object as its local
+straight slice. This module integrates the sphere on the real embedding
+
+    X(u, v) = C(v) + R(u, v) e(u, v),    e = cos u N(v) + sin u B(v)
+
+(skeleton ``C``, section axes ``N, B`` of the curve frame; a straight skeleton for
+:class:`~rolling_env.surfaces.FourierSurface`), with the full first and second fundamental
+forms of ``X`` and the connection term in the spin: Montana's contact equations. The state,
+inputs and pose form are those of the paper model, with the contact frame generalised to a
+non-orthogonal chart (docs/kinematics.md, "Exact model"):
+
+- ``x_g = X_u / |X_u|`` (around the section), ``z_g = X_u x X_v / |X_u x X_v|`` (outward),
+  ``y_g = z_g x x_g`` (along the skeleton, orthogonal to ``x_g``; ``y_g = X_v/|X_v|`` only
+  where ``X_u . X_v = 0``);
+- ``J = [X_u, X_v] = [x_g, y_g] M`` with ``M = [[m11, m12], [0, m22]]``;
+- ``K`` (2x2, symmetric) the shape operator in ``(x_g, y_g)``: ``dz_g/dt = [x_g, y_g] K a``
+  for a contact velocity ``[x_g, y_g] a`` (positive where convex);
+- ``Omega_g = c . (u_g_dot, v_g_dot)`` the rate at which ``x_g`` turns about ``z_g``.
+
+With ``b = (-R_s w_y - v_x, R_s w_x - v_y)`` (the sphere centre's tangential velocity)::
+
+    a          = (I + R_s K)^-1 b                (contact velocity on X, in (x_g, y_g))
+    (u_g, v_g)' = M^-1 a
+    (R_s u_s', R_s cos(u_s) v_s') = R_psi (a + (v_x, v_y))   (contact velocity on the sphere)
+    psi'       = w_z - sin(u_s) v_s' + Omega_g
+    pose: A' = [w_A]_x A,  w_A = (-w_x + (K a)_y, -w_y - (K a)_x, -w_z - Omega_g)
+
+On a prism (straight skeleton, ``R`` independent of ``v``) ``M = diag(sqrt(S1), alpha)``,
+``K = diag(k_nu, 0)``, ``c = 0``, and this is the paper's corrected Eq. 11-12 (tested).
+
+The kinematics layer reaches the surface only through the
+:class:`~rolling_env.surfaces.HasEmbeddingDerivatives` protocol (``embedding_derivatives``,
+``alpha``, ``v_range``): it never imports :mod:`rolling_env.geometry`. Units: metres, radians,
+seconds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import weakref
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.kinematics.compiled_surface import BACKENDS
+from rolling_env.kinematics.controllability import SingularityMap, map_margin
+from rolling_env.kinematics.validation import (
+    POSE_DIM,
+    STATE_DIM,
+    validate_poses,
+    validate_sphere_radius,
+    validate_states,
+    validate_surface,
+    validate_timestep,
+    validate_v_range,
+    validate_vectors,
+)
+
+FloatArray = NDArray[np.float64]
+
+SINGULAR_EPS = 1e-12
+"""``|det(I + R_s K)| <= SINGULAR_EPS`` or ``|cos u_s| <= SINGULAR_EPS`` yields NaN in the
+right-hand sides (reported as :class:`~rolling_env.errors.SingularityError`)."""
+
+
+class ContactGeometry(NamedTuple):
+    """Exact local geometry of ``X`` at contact points (...).
+
+    :ivar point: (..., 3) ``X`` (metres).
+    :ivar frame: (..., 3, 3) rows ``x_g, y_g, z_g`` (world coordinates).
+    :ivar metric: (..., 3) ``[m11, m12, m22]``: ``X_u = m11 x_g``,
+        ``X_v = m12 x_g + m22 y_g`` (metres per radian).
+    :ivar shape: (..., 3) ``[k_xx, k_xy, k_yy]``, the shape operator in ``(x_g, y_g)``
+        (1/metres, positive where convex).
+    :ivar connection: (..., 2) ``[c_u, c_v]``: ``x_g`` turns about ``z_g`` at
+        ``c_u u_dot + c_v v_dot`` (dimensionless, per radian of chart motion).
+    """
+
+    point: FloatArray
+    frame: FloatArray
+    metric: FloatArray
+    shape: FloatArray
+    connection: FloatArray
+
+
+class ExactSingularityMargin(NamedTuple):
+    """Distance to the singularities of the exact model, each (...).
+
+    :ivar curvature: ``min_i (1 + R_s k_i)`` over both principal curvatures (``<= 0``:
+        the sphere cannot touch there from outside; 0 is the singular set ``D = 0``).
+    :ivar chart: ``cos u_s`` (ones for poses).
+    :ivar factors: (..., 2) ``1 + R_s k_1``, ``1 + R_s k_2`` (``k_1 <= k_2``).
+    :ivar determinant: ``D = det(I + R_s K) = (1 + R_s k_1)(1 + R_s k_2)``.
+    """
+
+    curvature: FloatArray
+    chart: FloatArray
+    factors: FloatArray
+    determinant: FloatArray
+
+
+def validate_embedded_surface(surface: Any) -> float:
+    """Check that ``surface`` has ``embedding_derivatives`` (``HasEmbeddingDerivatives``).
+
+    Returns alpha.
+
+    :raises KinematicsError: no ``embedding_derivatives`` method or a bad ``alpha``.
+    """
+    if not callable(getattr(surface, "embedding_derivatives", None)):
+        raise KinematicsError(
+            "the exact model needs surface.embedding_derivatives(u, v) (a FourierSurface or "
+            f"FittedSurface), got {type(surface).__name__}"
+        )
+    return validate_surface(surface)
+
+
+def contact_geometry(surface: Any, u: ArrayLike, v: ArrayLike) -> ContactGeometry:
+    """Frame, metric, shape operator and connection of ``X`` at ``(u, v)`` (see module doc).
+
+    :param surface: an :class:`~rolling_env.surfaces.HasEmbeddingDerivatives`.
+    :param u: polar angle(s) ``u_g`` (radians), broadcast with ``v``.
+    :param v: skeleton parameter(s) ``v_g`` (radians).
+    """
+    jet = surface.embedding_derivatives(u, v)
+    x_u, x_v = jet.x_u, jet.x_v
+    m11 = np.linalg.norm(x_u, axis=-1)
+    x_g = x_u / m11[..., None]
+    z_g = np.cross(x_u, x_v)
+    z_g /= np.linalg.norm(z_g, axis=-1, keepdims=True)
+    y_g = np.cross(z_g, x_g)
+    m12 = np.sum(x_v * x_g, axis=-1)
+    m22 = np.sum(x_v * y_g, axis=-1)
+    # Second fundamental form II = [[L, F], [F, N]] with the outward normal; the shape
+    # operator in the orthonormal frame is K = -M^-T II M^-1 (positive where convex).
+    ell = np.sum(jet.x_uu * z_g, axis=-1)
+    eff = np.sum(jet.x_uv * z_g, axis=-1)
+    enn = np.sum(jet.x_vv * z_g, axis=-1)
+    p11, p12, p22 = 1.0 / m11, -m12 / (m11 * m22), 1.0 / m22  # M^-1 = [[p11, p12], [0, p22]]
+    k_xx = -ell * p11 * p11
+    k_xy = -p11 * (ell * p12 + eff * p22)
+    k_yy = -(ell * p12 * p12 + 2.0 * eff * p12 * p22 + enn * p22 * p22)
+    # d x_g / dq_i = (X_ui - x_g (x_g . X_ui)) / m11, so y_g . d x_g = (y_g . X_ui) dq_i / m11.
+    c_u = np.sum(y_g * jet.x_uu, axis=-1) / m11
+    c_v = np.sum(y_g * jet.x_uv, axis=-1) / m11
+    return ContactGeometry(
+        point=jet.x,
+        frame=np.stack([x_g, y_g, z_g], axis=-2),
+        metric=np.stack([m11, m12, m22], axis=-1),
+        shape=np.stack([k_xx, k_xy, k_yy], axis=-1),
+        connection=np.stack([c_u, c_v], axis=-1),
+    )
+
+
+def principal_curvatures(surface: Any, u: ArrayLike, v: ArrayLike) -> FloatArray:
+    """Principal curvatures ``(k_1, k_2)``, ``k_1 <= k_2``, of ``X`` at ``(u, v)``, (..., 2).
+
+    1/metres, positive where convex (outward normal).
+    """
+    validate_embedded_surface(surface)
+    return _eigenvalues(contact_geometry(surface, u, v).shape)
+
+
+def _eigenvalues(shape: FloatArray) -> FloatArray:
+    k_xx, k_xy, k_yy = shape[..., 0], shape[..., 1], shape[..., 2]
+    mean = 0.5 * (k_xx + k_yy)
+    radius = np.hypot(0.5 * (k_xx - k_yy), k_xy)
+    return np.stack([mean - radius, mean + radius], axis=-1)
+
+
+class _Rates(NamedTuple):
+    """Contact rates at a batch of contacts (all (...))."""
+
+    u_dot: FloatArray
+    v_dot: FloatArray
+    a_x: FloatArray  # contact velocity on X in (x_g, y_g), m/s
+    a_y: FloatArray
+    b_x: FloatArray  # sphere centre's tangential velocity, m/s
+    b_y: FloatArray
+    spin: FloatArray  # Omega_g, rad/s
+
+
+def _contact_rates(
+    geometry: ContactGeometry, omega: FloatArray, slip: FloatArray | None, rs: float
+) -> _Rates:
+    w_x, w_y = omega[..., 0], omega[..., 1]
+    v_x = 0.0 if slip is None else slip[..., 0]
+    v_y = 0.0 if slip is None else slip[..., 1]
+    b_x = -rs * w_y - v_x
+    b_y = rs * w_x - v_y
+    k_xx, k_xy, k_yy = np.moveaxis(geometry.shape, -1, 0)
+    a11, a12, a22 = 1.0 + rs * k_xx, rs * k_xy, 1.0 + rs * k_yy
+    det = a11 * a22 - a12 * a12
+    det = np.where(np.abs(det) <= SINGULAR_EPS, np.nan, det)  # D = 0: flag, not 1e16
+    a_x = (a22 * b_x - a12 * b_y) / det
+    a_y = (a11 * b_y - a12 * b_x) / det
+    m11, m12, m22 = np.moveaxis(geometry.metric, -1, 0)
+    v_dot = a_y / m22
+    u_dot = (a_x - m12 * v_dot) / m11
+    spin = geometry.connection[..., 0] * u_dot + geometry.connection[..., 1] * v_dot
+    return _Rates(u_dot, v_dot, a_x, a_y, b_x, b_y, spin)
+
+
+def _inputs(
+    x: FloatArray, omega: ArrayLike, slip: ArrayLike | None
+) -> tuple[FloatArray, FloatArray | None]:
+    omega = validate_vectors(omega, "omega", 3)
+    slip = None if slip is None else validate_vectors(slip, "slip", 2)
+    if x.ndim == 1 and omega.ndim == 1 and (slip is None or slip.ndim == 1):
+        return omega, slip
+    try:
+        np.broadcast_shapes(x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1])
+    except ValueError as exc:
+        raise KinematicsError(
+            f"states {x.shape}, omega {omega.shape} and slip "
+            f"{None if slip is None else slip.shape} have "
+            "incompatible batch shapes"
+        ) from exc
+    return omega, slip
+
+
+def _raise_if_not_finite(result: FloatArray, name: str) -> FloatArray:
+    if not np.all(np.isfinite(result)):
+        row = tuple(int(i) for i in np.argwhere(~np.isfinite(result))[0][:-1])
+        raise SingularityError(
+            f"the exact kinematics are singular at {name}{list(row)!r}: det(I + R_s K) = 0 "
+            "(a concave curvature radius equal to R_s) or cos u_s = 0 for chart states; "
+            "check singularity_margin(), or integrate poses (no pole)"
+        )
+    return result
+
+
+def _chart_rates(
+    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: Any, rs: float
+) -> FloatArray:
+    """Unchecked numpy chart right-hand side (NaN at singularities)."""
+    geometry = contact_geometry(surface, x[..., 0], x[..., 1])
+    rates = _contact_rates(geometry, omega, slip, rs)
+    u_s, psi = x[..., 2], x[..., 4]
+    cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+    cos_us = np.cos(u_s)
+    cos_us = np.where(np.abs(cos_us) <= SINGULAR_EPS, np.nan, cos_us)
+    # Contact velocity on the sphere (a + slip), in the sphere's Gauss frame via R_psi.
+    s_x = rates.a_x + (0.0 if slip is None else slip[..., 0])
+    s_y = rates.a_y + (0.0 if slip is None else slip[..., 1])
+    sigma_u = cos_psi * s_x - sin_psi * s_y
+    sigma_v = -sin_psi * s_x - cos_psi * s_y
+    v_s_dot = sigma_v / (rs * cos_us)
+    batch = np.broadcast_shapes(x.shape[:-1], omega.shape[:-1], rates.u_dot.shape)
+    out = np.empty((*batch, STATE_DIM))
+    out[..., 0] = rates.u_dot
+    out[..., 1] = rates.v_dot
+    out[..., 2] = sigma_u / rs
+    out[..., 3] = v_s_dot
+    out[..., 4] = omega[..., 2] - np.sin(u_s) * v_s_dot + rates.spin
+    return out
+
+
+def _pose_rates(
+    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: Any, rs: float
+) -> FloatArray:
+    """Unchecked numpy pose right-hand side (NaN at singularities)."""
+    geometry = contact_geometry(surface, x[..., 0], x[..., 1])
+    rates = _contact_rates(geometry, omega, slip, rs)
+    # K a = ((I + R_s K) a - a) / R_s = (b - a) / R_s: the normal's rate along the path.
+    ka_x = (rates.b_x - rates.a_x) / rs
+    ka_y = (rates.b_y - rates.a_y) / rs
+    w_ax = -omega[..., 0] + ka_y
+    w_ay = -omega[..., 1] - ka_x
+    w_az = -omega[..., 2] - rates.spin
+    q_w, q_x, q_y, q_z = x[..., 2], x[..., 3], x[..., 4], x[..., 5]
+    batch = np.broadcast_shapes(x.shape[:-1], omega.shape[:-1], rates.u_dot.shape)
+    out = np.empty((*batch, POSE_DIM))
+    out[..., 0] = rates.u_dot
+    out[..., 1] = rates.v_dot
+    # q_dot = (1/2) (0, w_A) * q (Hamilton product; A_dot = [w_A]_x A).
+    out[..., 2] = -0.5 * (w_ax * q_x + w_ay * q_y + w_az * q_z)
+    out[..., 3] = 0.5 * (w_ax * q_w + w_ay * q_z - w_az * q_y)
+    out[..., 4] = 0.5 * (w_ay * q_w + w_az * q_x - w_ax * q_z)
+    out[..., 5] = 0.5 * (w_az * q_w + w_ax * q_y - w_ay * q_x)
+    return out
+
+
+def numpy_rhs(
+    x: FloatArray,
+    omega: FloatArray,
+    slip: FloatArray | None,
+    surface: Any,
+    sphere_radius: float,
+    pose: bool,
+) -> FloatArray:
+    """The exact model's right-hand side at the model seam
+    (:data:`~rolling_env.kinematics.models.NumpyRhs`): unchecked, NaN where singular."""
+    validate_embedded_surface(surface)
+    rates = _pose_rates if pose else _chart_rates
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return rates(x, omega, slip, surface, sphere_radius)
+
+
+class _Checked(NamedTuple):
+    x: FloatArray  # (B, dim)
+    omega: FloatArray  # (B, 3)
+    slip: FloatArray | None  # (B, 2) or None
+    batch: tuple[int, ...]
+    rs: float
+
+
+def _check(
+    x: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    slip: ArrayLike | None,
+    pose: bool,
+    check_range: bool,
+) -> _Checked:
+    """Validate and flatten the arguments of the public functions."""
+    rs = validate_sphere_radius(sphere_radius)
+    validate_embedded_surface(surface)
+    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
+    x = validate_vectors(x, name, dim)
+    if check_range:
+        validate_v_range(x[..., 1], surface)
+    omega, slip = _inputs(x, omega, slip)
+    if x.ndim == 1 and omega.ndim == 1 and (slip is None or slip.ndim == 1):  # one state
+        flat_slip = None if slip is None else slip.reshape(1, 2)
+        return _Checked(x.reshape(1, dim), omega.reshape(1, 3), flat_slip, (), rs)
+    batch = np.broadcast_shapes(
+        x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1]
+    )
+    size = int(np.prod(batch, dtype=np.int64))
+
+    def flat(a: FloatArray, k: int) -> FloatArray:
+        return np.ascontiguousarray(np.broadcast_to(a, (*batch, k)).reshape(size, k))
+
+    return _Checked(
+        flat(x, dim), flat(omega, 3), None if slip is None else flat(slip, 2), batch, rs
+    )
+
+
+class _Compiled:
+    """The compiled tables of one surface and its packed arrays per ``(R_s, dt)``."""
+
+    __slots__ = ("packed", "tables")
+
+    def __init__(self, tables: tuple[FloatArray, ...]) -> None:
+        self.tables = tables
+        self.packed: dict[tuple[float, float], FloatArray] = {}
+
+    def pack(self, surface: Any, rs: float, dt: float) -> FloatArray:
+        packed = self.packed.get((rs, dt))
+        if packed is None:
+            from rolling_env.kinematics import exact_kernels
+
+            if len(self.packed) >= 32:  # many (R_s, dt) pairs: bound the memory
+                self.packed.clear()
+            v_range = getattr(surface, "v_range", (-np.inf, np.inf))
+            packed = exact_kernels.pack_exact_surface(
+                self.tables, float(surface.alpha), rs, dt, v_range
+            )
+            self.packed[(rs, dt)] = packed
+        return packed
+
+
+_COMPILED: weakref.WeakKeyDictionary[Any, _Compiled | None] = weakref.WeakKeyDictionary()
+
+
+def _compiled(surface: Any, backend: str) -> _Compiled | None:
+    """Compiled tables of ``surface`` for ``backend``, or None for the numpy path.
+
+    Surfaces are treated as immutable: their tables are copied on first use.
+    """
+    if backend not in BACKENDS:
+        raise KinematicsError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return None
+    from rolling_env.kinematics import exact_kernels
+
+    try:
+        compiled = _COMPILED[surface]
+    except (KeyError, TypeError):
+        tables = exact_kernels.exact_tables(surface)
+        compiled = None if tables is None else _Compiled(tables)
+        with contextlib.suppress(TypeError):  # not weak-referenceable: no caching
+            _COMPILED[surface] = compiled
+    if compiled is None and backend == "compiled":
+        raise KinematicsError(
+            f"backend='compiled' needs a FourierSurface/FittedSurface, got {type(surface).__name__}"
+        )
+    return compiled
+
+
+def compiled_tables(surface: Any) -> _Compiled | None:
+    """The compiled tables of ``surface`` (cached), or None if the kernels cannot evaluate it
+    (only FourierSurface/FittedSurface with their stock radius and embedding)."""
+    return _compiled(surface, "auto")
+
+
+def _compiled_call(
+    kernel_name: str, args: _Checked, surface: Any, compiled: _Compiled, dt: float,
+    extra: tuple[Any, ...], dim: int,
+) -> FloatArray:  # fmt: skip
+    from rolling_env.kinematics import exact_kernels
+
+    packed = compiled.pack(surface, args.rs, dt)
+    slip = _NO_SLIP if args.slip is None else args.slip
+    out = np.empty((args.x.shape[0], dim))
+    kernel = getattr(exact_kernels, kernel_name)
+    status, row = kernel(args.x, args.omega, slip, packed, *extra, False, out)
+    if status != exact_kernels.OK:
+        out[row] = np.nan  # reported by the caller as a SingularityError
+    return out
+
+
+_NO_SLIP = np.zeros((1, 2))
+
+
+def state_derivative(
+    states: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """``x_dot`` of chart states ``[u_g, v_g, u_s, v_s, psi]`` under the exact model, (..., 5).
+
+    :param states: (..., 5) chart states (radians).
+    :param omega: (..., 3) ``(w_x, w_y, w_z)``, the object's angular velocity relative to the
+        sphere in ``(x_g, y_g, z_g)`` (rad/s).
+    :param surface: a ``HasEmbeddingDerivatives`` (FourierSurface, FittedSurface).
+    :param sphere_radius: ``R_s`` (metres, > 0).
+    :param slip: None or (..., 2) ``(v_x, v_y)``: velocity of the object's contact point
+        relative to the sphere's, in ``(x_g, y_g)`` (m/s).
+    :param check_range: raise ContactRangeError for ``v_g`` outside ``surface.v_range``.
+    :param backend: ``"auto"`` (compiled for FourierSurface/FittedSurface), ``"compiled"`` or
+        ``"numpy"`` (the reference implementation).
+    :return: (broadcast batch, 5) rad/s.
+    :raises KinematicsError: bad input; :class:`SingularityError` at ``D = 0`` or a pole.
+    """
+    return _derivative(states, omega, surface, sphere_radius, slip, False, check_range, backend)
+
+
+def pose_derivative(
+    poses: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """Time derivative of poses ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (..., 6), exact model.
+
+    ``q`` is the unit quaternion of ``A`` (sphere body -> ``(x_g, y_g, z_g)`` coordinates);
+    ``A_dot = [w_A]_x A`` with ``w_A`` the sphere's angular velocity minus the contact
+    frame's, ``(-w_x + (K a)_y, -w_y - (K a)_x, -w_z - Omega_g)``, in the contact frame.
+    Arguments as :func:`state_derivative`; no pole singularity. The quaternion need not
+    have unit norm: the rate is linear in ``q`` and keeps its norm, so an adaptive
+    integrator can use this right-hand side directly (normalise when reading ``A``).
+    """
+    return _derivative(poses, omega, surface, sphere_radius, slip, True, check_range, backend)
+
+
+def _derivative(
+    x: ArrayLike, omega: ArrayLike, surface: Any, sphere_radius: float, slip: ArrayLike | None,
+    pose: bool, check_range: bool, backend: str,
+) -> FloatArray:  # fmt: skip
+    args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
+    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
+    compiled = _compiled(surface, backend)
+    if compiled is None:
+        rates = _pose_rates if pose else _chart_rates
+        out = rates(args.x, args.omega, args.slip, surface, args.rs)
+    else:
+        kernel = "pose_rhs_batch" if pose else "chart_rhs_batch"
+        out = _compiled_call(kernel, args, surface, compiled, 1.0, (), dim)
+    return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
+
+
+def rk4_step(
+    states: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    dt: float,
+    substeps: int = 1,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """Classical RK4 of chart states over ``dt`` (s) in ``substeps`` steps, inputs held.
+
+    Shapes as :func:`state_derivative`; returns the new states (..., 5). Compiled for
+    FourierSurface/FittedSurface (``backend="auto"``), numpy otherwise.
+    """
+    return _rk4(
+        states, omega, surface, sphere_radius, dt, substeps, slip, False, check_range, backend
+    )
+
+
+def rk4_step_pose(
+    poses: ArrayLike,
+    omega: ArrayLike,
+    surface: Any,
+    sphere_radius: float,
+    dt: float,
+    substeps: int = 1,
+    slip: ArrayLike | None = None,
+    *,
+    check_range: bool = True,
+    backend: str = "auto",
+) -> FloatArray:
+    """RK4 of poses (..., 6); the quaternion is renormalised after every substep."""
+    return _rk4(
+        poses, omega, surface, sphere_radius, dt, substeps, slip, True, check_range, backend
+    )
+
+
+def _rk4(
+    x: ArrayLike, omega: ArrayLike, surface: Any, sphere_radius: float, dt: float,
+    substeps: int, slip: ArrayLike | None, pose: bool, check_range: bool, backend: str,
+) -> FloatArray:  # fmt: skip
+    dt, substeps = validate_timestep(dt, substeps)
+    args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
+    if pose:
+        validate_poses(args.x)
+    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
+    compiled = _compiled(surface, backend)
+    if compiled is not None:
+        kernel = "pose_rk4" if pose else "chart_rk4"
+        out = _compiled_call(kernel, args, surface, compiled, dt, (substeps,), dim)
+    else:
+        rates = _pose_rates if pose else _chart_rates
+        h = dt / substeps
+        out = args.x.copy()
+        for _ in range(substeps):
+            k1 = rates(out, args.omega, args.slip, surface, args.rs)
+            k2 = rates(out + 0.5 * h * k1, args.omega, args.slip, surface, args.rs)
+            k3 = rates(out + 0.5 * h * k2, args.omega, args.slip, surface, args.rs)
+            k4 = rates(out + h * k3, args.omega, args.slip, surface, args.rs)
+            out += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            if pose:
+                out[:, 2:] /= np.linalg.norm(out[:, 2:], axis=1, keepdims=True)
+    return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
+
+
+class ExactPoseRK4:
+    """Exact-model pose RK4 bound to one ``(surface, R_s, dt, substeps)``, for hot loops.
+
+    Validates the configuration once; :meth:`step_batch` then steps preallocated float64
+    arrays with no per-call checks (shapes and finiteness are the caller's contract; ``v_g``
+    is not checked against ``v_range``), through the compiled kernel where the surface has
+    tables and the numpy reference otherwise.
+
+    :param surface: an :class:`~rolling_env.surfaces.HasEmbeddingDerivatives`.
+    :param sphere_radius: ``R_s`` (metres, > 0).
+    :param dt: step length (s, > 0); ``substeps`` RK4 steps of ``dt / substeps``.
+    :param backend: ``"auto"``, ``"compiled"`` or ``"numpy"``.
+    """
+
+    def __init__(
+        self, surface: Any, sphere_radius: float, dt: float, substeps: int = 1,
+        backend: str = "auto",
+    ) -> None:  # fmt: skip
+        validate_embedded_surface(surface)
+        self.surface = surface
+        self.sphere_radius = validate_sphere_radius(sphere_radius)
+        self.dt, self.substeps = validate_timestep(dt, substeps)
+        self._compiled = _compiled(surface, backend)
+        self._packed = (
+            None
+            if self._compiled is None
+            else self._compiled.pack(surface, self.sphere_radius, self.dt)
+        )
+
+    @property
+    def compiled(self) -> bool:
+        """Whether steps run through the compiled (numba) kernel."""
+        return self._packed is not None
+
+    def step_batch(
+        self,
+        poses: FloatArray,
+        omega: FloatArray,
+        slip: FloatArray,
+        out: FloatArray,
+        failed: NDArray[np.bool_],
+    ) -> int:
+        """Advance poses (B, 6) with omega (B|1, 3) and slip (B|1, 2) into ``out`` (B, 6).
+
+        ``out`` may be ``poses``; ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi). A row whose
+        step met a singularity (``D = 0``) keeps its pose and gets ``failed[i] = True`` (the
+        others False). Returns the number of failed rows.
+        """
+        if self._packed is not None:
+            from rolling_env.kinematics import exact_kernels
+
+            return int(
+                exact_kernels.pose_rk4_flagged(
+                    poses, omega, slip, self._packed, self.substeps, out, failed
+                )
+            )
+        h = self.dt / self.substeps
+        y = np.array(poses, dtype=np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for _ in range(self.substeps):
+                k1 = _pose_rates(y, omega, slip, self.surface, self.sphere_radius)
+                k2 = _pose_rates(y + 0.5 * h * k1, omega, slip, self.surface, self.sphere_radius)
+                k3 = _pose_rates(y + 0.5 * h * k2, omega, slip, self.surface, self.sphere_radius)
+                k4 = _pose_rates(y + h * k3, omega, slip, self.surface, self.sphere_radius)
+                y += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+                y[:, 2:] /= np.linalg.norm(y[:, 2:], axis=1, keepdims=True)
+        failed[:] = ~np.all(np.isfinite(y), axis=1)
+        y[failed] = poses[failed]
+        y[:, 0] = np.where(failed, y[:, 0], _wrap_u(y[:, 0]))
+        out[...] = y
+        return int(np.count_nonzero(failed))
+
+
+def _wrap_u(u: FloatArray) -> FloatArray:
+    """``u`` wrapped to [-pi, pi) (the compiled kernels' convention for ``u_g``)."""
+    return u - 2.0 * np.pi * np.floor((u + np.pi) / (2.0 * np.pi))
+
+
+def singularity_margin(
+    states_or_poses: ArrayLike, surface: Any, sphere_radius: float
+) -> ExactSingularityMargin:
+    """Exact singularity quantities at chart states (..., 5) or poses (..., 6).
+
+    ``D = det(I + R_s K) = (1 + R_s k_1)(1 + R_s k_2)`` is the determinant the contact
+    velocity is divided by (the paper's ``D / S1^(3/2) = 1 + R_s k_nu`` on a prism, where
+    ``k_2 = 0``); ``curvature = min_i (1 + R_s k_i)``. ``chart = cos u_s`` (ones for poses).
+    """
+    rs = validate_sphere_radius(sphere_radius)
+    validate_embedded_surface(surface)
+    x = np.asarray(states_or_poses, dtype=np.float64)
+    if x.ndim and x.shape[-1] == POSE_DIM:
+        x = validate_poses(x)
+        chart = np.ones(x.shape[:-1])
+    else:
+        x = validate_states(x)
+        chart = np.cos(x[..., 2])
+    factors = 1.0 + rs * principal_curvatures(surface, x[..., 0], x[..., 1])
+    return ExactSingularityMargin(
+        curvature=factors[..., 0],
+        chart=chart,
+        factors=factors,
+        determinant=factors[..., 0] * factors[..., 1],
+    )
+
+
+def singularity_map(
+    surface: Any, sphere_radius: float, n_u: int = 181, n_v: int = 91, tol: float = 0.0
+) -> SingularityMap:
+    """Map the exact singular set ``min_i (1 + R_s k_i) = 0`` over a grid of ``X``.
+
+    ``u`` in [-pi, pi] (``n_u`` points) and ``surface.v_range`` (``n_v``); the result's
+    ``curvature_margin`` is ``1 + R_s k_1`` and ``critical_sphere_radius`` the largest safe
+    ``R_s`` on the grid, ``min 1/|k_1|`` over the points with ``k_1 < 0`` (concave in some
+    direction; inf on a convex surface).
+    """
+    rs = validate_sphere_radius(sphere_radius)
+    validate_embedded_surface(surface)
+    v_min, v_max = surface.v_range
+    u = np.linspace(-np.pi, np.pi, int(n_u))
+    v = np.linspace(v_min, v_max, int(n_v))
+    k = principal_curvatures(surface, u[None, :], v[:, None])
+    return map_margin(u, v, 1.0 + rs * k[..., 0], rs, tol)
+
+
+def det_q(states: ArrayLike, surface: Any, sphere_radius: float) -> FloatArray:
+    """``det [g1, g2, g3, [g1, g3], [g2, g3]]`` of the exact model at chart states, (...).
+
+    ``Q`` is block triangular as in the paper's Eq. 13 (``psi`` enters only through
+    ``R_psi``): ``det Q = -R_s^2 / (cos(u_s) det(M) D^2)`` with ``det M = m11 m22`` the
+    area element of the chart and ``D = det(I + R_s K)``. On a prism ``det M = sqrt(S1)
+    alpha``, which gives the corrected Eq. 13. Full rank wherever ``D != 0``, ``cos u_s != 0``.
+    """
+    rs = validate_sphere_radius(sphere_radius)
+    validate_embedded_surface(surface)
+    x = validate_states(states)
+    geometry = contact_geometry(surface, x[..., 0], x[..., 1])
+    factors = 1.0 + rs * _eigenvalues(geometry.shape)
+    d = factors[..., 0] * factors[..., 1]
+    area = geometry.metric[..., 0] * geometry.metric[..., 2]
+    return -(rs**2) / (np.cos(x[..., 2]) * area * d**2)
