@@ -42,7 +42,7 @@ def test_fourier_embedding_matches_finite_differences() -> None:
     rng = np.random.default_rng(6)
     coefficients = np.zeros((4, 1, 7))
     coefficients[3, 0, 0] = 0.02
-    coefficients[:, 0, 1:] = rng.uniform(-0.001, 0.001, (4, 6))
+    coefficients[:, 0, 1:] = rng.uniform(-0.0001, 0.0001, (4, 6))  # R stays positive
     coefficients[:3, 0, 0] = [0.0005, -0.002, 0.003]
     surface = FourierSurface([0.0, np.pi], coefficients, 0.05)
     u, v, h = rng.uniform(-np.pi, np.pi, 200), rng.uniform(0.1, 3.0, 200), 1e-5

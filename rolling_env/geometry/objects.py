@@ -416,8 +416,8 @@ class RevolvedShape:
             offset += 1
         # Step annuli between consecutive pieces.
         for (_, end_first, _), (_, start_first, _) in zip(rims[1:-1:2], rims[2::2]):
-            a, b = end_first + j, end_first + j1
-            c, d = start_first + j, start_first + j1
+            a, b = end_first + around, end_first + around_next
+            c, d = start_first + around, start_first + around_next
             triangles.append(np.concatenate([np.stack([a, c, d], -1), np.stack([a, d, b], -1)]))
         return np.concatenate(vertices), np.concatenate(
             [t.reshape(-1, 3) for t in triangles]
