@@ -21,6 +21,7 @@ nav:
   - Home: index.md
   - Guide:
       - Geometry: geometry.md
+      - Architecture: architecture.md
       - Kinematics: kinematics.md
       - Environments: environments.md
       - Training: training.md
@@ -39,6 +40,10 @@ nav:
           - Geometry: project/benchmarks/geometry.md
           - Kinematics: project/benchmarks/kinematics.md
           - Environments: project/benchmarks/env.md
+          - Environments before/after: project/benchmarks/env_compare.md
+          - Geodesics: project/benchmarks/geodesic.md
+          - Random shapes: project/benchmarks/random_shapes.md
+          - Sweeps: project/benchmarks/sweep.md
       - Changelog: project/changelog.md
       - Contributing: project/contributing.md
 validation:
