@@ -78,15 +78,16 @@ class RollingContactSB3VecEnv(VecEnv):
             seed=seed,
             **env_kwargs,
         )
+        # Before VecEnv.__init__, which reads get_attr("render_mode") (and so the metadata).
+        self.metadata = {
+            "render_modes": ["rgb_array"],
+            "render_fps": round(1.0 / self.engine.config.control_dt),
+        }
         super().__init__(
             self.engine.num_envs,
             self.engine.single_observation_space,
             self.engine.single_action_space,
         )
-        self.metadata = {
-            "render_modes": ["rgb_array"],
-            "render_fps": round(1.0 / self.engine.config.control_dt),
-        }
         self._has_actions = False
         self._started = False
 

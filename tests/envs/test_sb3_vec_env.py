@@ -106,3 +106,16 @@ def test_sb3_ppo_and_her_train_on_the_batched_env(prism: FourierSurface, tmp_pat
     sac.learn(200)
     sac.save(tmp_path / "sac")
     assert (tmp_path / "sac.zip").is_file()
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_sb3_reads_the_render_mode_without_a_warning(
+    prism: FourierSurface, render_mode: str | None
+) -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # SB3 warns when get_attr("render_mode") fails
+        venv = RollingContactSB3VecEnv(num_envs=2, object=prism, render_mode=render_mode)
+    assert venv.render_mode == render_mode
+    venv.close()
