@@ -171,6 +171,29 @@ class HasEmbeddingDerivatives(Protocol):
     def embedding_derivatives(self, u: ArrayLike, v: ArrayLike) -> EmbeddingDerivatives: ...
 
 
+@runtime_checkable
+class ExactSurfaceLike(SurfaceLike, HasEmbeddingDerivatives, Protocol):
+    """What the exact 3-D model (:mod:`rolling_env.kinematics.exact`) uses: the radius chart
+    (``radius``, ``alpha``, checked by its validation) and ``embedding_derivatives``.
+
+    ``v_range`` stays optional (:class:`HasVRange`, checked where it is used).
+    """
+
+
+@runtime_checkable
+class RangedExactSurfaceLike(ExactSurfaceLike, HasVRange, Protocol):
+    """:class:`ExactSurfaceLike` with the ``v_range`` it is valid on (maps over the surface)."""
+
+
+@runtime_checkable
+class EmbeddedSurfaceLike(EmbeddedSurface, HasVRange, Protocol):
+    """A 3-D embedding ``X(u, v)`` (``point``, ``normal``) with its ``v_range`` and ``alpha``
+    (metres of skeleton per radian of ``v``): what meshes and geodesic graphs sample."""
+
+    @property
+    def alpha(self) -> float: ...
+
+
 class FourierSurface:
     """Radius surface R(u, v) with Fourier coefficients piecewise cubic in v.
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import contextlib
 import weakref
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -59,6 +59,7 @@ from rolling_env.kinematics.validation import (
     validate_v_range,
     validate_vectors,
 )
+from rolling_env.surfaces import ExactSurfaceLike, RangedExactSurfaceLike, SurfaceLike
 
 FloatArray = NDArray[np.float64]
 
@@ -103,7 +104,7 @@ class ExactSingularityMargin(NamedTuple):
     determinant: FloatArray
 
 
-def validate_embedded_surface(surface: Any) -> float:
+def validate_embedded_surface(surface: SurfaceLike) -> float:
     """Check that ``surface`` has ``embedding_derivatives`` (``HasEmbeddingDerivatives``).
 
     Returns alpha.
@@ -118,7 +119,7 @@ def validate_embedded_surface(surface: Any) -> float:
     return validate_surface(surface)
 
 
-def contact_geometry(surface: Any, u: ArrayLike, v: ArrayLike) -> ContactGeometry:
+def contact_geometry(surface: ExactSurfaceLike, u: ArrayLike, v: ArrayLike) -> ContactGeometry:
     """Frame, metric, shape operator and connection of ``X`` at ``(u, v)`` (see module doc).
 
     :param surface: an :class:`~rolling_env.surfaces.HasEmbeddingDerivatives`.
@@ -155,13 +156,15 @@ def contact_geometry(surface: Any, u: ArrayLike, v: ArrayLike) -> ContactGeometr
     )
 
 
-def principal_curvatures(surface: Any, u: ArrayLike, v: ArrayLike) -> FloatArray:
+def principal_curvatures(surface: SurfaceLike, u: ArrayLike, v: ArrayLike) -> FloatArray:
     """Principal curvatures ``(k_1, k_2)``, ``k_1 <= k_2``, of ``X`` at ``(u, v)``, (..., 2).
 
     1/metres, positive where convex (outward normal).
     """
     validate_embedded_surface(surface)
-    return _eigenvalues(contact_geometry(surface, u, v).shape)
+    # cast: validate_embedded_surface checked embedding_derivatives at runtime (the model
+    # seam passes a plain SurfaceLike); a protocol cannot express that check.
+    return _eigenvalues(contact_geometry(cast(ExactSurfaceLike, surface), u, v).shape)
 
 
 def _eigenvalues(shape: FloatArray) -> FloatArray:
@@ -234,7 +237,7 @@ def _raise_if_not_finite(result: FloatArray, name: str) -> FloatArray:
 
 
 def _chart_rates(
-    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: Any, rs: float
+    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: ExactSurfaceLike, rs: float
 ) -> FloatArray:
     """Unchecked numpy chart right-hand side (NaN at singularities)."""
     geometry = contact_geometry(surface, x[..., 0], x[..., 1])
@@ -260,7 +263,7 @@ def _chart_rates(
 
 
 def _pose_rates(
-    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: Any, rs: float
+    x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: ExactSurfaceLike, rs: float
 ) -> FloatArray:
     """Unchecked numpy pose right-hand side (NaN at singularities)."""
     geometry = contact_geometry(surface, x[..., 0], x[..., 1])
@@ -288,7 +291,7 @@ def numpy_rhs(
     x: FloatArray,
     omega: FloatArray,
     slip: FloatArray | None,
-    surface: Any,
+    surface: SurfaceLike,
     sphere_radius: float,
     pose: bool,
 ) -> FloatArray:
@@ -297,7 +300,8 @@ def numpy_rhs(
     validate_embedded_surface(surface)
     rates = _pose_rates if pose else _chart_rates
     with np.errstate(divide="ignore", invalid="ignore"):
-        return rates(x, omega, slip, surface, sphere_radius)
+        # cast: checked by validate_embedded_surface above (the seam's type is SurfaceLike).
+        return rates(x, omega, slip, cast(ExactSurfaceLike, surface), sphere_radius)
 
 
 class _Checked(NamedTuple):
@@ -311,7 +315,7 @@ class _Checked(NamedTuple):
 def _check(
     x: ArrayLike,
     omega: ArrayLike,
-    surface: Any,
+    surface: ExactSurfaceLike,
     sphere_radius: float,
     slip: ArrayLike | None,
     pose: bool,
@@ -350,7 +354,7 @@ class _Compiled:
         self.tables = tables
         self.packed: dict[tuple[float, float], FloatArray] = {}
 
-    def pack(self, surface: Any, rs: float, dt: float) -> FloatArray:
+    def pack(self, surface: SurfaceLike, rs: float, dt: float) -> FloatArray:
         packed = self.packed.get((rs, dt))
         if packed is None:
             from rolling_env.kinematics import exact_kernels
@@ -368,7 +372,7 @@ class _Compiled:
 _COMPILED: weakref.WeakKeyDictionary[Any, _Compiled | None] = weakref.WeakKeyDictionary()
 
 
-def _compiled(surface: Any, backend: str) -> _Compiled | None:
+def _compiled(surface: SurfaceLike, backend: str) -> _Compiled | None:
     """Compiled tables of ``surface`` for ``backend``, or None for the numpy path.
 
     Surfaces are treated as immutable: their tables are copied on first use.
@@ -393,14 +397,14 @@ def _compiled(surface: Any, backend: str) -> _Compiled | None:
     return compiled
 
 
-def compiled_tables(surface: Any) -> _Compiled | None:
+def compiled_tables(surface: SurfaceLike) -> _Compiled | None:
     """The compiled tables of ``surface`` (cached), or None if the kernels cannot evaluate it
     (only FourierSurface/FittedSurface with their stock radius and embedding)."""
     return _compiled(surface, "auto")
 
 
 def _compiled_call(
-    kernel_name: str, args: _Checked, surface: Any, compiled: _Compiled, dt: float,
+    kernel_name: str, args: _Checked, surface: SurfaceLike, compiled: _Compiled, dt: float,
     extra: tuple[Any, ...], dim: int,
 ) -> FloatArray:  # fmt: skip
     from rolling_env.kinematics import exact_kernels
@@ -421,7 +425,7 @@ _NO_SLIP = np.zeros((1, 2))
 def state_derivative(
     states: ArrayLike,
     omega: ArrayLike,
-    surface: Any,
+    surface: ExactSurfaceLike,
     sphere_radius: float,
     slip: ArrayLike | None = None,
     *,
@@ -449,7 +453,7 @@ def state_derivative(
 def pose_derivative(
     poses: ArrayLike,
     omega: ArrayLike,
-    surface: Any,
+    surface: ExactSurfaceLike,
     sphere_radius: float,
     slip: ArrayLike | None = None,
     *,
@@ -469,8 +473,8 @@ def pose_derivative(
 
 
 def _derivative(
-    x: ArrayLike, omega: ArrayLike, surface: Any, sphere_radius: float, slip: ArrayLike | None,
-    pose: bool, check_range: bool, backend: str,
+    x: ArrayLike, omega: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float,
+    slip: ArrayLike | None, pose: bool, check_range: bool, backend: str,
 ) -> FloatArray:  # fmt: skip
     args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
     dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
@@ -487,7 +491,7 @@ def _derivative(
 def rk4_step(
     states: ArrayLike,
     omega: ArrayLike,
-    surface: Any,
+    surface: ExactSurfaceLike,
     sphere_radius: float,
     dt: float,
     substeps: int = 1,
@@ -509,7 +513,7 @@ def rk4_step(
 def rk4_step_pose(
     poses: ArrayLike,
     omega: ArrayLike,
-    surface: Any,
+    surface: ExactSurfaceLike,
     sphere_radius: float,
     dt: float,
     substeps: int = 1,
@@ -525,7 +529,7 @@ def rk4_step_pose(
 
 
 def _rk4(
-    x: ArrayLike, omega: ArrayLike, surface: Any, sphere_radius: float, dt: float,
+    x: ArrayLike, omega: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float, dt: float,
     substeps: int, slip: ArrayLike | None, pose: bool, check_range: bool, backend: str,
 ) -> FloatArray:  # fmt: skip
     dt, substeps = validate_timestep(dt, substeps)
@@ -567,7 +571,7 @@ class ExactPoseRK4:
     """
 
     def __init__(
-        self, surface: Any, sphere_radius: float, dt: float, substeps: int = 1,
+        self, surface: ExactSurfaceLike, sphere_radius: float, dt: float, substeps: int = 1,
         backend: str = "auto",
     ) -> None:  # fmt: skip
         validate_embedded_surface(surface)
@@ -631,7 +635,7 @@ def _wrap_u(u: FloatArray) -> FloatArray:
 
 
 def singularity_margin(
-    states_or_poses: ArrayLike, surface: Any, sphere_radius: float
+    states_or_poses: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float
 ) -> ExactSingularityMargin:
     """Exact singularity quantities at chart states (..., 5) or poses (..., 6).
 
@@ -658,7 +662,11 @@ def singularity_margin(
 
 
 def singularity_map(
-    surface: Any, sphere_radius: float, n_u: int = 181, n_v: int = 91, tol: float = 0.0
+    surface: RangedExactSurfaceLike,
+    sphere_radius: float,
+    n_u: int = 181,
+    n_v: int = 91,
+    tol: float = 0.0,
 ) -> SingularityMap:
     """Map the exact singular set ``min_i (1 + R_s k_i) = 0`` over a grid of ``X``.
 
@@ -676,7 +684,7 @@ def singularity_map(
     return map_margin(u, v, 1.0 + rs * k[..., 0], rs, tol)
 
 
-def det_q(states: ArrayLike, surface: Any, sphere_radius: float) -> FloatArray:
+def det_q(states: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float) -> FloatArray:
     """``det [g1, g2, g3, [g1, g3], [g2, g3]]`` of the exact model at chart states, (...).
 
     ``Q`` is block triangular as in the paper's Eq. 13 (``psi`` enters only through
