@@ -187,8 +187,14 @@ class RangedExactSurfaceLike(ExactSurfaceLike, HasVRange, Protocol):
 
 @runtime_checkable
 class EmbeddedSurfaceLike(EmbeddedSurface, HasVRange, Protocol):
-    """A 3-D embedding ``X(u, v)`` (``point``, ``normal``) with its ``v_range`` and ``alpha``
-    (metres of skeleton per radian of ``v``): what meshes and geodesic graphs sample."""
+    """A 3-D embedding ``X(u, v)`` (``point``, ``normal``) with the ``v_range`` it is valid
+    on: what meshes and plots sample."""
+
+
+@runtime_checkable
+class ScaledEmbeddedSurfaceLike(EmbeddedSurfaceLike, Protocol):
+    """:class:`EmbeddedSurfaceLike` with ``alpha`` (metres of skeleton per radian of ``v``):
+    what the geodesic graph samples (it sizes its rows from the skeleton length)."""
 
     @property
     def alpha(self) -> float: ...

@@ -43,13 +43,18 @@ import time
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar, cast
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, cast
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import GeodesicDomainError, GeometryError
+from rolling_env.surfaces import EmbeddedSurfaceLike, FourierSurface, ScaledEmbeddedSurfaceLike
+
+if TYPE_CHECKING:
+    import os
+    from pathlib import Path
 
 FloatArray = NDArray[np.float64]
 
@@ -148,7 +153,9 @@ class GeodesicTable:
 
 
 # ---------------------------------------------------------------------- metric of X
-def _chart_tangents(surface: Any, u: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _chart_tangents(
+    surface: FourierSurface, u: FloatArray, v: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     """X_u and X_v (metres per radian), each (..., 3), of ``surface.point``.
 
     TO BE REPLACED by the surface classes' exact derivatives of X when they land (issue 11,
@@ -177,7 +184,7 @@ def _chart_tangents(surface: Any, u: FloatArray, v: FloatArray) -> tuple[FloatAr
     return x_u, x_v
 
 
-def metric_grid(surface: Any, n_u: int, n_v: int) -> FloatArray:
+def metric_grid(surface: FourierSurface, n_u: int, n_v: int) -> FloatArray:
     """First fundamental form ``E, F, G`` of X on a (n_v + 1, n_u + 1) grid, shape (.., 3).
 
     u runs over [0, 2 pi] (last column = first), v over ``surface.v_range``.
@@ -458,7 +465,7 @@ def _dijkstra_sources(
 
 # ---------------------------------------------------------------------- the builder
 def _graph(
-    surface: Any,
+    surface: ScaledEmbeddedSurfaceLike,
     n_u: int,
     n_v: int,
     graph_nodes: int,
@@ -609,7 +616,7 @@ def _validate_options(options: dict[str, Any]) -> dict[str, Any]:
     return opts
 
 
-def build_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
+def build_geodesic_table(surface: FourierSurface, **options: Any) -> GeodesicTable:
     """Tabulate the geodesic distances of X = ``surface.point`` (module docstring, 1-3).
 
     :param surface: a :class:`~rolling_env.surfaces.FourierSurface` or
@@ -745,7 +752,7 @@ def _chart_segments_squared(
 
 
 def chart_mesh(
-    surface: Any, n_u: int, n_v: int
+    surface: EmbeddedSurfaceLike, n_u: int, n_v: int
 ) -> tuple[FloatArray, NDArray[np.int32], FloatArray, FloatArray]:
     """Triangulation of X on an n_v x n_u chart grid (u periodic, v over the whole range).
 
@@ -810,11 +817,21 @@ def geodesic_distance(
 
 # ---------------------------------------------------------------------- cached with the surface
 TABLE_NAME = "geodesic"
+
+
+class _AttachedArraysSurface(Protocol):
+    """A surface that stores arrays with itself and saves them (FittedSurface)."""
+
+    def attach_arrays(self, name: str, arrays: dict[str, np.ndarray]) -> None: ...
+
+    def save(self, path: str | os.PathLike[str]) -> Path: ...
+
+
 # surface -> (options key, table) for surfaces that cannot carry attached arrays
 _MEMO: weakref.WeakKeyDictionary[Any, tuple[str, GeodesicTable]] = weakref.WeakKeyDictionary()
 
 
-def surface_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
+def surface_geodesic_table(surface: FourierSurface, **options: Any) -> GeodesicTable:
     """The surface's geodesic table: stored with a FittedSurface, built on first use.
 
     For a :class:`~rolling_env.geometry.FittedSurface` the table's arrays travel with the
@@ -838,11 +855,15 @@ def surface_geodesic_table(surface: Any, **options: Any) -> GeodesicTable:
         return memo[1]
     table = build_geodesic_table(surface, **opts)
     if attached is not None:
-        surface.attach_arrays(TABLE_NAME, {**table.arrays(), "options": np.array(options_key)})
+        # cast: the getattr check above is the duck-typed "carries attached arrays"
+        # capability (FittedSurface), which the FourierSurface type cannot express.
+        cast(_AttachedArraysSurface, surface).attach_arrays(
+            TABLE_NAME, {**table.arrays(), "options": np.array(options_key)}
+        )
         path = getattr(surface, "path", None)
         if path is not None:
             with contextlib.suppress(OSError):  # a read-only cache must not fail the build
-                surface.save(path)
+                cast(_AttachedArraysSurface, surface).save(path)
     else:
         _MEMO[surface] = (options_key, table)
     return table
