@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env.kinematics import Trajectory, exact, integrate_adaptive, singularity_margin
+from rolling_env.surfaces import EmbeddedSurfaceLike, FourierSurface
 
 FloatArray = NDArray[np.float64]
 
@@ -124,7 +125,7 @@ class RunResult:
         return np.asarray(self.run.slip, dtype=np.float64) * length
 
 
-def per_slice_radius(surface: Any, u: FloatArray, v: FloatArray) -> FloatArray:
+def per_slice_radius(surface: FourierSurface, u: FloatArray, v: FloatArray) -> FloatArray:
     """``R(u, v)`` with the coefficients of the nearest slice (break point) of the fit."""
     breaks = np.asarray(surface.breaks)
     nearest = breaks[np.argmin(np.abs(v[:, None] - breaks[None, :]), axis=1)]
@@ -139,7 +140,7 @@ def per_slice_radius(surface: Any, u: FloatArray, v: FloatArray) -> FloatArray:
 
 def simulate_run(
     obj: str,
-    surface: Any,
+    surface: FourierSurface,
     run: Run,
     sphere_radius: float,
     t_final: float = 10.0,
@@ -189,7 +190,9 @@ def simulate_run(
 # ------------------------------------------------------------------------------ figures
 
 
-def _surface_mesh(surface: Any, n_u: int = 48, n_v: int = 64) -> tuple[FloatArray, ...]:
+def _surface_mesh(
+    surface: EmbeddedSurfaceLike, n_u: int = 48, n_v: int = 64
+) -> tuple[FloatArray, ...]:
     u = np.linspace(-np.pi, np.pi, n_u)
     v_min, v_max = surface.v_range
     v = np.linspace(v_min, v_max, n_v)
@@ -206,7 +209,9 @@ def _set_equal_3d(ax: Any, points: FloatArray) -> None:
     ax.set_zlim(centre[2] - half, centre[2] + half)
 
 
-def plot_object(obj: str, surface: Any, results: Sequence[RunResult], path: Path) -> None:
+def plot_object(
+    obj: str, surface: EmbeddedSurfaceLike, results: Sequence[RunResult], path: Path
+) -> None:
     """Figs. 4-6: contact path on the object and the sphere centre path, one panel per run."""
     import matplotlib.pyplot as plt
 
