@@ -62,6 +62,7 @@ from agents.planner import first_part_omega, plan_two_rolls, rolling_rates
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import ConfigError
 from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
+from rolling_env.surfaces import RangedSurfaceLike, SurfaceLike
 
 FloatArray = NDArray[np.float64]
 
@@ -177,7 +178,7 @@ def goal_frame_hold_spin(
 
 
 def object_error(
-    states: FloatArray, goals: FloatArray, surface: Any
+    states: FloatArray, goals: FloatArray, surface: SurfaceLike
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Chart error on the object in metres, ``(sqrt(S1) wrap(du), alpha dv)``, (B, 2).
 
@@ -193,7 +194,7 @@ def object_error(
 def scripted_omega(
     states: FloatArray,
     goals: FloatArray,
-    surface: Any,
+    surface: RangedSurfaceLike,
     *,
     sphere_radius: float,
     task: str,
@@ -327,7 +328,7 @@ class ScriptedController:
     def __init__(
         self,
         read_state: Callable[[], tuple[FloatArray, FloatArray]],
-        surface: Any,
+        surface: RangedSurfaceLike,
         *,
         sphere_radius: float,
         task: str,

@@ -172,6 +172,12 @@ class HasEmbeddingDerivatives(Protocol):
 
 
 @runtime_checkable
+class RangedSurfaceLike(SurfaceLike, HasVRange, Protocol):
+    """:class:`SurfaceLike` with the ``v_range`` it is valid on (planners that keep the
+    contact inside it)."""
+
+
+@runtime_checkable
 class ExactSurfaceLike(SurfaceLike, HasEmbeddingDerivatives, Protocol):
     """What the exact 3-D model (:mod:`rolling_env.kinematics.exact`) uses: the radius chart
     (``radius``, ``alpha``, checked by its validation) and ``embedding_derivatives``.
