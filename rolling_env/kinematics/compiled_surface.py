@@ -215,7 +215,7 @@ BACKENDS = ("auto", "compiled", "numpy")
 error otherwise); ``numpy``: the readable reference path."""
 
 
-def surface_tables(surface: object) -> tuple[FloatArray, FloatArray] | None:
+def surface_tables(surface: SurfaceLike) -> tuple[FloatArray, FloatArray] | None:
     """``(breaks, table)`` of a surface with the coefficient-table capability, else None.
 
     The capability is explicit (:class:`~rolling_env.surfaces.HasCoefficientTables`): a

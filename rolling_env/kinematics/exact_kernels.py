@@ -24,6 +24,7 @@ the un-normalised section normal ``m(v)`` (3-5), stacked the same way
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -44,6 +45,9 @@ from rolling_env.kinematics.compiled_surface import (
     surface_tables,
 )
 from rolling_env.kinematics.paper_rk4 import _sincos_small, _wrap_angle
+
+if TYPE_CHECKING:
+    from rolling_env.surfaces import SurfaceLike
 
 SINGULAR_EPS = 1e-12
 """``|det(I + R_s K)| <= SINGULAR_EPS`` or ``|cos u_s| <= SINGULAR_EPS`` counts as singular
@@ -306,7 +310,7 @@ def pose_rhs_sincos(
 
 
 # ----------------------------------------------------------------------------- packing
-def exact_tables(surface: object) -> tuple[np.ndarray, ...] | None:
+def exact_tables(surface: SurfaceLike) -> tuple[np.ndarray, ...] | None:
     """``(breaks, table, skeleton_breaks, skeleton_table)`` or None (numpy path only).
 
     Only for surfaces whose radius is FourierSurface's stock evaluation and whose embedding

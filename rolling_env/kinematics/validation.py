@@ -133,7 +133,7 @@ def validate_timestep(dt: Any, substeps: Any = 1) -> tuple[float, int]:
     return dt_value, steps
 
 
-def validate_surface(surface: Any) -> float:
+def validate_surface(surface: SurfaceLike) -> float:
     """Check that ``surface`` has ``radius(u, v, du)`` and a positive ``alpha``; return alpha.
 
     :raises KinematicsError: missing method/attribute or a non-positive ``alpha``.
