@@ -8,6 +8,11 @@ the problem and the offending value.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotation only: errors must not import the geometry at runtime
+    from rolling_env.geometry.fitted_surface import FittedSurface
+
 
 class RollingEnvError(Exception):
     """Base class of every error raised by rolling_env."""
@@ -83,7 +88,9 @@ class FitQualityError(GeometryError):
     and ``surface`` the rejected surface, for inspection.
     """
 
-    def __init__(self, message: str, quality: object = None, surface: object = None) -> None:
+    def __init__(
+        self, message: str, quality: object = None, surface: FittedSurface | None = None
+    ) -> None:
         super().__init__(message)
         self.quality = quality
         self.surface = surface
