@@ -82,16 +82,20 @@ def test_spaces_and_info(task: str, prism: FourierSurface) -> None:
 
 
 def test_import_of_env_module_keeps_rolling_env_import_light() -> None:
+    """``import rolling_env`` loads neither matplotlib nor numba (the kernels load lazily).
+
+    The import *time* is a benchmark figure (benchmarks/bench_import.py, BENCHMARKS.md), not
+    a test: a wall-clock bound here failed whenever other jobs loaded the machine.
+    """
     import subprocess
     import sys
 
     code = (
-        "import sys, time; t = time.perf_counter(); import rolling_env; "
-        "print(time.perf_counter() - t, 'matplotlib' in sys.modules, 'numba' in sys.modules)"
+        "import sys; import rolling_env; print('matplotlib' in sys.modules, 'numba' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    seconds, mpl, numba = out.stdout.split()
-    assert float(seconds) < 1.0 and mpl == "False" and numba == "False"
+    mpl, numba = out.stdout.split()
+    assert mpl == "False" and numba == "False"
 
 
 # ---------------------------------------------------------------------- dynamics
