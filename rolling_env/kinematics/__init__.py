@@ -41,7 +41,8 @@ Main entry points
   events for leaving the v-range and for singularities;
 - :func:`states_to_poses` / :func:`poses_to_states`: chart <-> quaternion pose;
 - :func:`singularity_margin`, :func:`singularity_flags`, :func:`singularity_map`,
-  :func:`det_q`, :func:`lie_bracket_rank`: singularities and controllability;
+  :func:`det_q`, :func:`lie_bracket_rank`, :func:`curvature_margin`: singularities and
+  controllability, each for ``model=`` (the paper's ``D`` or the exact ``det(I + R_s K)``);
 - :func:`vector_fields`, :func:`slip_fields`: ``g1, g2, g3`` and ``h_x, h_y``;
 - :mod:`rolling_env.kinematics.exact`: the exact model on the fitted 3-D surface
   (``exact.state_derivative``, ``exact.pose_derivative``, ``exact.principal_curvatures``,
@@ -57,10 +58,12 @@ from rolling_env.kinematics.compiled_surface import BACKENDS, N_TERMS
 from rolling_env.kinematics.controllability import (
     SingularityMap,
     SingularityMargin,
+    curvature_margin,
     det_q,
     det_q_printed,
     lie_bracket_matrix,
     lie_bracket_rank,
+    model_vector_fields,
     singularity_flags,
     singularity_map,
     singularity_margin,
@@ -120,6 +123,7 @@ __all__ = [
     "Trajectory",
     "chart_to_rotation",
     "contact_frame",
+    "curvature_margin",
     "det_q",
     "det_q_printed",
     "exact",
@@ -128,6 +132,7 @@ __all__ = [
     "integrate_adaptive",
     "lie_bracket_matrix",
     "lie_bracket_rank",
+    "model_vector_fields",
     "pose_derivative",
     "poses_to_states",
     "quaternion_to_rotation",

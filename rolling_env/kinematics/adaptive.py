@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import KinematicsError, SingularityError
 from rolling_env.kinematics.compiled_surface import OK, surface_data
-from rolling_env.kinematics.fields import radius_terms, shape_terms
+from rolling_env.kinematics.controllability import curvature_margin
 from rolling_env.kinematics.fixed_step import compiled_kernels
 from rolling_env.kinematics.models import RollingModel, get_model
 from rolling_env.kinematics.orientation import poses_to_states, states_to_poses
@@ -95,8 +95,11 @@ def integrate_adaptive(
     ODE45 equivalent, RK45 with ``atol = 1e-5`` and MATLAB's default ``rtol = 1e-3``).
 
     Terminal events stop the run when ``v_g`` leaves ``surface.v_range`` (``"left_v_range"``),
-    when ``D / S1^(3/2) = 1 + R_s k_nu`` falls to ``singularity_tol`` (``"curvature_singularity"``)
-    and, for chart states, when ``|cos u_s|`` falls to ``singularity_tol`` (``"sphere_pole"``;
+    when the model's curvature margin falls to ``singularity_tol`` (``"curvature_singularity"``:
+    :func:`~rolling_env.kinematics.controllability.curvature_margin`, ``D / S1^(3/2) =
+    1 + R_s k_nu`` for ``"paper"``, ``min_i (1 + R_s k_i)`` over both principal curvatures
+    of the fitted surface for ``"exact"``) and, for chart states, when ``|cos u_s|`` falls to
+    ``singularity_tol`` (``"sphere_pole"``;
     pass ``orientation=True`` to integrate the quaternion pose instead, which has no pole).
 
     :param initial_state: (5,) chart state ``[u_g, v_g, u_s, v_s, psi]``.
@@ -167,9 +170,8 @@ def integrate_adaptive(
         return min(y[1] - v_min, v_max - y[1]) if np.isfinite(v_min + v_max) else 1.0
 
     def curvature_singularity(t: float, y: FloatArray) -> float:
-        r, r_u, r_uu = radius_terms(surface, y[0], y[1])
-        s1, _, d = shape_terms(r, r_u, r_uu, rs)
-        return float(d / (s1 * np.sqrt(s1))) - singularity_tol
+        # the active model's margin: 1 + R_s k_nu (paper), min_i (1 + R_s k_i) (exact)
+        return float(curvature_margin(surface, y[0], y[1], rs, rolling)) - singularity_tol
 
     chart_side = 1.0 if math.cos(state0[2]) >= 0.0 else -1.0
 

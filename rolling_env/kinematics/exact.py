@@ -47,7 +47,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import KinematicsError, SingularityError
 from rolling_env.kinematics.compiled_surface import BACKENDS
-from rolling_env.kinematics.controllability import SingularityMap, map_margin
+from rolling_env.kinematics.controllability import SingularityMap
+from rolling_env.kinematics.controllability import singularity_map as controllability_map
 from rolling_env.kinematics.validation import (
     POSE_DIM,
     STATE_DIM,
@@ -675,13 +676,8 @@ def singularity_map(
     ``R_s`` on the grid, ``min 1/|k_1|`` over the points with ``k_1 < 0`` (concave in some
     direction; inf on a convex surface).
     """
-    rs = validate_sphere_radius(sphere_radius)
     validate_embedded_surface(surface)
-    v_min, v_max = surface.v_range
-    u = np.linspace(-np.pi, np.pi, int(n_u))
-    v = np.linspace(v_min, v_max, int(n_v))
-    k = principal_curvatures(surface, u[None, :], v[:, None])
-    return map_margin(u, v, 1.0 + rs * k[..., 0], rs, tol)
+    return controllability_map(surface, sphere_radius, n_u, n_v, tol, model="exact")
 
 
 def det_q(states: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float) -> FloatArray:
