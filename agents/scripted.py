@@ -61,7 +61,8 @@ from numpy.typing import NDArray
 from agents.planner import first_part_omega, plan_two_rolls, rolling_rates
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import ConfigError
-from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
+from rolling_env.kinematics import model_vector_fields, radius_terms, shape_terms, wrap_angle
+from rolling_env.kinematics.models import RollingModel
 from rolling_env.surfaces import RangedSurfaceLike, SurfaceLike
 
 FloatArray = NDArray[np.float64]
@@ -201,6 +202,7 @@ def scripted_omega(
     max_angular_speed: float,
     control_dt: float,
     gains: ControllerGains | None = None,
+    model: str | RollingModel = "paper",
 ) -> FloatArray:
     """Angular velocities ``(w_x, w_y, w_z)`` (rad/s) of the scripted controller, (B, 3).
 
@@ -212,6 +214,10 @@ def scripted_omega(
     :param max_angular_speed: limit of each component (rad/s), as in the env.
     :param control_dt: control period (s).
     :param gains: tuning, default :class:`ControllerGains`.
+    :param model: the rolling model the env integrates (``"paper"`` or ``"exact"``): its
+        vector fields give the spin that rolling induces (cancelled while steering) and the
+        spin the planner holds; the steering geometry is the tangent-plane model above for
+        both, and feedback closes the rest.
     :raises ConfigError: for an unsupported task.
     """
     if task not in SUPPORTED_TASKS:
@@ -265,7 +271,7 @@ def scripted_omega(
     omega[:, :2] = rolling_rates(a, p, rs, w_max)
     if task == "object":
         return omega
-    fields = vector_fields(states, surface, rs)
+    fields = model_vector_fields(states, surface, rs, model)
     drift = fields[:, 4, 0] * omega[:, 0] + fields[:, 4, 1] * omega[:, 1]
     omega[:, 2] -= drift  # cancel the spin that rolling itself induces
     omega[:, 2] = np.clip(omega[:, 2], -w_max, w_max)
@@ -323,6 +329,7 @@ class ScriptedController:
     :param control_dt: the env's control period (s).
     :param action_dim: 3, or 5 with slip (slip actions are left at zero: pure rolling).
     :param gains: controller tuning.
+    :param model: the env's rolling model (``config.model``; see :func:`scripted_omega`).
     """
 
     def __init__(
@@ -336,6 +343,7 @@ class ScriptedController:
         control_dt: float,
         action_dim: int = 3,
         gains: ControllerGains | None = None,
+        model: str | RollingModel = "paper",
     ) -> None:
         if task not in SUPPORTED_TASKS:
             raise ConfigError(
@@ -349,6 +357,7 @@ class ScriptedController:
         self.control_dt = control_dt
         self.action_dim = action_dim
         self.gains = gains or ControllerGains()
+        self.model = model
 
     def predict(
         self,
@@ -368,6 +377,7 @@ class ScriptedController:
             max_angular_speed=self.max_angular_speed,
             control_dt=self.control_dt,
             gains=self.gains,
+            model=self.model,
         )
         actions = np.zeros((omega.shape[0], self.action_dim), dtype=np.float32)
         actions[:, :3] = np.clip(omega / self.max_angular_speed, -1.0, 1.0)
@@ -399,6 +409,7 @@ class ScriptedController:
             control_dt=config.control_dt,
             action_dim=config.action_dim,
             gains=gains,
+            model=getattr(config, "model", "paper"),
         )
 
 

@@ -1,6 +1,7 @@
 """Held success and reach rate of the scripted model-based controller (the reference row).
 
-Runs :class:`agents.scripted.ScriptedController` on the native batched env with
+Runs :class:`agents.scripted.ScriptedController` on the native batched env of the chosen
+id version (``--version``, default ``v1``: the exact model; ``v0``: the paper model) with
 ``terminate_on_success=False`` and the registered episode length (200 steps), one episode
 per sub-env, for every task and object, and reports per cell:
 
@@ -8,9 +9,16 @@ per sub-env, for every task and object, and reports per cell:
 - **reach**: within tolerance at some step; time to reach (steps, median and max over the
   episodes that reach) and time in tolerance (fraction of the steps);
 - both at the env's tolerance (``goal_tolerance``, default 1 cm on every term, the spin as
-  ``R_s * spin``) and at the tight tier of issue 13 (5 mm on the object, 0.3 rad on the
-  sphere, 0.2 rad of spin), which the script checks on the distances the env reports;
+  ``R_s * spin``; the env's own ``is_success``) and at the tight (v1) tier of issue 13 (5 mm
+  on the object, 0.3 rad on the sphere, 0.2 rad of spin; ``--object-tol``, ``--sphere-tol``,
+  ``--spin-tol``), which :func:`within_tolerances` checks on the per-term distances the env
+  reports in its info (so it follows whatever object metric the env uses: the chart metric
+  today, the geodesic on X once the v1 distances land; the controller itself steers the
+  chart coordinates to the goal's and never reads these distances);
 - episodes that ended early (left the surface or met the singularity).
+
+Once the env takes the three tolerances itself, :func:`within_tolerances` is the env's
+``is_success`` at those arguments and can be replaced by it.
 
 ::
 
@@ -26,6 +34,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,32 +46,66 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
 
 from agents.scripted import ScriptedController  # noqa: E402
 from rolling_env.envs import RollingContactSB3VecEnv  # noqa: E402
-from rolling_env.envs.registration import MAX_EPISODE_STEPS  # noqa: E402
+from rolling_env.envs.registration import MAX_EPISODE_STEPS, VERSIONS  # noqa: E402
 
 OBJECTS = ("carrot", "banana", "egg")
 TASKS = ("object", "contacts", "full")
-TIGHT_OBJECT = 0.005
-"""Tight tier: object-contact tolerance (metres)."""
-TIGHT_SPHERE_ANGLE = 0.3
-"""Tight tier: sphere-contact tolerance (radians on the sphere)."""
-TIGHT_SPIN = 0.2
-"""Tight tier: spin tolerance (radians)."""
 
 
-def tight_success(info: dict[str, Any], task: str, sphere_radius: float) -> bool:
-    """The tight tier on one step's info (the terms the task uses)."""
-    ok = info["distance_object"] <= TIGHT_OBJECT
+@dataclass(frozen=True)
+class Tolerances:
+    """Per-term goal tolerances (the tight / v1 tier of issue 13 by default).
+
+    :param object_m: object contact, metres on the surface (the env's ``distance_object``).
+    :param sphere_rad: sphere contact, radians on the sphere (``distance_sphere / R_s``).
+    :param spin_rad: spin, radians (``spin_error``).
+    """
+
+    object_m: float = 0.005
+    sphere_rad: float = 0.3
+    spin_rad: float = 0.2
+
+    def describe(self) -> str:
+        return (
+            f"{self.object_m * 1e3:g} mm object, {self.sphere_rad:g} rad sphere, "
+            f"{self.spin_rad:g} rad spin"
+        )
+
+
+TIGHT = Tolerances()
+
+
+def within_tolerances(
+    info: dict[str, Any], task: str, sphere_radius: float, tolerances: Tolerances = TIGHT
+) -> bool:
+    """Whether one step's info is within ``tolerances`` on the terms ``task`` uses.
+
+    :param info: a step's info (``distance_object``, ``distance_sphere`` in metres,
+        ``spin_error`` in radians).
+    :param task: "object", "contacts" or "full".
+    :param sphere_radius: ``R_s`` (metres): converts the sphere distance to radians.
+    """
+    ok = info["distance_object"] <= tolerances.object_m
     if task in ("contacts", "full"):
-        ok = ok and info["distance_sphere"] <= TIGHT_SPHERE_ANGLE * sphere_radius
+        ok = ok and info["distance_sphere"] <= tolerances.sphere_rad * sphere_radius
     if task == "full":
-        ok = ok and info["spin_error"] <= TIGHT_SPIN
+        ok = ok and info["spin_error"] <= tolerances.spin_rad
     return bool(ok)
 
 
 def run_cell(
-    object_name: str, task: str, n_episodes: int, seed: int, env_kwargs: dict[str, Any]
+    object_name: str,
+    task: str,
+    n_episodes: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    tolerances: Tolerances = TIGHT,
 ) -> dict[str, Any]:
-    """One episode per sub-env; per-step success at both tiers, recorded until each ends."""
+    """One episode per sub-env; per-step success at both tiers, recorded until each ends.
+
+    :param env_kwargs: further env arguments (e.g. ``VERSIONS["v1"]``: ``model="exact"``).
+    :param tolerances: the tight tier (checked by :func:`within_tolerances`).
+    """
     venv = RollingContactSB3VecEnv(
         n_episodes,
         seed=seed,
@@ -85,7 +128,7 @@ def run_cell(
         for i in np.flatnonzero(running):
             info = infos[i]
             success["env"][t, i] = bool(info["is_success"])
-            success["tight"][t, i] = tight_success(info, task, sphere_radius)
+            success["tight"][t, i] = within_tolerances(info, task, sphere_radius, tolerances)
             if dones[i]:
                 running[i] = False
                 length[i] = t + 1
@@ -146,24 +189,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--objects", nargs="+", default=list(OBJECTS))
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     parser.add_argument("--slip", action="store_true", help="the slip variant (slip stays 0)")
+    parser.add_argument(
+        "--version", default="v1", choices=sorted(VERSIONS), help="env id version (model)"
+    )
+    parser.add_argument("--object-tol", type=float, default=TIGHT.object_m, help="metres")
+    parser.add_argument("--sphere-tol", type=float, default=TIGHT.sphere_rad, help="radians")
+    parser.add_argument("--spin-tol", type=float, default=TIGHT.spin_rad, help="radians")
     parser.add_argument("--out", type=Path, help="also write the report to this file")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    tolerances = Tolerances(args.object_tol, args.sphere_tol, args.spin_tol)
+    if not all(value > 0 for value in (args.object_tol, args.sphere_tol, args.spin_tol)):
+        parser.error(f"tolerances must be > 0, got {tolerances.describe()}")
+    env_kwargs = {"slip": args.slip, **VERSIONS[args.version]}
     started = time.perf_counter()
     results = {}
     for task in args.tasks:
         for name in args.objects:
             results[(task, name)] = run_cell(
-                name, task, args.episodes, args.seed, {"slip": args.slip}
+                name, task, args.episodes, args.seed, env_kwargs, tolerances
             )
             print(f"{task}/{name}: {results[(task, name)]}", file=sys.stderr, flush=True)
     load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
     header = (
-        f"Scripted reference, commit {_commit()}, seed {args.seed}, "
+        f"Scripted reference, commit {_commit()}, env version {args.version} "
+        f"({VERSIONS[args.version]}), seed {args.seed}, "
         f"{MAX_EPISODE_STEPS}-step episodes, terminate_on_success=False, slip={args.slip}; "
-        f"tight tier: {TIGHT_OBJECT * 1e3:g} mm object, {TIGHT_SPHERE_ANGLE} rad sphere, "
-        f"{TIGHT_SPIN} rad spin; {platform.node()}, load {load[0]:.1f}, "
+        f"tight tier: {tolerances.describe()}; {platform.node()}, load {load[0]:.1f}, "
         f"{time.perf_counter() - started:.0f} s wall.\n\n"
     )
     report = header + markdown(results)

@@ -182,12 +182,13 @@ def model_vector_fields(
     x = np.asarray(states, dtype=np.float64)
     if rolling.name == "paper":
         return vector_fields(x, surface, sphere_radius)
-    columns = [
-        rolling.numpy_rhs(x, np.broadcast_to(unit, (*x.shape[:-1], 3)), None, surface,
-                          sphere_radius, False)
-        for unit in np.eye(3)
-    ]  # fmt: skip
-    return np.stack(columns, axis=-1)
+    # one call for the three unit inputs (the geometry is evaluated once per batch)
+    units = np.broadcast_to(np.eye(3).reshape(3, *([1] * (x.ndim - 1)), 3), (3, *x.shape[:-1], 3))
+    columns = rolling.numpy_rhs(
+        np.broadcast_to(x, (3, *x.shape)), np.ascontiguousarray(units), None, surface,
+        sphere_radius, False,
+    )  # fmt: skip
+    return np.moveaxis(columns, 0, -1)
 
 
 def lie_bracket_matrix(

@@ -207,28 +207,36 @@ def test_unsupported_task_and_env():
 
 @pytest.mark.usefixtures("need_rolling_env")
 @pytest.mark.parametrize(
-    ("task", "slip", "tolerance"),
+    ("task", "slip", "tolerance", "version"),
     [
-        ("object", False, 0.01),
-        ("contacts", False, 0.01),
-        ("full", False, 0.01),
-        ("object", True, 0.01),
-        ("full", False, 0.002),
+        ("object", False, 0.01, "v0"),
+        ("contacts", False, 0.01, "v0"),
+        ("full", False, 0.01, "v0"),
+        ("object", True, 0.01, "v0"),
+        ("full", False, 0.002, "v0"),
+        ("object", False, 0.002, "v1"),
+        ("contacts", False, 0.002, "v1"),
+        ("full", False, 0.002, "v1"),
     ],
 )
-def test_scripted_controller_holds_the_goal_in_the_rolling_contact_env(task, slip, tolerance):
+def test_scripted_controller_holds_the_goal_in_the_rolling_contact_env(
+    task, slip, tolerance, version
+):
     """Held success (every task term within tolerance at the last of 200 steps; episodes do
     not end on success) on the real env (fitted carrot, banana, egg) through the evaluation
-    pipeline. 2 mm is tighter than the issue's tight tier on every term (5 mm on the object,
-    0.3 rad = 3 mm on the sphere, 0.2 rad of spin). With slip the two slip actions stay at
-    zero (pure rolling)."""
+    pipeline, with the paper model (v0) and the exact model (v1). 2 mm is tighter than the
+    issue's tight tier on every term (5 mm on the object, 0.3 rad = 3 mm on the sphere,
+    0.2 rad of spin). With slip the two slip actions stay at zero (pure rolling)."""
     from agents.config import parse_config
     from agents.training import evaluate_policy_on_objects
 
     kwargs = {"task": task, "slip": slip, "goal_tolerance": tolerance}
     raw = {
         "algo": "ppo",
-        "env": {"id": "RollingContact-v0", "kwargs": {**kwargs, "terminate_on_success": False}},
+        "env": {
+            "id": f"RollingContact-{version}",
+            "kwargs": {**kwargs, "terminate_on_success": False},
+        },
         "hyperparams": {"n_envs": 1},
     }
     config = parse_config(raw, object_name="carrot")

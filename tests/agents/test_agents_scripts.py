@@ -83,3 +83,31 @@ def test_results_tables_of_a_sweep_directory(tmp_path):
     (tmp_path / "results.json").write_text(json.dumps(rows))
     text = tables.tables(tmp_path)
     assert "| ppo | egg | 1 (0) | 1000 | 10 | 42 | 100 |" in text
+
+
+def test_scripted_reference_tolerances_and_a_small_run(tmp_path):
+    """within_tolerances checks exactly the task's terms at the given tolerances (the sphere
+    one in radians: distance / R_s); the script runs a tiny v1 grid and writes its table."""
+    script = load_script("scripted_reference")
+    tol = script.Tolerances(object_m=0.005, sphere_rad=0.3, spin_rad=0.2)
+    rs = 0.01
+    info = {"distance_object": 0.005, "distance_sphere": 0.003, "spin_error": 0.2}
+    assert all(script.within_tolerances(info, task, rs, tol) for task in script.TASKS)
+    far = [
+        ({**info, "distance_object": 0.0051}, ("object", "contacts", "full")),
+        ({**info, "distance_sphere": 0.0031}, ("contacts", "full")),
+        ({**info, "spin_error": 0.21}, ("full",)),
+    ]
+    for bad, failing in far:
+        for task in script.TASKS:
+            assert script.within_tolerances(bad, task, rs, tol) == (task not in failing)
+    # R_s scales the sphere tolerance: 3.1 mm is 0.155 rad on a 20 mm sphere
+    assert script.within_tolerances(far[1][0], "full", 0.02, tol)
+    out = tmp_path / "reference.md"
+    args = ["--episodes", "4", "--objects", "egg", "--tasks", "full", "--out", str(out)]
+    assert script.main([*args, "--spin-tol", "0.1"]) == 0
+    text = out.read_text()
+    assert "env version v1 ({'model': 'exact'})" in text and "0.1 rad spin" in text
+    assert "| full | egg | 4 |" in text
+    with pytest.raises(SystemExit):
+        script.main([*args, "--object-tol", "0"])

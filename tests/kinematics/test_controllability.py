@@ -223,6 +223,12 @@ def test_models_agree_on_the_singular_set_of_a_prism() -> None:
     np.testing.assert_allclose(runs[1].states[-1], runs[0].states[-1], atol=1e-8)
     states = grid_states(4)
     np.testing.assert_allclose(
+        kin.model_vector_fields(states, peanut, 0.004, model="exact"),
+        kin.vector_fields(states, peanut, 0.004),
+        rtol=1e-10,
+        atol=1e-14,
+    )
+    np.testing.assert_allclose(
         kin.det_q(states, peanut, 0.004, model="exact"), kin.det_q(states, peanut, 0.004),
         rtol=1e-10,
     )  # fmt: skip
