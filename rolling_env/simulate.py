@@ -29,7 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.kinematics import Trajectory, exact, integrate_adaptive, singularity_margin
+from rolling_env.kinematics import Trajectory, get_model, integrate_adaptive, singularity_margin
+from rolling_env.kinematics.models import RollingModel
 from rolling_env.surfaces import EmbeddedSurfaceLike, FourierSurface
 
 FloatArray = NDArray[np.float64]
@@ -90,6 +91,7 @@ class RunResult:
     radius_per_slice: FloatArray
     min_curvature_margin: float
     min_cos_us: float
+    model: str = "paper"
 
     @property
     def total_variation(self) -> float:
@@ -104,6 +106,7 @@ class RunResult:
         return {
             "object": self.obj,
             "run": self.run.label,
+            "model": self.model,
             "omega_rad_s": list(self.run.omega),
             "slip_m_s": None if self.run.slip is None else [float(x) for x in self.slip_si],
             "sphere_radius_m": self.sphere_radius,
@@ -148,7 +151,7 @@ def simulate_run(
     atol: float = 1e-5,
     n_samples: int = 2001,
     orientation: bool = False,
-    model: str = "paper",
+    model: str | RollingModel = "paper",
 ) -> RunResult:
     """Integrate one run and compute its diagnostics.
 
@@ -173,8 +176,7 @@ def simulate_run(
         model=model,
     )
     states = trajectory.states
-    margin_of = exact.singularity_margin if model == "exact" else singularity_margin
-    margin = margin_of(states, surface, sphere_radius)
+    margin = singularity_margin(states, surface, sphere_radius, model)
     return RunResult(
         obj=obj,
         run=run,
@@ -184,17 +186,136 @@ def simulate_run(
         radius_per_slice=per_slice_radius(surface, states[:, 0], states[:, 1]),
         min_curvature_margin=float(np.min(margin.curvature)),
         min_cos_us=float(np.min(np.abs(margin.chart))),
+        model=get_model(model).name,
     )
+
+
+@dataclass(frozen=True)
+class OverlayRun:
+    """A pure-rolling input ``omega(t)`` (rad/s) for the paper-vs-exact overlay.
+
+    :param omega: ``t -> (w_x, w_y, w_z)`` (rad/s); :param formula: the same, as text.
+    """
+
+    label: str
+    formula: str
+    omega: Callable[[float], FloatArray]
+
+
+OVERLAY_RUNS: dict[str, OverlayRun] = {
+    # mostly round the section (w_y) while drifting along the skeleton (w_x) and spinning
+    "banana": OverlayRun(
+        "B-TV",
+        "(0.6 sin 0.4t, -1.2, 0.3 cos 0.3t)",
+        lambda t: np.array([0.6 * np.sin(0.4 * t), -1.2, 0.3 * np.cos(0.3 * t)]),
+    ),
+    "egg": OverlayRun(
+        "E-TV",
+        "(0.5 sin 0.5t, -1.0, 0.2 + 0.2 sin 0.7t)",
+        lambda t: np.array([0.5 * np.sin(0.5 * t), -1.0, 0.2 + 0.2 * np.sin(0.7 * t)]),
+    ),
+}
+"""The inputs of the overlay figure (time-varying, pure rolling, from :data:`INITIAL_STATE`)."""
+
+OVERLAY_SPHERE_RADIUS = 0.01
+"""``R_s`` of the overlay (metres): the fingertip size of the envs and of issue 11's table."""
+
+
+@dataclass
+class ModelComparison:
+    """The same input integrated with the paper model and the exact model.
+
+    :ivar t: (N,) common sample times (s), up to the earlier end of the two runs.
+    :ivar contact_paper: (N, 3) the paper model's contact ``X(u_g, v_g)`` on the fitted
+        surface (its chart trajectory mapped onto X), metres.
+    :ivar contact_exact: (N, 3) the exact model's contact on X, metres.
+    :ivar events: the terminal events of the two runs (paper, exact), None if none.
+    :ivar v_visited: ``(min, max)`` of ``v_g`` over both runs (rad).
+    """
+
+    obj: str
+    run: OverlayRun
+    sphere_radius: float
+    t: FloatArray
+    contact_paper: FloatArray
+    contact_exact: FloatArray
+    events: tuple[str | None, str | None]
+    v_visited: tuple[float, float]
+
+    @property
+    def difference(self) -> FloatArray:
+        """(N,) distance in space between the two contact points on X (metres): the
+        paper model's error in the contact position."""
+        return np.asarray(np.linalg.norm(self.contact_paper - self.contact_exact, axis=1))
+
+    def summary(self) -> dict[str, Any]:
+        diff = self.difference
+        return {
+            "object": self.obj,
+            "run": self.run.label,
+            "omega_rad_s": self.run.formula,
+            "sphere_radius_m": self.sphere_radius,
+            "t_end_s": float(self.t[-1]),
+            "events": list(self.events),
+            "max_difference_1s_m": float(np.max(diff[self.t <= 1.0 + 1e-12])),
+            "max_difference_m": float(np.max(diff)),
+            "final_difference_m": float(diff[-1]),
+        }
+
+
+def compare_models(
+    obj: str,
+    surface: FourierSurface,
+    run: OverlayRun,
+    sphere_radius: float = OVERLAY_SPHERE_RADIUS,
+    t_final: float = 10.0,
+    n_samples: int = 1001,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
+) -> ModelComparison:
+    """Integrate ``run.omega(t)`` with both models from :data:`INITIAL_STATE`, as quaternion
+    poses (no chart pole) and at tight tolerances, so that the difference is the models',
+    not the integrator's. The contact of each is ``surface.point(u_g, v_g)``."""
+    t_eval = np.linspace(0.0, t_final, n_samples)
+    runs = [
+        integrate_adaptive(
+            INITIAL_STATE,
+            surface,
+            sphere_radius,
+            t_final,
+            run.omega,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_eval,
+            orientation=True,
+            model=model,
+        )
+        for model in ("paper", "exact")
+    ]
+    n = min(trajectory.t.size for trajectory in runs)
+    paper, exact_run = (
+        np.asarray(surface.point(tr.states[:n, 0], tr.states[:n, 1])) for tr in runs
+    )
+    v_all = np.concatenate([tr.states[:n, 1] for tr in runs])
+    return ModelComparison(
+        obj, run, sphere_radius, runs[0].t[:n], paper, exact_run,
+        (runs[0].event, runs[1].event), (float(v_all.min()), float(v_all.max())),
+    )  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ figures
 
 
 def _surface_mesh(
-    surface: EmbeddedSurfaceLike, n_u: int = 48, n_v: int = 64
+    surface: EmbeddedSurfaceLike,
+    n_u: int = 48,
+    n_v: int = 64,
+    v_window: tuple[float, float] | None = None,
 ) -> tuple[FloatArray, ...]:
     u = np.linspace(-np.pi, np.pi, n_u)
     v_min, v_max = surface.v_range
+    if v_window is not None:  # only the part of the surface near a path
+        v_min, v_max = max(v_min, v_window[0]), min(v_max, v_window[1])
     v = np.linspace(v_min, v_max, n_v)
     uu, vv = np.meshgrid(u, v)
     points = surface.point(uu, vv)
@@ -210,7 +331,11 @@ def _set_equal_3d(ax: Any, points: FloatArray) -> None:
 
 
 def plot_object(
-    obj: str, surface: EmbeddedSurfaceLike, results: Sequence[RunResult], path: Path
+    obj: str,
+    surface: EmbeddedSurfaceLike,
+    results: Sequence[RunResult],
+    path: Path,
+    dpi: int = 110,
 ) -> None:
     """Figs. 4-6: contact path on the object and the sphere centre path, one panel per run."""
     import matplotlib.pyplot as plt
@@ -239,9 +364,12 @@ def plot_object(
         ax.set_zlabel("z (m)")
         if k == 0:
             ax.legend(loc="upper left", fontsize=8)
-    fig.suptitle(f"Rolling sphere on the {obj} (R_s = {1000 * results[0].sphere_radius:.1f} mm)")
+    fig.suptitle(
+        f"Rolling sphere on the {obj} (R_s = {1000 * results[0].sphere_radius:.1f} mm, "
+        f"{results[0].model} model)"
+    )
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
 
@@ -252,7 +380,7 @@ def _slip_text(result: RunResult) -> str:
     return f"slip ({v[0]:.2g}, {v[1]:.2g}) mm/s"
 
 
-def plot_states(result: RunResult, path: Path) -> None:
+def plot_states(result: RunResult, path: Path, dpi: int = 110) -> None:
     """Fig. 7a: time responses of u_g, v_g, u_s, v_s and psi."""
     import matplotlib.pyplot as plt
 
@@ -268,13 +396,13 @@ def plot_states(result: RunResult, path: Path) -> None:
         ax.set_ylabel("rad")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"State time responses, {result.obj} {result.run.label}")
+    fig.suptitle(f"State time responses, {result.obj} {result.run.label} ({result.model} model)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
 
-def plot_radius(results: Sequence[RunResult], path: Path) -> None:
+def plot_radius(results: Sequence[RunResult], path: Path, dpi: int = 110) -> None:
     """Fig. 7b: R_g along each trajectory, continuous fit and per-slice evaluation."""
     import matplotlib.pyplot as plt
 
@@ -289,14 +417,73 @@ def plot_radius(results: Sequence[RunResult], path: Path) -> None:
             t = result.trajectory.t
             ax.plot(t, 1000 * result.radius, color=colour, label=f"{result.run.label}")
             ax.plot(t, 1000 * result.radius_per_slice, color=colour, ls=":", lw=0.9)
-        ax.set_title(f"{obj} (dotted: per-slice evaluation)")
+        ax.set_title(f"{obj}, {group[0].model} model (dotted: per-slice evaluation)")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("R_g (mm)")
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
+
+
+def plot_model_overlay(
+    surfaces: dict[str, EmbeddedSurfaceLike],
+    comparisons: Sequence[ModelComparison],
+    path: Path,
+    dpi: int = 90,
+) -> None:
+    """Paper model vs exact model: both contact paths on X (3-D) and their distance (mm)."""
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11.0, 4.4 * len(comparisons)))
+    for k, comparison in enumerate(comparisons):
+        surface = surfaces[comparison.obj]
+        ax = fig.add_subplot(len(comparisons), 2, 2 * k + 1, projection="3d")
+        v_lo, v_hi = comparison.v_visited
+        x, y, z = _surface_mesh(surface, v_window=(v_lo - 0.15, v_hi + 0.15))
+        ax.plot_surface(x, y, z, color="tan", alpha=0.3, linewidth=0, antialiased=True)
+        ax.plot(*comparison.contact_paper.T, color="darkorange", lw=1.8, label="paper model")
+        ax.plot(*comparison.contact_exact.T, color="navy", lw=1.8, label="exact model")
+        ax.scatter(*comparison.contact_exact[0], color="k", s=12, label="start")
+        _set_equal_3d(ax, np.stack([x, y, z], -1).reshape(-1, 3))
+        ax.set_title(
+            f"{comparison.obj} {comparison.run.label}, R_s = "
+            f"{1000 * comparison.sphere_radius:.0f} mm",
+            fontsize=10,
+        )
+        ax.legend(loc="upper left", fontsize=8)
+        ax2 = fig.add_subplot(len(comparisons), 2, 2 * k + 2)
+        ax2.plot(comparison.t, 1000 * comparison.difference, color="crimson")
+        ax2.set_xlabel("t (s)")
+        ax2.set_ylabel("contact difference on X (mm)")
+        ax2.set_title(f"omega(t) = {comparison.run.formula} rad/s", fontsize=9)
+        ax2.grid(alpha=0.3)
+    fig.suptitle("Paper model vs exact model, same omega(t): |X_paper(t) - X_exact(t)|")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.96))
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def _overlay_markdown(comparisons: Sequence[ModelComparison]) -> str:
+    lines = [
+        "",
+        "## Paper model vs exact model (same omega(t), pure rolling)",
+        "",
+        "| run | R_s (mm) | omega (rad/s) | t (s) | events (paper, exact) "
+        "| max diff, 1 s (mm) | max diff (mm) | final diff (mm) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for comparison in comparisons:
+        s = comparison.summary()
+        events = ", ".join(str(e or "-") for e in s["events"])
+        lines.append(
+            f"| {s['run']} | {1000 * s['sphere_radius_m']:.1f} | "
+            f"{s['omega_rad_s']} | {s['t_end_s']:.1f} | {events} | "
+            f"{1000 * s['max_difference_1s_m']:.2f} | {1000 * s['max_difference_m']:.2f} | "
+            f"{1000 * s['final_difference_m']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 # ------------------------------------------------------------------------------ command
@@ -304,7 +491,8 @@ def plot_radius(results: Sequence[RunResult], path: Path) -> None:
 
 def _report_markdown(results: Sequence[RunResult], command: str) -> str:
     lines = [
-        "# Section IV reproduction: rolling on carrot, banana and egg",
+        "# Section IV reproduction: rolling on carrot, banana and egg"
+        + (f" ({results[0].model} model)" if results else ""),
         "",
         f"Command: `{command}`",
         "",
@@ -354,6 +542,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="paper",
         help="rolling model (paper: the paper's local model, its figures; exact: 3-D rolling)",
     )
+    parser.add_argument(
+        "--overlay",
+        action="store_true",
+        help="also integrate the banana and egg pure-rolling runs with both models and write "
+        "model_overlay.png / model_overlay.json (the paper model's contact error on X, mm)",
+    )
+    parser.add_argument("--dpi", type=int, default=110, help="figure resolution")
     parser.add_argument("--no-figures", action="store_true", help="report only")
     return parser
 
@@ -369,8 +564,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         matplotlib.use("Agg")
     results: list[RunResult] = []
+    surfaces: dict[str, FourierSurface] = {}
     for obj in args.objects:
-        surface = resolve_surface(obj)
+        surface = surfaces[obj] = resolve_surface(obj)
         r_s = args.sphere_radius
         if r_s is None:
             r_s = SPHERE_RADIUS_NORMALISED * surface.alpha * np.pi
@@ -390,16 +586,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         ]
         results.extend(group)
         if not args.no_figures:
-            plot_object(obj, surface, group, args.out / f"{obj}_paths.png")
+            plot_object(obj, surface, group, args.out / f"{obj}_paths.png", args.dpi)
     if not args.no_figures:
         slip_runs = [r for r in results if r.run.slip is not None]
         if slip_runs:
-            plot_states(slip_runs[0], args.out / "states.png")
-        plot_radius(results, args.out / "radius.png")
+            plot_states(slip_runs[0], args.out / "states.png", args.dpi)
+        plot_radius(results, args.out / "radius.png", args.dpi)
     command = "python -m rolling_env.simulate " + " ".join(
         sys.argv[1:] if argv is None else list(argv)
     )
     report = _report_markdown(results, command.strip())
+    if args.overlay:
+        overlay_radius = args.sphere_radius or OVERLAY_SPHERE_RADIUS
+        comparisons = [
+            compare_models(obj, surfaces[obj], run, overlay_radius, args.t_final)
+            for obj, run in OVERLAY_RUNS.items()
+            if obj in surfaces
+        ]
+        if comparisons:
+            report += _overlay_markdown(comparisons)
+            (args.out / "model_overlay.json").write_text(
+                json.dumps([c.summary() for c in comparisons], indent=2) + "\n"
+            )
+            if not args.no_figures:
+                plot_model_overlay(
+                    surfaces, comparisons, args.out / "model_overlay.png", min(args.dpi, 90)
+                )
     (args.out / "report.md").write_text(report)
     (args.out / "report.json").write_text(
         json.dumps([r.summary() for r in results], indent=2) + "\n"

@@ -62,3 +62,28 @@ def test_exact_model_run_follows_the_exact_rk4(egg) -> None:
     np.testing.assert_allclose(result.trajectory.states[-1], state, atol=1e-7)
     paper = simulate.simulate_run("egg", egg, run, r_s, 0.5, rtol=1e-9, atol=1e-11, n_samples=3)
     assert np.max(np.abs(paper.trajectory.states[-1] - state)) > 1e-4
+
+
+def test_model_overlay_is_zero_on_a_prism_and_millimetres_on_the_egg(tmp_path: Path, egg) -> None:
+    """The paper model is exact on a prism: the overlay's contact difference vanishes there
+    (1e-8 m, the integrators' tolerance), while on the egg (meridian curvature the paper
+    model ignores) it grows to millimetres; the command writes the figure and the table."""
+    from rolling_env.surfaces import FourierSurface
+
+    prism = FourierSurface.extrusion(0.02, b=(0.0, 0.004), length=0.17)
+    run = simulate.OVERLAY_RUNS["egg"]
+    on_prism = simulate.compare_models("prism", prism, run, 0.01, t_final=3.0, n_samples=61)
+    assert on_prism.t[-1] == 3.0 and on_prism.events == (None, None)
+    assert np.max(on_prism.difference) < 1e-8
+    on_egg = simulate.compare_models("egg", egg, run, 0.01, t_final=5.0, n_samples=101)
+    assert on_egg.t[-1] == 5.0
+    assert 1e-3 < np.max(on_egg.difference) < 2e-2
+    np.testing.assert_allclose(on_egg.contact_paper[0], on_egg.contact_exact[0], atol=1e-15)
+    status = simulate.main(
+        ["--objects", "egg", "--t-final", "1.0", "--overlay", "--out", str(tmp_path)]
+    )
+    assert status == 0
+    assert (tmp_path / "model_overlay.png").stat().st_size > 0
+    (summary,) = json.loads((tmp_path / "model_overlay.json").read_text())
+    assert summary["run"] == "E-TV" and summary["sphere_radius_m"] == 0.01
+    assert "Paper model vs exact model" in (tmp_path / "report.md").read_text()
