@@ -1,7 +1,11 @@
 """A scripted, model-based controller: the non-learning reference for the RL baselines.
 
 It reads the true kinematic state and goal from the env and computes angular velocities
-from :mod:`rolling_env.kinematics` (the corrected Eq. 12 vector fields), nothing learned.
+from :mod:`rolling_env.kinematics`, nothing learned: the tangent-plane steering below and the
+vector fields of the env's rolling model (``model=``: the corrected Eq. 12 fields for
+``"paper"``, the exact model's for ``"exact"``, the v1 default) for the spin that rolling
+induces. It steers the chart coordinates ``(u_g, v_g, u_s, v_s, psi)`` to the goal's, so it
+does not depend on which distance the task measures (chart metric or geodesic on X).
 
 Geometry used (pure rolling, ``p = S1^(3/2) / D = 1 / (1 + R_s k_nu)``): in metric units
 the object contact moves with ``a = (sqrt(S1) u_g_dot, alpha v_g_dot) = R_s (-p w_y, w_x)``

@@ -135,6 +135,40 @@ def test_closed_loop_converges_on_a_prism(task):
         assert np.mean(held) >= 0.95
 
 
+def tapered_elliptic_surface():
+    """A straight skeleton with taper and an elliptic section, ``R = a + b v + e cos 2u``:
+    not a prism, so the exact model (meridian curvature, non-orthogonal chart, connection)
+    differs from the paper model there."""
+    coefficients = np.zeros((4, 1, 5))
+    coefficients[2, 0, 0], coefficients[3, 0, 0], coefficients[3, 0, 4] = 0.003, 0.02, 0.003
+    return FourierSurface([0.0, np.pi], coefficients, 0.2 / np.pi, (0.1, 3.0))
+
+
+@pytest.mark.parametrize("task", ["contacts", "full"])
+def test_closed_loop_with_the_exact_model_on_a_tapered_surface(task):
+    """The controller with model="exact" steering the exact kinematics (exact.rk4_step)
+    holds both contacts (and the spin) at the tight tier on a non-prism surface."""
+    from rolling_env.kinematics import exact
+
+    rng = np.random.default_rng(2)
+    surface = tapered_elliptic_surface()
+    states, goals = random_states(rng, 40), random_states(rng, 40)
+    for _ in range(200):
+        omega = scripted_omega(
+            states, goals, surface, sphere_radius=SPHERE_RADIUS, task=task,
+            max_angular_speed=W_MAX, control_dt=DT, model="exact",
+        )  # fmt: skip
+        assert np.all(np.abs(omega) <= W_MAX + 1e-9)
+        states = exact.rk4_step(states, omega, surface, SPHERE_RADIUS, DT, 2)
+    d_object = np.linalg.norm(object_error(states, goals, surface)[0], axis=-1)
+    d_sphere = np.linalg.norm(sphere_error(states, goals, SPHERE_RADIUS), axis=-1)
+    spin = np.abs(wrap_angle(states[:, 4] - goals[:, 4]))
+    held = (d_object < 0.005) & (d_sphere < 0.3 * SPHERE_RADIUS)
+    if task == "full":
+        held &= spin < 0.2
+    assert np.mean(held) >= 0.95, np.mean(held)
+
+
 def _rotation_z(angle):
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
