@@ -29,7 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -428,7 +428,7 @@ def plot_radius(results: Sequence[RunResult], path: Path, dpi: int = 110) -> Non
 
 
 def plot_model_overlay(
-    surfaces: dict[str, EmbeddedSurfaceLike],
+    surfaces: Mapping[str, EmbeddedSurfaceLike],
     comparisons: Sequence[ModelComparison],
     path: Path,
     dpi: int = 90,
