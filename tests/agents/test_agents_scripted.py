@@ -135,6 +135,40 @@ def test_closed_loop_converges_on_a_prism(task):
         assert np.mean(held) >= 0.95
 
 
+def tapered_elliptic_surface():
+    """A straight skeleton with taper and an elliptic section, ``R = a + b v + e cos 2u``:
+    not a prism, so the exact model (meridian curvature, non-orthogonal chart, connection)
+    differs from the paper model there."""
+    coefficients = np.zeros((4, 1, 5))
+    coefficients[2, 0, 0], coefficients[3, 0, 0], coefficients[3, 0, 4] = 0.003, 0.02, 0.003
+    return FourierSurface([0.0, np.pi], coefficients, 0.2 / np.pi, (0.1, 3.0))
+
+
+@pytest.mark.parametrize("task", ["contacts", "full"])
+def test_closed_loop_with_the_exact_model_on_a_tapered_surface(task):
+    """The controller with model="exact" steering the exact kinematics (exact.rk4_step)
+    holds both contacts (and the spin) at the tight tier on a non-prism surface."""
+    from rolling_env.kinematics import exact
+
+    rng = np.random.default_rng(2)
+    surface = tapered_elliptic_surface()
+    states, goals = random_states(rng, 40), random_states(rng, 40)
+    for _ in range(200):
+        omega = scripted_omega(
+            states, goals, surface, sphere_radius=SPHERE_RADIUS, task=task,
+            max_angular_speed=W_MAX, control_dt=DT, model="exact",
+        )  # fmt: skip
+        assert np.all(np.abs(omega) <= W_MAX + 1e-9)
+        states = exact.rk4_step(states, omega, surface, SPHERE_RADIUS, DT, 2)
+    d_object = np.linalg.norm(object_error(states, goals, surface)[0], axis=-1)
+    d_sphere = np.linalg.norm(sphere_error(states, goals, SPHERE_RADIUS), axis=-1)
+    spin = np.abs(wrap_angle(states[:, 4] - goals[:, 4]))
+    held = (d_object < 0.005) & (d_sphere < 0.3 * SPHERE_RADIUS)
+    if task == "full":
+        held &= spin < 0.2
+    assert np.mean(held) >= 0.95, np.mean(held)
+
+
 def _rotation_z(angle):
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -207,28 +241,36 @@ def test_unsupported_task_and_env():
 
 @pytest.mark.usefixtures("need_rolling_env")
 @pytest.mark.parametrize(
-    ("task", "slip", "tolerance"),
+    ("task", "slip", "tolerance", "version"),
     [
-        ("object", False, 0.01),
-        ("contacts", False, 0.01),
-        ("full", False, 0.01),
-        ("object", True, 0.01),
-        ("full", False, 0.002),
+        ("object", False, 0.01, "v0"),
+        ("contacts", False, 0.01, "v0"),
+        ("full", False, 0.01, "v0"),
+        ("object", True, 0.01, "v0"),
+        ("full", False, 0.002, "v0"),
+        ("object", False, 0.002, "v1"),
+        ("contacts", False, 0.002, "v1"),
+        ("full", False, 0.002, "v1"),
     ],
 )
-def test_scripted_controller_holds_the_goal_in_the_rolling_contact_env(task, slip, tolerance):
+def test_scripted_controller_holds_the_goal_in_the_rolling_contact_env(
+    task, slip, tolerance, version
+):
     """Held success (every task term within tolerance at the last of 200 steps; episodes do
     not end on success) on the real env (fitted carrot, banana, egg) through the evaluation
-    pipeline. 2 mm is tighter than the issue's tight tier on every term (5 mm on the object,
-    0.3 rad = 3 mm on the sphere, 0.2 rad of spin). With slip the two slip actions stay at
-    zero (pure rolling)."""
+    pipeline, with the paper model (v0) and the exact model (v1). 2 mm is tighter than the
+    issue's tight tier on every term (5 mm on the object, 0.3 rad = 3 mm on the sphere,
+    0.2 rad of spin). With slip the two slip actions stay at zero (pure rolling)."""
     from agents.config import parse_config
     from agents.training import evaluate_policy_on_objects
 
     kwargs = {"task": task, "slip": slip, "goal_tolerance": tolerance}
     raw = {
         "algo": "ppo",
-        "env": {"id": "RollingContact-v0", "kwargs": {**kwargs, "terminate_on_success": False}},
+        "env": {
+            "id": f"RollingContact-{version}",
+            "kwargs": {**kwargs, "terminate_on_success": False},
+        },
         "hyperparams": {"n_envs": 1},
     }
     config = parse_config(raw, object_name="carrot")
