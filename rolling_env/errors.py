@@ -122,6 +122,12 @@ class EnvConfigurationError(RollingEnvError, ValueError):
     """Invalid environment argument, action, or reset option."""
 
 
+class UnknownEnvArgumentError(EnvConfigurationError, TypeError):
+    """A keyword argument the envs do not have. Also a ``TypeError``, as Python raises for an
+    unexpected keyword: wrappers that probe optional arguments (TorchRL's ``GymEnv`` passes
+    ``frameskip`` and drops it on "unexpected keyword argument 'frameskip'") rely on it."""
+
+
 class GoalSamplingError(EnvConfigurationError):
     """No goal within ``max_goal_distance`` of the start could be sampled."""
 

@@ -1,4 +1,5 @@
-"""RL-ecosystem artefacts: the RL Zoo hyperparameter file and the CleanRL-style PPO script."""
+"""RL-ecosystem artefacts: the RL Zoo hyperparameter file, the CleanRL-style PPO script and
+TorchRL's wrappers (where torchrl is installed)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ import yaml
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+
+import rolling_env  # noqa: F401 - registers the ids
 
 pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
@@ -156,3 +159,79 @@ def test_cleanrl_ppo_runs_on_the_native_batched_env() -> None:
     assert [h["global_step"] for h in history] == [512.0, 1024.0, 1536.0]
     assert all(np.isfinite(h["value_loss"]) for h in history)
     assert all(0.0 <= h["success_rate"] <= 1.0 for h in history if h["episodes"])
+
+
+# --- TorchRL (skipped where torchrl is not installed; docs/ecosystem.md has the commands) ----
+# Both tests replay TorchRL's random actions on the plain Gymnasium env seeded the same way
+# (TorchRL's set_seed is reset(seed=s); its rollout then calls reset()) and compare every step.
+TORCHRL_KWARGS = {"task": "object", "max_angular_speed": 40.0}  # fast: episodes end early
+
+
+def test_torchrl_gym_env_with_typed_info_reader_replays_the_gymnasium_env() -> None:
+    pytest.importorskip("torchrl")
+    import torch
+    from torchrl.data import Unbounded
+    from torchrl.envs import GymEnv
+    from torchrl.envs.gym_like import default_info_dict_reader
+    from torchrl.envs.utils import check_env_specs
+
+    env = GymEnv("RollingContact-Carrot-v1", **TORCHRL_KWARGS)
+    # the reader calls info[key].dtype: Python floats / bools crash it, numpy scalars do not
+    specs = [Unbounded((), dtype=torch.bool), Unbounded((), dtype=torch.float64)]
+    env.set_info_dict_reader(default_info_dict_reader(["is_success", "distance"], spec=specs))
+    check_env_specs(env, seed=0)
+    env.set_seed(7)
+    rollout = env.rollout(30)
+    reference = gym.make("RollingContact-Carrot-v1", **TORCHRL_KWARGS)
+    reference.reset(seed=7)
+    obs, _ = reference.reset()
+    np.testing.assert_array_equal(obs, rollout["observation"][0].numpy())
+    steps = rollout["action"].numpy()
+    for t, action in enumerate(steps):
+        obs, reward, terminated, truncated, info = reference.step(action)
+        np.testing.assert_array_equal(obs, rollout["next", "observation"][t].numpy())
+        assert np.float32(reward) == rollout["next", "reward"][t].item()
+        assert info["distance"] == rollout["next", "distance"][t].item()
+        assert info["is_success"] == rollout["next", "is_success"][t].item()
+        assert terminated == rollout["next", "terminated"][t].item()
+    assert len(steps) >= 2 and (terminated or truncated or len(steps) == 30)
+
+
+def test_torchrl_gym_wrapper_on_make_vec_same_step_replays_the_native_env() -> None:
+    pytest.importorskip("torchrl")
+    from torchrl.envs import GymWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    kwargs = dict(TORCHRL_KWARGS, max_episode_steps=15, autoreset_mode=AutoresetMode.SAME_STEP)
+    env = GymWrapper(gym.make_vec("RollingContact-Carrot-v1", num_envs=3, **kwargs))
+    check_env_specs(env, seed=0)
+    env.set_seed(5)
+    horizon = 40
+    rollout = env.rollout(horizon, break_when_any_done=False)
+    reference = gym.make_vec("RollingContact-Carrot-v1", num_envs=3, **kwargs)
+    reference.reset(seed=5)
+    obs, _ = reference.reset()
+    np.testing.assert_array_equal(obs, rollout["observation"][:, 0].numpy())
+    partial_resets = 0
+    for t in range(horizon):
+        obs, reward, terminated, truncated, info = reference.step(rollout["action"][:, t].numpy())
+        done = terminated | truncated
+        # the step's next observation and info: the final ones of the finished rows
+        last, distance = obs.copy(), info["distance"].copy()
+        for row in np.flatnonzero(done):
+            last[row] = info["final_obs"][row]
+            distance[row] = info["final_info"]["distance"][row]
+        np.testing.assert_array_equal(last, rollout["next", "observation"][:, t].numpy())
+        np.testing.assert_array_equal(
+            reward.astype(np.float32), rollout["next", "reward"][:, t, 0].numpy()
+        )
+        np.testing.assert_array_equal(terminated, rollout["next", "terminated"][:, t, 0].numpy())
+        np.testing.assert_array_equal(truncated, rollout["next", "truncated"][:, t, 0].numpy())
+        np.testing.assert_array_equal(distance, rollout["next", "distance"][:, t].numpy())
+        if done.all():  # TorchRL resets the whole env itself when every row is done
+            obs, _ = reference.reset()
+        elif done.any():  # the rows' SAME_STEP reset observations are TorchRL's next ones
+            partial_resets += 1
+        if t + 1 < horizon:
+            np.testing.assert_array_equal(obs, rollout["observation"][:, t + 1].numpy())
+    assert partial_resets >= 2

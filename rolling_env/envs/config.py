@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import EnvArguments
 from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task
-from rolling_env.errors import EnvConfigurationError
+from rolling_env.errors import EnvConfigurationError, UnknownEnvArgumentError
 from rolling_env.kinematics.models import get_model
 from rolling_env.surfaces import FourierSurface
 
@@ -176,8 +176,11 @@ def make_config(**kwargs: Any) -> RollingContactConfig:
     """Validate environment arguments (:class:`EnvArguments`); errors name the argument."""
     unknown = sorted(set(kwargs) - set(EnvArguments.__dataclass_fields__))
     if unknown:
-        raise EnvConfigurationError(
-            f"unknown argument(s) {unknown}; allowed: {sorted(EnvArguments.__dataclass_fields__)}"
+        # Python's own wording for each name, which argument-probing wrappers match on
+        unexpected = "; ".join(f"unexpected keyword argument {name!r}" for name in unknown)
+        raise UnknownEnvArgumentError(
+            f"unknown argument(s) {unknown} ({unexpected}); allowed: "
+            f"{sorted(EnvArguments.__dataclass_fields__)}"
         )
     arguments = EnvArguments(**kwargs).validated()
     surface, name = resolve_object(arguments.object)

@@ -567,11 +567,13 @@ class RollingContactEngine:
         return info
 
     def info(self, row: int = 0) -> dict[str, Any]:
-        """The info of one row (a single env's): Python floats and bools, ``state`` (5,)."""
+        """The info of one row (a single env's): numpy scalars (``np.bool_``, ``np.float64``,
+        as Gymnasium-Robotics returns and TorchRL's info reader expects), ``state`` (5,)."""
         extras = self._extras_row if row == 0 else self.extras[:, row]
-        v = extras.tolist()
+        # indexing a float64 row gives np.float64 scalars (copies), comparing them np.bool_
         info: dict[str, Any] = {
-            key: v[column] > 0.0 if boolean else v[column] for key, column, boolean in _INFO_PLAN
+            key: extras[column] > 0.0 if boolean else extras[column]
+            for key, column, boolean in _INFO_PLAN
         }
         info["state"] = self.state(row)
         return info

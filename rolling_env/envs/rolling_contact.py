@@ -130,7 +130,8 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     ``info`` on reset and step: ``is_success``, ``distance``, ``distance_object``,
     ``distance_sphere`` (metres), ``spin_error`` (radians), ``singular``,
-    ``left_surface``, ``action_cost`` and ``state`` (the chart state, (5,)); the batched
+    ``left_surface``, ``action_cost`` (numpy scalars: ``np.bool_`` flags, ``np.float64``
+    values, as in Gymnasium-Robotics) and ``state`` (the chart state, (5,)); the batched
     envs give the same keys as numpy arrays (np.bool_, np.float64).
 
     ```python

@@ -9,7 +9,7 @@ import pytest
 
 from rolling_env.envs import RollingContactEnv
 from rolling_env.envs.arguments import EnvArguments, arguments_table
-from rolling_env.errors import EnvConfigurationError
+from rolling_env.errors import EnvConfigurationError, UnknownEnvArgumentError
 
 from .conftest import convex_prism
 
@@ -65,3 +65,15 @@ def test_max_goal_distance_must_exceed_the_tolerance() -> None:
 def test_unknown_argument_is_named() -> None:
     with pytest.raises(EnvConfigurationError, match=r"unknown argument\(s\) \['radius'\]"):
         RollingContactEnv(object=convex_prism(), radius=0.01)
+
+
+def test_unknown_argument_is_a_type_error_in_pythons_wording() -> None:
+    """TorchRL's GymEnv passes frameskip and drops it on exactly this TypeError message."""
+    with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'") as caught:
+        RollingContactEnv(object=convex_prism(), frameskip=1)
+    assert isinstance(caught.value, UnknownEnvArgumentError)
+    with pytest.raises(UnknownEnvArgumentError) as caught:
+        RollingContactEnv(object=convex_prism(), radius=0.01, frameskip=1)
+    message = str(caught.value)
+    assert "unexpected keyword argument 'frameskip'" in message
+    assert "unexpected keyword argument 'radius'" in message

@@ -156,6 +156,29 @@ def test_batched_infos_are_numpy_typed(prism: FourierSurface) -> None:
     assert isinstance(infos[0]["distance"], np.float64)
 
 
+@pytest.mark.parametrize("env_class", [RollingContactEnv, RollingContactGoalEnv])
+def test_single_env_infos_are_numpy_scalars_equal_to_the_batched_row(
+    prism: FourierSurface, env_class: type[RollingContactEnv]
+) -> None:
+    """Single envs' info values are np.bool_ / np.float64 scalars (Gymnasium-Robotics, TorchRL's
+    info reader), with the same values as row 0 of a batched env seeded alike."""
+    from rolling_env.envs.engine import INFO_FIELDS
+
+    env = env_class(object=prism)
+    vec = RollingContactVectorEnv(1, object=prism, goal_conditioned=env_class.goal_conditioned)
+    results = [(env.reset(seed=3)[1], vec.reset(seed=[3])[1])]
+    action = np.array([0.4, -0.7, 0.2], np.float32)
+    for _ in range(3):
+        results.append((env.step(action)[-1], vec.step(action[None])[-1]))
+    for info, batched in results:
+        for key, _, dtype in INFO_FIELDS:
+            assert type(info[key]) is dtype, (key, type(info[key]))
+            assert info[key] == batched[key][0], key
+        assert info["state"].dtype == np.float64 and info["state"].shape == (5,)
+        np.testing.assert_array_equal(info["state"], batched["state"][0])
+    assert any(info["distance"] > 0.0 for info, _ in results)
+
+
 # ---------------------------------------------------------------------- goals, rendering
 def test_max_goal_distance_far_below_typical_distances_is_sampled_near_the_start(
     prism: FourierSurface,
