@@ -73,7 +73,8 @@ if TYPE_CHECKING:
 _Value = TypeVar("_Value")
 
 #: where the shipped configs live: the wheel installs the repository's configs/ folder as
-#: agents/configs/ (pyproject.toml maps it); a source checkout reads configs/ directly.
+#: rolling_env_baselines/configs/ beside this file (pyproject.toml maps it); a source checkout
+#: reads configs/ directly.
 _CONFIG_DIRS = (
     Path(__file__).resolve().parent / "configs",
     Path(__file__).resolve().parents[1] / "configs",

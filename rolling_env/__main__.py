@@ -4,9 +4,9 @@
   point-cloud/mesh file, print the fit report, optionally write a PNG figure or open an
   Open3D view;
 - ``simulate``: the paper's Sec. IV rolling simulations (:mod:`rolling_env.simulate`);
-- ``train`` / ``evaluate`` / ``sweep``: the Stable-Baselines3 baselines (:mod:`agents.cli`, the
-  code behind ``train.py``); they need the ``[train]`` extra (``sweep`` also ``[sweep]``) and
-  say so when it is missing.
+- ``train`` / ``evaluate`` / ``sweep``: the Stable-Baselines3 baselines (``agents/cli.py``, the
+  code behind ``train.py``, installed as ``rolling_env_baselines.cli``); they need the
+  ``[train]`` extra (``sweep`` also ``[sweep]``) and say so when it is missing.
 
 The commands other than ``fit`` are imported only when run, so ``rolling-env fit`` works on
 the core install.
@@ -111,13 +111,33 @@ def _version() -> str:
     return __version__
 
 
+def baselines_package() -> str:
+    """Import name of the training package that belongs to this ``rolling_env``.
+
+    The repository's ``agents/`` folder installs as ``rolling_env_baselines`` (a top-level
+    ``agents`` would collide on the package index). In a checkout (repository root on the path)
+    it is ``agents``, taken only if it is that folder: never a foreign ``agents`` package, nor
+    an installed copy of another tree.
+    """
+    import importlib.util
+    from pathlib import Path
+
+    checkout = Path(__file__).resolve().parents[1] / "agents" / "__init__.py"
+    spec = importlib.util.find_spec("agents")  # a top-level lookup imports nothing
+    if spec is not None and spec.origin and Path(spec.origin).resolve() == checkout:
+        return "agents"
+    return "rolling_env_baselines"
+
+
 def _agents_command(command: str) -> Callable[[Sequence[str]], int]:
-    """The ``train``/``evaluate``/``sweep`` runner of :mod:`agents.cli` (it loads torch)."""
+    """The ``train``/``evaluate``/``sweep`` runner of the training package's ``cli`` module
+    (:func:`baselines_package`; it loads torch)."""
+    import importlib
+
     from rolling_env._optional import require_extra
 
     require_extra("train", f"`rolling-env {command}`")
-    from agents.cli import main as agents_main
-
+    agents_main = importlib.import_module(f"{baselines_package()}.cli").main
     return lambda rest: agents_main([command, *rest], prog="rolling-env")
 
 

@@ -272,15 +272,129 @@ def test_license_is_an_spdx_string_with_a_license_file() -> None:
     ), "SPDX license strings need setuptools >= 77"
 
 
+#: the import name of the repository's agents/ folder once installed (pyproject.toml)
+BASELINES = "rolling_env_baselines"
+
+
 def test_wheel_package_list_holds_every_package_folder() -> None:
-    listed = set(_pyproject()["tool"]["setuptools"]["packages"])
+    setuptools = _pyproject()["tool"]["setuptools"]
+    listed = set(setuptools["packages"])
+    folder_of = {name: folder for name, folder in setuptools["package-dir"].items()}
+    assert folder_of == {BASELINES: "agents", f"{BASELINES}.configs": "configs"}
     on_disk = {
-        ".".join(init.parent.relative_to(ROOT).parts)
+        ".".join(init.parent.relative_to(ROOT).parts).replace("agents", BASELINES, 1)
         for top in ("rolling_env", "agents")
         for init in (ROOT / top).rglob("__init__.py")
     }
     assert on_disk <= listed, f"packages missing from pyproject.toml: {sorted(on_disk - listed)}"
-    assert listed - on_disk == {"agents.configs"}  # configs/ mapped into the wheel
+    assert listed - on_disk == {f"{BASELINES}.configs"}  # configs/ mapped into the wheel
+    tops = {name.split(".")[0] for name in listed}
+    assert tops == {"rolling_env", BASELINES}, "no top-level `agents` (taken on the index)"
+
+
+def test_training_package_imports_only_relatively() -> None:
+    """agents/ must import itself relatively: installed it is rolling_env_baselines, and an
+    absolute ``agents`` import would fail there (or load a foreign package of that name)."""
+    import ast
+
+    absolute = []
+    for path in sorted((ROOT / "agents").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            absolute += [
+                f"{path.relative_to(ROOT)}:{node.lineno} {name}"
+                for name in names
+                if name.split(".")[0] in ("agents", BASELINES)
+            ]
+    assert not absolute, "use relative imports inside agents/ (the fix: CONTRIBUTING.md)"
+
+
+def test_training_package_runs_under_its_installed_name(tmp_path: Path) -> None:
+    """What the wheel installs, without building one: agents/ imported as rolling_env_baselines
+    with no `agents` importable; the CLI finds it (tests/test_package.py has the real wheel
+    check, ``-m slow``)."""
+    (tmp_path / BASELINES).symlink_to(ROOT / "agents", target_is_directory=True)
+    result = _run_python(
+        "import sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "sys.modules['agents'] = None  # a wheel has no top-level agents\n"
+        "from rolling_env.__main__ import baselines_package, main\n"
+        "print(baselines_package())\n"
+        "try:\n    main(['train', '--help'])\n"
+        "except SystemExit as exc:\n    print('exit', exc.code)\n"
+        f"from {BASELINES}.cli import resolve_config\n"
+        "print(resolve_config('ppo').name)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'agents' and sys.modules[m]))\n"
+    )
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    assert lines[0] == BASELINES
+    assert "usage: rolling-env train" in result.stdout and "exit 0" in lines
+    assert lines[-2:] == ["ppo.yaml", "[]"]
+
+
+def test_cli_in_a_checkout_uses_the_checkouts_agents_folder() -> None:
+    from rolling_env.__main__ import baselines_package
+
+    assert baselines_package() == "agents"  # tests run from the repository root
+
+
+@pytest.mark.slow
+def test_built_wheel_installs_rolling_env_baselines_and_no_agents(tmp_path: Path) -> None:
+    """A real wheel (``pip wheel . --no-deps``), installed with --no-deps into a throwaway
+    venv that sees this venv's packages: its top-level packages and the training CLI."""
+    import sysconfig
+    import zipfile
+
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(tmp_path)],
+        check=True,
+        timeout=600,
+    )
+    (wheel,) = tmp_path.glob("rolling_env-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"rolling_env", BASELINES}, tops
+    assert f"{BASELINES}/configs/ppo.yaml" in names and f"{BASELINES}/cli.py" in names
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    python = venv / "bin" / "python"
+    # the dependencies from this venv's site-packages, appended after the throwaway venv's own
+    # (a plain path line: this venv's .pth files, e.g. an editable install, are not run)
+    site = subprocess.run(
+        [python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True, text=True, check=True, timeout=60,
+    ).stdout.strip()  # fmt: skip
+    (Path(site) / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run(
+        [python, "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall", str(wheel)],
+        check=True,
+        timeout=600,
+    )
+    code = (
+        "import sys, importlib.util, rolling_env, rolling_env_baselines.cli as cli\n"
+        "print(rolling_env.__file__)\nprint(cli.resolve_config('ppo'))\n"
+        "print(importlib.util.find_spec('agents'))\n"
+    )
+    result = subprocess.run(
+        [python, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=300,
+        env={"PATH": str(venv / "bin")},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    module_file, config, agents_spec = result.stdout.strip().splitlines()
+    assert module_file.startswith(str(venv)), module_file  # the wheel, not the checkout
+    assert config.startswith(str(venv)) and config.endswith(f"{BASELINES}/configs/ppo.yaml")
+    assert agents_spec == "None"
+    help_text = subprocess.run(
+        [venv / "bin" / "rolling-env", "train", "--help"], capture_output=True, text=True,
+        cwd=tmp_path, timeout=300, env={"PATH": str(venv / "bin")},
+    )  # fmt: skip
+    assert help_text.returncode == 0, help_text.stderr
+    assert "usage: rolling-env train" in help_text.stdout
 
 
 def test_lower_bounds_cover_what_the_code_imports() -> None:
@@ -339,7 +453,7 @@ def test_shipped_configs_resolve_by_name() -> None:
 def test_installed_configs_folder_is_preferred(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    """A wheel has agents/configs/ (no repository around it): that folder is used."""
+    """A wheel has rolling_env_baselines/configs/ (no repository around it): it is used."""
     from agents import cli
 
     packaged = tmp_path / "agents" / "configs"
@@ -355,16 +469,17 @@ def test_installed_configs_folder_is_preferred(
 
 def test_pyproject_ships_the_configs() -> None:
     setuptools = _pyproject()["tool"]["setuptools"]
-    assert setuptools["package-dir"]["agents.configs"] == "configs"
-    patterns = setuptools["package-data"]["agents.configs"]
+    assert setuptools["package-dir"][f"{BASELINES}.configs"] == "configs"
+    patterns = setuptools["package-data"][f"{BASELINES}.configs"]
     shipped = {p for pattern in patterns for p in (ROOT / "configs").glob(pattern)}
     assert {p.name for p in shipped} >= {"ppo.yaml", "quickstart.yaml"}
 
 
 #: import name -> distribution name, where they differ
 _DISTRIBUTION_OF = {"yaml": "pyyaml", "sklearn": "scikit-learn"}
-#: imported by tests only inside ``try: ... except ImportError`` (optional speed-ups)
-_OPTIONAL_IN_TESTS = {"threadpoolctl"}
+#: imported by tests only inside ``try: ... except ImportError`` (optional speed-ups) or after
+#: ``pytest.importorskip`` (tools the project does not install: TorchRL, docs/ecosystem.md)
+_OPTIONAL_IN_TESTS = {"threadpoolctl", "torchrl"}
 
 
 def test_test_extra_declares_every_package_the_tests_import() -> None:
