@@ -117,6 +117,25 @@ def failed_flags(achieved_goal: Any, desired_goal: Any, info: Any) -> BoolArray:
     return flags
 
 
+def never_truncated(achieved_goal: Any, desired_goal: Any, info: Any) -> BoolArray:
+    """``compute_truncated``: all false (the step's time limit truncates, not the goals)."""
+    shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+    return np.zeros(shape, dtype=bool)
+
+
+def row_dicts(columns: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per-row dicts of a dict of (n, ...) arrays (numpy scalars / row views)."""
+    n = len(next(iter(columns.values()))) if columns else 0
+    return [{key: values[k] for key, values in columns.items()} for k in range(n)]
+
+
+def observation_row(observations: Any, row: int) -> Any:
+    """A copy of row ``row`` of batched observations (an array or a dict of arrays)."""
+    if isinstance(observations, dict):
+        return {key: value[row].copy() for key, value in observations.items()}
+    return observations[row].copy()
+
+
 class RollingContactEngine:
     """``num_envs`` rolling-contact episodes stepped together.
 
@@ -588,9 +607,7 @@ class RollingContactEngine:
 
     def info_dicts(self, rows: Any = slice(None)) -> list[dict[str, Any]]:
         """Per-row info dicts of ``rows`` (numpy scalars: np.bool_, np.float64)."""
-        columns = self.infos(rows)
-        n = columns["state"].shape[0]
-        return [{key: values[k] for key, values in columns.items()} for k in range(n)]
+        return row_dicts(self.infos(rows))
 
     @property
     def goal_states(self) -> FloatArray:

@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rolling_env.envs.engine import failed_flags
+from rolling_env.envs.engine import failed_flags, never_truncated
 from rolling_env.envs.single_env import RollingContactSingleEnv
 
 FloatArray = NDArray[np.float64]
@@ -85,6 +85,5 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
         self, achieved_goal: ArrayLike, desired_goal: ArrayLike, info: Any
     ) -> NDArray[np.bool_] | bool:
         """Always false: truncation is the ``TimeLimit`` wrapper's job."""
-        shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
-        out = np.zeros(shape, dtype=bool)
+        out = never_truncated(achieved_goal, desired_goal, info)
         return bool(out) if out.ndim == 0 else out

@@ -23,22 +23,15 @@ from rolling_env._optional import require
 # A named error ("install the [train] extra") instead of a ModuleNotFoundError.
 require("stable_baselines3", "RollingContactSB3VecEnv")
 
-from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402
-    VecEnv,
-    VecEnvIndices,
-    VecEnvObs,
-    VecEnvStepReturn,
-)
+from stable_baselines3.common.vec_env import base_vec_env as sb3  # noqa: E402
 
-from rolling_env.envs.engine import RollingContactEngine, failed_flags  # noqa: E402
+from rolling_env.envs import engine as engine_module  # noqa: E402
+from rolling_env.envs.engine import RollingContactEngine, observation_row, row_dicts  # noqa: E402
 from rolling_env.envs.registration import MAX_EPISODE_STEPS  # noqa: E402
 from rolling_env.errors import EnvConfigurationError  # noqa: E402
 
-# Methods of the single envs that make sense on the shared configuration.
-_METHODS = ("compute_reward", "compute_terminated", "compute_truncated", "render")
 
-
-class RollingContactSB3VecEnv(VecEnv):
+class RollingContactSB3VecEnv(sb3.VecEnv):
     """``num_envs`` rolling-contact envs stepped together, as an SB3 ``VecEnv``.
 
     Rows follow :class:`~rolling_env.envs.RollingContactEnv` (or, with
@@ -92,7 +85,7 @@ class RollingContactSB3VecEnv(VecEnv):
         self._started = False
 
     # ------------------------------------------------------------------ VecEnv API
-    def reset(self) -> VecEnvObs:
+    def reset(self) -> sb3.VecEnvObs:
         """Reset every sub-env (using seeds from :meth:`seed` and options from
         :meth:`set_options` once, as SB3's VecEnvs do)."""
         engine = self.engine
@@ -113,7 +106,7 @@ class RollingContactSB3VecEnv(VecEnv):
         self.engine.set_actions(actions)
         self._has_actions = True
 
-    def step_wait(self) -> VecEnvStepReturn:
+    def step_wait(self) -> sb3.VecEnvStepReturn:
         """Step every sub-env; finished ones are reset in the same step."""
         if not self._started or not self._has_actions:
             raise EnvConfigurationError(
@@ -127,11 +120,11 @@ class RollingContactSB3VecEnv(VecEnv):
         dones = terminated | truncated
         done_rows = engine.final_rows.tolist()
         if done_rows:  # the step's own info and last observation; the reset's info aside
-            finals = _dicts(engine.final_infos or {}, len(done_rows))
+            finals = row_dicts(engine.final_infos or {})
             for k, i in enumerate(done_rows):
                 self.reset_infos[i] = infos[i]
                 infos[i] = finals[k]
-                infos[i]["terminal_observation"] = _row(engine.final_observations, k)
+                infos[i]["terminal_observation"] = observation_row(engine.final_observations, k)
         for i, info in enumerate(infos):
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, reward.astype(np.float32), dones, infos
@@ -147,7 +140,7 @@ class RollingContactSB3VecEnv(VecEnv):
 
         return [render_row(self.engine, i) for i in range(self.num_envs)]
 
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+    def get_attr(self, attr_name: str, indices: sb3.VecEnvIndices = None) -> list[Any]:
         """Attribute of each selected sub-env (they share one configuration)."""
         rows = list(self._get_indices(indices))
         engine = self.engine
@@ -167,7 +160,7 @@ class RollingContactSB3VecEnv(VecEnv):
             raise AttributeError(f"rolling-contact sub-envs have no attribute {attr_name!r}")
         return [shared[attr_name] for _ in rows]
 
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+    def set_attr(self, attr_name: str, value: Any, indices: sb3.VecEnvIndices = None) -> None:
         """Set an engine attribute for all sub-envs (only all at once: they share it)."""
         rows = list(self._get_indices(indices))
         if sorted(rows) != list(range(self.num_envs)):
@@ -184,11 +177,7 @@ class RollingContactSB3VecEnv(VecEnv):
         setattr(self.engine, attr_name, value)
 
     def env_method(
-        self,
-        method_name: str,
-        *method_args: Any,
-        indices: VecEnvIndices = None,
-        **method_kwargs: Any,
+        self, method_name: str, *args: Any, indices: sb3.VecEnvIndices = None, **kwargs: Any
     ) -> list[Any]:
         """Call a sub-env method (``compute_reward``, ``compute_terminated``,
         ``compute_truncated``, ``render``) for each selected sub-env."""
@@ -197,45 +186,27 @@ class RollingContactSB3VecEnv(VecEnv):
             from rolling_env.envs.rendering import render_row
 
             return [render_row(self.engine, i) for i in rows]
-        if method_name not in _METHODS:
+        methods = {
+            "compute_reward": self.engine.compute_reward,
+            "compute_terminated": engine_module.failed_flags,
+            "compute_truncated": engine_module.never_truncated,
+        }
+        if method_name not in methods:
             raise AttributeError(
                 f"rolling-contact sub-envs have no method {method_name!r}; available: "
-                f"{list(_METHODS)}"
+                f"{[*methods, 'render']}"
             )
-        if method_name == "compute_reward":
-            method: Any = self.engine.compute_reward
-        elif method_name == "compute_terminated":
-            method = failed_flags
-        else:
-            method = _never_truncated
-        return [method(*method_args, **method_kwargs) for _ in rows]
+        return [methods[method_name](*args, **kwargs) for _ in rows]
 
-    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+    def env_is_wrapped(self, wrapper_class: type, indices: sb3.VecEnvIndices = None) -> list[bool]:
         """Sub-envs are not Gymnasium envs, so never wrapped (use ``VecMonitor``)."""
         return [False for _ in self._get_indices(indices)]
 
-    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+    def _get_indices(self, indices: sb3.VecEnvIndices) -> Iterable[int]:
         rows = list(super()._get_indices(indices))
-        for i in rows:
-            if not 0 <= int(i) < self.num_envs:
-                raise EnvConfigurationError(
-                    f"indices must lie in [0, {self.num_envs - 1}], got {i!r}"
-                )
+        bad = [i for i in rows if not 0 <= int(i) < self.num_envs]
+        if bad:
+            raise EnvConfigurationError(
+                f"indices must lie in [0, {self.num_envs - 1}], got {bad[0]}"
+            )
         return rows
-
-
-def _never_truncated(achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-    """``compute_truncated``: always False (the step truncates, not the goals)."""
-    shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
-    return np.zeros(shape, dtype=bool)
-
-
-def _dicts(columns: dict[str, Any], n: int) -> list[dict[str, Any]]:
-    """Per-row dicts of a dict of (n, ...) arrays."""
-    return [{key: values[k] for key, values in columns.items()} for k in range(n)]
-
-
-def _row(obs: Any, i: int) -> Any:
-    if isinstance(obs, dict):
-        return {key: value[i].copy() for key, value in obs.items()}
-    return obs[i].copy()

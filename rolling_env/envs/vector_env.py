@@ -10,7 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rolling_env.envs.engine import RollingContactEngine
+from rolling_env.envs.engine import RollingContactEngine, observation_row
 from rolling_env.envs.registration import MAX_EPISODE_STEPS
 
 FloatArray = NDArray[np.float64]
@@ -111,13 +111,8 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
             done = np.zeros(self.num_envs, dtype=bool)
             done[engine.final_rows] = True
             final_obs = np.full(self.num_envs, None, dtype=object)
-            final = engine.final_observations
             for k, row in enumerate(engine.final_rows.tolist()):
-                final_obs[row] = (
-                    {key: value[k] for key, value in final.items()}
-                    if isinstance(final, dict)
-                    else final[k]
-                )
+                final_obs[row] = observation_row(engine.final_observations, k)
             final_info: dict[str, Any] = {}
             for key, values in (engine.final_infos or {}).items():
                 full = np.zeros((self.num_envs, *values.shape[1:]), dtype=values.dtype)

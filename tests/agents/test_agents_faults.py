@@ -361,6 +361,23 @@ def test_own_scan_training_with_absolute_and_relative_paths(
 
 
 # ---------------------------------------------------------- 12. validation up front
+def _record_calls(monkeypatch, *targets):
+    """Wrap each ``(module, name)`` function so that its calls are recorded (and still made);
+    returns the list of names called, in order."""
+    calls: list[str] = []
+
+    def recording(name, function):
+        def wrapper(*args, **kwargs):
+            calls.append(name)
+            return function(*args, **kwargs)
+
+        return wrapper
+
+    for module, name in targets:
+        monkeypatch.setattr(module, name, recording(name, getattr(module, name)))
+    return calls
+
+
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
@@ -380,15 +397,24 @@ def test_own_scan_training_with_absolute_and_relative_paths(
     ],
 )
 def test_bad_settings_fail_before_anything_is_written(
-    changes, message, train_main, tiny_config, tmp_path, capsys
+    changes, message, train_main, tiny_config, tmp_path, capsys, monkeypatch
 ):
+    import agents.training
+    import rolling_env.envs.config
+
     if "env" in changes:
         changes["hyperparams"] = {"normalize": False}
     config = tiny_config(tmp_path, **changes)
     run = tmp_path / "run"
-    start = time.perf_counter()
+    # no fitting (every env resolves its object here, memoised or not), no envs, no model
+    calls = _record_calls(
+        monkeypatch,
+        (rolling_env.envs.config, "resolve_object"),
+        (agents.training, "make_vec_env"),
+        (agents.training, "build_model"),
+    )
     assert train_main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 2
-    assert time.perf_counter() - start < 5.0  # no training, no fitting
+    assert calls == []
     err = capsys.readouterr().err
     assert re.search(message, err), err
     assert "np.float64" not in err and not run.exists()

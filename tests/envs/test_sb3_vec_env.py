@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from rolling_env.envs import RollingContactSB3VecEnv
+from rolling_env.envs import RollingContactGoalEnv, RollingContactSB3VecEnv
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.surfaces import FourierSurface
 
@@ -47,6 +47,14 @@ def test_env_method_compute_reward_as_her_calls_it(prism: FourierSurface) -> Non
     np.testing.assert_allclose(again, rewards, rtol=1e-6)
     flags = venv.env_method("compute_terminated", obs["achieved_goal"], obs["desired_goal"], infos)
     assert len(flags) == 3
+    # the goal env's own methods give the same answers (one definition each)
+    single = venv.env_method("compute_truncated", obs["achieved_goal"], obs["desired_goal"], infos)
+    env = RollingContactGoalEnv(object=prism)
+    for method, batched in (("compute_terminated", flags[0]), ("compute_truncated", single[0])):
+        own = getattr(env, method)(obs["achieved_goal"], obs["desired_goal"], infos)
+        np.testing.assert_array_equal(batched, own)
+        assert batched.shape == (3,) and batched.dtype == np.bool_
+    assert not single[0].any()
 
 
 def test_get_set_attr_and_env_is_wrapped(prism: FourierSurface) -> None:
@@ -66,8 +74,10 @@ def test_get_set_attr_and_env_is_wrapped(prism: FourierSurface) -> None:
         venv.get_attr("gravity")
     with pytest.raises(AttributeError, match="no method 'fly'"):
         venv.env_method("fly")
-    with pytest.raises(EnvConfigurationError, match=r"indices must lie in \[0, 3\]"):
-        venv.get_attr("render_mode", indices=[4])
+    with pytest.raises(EnvConfigurationError, match=r"indices must lie in \[0, 3\], got 4$"):
+        venv.get_attr("render_mode", indices=[np.int64(1), np.int64(4)])
+    with pytest.raises(AttributeError, match=r"available: \['compute_reward', .*'render'\]"):
+        venv.env_method("fly")
 
 
 def test_seed_and_options_like_sb3_vec_envs(prism: FourierSurface) -> None:
