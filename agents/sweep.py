@@ -39,7 +39,8 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -58,6 +59,10 @@ from agents.config import (
     parse_config,
 )
 from rolling_env.errors import ConfigError, MissingDependencyError, RunDirectoryError
+
+if TYPE_CHECKING:  # Ray is the [sweep] extra, imported only when a sweep runs
+    from ray.tune import Callback, ResultGrid, Trainable, Tuner
+    from ray.tune.experiment import Trial
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -637,7 +642,8 @@ def run_trial(
 # --- the driver ------------------------------------------------------------------------
 
 
-def _import_ray():
+def _import_ray() -> tuple[ModuleType, ModuleType]:
+    """``ray`` and ``ray.tune``, or the error that names the [sweep] extra."""
     try:
         import ray
         from ray import tune
@@ -649,8 +655,9 @@ def _import_ray():
     return ray, tune
 
 
-def _search_space(tune, sweep: Sweep) -> dict[str, Any]:
-    space = {}
+def _search_space(tune: ModuleType, sweep: Sweep) -> dict[str, Any]:
+    """The Optuna search space of ``sweep.space`` as Tune sampling domains."""
+    space: dict[str, Any] = {}
     for key, kind, args in sweep.space:
         if kind == "uniform":
             space[key] = tune.uniform(*args)
@@ -663,7 +670,10 @@ def _search_space(tune, sweep: Sweep) -> dict[str, Any]:
     return space
 
 
-def _trainable(tune, sweep: Sweep, sweep_dir: Path):
+def _trainable(
+    tune: ModuleType, sweep: Sweep, sweep_dir: Path
+) -> type[Trainable] | Callable[..., Any]:
+    """:func:`run_trial` with the sweep's fixed arguments and the CPUs of one trial."""
     base = sweep.trials[0] if sweep.search == "optuna" else None
     trainable = tune.with_parameters(
         run_trial, sweep_dir=str(sweep_dir), base=base, metric=sweep.metric
@@ -671,14 +681,16 @@ def _trainable(tune, sweep: Sweep, sweep_dir: Path):
     return tune.with_resources(trainable, {"cpu": sweep.cpus_per_trial})
 
 
-def _progress_callback(total: int):
+def _progress_callback(total: int) -> Callback:
     """A Tune callback printing one line per finished or failed trial."""
     from ray.tune import Callback
 
     class TrialLines(Callback):
         done = 0
 
-        def on_trial_complete(self, iteration, trials, trial, **info) -> None:
+        def on_trial_complete(
+            self, iteration: int, trials: list[Trial], trial: Trial, **info: Any
+        ) -> None:
             self.done += 1
             result = trial.last_result or {}
             print(
@@ -689,14 +701,17 @@ def _progress_callback(total: int):
                 flush=True,
             )
 
-        def on_trial_error(self, iteration, trials, trial, **info) -> None:
+        def on_trial_error(
+            self, iteration: int, trials: list[Trial], trial: Trial, **info: Any
+        ) -> None:
             self.done += 1
             print(f"[{self.done}/{total}] trial {trial.trial_id} FAILED", flush=True)
 
     return TrialLines()
 
 
-def _tuner(tune, sweep: Sweep, sweep_dir: Path):
+def _tuner(tune: ModuleType, sweep: Sweep, sweep_dir: Path) -> Tuner:
+    """The Tune ``Tuner`` of a sweep: a grid over its trials or an Optuna search."""
     from ray.tune import CheckpointConfig, FailureConfig, RunConfig, TuneConfig
 
     search_alg = None
@@ -749,7 +764,7 @@ LOCAL_NODE_IP = "127.0.0.2" if sys.platform.startswith("linux") else None
 
 
 def _start_ray(
-    ray, address: str | None, num_cpus: int | None, node_ip_address: str | None = None
+    ray: ModuleType, address: str | None, num_cpus: int | None, node_ip_address: str | None = None
 ) -> bool:
     """Connect to ``address`` or start a local Ray (at most 2 CPUs by default).
 
@@ -883,10 +898,11 @@ RESULT_COLUMNS = (
 )
 
 
-def result_rows(grid) -> list[dict[str, Any]]:
+def result_rows(grid: ResultGrid) -> list[dict[str, Any]]:
     """One row per trial of a Ray Tune ``ResultGrid``, sorted by run key."""
     rows = []
-    for result in grid:
+    for i in range(len(grid)):  # ResultGrid is indexed (old-style), not an Iterable
+        result = grid[i]
         metrics = dict(result.metrics or {})
         row = {
             k: v
