@@ -14,11 +14,11 @@ from rolling_env._optional import require_extra
 # A named error ("install the [train] extra") instead of a ModuleNotFoundError from deep inside.
 require_extra("train", "the SB3 baselines (the agents package)")
 
-from agents.config import ALGORITHMS, ExperimentConfig, load_config, parse_config  # noqa: E402
-from agents.evaluation import RandomPolicy, run_episodes, summarize, write_report  # noqa: E402
-from agents.models import build_model, load_model  # noqa: E402
-from agents.scripted import ScriptedController, scripted_omega  # noqa: E402
-from agents.training import TrainingInterrupted, evaluate_policy_on_objects, train  # noqa: E402
+from .config import ALGORITHMS, ExperimentConfig, load_config, parse_config  # noqa: E402
+from .evaluation import RandomPolicy, run_episodes, summarize, write_report  # noqa: E402
+from .models import build_model, load_model  # noqa: E402
+from .scripted import ScriptedController, scripted_omega  # noqa: E402
+from .training import TrainingInterrupted, evaluate_policy_on_objects, train  # noqa: E402
 
 __all__ = [
     "ALGORITHMS",

@@ -17,8 +17,8 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
-from agents import artifacts
-from agents.evaluation import run_episodes, summarize
+from . import artifacts
+from .evaluation import run_episodes, summarize
 
 EVALUATION_FIELDS = (
     "timesteps",

@@ -42,8 +42,10 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import torch
 import yaml
 
-from agents import artifacts
-from agents.config import (
+from rolling_env.errors import CheckpointError, ConfigError, RollingEnvError
+
+from . import artifacts
+from .config import (
     BUILTIN_OBJECTS,
     ExperimentConfig,
     absolute_object,
@@ -54,8 +56,8 @@ from agents.config import (
     load_config,
     parse_config,
 )
-from agents.evaluation import write_report
-from agents.training import (
+from .evaluation import write_report
+from .training import (
     EVAL_SEED_OFFSET,
     TrainingInterrupted,
     evaluate_policy_on_objects,
@@ -63,12 +65,11 @@ from agents.training import (
     load_trained,
     train,
 )
-from rolling_env.errors import CheckpointError, ConfigError, RollingEnvError
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
-    from agents.evaluation import Policy
+    from .evaluation import Policy
 
 _Value = TypeVar("_Value")
 
@@ -354,14 +355,14 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
         config_path = args.config or resolve_config("quickstart")
         config = load_config(config_path)
         if args.scripted:
-            from agents.scripted import ScriptedController
+            from .scripted import ScriptedController
 
             def make_policy(venv: VecEnv) -> Policy:
                 return ScriptedController.for_vec_env(venv)
 
             label = "scripted"
         else:
-            from agents.evaluation import RandomPolicy
+            from .evaluation import RandomPolicy
 
             def make_policy(venv: VecEnv) -> Policy:
                 return RandomPolicy(venv.action_space, seed=args.seed)
@@ -391,7 +392,7 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
     print(md_path.read_text())
     print(f"wrote {json_path} and {md_path}")
     if args.video:
-        from agents.video import record_videos
+        from .video import record_videos
 
         for path in record_videos(
             make_policy, config, objects, output_dir, seed=args.seed, stats_path=stats_path
@@ -412,7 +413,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "train.py") -> int:
         if argv and argv[0] == "evaluate":
             return run_evaluate(argv[1:], prog=f"{prog} evaluate")
         if argv and argv[0] == "sweep":  # Ray Tune sweeps: agents/sweep.py
-            from agents.sweep import main as sweep_main
+            from .sweep import main as sweep_main
 
             return sweep_main(argv[1:])
         if argv and argv[0] == "train":

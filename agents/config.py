@@ -349,7 +349,7 @@ def object_label(name: str | None, fallback: str) -> str:
     A file whose stem is a built-in name gets a ``file-`` prefix so it never shares a run
     directory with the built-in object.
     """
-    from agents.artifacts import file_label
+    from .artifacts import file_label
 
     if name is None:
         return file_label(fallback)
@@ -499,7 +499,7 @@ def _validate_algo_kwargs(algo: str, algo_kwargs: Mapping[str, Any]) -> None:
     if "replay_buffer_kwargs" in algo_kwargs:
         _as_mapping(algo_kwargs["replay_buffer_kwargs"], "hyperparams.replay_buffer_kwargs")
     if "learning_rate" in algo_kwargs:
-        from agents.schedules import parse_schedule
+        from .schedules import parse_schedule
 
         parse_schedule(algo_kwargs["learning_rate"], "hyperparams.learning_rate")
 

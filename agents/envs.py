@@ -23,9 +23,10 @@ from stable_baselines3.common.vec_env import (
     VecNormalize,
 )
 
-from agents import artifacts
-from agents.config import ExperimentConfig, _unknown_key_error
 from rolling_env.errors import CheckpointError, ConfigError
+
+from . import artifacts
+from .config import ExperimentConfig, _unknown_key_error
 
 #: Keyword arguments train.py sets itself (not allowed under env.kwargs).
 _RESERVED_ENV_KWARGS = frozenset({"self", "num_envs", "goal_conditioned", "seed", "render_mode"})

@@ -202,7 +202,7 @@ def write_report(
         ``output_dir``).
     :return: the JSON and Markdown paths (written atomically).
     """
-    from agents import artifacts
+    from . import artifacts
 
     stem = artifacts.safe_file_stem(stem)
     output_dir = Path(output_dir)

@@ -18,10 +18,11 @@ from stable_baselines3.common.noise import (
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from agents import artifacts
-from agents.config import ACTIVATIONS, ALGORITHMS, ExperimentConfig, algorithm_class
-from agents.schedules import parse_schedule
 from rolling_env.errors import CheckpointError, ConfigError
+
+from . import artifacts
+from .config import ACTIVATIONS, ALGORITHMS, ExperimentConfig, algorithm_class
+from .schedules import parse_schedule
 
 _ACTIVATION_CLASSES: dict[str, type[nn.Module]] = {
     "elu": nn.ELU,

@@ -58,11 +58,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.planner import first_part_omega, plan_two_rolls, rolling_rates
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import ConfigError
 from rolling_env.kinematics import radius_terms, shape_terms, vector_fields, wrap_angle
 from rolling_env.surfaces import RangedSurfaceLike, SurfaceLike
+
+from .planner import first_part_omega, plan_two_rolls, rolling_rates
 
 FloatArray = NDArray[np.float64]
 

@@ -44,8 +44,10 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from agents import artifacts
-from agents.config import (
+from rolling_env.errors import ConfigError, MissingDependencyError, RunDirectoryError
+
+from . import artifacts
+from .config import (
     _as_mapping,
     _check_keys,
     _unknown_key_error,
@@ -58,7 +60,6 @@ from agents.config import (
     object_label,
     parse_config,
 )
-from rolling_env.errors import ConfigError, MissingDependencyError, RunDirectoryError
 
 if TYPE_CHECKING:  # Ray is the [sweep] extra, imported only when a sweep runs
     from ray.tune import Callback, ResultGrid, Trainable, Tuner
@@ -195,7 +196,7 @@ def _resolve_trial(
     config_path: Path, object_name: str | None, seed: int, overrides: Mapping[str, Any]
 ) -> tuple[dict[str, Any], str]:
     """The validated, resolved configuration dict of one trial and its task."""
-    from agents.training import validate_for_training
+    from .training import validate_for_training
 
     config = load_config(config_path, object_name=object_name)
     if overrides:
@@ -531,7 +532,7 @@ def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[s
     checkpoint, exactly like ``train.py --resume RUN_DIR``; one without a checkpoint starts
     over.
     """
-    from agents.training import train
+    from .training import train
 
     config = parse_config(trial["config"], name=trial["name"])
     state = artifacts.run_state(run_dir)
@@ -554,9 +555,9 @@ def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[s
 
 def _baseline_trial(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]:
     """Evaluate the scripted controller or random actions (``train.py evaluate``)."""
-    from agents.evaluation import RandomPolicy, write_report
-    from agents.scripted import ScriptedController
-    from agents.training import EVAL_SEED_OFFSET, evaluate_policy_on_objects
+    from .evaluation import RandomPolicy, write_report
+    from .scripted import ScriptedController
+    from .training import EVAL_SEED_OFFSET, evaluate_policy_on_objects
 
     config = parse_config(trial["config"], name=trial["name"])
     report = run_dir / "evaluation.json"

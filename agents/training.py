@@ -37,8 +37,10 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv
 
-from agents import artifacts
-from agents.callbacks import (
+from rolling_env.errors import ArtifactWriteError, CheckpointError, RunDirectoryError
+
+from . import artifacts
+from .callbacks import (
     AtomicCheckpoint,
     PeriodicEvaluation,
     RunClock,
@@ -48,7 +50,7 @@ from agents.callbacks import (
     read_evaluation_rows,
     write_evaluation_rows,
 )
-from agents.config import (
+from .config import (
     OFF_POLICY,
     ExperimentConfig,
     absolute_object,
@@ -57,15 +59,15 @@ from agents.config import (
     object_label,
     parse_config,
 )
-from agents.envs import (
+from .envs import (
     check_env_kwargs,
     env_kwargs_for_object,
     is_rolling_contact,
     make_vec_env,
     wrap_normalize,
 )
-from agents.evaluation import Policy, run_episodes, summarize, write_report
-from agents.models import (
+from .evaluation import Policy, run_episodes, summarize, write_report
+from .models import (
     build_model,
     check_model_algorithm,
     check_policy_matches_env,
@@ -73,7 +75,6 @@ from agents.models import (
     load_checkpoint,
     load_model,
 )
-from rolling_env.errors import ArtifactWriteError, CheckpointError, RunDirectoryError
 
 #: Seed offset of evaluation episodes, so they never coincide with training resets.
 EVAL_SEED_OFFSET = 1_000_000

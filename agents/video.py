@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from agents.config import ExperimentConfig
-from agents.evaluation import Policy
+from .config import ExperimentConfig
+from .evaluation import Policy
 
 
 def video_suffix() -> str:
@@ -54,7 +54,7 @@ def record_videos(
     """
     import imageio.v2 as imageio
 
-    from agents.training import make_eval_env
+    from .training import make_eval_env
 
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -71,7 +71,7 @@ def record_videos(
                 fps = int(render_fps)
         finally:
             venv.close()
-        from agents.config import object_label
+        from .config import object_label
 
         path = output_dir / f"video_{object_label(object_name, config.env_id)}{video_suffix()}"
         # written under a temporary name with the same suffix (imageio picks the format
