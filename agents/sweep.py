@@ -39,12 +39,15 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from agents import artifacts
-from agents.config import (
+from rolling_env.errors import ConfigError, MissingDependencyError, RunDirectoryError
+
+from . import artifacts
+from .config import (
     _as_mapping,
     _check_keys,
     _unknown_key_error,
@@ -57,7 +60,10 @@ from agents.config import (
     object_label,
     parse_config,
 )
-from rolling_env.errors import ConfigError, MissingDependencyError, RunDirectoryError
+
+if TYPE_CHECKING:  # Ray is the [sweep] extra, imported only when a sweep runs
+    from ray.tune import Callback, ResultGrid, Trainable, Tuner
+    from ray.tune.experiment import Trial
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -190,7 +196,7 @@ def _resolve_trial(
     config_path: Path, object_name: str | None, seed: int, overrides: Mapping[str, Any]
 ) -> tuple[dict[str, Any], str]:
     """The validated, resolved configuration dict of one trial and its task."""
-    from agents.training import validate_for_training
+    from .training import validate_for_training
 
     config = load_config(config_path, object_name=object_name)
     if overrides:
@@ -526,7 +532,7 @@ def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[s
     checkpoint, exactly like ``train.py --resume RUN_DIR``; one without a checkpoint starts
     over.
     """
-    from agents.training import train
+    from .training import train
 
     config = parse_config(trial["config"], name=trial["name"])
     state = artifacts.run_state(run_dir)
@@ -549,9 +555,9 @@ def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[s
 
 def _baseline_trial(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]:
     """Evaluate the scripted controller or random actions (``train.py evaluate``)."""
-    from agents.evaluation import RandomPolicy, write_report
-    from agents.scripted import ScriptedController
-    from agents.training import EVAL_SEED_OFFSET, evaluate_policy_on_objects
+    from .evaluation import RandomPolicy, write_report
+    from .scripted import ScriptedController
+    from .training import EVAL_SEED_OFFSET, evaluate_policy_on_objects
 
     config = parse_config(trial["config"], name=trial["name"])
     report = run_dir / "evaluation.json"
@@ -637,7 +643,8 @@ def run_trial(
 # --- the driver ------------------------------------------------------------------------
 
 
-def _import_ray():
+def _import_ray() -> tuple[ModuleType, ModuleType]:
+    """``ray`` and ``ray.tune``, or the error that names the [sweep] extra."""
     try:
         import ray
         from ray import tune
@@ -649,8 +656,9 @@ def _import_ray():
     return ray, tune
 
 
-def _search_space(tune, sweep: Sweep) -> dict[str, Any]:
-    space = {}
+def _search_space(tune: ModuleType, sweep: Sweep) -> dict[str, Any]:
+    """The Optuna search space of ``sweep.space`` as Tune sampling domains."""
+    space: dict[str, Any] = {}
     for key, kind, args in sweep.space:
         if kind == "uniform":
             space[key] = tune.uniform(*args)
@@ -663,7 +671,10 @@ def _search_space(tune, sweep: Sweep) -> dict[str, Any]:
     return space
 
 
-def _trainable(tune, sweep: Sweep, sweep_dir: Path):
+def _trainable(
+    tune: ModuleType, sweep: Sweep, sweep_dir: Path
+) -> type[Trainable] | Callable[..., Any]:
+    """:func:`run_trial` with the sweep's fixed arguments and the CPUs of one trial."""
     base = sweep.trials[0] if sweep.search == "optuna" else None
     trainable = tune.with_parameters(
         run_trial, sweep_dir=str(sweep_dir), base=base, metric=sweep.metric
@@ -671,14 +682,16 @@ def _trainable(tune, sweep: Sweep, sweep_dir: Path):
     return tune.with_resources(trainable, {"cpu": sweep.cpus_per_trial})
 
 
-def _progress_callback(total: int):
+def _progress_callback(total: int) -> Callback:
     """A Tune callback printing one line per finished or failed trial."""
     from ray.tune import Callback
 
     class TrialLines(Callback):
         done = 0
 
-        def on_trial_complete(self, iteration, trials, trial, **info) -> None:
+        def on_trial_complete(
+            self, iteration: int, trials: list[Trial], trial: Trial, **info: Any
+        ) -> None:
             self.done += 1
             result = trial.last_result or {}
             print(
@@ -689,14 +702,17 @@ def _progress_callback(total: int):
                 flush=True,
             )
 
-        def on_trial_error(self, iteration, trials, trial, **info) -> None:
+        def on_trial_error(
+            self, iteration: int, trials: list[Trial], trial: Trial, **info: Any
+        ) -> None:
             self.done += 1
             print(f"[{self.done}/{total}] trial {trial.trial_id} FAILED", flush=True)
 
     return TrialLines()
 
 
-def _tuner(tune, sweep: Sweep, sweep_dir: Path):
+def _tuner(tune: ModuleType, sweep: Sweep, sweep_dir: Path) -> Tuner:
+    """The Tune ``Tuner`` of a sweep: a grid over its trials or an Optuna search."""
     from ray.tune import CheckpointConfig, FailureConfig, RunConfig, TuneConfig
 
     search_alg = None
@@ -749,7 +765,7 @@ LOCAL_NODE_IP = "127.0.0.2" if sys.platform.startswith("linux") else None
 
 
 def _start_ray(
-    ray, address: str | None, num_cpus: int | None, node_ip_address: str | None = None
+    ray: ModuleType, address: str | None, num_cpus: int | None, node_ip_address: str | None = None
 ) -> bool:
     """Connect to ``address`` or start a local Ray (at most 2 CPUs by default).
 
@@ -883,10 +899,11 @@ RESULT_COLUMNS = (
 )
 
 
-def result_rows(grid) -> list[dict[str, Any]]:
+def result_rows(grid: ResultGrid) -> list[dict[str, Any]]:
     """One row per trial of a Ray Tune ``ResultGrid``, sorted by run key."""
     rows = []
-    for result in grid:
+    for i in range(len(grid)):  # ResultGrid is indexed (old-style), not an Iterable
+        result = grid[i]
         metrics = dict(result.metrics or {})
         row = {
             k: v

@@ -117,6 +117,25 @@ def failed_flags(achieved_goal: Any, desired_goal: Any, info: Any) -> BoolArray:
     return flags
 
 
+def never_truncated(achieved_goal: Any, desired_goal: Any, info: Any) -> BoolArray:
+    """``compute_truncated``: all false (the step's time limit truncates, not the goals)."""
+    shape = np.broadcast_shapes(np.shape(achieved_goal)[:-1], np.shape(desired_goal)[:-1])
+    return np.zeros(shape, dtype=bool)
+
+
+def row_dicts(columns: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per-row dicts of a dict of (n, ...) arrays (numpy scalars / row views)."""
+    n = len(next(iter(columns.values()))) if columns else 0
+    return [{key: values[k] for key, values in columns.items()} for k in range(n)]
+
+
+def observation_row(observations: Any, row: int) -> Any:
+    """A copy of row ``row`` of batched observations (an array or a dict of arrays)."""
+    if isinstance(observations, dict):
+        return {key: value[row].copy() for key, value in observations.items()}
+    return observations[row].copy()
+
+
 class RollingContactEngine:
     """``num_envs`` rolling-contact episodes stepped together.
 
@@ -567,11 +586,13 @@ class RollingContactEngine:
         return info
 
     def info(self, row: int = 0) -> dict[str, Any]:
-        """The info of one row (a single env's): Python floats and bools, ``state`` (5,)."""
+        """The info of one row (a single env's): numpy scalars (``np.bool_``, ``np.float64``,
+        as Gymnasium-Robotics returns and TorchRL's info reader expects), ``state`` (5,)."""
         extras = self._extras_row if row == 0 else self.extras[:, row]
-        v = extras.tolist()
+        # indexing a float64 row gives np.float64 scalars (copies), comparing them np.bool_
         info: dict[str, Any] = {
-            key: v[column] > 0.0 if boolean else v[column] for key, column, boolean in _INFO_PLAN
+            key: extras[column] > 0.0 if boolean else extras[column]
+            for key, column, boolean in _INFO_PLAN
         }
         info["state"] = self.state(row)
         return info
@@ -586,9 +607,7 @@ class RollingContactEngine:
 
     def info_dicts(self, rows: Any = slice(None)) -> list[dict[str, Any]]:
         """Per-row info dicts of ``rows`` (numpy scalars: np.bool_, np.float64)."""
-        columns = self.infos(rows)
-        n = columns["state"].shape[0]
-        return [{key: values[k] for key, values in columns.items()} for k in range(n)]
+        return row_dicts(self.infos(rows))
 
     @property
     def goal_states(self) -> FloatArray:
