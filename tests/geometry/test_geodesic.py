@@ -250,12 +250,20 @@ def test_table_is_cached_with_the_fitted_surface(tmp_path, monkeypatch):
     from rolling_env.geometry import FittedSurface
     from rolling_env.geometry import geodesic as module
 
-    surface = resolve_surface("egg")
+    surface = resolve_surface("egg")  # may already carry a default-options table (v1 envs)
     path = surface.save(tmp_path / "egg.npz")
     loaded = FittedSurface.load(path)
-    assert loaded.attached_arrays(TABLE_NAME) is None
     small = {"n_u": 16, "n_v": 6, "graph_nodes": 300}  # a cheap table: this tests the caching
+    builds = []
+    build = module.build_geodesic_table
+
+    def counted_build(*args, **kwargs):
+        builds.append(kwargs)
+        return build(*args, **kwargs)
+
+    monkeypatch.setattr(module, "build_geodesic_table", counted_build)
     table = surface_geodesic_table(loaded, **small)  # builds and writes back to loaded.path
+    assert len(builds) == 1
     assert loaded.attached_arrays(TABLE_NAME) is not None
 
     def no_build(*args, **kwargs):
