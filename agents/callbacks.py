@@ -28,7 +28,11 @@ EVALUATION_FIELDS = (
     "return_mean",
     "length_mean",
     "n_episodes",
+    "reach_rate",
+    "time_in_tolerance_mean",
 )
+"""Columns of ``evaluations.csv`` (``success_rate`` is held success; the last two were added
+for issue 13: a curve written before them reads back with those cells empty)."""
 
 
 @dataclass

@@ -3,8 +3,18 @@
 A policy is anything with SB3's ``predict(observation, state, episode_start, deterministic)``.
 Episodes are counted per sub-env as in :func:`stable_baselines3.common.evaluation.evaluate_policy`
 (env ``i`` runs ``(n + i) // n_envs`` episodes) so short episodes are not over-represented.
-Success and final distance come from the ``info`` of each episode's last step (``is_success``,
-``distance`` and, where the env reports them, ``distance_object`` and ``distance_sphere``).
+
+Metrics of an episode (issue 13), all from the env's per-step ``info["is_success"]`` (within
+tolerance at that step):
+
+- **held success** (the headline, ``success_rate``): within tolerance at the episode's last
+  step. (With ``terminate_on_success=True`` the last step is the first one within tolerance,
+  so held success equals the reach rate there: that variant measures "reach".)
+- **reach rate**: within tolerance at some step;
+- **time to reach**: the first step within tolerance, in steps and seconds (``control_dt``),
+  averaged over the episodes that reach;
+- **time in tolerance**: the fraction of the episode's steps within tolerance;
+- **final distances**: the distance terms of the last step's ``info`` (:data:`DISTANCE_KEYS`).
 """
 
 from __future__ import annotations
@@ -64,14 +74,45 @@ class EpisodeRecord:
 
     :param episode_return: undiscounted sum of the env's (unnormalised) rewards.
     :param length: number of steps.
-    :param is_success: ``info["is_success"]`` at the last step (False if absent).
+    :param is_success: ``info["is_success"]`` at the last step (False if absent): held success.
     :param final: the distance terms of the last ``info`` (:data:`DISTANCE_KEYS`), NaN if absent.
+    :param first_success_step: 1-based step of the first ``is_success`` (None: never reached).
+    :param steps_in_tolerance: number of steps with ``is_success``.
     """
 
     episode_return: float
     length: int
     is_success: bool
     final: dict[str, float] = field(default_factory=dict)
+    first_success_step: int | None = None
+    steps_in_tolerance: int = 0
+
+    @property
+    def reached(self) -> bool:
+        """Within tolerance at some step of the episode (a held episode has reached)."""
+        return self.first_success_step is not None or self.is_success
+
+    @property
+    def time_in_tolerance(self) -> float:
+        """Fraction of the episode's steps within tolerance (0 for an empty episode)."""
+        return self.steps_in_tolerance / self.length if self.length > 0 else 0.0
+
+    def to_dict(self, dt: float | None = None) -> dict[str, Any]:
+        """A JSON-serialisable row; ``time_to_reach_s`` if the step length ``dt`` is known."""
+        row: dict[str, Any] = {
+            "return": self.episode_return,
+            "length": self.length,
+            "held": self.is_success,
+            "reached": self.reached,
+            "first_success_step": self.first_success_step,
+            "time_in_tolerance": self.time_in_tolerance,
+            **{f"final_{k}": v for k, v in self.final.items()},
+        }
+        if dt is not None:
+            row["time_to_reach_s"] = (
+                self.first_success_step * dt if self.first_success_step is not None else None
+            )
+        return row
 
 
 def _original_reward(venv: VecEnv, rewards: np.ndarray) -> np.ndarray:
@@ -101,6 +142,8 @@ def run_episodes(
     counts = np.zeros(n_envs, dtype=int)
     returns = np.zeros(n_envs)
     lengths = np.zeros(n_envs, dtype=int)
+    first_success = np.zeros(n_envs, dtype=int)  # 0: not within tolerance yet
+    in_tolerance = np.zeros(n_envs, dtype=int)
     records: list[EpisodeRecord] = []
     if seed is not None:
         venv.seed(seed)
@@ -114,6 +157,11 @@ def run_episodes(
         observations, rewards, dones, infos = venv.step(actions)
         returns += _original_reward(venv, rewards)
         lengths += 1
+        # the info of a done step is the episode's last step (SB3 VecEnvs put the reset
+        # observation in the observations, not in the info)
+        success = np.array([bool(info.get("is_success", False)) for info in infos])
+        in_tolerance += success
+        first_success = np.where((first_success == 0) & success, lengths, first_success)
         for i in range(n_envs):
             if not dones[i]:
                 continue
@@ -124,13 +172,17 @@ def run_episodes(
                     EpisodeRecord(
                         episode_return=float(returns[i]),
                         length=int(lengths[i]),
-                        is_success=bool(info.get("is_success", False)),
+                        is_success=bool(success[i]),
                         final=final,
+                        first_success_step=int(first_success[i]) if first_success[i] else None,
+                        steps_in_tolerance=int(in_tolerance[i]),
                     )
                 )
                 counts[i] += 1
             returns[i] = 0.0
             lengths[i] = 0
+            first_success[i] = 0
+            in_tolerance[i] = 0
         episode_starts = np.asarray(dones, dtype=bool)
     return records
 
@@ -142,19 +194,34 @@ def _mean_std(values: Iterable[float]) -> tuple[float | None, float | None]:
     return float(array.mean()), float(array.std())
 
 
-def summarize(records: list[EpisodeRecord]) -> dict[str, Any]:
-    """Success rate, final distances, return and length over episodes (mean and std).
+def summarize(records: list[EpisodeRecord], dt: float | None = None) -> dict[str, Any]:
+    """Held success, reach, time to reach and in tolerance, final distances, return, length.
 
-    :return: a JSON-serialisable mapping with keys ``n_episodes``, ``success_rate``,
-        ``return_mean``/``return_std``, ``length_mean`` and ``<distance key>_mean``/``_std``
-        for every distance the env reported.
+    :param records: the episodes.
+    :param dt: seconds per env step (``control_dt``); adds ``time_to_reach_s_*`` if given.
+    :return: a JSON-serialisable mapping with keys ``n_episodes``, ``success_rate`` (held
+        success), ``reach_rate``, ``time_to_reach_steps_mean``/``_median`` (over the episodes
+        that reach; None if none does), ``time_in_tolerance_mean``,
+        ``return_mean``/``return_std``, ``length_mean`` and ``final_<distance key>_mean``/
+        ``_std`` for every distance the env reported.
     """
     if not records:
         raise ValueError("summarize needs at least one episode record")
+    reach_steps = np.array(
+        [r.first_success_step for r in records if r.first_success_step is not None], float
+    )
     summary: dict[str, Any] = {
         "n_episodes": len(records),
         "success_rate": float(np.mean([r.is_success for r in records])),
+        "reach_rate": float(np.mean([r.reached for r in records])),
+        "time_to_reach_steps_mean": float(reach_steps.mean()) if reach_steps.size else None,
+        "time_to_reach_steps_median": float(np.median(reach_steps)) if reach_steps.size else None,
+        "time_in_tolerance_mean": float(np.mean([r.time_in_tolerance for r in records])),
     }
+    if dt is not None:
+        for stat in ("mean", "median"):
+            steps = summary[f"time_to_reach_steps_{stat}"]
+            summary[f"time_to_reach_s_{stat}"] = steps * dt if steps is not None else None
     summary["return_mean"], summary["return_std"] = _mean_std(r.episode_return for r in records)
     summary["length_mean"], summary["length_std"] = _mean_std(float(r.length) for r in records)
     for key in DISTANCE_KEYS:
@@ -170,17 +237,37 @@ def _fmt(mean: float | None, std: float | None, digits: int = 3) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
+def control_dt_of(venv: VecEnv) -> float | None:
+    """Seconds per step of a RollingContact VecEnv (through wrappers), None if unknown."""
+    inner: Any = venv
+    while hasattr(inner, "venv"):
+        inner = inner.venv
+    engine = getattr(inner, "engine", None)
+    if engine is not None:
+        return float(engine.config.control_dt)
+    try:  # single envs in a DummyVecEnv: each holds a one-row engine
+        engines = inner.get_attr("engine")
+    except AttributeError:
+        return None
+    dts = {float(e.config.control_dt) for e in engines if hasattr(e, "config")}
+    return dts.pop() if len(dts) == 1 else None
+
+
 def markdown_table(results: Mapping[str, Mapping[str, Any]], title: str | None = None) -> str:
     """A Markdown table of per-object summaries (rows: objects)."""
     lines = [f"### {title}", ""] if title else []
     lines += [
-        "| object | episodes | success rate | final distance | final distance on object (m) "
-        "| return | episode length |",
-        "|---|---|---|---|---|---|---|",
+        "| object | episodes | held success | reach rate | time in tol. | final distance "
+        "| final distance on object (m) | return | episode length |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in results.items():
+        reach = s.get("reach_rate")
+        in_tol = s.get("time_in_tolerance_mean")
         lines.append(
             f"| {name} | {s['n_episodes']} | {s['success_rate']:.2f} "
+            f"| {'n/a' if reach is None else f'{reach:.2f}'} "
+            f"| {'n/a' if in_tol is None else f'{in_tol:.2f}'} "
             f"| {_fmt(s.get('final_distance_mean'), s.get('final_distance_std'), 4)} "
             f"| {_fmt(s.get('final_distance_object_mean'), s.get('final_distance_object_std'), 4)} "
             f"| {_fmt(s['return_mean'], s['return_std'], 1)} "
@@ -225,6 +312,7 @@ __all__ = [
     "EpisodeRecord",
     "Policy",
     "RandomPolicy",
+    "control_dt_of",
     "markdown_table",
     "run_episodes",
     "summarize",

@@ -64,7 +64,7 @@ from agents.envs import (
     make_vec_env,
     wrap_normalize,
 )
-from agents.evaluation import Policy, run_episodes, summarize, write_report
+from agents.evaluation import Policy, control_dt_of, run_episodes, summarize, write_report
 from agents.models import (
     build_model,
     check_model_algorithm,
@@ -185,7 +185,8 @@ def evaluate_policy_on_objects(
     n_envs: int | None = None,
     deterministic: bool = True,
 ) -> dict[str, dict[str, Any]]:
-    """Evaluate a policy on several objects; one summary (see :func:`summarize`) per object.
+    """Evaluate a policy on several objects; one summary (see :func:`summarize`) per object,
+    with the per-episode rows (:meth:`EpisodeRecord.to_dict`) under ``"episodes"``.
 
     :param make_policy: returns the policy for a given evaluation env (an SB3 model ignores
         the env; the scripted controller reads the env's state).
@@ -208,9 +209,13 @@ def evaluate_policy_on_objects(
         try:
             policy = make_policy(venv)
             records = run_episodes(policy, venv, n_episodes, seed=seed, deterministic=deterministic)
+            dt = control_dt_of(venv)
         finally:
             venv.close()
-        results[object_name or config.env_id] = summarize(records)
+        results[object_name or config.env_id] = {
+            **summarize(records, dt),
+            "episodes": [record.to_dict(dt) for record in records],
+        }
     return results
 
 

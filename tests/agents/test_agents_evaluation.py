@@ -67,7 +67,95 @@ def test_summary_and_reports(tmp_path):
     json_path, md_path = write_report({"carrot": summary}, tmp_path, metadata={"policy": "x"})
     assert json.loads(json_path.read_text())["results"]["carrot"]["success_rate"] == 0.5
     table = md_path.read_text()
-    assert "| carrot | 2 | 0.50 | 0.0270 ± 0.0230 |" in table
+    assert "| carrot | 2 | 0.50 | 0.50 | 0.00 | 0.0270 ± 0.0230 |" in table
     assert table == markdown_table({"carrot": summary}, "policy=x")
     with pytest.raises(ValueError, match=r"at least one"):
         summarize([])
+
+
+class ScriptedSuccessVecEnv:
+    """A duck-typed VecEnv replaying fixed per-step ``is_success`` sequences, one per sub-env
+    (each sequence is one episode; its last entry is the episode's last step)."""
+
+    def __init__(self, episodes):
+        self.episodes = episodes
+        self.num_envs = len(episodes)
+        self.t = np.zeros(self.num_envs, dtype=int)
+
+    def seed(self, seed):
+        pass
+
+    def reset(self):
+        self.t[:] = 0
+        return np.zeros((self.num_envs, 1))
+
+    def step(self, actions):
+        infos, dones = [], []
+        for i, episode in enumerate(self.episodes):
+            success = episode[self.t[i] % len(episode)]
+            self.t[i] += 1
+            done = self.t[i] % len(episode) == 0
+            infos.append({"is_success": success, "distance": 0.0 if success else 1.0})
+            dones.append(done)
+        return np.zeros((self.num_envs, 1)), np.zeros(self.num_envs), np.array(dones), infos
+
+
+class ZeroPolicy:
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.zeros((len(observation), 1)), None
+
+
+def test_held_reach_time_to_reach_and_time_in_tolerance_by_hand():
+    # env 0: reaches at step 2, leaves, back at the end (held); env 1: touches once (step 3)
+    # and ends outside (reach, not held); env 2: never within tolerance
+    episodes = [
+        [False, True, False, True, True],
+        [False, False, True, False, False, False],
+        [False, False, False, False],
+    ]
+    records = run_episodes(ZeroPolicy(), ScriptedSuccessVecEnv(episodes), 3)
+    by_length = {r.length: r for r in records}
+    assert [by_length[n].is_success for n in (5, 6, 4)] == [True, False, False]
+    assert [by_length[n].first_success_step for n in (5, 6, 4)] == [2, 3, None]
+    assert [by_length[n].steps_in_tolerance for n in (5, 6, 4)] == [3, 1, 0]
+    summary = summarize(records, dt=0.05)
+    assert summary["success_rate"] == pytest.approx(1 / 3)  # held
+    assert summary["reach_rate"] == pytest.approx(2 / 3)
+    assert summary["time_to_reach_steps_mean"] == pytest.approx(2.5)  # over those that reach
+    assert summary["time_to_reach_s_mean"] == pytest.approx(0.125)
+    assert summary["time_in_tolerance_mean"] == pytest.approx((3 / 5 + 1 / 6 + 0) / 3)
+    row = by_length[5].to_dict(dt=0.05)
+    assert row["held"] and row["reached"] and row["time_to_reach_s"] == pytest.approx(0.1)
+    assert by_length[4].to_dict(dt=0.05)["time_to_reach_s"] is None
+    # second episodes of the same sub-envs start their bookkeeping afresh
+    again = run_episodes(ZeroPolicy(), ScriptedSuccessVecEnv(episodes), 6)
+    assert sorted((r.length, r.first_success_step) for r in again) == sorted(
+        [(5, 2), (6, 3), (4, None)] * 2
+    )
+    never = summarize([by_length[4]])
+    assert never["reach_rate"] == 0.0 and never["time_to_reach_steps_mean"] is None
+
+
+def test_held_success_differs_from_reach_on_the_rolling_env():
+    """Random actions on the real env (no termination on success): held <= reach, and the
+    control step is read through the VecNormalize wrapper."""
+    from agents.envs import wrap_normalize
+    from agents.evaluation import control_dt_of
+
+    venv = make_vec_env(
+        "RollingContact-v1",
+        {"object": "egg", "task": "object", "terminate_on_success": False,
+         "goal_tolerance": 0.02, "control_dt": 0.04},
+        8,
+        seed=0,
+    )  # fmt: skip
+    wrapped = wrap_normalize(venv, {"norm_obs": True, "norm_reward": False}, gamma=0.99)
+    assert control_dt_of(wrapped) == pytest.approx(0.04)
+    records = run_episodes(RandomPolicy(venv.action_space, seed=0), wrapped, 8, seed=5)
+    summary = summarize(records, dt=control_dt_of(wrapped))
+    assert summary["success_rate"] <= summary["reach_rate"]
+    for r in records:
+        assert r.steps_in_tolerance <= r.length
+        assert r.is_success <= r.reached
+        if r.is_success:  # held: the last step is within tolerance
+            assert r.final["distance"] <= 0.02 + 1e-12
