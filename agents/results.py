@@ -1,0 +1,372 @@
+"""Results of a training grid: per-seed values, normalised scores, IQM with bootstrap CIs.
+
+The grid is a sweep (:mod:`agents.sweep`): its training trials write run directories
+(``eval_final.json``, ``evaluations.csv``, ``training_summary.json``), its baseline trials
+``runs/<task>/<policy>/evaluation.json`` for random actions and the scripted model-based
+reference. This module reads them back and computes what RESULTS.md reports
+(``scripts/make_results.py`` runs the grid and writes the file):
+
+- **scores** normalised per task and object: ``(x - random) / (reference - random)``, so
+  random actions score 0 and the model-based reference 1, for held success (the headline);
+  undefined (NaN, reported "n/a") where the reference does not beat random;
+- **IQM** (interquartile mean) over runs and **95 % stratified-bootstrap confidence
+  intervals** with ``rliable`` (seeds are the runs, objects the strata);
+- comparisons at **equal env steps** and at **equal wall-clock**: every learning curve read
+  at the largest budget that all runs of a task reached;
+- learning curves (IQM and CI band per configuration) and the wall-clock time to a held
+  success threshold.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import artifacts
+from agents.callbacks import read_evaluation_rows
+from rolling_env.errors import MissingDependencyError, RunDirectoryError
+
+#: Per-run values of the final evaluation (keys of agents.evaluation.summarize).
+FINAL_KEYS = (
+    "success_rate",
+    "reach_rate",
+    "time_to_reach_s_mean",
+    "time_in_tolerance_mean",
+    "final_distance_object_mean",
+    "final_distance_sphere_mean",
+    "final_spin_error_mean",
+)
+REFERENCE = "scripted"
+RANDOM = "random"
+
+
+@dataclass(frozen=True)
+class Curve:
+    """A run's learning curve on its training object (``evaluations.csv``).
+
+    :param timesteps: env steps of each evaluation, shape (n,).
+    :param wall_time_s: training wall time at each evaluation (s), shape (n,).
+    :param held: held success rate at each evaluation, shape (n,).
+    """
+
+    timesteps: np.ndarray
+    wall_time_s: np.ndarray
+    held: np.ndarray
+
+    def at(self, x: float, axis: str = "timesteps") -> float:
+        """Held success of the last evaluation at or before ``x`` (NaN before the first)."""
+        xs = self.timesteps if axis == "timesteps" else self.wall_time_s
+        index = int(np.searchsorted(xs, x, side="right")) - 1
+        return float(self.held[index]) if index >= 0 else math.nan
+
+    def time_to(self, threshold: float) -> float | None:
+        """Wall time (s) of the first evaluation with held success >= ``threshold``."""
+        hits = np.flatnonzero(self.held >= threshold)
+        return float(self.wall_time_s[hits[0]]) if hits.size else None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One finished training run of the grid.
+
+    :param label: configuration label (the sweep's ``<label>``, e.g. ``ppo_contacts``).
+    :param algo: algorithm name.
+    :param task: task name.
+    :param object: training object.
+    :param seed: training seed.
+    :param env_id: Gymnasium id trained on.
+    :param env_steps: env steps trained.
+    :param train_wall_time_s: training wall time (s).
+    :param final: final evaluation on the training object (:data:`FINAL_KEYS`).
+    :param transfer: held success on every evaluated object.
+    :param curve: learning curve, None without periodic evaluations.
+    """
+
+    label: str
+    algo: str
+    task: str
+    object: str
+    seed: int
+    env_id: str
+    env_steps: int
+    train_wall_time_s: float
+    final: dict[str, float | None]
+    transfer: dict[str, float] = field(default_factory=dict)
+    curve: Curve | None = None
+
+
+def _read_curve(run_dir: Path) -> Curve | None:
+    rows = read_evaluation_rows(run_dir / artifacts.EVALUATIONS_FILE)
+    rows = [r for r in rows if r.get("success_rate") not in (None, "")]
+    if not rows:
+        return None
+    return Curve(
+        np.array([float(r["timesteps"]) for r in rows]),
+        np.array([float(r["wall_time_s"]) for r in rows]),
+        np.array([float(r["success_rate"]) for r in rows]),
+    )
+
+
+def load_runs(sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]) -> list[RunResult]:
+    """The finished training runs of ``trials`` (a sweep's plan) under ``sweep_dir``.
+
+    Unfinished or failed trials are skipped (the report counts them from the plan).
+    """
+    runs = []
+    for trial in trials:
+        if trial["kind"] != "train":
+            continue
+        run_dir = Path(sweep_dir) / "runs" / trial["key"]
+        report = run_dir / "eval_final.json"
+        summary_path = run_dir / artifacts.SUMMARY_FILE
+        if not report.is_file() or not summary_path.is_file():
+            continue
+        summary = artifacts.read_json(summary_path)
+        if summary.get("status") != "finished":
+            continue
+        results = artifacts.read_json(report)["results"]
+        config = trial["config"]
+        obj = config["env"]["kwargs"].get("object")
+        if obj not in results:
+            continue
+        runs.append(
+            RunResult(
+                label=trial["label"],
+                algo=config["algo"],
+                task=trial["task"],
+                object=obj,
+                seed=int(trial["seed"]),
+                env_id=config["env"]["id"],
+                env_steps=int(summary.get("env_steps", 0)),
+                train_wall_time_s=float(summary.get("wall_time_total_s", 0.0)),
+                final={k: results[obj].get(k) for k in FINAL_KEYS},
+                transfer={k: float(v["success_rate"]) for k, v in results.items()},
+                curve=_read_curve(run_dir),
+            )
+        )
+    return runs
+
+
+def load_baselines(
+    sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]
+) -> dict[tuple[str, str], dict[str, dict[str, Any]]]:
+    """Baseline evaluations ``{(task, policy): {object: summary}}`` of a sweep's plan."""
+    baselines = {}
+    for trial in trials:
+        if trial["kind"] != "baseline":
+            continue
+        path = Path(sweep_dir) / "runs" / trial["key"] / "evaluation.json"
+        if path.is_file():
+            baselines[(trial["task"], trial["name"])] = artifacts.read_json(path)["results"]
+    return baselines
+
+
+def normalise(value: float | None, random: float, reference: float) -> float:
+    """``(value - random) / (reference - random)``: random 0, reference 1; NaN if the
+    reference does not beat random (no scale) or a value is missing."""
+    if value is None or not all(math.isfinite(v) for v in (value, random, reference)):
+        return math.nan
+    if reference - random <= 1e-12:
+        return math.nan
+    return (value - random) / (reference - random)
+
+
+def baseline_held(
+    baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
+    task: str,
+    obj: str,
+) -> tuple[float, float]:
+    """Held success of random actions and of the reference on (task, object); NaN if absent."""
+
+    def held(policy: str) -> float:
+        summary = baselines.get((task, policy), {}).get(obj)
+        return float(summary["success_rate"]) if summary is not None else math.nan
+
+    return held(RANDOM), held(REFERENCE)
+
+
+def _import_rliable() -> tuple[Any, Any]:
+    try:
+        from rliable import library as rly
+        from rliable import metrics
+    except ImportError as exc:
+        raise MissingDependencyError(
+            f"results statistics need rliable ({exc}); install the extra: "
+            f'pip install -c constraints.txt -e ".[results]"'
+        ) from None
+    return rly, metrics
+
+
+def iqm_ci(matrix: np.ndarray, *, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """IQM of a (runs, tasks) score matrix and its 95 % stratified-bootstrap CI (rliable).
+
+    :param matrix: scores, shape (n_runs, n_tasks), finite.
+    :param reps: bootstrap resamples.
+    :return: ``(iqm, low, high)``.
+    """
+    matrix = np.asarray(matrix, dtype=np.float64)
+    if matrix.ndim != 2 or matrix.size == 0 or not np.isfinite(matrix).all():
+        raise ValueError(f"iqm_ci needs a finite (runs, tasks) matrix, got shape {matrix.shape}")
+    rly, metrics = _import_rliable()
+    # rliable 1.2's StratifiedBootstrap draws its resamples from numpy's global generator
+    # (np.random.choice), whatever random_state says: seed it here, and restore it after
+    saved = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        point, interval = rly.get_interval_estimates(
+            {"x": matrix}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps
+        )
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+def score_matrix(
+    runs: Sequence[RunResult],
+    value: Callable[[RunResult], float | None],
+    baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
+) -> tuple[np.ndarray, list[str]]:
+    """Normalised scores, shape (n_seeds, n_objects), of runs of one label and task.
+
+    Objects without a finite normalisation, and seeds that miss an object, are left out
+    (so the matrix is complete and finite); returns the objects kept.
+    """
+    if not runs:
+        return np.zeros((0, 0)), []
+    task = runs[0].task
+    objects = sorted({r.object for r in runs})
+    seeds = sorted({r.seed for r in runs})
+    table = np.full((len(seeds), len(objects)), np.nan)
+    for r in runs:
+        random, reference = baseline_held(baselines, task, r.object)
+        table[seeds.index(r.seed), objects.index(r.object)] = normalise(value(r), random, reference)
+    keep_objects = [j for j in range(len(objects)) if np.isfinite(table[:, j]).any()]
+    table = table[:, keep_objects]
+    table = table[np.isfinite(table).all(axis=1)]
+    return table, [objects[j] for j in keep_objects]
+
+
+def held_at(x: float, axis: str) -> Callable[[RunResult], float]:
+    """A run's held success on its learning curve at ``x`` (NaN without a curve)."""
+
+    def value(run: RunResult) -> float:
+        return run.curve.at(x, axis) if run.curve is not None else math.nan
+
+    return value
+
+
+def final_held(run: RunResult) -> float | None:
+    """A run's held success in its final evaluation on the training object."""
+    return run.final["success_rate"]
+
+
+def common_budget(runs: Sequence[RunResult], axis: str) -> float | None:
+    """The largest env steps (or wall time) that every run's curve reached (None if a run
+    has no curve)."""
+    ends = []
+    for r in runs:
+        if r.curve is None:
+            return None
+        ends.append(float((r.curve.timesteps if axis == "timesteps" else r.curve.wall_time_s)[-1]))
+    return min(ends) if ends else None
+
+
+def curve_band(
+    runs: Sequence[RunResult],
+    baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
+    axis: str,
+    n_points: int = 20,
+    reps: int = 500,
+) -> dict[str, np.ndarray] | None:
+    """IQM of the normalised held success and its 95 % CI along ``axis``, over runs.
+
+    :return: ``{"x", "iqm", "low", "high"}`` arrays of length <= n_points (None without
+        curves or without a finite normalisation).
+    """
+    end = common_budget(runs, axis)
+    if end is None or end <= 0:
+        return None
+    xs = np.linspace(0.0, end, n_points)
+    out: dict[str, list[float]] = {"x": [], "iqm": [], "low": [], "high": []}
+    for x in xs:
+        matrix, _ = score_matrix(runs, held_at(float(x), axis), baselines)
+        if matrix.size == 0:
+            continue
+        iqm, low, high = iqm_ci(matrix, reps=reps)
+        for key, v in zip(out, (x, iqm, low, high), strict=True):
+            out[key].append(v)
+    if not out["x"]:
+        return None
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def plot_curves(
+    bands: Mapping[str, Mapping[str, Mapping[str, np.ndarray]]],
+    path: str | Path,
+    xlabel: str,
+) -> Path:
+    """One panel per task, one line + CI band per configuration; written atomically.
+
+    :param bands: ``{task: {label: curve_band(...)}}``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(bands)
+    fig, axes = plt.subplots(1, max(len(tasks), 1), figsize=(5 * max(len(tasks), 1), 3.6))
+    axes = np.atleast_1d(axes)
+    for ax, task in zip(axes, tasks, strict=False):
+        for label, band in bands[task].items():
+            (line,) = ax.plot(band["x"], band["iqm"], label=label)
+            ax.fill_between(
+                band["x"], band["low"], band["high"], alpha=0.25, color=line.get_color()
+            )
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.axhline(0.0, color="gray", lw=0.8, ls=":")
+        ax.set_title(f'task "{task}"')
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("held success, IQM (random 0, reference 1)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(handle: Any) -> None:
+        fig.savefig(handle, format="png", dpi=110)
+
+    artifacts.atomic_write(path, write)
+    plt.close(fig)
+    return path
+
+
+def check_sweep_dir(sweep_dir: str | Path) -> Path:
+    """The sweep directory, which must exist."""
+    sweep_dir = Path(sweep_dir)
+    if not (sweep_dir / "runs").is_dir():
+        raise RunDirectoryError(f"{str(sweep_dir)!r} holds no grid runs (no runs/ directory)")
+    return sweep_dir
+
+
+__all__ = [
+    "FINAL_KEYS",
+    "Curve",
+    "RunResult",
+    "baseline_held",
+    "common_budget",
+    "curve_band",
+    "final_held",
+    "held_at",
+    "iqm_ci",
+    "load_baselines",
+    "load_runs",
+    "normalise",
+    "plot_curves",
+    "score_matrix",
+]

@@ -1,0 +1,47 @@
+# PPO tuned for speed on the "contacts" task (both contact points; the registered default task
+# of RollingContact-v1): 128 native batched envs, rollouts of 8192 steps, minibatches of 4096,
+# 5 epochs. Per env step it runs several times faster than configs/ppo.yaml (32 envs, batch
+# 1024, 10 epochs; benchmarks/results/ppo_configs.md) and learns as well (issue 13).
+# Held success: episodes do not end on success (terminate_on_success false), so the success
+# at the last step means "within tolerance at step 200".
+#   python train.py --config configs/ppo_contacts.yaml --object carrot --seed 0
+description: PPO, large batch, dense reward, "contacts" task, v1 (exact rolling)
+algo: ppo
+env:
+  id: RollingContact-v1
+  kwargs:
+    # physical settings pinned so results do not move with library defaults
+    sphere_radius: 0.01
+    control_dt: 0.05
+    substeps: 1
+    max_angular_speed: 5.0
+    goal_tolerance: 0.01
+    task: contacts
+    reward_type: dense
+    terminate_on_success: false
+hyperparams:
+  n_envs: 128
+  n_timesteps: !!float 3e6
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: lin_1e-3
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: {pi: [64, 64], vf: [64, 64]}
+    activation_fn: tanh
+    log_std_init: -0.5
+eval:
+  eval_freq: 100000
+  n_eval_episodes: 50
+  n_eval_envs: 50
+  n_final_eval_episodes: 100
+  checkpoint_freq: 250000
+  eval_objects: [carrot, banana, egg]
+objects: {}

@@ -1,0 +1,45 @@
+# PPO tuned for speed on the "full" task (both contact points and the spin): 256 native
+# batched envs, rollouts of 8192 steps (32 per env), minibatches of 8192, 5 epochs; see
+# configs/ppo_contacts.yaml and benchmarks/results/ppo_configs.md. Episodes do not end on
+# success (held success at step 200).
+#   python train.py --config configs/ppo_full.yaml --object carrot --seed 0
+description: PPO, large batch, dense reward, "full" task, v1 (exact rolling)
+algo: ppo
+env:
+  id: RollingContact-v1
+  kwargs:
+    # physical settings pinned so results do not move with library defaults
+    sphere_radius: 0.01
+    control_dt: 0.05
+    substeps: 1
+    max_angular_speed: 5.0
+    goal_tolerance: 0.01
+    task: full
+    reward_type: dense
+    terminate_on_success: false
+hyperparams:
+  n_envs: 256
+  n_timesteps: !!float 3e6
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 32
+  batch_size: 8192
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: lin_1e-3
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: {pi: [64, 64], vf: [64, 64]}
+    activation_fn: tanh
+    log_std_init: -0.5
+eval:
+  eval_freq: 100000
+  n_eval_episodes: 50
+  n_eval_envs: 50
+  n_final_eval_episodes: 100
+  checkpoint_freq: 250000
+  eval_objects: [carrot, banana, egg]
+objects: {}
