@@ -131,7 +131,8 @@ def load_runs(sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]) -> lis
             continue
         results = artifacts.read_json(report)["results"]
         config = trial["config"]
-        obj = config["env"]["kwargs"].get("object")
+        # the training object, or the env id for envs without objects (as agents/sweep.py)
+        obj = config["env"]["kwargs"].get("object") or config["env"]["id"]
         if obj not in results:
             continue
         runs.append(

@@ -6,7 +6,7 @@ starts), then runs each trial as a Ray Tune trial that calls the project's own
 :func:`agents.training.train` with its :class:`ExperimentConfig`. Each trial writes the
 run directory ``train.py`` writes (config, checkpoints, VecNormalize statistics, final
 model, final evaluation) under ``<sweep dir>/runs/<task>/<label>/<object>/seed<N>``, so
-``scripts/make_results_table.py`` and ``train.py evaluate --model`` work on it unchanged.
+``scripts/make_results.py`` and ``train.py evaluate --model`` work on it unchanged.
 
 The sweep file (full reference in docs/training.md, section "Sweeps")::
 
@@ -283,7 +283,7 @@ def plan_baselines(
 
     ``baselines: {policies: [scripted, random], n_episodes: 100, config: configs/ppo.yaml}``
     evaluates each policy on every object of the trained trials' tasks; the reports go to
-    ``<sweep dir>/runs/<task>/<policy>/evaluation.json`` (read by make_results_table.py).
+    ``<sweep dir>/runs/<task>/<policy>/evaluation.json`` (read by agents/results.py).
     """
     where = f"{_where(source)}: baselines"
     section = _as_mapping(section, where)

@@ -4,7 +4,7 @@
 #   python train.py sweep --config configs/sweeps/baselines.yaml              # local, 2 CPUs
 #   python train.py sweep --config configs/sweeps/baselines.yaml --address HEAD_IP:6379
 #   python train.py sweep --resume runs/sweeps/baselines                      # after a stop
-#   python scripts/make_results_table.py runs/sweeps/baselines               # RESULTS.md tables
+#   RESULTS.md itself: python scripts/make_results.py --budget full (configs/results/full.yaml)
 name: baselines
 description: PPO and SAC+HER baselines, 2 tasks x 3 objects x 3 seeds, with scripted/random
 storage: runs/sweeps

@@ -175,3 +175,18 @@ def test_smoke_grid_end_to_end_and_a_repeat_reuses_every_run(tmp_path, local_ray
     assert time.perf_counter() - start < 60
     again = out.read_text()
     assert again[again.index("## Per seed") :] == text[text.index("## Per seed") :]
+
+
+def test_a_changed_grid_file_keeps_the_previous_tune_state_and_the_runs(tmp_path):
+    script = load_script()
+    sweep = load_sweep(REPO / "configs/results/smoke.yaml")
+    grid = tmp_path / "grid"
+    assert script._set_aside_changed_sweep(sweep, grid) is False  # nothing yet: start
+    (grid / "tune").mkdir(parents=True)
+    (grid / "runs" / "kept").mkdir(parents=True)
+    (grid / "sweep.yaml").write_text(yaml.safe_dump(sweep.raw, sort_keys=False))
+    assert script._set_aside_changed_sweep(sweep, grid) is True  # same grid: resume
+    (grid / "sweep.yaml").write_text(yaml.safe_dump({**sweep.raw, "description": "older"}))
+    assert script._set_aside_changed_sweep(sweep, grid) is False  # changed: start afresh
+    assert (grid / "tune.previous-1").is_dir() and (grid / "sweep.yaml.previous-1").is_file()
+    assert not (grid / "tune").exists() and (grid / "runs" / "kept").is_dir()

@@ -212,7 +212,7 @@ def test_cli_dry_run_lists_trials_and_refuses_a_second_sweep_in_one_directory(
 
 def test_baseline_trials_evaluate_scripted_and_random_once_per_task(tmp_path, need_rolling_env):
     """The ``baselines`` section: one evaluation per policy and task of the trained trials,
-    on their objects, written where make_results_table.py reads it (run without Ray)."""
+    on their objects, written where agents/results.py reads it (run without Ray)."""
     from agents.sweep import _baseline_trial
 
     body = {
@@ -384,12 +384,15 @@ def test_local_two_trial_sweep_end_to_end(tmp_path, tiny_path, local_ray):
     assert "| default/tiny/Pendulum-v1/seed1 | finished |" in (sweep_dir / "results.md").read_text()
     print(f"2-trial local sweep: {wall:.1f} s")
 
-    # the scripted/random baselines and the results script work on the sweep directory
-    tables = importlib.util.spec_from_file_location("mrt", REPO / "scripts/make_results_table.py")
-    module = importlib.util.module_from_spec(tables)
-    tables.loader.exec_module(module)
-    text = module.tables(sweep_dir, objects=["Pendulum-v1"])
-    assert "| tiny | Pendulum-v1 | 2 (0,1) | 256 |" in text
+    # the results module (scripts/make_results.py) reads the runs back from the sweep directory
+    from agents.results import load_runs
+
+    runs = load_runs(sweep_dir, sweep.trials)
+    assert [(r.label, r.object, r.seed, r.env_steps) for r in runs] == [
+        ("tiny", "Pendulum-v1", 0, 256),
+        ("tiny", "Pendulum-v1", 1, 256),
+    ]
+    assert all(r.final["success_rate"] is not None for r in runs)
 
 
 @needs_ray
