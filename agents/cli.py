@@ -326,7 +326,10 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
     for name, summary in result.final_eval.items():
         distance = summary.get("final_distance_mean")
         distance_text = f", final distance {distance:.4f}" if distance is not None else ""
-        print(f"  eval on {name}: success {summary['success_rate']:.2f}{distance_text}")
+        print(
+            f"  eval on {name}: held success {summary['success_rate']:.2f}, reach "
+            f"{summary.get('reach_rate', float('nan')):.2f}{distance_text}"
+        )
     return 0
 
 

@@ -231,11 +231,15 @@ def score_matrix(
     runs: Sequence[RunResult],
     value: Callable[[RunResult], float | None],
     baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
+    *,
+    normalised: bool = True,
 ) -> tuple[np.ndarray, list[str]]:
     """Normalised scores, shape (n_seeds, n_objects), of runs of one label and task.
 
     Objects without a finite normalisation, and seeds that miss an object, are left out
     (so the matrix is complete and finite); returns the objects kept.
+
+    :param normalised: False for the raw values (e.g. held success rates), not normalised.
     """
     if not runs:
         return np.zeros((0, 0)), []
@@ -244,7 +248,7 @@ def score_matrix(
     seeds = sorted({r.seed for r in runs})
     table = np.full((len(seeds), len(objects)), np.nan)
     for r in runs:
-        random, reference = baseline_held(baselines, task, r.object)
+        random, reference = baseline_held(baselines, task, r.object) if normalised else (0.0, 1.0)
         table[seeds.index(r.seed), objects.index(r.object)] = normalise(value(r), random, reference)
     keep_objects = [j for j in range(len(objects)) if np.isfinite(table[:, j]).any()]
     table = table[:, keep_objects]
@@ -333,6 +337,7 @@ def plot_curves(
         ax.axhline(0.0, color="gray", lw=0.8, ls=":")
         ax.set_title(f'task "{task}"')
         ax.set_xlabel(xlabel)
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))  # 1e6 steps stay legible
         ax.set_ylabel("held success, IQM (random 0, reference 1)")
         ax.legend(fontsize=8)
     fig.tight_layout()

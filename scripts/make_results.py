@@ -300,7 +300,12 @@ def build_report(
         f"{platform.release()}; load (1/5/15 min) at the end {load[0]:.2f}/{load[1]:.2f}/"
         f"{load[2]:.2f} |",
         f"| date | {now:%Y-%m-%d %H:%M} UTC |",
-        f"| grid wall time | {_f(grid_wall_s, 0)} s (this call; reused trials cost nothing) |",
+        "| grid wall time | "
+        + (
+            f"{grid_wall_s:.0f} s (this call; reused trials cost nothing) |"
+            if grid_wall_s is not None
+            else "not run by this call (--report-only) |"
+        ),
         f"| finished runs | {len(runs)} of {len(planned)} |",
         f"| statistics | IQM over runs (seeds x objects), 95 % stratified-bootstrap CI "
         f"(rliable, {reps} resamples); scores normalised per task and object: random 0, "
@@ -335,13 +340,15 @@ def build_report(
         "",
         "## Aggregate scores",
         "",
-        "Normalised held success, IQM [95 % CI] over seeds and objects: at the end of "
-        "training; at equal env steps and at equal wall-clock (every learning curve of the "
-        "task read at the largest budget that all its runs reached; periodic evaluations on "
-        "the training object).",
+        "Normalised held success, IQM [95 % CI] over seeds and objects (last column: the raw "
+        "held success rate, not normalised): at the end of training; at equal env steps and "
+        "at equal wall-clock (every learning curve of the task read at the largest budget "
+        "that all its runs reached; periodic evaluations on the training object). Wall-clock "
+        "figures depend on the machine's load (two trials share the two cores).",
         "",
-        "| task | configuration | runs | end of training | equal env steps | equal wall-clock |",
-        "|---|---|---|---|---|---|",
+        "| task | configuration | runs | end of training | equal env steps | equal wall-clock "
+        "| raw held success, end of training |",
+        "|---|---|---|---|---|---|---|",
     ]
     bands_steps: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     bands_wall: dict[str, dict[str, dict[str, np.ndarray]]] = {}
@@ -351,6 +358,7 @@ def build_report(
         wall_budget = res.common_budget(task_runs, "wall_time_s")
         for label, rs in by_label.items():
             end, _ = res.score_matrix(rs, res.final_held, baselines)
+            raw, _ = res.score_matrix(rs, res.final_held, baselines, normalised=False)
             at_steps = at_wall = np.zeros((0, 0))
             if steps_budget is not None:
                 at_steps, _ = res.score_matrix(
@@ -363,14 +371,15 @@ def build_report(
             lines.append(
                 f"| {task} | {label} | {len(rs)} | {_ci(_iqm_or_none(end, reps))} "
                 f"| {_ci(_iqm_or_none(at_steps, reps))} "
-                f"| {_ci(_iqm_or_none(at_wall, reps))} |"
+                f"| {_ci(_iqm_or_none(at_wall, reps))} | {_ci(_iqm_or_none(raw, reps))} |"
             )
             for axis, store in (("timesteps", bands_steps), ("wall_time_s", bands_wall)):
                 band = res.curve_band(rs, baselines, axis, reps=max(reps // 4, 100))
                 if band is not None:
                     store.setdefault(task, {})[label] = band
         lines.append(
-            f"| {task} | *budgets* | | | {_f(steps_budget, 0)} env steps | {_f(wall_budget, 0)} s |"
+            f"| {task} | *budgets* | | | {_f(steps_budget, 0)} env steps "
+            f"| {_f(wall_budget, 0)} s | |"
         )
     lines.append("")
     if bands_steps:
