@@ -20,7 +20,9 @@ this command.
 
 Resumable: a repeat reuses every finished trial (its run directory is read back, never
 retrained) and continues unfinished ones from their last checkpoint; a changed grid file
-keeps the old Tune state under ``tune.previous-N`` and its finished runs. ``--report-only``
+keeps the old Tune state under ``tune.previous-N`` and its finished runs. A run whose
+configuration the grid file changed (e.g. a raised budget) is refused, not silently reused:
+``--retrain-changed`` moves it to ``runs.changed-N/`` and trains it again. ``--report-only``
 rewrites the report from the runs on disk without running anything.
 
 Outputs of ``--budget full`` go to RESULTS.md and docs/img/; any other grid writes
@@ -52,6 +54,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
+from agents import artifacts  # noqa: E402
 from agents import results as res  # noqa: E402
 from agents import sweep as sweep_mod  # noqa: E402
 from rolling_env.envs.registration import VERSIONS  # noqa: E402
@@ -159,6 +162,34 @@ def _set_aside_changed_sweep(sweep: sweep_mod.Sweep, sweep_dir: Path) -> bool:
     return False
 
 
+def changed_runs(sweep: sweep_mod.Sweep, sweep_dir: Path) -> list[str]:
+    """Keys of the trials whose run directory holds a run of another configuration (e.g. a
+    budget raised in the grid file): a sweep would read such a finished run back as is."""
+    changed = []
+    for trial in sweep.trials:
+        if trial["kind"] != "train":
+            continue
+        stored = sweep_dir / sweep_mod.RUNS_DIR / trial["key"] / artifacts.CONFIG_FILE
+        if stored.is_file():
+            planned = yaml.safe_load(yaml.safe_dump(trial["config"], sort_keys=False))
+            if yaml.safe_load(stored.read_text()) != planned:
+                changed.append(trial["key"])
+    return changed
+
+
+def set_aside_changed_runs(sweep_dir: Path, keys: Sequence[str]) -> Path:
+    """Move the run directories of ``keys`` to ``runs.changed-N/`` (kept, not deleted)."""
+    n = 1
+    while (sweep_dir / f"{sweep_mod.RUNS_DIR}.changed-{n}").exists():
+        n += 1
+    target = sweep_dir / f"{sweep_mod.RUNS_DIR}.changed-{n}"
+    for key in keys:
+        destination = target / key
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        (sweep_dir / sweep_mod.RUNS_DIR / key).rename(destination)
+    return target
+
+
 def run_grid(sweep: sweep_mod.Sweep, sweep_dir: Path, num_cpus: int | None) -> float:
     """Run (or continue) the grid; returns the wall time of this call (s)."""
     start = time.perf_counter()
@@ -244,9 +275,12 @@ def build_report(
     out: Path,
     reps: int,
     grid_wall_s: float | None,
+    skip: Sequence[str] = (),
 ) -> str:
     """The text of RESULTS.md from the runs on disk (draws the curve PNGs into ``img_dir``)."""
-    runs = res.load_runs(sweep_dir, sweep.trials)
+    # runs of another configuration than the grid's (kept with --report-only) are not its runs
+    current = [t for t in sweep.trials if t["key"] not in set(skip)]
+    runs = res.load_runs(sweep_dir, current)
     baselines = res.load_baselines(sweep_dir, sweep.trials)
     planned = [t for t in sweep.trials if t["kind"] == "train"]
     groups = _group(runs)
@@ -491,6 +525,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--img-dir", type=Path, default=None, help="curve PNGs (see above)")
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+    parser.add_argument("--retrain-changed", action="store_true",
+                        help="train again the runs whose configuration the grid file changed "
+                        "(their old run directories are kept under runs.changed-N/)")  # fmt: skip
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite the report from the runs on disk; run nothing")  # fmt: skip
     args = parser.parse_args(argv)
@@ -515,6 +552,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv)
     )
     grid_wall = None
+    changed = changed_runs(sweep, sweep_dir)
+    if changed and not args.retrain_changed:
+        listed = ", ".join(changed[:5]) + (
+            f" and {len(changed) - 5} more" if len(changed) > 5 else ""
+        )
+        print(
+            f"error: {len(changed)} run directories in {sweep_dir} were made with another "
+            f"configuration than the grid file now gives ({listed}); rerun with "
+            f"--retrain-changed to move them to runs.changed-N/ and train them again, or "
+            f"choose another --dir",
+            file=sys.stderr,
+        )
+        return 2
+    if changed and not args.report_only:
+        moved = set_aside_changed_runs(sweep_dir, changed)
+        print(f"moved {len(changed)} changed runs to {moved}; they are trained again", flush=True)
     if not args.report_only:
         grid_wall = run_grid(sweep, sweep_dir, args.num_cpus)
     else:
@@ -531,10 +584,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         out=out,
         reps=args.reps,
         grid_wall_s=grid_wall,
+        skip=changed if args.report_only else (),
     )
     out.parent.mkdir(parents=True, exist_ok=True)
-    from agents import artifacts
-
     artifacts.atomic_write_text(out, report)
     print(f"wrote {out} (grid directory {sweep_dir})")
     return 0

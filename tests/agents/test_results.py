@@ -190,3 +190,24 @@ def test_a_changed_grid_file_keeps_the_previous_tune_state_and_the_runs(tmp_path
     assert script._set_aside_changed_sweep(sweep, grid) is False  # changed: start afresh
     assert (grid / "tune.previous-1").is_dir() and (grid / "sweep.yaml.previous-1").is_file()
     assert not (grid / "tune").exists() and (grid / "runs" / "kept").is_dir()
+
+
+def test_runs_of_a_changed_configuration_are_refused_then_moved_aside(tmp_path):
+    script = load_script()
+    sweep = load_sweep(REPO / "configs/results/smoke.yaml")
+    trials = [t for t in sweep.trials if t["kind"] == "train"]
+    same, other = trials[0], trials[1]
+    for trial, n_timesteps in ((same, None), (other, 999)):
+        run = tmp_path / "runs" / trial["key"]
+        run.mkdir(parents=True)
+        config = yaml.safe_load(yaml.safe_dump(trial["config"]))
+        if n_timesteps is not None:  # e.g. the grid file's budget was raised since
+            config["hyperparams"]["n_timesteps"] = n_timesteps
+        (run / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+    assert script.changed_runs(sweep, tmp_path) == [other["key"]]
+    argv = ["--budget", "smoke", "--dir", str(tmp_path), "--report-only"]
+    assert script.main(argv) == 2  # refused: it would be read back as a run of the grid
+    moved = script.set_aside_changed_runs(tmp_path, [other["key"]])
+    assert (moved / other["key"] / "config.yaml").is_file()
+    assert script.changed_runs(sweep, tmp_path) == []
+    assert (tmp_path / "runs" / same["key"] / "config.yaml").is_file()
