@@ -142,8 +142,8 @@ def test_extras_table_matches_pyproject() -> None:
             assert distribution in declared, f"{module} of [{extra}]: {sorted(declared)}"
     assert set(_optional.EXTRAS) <= set(extras)
     test_extra = " ".join(extras["test"])
-    assert "rolling-env[io,train,render,sweep]" in test_extra
-    assert "rolling-env[io,train,render,sweep]" in extras["all"]
+    assert "rolling-env[io,train,render,sweep,results]" in test_extra
+    assert "rolling-env[io,train,render,sweep,results]" in extras["all"]
 
 
 @pytest.mark.parametrize(
