@@ -506,8 +506,22 @@ def build_report(
         lines += ["", "## Transfer across objects", *transfer_lines]
     missing = [t["key"] for t in planned if not any(_key(r) == t["key"] for r in runs)]
     if missing:
-        lines += ["", "## Missing runs", "", *(f"- `{k}` (not finished)" for k in missing)]
+        errors = _trial_errors(sweep_dir)
+        lines += ["", "## Missing runs", ""]
+        lines += [f"- `{k}`: {errors.get(k, 'not finished')}" for k in missing]
     return "\n".join(lines) + "\n"
+
+
+def _trial_errors(sweep_dir: Path) -> dict[str, str]:
+    """The last error line of each failed trial (the sweep's results.json)."""
+    path = sweep_dir / f"{sweep_mod.RESULTS_STEM}.json"
+    if not path.is_file():
+        return {}
+    return {
+        str(row.get("key")): f"failed: {row.get('error', '?')}"
+        for row in artifacts.read_json(path)
+        if row.get("status") == "error"
+    }
 
 
 def _key(r: res.RunResult) -> str:
