@@ -36,13 +36,18 @@ FloatArray = NDArray[np.float64]
 OK, BAD_INPUT, OUT_OF_RANGE, NON_FINITE = 0, 1, 2, 3
 
 # Columns of the contact terms carried by the tracked pose steppers.
-TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U, TERM_MARGIN = range(6)
-N_TERMS = 6
+TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U, TERM_MARGIN, TERM_K_MAX = range(7)
+TERM_GEOMETRY = 7
+N_TERMS = 15
 """Columns of the contact terms: ``R, R_u, R_uu`` (m), ``sin u_g, cos u_g``, and
 ``TERM_MARGIN``: ``R_s k_min``, the smallest principal curvature of the model's contact
 geometry in sphere units (``1 + R_s k_min`` is the model's singularity margin). Only models
 whose margin is not the paper's ``1 + R_s k_nu`` (which the observation derives from
-``R, R_u, R_uu``) fill it: the exact model; the paper kernels leave it unspecified."""
+``R, R_u, R_uu``) fill it and the columns after it: the exact model, whose terms also hold
+``TERM_K_MAX = R_s k_max`` (the larger principal curvature; the observation's curvature
+features) and, in the 8 columns from ``TERM_GEOMETRY``, its contact geometry ``m11, m12,
+m22, k_xx, k_xy, k_yy, c_u, c_v`` (exact.ContactGeometry), which the next step's first RK4
+stage reuses. The paper kernels leave those columns unspecified."""
 
 F = TypeVar("F", bound=Callable[..., Any])
 

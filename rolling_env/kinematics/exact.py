@@ -174,6 +174,26 @@ def _eigenvalues(shape: FloatArray) -> FloatArray:
     return np.stack([mean - radius, mean + radius], axis=-1)
 
 
+def contact_terms(
+    surface: SurfaceLike, u: ArrayLike, v: ArrayLike, sphere_radius: float
+) -> FloatArray:
+    """The exact model's columns of the tracked stepper's contact terms, (..., 10).
+
+    ``[R_s k_1, R_s k_2, m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v]``: the principal
+    curvatures in sphere units (:func:`principal_curvatures`) and the
+    :class:`ContactGeometry` metric, shape operator and connection, the layout of
+    ``compiled_surface`` from ``TERM_MARGIN`` on (the numpy reference of the kernels'
+    ``contact_terms``).
+    """
+    validate_embedded_surface(surface)
+    geometry = contact_geometry(cast(ExactSurfaceLike, surface), u, v)
+    rs = float(sphere_radius)
+    return np.concatenate(
+        [rs * _eigenvalues(geometry.shape), geometry.metric, geometry.shape, geometry.connection],
+        axis=-1,
+    )
+
+
 class _Rates(NamedTuple):
     """Contact rates at a batch of contacts (all (...))."""
 

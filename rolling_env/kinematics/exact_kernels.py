@@ -33,6 +33,8 @@ from rolling_env.kinematics.compiled_surface import (
     NON_FINITE,
     OK,
     TERM_COS_U,
+    TERM_GEOMETRY,
+    TERM_K_MAX,
     TERM_MARGIN,
     TERM_R,
     TERM_R_U,
@@ -59,11 +61,12 @@ __all__ = ["NON_FINITE", "OK"]
 def _inline(function):
     """:func:`~rolling_env.kinematics.compiled_surface.kernel`, inlined into its callers.
 
-    Used for the contact geometry and rates, whose many-float tuple results otherwise cross
-    a call boundary at every stage: inlined, the pose RK4 runs ~1.6x faster (6.3e5 -> 9.9e5
-    state-steps/s in one measurement) for ~10 s more one-off compilation. The radius and
-    skeleton jets stay separate functions: inlining them too halves the right-hand side's
-    cost again but multiplies the compile time (minutes on a fresh checkout)."""
+    Used for everything the RK4 evaluates per stage (radius and skeleton jets, contact
+    geometry, rates), whose many-float tuple results otherwise cross a call boundary at
+    every stage. The pose RK4 row has a single call site of the surface (its stages run in
+    a loop), so inlining costs one copy per entry kernel: ~1.2x faster than inlining only
+    the geometry and rates (measured interleaved in one process), for ~20 s one-off
+    compilation on a fresh checkout (cached afterwards)."""
     return numba.njit(
         cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, inline="always"
     )(function)
@@ -130,7 +133,7 @@ def radius_jet(u, v, breaks, table):
     return radius_jet_sincos(math.sin(u), math.cos(u), v, breaks, table)
 
 
-@kernel
+@_inline
 def radius_jet_sincos(sin_u, cos_u, v, breaks, table):
     """:func:`radius_jet` for a caller that has ``sin u`` and ``cos u``."""
     lo = section_interval(v, breaks)
@@ -159,7 +162,7 @@ def radius_jet_sincos(sin_u, cos_u, v, breaks, table):
     return r, r_u, r_v, r_uu, r_uv, r_vv
 
 
-@kernel
+@_inline
 def skeleton_jet(v, sk_breaks, sk_table):
     """``C_v, C_vv`` and ``N, N_v, N_vv``, ``B, B_v, B_vv`` at one v (tuples of 3-tuples)."""
     # Clamped to the curve's ends like SkeletonCurve (only reached by RK4 stages of a step
@@ -201,6 +204,15 @@ def contact_geometry(u, v, breaks, table, sk_breaks, sk_table):
 @_inline
 def contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table):
     """:func:`contact_geometry` for a caller that has ``sin u`` and ``cos u``."""
+    jet = surface_jet(su, cu, v, breaks, table, sk_breaks, sk_table)
+    return jet[3], jet[4], jet[5], jet[6], jet[7], jet[8], jet[9], jet[10]
+
+
+@_inline
+def surface_jet(su, cu, v, breaks, table, sk_breaks, sk_table):
+    """``R, R_u, R_uu`` and the contact geometry ``m11, m12, m22, k_xx, k_xy, k_yy, c_u,
+    c_v`` (exact.contact_geometry) at one contact with ``sin u = su``, ``cos u = cu``:
+    everything the tracked stepper carries (:data:`N_JET` floats)."""
     r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet_sincos(su, cu, v, breaks, table)
     c1, c2, n0, n1, n2, b0, b1, b2 = skeleton_jet(v, sk_breaks, sk_table)
     e0 = _lin(cu, n0, su, b0)
@@ -231,16 +243,22 @@ def contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table):
     k_yy = -(ell * p12 * p12 + 2.0 * eff * p12 * p22 + enn * p22 * p22)
     c_u = _dot(y_g, x_uu) / m11
     c_v = _dot(y_g, x_uv) / m11
-    return m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v
+    return r, r_u, r_uu, m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v
 
 
 @_inline
 def _contact_rates(su, cu, v, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs):
     """``u_dot, v_dot, a_x, a_y, b_x, b_y, spin`` (exact._contact_rates) at one contact with
     ``sin u_g = su``, ``cos u_g = cu``."""
-    m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v = contact_geometry_sincos(
-        su, cu, v, breaks, table, sk_breaks, sk_table
-    )
+    geometry = contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table)
+    return _rates(geometry, w_x, w_y, v_x, v_y, rs)
+
+
+@_inline
+def _rates(geometry, w_x, w_y, v_x, v_y, rs):
+    """:func:`_contact_rates` from the contact geometry (the last 8 floats of
+    :func:`surface_jet`)."""
+    m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v = geometry
     b_x = -rs * w_y - v_x
     b_y = rs * w_x - v_y
     a11, a12, a22 = 1.0 + rs * k_xx, rs * k_xy, 1.0 + rs * k_yy
@@ -293,9 +311,14 @@ def pose_rhs_sincos(
     su, cu, x1, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
 ):  # fmt: skip
     """:func:`pose_rhs` given ``sin u_g``, ``cos u_g`` instead of ``u_g``."""
-    u_dot, v_dot, a_x, a_y, b_x, b_y, spin = _contact_rates(
-        su, cu, x1, w_x, w_y, v_x, v_y, breaks, table, sk_breaks, sk_table, rs
-    )
+    geometry = contact_geometry_sincos(su, cu, x1, breaks, table, sk_breaks, sk_table)
+    return _pose_rates(geometry, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, rs)
+
+
+@_inline
+def _pose_rates(geometry, qw, qx, qy, qz, w_x, w_y, w_z, v_x, v_y, rs):
+    """:func:`pose_rhs` from the contact geometry (8 floats, as :func:`_rates`)."""
+    u_dot, v_dot, a_x, a_y, b_x, b_y, spin = _rates(geometry, w_x, w_y, v_x, v_y, rs)
     ax = -w_x + (b_y - a_y) / rs
     ay = -w_y - (b_x - a_x) / rs
     az = -w_z - spin
@@ -460,51 +483,94 @@ def chart_rk4(states, omega, slip, surf, substeps, check_range, out):
     return OK, -1
 
 
-@kernel
-def _pose_rk4_row(y, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, params, substeps):
+@_inline
+def _pose_rk4_row(
+    y, su, cu, jet, carried, end_jet, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks,
+    sk_table, params, substeps,
+):  # fmt: skip
     """``substeps`` RK4 steps of one pose ``y`` (6-tuple); the quaternion is renormalised
-    after every substep. Returns the new 6-tuple."""
+    after every substep.
+
+    ``su, cu`` are ``sin u_g, cos u_g`` of ``y``; if ``carried``, ``jet`` is
+    :func:`surface_jet` there (the tracked stepper's terms), so the first stage evaluates
+    no surface. The surface is evaluated at the three later stages of every substep and at
+    the end of each substep (the next substep's first stage); with ``end_jet`` False the
+    last of these (only the caller would use it) is skipped.
+
+    The stages run in one loop with a single (inlined) call site of the surface and of the
+    rates, so each is compiled once; the sums are formed in the order
+    ``k1 + 2 (k2 + k3) + k4`` of the classical formula.
+
+    :return: ``(y, su, cu, jet)`` after the step (``jet`` at ``y`` if ``end_jet``).
+    """
     rs = params[1]
     h = params[2] / substeps
     g = 0.5 * h
     sixth = h / 6.0
-    for _ in range(substeps):
-        # Stage angles are u_0 + small increments: their sines and cosines by angle
-        # addition from u_0's (one libm pair per substep instead of four).
-        s0, c0 = math.sin(y[0]), math.cos(y[0])
-        k1 = pose_rhs_sincos(
-            s0, c0, y[1], y[2], y[3], y[4], y[5],
-            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+    n_stages = 4 * substeps
+    # Stage angles are u_0 + small increments: their sines and cosines by angle addition
+    # from u_0's (one libm pair per substep instead of four).
+    s0, c0 = su, cu
+    z = y
+    k1 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    mid = k1
+    e = 0
+    have = carried
+    while True:
+        if not have:
+            jet = surface_jet(su, cu, z[1], breaks, table, sk_breaks, sk_table)
+        have = False
+        if e == n_stages:
+            break
+        geometry = (jet[3], jet[4], jet[5], jet[6], jet[7], jet[8], jet[9], jet[10])
+        k = _pose_rates(geometry, z[2], z[3], z[4], z[5], w_x, w_y, w_z, v_x, v_y, rs)
+        stage = e % 4
+        e += 1
+        if stage == 3:
+            u = y[0] + sixth * (k1[0] + 2.0 * mid[0] + k[0])
+            v = y[1] + sixth * (k1[1] + 2.0 * mid[1] + k[1])
+            q0 = y[2] + sixth * (k1[2] + 2.0 * mid[2] + k[2])
+            q1 = y[3] + sixth * (k1[3] + 2.0 * mid[3] + k[3])
+            q2 = y[4] + sixth * (k1[4] + 2.0 * mid[4] + k[4])
+            q3 = y[5] + sixth * (k1[5] + 2.0 * mid[5] + k[5])
+            norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            y = (u, v, q0 / norm, q1 / norm, q2 / norm, q3 / norm)
+            s0, c0 = math.sin(u), math.cos(u)
+            su, cu = s0, c0
+            z = y
+            if e == n_stages and not end_jet:
+                break
+            continue
+        if stage == 0:
+            k1 = k
+        elif stage == 1:
+            mid = k
+        else:
+            mid = (
+                mid[0] + k[0], mid[1] + k[1], mid[2] + k[2], mid[3] + k[3], mid[4] + k[4],
+                mid[5] + k[5],
+            )  # fmt: skip
+        f = h if stage == 2 else g  # the next stage's offset along k
+        sd, cd = _sincos_small(f * k[0])
+        su, cu = s0 * cd + c0 * sd, c0 * cd - s0 * sd
+        z = (
+            y[0], y[1] + f * k[1], y[2] + f * k[2], y[3] + f * k[3], y[4] + f * k[4],
+            y[5] + f * k[5],
         )  # fmt: skip
-        sd, cd = _sincos_small(g * k1[0])
-        k2 = pose_rhs_sincos(
-            s0 * cd + c0 * sd, c0 * cd - s0 * sd,
-            y[1] + g * k1[1], y[2] + g * k1[2], y[3] + g * k1[3], y[4] + g * k1[4],
-            y[5] + g * k1[5],
-            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-        )  # fmt: skip
-        sd, cd = _sincos_small(g * k2[0])
-        k3 = pose_rhs_sincos(
-            s0 * cd + c0 * sd, c0 * cd - s0 * sd,
-            y[1] + g * k2[1], y[2] + g * k2[2], y[3] + g * k2[3], y[4] + g * k2[4],
-            y[5] + g * k2[5],
-            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-        )  # fmt: skip
-        sd, cd = _sincos_small(h * k3[0])
-        k4 = pose_rhs_sincos(
-            s0 * cd + c0 * sd, c0 * cd - s0 * sd,
-            y[1] + h * k3[1], y[2] + h * k3[2], y[3] + h * k3[3], y[4] + h * k3[4],
-            y[5] + h * k3[5],
-            w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
-        )  # fmt: skip
-        u = y[0] + sixth * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        v = y[1] + sixth * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        q0 = y[2] + sixth * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-        q1 = y[3] + sixth * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-        q2 = y[4] + sixth * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        q3 = y[5] + sixth * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-        norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        y = (u, v, q0 / norm, q1 / norm, q2 / norm, q3 / norm)
+    return y, su, cu, jet
+
+
+_NO_JET = (0.0,) * 11
+
+
+@kernel
+def _pose_rk4_plain(y, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, params,
+                    substeps):  # fmt: skip
+    """:func:`_pose_rk4_row` of a pose without carried terms; returns the new 6-tuple."""
+    y, _, _, _ = _pose_rk4_row(
+        y, math.sin(y[0]), math.cos(y[0]), _NO_JET, False, False, w_x, w_y, w_z, v_x, v_y,
+        breaks, table, sk_breaks, sk_table, params, substeps,
+    )  # fmt: skip
     return y
 
 
@@ -518,7 +584,7 @@ def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
             return status, b
         iw = b if omega.shape[0] > 1 else 0
         iv = b if slip.shape[0] > 1 else 0
-        y = _pose_rk4_row(
+        y = _pose_rk4_plain(
             (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
             omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
             breaks, table, sk_breaks, sk_table, params, substeps,
@@ -543,7 +609,7 @@ def pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed):
     for b in range(poses.shape[0]):
         iw = b if omega.shape[0] > 1 else 0
         iv = b if slip.shape[0] > 1 else 0
-        y = _pose_rk4_row(
+        y = _pose_rk4_plain(
             (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
             omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
             breaks, table, sk_breaks, sk_table, params, substeps,
@@ -562,20 +628,22 @@ def pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed):
 
 
 # ----------------------------------------------------------------------------- model seam
-@kernel
-def _contact_terms_row(u, v, rs, breaks, table, sk_breaks, sk_table, out, b):
+@_inline
+def _write_terms(su, cu, jet, rs, out, b):
     """Contact terms (compiled_surface.N_TERMS layout) of one contact into ``out[b]``:
-    ``R, R_u, R_uu, sin u, cos u`` and ``TERM_MARGIN = R_s k_min`` (smallest eigenvalue of
-    the shape operator, as exact.principal_curvatures)."""
-    su, cu = math.sin(u), math.cos(u)
-    r, r_u, _, r_uu, _, _ = radius_jet_sincos(su, cu, v, breaks, table)
-    geometry = contact_geometry_sincos(su, cu, v, breaks, table, sk_breaks, sk_table)
-    k_xx, k_xy, k_yy = geometry[3], geometry[4], geometry[5]
+    ``R, R_u, R_uu, sin u, cos u``, ``TERM_MARGIN = R_s k_1`` and ``TERM_K_MAX = R_s k_2``
+    (the principal curvatures, ``k_1 <= k_2``, as exact.principal_curvatures) and, from
+    ``TERM_GEOMETRY`` on, the contact geometry of :func:`surface_jet` (what the tracked
+    stepper's next first stage uses)."""
+    k_xx, k_xy, k_yy = jet[6], jet[7], jet[8]
     half_trace = 0.5 * (k_xx + k_yy)
-    k_min = half_trace - math.sqrt(0.25 * (k_xx - k_yy) ** 2 + k_xy * k_xy)
-    out[b, TERM_R], out[b, TERM_R_U], out[b, TERM_R_UU] = r, r_u, r_uu
+    radius = math.sqrt(0.25 * (k_xx - k_yy) ** 2 + k_xy * k_xy)
+    out[b, TERM_R], out[b, TERM_R_U], out[b, TERM_R_UU] = jet[0], jet[1], jet[2]
     out[b, TERM_SIN_U], out[b, TERM_COS_U] = su, cu
-    out[b, TERM_MARGIN] = rs * k_min
+    out[b, TERM_MARGIN] = rs * (half_trace - radius)
+    out[b, TERM_K_MAX] = rs * (half_trace + radius)
+    for c in range(8):
+        out[b, TERM_GEOMETRY + c] = jet[3 + c]
 
 
 @kernel
@@ -583,22 +651,45 @@ def contact_terms(poses, surf, out):
     """Contact terms of poses (B, 6) into out (B, N_TERMS), for the tracked stepper."""
     breaks, table, sk_breaks, sk_table, params = unpack(surf)
     for b in range(poses.shape[0]):
-        _contact_terms_row(
-            poses[b, 0], poses[b, 1], params[1], breaks, table, sk_breaks, sk_table, out, b
-        )
+        su, cu = math.sin(poses[b, 0]), math.cos(poses[b, 0])
+        jet = surface_jet(su, cu, poses[b, 1], breaks, table, sk_breaks, sk_table)
+        _write_terms(su, cu, jet, params[1], out, b)
 
 
 @kernel
 def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
-    """:func:`pose_rk4_flagged` that also updates the contact terms (B, N_TERMS) of the
-    stepped rows (paper_rk4.pose_rk4_tracked's contract); returns the number of failures."""
-    n_failed = pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed)
+    """:func:`pose_rk4_flagged` for a caller that carries the contact terms (B, N_TERMS) of
+    its poses (paper_rk4.pose_rk4_tracked's contract): the step's first stage reads the
+    surface geometry from ``terms`` instead of evaluating it, and the terms of the stepped
+    rows are updated. Returns the number of failures."""
     breaks, table, sk_breaks, sk_table, params = unpack(surf)
-    for b in range(out.shape[0]):
-        if not failed[b]:
-            _contact_terms_row(
-                out[b, 0], out[b, 1], params[1], breaks, table, sk_breaks, sk_table, terms, b
-            )
+    n_failed = 0
+    for b in range(poses.shape[0]):
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        t = terms[b]
+        jet = (
+            t[TERM_R], t[TERM_R_U], t[TERM_R_UU], t[TERM_GEOMETRY], t[TERM_GEOMETRY + 1],
+            t[TERM_GEOMETRY + 2], t[TERM_GEOMETRY + 3], t[TERM_GEOMETRY + 4],
+            t[TERM_GEOMETRY + 5], t[TERM_GEOMETRY + 6], t[TERM_GEOMETRY + 7],
+        )  # fmt: skip
+        y, su, cu, jet = _pose_rk4_row(
+            (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
+            t[TERM_SIN_U], t[TERM_COS_U], jet, True, True,
+            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
+            breaks, table, sk_breaks, sk_table, params, substeps,
+        )  # fmt: skip
+        finite = all_finite(y) and all_finite(jet)
+        failed[b] = not finite
+        if not finite:  # keeps its pose and terms
+            n_failed += 1
+            for c in range(6):
+                out[b, c] = poses[b, c]
+            continue
+        out[b, 0] = _wrap_angle(y[0])
+        for c in range(1, 6):
+            out[b, c] = y[c]
+        _write_terms(su, cu, jet, params[1], terms, b)
     return n_failed
 
 

@@ -93,6 +93,10 @@ class RollingModel:
     numpy_margin: Callable[[SurfaceLike, FloatArray, FloatArray, float], FloatArray] | None = None
     """``(surface, u, v, R_s) -> R_s k_min`` (the ``TERM_MARGIN`` column) for models whose
     singularity margin is not the paper's; None for the paper model."""
+    numpy_terms: Callable[[SurfaceLike, FloatArray, FloatArray, float], FloatArray] | None = None
+    """``(surface, u, v, R_s) -> (..., N_TERMS - TERM_MARGIN)``: the contact-term columns
+    from ``TERM_MARGIN`` on (numpy path of the tracked stepper), for models that fill
+    them; None for the paper model."""
 
 
 def _paper_numpy_rhs(
@@ -174,6 +178,7 @@ def _exact_model() -> RollingModel:
             exact_margin=True,
         ),
         numpy_margin=_exact_margin,
+        numpy_terms=exact.contact_terms,
     )
 
 

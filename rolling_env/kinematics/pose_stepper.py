@@ -140,9 +140,10 @@ class PoseRK4:
         return -1
 
     def contact_terms(self, poses: FloatArray, out: FloatArray) -> None:
-        """Contact terms of poses (B, 6) into ``out`` (B, 5), for :meth:`step_tracked`.
+        """Contact terms of poses (B, 6) into ``out`` (B, N_TERMS), for :meth:`step_tracked`.
 
-        Columns ``[R, R_u, R_uu, sin u_g, cos u_g]`` at each pose's contact (m, m, m, -, -).
+        Columns ``[R, R_u, R_uu, sin u_g, cos u_g]`` at each pose's contact (m, m, m, -, -),
+        then the model's own columns if it has them (``compiled_surface.N_TERMS``).
         """
         if self._kernels is not None:
             self._kernels.contact_terms(poses, self._params, out)
@@ -150,7 +151,11 @@ class PoseRK4:
         r, r_u, r_uu = radius_terms(self.surface, poses[:, 0], poses[:, 1])
         out[:, TERM_R], out[:, TERM_R_U], out[:, TERM_R_UU] = r, r_u, r_uu
         out[:, TERM_SIN_U], out[:, TERM_COS_U] = np.sin(poses[:, 0]), np.cos(poses[:, 0])
-        if self.model.numpy_margin is not None:
+        if self.model.numpy_terms is not None:
+            out[:, TERM_MARGIN:] = self.model.numpy_terms(
+                self.surface, poses[:, 0], poses[:, 1], self.sphere_radius
+            )
+        elif self.model.numpy_margin is not None:
             out[:, TERM_MARGIN] = self.model.numpy_margin(
                 self.surface, poses[:, 0], poses[:, 1], self.sphere_radius
             )

@@ -157,3 +157,33 @@ def test_tables_only_for_the_stock_embedding() -> None:
         exact.state_derivative(
             [0.1, 1.5, 0.1, 0.0, 0.0], [0.0, 1.0, 0.0], bent, 0.01, backend="compiled"
         )
+
+
+def test_tracked_stepper_carries_the_geometry(surface) -> None:
+    """pose_rk4_tracked (first stage from the carried terms, several steps in a row) gives
+    the poses of the numpy RK4 and terms equal to exact.contact_terms at each new pose."""
+    states, omega, slip = batch(surface, 200, 2)
+    rs, dt, substeps = 0.01, 0.02, 2
+    poses = kin.states_to_poses(states)
+    poses[:, 0] = (poses[:, 0] + np.pi) % (2 * np.pi) - np.pi
+    packed = exact.compiled_tables(surface).pack(surface, rs, dt)
+    terms = np.empty((poses.shape[0], kin.N_TERMS))
+    exact_kernels.contact_terms(poses, packed, terms)
+    reference = poses.copy()
+    out, failed = poses.copy(), np.zeros(poses.shape[0], dtype=bool)
+    for _ in range(3):
+        n_failed = exact_kernels.pose_rk4_tracked(
+            out, omega, slip, packed, substeps, terms, out, failed
+        )
+        assert n_failed == 0
+        reference = exact.rk4_step_pose(
+            reference, omega, surface, rs, dt, substeps, slip, check_range=False,
+            backend="numpy",
+        )  # fmt: skip
+        reference[:, 0] = (reference[:, 0] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(out, reference, rtol=0, atol=1e-11)
+        expected = exact.contact_terms(surface, out[:, 0], out[:, 1], rs)
+        scale = np.maximum(np.max(np.abs(expected), axis=0), 1e-2)  # m12 = 0 on a torus
+        assert np.all(np.abs(terms[:, 5:] - expected) <= 1e-11 * scale)
+        np.testing.assert_allclose(terms[:, 3], np.sin(out[:, 0]), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(terms[:, 4], np.cos(out[:, 0]), rtol=0, atol=1e-14)
