@@ -28,6 +28,13 @@ index  feature                       meaning
 11     ``R_s / (R_s + alpha)``       skeleton length scale relative to the sphere
 =====  ============================  =====================================================
 
+With ``model="exact"`` (the v1 ids) features 10 and 11 describe the real surface ``X`` at
+the contact instead: ``k_1 / (1 + |k_1|)`` and ``k_2 / (1 + |k_2|)`` with
+``k_i = R_s kappa_i``, the principal curvatures of ``X`` in sphere units (``kappa_1 <=
+kappa_2``, positive where convex; ``exact.principal_curvatures``), which the exact stepper
+carries in its contact terms (``TERM_MARGIN``, ``TERM_K_MAX``). Features 0-9 and the paper
+model's (v0) features are the same for both.
+
 The goal layout (which encodings a goal holds, at which offsets) is data: the ``C_SLOT_*``
 constants (see :class:`rolling_env.envs.tasks.Task`). The numpy reference of the distances
 is :meth:`rolling_env.envs.tasks.GoalSpace.distances` (tests compare against it).
@@ -43,7 +50,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.kinematics.compiled_surface import TERM_MARGIN, radius_terms_sincos
+from rolling_env.kinematics.compiled_surface import TERM_K_MAX, TERM_MARGIN, radius_terms_sincos
 
 FloatArray = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
@@ -335,6 +342,15 @@ def prepare_action(
 
 
 @_jit
+def _squash(k: float) -> float:
+    """``k / (1 + |k|)`` in [-1, 1] (feature 10's squashing), finite for any input: an
+    infinite ``k`` gives its sign, NaN (a degenerate section) gives 0."""
+    if math.isfinite(k):
+        return k / (1.0 + abs(k))
+    return 0.0 if math.isnan(k) else math.copysign(1.0, k)
+
+
+@_jit
 def sphere_read_off(
     w: float, x: float, y: float, z: float
 ) -> tuple[float, float, float, float, float, float, float]:
@@ -375,7 +391,8 @@ def observe(
     """Per-row observation, distances, reward and episode ends.
 
     :param poses: (B, 6) poses after the step, ``u_g`` in [-pi, pi).
-    :param terms: (B, 5) their contact terms ``R, R_u, R_uu, sin u_g, cos u_g``; if
+    :param terms: (B, N_TERMS) their contact terms ``R, R_u, R_uu, sin u_g, cos u_g`` (and,
+        if ``consts[C_MODEL_MARGIN]``, the exact model's ``R_s k_1, R_s k_2``); if
         ``consts[C_CLAMP_TERMS]`` is 0 they must already be those at the v-range-clamped
         ``v_g`` (a caller without coefficient tables does that itself).
     :param goals: (B, 10) goal rows (the ``G_*`` columns); ``goal_codes`` (B, g) their
@@ -431,8 +448,12 @@ def observe(
         o[7] = sin_psi
         o[8] = rs / (rs + r)
         o[9] = min(max(r_u / root, -1.0), 1.0)
-        o[10] = k / (1.0 + abs(k))
-        o[11] = consts[C_FEATURE_11]
+        if model_margin:  # the exact model: both principal curvatures of X, carried
+            o[10] = _squash(terms[b, TERM_MARGIN])
+            o[11] = _squash(terms[b, TERM_K_MAX])
+        else:
+            o[10] = k / (1.0 + abs(k))
+            o[11] = consts[C_FEATURE_11]
         gr = goals[b]
         for j in range(g):
             o[N_FEATURES + j] = goal_codes[b, j]

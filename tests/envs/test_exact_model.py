@@ -8,6 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rolling_env  # noqa: F401  (registers the ids)
+from rolling_env.envs.kernels import X_LEFT
 from rolling_env.envs.sampling import curvature_margin
 from rolling_env.kinematics import exact
 from rolling_env.kinematics.compiled_surface import TERM_MARGIN
@@ -131,3 +132,33 @@ def test_numpy_backend_engine_equals_the_compiled_one() -> None:
         compiled, numpy_path = (env.unwrapped.engine for env in envs)
         np.testing.assert_allclose(numpy_path.poses, compiled.poses, atol=1e-11)
         np.testing.assert_allclose(numpy_path.terms, compiled.terms, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_v1_curvature_features_are_the_principal_curvatures_of_x(backend: str) -> None:
+    """v1 features 10, 11 = squashed R_s k_1, R_s k_2 of exact.principal_curvatures at the
+    contacts (after resets and steps, both engine paths); v0 keeps the paper's features."""
+    vec = gym.make_vec("RollingContact-Banana-v1", num_envs=8, backend=backend)
+    engine = vec.unwrapped.engine
+    rs = engine.config.sphere_radius
+    obs, _ = vec.reset(seed=3)
+    rng = np.random.default_rng(2)
+    for step in range(4):
+        if step:
+            obs, *_ = vec.step(rng.uniform(-1.0, 1.0, (8, 3)).astype(np.float32))
+        live = engine.extras[X_LEFT] == 0.0  # rows still on the surface
+        k = rs * exact.principal_curvatures(engine.config.surface, *engine.poses[:, :2].T)
+        expected = k / (1.0 + np.abs(k))
+        np.testing.assert_allclose(engine.block[live, 10:12], expected[live], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(obs[:, 10:12], engine.block[:, 10:12].astype(np.float32))
+        assert np.all(np.abs(obs[:, 10:12]) <= 1.0)
+    # v0: feature 10 is the paper's section curvature, 11 the constant length scale
+    paper = gym.make_vec("RollingContact-Banana-v0", num_envs=8, backend=backend)
+    paper.reset(seed=3)
+    cfg = paper.unwrapped.engine.config
+    block = paper.unwrapped.engine.block
+    r, r_u, r_uu = paper.unwrapped.engine.terms[:, :3].T
+    s1 = r * r + r_u * r_u
+    k_nu = rs * (r * r - r * r_uu + 2.0 * r_u * r_u) / s1**1.5
+    np.testing.assert_allclose(block[:, 10], k_nu / (1.0 + np.abs(k_nu)), rtol=1e-12)
+    np.testing.assert_array_equal(block[:, 11], rs / (rs + cfg.surface.alpha))

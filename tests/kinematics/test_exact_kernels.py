@@ -187,3 +187,75 @@ def test_tracked_stepper_carries_the_geometry(surface) -> None:
         assert np.all(np.abs(terms[:, 5:] - expected) <= 1e-11 * scale)
         np.testing.assert_allclose(terms[:, 3], np.sin(out[:, 0]), rtol=0, atol=1e-14)
         np.testing.assert_allclose(terms[:, 4], np.cos(out[:, 0]), rtol=0, atol=1e-14)
+
+
+def _revolution(profile, slope, alpha: float, n_intervals: int = 400):
+    """A body of revolution on a straight skeleton: ``R(v)`` the cubic Hermite interpolant of
+    ``profile(t)`` (``slope = dR/dt``) at ``t = alpha v``, v in [0, pi]."""
+    from rolling_env.surfaces import FourierSurface
+
+    breaks = np.linspace(0.0, np.pi, n_intervals + 1)
+    h = breaks[1] - breaks[0]
+    p, m = profile(alpha * breaks), alpha * slope(alpha * breaks)  # R and dR/dv at the nodes
+    coefficients = np.zeros((4, n_intervals, 5))
+    dp = (p[1:] - p[:-1]) / h
+    coefficients[0, :, 0] = (m[:-1] + m[1:] - 2.0 * dp) / h**2
+    coefficients[1, :, 0] = (3.0 * dp - 2.0 * m[:-1] - m[1:]) / h
+    coefficients[2, :, 0] = m[:-1]
+    coefficients[3, :, 0] = p[:-1]
+    return FourierSurface(breaks, coefficients, alpha, (0.3, np.pi - 0.3))
+
+
+def _kernel_curvatures(surface, u, v, rs: float = 0.01):
+    """Both principal curvatures (1/m) from the kernels' contact terms at (u, v)."""
+    poses = np.zeros((u.size, 6))
+    poses[:, 0], poses[:, 1], poses[:, 2] = u, v, 1.0
+    terms = np.empty((u.size, kin.N_TERMS))
+    exact_kernels.contact_terms(poses, exact.compiled_tables(surface).pack(surface, rs, 0.1), terms)
+    return np.stack([terms[:, 5], terms[:, 6]], axis=-1) / rs
+
+
+def test_principal_curvatures_closed_forms() -> None:
+    """Kernel contact terms and exact.principal_curvatures against closed forms: a cylinder
+    (0, 1/a), a sphere (1/rho twice; exactly, for the interpolated profile: the body of
+    revolution's -R_tt / (1 + R_t^2)^1.5 and 1 / (R sqrt(1 + R_t^2))) and a bent torus
+    (1/r, -cos u / (rho - r cos u))."""
+    rng = np.random.default_rng(5)
+    u = rng.uniform(-np.pi, np.pi, 60)
+    v = rng.uniform(0.4, np.pi - 0.4, 60)
+    a, rho = 0.015, 0.04
+    cylinder = _revolution(lambda t: a + 0 * t, lambda t: 0 * t, 0.05)
+    centre = 0.8 * rho  # the zone |t - centre| <= 0.8 rho of the sphere (no poles)
+    sphere = _revolution(
+        lambda t: np.sqrt(rho**2 - (t - centre) ** 2),
+        lambda t: -(t - centre) / np.sqrt(rho**2 - (t - centre) ** 2),
+        2.0 * centre / np.pi,
+    )
+    r, _, r_v, _, _, r_vv = np.moveaxis(sphere.radius_jet(u, v), -1, 0)
+    r_t, r_tt = r_v / sphere.alpha, r_vv / sphere.alpha**2
+    meridian = -r_tt / (1.0 + r_t**2) ** 1.5
+    parallel = 1.0 / (r * np.sqrt(1.0 + r_t**2))
+    torus_r, torus_rho = 0.015, 0.05
+    torus = torus_segment(torus_rho, 0.12, torus_r)
+    v_torus = rng.uniform(0.2, 2.9, 60)
+    cases = [
+        (cylinder, v, np.stack([0 * u, np.full_like(u, 1.0 / a)], -1), 1e-9),
+        (sphere, v, np.sort(np.stack([meridian, parallel], -1), -1), 1e-9),
+        (sphere, v, np.full((u.size, 2), 1.0 / rho), 1e-4),  # the interpolated sphere
+        (torus, v_torus, np.sort(np.stack(
+            [np.full_like(u, 1 / torus_r), -np.cos(u) / (torus_rho - torus_r * np.cos(u))], -1
+        ), -1), 1e-6),
+    ]  # fmt: skip
+    for surface, vs, expected, rtol in cases:
+        for k in (_kernel_curvatures(surface, u, vs), exact.principal_curvatures(surface, u, vs)):
+            np.testing.assert_allclose(k, expected, rtol=rtol, atol=rtol * np.max(expected))
+
+
+def test_kernel_curvatures_equal_the_numpy_reference(surface) -> None:
+    states, _, _ = batch(surface, 200, 3)
+    np.testing.assert_allclose(
+        _kernel_curvatures(surface, states[:, 0], states[:, 1]),
+        exact.principal_curvatures(surface, states[:, 0], states[:, 1]),
+        rtol=1e-11,
+        atol=1e-11,
+    )
