@@ -45,8 +45,8 @@ from typing import Any, NamedTuple, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rolling_env.errors import KinematicsError, SingularityError
-from rolling_env.kinematics.compiled_surface import BACKENDS
+from rolling_env.errors import KinematicsError
+from rolling_env.kinematics.compiled_surface import BACKENDS, N_TERMS
 from rolling_env.kinematics.controllability import SingularityMap, map_margin
 from rolling_env.kinematics.validation import (
     POSE_DIM,
@@ -55,9 +55,6 @@ from rolling_env.kinematics.validation import (
     validate_sphere_radius,
     validate_states,
     validate_surface,
-    validate_timestep,
-    validate_v_range,
-    validate_vectors,
 )
 from rolling_env.surfaces import ExactSurfaceLike, RangedExactSurfaceLike, SurfaceLike
 
@@ -227,35 +224,6 @@ def _contact_rates(
     return _Rates(u_dot, v_dot, a_x, a_y, b_x, b_y, spin)
 
 
-def _inputs(
-    x: FloatArray, omega: ArrayLike, slip: ArrayLike | None
-) -> tuple[FloatArray, FloatArray | None]:
-    omega = validate_vectors(omega, "omega", 3)
-    slip = None if slip is None else validate_vectors(slip, "slip", 2)
-    if x.ndim == 1 and omega.ndim == 1 and (slip is None or slip.ndim == 1):
-        return omega, slip
-    try:
-        np.broadcast_shapes(x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1])
-    except ValueError as exc:
-        raise KinematicsError(
-            f"states {x.shape}, omega {omega.shape} and slip "
-            f"{None if slip is None else slip.shape} have "
-            "incompatible batch shapes"
-        ) from exc
-    return omega, slip
-
-
-def _raise_if_not_finite(result: FloatArray, name: str) -> FloatArray:
-    if not np.all(np.isfinite(result)):
-        row = tuple(int(i) for i in np.argwhere(~np.isfinite(result))[0][:-1])
-        raise SingularityError(
-            f"the exact kinematics are singular at {name}{list(row)!r}: det(I + R_s K) = 0 "
-            "(a concave curvature radius equal to R_s) or cos u_s = 0 for chart states; "
-            "check singularity_margin(), or integrate poses (no pole)"
-        )
-    return result
-
-
 def _chart_rates(
     x: FloatArray, omega: FloatArray, slip: FloatArray | None, surface: ExactSurfaceLike, rs: float
 ) -> FloatArray:
@@ -324,47 +292,6 @@ def numpy_rhs(
         return rates(x, omega, slip, cast(ExactSurfaceLike, surface), sphere_radius)
 
 
-class _Checked(NamedTuple):
-    x: FloatArray  # (B, dim)
-    omega: FloatArray  # (B, 3)
-    slip: FloatArray | None  # (B, 2) or None
-    batch: tuple[int, ...]
-    rs: float
-
-
-def _check(
-    x: ArrayLike,
-    omega: ArrayLike,
-    surface: ExactSurfaceLike,
-    sphere_radius: float,
-    slip: ArrayLike | None,
-    pose: bool,
-    check_range: bool,
-) -> _Checked:
-    """Validate and flatten the arguments of the public functions."""
-    rs = validate_sphere_radius(sphere_radius)
-    validate_embedded_surface(surface)
-    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
-    x = validate_vectors(x, name, dim)
-    if check_range:
-        validate_v_range(x[..., 1], surface)
-    omega, slip = _inputs(x, omega, slip)
-    if x.ndim == 1 and omega.ndim == 1 and (slip is None or slip.ndim == 1):  # one state
-        flat_slip = None if slip is None else slip.reshape(1, 2)
-        return _Checked(x.reshape(1, dim), omega.reshape(1, 3), flat_slip, (), rs)
-    batch = np.broadcast_shapes(
-        x.shape[:-1], omega.shape[:-1], () if slip is None else slip.shape[:-1]
-    )
-    size = int(np.prod(batch, dtype=np.int64))
-
-    def flat(a: FloatArray, k: int) -> FloatArray:
-        return np.ascontiguousarray(np.broadcast_to(a, (*batch, k)).reshape(size, k))
-
-    return _Checked(
-        flat(x, dim), flat(omega, 3), None if slip is None else flat(slip, 2), batch, rs
-    )
-
-
 class _Compiled:
     """The compiled tables of one surface and its packed arrays per ``(R_s, dt)``."""
 
@@ -423,25 +350,6 @@ def compiled_tables(surface: SurfaceLike) -> _Compiled | None:
     return _compiled(surface, "auto")
 
 
-def _compiled_call(
-    kernel_name: str, args: _Checked, surface: SurfaceLike, compiled: _Compiled, dt: float,
-    extra: tuple[Any, ...], dim: int,
-) -> FloatArray:  # fmt: skip
-    from rolling_env.kinematics import exact_kernels
-
-    packed = compiled.pack(surface, args.rs, dt)
-    slip = _NO_SLIP if args.slip is None else args.slip
-    out = np.empty((args.x.shape[0], dim))
-    kernel = getattr(exact_kernels, kernel_name)
-    status, row = kernel(args.x, args.omega, slip, packed, *extra, False, out)
-    if status != exact_kernels.OK:
-        out[row] = np.nan  # reported by the caller as a SingularityError
-    return out
-
-
-_NO_SLIP = np.zeros((1, 2))
-
-
 def state_derivative(
     states: ArrayLike,
     omega: ArrayLike,
@@ -467,7 +375,10 @@ def state_derivative(
     :return: (broadcast batch, 5) rad/s.
     :raises KinematicsError: bad input; :class:`SingularityError` at ``D = 0`` or a pole.
     """
-    return _derivative(states, omega, surface, sphere_radius, slip, False, check_range, backend)
+    return _fixed_step("state_derivative", surface)(
+        states, omega, surface, sphere_radius, slip, check_range=check_range, backend=backend,
+        model="exact",
+    )  # fmt: skip
 
 
 def pose_derivative(
@@ -489,23 +400,20 @@ def pose_derivative(
     have unit norm: the rate is linear in ``q`` and keeps its norm, so an adaptive
     integrator can use this right-hand side directly (normalise when reading ``A``).
     """
-    return _derivative(poses, omega, surface, sphere_radius, slip, True, check_range, backend)
+    return _fixed_step("pose_derivative", surface)(
+        poses, omega, surface, sphere_radius, slip, check_range=check_range, backend=backend,
+        model="exact",
+    )  # fmt: skip
 
 
-def _derivative(
-    x: ArrayLike, omega: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float,
-    slip: ArrayLike | None, pose: bool, check_range: bool, backend: str,
-) -> FloatArray:  # fmt: skip
-    args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
-    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
-    compiled = _compiled(surface, backend)
-    if compiled is None:
-        rates = _pose_rates if pose else _chart_rates
-        out = rates(args.x, args.omega, args.slip, surface, args.rs)
-    else:
-        kernel = "pose_rhs_batch" if pose else "chart_rhs_batch"
-        out = _compiled_call(kernel, args, surface, compiled, 1.0, (), dim)
-    return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
+def _fixed_step(name: str, surface: SurfaceLike) -> Any:
+    """``fixed_step.<name>`` (the one checked implementation; imported here to avoid the
+    import cycle models -> exact -> fixed_step -> models) after the exact model's own
+    surface check (its message names ``embedding_derivatives``)."""
+    validate_embedded_surface(surface)
+    from rolling_env.kinematics import fixed_step
+
+    return getattr(fixed_step, name)
 
 
 def rk4_step(
@@ -523,11 +431,13 @@ def rk4_step(
     """Classical RK4 of chart states over ``dt`` (s) in ``substeps`` steps, inputs held.
 
     Shapes as :func:`state_derivative`; returns the new states (..., 5). Compiled for
-    FourierSurface/FittedSurface (``backend="auto"``), numpy otherwise.
+    FourierSurface/FittedSurface (``backend="auto"``), numpy otherwise:
+    :func:`rolling_env.kinematics.rk4_step` with ``model="exact"``.
     """
-    return _rk4(
-        states, omega, surface, sphere_radius, dt, substeps, slip, False, check_range, backend
-    )
+    return _fixed_step("rk4_step", surface)(
+        states, omega, surface, sphere_radius, dt, substeps, slip, check_range=check_range,
+        backend=backend, model="exact",
+    )  # fmt: skip
 
 
 def rk4_step_pose(
@@ -542,38 +452,12 @@ def rk4_step_pose(
     check_range: bool = True,
     backend: str = "auto",
 ) -> FloatArray:
-    """RK4 of poses (..., 6); the quaternion is renormalised after every substep."""
-    return _rk4(
-        poses, omega, surface, sphere_radius, dt, substeps, slip, True, check_range, backend
-    )
-
-
-def _rk4(
-    x: ArrayLike, omega: ArrayLike, surface: ExactSurfaceLike, sphere_radius: float, dt: float,
-    substeps: int, slip: ArrayLike | None, pose: bool, check_range: bool, backend: str,
-) -> FloatArray:  # fmt: skip
-    dt, substeps = validate_timestep(dt, substeps)
-    args = _check(x, omega, surface, sphere_radius, slip, pose, check_range)
-    if pose:
-        validate_poses(args.x)
-    dim, name = (POSE_DIM, "poses") if pose else (STATE_DIM, "states")
-    compiled = _compiled(surface, backend)
-    if compiled is not None:
-        kernel = "pose_rk4" if pose else "chart_rk4"
-        out = _compiled_call(kernel, args, surface, compiled, dt, (substeps,), dim)
-    else:
-        rates = _pose_rates if pose else _chart_rates
-        h = dt / substeps
-        out = args.x.copy()
-        for _ in range(substeps):
-            k1 = rates(out, args.omega, args.slip, surface, args.rs)
-            k2 = rates(out + 0.5 * h * k1, args.omega, args.slip, surface, args.rs)
-            k3 = rates(out + 0.5 * h * k2, args.omega, args.slip, surface, args.rs)
-            k4 = rates(out + h * k3, args.omega, args.slip, surface, args.rs)
-            out += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-            if pose:
-                out[:, 2:] /= np.linalg.norm(out[:, 2:], axis=1, keepdims=True)
-    return _raise_if_not_finite(out.reshape(*args.batch, dim), name)
+    """RK4 of poses (..., 6); the quaternion is renormalised after every substep
+    (:func:`rolling_env.kinematics.rk4_step_pose` with ``model="exact"``)."""
+    return _fixed_step("rk4_step_pose", surface)(
+        poses, omega, surface, sphere_radius, dt, substeps, slip, check_range=check_range,
+        backend=backend, model="exact",
+    )  # fmt: skip
 
 
 class ExactPoseRK4:
@@ -582,7 +466,8 @@ class ExactPoseRK4:
     Validates the configuration once; :meth:`step_batch` then steps preallocated float64
     arrays with no per-call checks (shapes and finiteness are the caller's contract; ``v_g``
     is not checked against ``v_range``), through the compiled kernel where the surface has
-    tables and the numpy reference otherwise.
+    tables and the numpy reference otherwise: a thin adapter of
+    :class:`~rolling_env.kinematics.PoseRK4` with ``model="exact"`` (its tracked step).
 
     :param surface: an :class:`~rolling_env.surfaces.HasEmbeddingDerivatives`.
     :param sphere_radius: ``R_s`` (metres, > 0).
@@ -595,20 +480,17 @@ class ExactPoseRK4:
         backend: str = "auto",
     ) -> None:  # fmt: skip
         validate_embedded_surface(surface)
+        from rolling_env.kinematics.pose_stepper import PoseRK4
+
+        self._stepper = PoseRK4(surface, sphere_radius, dt, substeps, backend, model="exact")
         self.surface = surface
-        self.sphere_radius = validate_sphere_radius(sphere_radius)
-        self.dt, self.substeps = validate_timestep(dt, substeps)
-        self._compiled = _compiled(surface, backend)
-        self._packed = (
-            None
-            if self._compiled is None
-            else self._compiled.pack(surface, self.sphere_radius, self.dt)
-        )
+        self.sphere_radius = self._stepper.sphere_radius
+        self.dt, self.substeps = self._stepper.dt, self._stepper.substeps
 
     @property
     def compiled(self) -> bool:
         """Whether steps run through the compiled (numba) kernel."""
-        return self._packed is not None
+        return self._stepper.compiled
 
     def step_batch(
         self,
@@ -624,34 +506,10 @@ class ExactPoseRK4:
         step met a singularity (``D = 0``) keeps its pose and gets ``failed[i] = True`` (the
         others False). Returns the number of failed rows.
         """
-        if self._packed is not None:
-            from rolling_env.kinematics import exact_kernels
-
-            return int(
-                exact_kernels.pose_rk4_flagged(
-                    poses, omega, slip, self._packed, self.substeps, out, failed
-                )
-            )
-        h = self.dt / self.substeps
-        y = np.array(poses, dtype=np.float64)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            for _ in range(self.substeps):
-                k1 = _pose_rates(y, omega, slip, self.surface, self.sphere_radius)
-                k2 = _pose_rates(y + 0.5 * h * k1, omega, slip, self.surface, self.sphere_radius)
-                k3 = _pose_rates(y + 0.5 * h * k2, omega, slip, self.surface, self.sphere_radius)
-                k4 = _pose_rates(y + h * k3, omega, slip, self.surface, self.sphere_radius)
-                y += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-                y[:, 2:] /= np.linalg.norm(y[:, 2:], axis=1, keepdims=True)
-        failed[:] = ~np.all(np.isfinite(y), axis=1)
-        y[failed] = poses[failed]
-        y[:, 0] = np.where(failed, y[:, 0], _wrap_u(y[:, 0]))
-        out[...] = y
-        return int(np.count_nonzero(failed))
-
-
-def _wrap_u(u: FloatArray) -> FloatArray:
-    """``u`` wrapped to [-pi, pi) (the compiled kernels' convention for ``u_g``)."""
-    return u - 2.0 * np.pi * np.floor((u + np.pi) / (2.0 * np.pi))
+        terms = np.empty((poses.shape[0], N_TERMS))
+        self._stepper.contact_terms(poses, terms)
+        omega = np.broadcast_to(omega, (poses.shape[0], 3))
+        return self._stepper.step_tracked(poses, omega, slip, terms, out, failed)
 
 
 def singularity_margin(

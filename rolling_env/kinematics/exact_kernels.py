@@ -596,37 +596,6 @@ def pose_rk4(poses, omega, slip, surf, substeps, check_range, out):
     return OK, -1
 
 
-@kernel
-def pose_rk4_flagged(poses, omega, slip, surf, substeps, out, failed):
-    """Unchecked RK4 of poses (B, 6) for environment loops; returns the number of failures.
-
-    Inputs are the caller's contract (finite; omega (B|1, 3), slip (B|1, 2); ``out`` may be
-    ``poses``). ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi). A row whose step is not
-    finite (it met ``D = 0``) keeps its pose and gets ``failed[b] = True``, the others False.
-    """
-    breaks, table, sk_breaks, sk_table, params = unpack(surf)
-    n_failed = 0
-    for b in range(poses.shape[0]):
-        iw = b if omega.shape[0] > 1 else 0
-        iv = b if slip.shape[0] > 1 else 0
-        y = _pose_rk4_plain(
-            (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
-            omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
-            breaks, table, sk_breaks, sk_table, params, substeps,
-        )  # fmt: skip
-        finite = all_finite(y)
-        failed[b] = not finite
-        if not finite:
-            n_failed += 1
-            for c in range(6):
-                out[b, c] = poses[b, c]
-            continue
-        out[b, 0] = _wrap_angle(y[0])
-        for c in range(1, 6):
-            out[b, c] = y[c]
-    return n_failed
-
-
 # ----------------------------------------------------------------------------- model seam
 @_inline
 def _write_terms(su, cu, jet, rs, out, b):
@@ -658,10 +627,14 @@ def contact_terms(poses, surf, out):
 
 @kernel
 def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
-    """:func:`pose_rk4_flagged` for a caller that carries the contact terms (B, N_TERMS) of
-    its poses (paper_rk4.pose_rk4_tracked's contract): the step's first stage reads the
-    surface geometry from ``terms`` instead of evaluating it, and the terms of the stepped
-    rows are updated. Returns the number of failures."""
+    """Unchecked RK4 of poses (B, 6) for a caller that carries their contact terms
+    (B, N_TERMS) (paper_rk4.pose_rk4_tracked's contract); returns the number of failures.
+
+    Inputs are the caller's contract (finite; omega (B|1, 3), slip (B|1, 2); ``out`` may be
+    ``poses``). The step's first stage reads the surface geometry from ``terms`` instead of
+    evaluating it; ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi) and the terms of the
+    stepped rows are updated. A row whose step is not finite (it met ``D = 0``) keeps its
+    pose and terms and gets ``failed[b] = True``, the others False."""
     breaks, table, sk_breaks, sk_table, params = unpack(surf)
     n_failed = 0
     for b in range(poses.shape[0]):

@@ -134,8 +134,10 @@ def _raise_status(
     data: SurfaceData,
     surface: SurfaceLike,
     sphere_radius: float,
+    model: RollingModel,
 ) -> None:
-    """Turn a kernel status into the matching, specific exception."""
+    """Turn a kernel status into the matching, specific exception (the singularity named
+    with the model's own margin)."""
     if status == BAD_INPUT:
         validate_vectors(x[row], name, x.shape[1])
         validate_vectors(w[min(row, w.shape[0] - 1)], "omega", 3)
@@ -144,6 +146,18 @@ def _raise_status(
         raise ContactRangeError(
             f"{name}[{row}] has v_g = {float(x[row, 1])!r}, outside the surface's valid range "
             f"{list(data.v_range)!r}"
+        )
+    if model.numpy_margin is not None:  # the model's own margin (the exact model's D)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k_min = model.numpy_margin(surface, x[row, 0], x[row, 1], sphere_radius)
+        chart = math.cos(x[row, 2]) if x.shape[1] == STATE_DIM else 1.0
+        raise SingularityError(
+            f"the step from {name}[{row}] = {x[row].tolist()!r} met a singularity of the "
+            f"{model.name} kinematics (det(I + R_s K) = 0: a concave curvature radius equal "
+            "to R_s, or cos u_s = 0 for chart states); at the start of the step "
+            f"min_i (1 + R_s k_i) = {float(1.0 + k_min):.3g} and cos u_s = {chart:.3g}. "
+            "Check singularity_margin() before stepping, use smaller steps, or integrate "
+            "poses (no pole)"
         )
     from rolling_env.kinematics.controllability import singularity_margin
 
@@ -206,13 +220,13 @@ def _derivative(
         params = compiled.pack(surface, data, rs, 0.0)
         status, row = kernel(fx, fw, fv, params, check_range, flat_out)
         if status != OK:
-            _raise_status(status, row, fx, fw, fv, name, data, surface, rs)
+            _raise_status(status, row, fx, fw, fv, name, data, surface, rs, rolling)
         return out
     _numpy_check(fx, fw, fv, name, surface, check_range)
     flat_out[...] = rolling.numpy_rhs(fx, fw, None if slip is None else fv, surface, rs, pose)
     if not np.all(np.isfinite(flat_out)):
         row = int(np.argwhere(~np.isfinite(flat_out))[0, 0])
-        _raise_status(NON_FINITE, row, fx, fw, fv, name, data, surface, rs)
+        _raise_status(NON_FINITE, row, fx, fw, fv, name, data, surface, rs, rolling)
     return out
 
 
@@ -293,7 +307,19 @@ def _rk4(
         and substeps >= 1
     ):
         result = _rk4_one(
-            x, omega, slip, out, surface, data, compiled, rs, dt, substeps, pose, check_range
+            x,
+            omega,
+            slip,
+            out,
+            surface,
+            data,
+            compiled,
+            rolling,
+            rs,
+            dt,
+            substeps,
+            pose,
+            check_range,
         )
         if result is not None:
             return result
@@ -308,7 +334,7 @@ def _rk4(
         params = compiled.pack(surface, data, rs, dt)
         status, row = kernel(fx, fw, fv, params, substeps, check_range, flat_out)
         if status != OK:
-            _raise_status(status, row, fx, fw, fv, name, data, surface, rs)
+            _raise_status(status, row, fx, fw, fv, name, data, surface, rs, rolling)
         return result
     _numpy_check(fx, fw, fv, name, surface, check_range)
     v = None if slip is None else fv
@@ -324,7 +350,7 @@ def _rk4(
             y[:, 2:] /= np.linalg.norm(y[:, 2:], axis=1, keepdims=True)
     if not np.all(np.isfinite(y)):
         row = int(np.argwhere(~np.isfinite(y))[0, 0])
-        _raise_status(NON_FINITE, row, fx, fw, fv, name, data, surface, rs)
+        _raise_status(NON_FINITE, row, fx, fw, fv, name, data, surface, rs, rolling)
     flat_out[...] = y
     return result
 
@@ -340,6 +366,7 @@ def _rk4_one(
     surface: SurfaceLike,
     data: SurfaceData,
     compiled: CompiledModel,
+    rolling: RollingModel,
     rs: float,
     dt: float,
     substeps: int,
@@ -368,7 +395,7 @@ def _rk4_one(
     if status != OK:
         _raise_status(
             status, 0, x.reshape(1, dim), omega.reshape(1, 3), v.reshape(1, 2),
-            "poses" if pose else "states", data, surface, rs,
+            "poses" if pose else "states", data, surface, rs, rolling,
         )  # fmt: skip
     return out
 
