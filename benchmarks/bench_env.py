@@ -85,6 +85,12 @@ def bench_single(n_steps: int, repeats: int) -> list[tuple[str, float, float, fl
         "RollingContactGoal-Carrot-v0 (task=contacts)": _single_env_runner(
             "RollingContactGoal-Carrot-v0", n_steps
         ),
+        "RollingContact-Carrot-v1 (exact model, task=object)": _single_env_runner(
+            "RollingContact-Carrot-v1", n_steps, task="object"
+        ),
+        "RollingContact-Carrot-v1 (exact model, task=contacts)": _single_env_runner(
+            "RollingContact-Carrot-v1", n_steps
+        ),
     }
     rows = []
     for name, runner in candidates.items():
@@ -288,6 +294,11 @@ def main() -> None:
         help="only the exact vs paper model comparison at B = 4096",
     )
     parser.add_argument(
+        "--models-and-single",
+        action="store_true",
+        help="only the exact vs paper comparison and the single envs (issue 11's figures)",
+    )
+    parser.add_argument(
         "--learnability",
         action="store_true",
         help="also train PPO on task='object' for each built-in object (a few minutes)",
@@ -322,6 +333,9 @@ def main() -> None:
     ]
     for name, rate, ref, ratio in bench_single(single_steps, repeats):
         lines.append(f"| {name} | {rate:,.0f} | {ref:,.0f} | {ratio:.2f} |")
+    if args.models_and_single:
+        _write("\n".join(lines) + "\n", args.output)
+        return
     lines += [
         "",
         "## Native batched env (RollingContactVectorEnv) vs its RK4 step alone",
