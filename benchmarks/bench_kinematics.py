@@ -215,7 +215,7 @@ def compare_models(surface, r_s: float, dt: float, scale: float, repeats: int) -
     print("exact model (fitted 3-D surface) vs paper model, compiled, 1 RK4 substep per call")
     print("| quantity | batch | exact | paper | exact / paper |")
     print("|---|---|---|---|---|")
-    for batch in (1, 1024, 65536):
+    for batch in (1, 1024, 4096, 65536):
         states = random_states(surface, batch, rng)
         omega = 0.5 * rng.normal(size=(batch, 3))
         poses = kin.states_to_poses(states)
@@ -246,6 +246,21 @@ def _model_calls(
     failed = np.zeros(batch_poses.shape[0], dtype=bool)
     exact_stepper = exact.ExactPoseRK4(surface, r_s, dt)
     paper_stepper = kin.PoseRK4(surface, r_s, dt)
+    tracked = {}
+    for model in ("exact", "paper"):
+        stepper = kin.PoseRK4(surface, r_s, dt, model=model)
+        start_terms = np.empty((batch_poses.shape[0], kin.N_TERMS))
+        stepper.contact_terms(batch_poses, start_terms)
+        terms = start_terms.copy()
+
+        def step(stepper=stepper, start_terms=start_terms, terms=terms) -> None:
+            np.copyto(terms, start_terms)  # every call steps the same poses
+            stepper.step_tracked(batch_poses, batch_omega, no_slip, terms, bound_out, failed)
+
+        def evaluate(stepper=stepper, terms=terms) -> None:
+            stepper.contact_terms(batch_poses, terms)
+
+        tracked[model] = (step, evaluate)
     return {
         "RK4 state-steps/s": (
             lambda: exact.rk4_step(states, omega, surface, r_s, dt),
@@ -258,6 +273,14 @@ def _model_calls(
         "pose RK4 steps/s, unchecked (ExactPoseRK4 / PoseRK4 .step_batch)": (
             lambda: exact_stepper.step_batch(batch_poses, batch_omega, no_slip, bound_out, failed),
             lambda: paper_stepper.step_batch(batch_poses, batch_omega, no_slip, bound_out),
+        ),
+        "tracked pose RK4 steps/s (the envs' step: PoseRK4.step_tracked)": (
+            tracked["exact"][0],
+            tracked["paper"][0],
+        ),
+        "surface evaluations/s (PoseRK4.contact_terms; exact: 4 per tracked step)": (
+            tracked["exact"][1],
+            tracked["paper"][1],
         ),
     }
 
