@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,6 +18,8 @@ from rolling_env import checks
 from rolling_env.errors import EnvConfigurationError
 
 REWARD_TYPES = ("dense", "sparse")
+DENSE_SCALINGS = ("total", "per_term")
+OBJECT_DISTANCES = ("chart", "geodesic")
 RENDER_MODES = ("human", "rgb_array")
 
 
@@ -48,8 +51,57 @@ class EnvArguments:
     reward_type: str = field(
         default="dense", metadata=_meta("-", "dense, sparse", "reward shape", "reward_type")
     )
-    goal_tolerance: float = field(
-        default=0.01, metadata=_meta("m", "> 0", "success threshold per distance term", "positive")
+    goal_tolerance: float | None = field(
+        default=0.01,
+        metadata=_meta(
+            "m",
+            "None, > 0",
+            "v0 legacy: one success threshold on every term (spin as R_s e_psi); "
+            "None: the three tolerances below",
+            "goal_tolerance",
+        ),
+    )
+    object_tolerance: float = field(
+        default=0.005,
+        metadata=_meta(
+            "m", "> 0", "success: contact distance on the object (if goal_tolerance None)",
+            "positive",
+        ),
+    )  # fmt: skip
+    sphere_tolerance: float = field(
+        default=0.3,
+        metadata=_meta(
+            "rad", "(0, pi]", "success: contact angle on the sphere (if goal_tolerance None)",
+            "angle",
+        ),
+    )  # fmt: skip
+    spin_tolerance: float = field(
+        default=0.2,
+        metadata=_meta(
+            "rad", "(0, pi]", "success: spin error e_psi (if goal_tolerance None)", "angle"
+        ),
+    )
+    object_distance: str = field(
+        default="chart",
+        metadata=_meta(
+            "-",
+            "chart, geodesic",
+            "object term: straight-skeleton chart metric or geodesic on X",
+            "object_distance",
+        ),
+    )
+    dense_scaling: str = field(
+        default="total",
+        metadata=_meta(
+            "-",
+            "total, per_term",
+            "dense reward: total / d_max, or the mean of the terms over their ranges",
+            "dense_scaling",
+        ),
+    )
+    success_bonus: float = field(
+        default=0.0,
+        metadata=_meta("reward", ">= 0", "added at every step within tolerance", "non_negative"),
     )
     control_dt: float = field(
         default=0.05, metadata=_meta("s", "> 0", "simulated time per step", "positive")
@@ -98,13 +150,46 @@ class EnvArguments:
     def validated(self) -> EnvArguments:
         """A copy with every value checked and normalised (floats, ints, bools)."""
         values = {f.name: _check(f, getattr(self, f.name)) for f in dataclasses.fields(self)}
+        arguments = EnvArguments(**values)
         mgd = values["max_goal_distance"]
-        if mgd is not None and mgd <= values["goal_tolerance"]:
-            raise EnvConfigurationError(
-                f"max_goal_distance must be > goal_tolerance = {values['goal_tolerance']!r} "
-                f"(metres; a goal that close counts as reached at reset), got {mgd!r}"
+        smallest = min(arguments.term_tolerances_used())
+        if mgd is not None and mgd <= smallest:
+            which = (
+                "goal_tolerance"
+                if arguments.goal_tolerance is not None
+                else "the smallest term tolerance of the task"
             )
-        return EnvArguments(**values)
+            raise EnvConfigurationError(
+                f"max_goal_distance must be > {which} = {checks.plain(smallest)} (metres; a "
+                f"goal that close counts as reached at reset), got {checks.plain(mgd)}"
+            )
+        return arguments
+
+    def term_tolerances(self) -> tuple[float, float, float]:
+        """Success thresholds of the object, sphere and spin terms, in metres.
+
+        ``goal_tolerance`` (v0) on every term; otherwise ``object_tolerance``,
+        ``R_s sphere_tolerance`` and ``R_s spin_tolerance`` (the spin compared as
+        ``R_s e_psi``, the sphere contact as its great-circle arc ``d_sph``).
+        """
+        if self.goal_tolerance is not None:
+            tol = float(self.goal_tolerance)
+            return tol, tol, tol
+        rs = float(self.sphere_radius)
+        return (
+            float(self.object_tolerance),
+            rs * float(self.sphere_tolerance),
+            rs * float(self.spin_tolerance),
+        )
+
+    def term_tolerances_used(self) -> tuple[float, ...]:
+        """:meth:`term_tolerances` of the terms the task uses (task validated)."""
+        from rolling_env.envs.tasks import TERMS, get_task
+
+        used = get_task(self.task).terms
+        return tuple(
+            t for t, name in zip(self.term_tolerances(), TERMS, strict=True) if name in used
+        )
 
 
 def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
@@ -125,6 +210,20 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
         return checks.integer(value, name, "an integer in [1, 1000]", err, low=1, high=1000)
     if kind == "bool":
         return checks.boolean(value, name, err)
+    if kind == "goal_tolerance":
+        if value is None:
+            return None
+        return checks.positive_number(value, name, "None or a finite number > 0 (metres)", err)
+    if kind == "angle":
+        return checks.finite_number(
+            value, name, "an angle in (0, pi] (radians)", err, low=0.0, high=math.pi,
+            low_inclusive=False,
+        )  # fmt: skip
+    if kind in ("object_distance", "dense_scaling"):
+        allowed = OBJECT_DISTANCES if kind == "object_distance" else DENSE_SCALINGS
+        if value not in allowed:
+            raise err(f"{name} must be one of {list(allowed)}, got {checks.plain(value)}")
+        return value
     if kind == "max_goal_distance":
         if value is None:
             return None
@@ -162,7 +261,26 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
 
 
 BOX_ONLY_ARGUMENTS = ("terminate_on_success",)
-"""Arguments of the Box variant that the goal-conditioned variant refuses."""
+"""Arguments of the Box variant that the goal-conditioned variant refuses (other than at
+their defaults): :func:`check_box_only` is the one refusal, the engine calls it."""
+
+
+def check_box_only(values: dict[str, Any], goal_conditioned: bool) -> None:
+    """Refuse a Box-only argument set away from its default on the goal variant.
+
+    :param values: argument name -> value (names outside :data:`BOX_ONLY_ARGUMENTS` are
+        ignored).
+    :raises EnvConfigurationError: naming the argument and its value.
+    """
+    if not goal_conditioned:
+        return
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvArguments)}
+    for name in BOX_ONLY_ARGUMENTS:
+        if name in values and values[name] != defaults[name]:
+            raise EnvConfigurationError(
+                f"{name}={checks.plain(values[name])} applies to the Box variant only "
+                "(goal-conditioned episodes never end on success, the HER convention)"
+            )
 
 
 def argument_names(goal_conditioned: bool = False) -> tuple[str, ...]:
@@ -175,16 +293,23 @@ def argument_names(goal_conditioned: bool = False) -> tuple[str, ...]:
 
 
 def arguments_table() -> str:
-    """The Markdown ``Arguments`` table (argument, default, unit, allowed, meaning)."""
+    """The Markdown ``Arguments`` table (argument, v0 and v1 defaults, unit, allowed,
+    meaning); the v0 default is the field's, the v1 column shows what the ``-v1`` ids set
+    (:data:`rolling_env.envs.registration.VERSIONS`)."""
+    from rolling_env.envs.registration import VERSIONS
+
+    v1 = VERSIONS["v1"]
     lines = [
-        "| Argument | Default | Unit | Allowed | Meaning |",
-        "| --- | --- | --- | --- | --- |",
+        "| Argument | Default (v0) | v1 | Unit | Allowed | Meaning |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for spec in dataclasses.fields(EnvArguments):
         meta = spec.metadata
         default = repr(spec.default)
+        newer = repr(v1[spec.name]) if spec.name in v1 else "same"
         lines.append(
-            f"| {spec.name} | {default} | {meta['unit']} | {meta['allowed']} | {meta['meaning']} |"
+            f"| {spec.name} | {default} | {newer} | {meta['unit']} | {meta['allowed']} "
+            f"| {meta['meaning']} |"
         )
     return "\n".join(lines)
 

@@ -113,6 +113,18 @@ class RollingContactConfig:
         """Largest task distance on this object (metres): dense rewards are divided by it."""
         return self.goals.max_distance
 
+    @functools.cached_property
+    def distance_tables(self) -> tuple[FloatArray, FloatArray, kernels.GeodesicArrays]:
+        """The kernels' distance arguments ``arc, perimeter, geodesic``: the chart metric's
+        tables and the geodesic table's ``(rho, metric, params)`` (placeholders for
+        ``object_distance="chart"``, which the kernels then do not read)."""
+        table = self.goals.geodesic
+        if table is None:
+            geodesic = (np.zeros((1, 1, 1, 1), np.float32), np.zeros((1, 1, 3)), np.zeros(1))
+        else:
+            geodesic = (table.rho, table.metric, table.params)
+        return self.metric.arc_length, self.metric.perimeter, geodesic
+
     @property
     def feature_constant(self) -> float:
         """Feature 11, ``R_s / (R_s + alpha)``."""
@@ -155,7 +167,20 @@ def make_consts(
     consts[kernels.C_SLOT_OBJECT], consts[kernels.C_SLOT_SPHERE] = slots[0], slots[1]
     consts[kernels.C_SLOT_SPIN] = slots[2]
     consts[kernels.C_FEATURE_11] = config.feature_constant
-    consts[kernels.C_TOLERANCE] = args.goal_tolerance
+    tol_object, tol_sphere, tol_spin = args.term_tolerances()
+    consts[kernels.C_TOLERANCE] = tol_object
+    consts[kernels.C_TOL_SPHERE] = tol_sphere
+    consts[kernels.C_TOL_SPIN] = tol_spin
+    consts[kernels.C_GEODESIC] = float(args.object_distance == "geodesic")
+    consts[kernels.C_PER_TERM] = float(args.dense_scaling == "per_term")
+    # per-term dense reward: each used term over its range, averaged (tasks unused: 0)
+    task = config.task
+    n_terms = len(task.terms)
+    object_scale = config.metric.max_distance
+    consts[kernels.C_W_OBJECT] = task.uses_object / (n_terms * object_scale)
+    consts[kernels.C_W_SPHERE] = task.uses_sphere / (n_terms * np.pi * args.sphere_radius)
+    consts[kernels.C_W_SPIN] = task.uses_spin / (n_terms * np.pi)
+    consts[kernels.C_BONUS] = args.success_bonus
     consts[kernels.C_STOP] = SINGULARITY_STOP
     consts[kernels.C_GOAL_REWARD] = float(goal_reward)
     consts[kernels.C_DENSE] = float(args.reward_type == "dense")
@@ -185,7 +210,14 @@ def make_config(**kwargs: Any) -> RollingContactConfig:
     if metric is None:  # tabulated once per surface object, shared by its envs
         metric = ObjectMetric(surface)
         _METRICS[surface] = metric
-    goals = GoalSpace(arguments.task, metric, arguments.sphere_radius, arguments.goal_tolerance)
+    geodesic = None
+    if arguments.object_distance == "geodesic":
+        from rolling_env.geometry.geodesic import surface_geodesic_table
+
+        geodesic = surface_geodesic_table(surface)  # cached with the fitted surface
+    goals = GoalSpace(
+        arguments.task, metric, arguments.sphere_radius, arguments.term_tolerances(), geodesic
+    )
     return RollingContactConfig(
         arguments=arguments, surface=surface, object_name=name, metric=metric, goals=goals
     )

@@ -30,6 +30,7 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.envs import kernels
+from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.config import RollingContactConfig, make_consts
 from rolling_env.envs.kernels import N_FEATURES
 from rolling_env.envs.sampling import sample_configurations, sample_goals, validate_configuration
@@ -142,11 +143,7 @@ class RollingContactEngine:
         terminate_on_success: bool = False,
         seed: int | None = None,
     ) -> None:
-        if goal_conditioned and terminate_on_success:
-            raise EnvConfigurationError(
-                "terminate_on_success applies to the Box variant only (goal-conditioned "
-                "episodes never end on success, the HER convention)"
-            )
+        check_box_only({"terminate_on_success": terminate_on_success}, goal_conditioned)
         if autoreset_mode not in (None, AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise EnvConfigurationError(
                 "autoreset_mode must be AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or "
@@ -255,14 +252,13 @@ class RollingContactEngine:
     def _bind(self) -> None:
         """The hot-loop kernel calls over all rows with their arguments bound (views, built
         once; again after unpickling, which copies views)."""
-        metric = self.config.metric
         self._rk4 = self.stepper.tracked_step(
             self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
         )
         self._observe_all = functools.partial(
             kernels.observe, self.poses, self.terms, self.goals, self.goal_codes, self._cost,
-            self._failed, self.elapsed, True, *self._tables, metric.arc_length,
-            metric.perimeter, self.consts, self.block, self.extras, self.angle_args,
+            self._failed, self.elapsed, True, *self._tables, *self.config.distance_tables,
+            self.consts, self.block, self.extras, self.angle_args,
         )  # fmt: skip
         tail = (self._actions, self.consts, self._omega, self._slip, self._cost)
         self._prepare_batch = functools.partial(kernels.prepare_actions, *tail)
@@ -303,8 +299,7 @@ class RollingContactEngine:
         from rolling_env import checks
 
         value = checks.boolean(value, "terminate_on_success", EnvConfigurationError)
-        if value and self.goal_conditioned:
-            raise EnvConfigurationError("terminate_on_success applies to the Box variant only")
+        check_box_only({"terminate_on_success": value}, self.goal_conditioned)
         self._terminate_on_success = value
         self._update_consts()
 
@@ -512,8 +507,8 @@ class RollingContactEngine:
         elapsed = self.elapsed if every else self.elapsed[rows]
         kernels.observe(
             self.poses[rows], terms, self.goals[rows], self.goal_codes[rows], self._cost[rows],
-            self._failed[rows], elapsed, stepped, *self._tables, self.config.metric.arc_length,
-            self.config.metric.perimeter, self.consts, out, extras, angle_args,
+            self._failed[rows], elapsed, stepped, *self._tables, *self.config.distance_tables,
+            self.consts, out, extras, angle_args,
         )  # fmt: skip
         if not every:
             self.block[rows] = out
@@ -620,10 +615,9 @@ class RollingContactEngine:
         cost = np.ascontiguousarray(_info_values(info, "action_cost", shape), dtype=np.float64)
         failed = failed_flags(a, d, info).astype(np.float64)
         out = np.empty(a2.shape[0])
-        metric = self.config.metric
         kernels.goal_rewards(
             a2, d2, cost.reshape(-1), np.ascontiguousarray(failed).reshape(-1),
-            metric.arc_length, metric.perimeter, self.consts, out,
+            *self.config.distance_tables, self.consts, out,
         )  # fmt: skip
         return out.item() if shape == () else out.reshape(shape)
 
@@ -638,8 +632,5 @@ class RollingContactEngine:
         a2 = np.ascontiguousarray(np.broadcast_to(a, (*shape, g)).reshape(-1, g))
         d2 = np.ascontiguousarray(np.broadcast_to(d, (*shape, g)).reshape(-1, g))
         out = np.empty((a2.shape[0], 5))
-        metric = self.config.metric
-        kernels.goal_distances(
-            a2, d2, metric.arc_length, metric.perimeter, self.config.kernel_consts, out
-        )
+        kernels.goal_distances(a2, d2, *self.config.distance_tables, self.config.kernel_consts, out)
         return out[:, 0].reshape(shape), (out[:, 4] > 0.0).reshape(shape)

@@ -43,9 +43,12 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from rolling_env.geometry.geodesic import geodesic_distance_kernel
 from rolling_env.kinematics.compiled_surface import TERM_MARGIN, radius_terms_sincos
 
 FloatArray = NDArray[np.float64]
+GeodesicArrays = tuple[NDArray[np.float32], FloatArray, FloatArray]
+"""``(rho, metric, params)`` of a :class:`~rolling_env.geometry.geodesic.GeodesicTable`."""
 F = TypeVar("F", bound=Callable[..., Any])
 
 N_FEATURES = 12
@@ -78,8 +81,20 @@ N_FEATURES = 12
     C_V_SCALE,
     C_SLIP,
     C_MODEL_MARGIN,
-) = range(26)
-N_CONSTS = 26
+    C_TOL_SPHERE,
+    C_TOL_SPIN,
+    C_GEODESIC,
+    C_PER_TERM,
+    C_W_OBJECT,
+    C_W_SPHERE,
+    C_W_SPIN,
+    C_BONUS,
+) = range(34)
+N_CONSTS = 34
+# C_TOLERANCE is the object term's threshold (m); C_TOL_SPHERE the sphere term's (m, on
+# d_sph); C_TOL_SPIN the spin's as R_s e_psi (m). C_GEODESIC: the object term is the
+# geodesic table's. C_PER_TERM: the dense reward is -(C_W_OBJECT d_obj + C_W_SPHERE d_sph
+# + C_W_SPIN e_psi) instead of -distance / C_SCALE; C_BONUS is added on success.
 
 # Row layout written by :func:`observe` for goal dimension g: the Box observation (features
 # 0-11, the desired-goal encoding, the two goal offsets). The per-row scalars go to a
@@ -133,38 +148,53 @@ def _arc(arc: FloatArray, u: float, iv: int, fv: float, h_u: float, n_u: int) ->
 
 
 @_jit
+def object_distance(
+    u: float, v: float, gu: float, gv: float, arc: FloatArray, perimeter: FloatArray,
+    geodesic: GeodesicArrays, consts: FloatArray,
+) -> float:  # fmt: skip
+    """Object term ``d_obj`` (metres) between chart points (u, v) and (gu, gv): the geodesic
+    on X (``consts[C_GEODESIC]``; the table of :mod:`rolling_env.geometry.geodesic`, v
+    clamped to the range) or the straight-skeleton chart metric (tasks.py)."""
+    if consts[C_GEODESIC] > 0.0:
+        return geodesic_distance_kernel(geodesic[0], geodesic[1], geodesic[2], u, v, gu, gv)
+    v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
+    h_v, n_v = consts[C_H_V], int(consts[C_N_V])
+    h_u, n_u = consts[C_H_U], int(consts[C_N_U])
+    v_mid = min(max(0.5 * (v + gv), v_min), v_max)
+    tv = (v_mid - v_min) / h_v
+    iv = min(int(tv), n_v - 1)
+    fv = tv - iv
+    d_arc = abs(_arc(arc, gu, iv, fv, h_u, n_u) - _arc(arc, u, iv, fv, h_u, n_u))
+    per = (1.0 - fv) * perimeter[iv] + fv * perimeter[iv + 1]
+    # the shorter way round, min(d_arc, per - d_arc) without a (mispredicted) branch
+    d_arc = 0.5 * (per - abs(per - 2.0 * d_arc))
+    d_along = consts[C_ALPHA] * (gv - v)
+    return math.sqrt(d_arc * d_arc + d_along * d_along)  # metres: no hypot scaling
+
+
+@_jit
 def _distances(
     u: float, v: float, n_x: float, n_y: float, n_z: float, c: float, s: float,
     gu: float, gv: float, gx: float, gy: float, gz: float, gc: float, gs: float,
-    arc: FloatArray, perimeter: FloatArray, consts: FloatArray,
+    arc: FloatArray, perimeter: FloatArray, geodesic: GeodesicArrays, consts: FloatArray,
 ) -> tuple[float, float, float, float, bool]:  # fmt: skip
     """Task distance terms and success between a configuration and a goal (tasks.py).
+
+    Success: every used term within its threshold (``C_TOLERANCE`` on ``d_obj``,
+    ``C_TOL_SPHERE`` on ``d_sph``, ``C_TOL_SPIN`` on ``R_s e_psi``, all metres).
 
     :return: ``(total, d_obj, d_sph, e_psi, success)``; terms the task ignores are 0.
     """
     rs = consts[C_RS]
-    tol = consts[C_TOLERANCE]
     total = 0.0
     ok = True
     d_obj = 0.0
     d_sph = 0.0
     spin = 0.0
     if consts[C_SLOT_OBJECT] >= 0.0:
-        v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
-        h_v, n_v = consts[C_H_V], int(consts[C_N_V])
-        h_u, n_u = consts[C_H_U], int(consts[C_N_U])
-        v_mid = min(max(0.5 * (v + gv), v_min), v_max)
-        tv = (v_mid - v_min) / h_v
-        iv = min(int(tv), n_v - 1)
-        fv = tv - iv
-        d_arc = abs(_arc(arc, gu, iv, fv, h_u, n_u) - _arc(arc, u, iv, fv, h_u, n_u))
-        per = (1.0 - fv) * perimeter[iv] + fv * perimeter[iv + 1]
-        # the shorter way round, min(d_arc, per - d_arc) without a (mispredicted) branch
-        d_arc = 0.5 * (per - abs(per - 2.0 * d_arc))
-        d_along = consts[C_ALPHA] * (gv - v)
-        d_obj = math.sqrt(d_arc * d_arc + d_along * d_along)  # metres: no hypot scaling
+        d_obj = object_distance(u, v, gu, gv, arc, perimeter, geodesic, consts)
         total = d_obj
-        ok = d_obj <= tol
+        ok = d_obj <= consts[C_TOLERANCE]
     if consts[C_SLOT_SPHERE] >= 0.0:
         cx = n_y * gz - n_z * gy
         cy = n_z * gx - n_x * gz
@@ -172,11 +202,11 @@ def _distances(
         cross = math.sqrt(cx * cx + cy * cy + cz * cz)
         d_sph = rs * math.atan2(cross, n_x * gx + n_y * gy + n_z * gz)
         total += d_sph
-        ok = ok and d_sph <= tol
+        ok = ok and d_sph <= consts[C_TOL_SPHERE]
     if consts[C_SLOT_SPIN] >= 0.0:
         spin = abs(math.atan2(s * gc - c * gs, c * gc + s * gs))
         total += rs * spin
-        ok = ok and rs * spin <= tol
+        ok = ok and rs * spin <= consts[C_TOL_SPIN]
     return total, d_obj, d_sph, spin, ok
 
 
@@ -184,7 +214,8 @@ def _distances(
 def _code_distances(
     a0: float, a1: float, a2: float, n_x: float, n_y: float, n_z: float, c: float, s: float,
     d0: float, d1: float, d2: float, g_x: float, g_y: float, g_z: float, g_c: float,
-    g_s: float, arc: FloatArray, perimeter: FloatArray, consts: FloatArray,
+    g_s: float, arc: FloatArray, perimeter: FloatArray, geodesic: GeodesicArrays,
+    consts: FloatArray,
 ) -> tuple[float, float, float, float, bool]:  # fmt: skip
     """:func:`_distances` between two goal encodings given term by term (``cos u, sin u,
     v_n``, ``n_s``, ``cos psi, sin psi``; unused terms 0): the definition behind
@@ -194,21 +225,33 @@ def _code_distances(
     return _distances(
         math.atan2(a1, a0), v_min + (a2 + 1.0) * half, n_x, n_y, n_z, c, s,
         math.atan2(d1, d0), v_min + (d2 + 1.0) * half, g_x, g_y, g_z, g_c, g_s,
-        arc, perimeter, consts,
+        arc, perimeter, geodesic, consts,
     )  # fmt: skip
 
 
 @_jit
-def reward(distance: float, success: bool, cost: float, failed: bool, consts: FloatArray) -> float:
+def reward(
+    distance: float, d_obj: float, d_sph: float, e_psi: float, success: bool, cost: float,
+    failed: bool, consts: FloatArray,
+) -> float:  # fmt: skip
     """The reward (the one definition; docs/environments.md "Rewards").
 
-    ``dense``: ``-distance / d_max - cost``; ``sparse``: 0 on success, else -1; minus
+    ``dense``, ``dense_scaling="total"`` (v0): ``-distance / d_max - cost``;
+    ``dense_scaling="per_term"`` (v1): ``-(d_obj / L + d_sph / (pi R_s) + e_psi / pi) / n
+    - cost`` over the n terms the task uses (the weights ``C_W_*``, unused terms 0);
+    ``sparse``: 0 on success, else -1. Then plus ``success_bonus`` on success, minus
     ``off_surface_penalty`` if the episode failed (left the surface or singular).
     """
     if consts[C_DENSE] > 0.0:
-        value = -distance / consts[C_SCALE] - cost
+        if consts[C_PER_TERM] > 0.0:
+            scaled = consts[C_W_OBJECT] * d_obj + consts[C_W_SPHERE] * d_sph
+            value = -(scaled + consts[C_W_SPIN] * e_psi) - cost
+        else:
+            value = -distance / consts[C_SCALE] - cost
     else:
         value = 0.0 if success else -1.0
+    if success and consts[C_BONUS] > 0.0:
+        value += consts[C_BONUS]
     if failed:
         value -= consts[C_PENALTY]
     return value
@@ -232,7 +275,7 @@ def _term(code: FloatArray, slot: float, k: int, f32: bool) -> float:
 @_jit
 def _encoded_distances(
     a: FloatArray, d: FloatArray, f32: bool, arc: FloatArray, perimeter: FloatArray,
-    consts: FloatArray,
+    geodesic: GeodesicArrays, consts: FloatArray,
 ) -> tuple[float, float, float, float, bool]:  # fmt: skip
     """Distances between goal encodings ``a``, ``d`` in the task's layout (the slots)."""
     o, p, q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
@@ -243,14 +286,14 @@ def _encoded_distances(
         _term(d, o, 0, f32), _term(d, o, 1, f32), _term(d, o, 2, f32),
         _term(d, p, 0, f32), _term(d, p, 1, f32), _term(d, p, 2, f32),
         _term(d, q, 0, f32), _term(d, q, 1, f32),
-        arc, perimeter, consts,
+        arc, perimeter, geodesic, consts,
     )  # fmt: skip
 
 
 @_jit
 def goal_distances(
     achieved: FloatArray, desired: FloatArray, arc: FloatArray, perimeter: FloatArray,
-    consts: FloatArray, out: FloatArray,
+    geodesic: GeodesicArrays, consts: FloatArray, out: FloatArray,
 ) -> None:  # fmt: skip
     """Distances between goal encodings (N, goal_dim); writes out (N, 5).
 
@@ -259,7 +302,7 @@ def goal_distances(
     """
     for b in range(achieved.shape[0]):
         total, d_obj, d_sph, e_psi, ok = _encoded_distances(
-            achieved[b], desired[b], False, arc, perimeter, consts
+            achieved[b], desired[b], False, arc, perimeter, geodesic, consts
         )
         out[b, 0] = total
         out[b, 1] = d_obj
@@ -271,15 +314,16 @@ def goal_distances(
 @_jit
 def goal_rewards(
     achieved: FloatArray, desired: FloatArray, cost: FloatArray, failed: FloatArray,
-    arc: FloatArray, perimeter: FloatArray, consts: FloatArray, out: FloatArray,
+    arc: FloatArray, perimeter: FloatArray, geodesic: GeodesicArrays, consts: FloatArray,
+    out: FloatArray,
 ) -> None:  # fmt: skip
     """:func:`reward` of goal encodings (N, goal_dim) with per-row ``cost`` and ``failed``
     (N,) (failed where > 0); writes out (N,). This is ``compute_reward``."""
     for b in range(achieved.shape[0]):
-        total, _, _, _, ok = _encoded_distances(
-            achieved[b], desired[b], False, arc, perimeter, consts
+        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
+            achieved[b], desired[b], False, arc, perimeter, geodesic, consts
         )
-        out[b] = reward(total, ok, cost[b], failed[b] > 0.0, consts)
+        out[b] = reward(total, d_obj, d_sph, e_psi, ok, cost[b], failed[b] > 0.0, consts)
 
 
 @_jit
@@ -370,7 +414,8 @@ def observe(
     poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
     cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
     breaks: FloatArray, table: FloatArray, arc: FloatArray, perimeter: FloatArray,
-    consts: FloatArray, out: FloatArray, extras: FloatArray, angle_args: FloatArray,
+    geodesic: GeodesicArrays, consts: FloatArray, out: FloatArray, extras: FloatArray,
+    angle_args: FloatArray,
 ) -> None:  # fmt: skip
     """Per-row observation, distances, reward and episode ends.
 
@@ -386,6 +431,8 @@ def observe(
     :param breaks: (K + 1,) and ``table`` (K, 4, 2n + 1): the surface coefficient tables
         (any placeholder if the terms come clamped).
     :param arc: (n_v + 1, n_u + 1) tabulated section arc length; ``perimeter`` (n_v + 1,).
+    :param geodesic: ``(rho, metric, params)`` of the surface's geodesic table (placeholders
+        unless ``consts[C_GEODESIC]``; :attr:`RollingContactConfig.distance_tables`).
     :param consts: see the ``C_*`` indices.
     :param out: (B, :func:`row_width`) written: the Box observation (features 0-11, goal
         encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``).
@@ -443,7 +490,8 @@ def observe(
         o[N_FEATURES + g + 1] = min(max((gr[G_V] - v) / (v_max - v_min), -1.0), 1.0)
         total, d_obj, d_sph, spin, ok = _distances(
             u, v, n_x, n_y, n_z, cos_psi, sin_psi, gr[G_U], gr[G_V],
-            gr[G_NX], gr[G_NY], gr[G_NZ], gr[G_COS], gr[G_SIN], arc, perimeter, consts,
+            gr[G_NX], gr[G_NY], gr[G_NZ], gr[G_COS], gr[G_SIN], arc, perimeter, geodesic,
+            consts,
         )  # fmt: skip
         angle_args[0, b], angle_args[1, b] = su, cu
         angle_args[2, b], angle_args[3, b] = -n_y, n_x
@@ -458,7 +506,7 @@ def observe(
         if goal_reward:  # compute_reward of the float32 goals the agent observes
             use_o, use_p, use_q = slot_o >= 0.0, slot_p >= 0.0, slot_q >= 0.0
             code = goal_codes[b]
-            g_total, _, _, _, g_ok = _code_distances(
+            g_total, g_obj, g_sph, g_psi, g_ok = _code_distances(
                 _f32(o[0]) if use_o else 0.0, _f32(o[1]) if use_o else 0.0,
                 _f32(o[2]) if use_o else 0.0,
                 _f32(o[3]) if use_p else 0.0, _f32(o[4]) if use_p else 0.0,
@@ -469,12 +517,12 @@ def observe(
                 _term(code, slot_p, 0, True), _term(code, slot_p, 1, True),
                 _term(code, slot_p, 2, True),
                 _term(code, slot_q, 0, True), _term(code, slot_q, 1, True),
-                arc, perimeter, consts,
+                arc, perimeter, geodesic, consts,
             )  # fmt: skip
-            value = reward(g_total, g_ok, cost[b], fail, consts)
+            value = reward(g_total, g_obj, g_sph, g_psi, g_ok, cost[b], fail, consts)
             terminated = fail
         else:
-            value = reward(total, ok, cost[b], fail, consts)
+            value = reward(total, d_obj, d_sph, spin, ok, cost[b], fail, consts)
             terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
         truncated = (not terminated) and max_steps > 0.0 and elapsed[b] >= max_steps
         extras[X_SUCCESS, b] = 1.0 if ok else 0.0

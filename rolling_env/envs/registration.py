@@ -8,11 +8,28 @@ Every id gets a string entry point (the single env) and a string ``vector_entry_
 
 from __future__ import annotations
 
+from typing import Any
+
 from rolling_env.catalog import BUILTIN_OBJECTS
 
-VERSIONS: dict[str, dict[str, str]] = {"v0": {"model": "paper"}, "v1": {"model": "exact"}}
-"""Keyword defaults of each id version: v0 the paper's local model (unchanged), v1 exact
-rolling on the fitted 3-D surface (CHANGELOG.md; "Version History" of the env classes)."""
+V1_SUCCESS_BONUS = 1.0
+"""Reward added at every step within tolerance in v1 (docs/environments.md "Rewards")."""
+
+VERSIONS: dict[str, dict[str, Any]] = {
+    "v0": {"model": "paper"},
+    "v1": {
+        "model": "exact",
+        "object_distance": "geodesic",
+        "goal_tolerance": None,
+        "dense_scaling": "per_term",
+        "success_bonus": V1_SUCCESS_BONUS,
+    },
+}
+"""Keyword defaults of each id version: v0 the paper's local model and the single 1 cm
+tolerance (unchanged); v1 exact rolling on the fitted 3-D surface, geodesic object distance,
+the three term tolerances (``object_tolerance``, ``sphere_tolerance``, ``spin_tolerance``),
+the per-term dense reward and a success bonus (CHANGELOG.md; "Version History" of the env
+classes)."""
 
 MAX_EPISODE_STEPS = 200
 """Episode length of every registered id: 200 steps of 0.05 s, the paper's 10 s runs."""

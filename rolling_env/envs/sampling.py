@@ -98,8 +98,7 @@ def task_distances(config: RollingContactConfig, a: FloatArray, b: FloatArray) -
     goals = config.goals
     out = np.empty((a.shape[0], 5))
     kernels.goal_distances(
-        goals.encode(a), goals.encode(b), config.metric.arc_length, config.metric.perimeter,
-        config.kernel_consts, out,
+        goals.encode(a), goals.encode(b), *config.distance_tables, config.kernel_consts, out,
     )  # fmt: skip
     return out[:, 0]
 

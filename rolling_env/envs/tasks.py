@@ -24,7 +24,12 @@ by R_s), which is regular at the chart poles ``u_s = +-pi/2``.
 
 Distances (metres), all computed from encodings alone, so HER can relabel goals:
 
-- **object**: the surface metric of the paper's chart, ``ds^2 = S1 du^2 + alpha^2 dv^2``
+- **object**, ``object_distance="geodesic"`` (v1): the geodesic distance on the fitted
+  surface X(u, v), from the surface's table
+  (:func:`rolling_env.geometry.geodesic.geodesic_distance`; within 2 % of an exact
+  polyhedral geodesic, docs/geometry.md "Geodesic distances").
+- **object**, ``object_distance="chart"`` (v0): the surface metric of the paper's chart,
+  ``ds^2 = S1 du^2 + alpha^2 dv^2``
   (``M_g`` of Eq. 8). With the cross-section arc length
   ``C(u, v) = int_0^u sqrt(S1(u', v)) du'`` and perimeter ``P(v) = C(2 pi, v)``, tabulated
   once per surface,
@@ -39,7 +44,9 @@ Distances (metres), all computed from encodings alone, so HER can relabel goals:
   radians, in [0, pi]; it enters the total as the arc length ``R_s e_psi``.
 
 The task distance is the sum of the terms the task uses, and a goal counts as reached when
-every used term (with the spin as ``R_s e_psi``) is at most the tolerance. The compiled
+every used term is within its tolerance: ``d_obj <= tol_object``, ``d_sph <= tol_sphere``,
+``R_s e_psi <= tol_spin`` (metres; v0: all three are ``goal_tolerance``; v1:
+``object_tolerance``, ``R_s sphere_tolerance``, ``R_s spin_tolerance``). The compiled
 kernels of :mod:`rolling_env.envs.kernels` are what the envs run; :class:`GoalSpace`'s
 numpy :meth:`~GoalSpace.distances` is the readable reference the tests hold them to.
 """
@@ -53,6 +60,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import EnvConfigurationError
+from rolling_env.geometry.geodesic import GeodesicTable, geodesic_distance
 from rolling_env.surfaces import FourierSurface
 
 FloatArray = NDArray[np.float64]
@@ -218,16 +226,28 @@ class GoalSpace:
     :param task: the task.
     :param metric: the object's :class:`ObjectMetric`.
     :param sphere_radius: R_s (metres).
-    :param tolerance: success threshold on every distance term (metres).
+    :param tolerance: success threshold (metres) on every term, or per term ``(object,
+        sphere, spin)`` (the sphere on ``d_sph``, the spin on ``R_s e_psi``).
+    :param geodesic: the surface's geodesic table: the object term is its geodesic distance
+        (None: the chart metric of ``metric``).
     """
 
     def __init__(
-        self, task: Task, metric: ObjectMetric, sphere_radius: float, tolerance: float
+        self,
+        task: Task,
+        metric: ObjectMetric,
+        sphere_radius: float,
+        tolerance: float | tuple[float, float, float],
+        geodesic: GeodesicTable | None = None,
     ) -> None:
         self.task = task
         self.metric = metric
+        self.geodesic = geodesic
         self.sphere_radius = float(sphere_radius)
-        self.tolerance = float(tolerance)
+        if isinstance(tolerance, tuple):
+            self.tolerances = tuple(float(t) for t in tolerance)
+        else:
+            self.tolerances = (float(tolerance),) * 3
         self.goal_dim = task.goal_dim
         self.max_distance = (
             metric.max_distance * task.uses_object
@@ -297,7 +317,8 @@ class GoalSpace:
             v_a = self.metric.v_min + (a[..., i + 2] + 1.0) * half
             v_d = self.metric.v_min + (d[..., i + 2] + 1.0) * half
             u_a = np.arctan2(a[..., i + 1], a[..., i])
-            d_obj = self.metric.distance(u_a, v_a, np.arctan2(d[..., i + 1], d[..., i]), v_d)
+            u_d = np.arctan2(d[..., i + 1], d[..., i])
+            d_obj = self.object_distance(u_a, v_a, u_d, v_d)
         i = self.task.slot("sphere")
         if i >= 0:
             ax, ay, az = a[..., i], a[..., i + 1], a[..., i + 2]
@@ -313,14 +334,29 @@ class GoalSpace:
         total = d_obj + d_sph + self.sphere_radius * spin
         return total, d_obj, d_sph, spin
 
+    def object_distance(
+        self, u_1: ArrayLike, v_1: ArrayLike, u_2: ArrayLike, v_2: ArrayLike
+    ) -> FloatArray:
+        """The object term (metres): geodesic on X with a table, else the chart metric.
+
+        v is clipped to the v-range first (decoding ``v_n`` may round a hair outside; the
+        compiled kernel clamps the same way).
+        """
+        if self.geodesic is None:
+            return self.metric.distance(u_1, v_1, u_2, v_2)
+        low, high = self.metric.v_min, self.metric.v_max
+        return geodesic_distance(
+            self.geodesic, u_1, np.clip(v_1, low, high), u_2, np.clip(v_2, low, high)
+        )
+
     def success(self, d_obj: ArrayLike, d_sph: ArrayLike, spin: ArrayLike) -> NDArray[np.bool_]:
-        """Every used distance term within the tolerance (numpy reference)."""
-        tol = self.tolerance
+        """Every used distance term within its tolerance (numpy reference)."""
+        tol_object, tol_sphere, tol_spin = self.tolerances
         ok = np.ones(np.broadcast_shapes(np.shape(d_obj), np.shape(d_sph)), dtype=bool)
         if self.task.uses_object:
-            ok = ok & (np.asarray(d_obj) <= tol)
+            ok = ok & (np.asarray(d_obj) <= tol_object)
         if self.task.uses_sphere:
-            ok = ok & (np.asarray(d_sph) <= tol)
+            ok = ok & (np.asarray(d_sph) <= tol_sphere)
         if self.task.uses_spin:
-            ok = ok & (self.sphere_radius * np.asarray(spin) <= tol)
+            ok = ok & (self.sphere_radius * np.asarray(spin) <= tol_spin)
         return ok

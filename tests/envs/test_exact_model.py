@@ -8,6 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rolling_env  # noqa: F401  (registers the ids)
+from rolling_env.envs.registration import VERSIONS
 from rolling_env.envs.sampling import curvature_margin
 from rolling_env.kinematics import exact
 from rolling_env.kinematics.compiled_surface import TERM_MARGIN
@@ -100,7 +101,8 @@ def test_v0_ids_keep_the_paper_model() -> None:
     for env_id in ("RollingContact-v0", "RollingContactGoal-Carrot-v0"):
         assert gym.spec(env_id).kwargs["model"] == "paper"
         assert gym.make(env_id).unwrapped.config.model == "paper"
-    assert gym.spec("RollingContact-v1").kwargs == {"model": "exact"}
+    assert gym.spec("RollingContact-v1").kwargs == VERSIONS["v1"]
+    assert VERSIONS["v1"]["model"] == "exact"
 
 
 def test_sb3_vec_env_and_goal_vector_env_take_the_exact_model() -> None:

@@ -288,7 +288,9 @@ def test_make_vec_uses_the_native_batched_env_and_sync_works() -> None:
     [
         ({"sphere_radius": -0.01}, "sphere_radius must be a finite number > 0"),
         ({"sphere_radius": float("nan")}, "sphere_radius"),
-        ({"goal_tolerance": 0.0}, "goal_tolerance must be a finite number > 0"),
+        ({"goal_tolerance": 0.0}, "goal_tolerance must be None or a finite number > 0"),
+        ({"sphere_tolerance": 4.0}, r"sphere_tolerance must be an angle in \(0, pi\]"),
+        ({"object_distance": "euclid"}, "object_distance must be one of"),
         ({"control_dt": -1}, "control_dt must be a finite number > 0"),
         ({"substeps": 0}, r"substeps must be an integer in \[1, 1000\]"),
         ({"substeps": 2.5}, "substeps must be an integer"),
