@@ -56,37 +56,34 @@ class EnvArguments:
         metadata=_meta(
             "m",
             "None, > 0",
-            "v0 legacy: one success threshold on every term (spin as R_s e_psi); "
-            "None: the three tolerances below",
+            "v0: one threshold, all terms; None: 3 below",
             "goal_tolerance",
         ),
     )
     object_tolerance: float = field(
         default=0.005,
         metadata=_meta(
-            "m", "> 0", "success: contact distance on the object (if goal_tolerance None)",
+            "m", "> 0", "success radius on the object",
             "positive",
         ),
     )  # fmt: skip
     sphere_tolerance: float = field(
         default=0.3,
         metadata=_meta(
-            "rad", "(0, pi]", "success: contact angle on the sphere (if goal_tolerance None)",
+            "rad", "(0, pi]", "success angle on the sphere",
             "angle",
         ),
     )  # fmt: skip
     spin_tolerance: float = field(
         default=0.2,
-        metadata=_meta(
-            "rad", "(0, pi]", "success: spin error e_psi (if goal_tolerance None)", "angle"
-        ),
+        metadata=_meta("rad", "(0, pi]", "success spin error", "angle"),
     )
     object_distance: str = field(
         default="chart",
         metadata=_meta(
             "-",
             "chart, geodesic",
-            "object term: straight-skeleton chart metric or geodesic on X",
+            "the object term's metric",
             "object_distance",
         ),
     )
@@ -95,7 +92,7 @@ class EnvArguments:
         metadata=_meta(
             "-",
             "total, per_term",
-            "dense reward: total / d_max, or the mean of the terms over their ranges",
+            "dense: d / d_max or per term",
             "dense_scaling",
         ),
     )
@@ -130,7 +127,7 @@ class EnvArguments:
     max_goal_distance: float | None = field(
         default=None,
         metadata=_meta(
-            "m", "None, > goal_tolerance", "goals this close to the start", "max_goal_distance"
+            "m", "None, > tolerance", "goals this close to the start", "max_goal_distance"
         ),
     )
     terminate_on_success: bool = field(
@@ -306,7 +303,7 @@ def arguments_table() -> str:
     for spec in dataclasses.fields(EnvArguments):
         meta = spec.metadata
         default = repr(spec.default)
-        newer = repr(v1[spec.name]) if spec.name in v1 else "same"
+        newer = repr(v1[spec.name]) if spec.name in v1 else "="
         lines.append(
             f"| {spec.name} | {default} | {newer} | {meta['unit']} | {meta['allowed']} "
             f"| {meta['meaning']} |"

@@ -101,30 +101,30 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     | Argument | Default (v0) | v1 | Unit | Allowed | Meaning |
     | --- | --- | --- | --- | --- | --- |
-    | object | 'carrot' | same | - | name, file, surface | built-in name, scan file or FourierSurface |
-    | sphere_radius | 0.01 | same | m | > 0 | R_s, the rolling sphere's radius |
-    | slip | False | same | - | bool | add the slip velocities (v_x, v_y) |
-    | task | 'contacts' | same | - | object, contacts, full | what the goal constrains |
-    | reward_type | 'dense' | same | - | dense, sparse | reward shape |
-    | goal_tolerance | 0.01 | None | m | None, > 0 | v0 legacy: one success threshold on every term (spin as R_s e_psi); None: the three tolerances below |
-    | object_tolerance | 0.005 | same | m | > 0 | success: contact distance on the object (if goal_tolerance None) |
-    | sphere_tolerance | 0.3 | same | rad | (0, pi] | success: contact angle on the sphere (if goal_tolerance None) |
-    | spin_tolerance | 0.2 | same | rad | (0, pi] | success: spin error e_psi (if goal_tolerance None) |
-    | object_distance | 'chart' | 'geodesic' | - | chart, geodesic | object term: straight-skeleton chart metric or geodesic on X |
-    | dense_scaling | 'total' | 'per_term' | - | total, per_term | dense reward: total / d_max, or the mean of the terms over their ranges |
+    | object | 'carrot' | = | - | name, file, surface | built-in name, scan file or FourierSurface |
+    | sphere_radius | 0.01 | = | m | > 0 | R_s, the rolling sphere's radius |
+    | slip | False | = | - | bool | add the slip velocities (v_x, v_y) |
+    | task | 'contacts' | = | - | object, contacts, full | what the goal constrains |
+    | reward_type | 'dense' | = | - | dense, sparse | reward shape |
+    | goal_tolerance | 0.01 | None | m | None, > 0 | v0: one threshold, all terms; None: 3 below |
+    | object_tolerance | 0.005 | = | m | > 0 | success radius on the object |
+    | sphere_tolerance | 0.3 | = | rad | (0, pi] | success angle on the sphere |
+    | spin_tolerance | 0.2 | = | rad | (0, pi] | success spin error |
+    | object_distance | 'chart' | 'geodesic' | - | chart, geodesic | the object term's metric |
+    | dense_scaling | 'total' | 'per_term' | - | total, per_term | dense: d / d_max or per term |
     | success_bonus | 0.0 | 1.0 | reward | >= 0 | added at every step within tolerance |
-    | control_dt | 0.05 | same | s | > 0 | simulated time per step |
-    | substeps | 1 | same | - | 1..1000 | RK4 steps per control step |
-    | max_angular_speed | 5.0 | same | rad/s | > 0 | angular velocity of action 1.0 |
-    | max_slip_speed | 0.05 | same | m/s | > 0 | slip velocity of action 1.0 |
-    | action_cost | 0.0 | same | reward | >= 0 | dense-reward weight of mean(a**2) |
-    | off_surface_penalty | 200.0 | same | reward | >= 0 | subtracted when the episode fails |
-    | v_margin | 0.1 | same | - | [0, 0.5) | v-range fraction kept free at each end |
-    | max_goal_distance | None | same | m | None, > goal_tolerance | goals this close to the start |
-    | terminate_on_success | False | same | - | bool | end at the goal (Box only) |
-    | render_mode | None | same | - | None, rgb_array, human | Gymnasium render mode |
+    | control_dt | 0.05 | = | s | > 0 | simulated time per step |
+    | substeps | 1 | = | - | 1..1000 | RK4 steps per control step |
+    | max_angular_speed | 5.0 | = | rad/s | > 0 | angular velocity of action 1.0 |
+    | max_slip_speed | 0.05 | = | m/s | > 0 | slip velocity of action 1.0 |
+    | action_cost | 0.0 | = | reward | >= 0 | dense-reward weight of mean(a**2) |
+    | off_surface_penalty | 200.0 | = | reward | >= 0 | subtracted when the episode fails |
+    | v_margin | 0.1 | = | - | [0, 0.5) | v-range fraction kept free at each end |
+    | max_goal_distance | None | = | m | None, > tolerance | goals this close to the start |
+    | terminate_on_success | False | = | - | bool | end at the goal (Box only) |
+    | render_mode | None | = | - | None, rgb_array, human | Gymnasium render mode |
     | model | 'paper' | 'exact' | - | paper, exact | rolling model |
-    | backend | 'auto' | same | - | auto, compiled, numpy | kinematics path |
+    | backend | 'auto' | = | - | auto, compiled, numpy | kinematics path |
 
     ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
     class default is the paper's model on the compiled path, the v1 ids pass
