@@ -8,6 +8,8 @@ against :func:`rolling_env.kinematics.poses_to_states`.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -82,9 +84,20 @@ def test_batched_compiled_and_numpy_paths_agree(goal_conditioned: bool) -> None:
     assert left > 0  # rows that left the surface: the clamped terms of both paths agree
 
 
+@functools.cache
+def _tapered() -> FourierSurface:
+    return tapered_surface()  # one object: its geodesic table is built once
+
+
+@pytest.mark.parametrize(
+    "distance",
+    [{"object_distance": "chart"}, {"object_distance": "geodesic", "goal_tolerance": None}],
+    ids=["chart", "geodesic"],
+)
 @pytest.mark.parametrize("task", ["object", "contacts", "full", OBJECT_AND_SPIN])
-def test_distance_kernel_matches_numpy_reference(task) -> None:
-    env = RollingContactEnv(object=tapered_surface(), task=task)
+def test_distance_kernel_matches_numpy_reference(task, distance) -> None:
+    """Both object metrics; v0's single tolerance and the separate ones (geodesic case)."""
+    env = RollingContactEnv(object=_tapered(), task=task, **distance)
     goals = env.config.goals
     rng = np.random.default_rng(5)
     states = np.column_stack(
