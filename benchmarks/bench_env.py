@@ -9,7 +9,8 @@ with the measured env so that machine load affects both alike):
    kinematics' batched RK4 step alone as the reference (the env's overhead over the
    integration), target >= 2e6 env-steps/s at B = 4096;
 3. the batched env with ``model="exact"`` vs ``model="paper"`` at B = 4096 (target
-   >= 1e6 env-steps/s exact; ``--models-only`` runs just this);
+   >= 1e6 env-steps/s exact; ``--models-only`` runs just this), and the v1 env's geodesic
+   vs chart object distance, step and reset (``--distances-only`` runs just that);
 4. SB3 PPO training throughput with ``RollingContactSB3VecEnv`` vs ``DummyVecEnv`` of
    single envs at equal ``n_envs``.
 
@@ -199,6 +200,70 @@ def model_lines(size: int, n_steps: int, repeats: int) -> list[str]:
     return lines
 
 
+def bench_distances(
+    size: int, n_steps: int, repeats: int, objects: tuple[str, ...] = ("carrot", "egg")
+) -> list[tuple[str, str, float, float, float, float]]:
+    """Rows ``(object, phase, chart rate, geodesic rate, geodesic / chart, -)`` at B = ``size``.
+
+    The v1 batched Box env (task ``contacts``, exact model) with the object term of the
+    straight-skeleton chart metric vs the geodesic table, timed interleaved: ``step``
+    (env-steps/s, steady-state autoresets included) and ``reset`` (full-batch resets/s,
+    rows/s: sampling ahead, poses, observation).
+    """
+    from rolling_env.envs import RollingContactVectorEnv
+    from rolling_env.envs.registration import VERSIONS
+
+    rows = []
+    for obj in objects:
+        runners: dict[str, dict[str, Callable[[], int]]] = {"step": {}, "reset": {}}
+        for kind in ("chart", "geodesic"):
+            kwargs = {**VERSIONS["v1"], "object": obj, "object_distance": kind}
+            env = RollingContactVectorEnv(size, seed=0, **kwargs)
+            env.reset(seed=0)
+            actions = np.random.default_rng(0).uniform(-1, 1, (n_steps, size, 3))
+            actions = actions.astype(np.float32)
+            for i in range(200):
+                env.step(actions[i % n_steps])
+
+            def step(env=env, actions=actions) -> int:
+                for batch in actions:
+                    env.step(batch)
+                return len(actions) * batch.shape[0]
+
+            def reset(env=env, size=size) -> int:
+                for k in range(5):
+                    env.reset(seed=k)
+                return 5 * size
+
+            runners["step"][kind], runners["reset"][kind] = step, reset
+        for phase, pair in runners.items():
+            rates = {"chart": 0.0, "geodesic": 0.0}
+            for _ in range(repeats):
+                for kind, run in pair.items():
+                    rates[kind] = max(rates[kind], _best_rate(run, 1))
+            ratio = rates["geodesic"] / rates["chart"]
+            rows.append((obj, phase, rates["chart"], rates["geodesic"], ratio, 0.0))
+    return rows
+
+
+def distance_lines(size: int, n_steps: int, repeats: int) -> list[str]:
+    """The Markdown section of :func:`bench_distances`."""
+    lines = [
+        "",
+        f"## Geodesic vs chart object distance: v1 batched Box env at B = {size}",
+        "",
+        f"Task `contacts`, exact model; best of {repeats} interleaved repeats ({n_steps} steps; "
+        f"5 full-batch resets); load average (1 min) before this section: "
+        f"{os.getloadavg()[0]:.2f}.",
+        "",
+        "| object | phase | chart rows/s | geodesic rows/s | geodesic / chart |",
+        "| --- | --- | ---: | ---: | ---: |",
+    ]
+    for obj, phase, chart, geodesic, ratio, _ in bench_distances(size, n_steps, repeats):
+        lines.append(f"| {obj} | {phase} | {chart:,.0f} | {geodesic:,.0f} | {ratio:.2f} |")
+    return lines
+
+
 def bench_ppo(n_envs: int, total_steps: int) -> list[tuple[str, float, float]]:
     """Rows ``(vec env, PPO env-steps/s, ratio to DummyVecEnv)`` at ``n_envs`` sub-envs.
 
@@ -292,6 +357,11 @@ def main() -> None:
         action="store_true",
         help="also train PPO on task='object' for each built-in object (a few minutes)",
     )
+    parser.add_argument(
+        "--distances-only",
+        action="store_true",
+        help="only the geodesic vs chart object distance comparison at B = 4096",
+    )
     args = parser.parse_args()
     single_steps, repeats = (5_000, 2) if args.quick else (30_000, 3)
     batch_steps = 10 if args.quick else 40
@@ -309,7 +379,12 @@ def main() -> None:
         "(shared machine: other jobs slow the measured env and its reference alike)",
         f"- object: built-in {OBJECT!r}, default env arguments unless stated",
     ]
+    if args.distances_only:
+        lines += distance_lines(4096, batch_steps, repeats + 2)
+        _write("\n".join(lines) + "\n", args.output)
+        return
     lines += model_lines(4096, batch_steps, repeats + 2)
+    lines += distance_lines(4096, batch_steps, repeats + 2)
     if args.models_only:
         _write("\n".join(lines) + "\n", args.output)
         return

@@ -70,13 +70,19 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     ## Rewards
 
-    With ``d`` the task distance (metres; :mod:`rolling_env.envs.tasks`: surface metric on
-    the object, great-circle on the sphere, ``R_s`` times the wrapped spin error) and
-    ``d_max`` the largest task distance on this object:
+    With ``d`` the task distance (metres; :mod:`rolling_env.envs.tasks`: geodesic (v1) or
+    chart metric (v0) on the object, great-circle on the sphere, ``R_s`` times the wrapped
+    spin error) and ``d_max`` the largest task distance on this object:
 
-    - ``dense``: ``r = -d / d_max - action_cost * mean(action**2)``, in about [-1, 0];
-    - ``sparse``: ``r = -1`` until every task distance term is within ``goal_tolerance``,
+    - ``dense``, ``dense_scaling="per_term"`` (v1): ``r = -(d_obj / L + d_sph / (pi R_s) +
+      e_psi / pi) / n - action_cost * mean(action**2)`` over the ``n`` terms of the task
+      (``L`` the object's surface length scale), in about [-1, 0];
+    - ``dense``, ``dense_scaling="total"`` (v0): ``r = -d / d_max - action_cost *
+      mean(action**2)``, in about [-1, 0];
+    - ``sparse``: ``r = -1`` until every task distance term is within its tolerance,
       then ``0``;
+    - plus ``success_bonus`` (v1 1.0, v0 0) at every step within tolerance
+      (``info["is_success"]``: that step's test, so success means holding the goal);
     - leaving the valid v-range or reaching the singularity ``D = 0`` subtracts
       ``off_surface_penalty`` (default 200, one full episode of the worst reward).
 
@@ -94,7 +100,8 @@ class RollingContactEnv(RollingContactSingleEnv):
     - Termination: the contact leaves ``surface.v_range`` (``info["left_surface"]``, the
       sphere rolled off the end of the object), or approaches ``D = 0`` (``1 + R_s k_nu <
       0.02``, ``info["singular"]``; the state never becomes NaN), or, with
-      ``terminate_on_success=True``, the goal is reached.
+      ``terminate_on_success=True`` (the "reach" option; default False), the goal is
+      reached.
     - Truncation: 200 steps (``max_episode_steps`` of the registered ids; 10 s simulated).
 
     ## Arguments
@@ -149,7 +156,13 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     - v1: exact rolling on the fitted 3-D surface (``model="exact"``: skeleton bend, taper,
       meridian curvature and the connection term in the spin; singularity margin over both
-      principal curvatures). Observation, actions, rewards and other defaults as v0.
+      principal curvatures); the object distance is the geodesic on X
+      (``object_distance="geodesic"``); separate tolerances (``goal_tolerance=None``:
+      ``object_tolerance`` 5 mm, ``sphere_tolerance`` 0.3 rad, ``spin_tolerance`` 0.2 rad);
+      the dense reward averages each term over its range (``dense_scaling="per_term"``)
+      plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
+      tolerance at that step; episodes do not end on success). Observation and actions as
+      v0.
     - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
       unchanged for reproducing earlier results (configs/, RESULTS.md).
     """

@@ -42,9 +42,11 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
     ``compute_reward(achieved_goal, desired_goal, info)`` works on any leading batch shape,
     with ``info`` a dict, a list/array of dicts (as SB3's ``HerReplayBuffer`` passes) or None:
 
-    - ``dense``: ``-d / d_max - info["action_cost"]``;
-    - ``sparse``: ``-1`` unless every task distance term is within ``goal_tolerance``, else
+    - ``dense``: ``-d / d_max - info["action_cost"]`` (v0, ``dense_scaling="total"``) or
+      the per-term form of :class:`~rolling_env.envs.RollingContactEnv` (v1);
+    - ``sparse``: ``-1`` unless every task distance term is within its tolerance, else
       ``0``;
+    - plus ``success_bonus`` where every term is within tolerance;
     - minus ``off_surface_penalty`` where ``info["left_surface"]`` or ``info["singular"]``.
 
     ``step`` returns exactly ``compute_reward(obs["achieved_goal"], obs["desired_goal"],
@@ -60,7 +62,13 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
 
     - v1: exact rolling on the fitted 3-D surface (``model="exact"``: skeleton bend, taper,
       meridian curvature and the connection term in the spin; singularity margin over both
-      principal curvatures). Observation, actions, rewards and other defaults as v0.
+      principal curvatures); the object distance is the geodesic on X
+      (``object_distance="geodesic"``); separate tolerances (``goal_tolerance=None``:
+      ``object_tolerance`` 5 mm, ``sphere_tolerance`` 0.3 rad, ``spin_tolerance`` 0.2 rad);
+      the dense reward averages each term over its range (``dense_scaling="per_term"``)
+      plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
+      tolerance at that step; episodes do not end on success). Observation and actions as
+      v0.
     - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
       unchanged for reproducing earlier results (configs/, RESULTS.md).
     """
