@@ -18,7 +18,7 @@ from rolling_env import checks
 from rolling_env.errors import EnvConfigurationError
 
 REWARD_TYPES = ("dense", "sparse")
-DENSE_SCALINGS = ("total", "per_term")
+DENSE_SCALINGS = ("total", "per_term", "tolerance")
 OBJECT_DISTANCES = ("chart", "geodesic")
 RENDER_MODES = ("human", "rgb_array")
 
@@ -91,8 +91,8 @@ class EnvArguments:
         default="total",
         metadata=_meta(
             "-",
-            "total, per_term",
-            "dense: d / d_max or per term",
+            "total, per_term, tolerance",
+            "dense reward weights",
             "dense_scaling",
         ),
     )

@@ -172,14 +172,9 @@ def make_consts(
     consts[kernels.C_TOL_SPHERE] = tol_sphere
     consts[kernels.C_TOL_SPIN] = tol_spin
     consts[kernels.C_GEODESIC] = float(args.object_distance == "geodesic")
-    consts[kernels.C_PER_TERM] = float(args.dense_scaling == "per_term")
-    # per-term dense reward: each used term over its range, averaged (tasks unused: 0)
-    task = config.task
-    n_terms = len(task.terms)
-    object_scale = config.metric.max_distance
-    consts[kernels.C_W_OBJECT] = task.uses_object / (n_terms * object_scale)
-    consts[kernels.C_W_SPHERE] = task.uses_sphere / (n_terms * np.pi * args.sphere_radius)
-    consts[kernels.C_W_SPIN] = task.uses_spin / (n_terms * np.pi)
+    consts[kernels.C_PER_TERM] = float(args.dense_scaling != "total")
+    weights = dense_weights(config)
+    consts[kernels.C_W_OBJECT], consts[kernels.C_W_SPHERE], consts[kernels.C_W_SPIN] = weights
     consts[kernels.C_BONUS] = args.success_bonus
     consts[kernels.C_STOP] = SINGULARITY_STOP
     consts[kernels.C_GOAL_REWARD] = float(goal_reward)
@@ -195,6 +190,29 @@ def make_consts(
     consts[kernels.C_SLIP] = float(args.slip)
     consts[kernels.C_MODEL_MARGIN] = float(get_model(args.model).numpy_margin is not None)
     return consts
+
+
+def dense_weights(config: RollingContactConfig) -> tuple[float, float, float]:
+    """Weights of ``d_obj`` (1/m), ``d_sph`` (1/m) and ``e_psi`` (1/rad) in the
+    per-term dense rewards (docs/environments.md "Rewards"); 0 for unused terms.
+
+    With the term ranges ``s = (L, pi R_s, pi)`` (``L`` the object's surface length scale)
+    and the tolerances ``t`` in the same units: ``"per_term"`` weighs each used term by
+    ``1 / (n s_i)`` (each term over its range, averaged); ``"tolerance"`` by
+    ``(1 / t_i) / sum_j (s_j / t_j)`` (each term in tolerances, the sum scaled to [0, 1]).
+    """
+    args = config.arguments
+    task = config.task
+    rs = float(args.sphere_radius)
+    used = np.array([task.uses_object, task.uses_sphere, task.uses_spin], dtype=float)
+    ranges = np.array([config.metric.max_distance, np.pi * rs, np.pi])
+    tol_object, tol_sphere, tol_spin = args.term_tolerances()
+    tolerances = np.array([tol_object, tol_sphere, tol_spin / rs])
+    if args.dense_scaling == "tolerance":
+        weights = used / tolerances / float(np.sum(used * ranges / tolerances))
+    else:
+        weights = used / (ranges * float(np.sum(used)))
+    return float(weights[0]), float(weights[1]), float(weights[2])
 
 
 def make_config(**kwargs: Any) -> RollingContactConfig:

@@ -236,9 +236,10 @@ def reward(
 ) -> float:  # fmt: skip
     """The reward (the one definition; docs/environments.md "Rewards").
 
-    ``dense``, ``dense_scaling="total"`` (v0): ``-distance / d_max - cost``;
-    ``dense_scaling="per_term"`` (v1): ``-(d_obj / L + d_sph / (pi R_s) + e_psi / pi) / n
-    - cost`` over the n terms the task uses (the weights ``C_W_*``, unused terms 0);
+    ``dense``, ``dense_scaling="total"`` (v0): ``-distance / d_max - cost``; the per-term
+    scalings (``"per_term"``, ``"tolerance"``): ``-(w_o d_obj + w_p d_sph + w_q e_psi) -
+    cost`` with the weights ``C_W_*`` of :func:`rolling_env.envs.config.dense_weights`
+    (unused terms 0);
     ``sparse``: 0 on success, else -1. Then plus ``success_bonus`` on success, minus
     ``off_surface_penalty`` if the episode failed (left the surface or singular).
     """

@@ -118,7 +118,7 @@ class RollingContactEnv(RollingContactSingleEnv):
     | sphere_tolerance | 0.3 | = | rad | (0, pi] | success angle on the sphere |
     | spin_tolerance | 0.2 | = | rad | (0, pi] | success spin error |
     | object_distance | 'chart' | 'geodesic' | - | chart, geodesic | the object term's metric |
-    | dense_scaling | 'total' | 'per_term' | - | total, per_term | dense: d / d_max or per term |
+    | dense_scaling | 'total' | 'per_term' | - | total, per_term, tolerance | dense reward weights |
     | success_bonus | 0.0 | 1.0 | reward | >= 0 | added at every step within tolerance |
     | control_dt | 0.05 | = | s | > 0 | simulated time per step |
     | substeps | 1 | = | - | 1..1000 | RK4 steps per control step |

@@ -172,14 +172,26 @@ def test_terminate_on_success_is_the_box_reach_option() -> None:
         _cylinder_env(RollingContactGoalEnv, terminate_on_success=True)
 
 
+def _expected_mean_term(info: dict, config, scaling: str) -> float:
+    """The per-term dense reward's distance part, from the info terms (independent of the
+    kernels' weights): over the ranges (L, pi R_s, pi) or in tolerances."""
+    task = config.task
+    terms = np.array([info["distance_object"], info["distance_sphere"], info["spin_error"]])
+    used = np.array([task.uses_object, task.uses_sphere, task.uses_spin])
+    ranges = np.array([config.metric.max_distance, math.pi * 0.01, math.pi])
+    if scaling == "per_term":
+        return float(np.sum(used * terms / ranges) / used.sum())
+    tolerances = np.array([0.005, 0.3 * 0.01, 0.2])  # v1 defaults: m, m on the sphere, rad
+    return float(np.sum(used * terms / tolerances) / np.sum(used * ranges / tolerances))
+
+
+@pytest.mark.parametrize("scaling", ["per_term", "tolerance"])
 @pytest.mark.parametrize("task", ["object", "contacts", "full"])
 @pytest.mark.parametrize("goal_conditioned", [False, True])
-def test_per_term_reward_and_bonus(task: str, goal_conditioned: bool) -> None:
-    """r = -(d_obj / L + d_sph / (pi R_s) + e_psi / pi) / n + bonus * success - cost."""
+def test_per_term_reward_and_bonus(task: str, goal_conditioned: bool, scaling: str) -> None:
+    """r = -(weighted terms) + bonus * success - cost, the weights derived independently."""
     cls = RollingContactGoalEnv if goal_conditioned else RollingContactEnv
-    env = _cylinder_env(cls, task=task, action_cost=0.1, success_bonus=2.5)
-    scale = env.config.metric.max_distance
-    n_terms = len(env.config.task.terms)
+    env = _cylinder_env(cls, task=task, action_cost=0.1, success_bonus=2.5, dense_scaling=scaling)
     goal = np.array([0.3, 1.5, 0.2, -0.4, 0.5])
     start = goal + np.array([0.05, 0.03, 0.05, 0.05, 0.05])  # inside every tolerance
     env.reset(seed=0, options={"initial_state": start, "goal": goal})
@@ -189,12 +201,8 @@ def test_per_term_reward_and_bonus(task: str, goal_conditioned: bool) -> None:
         # drifting along the skeleton: from inside every tolerance to outside
         action = (rng.uniform(-0.3, 0.3, 3) + np.array([0.4, 0.0, 0.0])).astype(np.float32)
         obs, reward, terminated, _, info = env.step(action)
-        mean_term = (
-            info["distance_object"] / scale
-            + info["distance_sphere"] / (math.pi * 0.01)
-            + info["spin_error"] / math.pi
-        ) / n_terms
-        expected = -mean_term - 0.1 * np.mean(np.clip(action, -1, 1) ** 2)
+        expected = -_expected_mean_term(info, env.config, scaling)
+        expected -= 0.1 * np.mean(np.clip(action, -1, 1) ** 2)
         expected += 2.5 * info["is_success"]
         # the goal variant's reward is compute_reward of the float32 goals
         assert reward == pytest.approx(expected, rel=1e-5, abs=1e-6)
