@@ -146,6 +146,22 @@ def bench_batched(
     return rows
 
 
+def _stepping_runner(env: gym.vector.VectorEnv, size: int, n_steps: int) -> Callable[[], int]:
+    """A timed loop of ``n_steps`` batched steps of ``env`` (fixed random actions), after one
+    episode length (200 steps) of warm-up so that it includes steady-state autoresets."""
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (n_steps, size, 3)).astype(np.float32)
+    for i in range(200):
+        env.step(actions[i % n_steps])
+
+    def run() -> int:
+        for batch in actions:
+            env.step(batch)
+        return n_steps * size
+
+    return run
+
+
 def bench_models(
     size: int, n_steps: int, repeats: int, objects: tuple[str, ...] = ("carrot", "banana", "egg")
 ) -> list[tuple[str, float, float, float]]:
@@ -162,18 +178,7 @@ def bench_models(
         runners = {}
         for model in ("paper", "exact"):
             env = RollingContactVectorEnv(size, seed=0, object=obj, model=model)
-            env.reset(seed=0)
-            actions = np.random.default_rng(0).uniform(-1, 1, (n_steps, size, 3))
-            actions = actions.astype(np.float32)
-            for i in range(200):
-                env.step(actions[i % n_steps])
-
-            def run(env=env, actions=actions) -> int:
-                for batch in actions:
-                    env.step(batch)
-                return len(actions) * batch.shape[0]
-
-            runners[model] = run
+            runners[model] = _stepping_runner(env, size, n_steps)
         rates = {"paper": 0.0, "exact": 0.0}
         for _ in range(repeats):
             for model, run in runners.items():
@@ -219,16 +224,7 @@ def bench_distances(
         for kind in ("chart", "geodesic"):
             kwargs = {**VERSIONS["v1"], "object": obj, "object_distance": kind}
             env = RollingContactVectorEnv(size, seed=0, **kwargs)
-            env.reset(seed=0)
-            actions = np.random.default_rng(0).uniform(-1, 1, (n_steps, size, 3))
-            actions = actions.astype(np.float32)
-            for i in range(200):
-                env.step(actions[i % n_steps])
-
-            def step(env=env, actions=actions) -> int:
-                for batch in actions:
-                    env.step(batch)
-                return len(actions) * batch.shape[0]
+            step = _stepping_runner(env, size, n_steps)
 
             def reset(env=env, size=size) -> int:
                 for k in range(5):

@@ -92,7 +92,7 @@ class EnvArguments:
         metadata=_meta(
             "-",
             "total, per_term, tolerance",
-            "dense reward weights",
+            "dense term weights",
             "dense_scaling",
         ),
     )

@@ -21,15 +21,15 @@ VERSIONS: dict[str, dict[str, Any]] = {
         "model": "exact",
         "object_distance": "geodesic",
         "goal_tolerance": None,
-        "dense_scaling": "per_term",
+        "dense_scaling": "tolerance",
         "success_bonus": V1_SUCCESS_BONUS,
     },
 }
 """Keyword defaults of each id version: v0 the paper's local model and the single 1 cm
 tolerance (unchanged); v1 exact rolling on the fitted 3-D surface, geodesic object distance,
 the three term tolerances (``object_tolerance``, ``sphere_tolerance``, ``spin_tolerance``),
-the per-term dense reward and a success bonus (CHANGELOG.md; "Version History" of the env
-classes)."""
+the dense reward in units of the tolerances and a success bonus (CHANGELOG.md; "Version
+History" of the env classes)."""
 
 MAX_EPISODE_STEPS = 200
 """Episode length of every registered id: 200 steps of 0.05 s, the paper's 10 s runs."""

@@ -74,9 +74,11 @@ class RollingContactEnv(RollingContactSingleEnv):
     chart metric (v0) on the object, great-circle on the sphere, ``R_s`` times the wrapped
     spin error) and ``d_max`` the largest task distance on this object:
 
-    - ``dense``, ``dense_scaling="per_term"`` (v1): ``r = -(d_obj / L + d_sph / (pi R_s) +
-      e_psi / pi) / n - action_cost * mean(action**2)`` over the ``n`` terms of the task
-      (``L`` the object's surface length scale), in about [-1, 0];
+    - ``dense``, ``dense_scaling="tolerance"`` (v1): ``r = -(sum_i d_i / t_i) / (sum_i s_i
+      / t_i) - action_cost * mean(action**2)`` over the terms of the task, each in its
+      tolerances ``t_i`` and the sum scaled by the ranges ``s = (L, pi R_s, pi)`` (``L``
+      the object's surface length scale) to about [-1, 0]; ``"per_term"``: ``r = -(d_obj
+      / L + d_sph / (pi R_s) + e_psi / pi) / n - action_cost * mean(action**2)``;
     - ``dense``, ``dense_scaling="total"`` (v0): ``r = -d / d_max - action_cost *
       mean(action**2)``, in about [-1, 0];
     - ``sparse``: ``r = -1`` until every task distance term is within its tolerance,
@@ -118,7 +120,7 @@ class RollingContactEnv(RollingContactSingleEnv):
     | sphere_tolerance | 0.3 | = | rad | (0, pi] | success angle on the sphere |
     | spin_tolerance | 0.2 | = | rad | (0, pi] | success spin error |
     | object_distance | 'chart' | 'geodesic' | - | chart, geodesic | the object term's metric |
-    | dense_scaling | 'total' | 'per_term' | - | total, per_term, tolerance | dense reward weights |
+    | dense_scaling | 'total' | 'tolerance' | - | total, per_term, tolerance | dense term weights |
     | success_bonus | 0.0 | 1.0 | reward | >= 0 | added at every step within tolerance |
     | control_dt | 0.05 | = | s | > 0 | simulated time per step |
     | substeps | 1 | = | - | 1..1000 | RK4 steps per control step |
@@ -159,7 +161,7 @@ class RollingContactEnv(RollingContactSingleEnv):
       principal curvatures); the object distance is the geodesic on X
       (``object_distance="geodesic"``); separate tolerances (``goal_tolerance=None``:
       ``object_tolerance`` 5 mm, ``sphere_tolerance`` 0.3 rad, ``spin_tolerance`` 0.2 rad);
-      the dense reward averages each term over its range (``dense_scaling="per_term"``)
+      the dense reward counts each term in its tolerances (``dense_scaling="tolerance"``)
       plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
       tolerance at that step; episodes do not end on success). Observation and actions as
       v0.

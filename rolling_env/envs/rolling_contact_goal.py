@@ -43,7 +43,8 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
     with ``info`` a dict, a list/array of dicts (as SB3's ``HerReplayBuffer`` passes) or None:
 
     - ``dense``: ``-d / d_max - info["action_cost"]`` (v0, ``dense_scaling="total"``) or
-      the per-term form of :class:`~rolling_env.envs.RollingContactEnv` (v1);
+      the per-term forms of :class:`~rolling_env.envs.RollingContactEnv` (v1:
+      ``"tolerance"``);
     - ``sparse``: ``-1`` unless every task distance term is within its tolerance, else
       ``0``;
     - plus ``success_bonus`` where every term is within tolerance;
@@ -65,7 +66,7 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
       principal curvatures); the object distance is the geodesic on X
       (``object_distance="geodesic"``); separate tolerances (``goal_tolerance=None``:
       ``object_tolerance`` 5 mm, ``sphere_tolerance`` 0.3 rad, ``spin_tolerance`` 0.2 rad);
-      the dense reward averages each term over its range (``dense_scaling="per_term"``)
+      the dense reward counts each term in its tolerances (``dense_scaling="tolerance"``)
       plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
       tolerance at that step; episodes do not end on success). Observation and actions as
       v0.

@@ -242,7 +242,7 @@ def test_tolerance_errors_name_the_argument_and_value() -> None:
 def test_v1_ids_set_the_v1_goal_defaults() -> None:
     config = gym.make("RollingContactGoal-v1").unwrapped.config
     assert config.goal_tolerance is None and config.object_distance == "geodesic"
-    assert config.dense_scaling == "per_term" and config.success_bonus > 0.0
+    assert config.dense_scaling == "tolerance" and config.success_bonus > 0.0
     assert config.goals.tolerances == pytest.approx((0.005, 0.003, 0.002))
     legacy = gym.make("RollingContactGoal-v0").unwrapped.config
     assert legacy.goal_tolerance == 0.01 and legacy.object_distance == "chart"
