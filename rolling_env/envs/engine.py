@@ -255,9 +255,10 @@ class RollingContactEngine:
         self._rk4 = self.stepper.tracked_step(
             self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
         )
+        arc, perimeter, geodesic = self.config.distance_tables
         self._observe_all = functools.partial(
             kernels.observe, self.poses, self.terms, self.goals, self.goal_codes, self._cost,
-            self._failed, self.elapsed, True, *self._tables, *self.config.distance_tables,
+            self._failed, self.elapsed, True, *self._tables, arc, perimeter, geodesic,
             self.consts, self.block, self.extras, self.angle_args,
         )  # fmt: skip
         tail = (self._actions, self.consts, self._omega, self._slip, self._cost)
@@ -505,9 +506,10 @@ class RollingContactEngine:
         extras = self.extras if every else np.empty((kernels.N_EXTRAS, rows.size))
         angle_args = self.angle_args if every else np.empty((6, rows.size))
         elapsed = self.elapsed if every else self.elapsed[rows]
+        arc, perimeter, geodesic = self.config.distance_tables
         kernels.observe(
             self.poses[rows], terms, self.goals[rows], self.goal_codes[rows], self._cost[rows],
-            self._failed[rows], elapsed, stepped, *self._tables, *self.config.distance_tables,
+            self._failed[rows], elapsed, stepped, *self._tables, arc, perimeter, geodesic,
             self.consts, out, extras, angle_args,
         )  # fmt: skip
         if not every:
