@@ -253,8 +253,11 @@ def test_table_is_cached_with_the_fitted_surface(tmp_path, monkeypatch):
     surface = resolve_surface("egg")
     path = surface.save(tmp_path / "egg.npz")
     loaded = FittedSurface.load(path)
-    assert loaded.attached_arrays(TABLE_NAME) is None
     small = {"n_u": 16, "n_v": 6, "graph_nodes": 300}  # a cheap table: this tests the caching
+    # the shared fit cache may already carry the default-options table (the v1 envs build
+    # it), never this one
+    stored = loaded.attached_arrays(TABLE_NAME)
+    assert stored is None or "('graph_nodes', 300)" not in str(stored["options"])
     table = surface_geodesic_table(loaded, **small)  # builds and writes back to loaded.path
     assert loaded.attached_arrays(TABLE_NAME) is not None
 
