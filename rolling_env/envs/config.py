@@ -113,6 +113,18 @@ class RollingContactConfig:
         """Largest task distance on this object (metres): dense rewards are divided by it."""
         return self.goals.max_distance
 
+    @functools.cached_property
+    def distance_tables(self) -> tuple[FloatArray, FloatArray, kernels.GeodesicArrays]:
+        """The kernels' distance arguments ``arc, perimeter, geodesic``: the chart metric's
+        tables and the geodesic table's ``(rho, metric, params)`` (placeholders for
+        ``object_distance="chart"``, which the kernels then do not read)."""
+        table = self.goals.geodesic
+        if table is None:
+            geodesic = (np.zeros((1, 1, 1, 1), np.float32), np.zeros((1, 1, 3)), np.zeros(1))
+        else:
+            geodesic = (table.rho, table.metric, table.params)
+        return self.metric.arc_length, self.metric.perimeter, geodesic
+
     @property
     def feature_constant(self) -> float:
         """Feature 11, ``R_s / (R_s + alpha)``."""
@@ -155,7 +167,15 @@ def make_consts(
     consts[kernels.C_SLOT_OBJECT], consts[kernels.C_SLOT_SPHERE] = slots[0], slots[1]
     consts[kernels.C_SLOT_SPIN] = slots[2]
     consts[kernels.C_FEATURE_11] = config.feature_constant
-    consts[kernels.C_TOLERANCE] = args.goal_tolerance
+    tol_object, tol_sphere, tol_spin = args.term_tolerances()
+    consts[kernels.C_TOLERANCE] = tol_object
+    consts[kernels.C_TOL_SPHERE] = tol_sphere
+    consts[kernels.C_TOL_SPIN] = tol_spin
+    consts[kernels.C_GEODESIC] = float(args.object_distance == "geodesic")
+    consts[kernels.C_PER_TERM] = float(args.dense_scaling != "total")
+    weights = dense_weights(config)
+    consts[kernels.C_W_OBJECT], consts[kernels.C_W_SPHERE], consts[kernels.C_W_SPIN] = weights
+    consts[kernels.C_BONUS] = args.success_bonus
     consts[kernels.C_STOP] = SINGULARITY_STOP
     consts[kernels.C_GOAL_REWARD] = float(goal_reward)
     consts[kernels.C_DENSE] = float(args.reward_type == "dense")
@@ -170,6 +190,29 @@ def make_consts(
     consts[kernels.C_SLIP] = float(args.slip)
     consts[kernels.C_MODEL_MARGIN] = float(get_model(args.model).numpy_margin is not None)
     return consts
+
+
+def dense_weights(config: RollingContactConfig) -> tuple[float, float, float]:
+    """Weights of ``d_obj`` (1/m), ``d_sph`` (1/m) and ``e_psi`` (1/rad) in the
+    per-term dense rewards (docs/environments.md "Rewards"); 0 for unused terms.
+
+    With the term ranges ``s = (L, pi R_s, pi)`` (``L`` the object's surface length scale)
+    and the tolerances ``t`` in the same units: ``"per_term"`` weighs each used term by
+    ``1 / (n s_i)`` (each term over its range, averaged); ``"tolerance"`` by
+    ``(1 / t_i) / sum_j (s_j / t_j)`` (each term in tolerances, the sum scaled to [0, 1]).
+    """
+    args = config.arguments
+    task = config.task
+    rs = float(args.sphere_radius)
+    used = np.array([task.uses_object, task.uses_sphere, task.uses_spin], dtype=float)
+    ranges = np.array([config.metric.max_distance, np.pi * rs, np.pi])
+    tol_object, tol_sphere, tol_spin = args.term_tolerances()
+    tolerances = np.array([tol_object, tol_sphere, tol_spin / rs])
+    if args.dense_scaling == "tolerance":
+        weights = used / tolerances / float(np.sum(used * ranges / tolerances))
+    else:
+        weights = used / (ranges * float(np.sum(used)))
+    return float(weights[0]), float(weights[1]), float(weights[2])
 
 
 def make_config(**kwargs: Any) -> RollingContactConfig:
@@ -188,7 +231,14 @@ def make_config(**kwargs: Any) -> RollingContactConfig:
     if metric is None:  # tabulated once per surface object, shared by its envs
         metric = ObjectMetric(surface)
         _METRICS[surface] = metric
-    goals = GoalSpace(arguments.task, metric, arguments.sphere_radius, arguments.goal_tolerance)
+    geodesic = None
+    if arguments.object_distance == "geodesic":
+        from rolling_env.geometry.geodesic import surface_geodesic_table
+
+        geodesic = surface_geodesic_table(surface)  # cached with the fitted surface
+    goals = GoalSpace(
+        arguments.task, metric, arguments.sphere_radius, arguments.term_tolerances(), geodesic
+    )
     return RollingContactConfig(
         arguments=arguments, surface=surface, object_name=name, metric=metric, goals=goals
     )

@@ -70,13 +70,21 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     ## Rewards
 
-    With ``d`` the task distance (metres; :mod:`rolling_env.envs.tasks`: surface metric on
-    the object, great-circle on the sphere, ``R_s`` times the wrapped spin error) and
-    ``d_max`` the largest task distance on this object:
+    With ``d`` the task distance (metres; :mod:`rolling_env.envs.tasks`: geodesic (v1) or
+    chart metric (v0) on the object, great-circle on the sphere, ``R_s`` times the wrapped
+    spin error) and ``d_max`` the largest task distance on this object:
 
-    - ``dense``: ``r = -d / d_max - action_cost * mean(action**2)``, in about [-1, 0];
-    - ``sparse``: ``r = -1`` until every task distance term is within ``goal_tolerance``,
+    - ``dense``, ``dense_scaling="tolerance"`` (v1): ``r = -(sum_i d_i / t_i) / (sum_i s_i
+      / t_i) - action_cost * mean(action**2)`` over the terms of the task, each in its
+      tolerances ``t_i`` and the sum scaled by the ranges ``s = (L, pi R_s, pi)`` (``L``
+      the object's surface length scale) to about [-1, 0]; ``"per_term"``: ``r = -(d_obj
+      / L + d_sph / (pi R_s) + e_psi / pi) / n - action_cost * mean(action**2)``;
+    - ``dense``, ``dense_scaling="total"`` (v0): ``r = -d / d_max - action_cost *
+      mean(action**2)``, in about [-1, 0];
+    - ``sparse``: ``r = -1`` until every task distance term is within its tolerance,
       then ``0``;
+    - plus ``success_bonus`` (v1 1.0, v0 0) at every step within tolerance
+      (``info["is_success"]``: that step's test, so success means holding the goal);
     - leaving the valid v-range or reaching the singularity ``D = 0`` subtracts
       ``off_surface_penalty`` (default 200, one full episode of the worst reward).
 
@@ -94,31 +102,38 @@ class RollingContactEnv(RollingContactSingleEnv):
     - Termination: the contact leaves ``surface.v_range`` (``info["left_surface"]``, the
       sphere rolled off the end of the object), or approaches ``D = 0`` (``1 + R_s k_nu <
       0.02``, ``info["singular"]``; the state never becomes NaN), or, with
-      ``terminate_on_success=True``, the goal is reached.
+      ``terminate_on_success=True`` (the "reach" option; default False), the goal is
+      reached.
     - Truncation: 200 steps (``max_episode_steps`` of the registered ids; 10 s simulated).
 
     ## Arguments
 
-    | Argument | Default | Unit | Allowed | Meaning |
-    | --- | --- | --- | --- | --- |
-    | object | 'carrot' | - | name, file, surface | built-in name, scan file or FourierSurface |
-    | sphere_radius | 0.01 | m | > 0 | R_s, the rolling sphere's radius |
-    | slip | False | - | bool | add the slip velocities (v_x, v_y) |
-    | task | 'contacts' | - | object, contacts, full | what the goal constrains |
-    | reward_type | 'dense' | - | dense, sparse | reward shape |
-    | goal_tolerance | 0.01 | m | > 0 | success threshold per distance term |
-    | control_dt | 0.05 | s | > 0 | simulated time per step |
-    | substeps | 1 | - | 1..1000 | RK4 steps per control step |
-    | max_angular_speed | 5.0 | rad/s | > 0 | angular velocity of action 1.0 |
-    | max_slip_speed | 0.05 | m/s | > 0 | slip velocity of action 1.0 |
-    | action_cost | 0.0 | reward | >= 0 | dense-reward weight of mean(a**2) |
-    | off_surface_penalty | 200.0 | reward | >= 0 | subtracted when the episode fails |
-    | v_margin | 0.1 | - | [0, 0.5) | v-range fraction kept free at each end |
-    | max_goal_distance | None | m | None, > goal_tolerance | goals this close to the start |
-    | terminate_on_success | False | - | bool | end at the goal (Box only) |
-    | render_mode | None | - | None, rgb_array, human | Gymnasium render mode |
-    | model | 'paper' | - | paper, exact | rolling model |
-    | backend | 'auto' | - | auto, compiled, numpy | kinematics path |
+    | Argument | Default (v0) | v1 | Unit | Allowed | Meaning |
+    | --- | --- | --- | --- | --- | --- |
+    | object | 'carrot' | = | - | name, file, surface | built-in name, scan file or FourierSurface |
+    | sphere_radius | 0.01 | = | m | > 0 | R_s, the rolling sphere's radius |
+    | slip | False | = | - | bool | add the slip velocities (v_x, v_y) |
+    | task | 'contacts' | = | - | object, contacts, full | what the goal constrains |
+    | reward_type | 'dense' | = | - | dense, sparse | reward shape |
+    | goal_tolerance | 0.01 | None | m | None, > 0 | v0: one threshold, all terms; None: 3 below |
+    | object_tolerance | 0.005 | = | m | > 0 | success radius on the object |
+    | sphere_tolerance | 0.3 | = | rad | (0, pi] | success angle on the sphere |
+    | spin_tolerance | 0.2 | = | rad | (0, pi] | success spin error |
+    | object_distance | 'chart' | 'geodesic' | - | chart, geodesic | the object term's metric |
+    | dense_scaling | 'total' | 'tolerance' | - | total, per_term, tolerance | dense term weights |
+    | success_bonus | 0.0 | 1.0 | reward | >= 0 | added at every step within tolerance |
+    | control_dt | 0.05 | = | s | > 0 | simulated time per step |
+    | substeps | 1 | = | - | 1..1000 | RK4 steps per control step |
+    | max_angular_speed | 5.0 | = | rad/s | > 0 | angular velocity of action 1.0 |
+    | max_slip_speed | 0.05 | = | m/s | > 0 | slip velocity of action 1.0 |
+    | action_cost | 0.0 | = | reward | >= 0 | dense-reward weight of mean(a**2) |
+    | off_surface_penalty | 200.0 | = | reward | >= 0 | subtracted when the episode fails |
+    | v_margin | 0.1 | = | - | [0, 0.5) | v-range fraction kept free at each end |
+    | max_goal_distance | None | = | m | None, > tolerance | goals this close to the start |
+    | terminate_on_success | False | = | - | bool | end at the goal (Box only) |
+    | render_mode | None | = | - | None, rgb_array, human | Gymnasium render mode |
+    | model | 'paper' | 'exact' | - | paper, exact | rolling model |
+    | backend | 'auto' | = | - | auto, compiled, numpy | kinematics path |
 
     ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
     class default is the paper's model on the compiled path, the v1 ids pass
@@ -144,7 +159,13 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     - v1: exact rolling on the fitted 3-D surface (``model="exact"``: skeleton bend, taper,
       meridian curvature and the connection term in the spin; singularity margin over both
-      principal curvatures). Observation, actions, rewards and other defaults as v0.
+      principal curvatures); the object distance is the geodesic on X
+      (``object_distance="geodesic"``); separate tolerances (``goal_tolerance=None``:
+      ``object_tolerance`` 5 mm, ``sphere_tolerance`` 0.3 rad, ``spin_tolerance`` 0.2 rad);
+      the dense reward counts each term in its tolerances (``dense_scaling="tolerance"``)
+      plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
+      tolerance at that step; episodes do not end on success). Observation and actions as
+      v0.
     - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
       unchanged for reproducing earlier results (configs/, RESULTS.md).
     """
