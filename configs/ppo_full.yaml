@@ -13,7 +13,11 @@ env:
     control_dt: 0.05
     substeps: 1
     max_angular_speed: 5.0
-    goal_tolerance: 0.01
+    # the v1 tolerances (tight tier): 5 mm on the object, 0.3 rad on the sphere, 0.2 rad spin
+    goal_tolerance: null
+    object_tolerance: 0.005
+    sphere_tolerance: 0.3
+    spin_tolerance: 0.2
     task: full
     reward_type: dense
     terminate_on_success: false

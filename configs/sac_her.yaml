@@ -3,14 +3,18 @@
 description: SAC with hindsight experience replay, sparse reward, "object" task
 algo: sac
 env:
-  id: RollingContactGoal-v0
+  id: RollingContactGoal-v1
   kwargs:
     # physical settings pinned so results do not move with library defaults
     sphere_radius: 0.01
     control_dt: 0.05
     substeps: 1
     max_angular_speed: 5.0
-    goal_tolerance: 0.01
+    # the v1 tolerances (tight tier): 5 mm on the object, 0.3 rad on the sphere, 0.2 rad spin
+    goal_tolerance: null
+    object_tolerance: 0.005
+    sphere_tolerance: 0.3
+    spin_tolerance: 0.2
     task: object
     reward_type: sparse
 hyperparams:

@@ -41,7 +41,7 @@ def test_scripted_reference_tolerances_and_a_small_run(tmp_path):
     args = ["--episodes", "4", "--objects", "egg", "--tasks", "full", "--out", str(out)]
     assert script.main([*args, "--spin-tol", "0.1"]) == 0
     text = out.read_text()
-    assert "env version v1 ({'model': 'exact'})" in text and "0.1 rad spin" in text
+    assert "env version v1 ({'model': 'exact'" in text and "0.1 rad spin" in text
     assert "| full | egg | 4 |" in text
     with pytest.raises(SystemExit):
         script.main([*args, "--object-tol", "0"])

@@ -126,7 +126,7 @@ def test_each_term_has_its_own_tolerance(term: str, inside: float, outside: floa
         else:
             start[4] += offset
         _, info = env.reset(options={"initial_state": start, "goal": goal})
-        assert info["is_success"] is success, (term, offset, info)
+        assert bool(info["is_success"]) is success, (term, offset, info)
     # v0's single metre tolerance (1 cm) accepts all of these offsets but the object's 6 mm
     legacy = _cylinder_env(task="full", goal_tolerance=0.01)
     start = goal.copy()
