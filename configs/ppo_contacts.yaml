@@ -1,9 +1,9 @@
-# PPO tuned for speed on the "contacts" task (both contact points; the registered default task
-# of RollingContact-v1): 128 native batched envs, rollouts of 8192 steps, minibatches of 4096,
-# 5 epochs. Per env step it runs several times faster than configs/ppo.yaml (32 envs, batch
-# 1024, 10 epochs; benchmarks/results/ppo_configs.md) and learns as well (issue 13).
-# Held success: episodes do not end on success (terminate_on_success false), so the success
-# at the last step means "within tolerance at step 200".
+# PPO on the "contacts" task (both contact points; the registered default task of
+# RollingContact-v1): 128 native batched envs, rollouts of 8192 steps, minibatches of 2048,
+# 10 epochs, 256x256 networks, gamma 0.99, lr 3e-4. At the v1 (tight) tolerances these
+# settings held 0.60 after 3M steps on carrot (seed 0) where the earlier speed-tuned ones
+# (64x64, gamma 0.98, batch 4096, 5 epochs, lr lin_1e-3) held 0.10 at 3M and 0.20 at 10M
+# (RESULTS.md, "What was tried"). Held success: episodes do not end on success.
 #   python train.py --config configs/ppo_contacts.yaml --object carrot --seed 0
 description: PPO, large batch, dense reward, "contacts" task, v1 (exact rolling)
 algo: ppo
@@ -29,16 +29,16 @@ hyperparams:
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
   n_steps: 64
-  batch_size: 4096
-  n_epochs: 5
-  gamma: 0.98
+  batch_size: 2048
+  n_epochs: 10
+  gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_1e-3
+  learning_rate: !!float 3e-4
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
   policy_kwargs:
-    net_arch: {pi: [64, 64], vf: [64, 64]}
+    net_arch: {pi: [256, 256], vf: [256, 256]}
     activation_fn: tanh
     log_std_init: -0.5
 eval:

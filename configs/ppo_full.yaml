@@ -1,6 +1,6 @@
-# PPO tuned for speed on the "full" task (both contact points and the spin): 256 native
-# batched envs, rollouts of 8192 steps (32 per env), minibatches of 8192, 5 epochs; see
-# configs/ppo_contacts.yaml and benchmarks/results/ppo_configs.md. Episodes do not end on
+# PPO on the "full" task (both contact points and the spin): 256 native batched envs,
+# rollouts of 8192 steps (32 per env), the settings of configs/ppo_contacts.yaml (256x256
+# networks, gamma 0.99, minibatches of 2048, 10 epochs, lr 3e-4). Episodes do not end on
 # success (held success at step 200).
 #   python train.py --config configs/ppo_full.yaml --object carrot --seed 0
 description: PPO, large batch, dense reward, "full" task, v1 (exact rolling)
@@ -27,16 +27,16 @@ hyperparams:
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
   n_steps: 32
-  batch_size: 8192
-  n_epochs: 5
-  gamma: 0.98
+  batch_size: 2048
+  n_epochs: 10
+  gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_1e-3
+  learning_rate: !!float 3e-4
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
   policy_kwargs:
-    net_arch: {pi: [64, 64], vf: [64, 64]}
+    net_arch: {pi: [256, 256], vf: [256, 256]}
     activation_fn: tanh
     log_std_init: -0.5
 eval:
