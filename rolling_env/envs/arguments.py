@@ -189,6 +189,37 @@ class EnvArguments:
         )
 
 
+TOLERANCE_TIERS: dict[str, dict[str, Any]] = {
+    "tight": {
+        "goal_tolerance": None,
+        "object_tolerance": 0.005,
+        "sphere_tolerance": 0.3,
+        "spin_tolerance": 0.2,
+    },
+    "loose": {
+        "goal_tolerance": None,
+        "object_tolerance": 0.01,
+        "sphere_tolerance": 1.0,
+        "spin_tolerance": 1.0,
+    },
+}
+"""The two tolerance tiers results are reported at (issue 13), as env keyword arguments:
+"tight" = the v1 defaults (5 mm on the object, 0.3 rad on the sphere, 0.2 rad of spin; the
+headline), "loose" = 10 mm, 1 rad, 1 rad (what v0's single 1 cm meant with the 10 mm
+sphere). :func:`tier_tolerances` converts one to metres."""
+
+
+def tier_tolerances(tier: str, sphere_radius: float) -> tuple[float, float, float]:
+    """The ``(object, sphere, spin)`` thresholds in metres of a tier of
+    :data:`TOLERANCE_TIERS` for a sphere of radius ``sphere_radius`` (metres)."""
+    if tier not in TOLERANCE_TIERS:
+        raise EnvConfigurationError(
+            f"tolerance tier must be one of {list(TOLERANCE_TIERS)}, got {checks.plain(tier)}"
+        )
+    arguments = EnvArguments(sphere_radius=float(sphere_radius), **TOLERANCE_TIERS[tier])
+    return arguments.validated().term_tolerances()
+
+
 def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
     """Check one argument by the ``check`` of its field metadata."""
     name, meta = spec.name, spec.metadata

@@ -350,13 +350,42 @@ class GoalSpace:
         )
 
     def success(self, d_obj: ArrayLike, d_sph: ArrayLike, spin: ArrayLike) -> NDArray[np.bool_]:
-        """Every used distance term within its tolerance (numpy reference)."""
-        tol_object, tol_sphere, tol_spin = self.tolerances
-        ok = np.ones(np.broadcast_shapes(np.shape(d_obj), np.shape(d_sph)), dtype=bool)
-        if self.task.uses_object:
-            ok = ok & (np.asarray(d_obj) <= tol_object)
-        if self.task.uses_sphere:
-            ok = ok & (np.asarray(d_sph) <= tol_sphere)
-        if self.task.uses_spin:
-            ok = ok & (self.sphere_radius * np.asarray(spin) <= tol_spin)
-        return ok
+        """Every used distance term within its tolerance (numpy reference;
+        :func:`within_tolerances` at this goal space's tolerances)."""
+        return within_tolerances(self.task, d_obj, d_sph, spin, self.tolerances, self.sphere_radius)
+
+
+def within_tolerances(
+    task: str | Task,
+    d_obj: ArrayLike,
+    d_sph: ArrayLike,
+    spin_error: ArrayLike,
+    term_tolerances_m: tuple[float, float, float],
+    sphere_radius: float,
+) -> NDArray[np.bool_]:
+    """Whether every term the task uses is within its tolerance: the one success test.
+
+    The per-term distances are those of the env's info (``distance_object``,
+    ``distance_sphere``, ``spin_error``), so a recorded episode can be scored at any
+    tolerances after the fact (:data:`rolling_env.envs.arguments.TOLERANCE_TIERS`).
+
+    :param task: the task (or its name); unused terms are ignored.
+    :param d_obj: object-contact distance, metres, any shape.
+    :param d_sph: sphere-contact great-circle distance ``R_s * angle``, metres.
+    :param spin_error: wrapped spin error, radians; compared as the arc ``R_s * spin_error``.
+    :param term_tolerances_m: ``(object, sphere, spin)`` thresholds in metres
+        (:meth:`~rolling_env.envs.arguments.EnvArguments.term_tolerances`).
+    :param sphere_radius: R_s (metres).
+    :return: boolean array of the broadcast shape of the distances.
+    """
+    task = get_task(task)
+    tol_object, tol_sphere, tol_spin = term_tolerances_m
+    d_obj, d_sph, spin_error = (np.asarray(x, dtype=np.float64) for x in (d_obj, d_sph, spin_error))
+    ok = np.ones(np.broadcast_shapes(d_obj.shape, d_sph.shape, spin_error.shape), dtype=bool)
+    if task.uses_object:
+        ok = ok & (d_obj <= tol_object)
+    if task.uses_sphere:
+        ok = ok & (d_sph <= tol_sphere)
+    if task.uses_spin:
+        ok = ok & (float(sphere_radius) * spin_error <= tol_spin)
+    return ok

@@ -159,3 +159,50 @@ def test_held_success_differs_from_reach_on_the_rolling_env():
         assert r.is_success <= r.reached
         if r.is_success:  # held: the last step is within tolerance
             assert r.final["distance"] <= 0.02 + 1e-12
+
+
+def test_tier_scorer_by_hand():
+    """Per-step tier success from the info's per-term distances; a missing distance never
+    counts as within tolerance."""
+    from agents.evaluation import TierScorer
+    from rolling_env.envs.tasks import TASKS
+
+    scorer = TierScorer.standard(TASKS["contacts"], 0.01)
+    infos = [
+        {"distance_object": 0.004, "distance_sphere": 0.002, "spin_error": 3.0},  # both
+        {"distance_object": 0.008, "distance_sphere": 0.002, "spin_error": 0.0},  # loose
+        {"distance_object": 0.004, "distance_sphere": 0.02, "spin_error": 0.0},  # neither
+        {"distance_sphere": 0.0},  # no object distance: neither
+    ]
+    hits = scorer.success(infos)
+    assert hits["tight"].tolist() == [True, False, False, False]
+    assert hits["loose"].tolist() == [True, True, False, False]
+
+
+@pytest.mark.parametrize(
+    ("version", "tier"), [("v1", "tight"), ("v0", "loose")], ids=["v1-tight", "v0-loose"]
+)
+def test_tiers_match_the_env_success_at_the_same_tolerances(version, tier):
+    """The tier that equals the env's own tolerances reproduces its compiled is_success
+    step by step: tight on v1 (its defaults), loose on v0 (1 cm everywhere with R_s = 1 cm);
+    the loose tier holds whenever the tight one does."""
+    from agents.evaluation import control_dt_of
+    from agents.scripted import ScriptedController
+    from rolling_env.envs import RollingContactSB3VecEnv
+    from rolling_env.envs.registration import VERSIONS
+
+    venv = RollingContactSB3VecEnv(
+        6, seed=3, object="egg", task="contacts", max_goal_distance=0.04, **VERSIONS[version]
+    )
+    records = run_episodes(ScriptedController.for_vec_env(venv), venv, 6, seed=3)
+    for r in records:
+        assert r.tiers[tier] == r.trace
+        assert r.tiers["tight"].steps_in_tolerance <= r.tiers["loose"].steps_in_tolerance
+        assert r.tiers["tight"].held <= r.tiers["loose"].held
+    summary = summarize(records, dt=control_dt_of(venv))
+    assert summary["tiers"][tier]["success_rate"] == summary["success_rate"]
+    assert summary["tiers"][tier]["time_to_reach_s_mean"] == summary["time_to_reach_s_mean"]
+    assert summary["tiers"][tier]["reach_rate"] > 0  # the scripted controller reaches
+    row = records[0].to_dict()
+    assert row[f"held_{tier}"] == row["held"]
+    json.dumps(summary)
