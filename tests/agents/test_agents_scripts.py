@@ -6,8 +6,6 @@ import importlib.util
 import sys
 from pathlib import Path
 
-import pytest
-
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -19,29 +17,17 @@ def load_script(name: str):
     return module
 
 
-def test_scripted_reference_tolerances_and_a_small_run(tmp_path):
-    """within_tolerances checks exactly the task's terms at the given tolerances (the sphere
-    one in radians: distance / R_s); the script runs a tiny v1 grid and writes its table."""
+def test_scripted_reference_a_small_run(tmp_path):
+    """The script runs a tiny v1 grid and writes held / reach at the env's tolerance and
+    both tiers (the success test itself is tests/envs/test_tolerance_tiers.py's)."""
     script = load_script("scripted_reference")
-    tol = script.Tolerances(object_m=0.005, sphere_rad=0.3, spin_rad=0.2)
-    rs = 0.01
-    info = {"distance_object": 0.005, "distance_sphere": 0.003, "spin_error": 0.2}
-    assert all(script.within_tolerances(info, task, rs, tol) for task in script.TASKS)
-    far = [
-        ({**info, "distance_object": 0.0051}, ("object", "contacts", "full")),
-        ({**info, "distance_sphere": 0.0031}, ("contacts", "full")),
-        ({**info, "spin_error": 0.21}, ("full",)),
-    ]
-    for bad, failing in far:
-        for task in script.TASKS:
-            assert script.within_tolerances(bad, task, rs, tol) == (task not in failing)
-    # R_s scales the sphere tolerance: 3.1 mm is 0.155 rad on a 20 mm sphere
-    assert script.within_tolerances(far[1][0], "full", 0.02, tol)
     out = tmp_path / "reference.md"
     args = ["--episodes", "4", "--objects", "egg", "--tasks", "full", "--out", str(out)]
-    assert script.main([*args, "--spin-tol", "0.1"]) == 0
+    assert script.main(args) == 0
     text = out.read_text()
-    assert "env version v1 ({'model': 'exact'" in text and "0.1 rad spin" in text
-    assert "| full | egg | 4 |" in text
-    with pytest.raises(SystemExit):
-        script.main([*args, "--object-tol", "0"])
+    assert "env version v1 ({'model': 'exact'" in text and "'loose'" in text
+    assert "held (tight) | reach (tight) | held (loose)" in text
+    row = next(line for line in text.splitlines() if line.startswith("| full | egg | 4 |"))
+    cells = row.split("|")[4:10]
+    held_env, _, held_tight, _, held_loose, _ = (float(c) for c in cells)
+    assert held_env == held_tight <= held_loose  # v1's own tolerances are the tight tier
