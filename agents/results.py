@@ -14,7 +14,11 @@ reference. This module reads them back and computes what RESULTS.md reports
 - comparisons at **equal env steps** and at **equal wall-clock**: every learning curve read
   at the largest budget that all runs of a task reached;
 - learning curves (IQM and CI band per configuration) and the wall-clock time to a held
-  success threshold.
+  success threshold;
+- held success at both tolerance tiers (:data:`rolling_env.envs.arguments.TOLERANCE_TIERS`,
+  "tight" = the v1 defaults = the headline, "loose"), scored from the final evaluation's
+  per-step distances; runs evaluated before the tiers existed get them by re-evaluating
+  their saved final model (:func:`reevaluate_missing_tiers`, no retraining).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from rolling_env.envs.arguments import TOLERANCE_TIERS
 from rolling_env.errors import MissingDependencyError, RunDirectoryError
 
 from . import artifacts
@@ -44,6 +49,8 @@ FINAL_KEYS = (
 )
 REFERENCE = "scripted"
 RANDOM = "random"
+TIERS = tuple(TOLERANCE_TIERS)
+"""The tolerance tiers results are reported at ("tight" first: the headline)."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +93,9 @@ class RunResult:
     :param final: final evaluation on the training object (:data:`FINAL_KEYS`).
     :param transfer: held success on every evaluated object.
     :param curve: learning curve, None without periodic evaluations.
+    :param tiers: tier name -> held success (``success_rate``) and the other success keys
+        of the final evaluation on the training object at that tier (empty: evaluated
+        before the tiers; :func:`reevaluate_missing_tiers` adds them).
     """
 
     label: str
@@ -99,6 +109,7 @@ class RunResult:
     final: dict[str, float | None]
     transfer: dict[str, float] = field(default_factory=dict)
     curve: Curve | None = None
+    tiers: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def _read_curve(run_dir: Path) -> Curve | None:
@@ -149,6 +160,7 @@ def load_runs(sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]) -> lis
                 final={k: results[obj].get(k) for k in FINAL_KEYS},
                 transfer={k: float(v["success_rate"]) for k, v in results.items()},
                 curve=_read_curve(run_dir),
+                tiers=dict(results[obj].get("tiers", {})),
             )
         )
     return runs
@@ -178,16 +190,29 @@ def normalise(value: float | None, random: float, reference: float) -> float:
     return (value - random) / (reference - random)
 
 
+def held_of(summary: Mapping[str, Any] | None, tier: str | None = None) -> float:
+    """Held success of an evaluation summary, at the env's tolerance (``tier=None``) or at a
+    tolerance tier; NaN if absent (no summary, or evaluated before the tiers)."""
+    if summary is None:
+        return math.nan
+    if tier is not None:
+        summary = summary.get("tiers", {}).get(tier)
+        if summary is None:
+            return math.nan
+    return float(summary["success_rate"])
+
+
 def baseline_held(
     baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
     task: str,
     obj: str,
+    tier: str | None = None,
 ) -> tuple[float, float]:
-    """Held success of random actions and of the reference on (task, object); NaN if absent."""
+    """Held success of random actions and of the reference on (task, object), at the env's
+    tolerance or at ``tier``; NaN if absent."""
 
     def held(policy: str) -> float:
-        summary = baselines.get((task, policy), {}).get(obj)
-        return float(summary["success_rate"]) if summary is not None else math.nan
+        return held_of(baselines.get((task, policy), {}).get(obj), tier)
 
     return held(RANDOM), held(REFERENCE)
 
@@ -234,6 +259,7 @@ def score_matrix(
     baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
     *,
     normalised: bool = True,
+    tier: str | None = None,
 ) -> tuple[np.ndarray, list[str]]:
     """Normalised scores, shape (n_seeds, n_objects), of runs of one label and task.
 
@@ -241,6 +267,8 @@ def score_matrix(
     (so the matrix is complete and finite); returns the objects kept.
 
     :param normalised: False for the raw values (e.g. held success rates), not normalised.
+    :param tier: normalise by the baselines' held success at this tolerance tier (None: at
+        the env's tolerance); pair it with :func:`tier_held` of the same tier.
     """
     if not runs:
         return np.zeros((0, 0)), []
@@ -249,7 +277,9 @@ def score_matrix(
     seeds = sorted({r.seed for r in runs})
     table = np.full((len(seeds), len(objects)), np.nan)
     for r in runs:
-        random, reference = baseline_held(baselines, task, r.object) if normalised else (0.0, 1.0)
+        random, reference = (
+            baseline_held(baselines, task, r.object, tier) if normalised else (0.0, 1.0)
+        )
         table[seeds.index(r.seed), objects.index(r.object)] = normalise(value(r), random, reference)
     keep_objects = [j for j in range(len(objects)) if np.isfinite(table[:, j]).any()]
     table = table[:, keep_objects]
@@ -269,6 +299,15 @@ def held_at(x: float, axis: str) -> Callable[[RunResult], float]:
 def final_held(run: RunResult) -> float | None:
     """A run's held success in its final evaluation on the training object."""
     return run.final["success_rate"]
+
+
+def tier_held(tier: str) -> Callable[[RunResult], float]:
+    """A run's held success at a tolerance tier in its final evaluation (NaN if missing)."""
+
+    def value(run: RunResult) -> float:
+        return held_of(run.tiers.get(tier))
+
+    return value
 
 
 def common_budget(runs: Sequence[RunResult], axis: str) -> float | None:
@@ -353,6 +392,72 @@ def plot_curves(
     return path
 
 
+def _lacks_tiers(path: Path) -> bool:
+    """Whether an evaluation report exists and some object's summary has no tiers."""
+    if not path.is_file():
+        return False
+    results = artifacts.read_json(path)["results"]
+    return any(not set(TIERS) <= set(summary.get("tiers", {})) for summary in results.values())
+
+
+def _set_aside(path: Path) -> None:
+    """Keep an evaluation made before the tiers as ``<stem>.before-tiers.json``."""
+    path.replace(path.with_name(f"{path.stem}.before-tiers{path.suffix}"))
+
+
+def reevaluate_missing_tiers(
+    sweep_dir: str | Path,
+    trials: Sequence[Mapping[str, Any]],
+    log: Callable[[str], None] = print,
+) -> list[str]:
+    """Add the tolerance-tier metrics to finished runs evaluated without them, retraining
+    nothing: a training run's saved final model is evaluated again exactly as its final
+    evaluation was (same objects, episodes, seed, VecNormalize statistics:
+    :func:`agents.training.final_evaluation`); a baseline is evaluated again. The old
+    report is kept as ``*.before-tiers.json``.
+
+    :param trials: a sweep's plan (:attr:`agents.sweep.Sweep.trials`).
+    :param log: called with one line per re-evaluated trial.
+    :return: the keys of the trials re-evaluated.
+    """
+    from .sweep import evaluate_baseline
+    from .training import final_evaluation, load_trained
+
+    done = []
+    for trial in trials:
+        run_dir = Path(sweep_dir) / "runs" / trial["key"]
+        if trial["kind"] == "baseline":
+            report = run_dir / "evaluation.json"
+            if not _lacks_tiers(report):
+                continue
+            _set_aside(report)
+            evaluate_baseline(trial, run_dir)
+        elif trial["kind"] == "train":
+            report = run_dir / "eval_final.json"
+            model_path = run_dir / artifacts.FINAL_MODEL
+            summary_path = run_dir / artifacts.SUMMARY_FILE
+            if not (_lacks_tiers(report) and model_path.is_file() and summary_path.is_file()):
+                continue
+            summary = artifacts.read_json(summary_path)
+            if summary.get("status") != "finished":
+                continue
+            config, attach = load_trained(model_path)
+            _set_aside(report)
+            final_evaluation(
+                attach,
+                config,
+                run_dir,
+                model_path,
+                int(trial["seed"]),
+                int(summary.get("env_steps", 0)),
+            )
+        else:
+            continue
+        log(f"re-evaluated {trial['key']} at the tolerance tiers {list(TIERS)}")
+        done.append(str(trial["key"]))
+    return done
+
+
 def check_sweep_dir(sweep_dir: str | Path) -> Path:
     """The sweep directory, which must exist."""
     sweep_dir = Path(sweep_dir)
@@ -363,6 +468,7 @@ def check_sweep_dir(sweep_dir: str | Path) -> Path:
 
 __all__ = [
     "FINAL_KEYS",
+    "TIERS",
     "Curve",
     "RunResult",
     "baseline_held",
@@ -370,10 +476,13 @@ __all__ = [
     "curve_band",
     "final_held",
     "held_at",
+    "held_of",
     "iqm_ci",
     "load_baselines",
     "load_runs",
     "normalise",
     "plot_curves",
+    "reevaluate_missing_tiers",
     "score_matrix",
+    "tier_held",
 ]

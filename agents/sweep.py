@@ -553,7 +553,7 @@ def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[s
     return {**_final_metrics(run_dir, trial, metric), "reused": reused}
 
 
-def _baseline_trial(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]:
+def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]:
     """Evaluate the scripted controller or random actions (``train.py evaluate``)."""
     from .evaluation import RandomPolicy, write_report
     from .scripted import ScriptedController
@@ -623,7 +623,7 @@ def run_trial(
     start = time.perf_counter()
     placement = _placement()
     if trial["kind"] == "baseline":
-        metrics = _baseline_trial(trial, run_dir)
+        metrics = evaluate_baseline(trial, run_dir)
     else:
         metrics = _train_trial(trial, run_dir, metric)
     tune.report(

@@ -593,32 +593,53 @@ def _train_with_env(
 
     results: dict[str, dict[str, Any]] = {}
     if final_eval:
-        results = evaluate_policy_on_objects(
-            lambda _env: model,
-            config,
-            objects=evaluation_objects(config),
-            n_episodes=config.eval.n_final_eval_episodes,
-            seed=eval_seed,
-            stats_path=artifacts.stats_path_for(model_path)
-            if config.normalize is not None
-            else None,
-            deterministic=config.eval.deterministic,
-        )
-        write_report(
-            results,
-            run_dir,
-            stem="eval_final",
-            metadata={
-                "policy": f"{config.algo} ({config.name})",
-                "trained_on": config.object_name or config.env_id,
-                "seed": seed,
-                "env_steps": int(model.num_timesteps),
-                "eval_seed": eval_seed,
-            },
+        results = final_evaluation(
+            lambda _env: model, config, run_dir, model_path, seed, int(model.num_timesteps)
         )
     return TrainingResult(
         run_dir, model_path, int(model.num_timesteps), wall, results, round(clock.total_s(), 2)
     )
+
+
+def final_evaluation(
+    make_policy: Callable[[VecEnv], Policy],
+    config: ExperimentConfig,
+    run_dir: Path,
+    model_path: Path,
+    seed: int,
+    env_steps: int,
+) -> dict[str, dict[str, Any]]:
+    """A run's final evaluation on every evaluation object, written to ``eval_final.json``
+    / ``.md`` in ``run_dir`` (also what re-evaluating a saved final model writes).
+
+    :param make_policy: the trained policy for an evaluation env.
+    :param model_path: the saved final model (its VecNormalize statistics sit beside it).
+    :param seed: the training seed; episodes use ``EVAL_SEED_OFFSET + seed``.
+    :param env_steps: env steps the model was trained for (report metadata).
+    """
+    eval_seed = EVAL_SEED_OFFSET + seed
+    results = evaluate_policy_on_objects(
+        make_policy,
+        config,
+        objects=evaluation_objects(config),
+        n_episodes=config.eval.n_final_eval_episodes,
+        seed=eval_seed,
+        stats_path=artifacts.stats_path_for(model_path) if config.normalize is not None else None,
+        deterministic=config.eval.deterministic,
+    )
+    write_report(
+        results,
+        run_dir,
+        stem="eval_final",
+        metadata={
+            "policy": f"{config.algo} ({config.name})",
+            "trained_on": config.object_name or config.env_id,
+            "seed": seed,
+            "env_steps": env_steps,
+            "eval_seed": eval_seed,
+        },
+    )
+    return results
 
 
 def load_trained(model_path: str | Path) -> tuple[ExperimentConfig, Callable[[VecEnv], Policy]]:

@@ -23,7 +23,13 @@ retrained) and continues unfinished ones from their last checkpoint; a changed g
 keeps the old Tune state under ``tune.previous-N`` and its finished runs. A run whose
 configuration the grid file changed (e.g. a raised budget) is refused, not silently reused:
 ``--retrain-changed`` moves it to ``runs.changed-N/`` and trains it again. ``--report-only``
-rewrites the report from the runs on disk without running anything.
+rewrites the report from the runs on disk without training anything.
+
+Held success is reported at both tolerance tiers (``TOLERANCE_TIERS``: tight = the v1
+defaults, the headline; loose). A finished run (or baseline) evaluated before the tiers
+existed is re-evaluated from its saved final model first, never retrained
+(:func:`agents.results.reevaluate_missing_tiers`; the old report is kept as
+``*.before-tiers.json``); ``--no-reevaluate`` skips that.
 
 Outputs of ``--budget full`` go to RESULTS.md and docs/img/; any other grid writes
 ``<grid dir>/RESULTS.md`` and ``<grid dir>/img/`` unless ``--out``/``--img-dir`` say otherwise.
@@ -57,6 +63,7 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
 from agents import artifacts  # noqa: E402
 from agents import results as res  # noqa: E402
 from agents import sweep as sweep_mod  # noqa: E402
+from rolling_env.envs.arguments import TOLERANCE_TIERS  # noqa: E402
 from rolling_env.envs.registration import VERSIONS  # noqa: E402
 from rolling_env.errors import ConfigError  # noqa: E402
 
@@ -227,8 +234,9 @@ def _group(runs: Sequence[res.RunResult]) -> dict[str, dict[str, list[res.RunRes
 
 
 def _baseline_table(baselines, tasks: Sequence[str], objects: Sequence[str]) -> list[str]:
+    tiers = " / ".join(f"held {t}" for t in res.TIERS)
     lines = [
-        "| task | policy | " + " | ".join(f"{o} held / reach" for o in objects) + " |",
+        "| task | policy | " + " | ".join(f"{o} held / reach ({tiers})" for o in objects) + " |",
         "|---|---|" + "---|" * len(objects),
     ]
     for task in tasks:
@@ -242,8 +250,32 @@ def _baseline_table(baselines, tasks: Sequence[str], objects: Sequence[str]) -> 
             cells = []
             for o in objects:
                 s = summaries.get(o)
-                cells.append(f"{_f(s['success_rate'])} / {_f(s.get('reach_rate'))}" if s else "—")
+                if not s:
+                    cells.append("—")
+                    continue
+                by_tier = " / ".join(_f(res.held_of(s, t)) for t in res.TIERS)
+                cells.append(f"{_f(s['success_rate'])} / {_f(s.get('reach_rate'))} ({by_tier})")
             lines.append(f"| {task} | {policy} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _tier_table(groups, baselines, reps: int) -> list[str]:
+    """Held success at each tolerance tier: normalised IQM [CI] (by the baselines at the
+    same tier) and the raw held success, at the end of training."""
+    header = " | ".join(f"{t}: normalised | {t}: raw held" for t in res.TIERS)
+    lines = [
+        f"| task | configuration | runs | {header} |",
+        "|---|---|---|" + "---|---|" * len(res.TIERS),
+    ]
+    for task, by_label in groups.items():
+        for label, rs in by_label.items():
+            cells = []
+            for tier in res.TIERS:
+                value = res.tier_held(tier)
+                normalised, _ = res.score_matrix(rs, value, baselines, tier=tier)
+                raw, _ = res.score_matrix(rs, value, baselines, normalised=False)
+                cells += [_ci(_iqm_or_none(normalised, reps)), _ci(_iqm_or_none(raw, reps))]
+            lines.append(f"| {task} | {label} | {len(rs)} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -415,7 +447,19 @@ def build_report(
             f"| {task} | *budgets* | | | {_f(steps_budget, 0)} env steps "
             f"| {_f(wall_budget, 0)} s | |"
         )
-    lines.append("")
+    lines += [
+        "",
+        "## Held success at both tolerance tiers",
+        "",
+        "End of training, IQM [95 % CI] over seeds and objects. Tiers (env arguments, "
+        f"`rolling_env.envs.arguments.TOLERANCE_TIERS`): {_tiers_text()}. Each tier is scored "
+        "from the final evaluation's per-step distances; normalised by random actions and "
+        "the scripted reference at the same tier. The tight tier is the headline (the v1 "
+        "defaults, which the configs pin, so it equals the columns above).",
+        "",
+        *_tier_table(groups, baselines, reps),
+        "",
+    ]
     if bands_steps:
         steps_png = res.plot_curves(bands_steps, img_dir / "results_curves_steps.png", "env steps")
         lines.append(f"![learning curves, env steps]({rel(steps_png)})")
@@ -474,10 +518,11 @@ def build_report(
         "Final evaluation on the training object. Distances at the last step: object contact "
         "(mm), sphere contact (mm), spin (rad).",
         "",
-        "| task | configuration | object | seed | held | reach | time to reach (s) "
-        "| time in tol. | d_object (mm) | d_sphere (mm) | spin (rad) | env steps "
-        "| train wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| task | configuration | object | seed | held | reach | "
+        + " | ".join(f"held ({t})" for t in res.TIERS)
+        + " | time to reach (s) | time in tol. | d_object (mm) | d_sphere (mm) | spin (rad) "
+        "| env steps | train wall (s) |",
+        "|---|---|---|---|---|---|" + "---|" * len(res.TIERS) + "---|---|---|---|---|---|---|",
     ]
     for task, by_label in groups.items():
         for label, rs in by_label.items():
@@ -490,7 +535,9 @@ def build_report(
 
                 lines.append(
                     f"| {task} | {label} | {r.object} | {r.seed} | {_f(fin['success_rate'])} "
-                    f"| {_f(fin['reach_rate'])} | {_f(fin['time_to_reach_s_mean'])} "
+                    f"| {_f(fin['reach_rate'])} | "
+                    + " | ".join(_f(res.tier_held(t)(r)) for t in res.TIERS)
+                    + f" | {_f(fin['time_to_reach_s_mean'])} "
                     f"| {_f(fin['time_in_tolerance_mean'])} | {mm('final_distance_object_mean')} "
                     f"| {mm('final_distance_sphere_mean')} | {_f(fin['final_spin_error_mean'])} "
                     f"| {r.env_steps} | {r.train_wall_time_s:.0f} |"
@@ -510,6 +557,15 @@ def build_report(
         lines += ["", "## Missing runs", ""]
         lines += [f"- `{k}`: {errors.get(k, 'not finished')}" for k in missing]
     return "\n".join(lines) + "\n"
+
+
+def _tiers_text() -> str:
+    """The tiers in words: 'tight 5 mm / 0.3 rad / 0.2 rad; loose ...'."""
+    return "; ".join(
+        f"{name} {t['object_tolerance'] * 1e3:g} mm on the object, {t['sphere_tolerance']:g} "
+        f"rad on the sphere, {t['spin_tolerance']:g} rad of spin"
+        for name, t in TOLERANCE_TIERS.items()
+    )
 
 
 def _trial_errors(sweep_dir: Path) -> dict[str, str]:
@@ -543,7 +599,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="train again the runs whose configuration the grid file changed "
                         "(their old run directories are kept under runs.changed-N/)")  # fmt: skip
     parser.add_argument("--report-only", action="store_true",
-                        help="rewrite the report from the runs on disk; run nothing")  # fmt: skip
+                        help="rewrite the report from the runs on disk; train nothing")  # fmt: skip
+    parser.add_argument("--no-reevaluate", action="store_true",
+                        help="do not re-evaluate finished runs that lack the tolerance-tier "
+                        "metrics (their tier cells then read n/a)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.reps < 10:
         parser.error(f"--reps must be >= 10, got {args.reps}")
@@ -586,6 +645,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         grid_wall = run_grid(sweep, sweep_dir, args.num_cpus)
     else:
         res.check_sweep_dir(sweep_dir)
+    if not args.no_reevaluate:
+        current = [t for t in sweep.trials if not (args.report_only and t["key"] in changed)]
+        res.reevaluate_missing_tiers(sweep_dir, current, log=lambda line: print(line, flush=True))
     report = build_report(
         sweep,
         sweep_dir,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import re
@@ -211,3 +212,92 @@ def test_runs_of_a_changed_configuration_are_refused_then_moved_aside(tmp_path):
     assert (moved / other["key"] / "config.yaml").is_file()
     assert script.changed_runs(sweep, tmp_path) == []
     assert (tmp_path / "runs" / same["key"] / "config.yaml").is_file()
+
+
+def _strip_tiers(path: Path) -> dict:
+    """Rewrite an evaluation report as one made before the tiers existed; the old report."""
+    import json
+
+    report = json.loads(path.read_text())
+    for summary in report["results"].values():
+        summary.pop("tiers")
+    path.write_text(json.dumps(report))
+    return report
+
+
+def test_tier_scores_normalise_by_the_baselines_at_the_same_tier():
+    """score_matrix(tier=...) reads tier_held of the runs and the baselines at that tier."""
+    tiers = {"tight": {"success_rate": 0.4}, "loose": {"success_rate": 0.9}}
+    baselines = {
+        ("contacts", "random"): {"carrot": {"success_rate": 0.0,
+                                            "tiers": {"tight": {"success_rate": 0.0},
+                                                      "loose": {"success_rate": 0.5}}}},
+        ("contacts", "scripted"): {"carrot": {"success_rate": 1.0,
+                                              "tiers": {"tight": {"success_rate": 0.8},
+                                                        "loose": {"success_rate": 1.0}}}},
+    }  # fmt: skip
+    run = dataclasses.replace(_run("carrot", 0, 0.4), tiers=tiers)
+    matrix, _ = res.score_matrix([run], res.tier_held("tight"), baselines, tier="tight")
+    np.testing.assert_allclose(matrix, [[0.5]])  # (0.4 - 0) / (0.8 - 0)
+    matrix, _ = res.score_matrix([run], res.tier_held("loose"), baselines, tier="loose")
+    np.testing.assert_allclose(matrix, [[0.8]])  # (0.9 - 0.5) / (1 - 0.5)
+    # a run evaluated before the tiers has no tier score (left out, not zero)
+    matrix, _ = res.score_matrix([_run("carrot", 0, 0.4)], res.tier_held("tight"), baselines)
+    assert matrix.size == 0
+
+
+@needs_rliable
+def test_runs_without_tiers_are_reevaluated_from_their_final_model_not_retrained(tmp_path):
+    """A finished run and a baseline whose reports predate the tiers get them from the
+    saved final model (same episodes: the env-tolerance numbers are unchanged, the model
+    file untouched); the report then shows both tiers; a second pass does nothing."""
+    from agents.sweep import _train_trial, evaluate_baseline
+
+    script = load_script()
+    sweep = load_sweep(REPO / "configs/results/smoke.yaml")
+    train_trial = next(t for t in sweep.trials if t["kind"] == "train")
+    baseline = next(t for t in sweep.trials if t["kind"] == "baseline" and t["name"] == "random")
+    trials = [train_trial, baseline]
+    runs_dir = tmp_path / "runs"
+    _train_trial(train_trial, runs_dir / train_trial["key"], "success_rate")
+    evaluate_baseline(baseline, runs_dir / baseline["key"])
+    run_dir = runs_dir / train_trial["key"]
+    old = _strip_tiers(run_dir / "eval_final.json")
+    _strip_tiers(runs_dir / baseline["key"] / "evaluation.json")
+    assert res.load_runs(tmp_path, trials)[0].tiers == {}
+    model = run_dir / "final_model.zip"
+    mtime = model.stat().st_mtime_ns
+    lines: list[str] = []
+    assert res.reevaluate_missing_tiers(tmp_path, trials, log=lines.append) == [
+        train_trial["key"],
+        baseline["key"],
+    ]
+    assert len(lines) == 2 and model.stat().st_mtime_ns == mtime
+    assert (run_dir / "eval_final.before-tiers.json").is_file()
+    (run,) = res.load_runs(tmp_path, trials)
+    assert set(run.tiers) == set(res.TIERS)
+    new = res.artifacts.read_json(run_dir / "eval_final.json")["results"]["carrot"]
+    for key in ("success_rate", "reach_rate", "return_mean", "final_distance_mean"):
+        assert new[key] == old["results"]["carrot"][key], key
+    # v1 configs pin the v1 tolerances: the tight tier is the env's own success
+    assert run.tiers["tight"]["success_rate"] == run.final["success_rate"]
+    assert run.tiers["tight"]["success_rate"] <= run.tiers["loose"]["success_rate"]
+    baselines = res.load_baselines(tmp_path, trials)
+    assert set(baselines[("contacts", "random")]["carrot"]["tiers"]) == set(res.TIERS)
+    assert res.reevaluate_missing_tiers(tmp_path, trials, log=lines.append) == []
+    text = script.build_report(
+        dataclasses.replace(sweep, trials=trials),
+        tmp_path,
+        budget="smoke",
+        command="test",
+        grid_file="smoke.yaml",
+        img_dir=tmp_path / "img",
+        out=tmp_path / "RESULTS.md",
+        reps=50,
+        grid_wall_s=None,
+    )
+    assert "## Held success at both tolerance tiers" in text
+    assert "tight 5 mm on the object, 0.3 rad on the sphere, 0.2 rad of spin" in text
+    assert "held (tight) | held (loose)" in text
+    row = next(line for line in text.splitlines() if line.startswith("| contacts | random |"))
+    assert row.count("(") == 1 and "n/a" not in row.split("(")[1]

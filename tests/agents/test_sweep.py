@@ -213,7 +213,7 @@ def test_cli_dry_run_lists_trials_and_refuses_a_second_sweep_in_one_directory(
 def test_baseline_trials_evaluate_scripted_and_random_once_per_task(tmp_path, need_rolling_env):
     """The ``baselines`` section: one evaluation per policy and task of the trained trials,
     on their objects, written where agents/results.py reads it (run without Ray)."""
-    from agents.sweep import _baseline_trial
+    from agents.sweep import evaluate_baseline
 
     body = {
         "experiments": [
@@ -227,7 +227,7 @@ def test_baseline_trials_evaluate_scripted_and_random_once_per_task(tmp_path, ne
         ("object/scripted", ["egg"]),
         ("object/random", ["egg"]),
     ]
-    metrics = {t["name"]: _baseline_trial(t, tmp_path / "runs" / t["key"]) for t in baselines}
+    metrics = {t["name"]: evaluate_baseline(t, tmp_path / "runs" / t["key"]) for t in baselines}
     report = json.loads((tmp_path / "runs" / "object" / "scripted" / "evaluation.json").read_text())
     assert (
         report["metadata"]["policy"] == "scripted" and report["results"]["egg"]["n_episodes"] == 4
