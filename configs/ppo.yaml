@@ -1,20 +1,25 @@
 # PPO on the Box variant with the native batched env (RollingContactSB3VecEnv).
 # Layout close to an RL Baselines3 Zoo hyperparams file; see docs/training.md.
 #   python train.py --config configs/ppo.yaml --object carrot --seed 0
-description: PPO, dense reward, "object" task by default (--task via env.kwargs or objects.*)
+description: PPO, dense reward, "object" task by default, v1 (held success) (--task via env.kwargs or objects.*)
 algo: ppo
 env:
-  id: RollingContact-v0
+  id: RollingContact-v1
   kwargs:
     # physical settings pinned so results do not move with library defaults
     sphere_radius: 0.01
     control_dt: 0.05
     substeps: 1
     max_angular_speed: 5.0
-    goal_tolerance: 0.01
+    # the v1 tolerances (tight tier): 5 mm on the object, 0.3 rad on the sphere, 0.2 rad spin
+    goal_tolerance: null
+    object_tolerance: 0.005
+    sphere_tolerance: 0.3
+    spin_tolerance: 0.2
     task: object
     reward_type: dense
-    terminate_on_success: true
+    # held success: episodes do not end on success (success = within tolerance at step 200)
+    terminate_on_success: false
 hyperparams:
   n_envs: 32
   n_timesteps: !!float 3e5

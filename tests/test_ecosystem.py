@@ -22,7 +22,7 @@ pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 ROOT = Path(__file__).resolve().parents[1]
-BOX_IDS = {f"RollingContact{s}-v0" for s in ("", "-Carrot", "-Banana", "-Egg")}
+BOX_IDS = {f"RollingContact{s}-v1" for s in ("", "-Carrot", "-Banana", "-Egg")}
 
 
 # --- RL Baselines3 Zoo: configs/zoo/ppo.yml is configs/ppo.yaml in Zoo format ----------------

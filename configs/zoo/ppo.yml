@@ -1,15 +1,16 @@
 # RL Baselines3 Zoo hyperparameters for PPO, the settings of configs/ppo.yaml in Zoo format
 # (tests/test_ecosystem.py checks that the two agree). One entry per registered Box id; the
-# env_kwargs pin the physical settings and the "object" task, which PPO solves (the ids'
-# default task is "contacts", which plain PPO does not).
+# env_kwargs pin the physical settings, the v1 tolerances (5 mm, 0.3 rad, 0.2 rad), held
+# success (terminate_on_success: false) and the "object" task (the ids' default task is
+# "contacts", which this small-batch PPO learns slowly; configs/ppo_contacts.yaml).
 #
-#   python -m rl_zoo3.train --algo ppo --env RollingContact-Carrot-v0 \
+#   python -m rl_zoo3.train --algo ppo --env RollingContact-Carrot-v1 \
 #       --gym-packages rolling_env -conf configs/zoo/ppo.yml
 #
 # Differences from train.py (Zoo's own machinery): Zoo steps 32 single envs in a DummyVecEnv
 # (train.py uses the native batched env, same dynamics, faster) and evaluates with its own
 # EvalCallback. See docs/ecosystem.md.
-RollingContact-v0: &ppo
+RollingContact-v1: &ppo
   n_envs: 32
   n_timesteps: !!float 3e5
   policy: MlpPolicy
@@ -30,11 +31,14 @@ RollingContact-v0: &ppo
     control_dt: 0.05
     substeps: 1
     max_angular_speed: 5.0
-    goal_tolerance: 0.01
+    goal_tolerance: null
+    object_tolerance: 0.005
+    sphere_tolerance: 0.3
+    spin_tolerance: 0.2
     task: object
     reward_type: dense
-    terminate_on_success: true
+    terminate_on_success: false
 
-RollingContact-Carrot-v0: *ppo
-RollingContact-Banana-v0: *ppo
-RollingContact-Egg-v0: *ppo
+RollingContact-Carrot-v1: *ppo
+RollingContact-Banana-v1: *ppo
+RollingContact-Egg-v1: *ppo

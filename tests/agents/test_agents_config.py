@@ -211,3 +211,33 @@ def test_off_policy_ranges_and_noise_are_checked():
     raw["algo"] = "td3"
     with pytest.raises(ConfigError, match=r"noise_std must be positive"):
         parse_config(raw)
+
+
+def test_every_shipped_config_is_on_v1_with_the_tight_tolerances_and_held_success():
+    """configs/*.yaml, the Zoo file and the configs the sweeps build on: a -v1 id, the v1
+    tolerances pinned (the tight tier) and episodes that do not end on success."""
+    from pathlib import Path
+
+    import yaml
+
+    from agents.config import load_config
+    from rolling_env.envs.arguments import TOLERANCE_TIERS
+
+    root = Path(__file__).resolve().parents[2]
+    tight = TOLERANCE_TIERS["tight"]
+    envs = {}
+    for path in sorted((root / "configs").glob("*.yaml")):
+        config = load_config(path)
+        envs[path.name] = (config.env_id, config.env_kwargs)
+    zoo = yaml.safe_load((root / "configs" / "zoo" / "ppo.yml").read_text())
+    envs.update({f"zoo {k}": (k, v["env_kwargs"]) for k, v in zoo.items()})
+    for sweep in sorted((root / "configs" / "sweeps").glob("*.yaml")):
+        for experiment in yaml.safe_load(sweep.read_text())["experiments"]:
+            assert Path(experiment["config"]).name in envs, (sweep.name, experiment["config"])
+            assert not any(k.startswith("env.") and k != "env.kwargs.task"
+                           for k in experiment.get("set", {})), sweep.name  # fmt: skip
+    assert {"ppo.yaml", "sac.yaml", "quickstart.yaml", "td3.yaml", "sac_her.yaml"} <= set(envs)
+    for name, (env_id, kwargs) in envs.items():
+        assert env_id.endswith("-v1"), (name, env_id)
+        assert {k: kwargs.get(k) for k in tight} == tight, name
+        assert not kwargs.get("terminate_on_success", False), name
