@@ -245,9 +245,10 @@ class GoalSpace:
         self.geodesic = geodesic
         self.sphere_radius = float(sphere_radius)
         if isinstance(tolerance, tuple):
-            self.tolerances = tuple(float(t) for t in tolerance)
+            tol_object, tol_sphere, tol_spin = (float(t) for t in tolerance)
         else:
-            self.tolerances = (float(tolerance),) * 3
+            tol_object = tol_sphere = tol_spin = float(tolerance)
+        self.tolerances = (tol_object, tol_sphere, tol_spin)
         self.goal_dim = task.goal_dim
         self.max_distance = (
             metric.max_distance * task.uses_object
