@@ -393,16 +393,23 @@ def plot_curves(
 
 
 def _lacks_tiers(path: Path) -> bool:
-    """Whether an evaluation report exists and some object's summary has no tiers."""
-    if not path.is_file():
+    """Whether an evaluation report exists, was not re-evaluated already (an env without
+    tiers, e.g. not a rolling-contact id, gains none) and some object's summary has no
+    tiers."""
+    if not path.is_file() or _set_aside_path(path).is_file():
         return False
     results = artifacts.read_json(path)["results"]
     return any(not set(TIERS) <= set(summary.get("tiers", {})) for summary in results.values())
 
 
+def _set_aside_path(path: Path) -> Path:
+    """Where an evaluation made before the tiers is kept: ``<stem>.before-tiers.json``."""
+    return path.with_name(f"{path.stem}.before-tiers{path.suffix}")
+
+
 def _set_aside(path: Path) -> None:
-    """Keep an evaluation made before the tiers as ``<stem>.before-tiers.json``."""
-    path.replace(path.with_name(f"{path.stem}.before-tiers{path.suffix}"))
+    """Keep an evaluation made before the tiers (:func:`_set_aside_path`)."""
+    path.replace(_set_aside_path(path))
 
 
 def reevaluate_missing_tiers(
