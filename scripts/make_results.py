@@ -296,6 +296,63 @@ def _transfer_table(runs: Sequence[res.RunResult], objects: Sequence[str]) -> li
     return lines
 
 
+TARGETS = (
+    # (task, configuration prefix, held success target at the tight tier), issue 13
+    ("contacts", "ppo", 0.95),
+    ("full", "ppo", 0.90),
+)
+REFERENCE_TARGET = 0.95
+
+
+def _targets_table(
+    groups: Mapping[str, Mapping[str, Sequence[res.RunResult]]],
+    baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
+    tasks: Sequence[str],
+    objects: Sequence[str],
+) -> list[str]:
+    """The issue's targets against the runs on disk: met, missed or not run, with the value
+    (mean held success over seeds at the tight tier)."""
+    lines = ["| target | object | value | status |", "|---|---|---|---|"]
+    for task, prefix, target in TARGETS:
+        for label, rs in groups.get(task, {}).items():
+            if not label.startswith(prefix):
+                continue
+            for obj in objects:
+                held = [res.tier_held("tight")(r) for r in rs if r.object == obj]
+                held = [h for h in held if math.isfinite(h)]
+                if not held:
+                    lines.append(
+                        f"| `{label}` on {task}, held >= {target:.2f} | {obj} | — | not run |"
+                    )
+                    continue
+                mean = float(np.mean(held))
+                status = "met" if mean >= target else "**missed**"
+                lines.append(
+                    f"| `{label}` on {task}, held >= {target:.2f} | {obj} "
+                    f"| {mean:.2f} ({len(held)} seeds) | {status} |"
+                )
+    for task in tasks:
+        for obj in objects:
+            _, reference = res.baseline_held(baselines, task, obj, "tight")
+            if not math.isfinite(reference):
+                continue
+            status = "met" if reference >= REFERENCE_TARGET else "**missed**"
+            lines.append(
+                f"| reference on {task}, held >= {REFERENCE_TARGET:.2f} | {obj} "
+                f"| {reference:.2f} | {status} |"
+            )
+    return lines
+
+
+def _notes(grid: Path) -> list[str]:
+    """The hand-written "what was tried" notes kept beside the grid file
+    (``<grid>.notes.md``), if any: runs and commands behind the configuration choices."""
+    path = grid.with_suffix(".notes.md")
+    if not path.is_file():
+        return []
+    return ["", path.read_text().strip()]
+
+
 def build_report(
     sweep: sweep_mod.Sweep,
     sweep_dir: Path,
@@ -399,6 +456,12 @@ def build_report(
             f"| {len({t['seed'] for t in ts})} | {', '.join(sorted({t['object'] for t in ts}))} |"
         )
 
+    lines += [
+        "",
+        "## Targets (issue 13; tight tier)",
+        "",
+        *_targets_table(groups, baselines, tasks, objects),
+    ]
     lines += ["", "## Baselines (held success / reach rate)", ""]
     lines += _baseline_table(baselines, tasks, objects)
 
@@ -556,6 +619,7 @@ def build_report(
         errors = _trial_errors(sweep_dir)
         lines += ["", "## Missing runs", ""]
         lines += [f"- `{k}`: {errors.get(k, 'not finished')}" for k in missing]
+    lines += _notes(REPO / grid_file)
     return "\n".join(lines) + "\n"
 
 
