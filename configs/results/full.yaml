@@ -1,31 +1,32 @@
 # The results grid of RESULTS.md (issue 13): python scripts/make_results.py --budget full
 #
 # PPO (configs/ppo_contacts.yaml, configs/ppo_full.yaml: 128-256 native batched envs,
-# 256x256 networks, 10 epochs) on "contacts" x carrot, banana, egg x 5 seeds (2M steps),
-# "object" x 3 objects x 5 seeds (300k) and "full" x carrot x 5 seeds (1M); SAC+HER and TD3
-# on "contacts" x carrot x 5 seeds with much smaller budgets (they run ~100x fewer env
-# steps/s); random actions and the scripted model-based reference on every task and object
-# (the 0 and 1 of the normalised scores). Sized for ~1 hour on the 2-core machine
-# (2 trials at a time). A changed budget: make_results.py refuses the runs of the old
+# 256x256 networks, 10 epochs) on "contacts" x carrot x 5 seeds (2M steps; evaluated on
+# carrot, banana and egg), "object" x carrot, banana, egg x 5 seeds (200k) and "full" x
+# carrot x 5 seeds (600k); SAC+HER and TD3 on "contacts" x carrot x 5 seeds with much smaller
+# budgets (they run ~100x fewer env steps/s); random actions and the scripted model-based
+# reference on every task and object (the 0 and 1 of the normalised scores). Sized for
+# ~1 hour on the 2-core machine (2 trials at a time; PPO with these settings runs ~3.5k env
+# steps/s per trial). A changed budget: make_results.py refuses the runs of the old
 # configuration, and --retrain-changed moves them aside (runs.changed-N/) and trains them
 # again. Episodes never end on success (held success at step 200).
 name: results-full
-description: PPO contacts and object x 3 objects x 5 seeds, full x carrot x 5 seeds; SAC+HER, TD3 on contacts/carrot
+description: PPO contacts and full on carrot, object on 3 objects, x 5 seeds; SAC+HER, TD3 on contacts/carrot
 storage: runs/results
 search: grid
 experiments:
   - config: configs/ppo_contacts.yaml
-    objects: [carrot, banana, egg]
+    objects: [carrot]
     seeds: [0, 1, 2, 3, 4]
     set: {hyperparams.n_timesteps: 2000000, eval.eval_freq: 250000}
   - config: configs/ppo_full.yaml
     objects: [carrot]
     seeds: [0, 1, 2, 3, 4]
-    set: {hyperparams.n_timesteps: 1000000, eval.eval_freq: 250000}
+    set: {hyperparams.n_timesteps: 600000, eval.eval_freq: 150000}
   - config: configs/ppo_contacts.yaml
     objects: [carrot, banana, egg]
     seeds: [0, 1, 2, 3, 4]
-    set: {env.kwargs.task: object, hyperparams.n_timesteps: 300000, eval.eval_freq: 50000}
+    set: {env.kwargs.task: object, hyperparams.n_timesteps: 200000, eval.eval_freq: 50000}
   - config: configs/sac_her.yaml
     objects: [carrot]
     seeds: [0, 1, 2, 3, 4]
