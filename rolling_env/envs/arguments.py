@@ -35,8 +35,19 @@ class EnvArguments:
     object: Any = field(
         default="carrot",
         metadata=_meta(
-            "-", "name, file, surface", "built-in name, scan file or FourierSurface", "object"
+            "-",
+            "name, file, surface, list, random",
+            "several: one per episode",
+            "object",
         ),
+    )
+    random_objects: int = field(
+        default=64,
+        metadata=_meta("-", "1..10000", "object='random': shapes in the bank", "random_objects"),
+    )
+    random_seed: int = field(
+        default=0,
+        metadata=_meta("-", ">= 0", "object='random': first shape seed", "random_seed"),
     )
     sphere_radius: float = field(
         default=0.01, metadata=_meta("m", "> 0", "R_s, the rolling sphere's radius", "positive")
@@ -254,7 +265,37 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
         if value not in BACKENDS:
             raise err(f"backend must be one of {list(BACKENDS)}, got {checks.plain(value)}")
         return value
-    return value  # "object": resolved by config.resolve_object
+    if kind == "random_objects":
+        return checks.integer(value, name, "an integer in [1, 10000]", err, low=1, high=10000)
+    if kind == "random_seed":
+        return checks.integer(value, name, "an integer >= 0 (a shape seed)", err, low=0)
+    if kind == "object":
+        return _check_object(value)
+    return value
+
+
+RANDOM_OBJECT = "random"
+"""``object="random"``: a bank of ``random_objects`` seeded random shapes
+(:mod:`rolling_env.geometry.random_shapes`), from seed ``random_seed`` on."""
+
+
+def _check_object(value: Any) -> Any:
+    """``object``: one object (resolved by ``config.resolve_object``), ``"random"``, or a
+    non-empty list/tuple of objects (returned as a tuple)."""
+    if isinstance(value, list | tuple):
+        if len(value) == 0:
+            raise EnvConfigurationError(
+                "object must be a built-in name, a file, a FourierSurface, 'random' or a "
+                "non-empty list of objects, got an empty list"
+            )
+        for item in value:
+            if isinstance(item, list | tuple) or (isinstance(item, str) and item == RANDOM_OBJECT):
+                raise EnvConfigurationError(
+                    "object: a list holds single objects (built-in names, files, "
+                    f"FourierSurfaces), not {item!r}"
+                )
+        return tuple(value)
+    return value
 
 
 BOX_ONLY_ARGUMENTS = ("terminate_on_success",)

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env.envs import kernels
-from rolling_env.envs.arguments import EnvArguments
+from rolling_env.envs.arguments import RANDOM_OBJECT, EnvArguments
 from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task
 from rolling_env.errors import EnvConfigurationError, UnknownEnvArgumentError
 from rolling_env.kinematics.models import get_model
@@ -215,8 +215,8 @@ def dense_weights(config: RollingContactConfig) -> tuple[float, float, float]:
     return float(weights[0]), float(weights[1]), float(weights[2])
 
 
-def make_config(**kwargs: Any) -> RollingContactConfig:
-    """Validate environment arguments (:class:`EnvArguments`); errors name the argument."""
+def _arguments(kwargs: dict[str, Any]) -> EnvArguments:
+    """Validated :class:`EnvArguments` of env keyword arguments; errors name the argument."""
     unknown = sorted(set(kwargs) - set(EnvArguments.__dataclass_fields__))
     if unknown:
         # Python's own wording for each name, which argument-probing wrappers match on
@@ -225,8 +225,85 @@ def make_config(**kwargs: Any) -> RollingContactConfig:
             f"unknown argument(s) {unknown} ({unexpected}); allowed: "
             f"{sorted(EnvArguments.__dataclass_fields__)}"
         )
-    arguments = EnvArguments(**kwargs).validated()
+    return EnvArguments(**kwargs).validated()
+
+
+def is_multi_object(obj: Any) -> bool:
+    """Whether an ``object`` argument names several objects (a list, or ``"random"``)."""
+    return isinstance(obj, list | tuple) or (isinstance(obj, str) and obj == RANDOM_OBJECT)
+
+
+def make_config(**kwargs: Any) -> RollingContactConfig:
+    """Validate environment arguments (:class:`EnvArguments`) of one object; errors name the
+    argument. A list or ``object="random"`` is refused here: :func:`make_configs`."""
+    arguments = _arguments(kwargs)
+    if is_multi_object(arguments.object):
+        raise EnvConfigurationError(
+            f"object={arguments.object!r} names several objects; make_config builds the "
+            "configuration of one (use make_configs, as the envs do)"
+        )
     surface, name = resolve_object(arguments.object)
+    return _surface_config(arguments, surface, name)
+
+
+def make_configs(**kwargs: Any) -> tuple[RollingContactConfig, ...]:
+    """The configurations of every object of the ``object`` argument, in bank order.
+
+    One object gives one configuration (:func:`make_config`); a list gives one per item
+    (duplicates allowed: they weigh the uniform per-episode draw); ``"random"`` the bank of
+    ``random_objects`` random shapes from seed ``random_seed`` (:func:`random_bank`). All
+    share every other argument.
+    """
+    arguments = _arguments(kwargs)
+    obj = arguments.object
+    if isinstance(obj, tuple):
+        resolved = [resolve_object(item) for item in obj]
+    elif isinstance(obj, str) and obj == RANDOM_OBJECT:
+        resolved = random_bank(arguments.random_objects, arguments.random_seed)
+    else:
+        resolved = [resolve_object(obj)]
+    return tuple(_surface_config(arguments, surface, name) for surface, name in resolved)
+
+
+RANDOM_SEED_ATTEMPTS = 4
+"""``random_bank`` tries at most this many seeds per requested shape (then gives up)."""
+_RANDOM: dict[int, tuple[FourierSurface, str] | None] = {}
+
+
+def random_bank(count: int, first_seed: int) -> list[tuple[FourierSurface, str]]:
+    """``count`` fitted random shapes (:func:`rolling_env.geometry.random_shapes.random_surface`,
+    the fit cache): seeds ``first_seed, first_seed + 1, ...``, skipping the few seeds whose
+    fit the pipeline's quality check rejects (deterministically: the bank depends only on
+    ``count`` and ``first_seed``). Names are ``"random-<seed>"``."""
+    from rolling_env.errors import GeometryError
+    from rolling_env.geometry.random_shapes import random_surface
+
+    bank: list[tuple[FourierSurface, str]] = []
+    seed = first_seed
+    limit = first_seed + RANDOM_SEED_ATTEMPTS * count + 8
+    while len(bank) < count:
+        if seed >= limit:
+            raise EnvConfigurationError(
+                f"object='random': only {len(bank)} of random_objects={count} shapes from "
+                f"random_seed={first_seed} passed the fit check within seeds "
+                f"[{first_seed}, {limit})"
+            )
+        if seed not in _RANDOM:
+            try:
+                _RANDOM[seed] = (random_surface(seed), f"random-{seed}")
+            except GeometryError:  # a fit the quality check rejects: not in the bank
+                _RANDOM[seed] = None
+        entry = _RANDOM[seed]
+        if entry is not None:
+            bank.append(entry)
+        seed += 1
+    return bank
+
+
+def _surface_config(
+    arguments: EnvArguments, surface: FourierSurface, name: str
+) -> RollingContactConfig:
+    """The configuration of one resolved surface (its metric and goal space, memoised)."""
     metric = _METRICS.get(surface)
     if metric is None:  # tabulated once per surface object, shared by its envs
         metric = ObjectMetric(surface)

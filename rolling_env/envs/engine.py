@@ -31,13 +31,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import check_box_only
-from rolling_env.envs.config import RollingContactConfig, make_consts
+from rolling_env.envs.config import RollingContactConfig, make_configs, make_consts
 from rolling_env.envs.kernels import N_FEATURES
 from rolling_env.envs.sampling import sample_configurations, sample_goals, validate_configuration
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.kinematics import N_TERMS, PoseRK4, states_to_poses
-from rolling_env.kinematics.compiled_surface import surface_tables
+from rolling_env.kinematics.compiled_surface import surface_data, surface_tables
+from rolling_env.kinematics.surface_bank import bank_tracked_step, stack_packed
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -45,7 +46,7 @@ Rows = NDArray[np.intp]
 TWO_PI = 2.0 * math.pi
 SAMPLE_CHUNK = 1024
 """Episodes (start + goal) sampled ahead at a time by batched engines."""
-RESET_OPTION_KEYS = ("initial_state", "goal")
+RESET_OPTION_KEYS = ("initial_state", "goal", "object_index")
 INFO_FIELDS: tuple[tuple[str, int, type], ...] = (
     ("is_success", kernels.X_SUCCESS, np.bool_),
     ("distance", kernels.X_DISTANCE, np.float64),
@@ -137,10 +138,30 @@ def observation_row(observations: Any, row: int) -> Any:
     return observations[row].copy()
 
 
-class RollingContactEngine:
-    """``num_envs`` rolling-contact episodes stepped together.
+def _stacked(arrays: list[Any], what: str) -> NDArray[Any]:
+    """Per-surface tables of one shape stacked along a new first axis (the bank kernels')."""
+    shapes = {np.shape(a) for a in arrays}
+    if len(shapes) != 1:
+        raise EnvConfigurationError(
+            f"the objects' {what} tables differ in shape ({sorted(shapes)}); a multi-object "
+            "env needs them tabulated on one grid"
+        )
+    return np.ascontiguousarray(np.stack(arrays))
 
-    :param config: the validated configuration (:func:`~.config.make_config`).
+
+class RollingContactEngine:
+    """``num_envs`` rolling-contact episodes stepped together, on one surface or a bank.
+
+    With K > 1 configurations (a multi-object env: ``object=[...]`` or ``"random"``) each
+    row rolls on one surface of the bank, ``surface_index[b]``, drawn uniformly at each
+    reset of the row from the generator that samples its episode (or pinned by the reset
+    option ``object_index``); the compiled step, observation and ``compute_reward`` stay one
+    call over the batch (the ``*_bank`` kernels: every row gets exactly the numbers of a
+    one-surface engine on its surface). K = 1 is the one-surface engine, unchanged.
+
+    :param config: the validated configuration (:func:`~.config.make_config`), or the
+        configurations of the bank (:func:`~.config.make_configs`; the same arguments,
+        one surface each).
     :param num_envs: batch size B (>= 1).
     :param goal_conditioned: Dict observations and the goal variant's reward.
     :param autoreset_mode: ``AutoresetMode.NEXT_STEP``, ``SAME_STEP`` or None (the caller
@@ -168,7 +189,12 @@ class RollingContactEngine:
                 "autoreset_mode must be AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or "
                 f"None, got {autoreset_mode!r}"
             )
-        self.config = cfg = config
+        configs = (config,) if isinstance(config, RollingContactConfig) else tuple(config)
+        if not configs:
+            raise EnvConfigurationError("a multi-object engine needs at least one object")
+        self.configs: tuple[RollingContactConfig, ...] = configs
+        self.n_objects = len(configs)
+        self.config = cfg = configs[0]
         self.num_envs = n = int(num_envs)
         self.goal_conditioned = bool(goal_conditioned)
         self.autoreset_mode = autoreset_mode
@@ -183,6 +209,10 @@ class RollingContactEngine:
             model=cfg.model,
         )
         self.compiled = self.stepper.compiled
+        self.surface_index = np.zeros(n, dtype=np.int64)  # the surface of each row
+        self.steppers = (self.stepper,)
+        if self.n_objects > 1:
+            self._build_bank()
         tables = surface_tables(cfg.surface) if self.compiled else None
         # placeholders when the observation gets clamped terms from the numpy path
         self._tables = tables if tables is not None else (np.zeros(2), np.zeros((1, 4, 1)))
@@ -218,6 +248,41 @@ class RollingContactEngine:
         self._splits = (N_FEATURES, N_FEATURES + g)
         self._update_consts()
 
+    def _build_bank(self) -> None:
+        """The per-surface steppers and the stacked tables of a multi-object engine."""
+        cfg = self.config
+        others = [
+            PoseRK4(c.surface, cfg.sphere_radius, cfg.control_dt, cfg.substeps,
+                    backend=cfg.backend, model=cfg.model)
+            for c in self.configs[1:]
+        ]  # fmt: skip
+        self.steppers = (self.stepper, *others)
+        if not all(s.compiled for s in self.steppers):
+            raise EnvConfigurationError(
+                f"a multi-object env ({self.n_objects} objects) steps through the compiled "
+                f"kernels; backend={cfg.backend!r} with model={cfg.model!r} does not reach "
+                "them on every object (use backend='auto' with FourierSurfaces)"
+            )
+        self._model_bank = stack_packed([s.packed_surface for s in self.steppers])
+        radius = [
+            surface_data(c.surface).kernel_params(cfg.sphere_radius, cfg.control_dt)
+            for c in self.configs
+        ]
+        tables = [c.distance_tables for c in self.configs]
+        self._banks = (
+            stack_packed(radius),
+            _stacked([t[0] for t in tables], "arc-length"),
+            _stacked([t[1] for t in tables], "perimeter"),
+            _stacked([t[2][0] for t in tables], "geodesic"),
+            _stacked([t[2][1] for t in tables], "geodesic metric"),
+            _stacked([t[2][2] for t in tables], "geodesic parameter"),
+        )
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        """Display names of the bank's objects (index = ``surface_index``)."""
+        return tuple(c.object_name for c in self.configs)
+
     @classmethod
     def batched(
         cls,
@@ -232,7 +297,6 @@ class RollingContactEngine:
         """An engine for a vector adapter, from its (unchecked) arguments and the env's
         keyword arguments; every error names the argument."""
         from rolling_env import checks
-        from rolling_env.envs.config import make_config
 
         err = EnvConfigurationError
         num_envs = checks.integer(num_envs, "num_envs", "an integer >= 1", err, low=1)
@@ -246,9 +310,10 @@ class RollingContactEngine:
                 "autoreset_mode must be AutoresetMode.NEXT_STEP or SAME_STEP, got "
                 f"{autoreset_mode!r}"
             ) from None
-        config = make_config(**env_kwargs)
+        configs = make_configs(**env_kwargs)
+        config = configs[0]
         return cls(
-            config,
+            configs,
             num_envs,
             goal_conditioned=checks.boolean(goal_conditioned, "goal_conditioned", err),
             autoreset_mode=mode,
@@ -266,20 +331,47 @@ class RollingContactEngine:
             max_episode_steps=self._max_episode_steps,
             clamp_terms=self.compiled,
         )
+        if self.n_objects > 1:
+            self._consts_bank = np.stack(
+                [
+                    make_consts(
+                        c,
+                        goal_reward=self.goal_conditioned,
+                        terminate_on_success=self._terminate_on_success,
+                        max_episode_steps=self._max_episode_steps,
+                    )
+                    for c in self.configs
+                ]
+            )
         self._bind()
 
     def _bind(self) -> None:
         """The hot-loop kernel calls over all rows with their arguments bound (views, built
         once; again after unpickling, which copies views)."""
-        self._rk4 = self.stepper.tracked_step(
-            self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
-        )
+        if self.n_objects > 1:
+            compiled = self.stepper.model.compiled
+            assert compiled is not None  # _build_bank checked it
+            self._rk4 = functools.partial(
+                bank_tracked_step(compiled.pose_rk4_tracked), self.poses, self._omega,
+                self._slip, self._model_bank, self.surface_index, self.stepper.substeps,
+                self.terms, self.poses, self._failed,
+            )  # fmt: skip
+            self._observe_all = functools.partial(
+                kernels.observe_bank, self.poses, self.terms, self.goals, self.goal_codes,
+                self._cost, self._failed, self.elapsed, True, self.surface_index, *self._banks,
+                self._consts_bank, self.block, self.extras, self.angle_args,
+            )  # fmt: skip
+        else:
+            self._rk4 = self.stepper.tracked_step(
+                self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
+            )
         arc, perimeter, geodesic = self.config.distance_tables
-        self._observe_all = functools.partial(
-            kernels.observe, self.poses, self.terms, self.goals, self.goal_codes, self._cost,
-            self._failed, self.elapsed, True, *self._tables, arc, perimeter, geodesic,
-            self.consts, self.block, self.extras, self.angle_args,
-        )  # fmt: skip
+        if self.n_objects == 1:
+            self._observe_all = functools.partial(
+                kernels.observe, self.poses, self.terms, self.goals, self.goal_codes,
+                self._cost, self._failed, self.elapsed, True, *self._tables, arc, perimeter,
+                geodesic, self.consts, self.block, self.extras, self.angle_args,
+            )  # fmt: skip
         tail = (self._actions, self.consts, self._omega, self._slip, self._cost)
         self._prepare_batch = functools.partial(kernels.prepare_actions, *tail)
         self._prepare_one = functools.partial(kernels.prepare_action, *tail)
@@ -361,7 +453,6 @@ class RollingContactEngine:
         rows = np.arange(self.num_envs) if rows is None else np.asarray(rows, dtype=np.intp)
         if rows.size == 0:
             return
-        cfg = self.config
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise EnvConfigurationError(f"options must be a dict or None, got {options!r}")
@@ -370,76 +461,148 @@ class RollingContactEngine:
             raise EnvConfigurationError(
                 f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTION_KEYS)}"
             )
-        starts = self._option_states(options.get("initial_state"), "initial_state", rows.size)
-        goals = self._option_states(options.get("goal"), "goal", rows.size)
+        pinned = self._option_index(options.get("object_index"), rows.size)
         generators: list[np.random.Generator] | None = None
         if rng is not None:
             generators = [rng] * rows.size
         elif self.row_rngs is not None:
             generators = [self.row_rngs[i] for i in rows.tolist()]
-        if generators is not None:  # one episode at a time, as a single env samples
-            start_rows, goal_rows = [], []
-            for i, generator in enumerate(generators):
-                start = (
-                    starts[i : i + 1]
-                    if starts is not None
-                    else sample_configurations(cfg, generator, 1)
-                )
-                goal = (
-                    goals[i : i + 1] if goals is not None else sample_goals(cfg, generator, start)
-                )
-                start_rows.append(start)
-                goal_rows.append(goal)
-            episodes = self._episodes(np.concatenate(start_rows), np.concatenate(goal_rows))
-        elif starts is None and goals is None:
+        given = options.get("initial_state") is not None or options.get("goal") is not None
+        if generators is None and pinned is None and not given:
             episodes = self._draw(rows.size)
         else:
-            if starts is None:
-                starts = sample_configurations(cfg, self.rng, rows.size)
-            if goals is None:
-                goals = sample_goals(cfg, self.rng, starts)
-            episodes = self._episodes(starts, goals)
-        self.poses[rows], self.terms[rows], self.goals[rows], self.goal_codes[rows] = episodes
+            # the surface first (a K = 1 engine draws nothing), then start and goal
+            if pinned is not None:
+                index = pinned
+            elif self.n_objects == 1:
+                index = np.zeros(rows.size, dtype=np.int64)
+            elif generators is not None:
+                index = np.array([g.integers(self.n_objects) for g in generators], np.int64)
+            else:
+                index = self.rng.integers(self.n_objects, size=rows.size).astype(np.int64)
+            starts = self._option_states(options.get("initial_state"), "initial_state", index)
+            goals = self._option_states(options.get("goal"), "goal", index)
+            if generators is not None:  # one episode at a time, as a single env samples
+                start_rows, goal_rows = [], []
+                for i, generator in enumerate(generators):
+                    c = self.configs[index[i]]
+                    start = (
+                        starts[i : i + 1]
+                        if starts is not None
+                        else sample_configurations(c, generator, 1)
+                    )
+                    goal = (
+                        goals[i : i + 1] if goals is not None else sample_goals(c, generator, start)
+                    )
+                    start_rows.append(start)
+                    goal_rows.append(goal)
+                starts, goals = np.concatenate(start_rows), np.concatenate(goal_rows)
+            else:
+                starts, goals = self._sample(index, self.rng, starts, goals)
+            episodes = (*self._episodes(starts, goals, index), index)
+        (
+            self.poses[rows], self.terms[rows], self.goals[rows], self.goal_codes[rows],
+            self.surface_index[rows],
+        ) = episodes  # fmt: skip
         self.elapsed[rows] = 0
         self._cost[rows] = 0.0
         self._failed[rows] = False
         self._observe(rows, stepped=False)
 
-    def _option_states(self, value: Any, name: str, count: int) -> FloatArray | None:
-        """A reset option as (count, 5) checked states: one state for every row, or one
-        per row."""
+    def _option_index(self, value: Any, count: int) -> NDArray[np.int64] | None:
+        """The reset option ``object_index``: one bank index for every row, or one per row."""
         if value is None:
             return None
+        k = self.n_objects
+        index = np.asarray(value)
+        if index.shape not in ((), (count,)) or not (
+            index.dtype.kind in "iu" and np.all((index >= 0) & (index < k))
+        ):
+            raise EnvConfigurationError(
+                f"options['object_index'] must be an integer in [0, {k - 1}] (the objects "
+                f"{list(self.object_names)}) or {count} of them, got {value!r}"
+            )
+        return np.broadcast_to(index, (count,)).astype(np.int64)
+
+    def _option_states(self, value: Any, name: str, index: NDArray[np.int64]) -> FloatArray | None:
+        """A reset option as (count, 5) checked states: one state for every row, or one
+        per row; each checked on its row's surface ``configs[index[i]]``."""
+        if value is None:
+            return None
+        count = index.size
         try:
             shape = np.shape(value)
         except ValueError:  # ragged: validate_configuration names the problem
             shape = ()
         if len(shape) == 2 and shape == (count, 5) and count > 1:
-            return np.stack([validate_configuration(row, name, self.config) for row in value])
+            return np.stack(
+                [
+                    validate_configuration(row, name, self.configs[k])
+                    for row, k in zip(value, index.tolist(), strict=True)
+                ]
+            )
         if len(shape) == 2 and count > 1:
             raise EnvConfigurationError(
                 f"options[{name!r}] must have shape (5,) or ({count}, 5), got shape {shape}"
             )
         if shape == (1, 5):
             value = value[0]
-        state = validate_configuration(value, name, self.config)
-        return np.repeat(state[None], count, axis=0)
+        if self.n_objects == 1:
+            state = validate_configuration(value, name, self.config)
+            return np.repeat(state[None], count, axis=0)
+        return np.stack([validate_configuration(value, name, self.configs[k]) for k in index])
 
-    def _episodes(self, starts: FloatArray, goals: FloatArray) -> tuple[FloatArray, ...]:
-        """Start poses, their contact terms, goal rows and goal encodings of (n, 5) states."""
+    def _groups(self, index: NDArray[np.int64]) -> list[tuple[int, NDArray[np.intp]]]:
+        """``(surface, rows)`` for every surface of the bank that ``index`` uses."""
+        if self.n_objects == 1:
+            return [(0, np.arange(index.size))]
+        return [(int(k), np.flatnonzero(index == k)) for k in np.unique(index)]
+
+    def _sample(
+        self,
+        index: NDArray[np.int64],
+        rng: np.random.Generator,
+        starts: FloatArray | None = None,
+        goals: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Starts and goals (n, 5) of rows on surfaces ``index``, sampled in bulk per surface
+        from ``rng`` where not given."""
+        out_starts = np.empty((index.size, 5)) if starts is None else starts
+        out_goals = np.empty((index.size, 5)) if goals is None else goals
+        for k, rows in self._groups(index):
+            c = self.configs[k]
+            if starts is None:
+                out_starts[rows] = sample_configurations(c, rng, rows.size)
+            if goals is None:
+                out_goals[rows] = sample_goals(c, rng, out_starts[rows])
+        return out_starts, out_goals
+
+    def _episodes(
+        self, starts: FloatArray, goals: FloatArray, index: NDArray[np.int64]
+    ) -> tuple[FloatArray, ...]:
+        """Start poses, their contact terms, goal rows and goal encodings of (n, 5) states
+        on the surfaces ``index``."""
         poses = states_to_poses(starts)
         poses[:, 0] = (poses[:, 0] + math.pi) % TWO_PI - math.pi
         terms = np.empty((starts.shape[0], N_TERMS))
-        self.stepper.contact_terms(poses, terms)
         goal_rows = np.empty((goals.shape[0], kernels.N_GOAL))
         goal_rows[:, :5] = goals
         goal_rows[:, kernels.G_NX : kernels.G_NZ + 1] = sphere_point(goals[:, 2], goals[:, 3])
         goal_rows[:, kernels.G_COS] = np.cos(goals[:, 4])
         goal_rows[:, kernels.G_SIN] = np.sin(goals[:, 4])
-        return poses, terms, goal_rows, self.config.goals.encode(goals)
+        if self.n_objects == 1:
+            self.stepper.contact_terms(poses, terms)
+            return poses, terms, goal_rows, self.config.goals.encode(goals)
+        codes = np.empty((goals.shape[0], self.config.task.goal_dim))
+        for k, rows in self._groups(index):
+            part = np.empty((rows.size, N_TERMS))
+            self.steppers[k].contact_terms(poses[rows], part)
+            terms[rows] = part
+            codes[rows] = self.configs[k].goals.encode(goals[rows])
+        return poses, terms, goal_rows, codes
 
-    def _draw(self, count: int) -> tuple[FloatArray, ...]:
-        """The next ``count`` pooled episodes (as :meth:`_episodes`).
+    def _draw(self, count: int) -> tuple[NDArray[Any], ...]:
+        """The next ``count`` pooled episodes (as :meth:`_episodes`, then the surface index).
 
         Starts and goals are sampled ahead in bulk, at least :data:`SAMPLE_CHUNK` at a time:
         an autoreset of a few rows then costs a few array copies instead of a sampling pass.
@@ -448,8 +611,12 @@ class RollingContactEngine:
         if pool is None or used + count > pool[0].shape[0]:
             left = None if pool is None else tuple(a[used:] for a in pool)
             size = max(count, SAMPLE_CHUNK, self.num_envs)
-            starts = sample_configurations(self.config, self.rng, size)
-            fresh = self._episodes(starts, sample_goals(self.config, self.rng, starts))
+            if self.n_objects == 1:  # no draw of the surface: the one-surface engine's pool
+                index = np.zeros(size, dtype=np.int64)
+            else:
+                index = self.rng.integers(self.n_objects, size=size).astype(np.int64)
+            starts, goals = self._sample(index, self.rng)
+            fresh = (*self._episodes(starts, goals, index), index)
             pool = fresh if left is None else tuple(map(np.concatenate, zip(left, fresh)))
             used = 0
         self._pool = (pool, used + count)
@@ -525,12 +692,20 @@ class RollingContactEngine:
         extras = self.extras if every else np.empty((kernels.N_EXTRAS, rows.size))
         angle_args = self.angle_args if every else np.empty((6, rows.size))
         elapsed = self.elapsed if every else self.elapsed[rows]
-        arc, perimeter, geodesic = self.config.distance_tables
-        kernels.observe(
-            self.poses[rows], terms, self.goals[rows], self.goal_codes[rows], self._cost[rows],
-            self._failed[rows], elapsed, stepped, *self._tables, arc, perimeter, geodesic,
-            self.consts, out, extras, angle_args,
-        )  # fmt: skip
+        if self.n_objects > 1:
+            kernels.observe_bank(
+                self.poses[rows], terms, self.goals[rows], self.goal_codes[rows],
+                self._cost[rows], self._failed[rows], elapsed, stepped,
+                self.surface_index[rows], *self._banks, self._consts_bank, out, extras,
+                angle_args,
+            )  # fmt: skip
+        else:
+            arc, perimeter, geodesic = self.config.distance_tables
+            kernels.observe(
+                self.poses[rows], terms, self.goals[rows], self.goal_codes[rows],
+                self._cost[rows], self._failed[rows], elapsed, stepped, *self._tables, arc,
+                perimeter, geodesic, self.consts, out, extras, angle_args,
+            )  # fmt: skip
         if not every:
             self.block[rows] = out
             self.extras[:, rows] = extras
@@ -580,6 +755,8 @@ class RollingContactEngine:
             for key, column, dtype in INFO_FIELDS
         }
         info["state"] = self.states(rows)
+        if self.n_objects > 1:
+            info["object_index"] = self.surface_index[rows].copy()
         return info
 
     def info(self, row: int = 0) -> dict[str, Any]:
@@ -592,6 +769,8 @@ class RollingContactEngine:
             for key, column, boolean in _INFO_PLAN
         }
         info["state"] = self.state(row)
+        if self.n_objects > 1:
+            info["object_index"] = self.surface_index[row]  # np.int64
         return info
 
     def state(self, row: int = 0) -> FloatArray:
@@ -636,16 +815,46 @@ class RollingContactEngine:
         cost = np.ascontiguousarray(_info_values(info, "action_cost", shape), dtype=np.float64)
         failed = failed_flags(a, d, info).astype(np.float64)
         out = np.empty(a2.shape[0])
+        if self.n_objects > 1:
+            kernels.goal_rewards_bank(
+                a2, d2, cost.reshape(-1), np.ascontiguousarray(failed).reshape(-1),
+                self._object_index(info, shape), *self._banks[1:], self._consts_bank, out,
+            )  # fmt: skip
+            return out.item() if shape == () else out.reshape(shape)
         kernels.goal_rewards(
             a2, d2, cost.reshape(-1), np.ascontiguousarray(failed).reshape(-1),
             *self.config.distance_tables, self.consts, out,
         )  # fmt: skip
         return out.item() if shape == () else out.reshape(shape)
 
+    def _object_index(self, info: Any, shape: tuple[int, ...]) -> NDArray[np.int64]:
+        """The bank index of goals of ``shape`` from ``info["object_index"]`` (a dict or a
+        sequence of dicts, as :func:`_info_values`): the goal encoding is the same layout
+        on every object, the distance is the row's object's, so a multi-object env's
+        ``compute_reward`` needs the index that its infos carry."""
+        items = [info] if isinstance(info, dict) else np.asarray(info, dtype=object).ravel()
+        if info is None or not all(
+            isinstance(item, dict) and "object_index" in item for item in items
+        ):
+            raise EnvConfigurationError(
+                f"compute_reward of a multi-object env ({self.n_objects} objects) needs "
+                "info['object_index'] for every goal pair (the step infos carry it; the "
+                "distance depends on the object)"
+            )
+        values = _info_values(info, "object_index", shape).reshape(-1)
+        index = values.astype(np.int64)
+        if not np.all((index == values) & (index >= 0) & (index < self.n_objects)):
+            raise EnvConfigurationError(
+                f"info['object_index'] must be integers in [0, {self.n_objects - 1}], got "
+                f"{values.tolist()}"
+            )
+        return np.ascontiguousarray(index)
+
     def goal_distances(
-        self, achieved_goal: ArrayLike, desired_goal: ArrayLike
+        self, achieved_goal: ArrayLike, desired_goal: ArrayLike, object_index: Any = 0
     ) -> tuple[FloatArray, BoolArray]:
-        """Task distance (metres) and success of goal encodings (..., goal_dim)."""
+        """Task distance (metres) and success of goal encodings (..., goal_dim) on the
+        bank's object(s) ``object_index`` (an int or an array of the leading shape)."""
         goals = self.config.goals
         a, d = goals.check_goals(achieved_goal, desired_goal)
         shape = np.broadcast_shapes(a.shape[:-1], d.shape[:-1])
@@ -653,5 +862,12 @@ class RollingContactEngine:
         a2 = np.ascontiguousarray(np.broadcast_to(a, (*shape, g)).reshape(-1, g))
         d2 = np.ascontiguousarray(np.broadcast_to(d, (*shape, g)).reshape(-1, g))
         out = np.empty((a2.shape[0], 5))
-        kernels.goal_distances(a2, d2, *self.config.distance_tables, self.config.kernel_consts, out)
+        if self.n_objects > 1:
+            index = self._object_index({"object_index": object_index}, shape)
+            consts = np.stack([c.kernel_consts for c in self.configs])
+            kernels.goal_distances_bank(a2, d2, index, *self._banks[1:], consts, out)
+        else:
+            kernels.goal_distances(
+                a2, d2, *self.config.distance_tables, self.config.kernel_consts, out
+            )
         return out[:, 0].reshape(shape), (out[:, 4] > 0.0).reshape(shape)

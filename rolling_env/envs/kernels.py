@@ -51,7 +51,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env.geometry.geodesic import geodesic_distance_kernel
-from rolling_env.kinematics.compiled_surface import TERM_K_MAX, TERM_MARGIN, radius_terms_sincos
+from rolling_env.kinematics.compiled_surface import (
+    TERM_K_MAX,
+    TERM_MARGIN,
+    radius_terms_sincos,
+    unpack,
+)
+from rolling_env.kinematics.surface_bank import group_rows
 
 FloatArray = NDArray[np.float64]
 GeodesicArrays = tuple[NDArray[np.float32], FloatArray, FloatArray]
@@ -558,3 +564,112 @@ def observe(
         extras[X_REWARD, b] = value
         extras[X_TERMINATED, b] = 1.0 if terminated else 0.0
         extras[X_TRUNCATED, b] = 1.0 if truncated else 0.0
+
+
+# ----------------------------------------------------------------------------- surface banks
+# A multi-object engine holds K surfaces and each row rolls on one of them (``index`` (B,)
+# int64). The per-surface arguments of the kernels above are stacked along a first axis of
+# length K: ``radius_bank`` (K, P) the packed radius tables (``compiled_surface.unpack``
+# reads each row's own lengths; zero padding is never read), ``arc_bank`` (K, n_v + 1,
+# n_u + 1), ``perimeter_bank`` (K, n_v + 1), the geodesic tables ``rho_bank``,
+# ``metric_bank``, ``params_bank`` and ``consts_bank`` (K, N_CONSTS). Each row gets exactly
+# the numbers of the one-surface kernel on its surface: the bank kernels call it.
+
+
+@_jit
+def observe_bank(
+    poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
+    cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
+    index: NDArray[np.int64], radius_bank: FloatArray, arc_bank: FloatArray,
+    perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
+    params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray, extras: FloatArray,
+    angle_args: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`observe` of rows on different surfaces (row ``b`` on surface ``index[b]``).
+
+    The rows are grouped by surface (``surface_bank.group_rows``), each group gathered
+    into contiguous scratch, passed to :func:`observe` with its surface's tables and
+    constants, and scattered back into ``out``, ``extras``, ``angle_args`` and ``elapsed``.
+    """
+    order, starts = group_rows(index, consts_bank.shape[0])
+    width = out.shape[1]
+    g = goal_codes.shape[1]
+    for k in range(consts_bank.shape[0]):
+        lo, hi = starts[k], starts[k + 1]
+        m = hi - lo
+        if m == 0:
+            continue
+        g_poses = np.empty((m, 6))
+        g_terms = np.empty((m, terms.shape[1]))
+        g_goals = np.empty((m, N_GOAL))
+        g_codes = np.empty((m, g))
+        g_cost = np.empty(m)
+        g_failed = np.empty(m, dtype=np.bool_)
+        g_elapsed = np.empty(m, dtype=np.int64)
+        for i in range(m):
+            b = order[lo + i]
+            g_poses[i] = poses[b]
+            g_terms[i] = terms[b]
+            g_goals[i] = goals[b]
+            g_codes[i] = goal_codes[b]
+            g_cost[i] = cost[b]
+            g_failed[i] = failed[b]
+            g_elapsed[i] = elapsed[b]
+        g_out = np.empty((m, width))
+        g_extras = np.empty((N_EXTRAS, m))
+        g_angles = np.empty((6, m))
+        breaks, table, _ = unpack(radius_bank[k])
+        geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+        observe(
+            g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, stepped, breaks,
+            table, arc_bank[k], perimeter_bank[k], geodesic, consts_bank[k], g_out, g_extras,
+            g_angles,
+        )  # fmt: skip
+        for i in range(m):
+            b = order[lo + i]
+            out[b] = g_out[i]
+            elapsed[b] = g_elapsed[i]
+            for j in range(N_EXTRAS):
+                extras[j, b] = g_extras[j, i]
+            for j in range(6):
+                angle_args[j, b] = g_angles[j, i]
+
+
+@_jit
+def goal_distances_bank(
+    achieved: FloatArray, desired: FloatArray, index: NDArray[np.int64], arc_bank: FloatArray,
+    perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
+    params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`goal_distances` with row ``b`` on surface ``index[b]``; writes out (N, 5)."""
+    for b in range(achieved.shape[0]):
+        k = index[b]
+        geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
+            achieved[b], desired[b], False, arc_bank[k], perimeter_bank[k], geodesic,
+            consts_bank[k],
+        )  # fmt: skip
+        out[b, 0] = total
+        out[b, 1] = d_obj
+        out[b, 2] = d_sph
+        out[b, 3] = e_psi
+        out[b, 4] = 1.0 if ok else 0.0
+
+
+@_jit
+def goal_rewards_bank(
+    achieved: FloatArray, desired: FloatArray, cost: FloatArray, failed: FloatArray,
+    index: NDArray[np.int64], arc_bank: FloatArray, perimeter_bank: FloatArray,
+    rho_bank: NDArray[np.float32], metric_bank: FloatArray, params_bank: FloatArray,
+    consts_bank: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`goal_rewards` with row ``b`` on surface ``index[b]`` (``compute_reward`` of a
+    multi-object env); writes out (N,)."""
+    for b in range(achieved.shape[0]):
+        k = index[b]
+        consts = consts_bank[k]
+        geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
+            achieved[b], desired[b], False, arc_bank[k], perimeter_bank[k], geodesic, consts
+        )
+        out[b] = reward(total, d_obj, d_sph, e_psi, ok, cost[b], failed[b] > 0.0, consts)

@@ -31,6 +31,10 @@ the three term tolerances (``object_tolerance``, ``sphere_tolerance``, ``spin_to
 the dense reward in units of the tolerances and a success bonus (CHANGELOG.md; "Version
 History" of the env classes)."""
 
+RANDOM_VERSIONS = ("v1",)
+"""Versions of the ``*-Random-*`` ids: ``object="random"`` (``random_objects`` = 64 shapes
+from ``random_seed`` = 0, drawn uniformly per episode; docs/environments.md)."""
+
 MAX_EPISODE_STEPS = 200
 """Episode length of every registered id: 200 steps of 0.05 s, the paper's 10 s runs."""
 
@@ -56,6 +60,8 @@ def register_envs() -> None:
             ids[f"{prefix}-{version}"] = dict(defaults)
             for name in BUILTIN_OBJECTS:
                 ids[f"{prefix}-{name.capitalize()}-{version}"] = {"object": name, **defaults}
+        for version in RANDOM_VERSIONS:  # a bank of random shapes, one drawn per episode
+            ids[f"{prefix}-Random-{version}"] = {"object": "random", **VERSIONS[version]}
         for env_id, kwargs in ids.items():
             if env_id in registry:
                 continue

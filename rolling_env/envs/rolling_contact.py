@@ -110,7 +110,9 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     | Argument | Default (v0) | v1 | Unit | Allowed | Meaning |
     | --- | --- | --- | --- | --- | --- |
-    | object | 'carrot' | = | - | name, file, surface | built-in name, scan file or FourierSurface |
+    | object | 'carrot' | = | - | name, file, surface, list, random | several: one per episode |
+    | random_objects | 64 | = | - | 1..10000 | object='random': shapes in the bank |
+    | random_seed | 0 | = | - | >= 0 | object='random': first shape seed |
     | sphere_radius | 0.01 | = | m | > 0 | R_s, the rolling sphere's radius |
     | slip | False | = | - | bool | add the slip velocities (v_x, v_y) |
     | task | 'contacts' | = | - | object, contacts, full | what the goal constrains |

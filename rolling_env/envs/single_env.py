@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import RENDER_MODES
-from rolling_env.envs.config import RollingContactConfig, make_config
+from rolling_env.envs.config import RollingContactConfig, make_configs
 from rolling_env.envs.engine import RollingContactEngine
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.surfaces import FourierSurface
@@ -31,7 +31,9 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
     }
 
     def __init__(self, **kwargs: Any) -> None:
-        self.config: RollingContactConfig = make_config(**kwargs)
+        configs = make_configs(**kwargs)
+        self.configs: tuple[RollingContactConfig, ...] = configs
+        self.config: RollingContactConfig = configs[0]  # the arguments are shared
         cfg = self.config
         self.render_mode = cfg.render_mode
         from rolling_env.envs.rendering import display_available
@@ -47,7 +49,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
                 "use render_mode='rgb_array' on a headless machine"
             )
         self.engine = RollingContactEngine(
-            cfg,
+            configs,
             1,
             goal_conditioned=self.goal_conditioned,
             terminate_on_success=cfg.terminate_on_success,
@@ -69,9 +71,24 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
 
     # ------------------------------------------------------------------ properties
     @property
+    def object_index(self) -> int:
+        """Index of this episode's object in :attr:`configs` (0 for a one-object env)."""
+        return int(self.engine.surface_index[0])
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        """Names of the env's objects (one, or the bank of a multi-object env)."""
+        return self.engine.object_names
+
+    @property
+    def episode_config(self) -> RollingContactConfig:
+        """The configuration of this episode's object."""
+        return self.configs[self.object_index]
+
+    @property
     def surface(self) -> FourierSurface:
-        """The object's surface."""
-        return self.config.surface
+        """The surface of this episode's object."""
+        return self.episode_config.surface
 
     @property
     def terminate_on_success(self) -> bool:
@@ -127,7 +144,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         info = self.engine.info(0)
         if self.render_mode is not None:
             u, v = self.engine.poses[0, :2].tolist()
-            v_min, v_max = self.config.v_range
+            v_min, v_max = self.episode_config.v_range
             self._trajectory.append((u, min(max(v, v_min), v_max)))
             if self.render_mode == "human":
                 self.render()
@@ -142,10 +159,12 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
                 "'human' to gymnasium.make"
             )
             return None
-        if self._renderer is None:
+        if self._renderer is None or self._renderer.config is not self.episode_config:
             from rolling_env.envs.rendering import ContactRenderer
 
-            self._renderer = ContactRenderer(self.config, human=self.render_mode == "human")
+            if self._renderer is not None:  # a new episode's object: a new figure
+                self._renderer.close()
+            self._renderer = ContactRenderer(self.episode_config, human=self.render_mode == "human")
         return self._renderer.draw(
             self.engine.poses[0],
             self.engine.goal_states[0],

@@ -92,6 +92,13 @@ class PoseRK4:
             else None
         )
 
+    @property
+    def packed_surface(self) -> FloatArray:
+        """The model's packed surface of the compiled path (what its kernels take)."""
+        if self._params is None:
+            raise KinematicsError("this stepper uses the numpy backend: no packed surface")
+        return self._params
+
     def __getstate__(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k not in ("_params", "_kernels")}
 

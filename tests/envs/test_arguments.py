@@ -31,6 +31,8 @@ BAD_VALUE = {
     "model": "exact-someday",
     "backend": "cuda",
     "object": 42,
+    "random_objects": 0,
+    "random_seed": -1,
 }
 
 
