@@ -594,6 +594,7 @@ def observe_bank(
     order, starts = group_rows(index, consts_bank.shape[0])
     width = out.shape[1]
     g = goal_codes.shape[1]
+    n_terms = terms.shape[1]
     for k in range(consts_bank.shape[0]):
         lo, hi = starts[k], starts[k + 1]
         m = hi - lo
@@ -606,12 +607,16 @@ def observe_bank(
         g_cost = np.empty(m)
         g_failed = np.empty(m, dtype=np.bool_)
         g_elapsed = np.empty(m, dtype=np.int64)
-        for i in range(m):
+        for i in range(m):  # column loops: a row-slice assignment costs a view per row
             b = order[lo + i]
-            g_poses[i] = poses[b]
-            g_terms[i] = terms[b]
-            g_goals[i] = goals[b]
-            g_codes[i] = goal_codes[b]
+            for j in range(6):
+                g_poses[i, j] = poses[b, j]
+            for j in range(n_terms):
+                g_terms[i, j] = terms[b, j]
+            for j in range(N_GOAL):
+                g_goals[i, j] = goals[b, j]
+            for j in range(g):
+                g_codes[i, j] = goal_codes[b, j]
             g_cost[i] = cost[b]
             g_failed[i] = failed[b]
             g_elapsed[i] = elapsed[b]
@@ -627,7 +632,8 @@ def observe_bank(
         )  # fmt: skip
         for i in range(m):
             b = order[lo + i]
-            out[b] = g_out[i]
+            for j in range(width):
+                out[b, j] = g_out[i, j]
             elapsed[b] = g_elapsed[i]
             for j in range(N_EXTRAS):
                 extras[j, b] = g_extras[j, i]

@@ -76,6 +76,7 @@ def bank_tracked_step(tracked: Any) -> Callable[..., int]:
     ) -> int:  # fmt: skip
         order, starts = group_rows(index, bank.shape[0])
         shared_slip = slip.shape[0] == 1
+        n_terms = terms.shape[1]
         n_failed = 0
         for k in range(bank.shape[0]):
             lo, hi = starts[k], starts[k + 1]
@@ -88,22 +89,28 @@ def bank_tracked_step(tracked: Any) -> Callable[..., int]:
             g_slip = np.empty((1 if shared_slip else m, 2))
             g_terms = np.empty((m, terms.shape[1]))
             g_failed = np.empty(m, dtype=np.bool_)
+            # explicit column loops: a row-slice assignment per row costs a view each
             for i in range(m):
                 b = order[lo + i]
-                g_poses[i] = poses[b]
-                g_omega[i] = omega[b]
-                g_terms[i] = terms[b]
+                for c in range(6):
+                    g_poses[i, c] = poses[b, c]
+                for c in range(3):
+                    g_omega[i, c] = omega[b, c]
+                for c in range(n_terms):
+                    g_terms[i, c] = terms[b, c]
                 if not shared_slip:
-                    g_slip[i] = slip[b]
+                    g_slip[i, 0], g_slip[i, 1] = slip[b, 0], slip[b, 1]
             if shared_slip:
-                g_slip[0] = slip[0]
+                g_slip[0, 0], g_slip[0, 1] = slip[0, 0], slip[0, 1]
             n_failed += tracked(
                 g_poses, g_omega, g_slip, bank[k], substeps, g_terms, g_poses, g_failed
             )
             for i in range(m):
                 b = order[lo + i]
-                out[b] = g_poses[i]
-                terms[b] = g_terms[i]
+                for c in range(6):
+                    out[b, c] = g_poses[i, c]
+                for c in range(n_terms):
+                    terms[b, c] = g_terms[i, c]
                 failed[b] = g_failed[i]
         return n_failed
 
