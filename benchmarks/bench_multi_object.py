@@ -2,10 +2,10 @@
 
 Both envs are the native batched ``RollingContact-Random-v1`` (also with the paper model,
 and with the v0 arguments: paper model, chart distance), ``random_objects=64`` against
-``random_objects=1`` (the one-surface engine on the first shape of the same bank), stepped with the same pre-generated actions
-through ``VectorEnv.step`` (autoresets included). Runs are interleaved and the best of the
-repeats is reported, so machine load affects both alike; the figure is the ratio
-(target >= 0.8).
+``random_objects=1`` (the one-surface engine on the first shape of the same bank), stepped
+with the same pre-generated actions through ``VectorEnv.step`` (autoresets included). Runs
+are interleaved and the best of the repeats is reported, so machine load affects both
+alike; the figure is the ratio (target >= 0.8).
 
 Usage::
 

@@ -46,6 +46,9 @@ Rows = NDArray[np.intp]
 TWO_PI = 2.0 * math.pi
 SAMPLE_CHUNK = 1024
 """Episodes (start + goal) sampled ahead at a time by batched engines."""
+SAMPLE_CHUNK_PER_OBJECT = 256
+"""A multi-object engine samples at least this many episodes per object at a time (each
+object's sampling pass has a fixed cost, as the one-surface pool's)."""
 RESET_OPTION_KEYS = ("initial_state", "goal", "object_index")
 INFO_FIELDS: tuple[tuple[str, int, type], ...] = (
     ("is_success", kernels.X_SUCCESS, np.bool_),
@@ -611,6 +614,8 @@ class RollingContactEngine:
         if pool is None or used + count > pool[0].shape[0]:
             left = None if pool is None else tuple(a[used:] for a in pool)
             size = max(count, SAMPLE_CHUNK, self.num_envs)
+            if self.n_objects > 1:  # sampling is per surface: amortise its fixed cost too
+                size = max(size, SAMPLE_CHUNK_PER_OBJECT * self.n_objects)
             if self.n_objects == 1:  # no draw of the surface: the one-surface engine's pool
                 index = np.zeros(size, dtype=np.int64)
             else:
