@@ -151,6 +151,14 @@ class RollingContactEnv(RollingContactSingleEnv):
     values, as in Gymnasium-Robotics) and ``state`` (the chart state, (5,)); the batched
     envs give the same keys as numpy arrays (np.bool_, np.float64).
 
+    Multi-object envs: ``object=[...]`` (objects drawn uniformly per episode) or
+    ``object="random"`` (``random_objects`` seeded random shapes from ``random_seed``;
+    the ids ``RollingContact-Random-v1``, ``RollingContactGoal-Random-v1``). Each reset
+    draws the episode's object first (reset option ``object_index`` pins it); ``info``
+    then also has ``object_index`` (into ``env.unwrapped.object_names``), which the goal
+    variant's ``compute_reward`` needs; ``surface`` is the episode's object's
+    (docs/environments.md, "Multi-object environments").
+
     ```python
     >>> import gymnasium as gym, rolling_env
     >>> env = gym.make("RollingContact-Carrot-v1", task="object")

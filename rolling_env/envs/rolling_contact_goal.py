@@ -79,7 +79,12 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
     def compute_reward(
         self, achieved_goal: ArrayLike, desired_goal: ArrayLike, info: Any
     ) -> FloatArray | float:
-        """Reward for goal encodings of any leading shape (float for a single pair)."""
+        """Reward for goal encodings of any leading shape (float for a single pair).
+
+        A multi-object env (``object=[...]`` or ``"random"``) computes each pair on its
+        object: ``info`` must carry ``object_index`` (a dict, or one per pair, as the step
+        infos and SB3's ``HerReplayBuffer`` give), else :class:`EnvConfigurationError`.
+        """
         reward: FloatArray | float = self.engine.compute_reward(achieved_goal, desired_goal, info)
         return reward
 
