@@ -305,6 +305,19 @@ def _encoded_distances(
 
 
 @_jit
+def _write_distances(
+    out: FloatArray, b: int, distances: tuple[float, float, float, float, bool]
+) -> None:
+    """Row ``b`` of :func:`goal_distances`' output: total, d_obj, d_sph, spin, success."""
+    total, d_obj, d_sph, e_psi, ok = distances
+    out[b, 0] = total
+    out[b, 1] = d_obj
+    out[b, 2] = d_sph
+    out[b, 3] = e_psi
+    out[b, 4] = 1.0 if ok else 0.0
+
+
+@_jit
 def goal_distances(
     achieved: FloatArray, desired: FloatArray, arc: FloatArray, perimeter: FloatArray,
     geodesic: GeodesicArrays, consts: FloatArray, out: FloatArray,
@@ -315,14 +328,11 @@ def goal_distances(
     code whatever N is, so a batch reproduces single calls bit for bit (SB3 checks that).
     """
     for b in range(achieved.shape[0]):
-        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
-            achieved[b], desired[b], False, arc, perimeter, geodesic, consts
+        _write_distances(
+            out,
+            b,
+            _encoded_distances(achieved[b], desired[b], False, arc, perimeter, geodesic, consts),
         )
-        out[b, 0] = total
-        out[b, 1] = d_obj
-        out[b, 2] = d_sph
-        out[b, 3] = e_psi
-        out[b, 4] = 1.0 if ok else 0.0
 
 
 @_jit
@@ -651,15 +661,11 @@ def goal_distances_bank(
     for b in range(achieved.shape[0]):
         k = index[b]
         geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
-        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
+        distances = _encoded_distances(
             achieved[b], desired[b], False, arc_bank[k], perimeter_bank[k], geodesic,
             consts_bank[k],
         )  # fmt: skip
-        out[b, 0] = total
-        out[b, 1] = d_obj
-        out[b, 2] = d_sph
-        out[b, 3] = e_psi
-        out[b, 4] = 1.0 if ok else 0.0
+        _write_distances(out, b, distances)
 
 
 @_jit
