@@ -38,7 +38,7 @@ from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.kinematics import N_TERMS, PoseRK4, states_to_poses
 from rolling_env.kinematics.compiled_surface import surface_data, surface_tables
-from rolling_env.kinematics.surface_bank import bank_tracked_step, stack_packed
+from rolling_env.kinematics.surface_bank import stack_packed
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -139,6 +139,10 @@ def observation_row(observations: Any, row: int) -> Any:
     if isinstance(observations, dict):
         return {key: value[row].copy() for key, value in observations.items()}
     return observations[row].copy()
+
+
+def _nothing() -> None:
+    """The observation call of a multi-object engine, whose fused step already observed."""
 
 
 def _stacked(arrays: list[Any], what: str) -> NDArray[Any]:
@@ -354,16 +358,16 @@ class RollingContactEngine:
         if self.n_objects > 1:
             compiled = self.stepper.model.compiled
             assert compiled is not None  # _build_bank checked it
+            # the RK4 and the observation pass fused per surface group (one gather, the
+            # group's tables loaded once): advance() then has no separate observe call
             self._rk4 = functools.partial(
-                bank_tracked_step(compiled.pose_rk4_tracked), self.poses, self._omega,
+                kernels.bank_advance(compiled.pose_rk4_tracked), self.poses, self._omega,
                 self._slip, self._model_bank, self.surface_index, self.stepper.substeps,
-                self.terms, self.poses, self._failed,
+                self.terms, self.goals, self.goal_codes, self._cost, self._failed,
+                self.elapsed, *self._banks, self._consts_bank, self.block, self.extras,
+                self.angle_args,
             )  # fmt: skip
-            self._observe_all = functools.partial(
-                kernels.observe_bank, self.poses, self.terms, self.goals, self.goal_codes,
-                self._cost, self._failed, self.elapsed, True, self.surface_index, *self._banks,
-                self._consts_bank, self.block, self.extras, self.angle_args,
-            )  # fmt: skip
+            self._observe_all = _nothing
         else:
             self._rk4 = self.stepper.tracked_step(
                 self.poses, self._omega, self._slip, self.terms, self.poses, self._failed

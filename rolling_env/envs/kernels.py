@@ -685,3 +685,100 @@ def goal_rewards_bank(
             achieved[b], desired[b], False, arc_bank[k], perimeter_bank[k], geodesic, consts
         )
         out[b] = reward(total, d_obj, d_sph, e_psi, ok, cost[b], failed[b] > 0.0, consts)
+
+
+_BANK_ADVANCES: dict[Any, Callable[..., None]] = {}
+
+
+def bank_advance(tracked: Any) -> Callable[..., None]:
+    """A multi-object engine's whole step in one compiled call: for each surface's group of
+    rows, gather them once, run the model's tracked RK4 (``tracked``, the contract of
+    ``paper_rk4.pose_rk4_tracked``) and then :func:`observe` on the gathered rows while the
+    surface's tables are still in cache, and scatter the results back.
+
+    ``advance(poses, omega, slip, model_bank, index, substeps, terms, goals, goal_codes,
+    cost, failed, elapsed, radius_bank, arc_bank, perimeter_bank, rho_bank, metric_bank,
+    params_bank, consts_bank, out, extras, angle_args)``: the arguments of
+    ``surface_bank.bank_tracked_step`` and :func:`observe_bank` (``out`` of the RK4 is
+    ``poses``). Row ``b`` gets exactly the numbers of the one-surface RK4 and observation on
+    surface ``index[b]``. Compiled once per process and model (a closure over ``tracked``).
+    """
+    advance = _BANK_ADVANCES.get(tracked)
+    if advance is not None:
+        return advance
+
+    @numba.njit(nogil=True, error_model="numpy")  # type: ignore[misc]
+    def advance_bank(
+        poses: FloatArray, omega: FloatArray, slip: FloatArray, model_bank: FloatArray,
+        index: NDArray[np.int64], substeps: int, terms: FloatArray, goals: FloatArray,
+        goal_codes: FloatArray, cost: FloatArray, failed: NDArray[np.bool_],
+        elapsed: NDArray[np.int64], radius_bank: FloatArray, arc_bank: FloatArray,
+        perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
+        params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray,
+        extras: FloatArray, angle_args: FloatArray,
+    ) -> None:  # fmt: skip
+        order, starts = group_rows(index, consts_bank.shape[0])
+        width = out.shape[1]
+        g = goal_codes.shape[1]
+        n_terms = terms.shape[1]
+        shared_slip = slip.shape[0] == 1
+        for k in range(consts_bank.shape[0]):
+            lo, hi = starts[k], starts[k + 1]
+            m = hi - lo
+            if m == 0:
+                continue
+            g_poses = np.empty((m, 6))
+            g_omega = np.empty((m, 3))
+            g_slip = np.empty((1 if shared_slip else m, 2))
+            g_terms = np.empty((m, n_terms))
+            g_goals = np.empty((m, N_GOAL))
+            g_codes = np.empty((m, g))
+            g_cost = np.empty(m)
+            g_failed = np.empty(m, dtype=np.bool_)
+            g_elapsed = np.empty(m, dtype=np.int64)
+            for i in range(m):  # column loops: a row-slice assignment costs a view per row
+                b = order[lo + i]
+                for j in range(6):
+                    g_poses[i, j] = poses[b, j]
+                for j in range(3):
+                    g_omega[i, j] = omega[b, j]
+                for j in range(n_terms):
+                    g_terms[i, j] = terms[b, j]
+                for j in range(N_GOAL):
+                    g_goals[i, j] = goals[b, j]
+                for j in range(g):
+                    g_codes[i, j] = goal_codes[b, j]
+                if not shared_slip:
+                    g_slip[i, 0], g_slip[i, 1] = slip[b, 0], slip[b, 1]
+                g_cost[i] = cost[b]
+                g_elapsed[i] = elapsed[b]
+            if shared_slip:
+                g_slip[0, 0], g_slip[0, 1] = slip[0, 0], slip[0, 1]
+            tracked(g_poses, g_omega, g_slip, model_bank[k], substeps, g_terms, g_poses, g_failed)
+            g_out = np.empty((m, width))
+            g_extras = np.empty((N_EXTRAS, m))
+            g_angles = np.empty((6, m))
+            breaks, table, _ = unpack(radius_bank[k])
+            geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+            observe(
+                g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, True, breaks,
+                table, arc_bank[k], perimeter_bank[k], geodesic, consts_bank[k], g_out,
+                g_extras, g_angles,
+            )  # fmt: skip
+            for i in range(m):
+                b = order[lo + i]
+                for j in range(6):
+                    poses[b, j] = g_poses[i, j]
+                for j in range(n_terms):
+                    terms[b, j] = g_terms[i, j]
+                failed[b] = g_failed[i]
+                elapsed[b] = g_elapsed[i]
+                for j in range(width):
+                    out[b, j] = g_out[i, j]
+                for j in range(N_EXTRAS):
+                    extras[j, b] = g_extras[j, i]
+                for j in range(6):
+                    angle_args[j, b] = g_angles[j, i]
+
+    _BANK_ADVANCES[tracked] = advance_bank
+    return advance_bank  # type: ignore[no-any-return]
