@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -179,9 +180,12 @@ class RollingContactEngine:
     :param seed: seed of the ahead-sampled episode pool.
     """
 
+    _rk4: Callable[[], Any]
+    _observe_all: Callable[[], Any]
+
     def __init__(
         self,
-        config: RollingContactConfig,
+        config: RollingContactConfig | Sequence[RollingContactConfig],
         num_envs: int = 1,
         *,
         goal_conditioned: bool = False,
@@ -217,7 +221,7 @@ class RollingContactEngine:
         )
         self.compiled = self.stepper.compiled
         self.surface_index = np.zeros(n, dtype=np.int64)  # the surface of each row
-        self.steppers = (self.stepper,)
+        self.steppers: tuple[PoseRK4, ...] = (self.stepper,)
         if self.n_objects > 1:
             self._build_bank()
         tables = surface_tables(cfg.surface) if self.compiled else None
@@ -245,7 +249,7 @@ class RollingContactEngine:
         self._slip = np.zeros((n, 2) if cfg.slip else (1, 2))
         self._cost = np.zeros(n)
         self._failed = np.zeros(n, dtype=bool)
-        self._pool: tuple[tuple[FloatArray, ...], int] | None = None
+        self._pool: tuple[tuple[NDArray[Any], ...], int] | None = None
         self._autoreset_rows: Rows = np.zeros(0, dtype=np.intp)
         self.final_rows: Rows = np.zeros(0, dtype=np.intp)
         self.final_observations: Any = None

@@ -707,7 +707,7 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
     if advance is not None:
         return advance
 
-    @numba.njit(nogil=True, error_model="numpy")  # type: ignore[misc]
+    @numba.njit(nogil=True, error_model="numpy")
     def advance_bank(
         poses: FloatArray, omega: FloatArray, slip: FloatArray, model_bank: FloatArray,
         index: NDArray[np.int64], substeps: int, terms: FloatArray, goals: FloatArray,
@@ -781,4 +781,4 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
                     angle_args[j, b] = g_angles[j, i]
 
     _BANK_ADVANCES[tracked] = advance_bank
-    return advance_bank  # type: ignore[no-any-return]
+    return advance_bank
