@@ -208,3 +208,20 @@ def test_random_ids_pass_the_env_checker(env_id: str) -> None:
     _, infos = vec.reset(seed=0)
     assert set(infos["object_index"].tolist()) <= {0, 1}
     vec.close()
+
+
+def test_sb3_vec_env_compute_reward_reads_the_stored_infos() -> None:
+    """SB3's HerReplayBuffer path: env_method("compute_reward", ..., infos) with the list of
+    per-row info dicts gives the step rewards of rows on different objects."""
+    from rolling_env.envs import RollingContactSB3VecEnv
+
+    venv = RollingContactSB3VecEnv(
+        6, goal_conditioned=True, seed=0, object=["carrot", "egg"], task="object"
+    )
+    venv.reset()
+    obs, rewards, _, infos = venv.step(np.full((6, 3), 0.2, dtype=np.float32))
+    assert {int(info["object_index"]) for info in infos} == {0, 1}
+    again = venv.env_method(
+        "compute_reward", obs["achieved_goal"], obs["desired_goal"], infos, indices=[0]
+    )[0]
+    np.testing.assert_array_equal(np.asarray(again, np.float32), rewards.astype(np.float32))
