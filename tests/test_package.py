@@ -20,7 +20,7 @@ GYM_IDS = [
     for prefix in ("RollingContact", "RollingContactGoal")
     for suffix in ("", "-Carrot", "-Banana", "-Egg")
     for version in ("v0", "v1")  # v1: model="exact" (CHANGELOG.md)
-]
+] + [f"{prefix}-Random-v1" for prefix in ("RollingContact", "RollingContactGoal")]  # issue 14
 
 
 def _run_python(code: str) -> subprocess.CompletedProcess[str]:
