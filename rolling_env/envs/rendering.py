@@ -143,8 +143,10 @@ _RENDERERS: dict[int, ContactRenderer] = {}
 
 
 def render_row(engine: RollingContactEngine, row: int) -> NDArray[np.uint8] | None:
-    """An rgb_array frame of one row of a batched engine (no trajectory is kept there)."""
-    renderer = _RENDERERS.get(id(engine.config))
+    """An rgb_array frame of one row of a batched engine (no trajectory is kept there), on
+    the row's object (a multi-object engine's rows roll on different surfaces)."""
+    config = engine.configs[int(engine.surface_index[row])]
+    renderer = _RENDERERS.get(id(config))
     if renderer is None:
-        renderer = _RENDERERS[id(engine.config)] = ContactRenderer(engine.config)
+        renderer = _RENDERERS[id(config)] = ContactRenderer(config)
     return renderer.draw(engine.poses[row], engine.goal_states[row], [])

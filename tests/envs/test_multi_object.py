@@ -225,3 +225,17 @@ def test_sb3_vec_env_compute_reward_reads_the_stored_infos() -> None:
         "compute_reward", obs["achieved_goal"], obs["desired_goal"], infos, indices=[0]
     )[0]
     np.testing.assert_array_equal(np.asarray(again, np.float32), rewards.astype(np.float32))
+
+
+def test_frames_are_drawn_on_the_episode_object() -> None:
+    from rolling_env.envs.rendering import _RENDERERS, render_row
+    from .conftest import convex_prism, peanut_prism
+
+    env = RollingContactEnv(object=[convex_prism(), peanut_prism()], render_mode="rgb_array")
+    for k in (1, 0):
+        env.reset(seed=0, options={"object_index": k})
+        frame = env.render()
+        assert frame.ndim == 3 and env._renderer.config is env.configs[k]
+    engine = env.engine
+    assert render_row(engine, 0).ndim == 3 and id(env.configs[0]) in _RENDERERS
+    env.close()
