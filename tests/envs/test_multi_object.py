@@ -229,6 +229,7 @@ def test_sb3_vec_env_compute_reward_reads_the_stored_infos() -> None:
 
 def test_frames_are_drawn_on_the_episode_object() -> None:
     from rolling_env.envs.rendering import _RENDERERS, render_row
+
     from .conftest import convex_prism, peanut_prism
 
     env = RollingContactEnv(object=[convex_prism(), peanut_prism()], render_mode="rgb_array")
