@@ -602,53 +602,100 @@ def observe_bank(
     constants, and scattered back into ``out``, ``extras``, ``angle_args`` and ``elapsed``.
     """
     order, starts = group_rows(index, consts_bank.shape[0])
-    width = out.shape[1]
-    g = goal_codes.shape[1]
-    n_terms = terms.shape[1]
     for k in range(consts_bank.shape[0]):
-        lo, hi = starts[k], starts[k + 1]
-        m = hi - lo
-        if m == 0:
+        if starts[k + 1] == starts[k]:
             continue
-        g_poses = np.empty((m, 6))
-        g_terms = np.empty((m, terms.shape[1]))
-        g_goals = np.empty((m, N_GOAL))
-        g_codes = np.empty((m, g))
-        g_cost = np.empty(m)
-        g_failed = np.empty(m, dtype=np.bool_)
-        g_elapsed = np.empty(m, dtype=np.int64)
-        for i in range(m):  # column loops: a row-slice assignment costs a view per row
-            b = order[lo + i]
-            for j in range(6):
-                g_poses[i, j] = poses[b, j]
-            for j in range(n_terms):
-                g_terms[i, j] = terms[b, j]
-            for j in range(N_GOAL):
-                g_goals[i, j] = goals[b, j]
-            for j in range(g):
-                g_codes[i, j] = goal_codes[b, j]
-            g_cost[i] = cost[b]
-            g_failed[i] = failed[b]
-            g_elapsed[i] = elapsed[b]
-        g_out = np.empty((m, width))
-        g_extras = np.empty((N_EXTRAS, m))
-        g_angles = np.empty((6, m))
-        breaks, table, _ = unpack(radius_bank[k])
-        geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
-        observe(
-            g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, stepped, breaks,
-            table, arc_bank[k], perimeter_bank[k], geodesic, consts_bank[k], g_out, g_extras,
-            g_angles,
+        rows = order[starts[k] : starts[k + 1]]
+        g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed = _gather(
+            rows, poses, terms, goals, goal_codes, cost, failed, elapsed
+        )
+        g_out, g_extras, g_angles = _observe_group(
+            k, g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, stepped,
+            radius_bank, arc_bank, perimeter_bank, rho_bank, metric_bank, params_bank,
+            consts_bank, out.shape[1],
         )  # fmt: skip
-        for i in range(m):
-            b = order[lo + i]
-            for j in range(width):
-                out[b, j] = g_out[i, j]
-            elapsed[b] = g_elapsed[i]
-            for j in range(N_EXTRAS):
-                extras[j, b] = g_extras[j, i]
-            for j in range(6):
-                angle_args[j, b] = g_angles[j, i]
+        _scatter_observation(
+            rows, g_out, g_extras, g_angles, g_elapsed, out, extras, angle_args, elapsed
+        )
+
+
+GatheredRows = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_],
+    NDArray[np.int64],
+]  # fmt: skip
+
+
+@_jit
+def _gather(
+    rows: NDArray[np.int64], poses: FloatArray, terms: FloatArray, goals: FloatArray,
+    goal_codes: FloatArray, cost: FloatArray, failed: NDArray[np.bool_],
+    elapsed: NDArray[np.int64],
+) -> GatheredRows:  # fmt: skip
+    """Contiguous copies of rows ``rows`` (m,) of the per-row inputs of :func:`observe`."""
+    m = rows.shape[0]
+    n_terms, g = terms.shape[1], goal_codes.shape[1]
+    g_poses = np.empty((m, 6))
+    g_terms = np.empty((m, n_terms))
+    g_goals = np.empty((m, N_GOAL))
+    g_codes = np.empty((m, g))
+    g_cost = np.empty(m)
+    g_failed = np.empty(m, dtype=np.bool_)
+    g_elapsed = np.empty(m, dtype=np.int64)
+    for i in range(m):  # column loops: a row-slice assignment costs a view per row
+        b = rows[i]
+        for j in range(6):
+            g_poses[i, j] = poses[b, j]
+        for j in range(n_terms):
+            g_terms[i, j] = terms[b, j]
+        for j in range(N_GOAL):
+            g_goals[i, j] = goals[b, j]
+        for j in range(g):
+            g_codes[i, j] = goal_codes[b, j]
+        g_cost[i] = cost[b]
+        g_failed[i] = failed[b]
+        g_elapsed[i] = elapsed[b]
+    return g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed
+
+
+@_jit
+def _observe_group(
+    k: int, poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
+    cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
+    radius_bank: FloatArray, arc_bank: FloatArray, perimeter_bank: FloatArray,
+    rho_bank: NDArray[np.float32], metric_bank: FloatArray, params_bank: FloatArray,
+    consts_bank: FloatArray, width: int,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """:func:`observe` of gathered rows (m of them) on surface ``k`` of the bank; returns
+    their ``(out (m, width), extras (N_EXTRAS, m), angle_args (6, m))``."""
+    m = poses.shape[0]
+    out = np.empty((m, width))
+    extras = np.empty((N_EXTRAS, m))
+    angle_args = np.empty((6, m))
+    breaks, table, _ = unpack(radius_bank[k])
+    geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+    observe(
+        poses, terms, goals, goal_codes, cost, failed, elapsed, stepped, breaks, table,
+        arc_bank[k], perimeter_bank[k], geodesic, consts_bank[k], out, extras, angle_args,
+    )  # fmt: skip
+    return out, extras, angle_args
+
+
+@_jit
+def _scatter_observation(
+    rows: NDArray[np.int64], g_out: FloatArray, g_extras: FloatArray, g_angles: FloatArray,
+    g_elapsed: NDArray[np.int64], out: FloatArray, extras: FloatArray,
+    angle_args: FloatArray, elapsed: NDArray[np.int64],
+) -> None:  # fmt: skip
+    """Write :func:`_observe_group`'s results of gathered rows back to rows ``rows``."""
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        for j in range(out.shape[1]):
+            out[b, j] = g_out[i, j]
+        elapsed[b] = g_elapsed[i]
+        for j in range(N_EXTRAS):
+            extras[j, b] = g_extras[j, i]
+        for j in range(6):
+            angle_args[j, b] = g_angles[j, i]
 
 
 @_jit
@@ -718,67 +765,41 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
         extras: FloatArray, angle_args: FloatArray,
     ) -> None:  # fmt: skip
         order, starts = group_rows(index, consts_bank.shape[0])
-        width = out.shape[1]
-        g = goal_codes.shape[1]
-        n_terms = terms.shape[1]
         shared_slip = slip.shape[0] == 1
         for k in range(consts_bank.shape[0]):
-            lo, hi = starts[k], starts[k + 1]
-            m = hi - lo
-            if m == 0:
+            if starts[k + 1] == starts[k]:
                 continue
-            g_poses = np.empty((m, 6))
+            rows = order[starts[k] : starts[k + 1]]
+            m = rows.shape[0]
+            g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed = _gather(
+                rows, poses, terms, goals, goal_codes, cost, failed, elapsed
+            )
             g_omega = np.empty((m, 3))
             g_slip = np.empty((1 if shared_slip else m, 2))
-            g_terms = np.empty((m, n_terms))
-            g_goals = np.empty((m, N_GOAL))
-            g_codes = np.empty((m, g))
-            g_cost = np.empty(m)
-            g_failed = np.empty(m, dtype=np.bool_)
-            g_elapsed = np.empty(m, dtype=np.int64)
-            for i in range(m):  # column loops: a row-slice assignment costs a view per row
-                b = order[lo + i]
-                for j in range(6):
-                    g_poses[i, j] = poses[b, j]
+            for i in range(m):
+                b = rows[i]
                 for j in range(3):
                     g_omega[i, j] = omega[b, j]
-                for j in range(n_terms):
-                    g_terms[i, j] = terms[b, j]
-                for j in range(N_GOAL):
-                    g_goals[i, j] = goals[b, j]
-                for j in range(g):
-                    g_codes[i, j] = goal_codes[b, j]
                 if not shared_slip:
                     g_slip[i, 0], g_slip[i, 1] = slip[b, 0], slip[b, 1]
-                g_cost[i] = cost[b]
-                g_elapsed[i] = elapsed[b]
             if shared_slip:
                 g_slip[0, 0], g_slip[0, 1] = slip[0, 0], slip[0, 1]
             tracked(g_poses, g_omega, g_slip, model_bank[k], substeps, g_terms, g_poses, g_failed)
-            g_out = np.empty((m, width))
-            g_extras = np.empty((N_EXTRAS, m))
-            g_angles = np.empty((6, m))
-            breaks, table, _ = unpack(radius_bank[k])
-            geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
-            observe(
-                g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, True, breaks,
-                table, arc_bank[k], perimeter_bank[k], geodesic, consts_bank[k], g_out,
-                g_extras, g_angles,
+            g_out, g_extras, g_angles = _observe_group(
+                k, g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, True,
+                radius_bank, arc_bank, perimeter_bank, rho_bank, metric_bank, params_bank,
+                consts_bank, out.shape[1],
             )  # fmt: skip
-            for i in range(m):
-                b = order[lo + i]
+            _scatter_observation(
+                rows, g_out, g_extras, g_angles, g_elapsed, out, extras, angle_args, elapsed
+            )
+            for i in range(m):  # the RK4's results: poses, contact terms, failure flags
+                b = rows[i]
                 for j in range(6):
                     poses[b, j] = g_poses[i, j]
-                for j in range(n_terms):
+                for j in range(terms.shape[1]):
                     terms[b, j] = g_terms[i, j]
                 failed[b] = g_failed[i]
-                elapsed[b] = g_elapsed[i]
-                for j in range(width):
-                    out[b, j] = g_out[i, j]
-                for j in range(N_EXTRAS):
-                    extras[j, b] = g_extras[j, i]
-                for j in range(6):
-                    angle_args[j, b] = g_angles[j, i]
 
     _BANK_ADVANCES[tracked] = advance_bank
     return advance_bank
