@@ -51,7 +51,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env.geometry.geodesic import geodesic_distance_kernel
-from rolling_env.kinematics.compiled_surface import TERM_K_MAX, TERM_MARGIN, radius_terms_sincos
+from rolling_env.kinematics.compiled_surface import (
+    TERM_K_MAX,
+    TERM_MARGIN,
+    radius_terms_sincos,
+    unpack,
+)
+from rolling_env.kinematics.surface_bank import group_rows
 
 FloatArray = NDArray[np.float64]
 GeodesicArrays = tuple[NDArray[np.float32], FloatArray, FloatArray]
@@ -299,6 +305,19 @@ def _encoded_distances(
 
 
 @_jit
+def _write_distances(
+    out: FloatArray, b: int, distances: tuple[float, float, float, float, bool]
+) -> None:
+    """Row ``b`` of :func:`goal_distances`' output: total, d_obj, d_sph, spin, success."""
+    total, d_obj, d_sph, e_psi, ok = distances
+    out[b, 0] = total
+    out[b, 1] = d_obj
+    out[b, 2] = d_sph
+    out[b, 3] = e_psi
+    out[b, 4] = 1.0 if ok else 0.0
+
+
+@_jit
 def goal_distances(
     achieved: FloatArray, desired: FloatArray, arc: FloatArray, perimeter: FloatArray,
     geodesic: GeodesicArrays, consts: FloatArray, out: FloatArray,
@@ -309,14 +328,11 @@ def goal_distances(
     code whatever N is, so a batch reproduces single calls bit for bit (SB3 checks that).
     """
     for b in range(achieved.shape[0]):
-        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
-            achieved[b], desired[b], False, arc, perimeter, geodesic, consts
+        _write_distances(
+            out,
+            b,
+            _encoded_distances(achieved[b], desired[b], False, arc, perimeter, geodesic, consts),
         )
-        out[b, 0] = total
-        out[b, 1] = d_obj
-        out[b, 2] = d_sph
-        out[b, 3] = e_psi
-        out[b, 4] = 1.0 if ok else 0.0
 
 
 @_jit
@@ -558,3 +574,232 @@ def observe(
         extras[X_REWARD, b] = value
         extras[X_TERMINATED, b] = 1.0 if terminated else 0.0
         extras[X_TRUNCATED, b] = 1.0 if truncated else 0.0
+
+
+# ----------------------------------------------------------------------------- surface banks
+# A multi-object engine holds K surfaces and each row rolls on one of them (``index`` (B,)
+# int64). The per-surface arguments of the kernels above are stacked along a first axis of
+# length K: ``radius_bank`` (K, P) the packed radius tables (``compiled_surface.unpack``
+# reads each row's own lengths; zero padding is never read), ``arc_bank`` (K, n_v + 1,
+# n_u + 1), ``perimeter_bank`` (K, n_v + 1), the geodesic tables ``rho_bank``,
+# ``metric_bank``, ``params_bank`` and ``consts_bank`` (K, N_CONSTS). Each row gets exactly
+# the numbers of the one-surface kernel on its surface: the bank kernels call it.
+
+
+@_jit
+def observe_bank(
+    poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
+    cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
+    index: NDArray[np.int64], radius_bank: FloatArray, arc_bank: FloatArray,
+    perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
+    params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray, extras: FloatArray,
+    angle_args: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`observe` of rows on different surfaces (row ``b`` on surface ``index[b]``).
+
+    The rows are grouped by surface (``surface_bank.group_rows``), each group gathered
+    into contiguous scratch, passed to :func:`observe` with its surface's tables and
+    constants, and scattered back into ``out``, ``extras``, ``angle_args`` and ``elapsed``.
+    """
+    order, starts = group_rows(index, consts_bank.shape[0])
+    for k in range(consts_bank.shape[0]):
+        if starts[k + 1] == starts[k]:
+            continue
+        rows = order[starts[k] : starts[k + 1]]
+        g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed = _gather(
+            rows, poses, terms, goals, goal_codes, cost, failed, elapsed
+        )
+        g_out, g_extras, g_angles = _observe_group(
+            k, g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, stepped,
+            radius_bank, arc_bank, perimeter_bank, rho_bank, metric_bank, params_bank,
+            consts_bank, out.shape[1],
+        )  # fmt: skip
+        _scatter_observation(
+            rows, g_out, g_extras, g_angles, g_elapsed, out, extras, angle_args, elapsed
+        )
+
+
+GatheredRows = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_],
+    NDArray[np.int64],
+]  # fmt: skip
+
+
+@_jit
+def _gather(
+    rows: NDArray[np.int64], poses: FloatArray, terms: FloatArray, goals: FloatArray,
+    goal_codes: FloatArray, cost: FloatArray, failed: NDArray[np.bool_],
+    elapsed: NDArray[np.int64],
+) -> GatheredRows:  # fmt: skip
+    """Contiguous copies of rows ``rows`` (m,) of the per-row inputs of :func:`observe`."""
+    m = rows.shape[0]
+    n_terms, g = terms.shape[1], goal_codes.shape[1]
+    g_poses = np.empty((m, 6))
+    g_terms = np.empty((m, n_terms))
+    g_goals = np.empty((m, N_GOAL))
+    g_codes = np.empty((m, g))
+    g_cost = np.empty(m)
+    g_failed = np.empty(m, dtype=np.bool_)
+    g_elapsed = np.empty(m, dtype=np.int64)
+    for i in range(m):  # column loops: a row-slice assignment costs a view per row
+        b = rows[i]
+        for j in range(6):
+            g_poses[i, j] = poses[b, j]
+        for j in range(n_terms):
+            g_terms[i, j] = terms[b, j]
+        for j in range(N_GOAL):
+            g_goals[i, j] = goals[b, j]
+        for j in range(g):
+            g_codes[i, j] = goal_codes[b, j]
+        g_cost[i] = cost[b]
+        g_failed[i] = failed[b]
+        g_elapsed[i] = elapsed[b]
+    return g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed
+
+
+@_jit
+def _observe_group(
+    k: int, poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
+    cost: FloatArray, failed: NDArray[np.bool_], elapsed: NDArray[np.int64], stepped: bool,
+    radius_bank: FloatArray, arc_bank: FloatArray, perimeter_bank: FloatArray,
+    rho_bank: NDArray[np.float32], metric_bank: FloatArray, params_bank: FloatArray,
+    consts_bank: FloatArray, width: int,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """:func:`observe` of gathered rows (m of them) on surface ``k`` of the bank; returns
+    their ``(out (m, width), extras (N_EXTRAS, m), angle_args (6, m))``."""
+    m = poses.shape[0]
+    out = np.empty((m, width))
+    extras = np.empty((N_EXTRAS, m))
+    angle_args = np.empty((6, m))
+    breaks, table, _ = unpack(radius_bank[k])
+    geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+    observe(
+        poses, terms, goals, goal_codes, cost, failed, elapsed, stepped, breaks, table,
+        arc_bank[k], perimeter_bank[k], geodesic, consts_bank[k], out, extras, angle_args,
+    )  # fmt: skip
+    return out, extras, angle_args
+
+
+@_jit
+def _scatter_observation(
+    rows: NDArray[np.int64], g_out: FloatArray, g_extras: FloatArray, g_angles: FloatArray,
+    g_elapsed: NDArray[np.int64], out: FloatArray, extras: FloatArray,
+    angle_args: FloatArray, elapsed: NDArray[np.int64],
+) -> None:  # fmt: skip
+    """Write :func:`_observe_group`'s results of gathered rows back to rows ``rows``."""
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        for j in range(out.shape[1]):
+            out[b, j] = g_out[i, j]
+        elapsed[b] = g_elapsed[i]
+        for j in range(N_EXTRAS):
+            extras[j, b] = g_extras[j, i]
+        for j in range(6):
+            angle_args[j, b] = g_angles[j, i]
+
+
+@_jit
+def goal_distances_bank(
+    achieved: FloatArray, desired: FloatArray, index: NDArray[np.int64], arc_bank: FloatArray,
+    perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
+    params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`goal_distances` with row ``b`` on surface ``index[b]``; writes out (N, 5)."""
+    for b in range(achieved.shape[0]):
+        k = index[b]
+        geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+        distances = _encoded_distances(
+            achieved[b], desired[b], False, arc_bank[k], perimeter_bank[k], geodesic,
+            consts_bank[k],
+        )  # fmt: skip
+        _write_distances(out, b, distances)
+
+
+@_jit
+def goal_rewards_bank(
+    achieved: FloatArray, desired: FloatArray, cost: FloatArray, failed: FloatArray,
+    index: NDArray[np.int64], arc_bank: FloatArray, perimeter_bank: FloatArray,
+    rho_bank: NDArray[np.float32], metric_bank: FloatArray, params_bank: FloatArray,
+    consts_bank: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`goal_rewards` with row ``b`` on surface ``index[b]`` (``compute_reward`` of a
+    multi-object env); writes out (N,)."""
+    for b in range(achieved.shape[0]):
+        k = index[b]
+        consts = consts_bank[k]
+        geodesic = (rho_bank[k], metric_bank[k], params_bank[k])
+        total, d_obj, d_sph, e_psi, ok = _encoded_distances(
+            achieved[b], desired[b], False, arc_bank[k], perimeter_bank[k], geodesic, consts
+        )
+        out[b] = reward(total, d_obj, d_sph, e_psi, ok, cost[b], failed[b] > 0.0, consts)
+
+
+_BANK_ADVANCES: dict[Any, Callable[..., None]] = {}
+
+
+def bank_advance(tracked: Any) -> Callable[..., None]:
+    """A multi-object engine's whole step in one compiled call: for each surface's group of
+    rows, gather them once, run the model's tracked RK4 (``tracked``, the contract of
+    ``paper_rk4.pose_rk4_tracked``) and then :func:`observe` on the gathered rows while the
+    surface's tables are still in cache, and scatter the results back.
+
+    ``advance(poses, omega, slip, model_bank, index, substeps, terms, goals, goal_codes,
+    cost, failed, elapsed, radius_bank, arc_bank, perimeter_bank, rho_bank, metric_bank,
+    params_bank, consts_bank, out, extras, angle_args)``: the arguments of
+    ``surface_bank.bank_tracked_step`` and :func:`observe_bank` (``out`` of the RK4 is
+    ``poses``). Row ``b`` gets exactly the numbers of the one-surface RK4 and observation on
+    surface ``index[b]``. Compiled once per process and model (a closure over ``tracked``).
+    """
+    advance = _BANK_ADVANCES.get(tracked)
+    if advance is not None:
+        return advance
+
+    @numba.njit(nogil=True, error_model="numpy")
+    def advance_bank(
+        poses: FloatArray, omega: FloatArray, slip: FloatArray, model_bank: FloatArray,
+        index: NDArray[np.int64], substeps: int, terms: FloatArray, goals: FloatArray,
+        goal_codes: FloatArray, cost: FloatArray, failed: NDArray[np.bool_],
+        elapsed: NDArray[np.int64], radius_bank: FloatArray, arc_bank: FloatArray,
+        perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
+        params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray,
+        extras: FloatArray, angle_args: FloatArray,
+    ) -> None:  # fmt: skip
+        order, starts = group_rows(index, consts_bank.shape[0])
+        shared_slip = slip.shape[0] == 1
+        for k in range(consts_bank.shape[0]):
+            if starts[k + 1] == starts[k]:
+                continue
+            rows = order[starts[k] : starts[k + 1]]
+            m = rows.shape[0]
+            g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed = _gather(
+                rows, poses, terms, goals, goal_codes, cost, failed, elapsed
+            )
+            g_omega = np.empty((m, 3))
+            g_slip = np.empty((1 if shared_slip else m, 2))
+            for i in range(m):
+                b = rows[i]
+                for j in range(3):
+                    g_omega[i, j] = omega[b, j]
+                if not shared_slip:
+                    g_slip[i, 0], g_slip[i, 1] = slip[b, 0], slip[b, 1]
+            if shared_slip:
+                g_slip[0, 0], g_slip[0, 1] = slip[0, 0], slip[0, 1]
+            tracked(g_poses, g_omega, g_slip, model_bank[k], substeps, g_terms, g_poses, g_failed)
+            g_out, g_extras, g_angles = _observe_group(
+                k, g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, True,
+                radius_bank, arc_bank, perimeter_bank, rho_bank, metric_bank, params_bank,
+                consts_bank, out.shape[1],
+            )  # fmt: skip
+            _scatter_observation(
+                rows, g_out, g_extras, g_angles, g_elapsed, out, extras, angle_args, elapsed
+            )
+            for i in range(m):  # the RK4's results: poses, contact terms, failure flags
+                b = rows[i]
+                for j in range(6):
+                    poses[b, j] = g_poses[i, j]
+                for j in range(terms.shape[1]):
+                    terms[b, j] = g_terms[i, j]
+                failed[b] = g_failed[i]
+
+    _BANK_ADVANCES[tracked] = advance_bank
+    return advance_bank

@@ -110,7 +110,9 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     | Argument | Default (v0) | v1 | Unit | Allowed | Meaning |
     | --- | --- | --- | --- | --- | --- |
-    | object | 'carrot' | = | - | name, file, surface | built-in name, scan file or FourierSurface |
+    | object | 'carrot' | = | - | name, file, surface, list, random | several: one per episode |
+    | random_objects | 64 | = | - | 1..10000 | object='random': shapes in the bank |
+    | random_seed | 0 | = | - | >= 0 | object='random': first shape seed |
     | sphere_radius | 0.01 | = | m | > 0 | R_s, the rolling sphere's radius |
     | slip | False | = | - | bool | add the slip velocities (v_x, v_y) |
     | task | 'contacts' | = | - | object, contacts, full | what the goal constrains |
@@ -148,6 +150,14 @@ class RollingContactEnv(RollingContactSingleEnv):
     ``left_surface``, ``action_cost`` (numpy scalars: ``np.bool_`` flags, ``np.float64``
     values, as in Gymnasium-Robotics) and ``state`` (the chart state, (5,)); the batched
     envs give the same keys as numpy arrays (np.bool_, np.float64).
+
+    Multi-object envs: ``object=[...]`` (objects drawn uniformly per episode) or
+    ``object="random"`` (``random_objects`` seeded random shapes from ``random_seed``;
+    the ids ``RollingContact-Random-v1``, ``RollingContactGoal-Random-v1``). Each reset
+    draws the episode's object first (reset option ``object_index`` pins it); ``info``
+    then also has ``object_index`` (into ``env.unwrapped.object_names``), which the goal
+    variant's ``compute_reward`` needs; ``surface`` is the episode's object's
+    (docs/environments.md, "Multi-object environments").
 
     ```python
     >>> import gymnasium as gym, rolling_env
