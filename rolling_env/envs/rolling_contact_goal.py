@@ -61,17 +61,9 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
 
     ## Version History
 
-    - v1: exact rolling on the fitted 3-D surface (``model="exact"``: skeleton bend, taper,
-      meridian curvature and the connection term in the spin; singularity margin over both
-      principal curvatures); the object distance is the geodesic on X
-      (``object_distance="geodesic"``); separate tolerances (``goal_tolerance=None``:
-      ``object_tolerance`` 5 mm, ``sphere_tolerance`` 0.3 rad, ``spin_tolerance`` 0.2 rad);
-      the dense reward counts each term in its tolerances (``dense_scaling="tolerance"``)
-      plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
-      tolerance at that step; episodes do not end on success). Observation and actions as
-      v0.
-    - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
-      unchanged for reproducing earlier results (configs/, RESULTS.md).
+    The same versions as :class:`~rolling_env.envs.RollingContactEnv` (its Version History
+    lists what v1 changed): v1, exact rolling on the fitted 3-D surface with the v1 goals,
+    tolerances and reward; v0, the paper's local-slice model, unchanged.
     """
 
     goal_conditioned: ClassVar[bool] = True
