@@ -27,12 +27,14 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
+from rolling_env._optional import require
 from rolling_env.envs.arguments import TOLERANCE_TIERS
-from rolling_env.errors import MissingDependencyError, RunDirectoryError
+from rolling_env.errors import RunDirectoryError
 
 from . import artifacts
 from .callbacks import read_evaluation_rows
@@ -217,16 +219,12 @@ def baseline_held(
     return held(RANDOM), held(REFERENCE)
 
 
-def _import_rliable() -> tuple[Any, Any]:
-    try:
-        from rliable import library as rly
-        from rliable import metrics
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"results statistics need rliable ({exc}); install the extra: "
-            f'pip install -c constraints.txt -e ".[results]"'
-        ) from None
-    return rly, metrics
+def _import_rliable() -> tuple[ModuleType, ModuleType]:
+    """``rliable.library`` and ``rliable.metrics``, or the error that names the [results] extra."""
+    return (
+        require("rliable.library", "results statistics"),
+        require("rliable.metrics", "results statistics"),
+    )
 
 
 def iqm_ci(matrix: np.ndarray, *, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:

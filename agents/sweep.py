@@ -44,7 +44,8 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from rolling_env.errors import ConfigError, MissingDependencyError, RunDirectoryError
+from rolling_env._optional import require
+from rolling_env.errors import ConfigError, RunDirectoryError
 
 from . import artifacts
 from .config import (
@@ -645,15 +646,7 @@ def run_trial(
 
 def _import_ray() -> tuple[ModuleType, ModuleType]:
     """``ray`` and ``ray.tune``, or the error that names the [sweep] extra."""
-    try:
-        import ray
-        from ray import tune
-    except ImportError as exc:
-        raise MissingDependencyError(
-            f"sweeps need Ray Tune ({exc}); install the extra: pip install -c constraints.txt "
-            f'-e ".[sweep]"'
-        ) from None
-    return ray, tune
+    return require("ray", "sweeps"), require("ray.tune", "sweeps")
 
 
 def _search_space(tune: ModuleType, sweep: Sweep) -> dict[str, Any]:

@@ -21,6 +21,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "train": ("stable_baselines3", "torch", "tensorboard"),
     "render": ("matplotlib", "imageio", "moviepy"),
     "sweep": ("ray.tune",),
+    "results": ("rliable",),
 }
 
 #: core dependencies that are imported lazily (missing only in a broken install).
