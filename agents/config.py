@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from rolling_env.catalog import BUILTIN_OBJECTS
+from rolling_env.catalog import BUILTIN_OBJECTS, is_object_name
 from rolling_env.errors import ConfigError
 
 if TYPE_CHECKING:  # SB3 (and torch) load only when a class is asked for
@@ -311,15 +311,15 @@ def _parse_eval(section: Mapping[str, Any]) -> EvalSettings:
 
 
 def is_path_like_object(name: str) -> bool:
-    """True if an object argument names a file rather than a built-in object.
+    """True if an object argument names a file rather than an object the package resolves.
 
-    Built-in names win over same-named files in the working directory; a path is anything
-    with a directory part (``./carrot``, ``scans/x.npy``, ``/abs/x.ply``, ``~/x.ply``) or a
-    name that is not built in.
+    Built-in names, ``"random"`` and ``"random-<seed>"`` win over same-named files in the
+    working directory; a path is anything with a directory part (``./carrot``,
+    ``scans/x.npy``, ``/abs/x.ply``, ``~/x.ply``) or any other name.
     """
     text = str(name)
     explicit = "/" in text or os.sep in text or text.startswith((".", "~"))
-    return explicit or text.lower() not in BUILTIN_OBJECTS
+    return explicit or not is_object_name(text)
 
 
 def check_object(name: Any, where: str) -> str:
@@ -338,7 +338,8 @@ def check_object(name: Any, where: str) -> str:
     hint = f" Did you mean {close[0]!r}?" if close else ""
     state = "is a directory, not a point-cloud file" if path.is_dir() else "is no such file"
     raise ConfigError(
-        f"{where} {name!r} is not a built-in object ({', '.join(BUILTIN_OBJECTS)}) and "
+        f"{where} {name!r} is not a built-in object ({', '.join(BUILTIN_OBJECTS)}), "
+        f"'random' or 'random-<seed>' and "
         f"{state}.{hint}"
     )
 

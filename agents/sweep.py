@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 from rolling_env._optional import require
+from rolling_env.catalog import RANDOM_OBJECT
 from rolling_env.errors import ConfigError, RunDirectoryError
 
 from . import artifacts
@@ -289,7 +290,8 @@ def plan_baselines(
     """Evaluation-only trials of the scripted controller / random actions, once per task.
 
     ``baselines: {policies: [scripted, random], n_episodes: 100, config: configs/ppo.yaml}``
-    evaluates each policy on every object of the trained trials' tasks; the reports go to
+    evaluates each policy, per task, on every object trained on and every object a trial of
+    the task is evaluated on (the bank ``"random"`` excepted); the reports go to
     ``<sweep dir>/runs/<task>/<policy>/evaluation.json`` (read by agents/results.py).
     """
     where = f"{_where(source)}: baselines"
@@ -304,10 +306,14 @@ def plan_baselines(
             )
     n_episodes = check_count(section.get("n_episodes", 100), f"{where}.n_episodes")
     config_path = _resolve_config_path(section.get("config", "configs/ppo.yaml"), where)
-    objects = list(dict.fromkeys(o for t in trials if (o := t["object"]) is not None))
+    trained = [o for t in trials if (o := t["object"]) is not None and o != RANDOM_OBJECT]
     result = []
     for task in dict.fromkeys(t["task"] for t in trials):
         config, _ = _resolve_trial(config_path, None, 0, {"env.kwargs.task": task})
+        # every object a trial of the task is evaluated on gets its 0 and 1 (a generalist's
+        # zero-shot objects too); a bank ("random") is no single object
+        evaluated = [o for t in trials if t["task"] == task for o in _eval_objects(t)]
+        objects = [o for o in dict.fromkeys(trained + evaluated) if o != RANDOM_OBJECT]
         for policy in policies:
             result.append(
                 {
@@ -325,6 +331,15 @@ def plan_baselines(
                 }
             )
     return tuple(result)
+
+
+def _eval_objects(trial: Mapping[str, Any]) -> list[str]:
+    """The objects of a training trial's final evaluation (none for non-RollingContact ids)."""
+    from .envs import is_rolling_contact
+
+    if not is_rolling_contact(trial["config"]["env"]["id"]):
+        return []
+    return list(trial["config"]["eval"]["eval_objects"])
 
 
 def _parse_space(section: Any, source: str) -> tuple[tuple[str, str, tuple[Any, ...]], ...]:
@@ -562,7 +577,10 @@ def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]
 
     config = parse_config(trial["config"], name=trial["name"])
     report = run_dir / "evaluation.json"
-    if not report.is_file():
+    done: dict[str, Any] = artifacts.read_json(report)["results"] if report.is_file() else {}
+    # a grid that adds objects evaluates only those; the finished ones are kept as they are
+    missing = [o for o in trial["objects"] if o not in done]
+    if missing:
         make_policy: Callable[[Any], Any]
         if trial["name"] == "scripted":
             make_policy = ScriptedController.for_vec_env
@@ -574,7 +592,7 @@ def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]
         results = evaluate_policy_on_objects(
             make_policy,
             config,
-            objects=trial["objects"],
+            objects=missing,
             n_episodes=int(trial["n_episodes"]),
             seed=EVAL_SEED_OFFSET,
         )
@@ -585,9 +603,11 @@ def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]
             "seed": EVAL_SEED_OFFSET,
             "n_episodes": int(trial["n_episodes"]),
         }
-        write_report(results, run_dir, metadata=metadata)
+        write_report({**done, **results}, run_dir, metadata=metadata)
     results = artifacts.read_json(report)["results"]
-    return {f"success_rate/{object_label(k, k)}": v["success_rate"] for k, v in results.items()}
+    return {
+        f"success_rate/{object_label(k, k)}": results[k]["success_rate"] for k in trial["objects"]
+    }
 
 
 def run_trial(

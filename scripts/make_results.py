@@ -142,9 +142,13 @@ def grid_path(budget: str | None, grid: Path | None) -> Path:
     return REPO / "configs" / "results" / f"{budget}.yaml"
 
 
-def _set_aside_changed_sweep(sweep: sweep_mod.Sweep, sweep_dir: Path) -> bool:
-    """If ``sweep_dir`` holds a Tune state of another grid file, move it (and its stored
-    grid file) to ``tune.previous-N`` so the new grid starts; the runs are kept and reused.
+def _set_aside_changed_sweep(
+    sweep: sweep_mod.Sweep, sweep_dir: Path, restart: bool = False
+) -> bool:
+    """If ``sweep_dir`` holds a Tune state of another grid file (or ``restart``: a
+    configuration file the grid names changed, so the trials Tune stored are stale), move it
+    (and its stored grid file) to ``tune.previous-N`` so the new grid starts; the runs are
+    kept and reused.
 
     :return: True to resume (same grid file), False to start the Tune run afresh.
     """
@@ -153,7 +157,7 @@ def _set_aside_changed_sweep(sweep: sweep_mod.Sweep, sweep_dir: Path) -> bool:
         return False
     stored = sweep_dir / sweep_mod.SWEEP_FILE
     previous = yaml.safe_load(stored.read_text()) if stored.is_file() else None
-    if previous == sweep.raw:
+    if previous == sweep.raw and not restart:
         return True
     n = 1
     while (sweep_dir / f"{sweep_mod.TUNE_DIR}.previous-{n}").exists():
@@ -162,7 +166,7 @@ def _set_aside_changed_sweep(sweep: sweep_mod.Sweep, sweep_dir: Path) -> bool:
     if stored.is_file():
         stored.rename(sweep_dir / f"{sweep_mod.SWEEP_FILE}.previous-{n}")
     print(
-        f"the grid file changed: the previous Tune state is in tune.previous-{n}; finished "
+        f"the grid changed: the previous Tune state is in tune.previous-{n}; finished "
         f"runs are reused",
         flush=True,
     )
@@ -197,10 +201,15 @@ def set_aside_changed_runs(sweep_dir: Path, keys: Sequence[str]) -> Path:
     return target
 
 
-def run_grid(sweep: sweep_mod.Sweep, sweep_dir: Path, num_cpus: int | None) -> float:
-    """Run (or continue) the grid; returns the wall time of this call (s)."""
+def run_grid(
+    sweep: sweep_mod.Sweep, sweep_dir: Path, num_cpus: int | None, restart: bool = False
+) -> float:
+    """Run (or continue) the grid; returns the wall time of this call (s).
+
+    :param restart: start Tune afresh even for the same grid file (runs were set aside).
+    """
     start = time.perf_counter()
-    resume = _set_aside_changed_sweep(sweep, sweep_dir)
+    resume = _set_aside_changed_sweep(sweep, sweep_dir, restart)
     sweep_mod.run_sweep(sweep, out=sweep_dir, resume=resume, num_cpus=num_cpus)
     return time.perf_counter() - start
 
@@ -706,7 +715,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         moved = set_aside_changed_runs(sweep_dir, changed)
         print(f"moved {len(changed)} changed runs to {moved}; they are trained again", flush=True)
     if not args.report_only:
-        grid_wall = run_grid(sweep, sweep_dir, args.num_cpus)
+        grid_wall = run_grid(sweep, sweep_dir, args.num_cpus, restart=bool(changed))
     else:
         res.check_sweep_dir(sweep_dir)
     if not args.no_reevaluate:

@@ -16,7 +16,7 @@ storage: runs/results
 search: grid
 experiments:
   - config: configs/ppo_contacts.yaml
-    objects: [carrot]
+    objects: [carrot, banana, egg]
     seeds: [0, 1, 2, 3, 4]
     set: {hyperparams.n_timesteps: 2000000, eval.eval_freq: 250000}
   - config: configs/ppo_full.yaml
@@ -46,6 +46,26 @@ experiments:
       hyperparams.n_timesteps: 10000
       eval.eval_freq: 5000
       eval.eval_objects: [carrot]
+  - config: configs/ppo_random.yaml
+    objects: [random]
+    seeds: [0, 1, 2, 3, 4]
+    set:
+      hyperparams.n_timesteps: 2000000
+      eval.eval_freq: 250000
+      eval.eval_objects:
+        [carrot, banana, egg, ../shared/data/ycb_banana/banana_scan.obj,
+          ../shared/data/ycb_masterchefcan/scan.obj, random-10000, random-10001, random-10002, random-10003,
+          random-10004, random-10005, random-10007, random-10008]
+  - config: configs/sac_her_random.yaml
+    objects: [random]
+    seeds: [0, 1, 2, 3, 4]
+    set:
+      hyperparams.n_timesteps: 20000
+      eval.eval_freq: 10000
+      eval.eval_objects:
+        [carrot, banana, egg, ../shared/data/ycb_banana/banana_scan.obj,
+          ../shared/data/ycb_masterchefcan/scan.obj, random-10000, random-10001, random-10002, random-10003,
+          random-10004, random-10005, random-10007, random-10008]
 baselines:
   policies: [scripted, random]
   n_episodes: 100

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rolling_env import checks
+from rolling_env.catalog import RANDOM_OBJECT
 from rolling_env.errors import EnvConfigurationError
 
 REWARD_TYPES = ("dense", "sparse")
@@ -303,11 +304,6 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
     if kind == "object":
         return _check_object(value)
     return value
-
-
-RANDOM_OBJECT = "random"
-"""``object="random"``: a bank of ``random_objects`` seeded random shapes
-(:mod:`rolling_env.geometry.random_shapes`), from seed ``random_seed`` on."""
 
 
 def _check_object(value: Any) -> Any:

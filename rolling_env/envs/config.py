@@ -16,10 +16,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rolling_env.catalog import RANDOM_OBJECT, random_shape_name, random_shape_seed
 from rolling_env.envs import kernels
-from rolling_env.envs.arguments import RANDOM_OBJECT, EnvArguments
+from rolling_env.envs.arguments import EnvArguments
 from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task
-from rolling_env.errors import EnvConfigurationError, UnknownEnvArgumentError
+from rolling_env.errors import EnvConfigurationError, GeometryError, UnknownEnvArgumentError
 from rolling_env.kinematics.models import get_model
 from rolling_env.surfaces import FourierSurface
 
@@ -55,11 +56,17 @@ def _memo_key(obj: str | os.PathLike[str]) -> tuple[Any, ...] | None:
 def resolve_object(obj: Any) -> tuple[FourierSurface, str]:
     """Turn the ``object`` argument into a surface and a display name.
 
-    :param obj: a :class:`FourierSurface` (used as is), a built-in name or a file path
-        (fitted through :func:`rolling_env.geometry.resolve_surface` and its disk cache).
+    :param obj: a :class:`FourierSurface` (used as is), a built-in name, a random shape's
+        name ``"random-<seed>"`` or a file path (fitted through
+        :func:`rolling_env.geometry.resolve_surface` and its disk cache).
+    :raises GeometryError: (a subclass) for a random shape whose fit the quality check
+        rejects, with the check's reason.
     """
     if isinstance(obj, FourierSurface):
         return obj, getattr(obj, "name", None) or type(obj).__name__
+    seed = random_shape_seed(obj)
+    if seed is not None:
+        return _random_shape(seed), random_shape_name(seed)
     if isinstance(obj, (str, os.PathLike)):
         from rolling_env.geometry import resolve_surface
 
@@ -267,7 +274,28 @@ def make_configs(**kwargs: Any) -> tuple[RollingContactConfig, ...]:
 
 RANDOM_SEED_ATTEMPTS = 4
 """``random_bank`` tries at most this many seeds per requested shape (then gives up)."""
-_RANDOM: dict[int, tuple[FourierSurface, str] | None] = {}
+# seed -> fitted surface, or the GeometryError of a fit the quality check rejects
+_RANDOM: dict[int, FourierSurface | GeometryError] = {}
+
+
+def _random_shape_or_error(seed: int) -> FourierSurface | GeometryError:
+    """Random shape ``seed`` fitted once per process (the fit cache holds it across them)."""
+    from rolling_env.geometry.random_shapes import random_surface
+
+    if seed not in _RANDOM:
+        try:
+            _RANDOM[seed] = random_surface(seed)
+        except GeometryError as exc:
+            _RANDOM[seed] = exc.with_traceback(None)  # keep the message, not the frames
+    return _RANDOM[seed]
+
+
+def _random_shape(seed: int) -> FourierSurface:
+    """``object="random-<seed>"``: the shape, or the quality check's error for its fit."""
+    entry = _random_shape_or_error(seed)
+    if isinstance(entry, GeometryError):
+        raise entry
+    return entry
 
 
 def random_bank(count: int, first_seed: int) -> list[tuple[FourierSurface, str]]:
@@ -275,9 +303,6 @@ def random_bank(count: int, first_seed: int) -> list[tuple[FourierSurface, str]]
     the fit cache): seeds ``first_seed, first_seed + 1, ...``, skipping the few seeds whose
     fit the pipeline's quality check rejects (deterministically: the bank depends only on
     ``count`` and ``first_seed``). Names are ``"random-<seed>"``."""
-    from rolling_env.errors import GeometryError
-    from rolling_env.geometry.random_shapes import random_surface
-
     bank: list[tuple[FourierSurface, str]] = []
     seed = first_seed
     limit = first_seed + RANDOM_SEED_ATTEMPTS * count + 8
@@ -288,14 +313,9 @@ def random_bank(count: int, first_seed: int) -> list[tuple[FourierSurface, str]]
                 f"random_seed={first_seed} passed the fit check within seeds "
                 f"[{first_seed}, {limit})"
             )
-        if seed not in _RANDOM:
-            try:
-                _RANDOM[seed] = (random_surface(seed), f"random-{seed}")
-            except GeometryError:  # a fit the quality check rejects: not in the bank
-                _RANDOM[seed] = None
-        entry = _RANDOM[seed]
-        if entry is not None:
-            bank.append(entry)
+        entry = _random_shape_or_error(seed)
+        if not isinstance(entry, GeometryError):  # a rejected fit is not in the bank
+            bank.append((entry, random_shape_name(seed)))
         seed += 1
     return bank
 

@@ -852,7 +852,8 @@ class RollingContactEngine:
             raise EnvConfigurationError(
                 f"compute_reward of a multi-object env ({self.n_objects} objects) needs "
                 "info['object_index'] for every goal pair (the step infos carry it; the "
-                "distance depends on the object)"
+                "distance depends on the object); with Stable-Baselines3's HerReplayBuffer "
+                "pass replay_buffer_kwargs={'copy_info_dict': True}"
             )
         values = _info_values(info, "object_index", shape).reshape(-1)
         index = values.astype(np.int64)

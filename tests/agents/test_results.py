@@ -120,7 +120,12 @@ def test_curve_lookup_budgets_and_time_to_threshold():
     assert res.common_budget([*runs, _run("carrot", 2, 0.9)], "timesteps") is None
 
 
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
 def test_shipped_grids_are_valid_sweeps_with_five_seeds_and_baselines():
+    if not SHARED_DATA.is_dir():  # the full grid evaluates the generalists on the real scans
+        pytest.skip(f"the full grid names the real scans of {SHARED_DATA}, which is absent")
     full = load_sweep(REPO / "configs/results/full.yaml")
     trials = [t for t in full.trials if t["kind"] == "train"]
     by_cell: dict = {}
@@ -130,7 +135,14 @@ def test_shipped_grids_are_valid_sweeps_with_five_seeds_and_baselines():
         assert t["config"]["env"]["id"].endswith(f"-{DEFAULT_VERSION}"), t["key"]
     assert all(len(seeds) >= 5 for seeds in by_cell.values())
     assert {task for task, _, _ in by_cell} == {"object", "contacts", "full"}
-    assert {o for _, label, o in by_cell if label.startswith("ppo")} == {"carrot", "banana", "egg"}
+    specialists = {(task, o) for task, label, o in by_cell if label in ("ppo_contacts", "ppo_full")}
+    assert {o for task, o in specialists if task == "contacts"} == {"carrot", "banana", "egg"}
+    # the generalists (issue 14) train on the random bank and are evaluated zero-shot
+    generalists = {label: o for _, label, o in by_cell if label.endswith("_random")}
+    assert generalists == {"ppo_random": "random", "sac_her_random": "random"}
+    zero_shot = next(t for t in trials if t["label"] == "ppo_random")["config"]["eval"]
+    assert {"carrot", "banana", "egg"} <= set(zero_shot["eval_objects"])
+    assert any(o.startswith(str(SHARED_DATA)) for o in zero_shot["eval_objects"])
     baselines = {(t["task"], t["name"]) for t in full.trials if t["kind"] == "baseline"}
     assert baselines == {(task, p) for task in ("object", "contacts", "full")
                          for p in ("scripted", "random")}  # fmt: skip

@@ -212,21 +212,32 @@ def test_cli_dry_run_lists_trials_and_refuses_a_second_sweep_in_one_directory(
 
 def test_baseline_trials_evaluate_scripted_and_random_once_per_task(tmp_path, need_rolling_env):
     """The ``baselines`` section: one evaluation per policy and task of the trained trials,
-    on their objects, written where agents/results.py reads it (run without Ray)."""
+    on the objects trained on and evaluated on (a bank-trained trial's "random" is no
+    object), written where agents/results.py reads it (run without Ray)."""
     from agents.sweep import evaluate_baseline
 
     body = {
         "experiments": [
-            {"config": "configs/ppo.yaml", "objects": ["egg"], "set": {"env.kwargs.task": "object"}}
+            {
+                "config": "configs/ppo.yaml",
+                "objects": ["egg"],
+                "set": {"env.kwargs.task": "object", "eval.eval_objects": ["egg"]},
+            },
+            {
+                "config": "configs/ppo_random.yaml",
+                "objects": ["random"],
+                "set": {"env.kwargs.task": "object", "eval.eval_objects": ["random", "carrot"]},
+            },
         ],
         "baselines": {"policies": ["scripted", "random"], "n_episodes": 4},
     }
     sweep = parse_sweep(body, source="test")
     baselines = [t for t in sweep.trials if t["kind"] == "baseline"]
     assert [(t["key"], t["objects"]) for t in baselines] == [
-        ("object/scripted", ["egg"]),
-        ("object/random", ["egg"]),
+        ("object/scripted", ["egg", "carrot"]),
+        ("object/random", ["egg", "carrot"]),
     ]
+    baselines = [{**t, "objects": ["egg"]} for t in baselines]  # keep the test short
     metrics = {t["name"]: evaluate_baseline(t, tmp_path / "runs" / t["key"]) for t in baselines}
     report = json.loads((tmp_path / "runs" / "object" / "scripted" / "evaluation.json").read_text())
     assert (
@@ -235,6 +246,16 @@ def test_baseline_trials_evaluate_scripted_and_random_once_per_task(tmp_path, ne
     assert metrics["scripted"]["success_rate/egg"] == report["results"]["egg"]["success_rate"]
     # the model-based controller solves the object task; random actions rarely do
     assert metrics["scripted"]["success_rate/egg"] > metrics["random"]["success_rate/egg"]
+
+    # a grid that adds an object evaluates that one only: the finished results stay as written
+    path = tmp_path / "runs" / "object" / "random" / "evaluation.json"
+    before = json.loads(path.read_text())["results"]["egg"]
+    added = {**baselines[1], "objects": ["egg", "carrot"]}
+    metrics = evaluate_baseline(added, tmp_path / "runs" / added["key"])
+    report = json.loads(path.read_text())
+    assert set(report["results"]) == {"egg", "carrot"}
+    assert set(metrics) == {"success_rate/egg", "success_rate/carrot"}
+    assert report["results"]["egg"] == before
 
 
 def test_without_ray_a_sweep_names_the_extra(tmp_path, tiny_path, train_main, capsys, monkeypatch):

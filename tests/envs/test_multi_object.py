@@ -196,6 +196,24 @@ def test_errors_name_the_problem() -> None:
     )
 
 
+def test_one_random_shape_by_name_is_the_banks_shape() -> None:
+    """``object="random-<seed>"`` (a generalist's held-out shapes) is the surface the bank
+    names so; a seed whose fit the quality check rejects raises that check's error."""
+    from rolling_env.catalog import is_object_name, random_shape_seed
+    from rolling_env.errors import FitQualityError
+
+    assert [random_shape_seed(n) for n in ("random-12", "Random-0", "random", "random-x")] == [
+        12, 0, None, None,
+    ]  # fmt: skip
+    assert is_object_name("random-3") and is_object_name("random") and not is_object_name("x.ply")
+    bank = RollingContactEnv(object="random", random_objects=2)
+    one = RollingContactEnv(object="random-1")
+    assert one.unwrapped.object_names == ("random-1",)
+    assert one.unwrapped.surface is bank.unwrapped.configs[1].surface
+    with pytest.raises(FitQualityError, match="random-5"):  # skipped by every bank
+        RollingContactEnv(object="random-5")
+
+
 @pytest.mark.parametrize("env_id", ["RollingContact-Random-v1", "RollingContactGoal-Random-v1"])
 def test_random_ids_pass_the_env_checker(env_id: str) -> None:
     """The Random ids (a small bank here: random_objects=2, shapes from the fit cache)."""
