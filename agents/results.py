@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from rolling_env._optional import require
+from rolling_env.catalog import RANDOM_OBJECT, random_shape_seed
 from rolling_env.envs.arguments import TOLERANCE_TIERS
 from rolling_env.errors import RunDirectoryError
 
@@ -53,6 +54,48 @@ REFERENCE = "scripted"
 RANDOM = "random"
 TIERS = tuple(TOLERANCE_TIERS)
 """The tolerance tiers results are reported at ("tight" first: the headline)."""
+HELD_OUT = RANDOM_OBJECT
+"""The "object" of a run trained on the random-shape bank (``object="random"``), and the
+pooled evaluation on the held-out random shapes (``random-<seed>``) that stands for it."""
+
+
+def held_out_shapes(results: Mapping[str, Any]) -> list[str]:
+    """The ``random-<seed>`` objects of an evaluation's results, in their order."""
+    return [name for name in results if random_shape_seed(name) is not None]
+
+
+def pool_summaries(summaries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One summary standing for several objects' evaluations (of equal episode counts, as a
+    final evaluation makes them): rates and means (``*_rate``, ``*_mean``) averaged over the
+    objects, each object weighing the same (for rates this is the pooled per-episode rate),
+    ``n_episodes`` summed, the tiers pooled alike; other keys (spreads) are left out.
+
+    :param summaries: evaluation summaries (:func:`agents.evaluation.summarize`), >= 1.
+    """
+    if not summaries:
+        raise ValueError("pool_summaries needs at least one summary")
+    pooled: dict[str, Any] = {
+        "n_episodes": sum(int(s.get("n_episodes", 0)) for s in summaries),
+        "pooled_objects": len(summaries),
+    }
+    keys = dict.fromkeys(k for s in summaries for k in s if k.endswith(("_rate", "_mean")))
+    for key in keys:
+        values = [float(v) for s in summaries if (v := s.get(key)) is not None]
+        pooled[key] = float(np.mean(values)) if values else None
+    tiers = [s.get("tiers", {}) for s in summaries]
+    common = [t for t in TIERS if all(t in by_tier for by_tier in tiers)]
+    if common:
+        pooled["tiers"] = {t: pool_summaries([by_tier[t] for by_tier in tiers]) for t in common}
+    return pooled
+
+
+def with_held_out_pool(results: Mapping[str, Any]) -> dict[str, Any]:
+    """``results`` (object -> summary) plus :data:`HELD_OUT` pooling its held-out random
+    shapes, if it has any."""
+    shapes = held_out_shapes(results)
+    if not shapes or HELD_OUT in results:
+        return dict(results)
+    return {**results, HELD_OUT: pool_summaries([results[name] for name in shapes])}
 
 
 @dataclass(frozen=True)
@@ -92,8 +135,10 @@ class RunResult:
     :param env_id: Gymnasium id trained on.
     :param env_steps: env steps trained.
     :param train_wall_time_s: training wall time (s).
-    :param final: final evaluation on the training object (:data:`FINAL_KEYS`).
-    :param transfer: held success on every evaluated object.
+    :param final: final evaluation on the training object (:data:`FINAL_KEYS`); for a run
+        trained on the random-shape bank (``object`` :data:`HELD_OUT`), on the held-out
+        random shapes, pooled (:func:`pool_summaries`).
+    :param transfer: held success on every evaluated object (and :data:`HELD_OUT`).
     :param curve: learning curve, None without periodic evaluations.
     :param tiers: tier name -> held success (``success_rate``) and the other success keys
         of the final evaluation on the training object at that tier (empty: evaluated
@@ -143,7 +188,8 @@ def load_runs(sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]) -> lis
         summary = artifacts.read_json(summary_path)
         if summary.get("status") != "finished":
             continue
-        results = artifacts.read_json(report)["results"]
+        # a bank-trained run (the generalist) stands on its held-out random shapes, pooled
+        results = with_held_out_pool(artifacts.read_json(report)["results"])
         config = trial["config"]
         # the training object, or the env id for envs without objects (as agents/sweep.py)
         obj = config["env"]["kwargs"].get("object") or config["env"]["id"]
@@ -171,14 +217,16 @@ def load_runs(sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]) -> lis
 def load_baselines(
     sweep_dir: str | Path, trials: Sequence[Mapping[str, Any]]
 ) -> dict[tuple[str, str], dict[str, dict[str, Any]]]:
-    """Baseline evaluations ``{(task, policy): {object: summary}}`` of a sweep's plan."""
+    """Baseline evaluations ``{(task, policy): {object: summary}}`` of a sweep's plan (with
+    :data:`HELD_OUT` pooling the held-out random shapes, as for the runs)."""
     baselines = {}
     for trial in trials:
         if trial["kind"] != "baseline":
             continue
         path = Path(sweep_dir) / "runs" / trial["key"] / "evaluation.json"
         if path.is_file():
-            baselines[(trial["task"], trial["name"])] = artifacts.read_json(path)["results"]
+            results = artifacts.read_json(path)["results"]
+            baselines[(trial["task"], trial["name"])] = with_held_out_pool(results)
     return baselines
 
 
@@ -473,6 +521,7 @@ def check_sweep_dir(sweep_dir: str | Path) -> Path:
 
 __all__ = [
     "FINAL_KEYS",
+    "HELD_OUT",
     "TIERS",
     "Curve",
     "RunResult",
@@ -482,12 +531,15 @@ __all__ = [
     "final_held",
     "held_at",
     "held_of",
+    "held_out_shapes",
     "iqm_ci",
     "load_baselines",
     "load_runs",
     "normalise",
     "plot_curves",
+    "pool_summaries",
     "reevaluate_missing_tiers",
     "score_matrix",
     "tier_held",
+    "with_held_out_pool",
 ]

@@ -63,6 +63,7 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
 from agents import artifacts  # noqa: E402
 from agents import results as res  # noqa: E402
 from agents import sweep as sweep_mod  # noqa: E402
+from rolling_env.catalog import is_object_name, random_shape_seed  # noqa: E402
 from rolling_env.envs.arguments import TOLERANCE_TIERS  # noqa: E402
 from rolling_env.envs.registration import VERSIONS  # noqa: E402
 from rolling_env.errors import ConfigError  # noqa: E402
@@ -230,6 +231,22 @@ def _ci(stats: tuple[float, float, float] | None, digits: int = 2) -> str:
     return f"{iqm:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
+def _d(name: str) -> str:
+    """An object's label in the report: a name as is, a scan file as ``<folder>/<stem>``
+    (``ycb_banana/banana_scan``), the random-shape bank's pooled held-out shapes spelled out."""
+    if name == res.HELD_OUT:
+        return "random (held-out)"
+    if is_object_name(name):
+        return name
+    path = Path(name)
+    return f"{path.parent.name}/{path.stem}"
+
+
+def _is_generalist(runs: Sequence[res.RunResult]) -> bool:
+    """Runs trained on the random-shape bank (``object="random"``), not on one object."""
+    return bool(runs) and all(r.object == res.HELD_OUT for r in runs)
+
+
 def _iqm_or_none(matrix: np.ndarray, reps: int) -> tuple[float, float, float] | None:
     return res.iqm_ci(matrix, reps=reps) if matrix.size else None
 
@@ -245,7 +262,9 @@ def _group(runs: Sequence[res.RunResult]) -> dict[str, dict[str, list[res.RunRes
 def _baseline_table(baselines, tasks: Sequence[str], objects: Sequence[str]) -> list[str]:
     tiers = " / ".join(f"held {t}" for t in res.TIERS)
     lines = [
-        "| task | policy | " + " | ".join(f"{o} held / reach ({tiers})" for o in objects) + " |",
+        "| task | policy | "
+        + " | ".join(f"{_d(o)} held / reach ({tiers})" for o in objects)
+        + " |",
         "|---|---|" + "---|" * len(objects),
     ]
     for task in tasks:
@@ -293,7 +312,7 @@ def _transfer_table(runs: Sequence[res.RunResult], objects: Sequence[str]) -> li
     if len(tested) < 2:
         return []
     lines = [
-        "| trained on \\ tested on | " + " | ".join(tested) + " |",
+        "| trained on \\ tested on | " + " | ".join(_d(o) for o in tested) + " |",
         "|---|" + "---|" * len(tested),
     ]
     for trained in sorted({r.object for r in runs}):
@@ -301,7 +320,7 @@ def _transfer_table(runs: Sequence[res.RunResult], objects: Sequence[str]) -> li
         for o in tested:
             values = [r.transfer[o] for r in runs if r.object == trained and o in r.transfer]
             cells.append(f"{np.mean(values):.2f} (n={len(values)})" if values else "—")
-        lines.append(f"| {trained} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_d(trained)} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -310,6 +329,9 @@ TARGETS = (
     ("contacts", "ppo", 0.95),
     ("full", "ppo", 0.90),
 )
+GENERALIST_TARGET = ("contacts", "ppo", 0.90)
+"""Issue 14: a PPO policy trained on random shapes, held success >= 0.90 zero-shot on each
+of the built-in objects and the real scans (at the tight tier)."""
 REFERENCE_TARGET = 0.95
 
 
@@ -324,9 +346,9 @@ def _targets_table(
     lines = ["| target | object | value | status |", "|---|---|---|---|"]
     for task, prefix, target in TARGETS:
         for label, rs in groups.get(task, {}).items():
-            if not label.startswith(prefix):
+            if not label.startswith(prefix) or _is_generalist(rs):
                 continue
-            for obj in objects:
+            for obj in (o for o in objects if o != res.HELD_OUT):
                 held = [res.tier_held("tight")(r) for r in rs if r.object == obj]
                 held = [h for h in held if math.isfinite(h)]
                 if not held:
@@ -340,6 +362,20 @@ def _targets_table(
                     f"| `{label}` on {task}, held >= {target:.2f} | {obj} "
                     f"| {mean:.2f} ({len(held)} seeds) | {status} |"
                 )
+    task, prefix, target = GENERALIST_TARGET
+    for label, rs in groups.get(task, {}).items():
+        if not (label.startswith(prefix) and _is_generalist(rs)):
+            continue
+        for obj in _zero_shot_objects(rs):
+            if obj == res.HELD_OUT:
+                continue
+            held = [r.transfer[obj] for r in rs if obj in r.transfer]
+            mean = float(np.mean(held))
+            status = "met" if mean >= target else "**missed**"
+            lines.append(
+                f"| `{label}` (random shapes) on {task}, zero-shot held >= {target:.2f} "
+                f"| {_d(obj)} | {mean:.2f} ({len(held)} seeds) | {status} |"
+            )
     for task in tasks:
         for obj in objects:
             _, reference = res.baseline_held(baselines, task, obj, "tight")
@@ -347,10 +383,93 @@ def _targets_table(
                 continue
             status = "met" if reference >= REFERENCE_TARGET else "**missed**"
             lines.append(
-                f"| reference on {task}, held >= {REFERENCE_TARGET:.2f} | {obj} "
+                f"| reference on {task}, held >= {REFERENCE_TARGET:.2f} | {_d(obj)} "
                 f"| {reference:.2f} | {status} |"
             )
     return lines
+
+
+def _zero_shot_objects(runs: Sequence[res.RunResult]) -> list[str]:
+    """The objects a generalist was evaluated on, in evaluation order, the pooled held-out
+    shapes (:data:`agents.results.HELD_OUT`) last instead of the shapes one by one."""
+    tested = dict.fromkeys(o for r in runs for o in r.transfer if random_shape_seed(o) is None)
+    return [o for o in tested if o != res.HELD_OUT] + (
+        [res.HELD_OUT] if res.HELD_OUT in tested else []
+    )
+
+
+def _generalist_lines(
+    groups: Mapping[str, Mapping[str, Sequence[res.RunResult]]],
+    baselines: Mapping[tuple[str, str], Mapping[str, Mapping[str, Any]]],
+    reps: int,
+) -> list[str]:
+    """Issue 14: the policies trained on the random-shape bank, evaluated zero-shot, beside
+    the specialists trained on each object and the baselines."""
+    lines: list[str] = []
+    for task, by_label in groups.items():
+        specialists = {lb: rs for lb, rs in by_label.items() if not _is_generalist(rs)}
+        for label, rs in by_label.items():
+            if not _is_generalist(rs):
+                continue
+            tested = _zero_shot_objects(rs)
+            seeds = sorted({r.seed for r in rs})
+            lines += [
+                "",
+                f"`{label}` on `{task}`, trained on the random-shape bank ({rs[0].env_id}, "
+                f"{len(seeds)} seeds, {rs[0].env_steps} env steps), evaluated zero-shot: held "
+                "success (tight tier), IQM [95 % CI] over seeds; normalised: random 0, "
+                'reference 1 on that object. "random (held-out)": the held-out shapes '
+                "pooled (each shape weighs the same).",
+                "",
+                "| policy | " + " | ".join(_d(o) for o in tested) + " |",
+                "|---|" + "---|" * len(tested),
+            ]
+
+            def row(name: str, cells: Sequence[str]) -> str:
+                return f"| {name} | " + " | ".join(cells) + " |"
+
+            raw = [np.array([[r.transfer[o]] for r in rs if o in r.transfer]) for o in tested]
+            lines.append(row(f"`{label}`", [_ci(_iqm_or_none(m, reps)) for m in raw]))
+            normalised = []
+            for o, m in zip(tested, raw, strict=True):
+                random, reference = res.baseline_held(baselines, task, o)
+                scores = np.array([[res.normalise(float(v), random, reference)] for v in m[:, 0]])
+                finite = scores if scores.size and np.isfinite(scores).all() else np.zeros((0, 0))
+                normalised.append(_ci(_iqm_or_none(finite, reps)))
+            lines.append(row(f"`{label}`, normalised", normalised))
+            for spec_label, spec_runs in specialists.items():
+                own = [
+                    _f(float(np.mean(held))) + f" (n={len(held)})"
+                    if (held := [res.final_held(r) for r in spec_runs if r.object == o])
+                    else "—"
+                    for o in tested
+                ]
+                if any(cell != "—" for cell in own):
+                    lines.append(row(f"specialist `{spec_label}` (trained on the column)", own))
+                    gaps = []
+                    for o in tested:
+                        held = [res.final_held(r) for r in spec_runs if r.object == o]
+                        mine = [r.transfer[o] for r in rs if o in r.transfer]
+                        gaps.append(
+                            f"{np.mean(mine) - np.mean(held):+.2f}" if held and mine else "—"
+                        )
+                    lines.append(row(f"gap: `{label}` − `{spec_label}` (means)", gaps))
+            for policy in (res.REFERENCE, res.RANDOM):
+                held = [_f(res.held_of(baselines.get((task, policy), {}).get(o))) for o in tested]
+                lines.append(row(f"{policy} (baseline)", held))
+            shapes = sorted(
+                {o for r in rs for o in r.transfer if random_shape_seed(o) is not None},
+                key=lambda o: random_shape_seed(o) or 0,
+            )
+            if shapes:
+                per_shape = ", ".join(
+                    f"{o} {np.mean([r.transfer[o] for r in rs if o in r.transfer]):.2f}"
+                    for o in shapes
+                )
+                lines += ["", f"Held-out shapes one by one (mean held over seeds): {per_shape}."]
+    if not lines:
+        return []
+    return ["", "## One policy for any object (issue 14)", *lines]
 
 
 def _notes(grid: Path) -> list[str]:
@@ -462,15 +581,17 @@ def build_report(
         lines.append(
             f"| {task} | {label} | {c['algo']} | {c['env']['id']} "
             f"| {int(c['hyperparams']['n_timesteps'])} | {c['hyperparams']['n_envs']} "
-            f"| {len({t['seed'] for t in ts})} | {', '.join(sorted({t['object'] for t in ts}))} |"
+            f"| {len({t['seed'] for t in ts})} "
+            f"| {', '.join(sorted({_d(t['object']) for t in ts}))} |"
         )
 
     lines += [
         "",
-        "## Targets (issue 13; tight tier)",
+        "## Targets (issues 13 and 14; tight tier)",
         "",
         *_targets_table(groups, baselines, tasks, objects),
     ]
+    lines += _generalist_lines(groups, baselines, reps)
     lines += ["", "## Baselines (held success / reach rate)", ""]
     lines += _baseline_table(baselines, tasks, objects)
 
@@ -565,14 +686,14 @@ def build_report(
                     else "not reached by most seeds"
                 )
                 lines.append(
-                    f"| {task} | {label} | {obj} | "
+                    f"| {task} | {label} | {_d(obj)} | "
                     + ", ".join(f"{s}: {_f(t, 0) if t is not None else '—'}" for s, t in times)
                     + f" | {median} |"
                 )
 
     lines += ["", "## Per object (normalised held success, IQM [95 % CI] over seeds)", ""]
     lines += [
-        "| task | configuration | " + " | ".join(objects) + " |",
+        "| task | configuration | " + " | ".join(_d(o) for o in objects) + " |",
         "|---|---|" + "---|" * len(objects),
     ]
     for task, by_label in groups.items():
@@ -606,7 +727,7 @@ def build_report(
                     return _f(v * 1e3 if v is not None else None, 1)
 
                 lines.append(
-                    f"| {task} | {label} | {r.object} | {r.seed} | {_f(fin['success_rate'])} "
+                    f"| {task} | {label} | {_d(r.object)} | {r.seed} | {_f(fin['success_rate'])} "
                     f"| {_f(fin['reach_rate'])} | "
                     + " | ".join(_f(res.tier_held(t)(r)) for t in res.TIERS)
                     + f" | {_f(fin['time_to_reach_s_mean'])} "
@@ -617,7 +738,7 @@ def build_report(
     transfer_lines = []
     for task, by_label in groups.items():
         for label, rs in by_label.items():
-            table = _transfer_table(rs, objects)
+            table = [] if _is_generalist(rs) else _transfer_table(rs, objects)
             if table:
                 transfer_lines += ["", f"Held success, `{label}` on `{task}`: trained on row, "
                                    "tested on column (mean over seeds).", "", *table]  # fmt: skip

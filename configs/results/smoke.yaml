@@ -1,6 +1,7 @@
 # Smoke grid of scripts/make_results.py (tests/agents/test_results.py runs it end to end):
-# two PPO layouts x "contacts" x carrot x 3 seeds with tiny budgets, plus the random and
-# scripted baselines. Checks the pipeline (sweep, evaluation, statistics, curves, report),
+# two PPO layouts x "contacts" x carrot x 3 seeds with tiny budgets, a generalist on a bank of
+# 2 random shapes x 2 seeds (evaluated zero-shot on carrot and a held-out shape), plus the
+# random and scripted baselines. Checks the pipeline (sweep, evaluation, statistics, curves, report),
 # not the policies: its numbers mean nothing.
 #   python scripts/make_results.py --budget smoke
 name: results-smoke
@@ -35,6 +36,13 @@ experiments:
       env.id: RollingContact-v1
       env.kwargs.task: contacts
       env.kwargs.terminate_on_success: false
+  - config: configs/ppo_random.yaml
+    objects: [random]
+    seeds: [0, 1]
+    set:
+      <<: *tiny
+      env.kwargs.random_objects: 2
+      eval.eval_objects: [carrot, random-10000]
 baselines:
   policies: [scripted, random]
   n_episodes: 8

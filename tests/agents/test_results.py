@@ -108,6 +108,32 @@ def test_score_matrix_normalises_per_object_and_drops_incomplete_seeds():
     assert objects == [] and matrix.size == 0
 
 
+def test_held_out_shapes_pool_into_one_summary_per_episode():
+    """A generalist's held-out random shapes stand as one object (HELD_OUT): with equal
+    episodes per shape, the pooled rate is the rate over all their episodes."""
+    episodes = {"random-10000": [1, 1, 0, 0], "random-10003": [1, 0, 0, 0], "carrot": [1] * 4}
+    results = {
+        name: {
+            "n_episodes": len(held),
+            "success_rate": float(np.mean(held)),
+            "success_std": 0.5,  # a spread: not pooled
+            "final_distance_object_mean": 0.001 * sum(held),
+            "tiers": {t: {"success_rate": float(np.mean(held))} for t in res.TIERS},
+        }
+        for name, held in episodes.items()
+    }
+    assert res.held_out_shapes(results) == ["random-10000", "random-10003"]
+    pooled = res.with_held_out_pool(results)[res.HELD_OUT]
+    assert pooled["success_rate"] == np.mean(episodes["random-10000"] + episodes["random-10003"])
+    assert pooled["n_episodes"] == 8 and pooled["pooled_objects"] == 2
+    assert pooled["final_distance_object_mean"] == pytest.approx(0.0015)
+    assert "success_std" not in pooled
+    assert pooled["tiers"]["tight"]["success_rate"] == pooled["success_rate"]
+    assert res.HELD_OUT not in res.with_held_out_pool({"carrot": results["carrot"]})
+    with pytest.raises(ValueError, match="at least one"):
+        res.pool_summaries([])
+
+
 def test_curve_lookup_budgets_and_time_to_threshold():
     a = res.Curve(np.array([0.0, 100, 200]), np.array([1.0, 5, 9]), np.array([0.0, 0.5, 0.96]))
     b = res.Curve(np.array([0.0, 100]), np.array([2.0, 12]), np.array([0.1, 0.97]))
@@ -175,7 +201,14 @@ def test_smoke_grid_end_to_end_and_a_repeat_reuses_every_run(tmp_path, local_ray
         for line in text.splitlines()
         if re.match(r"\| contacts \| ppo\S* \| carrot \| \d ", line)
     ]
-    assert len(per_seed) == n_runs
+    generalist = [
+        line
+        for line in text.splitlines()
+        if re.match(r"\| contacts \| ppo_random \| random \(held-out\) \| \d \|", line)
+    ]
+    assert len(per_seed) + len(generalist) == n_runs and len(generalist) == 2
+    assert "## One policy for any object (issue 14)" in text
+    assert "| `ppo_random` (random shapes) on contacts, zero-shot held >= 0.90 | carrot |" in text
     for png in ("results_curves_steps.png", "results_curves_wall.png"):
         assert (grid_dir / "img" / png).read_bytes()[:4] == b"\x89PNG"
     assert "| contacts | scripted | 1.00 /" in text  # the reference solves contacts
