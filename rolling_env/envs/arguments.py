@@ -37,7 +37,7 @@ class EnvArguments:
         default="carrot",
         metadata=_meta(
             "-",
-            "name, file, surface, list, random",
+            "name, random-<seed>, file, surface, list, random",
             "several: one per episode",
             "object",
         ),
