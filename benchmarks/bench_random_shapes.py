@@ -1,16 +1,23 @@
-"""Accuracy of the real geometry pipeline on random shapes against their exact ground truth.
+"""Random shapes through the env's own fit path and quality gate, against exact ground truth.
 
 Usage (from the repository root)::
 
-    python benchmarks/bench_random_shapes.py                        # seeds 0-63, 10k points
-    python benchmarks/bench_random_shapes.py --seeds 0 16 --n-points 20000 --out /tmp/r.md
+    python benchmarks/bench_random_shapes.py                  # seeds 0-72: the default bank
+    python benchmarks/bench_random_shapes.py --seeds 0 16 --n-points 10000 --out /tmp/r.md
 
-For every seed, :func:`rolling_env.geometry.random_shapes.random_shape` samples a scan-like
-cloud (0.5 mm noise, 0.3 % outliers, 3:1 density contrast), :func:`fit_surface` fits it, and
-the fitted surface (96 x 96 samples over its valid range) is compared with the exact
-surface: mean and 99th-percentile distance, the fraction of the true surface area inside
-the valid range, and the skeleton length against the true centreline length. Failures are
-listed with their error. Results go to benchmarks/results/random_shapes.md.
+Every seed is fitted exactly as the env's bank fits it (``object="random"``,
+:func:`rolling_env.envs.config.random_bank`): :func:`random_surface` (the scan of
+:func:`random_shape`, 20,000 points by default, through ``resolve_surface``, its cache and
+the fit quality gate). The gate's verdict is recorded: accepted, or rejected
+(:class:`FitQualityError`) with its short reason. Each fit, accepted or rejected (the
+error's ``surface``: the one ``strict=False`` returns, with a warning), is compared with
+the exact surface: mean and 99th-percentile distance over a 96 x 96 grid, the fraction of
+the true area inside the valid range, the skeleton length against the true centreline,
+and per slice the true p95 error (:func:`truth_slice_errors`: the larger of the
+fitted -> exact and exact -> fitted p95 over the slice's part of the surface) against the
+gate's limit there. For a rejection, the true error at the slice the gate names says
+whether it is justified (the fit really misses the exact shape by more than the limit) or
+a false positive. Results go to benchmarks/results/random_shapes.md.
 """
 
 from __future__ import annotations
@@ -22,25 +29,58 @@ import platform
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rolling_env.errors import GeometryError  # noqa: E402
-from rolling_env.geometry import fit_surface  # noqa: E402
-from rolling_env.geometry.random_shapes import random_shape  # noqa: E402
+from rolling_env.errors import FitQualityError, GeometryError  # noqa: E402
+from rolling_env.geometry.quality import (  # noqa: E402
+    SLICE_ERROR_FLOOR,
+    local_limits,
+    truth_slice_errors,
+)
+from rolling_env.geometry.random_shapes import random_shape, random_surface  # noqa: E402
 
 MM = 1e-3
+BANK_SEEDS = (0, 73)
+"""Seeds the default bank draws from (64 shapes from random_seed=0, rejected seeds skipped)."""
+
+REASONS = (
+    ("misses the points", "per-slice error"),
+    ("of the side surface is fitted", "lateral coverage"),
+    ("has no input points near it", "surface support"),
+)
 
 
-def measure(seed: int, n_points: int) -> dict[str, object]:
-    """Fit random shape ``seed`` and compare it with its ground truth (millimetres)."""
-    obj = random_shape(seed, n_points=n_points)
+def short_reason(message: str) -> str:
+    """The gate's failed checks, as short names (``"per-slice error"`` ...)."""
+    found = [name for key, name in REASONS if key in message]
+    return ", ".join(found) if found else message[:80]
+
+
+def slice_limits(surface, quality: Any) -> np.ndarray:
+    """The gate's per-slice limit (K,): the rejected fit's own, else recomputed the same way
+    (:func:`local_limits`) from the fitted surface's mean radius at the slices."""
+    if quality is not None:
+        return np.asarray(quality.slice_limit, dtype=np.float64)
+    opts = surface.report.options
+    v = np.clip(np.asarray(surface.report.slice_v), *surface.v_range)
+    u = np.linspace(-np.pi, np.pi, 64, endpoint=False)
+    radius = surface.radius(u[None, :], v[:, None]).mean(axis=1)
+    return local_limits(
+        radius, opts["max_relative_error_p95"], opts["max_error_p95"], SLICE_ERROR_FLOOR
+    )
+
+
+def measure(seed: int, sampling: dict[str, Any]) -> dict[str, Any]:
+    """Fit random shape ``seed`` as the bank does and compare it with its ground truth."""
+    obj = random_shape(seed, **sampling)
     p = obj.parameters
     assert p is not None
-    row: dict[str, object] = {
+    row: dict[str, Any] = {
         "seed": seed,
         "length_mm": p.length / MM,
         "radius_mm": p.max_radius / MM,
@@ -48,12 +88,20 @@ def measure(seed: int, n_points: int) -> dict[str, object]:
         "ends": "/".join(p.ends),
     }
     start = time.perf_counter()
+    quality = None
     try:
-        surface = fit_surface(obj.points, source=obj.name)
+        surface = random_surface(seed, **sampling)
+        row["gate"] = "accepted"
+    except FitQualityError as exc:
+        surface, quality = exc.surface, exc.quality
+        row["gate"] = "rejected"
+        row["reason"] = short_reason(str(exc))
+        row["message"] = str(exc)
     except GeometryError as exc:
-        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["gate"] = "error"
+        row["message"] = f"{type(exc).__name__}: {exc}"
         return row
-    row["seconds"] = time.perf_counter() - start
+    row["seconds"] = time.perf_counter() - start  # a cache hit for accepted, cached fits
     distance = obj.truth.distance(surface.sample(96, 96))
     row["mean_mm"] = float(distance.mean()) / MM
     row["p99_mm"] = float(np.percentile(distance, 99)) / MM
@@ -64,48 +112,145 @@ def measure(seed: int, n_points: int) -> dict[str, object]:
     inside = (v >= surface.v_range[0]) & (v <= surface.v_range[1])
     row["area_covered"] = float(np.sum(area[inside]) / np.sum(area))
     row["length_error"] = surface.skeleton_length / p.length - 1.0
+
+    slice_v = np.asarray(surface.report.slice_v)
+    true = np.fmax(*truth_slice_errors(surface, obj.truth, slice_v))
+    limit = slice_limits(surface, quality)
+    ratio = true / limit
+    worst_true = int(np.nanargmax(ratio))
+    row["true_worst"] = (worst_true, float(true[worst_true]) / MM, float(limit[worst_true]) / MM)
+    row["true_over"] = int(np.count_nonzero(np.nan_to_num(ratio) > 1.0))
+    row["position"] = float((slice_v[worst_true] - surface.v_range[0]) / np.ptp(surface.v_range))
+    if quality is not None and quality.worst:
+        flagged = int(quality.worst[0])  # the slice the gate's message names
+        row["flagged"] = {
+            "slice": flagged,
+            "v": float(slice_v[flagged]),
+            "t_mm": float(slice_v[flagged] * surface.alpha) / MM,
+            "length_mm": surface.skeleton_length / MM,
+            "end": "start" if slice_v[flagged] < np.mean(surface.v_range) else "end",
+            "gate_mm": float(quality.slice_error_p95[flagged]) / MM,
+            "true_mm": float(true[flagged]) / MM,
+            "limit_mm": float(limit[flagged]) / MM,
+        }
     return row
 
 
-def report(rows: list[dict[str, object]], command: str, load: str) -> str:
+def verdict(row: dict[str, Any]) -> str:
+    """Whether the gate's verdict agrees with the truth (per-slice error vs the limit)."""
+    if row["gate"] == "error":
+        return "-"
+    really_off = row["true_over"] > 0
+    if row["gate"] == "accepted":
+        return "missed: truly over the limit" if really_off else "right"
+    flagged = row.get("flagged")
+    if flagged is None:
+        return "truly off somewhere" if really_off else "false positive"
+    if flagged["true_mm"] > flagged["limit_mm"]:
+        return "justified"
+    return "justified elsewhere" if really_off else "false positive"
+
+
+def report(rows: list[dict[str, Any]], command: str, load: str, sampling: str) -> str:
     """Markdown summary and per-seed table."""
     fitted = [r for r in rows if "mean_mm" in r]
-    failed = [r for r in rows if "error" in r]
+    accepted = [r for r in rows if r["gate"] == "accepted"]
+    rejected = [r for r in rows if r["gate"] == "rejected"]
+    errors = [r for r in rows if r["gate"] == "error"]
 
-    def stats(key: str, scale: float = 1.0) -> str:
-        x = np.array([float(r[key]) for r in fitted]) * scale  # type: ignore[arg-type]
+    def stats(group: list[dict[str, Any]], key: str, scale: float = 1.0) -> str:
+        x = np.array([float(r[key]) for r in group]) * scale
         if x.size == 0:
             return "-"
         return f"{np.median(x):.3g} (min {x.min():.3g}, max {x.max():.3g})"
 
+    verdicts = [verdict(r) for r in rejected]
+    missed = [r for r in accepted if verdict(r) != "right"]
+    seeds = [r["seed"] for r in rows]
     lines = [
-        "# Random shapes: fitted surface against the exact surface",
+        "# Random shapes: the env's fits and quality gate against the exact surface",
         "",
         f"- command: `{command}`",
         f"- date: {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
         f"- machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}; load before the run: {load}",
-        f"- seeds fitted: {len(fitted)} of {len(rows)}; failures: {len(failed)}",
-        f"- mean distance (mm), median over seeds: {stats('mean_mm')}",
-        f"- 99th-percentile distance (mm): {stats('p99_mm')}",
-        f"- true surface area inside the valid range (%): {stats('area_covered', 100.0)}",
-        f"- skeleton length error (%): {stats('length_error', 100.0)}",
-        f"- fit time (s, on a shared machine): {stats('seconds')}",
+        f"- seeds {min(seeds)}-{max(seeds)}, each fitted as the env's bank fits it: "
+        f"`random_surface(seed{sampling})` (resolve_surface, its cache, the quality gate)",
+        f"- gate: accepted {len(accepted)} of {len(rows)}; rejected {len(rejected)} (seeds "
+        f"{', '.join(str(r['seed']) for r in rejected) or 'none'}); other fit errors "
+        f"{len(errors)}",
+        f"- rejections against the truth: {verdicts.count('justified')} justified (the "
+        "rejected fit's true p95 error at the slice the gate names exceeds the gate's limit "
+        f"there), {verdicts.count('justified elsewhere')} justified elsewhere, "
+        f"{verdicts.count('false positive')} false positives",
+        f"- accepted fits truly over the limit in some slice (missed by the gate): "
+        f"{len(missed)}"
+        + (f" (seeds {', '.join(str(r['seed']) for r in missed)})" if missed else ""),
         "",
-        "| seed | length (mm) | r_max (mm) | bend | ends | mean (mm) | p99 (mm) | area in range "
-        "| length error | result |",
-        "|---:|---:|---:|---|---|---:|---:|---:|---:|---|",
+        "Ground-truth figures (millimetres; accepted fits / rejected fits, median (min, max)):",
+        "",
+        f"- mean distance: {stats(accepted, 'mean_mm')} / {stats(rejected, 'mean_mm')}",
+        f"- 99th-percentile distance: {stats(accepted, 'p99_mm')} / {stats(rejected, 'p99_mm')}",
+        f"- true surface area inside the valid range (%): "
+        f"{stats(accepted, 'area_covered', 100.0)} / {stats(rejected, 'area_covered', 100.0)}",
+        f"- skeleton length error (%): {stats(accepted, 'length_error', 100.0)} / "
+        f"{stats(rejected, 'length_error', 100.0)}",
+        f"- fit or cache load time (s, shared machine): {stats(fitted, 'seconds')}",
+        "",
+        "## Rejected seeds: the gate's figure and the true error at the slice it names",
+        "",
+        "`gate p95` is the gate's noise-averaged residual of the scan points there, `true p95` "
+        "the larger of the fitted -> exact and exact -> fitted p95 distances over the same "
+        "part of the surface (no noise), `limit` the gate's limit there (3 % of the local "
+        "radius, clipped to [0.6, 1] mm).",
+        "",
+        "| seed | ends | reason | flagged place | gate p95 | true p95 | limit | true / limit "
+        "| slices truly over | verdict |",
+        "|---:|---|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in rejected:
+        f = r.get("flagged")
+        if f is None:
+            lines.append(
+                f"| {r['seed']} | {r['ends']} | {r['reason']} | - | - | - | - | - "
+                f"| {r['true_over']} | {verdict(r)} |"
+            )
+            continue
+        place = f"{f['end']}: v = {f['v']:.3f} (t = {f['t_mm']:.1f} of {f['length_mm']:.1f} mm)"
+        cells = (
+            f"{f['gate_mm']:.2f} | {f['true_mm']:.2f} | {f['limit_mm']:.2f} | "
+            f"{f['true_mm'] / f['limit_mm']:.2f}"
+        )
+        lines.append(
+            f"| {r['seed']} | {r['ends']} | {r['reason']} | {place} | {cells} "
+            f"| {r['true_over']} | {verdict(r)} |"
+        )
+    lines += [
+        "",
+        "## Every seed",
+        "",
+        "`worst true / limit`: the slice whose true p95 error is largest against the gate's "
+        "limit (for accepted fits the limit is recomputed from the fitted radius), its "
+        "position along the valid range (0 start, 1 end) and the ratio.",
+        "",
+        "| seed | length (mm) | r_max (mm) | bend | ends | gate | mean (mm) | p99 (mm) "
+        "| area in range | length error | worst true / limit | verdict |",
+        "|---:|---:|---:|---|---|---|---:|---:|---:|---:|---|---|",
     ]
     for r in rows:
-        if "error" in r:
-            cells = ["-", "-", "-", "-", str(r["error"])[:120]]
+        if r["gate"] == "error":
+            cells = ["error", "-", "-", "-", "-", str(r["message"])[:100], "-"]
         else:
+            _, true_mm, limit_mm = r["true_worst"]
+            gate = r["gate"] if r["gate"] == "accepted" else f"rejected: {r['reason']}"
             cells = [
+                gate,
                 f"{r['mean_mm']:.3f}",
                 f"{r['p99_mm']:.3f}",
-                f"{100 * float(r['area_covered']):.1f} %",  # type: ignore[arg-type]
-                f"{100 * float(r['length_error']):+.2f} %",  # type: ignore[arg-type]
-                "fitted",
+                f"{100 * float(r['area_covered']):.1f} %",
+                f"{100 * float(r['length_error']):+.2f} %",
+                f"{true_mm:.2f} / {limit_mm:.2f} mm at {r['position']:.2f}",
+                verdict(r),
             ]
         lines.append(
             f"| {r['seed']} | {r['length_mm']:.1f} | {r['radius_mm']:.1f} | {r['bend']} "
@@ -116,17 +261,22 @@ def report(rows: list[dict[str, object]], command: str, load: str) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs=2, default=(0, 64), metavar=("START", "STOP"))
-    parser.add_argument("--n-points", type=int, default=10_000)
+    parser.add_argument("--seeds", type=int, nargs=2, default=BANK_SEEDS, metavar=("START", "STOP"))
+    parser.add_argument(
+        "--n-points", type=int, default=None, help="scan size (default: the bank's, 20000)"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/random_shapes.md")
     args = parser.parse_args()
+    sampling = {} if args.n_points is None else {"n_points": args.n_points}
     load = "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
     rows = []
     for seed in range(*args.seeds):
-        rows.append(measure(seed, args.n_points))
-        print(rows[-1], flush=True)
+        rows.append(measure(seed, sampling))
+        shown = {k: v for k, v in rows[-1].items() if k != "message"}
+        print(shown, flush=True)
     command = "python benchmarks/bench_random_shapes.py " + " ".join(sys.argv[1:])
-    args.out.write_text(report(rows, command.strip(), load))
+    shown_sampling = "".join(f", {k}={v}" for k, v in sampling.items())
+    args.out.write_text(report(rows, command.strip(), load, shown_sampling))
     print(f"written to {args.out}")
 
 

@@ -25,6 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from rolling_env.geometry.objects import GroundTruth, mesh_distance
+
 FloatArray = NDArray[np.float64]
 
 CAP_ANGLE_DEG = 25.0
@@ -123,6 +125,17 @@ def residuals(surface, points: FloatArray) -> tuple[FloatArray, FloatArray]:
     return v, (rho - r) / gradient
 
 
+SLICE_ERROR_FLOOR = 6e-4
+"""Lowest per-slice error limit of :func:`measure` (metres): where 3 % of the local radius
+is less (thin parts, near the ends), the limit is this."""
+
+
+def nearest_slice(v: FloatArray, slice_v: FloatArray) -> NDArray[np.intp]:
+    """Index (N,) of the slice position in ``slice_v`` (K,) nearest to each ``v`` (N,): the
+    part of the surface each slice's figures describe."""
+    return np.abs(np.asarray(v)[:, None] - np.asarray(slice_v)[None, :]).argmin(axis=1)
+
+
 def local_limits(
     radius: FloatArray, relative_p95: float, max_p95: float, floor: float
 ) -> FloatArray:
@@ -140,7 +153,7 @@ def measure(
     slice_radius: FloatArray,
     relative_p95: float = 0.03,
     max_p95: float = 1e-3,
-    floor_p95: float = 6e-4,
+    floor_p95: float = SLICE_ERROR_FLOOR,
 ) -> Quality:
     """Residual and coverage statistics of ``surface`` against its cleaned ``cloud``.
 
@@ -174,7 +187,7 @@ def measure(
     k = slice_v.size
     slice_p95 = np.full(k, np.nan)
     if np.isfinite(smooth).all() and k:
-        nearest = np.abs(v[in_range][:, None] - slice_v[None, :]).argmin(axis=1)
+        nearest = nearest_slice(v[in_range], slice_v)
         for i in range(k):
             mine = np.abs(smooth[nearest == i])
             if mine.size >= 10 and v0 <= slice_v[i] <= v1:
@@ -300,3 +313,53 @@ def _likely_cause(surface, t: float, limit: float) -> str:
         "the cross-sections there are not smooth star-shaped curves (corners, a fold, a "
         "second wall or a step); the method needs a smooth tube"
     )
+
+
+MIN_SLICE_SAMPLES = 10
+"""Fewest samples for which a per-slice 95th percentile is reported (else NaN)."""
+
+
+def truth_slice_errors(
+    surface, truth: GroundTruth, slice_v: FloatArray, n_u: int = 128, rows_per_slice: int = 8
+) -> tuple[FloatArray, FloatArray]:
+    """Per-slice 95th-percentile distances (metres) between a fitted and the exact surface.
+
+    The ground-truth counterpart of :attr:`Quality.slice_error_p95`, for shapes whose exact
+    surface is known (built-ins, random shapes): over the part of the fitted range nearest
+    to each slice (:func:`nearest_slice`, the binning of :func:`measure`), the p95 of
+
+    - the distance from the fitted surface (an ``n_u`` x ``rows_per_slice * K`` grid over
+      ``v_range``) to the exact surface, and
+    - the distance from the exact surface (the vertices of its fine mesh whose foot on the
+      fitted skeleton lies in ``v_range``) to the fitted surface (its triangulated grid):
+      the noise-free version of the gate's point-to-surface residual.
+
+    :param surface: a :class:`~rolling_env.geometry.fitted_surface.FittedSurface`.
+    :param truth: its object's exact :class:`~rolling_env.geometry.objects.GroundTruth`.
+    :param slice_v: slice positions (K,) (``surface.report.slice_v``).
+    :return: ``(fitted_to_exact, exact_to_fitted)``, each (K,); NaN for a slice outside
+        ``v_range`` or with fewer than :data:`MIN_SLICE_SAMPLES` samples.
+    """
+    from rolling_env.geometry.geodesic import chart_mesh  # numba: only when measuring
+
+    slice_v = np.asarray(slice_v, dtype=np.float64)
+    v0, v1 = surface.v_range
+    grid, faces, _, grid_v = chart_mesh(surface, n_u, rows_per_slice * slice_v.size)
+    fitted_to_exact = truth.distance(grid)
+    fitted_slice = nearest_slice(np.repeat(grid_v, n_u), slice_v)
+    vertices = truth.mesh()[0]
+    foot_v = surface.curve.project(vertices)[0] / surface.alpha
+    inside = (foot_v >= v0) & (foot_v <= v1)
+    exact_to_fitted = mesh_distance(vertices[inside], grid, faces)
+    exact_slice = nearest_slice(foot_v[inside], slice_v)
+    result = np.full((2, slice_v.size), np.nan)
+    for i, position in enumerate(slice_v):
+        if not v0 <= position <= v1:
+            continue
+        for row, (distance, owner) in enumerate(
+            ((fitted_to_exact, fitted_slice), (exact_to_fitted, exact_slice))
+        ):
+            mine = distance[owner == i]
+            if mine.size >= MIN_SLICE_SAMPLES:
+                result[row, i] = float(np.percentile(mine, 95))
+    return result[0], result[1]
