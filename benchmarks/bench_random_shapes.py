@@ -75,8 +75,47 @@ def slice_limits(surface, quality: Any) -> np.ndarray:
     )
 
 
-def measure(seed: int, sampling: dict[str, Any]) -> dict[str, Any]:
-    """Fit random shape ``seed`` as the bank does and compare it with its ground truth."""
+def fit_like_the_bank(seed: int, sampling: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
+    """``random_surface(seed, **sampling)``: the surface, the gate's ``Quality`` if it
+    rejected the fit (else None) and the verdict fields; surface None for other errors."""
+    start = time.perf_counter()
+    try:
+        surface = random_surface(seed, **sampling)
+    except FitQualityError as exc:
+        fields = {"gate": "rejected", "reason": short_reason(str(exc)), "message": str(exc)}
+        surface, quality = exc.surface, exc.quality
+    except GeometryError as exc:
+        return None, None, {"gate": "error", "message": f"{type(exc).__name__}: {exc}"}
+    else:
+        fields, quality = {"gate": "accepted"}, None
+    fields["seconds"] = time.perf_counter() - start  # a cache hit for accepted, cached fits
+    return surface, quality, fields
+
+
+def slice_truth(surface, quality: Any, truth) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """Per-slice true p95 error (K,) and gate limit (K,) (metres), and the worst slice."""
+    slice_v = np.asarray(surface.report.slice_v)
+    true = np.fmax(*truth_slice_errors(surface, truth, slice_v))
+    limit = slice_limits(surface, quality)
+    ratio = true / limit
+    worst = int(np.nanargmax(ratio))
+    return (
+        true,
+        limit,
+        {
+            "true_worst": (worst, float(true[worst]) / MM, float(limit[worst]) / MM),
+            "true_over": int(np.count_nonzero(np.nan_to_num(ratio) > 1.0)),
+            "position": float((slice_v[worst] - surface.v_range[0]) / np.ptp(surface.v_range)),
+        },
+    )
+
+
+def measure(seed: int, sampling: dict[str, Any], compare_points: int) -> dict[str, Any]:
+    """Fit random shape ``seed`` as the bank does and compare it with its ground truth.
+
+    :param compare_points: for a rejected seed, also fit a scan of this many points (0:
+        not) and record its gate verdict and worst true error against the limit.
+    """
     obj = random_shape(seed, **sampling)
     p = obj.parameters
     assert p is not None
@@ -87,21 +126,10 @@ def measure(seed: int, sampling: dict[str, Any]) -> dict[str, Any]:
         "bend": "straight" if np.isinf(p.bend_radius) else f"{p.length / p.bend_radius:.2f} rad",
         "ends": "/".join(p.ends),
     }
-    start = time.perf_counter()
-    quality = None
-    try:
-        surface = random_surface(seed, **sampling)
-        row["gate"] = "accepted"
-    except FitQualityError as exc:
-        surface, quality = exc.surface, exc.quality
-        row["gate"] = "rejected"
-        row["reason"] = short_reason(str(exc))
-        row["message"] = str(exc)
-    except GeometryError as exc:
-        row["gate"] = "error"
-        row["message"] = f"{type(exc).__name__}: {exc}"
+    surface, quality, fields = fit_like_the_bank(seed, sampling)
+    row.update(fields)
+    if surface is None:
         return row
-    row["seconds"] = time.perf_counter() - start  # a cache hit for accepted, cached fits
     distance = obj.truth.distance(surface.sample(96, 96))
     row["mean_mm"] = float(distance.mean()) / MM
     row["p99_mm"] = float(np.percentile(distance, 99)) / MM
@@ -112,17 +140,11 @@ def measure(seed: int, sampling: dict[str, Any]) -> dict[str, Any]:
     inside = (v >= surface.v_range[0]) & (v <= surface.v_range[1])
     row["area_covered"] = float(np.sum(area[inside]) / np.sum(area))
     row["length_error"] = surface.skeleton_length / p.length - 1.0
-
-    slice_v = np.asarray(surface.report.slice_v)
-    true = np.fmax(*truth_slice_errors(surface, obj.truth, slice_v))
-    limit = slice_limits(surface, quality)
-    ratio = true / limit
-    worst_true = int(np.nanargmax(ratio))
-    row["true_worst"] = (worst_true, float(true[worst_true]) / MM, float(limit[worst_true]) / MM)
-    row["true_over"] = int(np.count_nonzero(np.nan_to_num(ratio) > 1.0))
-    row["position"] = float((slice_v[worst_true] - surface.v_range[0]) / np.ptp(surface.v_range))
+    true, limit, worst = slice_truth(surface, quality, obj.truth)
+    row.update(worst)
     if quality is not None and quality.worst:
         flagged = int(quality.worst[0])  # the slice the gate's message names
+        slice_v = np.asarray(surface.report.slice_v)
         row["flagged"] = {
             "slice": flagged,
             "v": float(slice_v[flagged]),
@@ -133,6 +155,12 @@ def measure(seed: int, sampling: dict[str, Any]) -> dict[str, Any]:
             "true_mm": float(true[flagged]) / MM,
             "limit_mm": float(limit[flagged]) / MM,
         }
+    if quality is not None and compare_points:
+        other, other_quality, other_fields = fit_like_the_bank(seed, {"n_points": compare_points})
+        row["compare"] = {"n_points": compare_points, "gate": other_fields["gate"]}
+        if other is not None:
+            scan = random_shape(seed, n_points=compare_points)  # the same shape and truth
+            row["compare"].update(slice_truth(other, other_quality, scan.truth)[2])
     return row
 
 
@@ -202,18 +230,26 @@ def report(rows: list[dict[str, Any]], command: str, load: str, sampling: str) -
         "`gate p95` is the gate's noise-averaged residual of the scan points there, `true p95` "
         "the larger of the fitted -> exact and exact -> fitted p95 distances over the same "
         "part of the surface (no noise), `limit` the gate's limit there (3 % of the local "
-        "radius, clipped to [0.6, 1] mm).",
+        "radius, clipped to [0.6, 1] mm). The last column fits the same shape from a "
+        "smaller scan of it (the scan this benchmark used before it fitted the bank's way).",
         "",
         "| seed | ends | reason | flagged place | gate p95 | true p95 | limit | true / limit "
-        "| slices truly over | verdict |",
-        "|---:|---|---|---|---:|---:|---:|---:|---:|---|",
+        "| slices truly over | verdict | smaller scan: gate, worst true / limit |",
+        "|---:|---|---|---|---:|---:|---:|---:|---:|---|---|",
     ]
     for r in rejected:
+        compare = "-"
+        if "compare" in r:
+            c = r["compare"]
+            compare = f"{c['n_points']} points: {c['gate']}"
+            if "true_worst" in c:
+                _, true_mm, limit_mm = c["true_worst"]
+                compare += f", {true_mm:.2f} / {limit_mm:.2f} mm at {c['position']:.2f}"
         f = r.get("flagged")
         if f is None:
             lines.append(
                 f"| {r['seed']} | {r['ends']} | {r['reason']} | - | - | - | - | - "
-                f"| {r['true_over']} | {verdict(r)} |"
+                f"| {r['true_over']} | {verdict(r)} | {compare} |"
             )
             continue
         place = f"{f['end']}: v = {f['v']:.3f} (t = {f['t_mm']:.1f} of {f['length_mm']:.1f} mm)"
@@ -223,7 +259,7 @@ def report(rows: list[dict[str, Any]], command: str, load: str, sampling: str) -
         )
         lines.append(
             f"| {r['seed']} | {r['ends']} | {r['reason']} | {place} | {cells} "
-            f"| {r['true_over']} | {verdict(r)} |"
+            f"| {r['true_over']} | {verdict(r)} | {compare} |"
         )
     lines += [
         "",
@@ -265,13 +301,20 @@ def main() -> None:
     parser.add_argument(
         "--n-points", type=int, default=None, help="scan size (default: the bank's, 20000)"
     )
+    parser.add_argument(
+        "--compare-points",
+        type=int,
+        default=10_000,
+        help="also fit each rejected seed from a scan of this many points (0: not); 10000 "
+        "is what this benchmark fitted before it used the bank's path",
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/random_shapes.md")
     args = parser.parse_args()
     sampling = {} if args.n_points is None else {"n_points": args.n_points}
     load = "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
     rows = []
     for seed in range(*args.seeds):
-        rows.append(measure(seed, sampling))
+        rows.append(measure(seed, sampling, args.compare_points))
         shown = {k: v for k, v in rows[-1].items() if k != "message"}
         print(shown, flush=True)
     command = "python benchmarks/bench_random_shapes.py " + " ".join(sys.argv[1:])
