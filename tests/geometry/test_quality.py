@@ -203,3 +203,44 @@ def test_flat_ended_object_with_a_scan_hole():
     assert distance.mean() < 0.3 * MM
     assert np.percentile(distance, 95) < 1.0 * MM
     assert 0.8 < surface.report.surface_support < 0.95
+
+
+def test_truth_slice_errors_locate_a_bump_of_the_exact_surface(banana_fit):
+    # The ground-truth counterpart of the gate's per-slice error (benchmarks/
+    # bench_random_shapes.py judges the gate with it) must put a known error in the right
+    # slice and measure its size: the fitted banana against its exact surface, then against
+    # the exact surface with a 2 mm radial bump (sd 1.5 mm along the axis) at one slice.
+    from rolling_env.geometry.objects import GroundTruth, TubeShape
+    from rolling_env.geometry.quality import truth_slice_errors
+
+    obj, surface = banana_fit
+    shape = obj.truth.shape
+    slice_v = np.array(surface.report.slice_v)
+    outside = surface.v_range[1] + 0.05
+    positions = np.append(slice_v, outside)  # a slice beyond the fitted range reads NaN
+    plain = np.array(truth_slice_errors(surface, obj.truth, positions, n_u=64))
+    assert np.all(np.isnan(plain[:, -1]))
+    inside = (slice_v >= surface.v_range[0]) & (slice_v <= surface.v_range[1])
+    assert np.all(plain[:, :-1][:, inside] < 0.6 * MM)  # a good fit: under the gate's floor
+
+    middle = int(np.flatnonzero(inside)[inside.sum() // 2])
+    s = np.linspace(0.0, shape.length, 20_001)
+    s0 = s[
+        np.argmin(
+            np.linalg.norm(shape.centreline(s)[0] - surface.axis_point(slice_v[middle]), axis=1)
+        )
+    ]
+    height, width = 2.0 * MM, 1.5 * MM
+
+    def bumped(ss, theta):
+        return shape.radius(ss, theta) + height * np.exp(-0.5 * ((ss - s0) / width) ** 2)
+
+    truth = GroundTruth(TubeShape("bumped", shape.length, shape.bend_radius, bumped))
+    bump = np.array(truth_slice_errors(surface, truth, positions, n_u=64))
+    # Both directions see the bump at its slice: about its height (the fit's own error and
+    # the slope of the bump's flanks make the difference) ...
+    assert np.all(bump[:, middle] > 0.8 * height)
+    assert np.all(bump[:, middle] < height + plain[:, middle] + 0.1 * MM)
+    # ... and slices two or more away (>= 7.7 mm, 5 sd) are unchanged.
+    far = np.abs(np.arange(slice_v.size) - middle) >= 2
+    np.testing.assert_allclose(bump[:, :-1][:, far], plain[:, :-1][:, far], atol=1e-6)
