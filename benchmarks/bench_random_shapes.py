@@ -37,9 +37,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rolling_env.errors import FitQualityError, GeometryError  # noqa: E402
+from rolling_env.geometry import quality as gate  # noqa: E402
+from rolling_env.geometry.cleaning import clean_points  # noqa: E402
 from rolling_env.geometry.quality import (  # noqa: E402
     SLICE_ERROR_FLOOR,
+    cap_mask,
     local_limits,
+    point_normals,
     truth_slice_errors,
 )
 from rolling_env.geometry.random_shapes import random_shape, random_surface  # noqa: E402
@@ -61,18 +65,50 @@ def short_reason(message: str) -> str:
     return ", ".join(found) if found else message[:80]
 
 
+def slice_radius(surface) -> np.ndarray:
+    """Mean fitted radius (K,) at the slice positions (metres), clipped to ``v_range``."""
+    v = np.clip(np.asarray(surface.report.slice_v), *surface.v_range)
+    u = np.linspace(-np.pi, np.pi, 64, endpoint=False)
+    return surface.radius(u[None, :], v[:, None]).mean(axis=1)
+
+
 def slice_limits(surface, quality: Any) -> np.ndarray:
     """The gate's per-slice limit (K,): the rejected fit's own, else recomputed the same way
     (:func:`local_limits`) from the fitted surface's mean radius at the slices."""
     if quality is not None:
         return np.asarray(quality.slice_limit, dtype=np.float64)
     opts = surface.report.options
-    v = np.clip(np.asarray(surface.report.slice_v), *surface.v_range)
-    u = np.linspace(-np.pi, np.pi, 64, endpoint=False)
-    radius = surface.radius(u[None, :], v[:, None]).mean(axis=1)
     return local_limits(
-        radius, opts["max_relative_error_p95"], opts["max_error_p95"], SLICE_ERROR_FLOOR
+        slice_radius(surface),
+        opts["max_relative_error_p95"],
+        opts["max_error_p95"],
+        SLICE_ERROR_FLOOR,
     )
+
+
+def gate_figure(surface, points: np.ndarray, index: int) -> float:
+    """The gate's per-slice figure (:func:`measure`, metres) at slice ``index`` of
+    ``surface`` for another cloud of its shape (cleaned as the fit cleans; cap points by
+    their normals against the fitted skeleton's tangent)."""
+    opts = surface.report.options
+    cloud, _ = clean_points(
+        points,
+        outlier_neighbours=opts["outlier_neighbours"],
+        outlier_std_ratio=opts["outlier_std_ratio"],
+    )
+    tangents = surface.curve.frame(surface.curve.project(cloud)[0])[0]
+    caps = cap_mask(point_normals(cloud), tangents)
+    quality = gate.measure(
+        surface,
+        cloud,
+        caps,
+        surface.report.noise,
+        np.asarray(surface.report.slice_v),
+        slice_radius(surface),
+        relative_p95=opts["max_relative_error_p95"],
+        max_p95=opts["max_error_p95"],
+    )
+    return float(quality.slice_error_p95[index])
 
 
 def fit_like_the_bank(seed: int, sampling: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
@@ -154,6 +190,15 @@ def measure(seed: int, sampling: dict[str, Any], compare_points: int) -> dict[st
             "gate_mm": float(quality.slice_error_p95[flagged]) / MM,
             "true_mm": float(true[flagged]) / MM,
             "limit_mm": float(limit[flagged]) / MM,
+            # The same figure re-measured on the scan, and on the same samples without
+            # sensor noise and outliers: what the noise adds at the flagged place.
+            "again_mm": gate_figure(surface, obj.points, flagged) / MM,
+            "noise_free_mm": gate_figure(
+                surface,
+                random_shape(seed, **{**sampling, "noise": 0.0, "outlier_fraction": 0.0}).points,
+                flagged,
+            )
+            / MM,
         }
     if quality is not None and compare_points:
         other, other_quality, other_fields = fit_like_the_bank(seed, {"n_points": compare_points})
@@ -230,12 +275,16 @@ def report(rows: list[dict[str, Any]], command: str, load: str, sampling: str) -
         "`gate p95` is the gate's noise-averaged residual of the scan points there, `true p95` "
         "the larger of the fitted -> exact and exact -> fitted p95 distances over the same "
         "part of the surface (no noise), `limit` the gate's limit there (3 % of the local "
-        "radius, clipped to [0.6, 1] mm). The last column fits the same shape from a "
-        "smaller scan of it (the scan this benchmark used before it fitted the bank's way).",
+        "radius, clipped to [0.6, 1] mm). `again / noise-free`: the gate's figure there "
+        "re-measured on the same scan (cleaned as the fit cleans it), and on the same samples "
+        "of the shape without sensor noise and outliers. The last column fits the same shape "
+        "from a smaller scan of it (the scan this benchmark used before it fitted the bank's "
+        "way).",
         "",
-        "| seed | ends | reason | flagged place | gate p95 | true p95 | limit | true / limit "
-        "| slices truly over | verdict | smaller scan: gate, worst true / limit |",
-        "|---:|---|---|---|---:|---:|---:|---:|---:|---|---|",
+        "| seed | ends | reason | flagged place | gate p95 | again / noise-free | true p95 "
+        "| limit | true / limit | slices truly over | verdict "
+        "| smaller scan: gate, worst true / limit |",
+        "|---:|---|---|---|---:|---|---:|---:|---:|---:|---|---|",
     ]
     for r in rejected:
         compare = "-"
@@ -248,13 +297,14 @@ def report(rows: list[dict[str, Any]], command: str, load: str, sampling: str) -
         f = r.get("flagged")
         if f is None:
             lines.append(
-                f"| {r['seed']} | {r['ends']} | {r['reason']} | - | - | - | - | - "
+                f"| {r['seed']} | {r['ends']} | {r['reason']} | - | - | - | - | - | - "
                 f"| {r['true_over']} | {verdict(r)} | {compare} |"
             )
             continue
         place = f"{f['end']}: v = {f['v']:.3f} (t = {f['t_mm']:.1f} of {f['length_mm']:.1f} mm)"
         cells = (
-            f"{f['gate_mm']:.2f} | {f['true_mm']:.2f} | {f['limit_mm']:.2f} | "
+            f"{f['gate_mm']:.2f} | {f['again_mm']:.2f} / {f['noise_free_mm']:.2f} | "
+            f"{f['true_mm']:.2f} | {f['limit_mm']:.2f} | "
             f"{f['true_mm'] / f['limit_mm']:.2f}"
         )
         lines.append(
