@@ -350,7 +350,7 @@ def truth_slice_errors(
     vertices = truth.mesh()[0]
     foot_v = surface.curve.project(vertices)[0] / surface.alpha
     inside = (foot_v >= v0) & (foot_v <= v1)
-    exact_to_fitted = mesh_distance(vertices[inside], grid, faces)
+    exact_to_fitted = mesh_distance(vertices[inside], grid, faces.astype(np.int64))
     exact_slice = nearest_slice(foot_v[inside], slice_v)
     result = np.full((2, slice_v.size), np.nan)
     for i, position in enumerate(slice_v):
