@@ -130,6 +130,10 @@ SLICE_ERROR_FLOOR = 6e-4
 is less (thin parts, near the ends), the limit is this."""
 
 
+MIN_SLICE_SAMPLES = 10
+"""Fewest samples for which a per-slice 95th percentile is reported (else NaN)."""
+
+
 def nearest_slice(v: FloatArray, slice_v: FloatArray) -> NDArray[np.intp]:
     """Index (N,) of the slice position in ``slice_v`` (K,) nearest to each ``v`` (N,): the
     part of the surface each slice's figures describe."""
@@ -190,7 +194,7 @@ def measure(
         nearest = nearest_slice(v[in_range], slice_v)
         for i in range(k):
             mine = np.abs(smooth[nearest == i])
-            if mine.size >= 10 and v0 <= slice_v[i] <= v1:
+            if mine.size >= MIN_SLICE_SAMPLES and v0 <= slice_v[i] <= v1:
                 slice_p95[i] = float(np.percentile(mine, 95))
     limit = local_limits(slice_radius, relative_p95, max_p95, floor_p95)
     excess = np.where(np.isnan(slice_p95), -np.inf, slice_p95 / limit)
@@ -313,10 +317,6 @@ def _likely_cause(surface, t: float, limit: float) -> str:
         "the cross-sections there are not smooth star-shaped curves (corners, a fold, a "
         "second wall or a step); the method needs a smooth tube"
     )
-
-
-MIN_SLICE_SAMPLES = 10
-"""Fewest samples for which a per-slice 95th percentile is reported (else NaN)."""
 
 
 def truth_slice_errors(

@@ -213,6 +213,9 @@ def test_truth_slice_errors_locate_a_bump_of_the_exact_surface(banana_fit):
     from rolling_env.geometry.objects import GroundTruth, TubeShape
     from rolling_env.geometry.quality import truth_slice_errors
 
+    # Exact point-to-mesh distances (without open3d, each mesh is sampled afresh, so far
+    # slices would differ by the sampling, not by the bump).
+    pytest.importorskip("open3d")
     obj, surface = banana_fit
     shape = obj.truth.shape
     slice_v = np.array(surface.report.slice_v)
