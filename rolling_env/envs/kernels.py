@@ -734,10 +734,25 @@ def goal_rewards_bank(
         out[b] = reward(total, d_obj, d_sph, e_psi, ok, cost[b], failed[b] > 0.0, consts)
 
 
-_BANK_ADVANCES: dict[Any, Callable[..., None]] = {}
+@_jit
+def _stream(table: FloatArray) -> float:
+    """Read ``table`` (1-D) in order, one value per 64-byte cache line, and return their sum
+    (so that the reads are kept). Reading a surface's model table sequentially before its
+    group's RK4 lets the hardware prefetcher bring it into cache at streaming bandwidth; the
+    RK4's own reads are scattered and would each wait for memory (the K = 64 bank's model
+    tables, 6.8 MB with the exact model, do not stay in the 2 MB L2 between groups; measured
+    about 1.2 ms less per step at B = 4096, benchmarks/results/multi_object.md). Changes no
+    result: it only reads."""
+    total = 0.0
+    for q in range(0, table.shape[0], 8):
+        total += table[q]
+    return total
 
 
-def bank_advance(tracked: Any) -> Callable[..., None]:
+_BANK_ADVANCES: dict[Any, Callable[..., float]] = {}
+
+
+def bank_advance(tracked: Any) -> Callable[..., float]:
     """A multi-object engine's whole step in one compiled call: for each surface's group of
     rows, gather them once, run the model's tracked RK4 (``tracked``, the contract of
     ``paper_rk4.pose_rk4_tracked``) and then :func:`observe` on the gathered rows while the
@@ -749,6 +764,7 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
     ``surface_bank.bank_tracked_step`` and :func:`observe_bank` (``out`` of the RK4 is
     ``poses``). Row ``b`` gets exactly the numbers of the one-surface RK4 and observation on
     surface ``index[b]``. Compiled once per process and model (a closure over ``tracked``).
+    Returns the sum of :func:`_stream`'s reads (meaningless; it keeps the reads).
     """
     advance = _BANK_ADVANCES.get(tracked)
     if advance is not None:
@@ -763,9 +779,10 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
         perimeter_bank: FloatArray, rho_bank: NDArray[np.float32], metric_bank: FloatArray,
         params_bank: FloatArray, consts_bank: FloatArray, out: FloatArray,
         extras: FloatArray, angle_args: FloatArray,
-    ) -> None:  # fmt: skip
+    ) -> float:  # fmt: skip
         order, starts = group_rows(index, consts_bank.shape[0])
         shared_slip = slip.shape[0] == 1
+        streamed = 0.0
         for k in range(consts_bank.shape[0]):
             if starts[k + 1] == starts[k]:
                 continue
@@ -784,6 +801,7 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
                     g_slip[i, 0], g_slip[i, 1] = slip[b, 0], slip[b, 1]
             if shared_slip:
                 g_slip[0, 0], g_slip[0, 1] = slip[0, 0], slip[0, 1]
+            streamed += _stream(model_bank[k])  # the group's model table into cache first
             tracked(g_poses, g_omega, g_slip, model_bank[k], substeps, g_terms, g_poses, g_failed)
             g_out, g_extras, g_angles = _observe_group(
                 k, g_poses, g_terms, g_goals, g_codes, g_cost, g_failed, g_elapsed, True,
@@ -800,6 +818,7 @@ def bank_advance(tracked: Any) -> Callable[..., None]:
                 for j in range(terms.shape[1]):
                     terms[b, j] = g_terms[i, j]
                 failed[b] = g_failed[i]
+        return streamed
 
     _BANK_ADVANCES[tracked] = advance_bank
     return advance_bank
