@@ -258,3 +258,13 @@ def test_frames_are_drawn_on_the_episode_object() -> None:
     engine = env.engine
     assert render_row(engine, 0).ndim == 3 and id(env.configs[0]) in _RENDERERS
     env.close()
+
+
+def test_model_table_streaming_reads_one_value_per_cache_line_and_writes_nothing() -> None:
+    # bank_advance streams each group's model table into cache before its RK4 (a speed
+    # measure): it must read every 8th float64 (one per 64-byte line) and leave the table as is
+    table = np.arange(1.0, 21.0)
+    before = table.copy()
+    assert kernels._stream(table) == 1.0 + 9.0 + 17.0
+    assert kernels._stream(table[:1]) == 1.0
+    np.testing.assert_array_equal(table, before)
