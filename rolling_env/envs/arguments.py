@@ -37,7 +37,7 @@ class EnvArguments:
         default="carrot",
         metadata=_meta(
             "-",
-            "name, random-<seed>, file, surface, list, random",
+            "name, file, surface, list, random[-N]",
             "several: one per episode",
             "object",
         ),

@@ -110,7 +110,7 @@ class RollingContactEnv(RollingContactSingleEnv):
 
     | Argument | Default (v0) | v1 | Unit | Allowed | Meaning |
     | --- | --- | --- | --- | --- | --- |
-    | object | 'carrot' | = | - | name, random-<seed>, file, surface, list, random | several: one per episode |
+    | object | 'carrot' | = | - | name, file, surface, list, random[-N] | several: one per episode |
     | random_objects | 64 | = | - | 1..10000 | object='random': shapes in the bank |
     | random_seed | 0 | = | - | >= 0 | object='random': first shape seed |
     | sphere_radius | 0.01 | = | m | > 0 | R_s, the rolling sphere's radius |
