@@ -1,15 +1,18 @@
-# The results grid of RESULTS.md (issue 13): python scripts/make_results.py --budget full
+# The results grid of RESULTS.md (issues 13 and 14): python scripts/make_results.py --budget full
 #
 # PPO (configs/ppo_contacts.yaml, configs/ppo_full.yaml: 128-256 native batched envs,
-# 256x256 networks, 10 epochs) on "contacts" x carrot x 5 seeds (2M steps; evaluated on
-# carrot, banana and egg), "object" x carrot, banana, egg x 5 seeds (200k) and "full" x
-# carrot x 5 seeds (600k); SAC+HER and TD3 on "contacts" x carrot x 5 seeds with much smaller
-# budgets (they run ~100x fewer env steps/s); random actions and the scripted model-based
-# reference on every task and object (the 0 and 1 of the normalised scores). Sized for
-# ~1 hour on the 2-core machine (2 trials at a time; PPO with these settings runs ~3.5k env
-# steps/s per trial). A changed budget: make_results.py refuses the runs of the old
-# configuration, and --retrain-changed moves them aside (runs.changed-N/) and trains them
-# again. Episodes never end on success (held success at step 200).
+# 256x256 networks, 10 epochs) on "contacts" x carrot, banana, egg x 5 seeds (2M steps;
+# evaluated on all three), "object" x carrot, banana, egg x 5 seeds (200k) and "full" x
+# carrot x 5 seeds (600k); the generalists (configs/ppo_random.yaml 2M steps,
+# configs/sac_her_random.yaml 20k) on the 64-shape random bank x 5 seeds, evaluated zero-shot
+# on carrot, banana, egg, the real scans of ../shared/data and 8 held-out random shapes;
+# SAC+HER and TD3 on "contacts" x carrot x 5 seeds with much smaller budgets (they run ~100x
+# fewer env steps/s); random actions and the scripted model-based reference on every task and
+# evaluated object (the 0 and 1 of the normalised scores). Sized for about two hours on the
+# 2-core machine (2 trials at a time; PPO with these settings runs 3.5k-7k env steps/s per
+# trial). A changed budget: make_results.py refuses the runs of the old configuration, and
+# --retrain-changed moves them aside (runs.changed-N/) and trains them again. Episodes never
+# end on success (held success at step 200).
 name: results-full
 description: PPO contacts and full on carrot, object on 3 objects, x 5 seeds; SAC+HER, TD3 on contacts/carrot
 storage: runs/results
