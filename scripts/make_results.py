@@ -404,7 +404,7 @@ def _generalist_lines(
     reps: int,
 ) -> list[str]:
     """Issue 14: the policies trained on the random-shape bank, evaluated zero-shot, beside
-    the specialists trained on each object and the baselines."""
+    the specialists of the same algorithm trained on each object and the baselines."""
     lines: list[str] = []
     for task, by_label in groups.items():
         specialists = {lb: rs for lb, rs in by_label.items() if not _is_generalist(rs)}
@@ -438,6 +438,8 @@ def _generalist_lines(
                 normalised.append(_ci(_iqm_or_none(finite, reps)))
             lines.append(row(f"`{label}`, normalised", normalised))
             for spec_label, spec_runs in specialists.items():
+                if spec_runs[0].algo != rs[0].algo:  # the same algorithm on one object
+                    continue
                 own = [
                     _f(float(np.mean(held))) + f" (n={len(held)})"
                     if (held := [res.final_held(r) for r in spec_runs if r.object == o])
