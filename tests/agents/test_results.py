@@ -168,7 +168,7 @@ def test_shipped_grids_are_valid_sweeps_with_five_seeds_and_baselines():
     assert generalists == {"ppo_random": "random", "sac_her_random": "random"}
     zero_shot = next(t for t in trials if t["label"] == "ppo_random")["config"]["eval"]
     assert {"carrot", "banana", "egg"} <= set(zero_shot["eval_objects"])
-    assert any(o.startswith(str(SHARED_DATA)) for o in zero_shot["eval_objects"])
+    assert any(o.startswith(str(SHARED_DATA.resolve())) for o in zero_shot["eval_objects"])
     baselines = {(t["task"], t["name"]) for t in full.trials if t["kind"] == "baseline"}
     assert baselines == {(task, p) for task in ("object", "contacts", "full")
                          for p in ("scripted", "random")}  # fmt: skip
