@@ -577,9 +577,9 @@ def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]
 
     config = parse_config(trial["config"], name=trial["name"])
     report = run_dir / "evaluation.json"
-    done: dict[str, Any] = artifacts.read_json(report)["results"] if report.is_file() else {}
+    results: dict[str, Any] = artifacts.read_json(report)["results"] if report.is_file() else {}
     # a grid that adds objects evaluates only those; the finished ones are kept as they are
-    missing = [o for o in trial["objects"] if o not in done]
+    missing = [o for o in trial["objects"] if o not in results]
     if missing:
         make_policy: Callable[[Any], Any]
         if trial["name"] == "scripted":
@@ -589,7 +589,7 @@ def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]
             def make_policy(venv: Any) -> RandomPolicy:
                 return RandomPolicy(venv.action_space, seed=EVAL_SEED_OFFSET)
 
-        results = evaluate_policy_on_objects(
+        new = evaluate_policy_on_objects(
             make_policy,
             config,
             objects=missing,
@@ -603,8 +603,8 @@ def evaluate_baseline(trial: Mapping[str, Any], run_dir: Path) -> dict[str, Any]
             "seed": EVAL_SEED_OFFSET,
             "n_episodes": int(trial["n_episodes"]),
         }
-        write_report({**done, **results}, run_dir, metadata=metadata)
-    results = artifacts.read_json(report)["results"]
+        results = {**results, **new}
+        write_report(results, run_dir, metadata=metadata)
     return {
         f"success_rate/{object_label(k, k)}": results[k]["success_rate"] for k in trial["objects"]
     }

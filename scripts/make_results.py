@@ -440,22 +440,19 @@ def _generalist_lines(
             for spec_label, spec_runs in specialists.items():
                 if spec_runs[0].algo != rs[0].algo:  # the same algorithm on one object
                     continue
-                own = [
-                    _f(float(np.mean(held))) + f" (n={len(held)})"
-                    if (held := [res.final_held(r) for r in spec_runs if r.object == o])
-                    else "—"
-                    for o in tested
+                own = {o: [res.final_held(r) for r in spec_runs if r.object == o] for o in tested}
+                if not any(own.values()):
+                    continue
+                cells = [
+                    f"{_f(float(np.mean(held)))} (n={len(held)})" if held else "—"
+                    for held in own.values()
                 ]
-                if any(cell != "—" for cell in own):
-                    lines.append(row(f"specialist `{spec_label}` (trained on the column)", own))
-                    gaps = []
-                    for o in tested:
-                        held = [res.final_held(r) for r in spec_runs if r.object == o]
-                        mine = [r.transfer[o] for r in rs if o in r.transfer]
-                        gaps.append(
-                            f"{np.mean(mine) - np.mean(held):+.2f}" if held and mine else "—"
-                        )
-                    lines.append(row(f"gap: `{label}` − `{spec_label}` (means)", gaps))
+                gaps = [
+                    f"{np.mean(m) - np.mean(own[o]):+.2f}" if own[o] and m.size else "—"
+                    for o, m in zip(tested, raw, strict=True)
+                ]
+                lines.append(row(f"specialist `{spec_label}` (trained on the column)", cells))
+                lines.append(row(f"gap: `{label}` − `{spec_label}` (means)", gaps))
             for policy in (res.REFERENCE, res.RANDOM):
                 held = [_f(res.held_of(baselines.get((task, policy), {}).get(o))) for o in tested]
                 lines.append(row(f"{policy} (baseline)", held))
