@@ -41,6 +41,11 @@ nav:
           - Kinematics: project/benchmarks/kinematics.md
           - Environments: project/benchmarks/env.md
           - Environments before/after: project/benchmarks/env_compare.md
+          - Environments 2026-12-14: project/benchmarks/env_2026-12-14.md
+          - Environment distances: project/benchmarks/env_distances.md
+          - Multi-object envs: project/benchmarks/multi_object.md
+          - PPO configs: project/benchmarks/ppo_configs.md
+          - PPO configs, speed-tuned: project/benchmarks/ppo_configs_speed_tuned.md
           - Geodesics: project/benchmarks/geodesic.md
           - Random shapes: project/benchmarks/random_shapes.md
           - Sweeps: project/benchmarks/sweep.md

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -95,7 +97,7 @@ def test_readme_quick_start_has_exactly_two_commands() -> None:
     commands = _readme_commands()
     assert len(commands) == 2, commands
     assert all("\n" not in c.strip() for c in commands), "each quick-start block is one command"
-    assert all("-c constraints.txt" in c for c in commands), "installs must pin torch's CPU wheel"
+    assert all("PIP_CONSTRAINT=constraints.txt " in c for c in commands), "installs use the lock"
     main_job, tests = commands
     assert '-e ".[train]"' in main_job and "train.py" in main_job, main_job
     assert '-e ".[test]"' in tests and "pytest" in tests, tests
@@ -110,6 +112,55 @@ def test_ci_runs_the_readme_test_command() -> None:
         line.strip().replace("pip install -q ", "pip install ") for line in ci_script.splitlines()
     ]
     assert test_command in ci_lines
+
+
+def _installed_extras() -> set[str]:
+    """The extras README's commands and .ci/run install (``-e ".[a,b]"``)."""
+    text = "\n".join(_readme_commands()) + (ROOT / ".ci" / "run").read_text()
+    return {e for group in re.findall(r'-e "\.\[([a-z,]+)\]"', text) for e in group.split(",")}
+
+
+def _check_lock_module() -> Any:
+    spec = importlib.util.spec_from_file_location("check_lock", ROOT / "scripts" / "check_lock.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_install_of_readme_and_ci_uses_the_lock() -> None:
+    ci_installs = [
+        line for line in (ROOT / ".ci" / "run").read_text().splitlines() if "pip install" in line
+    ]
+    assert ci_installs
+    for line in [*_readme_commands(), *ci_installs]:
+        assert "PIP_CONSTRAINT=constraints.txt " in line, line
+
+
+def test_lock_pins_every_package_the_installed_extras_need() -> None:
+    check_lock = _check_lock_module()
+    pins = check_lock.lock_pins()
+    assert pins["torch"] == "2.13.0+cpu", "the lock must hold the CPU wheel of torch"
+    assert "setuptools" in pins, "the build backend of the editable install is locked too"
+    extras = _pyproject()["project"]["optional-dependencies"]
+    assert {"train", "test", "docs"} <= _installed_extras() <= set(extras)
+    # The closure walks installed metadata: in a test venv [docs] may be absent, so its direct
+    # requirements are checked by name and the rest of its closure where installed.
+    needed = check_lock.requirement_closure([f"rolling-env[{e}]" for e in _installed_extras()])
+    needed -= {"rolling-env"}
+    assert len(needed) > 50, sorted(needed)
+    missing = sorted(needed - set(pins))
+    assert not missing, f"not in constraints.txt (run bash scripts/lock.sh): {missing}"
+
+
+def test_lock_reader_refuses_what_is_not_a_pin(tmp_path: Path) -> None:
+    check_lock = _check_lock_module()
+    lock = tmp_path / "lock.txt"
+    lock.write_text("numpy==2.4.6\n    # via rolling-env\nScipy_Extra==1.0  # note\n")
+    assert check_lock.lock_pins(lock) == {"numpy": "2.4.6", "scipy-extra": "1.0"}
+    lock.write_text("rolling-env @ file:///somewhere\n")
+    with pytest.raises(ValueError, match="not a name==version pin"):
+        check_lock.lock_pins(lock)
 
 
 # --- extras: pyproject.toml, the _optional table and the errors ----------------------------
@@ -287,7 +338,8 @@ def test_wheel_package_list_holds_every_package_folder() -> None:
         for init in (ROOT / top).rglob("__init__.py")
     }
     assert on_disk <= listed, f"packages missing from pyproject.toml: {sorted(on_disk - listed)}"
-    assert listed - on_disk == {f"{BASELINES}.configs"}  # configs/ mapped into the wheel
+    # configs/ (and its zoo/ folder of RL Zoo files) mapped into the wheel as data packages
+    assert listed - on_disk == {f"{BASELINES}.configs", f"{BASELINES}.configs.zoo"}
     tops = {name.split(".")[0] for name in listed}
     assert tops == {"rolling_env", BASELINES}, "no top-level `agents` (taken on the index)"
 

@@ -549,9 +549,10 @@ def procedural_object(
 
     :param name: one of :data:`PROCEDURAL_NAMES` (``"bottle"``, ``"can"``, ``"spray_can"``,
         ``"box"``, a 72 x 67 x 89 mm box like the YCB gelatin box).
-    :param seed, n_points, noise, outlier_fraction, density_contrast, missing_patch: as
-        :func:`builtin_object` (the missing patch is a 35-degree hole over the middle 60 %
-        of the length, facing away from the simulated sensor).
+    :param seed: as :func:`builtin_object`, like ``n_points``, ``noise``,
+        ``outlier_fraction``, ``density_contrast`` and ``missing_patch`` (the missing patch is
+        a 35-degree hole over the middle 60 % of the length, facing away from the simulated
+        sensor).
     :return: points (M, 3) in metres and the :class:`ProceduralTruth`.
     """
     if not (isinstance(n_points, int | np.integer) and n_points >= 1):

@@ -71,11 +71,13 @@ MAX_QUALITY_POINTS = 30_000
 class Quality:
     """Measured quality of a fit (lengths in metres).
 
-    :param residual_mean, residual_p95, residual_max: of the raw |residual| of the input
-        points whose foot lies in ``v_range`` (sensor noise included).
-    :param error_mean, error_p95, error_max: of the residual averaged over
-        :data:`SMOOTHING_NEIGHBOURS` neighbours: sensor noise averages out, an error of the
-        surface wider than the neighbourhood (a few mm) does not. This is what the gate tests.
+    :param residual_mean: mean of the raw |residual| of the input points whose foot lies in
+        ``v_range`` (sensor noise included); ``residual_p95`` and ``residual_max`` its 95th
+        percentile and maximum.
+    :param error_mean: mean of the residual averaged over :data:`SMOOTHING_NEIGHBOURS`
+        neighbours: sensor noise averages out, an error of the surface wider than the
+        neighbourhood (a few mm) does not; ``error_p95`` (what the gate tests) and
+        ``error_max`` its 95th percentile and maximum.
     :param coverage: covered fraction of the lateral (side, non-cap) area, 0-1.
     :param lateral_outside: fraction of the lateral area beyond ``v_range`` at the start
         and at the end of the skeleton.
@@ -164,7 +166,8 @@ def measure(
     :param caps: cap points of the cloud (N,) (see :func:`cap_mask`).
     :param noise: estimated sensor-noise standard deviation (metres).
     :param slice_v: slice positions (K,); ``slice_radius`` their mean radius (K,), metres.
-    :param relative_p95, max_p95, floor_p95: per-slice limits, see :func:`local_limits`.
+    :param relative_p95: per-slice limit relative to the slice radius; ``max_p95`` and
+        ``floor_p95`` the largest and smallest limits in metres (see :func:`local_limits`).
     """
     stride = max(1, cloud.shape[0] // MAX_QUALITY_POINTS)
     cloud, caps = cloud[::stride], caps[::stride]

@@ -24,10 +24,12 @@ class FitReport:
     :param noise: estimated sensor-noise standard deviation of the cloud (metres).
     :param timings: seconds per stage.
     :param options: the fit options used.
-    :param residual_mean, residual_p95, residual_max: |residual| of the input points in
-        ``v_range`` against the surface (metres, sensor noise included).
-    :param error_mean, error_p95, error_max: the residual averaged over 32 neighbours (an
-        estimate of the surface's own error, noise averaged out), metres.
+    :param residual_mean: mean |residual| of the input points in ``v_range`` against the
+        surface (metres, sensor noise included); ``residual_p95`` and ``residual_max`` its
+        95th percentile and maximum.
+    :param error_mean: mean of the residual averaged over 32 neighbours (an estimate of the
+        surface's own error, noise averaged out), metres; ``error_p95`` and ``error_max`` its
+        95th percentile and maximum.
     :param lateral_coverage: fitted fraction of the side (non-cap) surface area;
         ``lateral_outside`` the fractions beyond ``v_range`` at the start and the end.
     :param cap_fraction: fraction of the area in end caps (left out of the fit).

@@ -6,11 +6,21 @@ actions on every variant (Box and goal; the three tasks; slip; sparse reward), a
 ``make_vec`` run with autoresets, ``compute_reward`` on random goal pairs and goals sampled
 within ``max_goal_distance``. Regenerate only for an intended v0 change:
 ``PYTHONPATH=. python tests/envs/test_v0_unchanged.py``.
+
+The fixture was recorded on one CPU and is checked on others, so the comparison is exact only
+for discrete outcomes (terminations, truncations, successes, episode boundaries) and uses
+tolerances for floats (:func:`_assert_close`): the fitted surface's last digits depend on the
+CPU (BLAS kernels and numpy's SIMD loops are chosen per instruction set, and a least-squares fit
+amplifies them), and those digits travel into every float of the episode. Recorded on an Intel
+Xeon, checked on an AMD EPYC, float64 quantities differ by at most 4.3e-10 relative and float32
+observations by one unit in the last place (numba's target CPU makes no difference:
+``NUMBA_CPU_NAME=generic`` gives the same figures).
 """
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +104,48 @@ def record() -> dict[str, Any]:
     return {"cases": cases, "batched": _batched(11)}
 
 
+# Tolerances, relative to each recorded series' scale (its largest magnitude, per feature for
+# observations): upstream float differences are relative to the size of the inputs, not of each
+# value, and a feature that crosses zero keeps the absolute error of its typical size.
+# RTOL is 230 times the largest spread seen across CPUs (4.3e-10); a change of a formula, a default
+# or the sampling moves these values by 1e-4 or more, and 1e-6 fails (test below).
+RTOL = 1e-7
+# Absolute floor for series that stay at zero: 1e-12 of a metre, radian or reward unit.
+ATOL = 1e-12
+# Recorded series that are float32 observations: each value is a float64 rounded to float32, and a
+# float64 spread moves the rounding across float32 boundaries: up to one unit in the last place at
+# the value, bounded by two at the series' scale.
+FLOAT32_KEYS = ("obs", "obs0", "obs_last")
+
+
+def _assert_close(actual: Any, expected: Any, *, float32: bool, where: str) -> None:
+    """Assert a recorded series (1-D, or 2-D steps x features) agrees within the tolerances."""
+    actual_arr = np.asarray(actual, dtype=np.float64)
+    expected_arr = np.asarray(expected, dtype=np.float64)
+    assert actual_arr.shape == expected_arr.shape, where
+    scale = np.max(np.abs(expected_arr), axis=0)
+    tolerance = RTOL * scale + ATOL
+    if float32:
+        tolerance = tolerance + 2.0 * np.spacing(scale.astype(np.float32)).astype(np.float64)
+    excess = np.abs(actual_arr - expected_arr) - tolerance
+    if np.any(excess > 0) or not np.all(np.isfinite(actual_arr)):
+        k = np.unravel_index(
+            int(np.argmax(np.where(np.isfinite(excess), excess, np.inf))), excess.shape
+        )
+        raise AssertionError(
+            f"{where}{list(k)}: {actual_arr[k]!r} against {expected_arr[k]!r} recorded "
+            f"(tolerance {np.broadcast_to(tolerance, excess.shape)[k]:.3g})"
+        )
+
+
+def _is_numeric_series(values: list[Any]) -> bool:
+    """A list of numbers, or of equal-length lists of numbers (steps x features)."""
+    rows = values if values and isinstance(values[0], list) else [values]
+    return all(
+        len(row) == len(rows[0]) and all(isinstance(x, (int, float)) for x in row) for row in rows
+    )
+
+
 def _compare(actual: Any, expected: Any, where: str) -> None:
     if isinstance(expected, dict):
         assert sorted(actual) == sorted(expected), where
@@ -101,8 +153,11 @@ def _compare(actual: Any, expected: Any, where: str) -> None:
             _compare(actual[key], expected[key], f"{where}.{key}")
     elif isinstance(expected, list):
         assert len(actual) == len(expected), where
-        if expected and not isinstance(expected[0], (list, dict, str)):
-            np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-12, err_msg=where)
+        if expected and all(isinstance(x, bool) for x in np.ravel(expected)):
+            assert actual == expected, where  # discrete outcomes: exact
+        elif expected and _is_numeric_series(expected):
+            key = re.sub(r"\[\d+\]", "", where).rsplit(".", 1)[-1]
+            _assert_close(actual, expected, float32=key in FLOAT32_KEYS, where=where)
         else:
             for k, (a, e) in enumerate(zip(actual, expected, strict=True)):
                 _compare(a, e, f"{where}[{k}]")
@@ -114,6 +169,18 @@ def _compare(actual: Any, expected: Any, where: str) -> None:
 def test_v0_trajectories_unchanged() -> None:
     expected = json.loads(FIXTURE.read_text())
     _compare(record(), expected, "v0")
+
+
+def test_tolerance_catches_a_small_change() -> None:
+    """The tolerances are far below what a real change moves: 1e-6 relative fails."""
+    recorded = [0.65, -0.0026, 0.0153]
+    moved = [recorded[0] * (1.0 + 1e-6), *recorded[1:]]
+    for float32 in (False, True):
+        _assert_close(recorded, recorded, float32=float32, where="same")
+        with pytest.raises(AssertionError, match="recorded"):
+            _assert_close(moved, recorded, float32=float32, where="moved")
+    with pytest.raises(AssertionError, match="recorded"):
+        _assert_close([float("nan")], [0.0], float32=False, where="nan")
 
 
 if __name__ == "__main__":
