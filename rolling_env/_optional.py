@@ -89,6 +89,22 @@ def require(module: str, purpose: str) -> ModuleType:
         ) from exc
 
 
+def available(module: str) -> bool:
+    """Whether ``module`` can be imported here (:func:`require` would succeed).
+
+    Used where a feature is offered only when its extra is installed, e.g. the render modes
+    an env advertises in ``metadata["render_modes"]``.
+
+    :param module: importable module name, e.g. ``"matplotlib"``.
+    :return: True if the import succeeds.
+    """
+    try:
+        require(module, "a check")
+    except MissingDependencyError:
+        return False
+    return True
+
+
 def require_extra(extra: str, purpose: str) -> dict[str, ModuleType]:
     """Import every module of ``extra`` (see :data:`EXTRAS`) or raise naming the extra.
 

@@ -1,8 +1,10 @@
 """Matplotlib rendering of the rolling contact: object, sphere, trajectory and goal.
 
 ``rgb_array`` frames are drawn off-screen on matplotlib's Agg canvas (no display needed);
-``human`` opens a pyplot window and needs a display. matplotlib is imported only here, on
-the first ``render()`` call.
+``human`` opens a pyplot window and needs a display. matplotlib (the ``[render]`` extra) is
+imported only here, on the first ``render()`` call; an env advertises in
+``metadata["render_modes"]`` only the modes that work here (:func:`available_render_modes`),
+so ``gymnasium.utils.env_checker.check_env`` passes on the core install too.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from rolling_env.envs.engine import RollingContactEngine
 
-from rolling_env._optional import require
+from rolling_env import _optional
+from rolling_env.envs.arguments import RENDER_MODES
 from rolling_env.envs.config import RollingContactConfig
 from rolling_env.errors import EnvConfigurationError
 
@@ -30,6 +33,49 @@ def display_available() -> bool:
     if sys.platform.startswith("linux"):
         return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     return True
+
+
+def available_render_modes() -> list[str]:
+    """The render modes that work in this installation, in the order of ``RENDER_MODES``.
+
+    ``rgb_array`` needs matplotlib (the ``[render]`` extra); ``human`` also needs a display.
+    None of them without matplotlib: the core install then renders nothing and says so.
+    """
+    if not _optional.available("matplotlib"):
+        return []
+    return [mode for mode in RENDER_MODES if mode != "human" or display_available()]
+
+
+def check_render_mode(render_mode: str | None, available: list[str]) -> None:
+    """Raise if ``render_mode`` (already validated as None or one of ``RENDER_MODES``) cannot
+    work here.
+
+    :param render_mode: the requested mode.
+    :param available: :func:`available_render_modes`.
+    :raises MissingDependencyError: matplotlib is missing (names the ``[render]`` extra).
+    :raises EnvConfigurationError: ``human`` without a display.
+    """
+    if render_mode is None or render_mode in available:
+        return
+    if not available:  # raises MissingDependencyError with the install command
+        _optional.require("matplotlib", f"render_mode={render_mode!r}")
+    raise EnvConfigurationError(
+        "render_mode='human' needs a display (DISPLAY/WAYLAND_DISPLAY is not set); "
+        "use render_mode='rgb_array' on a headless machine"
+    )
+
+
+def batch_render_modes(render_mode: str | None) -> list[str]:
+    """The render modes of a batched env here (``rgb_array`` of the first row, if matplotlib
+    is installed), after checking that a requested ``rgb_array`` can work.
+
+    :param render_mode: the batched env's configured mode.
+    :raises MissingDependencyError: ``rgb_array`` requested without matplotlib.
+    """
+    modes = [mode for mode in available_render_modes() if mode == "rgb_array"]
+    if render_mode == "rgb_array":
+        check_render_mode(render_mode, modes)
+    return modes
 
 
 class ContactRenderer:
@@ -44,7 +90,7 @@ class ContactRenderer:
     def __init__(
         self, config: RollingContactConfig, human: bool = False, n_u: int = 36, n_v: int = 30
     ) -> None:
-        require("matplotlib", "rendering a rolling-contact env")
+        _optional.require("matplotlib", "rendering a rolling-contact env")
         self.config = config
         self.human = human
         width, height = FRAME_SIZE

@@ -72,8 +72,10 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
             **env_kwargs,
         )
         # Before VecEnv.__init__, which reads get_attr("render_mode") (and so the metadata).
+        from rolling_env.envs.rendering import batch_render_modes
+
         self.metadata = {
-            "render_modes": ["rgb_array"],
+            "render_modes": batch_render_modes(self.engine.config.render_mode),
             "render_fps": round(1.0 / self.engine.config.control_dt),
         }
         super().__init__(

@@ -13,7 +13,6 @@ from rolling_env.envs import kernels
 from rolling_env.envs.arguments import RENDER_MODES
 from rolling_env.envs.config import RollingContactConfig, make_configs
 from rolling_env.envs.engine import RollingContactEngine
-from rolling_env.errors import EnvConfigurationError
 from rolling_env.surfaces import FourierSurface
 
 FloatArray = NDArray[np.float64]
@@ -36,18 +35,15 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         self.config: RollingContactConfig = configs[0]  # the arguments are shared
         cfg = self.config
         self.render_mode = cfg.render_mode
-        from rolling_env.envs.rendering import display_available
+        from rolling_env.envs.rendering import available_render_modes, check_render_mode
 
-        # "human" is offered where a window can open; the class lists both modes.
-        modes = list(RENDER_MODES) if display_available() else ["rgb_array"]
+        # The instance offers what works here ("human": a display; any mode: matplotlib);
+        # the class lists both modes.
+        modes = available_render_modes()
         self.metadata = dict(
             self.metadata, render_modes=modes, render_fps=round(1.0 / cfg.control_dt)
         )
-        if self.render_mode == "human" and "human" not in modes:
-            raise EnvConfigurationError(
-                "render_mode='human' needs a display (DISPLAY/WAYLAND_DISPLAY is not set); "
-                "use render_mode='rgb_array' on a headless machine"
-            )
+        check_render_mode(self.render_mode, modes)
         self.engine = RollingContactEngine(
             configs,
             1,

@@ -75,8 +75,13 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         self.single_action_space = self.engine.single_action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
+        from rolling_env.envs.rendering import batch_render_modes
+
         self.metadata = dict(
-            self.metadata, render_fps=round(1.0 / config.control_dt), autoreset_mode=mode
+            self.metadata,
+            render_modes=batch_render_modes(config.render_mode),
+            render_fps=round(1.0 / config.control_dt),
+            autoreset_mode=mode,
         )
         self._all_true = np.ones(num_envs, dtype=bool)
         self._needs_reset = True

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import importlib.util
+import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 import rolling_env  # noqa: F401 - registers the ids
+from rolling_env import _optional
 from rolling_env.envs import RollingContactEnv, RollingContactVectorEnv
 from rolling_env.envs.rendering import display_available
-from rolling_env.errors import EnvConfigurationError
+from rolling_env.errors import EnvConfigurationError, MissingDependencyError
 from rolling_env.surfaces import FourierSurface
 
 
@@ -64,3 +67,66 @@ def test_record_video_writes_a_file(tmp_path) -> None:
     env.close()
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+#: every registered id: the two variants x (v0, v1) x (default, carrot, banana, egg) + Random-v1
+ALL_IDS = sorted(i for i in gym.registry if i.startswith("RollingContact"))
+
+
+def _make_checked(env_id: str) -> gym.Env:
+    # a 2-shape bank keeps the Random ids quick (the 64-shape default fits 64 surfaces)
+    extra = {"random_objects": 2} if "-Random-" in env_id else {}
+    return gym.make(env_id, **extra)
+
+
+def _without_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Simulate the core install: ``import matplotlib`` fails as for a missing package (a
+    None entry in sys.modules makes every import of it raise ImportError)."""
+    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    assert not _optional.available("matplotlib")
+
+
+def test_every_id_family_is_registered() -> None:
+    # 2 variants x 2 versions x 4 (default + 3 objects) + 2 Random-v1 ids: nothing forgotten
+    assert len(ALL_IDS) == 18 and {"RollingContact-Random-v1", "RollingContactGoal-v0"} <= set(
+        ALL_IDS
+    )
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
+def test_check_env_passes_without_matplotlib(monkeypatch: pytest.MonkeyPatch, env_id: str) -> None:
+    """The core install (no [render] extra) advertises no render mode, so Gymnasium's
+    check_env (which renders in every advertised mode) passes on every id."""
+    _without_matplotlib(monkeypatch)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = _make_checked(env_id)
+    assert env.metadata["render_modes"] == []
+    check_env(env.unwrapped)
+    env.close()
+
+
+def test_without_matplotlib_a_render_mode_names_the_extra(
+    monkeypatch: pytest.MonkeyPatch, prism: FourierSurface
+) -> None:
+    _without_matplotlib(monkeypatch)
+    with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
+        RollingContactEnv(object=prism, render_mode="rgb_array")
+    with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
+        RollingContactVectorEnv(2, object=prism, render_mode="rgb_array")
+    assert RollingContactVectorEnv(2, object=prism).metadata["render_modes"] == []
+
+
+@pytest.mark.parametrize("env_id", ["RollingContact-Egg-v1", "RollingContactGoal-Random-v1"])
+def test_check_env_renders_where_matplotlib_is_installed(
+    monkeypatch: pytest.MonkeyPatch, env_id: str
+) -> None:
+    pytest.importorskip("matplotlib")
+    monkeypatch.delenv("DISPLAY", raising=False)  # headless: rgb_array only, no window
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = _make_checked(env_id)
+    assert env.metadata["render_modes"] == ["rgb_array"]
+    check_env(env.unwrapped)  # renders a frame in rgb_array and checks it
+    env.close()
