@@ -14,6 +14,7 @@ A run directory (default ``runs/<config>/<object>/seed<seed>/``) holds::
     logs/                            SB3 progress.csv and TensorBoard events
     training_summary.json            status, env steps, wall time, steps per second
     eval_final.json / eval_final.md  final evaluation on every object
+    learning_curve.png               held success of the periodic evaluations (needs matplotlib)
     .train.lock                      held while a training process writes here
 
 Every artefact is written to a temporary file in the same directory and moved into place
@@ -70,6 +71,7 @@ _RUN_ARTIFACT_GLOBS = (
     SUMMARY_FILE,
     "evaluations*.csv",
     "eval_final.*",
+    "learning_curve.png",
     CHECKPOINT_DIR,
     "logs",
 )

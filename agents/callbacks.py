@@ -15,6 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from . import artifacts
@@ -86,8 +89,28 @@ def read_best_score(best_model_path: str | Path) -> tuple[float, float]:
         return (-float("inf"), -float("inf"))
 
 
+def planned_steps(model: Any, remaining: int) -> int:
+    """The env steps ``model.learn`` really takes to do ``remaining`` more: SB3 stops only
+    between rollouts, so it rounds up to whole rollouts of ``n_steps x n_envs`` (on-policy)
+    or of ``train_freq x n_envs`` (off-policy, ``train_freq`` in steps).
+
+    :param model: an SB3 algorithm with its env set.
+    :param remaining: env steps still to train (``total_timesteps - num_timesteps``).
+    """
+    n_envs = int(model.n_envs)
+    chunk = n_envs
+    if isinstance(model, OnPolicyAlgorithm):
+        chunk = int(model.n_steps) * n_envs
+    elif isinstance(model, OffPolicyAlgorithm):
+        frequency = model.train_freq
+        if isinstance(frequency, TrainFreq) and frequency.unit == TrainFrequencyUnit.STEP:
+            chunk = int(frequency.frequency) * n_envs
+    return -(-max(remaining, 0) // chunk) * chunk
+
+
 class TqdmProgressBar(BaseCallback):
-    """A progress bar over env steps (SB3's own needs ``rich``; this needs only ``tqdm``)."""
+    """A progress bar over env steps (SB3's own needs ``rich``; this needs only ``tqdm``);
+    its total is what SB3 will train (:func:`planned_steps`), not the requested budget."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -96,8 +119,10 @@ class TqdmProgressBar(BaseCallback):
     def _on_training_start(self) -> None:
         from tqdm.auto import tqdm
 
-        total = self.locals["total_timesteps"] - self.model.num_timesteps
-        self._bar = tqdm(total=total, unit="step", dynamic_ncols=True, smoothing=0.1)
+        total = planned_steps(self.model, self.locals["total_timesteps"] - self.model.num_timesteps)
+        self._bar = tqdm(
+            total=total, desc="training", unit="step", dynamic_ncols=True, smoothing=0.1
+        )
 
     def _on_step(self) -> bool:
         self._bar.update(self.training_env.num_envs)
@@ -196,6 +221,8 @@ class PeriodicEvaluation(BaseCallback):
         or None.
     :param deterministic: evaluate the deterministic action.
     :param clock: the run's wall-time clock (continues across resumes), default a new one.
+    :param announce: called with a line saying what the first evaluation does (it runs
+        before any training step), or None.
 
     Rows already in ``csv_path`` are kept (a resumed run continues the curve); if the last
     one is at the current env steps, the initial evaluation is skipped (no duplicate row).
@@ -214,8 +241,10 @@ class PeriodicEvaluation(BaseCallback):
         best_model_path: str | Path | None = None,
         deterministic: bool = True,
         clock: RunClock | None = None,
+        announce: Callable[[str], None] | None = None,
     ) -> None:
         super().__init__()
+        self._announce = announce
         self._make_eval_env = make_eval_env
         self.eval_freq = eval_freq
         self.n_episodes = n_episodes
@@ -242,6 +271,11 @@ class PeriodicEvaluation(BaseCallback):
         if self._rows and int(float(self._rows[-1]["timesteps"])) == self.num_timesteps:
             self._last_eval = self.num_timesteps
         else:
+            if self._announce is not None:
+                self._announce(
+                    f"evaluating the policy before training ({self.n_episodes} episodes), "
+                    f"then every {self.eval_freq} env steps: the learning curve"
+                )
             self._evaluate()
 
     def _on_step(self) -> bool:

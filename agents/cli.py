@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
+import shlex
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -54,12 +56,14 @@ from .config import (
     check_object,
     check_seed,
     load_config,
+    object_label,
     parse_config,
 )
 from .evaluation import write_report
 from .training import (
     EVAL_SEED_OFFSET,
     TrainingInterrupted,
+    TrainingResult,
     evaluate_policy_on_objects,
     evaluation_objects,
     load_trained,
@@ -104,6 +108,29 @@ def resolve_config(value: str | Path) -> Path:
         return path
     candidate = folder / f"{path.stem}.yaml"
     return candidate if path.suffix in ("", ".yaml") and candidate.is_file() else path
+
+
+def check_config_exists(path: Path) -> Path:
+    """``path`` if it is a file; else a ConfigError with the closest shipped config names and
+    YAML files beside it (``--config quickstrat``: "did you mean 'quickstart'?").
+
+    :raises ConfigError: the configuration does not exist.
+    """
+    if path.is_file() or path.is_dir():  # a directory: load_config says what is wrong
+        return path
+    folder = path.parent if path.parent.is_dir() else Path(".")
+    candidates = {p.stem: str(p) for p in folder.glob("*.yaml")} if folder != Path(".") else {}
+    for name in shipped_config_names():  # a file beside the path is the closer suggestion
+        candidates.setdefault(name, name)
+    close = difflib.get_close_matches(path.stem, list(candidates), n=3, cutoff=0.6)
+    hint = ""
+    if close:
+        hint = " Did you mean " + " or ".join(repr(candidates[name]) for name in close) + "?"
+    shipped = ", ".join(shipped_config_names())
+    raise ConfigError(
+        f"configuration file {str(path)!r} does not exist (nor is it the name of a shipped "
+        f"config: {shipped}).{hint}"
+    )
 
 
 def with_overrides(
@@ -278,6 +305,7 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
     """``train`` command: parse ``argv`` (without the command word), train, print a summary."""
     parser = _train_parser(prog)
     args = parser.parse_args(argv)
+    command = "python train.py" if prog == "train.py" else prog
     if args.config is None and args.resume is None:
         parser.error("--config is required (or --resume CHECKPOINT)")
     object_name = args.object
@@ -286,7 +314,7 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
     resume = _resume_checkpoint(args.resume) if args.resume is not None else None
     if args.config is not None:
         config = load_config(
-            args.config,
+            check_config_exists(args.config),
             object_name=object_name,
             total_timesteps=args.total_timesteps,
             n_envs=args.n_envs,
@@ -319,6 +347,7 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
         final_eval=not args.no_final_eval,
         overwrite=args.overwrite,
         new_run_dir=args.new_run_dir,
+        command=command,
     )
     print(
         f"trained {config.algo} on {config.object_name or config.env_id} for "
@@ -332,7 +361,57 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
             f"  eval on {name}: held success {summary['success_rate']:.2f}, reach "
             f"{summary.get('reach_rate', float('nan')):.2f}{distance_text}"
         )
+    print(run_summary(config, result, seed, prog))
     return 0
+
+
+def _evaluate_prog(prog: str) -> str:
+    """The evaluate command beside a training command (``python train.py evaluate``)."""
+    return (
+        f"{prog.removesuffix(' train')} evaluate"
+        if prog != "train.py"
+        else "python train.py evaluate"
+    )
+
+
+def run_summary(
+    config: ExperimentConfig, result: TrainingResult, seed: int, prog: str = "train.py"
+) -> str:
+    """The closing lines of a training run: what was trained, what held success means, where
+    the report, model and learning curve are and how to look at them (and make a video).
+
+    :param seed: the training seed.
+    :param prog: the training program (``train.py`` or ``rolling-env train``).
+    """
+    run_dir = result.run_dir
+    trained_on = object_label(config.object_name, config.env_id)
+    task = config.env_kwargs.get("task", "the id's default")
+    asked = config.n_timesteps
+    rounded = f" ({asked} asked, rounded up to whole rollouts)" if result.env_steps > asked else ""
+    lines = [
+        f"What was trained: {config.algo.upper()} ({config.name}) on {trained_on}, task {task!r} "
+        f"of {config.env_id}, seed {seed}, {result.env_steps} env steps"
+        f"{rounded}.",
+        "Held success: the fraction of evaluation episodes (fixed length, never ended by "
+        "success) whose last step is within the goal tolerance, i.e. the agent reaches the "
+        "goal and stays there; 'reach' counts any step within tolerance.",
+    ]
+    where = []
+    if result.final_eval:
+        where.append(f"report {run_dir / 'eval_final.md'} (every episode: eval_final.json)")
+    where.append(f"model {result.model_path}")
+    if result.learning_curve is not None:
+        where.append(f"learning curve {result.learning_curve}")
+    lines.append("Files: " + ", ".join(where) + ".")
+    if result.learning_curve_note:
+        lines.append(f"({result.learning_curve_note}.)")
+    model = shlex.quote(str(result.model_path))
+    lines.append(
+        f"Look at them: cat {shlex.quote(str(run_dir / 'eval_final.md'))}; a video of one "
+        f"episode per object: {_evaluate_prog(prog)} --model {model} --video (the [render] "
+        f"extra); training curves: tensorboard --logdir {shlex.quote(str(run_dir / 'logs'))}"
+    )
+    return "\n".join(lines)
 
 
 def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
@@ -356,7 +435,7 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
         output_dir = args.output_dir or args.model.resolve().parent
     else:
         config_path = args.config or resolve_config("quickstart")
-        config = load_config(config_path)
+        config = load_config(check_config_exists(config_path))
         if args.scripted:
             from .scripted import ScriptedController
 

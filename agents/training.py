@@ -59,6 +59,7 @@ from .config import (
     object_label,
     parse_config,
 )
+from .curves import learning_curve_skip_reason, write_learning_curve
 from .envs import (
     check_env_kwargs,
     env_kwargs_for_object,
@@ -90,6 +91,8 @@ class TrainingResult:
     :param wall_time_s: wall time of this call's ``learn`` (seconds).
     :param final_eval: per-object summaries of the final evaluation.
     :param wall_time_total_s: training wall time of the whole run, across resumes (seconds).
+    :param learning_curve: ``learning_curve.png`` of the periodic evaluations, or None.
+    :param learning_curve_note: why there is no learning curve (None if there is one).
     """
 
     run_dir: Path
@@ -98,6 +101,8 @@ class TrainingResult:
     wall_time_s: float
     final_eval: dict[str, dict[str, Any]]
     wall_time_total_s: float = 0.0
+    learning_curve: Path | None = None
+    learning_curve_note: str | None = None
 
 
 class TrainingInterrupted(Exception):
@@ -169,10 +174,23 @@ def make_eval_env(
 
 
 def evaluation_objects(config: ExperimentConfig) -> list[str | None]:
-    """Objects of the final evaluation (None: the env as configured, for non-RollingContact ids)."""
+    """Objects of the final evaluation: the training object first (a scan given with
+    ``--object`` is evaluated too), then ``eval.eval_objects`` (None: the env as configured,
+    for non-RollingContact ids).
+
+    The training object is added only when it is one shape (a name, ``random-<seed>`` or a
+    file), never the bank of a multi-object env (``"random"``).
+    """
     if not is_rolling_contact(config.env_id):
         return [None]
-    return list(config.eval.eval_objects)
+    objects: list[str | None] = list(config.eval.eval_objects)
+    trained_on = config.object_name
+    if trained_on is None or trained_on.lower() == "random":
+        return objects
+    same = {str(absolute_object(name) or name).lower() for name in config.eval.eval_objects}
+    if str(absolute_object(trained_on) or trained_on).lower() not in same:
+        objects.insert(0, trained_on)
+    return objects
 
 
 def evaluate_policy_on_objects(
@@ -224,9 +242,16 @@ def _machine() -> str:
     return f"{platform.node()} ({platform.processor() or platform.machine()}), torch threads 1"
 
 
-def resume_command(checkpoint: Path, seed: int) -> str:
-    """The command line that continues a run from ``checkpoint``."""
-    return f"python train.py --resume {shlex.quote(str(checkpoint))} --seed {seed}"
+#: the training command of a clone (``rolling-env train`` when installed; see :func:`train`).
+DEFAULT_COMMAND = "python train.py"
+
+
+def resume_command(checkpoint: Path, seed: int, command: str = DEFAULT_COMMAND) -> str:
+    """The command line that continues a run from ``checkpoint``.
+
+    :param command: the training command the run was started with, e.g. ``rolling-env train``.
+    """
+    return f"{command} --resume {shlex.quote(str(checkpoint))} --seed {seed}"
 
 
 def validate_for_training(config: ExperimentConfig) -> ExperimentConfig:
@@ -259,7 +284,7 @@ def validate_for_training(config: ExperimentConfig) -> ExperimentConfig:
     )
 
 
-def _refusal(run_dir: Path, state: str) -> RunDirectoryError:
+def _refusal(run_dir: Path, state: str, command: str) -> RunDirectoryError:
     options = (
         "pass --overwrite to replace it, --new-run-dir to write to a new suffixed directory "
         "next to it, or choose another --run-dir"
@@ -275,13 +300,13 @@ def _refusal(run_dir: Path, state: str) -> RunDirectoryError:
         if latest is not None:
             return RunDirectoryError(
                 f"run directory {str(run_dir)!r} holds an unfinished run; continue it with "
-                f"`python train.py --resume {shlex.quote(str(latest))}`, or {options}"
+                f"`{command} --resume {shlex.quote(str(latest))}`, or {options}"
             )
     return RunDirectoryError(f"run directory {str(run_dir)!r} holds an unfinished run; {options}")
 
 
 def _claim_run_dir(
-    run_dir: Path, *, in_place: bool, overwrite: bool, new_run_dir: bool
+    run_dir: Path, *, in_place: bool, overwrite: bool, new_run_dir: bool, command: str
 ) -> tuple[Path, artifacts.RunLock, bool]:
     """Lock ``run_dir`` (or a suffixed sibling) and check that it may be written.
 
@@ -307,7 +332,7 @@ def _claim_run_dir(
             return run_dir, lock, created
         lock.release()
         if not new_run_dir:
-            raise _refusal(run_dir, state)
+            raise _refusal(run_dir, state, command)
         run_dir = artifacts.suffixed_run_dir(run_dir)
         print(f"{state} run found; writing this run to {run_dir} instead", flush=True)
     raise RunDirectoryError(f"could not find a free run directory next to {str(run_dir)!r}")
@@ -368,6 +393,7 @@ def train(
     overwrite: bool = False,
     new_run_dir: bool = False,
     handle_signals: bool = True,
+    command: str = DEFAULT_COMMAND,
 ) -> TrainingResult:
     """Train ``config`` with ``seed``; checkpoints, evaluations and logs go to ``run_dir``.
 
@@ -385,6 +411,8 @@ def train(
     :param new_run_dir: if ``run_dir`` holds a run, write to ``run_dir-2``, ``-3``, ... instead.
     :param handle_signals: SIGINT/SIGTERM save a checkpoint and raise
         :class:`TrainingInterrupted` (main thread only).
+    :param command: the training command, as the resume hints name it (``python train.py``
+        in a clone, ``rolling-env train`` installed).
     :raises ConfigError: (and its subclasses RunDirectoryError, CheckpointError) before
         anything is written, for any invalid setting, run directory or checkpoint.
     :raises ArtifactWriteError: if a file cannot be written (the error names it).
@@ -400,10 +428,16 @@ def train(
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config, seed)
     in_place = resume_from is not None and run_dir.resolve() == artifacts.run_dir_for(resume_from)
     run_dir, lock, created = _claim_run_dir(
-        run_dir, in_place=in_place, overwrite=overwrite, new_run_dir=new_run_dir
+        run_dir, in_place=in_place, overwrite=overwrite, new_run_dir=new_run_dir, command=command
     )
+    say = _status_printer(progress_bar)
     try:
         set_random_seed(seed)
+        say(
+            f"preparing {config.n_envs} training envs ({config.env_id}, "
+            f"{object_label(config.object_name, config.env_id)}): fitting or loading the surface, "
+            "compiling the env kernels (up to a minute on a first run, then cached)"
+        )
         venv = make_vec_env(  # validates the env arguments, then fits/loads the object
             config.env_id,
             config.env_kwargs,
@@ -422,6 +456,8 @@ def train(
                 verbose=verbose,
                 final_eval=final_eval,
                 handle_signals=handle_signals,
+                command=command,
+                say=say,
             )
         finally:
             venv.close()
@@ -442,9 +478,13 @@ def _train_with_env(
     verbose: int,
     final_eval: bool,
     handle_signals: bool,
+    command: str,
+    say: Callable[[str], None],
 ) -> TrainingResult:
     eval_seed = EVAL_SEED_OFFSET + seed
     if final_eval:  # every evaluation object is built (and fitted) before training
+        labels = [object_label(o, config.env_id) for o in evaluation_objects(config)]
+        say(f"loading the evaluation objects ({', '.join(labels)})")
         for object_name in evaluation_objects(config):
             make_eval_env(config, object_name, n_envs=1, seed=eval_seed).close()
     gamma = float(config.algo_kwargs.get("gamma", 0.99))
@@ -491,8 +531,6 @@ def _train_with_env(
         clock=clock,
     )
     callbacks: list[BaseCallback] = [StopOnFlag(flag), checkpointer]
-    if progress_bar:
-        callbacks.append(TqdmProgressBar())
     if config.eval.eval_freq > 0:
         callbacks.append(
             PeriodicEvaluation(
@@ -509,8 +547,11 @@ def _train_with_env(
                 best_model_path=run_dir / artifacts.BEST_MODEL,
                 deterministic=config.eval.deterministic,
                 clock=clock,
+                announce=say,
             )
         )
+    if progress_bar:  # after the evaluation: the bar starts when the training steps do
+        callbacks.append(TqdmProgressBar())
 
     remaining = config.n_timesteps - start_steps
     summary: dict[str, Any] = {
@@ -565,7 +606,7 @@ def _train_with_env(
                     flag.signal_number,
                     int(model.num_timesteps),
                     checkpoint,
-                    resume_command(checkpoint, seed) if checkpoint else None,
+                    resume_command(checkpoint, seed, command) if checkpoint else None,
                 )
             model_path = artifacts.save_model(
                 model,
@@ -583,7 +624,7 @@ def _train_with_env(
             latest = artifacts.latest_checkpoint(run_dir)
         hint = (
             f"; the last complete checkpoint is {str(latest)!r}: after freeing space, "
-            f"{resume_command(latest, seed)}"
+            f"{resume_command(latest, seed, command)}"
             if latest is not None
             else ""
         )
@@ -591,14 +632,54 @@ def _train_with_env(
             f"{exc}; training stopped at {int(model.num_timesteps)} env steps{hint}"
         ) from exc
 
+    curve, curve_note = _learning_curve(config, run_dir, int(model.num_timesteps))
     results: dict[str, dict[str, Any]] = {}
     if final_eval:
+        n_objects = len(evaluation_objects(config))
+        say(
+            f"final evaluation: {config.eval.n_final_eval_episodes} episodes on each of "
+            f"{n_objects} objects"
+        )
         results = final_evaluation(
             lambda _env: model, config, run_dir, model_path, seed, int(model.num_timesteps)
         )
     return TrainingResult(
-        run_dir, model_path, int(model.num_timesteps), wall, results, round(clock.total_s(), 2)
+        run_dir,
+        model_path,
+        int(model.num_timesteps),
+        wall,
+        results,
+        round(clock.total_s(), 2),
+        curve,
+        curve_note,
     )
+
+
+def _status_printer(enabled: bool) -> Callable[[str], None]:
+    """Print what training is doing (to stderr, beside the progress bar), if ``enabled``."""
+
+    def say(text: str) -> None:
+        if enabled:
+            print(f"[rolling-env] {text} ...", file=sys.stderr, flush=True)
+
+    return say
+
+
+def _learning_curve(
+    config: ExperimentConfig, run_dir: Path, env_steps: int
+) -> tuple[Path | None, str | None]:
+    """Write ``learning_curve.png`` from the run's evaluations; (path, None) or (None, why)."""
+    if config.eval.eval_freq <= 0:
+        return None, "no learning curve: periodic evaluation is off (eval.eval_freq: 0)"
+    note = learning_curve_skip_reason()
+    if note is not None:
+        return None, note
+    title = (
+        f"{config.algo} ({config.name}) on {object_label(config.object_name, config.env_id)}, "
+        f"{env_steps} env steps: held success on the training object"
+    )
+    path = write_learning_curve(run_dir, title)
+    return path, None if path is not None else "no learning curve: no evaluations recorded"
 
 
 def final_evaluation(

@@ -148,7 +148,7 @@ def _simulate_command(rest: Sequence[str]) -> Callable[[Sequence[str]], int]:
         require("matplotlib", "`rolling-env simulate` figures (--no-figures: report only)")
     from rolling_env.simulate import main as simulate_main
 
-    return simulate_main
+    return lambda args: simulate_main(args, prog="rolling-env simulate")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

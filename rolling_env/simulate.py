@@ -515,9 +515,17 @@ def _report_markdown(results: Sequence[RunResult], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: the program name of ``python -m rolling_env.simulate`` (``rolling-env simulate`` passes its own).
+PROG = "python -m rolling_env.simulate"
+
+
+def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
+    """The command line's parser.
+
+    :param prog: the program name shown in usage and help (``rolling-env simulate`` there).
+    """
     parser = argparse.ArgumentParser(
-        prog="python -m rolling_env.simulate",
+        prog=prog,
         description="Reproduce the paper's Sec. IV rolling simulations (Figs. 4-7).",
     )
     parser.add_argument("--objects", nargs="+", default=list(EXPERIMENTS), choices=EXPERIMENTS)
@@ -553,9 +561,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Console entry point; returns the exit status."""
-    args = build_parser().parse_args(argv)
+def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
+    """Console entry point; returns the exit status.
+
+    :param argv: arguments without the program name (default ``sys.argv[1:]``).
+    :param prog: the program name for usage messages and the report's command line.
+    """
+    args = build_parser(prog).parse_args(argv)
     from rolling_env.geometry import resolve_surface
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -592,7 +604,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if slip_runs:
             plot_states(slip_runs[0], args.out / "states.png", args.dpi)
         plot_radius(results, args.out / "radius.png", args.dpi)
-    command = "python -m rolling_env.simulate " + " ".join(
+    command = f"{prog} " + " ".join(
         sys.argv[1:] if argv is None else list(argv)
     )
     report = _report_markdown(results, command.strip())

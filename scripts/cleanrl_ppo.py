@@ -7,7 +7,7 @@ are the PPO settings of configs/ppo.yaml (32 envs x 128 steps, 10 epochs, miniba
 gamma 0.98, GAE 0.95, lr 1e-3 annealed linearly, clip 0.2, tanh 64x64 actor and critic,
 log std -0.5, observation and reward normalisation)::
 
-    python scripts/cleanrl_ppo.py --env-id RollingContact-Carrot-v0 --total-timesteps 300000
+    python scripts/cleanrl_ppo.py --env-id RollingContact-Carrot-v1 --total-timesteps 300000
 
 Autoreset. Both Gymnasium 1.x modes are handled, read from ``envs.metadata["autoreset_mode"]``:
 
@@ -39,7 +39,7 @@ from torch.distributions.normal import Normal
 
 @dataclass
 class Args:
-    env_id: str = "RollingContact-Carrot-v0"
+    env_id: str = "RollingContact-Carrot-v1"
     task: str = "object"
     seed: int = 0
     total_timesteps: int = 300_000

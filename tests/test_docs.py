@@ -26,12 +26,12 @@ first command's training step.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import re
 import runpy
 import shlex
 import sys
-import tomllib
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -225,17 +225,20 @@ def _stop_after_parsing() -> Iterator[None]:
 
     with pytest.MonkeyPatch.context() as patch:
         for name in ("parse_args", "parse_known_args"):
-            patch.setattr(argparse.ArgumentParser, name, stopping(getattr(argparse.ArgumentParser, name)))
+            patch.setattr(
+                argparse.ArgumentParser, name, stopping(getattr(argparse.ArgumentParser, name))
+            )
         yield
 
 
 def _extras() -> set[str]:
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
     return set(pyproject["project"]["optional-dependencies"])
 
 
 def _check_pip(argv: list[str], where: str) -> None:
-    for option, value in zip(argv, argv[1:], strict=False):
+    for option, value in itertools.pairwise(argv):
         if option == "-c":
             assert (REPO / value).is_file(), f"{where}: constraint file {value!r} is missing"
     for token in argv:
@@ -279,7 +282,9 @@ def check_command(argv: list[str], where: str) -> str:
     if program == "pip" or argv[1:3] == ["-m", "pip"]:
         _check_pip(argv, where)
         return "pip"
-    if program in EXTERNAL or (len(argv) > 2 and argv[1] == "-m" and argv[2].split(".")[0] in EXTERNAL):
+    if program in EXTERNAL or (
+        len(argv) > 2 and argv[1] == "-m" and argv[2].split(".")[0] in EXTERNAL
+    ):
         return "external"
     if len(argv) > 1 and argv[1] == "-c":
         return "external"
