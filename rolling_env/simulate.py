@@ -604,9 +604,7 @@ def main(argv: Sequence[str] | None = None, prog: str = PROG) -> int:
         if slip_runs:
             plot_states(slip_runs[0], args.out / "states.png", args.dpi)
         plot_radius(results, args.out / "radius.png", args.dpi)
-    command = f"{prog} " + " ".join(
-        sys.argv[1:] if argv is None else list(argv)
-    )
+    command = f"{prog} " + " ".join(sys.argv[1:] if argv is None else list(argv))
     report = _report_markdown(results, command.strip())
     if args.overlay:
         overlay_radius = args.sphere_radius or OVERLAY_SPHERE_RADIUS
