@@ -435,9 +435,7 @@ def test_cli_delegates_help_to_the_command(
         main([command, "--help"])
     assert info.value.code == 0
     out = capsys.readouterr().out
-    assert "usage:" in out
-    if command != "simulate":
-        assert f"rolling-env {command}" in out
+    assert f"usage: rolling-env {command}" in out
 
 
 def test_shipped_configs_resolve_by_name() -> None:
