@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import os
 import re
 import runpy
 import shlex
@@ -316,7 +315,6 @@ def test_command_block_parses(
     if block.marker is not None and block.marker[0] == "skip":
         pytest.skip(f"{block}: {block.marker[1]}")
     monkeypatch.chdir(REPO)
-    monkeypatch.setattr(os, "environ", dict(os.environ))  # a command may set variables
     found = list(commands(block))
     assert found or block.language == "console", f"{block}: no command found"
     for argv in found:
