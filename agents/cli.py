@@ -374,6 +374,34 @@ def _evaluate_prog(prog: str) -> str:
     )
 
 
+#: tolerance keys of the env kwargs named in the summary, with their units.
+_TOLERANCES = (
+    ("goal_tolerance", "m"),
+    ("object_tolerance", "m"),
+    ("sphere_tolerance", "rad"),
+    ("spin_tolerance", "rad"),
+)
+
+
+def _held_success_text(config: ExperimentConfig) -> str:
+    """What held success means for ``config`` (its episodes and tolerances)."""
+    kwargs = config.env_kwargs
+    given = [
+        f"{key}={kwargs[key]:g} {unit}"
+        for key, unit in _TOLERANCES
+        if isinstance(kwargs.get(key), int | float) and not isinstance(kwargs.get(key), bool)
+    ]
+    tolerance = f" ({', '.join(given)}; the terms of the task count)" if given else ""
+    if kwargs.get("terminate_on_success"):
+        episodes = "episodes end at the first success here, so held success equals reach"
+    else:
+        episodes = "episodes run their full length, so the agent must reach the goal and stay"
+    return (
+        "Held success: the fraction of evaluation episodes whose last step is within the goal "
+        f"tolerance{tolerance}; {episodes}; 'reach' counts any step within tolerance."
+    )
+
+
 def run_summary(
     config: ExperimentConfig, result: TrainingResult, seed: int, prog: str = "train.py"
 ) -> str:
@@ -392,9 +420,7 @@ def run_summary(
         f"What was trained: {config.algo.upper()} ({config.name}) on {trained_on}, task {task!r} "
         f"of {config.env_id}, seed {seed}, {result.env_steps} env steps"
         f"{rounded}.",
-        "Held success: the fraction of evaluation episodes (fixed length, never ended by "
-        "success) whose last step is within the goal tolerance, i.e. the agent reaches the "
-        "goal and stays there; 'reach' counts any step within tolerance.",
+        _held_success_text(config),
     ]
     where = []
     if result.final_eval:

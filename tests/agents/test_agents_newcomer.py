@@ -184,3 +184,14 @@ def test_a_misspelt_name_gets_a_suggestion(train_main, args, message, capsys):
     err = capsys.readouterr().err
     assert "does not exist" in err or "is not a built-in object" in err
     assert message in err
+
+
+def test_held_success_is_explained_with_the_runs_own_tolerances():
+    from agents.cli import _held_success_text
+
+    held = _held_success_text(_rolling_config("carrot"))
+    assert "the agent must reach the goal and stay" in held
+    raw_config = _rolling_config("carrot").to_dict()
+    raw_config["env"]["kwargs"].update(terminate_on_success=True, goal_tolerance=0.01)
+    reach = _held_success_text(parse_config(raw_config, name="t"))
+    assert "goal_tolerance=0.01 m" in reach and "held success equals reach" in reach

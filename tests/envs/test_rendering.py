@@ -88,11 +88,16 @@ def _without_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
     assert not _optional.available("matplotlib")
 
 
-def test_every_id_family_is_registered() -> None:
-    # 2 variants x 2 versions x 4 (default + 3 objects) + 2 Random-v1 ids: nothing forgotten
-    assert len(ALL_IDS) == 18 and {"RollingContact-Random-v1", "RollingContactGoal-v0"} <= set(
-        ALL_IDS
-    )
+def test_every_id_family_is_checked() -> None:
+    """ALL_IDS (read from the registry) holds every family: both variants, both versions,
+    the default and the three objects, and the random banks."""
+    families = {
+        f"{variant}-{obj}{version}"
+        for variant in ("RollingContact", "RollingContactGoal")
+        for version in ("v0", "v1")
+        for obj in ("", "Carrot-", "Banana-", "Egg-")
+    } | {"RollingContact-Random-v1", "RollingContactGoal-Random-v1"}
+    assert families <= set(ALL_IDS)
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
