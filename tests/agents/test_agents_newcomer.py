@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -25,13 +24,6 @@ from rolling_env.__main__ import main as rolling_env_main
 
 REPO = Path(__file__).resolve().parents[2]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def _without_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The install without the [render] extra: every import of matplotlib fails."""
-    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
-        monkeypatch.delitem(sys.modules, name)
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
 
 
 # ------------------------------------------------------------------ closing summary, curve
@@ -62,10 +54,10 @@ def test_a_run_ends_with_what_where_and_how_to_look(train_main, tiny_config, tmp
     assert "512/512" in err
 
 
+@pytest.mark.usefixtures("without_matplotlib")
 def test_without_matplotlib_the_curve_is_skipped_with_a_note(
-    train_main, tiny_config, tmp_path, capsys, monkeypatch
+    train_main, tiny_config, tmp_path, capsys
 ):
-    _without_matplotlib(monkeypatch)
     run = tmp_path / "run"
     args = ["--config", str(tiny_config(tmp_path)), "--run-dir", str(run), "--no-progress"]
     assert train_main(args) == 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib.util
-import sys
 
 import gymnasium as gym
 import numpy as np
@@ -79,15 +78,6 @@ def _make_checked(env_id: str) -> gym.Env:
     return gym.make(env_id, **extra)
 
 
-def _without_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Simulate the core install: ``import matplotlib`` fails as for a missing package (a
-    None entry in sys.modules makes every import of it raise ImportError)."""
-    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
-        monkeypatch.delitem(sys.modules, name)
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
-    assert not _optional.available("matplotlib")
-
-
 def test_every_id_family_is_checked() -> None:
     """ALL_IDS (read from the registry) holds every family: both variants, both versions,
     the default and the three objects, and the random banks."""
@@ -101,10 +91,11 @@ def test_every_id_family_is_checked() -> None:
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
+@pytest.mark.usefixtures("without_matplotlib")
 def test_check_env_passes_without_matplotlib(monkeypatch: pytest.MonkeyPatch, env_id: str) -> None:
     """The core install (no [render] extra) advertises no render mode, so Gymnasium's
     check_env (which renders in every advertised mode) passes on every id."""
-    _without_matplotlib(monkeypatch)
+    assert not _optional.available("matplotlib")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = _make_checked(env_id)
@@ -113,10 +104,8 @@ def test_check_env_passes_without_matplotlib(monkeypatch: pytest.MonkeyPatch, en
     env.close()
 
 
-def test_without_matplotlib_a_render_mode_names_the_extra(
-    monkeypatch: pytest.MonkeyPatch, prism: FourierSurface
-) -> None:
-    _without_matplotlib(monkeypatch)
+@pytest.mark.usefixtures("without_matplotlib")
+def test_without_matplotlib_a_render_mode_names_the_extra(prism: FourierSurface) -> None:
     with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
         RollingContactEnv(object=prism, render_mode="rgb_array")
     with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
