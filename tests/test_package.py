@@ -227,11 +227,12 @@ def test_rendering_without_render_extra_names_it() -> None:
     result = _run_python(
         "import sys\nsys.modules['matplotlib'] = None\n"
         "import gymnasium as gym, rolling_env\n"
-        "env = gym.make('RollingContact-Egg-v0', render_mode='rgb_array')\n"
-        "env.reset(seed=0)\n"
-        "try:\n    env.render()\n"
+        "print(gym.make('RollingContact-Egg-v1').metadata['render_modes'])\n"
+        "try:\n    gym.make('RollingContact-Egg-v1', render_mode='rgb_array')\n"
         "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
     )
+    # no render mode is offered, and asking for one fails at make (not at the first render)
+    assert result.stdout.startswith("[]\n"), result.stdout
     assert result.returncode == 0, result.stderr
     assert "MissingDependencyError" in result.stdout, result.stdout
     assert 'pip install "rolling-env[render]"' in result.stdout
