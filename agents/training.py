@@ -433,11 +433,13 @@ def train(
     say = _status_printer(progress_bar)
     try:
         set_random_seed(seed)
-        say(
-            f"preparing {config.n_envs} training envs ({config.env_id}, "
-            f"{object_label(config.object_name, config.env_id)}): fitting or loading the surface, "
-            "compiling the env kernels (up to a minute on a first run, then cached)"
-        )
+        detail = ""
+        if is_rolling_contact(config.env_id):
+            detail = (
+                f", {object_label(config.object_name, config.env_id)}): fitting or loading the "
+                "surface, compiling the env kernels (up to a minute on a first run, then cached"
+            )
+        say(f"preparing {config.n_envs} training envs ({config.env_id}{detail})")
         venv = make_vec_env(  # validates the env arguments, then fits/loads the object
             config.env_id,
             config.env_kwargs,
@@ -483,8 +485,9 @@ def _train_with_env(
 ) -> TrainingResult:
     eval_seed = EVAL_SEED_OFFSET + seed
     if final_eval:  # every evaluation object is built (and fitted) before training
-        labels = [object_label(o, config.env_id) for o in evaluation_objects(config)]
-        say(f"loading the evaluation objects ({', '.join(labels)})")
+        if is_rolling_contact(config.env_id):
+            labels = [object_label(o, config.env_id) for o in evaluation_objects(config)]
+            say(f"loading the evaluation objects ({', '.join(labels)})")
         for object_name in evaluation_objects(config):
             make_eval_env(config, object_name, n_envs=1, seed=eval_seed).close()
     gamma = float(config.algo_kwargs.get("gamma", 0.99))
