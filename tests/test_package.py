@@ -278,11 +278,12 @@ def test_rendering_without_render_extra_names_it() -> None:
     result = _run_python(
         "import sys\nsys.modules['matplotlib'] = None\n"
         "import gymnasium as gym, rolling_env\n"
-        "env = gym.make('RollingContact-Egg-v0', render_mode='rgb_array')\n"
-        "env.reset(seed=0)\n"
-        "try:\n    env.render()\n"
+        "print(gym.make('RollingContact-Egg-v1').metadata['render_modes'])\n"
+        "try:\n    gym.make('RollingContact-Egg-v1', render_mode='rgb_array')\n"
         "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
     )
+    # no render mode is offered, and asking for one fails at make (not at the first render)
+    assert result.stdout.startswith("[]\n"), result.stdout
     assert result.returncode == 0, result.stderr
     assert "MissingDependencyError" in result.stdout, result.stdout
     assert 'pip install "rolling-env[render]"' in result.stdout
@@ -487,9 +488,7 @@ def test_cli_delegates_help_to_the_command(
         main([command, "--help"])
     assert info.value.code == 0
     out = capsys.readouterr().out
-    assert "usage:" in out
-    if command != "simulate":
-        assert f"rolling-env {command}" in out
+    assert f"usage: rolling-env {command}" in out
 
 
 def test_shipped_configs_resolve_by_name() -> None:

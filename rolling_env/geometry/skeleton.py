@@ -157,7 +157,11 @@ def contract(
 def _graph_path(
     contracted: FloatArray, vertices_index: NDArray[np.int64], ring: NDArray[np.int64]
 ) -> tuple[
-    FloatArray, NDArray[np.int64], list[int], list[dict[str, object]], tuple[float, FloatArray]
+    FloatArray,
+    NDArray[np.int64],
+    list[int],
+    list[dict[str, object]],
+    tuple[float, NDArray[np.int64]],
 ]:
     """Skeleton graph, its principal path, side branches and longest cycle.
 
@@ -211,7 +215,7 @@ def _graph_path(
                 {"length": float(dist_to_path[tip]), "tip": tip, "root": int(nearest_on_path[tip])}
             )
     # Cycles: every graph edge missing from the spanning tree closes one.
-    loop: tuple[float, FloatArray] = (0.0, np.zeros(0, dtype=np.int64))
+    loop: tuple[float, NDArray[np.int64]] = (0.0, np.zeros(0, dtype=np.int64))
     upper = sp.triu(subgraph + subgraph.T).tocoo()
     in_tree = np.asarray(tree[upper.row, upper.col]).ravel() > 0
     if np.any(~in_tree):

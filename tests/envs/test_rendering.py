@@ -7,11 +7,13 @@ import importlib.util
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 import rolling_env  # noqa: F401 - registers the ids
+from rolling_env import _optional
 from rolling_env.envs import RollingContactEnv, RollingContactVectorEnv
 from rolling_env.envs.rendering import display_available
-from rolling_env.errors import EnvConfigurationError
+from rolling_env.errors import EnvConfigurationError, MissingDependencyError
 from rolling_env.surfaces import FourierSurface
 
 
@@ -64,3 +66,61 @@ def test_record_video_writes_a_file(tmp_path) -> None:
     env.close()
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+#: every registered id: the two variants x (v0, v1) x (default, carrot, banana, egg) + Random-v1
+ALL_IDS = sorted(i for i in gym.registry if i.startswith("RollingContact"))
+
+
+def _make_checked(env_id: str) -> gym.Env:
+    # a 2-shape bank keeps the Random ids quick (the 64-shape default fits 64 surfaces)
+    extra = {"random_objects": 2} if "-Random-" in env_id else {}
+    return gym.make(env_id, **extra)
+
+
+def test_every_id_family_is_checked() -> None:
+    """ALL_IDS (read from the registry) holds every family: both variants, both versions,
+    the default and the three objects, and the random banks."""
+    families = {
+        f"{variant}-{obj}{version}"
+        for variant in ("RollingContact", "RollingContactGoal")
+        for version in ("v0", "v1")
+        for obj in ("", "Carrot-", "Banana-", "Egg-")
+    } | {"RollingContact-Random-v1", "RollingContactGoal-Random-v1"}
+    assert families <= set(ALL_IDS)
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
+@pytest.mark.usefixtures("without_matplotlib")
+def test_check_env_passes_without_matplotlib(monkeypatch: pytest.MonkeyPatch, env_id: str) -> None:
+    """The core install (no [render] extra) advertises no render mode, so Gymnasium's
+    check_env (which renders in every advertised mode) passes on every id."""
+    assert not _optional.available("matplotlib")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = _make_checked(env_id)
+    assert env.metadata["render_modes"] == []
+    check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.usefixtures("without_matplotlib")
+def test_without_matplotlib_a_render_mode_names_the_extra(prism: FourierSurface) -> None:
+    with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
+        RollingContactEnv(object=prism, render_mode="rgb_array")
+    with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
+        RollingContactVectorEnv(2, object=prism, render_mode="rgb_array")
+    assert RollingContactVectorEnv(2, object=prism).metadata["render_modes"] == []
+
+
+@pytest.mark.parametrize("env_id", ["RollingContact-Egg-v1", "RollingContactGoal-Random-v1"])
+def test_check_env_renders_where_matplotlib_is_installed(
+    monkeypatch: pytest.MonkeyPatch, env_id: str
+) -> None:
+    pytest.importorskip("matplotlib")
+    monkeypatch.delenv("DISPLAY", raising=False)  # headless: rgb_array only, no window
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = _make_checked(env_id)
+    assert env.metadata["render_modes"] == ["rgb_array"]
+    check_env(env.unwrapped)  # renders a frame in rgb_array and checks it
+    env.close()
