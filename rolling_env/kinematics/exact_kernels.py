@@ -65,8 +65,13 @@ def _inline(function):
     geometry, rates), whose many-float tuple results otherwise cross a call boundary at
     every stage. The pose RK4 row has a single call site of the surface (its stages run in
     a loop), so inlining costs one copy per entry kernel: ~1.2x faster than inlining only
-    the geometry and rates (measured interleaved in one process), for ~20 s one-off
-    compilation on a fresh checkout (cached afterwards)."""
+    the geometry and rates (measured interleaved in one process). The 3-vector helpers
+    (:func:`_dot`, :func:`_cross`, :func:`_lin`, :func:`_lin3`) are plain :func:`kernel`
+    functions instead: LLVM inlines them into the same machine code (the kernels' results
+    are bit for bit those of inlining them here, and as fast), while inlining their ~40
+    call sites at the numba level made numba's inlining, typing and lowering passes take
+    2-3 times longer (benchmarks/results/cold_start.md). :func:`_cubic` stays inlined: as a
+    plain function it would be compiled once per literal column index."""
     return numba.njit(
         cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, inline="always"
     )(function)
@@ -76,23 +81,23 @@ HEAD = 8  # [alpha, R_s, dt, v_min, v_max, K, 2n + 1, J]
 
 
 # ----------------------------------------------------------------------------- 3-vectors
-@_inline
+@kernel
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@_inline
+@kernel
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@_inline
+@kernel
 def _lin(s, a, t, b):
     """``s a + t b``."""
     return (s * a[0] + t * b[0], s * a[1] + t * b[1], s * a[2] + t * b[2])
 
 
-@_inline
+@kernel
 def _lin3(s, a, t, b, r, c):
     """``s a + t b + r c``."""
     return (
