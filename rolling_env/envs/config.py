@@ -269,6 +269,10 @@ def make_configs(**kwargs: Any) -> tuple[RollingContactConfig, ...]:
         resolved = random_bank(arguments.random_objects, arguments.random_seed)
     else:
         resolved = [resolve_object(obj)]
+    if arguments.object_distance == "geodesic" and len(resolved) > 1:  # built with progress
+        from rolling_env.geometry.geodesic import surface_geodesic_tables
+
+        surface_geodesic_tables([surface for surface, _ in resolved])
     return tuple(_surface_config(arguments, surface, name) for surface, name in resolved)
 
 

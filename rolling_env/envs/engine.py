@@ -30,6 +30,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from numpy.typing import ArrayLike, NDArray
 
+from rolling_env._compile_note import note_compiling
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.config import RollingContactConfig, make_configs, make_consts
@@ -220,6 +221,12 @@ class RollingContactEngine:
             model=cfg.model,
         )
         self.compiled = self.stepper.compiled
+        model_kernels = self.stepper.model.compiled
+        if self.compiled and model_kernels is not None:  # a line before a first compilation
+            note_compiling(
+                model_kernels.pose_rk4_tracked, model_kernels.contact_terms, kernels.observe,
+                what=f"the kernels of the {cfg.model!r} model and the env",
+            )  # fmt: skip
         self.surface_index = np.zeros(n, dtype=np.int64)  # the surface of each row
         self.steppers: tuple[PoseRK4, ...] = (self.stepper,)
         if self.n_objects > 1:

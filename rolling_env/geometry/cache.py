@@ -11,7 +11,9 @@ its file, and the array of :func:`load_points` all share one entry), the complet
 options and :data:`ALGORITHM_VERSION`. An entry that cannot be read or fails the checks of
 :meth:`FittedSurface.load` is refitted and replaced, with a :class:`CacheWarning` naming
 the file; a directory that cannot be written gives one :class:`CacheWarning` per process
-and fitting goes on without storing.
+and fitting goes on without storing. Without an entry, the surfaces shipped with the package
+(the built-in objects and the default random bank: :mod:`rolling_env.geometry.shipped`)
+are used, and stored in the cache, before anything is fitted.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from rolling_env.geometry.fitted_surface import FORMAT_VERSION, FittedSurface
 from rolling_env.geometry.io import BUILTIN_OPTIONS, LOAD_OPTIONS, _check_options, load_points
 from rolling_env.geometry.names import builtin_name
 from rolling_env.geometry.objects import builtin_object
+from rolling_env.geometry.shipped import shipped_surface
 
 ALGORITHM_VERSION = "geometry-3"  # 3: end caps, quality gate, units (issue 12)
 """Version of the fitting code, part of every cache key: bump it whenever the pipeline's
@@ -154,9 +157,13 @@ def resolve_surface(
         else:
             surface.report = dataclasses.replace(surface.report, source=source)
             return surface
-    surface = fit_surface(points, source=source, progress=progress, **fit_opts)
-    _store(surface, entry)
-    return surface
+    fitted = shipped_surface(points, complete_options)  # package data: no fit needed
+    if fitted is None:
+        fitted = fit_surface(points, source=source, progress=progress, **fit_opts)
+    else:
+        fitted.report = dataclasses.replace(fitted.report, source=source)
+    _store(fitted, entry)
+    return fitted
 
 
 STALE_TEMPORARY_SECONDS = 3600.0

@@ -39,9 +39,10 @@ from __future__ import annotations
 
 import contextlib
 import math
+import sys
 import time
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, cast
 
@@ -842,18 +843,11 @@ def surface_geodesic_table(surface: FourierSurface, **options: Any) -> GeodesicT
     """
     opts = _validate_options(options)
     options_key = repr(sorted(opts.items()))
-    attached = getattr(surface, "attached_arrays", None)
-    if attached is not None:
-        stored = attached(TABLE_NAME)
-        if stored is not None and str(stored.get("options")) == options_key:
-            try:
-                return GeodesicTable.from_arrays(stored)
-            except (GeometryError, KeyError):
-                pass  # stale: rebuilt below
-    memo = _MEMO.get(surface)
-    if memo is not None and memo[0] == options_key:
-        return memo[1]
+    stored = _stored_table(surface, options_key)
+    if stored is not None:
+        return stored
     table = build_geodesic_table(surface, **opts)
+    attached = getattr(surface, "attached_arrays", None)
     if attached is not None:
         # cast: the getattr check above is the duck-typed "carries attached arrays"
         # capability (FittedSurface), which the FourierSurface type cannot express.
@@ -867,3 +861,53 @@ def surface_geodesic_table(surface: FourierSurface, **options: Any) -> GeodesicT
     else:
         _MEMO[surface] = (options_key, table)
     return table
+
+
+def _stored_table(surface: FourierSurface, options_key: str) -> GeodesicTable | None:
+    """The table of ``surface`` with ``options_key`` already attached or memoised, or None."""
+    attached = getattr(surface, "attached_arrays", None)
+    if attached is not None:
+        stored = attached(TABLE_NAME)
+        if stored is not None and str(stored.get("options")) == options_key:
+            try:
+                return GeodesicTable.from_arrays(stored)
+            except (GeometryError, KeyError):
+                pass  # stale: rebuilt by the caller
+    memo = _MEMO.get(surface)
+    if memo is not None and memo[0] == options_key:
+        return memo[1]
+    return None
+
+
+PROGRESS_MIN_TABLES = 3
+""":func:`surface_geodesic_tables` shows its progress from this many tables to build on."""
+
+
+def surface_geodesic_tables(
+    surfaces: Sequence[FourierSurface], **options: Any
+) -> list[GeodesicTable]:
+    """:func:`surface_geodesic_table` of each surface (a multi-object env's bank).
+
+    With :data:`PROGRESS_MIN_TABLES` or more tables to build (about a second each), says so
+    in one line on stderr first and shows a progress bar (on a terminal), so that a first
+    ``gym.make("RollingContact-Random-v1")`` is not silent; tables already stored with
+    their surfaces load without a word.
+    """
+    opts = _validate_options(options)
+    options_key = repr(sorted(opts.items()))
+    missing = [s for s in surfaces if _stored_table(s, options_key) is None]
+    if len(missing) < PROGRESS_MIN_TABLES:
+        return [surface_geodesic_table(s, **opts) for s in surfaces]
+    from tqdm.auto import tqdm
+
+    print(
+        f"rolling_env: building the geodesic tables of {len(missing)} surfaces (about 1 s "
+        "each on one core; stored with the fitted surfaces, so only once)",
+        file=sys.stderr,
+        flush=True,
+    )
+    with tqdm(total=len(missing), desc="geodesic tables", unit="table", disable=None) as bar:
+        for surface in missing:
+            surface_geodesic_table(surface, **opts)
+            bar.update()
+    return [surface_geodesic_table(s, **opts) for s in surfaces]
