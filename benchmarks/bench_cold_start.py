@@ -163,7 +163,8 @@ def main() -> None:
                     print(f"    {seconds:6.2f} s  {name}")
             warm = run_child(args.env_id, "step", numba_dir, fit_dir, args.source)
             print(describe(f"warm {repeat + 1} {args.env_id}", warm))
-        print(f"cold total: median {statistics.median(totals):.2f} s of {len(totals)} runs")
+        if totals:
+            print(f"cold total: median {statistics.median(totals):.2f} s of {len(totals)} runs")
         if not args.skip_random:
             numba_dir = tempfile.mkdtemp(dir=keep)
             fit_dir = tempfile.mkdtemp(dir=keep)

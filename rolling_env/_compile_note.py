@@ -45,8 +45,8 @@ def note_compiling(*dispatchers: Any, what: str = "the compiled kernels") -> boo
         return False
     _NOTED = True
     print(
-        f"rolling_env: compiling {what} for their first use on this machine (about 10 s on "
-        f"an idle 2-core machine, longer under load; cached in {os.path.dirname(cold[0])})",
+        f"rolling_env: compiling {what} for their first use on this machine (about 15 s of "
+        f"one idle core, longer under load; cached in {os.path.dirname(cold[0])})",
         file=sys.stderr,
         flush=True,
     )

@@ -413,6 +413,8 @@ def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, stored_e
         return surface
 
     monkeypatch.setattr(cache_module, "fit_surface", recording_fit)
+    # the carrot is fitted here, not taken from the package data (which would hide the points)
+    monkeypatch.setattr(cache_module, "shipped_surface", lambda points, options: None)
     resolve_surface("carrot")
     (points, source), *others = fitted
     np.testing.assert_array_equal(points, builtin_object("carrot").points)
