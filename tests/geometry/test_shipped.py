@@ -146,3 +146,22 @@ def test_another_cloud_options_or_pipeline_version_is_not_served(monkeypatch):
     stale = dict(manifest(), algorithm="geometry-older")
     monkeypatch.setattr(shipped_module, "manifest", lambda: stale)
     assert find_entry(points, options) is None
+
+
+def test_a_bank_of_geodesic_tables_says_what_it_builds(capsys: pytest.CaptureFixture[str]) -> None:
+    """Several tables to build: one line on stderr first (the first Random-v1 make is not
+    silent), then the same tables as one by one; tables already there: no word."""
+    from rolling_env.geometry.geodesic import surface_geodesic_table, surface_geodesic_tables
+
+    small = {"n_u": 8, "n_v": 4, "graph_nodes": 200, "metric_n_u": 16, "metric_n_v": 8}
+    surfaces = []
+    for name in BUILTIN_OBJECTS:
+        surface = FittedSurface.load(DATA_DIR / f"{name}.npz")
+        surface.path = None  # never write into the package data
+        surfaces.append(surface)
+    tables = surface_geodesic_tables(surfaces, **small)
+    assert "building the geodesic tables of 3 surfaces" in capsys.readouterr().err
+    for surface, table in zip(surfaces, tables):
+        np.testing.assert_array_equal(table.rho, surface_geodesic_table(surface, **small).rho)
+    surface_geodesic_tables(surfaces, **small)
+    assert capsys.readouterr().err == ""
