@@ -70,8 +70,9 @@ def _inline(function):
     functions instead: LLVM inlines them into the same machine code (the kernels' results
     are bit for bit those of inlining them here, and as fast), while inlining their ~40
     call sites at the numba level made numba's inlining, typing and lowering passes take
-    2-3 times longer (benchmarks/results/cold_start.md). :func:`_cubic` stays inlined: as a
-    plain function it would be compiled once per literal column index."""
+    2-3 times longer (benchmarks/results/cold_start.md). So is :func:`_cubic`, compiled for
+    its one signature when this module is imported (without it numba would compile it once
+    per literal column index of its callers)."""
     return numba.njit(
         cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, inline="always"
     )(function)
@@ -120,7 +121,10 @@ def _unit_jet(w0, w1, w2):
 
 
 # ----------------------------------------------------------------------------- geometry
-@_inline
+@numba.njit(  # one signature: the column index is never a literal (see _inline)
+    "UniTuple(float64, 4)(float64[:, ::1], int64, float64)",
+    cache=True, nogil=True, error_model="numpy", fastmath={"contract"},
+)  # fmt: skip
 def _cubic(c, k, x):
     """Column ``k`` of a (4, M) cubic-coefficient block at offset ``x``: value, 1st-3rd
     derivatives."""
