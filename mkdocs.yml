@@ -44,6 +44,7 @@ nav:
           - Environments 2026-12-14: project/benchmarks/env_2026-12-14.md
           - Environment distances: project/benchmarks/env_distances.md
           - Multi-object envs: project/benchmarks/multi_object.md
+          - Cold start: project/benchmarks/cold_start.md
           - PPO configs: project/benchmarks/ppo_configs.md
           - PPO configs, speed-tuned: project/benchmarks/ppo_configs_speed_tuned.md
           - Geodesics: project/benchmarks/geodesic.md

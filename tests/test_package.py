@@ -339,8 +339,14 @@ def test_wheel_package_list_holds_every_package_folder() -> None:
         for init in (ROOT / top).rglob("__init__.py")
     }
     assert on_disk <= listed, f"packages missing from pyproject.toml: {sorted(on_disk - listed)}"
-    # configs/ (and its zoo/ folder of RL Zoo files) mapped into the wheel as data packages
-    assert listed - on_disk == {f"{BASELINES}.configs", f"{BASELINES}.configs.zoo"}
+    # data packages: configs/ (and its zoo/ folder of RL Zoo files) mapped into the wheel, and
+    # the shipped fitted surfaces
+    data_packages = {
+        f"{BASELINES}.configs",
+        f"{BASELINES}.configs.zoo",
+        "rolling_env.geometry.data",
+    }
+    assert listed - on_disk == data_packages
     tops = {name.split(".")[0] for name in listed}
     assert tops == {"rolling_env", BASELINES}, "no top-level `agents` (taken on the index)"
 
