@@ -17,7 +17,8 @@ from rolling_env.errors import MissingDependencyError
 #: extra of the rolling-env distribution -> modules it provides that the code imports.
 #: tests/test_package.py checks this table against pyproject.toml's optional-dependencies.
 EXTRAS: dict[str, tuple[str, ...]] = {
-    "io": ("open3d",),
+    "io": ("trimesh", "pypcd4"),
+    "open3d": ("open3d",),
     "train": ("stable_baselines3", "torch", "tensorboard"),
     "render": ("matplotlib", "imageio", "moviepy"),
     "sweep": ("ray.tune",),
@@ -118,5 +119,6 @@ def require_extra(extra: str, purpose: str) -> dict[str, ModuleType]:
 
 
 def require_open3d(purpose: str) -> ModuleType:
-    """Import open3d or raise :class:`MissingDependencyError` with the libusb hint."""
+    """Import open3d (the ``[open3d]`` extra: the interactive viewer, exact point-to-mesh
+    distances, .fbx files) or raise :class:`MissingDependencyError` with the libusb hint."""
     return require("open3d", purpose)

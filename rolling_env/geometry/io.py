@@ -1,22 +1,28 @@
-"""Loading point clouds: built-in objects or files (any format open3d reads, and .npy).
+"""Loading point clouds: built-in objects or files (meshes, point clouds and .npy).
 
 Coordinates are returned in metres (``units``). Meshes are sampled to points by area
-(seeded); files are read through open3d (imported lazily), except .npy, which needs only
-numpy. Truncated or corrupt files raise :class:`PointCloudFileError` naming the file:
-open3d itself only prints to stderr and returns zeros or nothing.
+(seeded, :func:`~rolling_env.geometry.objects.sample_mesh`). Files are read by libraries
+of the ``[io]`` extra, imported lazily: trimesh (.ply, .obj, .stl, .off, .gltf, .glb and
+the text clouds .xyz, .xyzn, .xyzrgb, .pts) and pypcd4 (.pcd); .npy needs only numpy, and
+.fbx, which only open3d reads, needs the ``[open3d]`` extra. Truncated or corrupt files
+raise :class:`PointCloudFileError` naming the file, also where a reader would return short
+data silently (a truncated ASCII .ply or .pcd).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import warnings
+from collections.abc import Iterable
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env._optional import require_open3d
+from rolling_env._optional import require, require_open3d
 from rolling_env.errors import (
     GeometryError,
     PointCloudFileError,
@@ -32,7 +38,7 @@ FloatArray = NDArray[np.float64]
 POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".npy")
 MESH_SUFFIXES = (".obj", ".stl", ".off", ".gltf", ".glb", ".fbx")
 SUFFIXES = (".ply", *POINT_SUFFIXES, *MESH_SUFFIXES)
-"""Every format open3d reads (meshes and point clouds), and numpy's .npy."""
+"""Every readable suffix: see the module docstring for the library that reads each."""
 
 DEFAULT_MESH_POINTS = 20_000
 """Points sampled from a mesh by default: the fit's accuracy saturates near 20k points
@@ -117,13 +123,11 @@ def load_points(source: str | os.PathLike[str], **options: Any) -> FloatArray:
         raise PointCloudFileError(f"{str(path)!r} cannot be read: {exc.strerror or exc}") from exc
     if not head:
         raise PointCloudFileError(f"{str(path)!r} is empty (0 bytes)")
-    if suffix == ".ply":
-        _check_ply(path, head)
-    points = _load_npy(path) if suffix == ".npy" else _load_open3d(path, suffix, **options)
+    points = _load_npy(path) if suffix == ".npy" else _load_file(path, suffix, **options)
     if points.shape[0] == 0:
         raise PointCloudFileError(
-            f"{str(path)!r} holds no points (open3d read nothing: the file is empty, corrupt "
-            f"or not a valid {suffix} file)"
+            f"{str(path)!r} holds no points (the reader found none: the file is empty, "
+            f"corrupt or not a valid {suffix} file)"
         )
     finite = np.all(np.isfinite(points), axis=1)
     points = np.ascontiguousarray(points[finite])
@@ -150,65 +154,6 @@ def _to_metres(points: FloatArray, units: str, path: Path) -> FloatArray:
     result = (points / UNIT_FACTORS[units]).view(PointArray)
     result.units_note = note
     return result
-
-
-_PLY_SIZES = {
-    "char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2,
-    "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4,
-    "double": 8, "float64": 8,
-}  # fmt: skip
-
-
-def _check_ply(path: Path, head: bytes) -> None:
-    """Refuse a PLY file whose header is missing or whose body is shorter than declared.
-
-    open3d reads a truncated binary PLY with only a message on stderr, returning the
-    declared number of points with zeros (or stale memory) in the missing rows.
-    """
-    if not head.startswith(b"ply"):
-        raise PointCloudFileError(
-            f"{str(path)!r} is not a readable PLY file (it does not start with 'ply'): the "
-            "file is corrupt or of another format"
-        )
-    end = head.find(b"end_header")
-    if end < 0:
-        raise PointCloudFileError(f"{str(path)!r} has no complete PLY header ('end_header')")
-    body_start = head.index(b"\n", end) + 1 if b"\n" in head[end:] else len(head)
-    header = head[:end].decode("ascii", errors="replace").splitlines()
-    fmt = next((line.split()[1] for line in header if line.startswith("format")), "ascii")
-    elements: list[tuple[str, int, int, bool]] = []  # name, count, fixed bytes, has lists
-    for line in header:
-        words = line.split()
-        if words[:1] == ["element"] and len(words) >= 3 and words[2].isdigit():
-            elements.append((words[1], int(words[2]), 0, False))
-        elif words[:1] == ["property"] and elements:
-            name, count, size, lists = elements[-1]
-            if len(words) >= 5 and words[1] == "list":
-                # A list holds its count and at least three indices (a triangle).
-                size += _PLY_SIZES.get(words[2], 1) + 3 * _PLY_SIZES.get(words[3], 4)
-                lists = True
-            else:
-                size += _PLY_SIZES.get(words[1], 4) if len(words) >= 2 else 0
-            elements[-1] = (name, count, size, lists)
-    body = path.stat().st_size - body_start
-    declared = ", ".join(f"{count} {name}" for name, count, _, _ in elements)
-    if fmt.startswith("binary"):
-        needed = sum(count * size for _, count, size, _ in elements)
-        if body < needed:
-            raise PointCloudFileError(
-                f"{str(path)!r} is truncated: its header declares {declared} ({needed} "
-                f"bytes at least) but the file holds only {body} bytes after the header"
-            )
-    else:
-        with open(path, "rb") as handle:
-            handle.seek(body_start)
-            lines = sum(1 for line in handle if line.strip())
-        needed = sum(count for _, count, _, _ in elements)
-        if lines < needed:
-            raise PointCloudFileError(
-                f"{str(path)!r} is truncated: its header declares {declared} ({needed} "
-                f"lines) but the file holds only {lines} data lines"
-            )
 
 
 def _check_options(options: dict[str, Any], allowed: tuple[str, ...], what: str) -> None:
@@ -240,49 +185,143 @@ def _load_npy(path: Path) -> FloatArray:
     return np.asarray(array[:, :3], dtype=np.float64)
 
 
-def _load_open3d(
+def _load_file(
     path: Path,
     suffix: str,
     n_points: int = DEFAULT_MESH_POINTS,
     seed: int = 0,
     mesh_sampling: str = "surface",
 ) -> FloatArray:
+    """Points of a file other than .npy: a mesh sampled by area, or a cloud's points (N, 3)."""
     if mesh_sampling not in ("surface", "vertices"):
         raise GeometryError(f"mesh_sampling must be 'surface' or 'vertices', got {mesh_sampling!r}")
     if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer) or n_points < 1:
         raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
-    o3d = require_open3d(f"reading {suffix} files")
+    if suffix == ".pcd":
+        return _read_pcd(path)
+    vertices, triangles = _read_open3d(path) if suffix == ".fbx" else _read_trimesh(path, suffix)
+    if triangles.shape[0] == 0:
+        if suffix in MESH_SUFFIXES and vertices.shape[0] == 0:
+            raise PointCloudFileError(f"{str(path)!r} holds no mesh or points")
+        return vertices  # a cloud, or a mesh file with vertices only
+    if mesh_sampling == "vertices":
+        return vertices
+    bad = ~np.all(np.isfinite(vertices), axis=1)
+    if np.any(bad):
+        # Faces on NaN/inf vertices have no area to sample from: skip them.
+        triangles = triangles[~np.any(bad[triangles], axis=1)]
+        if triangles.shape[0] == 0:
+            raise PointCloudFileError(
+                f"{str(path)!r}: every face uses a vertex with NaN/inf coordinates"
+            )
+        warnings.warn(
+            f"{path.name}: {int(bad.sum())} mesh vertices have NaN/inf coordinates;"
+            " the faces using them are skipped",
+            UserWarning,
+            stacklevel=4,
+        )
+    return sample_mesh(vertices, triangles, n_points, np.random.default_rng(seed))
+
+
+_XYZ_LIKE = (".xyz", ".xyzn", ".xyzrgb", ".pts")
+"""Text clouds, one point a row (x y z first); trimesh's xyz reader takes them all."""
+
+
+def _read_trimesh(path: Path, suffix: str) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Vertices (V, 3) and triangles (F, 3) (F = 0 for a cloud) of a file trimesh reads.
+
+    Every mesh of a scene (.glb, .gltf, .obj with several objects) is placed by its scene
+    transform and concatenated. ``process=False`` keeps the file's vertices as written (no
+    merging or dropping), as ``mesh_sampling="vertices"`` promises.
+    """
+    trimesh = require("trimesh", f"reading {suffix} files")
+    source: Path | BytesIO = path
+    if suffix == ".pts":
+        # open3d's and many scanners' .pts: an optional first line with the point count.
+        first, _, rest = path.read_bytes().partition(b"\n")
+        source = BytesIO(rest if len(first.split()) == 1 else first + b"\n" + rest)
+    file_type = "xyz" if suffix in _XYZ_LIKE else suffix[1:]
+    try:
+        scene = trimesh.load_scene(source, file_type=file_type, process=False)
+    except Exception as exc:  # trimesh's parsers raise ValueError, IndexError, KeyError, ...
+        raise _unreadable(path, suffix, exc) from exc
+    if suffix == ".ply":
+        _check_ply_counts(path, scene.geometry.values())
+    parts = scene.dump()  # copies moved by their scene transforms
+    meshes = [part for part in parts if len(getattr(part, "faces", ())) > 0]
+    if meshes:
+        mesh = meshes[0] if len(meshes) == 1 else trimesh.util.concatenate(meshes)
+        return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
+    clouds = [np.asarray(part.vertices, np.float64).reshape(-1, 3) for part in parts]
+    points = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+    return points, np.zeros((0, 3), np.int64)
+
+
+def _check_ply_counts(path: Path, geometries: Iterable[Any]) -> None:
+    """Refuse a PLY whose elements hold fewer rows than its header declares.
+
+    trimesh refuses a binary PLY of the wrong length itself, but reads a truncated ASCII one
+    silently short; its ``_ply_raw`` metadata keeps the declared ``length`` and the ``data``
+    read (a structured array, or for ASCII a dict of columns).
+    """
+    for geometry in geometries:
+        for name, element in geometry.metadata.get("_ply_raw", {}).items():
+            data = element.get("data")
+            if data is None:
+                continue
+            read = len(data) if isinstance(data, np.ndarray) else len(next(iter(data.values())))
+            if read < element["length"]:
+                raise PointCloudFileError(
+                    f"{str(path)!r} is truncated: its header declares {_ply_declared(path)} "
+                    f"but the file holds only {read} {name} rows"
+                )
+
+
+def _ply_declared(path: Path) -> str:
+    """What a PLY header declares, e.g. ``"3000 vertex, 5996 face"``, for messages."""
+    with open(path, "rb") as handle:
+        head = handle.read(4096)
+    found = re.findall(rb"^element\s+(\S+)\s+(\d+)", head, flags=re.MULTILINE)
+    return ", ".join(f"{int(count)} {name.decode(errors='replace')}" for name, count in found)
+
+
+def _unreadable(path: Path, suffix: str, exc: Exception) -> PointCloudFileError:
+    """The error for a file its reader refused, naming the file and the reader's reason."""
+    if suffix == ".ply" and "unexpected length" in str(exc):  # trimesh's binary size check
+        return PointCloudFileError(
+            f"{str(path)!r} is truncated or corrupt: its header declares "
+            f"{_ply_declared(path)}, and the binary data after it has another length"
+        )
+    return PointCloudFileError(
+        f"{str(path)!r} is not a readable {suffix[1:].upper()} file "
+        f"({type(exc).__name__}: {exc}): the file is corrupt or of another format"
+    )
+
+
+def _read_pcd(path: Path) -> FloatArray:
+    """The x, y, z fields of a PCL .pcd file (ascii, binary or binary_compressed), via pypcd4."""
+    pypcd4 = require("pypcd4", "reading .pcd files")
+    try:
+        cloud = pypcd4.PointCloud.from_path(path)
+        points = np.asarray(cloud.numpy(("x", "y", "z")), dtype=np.float64)
+    except Exception as exc:  # pypcd4 raises ValueError, UnicodeDecodeError, KeyError, ...
+        raise _unreadable(path, ".pcd", exc) from exc
+    declared = int(cloud.metadata.points)
+    if points.shape[0] < declared:  # pypcd4 reads a truncated ASCII .pcd silently short
+        raise PointCloudFileError(
+            f"{str(path)!r} is truncated: its header declares {declared} points but the file "
+            f"holds only {points.shape[0]}"
+        )
+    return points
+
+
+def _read_open3d(path: Path) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Vertices and triangles of an .fbx mesh: open3d (the [open3d] extra) alone reads FBX."""
+    o3d = require_open3d("reading .fbx files (no other supported library reads FBX)")
     verbosity = o3d.utility.get_verbosity_level()
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     try:
-        if suffix in MESH_SUFFIXES or suffix == ".ply":
-            mesh = o3d.io.read_triangle_mesh(str(path))
-            vertices = np.asarray(mesh.vertices, dtype=np.float64)
-            triangles = np.asarray(mesh.triangles, dtype=np.int64)
-            if triangles.shape[0] > 0:
-                if mesh_sampling == "vertices":
-                    return vertices
-                bad = ~np.all(np.isfinite(vertices), axis=1)
-                if np.any(bad):
-                    # Faces on NaN/inf vertices have no area to sample from: skip them.
-                    triangles = triangles[~np.any(bad[triangles], axis=1)]
-                    if triangles.shape[0] == 0:
-                        raise PointCloudFileError(
-                            f"{str(path)!r}: every face uses a vertex with NaN/inf coordinates"
-                        )
-                    warnings.warn(
-                        f"{path.name}: {int(bad.sum())} mesh vertices have NaN/inf coordinates;"
-                        " the faces using them are skipped",
-                        UserWarning,
-                        stacklevel=4,
-                    )
-                return sample_mesh(vertices, triangles, n_points, np.random.default_rng(seed))
-            if suffix in MESH_SUFFIXES:
-                if vertices.shape[0] == 0:
-                    raise PointCloudFileError(f"{str(path)!r} holds no mesh or points")
-                return vertices
-        fmt = {".xyz": "xyz", ".pts": "pts"}.get(suffix, "auto")
-        cloud = o3d.io.read_point_cloud(str(path), format=fmt)
-        return np.asarray(cloud.points, dtype=np.float64)
+        mesh = o3d.io.read_triangle_mesh(str(path))
     finally:
         o3d.utility.set_verbosity_level(verbosity)
+    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.triangles, np.int64)

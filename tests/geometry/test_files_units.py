@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 
 import numpy as np
@@ -19,7 +20,7 @@ from rolling_env.geometry import fit_surface, load_points
 from rolling_env.geometry.fit import fit_options
 from rolling_env.geometry.objects import builtin_object
 
-o3d = pytest.importorskip("open3d")
+trimesh = pytest.importorskip("trimesh")  # the [io] extra: trimesh and pypcd4
 
 
 @pytest.fixture(scope="module")
@@ -63,35 +64,67 @@ def test_size_error_suggests_the_conversion(egg):
 
 def test_off_and_vertices_only_meshes(tmp_path, egg):
     vertices, triangles = egg.truth.mesh()
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
-    )
     path = tmp_path / "egg.off"
-    assert o3d.io.write_triangle_mesh(str(path), mesh)
+    trimesh.Trimesh(vertices, triangles, process=False).export(path)
     points = load_points(path, n_points=2000)
     assert points.shape == (2000, 3)
     assert egg.truth.distance(points).max() < 1e-5
     cloud = tmp_path / "cloud.ply"
-    o3d.io.write_point_cloud(
-        str(cloud), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(egg.points))
-    )
+    trimesh.PointCloud(egg.points).export(cloud)
     assert load_points(cloud).shape == egg.points.shape
+    only_vertices = tmp_path / "vertices.obj"
+    only_vertices.write_text("".join(f"v {x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in egg.points))
+    np.testing.assert_array_equal(load_points(only_vertices), egg.points)  # read as a cloud
 
 
 def test_truncated_binary_ply_names_the_file(tmp_path, egg):
     path = tmp_path / "egg.ply"
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(egg.points))
-    assert o3d.io.write_point_cloud(str(path), cloud, write_ascii=False)
+    cloud = trimesh.PointCloud(egg.points)
+    cloud.export(path, encoding="binary")
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2])
-    with pytest.raises(PointCloudFileError, match=r"egg\.ply' is truncated: .*3000 vertex"):
+    with pytest.raises(
+        PointCloudFileError, match=r"egg\.ply' is truncated or corrupt: .*3000 vertex"
+    ):
         load_points(path)
     ascii_path = tmp_path / "ascii.ply"
-    assert o3d.io.write_point_cloud(str(ascii_path), cloud, write_ascii=True)
+    cloud.export(ascii_path, encoding="ascii")
     lines = ascii_path.read_bytes().splitlines(keepends=True)
     ascii_path.write_bytes(b"".join(lines[: len(lines) // 2]))
-    with pytest.raises(PointCloudFileError, match=r"ascii\.ply' is truncated"):
+    with pytest.raises(PointCloudFileError, match=r"ascii\.ply' is truncated: .*3000 vertex"):
         load_points(ascii_path)
+
+
+def test_truncated_and_corrupt_pcd_names_the_file(tmp_path, egg):
+    from pypcd4 import Encoding, PointCloud
+
+    cloud = PointCloud.from_xyz_points(egg.points)
+    for encoding in (Encoding.ASCII, Encoding.BINARY):
+        path = tmp_path / f"{encoding.value}.pcd"
+        cloud.save(path, encoding=encoding)
+        if encoding is Encoding.ASCII:
+            lines = path.read_bytes().splitlines(keepends=True)
+            path.write_bytes(b"".join(lines[: len(lines) // 2]))
+        else:
+            path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+        with pytest.raises(
+            PointCloudFileError, match=rf"{encoding.value}\.pcd' is (truncated|not a readable PCD)"
+        ):
+            load_points(path)
+    noise = tmp_path / "noise.pcd"
+    noise.write_bytes(np.random.default_rng(0).bytes(5000))
+    with pytest.raises(PointCloudFileError, match=r"noise\.pcd' is not a readable PCD file"):
+        load_points(noise)
+
+
+def test_fbx_without_open3d_names_the_extra(tmp_path, monkeypatch):
+    from rolling_env.errors import MissingDependencyError
+
+    path = tmp_path / "scan.fbx"
+    path.write_bytes(b"Kaydara FBX Binary  \x00")
+    monkeypatch.setitem(sys.modules, "open3d", None)  # `import open3d` raises ImportError
+    with pytest.raises(MissingDependencyError, match=r"\.fbx files.*\[open3d\] extra"):
+        load_points(path)
 
 
 def test_random_bytes_and_odd_npy_files(tmp_path, egg):
@@ -126,11 +159,8 @@ def test_nan_mesh_vertex_is_skipped_with_a_warning(tmp_path, egg):
     vertices, triangles = egg.truth.mesh()
     vertices = vertices.copy()
     vertices[10] = np.nan
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
-    )
     path = tmp_path / "nan.obj"
-    assert o3d.io.write_triangle_mesh(str(path), mesh)
+    trimesh.Trimesh(vertices, triangles, process=False).export(path)
     with pytest.warns(UserWarning, match="NaN/inf"):
         points = load_points(path, n_points=1000)
     assert np.all(np.isfinite(points)) and points.shape == (1000, 3)

@@ -18,9 +18,25 @@ from rolling_env.geometry import FittedSurface, load_points, resolve_surface
 from rolling_env.geometry.cache import CACHE_ENV_VAR, CacheWarning, default_cache_dir
 from rolling_env.geometry.objects import builtin_object
 
-o3d = pytest.importorskip("open3d")
+trimesh = pytest.importorskip("trimesh")  # the [io] extra: trimesh and pypcd4
 
 SMALL = {"n_points": 3000}
+
+
+def write_cloud(path, points):
+    """``points`` as a point-cloud file of ``path``'s suffix, written by the [io] libraries."""
+    if path.suffix == ".pcd":
+        from pypcd4 import PointCloud
+
+        PointCloud.from_xyz_points(points).save(path)
+    elif path.suffix == ".pts":  # a first line with the count, as open3d and scanners write
+        np.savetxt(path, points, header=str(len(points)), comments="")
+    else:
+        trimesh.PointCloud(points).export(path, file_type=path.suffix[1:])
+
+
+def write_mesh(path, vertices, triangles):
+    trimesh.Trimesh(vertices, triangles, process=False).export(path)
 
 
 @pytest.fixture(scope="module")
@@ -34,22 +50,37 @@ def test_point_cloud_files_roundtrip(tmp_path, egg, suffix):
     if suffix == ".npy":
         np.save(path, egg.points)
     else:
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(egg.points))
-        assert o3d.io.write_point_cloud(str(path), cloud, write_ascii=suffix != ".pcd")
+        write_cloud(path, egg.points)
     loaded = load_points(path)
+    # pypcd4 writes float32 (~3e-9 m at 0.05 m); the text formats keep ~1e-10 m.
     np.testing.assert_allclose(loaded, egg.points, atol=1e-6)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".pcd", ".xyz", ".pts", ".obj", ".stl", ".off"])
+def test_files_written_by_open3d_read_alike(tmp_path, egg, suffix):
+    """Files of another writer (open3d: binary .pcd, ASCII .ply, .pts with a count line)."""
+    o3d = pytest.importorskip("open3d")
+    path = tmp_path / f"egg{suffix}"
+    if suffix in (".obj", ".stl", ".off"):
+        vertices, triangles = egg.truth.mesh()
+        mesh = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
+        )
+        mesh.compute_triangle_normals()
+        assert o3d.io.write_triangle_mesh(str(path), mesh)
+        points = load_points(path, n_points=2000, seed=1)
+        assert egg.truth.distance(points).max() < 1e-5  # on the mesh (float32 .stl: ~1e-9)
+        return
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(egg.points))
+    assert o3d.io.write_point_cloud(str(path), cloud, write_ascii=suffix != ".pcd")
+    np.testing.assert_allclose(load_points(path), egg.points, atol=1e-6)  # float32 .pcd
 
 
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply"])
 def test_meshes_are_sampled_on_their_surface(tmp_path, egg, suffix):
     vertices, triangles = egg.truth.mesh()
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
-    )
-    if suffix == ".stl":
-        mesh.compute_triangle_normals()
     path = tmp_path / f"egg{suffix}"
-    assert o3d.io.write_triangle_mesh(str(path), mesh)
+    write_mesh(path, vertices, triangles)
     points = load_points(path, n_points=2000, seed=1)
     assert points.shape == (2000, 3)
     assert egg.truth.distance(points).max() < 1e-5
@@ -361,8 +392,7 @@ def test_one_cache_entry_whichever_entry_point(tmp_path, monkeypatch, default_eg
     from rolling_env.__main__ import main
 
     cloud = tmp_path / "egg.ply"
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(egg.points))
-    assert o3d.io.write_point_cloud(str(cloud), pc)
+    write_cloud(cloud, egg.points)
     cache = tmp_path / "cache"
     # The CLI passes --n-points and --seed for files; gym.make passes nothing.
     assert main(["fit", str(cloud), "--json", "--cache-dir", str(cache)]) == 0
