@@ -57,7 +57,7 @@ def test_package_imports_without_open3d_and_says_what_to_install() -> None:
     assert result.returncode == 0, result.stderr
     message = result.stdout
     assert "reading a .ply file" in message
-    assert 'pip install "rolling-env[io]"' in message
+    assert 'pip install "rolling-env[open3d]"' in message
     assert "pip install open3d" in message
     assert "libusb-1.0-0" in message
 
@@ -193,14 +193,16 @@ def test_extras_table_matches_pyproject() -> None:
             assert distribution in declared, f"{module} of [{extra}]: {sorted(declared)}"
     assert set(_optional.EXTRAS) <= set(extras)
     test_extra = " ".join(extras["test"])
-    assert "rolling-env[io,train,render,sweep,results]" in test_extra
-    assert "rolling-env[io,train,render,sweep,results]" in extras["all"]
+    assert "rolling-env[io,open3d,train,render,sweep,results]" in test_extra
+    assert "rolling-env[io,open3d,train,render,sweep,results]" in extras["all"]
 
 
 @pytest.mark.parametrize(
     ("module", "extra"),
     [
-        ("open3d", "io"),
+        ("trimesh", "io"),
+        ("pypcd4", "io"),
+        ("open3d", "open3d"),
         ("stable_baselines3", "train"),
         ("torch", "train"),
         ("matplotlib", "render"),
@@ -265,7 +267,7 @@ def test_reading_a_ply_without_io_extra_names_it(tmp_path: Path) -> None:
         "property float z\nend_header\n0 0 0\n"
     )
     result = _run_python(
-        "import sys\nsys.modules['open3d'] = None\nimport rolling_env\n"
+        "import sys\nsys.modules['trimesh'] = None\nimport rolling_env\n"
         f"try:\n    rolling_env.load_points({str(ply)!r})\n"
         "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
     )
@@ -540,7 +542,7 @@ def test_test_extra_declares_every_package_the_tests_import() -> None:
     project = _pyproject()["project"]
     extras = project["optional-dependencies"]
     declared = {n.split("[")[0] for n in _requirement_names(project["dependencies"])}
-    for extra in ("io", "train", "render", "sweep", "test"):
+    for extra in ("io", "open3d", "train", "render", "sweep", "test"):
         declared |= {n.split("[")[0] for n in _requirement_names(extras[extra])}
     imported: set[str] = set()
     for path in (ROOT / "tests").rglob("*.py"):

@@ -199,14 +199,14 @@ def test_missing_patch_is_bridged_and_reported():
 
 @pytest.mark.skipif(not YCB_BANANA.is_file(), reason=f"YCB banana scan not found at {YCB_BANANA}")
 def test_ycb_banana_scan_under_a_millimetre():
-    import open3d as o3d
+    trimesh = pytest.importorskip("trimesh")
 
     points = load_points(YCB_BANANA, n_points=10_000)
     points = points + np.random.default_rng(0).normal(scale=0.0005, size=points.shape)
     surface = fit_surface(points, source="ycb")
-    mesh = o3d.io.read_triangle_mesh(str(YCB_BANANA))
+    mesh = trimesh.load_mesh(YCB_BANANA, process=False)
     distance = mesh_distance(
-        surface.sample(96, 96), np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+        surface.sample(96, 96), np.asarray(mesh.vertices), np.asarray(mesh.faces)
     )
     assert surface.report.skeleton_method == "laplacian-contraction"
     assert not surface.report.branches

@@ -59,7 +59,11 @@ def test_point_cloud_files_roundtrip(tmp_path, egg, suffix):
 @pytest.mark.parametrize("suffix", [".ply", ".pcd", ".xyz", ".pts", ".obj", ".stl", ".off"])
 def test_files_written_by_open3d_read_alike(tmp_path, egg, suffix):
     """Files of another writer (open3d: binary .pcd, ASCII .ply, .pts with a count line)."""
-    o3d = pytest.importorskip("open3d")
+    from rolling_env._optional import available, require_open3d
+
+    if not available("open3d"):  # not installed, or (no libusb-1.0-0) not importable
+        pytest.skip("open3d (the [open3d] extra) cannot be imported")
+    o3d = require_open3d("writing files in a test")
     path = tmp_path / f"egg{suffix}"
     if suffix in (".obj", ".stl", ".off"):
         vertices, triangles = egg.truth.mesh()

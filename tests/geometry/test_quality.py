@@ -73,14 +73,14 @@ def test_report_carries_the_quality_figures(flat_ended_fits):
 
 @pytest.mark.skipif(not CAN.is_file(), reason=f"YCB master chef can not found at {CAN}")
 def test_ycb_can_side_wall_without_lids():
-    import open3d as o3d
+    trimesh = pytest.importorskip("trimesh")
 
     from rolling_env.geometry.objects import mesh_distance
 
     surface = fit_surface(load_points(CAN, n_points=10_000), source="can")
-    mesh = o3d.io.read_triangle_mesh(str(CAN))
+    mesh = trimesh.load_mesh(CAN, process=False)
     distance = mesh_distance(
-        surface.sample(96, 96), np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+        surface.sample(96, 96), np.asarray(mesh.vertices), np.asarray(mesh.faces)
     )
     assert distance.mean() < 0.3 * MM
     assert np.percentile(distance, 95) < 1.0 * MM
@@ -210,12 +210,14 @@ def test_truth_slice_errors_locate_a_bump_of_the_exact_surface(banana_fit):
     # bench_random_shapes.py judges the gate with it) must put a known error in the right
     # slice and measure its size: the fitted banana against its exact surface, then against
     # the exact surface with a 2 mm radial bump (sd 1.5 mm along the axis) at one slice.
+    from rolling_env._optional import available
     from rolling_env.geometry.objects import GroundTruth, TubeShape
     from rolling_env.geometry.quality import truth_slice_errors
 
     # Exact point-to-mesh distances (without open3d, each mesh is sampled afresh, so far
     # slices would differ by the sampling, not by the bump).
-    pytest.importorskip("open3d")
+    if not available("open3d"):  # not installed, or (no libusb-1.0-0) not importable
+        pytest.skip("exact distances need open3d (the [open3d] extra)")
     obj, surface = banana_fit
     shape = obj.truth.shape
     slice_v = np.array(surface.report.slice_v)
