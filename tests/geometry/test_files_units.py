@@ -143,6 +143,44 @@ def test_random_bytes_and_odd_npy_files(tmp_path, egg):
         load_points(empty)
 
 
+def test_every_suffix_but_fbx_reads_without_open3d(tmp_path, monkeypatch, egg):
+    """The default install (core + [io]) reads every format but .fbx: open3d is never needed."""
+    from pypcd4 import PointCloud
+
+    from rolling_env.geometry.io import SUFFIXES
+
+    monkeypatch.setitem(sys.modules, "open3d", None)  # `import open3d` raises ImportError
+    vertices, triangles = egg.truth.mesh()
+    mesh = trimesh.Trimesh(vertices, triangles, process=False)
+    for suffix in sorted(set(SUFFIXES) - {".fbx"}):
+        path = tmp_path / f"egg{suffix}"
+        if suffix in (".obj", ".stl", ".off", ".glb", ".gltf"):
+            mesh.export(path)
+            points = load_points(path, n_points=500)
+            assert points.shape == (500, 3), suffix
+            # The very samples of the mesh as written (open3d's exact distance is blocked here).
+            # The format rounds coordinates (float32 in .stl/.glb, 8 digits in trimesh's .obj
+            # and .off: ~1e-9 m), which moves the odd sample whose draw sits on a face boundary
+            # of the area weights to a neighbouring face: 99 % of the rows must agree.
+            expected = sample_mesh(vertices, triangles, 500, np.random.default_rng(0))
+            same = np.all(np.abs(points - expected) < 1e-8, axis=1)
+            assert same.mean() > 0.99, (suffix, same.mean())
+            continue
+        if suffix == ".npy":
+            np.save(path, egg.points)
+        elif suffix == ".pcd":
+            PointCloud.from_xyz_points(egg.points).save(path)
+        elif suffix == ".ply":
+            trimesh.PointCloud(egg.points).export(path)
+        else:  # text clouds: x y z first, then normals or colours as the suffix says
+            extra = {".xyzn": 3, ".xyzrgb": 3, ".pts": 1}.get(suffix, 0)
+            rows = np.hstack([egg.points, np.zeros((len(egg.points), extra))])
+            np.savetxt(path, rows, header=str(len(rows)) if suffix == ".pts" else "", comments="")
+        # float32 .ply and .pcd: ~3e-9 m at 0.05 m
+        np.testing.assert_allclose(load_points(path), egg.points, atol=1e-6, err_msg=suffix)
+    assert sys.modules["open3d"] is None  # nothing replaced the block: open3d was not imported
+
+
 @pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root reads anything")
 def test_unreadable_file(tmp_path, egg):
     path = tmp_path / "locked.npy"
@@ -190,40 +228,3 @@ def test_too_few_points_says_what_to_do():
     with pytest.raises(PointCloudError, match="at least 200 are needed: use a denser scan"):
         fit_surface(builtin_object("egg", n_points=150, outlier_fraction=0.0).points)
 
-
-def test_every_suffix_but_fbx_reads_without_open3d(tmp_path, monkeypatch, egg):
-    """The default install (core + [io]) reads every format but .fbx: open3d is never needed."""
-    from pypcd4 import PointCloud
-
-    from rolling_env.geometry.io import SUFFIXES
-
-    monkeypatch.setitem(sys.modules, "open3d", None)  # `import open3d` raises ImportError
-    vertices, triangles = egg.truth.mesh()
-    mesh = trimesh.Trimesh(vertices, triangles, process=False)
-    for suffix in sorted(set(SUFFIXES) - {".fbx"}):
-        path = tmp_path / f"egg{suffix}"
-        if suffix in (".obj", ".stl", ".off", ".glb", ".gltf"):
-            mesh.export(path)
-            points = load_points(path, n_points=500)
-            assert points.shape == (500, 3), suffix
-            # The very samples of the mesh as written (open3d's exact distance is blocked here).
-            # The format rounds coordinates (float32 in .stl/.glb, 8 digits in trimesh's .obj
-            # and .off: ~1e-9 m), which moves the odd sample whose draw sits on a face boundary
-            # of the area weights to a neighbouring face: 99 % of the rows must agree.
-            expected = sample_mesh(vertices, triangles, 500, np.random.default_rng(0))
-            same = np.all(np.abs(points - expected) < 1e-8, axis=1)
-            assert same.mean() > 0.99, (suffix, same.mean())
-            continue
-        if suffix == ".npy":
-            np.save(path, egg.points)
-        elif suffix == ".pcd":
-            PointCloud.from_xyz_points(egg.points).save(path)
-        elif suffix == ".ply":
-            trimesh.PointCloud(egg.points).export(path)
-        else:  # text clouds: x y z first, then normals or colours as the suffix says
-            extra = {".xyzn": 3, ".xyzrgb": 3, ".pts": 1}.get(suffix, 0)
-            rows = np.hstack([egg.points, np.zeros((len(egg.points), extra))])
-            np.savetxt(path, rows, header=str(len(rows)) if suffix == ".pts" else "", comments="")
-        # float32 .ply and .pcd: ~3e-9 m at 0.05 m
-        np.testing.assert_allclose(load_points(path), egg.points, atol=1e-6, err_msg=suffix)
-    assert sys.modules["open3d"] is None  # nothing replaced the block: open3d was not imported
