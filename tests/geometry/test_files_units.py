@@ -227,4 +227,3 @@ def test_fit_options_out_of_range(option, value, pattern):
 def test_too_few_points_says_what_to_do():
     with pytest.raises(PointCloudError, match="at least 200 are needed: use a denser scan"):
         fit_surface(builtin_object("egg", n_points=150, outlier_fraction=0.0).points)
-
