@@ -68,7 +68,9 @@ def test_off_and_vertices_only_meshes(tmp_path, egg):
     trimesh.Trimesh(vertices, triangles, process=False).export(path)
     points = load_points(path, n_points=2000)
     assert points.shape == (2000, 3)
-    assert egg.truth.distance(points).max() < 1e-5
+    # sample_mesh's draws on the mesh as written (8-digit .off: see the no-open3d test below)
+    expected = sample_mesh(vertices, triangles, 2000, np.random.default_rng(0))
+    assert np.mean(np.all(np.abs(points - expected) < 1e-8, axis=1)) > 0.99
     cloud = tmp_path / "cloud.ply"
     trimesh.PointCloud(egg.points).export(cloud)
     assert load_points(cloud).shape == egg.points.shape

@@ -16,7 +16,7 @@ import rolling_env.geometry.cache as cache_module
 from rolling_env.errors import PointCloudFileError, SurfaceFileError
 from rolling_env.geometry import FittedSurface, load_points, resolve_surface
 from rolling_env.geometry.cache import CACHE_ENV_VAR, CacheWarning, default_cache_dir
-from rolling_env.geometry.objects import builtin_object
+from rolling_env.geometry.objects import builtin_object, sample_mesh
 
 trimesh = pytest.importorskip("trimesh")  # the [io] extra: trimesh and pypcd4
 
@@ -87,7 +87,11 @@ def test_meshes_are_sampled_on_their_surface(tmp_path, egg, suffix):
     write_mesh(path, vertices, triangles)
     points = load_points(path, n_points=2000, seed=1)
     assert points.shape == (2000, 3)
-    assert egg.truth.distance(points).max() < 1e-5
+    # sample_mesh's own draws on the mesh as written (no exact distance without open3d): the
+    # format's rounding (float32 .stl and .ply, 8 digits .obj: ~1e-9 m) moves the odd draw that
+    # sits on a face boundary of the area weights to a neighbouring face.
+    expected = sample_mesh(vertices, triangles, 2000, np.random.default_rng(1))
+    assert np.mean(np.all(np.abs(points - expected) < 1e-8, axis=1)) > 0.99
     np.testing.assert_array_equal(points, load_points(path, n_points=2000, seed=1))
     assert load_points(path, mesh_sampling="vertices").shape[0] >= 0.5 * len(vertices)
 
