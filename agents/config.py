@@ -45,10 +45,14 @@ from rolling_env.errors import ConfigError
 if TYPE_CHECKING:  # SB3 (and torch) load only when a class is asked for
     from stable_baselines3.common.base_class import BaseAlgorithm
 
+    from .curriculum import Curriculum
+
 ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3")
 OFF_POLICY = frozenset({"ddpg", "sac", "td3"})
 
-TOP_LEVEL_KEYS = ("algo", "description", "env", "eval", "hyperparams", "name", "objects")
+TOP_LEVEL_KEYS = (
+    "algo", "curriculum", "description", "env", "eval", "hyperparams", "name", "objects",
+)  # fmt: skip
 ENV_KEYS = ("id", "kwargs", "vec_env")
 VEC_ENV_KINDS = ("auto", "native", "dummy")
 #: Zoo-style keys handled by this package rather than passed to the algorithm class.
@@ -121,6 +125,7 @@ class ExperimentConfig:
     :param eval: evaluation settings.
     :param object_name: the object this configuration was resolved for, or None.
     :param source: file the configuration came from, or None.
+    :param curriculum: the training envs' tolerance schedule (:mod:`.curriculum`), or None.
     """
 
     name: str
@@ -138,6 +143,7 @@ class ExperimentConfig:
     eval: EvalSettings = field(default_factory=EvalSettings)
     object_name: str | None = None
     source: str | None = None
+    curriculum: Curriculum | None = None
 
     @property
     def uses_her(self) -> bool:
@@ -156,7 +162,7 @@ class ExperimentConfig:
             hyperparams["noise_type"] = self.noise_type
             hyperparams["noise_std"] = self.noise_std
         hyperparams.update(copy.deepcopy(self.algo_kwargs))
-        return {
+        resolved = {
             "name": self.name,
             "algo": self.algo,
             "env": {"id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env},
@@ -166,6 +172,9 @@ class ExperimentConfig:
                 for key, value in dataclasses.asdict(self.eval).items()
             },
         }
+        if self.curriculum is not None:
+            resolved["curriculum"] = self.curriculum.to_dict()
+        return resolved
 
 
 def _unknown_key_error(key: str, where: str, allowed: tuple[str, ...] | list[str]) -> ConfigError:
@@ -637,7 +646,18 @@ def parse_config(
         eval=_parse_eval(_as_mapping(base.get("eval"), "eval")),
         object_name=object_name if object_name is not None else _object_of(env_kwargs),
         source=source,
+        curriculum=_parse_curriculum(base.get("curriculum")),
     )
+
+
+def _parse_curriculum(raw: Any) -> Curriculum | None:
+    """The ``curriculum`` section (:func:`.curriculum.parse_curriculum`; SB3 loads only
+    for a configuration that has one)."""
+    if raw is None:
+        return None
+    from .curriculum import parse_curriculum
+
+    return parse_curriculum(raw)
 
 
 def load_config(

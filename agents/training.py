@@ -491,6 +491,10 @@ def _train_with_env(
         clock=clock,
     )
     callbacks: list[BaseCallback] = [StopOnFlag(flag), checkpointer]
+    if config.curriculum is not None:  # the training envs only; evaluation keeps env.kwargs
+        from .curriculum import ToleranceCurriculum
+
+        callbacks.append(ToleranceCurriculum(config.curriculum))
     if progress_bar:
         callbacks.append(TqdmProgressBar())
     if config.eval.eval_freq > 0:

@@ -21,6 +21,7 @@ from rolling_env.errors import EnvConfigurationError
 REWARD_TYPES = ("dense", "sparse")
 DENSE_SCALINGS = ("total", "per_term", "tolerance")
 OBJECT_DISTANCES = ("chart", "geodesic")
+OBSERVATIONS = ("default", "goal_frame")
 RENDER_MODES = ("human", "rgb_array")
 
 
@@ -112,6 +113,20 @@ class EnvArguments:
         default=0.0,
         metadata=_meta("reward", ">= 0", "added at every step within tolerance", "non_negative"),
     )
+    precision_bonus: float = field(
+        default=0.0,
+        metadata=_meta(
+            "reward", ">= 0", "times mean(1 - d_i/t_i), within tolerance",
+            "non_negative",
+        ),
+    )  # fmt: skip
+    observation: str = field(
+        default="default",
+        metadata=_meta(
+            "-", "default, goal_frame", "goal_frame: + errors in the action frame",
+            "observation",
+        ),
+    )  # fmt: skip
     control_dt: float = field(
         default=0.05, metadata=_meta("s", "> 0", "simulated time per step", "positive")
     )
@@ -259,8 +274,12 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
             value, name, "an angle in (0, pi] (radians)", err, low=0.0, high=math.pi,
             low_inclusive=False,
         )  # fmt: skip
-    if kind in ("object_distance", "dense_scaling"):
-        allowed = OBJECT_DISTANCES if kind == "object_distance" else DENSE_SCALINGS
+    if kind in ("object_distance", "dense_scaling", "observation"):
+        allowed = {
+            "object_distance": OBJECT_DISTANCES,
+            "dense_scaling": DENSE_SCALINGS,
+            "observation": OBSERVATIONS,
+        }[kind]
         if value not in allowed:
             raise err(f"{name} must be one of {list(allowed)}, got {checks.plain(value)}")
         return value

@@ -151,6 +151,7 @@ def make_consts(
     terminate_on_success: bool = False,
     max_episode_steps: int | None = None,
     clamp_terms: bool = True,
+    observation_tolerances: tuple[float, float, float] | None = None,
 ) -> FloatArray:
     """The ``consts`` array of :mod:`rolling_env.envs.kernels` for a config.
 
@@ -161,6 +162,11 @@ def make_consts(
         ``TimeLimit`` wrapper truncates).
     :param clamp_terms: :func:`kernels.observe` evaluates the coefficient tables for rows
         outside the v-range (False: the caller passes clamped terms).
+    :param observation_tolerances: the units of the goal-frame errors
+        (``observation="goal_frame"``): object, sphere (metres) and spin (``R_s e_psi``,
+        metres) thresholds; None: the configuration's own (:meth:`EnvArguments.term_tolerances`).
+        An engine whose success tolerances change during training (a curriculum) keeps
+        the units it was built with, so the observation does not change meaning.
     """
     args = config.arguments
     metric = config.metric
@@ -196,7 +202,35 @@ def make_consts(
     consts[kernels.C_V_SCALE] = args.max_slip_speed
     consts[kernels.C_SLIP] = float(args.slip)
     consts[kernels.C_MODEL_MARGIN] = float(get_model(args.model).numpy_margin is not None)
+    consts[kernels.C_PRECISION] = args.precision_bonus
+    consts[kernels.C_GOAL_FRAME] = float(args.observation == "goal_frame")
+    units = args.term_tolerances() if observation_tolerances is None else observation_tolerances
+    consts[kernels.C_OBS_OBJECT], consts[kernels.C_OBS_SPHERE] = units[0], units[1]
+    consts[kernels.C_OBS_SPIN] = units[2] / args.sphere_radius  # radians
     return consts
+
+
+TOLERANCE_ARGUMENTS = ("goal_tolerance", "object_tolerance", "sphere_tolerance", "spin_tolerance")
+"""The arguments :func:`with_tolerances` may change (the success thresholds)."""
+
+
+def with_tolerances(config: RollingContactConfig, **tolerances: Any) -> RollingContactConfig:
+    """The configuration with other success tolerances (the arguments of
+    :data:`TOLERANCE_ARGUMENTS`; every other argument, the surface and its tables kept),
+    validated like the env's arguments: a tolerance curriculum's setter.
+
+    :raises EnvConfigurationError: an argument outside :data:`TOLERANCE_ARGUMENTS`, or a
+        value the argument refuses.
+    """
+    unknown = sorted(set(tolerances) - set(TOLERANCE_ARGUMENTS))
+    if unknown:
+        raise EnvConfigurationError(
+            f"with_tolerances changes only {list(TOLERANCE_ARGUMENTS)}, got {unknown}"
+        )
+    values = {f: getattr(config.arguments, f) for f in EnvArguments.__dataclass_fields__}
+    values.update(tolerances)
+    arguments = EnvArguments(**values).validated()
+    return _surface_config(arguments, config.surface, config.object_name)
 
 
 def dense_weights(config: RollingContactConfig) -> tuple[float, float, float]:

@@ -67,19 +67,44 @@ INFO_KEYS = tuple(key for key, _, _ in INFO_FIELDS)
 _INFO_PLAN = tuple((key, column, dtype is np.bool_) for key, column, dtype in INFO_FIELDS)
 
 
+def goal_frame_width(config: RollingContactConfig) -> int:
+    """Columns of the goal-frame block of ``config``'s observation (0 unless
+    ``observation="goal_frame"``; :func:`.kernels.goal_frame_width`)."""
+    if config.arguments.observation != "goal_frame":
+        return 0
+    task = config.task
+    return kernels.goal_frame_width(task.uses_sphere, task.uses_spin)
+
+
+def goal_frame_bounds(config: RollingContactConfig) -> tuple[FloatArray, FloatArray]:
+    """Bounds ``(low, high)`` of the goal-frame block: +-``GOAL_FRAME_CLIP`` for the error
+    components (clipped in norm, so each component too), +-1 for the squashed curvatures."""
+    width = goal_frame_width(config)
+    high = np.full(width, kernels.GOAL_FRAME_CLIP)
+    high[width - kernels.N_CURVATURE :] = 1.0
+    return -high, high
+
+
 def observation_space(config: RollingContactConfig, goal_conditioned: bool) -> spaces.Space[Any]:
-    """The single-env observation space: Box (14 + g,) or the HER Dict layout."""
+    """The single-env observation space: Box (14 + g,) or the HER Dict layout; with
+    ``observation="goal_frame"`` the goal-frame block follows (Box: after the 14 + g
+    values; Dict: after the 12 features of ``observation``)."""
     g = config.task.goal_dim
+    low_frame, high_frame = goal_frame_bounds(config)
     if goal_conditioned:
         goal_box = spaces.Box(-1.0, 1.0, (g,), np.float32)
+        low = np.concatenate([-np.ones(N_FEATURES), low_frame]).astype(np.float32)
         return spaces.Dict(
             {
-                "observation": spaces.Box(-1.0, 1.0, (N_FEATURES,), np.float32),
+                "observation": spaces.Box(low, -low, dtype=np.float32),
                 "achieved_goal": goal_box,
                 "desired_goal": goal_box,
             }
         )
-    return spaces.Box(-1.0, 1.0, (N_FEATURES + g + 2,), np.float32)
+    if low_frame.size == 0:
+        return spaces.Box(-1.0, 1.0, (N_FEATURES + g + 2,), np.float32)
+    high = np.concatenate([np.ones(N_FEATURES + g + 2), high_frame]).astype(np.float32)
+    return spaces.Box(-high, high, dtype=np.float32)
 
 
 def coerce_actions(action: Any, shape: tuple[int, ...], name: str = "action") -> NDArray[Any]:
@@ -233,7 +258,10 @@ class RollingContactEngine:
         self.single_observation_space = observation_space(cfg, self.goal_conditioned)
 
         g = cfg.task.goal_dim
-        self.obs_dim = N_FEATURES + g + 2
+        frame = goal_frame_width(cfg)
+        self.obs_dim = N_FEATURES + g + 2 + frame
+        # the goal-frame errors keep the units the engine was built with (set_tolerances)
+        self._observation_tolerances = cfg.arguments.term_tolerances()
         self.poses = np.zeros((n, 6))
         self.poses[:, 1] = np.mean(cfg.v_range)
         self.poses[:, 2] = 1.0
@@ -241,7 +269,7 @@ class RollingContactEngine:
         self.goals = np.zeros((n, kernels.N_GOAL))  # the G_* columns
         self.goal_codes = np.zeros((n, g))
         self.elapsed = np.zeros(n, dtype=np.int64)
-        self.block = np.zeros((n, kernels.row_width(g)))  # the observation row of each env
+        self.block = np.zeros((n, kernels.row_width(g) + frame))  # each env's observation row
         self.extras = np.zeros((kernels.N_EXTRAS, n))  # the X_* quantities, one row each
         self.angle_args = np.zeros((6, n))
         self._actions = np.zeros((n, cfg.action_dim))
@@ -255,8 +283,10 @@ class RollingContactEngine:
         self.final_observations: Any = None
         self.final_infos: dict[str, Any] | None = None
         achieved = list(cfg.task.achieved_columns)
-        self._gather = np.array([*range(N_FEATURES), *achieved, *range(N_FEATURES, N_FEATURES + g)])
-        self._splits = (N_FEATURES, N_FEATURES + g)
+        block = range(N_FEATURES + g + 2, N_FEATURES + g + 2 + frame)  # after the Box row
+        features = [*range(N_FEATURES), *block]
+        self._gather = np.array([*features, *achieved, *range(N_FEATURES, N_FEATURES + g)])
+        self._splits = (len(features), len(features) + g)
         self._update_consts()
 
     def _build_bank(self) -> None:
@@ -341,6 +371,7 @@ class RollingContactEngine:
             terminate_on_success=self._terminate_on_success,
             max_episode_steps=self._max_episode_steps,
             clamp_terms=self.compiled,
+            observation_tolerances=self._observation_tolerances,
         )
         if self.n_objects > 1:
             self._consts_bank = np.stack(
@@ -350,11 +381,28 @@ class RollingContactEngine:
                         goal_reward=self.goal_conditioned,
                         terminate_on_success=self._terminate_on_success,
                         max_episode_steps=self._max_episode_steps,
+                        observation_tolerances=self._observation_tolerances,
                     )
                     for c in self.configs
                 ]
             )
         self._bind()
+
+    def set_tolerances(self, **tolerances: Any) -> None:
+        """Change the success tolerances of every row (a tolerance curriculum's setter):
+        ``goal_tolerance``, ``object_tolerance``, ``sphere_tolerance``, ``spin_tolerance``
+        as the env arguments of those names (validated the same way). Success, the reward
+        and ``compute_reward`` use them from the next step on; the goal-frame errors keep
+        the units the engine was built with (its constructed tolerances), so the
+        observation keeps its meaning; the running episodes continue.
+
+        :raises EnvConfigurationError: another argument, or a value it refuses.
+        """
+        from rolling_env.envs.config import with_tolerances
+
+        self.configs = tuple(with_tolerances(c, **tolerances) for c in self.configs)
+        self.config = self.configs[0]
+        self._update_consts()
 
     def _bind(self) -> None:
         """The hot-loop kernel calls over all rows with their arguments bound (views, built

@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 
 from rolling_env.geometry.geodesic import geodesic_distance_kernel
 from rolling_env.kinematics.compiled_surface import (
+    TERM_GEOMETRY,
     TERM_K_MAX,
     TERM_MARGIN,
     radius_terms_sincos,
@@ -102,12 +103,20 @@ N_FEATURES = 12
     C_W_SPHERE,
     C_W_SPIN,
     C_BONUS,
-) = range(34)
-N_CONSTS = 34
+    C_GOAL_FRAME,
+    C_OBS_OBJECT,
+    C_OBS_SPHERE,
+    C_OBS_SPIN,
+    C_PRECISION,
+) = range(39)
+N_CONSTS = 39
 # C_TOLERANCE is the object term's threshold (m); C_TOL_SPHERE the sphere term's (m, on
 # d_sph); C_TOL_SPIN the spin's as R_s e_psi (m). C_GEODESIC: the object term is the
 # geodesic table's. C_PER_TERM: the dense reward is -(C_W_OBJECT d_obj + C_W_SPHERE d_sph
 # + C_W_SPIN e_psi) instead of -distance / C_SCALE; C_BONUS is added on success.
+# C_GOAL_FRAME: observe also writes the goal-frame block (:func:`goal_frame_features`) after
+# the Box row, its errors in units of C_OBS_OBJECT (m), C_OBS_SPHERE (m, on the sphere's arc)
+# and C_OBS_SPIN (rad). C_PRECISION: the precision bonus of :func:`reward` (reward units).
 
 # Row layout written by :func:`observe` for goal dimension g: the Box observation (features
 # 0-11, the desired-goal encoding, the two goal offsets). The per-row scalars go to a
@@ -243,6 +252,27 @@ def _code_distances(
 
 
 @_jit
+def precision(d_obj: float, d_sph: float, e_psi: float, consts: FloatArray) -> float:
+    """How deep inside the tolerances a configuration is: the mean over the task's terms of
+    ``1 - d_i / t_i`` (``d = (d_obj, d_sph, R_s e_psi)`` against the success thresholds
+    ``C_TOLERANCE, C_TOL_SPHERE, C_TOL_SPIN``, metres), clipped to [0, 1] per term: 1 at the
+    goal, 0 on the tolerance boundary. Meaningful where the step is a success (every term
+    within its threshold), which is where :func:`reward` adds it."""
+    total = 0.0
+    count = 0.0
+    if consts[C_SLOT_OBJECT] >= 0.0:
+        total += max(1.0 - d_obj / consts[C_TOLERANCE], 0.0)
+        count += 1.0
+    if consts[C_SLOT_SPHERE] >= 0.0:
+        total += max(1.0 - d_sph / consts[C_TOL_SPHERE], 0.0)
+        count += 1.0
+    if consts[C_SLOT_SPIN] >= 0.0:
+        total += max(1.0 - consts[C_RS] * e_psi / consts[C_TOL_SPIN], 0.0)
+        count += 1.0
+    return total / count if count > 0.0 else 0.0
+
+
+@_jit
 def reward(
     distance: float, d_obj: float, d_sph: float, e_psi: float, success: bool, cost: float,
     failed: bool, consts: FloatArray,
@@ -253,8 +283,9 @@ def reward(
     scalings (``"per_term"``, ``"tolerance"``): ``-(w_o d_obj + w_p d_sph + w_q e_psi) -
     cost`` with the weights ``C_W_*`` of :func:`rolling_env.envs.config.dense_weights`
     (unused terms 0);
-    ``sparse``: 0 on success, else -1. Then plus ``success_bonus`` on success, minus
-    ``off_surface_penalty`` if the episode failed (left the surface or singular).
+    ``sparse``: 0 on success, else -1. Then plus ``success_bonus`` on success, plus
+    ``precision_bonus`` times :func:`precision` on success, minus ``off_surface_penalty`` if
+    the episode failed (left the surface or singular).
     """
     if consts[C_DENSE] > 0.0:
         if consts[C_PER_TERM] > 0.0:
@@ -266,6 +297,8 @@ def reward(
         value = 0.0 if success else -1.0
     if success and consts[C_BONUS] > 0.0:
         value += consts[C_BONUS]
+    if success and consts[C_PRECISION] > 0.0:
+        value += consts[C_PRECISION] * precision(d_obj, d_sph, e_psi, consts)
     if failed:
         value -= consts[C_PENALTY]
     return value
@@ -442,6 +475,207 @@ def sphere_read_off(
     return su, cu, -a20, -a21, -a22, cos_psi, sin_psi
 
 
+# ----------------------------------------------------------------------------- goal frame
+# observation="goal_frame" (docs/environments.md, "Goal-frame observation"): the errors to
+# the goal in the contact frame (x_g, y_g) the action uses, appended to the observation.
+GOAL_FRAME_CLIP = 5.0
+"""Each error vector of the goal-frame block is clipped in norm to this many of its units
+(direction kept): 5 tolerances, beyond which only the direction is shown."""
+GOAL_FRAME_STEP = 1e-4
+"""Metres: the step of the central differences of the object distance (the direction of
+the shortest path, :func:`object_log`); closer to the goal than ``4 GOAL_FRAME_STEP`` the
+first-order log map (the metric direction) is used instead."""
+N_CURVATURE = 3
+
+
+def goal_frame_width(uses_sphere: bool, uses_spin: bool) -> int:
+    """Columns of the goal-frame block of a task: the object error (2), the sphere error
+    (2, if the task uses the sphere term), the spin error (1, if it uses spin) and the
+    shape operator in the contact frame (3)."""
+    return 2 + (2 if uses_sphere else 0) + (1 if uses_spin else 0) + N_CURVATURE
+
+
+@_jit
+def _clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
+    """``(x, y)`` scaled down to norm ``limit`` if longer (direction kept); 0 if not finite."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return 0.0, 0.0
+    norm = math.sqrt(x * x + y * y)
+    if norm > limit:
+        scale = limit / norm
+        return x * scale, y * scale
+    return x, y
+
+
+@_jit
+def object_log(
+    u: float, v: float, gu: float, gv: float, m11: float, m12: float, m22: float,
+    arc: FloatArray, perimeter: FloatArray, geodesic: GeodesicArrays, consts: FloatArray,
+) -> tuple[float, float, float]:  # fmt: skip
+    """The object error: the log map of the goal contact ``(gu, gv)`` at the contact ``(u,
+    v)``, in the contact frame ``(x_g, y_g)`` (metres).
+
+    Length: the object term ``d_obj`` (:func:`object_distance`: the geodesic on v1, the
+    chart metric on v0). Direction: the start of the shortest path, i.e. minus the gradient
+    of ``d_obj(., goal)`` at the contact, from central differences in the chart (steps of
+    :data:`GOAL_FRAME_STEP` metres) mapped to the frame by ``J^-T`` (``J = [X_u, X_v] =
+    [x_g, y_g] M``, ``M = [[m11, m12], [0, m22]]``). Within ``4 GOAL_FRAME_STEP`` of the goal
+    (and wherever the differences are degenerate) the first-order log map ``M (wrap(gu -
+    u), gv - v)`` gives the direction: there the distance is the local metric.
+
+    :return: ``(e_x, e_y, d_obj)``.
+    """
+    d = object_distance(u, v, gu, gv, arc, perimeter, geodesic, consts)
+    du = gu - u
+    du -= 2.0 * math.pi * math.floor((du + math.pi) / (2.0 * math.pi))
+    dv = gv - v
+    mx = m11 * du + m12 * dv
+    my = m22 * dv
+    if d > 4.0 * GOAL_FRAME_STEP:
+        h_u = GOAL_FRAME_STEP / m11
+        v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
+        v_hi = min(v + GOAL_FRAME_STEP / m22, v_max)
+        v_lo = max(v - GOAL_FRAME_STEP / m22, v_min)
+        g_u = object_distance(u + h_u, v, gu, gv, arc, perimeter, geodesic, consts)
+        g_u -= object_distance(u - h_u, v, gu, gv, arc, perimeter, geodesic, consts)
+        g_u /= 2.0 * h_u
+        g_v = 0.0
+        if v_hi > v_lo:
+            g_v = object_distance(u, v_hi, gu, gv, arc, perimeter, geodesic, consts)
+            g_v -= object_distance(u, v_lo, gu, gv, arc, perimeter, geodesic, consts)
+            g_v /= v_hi - v_lo
+        # the gradient in the frame, G = J^-T g: m11 G_x = g_u, m12 G_x + m22 G_y = g_v
+        gx = g_u / m11
+        gy = (g_v - m12 * gx) / m22
+        norm = math.sqrt(gx * gx + gy * gy)
+        if norm > 1e-6 and math.isfinite(norm):
+            return -gx * (d / norm), -gy * (d / norm), d
+    norm = math.sqrt(mx * mx + my * my)
+    if norm > 0.0 and math.isfinite(norm):
+        return mx * (d / norm), my * (d / norm), d
+    return 0.0, 0.0, d
+
+
+@_jit
+def sphere_log(
+    w: float, x: float, y: float, z: float, n_x: float, n_y: float, n_z: float, g_x: float,
+    g_y: float, g_z: float, rs: float,
+) -> tuple[float, float]:  # fmt: skip
+    """The sphere error: the great-circle log map of the goal contact ``g`` at the contact
+    ``n`` (unit points in the sphere's body frame), ``R_s theta`` long (metres, the task's
+    ``d_sph``), rotated into the object's contact frame by the pose's rotation ``A``
+    (sphere body -> ``(x_g, y_g, z_g)``, ``A n = -z_g``): the components along ``x_g,
+    y_g``. Rolling moves both contact points by the same vector of that plane, so a roll
+    changes this error and :func:`object_log`'s alike. At the antipode (``theta = pi``, no
+    unique shortest path) the error is ``(pi R_s, 0)``."""
+    c = n_x * g_x + n_y * g_y + n_z * g_z
+    cx = n_y * g_z - n_z * g_y
+    cy = n_z * g_x - n_x * g_z
+    cz = n_x * g_y - n_y * g_x
+    theta = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), c)
+    t_x, t_y, t_z = g_x - c * n_x, g_y - c * n_y, g_z - c * n_z  # tangent at n, |t| = sin
+    norm = math.sqrt(t_x * t_x + t_y * t_y + t_z * t_z)
+    if norm < 1e-12:
+        return (rs * theta, 0.0) if c < 0.0 else (0.0, 0.0)
+    scale = rs * theta / norm
+    t_x, t_y, t_z = t_x * scale, t_y * scale, t_z * scale
+    e_x = (1.0 - 2.0 * (y * y + z * z)) * t_x + 2.0 * (x * y - w * z) * t_y
+    e_x += 2.0 * (x * z + w * y) * t_z
+    e_y = 2.0 * (x * y + w * z) * t_x + (1.0 - 2.0 * (x * x + z * z)) * t_y
+    e_y += 2.0 * (y * z - w * x) * t_z
+    return e_x, e_y
+
+
+@_jit
+def spin_log(
+    w: float, x: float, y: float, z: float, n_x: float, n_y: float, n_z: float,
+    goal: FloatArray,
+) -> float:  # fmt: skip
+    """The spin error in a goal-centred frame (radians, in [-pi, pi)): ``wrap(psi* -
+    phi)``, ``phi`` the angle of ``A t`` in ``(x_g, -y_g)`` as ``psi`` is read
+    (:func:`sphere_read_off`), where ``t`` is the goal's sphere frame vector ``x_s*``
+    (``d n_s / d u_s`` at the goal contact ``n*``) carried to the contact ``n`` by the
+    smallest rotation taking ``n*`` to ``n``. No chart at the current contact (no pole):
+    the goal's chart is the task's definition of its spin. At ``n = n*`` this is
+    ``wrap(psi* - psi)``, whose size is the task's ``spin_error``."""
+    su, cu = math.sin(goal[G_US]), math.cos(goal[G_US])
+    sv, cv = math.sin(goal[G_VS]), math.cos(goal[G_VS])
+    b_x, b_y, b_z = -su * cv, su * sv, cu
+    a_x, a_y, a_z = goal[G_NX], goal[G_NY], goal[G_NZ]
+    c = a_x * n_x + a_y * n_y + a_z * n_z
+    if 1.0 + c > 1e-9:  # Rodrigues: R b = c b + k x b + k (k . b) / (1 + c), k = n* x n
+        k_x = a_y * n_z - a_z * n_y
+        k_y = a_z * n_x - a_x * n_z
+        k_z = a_x * n_y - a_y * n_x
+        kb = (k_x * b_x + k_y * b_y + k_z * b_z) / (1.0 + c)
+        t_x = c * b_x + (k_y * b_z - k_z * b_y) + k_x * kb
+        t_y = c * b_y + (k_z * b_x - k_x * b_z) + k_y * kb
+        t_z = c * b_z + (k_x * b_y - k_y * b_x) + k_z * kb
+    else:  # antipodal: no unique transport; the goal's vector itself
+        t_x, t_y, t_z = b_x, b_y, b_z
+    image_0 = (1.0 - 2.0 * (y * y + z * z)) * t_x + 2.0 * (x * y - w * z) * t_y
+    image_0 += 2.0 * (x * z + w * y) * t_z
+    image_1 = 2.0 * (x * y + w * z) * t_x + (1.0 - 2.0 * (x * x + z * z)) * t_y
+    image_1 += 2.0 * (y * z - w * x) * t_z
+    cos_phi, sin_phi = image_0, -image_1  # unnormalised: atan2 needs only the direction
+    gc, gs = goal[G_COS], goal[G_SIN]
+    return math.atan2(gs * cos_phi - gc * sin_phi, gc * cos_phi + gs * sin_phi)
+
+
+@_jit
+def goal_frame_features(
+    o: FloatArray, start: int, u: float, v: float, pose: FloatArray, n_x: float, n_y: float,
+    n_z: float, term: FloatArray, root: float, k: float, goal: FloatArray, arc: FloatArray,
+    perimeter: FloatArray, geodesic: GeodesicArrays, consts: FloatArray,
+) -> None:  # fmt: skip
+    """Write the goal-frame block of one row into ``o[start:]`` (the layout of
+    :func:`goal_frame_width`): the object error (:func:`object_log`) in ``C_OBS_OBJECT``
+    units, the sphere error (:func:`sphere_log`) in ``C_OBS_SPHERE`` units, each clipped
+    in norm to :data:`GOAL_FRAME_CLIP`; the spin error (:func:`spin_log`) in
+    ``C_OBS_SPIN`` units clipped to +-:data:`GOAL_FRAME_CLIP`; then ``k_xx, k_xy, k_yy``,
+    the shape operator in ``(x_g, y_g)`` in sphere units (``R_s k``), squashed as feature
+    10 (``k / (1 + |k|)``). Contact frame and geometry: the exact model's carried terms
+    (``m11, m12, m22, k_xx, k_xy, k_yy``); the paper model's local slice otherwise
+    (``M = diag(sqrt(S1), alpha)``, shape ``(k_nu, 0, 0)``).
+
+    :param term: the row's contact terms; ``root`` ``sqrt(S1)``; ``k`` ``R_s k_nu``.
+    :param pose: the row's pose (6,); ``n_*`` its sphere contact point (body frame).
+    :param goal: the row's goal (the ``G_*`` columns).
+    """
+    rs = consts[C_RS]
+    m11, m12, m22 = root, 0.0, consts[C_ALPHA]
+    c_xx, c_xy, c_yy = k, 0.0, 0.0
+    if consts[C_MODEL_MARGIN] > 0.0:
+        e11, e12, e22 = term[TERM_GEOMETRY], term[TERM_GEOMETRY + 1], term[TERM_GEOMETRY + 2]
+        if e11 > 0.0 and e22 > 0.0 and math.isfinite(e12) and e11 + e22 < math.inf:
+            m11, m12, m22 = e11, e12, e22
+        c_xx = rs * term[TERM_GEOMETRY + 3]
+        c_xy = rs * term[TERM_GEOMETRY + 4]
+        c_yy = rs * term[TERM_GEOMETRY + 5]
+    limit = GOAL_FRAME_CLIP
+    e_x, e_y, _ = object_log(
+        u, v, goal[G_U], goal[G_V], m11, m12, m22, arc, perimeter, geodesic, consts
+    )
+    scale = consts[C_OBS_OBJECT]
+    o[start], o[start + 1] = _clip_norm(e_x / scale, e_y / scale, limit)
+    j = start + 2
+    w, x, y, z = pose[2], pose[3], pose[4], pose[5]
+    if consts[C_SLOT_SPHERE] >= 0.0:
+        s_x, s_y = sphere_log(
+            w, x, y, z, n_x, n_y, n_z, goal[G_NX], goal[G_NY], goal[G_NZ], rs
+        )
+        scale = consts[C_OBS_SPHERE]
+        o[j], o[j + 1] = _clip_norm(s_x / scale, s_y / scale, limit)
+        j += 2
+    if consts[C_SLOT_SPIN] >= 0.0:
+        spin = spin_log(w, x, y, z, n_x, n_y, n_z, goal) / consts[C_OBS_SPIN]
+        o[j] = min(max(spin, -limit), limit) if math.isfinite(spin) else 0.0
+        j += 1
+    o[j] = _squash(c_xx)
+    o[j + 1] = _squash(c_xy)
+    o[j + 2] = _squash(c_yy)
+
+
 @_jit
 def observe(
     poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
@@ -469,7 +703,9 @@ def observe(
         unless ``consts[C_GEODESIC]``; :attr:`RollingContactConfig.distance_tables`).
     :param consts: see the ``C_*`` indices.
     :param out: (B, :func:`row_width`) written: the Box observation (features 0-11, goal
-        encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``).
+        encoding, wrapped ``(u_g* - u_g) / pi``, ``(v_g* - v_g) / span``); with
+        ``consts[C_GOAL_FRAME]``, (B, ``row_width + goal_frame_width``): then the
+        goal-frame block (:func:`goal_frame_features`).
     :param extras: (N_EXTRAS, B) written: the ``X_*`` quantities of every row.
     :param angle_args: (6, B) written: the ``atan2`` arguments ``(y, x)`` of the chart
         angles ``u_s, v_s, psi`` in row pairs, so that
@@ -483,6 +719,7 @@ def observe(
     clamp = consts[C_CLAMP_TERMS] > 0.0
     model_margin = consts[C_MODEL_MARGIN] > 0.0
     goal_reward = consts[C_GOAL_REWARD] > 0.0
+    goal_frame = consts[C_GOAL_FRAME] > 0.0
     max_steps = consts[C_MAX_STEPS]
     slot_o, slot_p, slot_q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
     for b in range(poses.shape[0]):
@@ -526,6 +763,11 @@ def observe(
             du = (du + math.pi) % (2.0 * math.pi) - math.pi
         o[N_FEATURES + g] = min(max(du / math.pi, -1.0), 1.0)
         o[N_FEATURES + g + 1] = min(max((gr[G_V] - v) / (v_max - v_min), -1.0), 1.0)
+        if goal_frame:
+            goal_frame_features(
+                o, N_FEATURES + g + 2, u, v, poses[b], n_x, n_y, n_z, terms[b], root, k, gr,
+                arc, perimeter, geodesic, consts,
+            )  # fmt: skip
         total, d_obj, d_sph, spin, ok = _distances(
             u, v, n_x, n_y, n_z, cos_psi, sin_psi, gr[G_U], gr[G_V],
             gr[G_NX], gr[G_NY], gr[G_NZ], gr[G_COS], gr[G_SIN], arc, perimeter, geodesic,

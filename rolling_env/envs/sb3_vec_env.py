@@ -180,12 +180,17 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         self, method_name: str, *args: Any, indices: sb3.VecEnvIndices = None, **kwargs: Any
     ) -> list[Any]:
         """Call a sub-env method (``compute_reward``, ``compute_terminated``,
-        ``compute_truncated``, ``render``) for each selected sub-env."""
+        ``compute_truncated``, ``render``, ``set_tolerances``) for each selected sub-env.
+        ``set_tolerances`` (a curriculum's setter) changes all sub-envs at once (they share
+        one configuration) and returns None per selected sub-env."""
         rows = list(self._get_indices(indices))
         if method_name == "render":
             from rolling_env.envs.rendering import render_row
 
             return [render_row(self.engine, i) for i in rows]
+        if method_name == "set_tolerances":
+            self.engine.set_tolerances(*args, **kwargs)
+            return [None for _ in rows]
         methods = {
             "compute_reward": self.engine.compute_reward,
             "compute_terminated": engine_module.failed_flags,
@@ -194,7 +199,7 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         if method_name not in methods:
             raise AttributeError(
                 f"rolling-contact sub-envs have no method {method_name!r}; available: "
-                f"{[*methods, 'render']}"
+                f"{[*methods, 'render', 'set_tolerances']}"
             )
         return [methods[method_name](*args, **kwargs) for _ in rows]
 

@@ -110,6 +110,13 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         """Goal chart state (copy); components the task ignores are as sampled."""
         return self.engine.goal_states[0].copy()
 
+    def set_tolerances(self, **tolerances: Any) -> None:
+        """Change the success tolerances (a tolerance curriculum's setter; the arguments
+        and rules of :meth:`RollingContactEngine.set_tolerances`)."""
+        self.engine.set_tolerances(**tolerances)
+        self.configs = self.engine.configs
+        self.config = self.configs[0]
+
     # ------------------------------------------------------------------ episode
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
