@@ -59,7 +59,9 @@ class Curriculum:
         out: dict[str, float | None] = {}
         for key, value in values.items():
             other = following[key]
-            out[key] = None if value is None or other is None else value + fraction * (other - value)
+            out[key] = (
+                None if value is None or other is None else value + fraction * (other - value)
+            )
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -105,7 +107,9 @@ def parse_curriculum(raw: Any, where: str = "curriculum") -> Curriculum | None:
     if raw is None:
         return None
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"{where} must be a mapping with keys {list(CURRICULUM_KEYS)}, got {raw!r}")
+        raise ConfigError(
+            f"{where} must be a mapping with keys {list(CURRICULUM_KEYS)}, got {raw!r}"
+        )
     unknown = sorted(set(raw) - set(CURRICULUM_KEYS))
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in {where}; allowed: {list(CURRICULUM_KEYS)}")
@@ -164,7 +168,8 @@ class ToleranceCurriculum(BaseCallback):
     def _apply(self) -> None:
         tolerances = self.curriculum.tolerances_at(int(self.num_timesteps))
         if tolerances != self.applied:
-            self.training_env.env_method("set_tolerances", **tolerances)
+            arguments: dict[str, Any] = dict(tolerances)  # keyword arguments of the setter
+            self.training_env.env_method("set_tolerances", **arguments)
             self.applied = tolerances
             for key, value in tolerances.items():
                 if value is not None:

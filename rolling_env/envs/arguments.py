@@ -123,7 +123,7 @@ class EnvArguments:
     observation: str = field(
         default="default",
         metadata=_meta(
-            "-", "default, goal_frame", "goal_frame: + errors in the action frame",
+            "-", "default, goal_frame", "goal_frame: + action-frame errors",
             "observation",
         ),
     )  # fmt: skip

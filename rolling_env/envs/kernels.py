@@ -35,6 +35,11 @@ kappa_2``, positive where convex; ``exact.principal_curvatures``), which the exa
 carries in its contact terms (``TERM_MARGIN``, ``TERM_K_MAX``). Features 0-9 and the paper
 model's (v0) features are the same for both.
 
+With ``observation="goal_frame"`` (``consts[C_GOAL_FRAME]``) :func:`observe` also writes the
+goal-frame block after the Box row (:func:`goal_frame_features`: the object and sphere errors
+as log maps in the contact frame ``(x_g, y_g)`` the action uses, the goal-centred spin
+error, the shape operator in that frame; docs/environments.md "Goal-frame observation").
+
 The goal layout (which encodings a goal holds, at which offsets) is data: the ``C_SLOT_*``
 constants (see :class:`rolling_env.envs.tasks.Task`). The numpy reference of the distances
 is :meth:`rolling_env.envs.tasks.GoalSpace.distances` (tests compare against it).
@@ -661,9 +666,7 @@ def goal_frame_features(
     j = start + 2
     w, x, y, z = pose[2], pose[3], pose[4], pose[5]
     if consts[C_SLOT_SPHERE] >= 0.0:
-        s_x, s_y = sphere_log(
-            w, x, y, z, n_x, n_y, n_z, goal[G_NX], goal[G_NY], goal[G_NZ], rs
-        )
+        s_x, s_y = sphere_log(w, x, y, z, n_x, n_y, n_z, goal[G_NX], goal[G_NY], goal[G_NZ], rs)
         scale = consts[C_OBS_SPHERE]
         o[j], o[j + 1] = _clip_norm(s_x / scale, s_y / scale, limit)
         j += 2

@@ -124,6 +124,8 @@ class RollingContactEnv(RollingContactSingleEnv):
     | object_distance | 'chart' | 'geodesic' | - | chart, geodesic | the object term's metric |
     | dense_scaling | 'total' | 'tolerance' | - | total, per_term, tolerance | dense term weights |
     | success_bonus | 0.0 | 1.0 | reward | >= 0 | added at every step within tolerance |
+    | precision_bonus | 0.0 | = | reward | >= 0 | times mean(1 - d_i/t_i), within tolerance |
+    | observation | 'default' | = | - | default, goal_frame | goal_frame: + action-frame errors |
     | control_dt | 0.05 | = | s | > 0 | simulated time per step |
     | substeps | 1 | = | - | 1..1000 | RK4 steps per control step |
     | max_angular_speed | 5.0 | = | rad/s | > 0 | angular velocity of action 1.0 |

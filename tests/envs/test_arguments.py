@@ -25,6 +25,7 @@ BAD_VALUE = {
     "angle": 0.0,
     "object_distance": "straight",
     "dense_scaling": "sum",
+    "observation": "pixels",
     "reward_type": "shaped",
     "render_mode": "ascii",
     "task": "juggle",

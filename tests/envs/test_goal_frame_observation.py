@@ -177,7 +177,6 @@ def test_near_the_goal_the_error_is_the_metric_log_map() -> None:
     env = _env(**WIDE)
     rng = np.random.default_rng(0)
     for _ in range(10):
-        start = env.unwrapped.engine.states()[0] if False else None
         x0 = np.array([rng.uniform(-3, 3), rng.uniform(0.8, 2.0), 0.2, 0.1, 0.0])
         offset = rng.normal(size=2)
         offset *= 0.02 / np.linalg.norm(offset)  # ~ 1 mm on the carrot
@@ -189,7 +188,6 @@ def test_near_the_goal_the_error_is_the_metric_log_map() -> None:
         angle = math.atan2(error[0] * metric[1] - error[1] * metric[0], error @ metric)
         assert abs(angle) < 0.02  # second order in the 1-2 mm offset (curvature ~ 1/10 mm)
         assert np.hypot(*error) * 0.05 == pytest.approx(info["distance_object"], rel=4 * F32)
-        del start
 
 
 # ----------------------------------------------------------------------------- kinematics
@@ -224,7 +222,10 @@ def test_a_spin_turns_only_the_sphere_error(wide_env: Any) -> None:
     obs0, _ = env.reset(seed=0, options={"initial_state": X0, "goal": GOAL})
     spin = 0.2 * 5.0 * 0.05  # action 0.2 of 5 rad/s for 0.05 s (radians)
     obs1, *_ = env.step(np.array([0.0, 0.0, 0.2], np.float32))
-    b0, b1 = _block(obs0) * np.array([*UNITS_WIDE, 1, 1, 1]), _block(obs1) * np.array([*UNITS_WIDE, 1, 1, 1])
+    b0, b1 = (
+        _block(obs0) * np.array([*UNITS_WIDE, 1, 1, 1]),
+        _block(obs1) * np.array([*UNITS_WIDE, 1, 1, 1]),
+    )
     np.testing.assert_array_equal(b1[:2], b0[:2])  # the contact on the object stays
     # the sphere error turns by -spin about z_g (the sphere turns at -w_z relative to the
     # object, so the goal point on it turns back): exact up to float32 and the RK4 (1e-9)
@@ -295,7 +296,7 @@ def test_default_columns_unchanged_and_block_in_bounds(env_id: str, kwargs: dict
         assert space.contains(obs_b) and np.all(np.isfinite(obs_b))
         action = rng.uniform(-1, 1, plain.action_space.shape)
         obs_a, r_a, term_a, trunc_a, info_a = plain.step(action)
-        obs_b, r_b, term_b, trunc_b, info_b = framed.step(action)
+        obs_b, r_b, term_b, _, info_b = framed.step(action)
         assert r_a == r_b and term_a == term_b
         assert info_a["distance"] == info_b["distance"]
         if term_a or trunc_a:
