@@ -562,6 +562,20 @@ def object_log(
 
 
 @_jit
+def _to_contact_plane(
+    w: float, x: float, y: float, z: float, t_x: float, t_y: float, t_z: float
+) -> tuple[float, float]:
+    """The ``x_g, y_g`` components of ``A t``: a sphere-body vector ``t`` rotated into the
+    object's contact frame by the pose's unit quaternion ``(w, x, y, z)`` (the first two
+    rows of its rotation matrix, as in :func:`sphere_read_off`)."""
+    e_x = (1.0 - 2.0 * (y * y + z * z)) * t_x + 2.0 * (x * y - w * z) * t_y
+    e_x += 2.0 * (x * z + w * y) * t_z
+    e_y = 2.0 * (x * y + w * z) * t_x + (1.0 - 2.0 * (x * x + z * z)) * t_y
+    e_y += 2.0 * (y * z - w * x) * t_z
+    return e_x, e_y
+
+
+@_jit
 def sphere_log(
     w: float, x: float, y: float, z: float, n_x: float, n_y: float, n_z: float, g_x: float,
     g_y: float, g_z: float, rs: float,
@@ -583,12 +597,7 @@ def sphere_log(
     if norm < 1e-12:
         return (rs * theta, 0.0) if c < 0.0 else (0.0, 0.0)
     scale = rs * theta / norm
-    t_x, t_y, t_z = t_x * scale, t_y * scale, t_z * scale
-    e_x = (1.0 - 2.0 * (y * y + z * z)) * t_x + 2.0 * (x * y - w * z) * t_y
-    e_x += 2.0 * (x * z + w * y) * t_z
-    e_y = 2.0 * (x * y + w * z) * t_x + (1.0 - 2.0 * (x * x + z * z)) * t_y
-    e_y += 2.0 * (y * z - w * x) * t_z
-    return e_x, e_y
+    return _to_contact_plane(w, x, y, z, t_x * scale, t_y * scale, t_z * scale)
 
 
 @_jit
@@ -618,10 +627,7 @@ def spin_log(
         t_z = c * b_z + (k_x * b_y - k_y * b_x) + k_z * kb
     else:  # antipodal: no unique transport; the goal's vector itself
         t_x, t_y, t_z = b_x, b_y, b_z
-    image_0 = (1.0 - 2.0 * (y * y + z * z)) * t_x + 2.0 * (x * y - w * z) * t_y
-    image_0 += 2.0 * (x * z + w * y) * t_z
-    image_1 = 2.0 * (x * y + w * z) * t_x + (1.0 - 2.0 * (x * x + z * z)) * t_y
-    image_1 += 2.0 * (y * z - w * x) * t_z
+    image_0, image_1 = _to_contact_plane(w, x, y, z, t_x, t_y, t_z)
     cos_phi, sin_phi = image_0, -image_1  # unnormalised: atan2 needs only the direction
     gc, gs = goal[G_COS], goal[G_SIN]
     return math.atan2(gs * cos_phi - gc * sin_phi, gc * cos_phi + gs * sin_phi)

@@ -76,7 +76,9 @@ def test_get_set_attr_and_env_is_wrapped(prism: FourierSurface) -> None:
         venv.env_method("fly")
     with pytest.raises(EnvConfigurationError, match=r"indices must lie in \[0, 3\], got 4$"):
         venv.get_attr("render_mode", indices=[np.int64(1), np.int64(4)])
-    with pytest.raises(AttributeError, match=r"available: \['compute_reward', .*'render'\]"):
+    with pytest.raises(
+        AttributeError, match=r"available: \['compute_reward', .*'render', 'set_tolerances'\]"
+    ):
         venv.env_method("fly")
 
 
