@@ -68,6 +68,15 @@ class RollingContactEnv(RollingContactSingleEnv):
     ``[cos u_g*, sin u_g*, v_n*]``; ``contacts`` adds ``n_s*``; ``full`` adds
     ``[cos psi*, sin psi*]``.
 
+    ``observation="goal_frame"`` appends the goal errors in the contact frame ``(x_g,
+    y_g)`` the action uses (``Box((14 + g + w,))``, ``w`` = 5 / 7 / 8 by task): the object
+    error (the log map towards the goal contact along the shortest path, as long as
+    ``distance_object``) and, with the sphere term, the sphere error (the great-circle log
+    map, rotated into the same frame), each in tolerances and clipped in norm to 5; with
+    spin, the spin error in a goal-centred frame (tolerances, clipped to [-5, 5]); then the
+    shape operator ``k_xx, k_xy, k_yy`` in that frame (``R_s k``, squashed to [-1, 1]);
+    docs/environments.md, "Goal-frame observation".
+
     ## Rewards
 
     With ``d`` the task distance (metres; :mod:`rolling_env.envs.tasks`: geodesic (v1) or
@@ -85,6 +94,8 @@ class RollingContactEnv(RollingContactSingleEnv):
       then ``0``;
     - plus ``success_bonus`` (v1 1.0, v0 0) at every step within tolerance
       (``info["is_success"]``: that step's test, so success means holding the goal);
+    - plus ``precision_bonus * mean_i (1 - d_i / t_i)`` (default 0) at every step within
+      tolerance: graded by how deep inside each term's tolerance the contact is;
     - leaving the valid v-range or reaching the singularity ``D = 0`` subtracts
       ``off_surface_penalty`` (default 200, one full episode of the worst reward).
 
@@ -178,6 +189,8 @@ class RollingContactEnv(RollingContactSingleEnv):
       plus ``success_bonus=1.0`` per step within tolerance; success means holding (within
       tolerance at that step; episodes do not end on success). Observation and actions as
       v0.
+      ``observation="goal_frame"`` and ``precision_bonus`` (issue 22) are arguments of both
+      versions, off by default (the same numbers as before).
     - v0: the paper's local-slice model (``model="paper"``, corrected Eq. 11-13); kept
       unchanged for reproducing earlier results (configs/, RESULTS.md).
     """

@@ -35,7 +35,11 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
 
     ``goal_dim`` is 3 (``task="object"``: ``cos u_g, sin u_g, v_n``), 6 (``"contacts"``:
     ``+ n_s``) or 8 (``"full"``: ``+ cos psi, sin psi``); in general the task's layout
-    (:mod:`rolling_env.envs.tasks`).
+    (:mod:`rolling_env.envs.tasks`). With ``observation="goal_frame"``, ``observation`` is
+    ``(12 + w,)``: the goal-frame block of :class:`~rolling_env.envs.RollingContactEnv`
+    follows the features (bounds +-5 for the errors); the goals are unchanged, so
+    ``compute_reward`` stays exact. A HER-relabelled transition keeps the episode's own
+    goal-frame errors (HER replaces only ``desired_goal``).
 
     ## Rewards
 
@@ -47,7 +51,8 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
       ``"tolerance"``);
     - ``sparse``: ``-1`` unless every task distance term is within its tolerance, else
       ``0``;
-    - plus ``success_bonus`` where every term is within tolerance;
+    - plus ``success_bonus`` where every term is within tolerance, and ``precision_bonus``
+      times the mean of ``1 - d_i / t_i`` there;
     - minus ``off_surface_penalty`` where ``info["left_surface"]`` or ``info["singular"]``.
 
     ``step`` returns exactly ``compute_reward(obs["achieved_goal"], obs["desired_goal"],
