@@ -63,9 +63,7 @@ def main() -> None:
             for name, env in envs.items():
                 best[name] = max(best[name], _rate(env, actions))
         ratio = best["goal_frame"] / best["default"]
-        lines.append(
-            f"| {task} | {best['default']:.3g} | {best['goal_frame']:.3g} | {ratio:.2f} |"
-        )
+        lines.append(f"| {task} | {best['default']:.3g} | {best['goal_frame']:.3g} | {ratio:.2f} |")
     report = "\n".join(lines) + "\n"
     print(report)
     if args.output:
