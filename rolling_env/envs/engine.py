@@ -365,13 +365,15 @@ class RollingContactEngine:
 
     # ------------------------------------------------------------------ settings
     def _update_consts(self) -> None:
+        # an engine pickled before the goal-frame observation has no stored units: its own
+        units = getattr(self, "_observation_tolerances", None)
         self.consts = make_consts(
             self.config,
             goal_reward=self.goal_conditioned,
             terminate_on_success=self._terminate_on_success,
             max_episode_steps=self._max_episode_steps,
             clamp_terms=self.compiled,
-            observation_tolerances=self._observation_tolerances,
+            observation_tolerances=units,
         )
         if self.n_objects > 1:
             self._consts_bank = np.stack(
@@ -381,7 +383,7 @@ class RollingContactEngine:
                         goal_reward=self.goal_conditioned,
                         terminate_on_success=self._terminate_on_success,
                         max_episode_steps=self._max_episode_steps,
-                        observation_tolerances=self._observation_tolerances,
+                        observation_tolerances=units,
                     )
                     for c in self.configs
                 ]

@@ -424,3 +424,19 @@ def test_sb3_env_method_sets_tolerances_for_all_rows() -> None:
     assert venv.env_method("set_tolerances", object_tolerance=0.02) == [None] * 4
     assert venv.get_attr("config")[0].object_tolerance == 0.02
     assert venv.engine.consts[kernels.C_TOLERANCE] == 0.02
+
+
+def test_pickled_env_keeps_its_units_and_tolerances() -> None:
+    import pickle
+
+    env = _env("contacts").unwrapped
+    env.reset(seed=1)
+    env.set_tolerances(object_tolerance=0.01)
+    copy = pickle.loads(pickle.dumps(env))
+    action = np.array([0.2, -0.1, 0.3], np.float32)
+    obs, reward, *_ = env.step(action)
+    obs_copy, reward_copy, *_ = copy.step(action)
+    np.testing.assert_array_equal(obs_copy, obs)
+    assert reward_copy == reward
+    assert copy.engine.consts[kernels.C_OBS_OBJECT] == 0.005  # the constructed units
+    assert copy.engine.consts[kernels.C_TOLERANCE] == 0.01
