@@ -534,6 +534,10 @@ def _train_with_env(
         clock=clock,
     )
     callbacks: list[BaseCallback] = [StopOnFlag(flag), checkpointer]
+    if config.curriculum is not None:  # the training envs only; evaluation keeps env.kwargs
+        from .curriculum import ToleranceCurriculum
+
+        callbacks.append(ToleranceCurriculum(config.curriculum))
     if config.eval.eval_freq > 0:
         callbacks.append(
             PeriodicEvaluation(
