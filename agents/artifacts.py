@@ -24,6 +24,7 @@ name; the previous version of the file stays intact.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -49,6 +50,8 @@ from rolling_env.errors import (
     CheckpointError,
     ConfigError,
     RunDirectoryError,
+    StatisticsFileError,
+    UntrustedFileError,
 )
 
 CONFIG_FILE = "config.yaml"
@@ -111,7 +114,46 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
         if isinstance(exc, OSError):
             raise _write_error(path, exc) from exc
         raise
+    remove_stale_temporaries(path.parent, name=path.name, min_age_s=STALE_TEMPORARY_SECONDS)
     return path
+
+
+STALE_TEMPORARY_SECONDS = 3600.0
+"""Age after which a temporary file of :func:`atomic_write` (``.<name>.<8 chars>.tmp``) next
+to the file it was writing counts as left by a killed process (a younger one may belong to
+a write in progress in another process)."""
+
+#: The temporary files this module creates: atomic writes and the lock's staging file.
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
+_LOCK_TEMPORARY = re.compile(rf"^{re.escape(LOCK_FILE)}\.[A-Za-z0-9_]{{8}}$")
+
+
+def remove_stale_temporaries(
+    folder: str | Path, *, name: str | None = None, min_age_s: float = 0.0
+) -> list[Path]:
+    """Remove temporary files of this module's own pattern that a killed process left.
+
+    :param folder: the directory to clean (not recursive).
+    :param name: only the temporaries of this destination file name (None: all).
+    :param min_age_s: keep temporaries younger than this (seconds); 0 removes all, which is
+        safe only while the run directory's lock is held.
+    :return: the files removed.
+    """
+    removed: list[Path] = []
+    cutoff = time.time() - min_age_s
+    with contextlib.suppress(OSError):
+        for entry in Path(folder).iterdir():
+            match = _TEMPORARY.match(entry.name)
+            ours = (match is not None and (name is None or match["name"] == name)) or (
+                name is None and _LOCK_TEMPORARY.match(entry.name) is not None
+            )
+            if not ours or not entry.is_file():
+                continue
+            with contextlib.suppress(OSError):
+                if min_age_s <= 0 or entry.stat().st_mtime < cutoff:
+                    entry.unlink()
+                    removed.append(entry)
+    return removed
 
 
 def _write_error(path: Path, exc: OSError) -> ArtifactWriteError:
@@ -139,6 +181,70 @@ def read_json(path: str | Path) -> Any:
         return json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise CheckpointError(f"{str(path)!r} is not a readable JSON file: {exc}") from exc
+
+
+# ------------------------------------------------------------------ pickle and digests
+DIGESTS_KEY = "sha256"
+"""Key of a model's metadata (``<model>.json``) mapping the file names saved with it to
+their SHA-256: loading a pickle-bearing file (SB3 zip, replay buffer) is allowed only when
+its digest matches, or with an explicit trust flag."""
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 (hex) of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+PICKLE_RISK = (
+    "loading it unpickles Python objects, which can run any code the file's author put in it"
+)
+
+
+def check_unpickle_allowed(path: str | Path, owner: str | Path, *, trust_pickle: bool) -> None:
+    """Allow unpickling ``path`` only if ``owner``'s metadata records its SHA-256, or if
+    ``trust_pickle``.
+
+    :param path: the file that loading unpickles (a model zip, a replay buffer).
+    :param owner: the model whose ``<model>.json`` records the digests (often ``path``).
+    :param trust_pickle: the user said the file comes from a trusted source (``--trust-pickle``).
+    :raises UntrustedFileError: no recorded digest, or a digest that differs.
+    """
+    path = Path(path)
+    if trust_pickle:
+        return
+    meta = checkpoint_metadata(owner) or {}
+    recorded = meta.get(DIGESTS_KEY)
+    expected = recorded.get(path.name) if isinstance(recorded, dict) else None
+    hint = (
+        "pass --trust-pickle (trust_pickle=True) only if the file comes from a source you "
+        "trust"
+    )
+    if not isinstance(expected, str):
+        raise UntrustedFileError(
+            f"refusing to load {str(path)!r}: {PICKLE_RISK}, and no SHA-256 recorded at save "
+            f"time vouches for it (no {DIGESTS_KEY}.{path.name} in "
+            f"{str(metadata_path_for(owner))!r}); {hint}"
+        )
+    if file_sha256(path) != expected:
+        raise UntrustedFileError(
+            f"refusing to load {str(path)!r}: its SHA-256 differs from the one recorded when it "
+            f"was saved ({str(metadata_path_for(owner))!r}), so it was changed afterwards, and "
+            f"{PICKLE_RISK}; {hint}"
+        )
+
+
+def warn_trusted_pickle(what: str) -> None:
+    """The warning ``--trust-pickle`` prints: what it allows, and the risk."""
+    warnings.warn(
+        f"--trust-pickle: {what} may be unpickled without a verified digest; {PICKLE_RISK}. "
+        f"Use it only for files from a source you trust",
+        UserWarning,
+        stacklevel=2,
+    )
 
 
 # ---------------------------------------------------------------------- file names
@@ -249,6 +355,9 @@ def vecnormalize_from_dict(data: Any, venv: VecEnv, where: str) -> VecNormalize:
     """
     if not isinstance(data, dict) or data.get("format") != VECNORMALIZE_FORMAT:
         raise CheckpointError(f"{where} is not a {VECNORMALIZE_FORMAT} statistics file")
+    from .schemas import check_vecnormalize  # types and ranges (pydantic)
+
+    check_vecnormalize(data, where, StatisticsFileError)
     try:
         wrapped = VecNormalize(
             venv,
@@ -307,17 +416,21 @@ def save_model(
     """Save ``model`` to ``path`` (a .zip) with its VecNormalize statistics, all atomically.
 
     :param replay_buffer: also save the replay buffer (off-policy checkpoints).
-    :param metadata: written last to ``<path>.json``; its presence marks a complete save.
+    :param metadata: written last to ``<path>.json`` with the SHA-256 of every file saved
+        (:data:`DIGESTS_KEY`); its presence marks a complete save.
     """
     path = Path(path)
+    written: list[Path] = []
     venv = model.get_vec_normalize_env()
     if isinstance(venv, VecNormalize):
-        save_vecnormalize(venv, stats_path_for(path))
+        written.append(save_vecnormalize(venv, stats_path_for(path)))
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
-        atomic_write(replay_buffer_path_for(path), model.save_replay_buffer)  # type: ignore[attr-defined]
-    atomic_write(path, lambda handle: model.save(handle))  # type: ignore[arg-type]
-    if metadata is not None:
-        write_json(metadata_path_for(path), metadata)
+        written.append(
+            atomic_write(replay_buffer_path_for(path), model.save_replay_buffer)  # type: ignore[attr-defined]
+        )
+    written.append(atomic_write(path, lambda handle: model.save(handle)))  # type: ignore[arg-type]
+    digests = {p.name: file_sha256(p) for p in written}
+    write_json(metadata_path_for(path), {**(metadata or {}), DIGESTS_KEY: digests})
     return path
 
 

@@ -206,10 +206,26 @@ def _train_parser(prog: str = "train.py") -> argparse.ArgumentParser:
         help="checkpoint .zip to continue from, or a run directory (its latest complete "
         "checkpoint); the config is taken from its run directory unless --config is given",
     )
+    _add_trust_pickle_option(parser)
+    parser.add_argument(
+        "--allow-env-mismatch",
+        action="store_true",
+        help="--resume a checkpoint on another env id/version than the one it was trained on",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--no-final-eval", action="store_true", help="skip the final evaluation")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: print logs)")
     return parser
+
+
+def _add_trust_pickle_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="load pickle files that no digest recorded at save time vouches for (older runs, "
+        "files from other tools); unpickling runs code stored in the file: only for files "
+        "from a source you trust",
+    )
 
 
 def _add_env_kwarg_option(parser: argparse.ArgumentParser) -> None:
@@ -257,6 +273,7 @@ def _evaluate_parser(prog: str = "train.py evaluate") -> argparse.ArgumentParser
     parser.add_argument(
         "--video", action="store_true", help="also record one episode per object (rgb_array)"
     )
+    _add_trust_pickle_option(parser)
     return parser
 
 
@@ -305,6 +322,8 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
             source=str(config_path),
         )
     config = with_overrides(config, args.env_kwarg, args.set)
+    if args.trust_pickle:
+        artifacts.warn_trusted_pickle("the checkpoint, its statistics and its replay buffer")
     seed = args.seed
     if seed is None:
         meta = artifacts.checkpoint_metadata(resume) if resume is not None else None
@@ -319,6 +338,8 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
         final_eval=not args.no_final_eval,
         overwrite=args.overwrite,
         new_run_dir=args.new_run_dir,
+        trust_pickle=args.trust_pickle,
+        allow_env_mismatch=args.allow_env_mismatch,
     )
     print(
         f"trained {config.algo} on {config.object_name or config.env_id} for "
@@ -348,8 +369,10 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
             latest = artifacts.latest_checkpoint(run_dir)
             hint = f"; evaluate a checkpoint instead: --model {latest}" if latest else ""
             raise ConfigError(f"run directory {str(run_dir)!r} has no final model{hint}")
+    if args.trust_pickle:
+        artifacts.warn_trusted_pickle("the model and its statistics")
     if args.model is not None:
-        config, make_policy = load_trained(args.model)
+        config, make_policy = load_trained(args.model, trust_pickle=args.trust_pickle)
         stats = artifacts.stats_path_for(args.model)
         stats_path = stats if config.normalize is not None else None
         label = str(args.model)
@@ -383,6 +406,7 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
         stats_path=stats_path,
         n_envs=args.n_envs,
         deterministic=not args.stochastic,
+        trust_pickle=args.trust_pickle,
     )
     metadata = {
         "policy": label,
@@ -398,7 +422,13 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
         from .video import record_videos
 
         for path in record_videos(
-            make_policy, config, objects, output_dir, seed=args.seed, stats_path=stats_path
+            make_policy,
+            config,
+            objects,
+            output_dir,
+            seed=args.seed,
+            stats_path=stats_path,
+            trust_pickle=args.trust_pickle,
         ):
             print(f"wrote {path}")
     return 0

@@ -440,22 +440,6 @@ def _validate_policy_kwargs(algo: str, policy: str, policy_kwargs: Any) -> None:
                 )
 
 
-#: Ranges of common SB3 arguments that SB3 itself does not check (a value outside trains
-#: silently wrong or diverges): key -> (low, high, integer); bounds inclusive, None: open.
-_ALGO_RANGES: dict[str, tuple[float | None, float | None, bool]] = {
-    "gamma": (0.0, 1.0, False),
-    "gae_lambda": (0.0, 1.0, False),
-    "tau": (0.0, 1.0, False),
-    "vf_coef": (0.0, None, False),
-    "max_grad_norm": (0.0, None, False),
-    "n_steps": (1, None, True),
-    "batch_size": (1, None, True),
-    "n_epochs": (1, None, True),
-    "buffer_size": (1, None, True),
-    "learning_starts": (0, None, True),
-}
-
-
 def _check_finite(value: Any, where: str) -> None:
     """Raise for NaN or infinity anywhere in a (nested) hyperparameter value."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -468,19 +452,6 @@ def _check_finite(value: Any, where: str) -> None:
             _check_finite(item, where)
 
 
-def _check_range(key: str, value: Any) -> None:
-    low, high, integer = _ALGO_RANGES[key]
-    where = f"hyperparams.{key}"
-    if integer:
-        _positive_int(value, where, allow_zero=low == 0)
-        return
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{where} must be a number, got {value!r}")
-    if (low is not None and value < low) or (high is not None and value > high):
-        interval = f"[{low}, {high}]" if high is not None else f">= {low}"
-        raise ConfigError(f"{where} must be in {interval}, got {value}")
-
-
 def _validate_algo_kwargs(algo: str, algo_kwargs: Mapping[str, Any]) -> None:
     allowed = allowed_algo_kwargs(algo)
     for key in algo_kwargs:
@@ -489,8 +460,13 @@ def _validate_algo_kwargs(algo: str, algo_kwargs: Mapping[str, Any]) -> None:
                 key, f"hyperparams (Zoo keys or {algo.upper()} arguments)", (*ZOO_KEYS, *allowed)
             )
         _check_finite(algo_kwargs[key], f"hyperparams.{key}")
-        if key in _ALGO_RANGES:
-            _check_range(key, algo_kwargs[key])
+    if "learning_rate" in algo_kwargs:
+        from .schedules import parse_schedule
+
+        parse_schedule(algo_kwargs["learning_rate"], "hyperparams.learning_rate")
+    from .schemas import check_hyperparams  # pydantic: types and ranges per algorithm
+
+    check_hyperparams(algo, algo_kwargs)
     buffer = algo_kwargs.get("replay_buffer_class")
     if buffer is not None and buffer not in REPLAY_BUFFER_CLASSES:
         raise ConfigError(
@@ -499,10 +475,6 @@ def _validate_algo_kwargs(algo: str, algo_kwargs: Mapping[str, Any]) -> None:
         )
     if "replay_buffer_kwargs" in algo_kwargs:
         _as_mapping(algo_kwargs["replay_buffer_kwargs"], "hyperparams.replay_buffer_kwargs")
-    if "learning_rate" in algo_kwargs:
-        from .schedules import parse_schedule
-
-        parse_schedule(algo_kwargs["learning_rate"], "hyperparams.learning_rate")
 
 
 def _resolve_object(

@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import (
     VecNormalize,
 )
 
-from rolling_env.errors import CheckpointError, ConfigError
+from rolling_env.errors import CheckpointError, ConfigError, UntrustedFileError
 
 from . import artifacts
 from .config import ExperimentConfig, _unknown_key_error
@@ -172,25 +172,30 @@ def wrap_normalize(
     gamma: float,
     stats_path: str | Path | None = None,
     training: bool = True,
+    trust_pickle: bool = False,
 ) -> VecEnv:
     """Optionally wrap ``venv`` in VecNormalize, fresh or with saved statistics.
 
     :param venv: the env to wrap.
     :param normalize: VecNormalize kwargs from the config, or None for no normalisation.
     :param gamma: discount used by the reward normaliser (the algorithm's gamma by default).
-    :param stats_path: a ``vecnormalize.pkl`` to load, or None for fresh statistics. Its
-        pickle-free JSON twin (``vecnormalize.json``, written by train.py) is preferred: the
-        pickle is only read for runs that have no JSON file (see docs/training.md, security).
+    :param stats_path: a ``vecnormalize.pkl`` whose statistics to load, or None for fresh
+        statistics. They are read from its pickle-free JSON twin (``vecnormalize.json``,
+        written by train.py); the pickle itself only with ``trust_pickle`` (see
+        docs/training.md, security).
     :param training: False freezes the statistics and disables reward normalisation (eval).
+    :param trust_pickle: allow reading the pickle when there is no JSON twin.
     """
     if normalize is None:
-        if stats_path is not None and Path(stats_path).exists():
+        if stats_path is not None and (
+            Path(stats_path).exists() or artifacts.stats_json_path_for(stats_path).exists()
+        ):
             raise ConfigError(
                 f"{stats_path} holds VecNormalize statistics but the config disables normalize"
             )
         return venv
     if stats_path is not None:
-        wrapped = load_vecnormalize(stats_path, venv)
+        wrapped = load_vecnormalize(stats_path, venv, trust_pickle=trust_pickle)
     else:
         kwargs = {"gamma": gamma, **normalize}
         wrapped = VecNormalize(venv, **kwargs)
@@ -200,11 +205,17 @@ def wrap_normalize(
     return wrapped
 
 
-def load_vecnormalize(stats_path: str | Path, venv: VecEnv) -> VecNormalize:
-    """Saved VecNormalize statistics around ``venv``: the JSON twin if present, else the pickle.
+def load_vecnormalize(
+    stats_path: str | Path, venv: VecEnv, *, trust_pickle: bool = False
+) -> VecNormalize:
+    """Saved VecNormalize statistics around ``venv``, from the JSON twin of ``stats_path``.
 
-    :raises ConfigError: if neither file exists or the statistics do not fit ``venv``.
-    :raises CheckpointError: if the file is truncated or corrupt (naming it).
+    The pickle ``stats_path`` is never read unless ``trust_pickle`` (unpickling runs code
+    stored in the file); then with a warning naming the risk.
+
+    :raises ConfigError: if no statistics file exists or the statistics do not fit ``venv``.
+    :raises UntrustedFileError: only the pickle exists and ``trust_pickle`` is False.
+    :raises CheckpointError: if the file is truncated, corrupt or outside its schema.
     """
     stats_path = Path(stats_path)
     json_path = artifacts.stats_json_path_for(stats_path)
@@ -214,16 +225,25 @@ def load_vecnormalize(stats_path: str | Path, venv: VecEnv) -> VecNormalize:
         )
     if not stats_path.is_file():
         raise ConfigError(
-            f"the config normalises observations but the statistics file {str(stats_path)!r} "
-            f"does not exist (it is saved next to the model as vecnormalize.json/.pkl)"
+            f"the config normalises observations but the statistics file {str(json_path)!r} "
+            f"(or {str(stats_path)!r}) does not exist (it is saved next to the model as "
+            f"vecnormalize.json/.pkl)"
+        )
+    if not trust_pickle:
+        raise UntrustedFileError(
+            f"refusing to load the VecNormalize statistics {str(stats_path)!r}: its pickle-free "
+            f"JSON twin {str(json_path)!r} is missing and {artifacts.PICKLE_RISK}; restore the "
+            f"JSON file, or pass --trust-pickle (trust_pickle=True) only if the file comes "
+            f"from a source you trust"
         )
     warnings.warn(
-        f"loading VecNormalize statistics from the pickle {str(stats_path)!r} (no JSON twin): "
-        f"only load files from runs you trust",
+        f"--trust-pickle: unpickling the VecNormalize statistics {str(stats_path)!r} (no JSON "
+        f"twin); {artifacts.PICKLE_RISK}",
+        UserWarning,
         stacklevel=2,
     )
     try:
-        return VecNormalize.load(str(stats_path), venv)
+        return VecNormalize.load(str(stats_path), venv)  # trusted: --trust-pickle
     except AssertionError as exc:  # SB3 checks the spaces with assert
         raise ConfigError(
             f"the observation statistics {str(stats_path)!r} do not fit this env ({exc}); "

@@ -44,6 +44,13 @@ def policy_kwargs_from_config(raw: dict[str, Any] | None) -> dict[str, Any] | No
     kwargs = copy.deepcopy(dict(raw))
     if "activation_fn" in kwargs:
         kwargs["activation_fn"] = _ACTIVATION_CLASSES[str(kwargs["activation_fn"]).lower()]
+    if isinstance(kwargs.get("optimizer_class"), str):  # validated: agents.schemas.OPTIMIZERS
+        import torch
+
+        name = kwargs["optimizer_class"].removeprefix("torch.optim.")
+        kwargs["optimizer_class"] = getattr(torch.optim, name)
+    if isinstance(kwargs.get("optimizer_kwargs"), dict) and "betas" in kwargs["optimizer_kwargs"]:
+        kwargs["optimizer_kwargs"]["betas"] = tuple(kwargs["optimizer_kwargs"]["betas"])
     if isinstance(kwargs.get("net_arch"), dict):
         kwargs["net_arch"] = {str(k): list(v) for k, v in kwargs["net_arch"].items()}
     return kwargs
@@ -145,7 +152,9 @@ def build_model(
         ) from exc
 
 
-def load_model(path: str | Path, algo: str, env: VecEnv | None = None) -> BaseAlgorithm:
+def load_model(
+    path: str | Path, algo: str, env: VecEnv | None = None, *, trust_pickle: bool = False
+) -> BaseAlgorithm:
     """Load a saved model, checking the file and, if ``env`` is given, the spaces.
 
     Observation spaces are compared by shape and dtype only (bounds may differ between
@@ -155,13 +164,16 @@ def load_model(path: str | Path, algo: str, env: VecEnv | None = None) -> BaseAl
     :param path: the ``.zip`` written by ``model.save``.
     :param algo: algorithm key of the model.
     :param env: evaluation env whose spaces must match the model's, or None.
+    :param trust_pickle: load a zip whose SHA-256 no metadata records (SB3 zips hold
+        cloudpickled objects: loading one runs code stored in it).
     :raises ConfigError: if the file is missing or is not a model, or the spaces do not match.
+    :raises UntrustedFileError: the zip is not vouched for by a recorded digest.
     """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"model file {str(path)!r} does not exist")
     cls = algorithm_class(algo)
-    data = _read_model_data(path)
+    data = _read_model_data(path, trust_pickle=trust_pickle)
     check_model_algorithm(path, algo, data)
     if env is not None:
         check_spaces_match(SimpleNamespace(**data), env, str(path))
@@ -174,10 +186,13 @@ def load_model(path: str | Path, algo: str, env: VecEnv | None = None) -> BaseAl
         raise CheckpointError(f"cannot load {str(path)!r} as {algo.upper()}: {exc!r}") from exc
 
 
-def _read_model_data(path: Path) -> dict[str, Any]:
+def _read_model_data(path: Path, *, trust_pickle: bool = False) -> dict[str, Any]:
+    """The archive's data; unpickled only for a zip vouched for by its recorded SHA-256
+    (:func:`agents.artifacts.check_unpickle_allowed`) or with ``trust_pickle``."""
     from stable_baselines3.common.save_util import load_from_zip_file
 
     artifacts.check_model_file(path)
+    artifacts.check_unpickle_allowed(path, path, trust_pickle=trust_pickle)
     try:
         data, _, _ = load_from_zip_file(str(path), device="cpu", load_data=True)
     except Exception as exc:  # zipfile, pickle and torch errors of a corrupt file
@@ -189,7 +204,9 @@ def _read_model_data(path: Path) -> dict[str, Any]:
     return data
 
 
-def model_algorithms(path: str | Path, data: dict[str, Any] | None = None) -> frozenset[str]:
+def model_algorithms(
+    path: str | Path, data: dict[str, Any] | None = None, *, trust_pickle: bool = False
+) -> frozenset[str]:
     """The algorithm keys a saved model can belong to.
 
     From the metadata train.py writes next to it, else from the archive: the policy class
@@ -206,7 +223,7 @@ def model_algorithms(path: str | Path, data: dict[str, Any] | None = None) -> fr
             artifacts.check_model_file(path)
         return frozenset({meta["algo"]})
     if data is None:
-        data = _read_model_data(path)
+        data = _read_model_data(path, trust_pickle=trust_pickle)
     policy_class = data.get("policy_class")
     found = {
         algo for algo in ALGORITHMS if policy_class in algorithm_class(algo).policy_aliases.values()
@@ -216,9 +233,15 @@ def model_algorithms(path: str | Path, data: dict[str, Any] | None = None) -> fr
     return frozenset(found)
 
 
-def check_model_algorithm(path: str | Path, algo: str, data: dict[str, Any] | None = None) -> None:
+def check_model_algorithm(
+    path: str | Path,
+    algo: str,
+    data: dict[str, Any] | None = None,
+    *,
+    trust_pickle: bool = False,
+) -> None:
     """Raise :class:`CheckpointError` if the model at ``path`` was not trained with ``algo``."""
-    found = model_algorithms(path, data)
+    found = model_algorithms(path, data, trust_pickle=trust_pickle)
     if found and algo not in found:
         raise CheckpointError(
             f"{str(path)!r} was trained with {'/'.join(sorted(a.upper() for a in found))} but "
@@ -227,13 +250,18 @@ def check_model_algorithm(path: str | Path, algo: str, data: dict[str, Any] | No
         )
 
 
-def load_checkpoint(path: str | Path, algo: str, env: VecEnv) -> BaseAlgorithm:
+def load_checkpoint(
+    path: str | Path, algo: str, env: VecEnv, *, trust_pickle: bool = False
+) -> BaseAlgorithm:
     """Load a checkpoint to continue training on ``env``.
 
+    :param trust_pickle: load a zip whose SHA-256 no metadata records (see :func:`load_model`).
     :raises CheckpointError: if the file is partial, corrupt or of another algorithm.
+    :raises UntrustedFileError: the zip is not vouched for by a recorded digest.
     """
     path = Path(path)
-    check_model_algorithm(path, algo)
+    check_model_algorithm(path, algo, trust_pickle=trust_pickle)
+    artifacts.check_unpickle_allowed(path, path, trust_pickle=trust_pickle)
     try:
         return algorithm_class(algo).load(str(path), env=env, device="cpu")
     except (KeyError, AttributeError, ValueError, RuntimeError, EOFError) as exc:

@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import pickle
 import platform
+import re
 import shlex
 import signal
 import sys
@@ -37,7 +39,12 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv
 
-from rolling_env.errors import ArtifactWriteError, CheckpointError, RunDirectoryError
+from rolling_env.errors import (
+    ArtifactWriteError,
+    CheckpointError,
+    EnvMismatchError,
+    RunDirectoryError,
+)
 
 from . import artifacts
 from .callbacks import (
@@ -74,6 +81,7 @@ from .models import (
     check_spaces_match,
     load_checkpoint,
     load_model,
+    space_signature,
 )
 
 #: Seed offset of evaluation episodes, so they never coincide with training resets.
@@ -152,8 +160,12 @@ def make_eval_env(
     seed: int | None,
     stats_path: str | Path | None = None,
     render_mode: str | None = None,
+    trust_pickle: bool = False,
 ) -> VecEnv:
-    """An evaluation VecEnv for ``config`` on ``object_name`` with frozen normalisation."""
+    """An evaluation VecEnv for ``config`` on ``object_name`` with frozen normalisation.
+
+    :param trust_pickle: read the statistics from their pickle if the JSON twin is missing.
+    """
     venv = make_vec_env(
         config.env_id,
         env_kwargs_for_object(config, object_name),
@@ -164,7 +176,12 @@ def make_eval_env(
     )
     gamma = float(config.algo_kwargs.get("gamma", 0.99))
     return wrap_normalize(
-        venv, config.normalize, gamma=gamma, stats_path=stats_path, training=False
+        venv,
+        config.normalize,
+        gamma=gamma,
+        stats_path=stats_path,
+        training=False,
+        trust_pickle=trust_pickle,
     )
 
 
@@ -185,6 +202,7 @@ def evaluate_policy_on_objects(
     stats_path: str | Path | None = None,
     n_envs: int | None = None,
     deterministic: bool = True,
+    trust_pickle: bool = False,
 ) -> dict[str, dict[str, Any]]:
     """Evaluate a policy on several objects; one summary (see :func:`summarize`) per object,
     with the per-episode rows (:meth:`EpisodeRecord.to_dict`) under ``"episodes"``.
@@ -197,6 +215,7 @@ def evaluate_policy_on_objects(
     :param seed: reset seed; the same seed gives the same initial states and goals.
     :param stats_path: VecNormalize statistics of the policy, or None.
     :param n_envs: parallel evaluation envs (default ``config.eval.n_eval_envs``).
+    :param trust_pickle: read VecNormalize statistics from their pickle if the JSON is missing.
     """
     results: dict[str, dict[str, Any]] = {}
     for object_name in objects:
@@ -206,6 +225,7 @@ def evaluate_policy_on_objects(
             n_envs=min(n_envs or config.eval.n_eval_envs, n_episodes),
             seed=seed,
             stats_path=stats_path,
+            trust_pickle=trust_pickle,
         )
         try:
             policy = make_policy(venv)
@@ -227,6 +247,83 @@ def _machine() -> str:
 def resume_command(checkpoint: Path, seed: int) -> str:
     """The command line that continues a run from ``checkpoint``."""
     return f"python train.py --resume {shlex.quote(str(checkpoint))} --seed {seed}"
+
+
+_ENV_VERSION = re.compile(r"-v(\d+)$")
+
+
+def env_signature(env_id: str, venv: VecEnv) -> dict[str, Any]:
+    """What a checkpoint records of its env: id, id version and the spaces (JSON data)."""
+    match = _ENV_VERSION.search(env_id)
+    return json.loads(
+        json.dumps(
+            {
+                "id": env_id,
+                "version": int(match.group(1)) if match else None,
+                "observation_space": space_signature(venv.observation_space),
+                "action_space": space_signature(venv.action_space),
+            }
+        )
+    )
+
+
+def _recorded_env(checkpoint: Path) -> dict[str, Any] | None:
+    meta = artifacts.checkpoint_metadata(checkpoint) or {}
+    env = meta.get("env")
+    return env if isinstance(env, dict) else None
+
+
+def check_resume_env(
+    checkpoint: Path, config: ExperimentConfig, *, allow_mismatch: bool = False
+) -> None:
+    """Refuse to resume ``checkpoint`` on another env id or version than it recorded.
+
+    Checkpoints written before the env was recorded are resumed with a warning.
+
+    :raises EnvMismatchError: naming both ids (unless ``allow_mismatch``, then a warning).
+    """
+    recorded = _recorded_env(checkpoint)
+    if recorded is None:
+        warnings.warn(
+            f"{str(checkpoint)!r} records no env id (written by an older version): cannot "
+            f"check that it resumes on the env it was trained on ({config.env_id!r} now)",
+            UserWarning,
+            stacklevel=2,
+        )
+        return
+    if recorded.get("id") == config.env_id:
+        return
+    text = (
+        f"{str(checkpoint)!r} was trained on {recorded.get('id')!r} (version "
+        f"{recorded.get('version')}) but the configuration names {config.env_id!r}"
+    )
+    if allow_mismatch:
+        warnings.warn(f"--allow-env-mismatch: {text}; resuming anyway", UserWarning, stacklevel=2)
+        return
+    raise EnvMismatchError(
+        f"{text}; resume without --config (the run's config.yaml is used), with the "
+        f"configuration it was trained with, or pass --allow-env-mismatch to continue it on "
+        f"the other env on purpose"
+    )
+
+
+def check_resume_spaces(checkpoint: Path, venv: VecEnv, *, allow_mismatch: bool = False) -> None:
+    """Refuse to resume ``checkpoint`` on an env whose spaces differ from the recorded ones
+    (even with ``allow_mismatch``: a policy cannot act in other spaces).
+
+    :raises EnvMismatchError: naming the recorded and the current spaces.
+    """
+    recorded = _recorded_env(checkpoint)
+    if recorded is None:
+        return
+    current = env_signature(str(recorded.get("id", "")), venv)
+    for key in ("observation_space", "action_space"):
+        if recorded.get(key) != current[key]:
+            raise EnvMismatchError(
+                f"{str(checkpoint)!r} was trained with {key.replace('_', ' ')} "
+                f"{recorded.get(key)} but this env has {current[key]}; resume it on the env "
+                f"variant it was trained on (same id, task and slip setting)"
+            )
 
 
 def validate_for_training(config: ExperimentConfig) -> ExperimentConfig:
@@ -368,6 +465,8 @@ def train(
     overwrite: bool = False,
     new_run_dir: bool = False,
     handle_signals: bool = True,
+    trust_pickle: bool = False,
+    allow_env_mismatch: bool = False,
 ) -> TrainingResult:
     """Train ``config`` with ``seed``; checkpoints, evaluations and logs go to ``run_dir``.
 
@@ -385,6 +484,10 @@ def train(
     :param new_run_dir: if ``run_dir`` holds a run, write to ``run_dir-2``, ``-3``, ... instead.
     :param handle_signals: SIGINT/SIGTERM save a checkpoint and raise
         :class:`TrainingInterrupted` (main thread only).
+    :param trust_pickle: resume from files whose SHA-256 no checkpoint metadata records
+        (they are unpickled: only for files from a trusted source).
+    :param allow_env_mismatch: resume a checkpoint on another env id or version than the one
+        its metadata records (the spaces must still match).
     :raises ConfigError: (and its subclasses RunDirectoryError, CheckpointError) before
         anything is written, for any invalid setting, run directory or checkpoint.
     :raises ArtifactWriteError: if a file cannot be written (the error names it).
@@ -395,7 +498,8 @@ def train(
     config = validate_for_training(config)
     if resume_from is not None:
         resume_from = artifacts.check_model_file(resume_from)
-        check_model_algorithm(resume_from, config.algo)
+        check_model_algorithm(resume_from, config.algo, trust_pickle=trust_pickle)
+        check_resume_env(resume_from, config, allow_mismatch=allow_env_mismatch)
         run_dir = Path(run_dir) if run_dir is not None else artifacts.run_dir_for(resume_from)
     run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config, seed)
     in_place = resume_from is not None and run_dir.resolve() == artifacts.run_dir_for(resume_from)
@@ -403,6 +507,8 @@ def train(
         run_dir, in_place=in_place, overwrite=overwrite, new_run_dir=new_run_dir
     )
     try:
+        for folder in (run_dir, run_dir / artifacts.CHECKPOINT_DIR):  # the lock is ours
+            artifacts.remove_stale_temporaries(folder)
         set_random_seed(seed)
         venv = make_vec_env(  # validates the env arguments, then fits/loads the object
             config.env_id,
@@ -422,6 +528,8 @@ def train(
                 verbose=verbose,
                 final_eval=final_eval,
                 handle_signals=handle_signals,
+                trust_pickle=trust_pickle,
+                allow_env_mismatch=allow_env_mismatch,
             )
         finally:
             venv.close()
@@ -442,6 +550,8 @@ def _train_with_env(
     verbose: int,
     final_eval: bool,
     handle_signals: bool,
+    trust_pickle: bool = False,
+    allow_env_mismatch: bool = False,
 ) -> TrainingResult:
     eval_seed = EVAL_SEED_OFFSET + seed
     if final_eval:  # every evaluation object is built (and fitted) before training
@@ -451,16 +561,22 @@ def _train_with_env(
     clock = RunClock()
     if resume_from is not None:
         venv = wrap_normalize(
-            venv, config.normalize, gamma=gamma, stats_path=artifacts.stats_path_for(resume_from)
+            venv,
+            config.normalize,
+            gamma=gamma,
+            stats_path=artifacts.stats_path_for(resume_from),
+            trust_pickle=trust_pickle,
         )
         check_policy_matches_env(config, venv)
-        model = load_checkpoint(resume_from, config.algo, venv)
+        check_resume_spaces(resume_from, venv, allow_mismatch=allow_env_mismatch)
+        model = load_checkpoint(resume_from, config.algo, venv, trust_pickle=trust_pickle)
         check_spaces_match(model, venv, str(resume_from))
         buffer = artifacts.replay_buffer_path_for(resume_from)
         # OFF_POLICY algorithms are the OffPolicyAlgorithm subclasses (the isinstance narrows)
         if config.algo in OFF_POLICY and isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
+            artifacts.check_unpickle_allowed(buffer, resume_from, trust_pickle=trust_pickle)
             try:
-                model.load_replay_buffer(str(buffer))
+                model.load_replay_buffer(str(buffer))  # digest verified (or --trust-pickle)
             except (EOFError, pickle.UnpicklingError, AttributeError, ValueError) as exc:
                 raise CheckpointError(
                     f"the replay buffer {str(buffer)!r} of the checkpoint is truncated or "
@@ -487,7 +603,12 @@ def _train_with_env(
         max(config.eval.checkpoint_freq // n_envs, 1) if config.eval.checkpoint_freq > 0 else 0,
         run_dir,
         replay_buffer=config.algo in OFF_POLICY,
-        metadata={"algo": config.algo, "config": config.name, "seed": seed},
+        metadata={
+            "algo": config.algo,
+            "config": config.name,
+            "seed": seed,
+            "env": env_signature(config.env_id, venv),
+        },
         clock=clock,
     )
     callbacks: list[BaseCallback] = [StopOnFlag(flag), checkpointer]
@@ -642,16 +763,20 @@ def final_evaluation(
     return results
 
 
-def load_trained(model_path: str | Path) -> tuple[ExperimentConfig, Callable[[VecEnv], Policy]]:
+def load_trained(
+    model_path: str | Path, *, trust_pickle: bool = False
+) -> tuple[ExperimentConfig, Callable[[VecEnv], Policy]]:
     """The configuration of a saved model and a factory loading it for an evaluation env.
 
+    :param trust_pickle: load a model zip whose SHA-256 no metadata records.
     :raises ConfigError: if the model or its config.yaml is missing, or the spaces differ.
+    :raises UntrustedFileError: the zip is not vouched for by a recorded digest.
     """
     model_path = Path(model_path)
     raw, config_path = artifacts.read_run_config(model_path)
     config = parse_config(raw, name=config_path.parent.name, source=str(config_path))
 
     def attach(venv: VecEnv) -> Policy:
-        return load_model(model_path, config.algo, venv)
+        return load_model(model_path, config.algo, venv, trust_pickle=trust_pickle)
 
     return config, attach

@@ -47,9 +47,11 @@ def record_videos(
     *,
     seed: int,
     stats_path: str | Path | None = None,
+    trust_pickle: bool = False,
 ) -> list[Path]:
     """Record one episode per object to ``output_dir/video_<object><suffix>``.
 
+    :param trust_pickle: read VecNormalize statistics from their pickle if the JSON is missing.
     :return: the written files.
     """
     import imageio.v2 as imageio
@@ -61,7 +63,13 @@ def record_videos(
     written = []
     for object_name in objects:
         venv = make_eval_env(
-            config, object_name, n_envs=1, seed=seed, stats_path=stats_path, render_mode="rgb_array"
+            config,
+            object_name,
+            n_envs=1,
+            seed=seed,
+            stats_path=stats_path,
+            render_mode="rgb_array",
+            trust_pickle=trust_pickle,
         )
         try:
             frames = record_episode(make_policy(venv), venv, seed=seed)

@@ -144,6 +144,20 @@ class CheckpointError(ConfigError):
     """A checkpoint, model or statistics file that is unreadable, partial or does not match."""
 
 
+class UntrustedFileError(CheckpointError):
+    """A file that loading would unpickle (run code from) and that nothing vouches for: no
+    SHA-256 recorded at save time matches it and no explicit trust flag was given."""
+
+
+class EnvMismatchError(CheckpointError):
+    """A checkpoint resumed on another env id, version or observation/action space than the
+    one it was trained on."""
+
+
+class StatisticsFileError(CheckpointError):
+    """VecNormalize statistics JSON outside its schema (a missing key, a value out of range)."""
+
+
 class ArtifactWriteError(RollingEnvError, OSError):
     """A run artefact could not be written (full disk, permissions); nothing earlier is lost."""
 
@@ -155,6 +169,7 @@ __all__ = [
     "CompactObjectError",
     "ConfigError",
     "DegenerateCloudError",
+    "EnvMismatchError",
     "EnvConfigurationError",
     "FitQualityError",
     "FitQualityWarning",
@@ -171,8 +186,10 @@ __all__ = [
     "SectionError",
     "SingularityError",
     "SkeletonError",
+    "StatisticsFileError",
     "SurfaceError",
     "SurfaceFileError",
     "UnitsWarning",
     "UnknownObjectError",
+    "UntrustedFileError",
 ]

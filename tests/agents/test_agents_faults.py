@@ -309,7 +309,9 @@ def test_truncated_statistics_name_the_file(tiny_config, tmp_path, train_main):
         pytest.raises(CheckpointError, match=r"final_model_vecnormalize.pkl.*truncated"),
         pytest.warns(UserWarning, match="pickle"),
     ):
-        wrap_normalize(venv, {}, gamma=0.99, stats_path=stats, training=False)
+        wrap_normalize(
+            venv, {}, gamma=0.99, stats_path=stats, training=False, trust_pickle=True
+        )
 
 
 # -------------------------------------------------------------- 7. own-scan paths
@@ -498,7 +500,12 @@ def test_vecnormalize_statistics_are_stored_without_pickle_and_preferred(
     venv = make_vec_env(config.env_id, config.env_kwargs, 1, seed=0)
     with pytest.warns(UserWarning, match="pickle"):
         from_pickle = wrap_normalize(
-            venv, {}, gamma=0.99, stats_path=_without_json(stats, tmp_path), training=False
+            venv,
+            {},
+            gamma=0.99,
+            stats_path=_without_json(stats, tmp_path),
+            training=False,
+            trust_pickle=True,
         )
     from_json = wrap_normalize(venv, {}, gamma=0.99, stats_path=stats, training=False)
     obs = np.random.default_rng(0).normal(size=(5, 3)).astype(np.float32)
@@ -629,7 +636,12 @@ def test_vecnormalize_json_round_trip_matches_the_pickle(env_id, tmp_path):
     from_json = wrap_normalize(fresh, {}, gamma=0.5, stats_path=stats, training=False)
     with pytest.warns(UserWarning, match="pickle"):
         from_pickle = wrap_normalize(
-            fresh, {}, gamma=0.5, stats_path=_without_json(stats, tmp_path), training=False
+            fresh,
+            {},
+            gamma=0.5,
+            stats_path=_without_json(stats, tmp_path),
+            training=False,
+            trust_pickle=True,
         )
     obs = fresh.reset()
     a, b = from_json.normalize_obs(obs), from_pickle.normalize_obs(obs)
