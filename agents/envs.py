@@ -112,11 +112,42 @@ def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
     the env itself, which does so before fitting too.
     """
     allowed = allowed_env_kwargs(env_id)
-    if allowed is None:
+    if allowed is not None:
+        for key in env_kwargs:
+            if key not in allowed:
+                raise _unknown_key_error(key, f"env.kwargs (arguments of {env_id})", allowed)
+    check_env_values(env_id, env_kwargs)
+
+
+def check_env_values(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Check the values of ``env.kwargs`` the way the env will, without building it.
+
+    ``max_episode_steps`` (an argument of ``gymnasium.make``) must be an integer >= 1 (a bool
+    is no integer here); the RollingContact ids check every argument by
+    :meth:`rolling_env.envs.arguments.EnvArguments.validated` (no object is fitted).
+
+    :raises ConfigError: naming the argument, what it must be and the value.
+    """
+    if "max_episode_steps" in env_kwargs:
+        steps = env_kwargs["max_episode_steps"]
+        if steps is not None and (
+            isinstance(steps, bool) or not isinstance(steps, int) or steps < 1
+        ):
+            raise ConfigError(
+                f"env.kwargs.max_episode_steps must be an integer >= 1 or null, got {steps!r}"
+            )
+    if not is_rolling_contact(env_id):
         return
-    for key in env_kwargs:
-        if key not in allowed:
-            raise _unknown_key_error(key, f"env.kwargs (arguments of {env_id})", allowed)
+    from rolling_env.envs.arguments import EnvArguments, check_box_only
+    from rolling_env.errors import EnvConfigurationError
+
+    values = {**(gym.registry[env_id].kwargs or {}), **env_kwargs}
+    values.pop("max_episode_steps", None)
+    try:
+        EnvArguments(**values).validated()
+        check_box_only(values, goal_conditioned=is_goal_env_id(env_id))
+    except (EnvConfigurationError, TypeError) as exc:
+        raise ConfigError(f"env.kwargs of {env_id}: {exc}") from None
 
 
 def make_vec_env(

@@ -46,7 +46,7 @@ import yaml
 
 from rolling_env._optional import require
 from rolling_env.catalog import RANDOM_OBJECT
-from rolling_env.errors import ConfigError, RunDirectoryError
+from rolling_env.errors import ArtifactWriteError, ConfigError, RunDirectoryError
 
 from . import artifacts
 from .config import (
@@ -76,6 +76,7 @@ SWEEP_KEYS = (
     "experiments",
     "final_eval",
     "max_concurrent",
+    "max_trials",
     "metric",
     "mode",
     "name",
@@ -99,6 +100,9 @@ SWEEP_FILE = "sweep.yaml"
 RESULTS_STEM = "results"
 TUNE_DIR = "tune"
 RUNS_DIR = "runs"
+#: Most trials a sweep file may plan unless it sets ``max_trials`` (each trial is a training
+#: run; validating one takes a few milliseconds, running one minutes to hours).
+MAX_TRIALS = 1000
 
 
 @dataclass(frozen=True)
@@ -182,8 +186,11 @@ def _assignments(values: Mapping[str, Any]) -> list[str]:
 
 
 def _short_value(value: Any) -> str:
+    """A grid value in a label: ``:g`` (``0.0003``) where that is exact, else the shortest
+    round-trip text, so two different values never share a run directory."""
     if isinstance(value, float):
-        return f"{value:g}"
+        short = f"{value:g}"
+        return short if float(short) == value else repr(value)
     return json.dumps(value) if not isinstance(value, str) else value
 
 
@@ -209,8 +216,36 @@ def _resolve_trial(
     return config.to_dict(), str(config.env_kwargs.get("task", "default"))
 
 
+def count_trials(
+    experiments: Sequence[Mapping[str, Any]], source: str, max_trials: int = MAX_TRIALS
+) -> int:
+    """The number of trials the experiments expand to, counted before any is validated.
+
+    :raises ConfigError: more than ``max_trials`` (the sweep file's ``max_trials`` raises it).
+    """
+    total = 0
+    for entry in experiments:
+        if not isinstance(entry, Mapping):
+            continue  # plan_trials names the problem
+        size = 1
+        for key in ("objects", "seeds"):
+            value = entry.get(key, [0])
+            size *= len(value) if isinstance(value, list | tuple) and value else 1
+        grid = entry.get("grid")
+        for values in grid.values() if isinstance(grid, Mapping) else ():
+            size *= len(values) if isinstance(values, list | tuple) and values else 1
+        total += size
+    if total > max_trials:
+        raise ConfigError(
+            f"{_where(source)}: the experiments expand to {total} trials, more than "
+            f"max_trials = {max_trials} (each trial is a training run); set max_trials: "
+            f"{total} in the sweep file to plan them anyway"
+        )
+    return total
+
+
 def plan_trials(
-    experiments: Sequence[Mapping[str, Any]], source: str
+    experiments: Sequence[Mapping[str, Any]], source: str, max_trials: int = MAX_TRIALS
 ) -> tuple[dict[str, Any], ...]:
     """Expand the ``experiments`` of a sweep file into trials, each validated.
 
@@ -219,10 +254,12 @@ def plan_trials(
     (``<task>/<label>/<object>/seed<N>``), ``config`` the resolved configuration (the YAML
     schema of the run's config.yaml), ``varied`` the grid values of the trial.
 
+    :param max_trials: most trials (see :func:`count_trials`).
     :raises ConfigError: for any invalid entry, naming the experiment and key.
     """
     trials: list[dict[str, Any]] = []
     seen: dict[str, str] = {}
+    count_trials(experiments, source, max_trials)
     for index, entry in enumerate(experiments):
         where = f"{_where(source)}: experiments[{index}]"
         entry = _as_mapping(entry, where)
@@ -433,8 +470,9 @@ def parse_sweep(raw: Any, *, source: str = "sweep", default_name: str = "sweep")
     if not isinstance(final_eval, bool):
         raise ConfigError(f"{where}: final_eval must be true or false, got {final_eval!r}")
     search_seed = check_seed(raw.get("seed", 0), f"{where}: seed")
+    max_trials = check_count(raw.get("max_trials", MAX_TRIALS), f"{where}: max_trials")
 
-    trials = plan_trials(experiments, source)
+    trials = plan_trials(experiments, source, max_trials)
     space: tuple[tuple[str, str, tuple[Any, ...]], ...] = ()
     num_samples = 1
     if search == "grid":
@@ -854,12 +892,24 @@ def run_sweep(
             f"sweep directory {str(sweep_dir)!r} already holds a sweep; continue it with "
             f"`python train.py sweep --resume {sweep_dir}`, or choose another --out"
         )
+    ray_running = "ray" in sys.modules and sys.modules["ray"].is_initialized()
+    if address is None and not ray_running:  # a local Ray's CPUs are known before it starts
+        check_resources(sweep, num_cpus or min(2, os.cpu_count() or 1), "this machine's Ray")
+    try:
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        if not resume:
+            artifacts.atomic_write_text(stored, yaml.safe_dump(sweep.raw, sort_keys=False))
+    except (OSError, ArtifactWriteError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise RunDirectoryError(
+            f"sweep directory {str(sweep_dir)!r} cannot be created or written ({reason}); "
+            f"set storage in the sweep file, or --out, to a writable directory"
+        ) from None
     ray, tune = _import_ray()
-    sweep_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        artifacts.atomic_write_text(stored, yaml.safe_dump(sweep.raw, sort_keys=False))
     started = _start_ray(ray, address, num_cpus, node_ip_address)
     try:
+        where = "the Ray cluster" if address is not None else "the running Ray"
+        check_resources(sweep, float(ray.cluster_resources().get("CPU", 0)), where)
         if resume:
             tuner = tune.Tuner.restore(
                 str(tune_dir),
@@ -876,6 +926,20 @@ def run_sweep(
             ray.shutdown()
     write_results(rows, sweep_dir)
     return rows
+
+
+def check_resources(sweep: Sweep, cpus: float, where: str) -> None:
+    """Refuse a sweep whose trials need more CPUs than Ray has: none could ever start (Ray
+    would wait and print "insufficient resources" forever).
+
+    :raises ConfigError: naming ``cpus_per_trial`` and the CPUs available.
+    """
+    if sweep.cpus_per_trial > cpus:
+        raise ConfigError(
+            f"cpus_per_trial: {sweep.cpus_per_trial:g} but {where} has {cpus:g} CPU(s): no "
+            f"trial could ever start; lower cpus_per_trial to at most {cpus:g}, start a "
+            f"local Ray with more CPUs (--num-cpus), or use a bigger cluster (--address)"
+        )
 
 
 def load_stored_sweep(sweep_dir: str | Path) -> Sweep:
@@ -926,11 +990,17 @@ def result_rows(grid: ResultGrid) -> list[dict[str, Any]]:
             or "/" in k
             or k in ("started_at", "ended_at", "run_dir")
         }
-        row["status"] = "error" if result.error is not None else "finished"
+        reported = "key" in metrics  # run_trial reports once, when the trial has finished
+        if result.error is not None:
+            row["status"] = "error"
+        else:
+            row["status"] = "finished" if reported else "unfinished"
         if result.error is not None:
             row["error"] = str(result.error).strip().splitlines()[-1][:300]
+        if not reported:
             params = result.config or {}
-            row.setdefault("key", params.get("trial", {}).get("key", "?"))
+            trial = params.get("trial") if isinstance(params.get("trial"), dict) else {}
+            row.setdefault("key", trial.get("key") or f"(search sample {i})")
         row["trial_id"] = metrics.get("trial_id", "")
         if row.get("node_id"):
             row["node_id"] = str(row["node_id"])[:12]
@@ -1047,9 +1117,21 @@ def main(argv: Sequence[str]) -> int:
     )
     sweep_dir = sweep.directory(out)
     print(results_markdown(rows))
-    failed = [r for r in rows if r.get("status") != "finished"]
-    print(
-        f"{len(rows) - len(failed)} of {len(rows)} trials finished in "
-        f"{time.perf_counter() - start:.1f} s; results in {sweep_dir / RESULTS_STEM}.csv/.md"
-    )
-    return 1 if failed else 0
+    print(summary_line(rows, time.perf_counter() - start, sweep_dir))
+    return 1 if any(r.get("status") != "finished" for r in rows) else 0
+
+
+def summary_line(rows: Sequence[Mapping[str, Any]], seconds: float, sweep_dir: Path) -> str:
+    """``N of M trials finished ...``, naming failed and unfinished trials and the resume."""
+    finished = sum(r.get("status") == "finished" for r in rows)
+    failed = sum(r.get("status") == "error" for r in rows)
+    unfinished = len(rows) - finished - failed
+    text = f"{finished} of {len(rows)} trials finished in {seconds:.1f} s"
+    if failed:
+        text += f", {failed} failed"
+    if unfinished:
+        text += (
+            f", {unfinished} unfinished (stopped or never started; continue with "
+            f"`python train.py sweep --resume {sweep_dir}`)"
+        )
+    return f"{text}; results in {sweep_dir / RESULTS_STEM}.csv/.md"

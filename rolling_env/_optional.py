@@ -18,7 +18,7 @@ from rolling_env.errors import MissingDependencyError
 #: tests/test_package.py checks this table against pyproject.toml's optional-dependencies.
 EXTRAS: dict[str, tuple[str, ...]] = {
     "io": ("open3d",),
-    "train": ("stable_baselines3", "torch", "tensorboard"),
+    "train": ("stable_baselines3", "torch", "tensorboard", "pydantic"),
     "render": ("matplotlib", "imageio", "moviepy"),
     "sweep": ("ray.tune",),
     "results": ("rliable",),
