@@ -66,10 +66,13 @@ def _parser() -> argparse.ArgumentParser:
 def _fit(args: argparse.Namespace) -> int:
     from rolling_env.geometry import resolve_surface
     from rolling_env.geometry.cache import input_points
-    from rolling_env.geometry.names import builtin_name
+    from rolling_env.geometry.names import builtin_name, object_name
 
     load_options: dict[str, object] = {"n_points": args.n_points, "seed": args.seed}
-    if builtin_name(args.source) is not None:
+    named = object_name(args.source)
+    if named is not None and named[0] == "random":
+        load_options = {}  # the shape and scan of its seed, exactly as the envs fit it
+    elif builtin_name(args.source) is not None:
         if args.noise is not None:
             load_options["noise"] = args.noise
         if args.missing_patch:

@@ -16,7 +16,8 @@ RANDOM_OBJECT = "random"
 """``object="random"``: a bank of seeded random shapes (``random_objects`` from
 ``random_seed``; :mod:`rolling_env.geometry.random_shapes`)."""
 
-_RANDOM_SHAPE = re.compile(r"random-(\d+)")
+# ASCII digits only: ``\d`` would also take "random-\u0663" (an Arabic-Indic 3) as shape 3
+_RANDOM_SHAPE = re.compile(r"random-([0-9]+)")
 
 
 def random_shape_name(seed: int) -> str:

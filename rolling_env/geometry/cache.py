@@ -8,8 +8,9 @@ written atomically; delete the directory to clear the cache.
 
 The key is the SHA-256 of the points that are fitted (after loading, so a built-in name,
 its file, and the array of :func:`load_points` all share one entry), the complete fit
-options and :data:`ALGORITHM_VERSION`. An entry that cannot be read or fails the checks of
-:meth:`FittedSurface.load` is refitted and replaced, with a :class:`CacheWarning` naming
+options and :data:`ALGORITHM_VERSION`. An entry that cannot be read, fails the checks of
+:meth:`FittedSurface.load`, or whose content does not match the SHA-256 stored in it when it
+was written (or has none) is refitted and replaced, with a :class:`CacheWarning` naming
 the file; a directory that cannot be written gives one :class:`CacheWarning` per process
 and fitting goes on without storing.
 """
@@ -30,13 +31,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rolling_env.errors import GeometryError
+from rolling_env.errors import GeometryError, SurfaceFileError
 from rolling_env.geometry.cleaning import as_points
 from rolling_env.geometry.fit import fit_options, fit_surface
 from rolling_env.geometry.fitted_surface import FORMAT_VERSION, FittedSurface
-from rolling_env.geometry.io import BUILTIN_OPTIONS, LOAD_OPTIONS, _check_options, load_points
-from rolling_env.geometry.names import builtin_name
-from rolling_env.geometry.objects import builtin_object
+from rolling_env.geometry.io import LOAD_OPTIONS, load_points, named_points
+from rolling_env.geometry.names import display_name, object_name
 
 ALGORITHM_VERSION = "geometry-3"  # 3: end caps, quality gate, units (issue 12)
 """Version of the fitting code, part of every cache key: bump it whenever the pipeline's
@@ -87,15 +87,15 @@ def input_points(
 
     Built-in names win over same-named files (see :mod:`rolling_env.geometry.names`).
 
-    :param obj: a built-in name, a path accepted by :func:`load_points` or an (N, 3) array.
+    :param obj: a built-in name, ``"random-<seed>"``, a path accepted by :func:`load_points`
+        or an (N, 3) array.
     :param load_options: :data:`~rolling_env.geometry.io.LOAD_OPTIONS`.
-    :return: points (N, 3) float64 C-contiguous (metres) and ``"carrot"``, the path or
-        ``"array"``.
+    :return: points (N, 3) float64 C-contiguous (metres) and ``"carrot"``, ``"random-3"``,
+        the path or ``"array"``.
     """
-    name = builtin_name(obj)
-    if name is not None:
-        _check_options(load_options, BUILTIN_OPTIONS, "a built-in object")
-        points, label = builtin_object(name, **load_options).points, name
+    named = object_name(obj)
+    if named is not None:  # "carrot", "random-3": the one name reading of every layer
+        points, label = named_points(named, load_options), str(display_name(obj))
     elif isinstance(obj, str | os.PathLike):
         points, label = load_points(obj, **load_options), os.fspath(obj)
     else:
@@ -146,6 +146,11 @@ def resolve_surface(
     if entry.is_file():
         try:
             surface = FittedSurface.load(entry)
+            if not surface.content_verified:  # an entry must prove it is what was stored
+                raise SurfaceFileError(
+                    f"{str(entry)!r} has no content digest (written by an older version, or "
+                    "altered), so its content cannot be verified"
+                )
         except GeometryError as exc:
             cause = str(exc) if str(entry) in str(exc) else f"{str(entry)!r}: {exc}"
             warnings.warn(

@@ -25,17 +25,53 @@ UNIT_FACTORS: dict[str, float] = {"m": 1.0, "cm": 100.0, "mm": 1000.0, "in": 1.0
 """File units accepted by ``load_points(..., units=...)``: coordinates are divided by these."""
 
 
+def robust_extent(points: FloatArray) -> float:
+    """Largest side of the box holding the central 99.8 % of the points on each axis (the
+    0.1st to the 99.9th percentile): the object's size, unmoved by a few stray points.
+
+    :param points: shape (N, 3), finite.
+    """
+    low, high = np.percentile(points, [0.1, 99.9], axis=0)
+    return float(np.max(high - low))
+
+
+def likely_units(extent: float) -> str | None:
+    """The file units of a cloud ``extent`` units across that is no plausible size in metres
+    (the rule of ``load_points(..., units="auto")``): 2 to 20 -> ``"cm"``, 20 to 2000 ->
+    ``"mm"`` (a hand-held object is 2 cm to 2 m long); None otherwise."""
+    if 2.0 < extent < 20.0:
+        return "cm"
+    if 20.0 <= extent <= 2000.0:
+        return "mm"
+    return None
+
+
 def units_hint(extent: float) -> str:
     """Advice for a cloud ``extent`` file units across that is no plausible size in metres."""
-    for unit in ("mm", "cm", "in"):
-        size = extent / UNIT_FACTORS[unit]
-        if 0.01 <= size <= 1.0:
-            return (
-                f"; it looks like {unit} ({size * 1e3:.0f} mm across): divide the coordinates "
-                f"by {UNIT_FACTORS[unit]:g}, or load the file with load_points(..., "
-                f"units='{unit}') (units='auto' detects mm and cm)"
-            )
-    return ""
+    unit = likely_units(extent)
+    if unit is None:
+        return ""
+    size = extent / UNIT_FACTORS[unit]
+    return (
+        f"; it looks like {unit} ({size * 1e3:.0f} mm across): divide the coordinates "
+        f"by {UNIT_FACTORS[unit]:g}, or load the file with load_points(..., "
+        f"units='{unit}') (units='auto' detects mm and cm)"
+    )
+
+
+def size_hint(points: FloatArray) -> str:
+    """Advice for a cloud of implausible size: stray points (the robust extent is fine) or
+    the units the robust extent suggests."""
+    extent = float(np.max(np.ptp(points, axis=0)))
+    if likely_units(extent) is not None:
+        return units_hint(extent)
+    robust = robust_extent(points)
+    if MIN_EXTENT <= robust <= MAX_EXTENT:
+        return (
+            f"; the central 99.8 % of the points span only {robust:.3g} m: a few stray points "
+            "lie far from the object (remove them, e.g. with a statistical outlier filter)"
+        )
+    return units_hint(robust)
 
 
 def as_points(points: ArrayLike, nonfinite: str = "raise") -> FloatArray:
@@ -87,7 +123,7 @@ def check_cloud(points: FloatArray, min_points: int = MIN_POINTS) -> None:
         raise DegenerateCloudError(
             f"the object is {extent:.3g} m across, outside the supported range "
             f"[{MIN_EXTENT:g} m, {MAX_EXTENT:g} m]; point coordinates must be in metres"
-            + units_hint(extent)
+            + size_hint(points)
         )
     centred = points - points.mean(axis=0)
     singular = np.linalg.svd(centred / extent, compute_uv=False) / np.sqrt(n)

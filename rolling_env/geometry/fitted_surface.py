@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import os
 import tempfile
 import types
@@ -25,6 +26,27 @@ FORMAT_VERSION = 1
 ATTACHED_PREFIX = "attached__"
 """Key prefix of attached arrays in a saved surface (``attached__<name>__<key>``); files
 without them (older writers) load unchanged, and older readers ignore them."""
+
+DIGEST_MEMBER = f"{ATTACHED_PREFIX}integrity__sha256"
+"""Member holding the SHA-256 of every other member (names, dtypes, shapes, bytes), written
+by :meth:`FittedSurface.save` and checked by :meth:`FittedSurface.load`. It is an attached
+array, so files without it (older writers) still load, and older readers ignore it."""
+
+
+def content_digest(arrays: dict[str, typing.Any]) -> str:
+    """SHA-256 of a saved surface's members (all but :data:`DIGEST_MEMBER`), in name order.
+
+    :param arrays: member name -> array (as written by :meth:`FittedSurface.save`).
+    """
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        if name == DIGEST_MEMBER:
+            continue
+        array = np.ascontiguousarray(np.asarray(arrays[name]))
+        digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
 
 # The process umask, read once at import (os.umask can only be read by setting it), so that
 # saved files get the usual permissions rather than mkstemp's owner-only 0600.
@@ -62,6 +84,8 @@ class FittedSurface(FourierSurface):
         self.path: Path | None = None
         """The file this surface was last saved to or loaded from (None: never)."""
         self._attached: dict[str, dict[str, np.ndarray]] = {}
+        self.content_verified = False
+        """True if this surface was loaded from a file whose content digest matched."""
 
     # ------------------------------------------------------------------ attached tables
     def attach_arrays(self, name: str, arrays: dict[str, np.ndarray]) -> None:
@@ -176,6 +200,7 @@ class FittedSurface(FourierSurface):
                 for key, value in attached.items()
             },
         }
+        arrays[DIGEST_MEMBER] = np.array(content_digest(arrays))
         # Hidden and not *.npz, so a half-written file never looks like an entry.
         descriptor, tmp_name = tempfile.mkstemp(
             prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
@@ -197,6 +222,9 @@ class FittedSurface(FourierSurface):
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> FittedSurface:
         """Read a surface written by :meth:`save`, checking that it is whole and sane.
+
+        A file written with a content digest (:data:`DIGEST_MEMBER`) must match it
+        (``content_verified`` is then True); older files without one load unverified.
 
         :raises PointCloudFileError: no file at ``path``.
         :raises SurfaceFileError: the file is unreadable (truncated, corrupt, not an .npz),
@@ -224,7 +252,17 @@ class FittedSurface(FourierSurface):
             _check_consistent(surface)
         except GeometryError as exc:
             raise SurfaceFileError(f"{str(path)!r} is not a usable fitted surface: {exc}") from exc
+        recorded = data.get(DIGEST_MEMBER)
+        if recorded is not None:
+            if recorded.shape != () or str(recorded) != content_digest(data):
+                raise SurfaceFileError(
+                    f"{str(path)!r} is not a usable fitted surface: its content does not match "
+                    "the SHA-256 recorded when it was written (the file was changed afterwards)"
+                )
+            surface.content_verified = True
         for key, value in data.items():
+            if key == DIGEST_MEMBER:
+                continue
             if key.startswith(ATTACHED_PREFIX):
                 name, _, item = key[len(ATTACHED_PREFIX) :].partition("__")
                 surface._attached.setdefault(name, {})[item] = value

@@ -23,9 +23,14 @@ from rolling_env.errors import (
     UnitsWarning,
     UnknownObjectError,
 )
-from rolling_env.geometry.cleaning import UNIT_FACTORS
-from rolling_env.geometry.names import builtin_name
-from rolling_env.geometry.objects import BUILTIN_NAMES, builtin_object, sample_mesh
+from rolling_env.geometry.cleaning import (
+    MAX_EXTENT,
+    UNIT_FACTORS,
+    likely_units,
+    robust_extent,
+)
+from rolling_env.geometry.names import NAMES_HELP, builtin_name, object_name
+from rolling_env.geometry.objects import builtin_object, sample_mesh
 
 FloatArray = NDArray[np.float64]
 
@@ -66,11 +71,13 @@ class PointArray(np.ndarray):
     units_note: str = ""
 
 
-def load_points(source: str | os.PathLike[str], **options: Any) -> FloatArray:
-    """Points (N, 3) in metres from a built-in object name or a file.
+def load_points(source: str | os.PathLike[str] | Any, **options: Any) -> FloatArray:
+    """Points (N, 3) in metres from a built-in object name, a random shape, a file or an array.
 
-    :param source: ``"carrot"``, ``"banana"``, ``"egg"`` or a path with one of
-        :data:`SUFFIXES`.
+    :param source: ``"carrot"``, ``"banana"``, ``"egg"``, ``"random-<seed>"`` (the scan of
+        random shape ``seed``, :func:`~rolling_env.geometry.random_shapes.random_shape`;
+        options :data:`RANDOM_OPTIONS`), a path with one of :data:`SUFFIXES`, or an (N, 3)
+        array (option ``units`` only; non-finite rows dropped).
     :param options: for built-ins, the arguments of
         :func:`~rolling_env.geometry.objects.builtin_object` (``seed``, ``n_points``,
         ``noise``, ``outlier_fraction``, ``density_contrast``, ``missing_patch``); for
@@ -85,23 +92,19 @@ def load_points(source: str | os.PathLike[str], **options: Any) -> FloatArray:
     :raises PointCloudFileError: missing, unreadable, truncated or corrupt file,
         unsupported suffix, or no points in it.
     """
-    if is_builtin(source):
-        _check_options(options, BUILTIN_OPTIONS, "a built-in object")
-        return builtin_object(str(source).lower(), **options).points
+    named = object_name(source)
+    if named is not None:
+        return named_points(named, options)
+    if not isinstance(source, str | os.PathLike):
+        _check_options(options, ("units",), "an array")
+        return _array_to_metres(source, options.get("units", "auto"))
     _check_options(options, FILE_OPTIONS, "a file")
-    units = options.pop("units", "auto")
-    if units not in (*UNIT_FACTORS, "auto"):
-        raise GeometryError(
-            f"units must be one of {', '.join(map(repr, (*UNIT_FACTORS, 'auto')))}, got {units!r}"
-        )
+    units = _checked_units(options.pop("units", "auto"))
     path = Path(source)
     suffix = path.suffix.lower()
     if not path.exists():
         if not suffix and isinstance(source, str):
-            raise UnknownObjectError(
-                f"{source!r} is neither a built-in object ({', '.join(BUILTIN_NAMES)}) "
-                "nor an existing file"
-            )
+            raise UnknownObjectError(f"{source!r} is neither {NAMES_HELP} nor an existing file")
         raise PointCloudFileError(f"point-cloud file {str(path)!r} does not exist")
     if not path.is_file():
         raise PointCloudFileError(f"{str(path)!r} is not a file")
@@ -132,17 +135,64 @@ def load_points(source: str | os.PathLike[str], **options: Any) -> FloatArray:
     return _to_metres(points, units, path)
 
 
+RANDOM_OPTIONS = ("n_points", "noise", "outlier_fraction", "density_contrast", "missing_patch")
+"""Options of a random shape's scan (its seed is in its name)."""
+
+
+def named_points(named: tuple[str, str | int], options: dict[str, Any]) -> FloatArray:
+    """The cloud of a name read by :func:`~rolling_env.geometry.names.object_name`.
+
+    :param named: ``("builtin", name)`` or ``("random", seed)``.
+    :param options: :data:`BUILTIN_OPTIONS` or :data:`RANDOM_OPTIONS`.
+    """
+    kind, value = named
+    if kind == "builtin":
+        _check_options(options, BUILTIN_OPTIONS, "a built-in object")
+        return builtin_object(str(value), **options).points
+    from rolling_env.geometry.random_shapes import random_shape  # imports the cache: lazy
+
+    _check_options(options, RANDOM_OPTIONS, "a random shape (its seed is in its name)")
+    return random_shape(int(value), **options).points
+
+
+def _checked_units(units: Any) -> str:
+    if units not in (*UNIT_FACTORS, "auto"):
+        raise GeometryError(
+            f"units must be one of {', '.join(map(repr, (*UNIT_FACTORS, 'auto')))}, got {units!r}"
+        )
+    return str(units)
+
+
+def _array_to_metres(source: Any, units: Any) -> FloatArray:
+    """An (N, 3) array given in ``units`` as metres (``"auto"``: see :func:`load_points`)."""
+    from rolling_env.geometry.cleaning import as_points
+
+    units = _checked_units(units)
+    points = as_points(source, nonfinite="drop")
+    return _to_metres(points, units, Path("the array"))
+
+
 def _to_metres(points: FloatArray, units: str, path: Path) -> FloatArray:
     """Divide by the unit's factor; ``"auto"`` picks mm or cm from the size (see above)."""
     extent = float(np.max(np.ptp(points, axis=0)))
     note = f"coordinates read as {units}"
     if units == "auto":
         units, note = "m", "coordinates taken as metres (units='auto')"
-        if 20.0 <= extent <= 2000.0 or 2.0 < extent < 20.0:
-            units = "mm" if extent >= 20.0 else "cm"
+        detected, stray = likely_units(extent), ""
+        if detected is None and extent > MAX_EXTENT:  # a few stray points far away?
+            robust = robust_extent(points)
+            detected = likely_units(robust)
+            if detected is not None:
+                stray = (
+                    f" (a few stray points make it {extent:.4g} units across; the central "
+                    "99.8 % of the points decide)"
+                )
+                extent = robust
+        if detected is not None:
+            units = detected
             note = (
-                f"{path.name} is {extent:.4g} units across, too large for a hand-held object "
-                f"in metres: read as {units} (divided by {UNIT_FACTORS[units]:g}, "
+                f"{path.name} is {extent:.4g} units across{stray}, too large for a hand-held "
+                f"object in metres: read as {units} (divided by {UNIT_FACTORS[units]:g}, "
                 f"{extent / UNIT_FACTORS[units] * 1e3:.1f} mm across); pass units='m' to "
                 "keep metres"
             )

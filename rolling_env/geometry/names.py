@@ -11,7 +11,40 @@ from __future__ import annotations
 
 from typing import Any
 
+from rolling_env.catalog import random_shape_name, random_shape_seed
 from rolling_env.geometry.objects import BUILTIN_NAMES
+
+NAMES_HELP = (
+    f"a built-in object ({', '.join(BUILTIN_NAMES)}), a random shape 'random-<seed>' (seed in "
+    "ASCII digits)"
+)
+"""What an object name may be, for messages."""
+
+
+def object_name(source: Any) -> tuple[str, str | int] | None:
+    """The one reading of an ``object`` string: ``("builtin", "carrot")``, ``("random", 3)``
+    for ``"random-3"`` (ASCII digits), or None for a path or an array.
+
+    Every layer (``load_points``, ``resolve_surface``, ``rolling-env fit``, the envs) reads
+    names through this function, so a name works everywhere or nowhere.
+    """
+    name = builtin_name(source)
+    if name is not None:
+        return ("builtin", name)
+    seed = random_shape_seed(source)
+    if seed is not None:
+        return ("random", seed)
+    return None
+
+
+def display_name(source: Any) -> str | None:
+    """The canonical name of an object name (``"Carrot"`` -> ``"carrot"``, ``"random-03"`` ->
+    ``"random-3"``), None for a path."""
+    found = object_name(source)
+    if found is None:
+        return None
+    kind, value = found
+    return str(value) if kind == "builtin" else random_shape_name(int(value))
 
 
 def builtin_name(source: Any) -> str | None:
