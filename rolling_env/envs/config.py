@@ -336,6 +336,10 @@ def _surface_config(
     goals = GoalSpace(
         arguments.task, metric, arguments.sphere_radius, arguments.term_tolerances(), geodesic
     )
-    return RollingContactConfig(
+    config = RollingContactConfig(
         arguments=arguments, surface=surface, object_name=name, metric=metric, goals=goals
     )
+    from rolling_env.envs.sphere_fit import check_sphere_fits  # imports this module
+
+    check_sphere_fits(config)  # refuses only a radius that cannot work on the object
+    return config

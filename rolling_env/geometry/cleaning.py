@@ -62,16 +62,14 @@ def units_hint(extent: float) -> str:
 def size_hint(points: FloatArray) -> str:
     """Advice for a cloud of implausible size: stray points (the robust extent is fine) or
     the units the robust extent suggests."""
-    extent = float(np.max(np.ptp(points, axis=0)))
-    if likely_units(extent) is not None:
-        return units_hint(extent)
     robust = robust_extent(points)
     if MIN_EXTENT <= robust <= MAX_EXTENT:
         return (
             f"; the central 99.8 % of the points span only {robust:.3g} m: a few stray points "
             "lie far from the object (remove them, e.g. with a statistical outlier filter)"
         )
-    return units_hint(robust)
+    extent = float(np.max(np.ptp(points, axis=0)))
+    return units_hint(extent if likely_units(extent) is not None else robust)
 
 
 def as_points(points: ArrayLike, nonfinite: str = "raise") -> FloatArray:

@@ -31,3 +31,11 @@ def test_fit_prints_the_report_and_writes_a_figure(tmp_path, capsys):
 def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert main(["fit", str(tmp_path / "missing.ply"), "--cache-dir", str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_fit_reads_random_shape_names(tmp_path, capsys):
+    """``rolling-env fit random-3`` fits random shape 3 (issue 25: one name reader)."""
+    assert main(["fit", "random-3", "--cache-dir", str(tmp_path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["source"] == "random-3"
+    assert main(["fit", "random-\u0663", "--cache-dir", str(tmp_path)]) != 0
+    assert "ASCII digits" in capsys.readouterr().err

@@ -159,3 +159,35 @@ def test_fit_options_out_of_range(option, value, pattern):
 def test_too_few_points_says_what_to_do():
     with pytest.raises(PointCloudError, match="at least 200 are needed: use a denser scan"):
         fit_surface(builtin_object("egg", n_points=150, outlier_fraction=0.0).points)
+
+
+# ------------------------------------------------------------- issue 25: robust units
+def test_a_stray_point_does_not_hide_the_units(tmp_path, egg):
+    """An egg in mm plus one point at 1e5: the central 99.8 % decide the units (mm), and
+    the size error then names the stray points instead of taking the cloud as metres."""
+    stray = np.vstack([egg.points * 1000.0, [[1e5, 0.0, 0.0]]])
+    path = tmp_path / "egg_mm.npy"
+    np.save(path, stray)
+    with pytest.warns(UnitsWarning, match=r"a few stray points .*read as mm"):
+        points = load_points(path)
+    np.testing.assert_allclose(points[:-1], egg.points, rtol=1e-12, atol=1e-12)
+    with pytest.raises(DegenerateCloudError, match=r"100 m across.*central 99.8 % of the points"):
+        fit_surface(points)
+    with pytest.raises(DegenerateCloudError, match=r"1e\+05 m across.*looks like mm"):
+        fit_surface(stray)  # metres as given: the robust size (~58 units) is a mm egg
+
+
+def test_arrays_take_units_and_the_hint_follows_the_auto_rule(egg):
+    carrot_cm = builtin_object("carrot", n_points=3000).points * 100.0
+    with pytest.raises(DegenerateCloudError, match=r"it looks like cm.*units='cm'"):
+        fit_surface(carrot_cm)  # 20 cm across in cm: not "mm" (a 2 cm carrot)
+    np.testing.assert_allclose(load_points(carrot_cm, units="cm"), carrot_cm / 100.0)
+    np.testing.assert_allclose(load_points(egg.points * 1000.0, units="mm"), egg.points)
+    with pytest.warns(UnitsWarning, match="read as mm"):
+        load_points(egg.points * 1000.0)  # units="auto" on an array as on a file
+    with pytest.raises(GeometryError, match="units must be one of"):
+        load_points(egg.points, units="furlong")
+    with pytest.raises(PointCloudError, match=r"shape \(N, 3\)"):
+        load_points(np.zeros((4, 2)), units="mm")
+    with pytest.raises(GeometryError, match=r"unknown option\(s\) 'seed'"):
+        load_points(egg.points, seed=1)

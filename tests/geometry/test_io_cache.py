@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import rolling_env.geometry.cache as cache_module
-from rolling_env.errors import PointCloudFileError, SurfaceFileError
+from rolling_env.errors import GeometryError, PointCloudFileError, SurfaceFileError
 from rolling_env.geometry import FittedSurface, load_points, resolve_surface
 from rolling_env.geometry.cache import CACHE_ENV_VAR, CacheWarning, default_cache_dir
 from rolling_env.geometry.objects import builtin_object
@@ -431,3 +431,67 @@ def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, stored_e
             resolve_surface(explicit)
         assert "carrot" in str(caught.value)  # io.py shows the path normalised
     assert sorted((str(p), p.stat().st_size) for p in work.rglob("*")) == before
+
+
+# ------------------------------------------ issue 25: content digests, one name reader
+def test_an_altered_cache_entry_is_refitted_with_a_warning(tmp_path, monkeypatch, stored_egg):
+    """Coefficients x 1.3 pass every physical check (a plausible, bigger egg), but not the
+    SHA-256 of the content stored with the entry; an entry without one is refitted too."""
+    surface, name, raw = stored_egg
+    entry = tmp_path / name
+    members = _members(raw, tmp_path)
+    assert FittedSurface.load(_write(tmp_path / "as-stored.npz", members)).content_verified
+    fits = []
+
+    def counting_fit(points, **options):
+        fits.append(options)
+        return surface
+
+    monkeypatch.setattr(cache_module, "fit_surface", counting_fit)
+    altered = {**members, "coefficients": 1.3 * members["coefficients"]}
+    with pytest.raises(SurfaceFileError, match="does not match the SHA-256"):
+        FittedSurface.load(_write(entry, altered))
+    with pytest.warns(CacheWarning, match=r"unusable cache entry.*does not match the SHA-256"):
+        assert resolve_surface("egg", cache_dir=tmp_path, **SMALL) is surface
+    legacy = {k: v for k, v in members.items() if "integrity" not in k}
+    old = FittedSurface.load(_write(entry, legacy))  # an older file loads, unverified
+    assert not old.content_verified
+    np.testing.assert_array_equal(old.coefficients, surface.coefficients)
+    with pytest.warns(CacheWarning, match=r"unusable cache entry.*no content digest"):
+        resolve_surface("egg", cache_dir=tmp_path, **SMALL)
+    assert len(fits) == 2
+    with warnings.catch_warnings():  # the refit entry verifies again
+        warnings.simplefilter("error")
+        resolve_surface("egg", cache_dir=tmp_path, **SMALL)
+    assert len(fits) == 2
+
+
+def _write(path, members):
+    np.savez(path, **members)
+    return path
+
+
+def test_random_names_resolve_the_same_everywhere(tmp_path, monkeypatch):
+    """``random-3`` is the env's random shape 3 in load_points, resolve_surface and the
+    cache (one entry); a non-ASCII digit is no random-shape name."""
+    from rolling_env.errors import UnknownObjectError
+    from rolling_env.geometry.names import display_name, object_name
+    from rolling_env.geometry.random_shapes import random_shape, random_surface
+
+    np.testing.assert_array_equal(load_points("random-3"), random_shape(3).points)
+    assert object_name("Random-03") == ("random", 3) and display_name("Random-03") == "random-3"
+    surface = resolve_surface("random-3", cache_dir=tmp_path)
+    assert surface.report.source == "random-3"
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("random-3 must hit the entry its name wrote")
+
+    monkeypatch.setattr(cache_module, "fit_surface", refuse)
+    again = random_surface(3, cache_dir=tmp_path)  # how the envs fit random shape 3
+    np.testing.assert_array_equal(again.coefficients, surface.coefficients)
+    for name in ("random-\u0663", "random-\uff13"):  # Arabic-Indic and full-width 3
+        assert object_name(name) is None
+        with pytest.raises(UnknownObjectError, match=r"'random-<seed>' \(seed in ASCII digits\)"):
+            load_points(name)
+    with pytest.raises(GeometryError, match=r"unknown option\(s\) 'seed'.*random shape"):
+        load_points("random-3", seed=1)  # its seed is its name
