@@ -120,11 +120,6 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
             [u_g, v_g, u_s, v_s, psi]}``; ``v_g`` must lie inside the valid v-range,
             ``|u_s| < pi/2`` and the contact away from ``D = 0``.
         """
-        limit = getattr(self.spec, "max_episode_steps", None)
-        if isinstance(limit, (bool, np.bool_)):  # gymnasium's TimeLimit would read True as 1
-            raise EnvConfigurationError(
-                f"max_episode_steps must be an integer >= 1 or None, got {limit!r}"
-            )
         super().reset(seed=seed)
         self.engine.reset(rng=self.np_random, options=options)
         self._trajectory.clear()
