@@ -420,4 +420,3 @@ def test_reset_options_angles_outside_a_turn_are_wrapped(prism: FourierSurface) 
     np.testing.assert_allclose(wrapped.goal_state, plain.goal_state, atol=1e-14)
     np.testing.assert_allclose(obs_a, obs_b, atol=1e-6)
     assert info_a["distance"] == pytest.approx(info_b["distance"], rel=1e-12, abs=1e-15)
-
