@@ -219,10 +219,7 @@ def check_unpickle_allowed(path: str | Path, owner: str | Path, *, trust_pickle:
     meta = checkpoint_metadata(owner) or {}
     recorded = meta.get(DIGESTS_KEY)
     expected = recorded.get(path.name) if isinstance(recorded, dict) else None
-    hint = (
-        "pass --trust-pickle (trust_pickle=True) only if the file comes from a source you "
-        "trust"
-    )
+    hint = "pass --trust-pickle (trust_pickle=True) only if the file comes from a source you trust"
     if not isinstance(expected, str):
         raise UntrustedFileError(
             f"refusing to load {str(path)!r}: {PICKLE_RISK}, and no SHA-256 recorded at save "

@@ -47,18 +47,8 @@ def _integer(value: Any) -> Any:
     return int(value)
 
 
-def Number(**bounds: float) -> Any:  # noqa: N802  (a type factory, read like a type)
-    """A finite float with pydantic bounds (``ge``, ``gt``, ``le``, ``lt``)."""
-    return Annotated[float, BeforeValidator(_number), Field(**bounds)]  # type: ignore[arg-type]
-
-
-def Integer(**bounds: int) -> Any:  # noqa: N802
-    """An int with pydantic bounds."""
-    return Annotated[int, BeforeValidator(_integer), Field(**bounds)]  # type: ignore[arg-type]
-
-
 def _schedule(value: Any) -> Any:
-    """A Zoo schedule string (``"lin_3e-4"``), checked by :func:`agents.schedules.parse_schedule`."""
+    """A Zoo schedule string (``"lin_3e-4"``), checked by ``parse_schedule``."""
     from .schedules import parse_schedule
 
     if not isinstance(value, str):
@@ -67,18 +57,18 @@ def _schedule(value: Any) -> Any:
     return value
 
 
-def _rate_or_schedule(low: float, high: float) -> Any:
-    """A number in (low, high] or a schedule string."""
+def _rate_or_schedule(high: float) -> Any:
+    """A validator: a number in (0, high] or a schedule string."""
 
     def check(value: Any) -> Any:
         if isinstance(value, str):
             return _schedule(value)
         number = _number(value)
-        if not low < number <= high:
+        if not 0.0 < number <= high:
             raise ValueError("out of range")
         return number
 
-    return Annotated[Any, BeforeValidator(check)]
+    return check
 
 
 def _sac_ent_coef(value: Any) -> Any:
@@ -139,11 +129,20 @@ def _optimizer(value: Any) -> Any:
     return name
 
 
-Fraction = Number(ge=0.0, le=1.0)
-NonNegative = Number(ge=0.0)
-Positive = Number(gt=0.0)
-Count = Integer(ge=1)
-SdeFrequency = Integer(ge=-1)
+_Num = BeforeValidator(_number)
+_Int = BeforeValidator(_integer)
+#: Finite numbers and integers with their bounds (pydantic ``Field`` constraints).
+Fraction = Annotated[float, _Num, Field(ge=0.0, le=1.0)]
+NonNegative = Annotated[float, _Num, Field(ge=0.0)]
+Positive = Annotated[float, _Num, Field(gt=0.0)]
+SmallPositive = Annotated[float, _Num, Field(gt=0.0, le=1.0)]
+Beta = Annotated[float, _Num, Field(ge=0.0, lt=1.0)]
+LogStd = Annotated[float, _Num, Field(ge=-20.0, le=5.0)]
+Count = Annotated[int, _Int, Field(ge=1)]
+NonNegativeCount = Annotated[int, _Int, Field(ge=0)]
+SdeFrequency = Annotated[int, _Int, Field(ge=-1)]
+Rate = Annotated[Any, BeforeValidator(_rate_or_schedule(1.0))]
+ValueClip = Annotated[Any, BeforeValidator(_rate_or_schedule(10.0))]
 
 #: Requirements of the values checked by a validator function (no pydantic bounds to read).
 _REQUIREMENTS = {
@@ -172,15 +171,12 @@ class OptimizerKwargs(_Schema):
 
     model_config = ConfigDict(extra="forbid")
 
-    eps: Number(gt=0.0, le=1.0) = 1e-8  # type: ignore[valid-type]
-    weight_decay: NonNegative = 0.0  # type: ignore[valid-type]
-    betas: Annotated[
-        tuple[Number(ge=0.0, lt=1.0), Number(ge=0.0, lt=1.0)],  # type: ignore[valid-type]
-        Field(),
-    ] = (0.9, 0.999)
-    momentum: NonNegative = 0.0  # type: ignore[valid-type]
-    alpha: Fraction = 0.99  # type: ignore[valid-type]
-    dampening: NonNegative = 0.0  # type: ignore[valid-type]
+    eps: SmallPositive = 1e-8
+    weight_decay: NonNegative = 0.0
+    betas: tuple[Beta, Beta] = (0.9, 0.999)
+    momentum: NonNegative = 0.0
+    alpha: Fraction = 0.99
+    dampening: NonNegative = 0.0
     amsgrad: StrictBool = False
     nesterov: StrictBool = False
     centered: StrictBool = False
@@ -190,70 +186,70 @@ class PolicyKwargs(_Schema):
     """``hyperparams.policy_kwargs`` values of the SB3 actor-critic policies."""
 
     ortho_init: StrictBool = True
-    log_std_init: Number(ge=-20.0, le=5.0) = 0.0  # type: ignore[valid-type]
+    log_std_init: LogStd = 0.0
     full_std: StrictBool = True
     use_expln: StrictBool = False
     squash_output: StrictBool = False
     share_features_extractor: StrictBool = True
     normalize_images: StrictBool = True
-    n_critics: Count = 2  # type: ignore[valid-type]
-    clip_mean: Positive = 2.0  # type: ignore[valid-type]
+    n_critics: Count = 2
+    clip_mean: Positive = 2.0
     use_sde: StrictBool = False
     optimizer_class: Annotated[Any, BeforeValidator(_optimizer)] = "Adam"
     optimizer_kwargs: OptimizerKwargs | None = None
 
 
 class _Common(_Schema):
-    learning_rate: _rate_or_schedule(0.0, 1.0) = 3e-4  # type: ignore[valid-type]
-    gamma: Fraction = 0.99  # type: ignore[valid-type]
+    learning_rate: Rate = 3e-4
+    gamma: Fraction = 0.99
     use_sde: StrictBool = False
-    sde_sample_freq: SdeFrequency = -1  # type: ignore[valid-type]
-    stats_window_size: Count = 100  # type: ignore[valid-type]
+    sde_sample_freq: SdeFrequency = -1
+    stats_window_size: Count = 100
     policy_kwargs: PolicyKwargs | None = None
 
 
 class _OnPolicy(_Common):
-    n_steps: Count = 2048  # type: ignore[valid-type]
-    gae_lambda: Fraction = 0.95  # type: ignore[valid-type]
-    ent_coef: NonNegative = 0.0  # type: ignore[valid-type]
-    vf_coef: NonNegative = 0.5  # type: ignore[valid-type]
-    max_grad_norm: NonNegative = 0.5  # type: ignore[valid-type]
+    n_steps: Count = 2048
+    gae_lambda: Fraction = 0.95
+    ent_coef: NonNegative = 0.0
+    vf_coef: NonNegative = 0.5
+    max_grad_norm: NonNegative = 0.5
     normalize_advantage: StrictBool = True
 
 
 class PPOHyperparams(_OnPolicy):
     """PPO (SB3 ``PPO.__init__``)."""
 
-    batch_size: Count = 64  # type: ignore[valid-type]
-    n_epochs: Count = 10  # type: ignore[valid-type]
-    clip_range: _rate_or_schedule(0.0, 1.0) = 0.2  # type: ignore[valid-type]
-    clip_range_vf: _rate_or_schedule(0.0, 10.0) | None = None  # type: ignore[valid-type]
-    target_kl: Positive | None = None  # type: ignore[valid-type]
+    batch_size: Count = 64
+    n_epochs: Count = 10
+    clip_range: Rate = 0.2
+    clip_range_vf: ValueClip | None = None
+    target_kl: Positive | None = None
 
 
 class A2CHyperparams(_OnPolicy):
     """A2C (SB3 ``A2C.__init__``)."""
 
-    rms_prop_eps: Number(gt=0.0, le=1.0) = 1e-5  # type: ignore[valid-type]
+    rms_prop_eps: SmallPositive = 1e-5
     use_rms_prop: StrictBool = True
 
 
 class _OffPolicy(_Common):
-    buffer_size: Count = 1_000_000  # type: ignore[valid-type]
-    learning_starts: Integer(ge=0) = 100  # type: ignore[valid-type]
-    batch_size: Count = 256  # type: ignore[valid-type]
-    tau: Fraction = 0.005  # type: ignore[valid-type]
+    buffer_size: Count = 1_000_000
+    learning_starts: NonNegativeCount = 100
+    batch_size: Count = 256
+    tau: Fraction = 0.005
     train_freq: Annotated[Any, BeforeValidator(_train_freq)] = 1
     gradient_steps: Annotated[Any, BeforeValidator(_gradient_steps)] = 1
     optimize_memory_usage: StrictBool = False
-    n_steps: Count = 1  # type: ignore[valid-type]
+    n_steps: Count = 1
 
 
 class SACHyperparams(_OffPolicy):
     """SAC (SB3 ``SAC.__init__``)."""
 
     ent_coef: Annotated[Any, BeforeValidator(_sac_ent_coef)] = "auto"
-    target_update_interval: Count = 1  # type: ignore[valid-type]
+    target_update_interval: Count = 1
     target_entropy: Annotated[Any, BeforeValidator(_target_entropy)] = "auto"
     use_sde_at_warmup: StrictBool = False
 
@@ -261,9 +257,9 @@ class SACHyperparams(_OffPolicy):
 class TD3Hyperparams(_OffPolicy):
     """TD3 (SB3 ``TD3.__init__``)."""
 
-    policy_delay: Count = 2  # type: ignore[valid-type]
-    target_policy_noise: NonNegative = 0.2  # type: ignore[valid-type]
-    target_noise_clip: NonNegative = 0.5  # type: ignore[valid-type]
+    policy_delay: Count = 2
+    target_policy_noise: NonNegative = 0.2
+    target_noise_clip: NonNegative = 0.5
 
 
 class DDPGHyperparams(_OffPolicy):
@@ -284,7 +280,8 @@ def _bounds_text(info: FieldInfo | None) -> str | None:
     """``in [0.0, 1.0]``, ``>= 1``, ``in (0.0, 1.0]``, ... from a field's pydantic bounds."""
     if info is None:
         return None
-    low = high = None
+    low: Any = None
+    high: Any = None
     low_open = high_open = False
     for item in _metadata(info):
         if isinstance(item, annotated_types.Ge):
@@ -360,7 +357,9 @@ def _message(model: type[BaseModel], where: str, error: Any) -> str:
     got = value if isinstance(value, int | float) and not isinstance(value, bool) else repr(value)
     if error.get("type") == "extra_forbidden":
         allowed = ", ".join(sorted(OptimizerKwargs.model_fields))
-        return f"unknown key {loc[-1]!r} in {where}.{'.'.join(map(str, loc[:-1]))}; allowed: {allowed}"
+        return (
+            f"unknown key {loc[-1]!r} in {where}.{'.'.join(map(str, loc[:-1]))}; allowed: {allowed}"
+        )
     kind = _kind(info)
     if kind not in ("a number", "an integer") and name in _REQUIREMENTS:
         return f"{where}.{key} must be {_REQUIREMENTS[name]}, got {got}"
@@ -401,6 +400,7 @@ def check_hyperparams(algo: str, hyperparams: Mapping[str, Any]) -> None:
 #: real env are far smaller (float32 observations hold 7 digits; 1e9 is no running mean of
 #: them), while 1e308 overflows the normalisation to inf/NaN.
 MAX_STATISTIC = 1.0e9
+Clip = Annotated[float, _Num, Field(gt=0.0, le=MAX_STATISTIC)]
 
 
 def _statistics_array(value: Any) -> Any:
@@ -432,7 +432,7 @@ class RunningStats(BaseModel):
 
     mean: Statistic
     var: Statistic
-    count: Number(gt=0.0)  # type: ignore[valid-type]
+    count: Positive
 
 
 class VecNormalizeStats(BaseModel):
@@ -444,10 +444,10 @@ class VecNormalizeStats(BaseModel):
     version: Literal[1]
     norm_obs: StrictBool
     norm_reward: StrictBool
-    clip_obs: Number(gt=0.0, le=MAX_STATISTIC)  # type: ignore[valid-type]
-    clip_reward: Number(gt=0.0, le=MAX_STATISTIC)  # type: ignore[valid-type]
-    gamma: Fraction  # type: ignore[valid-type]
-    epsilon: Number(gt=0.0, le=1.0)  # type: ignore[valid-type]
+    clip_obs: Clip
+    clip_reward: Clip
+    gamma: Fraction
+    epsilon: SmallPositive
     norm_obs_keys: list[str] | None
     obs_rms: RunningStats | dict[str, RunningStats] | None
     ret_rms: RunningStats
@@ -476,7 +476,11 @@ def check_vecnormalize(data: Any, where: str, error: type) -> VecNormalizeStats:
         stats = VecNormalizeStats.model_validate(data)
     except ValidationError as exc:
         first = exc.errors(include_url=False)[0]
-        loc = tuple(p for p in first.get("loc", ()) if isinstance(p, str))
+        loc = tuple(  # without the union branch names pydantic adds ("RunningStats", ...)
+            p
+            for p in first.get("loc", ())
+            if isinstance(p, str) and p != "RunningStats" and "[" not in p
+        )
         named = [p for p in loc if p in _STATS_REQUIREMENTS]
         key = ".".join(loc) or "?"
         if first.get("type") == "missing":
@@ -484,8 +488,13 @@ def check_vecnormalize(data: Any, where: str, error: type) -> VecNormalizeStats:
         if named and loc[-1] in _STATS_REQUIREMENTS:
             requirement = _STATS_REQUIREMENTS[loc[-1]]
         else:
-            requirement = _bounds_text(_field_info(VecNormalizeStats, loc)[0]) or "valid"
-            requirement = requirement if requirement.startswith(("in", ">", "<")) else requirement
+            info = _field_info(VecNormalizeStats, loc)[0]
+            bounds = _bounds_text(info)
+            requirement = (
+                (bounds if bounds.startswith("in") else f"a number {bounds}")
+                if bounds
+                else _kind(info)
+            )
         value = first.get("input")
         raise error(f"{where}: {key} must be {requirement}, got {value!r}") from None
     for name, rms in _all_rms(stats):

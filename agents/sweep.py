@@ -999,8 +999,9 @@ def result_rows(grid: ResultGrid) -> list[dict[str, Any]]:
             row["error"] = str(result.error).strip().splitlines()[-1][:300]
         if not reported:
             params = result.config or {}
-            trial = params.get("trial") if isinstance(params.get("trial"), dict) else {}
-            row.setdefault("key", trial.get("key") or f"(search sample {i})")
+            trial = params.get("trial")
+            key = trial.get("key") if isinstance(trial, dict) else None
+            row.setdefault("key", key or f"(search sample {i})")
         row["trial_id"] = metrics.get("trial_id", "")
         if row.get("node_id"):
             row["node_id"] = str(row["node_id"])[:12]

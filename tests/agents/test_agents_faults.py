@@ -309,9 +309,7 @@ def test_truncated_statistics_name_the_file(tiny_config, tmp_path, train_main):
         pytest.raises(CheckpointError, match=r"final_model_vecnormalize.pkl.*truncated"),
         pytest.warns(UserWarning, match="pickle"),
     ):
-        wrap_normalize(
-            venv, {}, gamma=0.99, stats_path=stats, training=False, trust_pickle=True
-        )
+        wrap_normalize(venv, {}, gamma=0.99, stats_path=stats, training=False, trust_pickle=True)
 
 
 # -------------------------------------------------------------- 7. own-scan paths
@@ -686,3 +684,365 @@ def test_train_api_raises_training_interrupted(n_signals, tiny_config, tmp_path,
     assert info.value.exit_code == 130 and "--resume" in info.value.resume_command
     assert artifacts.latest_checkpoint(run) == info.value.checkpoint
     assert signal.getsignal(signal.SIGINT) is handler_before  # handlers restored
+
+
+# ------------------------------------------- issue 25: the second fault run's findings
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """One finished tiny PPO run (normalised, checkpoints at 256 and 512), trained once."""
+    import importlib.util
+
+    from tests.agents.conftest import write_tiny_config
+
+    folder = tmp_path_factory.mktemp("trained")
+    spec = importlib.util.spec_from_file_location("train_cli_25", REPO / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run = folder / "run"
+    config = write_tiny_config(folder)
+    assert module.main(["--config", str(config), "--run-dir", str(run), *QUIET]) == 0
+    return run
+
+
+def _copy_run(run: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(run, tmp_path / "run"))
+
+
+class _Payload:
+    """A pickle that, when loaded, creates a directory: proof that loading ran its code."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (os.mkdir, (self.marker,))
+
+
+def test_item1_a_smuggled_pickle_never_runs(trained_run, tmp_path, train_main, capsys):
+    import pickle
+
+    run = _copy_run(trained_run, tmp_path)
+    marker = tmp_path / "payload-ran"
+    genuine = (run / "final_model_vecnormalize.pkl").read_bytes()
+    (run / "final_model_vecnormalize.json").unlink()
+    (run / "final_model_vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    args = ["evaluate", "--model", str(run / "final_model.zip"), "--n-episodes", "1"]
+    args += ["--output-dir", str(tmp_path / "ev")]
+    assert train_main(args) == 2
+    err = capsys.readouterr().err
+    assert "refusing to load the VecNormalize statistics" in err and "--trust-pickle" in err
+    assert "can run any code" in err and not marker.exists()
+    # --trust-pickle reads a (genuine) pickle, with a warning that names the risk
+    (run / "final_model_vecnormalize.pkl").write_bytes(genuine)
+    with pytest.warns(UserWarning, match="can run any code"):
+        assert train_main([*args, "--trust-pickle"]) == 0
+    capsys.readouterr()
+    # the model zip (cloudpickled objects inside) must match the SHA-256 saved with it
+    stats_json = "final_model_vecnormalize.json"
+    (run / stats_json).write_bytes((trained_run / stats_json).read_bytes())
+    model = run / "final_model.zip"
+    with zipfile.ZipFile(model) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    members["data"] = members["data"] + b" "
+    with zipfile.ZipFile(model, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    assert train_main(args) == 2
+    assert "differs from the one recorded when it was saved" in capsys.readouterr().err
+    meta = json.loads((run / "final_model.json").read_text())
+    meta.pop("sha256")
+    (run / "final_model.json").write_text(json.dumps(meta))
+    assert train_main(args) == 2
+    assert "no SHA-256 recorded at save time" in capsys.readouterr().err
+    buffer = run / "checkpoints" / "rl_model_replay_buffer_256_steps.pkl"
+    buffer.write_bytes(pickle.dumps(_Payload(marker)))
+    from rolling_env.errors import UntrustedFileError
+
+    with pytest.raises(UntrustedFileError, match=r"rl_model_replay_buffer_256_steps\.pkl"):
+        artifacts.check_unpickle_allowed(
+            buffer, run / "checkpoints" / "rl_model_256_steps.zip", trust_pickle=False
+        )
+    assert not marker.exists()
+
+
+#: Calls that unpickle (or may): receiver.attribute, or a bare name.
+_UNPICKLING = {
+    ("pickle", "load"),
+    ("pickle", "loads"),
+    ("cloudpickle", "loads"),
+    ("torch", "load"),
+    ("th", "load"),
+    ("VecNormalize", "load"),
+    ("cls", "load"),
+    ("algorithm_class(algo)", "load"),
+    (None, "load_from_zip_file"),
+    ("model", "load_replay_buffer"),
+}
+
+
+def test_item1_every_unpickling_call_is_behind_a_digest_or_the_flag():
+    """A static scan of the package: each call that unpickles sits in a function that checks
+    a recorded digest (``check_unpickle_allowed``) or the explicit ``trust_pickle`` flag;
+    np.load always passes allow_pickle=False."""
+    import ast
+
+    files = [*REPO.glob("agents/*.py"), *REPO.glob("rolling_env/**/*.py"), REPO / "train.py"]
+    found = []
+    for path in files:
+        tree = ast.parse(path.read_text())
+        source = path.read_text()
+        for function in ast.walk(tree):
+            if not isinstance(function, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            body = ast.get_source_segment(source, function) or ""
+            for node in ast.walk(function):
+                if not isinstance(node, ast.Call):
+                    continue
+                func = node.func
+                if isinstance(func, ast.Attribute):
+                    key = (ast.unparse(func.value), func.attr)
+                elif isinstance(func, ast.Name):
+                    key = (None, func.id)
+                else:
+                    continue
+                where = f"{path.relative_to(REPO)}:{node.lineno} {key}"
+                if key[1] == "load" and key[0] in ("np", "numpy"):
+                    keywords = {k.arg: ast.unparse(k.value) for k in node.keywords}
+                    assert keywords.get("allow_pickle") == "False", where
+                if key in _UNPICKLING and not (
+                    path.name == "fitted_surface.py" and key == ("cls", "load")
+                ):
+                    found.append(where)
+                    assert "check_unpickle_allowed" in body or "trust_pickle" in body, where
+    assert len(found) >= 4, found  # the scan sees the SB3 loads, the buffer and the stats
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d.update(clip_obs="nan"), r"clip_obs must be in \(0.0, 1000000000.0\]"),
+        (lambda d: d.update(clip_obs=-1.0), r"clip_obs must be .*got -1.0"),
+        (lambda d: d.update(clip_obs=0), r"clip_obs must be .*got 0"),
+        (lambda d: d.update(epsilon=-1e6), r"epsilon must be in \(0.0, 1.0\], got -1000000.0"),
+        (lambda d: d["obs_rms"].update(mean=[1e308] * 3), r"obs_rms.mean must be finite"),
+        (lambda d: d["obs_rms"].update(var=[1e308] * 3), r"obs_rms.var must be finite"),
+        (lambda d: d["obs_rms"].update(var=[-1.0] * 3), r"obs_rms.var must be >= 0"),
+        (lambda d: d.update(gamma=5), r"gamma must be in \[0.0, 1.0\], got 5"),
+        (lambda d: d.update(version=99), r"version must be 1 \(the only version"),
+        (lambda d: d["obs_rms"].update(mean=["a", "b", "c"]), r"obs_rms.mean must be finite"),
+        (lambda d: d.pop("ret_rms"), r"has no 'ret_rms'"),
+        (lambda d: d.pop("obs_rms"), r"has no 'obs_rms'"),
+        (lambda d: d["ret_rms"].update(count=0), r"ret_rms.count must be .*got 0"),
+        (lambda d: d.update(norm_obs="yes"), r"norm_obs must be .*got 'yes'"),
+    ],
+)
+def test_item2_crafted_statistics_json_is_a_named_error(change, message):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from rolling_env.errors import StatisticsFileError
+
+    venv = VecNormalize(make_vec_env("Pendulum-v1", {}, 1, seed=0))
+    data = json.loads(json.dumps(artifacts.vecnormalize_to_dict(venv)))
+    artifacts.vecnormalize_from_dict(data, make_vec_env("Pendulum-v1", {}, 1, seed=0), "'x'")
+    change(data)
+    with pytest.raises(StatisticsFileError, match=message):
+        artifacts.vecnormalize_from_dict(data, make_vec_env("Pendulum-v1", {}, 1, seed=0), "'x'")
+
+
+def test_item3_a_resume_on_another_env_is_refused(
+    trained_run, tmp_path, train_main, tiny_config, capsys
+):
+    import gymnasium as gym
+
+    from agents.training import check_resume_env
+    from rolling_env.errors import EnvMismatchError
+
+    if "PendulumAlias-v1" not in gym.registry:  # the same env under another id
+        gym.register(
+            "PendulumAlias-v1",
+            entry_point=gym.spec("Pendulum-v1").entry_point,
+            max_episode_steps=200,
+        )
+    run = _copy_run(trained_run, tmp_path)
+    checkpoint = run / "checkpoints" / "rl_model_256_steps.zip"
+    env = artifacts.checkpoint_metadata(checkpoint)["env"]
+    assert env == {
+        "id": "Pendulum-v1",
+        "version": 1,
+        "observation_space": ["Box", [3], "float32"],
+        "action_space": ["Box", [1], "float32"],
+    }
+    other = tiny_config(tmp_path, name="alias", env={"id": "PendulumAlias-v1"})
+    before = snapshot(run)
+    assert train_main(["--resume", str(checkpoint), "--config", str(other), *QUIET]) == 2
+    err = capsys.readouterr().err
+    assert "was trained on 'Pendulum-v1' (version 1) but the configuration names " in err
+    assert "'PendulumAlias-v1'" in err and "--allow-env-mismatch" in err
+    assert snapshot(run) == before
+    with pytest.warns(UserWarning, match="--allow-env-mismatch: .* resuming anyway"):
+        args = ["--resume", str(checkpoint), "--config", str(other), "--allow-env-mismatch"]
+        assert train_main([*args, *QUIET]) == 0
+    capsys.readouterr()
+    # the issue's case: a v1 checkpoint and a configuration naming v0 (no env is built)
+    meta = artifacts.checkpoint_metadata(checkpoint)
+    meta["env"] = {**meta["env"], "id": "RollingContact-v1"}
+    artifacts.write_json(artifacts.metadata_path_for(checkpoint), meta)
+    v0 = parse_config({"algo": "ppo", "env": {"id": "RollingContact-v0"}})
+    with pytest.raises(EnvMismatchError, match=r"'RollingContact-v1' \(version 1\).*-v0"):
+        check_resume_env(checkpoint, v0)
+
+
+class _Result:
+    def __init__(self, metrics, error=None, config=None):
+        self.metrics, self.error, self.config = metrics, error, config
+
+
+def test_item4_a_sweep_that_can_never_run_is_refused_and_unfinished_trials_shown(
+    tiny_config, tmp_path, monkeypatch
+):
+    from agents import sweep as sweep_module
+
+    def no_ray():
+        raise AssertionError("Ray must not start for a sweep that cannot run")
+
+    monkeypatch.setattr(sweep_module, "_import_ray", no_ray)
+    body = {"experiments": [{"config": str(tiny_config(tmp_path))}], "cpus_per_trial": 4}
+    sweep = sweep_module.parse_sweep(body, source="s.yaml")
+    with pytest.raises(ConfigError, match=r"cpus_per_trial: 4 but this machine's Ray has 2 CPU"):
+        sweep_module.run_sweep(sweep, out=tmp_path / "sw", num_cpus=2)
+    assert not (tmp_path / "sw").exists()
+    # Ctrl-C: Tune returns trials that never reported; they are "unfinished", not finished
+    grid = [
+        _Result({"key": "default/tiny/Pendulum-v1/seed0", "success_rate": 0.5}),
+        _Result({}, config={"trial": {"key": "default/tiny/Pendulum-v1/seed1"}}),
+    ]
+    rows = sweep_module.result_rows(grid)
+    assert [(r["key"], r["status"]) for r in rows] == [
+        ("default/tiny/Pendulum-v1/seed0", "finished"),
+        ("default/tiny/Pendulum-v1/seed1", "unfinished"),
+    ]
+    line = sweep_module.summary_line(rows, 1.0, tmp_path)
+    assert line.startswith("1 of 2 trials finished") and "1 unfinished" in line
+    assert "| default/tiny/Pendulum-v1/seed1 | unfinished |" in sweep_module.results_markdown(rows)
+
+
+def test_item5_sweeps_validate_every_trial_and_their_size_up_front(
+    tiny_config, tmp_path, monkeypatch, train_main, capsys
+):
+    from agents import sweep as sweep_module
+
+    rolling = tiny_config(
+        tmp_path,
+        name="roll",
+        env={"id": "RollingContact-v1", "kwargs": {"task": "object"}},
+        hyperparams={"normalize": False},
+    )
+    body = {"experiments": [{"config": str(rolling)}]}
+    body["experiments"][0]["grid"] = {"env.kwargs.sphere_radius": [0.01, -1]}
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump(body))
+    assert train_main(["sweep", "--config", str(path), "--dry-run"]) == 2
+    err = capsys.readouterr().err
+    assert "sphere_radius': -1}" in err and "sphere_radius must be a finite number > 0" in err
+    # a grid too large to run is refused before any trial is validated
+    calls = _record_calls(monkeypatch, (sweep_module, "_resolve_trial"))
+    tiny = str(tiny_config(tmp_path))
+    huge = {
+        "config": tiny,
+        "grid": {"hyperparams.learning_rate": [1e-4 + i * 1e-9 for i in range(20_000)]},
+    }
+    with pytest.raises(ConfigError, match=r"expand to 20000 trials, more than max_trials = 1000"):
+        sweep_module.parse_sweep({"experiments": [huge]}, source="huge.yaml")
+    assert calls == []
+    small = {"config": tiny, "seeds": [0, 1, 2]}
+    with pytest.raises(ConfigError, match="set max_trials: 3"):
+        sweep_module.parse_sweep({"experiments": [small], "max_trials": 2}, source="s")
+    assert len(sweep_module.parse_sweep({"experiments": [small], "max_trials": 3}).trials) == 3
+    # storage that cannot be created: a named error, before Ray
+    monkeypatch.setattr(sweep_module, "_import_ray", lambda: pytest.fail("Ray started"))
+    sweep = sweep_module.parse_sweep({"experiments": [small], "storage": "/proc/nope"})
+    with pytest.raises(RunDirectoryError, match=r"'/proc/nope/sweep' cannot be created"):
+        sweep_module.run_sweep(sweep, num_cpus=1)
+
+
+@pytest.mark.parametrize(
+    ("setting", "message"),
+    [
+        ("hyperparams.clip_range=-0.2", r"clip_range must be a number in \(0, 1\]"),
+        ("hyperparams.ent_coef=-5", r"ent_coef must be in >= 0.0, got -5"),
+        ("hyperparams.ent_coef=auto", r"ent_coef must be a number, got 'auto'"),
+        ("hyperparams.normalize_advantage=maybe", r"normalize_advantage must be true or false"),
+        ("hyperparams.policy_kwargs.ortho_init=notabool", r"ortho_init must be true or false"),
+        ("hyperparams.policy_kwargs.optimizer_kwargs={eps: -1}", r"eps must be in \(0.0, 1.0\]"),
+        ("hyperparams.policy_kwargs.log_std_init=1e6", r"log_std_init must be in \[-20.0, 5.0\]"),
+        ("hyperparams.learning_rate=1e308", r"learning_rate must be a number in \(0, 1\]"),
+        ("hyperparams.policy_kwargs.optimizer_class=torch.optim.SGDX", r"optimizer_class must"),
+        ("hyperparams.policy_kwargs.optimizer_kwargs={epz: 1}", r"unknown key 'epz'"),
+    ],
+)
+def test_item8_hyperparameters_are_typed_and_ranged(
+    setting, message, train_module, tiny_config, tmp_path
+):
+    config = load_config(tiny_config(tmp_path))
+    with pytest.raises(ConfigError, match=message):
+        train_module.with_overrides(config, (), [setting])
+
+
+def test_item8_an_optimizer_class_is_read_by_name(train_module, tiny_config, tmp_path):
+    import torch
+
+    from agents.models import build_model
+
+    config = load_config(tiny_config(tmp_path))
+    settings = [
+        "hyperparams.policy_kwargs.optimizer_class=torch.optim.SGD",
+        "hyperparams.policy_kwargs.optimizer_kwargs={momentum: 0.9}",
+    ]
+    config = train_module.with_overrides(config, (), settings)
+    venv = make_vec_env("Pendulum-v1", {}, 1, seed=0)
+    model = build_model(config, venv, seed=0)
+    assert isinstance(model.policy.optimizer, torch.optim.SGD)
+    assert model.policy.optimizer.defaults["momentum"] == 0.9
+
+
+def test_item11_close_grid_values_bool_step_counts_and_stale_temporaries(
+    trained_run, tiny_config, tmp_path, train_main, capsys
+):
+    import tempfile
+
+    from agents.sweep import parse_sweep
+
+    tiny = str(tiny_config(tmp_path))
+    grid = {"hyperparams.learning_rate": [0.001, 0.0010000001]}
+    trials = parse_sweep({"experiments": [{"config": tiny, "grid": grid}]}).trials
+    assert len({t["key"] for t in trials}) == 2
+    assert "learning_rate-0.001/" in trials[0]["key"]  # labels unchanged where :g is exact
+    # max_episode_steps: true is no step count (gymnasium would truncate after 1 step)
+    args = ["--config", tiny, "--run-dir", str(tmp_path / "r"), *QUIET]
+    assert train_main([*args, "--set", "env.kwargs.max_episode_steps=true"]) == 2
+    assert "max_episode_steps must be an integer >= 1 or null, got True" in capsys.readouterr().err
+    # temporaries a kill -9 left (atomic_write's own mkstemp pattern) go on the next resume
+    run = _copy_run(trained_run, tmp_path)
+    left = []
+    for folder, name in ((run, "evaluations.csv"), (run / "checkpoints", "rl_model_512_steps.zip")):
+        fd, leftover = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
+        os.close(fd)
+        left.append(Path(leftover))
+    user_file = run / ".my_notes.tmp"  # not the project's pattern: kept
+    user_file.write_text("mine")
+    resume = ["--resume", str(run), "--total-timesteps", "768", *QUIET]
+    assert train_main(resume) == 0
+    assert not any(p.exists() for p in left) and user_file.exists()
+    # ... and on the next write of the same file once they are old (a young one may be live)
+    target = tmp_path / "out.json"
+    fd, old = tempfile.mkstemp(prefix=".out.json.", suffix=".tmp", dir=tmp_path)
+    os.close(fd)
+    fd, young = tempfile.mkstemp(prefix=".out.json.", suffix=".tmp", dir=tmp_path)
+    os.close(fd)
+    past = time.time() - 2 * artifacts.STALE_TEMPORARY_SECONDS
+    os.utime(old, (past, past))
+    artifacts.write_json(target, {"a": 1})
+    assert not Path(old).exists() and Path(young).exists()
+    capsys.readouterr()
