@@ -462,6 +462,7 @@ def reevaluate_missing_tiers(
     sweep_dir: str | Path,
     trials: Sequence[Mapping[str, Any]],
     log: Callable[[str], None] = print,
+    trust_pickle: bool = False,
 ) -> list[str]:
     """Add the tolerance-tier metrics to finished runs evaluated without them, retraining
     nothing: a training run's saved final model is evaluated again exactly as its final
@@ -471,6 +472,8 @@ def reevaluate_missing_tiers(
 
     :param trials: a sweep's plan (:attr:`agents.sweep.Sweep.trials`).
     :param log: called with one line per re-evaluated trial.
+    :param trust_pickle: load final models that no recorded digest vouches for (runs of
+        older versions; see ``train.py --trust-pickle``).
     :return: the keys of the trials re-evaluated.
     """
     from .sweep import evaluate_baseline
@@ -494,7 +497,7 @@ def reevaluate_missing_tiers(
             summary = artifacts.read_json(summary_path)
             if summary.get("status") != "finished":
                 continue
-            config, attach = load_trained(model_path)
+            config, attach = load_trained(model_path, trust_pickle=trust_pickle)
             _set_aside(report)
             final_evaluation(
                 attach,

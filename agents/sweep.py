@@ -578,7 +578,9 @@ def _final_metrics(run_dir: Path, trial: Mapping[str, Any], metric: str) -> dict
     return metrics
 
 
-def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[str, Any]:
+def _train_trial(
+    trial: Mapping[str, Any], run_dir: Path, metric: str, trust_pickle: bool = False
+) -> dict[str, Any]:
     """Train (or continue, or read back) one trial's run in ``run_dir``.
 
     A finished run is read back, not retrained (a resumed sweep re-starts the trials that
@@ -603,6 +605,7 @@ def _train_trial(trial: Mapping[str, Any], run_dir: Path, metric: str) -> dict[s
             final_eval=final_eval,
             overwrite=latest is None and state != "absent",
             handle_signals=False,
+            trust_pickle=trust_pickle,
         )
     return {**_final_metrics(run_dir, trial, metric), "reused": reused}
 
@@ -653,6 +656,7 @@ def run_trial(
     sweep_dir: str,
     base: dict[str, Any] | None = None,
     metric: str = "success_rate",
+    trust_pickle: bool = False,
 ) -> None:
     """The Ray Tune trainable: run one trial and report its metrics once, at the end.
 
@@ -684,7 +688,7 @@ def run_trial(
     if trial["kind"] == "baseline":
         metrics = evaluate_baseline(trial, run_dir)
     else:
-        metrics = _train_trial(trial, run_dir, metric)
+        metrics = _train_trial(trial, run_dir, metric, trust_pickle)
     tune.report(
         {
             **metrics,
@@ -723,12 +727,16 @@ def _search_space(tune: ModuleType, sweep: Sweep) -> dict[str, Any]:
 
 
 def _trainable(
-    tune: ModuleType, sweep: Sweep, sweep_dir: Path
+    tune: ModuleType, sweep: Sweep, sweep_dir: Path, trust_pickle: bool = False
 ) -> type[Trainable] | Callable[..., Any]:
     """:func:`run_trial` with the sweep's fixed arguments and the CPUs of one trial."""
     base = sweep.trials[0] if sweep.search == "optuna" else None
     trainable = tune.with_parameters(
-        run_trial, sweep_dir=str(sweep_dir), base=base, metric=sweep.metric
+        run_trial,
+        sweep_dir=str(sweep_dir),
+        base=base,
+        metric=sweep.metric,
+        trust_pickle=trust_pickle,
     )
     return tune.with_resources(trainable, {"cpu": sweep.cpus_per_trial})
 
@@ -762,7 +770,7 @@ def _progress_callback(total: int) -> Callback:
     return TrialLines()
 
 
-def _tuner(tune: ModuleType, sweep: Sweep, sweep_dir: Path) -> Tuner:
+def _tuner(tune: ModuleType, sweep: Sweep, sweep_dir: Path, trust_pickle: bool = False) -> Tuner:
     """The Tune ``Tuner`` of a sweep: a grid over its trials or an Optuna search."""
     from ray.tune import CheckpointConfig, FailureConfig, RunConfig, TuneConfig
 
@@ -779,7 +787,7 @@ def _tuner(tune: ModuleType, sweep: Sweep, sweep_dir: Path) -> Tuner:
         param_space = {"trial": tune.grid_search(list(sweep.trials))}
         metric = mode = None
     return tune.Tuner(
-        _trainable(tune, sweep, sweep_dir),
+        _trainable(tune, sweep, sweep_dir, trust_pickle),
         param_space=param_space,
         tune_config=TuneConfig(
             metric=metric,
@@ -858,6 +866,7 @@ def run_sweep(
     resume: bool = False,
     num_cpus: int | None = None,
     node_ip_address: str | None = None,
+    trust_pickle: bool = False,
 ) -> list[dict[str, Any]]:
     """Run (or, with ``resume``, continue) a sweep; write and return its results table.
 
@@ -868,6 +877,8 @@ def run_sweep(
         are kept; trials that were running continue from their latest checkpoint).
     :param num_cpus: CPUs of a local Ray (default min(2, CPUs of the machine)).
     :param node_ip_address: this machine's address in the cluster (see :func:`_start_ray`).
+    :param trust_pickle: continue trial runs from checkpoints that no recorded digest
+        vouches for (runs of older versions; see ``train.py --trust-pickle``).
     :return: one row per trial (see :func:`result_rows`).
     :raises RunDirectoryError: for a new sweep in a directory that holds one, or a resume
         where there is none.
@@ -913,12 +924,12 @@ def run_sweep(
         if resume:
             tuner = tune.Tuner.restore(
                 str(tune_dir),
-                trainable=_trainable(tune, sweep, sweep_dir),
+                trainable=_trainable(tune, sweep, sweep_dir, trust_pickle),
                 resume_unfinished=True,
                 resume_errored=True,
             )
         else:
-            tuner = _tuner(tune, sweep, sweep_dir)
+            tuner = _tuner(tune, sweep, sweep_dir, trust_pickle)
         grid = tuner.fit()
         rows = result_rows(grid)
     finally:
@@ -1086,6 +1097,12 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray "
                         "(default min(2, CPUs); one trial per CPU)")  # fmt: skip
     parser.add_argument("--dry-run", action="store_true", help="validate and list the trials")
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="continue trial runs from checkpoints without a recorded digest (older runs); "
+        "unpickling runs code stored in the file: only for files from a source you trust",
+    )
     args = parser.parse_args(argv)
     if args.num_cpus is not None:
         check_count(args.num_cpus, "--num-cpus")
@@ -1115,6 +1132,7 @@ def main(argv: Sequence[str]) -> int:
         resume=bool(args.resume),
         num_cpus=args.num_cpus,
         node_ip_address=args.node_ip_address,
+        trust_pickle=args.trust_pickle,
     )
     sweep_dir = sweep.directory(out)
     print(results_markdown(rows))

@@ -203,15 +203,22 @@ def set_aside_changed_runs(sweep_dir: Path, keys: Sequence[str]) -> Path:
 
 
 def run_grid(
-    sweep: sweep_mod.Sweep, sweep_dir: Path, num_cpus: int | None, restart: bool = False
+    sweep: sweep_mod.Sweep,
+    sweep_dir: Path,
+    num_cpus: int | None,
+    restart: bool = False,
+    trust_pickle: bool = False,
 ) -> float:
     """Run (or continue) the grid; returns the wall time of this call (s).
 
     :param restart: start Tune afresh even for the same grid file (runs were set aside).
+    :param trust_pickle: continue runs from checkpoints without a recorded digest.
     """
     start = time.perf_counter()
     resume = _set_aside_changed_sweep(sweep, sweep_dir, restart)
-    sweep_mod.run_sweep(sweep, out=sweep_dir, resume=resume, num_cpus=num_cpus)
+    sweep_mod.run_sweep(
+        sweep, out=sweep_dir, resume=resume, num_cpus=num_cpus, trust_pickle=trust_pickle
+    )
     return time.perf_counter() - start
 
 
@@ -793,6 +800,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "(their old run directories are kept under runs.changed-N/)")  # fmt: skip
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite the report from the runs on disk; train nothing")  # fmt: skip
+    parser.add_argument("--trust-pickle", action="store_true",
+                        help="re-evaluate final models without a recorded digest (runs of "
+                        "older versions); unpickling runs code stored in the file")  # fmt: skip
     parser.add_argument("--no-reevaluate", action="store_true",
                         help="do not re-evaluate finished runs that lack the tolerance-tier "
                         "metrics (their tier cells then read n/a)")  # fmt: skip
@@ -835,12 +845,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         moved = set_aside_changed_runs(sweep_dir, changed)
         print(f"moved {len(changed)} changed runs to {moved}; they are trained again", flush=True)
     if not args.report_only:
-        grid_wall = run_grid(sweep, sweep_dir, args.num_cpus, restart=bool(changed))
+        grid_wall = run_grid(
+            sweep, sweep_dir, args.num_cpus, restart=bool(changed), trust_pickle=args.trust_pickle
+        )
     else:
         res.check_sweep_dir(sweep_dir)
     if not args.no_reevaluate:
         current = [t for t in sweep.trials if not (args.report_only and t["key"] in changed)]
-        res.reevaluate_missing_tiers(sweep_dir, current, log=lambda line: print(line, flush=True))
+        res.reevaluate_missing_tiers(
+            sweep_dir,
+            current,
+            log=lambda line: print(line, flush=True),
+            trust_pickle=args.trust_pickle,
+        )
     report = build_report(
         sweep,
         sweep_dir,

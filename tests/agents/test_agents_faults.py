@@ -791,12 +791,14 @@ def test_item1_every_unpickling_call_is_behind_a_digest_or_the_flag():
     files = [*REPO.glob("agents/*.py"), *REPO.glob("rolling_env/**/*.py"), REPO / "train.py"]
     found = []
     for path in files:
-        tree = ast.parse(path.read_text())
         source = path.read_text()
-        for function in ast.walk(tree):
+        if not any(name in source for _, name in _UNPICKLING) and "np.load" not in source:
+            continue
+        lines = source.splitlines()
+        for function in ast.walk(ast.parse(source)):
             if not isinstance(function, ast.FunctionDef | ast.AsyncFunctionDef):
                 continue
-            body = ast.get_source_segment(source, function) or ""
+            body = "\n".join(lines[function.lineno - 1 : function.end_lineno])
             for node in ast.walk(function):
                 if not isinstance(node, ast.Call):
                     continue
@@ -883,7 +885,8 @@ def test_item3_a_resume_on_another_env_is_refused(
     assert snapshot(run) == before
     with pytest.warns(UserWarning, match="--allow-env-mismatch: .* resuming anyway"):
         args = ["--resume", str(checkpoint), "--config", str(other), "--allow-env-mismatch"]
-        assert train_main([*args, *QUIET]) == 0
+        # no steps left to train: the checks, the load and the final save are what runs
+        assert train_main([*args, "--total-timesteps", "256", *QUIET]) == 0
     capsys.readouterr()
     # the case: a v1 checkpoint and a configuration naming v0 (no env is built)
     meta = artifacts.checkpoint_metadata(checkpoint)
