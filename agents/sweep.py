@@ -903,7 +903,8 @@ def run_sweep(
             f"sweep directory {str(sweep_dir)!r} already holds a sweep; continue it with "
             f"`python train.py sweep --resume {sweep_dir}`, or choose another --out"
         )
-    ray_running = "ray" in sys.modules and sys.modules["ray"].is_initialized()
+    loaded = sys.modules.get("ray")  # None also when imports of ray are blocked
+    ray_running = loaded is not None and loaded.is_initialized()
     if address is None and not ray_running:  # a local Ray's CPUs are known before it starts
         check_resources(sweep, num_cpus or min(2, os.cpu_count() or 1), "this machine's Ray")
     try:
