@@ -19,7 +19,7 @@ from rolling_env.errors import MissingDependencyError
 EXTRAS: dict[str, tuple[str, ...]] = {
     "io": ("trimesh", "pypcd4"),
     "open3d": ("open3d",),
-    "train": ("stable_baselines3", "torch", "tensorboard"),
+    "train": ("stable_baselines3", "torch", "tensorboard", "pydantic"),
     "render": ("matplotlib", "imageio", "moviepy"),
     "sweep": ("ray.tune",),
     "results": ("rliable",),
