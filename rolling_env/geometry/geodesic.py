@@ -39,10 +39,12 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import sys
 import time
 import weakref
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar, cast
 
@@ -902,12 +904,21 @@ def surface_geodesic_tables(
 
     print(
         f"rolling_env: building the geodesic tables of {len(missing)} surfaces (about 1 s "
-        "each on one core; stored with the fitted surfaces, so only once)",
+        f"each on one core, {min(len(missing), os.cpu_count() or 1)} at a time; stored with "
+        "the fitted surfaces, so only once)",
         file=sys.stderr,
         flush=True,
     )
-    with tqdm(total=len(missing), desc="geodesic tables", unit="table", disable=None) as bar:
-        for surface in missing:
-            surface_geodesic_table(surface, **opts)
+    # One thread per core: the Dijkstra kernel releases the GIL (nogil), and each table is
+    # built from its own surface alone, so the tables are the same in any order.
+    workers = min(len(missing), os.cpu_count() or 1)
+    with (
+        tqdm(total=len(missing), desc="geodesic tables", unit="table", disable=None) as bar,
+        ThreadPoolExecutor(max_workers=workers) as pool,
+    ):
+        for future in as_completed(
+            [pool.submit(surface_geodesic_table, surface, **opts) for surface in missing]
+        ):
+            future.result()  # a build error surfaces here, named as in a serial build
             bar.update()
     return [surface_geodesic_table(s, **opts) for s in surfaces]

@@ -151,7 +151,11 @@ def test_another_cloud_options_or_pipeline_version_is_not_served(monkeypatch):
 def test_a_bank_of_geodesic_tables_says_what_it_builds(capsys: pytest.CaptureFixture[str]) -> None:
     """Several tables to build: one line on stderr first (the first Random-v1 make is not
     silent), then the same tables as one by one; tables already there: no word."""
-    from rolling_env.geometry.geodesic import surface_geodesic_table, surface_geodesic_tables
+    from rolling_env.geometry.geodesic import (
+        build_geodesic_table,
+        surface_geodesic_table,
+        surface_geodesic_tables,
+    )
 
     small = {"n_u": 8, "n_v": 4, "graph_nodes": 200, "metric_n_u": 16, "metric_n_v": 8}
     surfaces = []
@@ -161,7 +165,12 @@ def test_a_bank_of_geodesic_tables_says_what_it_builds(capsys: pytest.CaptureFix
         surfaces.append(surface)
     tables = surface_geodesic_tables(surfaces, **small)
     assert "building the geodesic tables of 3 surfaces" in capsys.readouterr().err
-    for surface, table in zip(surfaces, tables):
-        np.testing.assert_array_equal(table.rho, surface_geodesic_table(surface, **small).rho)
+    for name, surface, table in zip(BUILTIN_OBJECTS, surfaces, tables):
+        stored = surface_geodesic_table(surface, **small)  # attached to the surface, no rebuild
+        np.testing.assert_array_equal(table.rho, stored.rho)
+        # the bank builds its tables in threads: the same numbers as a serial build in this
+        # process (same code on the same machine, so exactly)
+        serial = build_geodesic_table(FittedSurface.load(DATA_DIR / f"{name}.npz"), **small)
+        np.testing.assert_array_equal(table.rho, serial.rho)
     surface_geodesic_tables(surfaces, **small)
     assert capsys.readouterr().err == ""
