@@ -6,6 +6,7 @@ Written at the end of every training run that has periodic evaluations. matplotl
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +66,7 @@ def write_learning_curve(run_dir: str | Path, title: str) -> Path | None:
         twin = axes.twinx()
         twin.plot(*zip(*distances, strict=True), "s--", color="#d62728", ms=3)
         twin.set_ylabel("final distance (m)", color="#d62728")
-    axes.set_title(title, fontsize=9)
+    axes.set_title(textwrap.fill(title, 70), fontsize=9)  # two lines rather than cut off
     figure.tight_layout()
     path = run_dir / LEARNING_CURVE_FILE
 
