@@ -441,6 +441,14 @@ def prepare_action(
 
 
 @_jit
+def _wrap_pi(angle: float) -> float:
+    """``angle`` wrapped to [-pi, pi) (radians; unchanged if already there)."""
+    if -math.pi <= angle < math.pi:
+        return angle
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_jit
 def _squash(k: float) -> float:
     """``k / (1 + |k|)`` in [-1, 1] (feature 10's squashing), finite for any input: an
     infinite ``k`` gives its sign, NaN (a degenerate section) gives 0."""
@@ -531,8 +539,7 @@ def object_log(
     :return: ``(e_x, e_y, d_obj)``.
     """
     d = object_distance(u, v, gu, gv, arc, perimeter, geodesic, consts)
-    du = gu - u
-    du -= 2.0 * math.pi * math.floor((du + math.pi) / (2.0 * math.pi))
+    du = _wrap_pi(gu - u)
     dv = gv - v
     mx = m11 * du + m12 * dv
     my = m22 * dv
@@ -767,9 +774,7 @@ def observe(
         gr = goals[b]
         for j in range(g):
             o[N_FEATURES + j] = goal_codes[b, j]
-        du = gr[G_U] - u
-        if not -math.pi <= du < math.pi:
-            du = (du + math.pi) % (2.0 * math.pi) - math.pi
+        du = _wrap_pi(gr[G_U] - u)
         o[N_FEATURES + g] = min(max(du / math.pi, -1.0), 1.0)
         o[N_FEATURES + g + 1] = min(max((gr[G_V] - v) / (v_max - v_min), -1.0), 1.0)
         if goal_frame:

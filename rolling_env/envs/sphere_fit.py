@@ -68,11 +68,17 @@ def margin_limit(config: RollingContactConfig) -> float:
     return float(limits[needed - 1]) if needed <= limits.size else 0.0
 
 
+def start_length(config: RollingContactConfig) -> float:
+    """Length of the start region along the skeleton (metres): the v-range less the
+    sampler's margins at both ends."""
+    v_min, v_max = config.v_range
+    return float(config.surface.alpha) * (v_max - v_min) * (1.0 - 2.0 * config.v_margin)
+
+
 def step_limit(config: RollingContactConfig) -> float:
     """Largest ``R_s`` whose full-speed step rolls at most :data:`MAX_STEP_SHARE` of the
     start region's length along the skeleton (metres)."""
-    v_min, v_max = config.v_range
-    length = float(config.surface.alpha) * (v_max - v_min) * (1.0 - 2.0 * config.v_margin)
+    length = start_length(config)
     per_radius = float(config.max_angular_speed) * float(config.control_dt)  # m per m of R_s
     return MAX_STEP_SHARE * length / per_radius
 
@@ -91,9 +97,9 @@ def check_sphere_fits(config: RollingContactConfig) -> None:
     """
     rs = float(config.sphere_radius)
     by_step, by_margin = step_limit(config), margin_limit(config)
-    if rs <= min(by_step, by_margin):
-        return
     largest = min(by_step, by_margin)
+    if rs <= largest:
+        return
     if rs > by_margin:
         reason = (
             f"less than {MIN_USABLE_SHARE:.0%} of the start region is away from the "
@@ -101,8 +107,7 @@ def check_sphere_fits(config: RollingContactConfig) -> None:
             "the sphere does not fit the object's concave parts"
         )
     else:
-        v_min, v_max = config.v_range
-        length = float(config.surface.alpha) * (v_max - v_min) * (1.0 - 2.0 * config.v_margin)
+        length = start_length(config)
         step = rs * float(config.max_angular_speed) * float(config.control_dt)
         reason = (
             f"one full-speed step rolls the sphere {step:.3g} m (sphere_radius x "
