@@ -35,7 +35,7 @@ from rolling_env.geometry.cleaning import (
     likely_units,
     robust_extent,
 )
-from rolling_env.geometry.names import NAMES_HELP, builtin_name, object_name
+from rolling_env.geometry.names import NAMES_HELP, object_name
 from rolling_env.geometry.objects import builtin_object, sample_mesh
 
 FloatArray = NDArray[np.float64]
@@ -60,15 +60,6 @@ BUILTIN_OPTIONS = (
 FILE_OPTIONS = ("n_points", "seed", "mesh_sampling", "units")
 LOAD_OPTIONS = tuple(sorted(set(BUILTIN_OPTIONS) | set(FILE_OPTIONS)))
 """Keyword options understood by :func:`load_points` (the others belong to fitting)."""
-
-
-def is_builtin(source: Any) -> bool:
-    """True if ``source`` is exactly a built-in name; ``./carrot`` or a ``Path`` is a path.
-
-    Built-in names win over same-named files in the working directory
-    (:func:`rolling_env.geometry.names.builtin_name`).
-    """
-    return builtin_name(source) is not None
 
 
 class PointArray(np.ndarray):
