@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import difflib
 import shlex
 import sys
 from collections.abc import Callable, Sequence
@@ -55,6 +54,7 @@ from .config import (
     check_count,
     check_object,
     check_seed,
+    did_you_mean,
     load_config,
     object_label,
     parse_config,
@@ -122,10 +122,7 @@ def check_config_exists(path: Path) -> Path:
     candidates = {p.stem: str(p) for p in folder.glob("*.yaml")} if folder != Path(".") else {}
     for name in shipped_config_names():  # a file beside the path is the closer suggestion
         candidates.setdefault(name, name)
-    close = difflib.get_close_matches(path.stem, list(candidates), n=3, cutoff=0.6)
-    hint = ""
-    if close:
-        hint = " Did you mean " + " or ".join(repr(candidates[name]) for name in close) + "?"
+    hint = did_you_mean(path.stem, candidates, n=3)
     shipped = ", ".join(shipped_config_names())
     raise ConfigError(
         f"configuration file {str(path)!r} does not exist (nor is it the name of a shipped "

@@ -177,9 +177,18 @@ class ExperimentConfig:
         return resolved
 
 
+def did_you_mean(word: str, choices: Mapping[str, str] | Sequence[str], n: int = 1) -> str:
+    """A hint naming up to ``n`` of ``choices`` close to ``word`` (`` Did you mean 'a'?``,
+    with a leading space), or ``""``. A mapping's keys are matched and its values named."""
+    named = dict(choices) if isinstance(choices, Mapping) else {c: c for c in choices}
+    close = difflib.get_close_matches(word, list(named), n=n, cutoff=0.6)
+    if not close:
+        return ""
+    return " Did you mean " + " or ".join(repr(named[c]) for c in close) + "?"
+
+
 def _unknown_key_error(key: str, where: str, allowed: tuple[str, ...] | list[str]) -> ConfigError:
-    close = difflib.get_close_matches(str(key), list(allowed), n=1)
-    hint = f" Did you mean {close[0]!r}?" if close else ""
+    hint = did_you_mean(str(key), allowed)
     return ConfigError(
         f"unknown key {key!r} in {where}.{hint} Allowed keys: {', '.join(sorted(allowed))}"
     )
@@ -343,8 +352,7 @@ def check_object(name: Any, where: str) -> str:
     path = Path(name).expanduser()
     if path.is_file():
         return name
-    close = difflib.get_close_matches(name.lower(), list(BUILTIN_OBJECTS), n=1)
-    hint = f" Did you mean {close[0]!r}?" if close else ""
+    hint = did_you_mean(name.lower(), BUILTIN_OBJECTS)
     state = "is a directory, not a point-cloud file" if path.is_dir() else "is no such file"
     raise ConfigError(
         f"{where} {name!r} is not a built-in object ({', '.join(BUILTIN_OBJECTS)}), "
