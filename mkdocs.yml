@@ -29,6 +29,7 @@ nav:
   - API reference:
       - rolling_env: api/rolling_env.md
       - rolling_env.geometry: api/geometry.md
+      - rolling_env.atlas: api/atlas.md
       - rolling_env.kinematics: api/kinematics.md
       - rolling_env.envs: api/envs.md
       - agents: api/agents.md

@@ -1,0 +1,20 @@
+"""The closed surface of an object as an atlas of overlapping regular charts.
+
+The paper's chart ``X(u, v) = C(v) + R(u, v) e(u, v)`` is a tube: it cannot describe an end
+of the object (a tip, a pole, a lid), a junction or a compact body. Montana's contact
+equations need only a regular chart around the current contact point, so the whole closed
+surface is covered by several charts that overlap, as in any manifold atlas.
+
+- :mod:`~rolling_env.atlas.chart`: the :class:`~rolling_env.atlas.chart.Chart` interface
+  every chart kind implements (embedding with exact derivatives, trusted region, inverse).
+- :mod:`~rolling_env.atlas.radial`: a radial chart ``X = c + r d`` over the directions ``d``
+  around an axis (caps at the ends of a tube, faces of a compact body).
+
+This package knows nothing of Gymnasium and nothing of the point-cloud fit: geometry builds
+charts, kinematics rolls on them.
+"""
+
+from rolling_env.atlas.chart import Chart
+from rolling_env.atlas.radial import RadialChart, RadialFunction
+
+__all__ = ["Chart", "RadialChart", "RadialFunction"]
