@@ -39,8 +39,8 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from rolling_env.catalog import BUILTIN_OBJECTS, is_object_name
-from rolling_env.errors import ConfigError
+from rolling_env.catalog import BUILTIN_OBJECTS, SET_PREFIX, is_object_name, parse_set_name
+from rolling_env.errors import ConfigError, GeometryError
 
 if TYPE_CHECKING:  # SB3 (and torch) load only when a class is asked for
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -336,6 +336,8 @@ def is_path_like_object(name: str) -> bool:
     ``scans/x.npy``, ``/abs/x.ply``, ``~/x.ply``) or any other name.
     """
     text = str(name)
+    if parse_set_name(text) is not None:
+        return False  # an object set is a name the package resolves (its folder is a path)
     explicit = "/" in text or os.sep in text or text.startswith((".", "~"))
     return explicit or not is_object_name(text)
 
@@ -347,6 +349,14 @@ def check_object(name: Any, where: str) -> str:
     """
     if not isinstance(name, str) or not name.strip():
         raise ConfigError(f"{where} must be an object name or a file path, got {name!r}")
+    if name.startswith(SET_PREFIX):
+        from rolling_env.geometry.object_sets import set_objects
+
+        try:
+            set_objects(name)
+        except GeometryError as exc:
+            raise ConfigError(f"{where} {name!r}: {exc}") from None
+        return name
     if not is_path_like_object(name):
         return name
     path = Path(name).expanduser()
@@ -371,6 +381,11 @@ def object_label(name: str | None, fallback: str) -> str:
 
     if name is None:
         return file_label(fallback)
+    parsed = parse_set_name(name)
+    if parsed is not None:  # "set:<folder>@test" -> "set-<folder name>-test"
+        folder, split = parsed
+        label = f"set-{file_label(Path(folder).expanduser().resolve().name)}"
+        return label if split == "all" else f"{label}-{split}"
     if not is_path_like_object(name):
         return name.lower()
     stem = file_label(Path(str(name)).stem)
@@ -379,6 +394,11 @@ def object_label(name: str | None, fallback: str) -> str:
 
 def absolute_object(name: str | None) -> str | None:
     """A file object as an absolute path (so a run's config works from any directory)."""
+    parsed = parse_set_name(name)
+    if parsed is not None:
+        folder, split = parsed
+        absolute = f"set:{Path(folder).expanduser().resolve()}"
+        return absolute if split == "all" else f"{absolute}@{split}"
     if name is None or not is_path_like_object(name):
         return name
     return str(Path(name).expanduser().resolve())

@@ -39,6 +39,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv
 
+from rolling_env.catalog import SET_PREFIX
 from rolling_env.errors import (
     ArtifactWriteError,
     CheckpointError,
@@ -196,13 +197,15 @@ def evaluation_objects(config: ExperimentConfig) -> list[str | None]:
     for non-RollingContact ids).
 
     The training object is added only when it is one shape (a name, ``random-<seed>`` or a
-    file), never the bank of a multi-object env (``"random"``).
+    file), never the bank of a multi-object env (``"random"``, an object set
+    ``"set:<folder>@train"``: list its test split in ``eval.eval_objects`` to measure
+    held-out objects).
     """
     if not is_rolling_contact(config.env_id):
         return [None]
     objects: list[str | None] = list(config.eval.eval_objects)
     trained_on = config.object_name
-    if trained_on is None or trained_on.lower() == "random":
+    if trained_on is None or trained_on.lower() == "random" or trained_on.startswith(SET_PREFIX):
         return objects
     same = {str(absolute_object(name) or name).lower() for name in config.eval.eval_objects}
     if str(absolute_object(trained_on) or trained_on).lower() not in same:

@@ -3,6 +3,8 @@
 - ``fit SOURCE``: fit (or load from the cache) the surface of a built-in object or a
   point-cloud/mesh file, print the fit report, optionally write a PNG figure or open an
   Open3D view;
+- ``objects FOLDER``: list an object set (a folder of scans) and its train/test split
+  (:mod:`rolling_env.geometry.object_sets`), optionally with each object's fit status;
 - ``simulate``: the paper's Sec. IV rolling simulations (:mod:`rolling_env.simulate`);
 - ``train`` / ``evaluate`` / ``sweep``: the Stable-Baselines3 baselines (``agents/cli.py``, the
   code behind ``train.py``, installed as ``rolling_env_baselines.cli``); they need the
@@ -58,6 +60,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     fit.add_argument("--missing-patch", action="store_true", help="built-ins: cut a scan hole")
     fit.add_argument("--cache-dir", default=None, help="cache directory (default: user cache)")
+    objects = commands.add_parser(
+        "objects",
+        help="list an object set (a folder of scans) and its train/test split",
+        description="List the objects of a set folder (YCB, Google Scanned Objects or your own "
+        "scans), the split of each and its file; use them as object='set:FOLDER@train'.",
+    )
+    objects.add_argument("folder", help="the set's folder")
+    objects.add_argument(
+        "--fit", action="store_true", help="also fit each object (cached) and say which work"
+    )
     fit.add_argument("--no-cache", action="store_true", help="fit afresh and store nothing")
     fit.add_argument("--json", action="store_true", help="print the report as JSON")
     return parser
@@ -105,6 +117,26 @@ def _fit(args: argparse.Namespace) -> int:
 
             if not show_open3d(surface, points):
                 print("no display available: skipping the interactive view", file=sys.stderr)
+    return 0
+
+
+def _objects(args: argparse.Namespace) -> int:
+    from rolling_env.errors import GeometryError
+    from rolling_env.geometry import resolve_surface
+    from rolling_env.geometry.object_sets import read_object_set
+
+    found = read_object_set(args.folder)
+    print(f"{len(found.objects)} objects in {found.folder} (split by {found.split_rule})")
+    for item in found.objects:
+        status = ""
+        if args.fit:
+            try:
+                resolve_surface(str(item.path))
+                status = "  fits"
+            except GeometryError as exc:
+                status = f"  refused: {type(exc).__name__}: {str(exc).splitlines()[0][:120]}"
+        print(f"  {item.split:5}  {item.name}  {item.path}{status}")
+    print(f"use: object='set:{found.folder}@train' (or @test, or no suffix for all)")
     return 0
 
 
@@ -169,6 +201,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "fit":
             return _fit(args)
+        if args.command == "objects":
+            return _objects(args)
     except RollingEnvError as exc:
         print(f"rolling-env: error: {exc}", file=sys.stderr)
         return 2

@@ -37,6 +37,31 @@ def random_shape_seed(name: Any) -> int | None:
     return int(match.group(1)) if match else None
 
 
+SET_PREFIX = "set:"
+"""The prefix of an object-set name: ``"set:<folder>[@train|@test|@all]"``
+(:mod:`rolling_env.geometry.object_sets`)."""
+
+SPLITS = ("train", "test", "all")
+"""The splits an object-set name may select."""
+
+
+def parse_set_name(source: Any) -> tuple[str, str] | None:
+    """``(folder, split)`` of ``"set:<folder>[@train|@test|@all]"`` (split ``"all"`` when
+    omitted), or None for anything else.
+
+    :raises ValueError: a ``set:`` name with an empty folder.
+    """
+    if not isinstance(source, str) or not source.startswith(SET_PREFIX):
+        return None
+    body = source[len(SET_PREFIX) :]
+    folder, at, split = body.rpartition("@")
+    if not at or split not in SPLITS:  # no "@", or an "@" that belongs to the folder's path
+        folder, split = body, "all"
+    if not folder:
+        raise ValueError(f"an object-set name is 'set:<folder>[@train|@test]', got {source!r}")
+    return folder, split
+
+
 def is_object_name(name: Any) -> bool:
     """True for a name the package resolves itself: a built-in object, ``"random"`` or
     ``"random-<seed>"``; anything else given as a string is a path."""

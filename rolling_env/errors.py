@@ -48,6 +48,16 @@ class UnknownObjectError(GeometryError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class ObjectSetError(GeometryError):
+    """An object-set folder or name that cannot be read (no objects, an ambiguous object
+    folder, a bad split)."""
+
+
+class ObjectSetWarning(UserWarning):
+    """An object of a set was left out of an env because its fit was refused (the warning
+    names the object and the reason)."""
+
+
 class SkeletonError(GeometryError):
     """The curve-skeleton extraction did not produce a usable path."""
 
@@ -179,6 +189,8 @@ __all__ = [
     "KinematicsError",
     "LoopError",
     "MissingDependencyError",
+    "ObjectSetError",
+    "ObjectSetWarning",
     "PointCloudError",
     "PointCloudFileError",
     "RollingEnvError",

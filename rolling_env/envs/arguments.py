@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rolling_env import checks
-from rolling_env.catalog import RANDOM_OBJECT
+from rolling_env.catalog import RANDOM_OBJECT, SET_PREFIX
 from rolling_env.errors import EnvConfigurationError
 
 REWARD_TYPES = ("dense", "sparse")
@@ -326,7 +326,8 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
 
 
 def _check_object(value: Any) -> Any:
-    """``object``: one object (resolved by ``config.resolve_object``), ``"random"``, or a
+    """``object``: one object (resolved by ``config.resolve_object``), ``"random"``, an
+    object set ``"set:<folder>[@split]"`` (:mod:`rolling_env.geometry.object_sets`), or a
     non-empty list/tuple of objects (returned as a tuple)."""
     if isinstance(value, list | tuple):
         if len(value) == 0:
@@ -341,6 +342,10 @@ def _check_object(value: Any) -> Any:
                     f"FourierSurfaces), not {item!r}"
                 )
         return tuple(value)
+    if isinstance(value, str) and value.startswith(SET_PREFIX):
+        from rolling_env.geometry.object_sets import set_objects
+
+        set_objects(value)  # an unreadable folder, empty split, ... named here, not at fit time
     return value
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import os
+import warnings
 import weakref
 from dataclasses import dataclass
 from typing import Any
@@ -16,11 +17,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rolling_env.catalog import RANDOM_OBJECT, random_shape_name, random_shape_seed
+from rolling_env.catalog import RANDOM_OBJECT, SET_PREFIX, random_shape_name, random_shape_seed
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import EnvArguments
 from rolling_env.envs.tasks import GoalSpace, ObjectMetric, Task
-from rolling_env.errors import EnvConfigurationError, GeometryError, UnknownEnvArgumentError
+from rolling_env.errors import (
+    EnvConfigurationError,
+    GeometryError,
+    ObjectSetWarning,
+    UnknownEnvArgumentError,
+)
 from rolling_env.kinematics.models import get_model
 from rolling_env.surfaces import FourierSurface
 
@@ -270,8 +276,11 @@ def _arguments(kwargs: dict[str, Any]) -> EnvArguments:
 
 
 def is_multi_object(obj: Any) -> bool:
-    """Whether an ``object`` argument names several objects (a list, or ``"random"``)."""
-    return isinstance(obj, list | tuple) or (isinstance(obj, str) and obj == RANDOM_OBJECT)
+    """Whether an ``object`` argument names several objects (a list, ``"random"`` or an
+    object set ``"set:<folder>[@split]"``)."""
+    return isinstance(obj, list | tuple) or (
+        isinstance(obj, str) and (obj == RANDOM_OBJECT or obj.startswith(SET_PREFIX))
+    )
 
 
 def make_config(**kwargs: Any) -> RollingContactConfig:
@@ -301,6 +310,8 @@ def make_configs(**kwargs: Any) -> tuple[RollingContactConfig, ...]:
         resolved = [resolve_object(item) for item in obj]
     elif isinstance(obj, str) and obj == RANDOM_OBJECT:
         resolved = random_bank(arguments.random_objects, arguments.random_seed)
+    elif isinstance(obj, str) and obj.startswith(SET_PREFIX):
+        resolved = object_set_bank(obj)
     else:
         resolved = [resolve_object(obj)]
     if arguments.object_distance == "geodesic" and len(resolved) > 1:  # built with progress
@@ -308,6 +319,33 @@ def make_configs(**kwargs: Any) -> tuple[RollingContactConfig, ...]:
 
         surface_geodesic_tables([surface for surface, _ in resolved])
     return tuple(_surface_config(arguments, surface, name) for surface, name in resolved)
+
+
+def object_set_bank(source: str) -> list[tuple[FourierSurface, str]]:
+    """The fitted objects of an object set (``"set:<folder>[@split]"``), named by the set.
+
+    An object whose fit is refused is left out with an :class:`ObjectSetWarning` naming it
+    and the reason (a real set holds objects the tube fit cannot describe yet); a set of
+    which no object can be fitted is an error listing every reason.
+
+    :raises EnvConfigurationError: no object of the selection could be fitted.
+    """
+    from rolling_env.geometry.object_sets import set_objects
+
+    bank: list[tuple[FourierSurface, str]] = []
+    refused: list[str] = []
+    for name, path in set_objects(source):
+        try:
+            bank.append((resolve_object(path)[0], name))
+        except GeometryError as exc:
+            refused.append(f"{name}: {type(exc).__name__}: {exc}")
+    if not bank:
+        raise EnvConfigurationError(
+            f"object={source!r}: no object of the set could be fitted:\n  " + "\n  ".join(refused)
+        )
+    for reason in refused:
+        warnings.warn(f"object={source!r}: left out {reason}", ObjectSetWarning, stacklevel=3)
+    return bank
 
 
 RANDOM_SEED_ATTEMPTS = 4

@@ -241,3 +241,21 @@ def test_every_shipped_config_is_on_v1_with_the_tight_tolerances_and_held_succes
         assert env_id.endswith("-v1"), (name, env_id)
         assert {k: kwargs.get(k) for k in tight} == tight, name
         assert not kwargs.get("terminate_on_success", False), name
+
+
+def test_object_set_names(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from agents.config import absolute_object, check_object, is_path_like_object, object_label
+
+    (tmp_path / "ycb").mkdir()
+    (tmp_path / "ycb" / "mug.ply").write_text("ply\n")
+    monkeypatch.chdir(tmp_path)
+    assert check_object("set:ycb@train", "--object") == "set:ycb@train"
+    assert not is_path_like_object("set:ycb@train")
+    assert absolute_object("set:ycb@train") == f"set:{tmp_path / 'ycb'}@train"
+    assert absolute_object("set:ycb") == f"set:{tmp_path / 'ycb'}"
+    assert object_label("set:ycb@test", "x") == "set-ycb-test"
+    assert object_label(f"set:{tmp_path / 'ycb'}", "x") == "set-ycb"
+    with pytest.raises(ConfigError, match=r"--object 'set:nope'.*is not one"):
+        check_object("set:nope", "--object")
+    with pytest.raises(ConfigError, match=r"'test' split of the object set .* is empty"):
+        check_object("set:ycb@test", "--object")  # mug is in the train split
