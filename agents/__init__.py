@@ -3,7 +3,8 @@
 Configuration loading and validation (:mod:`agents.config`), model building with schedules,
 action noise, VecNormalize and HER (:mod:`agents.models`, :mod:`agents.envs`), training with
 checkpoints and periodic evaluation (:mod:`agents.training`), evaluation reports
-(:mod:`agents.evaluation`) and the scripted model-based controller (:mod:`agents.scripted`).
+(:mod:`agents.evaluation`), the scripted model-based controller (:mod:`agents.scripted`) and
+its demonstrations as a Minari dataset (:mod:`agents.demonstrations`).
 ``train.py`` at the repository root is the command-line front end; see docs/training.md.
 """
 

@@ -537,7 +537,8 @@ def run_evaluate(argv: Sequence[str], prog: str = "train.py evaluate") -> int:
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "train.py") -> int:
-    """``[train] ARGS`` trains, ``evaluate ARGS`` evaluates; returns the exit status.
+    """``[train] ARGS`` trains, ``evaluate ARGS`` evaluates, ``sweep ARGS`` sweeps, ``dataset
+    ARGS`` records demonstrations; returns the exit status.
 
     :param argv: arguments without the program name (default ``sys.argv[1:]``).
     :param prog: program name shown in usage messages (``rolling-env`` for the console script).
@@ -547,6 +548,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "train.py") -> int:
     try:
         if argv and argv[0] == "evaluate":
             return run_evaluate(argv[1:], prog=f"{prog} evaluate")
+        if argv and argv[0] == "dataset":  # Minari demonstrations: agents/demonstrations.py
+            from .demonstrations import main as dataset_main
+
+            return dataset_main(argv[1:], prog=f"{prog} dataset")
         if argv and argv[0] == "sweep":  # Ray Tune sweeps: agents/sweep.py
             from .sweep import main as sweep_main
 

@@ -6,7 +6,8 @@
 - ``objects FOLDER``: list an object set (a folder of scans) and its train/test split
   (:mod:`rolling_env.geometry.object_sets`), optionally with each object's fit status;
 - ``simulate``: the paper's Sec. IV rolling simulations (:mod:`rolling_env.simulate`);
-- ``train`` / ``evaluate`` / ``sweep``: the Stable-Baselines3 baselines (``agents/cli.py``, the
+- ``train`` / ``evaluate`` / ``sweep`` / ``dataset``: the Stable-Baselines3 baselines and
+  the scripted controller's demonstrations (``agents/cli.py``, the
   code behind ``train.py``, installed as ``rolling_env_baselines.cli``); they need the
   ``[train]`` extra (``sweep`` also ``[sweep]``) and say so when it is missing.
 
@@ -28,6 +29,7 @@ _DELEGATED_HELP = {
     "train": "train a Stable-Baselines3 baseline (needs the [train] extra); see `train -h`",
     "evaluate": "evaluate a saved model, the scripted controller or random actions ([train])",
     "sweep": "run a grid or Optuna sweep of trainings as Ray Tune trials ([train] + [sweep])",
+    "dataset": "record the scripted controller's episodes as a Minari dataset ([train] + [data])",
     "simulate": "reproduce the paper's Sec. IV rolling simulations (figures need [render])",
 }
 

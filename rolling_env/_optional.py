@@ -23,6 +23,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "render": ("matplotlib", "imageio", "moviepy"),
     "sweep": ("ray.tune",),
     "results": ("rliable",),
+    "data": ("minari", "h5py"),
 }
 
 #: core dependencies that are imported lazily (missing only in a broken install).

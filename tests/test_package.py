@@ -193,8 +193,8 @@ def test_extras_table_matches_pyproject() -> None:
             assert distribution in declared, f"{module} of [{extra}]: {sorted(declared)}"
     assert set(_optional.EXTRAS) <= set(extras)
     test_extra = " ".join(extras["test"])
-    assert "rolling-env[io,open3d,train,render,sweep,results]" in test_extra
-    assert "rolling-env[io,open3d,train,render,sweep,results]" in extras["all"]
+    assert "rolling-env[io,open3d,train,render,sweep,results,data]" in test_extra
+    assert "rolling-env[io,open3d,train,render,sweep,results,data]" in extras["all"]
 
 
 @pytest.mark.parametrize(
