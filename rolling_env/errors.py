@@ -128,6 +128,11 @@ class UnknownEnvArgumentError(EnvConfigurationError, TypeError):
     ``frameskip`` and drops it on "unexpected keyword argument 'frameskip'") rely on it."""
 
 
+class DomainRandomisationError(EnvConfigurationError):
+    """A domain-randomisation argument out of range: a reversed, non-positive or non-finite
+    range, a sphere radius range beyond what the object fits, an unknown noise group."""
+
+
 class GoalSamplingError(EnvConfigurationError):
     """No goal within ``max_goal_distance`` of the start could be sampled."""
 
@@ -169,6 +174,7 @@ __all__ = [
     "CompactObjectError",
     "ConfigError",
     "DegenerateCloudError",
+    "DomainRandomisationError",
     "EnvConfigurationError",
     "EnvMismatchError",
     "FitQualityError",

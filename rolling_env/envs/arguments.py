@@ -170,6 +170,47 @@ class EnvArguments:
     backend: str = field(
         default="auto", metadata=_meta("-", "auto, compiled, numpy", "kinematics path", "backend")
     )
+    # --- domain randomisation (issue 26; docs/environments.md "Domain randomisation") ----
+    sphere_radius_range: tuple[float, float] | None = field(
+        default=None,
+        metadata=_meta(
+            "m", "None, (low, high), 0 < low <= high", "per-episode R_s (levels below)",
+            "radius_range",
+        ),
+    )  # fmt: skip
+    object_scale_range: tuple[float, float] | None = field(
+        default=None,
+        metadata=_meta(
+            "-", "None, (low, high), 0 < low <= high", "per-episode object scale (levels)",
+            "scale_range",
+        ),
+    )  # fmt: skip
+    randomisation_levels: int = field(
+        default=5,
+        metadata=_meta("-", "1..32", "precomputed values per range above", "levels"),
+    )
+    observation_noise: Any = field(
+        default=0.0,
+        metadata=_meta(
+            "obs", ">= 0, {group: >= 0}", "Gaussian std per step, clipped to bounds",
+            "observation_noise",
+        ),
+    )  # fmt: skip
+    action_noise: float = field(
+        default=0.0,
+        metadata=_meta("rad/s", ">= 0", "Gaussian std on omega per step", "non_negative"),
+    )
+    max_action_delay: int = field(
+        default=0,
+        metadata=_meta("steps", "0..100", "per-episode delay drawn in 0..k", "delay"),
+    )
+    slip_speed_range: tuple[float, float] | None = field(
+        default=None,
+        metadata=_meta(
+            "m/s", "None, (low, high), 0 < low <= high", "slip=True: per-episode max_slip_speed",
+            "slip_range",
+        ),
+    )  # fmt: skip
 
     def validated(self) -> EnvArguments:
         """A copy with every value checked and normalised (floats, ints, bools)."""
@@ -187,6 +228,9 @@ class EnvArguments:
                 f"max_goal_distance must be > {which} = {checks.plain(smallest)} (metres; a "
                 f"goal that close counts as reached at reset), got {checks.plain(mgd)}"
             )
+        from rolling_env.envs.randomisation import check_slip_range
+
+        check_slip_range(arguments)
         return arguments
 
     def term_tolerances(self) -> tuple[float, float, float]:
@@ -322,7 +366,52 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
         return checks.integer(value, name, "an integer >= 0 (a shape seed)", err, low=0)
     if kind == "object":
         return _check_object(value)
+    if kind in RANGE_CHECKS:
+        return check_range(value, name, meta["unit"])
+    if kind == "levels":
+        return checks.integer(value, name, "an integer in [1, 32]", err, low=1, high=32)
+    if kind == "delay":
+        return checks.integer(value, name, "an integer in [0, 100] (steps)", err, low=0, high=100)
+    if kind == "observation_noise":
+        from rolling_env.envs.randomisation import check_observation_noise
+
+        return check_observation_noise(value)
     return value
+
+
+RANGE_CHECKS = ("radius_range", "scale_range", "slip_range")
+"""Check kinds of the per-episode ranges ``(low, high)`` (None: off)."""
+
+
+def check_range(value: Any, name: str, unit: str) -> tuple[float, float] | None:
+    """A per-episode range: None, or ``(low, high)`` of finite numbers with
+    ``0 < low <= high`` (returned as a tuple of floats).
+
+    :raises DomainRandomisationError: naming the argument and the offending value.
+    """
+    from rolling_env.errors import DomainRandomisationError
+
+    if value is None:
+        return None
+    units = "" if unit == "-" else f" ({unit})"
+    if isinstance(value, str) or not isinstance(value, list | tuple) or len(value) != 2:
+        raise DomainRandomisationError(
+            f"{name} must be None or a pair (low, high){units} with 0 < low <= high, got "
+            f"{checks.plain(value)}"
+        )
+    low, high = (
+        checks.finite_number(
+            v, f"{name}[{i}]", f"a finite number > 0{units}", DomainRandomisationError,
+            low=0.0, low_inclusive=False,
+        )
+        for i, v in enumerate(value)
+    )  # fmt: skip
+    if low > high:
+        raise DomainRandomisationError(
+            f"{name}=({checks.plain(value[0])}, {checks.plain(value[1])}) is reversed: low must "
+            "be <= high"
+        )
+    return low, high
 
 
 def _check_object(value: Any) -> Any:

@@ -359,9 +359,11 @@ def random_bank(count: int, first_seed: int) -> list[tuple[FourierSurface, str]]
 
 
 def _surface_config(
-    arguments: EnvArguments, surface: FourierSurface, name: str
+    arguments: EnvArguments, surface: FourierSurface, name: str, check_fit: bool = True
 ) -> RollingContactConfig:
-    """The configuration of one resolved surface (its metric and goal space, memoised)."""
+    """The configuration of one resolved surface (its metric and goal space, memoised);
+    ``check_fit=False`` skips the sphere-fit check (a caller that checks with its own
+    message: the domain randomisation's variants)."""
     metric = _METRICS.get(surface)
     if metric is None:  # tabulated once per surface object, shared by its envs
         metric = ObjectMetric(surface)
@@ -379,5 +381,6 @@ def _surface_config(
     )
     from rolling_env.envs.sphere_fit import check_sphere_fits  # imports this module
 
-    check_sphere_fits(config)  # refuses only a radius that cannot work on the object
+    if check_fit:
+        check_sphere_fits(config)  # refuses only a radius that cannot work on the object
     return config

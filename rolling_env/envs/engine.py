@@ -35,6 +35,7 @@ from rolling_env.envs import kernels
 from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.config import RollingContactConfig, make_configs, make_consts
 from rolling_env.envs.kernels import N_FEATURES
+from rolling_env.envs.randomisation import Randomisation, Variants, noise_std, variant_configs
 from rolling_env.envs.sampling import sample_configurations, sample_goals, validate_configuration
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError
@@ -229,6 +230,14 @@ class RollingContactEngine:
         configs = (config,) if isinstance(config, RollingContactConfig) else tuple(config)
         if not configs:
             raise EnvConfigurationError("a multi-object engine needs at least one object")
+        # domain randomisation (randomisation.py): with a radius or scale range the bank is
+        # the precomputed variant set (object x scale x radius), else the objects themselves
+        self.object_configs: tuple[RollingContactConfig, ...] = configs
+        self.randomisation = Randomisation.of(configs[0].arguments)
+        self._variants: Variants | None = None
+        if self.randomisation.geometric:
+            self._variants = variant_configs(configs, self.randomisation)
+            configs = self._variants.configs
         self.configs: tuple[RollingContactConfig, ...] = configs
         self.n_objects = len(configs)
         self.config = cfg = configs[0]
@@ -294,13 +303,41 @@ class RollingContactEngine:
         features = [*range(N_FEATURES), *block]
         self._gather = np.array([*features, *achieved, *range(N_FEATURES, N_FEATURES + g)])
         self._splits = (len(features), len(features) + g)
+        self._init_randomisation()
         self._update_consts()
+
+    def _init_randomisation(self) -> None:
+        """The per-row state of the domain randomisation (nothing is drawn while it is off;
+        randomisation.py)."""
+        dr = self.randomisation
+        n = self.num_envs
+        self._dr_acts = dr.acts
+        self._row_noise: list[np.random.Generator] | None = None  # per-row step noise
+        self._delay = np.zeros(n, dtype=np.int64)
+        self._history = np.zeros((n, dr.max_delay + 1, self.config.action_dim))
+        self._slip_speed = np.full(n, float(self.config.max_slip_speed))
+        self._obs_noise: FloatArray | None = None
+        self._units_bank = (
+            None
+            if self._variants is None
+            else [c.arguments.term_tolerances() for c in self.configs]
+        )
+        if dr.observes:
+            cfg = self.config
+            std = noise_std(dr.noise, self.goal_conditioned, cfg.task.goal_dim,
+                            goal_frame_width(cfg))  # fmt: skip
+            space = self.single_observation_space
+            box = space["observation"] if isinstance(space, spaces.Dict) else space
+            self._noise_std = std
+            self._noise_low = np.asarray(box.low, dtype=np.float64)
+            self._noise_high = np.asarray(box.high, dtype=np.float64)
+            self._obs_noise = np.zeros((n, std.size))
 
     def _build_bank(self) -> None:
         """The per-surface steppers and the stacked tables of a multi-object engine."""
         cfg = self.config
         others = [
-            PoseRK4(c.surface, cfg.sphere_radius, cfg.control_dt, cfg.substeps,
+            PoseRK4(c.surface, c.sphere_radius, cfg.control_dt, cfg.substeps,
                     backend=cfg.backend, model=cfg.model)
             for c in self.configs[1:]
         ]  # fmt: skip
@@ -313,7 +350,7 @@ class RollingContactEngine:
             )
         self._model_bank = stack_packed([s.packed_surface for s in self.steppers])
         radius = [
-            surface_data(c.surface).kernel_params(cfg.sphere_radius, cfg.control_dt)
+            surface_data(c.surface).kernel_params(c.sphere_radius, cfg.control_dt)
             for c in self.configs
         ]
         tables = [c.distance_tables for c in self.configs]
@@ -328,8 +365,27 @@ class RollingContactEngine:
 
     @property
     def object_names(self) -> tuple[str, ...]:
-        """Display names of the bank's objects (index = ``surface_index``)."""
-        return tuple(c.object_name for c in self.configs)
+        """Display names of the objects (index = ``info["object_index"]``; without geometry
+        randomisation also that of ``surface_index``)."""
+        return tuple(c.object_name for c in self.object_configs)
+
+    @property
+    def object_count(self) -> int:
+        """Number of objects (the bank holds more configurations with a radius or scale
+        range: the variants)."""
+        return len(self.object_configs)
+
+    def object_indices(self, rows: Any = slice(None)) -> NDArray[np.int64]:
+        """The objects (into :attr:`object_names`) of ``rows``' episodes (a new array)."""
+        index = self.surface_index[rows]
+        if self._variants is None:
+            return np.array(index, dtype=np.int64)
+        return self._variants.object_of[index]
+
+    @property
+    def _bank_key(self) -> str:
+        """The info key ``compute_reward`` reads a pair's bank configuration from."""
+        return "object_index" if self._variants is None else "domain_index"
 
     @classmethod
     def batched(
@@ -374,6 +430,7 @@ class RollingContactEngine:
     def _update_consts(self) -> None:
         # an engine pickled before the goal-frame observation has no stored units: its own
         units = getattr(self, "_observation_tolerances", None)
+        bank_units = getattr(self, "_units_bank", None)  # the variants': each its own
         self.consts = make_consts(
             self.config,
             goal_reward=self.goal_conditioned,
@@ -390,9 +447,9 @@ class RollingContactEngine:
                         goal_reward=self.goal_conditioned,
                         terminate_on_success=self._terminate_on_success,
                         max_episode_steps=self._max_episode_steps,
-                        observation_tolerances=units,
+                        observation_tolerances=units if bank_units is None else bank_units[k],
                     )
-                    for c in self.configs
+                    for k, c in enumerate(self.configs)
                 ]
             )
         self._bind()
@@ -411,6 +468,9 @@ class RollingContactEngine:
 
         self.configs = tuple(with_tolerances(c, **tolerances) for c in self.configs)
         self.config = self.configs[0]
+        self.object_configs = tuple(
+            with_tolerances(c, **tolerances) for c in self.object_configs
+        )
         self._update_consts()
 
     def _bind(self) -> None:
@@ -489,6 +549,7 @@ class RollingContactEngine:
         self.rng = np.random.default_rng(seed)
         self.row_rngs = None
         self._pool = None
+        self._row_noise = None
 
     def seed_rows(self, seeds: list[int | None]) -> None:
         """Give every row a generator of its own, seeded like a single env's ``reset(seed)``:
@@ -500,6 +561,7 @@ class RollingContactEngine:
             )
         self.row_rngs = [np.random.default_rng(s) for s in seeds]
         self._pool = None
+        self._row_noise = list(self.row_rngs)
 
     def reset(
         self,
@@ -535,6 +597,14 @@ class RollingContactEngine:
             generators = [rng] * rows.size
         elif self.row_rngs is not None:
             generators = [self.row_rngs[i] for i in rows.tolist()]
+        if pinned is not None and self._variants is not None:  # the object's variant
+            per = self._variants.per_object
+            extra = (
+                [g.integers(per) for g in generators]
+                if generators is not None
+                else self.rng.integers(per, size=rows.size)
+            )
+            pinned = pinned * per + np.asarray(extra, dtype=np.int64)
         given = options.get("initial_state") is not None or options.get("goal") is not None
         if generators is None and pinned is None and not given:
             episodes = self._draw(rows.size)
@@ -576,12 +646,105 @@ class RollingContactEngine:
         self._cost[rows] = 0.0
         self._failed[rows] = False
         self._observe(rows, stepped=False)
+        if self.randomisation.active:
+            self._randomise_episodes(rows, generators)
+
+    # ------------------------------------------------------------------ randomisation
+    def _randomise_episodes(
+        self, rows: Rows, generators: list[np.random.Generator] | None
+    ) -> None:
+        """The per-episode draws of ``rows`` (delay, slip speed; the variant was drawn with
+        the episode) from their generators (else the pooled one), then the reset
+        observation's noise."""
+        dr = self.randomisation
+        if generators is not None:  # the step noise of these rows follows them too
+            if self._row_noise is None:
+                self._row_noise = [self.rng] * self.num_envs
+            for i, row in enumerate(rows.tolist()):
+                self._row_noise[row] = generators[i]
+        if dr.max_delay > 0:
+            self._history[rows] = 0.0
+        for i, row in enumerate(rows.tolist()) if generators is not None else ():
+            if dr.max_delay > 0:
+                self._delay[row] = generators[i].integers(dr.max_delay + 1)
+            if dr.slip_range is not None:
+                self._slip_speed[row] = generators[i].uniform(*dr.slip_range)
+        if generators is None:
+            if dr.max_delay > 0:
+                self._delay[rows] = self.rng.integers(dr.max_delay + 1, size=rows.size)
+            if dr.slip_range is not None:
+                self._slip_speed[rows] = self.rng.uniform(*dr.slip_range, size=rows.size)
+        self._draw_observation_noise(rows)
+
+    def _normal(self, rows: Rows, width: int) -> FloatArray:
+        """Standard normal draws (rows.size, width): each row from its own generator when it
+        has one (a single env's, a seeded row's), else all from the pooled generator."""
+        if self._row_noise is None:
+            return self.rng.standard_normal((rows.size, width))
+        out = np.empty((rows.size, width))
+        for i, row in enumerate(rows.tolist()):
+            out[i] = self._row_noise[row].standard_normal(width)
+        return out
+
+    def _draw_observation_noise(self, rows: Rows) -> None:
+        """This step's observation noise of ``rows`` (nothing without observation noise)."""
+        if self._obs_noise is not None:
+            self._obs_noise[rows] = self._normal(rows, self._noise_std.size) * self._noise_std
+
+    def _randomise_actions(self) -> None:
+        """The applied velocities from the commanded (clipped) actions: delayed by each
+        row's delay, the angular velocity plus Gaussian noise clipped to
+        ``+-max_angular_speed``, the slip velocity at each row's slip speed."""
+        dr = self.randomisation
+        applied = self._actions
+        if dr.max_delay > 0:
+            width = dr.max_delay + 1
+            every = np.arange(self.num_envs)
+            self._history[every, self.elapsed % width] = self._actions
+            applied = self._history[every, (self.elapsed - self._delay) % width]
+        w = float(self.config.max_angular_speed)
+        omega = applied[:, :3] * w
+        if dr.action_noise > 0.0:
+            noise = dr.action_noise * self._normal(np.arange(self.num_envs), 3)
+            omega = np.clip(omega + noise, -w, w)
+        self._omega[:] = omega
+        if self.config.slip:
+            self._slip[:] = applied[:, 3:5] * self._slip_speed[:, None]
+
+    def _noisy(self, values: NDArray[np.float32], rows: Any) -> NDArray[np.float32]:
+        """Observation ``values`` of ``rows`` plus their noise, clipped to the bounds."""
+        assert self._obs_noise is not None
+        noisy = values + self._obs_noise[rows]
+        out: NDArray[np.float32] = np.clip(noisy, self._noise_low, self._noise_high).astype(
+            np.float32
+        )
+        return out
+
+    def _randomisation_info(self, rows: Any) -> dict[str, Any]:
+        """The episode draws of ``rows`` for ``info`` (randomisation.INFO_KEYS)."""
+        out: dict[str, Any] = {}
+        index = self.surface_index[rows]
+        for key in self.randomisation.info_keys():
+            if key == "domain_index":
+                value: Any = np.array(index, dtype=np.int64)
+            elif key == "sphere_radius":
+                assert self._variants is not None
+                value = self._variants.radius_of[index]
+            elif key == "object_scale":
+                assert self._variants is not None
+                value = self._variants.scale_of[index]
+            elif key == "action_delay":
+                value = np.array(self._delay[rows])
+            else:
+                value = np.array(self._slip_speed[rows])
+            out[key] = value
+        return out
 
     def _option_index(self, value: Any, count: int) -> NDArray[np.int64] | None:
         """The reset option ``object_index``: one bank index for every row, or one per row."""
         if value is None:
             return None
-        k = self.n_objects
+        k = self.object_count
         index = np.asarray(value)
         if index.shape not in ((), (count,)) or not (
             index.dtype.kind in "iu" and np.all((index >= 0) & (index < k))
@@ -708,6 +871,8 @@ class RollingContactEngine:
             raise EnvConfigurationError(
                 f"{name} must be finite, values in [-1, 1], got {values.tolist()!r}"
             )
+        if self._dr_acts:
+            self._randomise_actions()
 
     def advance(self) -> None:
         """Step every row with the actions of :meth:`set_actions` (no autoreset): the
@@ -717,6 +882,8 @@ class RollingContactEngine:
             self._observe_all()
         else:
             self._observe(slice(None), stepped=True)
+        if self._obs_noise is not None:
+            self._draw_observation_noise(np.arange(self.num_envs))
 
     def step(self) -> tuple[FloatArray, BoolArray, BoolArray]:
         """Step every row with the actions of :meth:`set_actions`, then autoreset.
@@ -790,24 +957,28 @@ class RollingContactEngine:
         if self.goal_conditioned:
             values = self.block[rows][:, self._gather].astype(np.float32)
             i, j = self._splits
+            features = values[:, :i]
             return {
-                "observation": values[:, :i],
+                "observation": features if self._obs_noise is None else self._noisy(features, rows),
                 "achieved_goal": values[:, i:j],
                 "desired_goal": values[:, j:],
             }
-        return self.block[rows, : self.obs_dim].astype(np.float32)
+        box = self.block[rows, : self.obs_dim].astype(np.float32)
+        return box if self._obs_noise is None else self._noisy(box, rows)
 
     def observation(self, row: int = 0) -> Any:
         """The observation of one row (the single envs' step)."""
         if self.goal_conditioned:
             values = self.block[row, self._gather].astype(np.float32)
             i, j = self._splits
+            features = values[:i]
             return {
-                "observation": values[:i],
+                "observation": features if self._obs_noise is None else self._noisy(features, row),
                 "achieved_goal": values[i:j],
                 "desired_goal": values[j:],
             }
-        return self.block[row, : self.obs_dim].astype(np.float32)
+        box = self.block[row, : self.obs_dim].astype(np.float32)
+        return box if self._obs_noise is None else self._noisy(box, row)
 
     def states(self, rows: Any = slice(None)) -> FloatArray:
         """Chart states ``[u_g, v_g, u_s, v_s, psi]`` of ``rows`` (a new (n, 5) array)."""
@@ -825,8 +996,10 @@ class RollingContactEngine:
             for key, column, dtype in INFO_FIELDS
         }
         info["state"] = self.states(rows)
-        if self.n_objects > 1:
-            info["object_index"] = self.surface_index[rows].copy()
+        if self.object_count > 1:
+            info["object_index"] = self.object_indices(rows)
+        if self.randomisation.active:
+            info.update(self._randomisation_info(rows))
         return info
 
     def info(self, row: int = 0) -> dict[str, Any]:
@@ -839,8 +1012,10 @@ class RollingContactEngine:
             for key, column, boolean in _INFO_PLAN
         }
         info["state"] = self.state(row)
-        if self.n_objects > 1:
-            info["object_index"] = self.surface_index[row]  # np.int64
+        if self.object_count > 1:
+            info["object_index"] = self.object_indices(row)[()]  # np.int64
+        if self.randomisation.active:
+            info.update({k: v[()] for k, v in self._randomisation_info(row).items()})
         return info
 
     def state(self, row: int = 0) -> FloatArray:
@@ -902,21 +1077,26 @@ class RollingContactEngine:
         sequence of dicts, as :func:`_info_values`): the goal encoding is the same layout
         on every object, the distance is the row's object's, so a multi-object env's
         ``compute_reward`` needs the index that its infos carry."""
+        key = self._bank_key
+        what = (
+            f"a multi-object env ({self.n_objects} objects)"
+            if self._variants is None
+            else f"an env with sphere radius or object scale randomisation ({self.n_objects} "
+            "variants)"
+        )
         items = [info] if isinstance(info, dict) else np.asarray(info, dtype=object).ravel()
-        if info is None or not all(
-            isinstance(item, dict) and "object_index" in item for item in items
-        ):
+        if info is None or not all(isinstance(item, dict) and key in item for item in items):
             raise EnvConfigurationError(
-                f"compute_reward of a multi-object env ({self.n_objects} objects) needs "
-                "info['object_index'] for every goal pair (the step infos carry it; the "
-                "distance depends on the object); with Stable-Baselines3's HerReplayBuffer "
-                "pass replay_buffer_kwargs={'copy_info_dict': True}"
+                f"compute_reward of {what} needs info[{key!r}] for every goal pair (the step "
+                "infos carry it; the distance depends on the object); with "
+                "Stable-Baselines3's HerReplayBuffer pass "
+                "replay_buffer_kwargs={'copy_info_dict': True}"
             )
-        values = _info_values(info, "object_index", shape).reshape(-1)
+        values = _info_values(info, key, shape).reshape(-1)
         index = values.astype(np.int64)
         if not np.all((index == values) & (index >= 0) & (index < self.n_objects)):
             raise EnvConfigurationError(
-                f"info['object_index'] must be integers in [0, {self.n_objects - 1}], got "
+                f"info[{key!r}] must be integers in [0, {self.n_objects - 1}], got "
                 f"{values.tolist()}"
             )
         return np.ascontiguousarray(index)
@@ -934,7 +1114,7 @@ class RollingContactEngine:
         d2 = np.ascontiguousarray(np.broadcast_to(d, (*shape, g)).reshape(-1, g))
         out = np.empty((a2.shape[0], 5))
         if self.n_objects > 1:
-            index = self._object_index({"object_index": object_index}, shape)
+            index = self._object_index({self._bank_key: object_index}, shape)
             consts = np.stack([c.kernel_consts for c in self.configs])
             kernels.goal_distances_bank(a2, d2, index, *self._banks[1:], consts, out)
         else:

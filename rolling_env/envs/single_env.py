@@ -69,7 +69,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
     @property
     def object_index(self) -> int:
         """Index of this episode's object in :attr:`configs` (0 for a one-object env)."""
-        return int(self.engine.surface_index[0])
+        return int(self.engine.object_indices(0))
 
     @property
     def object_names(self) -> tuple[str, ...]:
@@ -78,8 +78,9 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
 
     @property
     def episode_config(self) -> RollingContactConfig:
-        """The configuration of this episode's object."""
-        return self.configs[self.object_index]
+        """The configuration of this episode's object (with a sphere radius or object scale
+        range: of its variant, the episode's radius and scaled surface)."""
+        return self.engine.configs[int(self.engine.surface_index[0])]
 
     @property
     def surface(self) -> FourierSurface:
@@ -110,7 +111,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         """Change the success tolerances (a tolerance curriculum's setter; the arguments
         and rules of :meth:`RollingContactEngine.set_tolerances`)."""
         self.engine.set_tolerances(**tolerances)
-        self.configs = self.engine.configs
+        self.configs = self.engine.object_configs
         self.config = self.configs[0]
 
     # ------------------------------------------------------------------ episode

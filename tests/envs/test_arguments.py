@@ -34,6 +34,12 @@ BAD_VALUE = {
     "object": 42,
     "random_objects": 0,
     "random_seed": -1,
+    "radius_range": (0.02, 0.01),
+    "scale_range": (-1.0, 1.0),
+    "levels": 0,
+    "observation_noise": -0.1,
+    "delay": -1,
+    "slip_range": (0.0, 0.1),
 }
 
 
