@@ -686,6 +686,15 @@ class RollingContactEngine:
             out[i] = self._row_noise[row].standard_normal(width)
         return out
 
+    def _live_rows(self) -> Rows:
+        """The rows whose step counts: all but those a ``NEXT_STEP`` autoreset resets after
+        this step (their step is discarded, so they draw no noise: a seeded row's draws
+        stay those of a single env with its seed)."""
+        every = np.arange(self.num_envs)
+        if self._autoreset_rows.size == 0:
+            return every
+        return np.setdiff1d(every, self._autoreset_rows)
+
     def _draw_observation_noise(self, rows: Rows) -> None:
         """This step's observation noise of ``rows`` (nothing without observation noise)."""
         if self._obs_noise is not None:
@@ -705,8 +714,8 @@ class RollingContactEngine:
         w = float(self.config.max_angular_speed)
         omega = applied[:, :3] * w
         if dr.action_noise > 0.0:
-            noise = dr.action_noise * self._normal(np.arange(self.num_envs), 3)
-            omega = np.clip(omega + noise, -w, w)
+            live = self._live_rows()
+            omega[live] = np.clip(omega[live] + dr.action_noise * self._normal(live, 3), -w, w)
         self._omega[:] = omega
         if self.config.slip:
             self._slip[:] = applied[:, 3:5] * self._slip_speed[:, None]
@@ -883,7 +892,7 @@ class RollingContactEngine:
         else:
             self._observe(slice(None), stepped=True)
         if self._obs_noise is not None:
-            self._draw_observation_noise(np.arange(self.num_envs))
+            self._draw_observation_noise(self._live_rows())
 
     def step(self) -> tuple[FloatArray, BoolArray, BoolArray]:
         """Step every row with the actions of :meth:`set_actions`, then autoreset.
