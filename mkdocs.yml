@@ -46,6 +46,7 @@ nav:
           - Multi-object envs: project/benchmarks/multi_object.md
           - Cold start: project/benchmarks/cold_start.md
           - Goal-frame observation: project/benchmarks/goal_frame.md
+          - Domain randomisation: project/benchmarks/randomisation.md
           - PPO configs: project/benchmarks/ppo_configs.md
           - PPO configs, speed-tuned: project/benchmarks/ppo_configs_speed_tuned.md
           - Geodesics: project/benchmarks/geodesic.md

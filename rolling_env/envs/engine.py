@@ -35,7 +35,14 @@ from rolling_env.envs import kernels
 from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.config import RollingContactConfig, make_configs, make_consts
 from rolling_env.envs.kernels import N_FEATURES
-from rolling_env.envs.randomisation import Randomisation, Variants, noise_std, variant_configs
+from rolling_env.envs.randomisation import (
+    Randomisation,
+    Variants,
+    add_noise,
+    apply_actions,
+    noise_std,
+    variant_configs,
+)
 from rolling_env.envs.sampling import sample_configurations, sample_goals, validate_configuration
 from rolling_env.envs.tasks import sphere_point
 from rolling_env.errors import EnvConfigurationError
@@ -312,6 +319,9 @@ class RollingContactEngine:
         dr = self.randomisation
         n = self.num_envs
         self._dr_acts = dr.acts
+        self._dr_info = dr.info_keys()
+        self._every = np.arange(n)
+        self._action_noise = np.zeros((n, 3))
         self._row_noise: list[np.random.Generator] | None = None  # per-row step noise
         self._delay = np.zeros(n, dtype=np.int64)
         self._history = np.zeros((n, dr.max_delay + 1, self.config.action_dim))
@@ -681,6 +691,8 @@ class RollingContactEngine:
         has one (a single env's, a seeded row's), else all from the pooled generator."""
         if self._row_noise is None:
             return self.rng.standard_normal((rows.size, width))
+        if rows.size == 1:  # a single env
+            return self._row_noise[int(rows[0])].standard_normal((1, width))
         out = np.empty((rows.size, width))
         for i, row in enumerate(rows.tolist()):
             out[i] = self._row_noise[row].standard_normal(width)
@@ -690,50 +702,53 @@ class RollingContactEngine:
         """The rows whose step counts: all but those a ``NEXT_STEP`` autoreset resets after
         this step (their step is discarded, so they draw no noise: a seeded row's draws
         stay those of a single env with its seed)."""
-        every = np.arange(self.num_envs)
         if self._autoreset_rows.size == 0:
-            return every
-        return np.setdiff1d(every, self._autoreset_rows)
+            return self._every
+        return np.setdiff1d(self._every, self._autoreset_rows)
 
     def _draw_observation_noise(self, rows: Rows) -> None:
         """This step's observation noise of ``rows`` (nothing without observation noise)."""
-        if self._obs_noise is not None:
-            self._obs_noise[rows] = self._normal(rows, self._noise_std.size) * self._noise_std
+        if self._obs_noise is None:
+            return
+        draws = self._normal(rows, self._noise_std.size)
+        draws *= self._noise_std
+        if rows is self._every:
+            self._obs_noise[:] = draws
+        else:
+            self._obs_noise[rows] = draws
 
     def _randomise_actions(self) -> None:
         """The applied velocities from the commanded (clipped) actions: delayed by each
         row's delay, the angular velocity plus Gaussian noise clipped to
         ``+-max_angular_speed``, the slip velocity at each row's slip speed."""
         dr = self.randomisation
-        applied = self._actions
-        if dr.max_delay > 0:
-            width = dr.max_delay + 1
-            every = np.arange(self.num_envs)
-            self._history[every, self.elapsed % width] = self._actions
-            applied = self._history[every, (self.elapsed - self._delay) % width]
-        w = float(self.config.max_angular_speed)
-        omega = applied[:, :3] * w
         if dr.action_noise > 0.0:
             live = self._live_rows()
-            omega[live] = np.clip(omega[live] + dr.action_noise * self._normal(live, 3), -w, w)
-        self._omega[:] = omega
-        if self.config.slip:
-            self._slip[:] = applied[:, 3:5] * self._slip_speed[:, None]
+            draws = self._normal(live, 3)
+            draws *= dr.action_noise
+            if live is self._every:
+                self._action_noise[:] = draws
+            else:
+                self._action_noise[live] = draws
+        apply_actions(
+            self._actions, self._history, self.elapsed, self._delay, self._action_noise,
+            float(self.config.max_angular_speed), self._slip_speed, self._omega, self._slip,
+        )  # fmt: skip
 
     def _noisy(self, values: NDArray[np.float32], rows: Any) -> NDArray[np.float32]:
         """Observation ``values`` of ``rows`` plus their noise, clipped to the bounds."""
         assert self._obs_noise is not None
-        noisy = values + self._obs_noise[rows]
-        out: NDArray[np.float32] = np.clip(noisy, self._noise_low, self._noise_high).astype(
-            np.float32
-        )
+        noise = self._obs_noise[rows]
+        out = np.empty_like(values)
+        add_noise(values.reshape(-1, noise.shape[-1]), noise.reshape(-1, noise.shape[-1]),
+                  self._noise_low, self._noise_high, out.reshape(-1, noise.shape[-1]))  # fmt: skip
         return out
 
     def _randomisation_info(self, rows: Any) -> dict[str, Any]:
         """The episode draws of ``rows`` for ``info`` (randomisation.INFO_KEYS)."""
         out: dict[str, Any] = {}
         index = self.surface_index[rows]
-        for key in self.randomisation.info_keys():
+        for key in self._dr_info:
             if key == "domain_index":
                 value: Any = np.array(index, dtype=np.int64)
             elif key == "sphere_radius":
@@ -1007,7 +1022,7 @@ class RollingContactEngine:
         info["state"] = self.states(rows)
         if self.object_count > 1:
             info["object_index"] = self.object_indices(rows)
-        if self.randomisation.active:
+        if self._dr_info:
             info.update(self._randomisation_info(rows))
         return info
 
@@ -1023,7 +1038,7 @@ class RollingContactEngine:
         info["state"] = self.state(row)
         if self.object_count > 1:
             info["object_index"] = self.object_indices(row)[()]  # np.int64
-        if self.randomisation.active:
+        if self._dr_info:
             info.update({k: v[()] for k, v in self._randomisation_info(row).items()})
         return info
 

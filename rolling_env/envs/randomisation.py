@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env import checks
-from rolling_env.envs.kernels import N_FEATURES
+from rolling_env.envs.kernels import N_FEATURES, _jit
 from rolling_env.errors import DomainRandomisationError
 
 if TYPE_CHECKING:  # config imports arguments, which imports this module lazily
@@ -285,3 +285,44 @@ def check_slip_range(arguments: EnvArguments) -> None:
             "the action has no slip velocity to randomise)"
         )
 
+
+
+@_jit
+def apply_actions(
+    actions: FloatArray, history: FloatArray, elapsed: NDArray[np.int64],
+    delay: NDArray[np.int64], noise: FloatArray, w_scale: float, slip_speed: FloatArray,
+    omega: FloatArray, slip: FloatArray,
+) -> None:  # fmt: skip
+    """The applied velocities of the commanded (clipped) actions (B, A), row by row: the
+    action of ``delay[b]`` steps ago (``history`` (B, k + 1, A), zero before the episode's
+    first; this step's written into slot ``elapsed[b] % (k + 1)``), its angular velocity
+    ``a w_scale + noise`` (rad/s) clipped to ``+-w_scale`` into ``omega`` (B, 3) and, for
+    A = 5, its slip velocity ``a slip_speed[b]`` (m/s) into ``slip`` (B, 2). With no delay
+    and zero noise ``omega`` is exactly ``a w_scale``, as :func:`.kernels.prepare_actions`
+    writes it."""
+    n, width = actions.shape
+    slots = history.shape[1]
+    for b in range(n):
+        t = elapsed[b]
+        for j in range(width):
+            history[b, t % slots, j] = actions[b, j]
+        source = (t - delay[b]) % slots  # Python's modulo: in [0, slots)
+        for j in range(3):
+            x = history[b, source, j] * w_scale + noise[b, j]
+            omega[b, j] = min(max(x, -w_scale), w_scale)
+        if width == 5:
+            slip[b, 0] = history[b, source, 3] * slip_speed[b]
+            slip[b, 1] = history[b, source, 4] * slip_speed[b]
+
+
+@_jit
+def add_noise(
+    values: NDArray[np.float32], noise: FloatArray, low: FloatArray, high: FloatArray,
+    out: NDArray[np.float32],
+) -> None:  # fmt: skip
+    """``out = clip(values + noise, low, high)`` (rows (n, W) against bounds (W,)), in
+    float64 then rounded to float32 (bounds that are float32 values stay bounds)."""
+    for b in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            x = np.float64(values[b, j]) + noise[b, j]
+            out[b, j] = min(max(x, low[j]), high[j])

@@ -179,6 +179,16 @@ class RollingContactEnv(RollingContactSingleEnv):
     variant's ``compute_reward`` needs; ``surface`` is the episode's object's
     (docs/environments.md, "Multi-object environments").
 
+    Domain randomisation (all off by default; docs/environments.md, "Domain
+    randomisation"): per episode, from the episode's generator, the sphere radius and the
+    object scale (``sphere_radius_range``, ``object_scale_range``, each on
+    ``randomisation_levels`` precomputed values), the action delay (``max_action_delay``)
+    and the slip speed (``slip_speed_range``); per step, Gaussian ``action_noise`` (rad/s)
+    and ``observation_noise`` (never on the goals). ``info`` then carries the episode's
+    draws (``sphere_radius``, ``object_scale``, ``action_delay``, ``slip_speed``) and, with
+    a radius or scale range, ``domain_index``, which the goal variant's ``compute_reward``
+    needs.
+
     ```python
     >>> import gymnasium as gym, rolling_env
     >>> env = gym.make("RollingContact-Carrot-v1", task="object")
