@@ -174,14 +174,14 @@ class EnvArguments:
     sphere_radius_range: tuple[float, float] | None = field(
         default=None,
         metadata=_meta(
-            "m", "None, (low, high), 0 < low <= high", "per-episode R_s (levels below)",
+            "m", "None, (lo, hi), 0 < lo <= hi", "per-episode R_s (levels)",
             "radius_range",
         ),
     )  # fmt: skip
     object_scale_range: tuple[float, float] | None = field(
         default=None,
         metadata=_meta(
-            "-", "None, (low, high), 0 < low <= high", "per-episode object scale (levels)",
+            "-", "None, (lo, hi), 0 < lo <= hi", "per-episode object scale",
             "scale_range",
         ),
     )  # fmt: skip
@@ -192,7 +192,7 @@ class EnvArguments:
     observation_noise: Any = field(
         default=0.0,
         metadata=_meta(
-            "obs", ">= 0, {group: >= 0}", "Gaussian std per step, clipped to bounds",
+            "obs", ">= 0, {group: >= 0}", "Gaussian std per step",
             "observation_noise",
         ),
     )  # fmt: skip
@@ -207,7 +207,7 @@ class EnvArguments:
     slip_speed_range: tuple[float, float] | None = field(
         default=None,
         metadata=_meta(
-            "m/s", "None, (low, high), 0 < low <= high", "slip=True: per-episode max_slip_speed",
+            "m/s", "None, (lo, hi), 0 < lo <= hi", "slip: per-episode speed",
             "slip_range",
         ),
     )  # fmt: skip

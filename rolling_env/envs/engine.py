@@ -338,6 +338,7 @@ class RollingContactEngine:
                             goal_frame_width(cfg))  # fmt: skip
             space = self.single_observation_space
             box = space["observation"] if isinstance(space, spaces.Dict) else space
+            assert isinstance(box, spaces.Box)
             self._noise_std = std
             self._noise_low = np.asarray(box.low, dtype=np.float64)
             self._noise_high = np.asarray(box.high, dtype=np.float64)
@@ -478,9 +479,7 @@ class RollingContactEngine:
 
         self.configs = tuple(with_tolerances(c, **tolerances) for c in self.configs)
         self.config = self.configs[0]
-        self.object_configs = tuple(
-            with_tolerances(c, **tolerances) for c in self.object_configs
-        )
+        self.object_configs = tuple(with_tolerances(c, **tolerances) for c in self.object_configs)
         self._update_consts()
 
     def _bind(self) -> None:
@@ -660,9 +659,7 @@ class RollingContactEngine:
             self._randomise_episodes(rows, generators)
 
     # ------------------------------------------------------------------ randomisation
-    def _randomise_episodes(
-        self, rows: Rows, generators: list[np.random.Generator] | None
-    ) -> None:
+    def _randomise_episodes(self, rows: Rows, generators: list[np.random.Generator] | None) -> None:
         """The per-episode draws of ``rows`` (delay, slip speed; the variant was drawn with
         the episode) from their generators (else the pooled one), then the reset
         observation's noise."""
@@ -674,28 +671,30 @@ class RollingContactEngine:
                 self._row_noise[row] = generators[i]
         if dr.max_delay > 0:
             self._history[rows] = 0.0
-        for i, row in enumerate(rows.tolist()) if generators is not None else ():
-            if dr.max_delay > 0:
-                self._delay[row] = generators[i].integers(dr.max_delay + 1)
-            if dr.slip_range is not None:
-                self._slip_speed[row] = generators[i].uniform(*dr.slip_range)
         if generators is None:
             if dr.max_delay > 0:
                 self._delay[rows] = self.rng.integers(dr.max_delay + 1, size=rows.size)
             if dr.slip_range is not None:
                 self._slip_speed[rows] = self.rng.uniform(*dr.slip_range, size=rows.size)
+        else:  # row by row, in the order a single env draws
+            for i, row in enumerate(rows.tolist()):
+                if dr.max_delay > 0:
+                    self._delay[row] = generators[i].integers(dr.max_delay + 1)
+                if dr.slip_range is not None:
+                    self._slip_speed[row] = generators[i].uniform(*dr.slip_range)
         self._draw_observation_noise(rows)
 
     def _normal(self, rows: Rows, width: int) -> FloatArray:
         """Standard normal draws (rows.size, width): each row from its own generator when it
         has one (a single env's, a seeded row's), else all from the pooled generator."""
-        if self._row_noise is None:
+        generators = self._row_noise
+        if generators is None:
             return self.rng.standard_normal((rows.size, width))
         if rows.size == 1:  # a single env
-            return self._row_noise[int(rows[0])].standard_normal((1, width))
+            return generators[int(rows[0])].standard_normal((1, width))
         out = np.empty((rows.size, width))
         for i, row in enumerate(rows.tolist()):
-            out[i] = self._row_noise[row].standard_normal(width)
+            out[i] = generators[row].standard_normal(width)
         return out
 
     def _live_rows(self) -> Rows:

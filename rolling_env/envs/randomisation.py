@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rolling_env import checks
-from rolling_env.envs.kernels import N_FEATURES, _jit
+from rolling_env.envs.kernels import _jit
 from rolling_env.errors import DomainRandomisationError
 
 if TYPE_CHECKING:  # config imports arguments, which imports this module lazily
@@ -84,8 +84,7 @@ def check_observation_noise(value: Any) -> float | tuple[tuple[str, float], ...]
     unknown = sorted(str(k) for k in value if k not in NOISE_GROUPS)
     if unknown:
         raise DomainRandomisationError(
-            f"observation_noise: unknown group(s) {unknown}; the groups are "
-            f"{list(NOISE_GROUPS)}"
+            f"observation_noise: unknown group(s) {unknown}; the groups are {list(NOISE_GROUPS)}"
         )
     return tuple(
         (group, checks.finite_number(
@@ -284,7 +283,6 @@ def check_slip_range(arguments: EnvArguments) -> None:
             f"slip_speed_range={arguments.slip_speed_range!r} needs slip=True (without slip "
             "the action has no slip velocity to randomise)"
         )
-
 
 
 @_jit

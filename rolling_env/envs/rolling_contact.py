@@ -149,13 +149,13 @@ class RollingContactEnv(RollingContactSingleEnv):
     | render_mode | None | = | - | None, rgb_array, human | Gymnasium render mode |
     | model | 'paper' | 'exact' | - | paper, exact | rolling model |
     | backend | 'auto' | = | - | auto, compiled, numpy | kinematics path |
-    | sphere_radius_range | None | = | m | None, (low, high), 0 < low <= high | per-episode R_s (levels below) |
-    | object_scale_range | None | = | - | None, (low, high), 0 < low <= high | per-episode object scale (levels) |
+    | sphere_radius_range | None | = | m | None, (lo, hi), 0 < lo <= hi | per-episode R_s (levels) |
+    | object_scale_range | None | = | - | None, (lo, hi), 0 < lo <= hi | per-episode object scale |
     | randomisation_levels | 5 | = | - | 1..32 | precomputed values per range above |
-    | observation_noise | 0.0 | = | obs | >= 0, {group: >= 0} | Gaussian std per step, clipped to bounds |
+    | observation_noise | 0.0 | = | obs | >= 0, {group: >= 0} | Gaussian std per step |
     | action_noise | 0.0 | = | rad/s | >= 0 | Gaussian std on omega per step |
     | max_action_delay | 0 | = | steps | 0..100 | per-episode delay drawn in 0..k |
-    | slip_speed_range | None | = | m/s | None, (low, high), 0 < low <= high | slip=True: per-episode max_slip_speed |
+    | slip_speed_range | None | = | m/s | None, (lo, hi), 0 < lo <= hi | slip: per-episode speed |
 
     ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
     class default is the paper's model on the compiled path, the v1 ids pass

@@ -61,7 +61,9 @@ def scaled_geodesic_table(table: GeodesicTable, scale: float) -> GeodesicTable:
     return GeodesicTable(table.rho, table.metric * (s * s), table.params, dict(table.info))
 
 
-def share_scaled_geodesic_table(original: FourierSurface, scaled: FourierSurface, scale: float) -> None:
+def share_scaled_geodesic_table(
+    original: FourierSurface, scaled: FourierSurface, scale: float
+) -> None:
     """Give ``scaled`` (``original`` scaled by ``scale``) the scaled geodesic table of
     ``original`` (built or loaded once for it), so that
     :func:`~rolling_env.geometry.geodesic.surface_geodesic_table` of ``scaled`` returns it

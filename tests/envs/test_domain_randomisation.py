@@ -180,7 +180,7 @@ def test_a_radius_range_beyond_the_object_is_refused() -> None:
     with pytest.raises(DomainRandomisationError, match=f"{top!r}.*largest sphere radius"):
         RollingContactEnv(object=convex_prism(), sphere_radius_range=(0.01, top))
     # a smaller object fits a smaller sphere: the largest radius scales with the object
-    with pytest.raises(DomainRandomisationError, match="object scale 0.5"):
+    with pytest.raises(DomainRandomisationError, match=r"object scale 0\.5"):
         RollingContactEnv(
             object=convex_prism(), sphere_radius=0.8 * largest, object_scale_range=(0.5, 1.0)
         )
