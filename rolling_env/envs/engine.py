@@ -1128,7 +1128,8 @@ class RollingContactEngine:
         self, achieved_goal: ArrayLike, desired_goal: ArrayLike, object_index: Any = 0
     ) -> tuple[FloatArray, BoolArray]:
         """Task distance (metres) and success of goal encodings (..., goal_dim) on the
-        bank's object(s) ``object_index`` (an int or an array of the leading shape)."""
+        bank's object(s) ``object_index`` (an int or an array of the leading shape; with a
+        radius or scale range the bank's variants, ``info["domain_index"]``)."""
         goals = self.config.goals
         a, d = goals.check_goals(achieved_goal, desired_goal)
         shape = np.broadcast_shapes(a.shape[:-1], d.shape[:-1])

@@ -224,6 +224,11 @@ class Variants:
         return len(self.configs) // (int(self.object_of.max()) + 1)
 
 
+MAX_VARIANTS = 256
+"""Most variants (objects x scales x radii) an env may hold: the bank stacks every variant's
+tables (about 1.9 MB each with the geodesic distance), so 256 is about 0.5 GB."""
+
+
 def variant_configs(
     configs: Sequence[RollingContactConfig], randomisation: Randomisation
 ) -> Variants:
@@ -237,6 +242,14 @@ def variant_configs(
     from rolling_env.geometry.scaling import scale_surface, share_scaled_geodesic_table
 
     scales = randomisation.scales or (1.0,)
+    count = len(configs) * len(scales) * len(randomisation.radii or (1.0,))
+    if count > MAX_VARIANTS:
+        raise DomainRandomisationError(
+            f"{len(configs)} objects x {len(scales)} scales x "
+            f"{len(randomisation.radii or (1.0,))} radii = {count} variants, more than "
+            f"{MAX_VARIANTS} (each holds its own tables, about 1.9 MB with the geodesic "
+            "distance); lower randomisation_levels or use fewer objects"
+        )
     out: list[RollingContactConfig] = []
     object_of: list[int] = []
     radius_of: list[float] = []

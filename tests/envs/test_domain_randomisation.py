@@ -164,11 +164,20 @@ def test_vector_rows_are_single_envs_with_their_seeds() -> None:
         ({"action_noise": -0.5}, "action_noise.*-0.5"),
         ({"max_action_delay": 1.5}, "max_action_delay.*1.5"),
         ({"randomisation_levels": 0}, "randomisation_levels.*0"),
+        (
+            {
+                "object": [convex_prism()] * 11,
+                "sphere_radius_range": (0.008, 0.01),
+                "object_scale_range": (0.9, 1.0),
+                "randomisation_levels": 5,
+            },
+            "11 objects x 5 scales x 5 radii = 275 variants",
+        ),
     ],
 )
 def test_bad_ranges_are_refused_naming_the_value(kwargs: dict, named: str) -> None:
     with pytest.raises(EnvConfigurationError, match=named):
-        RollingContactEnv(object=convex_prism(), **kwargs)
+        RollingContactEnv(**{"object": convex_prism(), **kwargs})
 
 
 def test_a_radius_range_beyond_the_object_is_refused() -> None:
