@@ -684,17 +684,18 @@ class RollingContactEngine:
                     self._slip_speed[row] = generators[i].uniform(*dr.slip_range)
         self._draw_observation_noise(rows)
 
-    def _normal(self, rows: Rows, width: int) -> FloatArray:
-        """Standard normal draws (rows.size, width): each row from its own generator when it
-        has one (a single env's, a seeded row's), else all from the pooled generator."""
+    def _normal(self, rows: Rows, width: int, dtype: type = np.float64) -> NDArray[Any]:
+        """Standard normal draws (rows.size, width) of ``dtype``: each row from its own
+        generator when it has one (a single env's, a seeded row's), else all from the
+        pooled generator."""
         generators = self._row_noise
         if generators is None:
-            return self.rng.standard_normal((rows.size, width))
+            return self.rng.standard_normal((rows.size, width), dtype=dtype)
         if rows.size == 1:  # a single env
-            return generators[int(rows[0])].standard_normal((1, width))
-        out = np.empty((rows.size, width))
+            return generators[int(rows[0])].standard_normal((1, width), dtype=dtype)
+        out: NDArray[Any] = np.empty((rows.size, width), dtype=dtype)
         for i, row in enumerate(rows.tolist()):
-            out[i] = generators[row].standard_normal(width)
+            out[i] = generators[row].standard_normal(width, dtype=dtype)
         return out
 
     def _live_rows(self) -> Rows:
@@ -703,13 +704,16 @@ class RollingContactEngine:
         stay those of a single env with its seed)."""
         if self._autoreset_rows.size == 0:
             return self._every
-        return np.setdiff1d(self._every, self._autoreset_rows)
+        live = np.ones(self.num_envs, dtype=bool)
+        live[self._autoreset_rows] = False
+        return np.flatnonzero(live)
 
     def _draw_observation_noise(self, rows: Rows) -> None:
         """This step's observation noise of ``rows`` (nothing without observation noise)."""
         if self._obs_noise is None:
             return
-        draws = self._normal(rows, self._noise_std.size)
+        # float32 draws (twice as fast): the observation the noise goes into is float32
+        draws = self._normal(rows, self._noise_std.size, np.float32)
         draws *= self._noise_std
         if rows is self._every:
             self._obs_noise[:] = draws
