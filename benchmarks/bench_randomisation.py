@@ -25,6 +25,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from bench_compare import single_runner  # benchmarks/ is the script's directory
 
 import rolling_env  # noqa: F401 - registers the ids
 
@@ -55,23 +56,6 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
-def _single(kwargs: dict[str, Any], steps: int) -> Callable[[], float]:
-    env = gym.make(ENV_ID, slip=True, **kwargs)
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (steps, 5)).astype(np.float32)
-
-    def run() -> float:
-        start = time.perf_counter()
-        for action in actions:
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                env.reset()
-        return steps / (time.perf_counter() - start)
-
-    run()  # warm-up
-    return run
-
-
 def _batched(
     kwargs: dict[str, Any], num_envs: int, steps: int, row_seeds: bool
 ) -> Callable[[], float]:
@@ -96,7 +80,7 @@ def main() -> None:
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
     settings = [
-        ("single env (gym.make)", lambda kw: _single(kw, 2000)),
+        ("single env (gym.make)", lambda kw: single_runner(ENV_ID, 2000, slip=True, **kw)),
         ("batched B = 64, pooled", lambda kw: _batched(kw, 64, 300, False)),
         ("batched B = 64, per-row seeds", lambda kw: _batched(kw, 64, 300, True)),
         ("batched B = 4096, pooled", lambda kw: _batched(kw, 4096, 20, False)),
