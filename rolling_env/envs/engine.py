@@ -520,6 +520,11 @@ class RollingContactEngine:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        if "randomisation" not in state:  # pickled before domain randomisation: all off
+            self.object_configs = self.configs
+            self.randomisation = Randomisation.of(self.config.arguments)
+            self._variants = None
+            self._init_randomisation()
         self._bind()
 
     @property

@@ -145,6 +145,30 @@ def test_vector_rows_are_single_envs_with_their_seeds() -> None:
     np.testing.assert_array_equal(obs2[0], vec_obs[0][0])
 
 
+def test_pooled_vector_env_same_seed_same_draws() -> None:
+    """The pooled sampler (``reset(seed=int)``): the same seed gives the same draws and the
+    same noisy observations, through autoresets; another seed other draws."""
+
+    def run(seed: int) -> tuple[list, list]:
+        vec = RollingContactVectorEnv(8, object=convex_prism(), max_episode_steps=10, **ALL_ON)
+        obs, info = vec.reset(seed=seed)
+        actions = np.random.default_rng(5).uniform(-1, 1, (25, 8, 5)).astype(np.float32)
+        observations, delays = [obs], [info["action_delay"]]
+        for a in actions:  # 25 steps of 10-step episodes: two autoresets per row
+            obs, _, _, _, info = vec.step(a)
+            observations.append(obs)
+            delays.append(info["action_delay"])
+        return observations, delays
+
+    obs_a, delays_a = run(21)
+    obs_b, delays_b = run(21)
+    for x, y in zip(obs_a, obs_b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(np.array(delays_a), np.array(delays_b))
+    _, delays_c = run(22)
+    assert not np.array_equal(np.array(delays_a), np.array(delays_c))
+
+
 # ---------------------------------------------------------------------- bad input
 @pytest.mark.parametrize(
     ("kwargs", "named"),
@@ -399,3 +423,21 @@ def test_randomised_env_pickles() -> None:
     copy = pickle.loads(pickle.dumps(env))
     action = np.full(5, 0.3, dtype=np.float32)
     np.testing.assert_array_equal(env.step(action)[0], copy.step(action)[0])
+
+
+def test_an_engine_pickled_before_randomisation_loads_with_it_off() -> None:
+    from rolling_env.envs.engine import RollingContactEngine
+
+    env = RollingContactEnv(object=convex_prism())
+    env.reset(seed=0)
+    state = env.engine.__getstate__()
+    new_keys = {"object_configs", "randomisation", "_variants", "_dr_acts", "_dr_info"}
+    old = {k: v for k, v in state.items() if k not in new_keys and not k.startswith("_dr")}
+    engine = object.__new__(RollingContactEngine)
+    engine.__setstate__(pickle.loads(pickle.dumps(old)))
+    action = np.full(3, 0.3, dtype=np.float32)
+    engine.set_actions(action, "action")
+    engine.advance()
+    env.step(action)
+    np.testing.assert_array_equal(engine.observation(0), env.engine.observation(0))
+    assert not engine.randomisation.active
