@@ -149,6 +149,13 @@ class RollingContactEnv(RollingContactSingleEnv):
     | render_mode | None | = | - | None, rgb_array, human | Gymnasium render mode |
     | model | 'paper' | 'exact' | - | paper, exact | rolling model |
     | backend | 'auto' | = | - | auto, compiled, numpy | kinematics path |
+    | sphere_radius_range | None | = | m | None, (lo, hi), 0 < lo <= hi | per-episode R_s (levels) |
+    | object_scale_range | None | = | - | None, (lo, hi), 0 < lo <= hi | per-episode object scale |
+    | randomisation_levels | 5 | = | - | 1..32 | precomputed values per range above |
+    | observation_noise | 0.0 | = | obs | >= 0, {group: >= 0} | Gaussian std per step |
+    | action_noise | 0.0 | = | rad/s | >= 0 | Gaussian std on omega per step |
+    | max_action_delay | 0 | = | steps | 0..100 | per-episode delay drawn in 0..k |
+    | slip_speed_range | None | = | m/s | None, (lo, hi), 0 < lo <= hi | slip: per-episode speed |
 
     ``model`` and ``backend`` choose the kinematics (docs/architecture.md, "Seams"); the
     class default is the paper's model on the compiled path, the v1 ids pass
@@ -171,6 +178,16 @@ class RollingContactEnv(RollingContactSingleEnv):
     then also has ``object_index`` (into ``env.unwrapped.object_names``), which the goal
     variant's ``compute_reward`` needs; ``surface`` is the episode's object's
     (docs/environments.md, "Multi-object environments").
+
+    Domain randomisation (all off by default; docs/environments.md, "Domain
+    randomisation"): per episode, from the episode's generator, the sphere radius and the
+    object scale (``sphere_radius_range``, ``object_scale_range``, each on
+    ``randomisation_levels`` precomputed values), the action delay (``max_action_delay``)
+    and the slip speed (``slip_speed_range``); per step, Gaussian ``action_noise`` (rad/s)
+    and ``observation_noise`` (never on the goals). ``info`` then carries the episode's
+    draws (``sphere_radius``, ``object_scale``, ``action_delay``, ``slip_speed``) and, with
+    a radius or scale range, ``domain_index``, which the goal variant's ``compute_reward``
+    needs.
 
     ```python
     >>> import gymnasium as gym, rolling_env
