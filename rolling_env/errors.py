@@ -64,6 +64,14 @@ class SurfaceError(GeometryError):
     """An unusable surface: non-finite coefficients or a radius that is not positive."""
 
 
+class AtlasError(SurfaceError):
+    """An unusable atlas of charts (no charts, bad margins, duplicate names)."""
+
+
+class OutsideAtlasError(AtlasError):
+    """A surface point that no chart of an atlas holds (no margin above the enter margin)."""
+
+
 class SurfaceFileError(GeometryError):
     """A fitted-surface .npz that is unreadable or inconsistent (the cache refits it)."""
 
@@ -164,6 +172,7 @@ class ArtifactWriteError(RollingEnvError, OSError):
 
 __all__ = [
     "ArtifactWriteError",
+    "AtlasError",
     "BranchingError",
     "CheckpointError",
     "CompactObjectError",
@@ -179,6 +188,7 @@ __all__ = [
     "KinematicsError",
     "LoopError",
     "MissingDependencyError",
+    "OutsideAtlasError",
     "PointCloudError",
     "PointCloudFileError",
     "RollingEnvError",

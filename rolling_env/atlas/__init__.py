@@ -9,12 +9,49 @@ surface is covered by several charts that overlap, as in any manifold atlas.
   every chart kind implements (embedding with exact derivatives, trusted region, inverse).
 - :mod:`~rolling_env.atlas.radial`: a radial chart ``X = c + r d`` over the directions ``d``
   around an axis (caps at the ends of a tube, faces of a compact body).
+- :mod:`~rolling_env.atlas.tube`: :class:`~rolling_env.atlas.tube.TubeChart`, the paper's
+  tube chart over an existing tube surface, trusted on a sub-interval of ``v`` or periodic
+  in ``v`` for a closed skeleton loop.
+- :mod:`~rolling_env.atlas.atlas`: :class:`~rolling_env.atlas.atlas.Atlas`, the charts of
+  one surface with hysteresis switching and transition maps.
+- :mod:`~rolling_env.atlas.analytic`: closed analytic atlases with exact geometry
+  (ellipsoid, capsule, torus).
+
+Rolling on an atlas is :mod:`rolling_env.kinematics.atlas_rolling`.
 
 This package knows nothing of Gymnasium and nothing of the point-cloud fit: geometry builds
 charts, kinematics rolls on them.
 """
 
-from rolling_env.atlas.chart import Chart
+from rolling_env.atlas.analytic import (
+    CapsuleTube,
+    ConstantRadius,
+    EllipsoidTube,
+    QuadricRadius,
+    TorusTube,
+    capsule_atlas,
+    ellipsoid_atlas,
+    torus_atlas,
+)
+from rolling_env.atlas.atlas import Atlas, ChartPoint
+from rolling_env.atlas.chart import Chart, HasWrap
 from rolling_env.atlas.radial import RadialChart, RadialFunction
+from rolling_env.atlas.tube import TubeChart
 
-__all__ = ["Chart", "RadialChart", "RadialFunction"]
+__all__ = [
+    "Atlas",
+    "CapsuleTube",
+    "Chart",
+    "ChartPoint",
+    "ConstantRadius",
+    "EllipsoidTube",
+    "HasWrap",
+    "QuadricRadius",
+    "RadialChart",
+    "RadialFunction",
+    "TorusTube",
+    "TubeChart",
+    "capsule_atlas",
+    "ellipsoid_atlas",
+    "torus_atlas",
+]

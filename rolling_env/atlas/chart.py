@@ -52,3 +52,12 @@ class Chart(Protocol):
         rounding; points off the surface map to a nearby chart point (each kind states how).
         """
         ...
+
+
+@runtime_checkable
+class HasWrap(Protocol):
+    """A chart with periodic coordinates (a tube's ``u``, a loop's ``v``): ``wrap(a, b)``
+    returns the canonical coordinates of the same points (checked explicitly with
+    ``isinstance``; charts without it have no periodic coordinate)."""
+
+    def wrap(self, a: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]: ...
