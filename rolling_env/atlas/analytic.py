@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.atlas.atlas import Atlas
+from rolling_env.atlas.chart import Chart
 from rolling_env.atlas.radial import RadialChart
 from rolling_env.atlas.tube import TubeChart
 from rolling_env.errors import AtlasError, SurfaceError
@@ -150,7 +151,11 @@ class EllipsoidTube(_AnalyticTube):
         radius = np.stack([rho * sv, rho_u * sv, rho * cv, rho_uu * sv, rho_u * cv, -rho * sv], -1)
         zero = np.zeros_like(v)
         axis = [np.stack([zero, zero, z], -1) for z in (-c * cv, c * sv, c * cv)]
-        fixed_n, fixed_b, none = _const([1, 0, 0], v.shape), _const([0, 1, 0], v.shape), _const([0, 0, 0], v.shape)
+        fixed_n, fixed_b, none = (
+            _const([1, 0, 0], v.shape),
+            _const([0, 1, 0], v.shape),
+            _const([0, 0, 0], v.shape),
+        )
         return embed_sections(
             u, radius, _jets(*axis), _jets(fixed_n, none, none), _jets(fixed_b, none, none)
         )
@@ -189,7 +194,11 @@ class CapsuleTube(_AnalyticTube):
         zero = np.zeros_like(v)
         radius = np.stack([rad, zero, rad_v, zero, zero, rad_vv], -1)
         axis = [np.stack([zero, zero, zk], -1) for zk in (z, z_v, z_vv)]
-        fixed_n, fixed_b, none = _const([1, 0, 0], v.shape), _const([0, 1, 0], v.shape), _const([0, 0, 0], v.shape)
+        fixed_n, fixed_b, none = (
+            _const([1, 0, 0], v.shape),
+            _const([0, 1, 0], v.shape),
+            _const([0, 0, 0], v.shape),
+        )
         return embed_sections(
             u, radius, _jets(*axis), _jets(fixed_n, none, none), _jets(fixed_b, none, none)
         )
@@ -363,7 +372,7 @@ def ellipsoid_atlas(
     tube = EllipsoidTube(axes, (0.25 * tube_end, math.pi - 0.25 * tube_end), where)
     quadric = where.rotation @ np.diag(1.0 / axes**2) @ where.rotation.T
     x_axis, z_axis = where.rotation[:, 0], where.rotation[:, 2]
-    charts = [
+    charts: list[Chart] = [
         TubeChart(tube, trusted=(tube_end, math.pi - tube_end), name="tube"),
         _cap(where.centre, -z_axis, QuadricRadius(quadric), cap_angle, x_axis, "cap-"),
         _cap(where.centre, z_axis, QuadricRadius(quadric), cap_angle, x_axis, "cap+"),
@@ -402,7 +411,7 @@ def capsule_atlas(
     tube = CapsuleTube(r, float(length), (-reach, top + reach), where)
     x_axis, z_axis = where.rotation[:, 0], where.rotation[:, 2]
     upper = where.centre + float(length) * z_axis
-    charts = [
+    charts: list[Chart] = [
         TubeChart(tube, trusted=(-tube_end, top + tube_end), name="tube"),
         _cap(where.centre, -z_axis, ConstantRadius(r), cap_angle, x_axis, "cap-"),
         _cap(upper, z_axis, ConstantRadius(r), cap_angle, x_axis, "cap+"),
@@ -438,11 +447,12 @@ def torus_atlas(
     if not (0.5 * math.pi < trusted_half < math.pi - 0.1):
         raise AtlasError(f"trusted_half must lie in (pi/2, pi - 0.1), got {trusted_half!r}")
     domain = (-math.pi + 0.1, math.pi - 0.1)
-    charts = [
+    charts: list[Chart] = [
         TubeChart(
             TorusTube(big, small, domain, where, phase=phase),
-            trusted=(-trusted_half, trusted_half), name=f"tube{k}",
-        )  # fmt: skip
+            trusted=(-trusted_half, trusted_half),
+            name=f"tube{k}",
+        )
         for k, phase in enumerate((0.0, math.pi))
     ]
     return Atlas(charts, *margins)

@@ -77,7 +77,9 @@ class Atlas:
             raise AtlasError("an atlas needs at least one chart, got none")
         for chart in charts:
             if not isinstance(chart, Chart):
-                raise AtlasError(f"not a Chart (name, embedding_derivatives, margin, inverse): {chart!r}")
+                raise AtlasError(
+                    f"not a Chart (name, embedding_derivatives, margin, inverse): {chart!r}"
+                )
         names = [chart.name for chart in charts]
         if len(set(names)) != len(names):
             raise AtlasError(f"chart names must be unique within an atlas, got {names!r}")
@@ -131,9 +133,7 @@ class Atlas:
 
     def best(self, point: ArrayLike, exclude: int | None = None) -> ChartPoint:
         """The chart where ``point`` (3,) has the largest margin (``exclude`` left out)."""
-        candidates = [
-            self.coordinates(i, point) for i in range(len(self.charts)) if i != exclude
-        ]
+        candidates = [self.coordinates(i, point) for i in range(len(self.charts)) if i != exclude]
         if not candidates:
             return ChartPoint(-1, math.nan, math.nan, -math.inf)
         return max(candidates, key=lambda c: c.margin)

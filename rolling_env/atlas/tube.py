@@ -74,9 +74,13 @@ class TubeChart:
             raise SurfaceError(f"a TubeChart needs surface.v_range, got {type(surface)!r}")
         v_min, v_max = (float(v) for v in surface.v_range)
         if not (math.isfinite(v_min) and math.isfinite(v_max) and v_min < v_max):
-            raise SurfaceError(f"surface.v_range must be finite and increasing, got {surface.v_range!r}")
+            raise SurfaceError(
+                f"surface.v_range must be finite and increasing, got {surface.v_range!r}"
+            )
         if periodic_v and trusted is not None:
-            raise SurfaceError(f"a periodic TubeChart is trusted everywhere, got trusted={trusted!r}")
+            raise SurfaceError(
+                f"a periodic TubeChart is trusted everywhere, got trusted={trusted!r}"
+            )
         lo, hi = (v_min, v_max) if trusted is None else (float(t) for t in trusted)
         if not (v_min <= lo < hi <= v_max):
             raise SurfaceError(
@@ -162,7 +166,9 @@ class TubeChart:
             nearest = np.argmin(distance, axis=1)
             u, v = self._grid_u[nearest], self._grid_v[nearest]
         else:
-            u, v = (np.broadcast_to(np.asarray(g, dtype=float), p.shape[:-1]).ravel() for g in guess)
+            u, v = (
+                np.broadcast_to(np.asarray(g, dtype=float), p.shape[:-1]).ravel() for g in guess
+            )
             u, v = u.copy(), v.copy()
         v_min, v_max = self.domain
         active = np.ones(len(flat), dtype=bool)

@@ -139,7 +139,7 @@ class _LastJet:
     that the world-frame inputs' contact frame and the rates at one point evaluate the
     embedding once."""
 
-    __slots__ = ("chart", "key", "jet")
+    __slots__ = ("chart", "jet", "key")
 
     def __init__(self, chart: Chart) -> None:
         self.chart = chart
@@ -161,7 +161,9 @@ def _validate_pose(atlas: Atlas, pose: AtlasPose) -> AtlasPose:
     if not isinstance(pose, AtlasPose):
         raise KinematicsError(f"pose must be an AtlasPose, got {type(pose).__name__}")
     if not (0 <= int(pose.chart) < len(atlas.charts)):
-        raise KinematicsError(f"pose.chart must index one of {len(atlas.charts)} charts, got {pose.chart!r}")
+        raise KinematicsError(
+            f"pose.chart must index one of {len(atlas.charts)} charts, got {pose.chart!r}"
+        )
     q = np.asarray(pose.quaternion, dtype=float)
     if not (math.isfinite(pose.a) and math.isfinite(pose.b)) or q.shape != (4,):
         raise KinematicsError(f"pose needs finite a, b and a (4,) quaternion, got {pose!r}")
@@ -171,9 +173,7 @@ def _validate_pose(atlas: Atlas, pose: AtlasPose) -> AtlasPose:
     return AtlasPose(int(pose.chart), float(pose.a), float(pose.b), q / norm)
 
 
-def start_pose(
-    atlas: Atlas, point: ArrayLike, rotation: ArrayLike | None = None
-) -> AtlasPose:
+def start_pose(atlas: Atlas, point: ArrayLike, rotation: ArrayLike | None = None) -> AtlasPose:
     """An :class:`AtlasPose` at the surface point (3,) in its best chart.
 
     :param point: a point of the surface (metres).
@@ -187,7 +187,9 @@ def start_pose(
     frame = _geometry(atlas, where.chart, where.a, where.b).frame
     from rolling_env.kinematics.orientation import rotation_to_quaternion
 
-    return AtlasPose(where.chart, where.a, where.b, rotation_to_quaternion(frame @ np.asarray(rotation, float)))
+    return AtlasPose(
+        where.chart, where.a, where.b, rotation_to_quaternion(frame @ np.asarray(rotation, float))
+    )
 
 
 def contact_view(atlas: Atlas, pose: AtlasPose, sphere_radius: float) -> ContactView:
@@ -269,7 +271,9 @@ class AtlasRoller:
         atol: float = 1e-12,
     ) -> None:
         if not isinstance(atlas, Atlas):
-            raise KinematicsError(f"atlas must be a rolling_env.atlas.Atlas, got {type(atlas).__name__}")
+            raise KinematicsError(
+                f"atlas must be a rolling_env.atlas.Atlas, got {type(atlas).__name__}"
+            )
         if method not in METHODS:
             raise KinematicsError(f"method must be one of {METHODS}, got {method!r}")
         if frame not in ("contact", "world"):
@@ -282,9 +286,7 @@ class AtlasRoller:
         self.rtol = positive_number(rtol, "rtol", "a positive relative tolerance")
         self.atol = positive_number(atol, "atol", "a positive absolute tolerance")
 
-    def rate(
-        self, pose: AtlasPose, omega: ArrayLike, slip: ArrayLike | None = None
-    ) -> FloatArray:
+    def rate(self, pose: AtlasPose, omega: ArrayLike, slip: ArrayLike | None = None) -> FloatArray:
         """``d/dt [a, b, q_w, q_x, q_y, q_z]`` of ``pose`` in its chart, (6,).
 
         :param omega: (3,) rad/s in :attr:`frame`; :param slip: None, (2,) (contact frame)
@@ -376,7 +378,9 @@ class AtlasRoller:
         switches: list[Switch] = []
         lowest = math.inf
         for k in range(self.substeps):
-            y = self._substep(pose.chart, t + k * h, np.array([pose.a, pose.b, *pose.quaternion]), h, omega, slip)
+            y = self._substep(
+                pose.chart, t + k * h, np.array([pose.a, pose.b, *pose.quaternion]), h, omega, slip
+            )
             chart = atlas.charts[pose.chart]
             a, b = float(y[0]), float(y[1])
             if isinstance(chart, HasWrap):
@@ -419,7 +423,7 @@ class AtlasRoller:
             lowest = min(lowest, low)
         views = [contact_view(self.atlas, p, self.sphere_radius) for p in poses]
         return AtlasTrajectory(
-            t=self.dt * np.arange(len(poses)),
+            t=self.dt * np.arange(len(poses), dtype=np.float64),
             poses=poses,
             point=np.array([v.point for v in views]),
             rotation=np.array([v.rotation for v in views]),

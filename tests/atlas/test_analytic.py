@@ -71,7 +71,7 @@ def test_derivatives_match_finite_differences(name: str) -> None:
             a = a[: b.size]
         jet = chart.embedding_derivatives(a, b)
 
-        def d(field: str, da: float, db: float):
+        def d(field: str, da: float, db: float, chart=chart, a=a, b=b):
             plus = getattr(chart.embedding_derivatives(a + da, b + db), field)
             minus = getattr(chart.embedding_derivatives(a - da, b - db), field)
             return (plus - minus) / (2 * h)
@@ -158,7 +158,9 @@ def test_inverse_round_trips(name: str) -> None:
         if isinstance(chart, RadialChart):
             np.testing.assert_allclose(np.stack([a2, b2]), np.stack([a, b]), atol=1e-12)
         else:
-            np.testing.assert_allclose(np.stack(chart.wrap(a2, b2)), np.stack(chart.wrap(a, b)), atol=1e-12)
+            np.testing.assert_allclose(
+                np.stack(chart.wrap(a2, b2)), np.stack(chart.wrap(a, b)), atol=1e-12
+            )
 
 
 def _surface_points(name: str, rng: np.random.Generator, n: int = 400) -> np.ndarray:

@@ -24,7 +24,9 @@ def test_is_a_chart_with_the_surfaces_embedding() -> None:
     chart = TubeChart(surface, trusted=(0.5, 2.5))
     assert isinstance(chart, Chart) and isinstance(chart, HasWrap)
     u, v = np.array([0.3, -2.0]), np.array([1.0, 2.0])
-    for mine, theirs in zip(chart.embedding_derivatives(u, v), surface.embedding_derivatives(u, v), strict=True):
+    for mine, theirs in zip(
+        chart.embedding_derivatives(u, v), surface.embedding_derivatives(u, v), strict=True
+    ):
         np.testing.assert_array_equal(mine, theirs)
 
 

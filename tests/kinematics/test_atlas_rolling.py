@@ -66,7 +66,7 @@ def _roll(name: str, slip=None, **margins):
     atlas, shape, omega, local, settings = _case(name, **margins)
     roller = AtlasRoller(atlas, RS, frame="world", **settings)
     pose = start_pose(atlas, CENTRE + ROTATION @ np.asarray(local, float))
-    n_steps = int(round(T_FINAL / roller.dt))
+    n_steps = round(T_FINAL / roller.dt)
     trajectory = roller.rollout(pose, n_steps, omega, slip)
     return atlas, shape, omega, roller, trajectory
 
@@ -91,7 +91,9 @@ def rolls():
 def test_matches_the_closed_surface_reference(rolls, name: str) -> None:
     atlas, shape, omega, _, trajectory = rolls[name]
     start = contact_view(atlas, trajectory.poses[0], RS)
-    ref = simulate(shape, start.point, start.normal, start.rotation, RS, trajectory.t, lambda t: omega)
+    ref = simulate(
+        shape, start.point, start.normal, start.rotation, RS, trajectory.t, lambda t: omega
+    )
     assert ref.gap < 1e-10  # the reference keeps its own contact (sphere touches surface)
     assert len(trajectory.switches) >= 3
     visited = {atlas.charts[s.target].name for s in trajectory.switches}
@@ -113,7 +115,7 @@ def test_no_slip_identity_across_switches(rolls, name: str) -> None:
     switch, in both charts of the switch."""
     atlas, _, omega, roller, trajectory = rolls[name]
     for switch in trajectory.switches:
-        k = int(round(switch.time / roller.dt))
+        k = round(switch.time / roller.dt)
         for pose in (trajectory.poses[k - 1], trajectory.poses[k], trajectory.poses[k + 1]):
             on_object, on_sphere = _contact_velocities(atlas, roller, pose, omega, None)
             np.testing.assert_allclose(on_sphere, on_object, atol=1e-14)  # ~0.06 m/s
@@ -133,7 +135,11 @@ def _contact_velocities(atlas: Atlas, roller: AtlasRoller, pose: AtlasPose, omeg
     dw, dx, dy, dz = rate[2:]
     # vector part of q_dot * conj(q)
     w_a = 2 * np.array(
-        [-dw * x + dx * w - dy * z + dz * y, -dw * y + dx * z + dy * w - dz * x, -dw * z - dx * y + dy * x + dz * w]
+        [
+            -dw * x + dx * w - dy * z + dz * y,
+            -dw * y + dx * z + dy * w - dz * x,
+            -dw * z - dx * y + dy * x + dz * w,
+        ]
     )
     frame = contact_view(atlas, pose, RS).frame
     on_sphere = RS * frame.T @ np.cross(w_a, [0.0, 0.0, 1.0])
@@ -153,7 +159,7 @@ def test_slip_matches_the_reference_and_the_velocity_identity() -> None:
     assert error.max() < 1e-6, error.max()
     # the sphere's contact moves at the object's plus the tangential slip
     for switch in trajectory.switches:
-        k = int(round(switch.time / roller.dt))
+        k = round(switch.time / roller.dt)
         for pose in (trajectory.poses[k - 1], trajectory.poses[k]):
             on_object, on_sphere = _contact_velocities(atlas, roller, pose, omega, slip)
             normal = contact_view(atlas, pose, RS).normal
@@ -163,7 +169,7 @@ def test_slip_matches_the_reference_and_the_velocity_identity() -> None:
 
 def test_the_path_does_not_depend_on_where_the_switch_happens(rolls) -> None:
     """Other hysteresis margins move every switch, not the 3-D path."""
-    atlas, _, _, _, trajectory = rolls["ellipsoid"]
+    trajectory = rolls["ellipsoid"][-1]
     scale = min(AXES)
     # defaults (0.1, 0.03) x scale; here the contact leaves 5.5 mm (0.09 s) earlier
     _, _, _, _, other = _roll("ellipsoid", enter_margin=0.4 * scale, leave_margin=0.25 * scale)
@@ -221,10 +227,12 @@ def test_contact_frame_inputs_on_one_chart_are_the_exact_model() -> None:
     atlas = Atlas([TubeChart(surface, trusted=(0.3, math.pi - 0.3))], 0.004, 0.001)
     roller = AtlasRoller(atlas, RS, 0.01, substeps=2)
     omega, slip = np.array([0.4, -1.5, 0.7]), np.array([0.002, -0.001])
-    pose = AtlasPose(0, 0.1, 1.2, np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2]))
+    pose = AtlasPose(
+        0, 0.1, 1.2, np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+    )
     trajectory = roller.rollout(pose, 40, omega, slip)
     poses = np.array([pose.a, pose.b, *pose.quaternion])
-    for k in range(40):
+    for _ in range(40):
         poses = exact.rk4_step_pose(poses, omega, surface, RS, 0.01, 2, slip, backend="numpy")
     last = trajectory.poses[-1]
     # the same arithmetic up to the renormalisation order and u wrapping: rounding only
