@@ -103,3 +103,28 @@ def test_not_a_tube_is_named() -> None:
         TubeChart(object())  # type: ignore[arg-type]
     with pytest.raises(SurfaceError, match="points"):
         TubeChart(_wavy()).inverse([0.0, np.nan, 0.0])
+
+
+def test_a_fitted_banana_is_a_tube_chart() -> None:
+    """Over a FittedSurface (bent skeleton): inverse round trips, margins along the skeleton."""
+    from rolling_env.geometry import resolve_surface
+
+    surface = resolve_surface("banana")  # shipped fit, loaded from the package data
+    v_min, v_max = surface.v_range
+    lo, hi = v_min + 0.2 * (v_max - v_min), v_max - 0.2 * (v_max - v_min)
+    chart = TubeChart(surface, trusted=(lo, hi))
+    rng = np.random.default_rng(1)
+    u, v = rng.uniform(-math.pi, math.pi, 50), rng.uniform(lo, hi, 50)
+    points = chart.embedding_derivatives(u, v).x
+    u2, v2 = chart.inverse(points)
+    np.testing.assert_allclose(chart.embedding_derivatives(u2, v2).x, points, atol=1e-13)
+    np.testing.assert_allclose(v2, v, atol=1e-10)
+    # the margin is at most the skeleton-parameter distance times the largest |X_v| on the
+    # line, at least times the smallest (mean value theorem), and vanishes at the ends
+    grid = np.linspace(v_min, v_max, 400)
+    speed = np.linalg.norm(surface.embedding_derivatives(u[:, None], grid).x_v, axis=-1)
+    distance = np.minimum(v - lo, hi - v)
+    margin = chart.margin(u, v)
+    assert np.all(margin <= distance * speed.max(axis=1) + 1e-12)
+    assert np.all(margin >= distance * speed.min(axis=1) - 1e-12)
+    np.testing.assert_allclose(chart.margin(u, np.full_like(u, lo)), 0.0, atol=1e-15)
