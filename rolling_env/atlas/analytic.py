@@ -94,6 +94,21 @@ def _jets(*rows: FloatArray) -> FloatArray:
     return np.stack(rows, axis=-2)
 
 
+def _straight_tube(
+    u: FloatArray, radius_jet: FloatArray, height: tuple[FloatArray, FloatArray, FloatArray]
+) -> EmbeddingDerivatives:
+    """A tube on the ``z`` axis: skeleton ``(0, 0, z(v))`` with its jet ``height`` (z, z_v,
+    z_vv), fixed section axes ``N = e_x``, ``B = e_y``, and ``radius_jet`` (..., 6)."""
+    zero = np.zeros_like(height[0])
+    axis = _jets(*(np.stack([zero, zero, z], -1) for z in height))
+    shape = zero.shape
+    none = _const([0, 0, 0], shape)
+    return embed_sections(
+        u, radius_jet, axis, _jets(_const([1, 0, 0], shape), none, none),
+        _jets(_const([0, 1, 0], shape), none, none),
+    )  # fmt: skip
+
+
 class _AnalyticTube:
     """Shared plumbing of the analytic tubes: placement, ``point``, ``normal``, ``v_range``."""
 
@@ -149,16 +164,7 @@ class EllipsoidTube(_AnalyticTube):
         rho, rho_u, rho_uu = self.polar_radius(u)
         sv, cv = np.sin(v), np.cos(v)
         radius = np.stack([rho * sv, rho_u * sv, rho * cv, rho_uu * sv, rho_u * cv, -rho * sv], -1)
-        zero = np.zeros_like(v)
-        axis = [np.stack([zero, zero, z], -1) for z in (-c * cv, c * sv, c * cv)]
-        fixed_n, fixed_b, none = (
-            _const([1, 0, 0], v.shape),
-            _const([0, 1, 0], v.shape),
-            _const([0, 0, 0], v.shape),
-        )
-        return embed_sections(
-            u, radius, _jets(*axis), _jets(fixed_n, none, none), _jets(fixed_b, none, none)
-        )
+        return _straight_tube(u, radius, (-c * cv, c * sv, c * cv))
 
 
 class CapsuleTube(_AnalyticTube):
@@ -193,15 +199,7 @@ class CapsuleTube(_AnalyticTube):
         z_vv = np.where(cap, -r * np.sin(w), 0.0)
         zero = np.zeros_like(v)
         radius = np.stack([rad, zero, rad_v, zero, zero, rad_vv], -1)
-        axis = [np.stack([zero, zero, zk], -1) for zk in (z, z_v, z_vv)]
-        fixed_n, fixed_b, none = (
-            _const([1, 0, 0], v.shape),
-            _const([0, 1, 0], v.shape),
-            _const([0, 0, 0], v.shape),
-        )
-        return embed_sections(
-            u, radius, _jets(*axis), _jets(fixed_n, none, none), _jets(fixed_b, none, none)
-        )
+        return _straight_tube(u, radius, (z, z_v, z_vv))
 
 
 class TorusTube(_AnalyticTube):

@@ -40,7 +40,11 @@ from rolling_env.atlas import Atlas, Chart, ChartPoint, HasWrap
 from rolling_env.errors import KinematicsError, SingularityError
 from rolling_env.kinematics.adaptive import InputLike, _input_function
 from rolling_env.kinematics.exact import ContactGeometry, _pose_rates, contact_geometry
-from rolling_env.kinematics.orientation import poses_to_states, quaternion_to_rotation
+from rolling_env.kinematics.orientation import (
+    poses_to_states,
+    quaternion_to_rotation,
+    rotation_to_quaternion,
+)
 from rolling_env.kinematics.validation import (
     positive_number,
     validate_sphere_radius,
@@ -185,8 +189,6 @@ def start_pose(atlas: Atlas, point: ArrayLike, rotation: ArrayLike | None = None
     if rotation is None:
         return AtlasPose(where.chart, where.a, where.b, np.array([1.0, 0.0, 0.0, 0.0]))
     frame = _geometry(atlas, where.chart, where.a, where.b).frame
-    from rolling_env.kinematics.orientation import rotation_to_quaternion
-
     return AtlasPose(
         where.chart, where.a, where.b, rotation_to_quaternion(frame @ np.asarray(rotation, float))
     )

@@ -51,15 +51,16 @@ def _case(name: str, **margins):
         shape = Shape("ellipsoid", AXES, CENTRE, ROTATION)
         return atlas, shape, ROTATION @ [0.3, 3.0, 0.4], [AXES[0], 0, 0], {"dt": 1e-2}
     if name == "capsule":
-        margins = {"enter_margin": 0.004, "leave_margin": 0.0016, **margins}
+        margins = {"enter_margin": 0.006, "leave_margin": 0.003, **margins}
         atlas = capsule_atlas(0.02, 0.05, CENTRE, ROTATION, **margins)
         shape = Shape("capsule", (0.02, 0.05), CENTRE, ROTATION)
         # the capsule's curvature jumps at its rims: an adaptive method resolves the kink
-        settings = {"dt": 2e-2, "method": "DOP853", "rtol": 1e-9, "atol": 1e-11}
+        settings = {"dt": 4e-2, "method": "DOP853", "rtol": 1e-9, "atol": 1e-11}
         return atlas, shape, ROTATION @ [0.2, 3.0, 0.5], [0.02, 0, 0.025], settings
+    margins = {"enter_margin": 0.005, "leave_margin": 0.002, **margins}
     atlas = torus_atlas(0.05, 0.015, CENTRE, ROTATION, split=True, trusted_half=1.7, **margins)
     shape = Shape("torus", (0.05, 0.015), CENTRE, ROTATION)
-    return atlas, shape, ROTATION @ [1.5, 0.0, 8.0], [0.065, 0, 0], {"dt": 5e-3}
+    return atlas, shape, ROTATION @ [1.5, 0.0, 8.0], [0.065, 0, 0], {"dt": 1e-2}
 
 
 def _roll(name: str, slip=None, **margins):
@@ -102,6 +103,7 @@ def test_matches_the_closed_surface_reference(rolls, name: str) -> None:
     # 1e-6 m bound leaves room for a rate error of 2e-7 m/s, far below any formula slip
     error = np.linalg.norm(trajectory.point - ref.contact, axis=1)
     assert error.max() < 1e-6, error.max()
+    # orientation: RK4 at 10 ms leaves ~4e-7 on the torus (spin 8 rad/s), ~1e-8 elsewhere
     angle = np.linalg.norm(trajectory.rotation - ref.rotation, axis=(1, 2))
     assert angle.max() < 1e-6, angle.max()
     # substeps never ended outside their chart's trusted region
