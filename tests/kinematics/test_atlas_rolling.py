@@ -285,3 +285,29 @@ def test_bad_poses_and_inputs_are_named() -> None:
         roller.step(good, [0.0, np.nan, 0.0])
     with pytest.raises(KinematicsError, match="slip"):
         roller.step(good, [0.0, 1.0, 0.0], slip=[0.0, 0.0, 0.0])  # contact frame: (2,)
+
+
+def test_start_pose_takes_a_world_orientation() -> None:
+    atlas = ellipsoid_atlas(AXES, CENTRE, ROTATION)
+    point = CENTRE + ROTATION @ np.array([0.0, 0.0, AXES[2]])  # a pole: the cap holds it
+    sphere = Rotation.from_euler("zyx", [0.4, 1.1, -0.7]).as_matrix()
+    pose = start_pose(atlas, point, sphere)
+    assert atlas.charts[pose.chart].name == "cap+"
+    view = contact_view(atlas, pose, RS)
+    np.testing.assert_allclose(view.point, point, atol=1e-15)
+    np.testing.assert_allclose(view.rotation, sphere, atol=1e-14)
+    np.testing.assert_allclose(view.centre, point + RS * ROTATION[:, 2], atol=1e-14)
+
+
+def test_a_sphere_as_wide_as_the_torus_hole_is_singular_there() -> None:
+    """On the inner equator of a torus (R, r) the curvatures are 1/r and -1/(R - r): a
+    sphere of radius R - r makes det(I + R_s K) = 0, a named error, not NaN."""
+    from rolling_env.errors import SingularityError
+
+    atlas = torus_atlas(0.05, 0.015)
+    roller = AtlasRoller(atlas, 0.035, 0.01)
+    inner = AtlasPose(0, math.pi, 0.3, np.array([1.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(SingularityError, match="singular"):
+        roller.rate(inner, [0.0, 1.0, 0.0])
+    outer = inner._replace(a=0.0)
+    assert np.all(np.isfinite(roller.rate(outer, [0.0, 1.0, 0.0])))
