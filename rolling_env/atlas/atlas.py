@@ -144,7 +144,8 @@ class Atlas:
         :param point: the contact (metres); with ``current`` it must be ``point(current)``
             or None (then computed from ``current`` only if the contact leaves).
         :param current: the contact's chart coordinates now, or None to place a new contact
-            (then the best chart, whose margin must exceed ``enter_margin``).
+            (then the best chart, whose margin must exceed ``enter_margin``); its margin is
+            used as given unless it is NaN (then evaluated).
         :return: ``current`` (margin refreshed) while its margin exceeds ``leave_margin``,
             else the best other chart.
         :raises OutsideAtlasError: no chart holds the point with a margin above
@@ -155,7 +156,8 @@ class Atlas:
             a, b = current.a, current.b
             if isinstance(here, HasWrap):
                 a, b = (float(c) for c in here.wrap(a, b))
-            stay = ChartPoint(current.chart, a, b, float(here.margin(a, b)))
+            margin = current.margin if not math.isnan(current.margin) else here.margin(a, b)
+            stay = ChartPoint(current.chart, a, b, float(margin))
             if stay.margin > self.leave_margin:
                 return stay
             if point is None:

@@ -360,9 +360,10 @@ class AtlasRoller:
         :param omega: (3,) or a callable of ``t`` (rad/s, in :attr:`frame`).
         :param slip: None, or (2,) contact-frame / (3,) world velocity, or a callable of ``t``.
         :return: the new pose, the switches made, and the smallest margin a substep ended at.
-        :raises SingularityError: ``det(I + R_s K) = 0``; :raises KinematicsError: a substep
-            that left its chart's domain (make ``dt`` smaller or ``leave_margin`` larger);
-            :raises OutsideAtlasError: no chart holds the contact.
+        :raises SingularityError: ``det(I + R_s K) = 0`` at a contact.
+        :raises KinematicsError: a substep that left its chart's domain (make ``dt`` smaller
+            or ``leave_margin`` larger).
+        :raises OutsideAtlasError: no chart holds the contact.
         """
         pose = _validate_pose(self.atlas, pose)
         omega_f = _input_function(omega, 3, "omega")
@@ -388,7 +389,6 @@ class AtlasRoller:
             if isinstance(chart, HasWrap):
                 a, b = (float(c) for c in chart.wrap(a, b))
             pose = AtlasPose(pose.chart, a, b, y[2:] / np.linalg.norm(y[2:]))
-            here = ChartPoint(pose.chart, a, b, math.nan)
             margin = float(chart.margin(a, b))
             if not math.isfinite(margin) and margin < 0:
                 raise KinematicsError(
@@ -396,9 +396,8 @@ class AtlasRoller:
                     f"({a}, {b})): make dt smaller or the atlas's leave_margin larger"
                 )
             lowest = min(lowest, margin)
-            if margin > atlas.leave_margin:  # the hysteresis' stay rule, without a re-evaluation
-                continue
-            where = atlas.locate(None, here)
+            here = ChartPoint(pose.chart, a, b, margin)
+            where = atlas.locate(None, here)  # the 3-D point is evaluated only on leaving
             if where.chart != pose.chart:
                 pose, phi = switch_chart(atlas, pose, where)
                 switches.append(Switch(t + (k + 1) * h, here.chart, where.chart, phi))
