@@ -27,6 +27,8 @@ Modules, by concern
 - :mod:`.fixed_step`: checked fixed-step derivatives and RK4 (both backends);
 - :mod:`.pose_stepper`: :class:`PoseRK4`, the unchecked stepper of the envs;
 - :mod:`.adaptive`: :func:`integrate_adaptive` (scipy ``solve_ivp``);
+- :mod:`.atlas_rolling`: the exact model's pose rolled across the charts of an
+  :class:`~rolling_env.atlas.atlas.Atlas` (the whole closed surface; numpy reference);
 - :mod:`.orientation`, :mod:`.controllability`, :mod:`.validation`.
 
 Main entry points
