@@ -1,10 +1,14 @@
-"""Matplotlib rendering of the rolling contact: object, sphere, trajectory and goal.
+"""Rendering of the rolling contact: object, sphere, trajectory and goal.
 
-``rgb_array`` frames are drawn off-screen on matplotlib's Agg canvas (no display needed);
-``human`` opens a pyplot window and needs a display. matplotlib (the ``[render]`` extra) is
-imported only here, on the first ``render()`` call; an env advertises in
-``metadata["render_modes"]`` only the modes that work here (:func:`available_render_modes`),
-so ``gymnasium.utils.env_checker.check_env`` passes on the core install too.
+``rgb_array`` frames come from the numpy renderer of :mod:`rolling_env.envs.raster` (no
+display, no optional dependency: every install offers it); ``human`` shows the same frames in
+a matplotlib window and needs matplotlib (the ``[render]`` extra, imported only here, when
+the window opens) and a display. An env advertises in ``metadata["render_modes"]`` only the
+modes that work here (:func:`available_render_modes`), so
+``gymnasium.utils.env_checker.check_env`` passes on every install.
+
+A batched env renders its first rows tiled into one frame (:func:`render_rows`), each tile
+framed on its own row's object.
 """
 
 from __future__ import annotations
@@ -21,11 +25,20 @@ if TYPE_CHECKING:
     from rolling_env.envs.engine import RollingContactEngine
 
 from rolling_env import _optional
+from rolling_env.envs import raster
 from rolling_env.envs.arguments import RENDER_MODES
 from rolling_env.envs.config import RollingContactConfig
 from rolling_env.errors import EnvConfigurationError
 
 FRAME_SIZE = (480, 480)  # pixels (width, height)
+RENDER_ROWS = 16
+"""Rows of a batched env that ``render()`` tiles into one frame by default."""
+MIN_TILE = 96
+"""Smallest tile side (pixels): more rows than fit 480 pixels at this size widen the frame."""
+TILE_GAP = 2
+"""Grey pixels between tiles."""
+_CACHE_SIZE = 256
+"""Object images kept (one per surface, sphere radius and frame size)."""
 
 
 def display_available() -> bool:
@@ -38,12 +51,11 @@ def display_available() -> bool:
 def available_render_modes() -> list[str]:
     """The render modes that work in this installation, in the order of ``RENDER_MODES``.
 
-    ``rgb_array`` needs matplotlib (the ``[render]`` extra); ``human`` also needs a display.
-    None of them without matplotlib: the core install then renders nothing and says so.
+    ``rgb_array`` always (numpy only); ``human`` needs matplotlib (the ``[render]`` extra)
+    and a display.
     """
-    if not _optional.available("matplotlib"):
-        return []
-    return [mode for mode in RENDER_MODES if mode != "human" or display_available()]
+    human = _optional.available("matplotlib") and display_available()
+    return [mode for mode in RENDER_MODES if mode != "human" or human]
 
 
 def check_render_mode(render_mode: str | None, available: list[str]) -> None:
@@ -52,13 +64,14 @@ def check_render_mode(render_mode: str | None, available: list[str]) -> None:
 
     :param render_mode: the requested mode.
     :param available: :func:`available_render_modes`.
-    :raises MissingDependencyError: matplotlib is missing (names the ``[render]`` extra).
+    :raises MissingDependencyError: ``human`` without matplotlib (names the ``[render]``
+        extra).
     :raises EnvConfigurationError: ``human`` without a display.
     """
     if render_mode is None or render_mode in available:
         return
-    if not available:  # raises MissingDependencyError with the install command
-        _optional.require("matplotlib", f"render_mode={render_mode!r}")
+    # only "human" can be missing: it raises MissingDependencyError with the install command
+    _optional.require("matplotlib", f"render_mode={render_mode!r} (a window)")
     raise EnvConfigurationError(
         "render_mode='human' needs a display (DISPLAY/WAYLAND_DISPLAY is not set); "
         "use render_mode='rgb_array' on a headless machine"
@@ -66,78 +79,108 @@ def check_render_mode(render_mode: str | None, available: list[str]) -> None:
 
 
 def batch_render_modes(render_mode: str | None) -> list[str]:
-    """The render modes of a batched env here (``rgb_array`` of the first row, if matplotlib
-    is installed), after checking that a requested ``rgb_array`` can work.
+    """The render modes of a batched env: ``rgb_array`` (its first rows tiled into one
+    frame, :func:`render_rows`), on every install.
 
-    :param render_mode: the batched env's configured mode.
-    :raises MissingDependencyError: ``rgb_array`` requested without matplotlib.
+    :param render_mode: the batched env's configured mode (any mode draws ``rgb_array``).
     """
-    modes = [mode for mode in available_render_modes() if mode == "rgb_array"]
-    if render_mode == "rgb_array":
-        check_render_mode(render_mode, modes)
-    return modes
+    del render_mode  # rgb_array needs nothing optional; a batched env opens no window
+    return ["rgb_array"]
+
+
+def check_render_rows(render_rows: Any) -> int:
+    """Validate the number of rows a batched env tiles into its frame.
+
+    :param render_rows: a positive int.
+    :return: ``render_rows`` as an int.
+    :raises EnvConfigurationError: not a positive integer.
+    """
+    if isinstance(render_rows, bool) or not isinstance(render_rows, (int, np.integer)):
+        raise EnvConfigurationError(f"render_rows must be a positive int, got {render_rows!r}")
+    if render_rows < 1:
+        raise EnvConfigurationError(f"render_rows must be a positive int, got {render_rows}")
+    return int(render_rows)
+
+
+_IMAGES: dict[tuple[int, float, int, int], tuple[Any, raster.ObjectImage]] = {}
+
+
+def object_image(config: RollingContactConfig, size: tuple[int, int]) -> raster.ObjectImage:
+    """The shaded object of ``config`` framed for ``size`` (width, height) pixels, built once
+    per surface, sphere radius and size (a bounded cache; the surface is kept with its image,
+    so its ``id`` is not reused while cached)."""
+    surface = config.surface
+    key = (id(surface), float(config.sphere_radius), int(size[0]), int(size[1]))
+    hit = _IMAGES.get(key)
+    if hit is not None:
+        return hit[1]
+    camera = raster.frame_camera(surface, config.sphere_radius, key[2], key[3])
+    image = raster.ObjectImage.build(surface, camera)
+    if len(_IMAGES) >= _CACHE_SIZE:
+        del _IMAGES[next(iter(_IMAGES))]
+    _IMAGES[key] = (surface, image)
+    return image
+
+
+def contact_frame(
+    config: RollingContactConfig,
+    pose: Any,
+    goal_state: Any,
+    trajectory: Any = (),
+    size: tuple[int, int] = FRAME_SIZE,
+) -> NDArray[np.uint8]:
+    """One rgb_array frame of a rolling contact.
+
+    :param config: the configuration (surface, sphere radius) of the row's object.
+    :param pose: ``[u_g, v_g, ...]`` (``v_g`` is clipped to the valid range for drawing).
+    :param goal_state: ``[u_g, v_g, ...]`` of the goal.
+    :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` so far (K may be 0).
+    :param size: (width, height) pixels.
+    :return: (height, width, 3) uint8.
+    """
+    surface = config.surface
+    u, v = float(pose[0]), float(np.clip(pose[1], *config.v_range))
+    contact = surface.point(u, v)
+    centre = contact + config.sphere_radius * surface.normal(u, v)
+    goal = surface.point(float(goal_state[0]), float(goal_state[1]))
+    coords = np.asarray(trajectory, np.float64).reshape(-1, 2)
+    path = surface.point(coords[:, 0], coords[:, 1])
+    return raster.draw_frame(
+        object_image(config, size), contact, centre, config.sphere_radius, goal, path
+    )
 
 
 class ContactRenderer:
-    """Draws frames of one rolling contact.
+    """Draws frames of one rolling contact (a single env's renderer).
 
     :param config: the env configuration (surface, sphere radius).
-    :param human: open a window (pyplot) instead of an off-screen canvas.
-    :param n_u: surface mesh resolution around the section.
-    :param n_v: surface mesh resolution along the skeleton.
+    :param human: show the frames in a matplotlib window instead of returning them.
+    :param size: (width, height) pixels.
+    :raises MissingDependencyError: ``human`` without matplotlib.
+    :raises EnvConfigurationError: ``human`` without a display.
     """
 
     def __init__(
-        self, config: RollingContactConfig, human: bool = False, n_u: int = 36, n_v: int = 30
+        self, config: RollingContactConfig, human: bool = False, size: tuple[int, int] = FRAME_SIZE
     ) -> None:
-        _optional.require("matplotlib", "rendering a rolling-contact env")
         self.config = config
         self.human = human
-        width, height = FRAME_SIZE
+        self.size = size
+        self._figure: Any = None
         if human:
+            plt = _optional.require("matplotlib.pyplot", "render_mode='human' (a window)")
             if not display_available():
                 raise EnvConfigurationError(
                     "render_mode='human' needs a display (DISPLAY is not set); use "
                     "render_mode='rgb_array' on a headless machine"
                 )
-            import matplotlib.pyplot as plt
-
             plt.ion()
-            self.figure = plt.figure(figsize=(width / 100, height / 100), dpi=100)
-        else:
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-            from matplotlib.figure import Figure
-
-            self.figure = Figure(figsize=(width / 100, height / 100), dpi=100)
-            FigureCanvasAgg(self.figure)
-        self.axes = self.figure.add_subplot(projection="3d")
-        self.figure.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.95)
-        surface = config.surface
-        v_min, v_max = config.v_range
-        u = np.linspace(-math.pi, math.pi, n_u)
-        v = np.linspace(v_min, v_max, n_v)
-        grid = surface.point(u[None, :], v[:, None])  # (n_v, n_u, 3)
-        ax = self.axes
-        ax.plot_surface(
-            grid[..., 0], grid[..., 1], grid[..., 2], color="#d9a066", alpha=0.35, linewidth=0
-        )
-        lo, hi = grid.reshape(-1, 3).min(axis=0), grid.reshape(-1, 3).max(axis=0)
-        centre = 0.5 * (lo + hi)
-        half = 0.4 * float(np.max(hi - lo)) + config.sphere_radius
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.set_box_aspect((1, 1, 1))
-        ax.set_axis_off()
-        (self._path,) = ax.plot([], [], [], color="#1f77b4", linewidth=1.5)
-        (self._contact,) = ax.plot([], [], [], "o", color="#1f77b4", markersize=4)
-        (self._goal,) = ax.plot([], [], [], "*", color="#d62728", markersize=12)
-        self._sphere: Any = None
-        phi, theta = np.meshgrid(np.linspace(0, math.pi, 10), np.linspace(0, 2 * math.pi, 16))
-        self._unit_sphere = np.stack(
-            [np.sin(phi) * np.cos(theta), np.sin(phi) * np.sin(theta), np.cos(phi)], axis=-1
-        )
-        self._title = ax.set_title("", fontsize=8)
+            width, height = size
+            self._figure = plt.figure(figsize=(width / 100, height / 100), dpi=100)
+            axes = self._figure.add_axes((0.0, 0.0, 1.0, 0.95))
+            axes.set_axis_off()
+            self._image = axes.imshow(np.zeros((height, width, 3), np.uint8))
+            self._title = axes.set_title("", fontsize=8)
 
     def draw(
         self,
@@ -146,53 +189,57 @@ class ContactRenderer:
         trajectory: list[tuple[float, float]],
         human: bool = False,
     ) -> NDArray[np.uint8] | None:
-        """Draw the current frame; return it as (H, W, 3) uint8 unless ``human``."""
-        cfg = self.config
-        surface = cfg.surface
-        u, v = float(pose[0]), float(np.clip(pose[1], *cfg.v_range))
-        contact = surface.point(u, v)
-        normal = surface.normal(u, v)
-        centre = contact + cfg.sphere_radius * normal
-        if trajectory:
-            path = surface.point(*np.asarray(trajectory).T)
-            self._path.set_data_3d(path[:, 0], path[:, 1], path[:, 2])
-        self._contact.set_data_3d([contact[0]], [contact[1]], [contact[2]])
-        goal = surface.point(goal_state[0], goal_state[1])
-        self._goal.set_data_3d([goal[0]], [goal[1]], [goal[2]])
-        if self._sphere is not None:
-            self._sphere.remove()
-        ball = centre + cfg.sphere_radius * self._unit_sphere
-        self._sphere = self.axes.plot_wireframe(
-            ball[..., 0], ball[..., 1], ball[..., 2], color="#555555", linewidth=0.4
-        )
-        self._title.set_text(f"{cfg.object_name}: u_g={u:+.2f}, v_g={v:.2f}")
-        if human:
-            import matplotlib.pyplot as plt
+        """Draw the current frame; return it as (H, W, 3) uint8 unless ``human`` (then it is
+        shown in the window and None is returned)."""
+        frame = contact_frame(self.config, pose, goal_state, trajectory, self.size)
+        if not human:
+            return frame
+        import matplotlib.pyplot as plt
 
-            self.figure.canvas.draw_idle()
-            plt.pause(1e-3)
-            return None
-        self.figure.canvas.draw()
-        frame = np.asarray(self.figure.canvas.buffer_rgba())  # type: ignore[attr-defined]
-        return frame[..., :3].copy()
+        u, v = float(pose[0]), float(np.clip(pose[1], *self.config.v_range))
+        self._image.set_data(frame)
+        self._title.set_text(f"{self.config.object_name}: u_g={u:+.2f}, v_g={v:.2f}")
+        self._figure.canvas.draw_idle()
+        plt.pause(1e-3)
+        return None
 
     def close(self) -> None:
-        """Close the window (human mode) and free the figure."""
-        if self.human:
+        """Close the window (human mode)."""
+        if self._figure is not None:
             import matplotlib.pyplot as plt
 
-            plt.close(self.figure)
-        self.figure = None  # type: ignore[assignment]
+            plt.close(self._figure)
+            self._figure = None
 
 
-_RENDERERS: dict[int, ContactRenderer] = {}
-
-
-def render_row(engine: RollingContactEngine, row: int) -> NDArray[np.uint8] | None:
+def render_row(
+    engine: RollingContactEngine, row: int, size: tuple[int, int] = FRAME_SIZE
+) -> NDArray[np.uint8]:
     """An rgb_array frame of one row of a batched engine (no trajectory is kept there), on
     the row's object (a multi-object engine's rows roll on different surfaces)."""
     config = engine.configs[int(engine.surface_index[row])]
-    renderer = _RENDERERS.get(id(config))
-    if renderer is None:
-        renderer = _RENDERERS[id(config)] = ContactRenderer(config)
-    return renderer.draw(engine.poses[row], engine.goal_states[row], [])
+    return contact_frame(config, engine.poses[row], engine.goal_states[row], (), size)
+
+
+def tile_layout(count: int) -> tuple[int, int]:
+    """``(columns, tile side in pixels)`` of ``count`` tiles: a near-square grid about
+    :data:`FRAME_SIZE` wide, tiles at least :data:`MIN_TILE` pixels and of even side (video
+    encoders want even frame sizes)."""
+    columns = math.ceil(math.sqrt(count))
+    side = (FRAME_SIZE[0] - (columns - 1) * TILE_GAP) // columns
+    side = max(MIN_TILE, side - side % 2)
+    return columns, side
+
+
+def render_rows(engine: RollingContactEngine, count: int = RENDER_ROWS) -> NDArray[np.uint8]:
+    """The first ``count`` rows of a batched engine (all if fewer) tiled row-major in one
+    rgb_array frame (:func:`tile_layout`), each tile framed on its own row's object.
+
+    :param engine: the batched engine.
+    :param count: rows to show (positive).
+    :return: (H, W, 3) uint8; one row gives the single env's 480 x 480 frame.
+    """
+    n = min(check_render_rows(count), engine.num_envs)
+    columns, side = tile_layout(n)
+    frames = [render_row(engine, row, (side, side)) for row in range(n)]
+    return raster.tile(frames, columns, TILE_GAP)

@@ -28,6 +28,13 @@ from stable_baselines3.common.vec_env import base_vec_env as sb3  # noqa: E402
 from rolling_env.envs import engine as engine_module  # noqa: E402
 from rolling_env.envs.engine import RollingContactEngine, observation_row, row_dicts  # noqa: E402
 from rolling_env.envs.registration import MAX_EPISODE_STEPS  # noqa: E402
+from rolling_env.envs.rendering import (  # noqa: E402
+    RENDER_ROWS,
+    batch_render_modes,
+    check_render_rows,
+    render_row,
+    render_rows,
+)
 from rolling_env.errors import EnvConfigurationError  # noqa: E402
 
 
@@ -43,6 +50,8 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
     :param goal_conditioned: Dict observations for HER.
     :param seed: seed of the start/goal sampler (``seed()`` / ``reset()`` reseed it).
     :param max_episode_steps: truncation length (default 200, as the registered ids).
+    :param render_rows: sub-envs that ``render()`` tiles into its frame (the first ones;
+        default 16; also settable as the attribute ``render_rows``).
     :param env_kwargs: the single env's keyword arguments (``object``, ``task``, ...).
 
     ```python
@@ -61,8 +70,10 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         goal_conditioned: bool = False,
         seed: int | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
+        render_rows: int = RENDER_ROWS,
         **env_kwargs: Any,
     ) -> None:
+        self.render_rows = check_render_rows(render_rows)
         self.engine = RollingContactEngine.batched(
             num_envs,
             goal_conditioned=goal_conditioned,
@@ -72,8 +83,6 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
             **env_kwargs,
         )
         # Before VecEnv.__init__, which reads get_attr("render_mode") (and so the metadata).
-        from rolling_env.envs.rendering import batch_render_modes
-
         self.metadata = {
             "render_modes": batch_render_modes(self.engine.config.render_mode),
             "render_fps": round(1.0 / self.engine.config.control_dt),
@@ -138,9 +147,15 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         """One rgb_array frame per sub-env (rendered only for ``render_mode='rgb_array'``)."""
         if self.engine.config.render_mode != "rgb_array":
             return [None] * self.num_envs
-        from rolling_env.envs.rendering import render_row
-
         return [render_row(self.engine, i) for i in range(self.num_envs)]
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """``rgb_array``: the first :attr:`render_rows` sub-envs tiled in one frame
+        (:func:`~rolling_env.envs.rendering.render_rows`), not all ``num_envs`` as SB3's
+        ``VecEnv.render`` would; other modes as SB3's (warnings, None)."""
+        if self.engine.config.render_mode == "rgb_array" and mode in (None, "rgb_array"):
+            return render_rows(self.engine, self.render_rows)
+        return super().render(mode)
 
     def get_attr(self, attr_name: str, indices: sb3.VecEnvIndices = None) -> list[Any]:
         """Attribute of each selected sub-env (they share one configuration)."""
@@ -187,8 +202,6 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         one configuration) and returns None per selected sub-env."""
         rows = list(self._get_indices(indices))
         if method_name == "render":
-            from rolling_env.envs.rendering import render_row
-
             return [render_row(self.engine, i) for i in rows]
         if method_name == "set_tolerances":
             self.engine.set_tolerances(*args, **kwargs)

@@ -37,8 +37,8 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         self.render_mode = cfg.render_mode
         from rolling_env.envs.rendering import available_render_modes, check_render_mode
 
-        # The instance offers what works here ("human": a display; any mode: matplotlib);
-        # the class lists both modes.
+        # The instance offers what works here ("rgb_array" always; "human": matplotlib and a
+        # display); the class lists both modes.
         modes = available_render_modes()
         self.metadata = dict(
             self.metadata, render_modes=modes, render_fps=round(1.0 / cfg.control_dt)
@@ -58,7 +58,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state["_renderer"] = None  # matplotlib figures are rebuilt on the next render()
+        state["_renderer"] = None  # rebuilt (a window reopened) on the next render()
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -165,7 +165,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         if self._renderer is None or self._renderer.config is not self.episode_config:
             from rolling_env.envs.rendering import ContactRenderer
 
-            if self._renderer is not None:  # a new episode's object: a new figure
+            if self._renderer is not None:  # a new episode's object: a new renderer
                 self._renderer.close()
             self._renderer = ContactRenderer(self.episode_config, human=self.render_mode == "human")
         return self._renderer.draw(

@@ -12,6 +12,12 @@ from numpy.typing import NDArray
 
 from rolling_env.envs.engine import RollingContactEngine, observation_row
 from rolling_env.envs.registration import MAX_EPISODE_STEPS
+from rolling_env.envs.rendering import (
+    RENDER_ROWS,
+    batch_render_modes,
+    check_render_rows,
+    render_rows,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -32,6 +38,8 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         an episode ends resets that sub-env and returns its first observation with reward
         0) or ``SAME_STEP`` (the finished sub-env is reset in the same step; its last
         observation and info are in ``info["final_obs"]`` / ``info["final_info"]``).
+    :param render_rows: rows that ``render()`` tiles into its frame (the first ones; default
+        16; also settable as the attribute ``render_rows``).
     :param env_kwargs: the single env's keyword arguments (``object``, ``task``,
         ``reward_type``, ``slip``, ..., ``terminate_on_success``, ``render_mode``).
 
@@ -55,8 +63,10 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         seed: int | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_rows: int = RENDER_ROWS,
         **env_kwargs: Any,
     ) -> None:
+        self.render_rows = check_render_rows(render_rows)
         self.engine = engine = RollingContactEngine.batched(
             num_envs,
             goal_conditioned=goal_conditioned,
@@ -75,8 +85,6 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         self.single_action_space = self.engine.single_action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        from rolling_env.envs.rendering import batch_render_modes
-
         self.metadata = dict(
             self.metadata,
             render_modes=batch_render_modes(config.render_mode),
@@ -139,12 +147,12 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         return self.engine.compute_reward(achieved_goal, desired_goal, info)
 
     def render(self) -> tuple[Any, ...] | None:
-        """Frames of the first sub-env (``rgb_array`` only), as a 1-tuple."""
+        """One ``rgb_array`` frame of the first :attr:`render_rows` sub-envs tiled in a grid
+        (:func:`~rolling_env.envs.rendering.render_rows`), as a 1-tuple; None without a
+        ``render_mode``."""
         if self.render_mode is None:
             return None
-        from rolling_env.envs.rendering import render_row
-
-        return (render_row(self.engine, 0),)
+        return (render_rows(self.engine, self.render_rows),)
 
 
 def goal_vector_env(num_envs: int, **kwargs: Any) -> RollingContactVectorEnv:
