@@ -278,14 +278,15 @@ def test_reading_a_ply_without_io_extra_names_it(tmp_path: Path) -> None:
 
 def test_rendering_without_render_extra_names_it() -> None:
     result = _run_python(
-        "import sys\nsys.modules['matplotlib'] = None\n"
+        "import os, sys\nsys.modules['matplotlib'] = None\nos.environ['DISPLAY'] = ':0'\n"
         "import gymnasium as gym, rolling_env\n"
         "print(gym.make('RollingContact-Egg-v1').metadata['render_modes'])\n"
-        "try:\n    gym.make('RollingContact-Egg-v1', render_mode='rgb_array')\n"
+        "try:\n    gym.make('RollingContact-Egg-v1', render_mode='human')\n"
         "except ImportError as exc:\n    print(type(exc).__name__, exc)\n"
     )
-    # no render mode is offered, and asking for one fails at make (not at the first render)
-    assert result.stdout.startswith("[]\n"), result.stdout
+    # rgb_array is numpy only (offered on the core install); the window (human) needs the
+    # extra, and asking for it fails at make (not at the first render)
+    assert result.stdout.startswith("['rgb_array']\n"), result.stdout
     assert result.returncode == 0, result.stderr
     assert "MissingDependencyError" in result.stdout, result.stdout
     assert 'pip install "rolling-env[render]"' in result.stdout

@@ -315,9 +315,11 @@ def _sphere(obj: ObjectImage, image: Image, centre: FloatArray, radius: float) -
     cam = obj.camera
     x, y, d = (float(c) for c in cam.project(centre))
     r = radius * cam.scale
+    if not r > 0.0:
+        return
     i0, i1 = max(0, int(y - r)), min(cam.height, int(y + r) + 2)
     j0, j1 = max(0, int(x - r)), min(cam.width, int(x + r) + 2)
-    if i0 >= i1 or j0 >= j1 or r <= 0.0:
+    if i0 >= i1 or j0 >= j1:
         return
     yy, xx = np.mgrid[i0:i1, j0:j1]
     nx, ny = (xx + 0.5 - x) / r, -(yy + 0.5 - y) / r

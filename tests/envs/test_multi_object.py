@@ -246,7 +246,7 @@ def test_sb3_vec_env_compute_reward_reads_the_stored_infos() -> None:
 
 
 def test_frames_are_drawn_on_the_episode_object() -> None:
-    from rolling_env.envs.rendering import _RENDERERS, render_row
+    from rolling_env.envs.rendering import _IMAGES, render_row
 
     from .conftest import convex_prism, peanut_prism
 
@@ -256,7 +256,9 @@ def test_frames_are_drawn_on_the_episode_object() -> None:
         frame = env.render()
         assert frame.ndim == 3 and env._renderer.config is env.configs[k]
     engine = env.engine
-    assert render_row(engine, 0).ndim == 3 and id(env.configs[0]) in _RENDERERS
+    # row 0 (object 0 now) is drawn on object 0's surface, whose image is cached by surface
+    assert render_row(engine, 0).ndim == 3
+    assert any(key[0] == id(env.configs[0].surface) for key in _IMAGES)
     env.close()
 
 

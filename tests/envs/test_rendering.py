@@ -45,11 +45,13 @@ def test_human_mode_without_display_is_a_clear_error(prism: FourierSurface) -> N
     assert "human" not in RollingContactEnv(object=prism).metadata["render_modes"]
 
 
-def test_batched_env_renders_its_first_row(prism: FourierSurface) -> None:
+def test_batched_env_tiles_its_rows_in_one_frame(prism: FourierSurface) -> None:
+    # was test_batched_env_renders_its_first_row ((480, 480, 3) of row 0): the batched env
+    # now tiles its first render_rows rows (here both) side by side
     vec = RollingContactVectorEnv(2, object=prism, render_mode="rgb_array")
     vec.reset(seed=0)
     (frame,) = vec.render()
-    assert frame.shape == (480, 480, 3)
+    assert frame.shape == (238, 2 * 238 + 2, 3) and frame.dtype == np.uint8
 
 
 @pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy")
@@ -93,24 +95,35 @@ def test_every_id_family_is_checked() -> None:
 @pytest.mark.parametrize("env_id", ALL_IDS)
 @pytest.mark.usefixtures("without_matplotlib")
 def test_check_env_passes_without_matplotlib(monkeypatch: pytest.MonkeyPatch, env_id: str) -> None:
-    """The core install (no [render] extra) advertises no render mode, so Gymnasium's
-    check_env (which renders in every advertised mode) passes on every id."""
+    """The core install (no [render] extra) offers rgb_array (numpy only) and no window, and
+    Gymnasium's check_env (which renders in every advertised mode) passes on every id.
+    (Before the numpy renderer the core install advertised no mode: ``[]``.)"""
     assert not _optional.available("matplotlib")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = _make_checked(env_id)
-    assert env.metadata["render_modes"] == []
+    assert env.metadata["render_modes"] == ["rgb_array"]
     check_env(env.unwrapped)
     env.close()
 
 
 @pytest.mark.usefixtures("without_matplotlib")
-def test_without_matplotlib_a_render_mode_names_the_extra(prism: FourierSurface) -> None:
+def test_without_matplotlib_human_mode_names_the_extra(
+    monkeypatch: pytest.MonkeyPatch, prism: FourierSurface
+) -> None:
+    # was test_without_matplotlib_a_render_mode_names_the_extra: rgb_array no longer needs
+    # matplotlib, so only the window (human, even with a display) names the [render] extra
+    monkeypatch.setenv("DISPLAY", ":0")
     with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
-        RollingContactEnv(object=prism, render_mode="rgb_array")
-    with pytest.raises(MissingDependencyError, match=r"rolling-env\[render\]"):
-        RollingContactVectorEnv(2, object=prism, render_mode="rgb_array")
-    assert RollingContactVectorEnv(2, object=prism).metadata["render_modes"] == []
+        RollingContactEnv(object=prism, render_mode="human")
+    assert RollingContactEnv(object=prism).metadata["render_modes"] == ["rgb_array"]
+    frame = RollingContactEnv(object=prism, render_mode="rgb_array")
+    frame.reset(seed=0)
+    assert frame.render().shape == (480, 480, 3)
+    vec = RollingContactVectorEnv(2, object=prism, render_mode="rgb_array")
+    assert vec.metadata["render_modes"] == ["rgb_array"]
+    vec.reset(seed=0)
+    assert vec.render()[0].ndim == 3
 
 
 @pytest.mark.parametrize("env_id", ["RollingContact-Egg-v1", "RollingContactGoal-Random-v1"])
