@@ -122,6 +122,30 @@ def object_image(config: RollingContactConfig, size: tuple[int, int]) -> raster.
     return image
 
 
+def _marker_points(
+    config: RollingContactConfig, poses: Any, goal_states: Any, trajectory: Any = ()
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Contacts, sphere centres, goals (each (n, 3), metres) of n rows on one object, and a
+    trajectory's points (K, 3), from one surface evaluation of points and one of normals.
+
+    :param poses: (n, >= 2) ``[u_g, v_g, ...]`` (``v_g`` clipped to the valid range).
+    :param goal_states: (n, >= 2) ``[u_g, v_g, ...]`` of the goals.
+    :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` (K may be 0).
+    """
+    surface = config.surface
+    poses = np.asarray(poses, np.float64).reshape(-1, np.shape(poses)[-1])
+    goals = np.asarray(goal_states, np.float64).reshape(-1, np.shape(goal_states)[-1])
+    n = len(poses)
+    u, v = poses[:, 0], np.clip(poses[:, 1], *config.v_range)
+    coords = np.asarray(trajectory, np.float64).reshape(-1, 2)
+    points = surface.point(
+        np.concatenate([u, goals[:, 0], coords[:, 0]]),
+        np.concatenate([v, goals[:, 1], coords[:, 1]]),
+    )
+    centres = points[:n] + config.sphere_radius * surface.normal(u, v)
+    return points[:n], centres, points[n : 2 * n], points[2 * n :]
+
+
 def contact_frame(
     config: RollingContactConfig,
     pose: Any,
@@ -138,15 +162,9 @@ def contact_frame(
     :param size: (width, height) pixels.
     :return: (height, width, 3) uint8.
     """
-    surface = config.surface
-    u, v = float(pose[0]), float(np.clip(pose[1], *config.v_range))
-    contact = surface.point(u, v)
-    centre = contact + config.sphere_radius * surface.normal(u, v)
-    goal = surface.point(float(goal_state[0]), float(goal_state[1]))
-    coords = np.asarray(trajectory, np.float64).reshape(-1, 2)
-    path = surface.point(coords[:, 0], coords[:, 1])
+    contact, centre, goal, path = _marker_points(config, pose, goal_state, trajectory)
     return raster.draw_frame(
-        object_image(config, size), contact, centre, config.sphere_radius, goal, path
+        object_image(config, size), contact[0], centre[0], config.sphere_radius, goal[0], path
     )
 
 
@@ -241,5 +259,17 @@ def render_rows(engine: RollingContactEngine, count: int = RENDER_ROWS) -> NDArr
     """
     n = min(check_render_rows(count), engine.num_envs)
     columns, side = tile_layout(n)
-    frames = [render_row(engine, row, (side, side)) for row in range(n)]
+    index = engine.surface_index[:n]
+    frames: list[NDArray[np.uint8]] = [np.empty(0, np.uint8)] * n
+    for k in np.unique(index).tolist():  # one surface evaluation per object
+        rows = np.flatnonzero(index == k)
+        config = engine.configs[k]
+        contacts, centres, goals, _ = _marker_points(
+            config, engine.poses[rows], engine.goal_states[rows]
+        )
+        obj = object_image(config, (side, side))
+        for j, row in enumerate(rows.tolist()):
+            frames[row] = raster.draw_frame(
+                obj, contacts[j], centres[j], config.sphere_radius, goals[j], np.empty((0, 3))
+            )
     return raster.tile(frames, columns, TILE_GAP)

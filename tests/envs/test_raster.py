@@ -276,3 +276,17 @@ def test_human_mode_shows_the_rgb_frame_in_a_window(
     )
     np.testing.assert_array_equal(np.asarray(shown), expected)
     env.close()
+
+
+def test_sb3_vec_env_renders_its_first_rows_tiled(prism: FourierSurface) -> None:
+    pytest.importorskip("stable_baselines3")
+    from rolling_env.envs import RollingContactSB3VecEnv
+
+    venv = RollingContactSB3VecEnv(6, object=prism, render_mode="rgb_array", render_rows=4)
+    venv.reset()
+    frame = venv.render()
+    np.testing.assert_array_equal(frame, render_rows(venv.engine, 4))
+    assert frame.shape == (2 * 238 + 2, 2 * 238 + 2, 3)
+    images = venv.get_images()  # SB3's per-sub-env frames: all of them, full size
+    assert len(images) == 6 and images[5].shape == (480, 480, 3)
+    np.testing.assert_array_equal(images[5], render_row(venv.engine, 5))
