@@ -3,13 +3,16 @@
 - ``fit SOURCE``: fit (or load from the cache) the surface of a built-in object or a
   point-cloud/mesh file, print the fit report, optionally write a PNG figure or open an
   Open3D view;
+- ``view``: record an episode (random, zero or scripted actions) or read a saved one, and
+  show it with the object's fit in an interactive matplotlib window (:mod:`rolling_env.viewer`;
+  ``--png`` writes the view headless);
 - ``simulate``: the paper's Sec. IV rolling simulations (:mod:`rolling_env.simulate`);
 - ``train`` / ``evaluate`` / ``sweep``: the Stable-Baselines3 baselines (``agents/cli.py``, the
   code behind ``train.py``, installed as ``rolling_env_baselines.cli``); they need the
   ``[train]`` extra (``sweep`` also ``[sweep]``) and say so when it is missing.
 
 The commands other than ``fit`` are imported only when run, so ``rolling-env fit`` works on
-the core install.
+the core install (``view`` needs the ``[render]`` extra, its scripted policy ``[train]``).
 """
 
 from __future__ import annotations
@@ -60,7 +63,55 @@ def _parser() -> argparse.ArgumentParser:
     fit.add_argument("--cache-dir", default=None, help="cache directory (default: user cache)")
     fit.add_argument("--no-cache", action="store_true", help="fit afresh and store nothing")
     fit.add_argument("--json", action="store_true", help="print the report as JSON")
+    view = commands.add_parser(
+        "view",
+        help="show an episode and the object's fit interactively (needs [render])",
+        description="Record one episode (or read a saved one) and show it: the frames under a "
+        "step slider with play/pause, beside the scan points over the fitted surface.",
+    )
+    view.add_argument(
+        "--env", default="RollingContact-Carrot-v1", help="a RollingContact* Gymnasium id"
+    )
+    view.add_argument("--object", default=None, help="the env's object (a name or a file)")
+    view.add_argument("--task", default=None, help="the env's task (object, contacts, full)")
+    view.add_argument(
+        "--policy",
+        default="random",
+        choices=("random", "zero", "scripted"),
+        help="actions of the episode (scripted: the baselines' controller, needs [train])",
+    )
+    view.add_argument("--steps", type=int, default=200, help="step limit of the episode")
+    view.add_argument("--seed", type=int, default=0, help="reset seed (and random actions')")
+    view.add_argument("--trajectory", metavar="NPZ", help="show this saved episode instead")
+    view.add_argument("--save-trajectory", metavar="NPZ", help="write the episode here")
+    view.add_argument("--png", metavar="PNG", help="write the view (last step) to this file")
+    view.add_argument("--no-fit", action="store_true", help="leave out the fit panel")
+    view.add_argument("--no-window", action="store_true", help="open no window")
     return parser
+
+
+def _view(args: argparse.Namespace) -> int:
+    from rolling_env import viewer
+
+    if args.trajectory:
+        rollout = viewer.load_rollout(args.trajectory)
+    else:
+        kwargs = {k: getattr(args, k) for k in ("object", "task") if getattr(args, k)}
+        rollout = viewer.record_rollout(args.env, args.policy, args.steps, args.seed, **kwargs)
+    print(
+        f"{rollout.env_id} [{rollout.config.object_name}]: {rollout.steps} steps, return "
+        f"{rollout.rewards.sum():+.3f}, success {bool(rollout.successes[-1])}"
+    )
+    if args.save_trajectory:
+        print(f"episode written to {rollout.save(args.save_trajectory)}")
+    if args.png:
+        scene = viewer.build_figure(rollout, with_fit=not args.no_fit)
+        scene.slider.set_val(rollout.steps)
+        scene.figure.savefig(args.png)
+        print(f"view written to {args.png}")
+    if not args.no_window and not viewer.show(rollout, with_fit=not args.no_fit):
+        print("no display available: skipping the interactive view", file=sys.stderr)
+    return 0
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -169,6 +220,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "fit":
             return _fit(args)
+        if args.command == "view":
+            return _view(args)
     except RollingEnvError as exc:
         print(f"rolling-env: error: {exc}", file=sys.stderr)
         return 2
