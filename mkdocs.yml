@@ -46,6 +46,7 @@ nav:
           - Environment distances: project/benchmarks/env_distances.md
           - Multi-object envs: project/benchmarks/multi_object.md
           - Cold start: project/benchmarks/cold_start.md
+          - Rendering: project/benchmarks/render.md
           - Goal-frame observation: project/benchmarks/goal_frame.md
           - PPO configs: project/benchmarks/ppo_configs.md
           - PPO configs, speed-tuned: project/benchmarks/ppo_configs_speed_tuned.md

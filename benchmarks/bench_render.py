@@ -122,7 +122,9 @@ def _machine() -> str:
 
 def _uptime() -> str:
     try:
-        return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+        return subprocess.run(
+            ["uptime"], capture_output=True, text=True, check=False
+        ).stdout.strip()
     except OSError:
         return "load average: " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -211,10 +213,11 @@ def main() -> None:
     episode_old = episode(lambda: old.draw(single.engine.poses[0], goal, single._trajectory))
     load_after = _uptime()
 
+    output = f" --output {args.output}" if args.output else ""
     lines = [
         "# Rendering: numpy renderer vs the old matplotlib one (issue 26)",
         "",
-        f"- command: `python benchmarks/bench_render.py{' --output ' + args.output if args.output else ''}`",
+        f"- command: `python benchmarks/bench_render.py{output}`",
         f"- date: {started:%Y-%m-%d %H:%M} UTC",
         f"- machine: {_machine()}",
         f"- load (`uptime`) before: {load_before}",

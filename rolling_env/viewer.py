@@ -85,9 +85,7 @@ class Rollout:
         config = self.config
         trajectory = self.poses[: step + 1, :2].copy()
         trajectory[:, 1] = np.clip(trajectory[:, 1], *config.v_range)
-        return contact_frame(
-            config, self.poses[step], self.goal_states[step], trajectory, size
-        )
+        return contact_frame(config, self.poses[step], self.goal_states[step], trajectory, size)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the rollout as ``.npz`` (arrays, and the id and kwargs as JSON)."""

@@ -124,7 +124,8 @@ def test_the_cli_writes_an_episode_and_a_view_and_reads_it_back(
     assert "4 steps" in out.out and "no display available" in out.err
     assert png.stat().st_size > 10_000 and episode.is_file()
     again = tmp_path / "again.png"
-    assert main(["view", "--trajectory", str(episode), "--no-fit", "--no-window", "--png", str(again)]) == 0
+    argv = ["view", "--trajectory", str(episode), "--no-fit", "--no-window", "--png", str(again)]
+    assert main(argv) == 0
     assert again.stat().st_size > 10_000
     assert main(["view", "--trajectory", str(tmp_path / "nothing.npz"), "--no-window"]) == 2
     assert "cannot read a rollout" in capsys.readouterr().err

@@ -102,9 +102,7 @@ def _principal_axes(points: FloatArray) -> FloatArray:
     return np.stack([a1, a2, np.cross(a1, a2)])
 
 
-def surface_grid(
-    surface: EmbeddedSurfaceLike, n_u: int, n_v: int
-) -> tuple[FloatArray, FloatArray]:
+def surface_grid(surface: EmbeddedSurfaceLike, n_u: int, n_v: int) -> tuple[FloatArray, FloatArray]:
     """Points and outward normals on an ``(n_v, n_u)`` grid over ``u in [-pi, pi)`` and the
     surface's v-range, each (n_v, n_u, 3)."""
     v_min, v_max = surface.v_range
@@ -184,8 +182,8 @@ class ObjectImage:
         while n_u * k_u * (n_v - 1) * k_v > MAX_SAMPLES and max(k_u, k_v) > 1:
             k_u, k_v = max(1, k_u - 1), max(1, k_v - 1)
         width, height = camera.width, camera.height
-        depth = np.full(width * height, np.inf)
-        colour = np.zeros((width * height, 3))
+        flat_depth = np.full(width * height, np.inf)
+        flat_colour = np.zeros((width * height, 3))
         s = np.arange(k_u) / k_u
         t = np.arange(k_v + 1) / k_v
         for i in range(n_v - 1):  # the dense samples of one row of base cells at a time
@@ -193,9 +191,9 @@ class ObjectImage:
             tt = t if last else t[:-1]
             p = _bilinear(base[i : i + 2], s, tt)
             n = _bilinear(normals[i : i + 2], s, tt) @ camera.axes.T
-            _splat(camera, p, n, depth, colour)
-        depth = depth.reshape(height, width)
-        colour = colour.reshape(height, width, 3)
+            _splat(camera, p, n, flat_depth, flat_colour)
+        depth = flat_depth.reshape(height, width)
+        colour = flat_colour.reshape(height, width, 3)
         _fill_pinholes(depth, colour)
         image = np.empty((height, width, 3), np.uint8)
         image[:] = BACKGROUND
@@ -261,9 +259,7 @@ def _fill_pinholes(depth: FloatArray, colour: FloatArray) -> None:
     colour[1:-1, 1:-1][full] = c[full]
 
 
-def _disc(
-    image: Image, cx: float, cy: float, radius: float, colour: NDArray[np.uint8]
-) -> None:
+def _disc(image: Image, cx: float, cy: float, radius: float, colour: NDArray[np.uint8]) -> None:
     """Paint a filled disc (pixel centres within ``radius`` of ``(cx, cy)``)."""
     height, width = image.shape[:2]
     i0, i1 = max(0, int(cy - radius)), min(height, int(cy + radius) + 2)
@@ -275,7 +271,7 @@ def _disc(
     image[i0:i1, j0:j1][inside] = colour
 
 
-def _visible(obj: ObjectImage, x: FloatArray, y: FloatArray, d: FloatArray) -> FloatArray:
+def _visible(obj: ObjectImage, x: FloatArray, y: FloatArray, d: FloatArray) -> NDArray[np.bool_]:
     """Which projected surface points (pixel ``x``, ``y``, depth ``d``) lie in the frame and
     in front of the object's depth (within its bias)."""
     cam = obj.camera
@@ -381,7 +377,9 @@ def tile(frames: list[Image], columns: int, gap: int = 2) -> Image:
     """
     h, w = frames[0].shape[:2]
     rows = -(-len(frames) // columns)
-    out = np.full((rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap, 3), 160, np.uint8)
+    out = np.full(
+        (rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap, 3), 160, np.uint8
+    )
     for k, frame in enumerate(frames):
         i, j = divmod(k, columns)
         out[i * (h + gap) : i * (h + gap) + h, j * (w + gap) : j * (w + gap) + w] = frame

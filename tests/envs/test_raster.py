@@ -71,6 +71,7 @@ def test_object_image_matches_ray_casting(cylinder) -> None:
     windows = np.lib.stride_tricks.sliding_window_view(np.pad(hit, 1, mode="edge"), (3, 3))
     edge = windows.any(axis=(2, 3)) != windows.all(axis=(2, 3))
     assert np.all(edge[drawn != hit])
+
     # so may the inner silhouettes (the rim of an open end before the far wall): pixels
     # whose 3 x 3 neighbourhood jumps in depth by more than a smooth slope allows
     def window(fill: float) -> np.ndarray:
@@ -90,9 +91,9 @@ def test_object_image_matches_ray_casting(cylinder) -> None:
     n_cam = normal[interior] @ cam.axes.T
     n_cam = np.where(n_cam[:, 2:3] < 0.0, -n_cam, n_cam)
     lambert = np.clip(n_cam @ raster.LIGHT, 0.0, 1.0)
-    expected = 255.0 * raster.OBJECT_COLOUR * (raster.AMBIENT + (1 - raster.AMBIENT) * lambert)[
-        :, None
-    ]
+    expected = (
+        255.0 * raster.OBJECT_COLOUR * (raster.AMBIENT + (1 - raster.AMBIENT) * lambert)[:, None]
+    )
     np.testing.assert_allclose(obj.colour[interior].astype(float), expected, atol=3.0)
     assert np.all(obj.colour[~drawn] == raster.BACKGROUND)
     assert not np.isnan(obj.depth).any()
