@@ -171,17 +171,8 @@ def _policy(name: str, env: Any) -> Callable[[], NDArray[np.float32]]:
 
     _optional.require_extra("train", "the scripted policy of `rolling-env view`")
     scripted = importlib.import_module(f"{baselines_package()}.scripted")
-    cfg = base.config
-    controller = scripted.ScriptedController(
-        lambda: (base.state[None], base.goal_state[None]),
-        base.surface,
-        sphere_radius=cfg.sphere_radius,
-        task=cfg.task.name,
-        max_angular_speed=cfg.max_angular_speed,
-        control_dt=cfg.control_dt,
-        action_dim=cfg.action_dim,
-        model=getattr(cfg, "model", "paper"),
-    )
+    # the single env's engine is a batched engine of one row: the controller reads it as such
+    controller = scripted.ScriptedController.for_vec_env(base)
     return lambda: controller.predict(None)[0][0]
 
 
