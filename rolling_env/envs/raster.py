@@ -150,13 +150,15 @@ class ObjectImage:
 
     :ivar camera: the camera.
     :ivar colour: (H, W, 3) uint8 image of the object on the background.
-    :ivar depth: (H, W) depth (metres, ``inf`` on the background).
+    :ivar depth: (H, W) float32 depth (metres, ``inf`` on the background; float32 halves the
+        memory of a cached image, and its 1e-7 relative rounding is far below a pixel's depth
+        step and the bias).
     :ivar bias: depth slack (metres) of surface points, :data:`DEPTH_BIAS` of the extent.
     """
 
     camera: Camera
     colour: Image
-    depth: FloatArray
+    depth: NDArray[np.float32]
     bias: float
 
     @classmethod
@@ -195,12 +197,13 @@ class ObjectImage:
         depth = flat_depth.reshape(height, width)
         colour = flat_colour.reshape(height, width, 3)
         _fill_pinholes(depth, colour)
+        depth32 = depth.astype(np.float32)
         image = np.empty((height, width, 3), np.uint8)
         image[:] = BACKGROUND
         hit = np.isfinite(depth)
         image[hit] = np.round(255.0 * colour[hit]).astype(np.uint8)
         extent = float(np.ptp(points.reshape(-1, 3) @ camera.axes.T, axis=0).max())
-        return cls(camera, image, depth, DEPTH_BIAS * extent)
+        return cls(camera, image, depth32, DEPTH_BIAS * extent)
 
 
 def _steps(camera: Camera, grid: FloatArray) -> tuple[float, float]:

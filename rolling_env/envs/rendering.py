@@ -37,8 +37,9 @@ MIN_TILE = 96
 """Smallest tile side (pixels): more rows than fit 480 pixels at this size widen the frame."""
 TILE_GAP = 2
 """Grey pixels between tiles."""
-_CACHE_SIZE = 256
-"""Object images kept (one per surface, sphere radius and frame size)."""
+_CACHE_SIZE = 64
+"""Object images kept (one per surface, sphere radius and frame size; 1.6 MB at 480 x 480,
+0.1 MB a 118-pixel tile)."""
 
 
 def display_available() -> bool:
