@@ -357,7 +357,7 @@ def draw_frame(
     """
     image = obj.colour.copy()
     cam = obj.camera
-    unit = max(1.0, min(cam.width, cam.height) / 160.0)  # marker sizes scale with the frame
+    unit = max(1.6, min(cam.width, cam.height) / 160.0)  # marker sizes scale with the frame
     _polyline(obj, image, np.asarray(path, np.float64).reshape(-1, 3), max(1, round(unit)))
     x, y, d = (np.atleast_1d(c) for c in cam.project(contact))
     if _visible(obj, x, y, d)[0]:

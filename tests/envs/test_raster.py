@@ -163,7 +163,7 @@ def test_hidden_sphere_goal_and_path_leave_the_object_visible(cylinder) -> None:
     assert np.all(frame[y.astype(int), x.astype(int)] == obj.colour[y.astype(int), x.astype(int)])
     x, y, _ = obj.camera.project(goal)  # a hidden goal: a ring with a background centre
     assert np.all(frame[int(y), int(x)] == raster.BACKGROUND)
-    unit = max(1.0, 480 / 160.0)
+    unit = max(1.6, 480 / 160.0)
     assert np.all(frame[int(y), int(x + 2.5 * unit - 0.5)] == raster.GOAL_EDGE)
 
 
