@@ -104,6 +104,15 @@ class MatplotlibRenderer:
         return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
 
 
+NOTES = [
+    "The matplotlib column is the renderer before issue 26 (`MatplotlibRenderer` in the",
+    "script) drawing the same states; its 16-row case is 16 such frames tiled, what the old",
+    "SB3 `get_images` drew (the Gymnasium vector env showed row 0 only). The numpy frame's",
+    "time goes mostly to the surface evaluations (contact, normal, goal and the 200 trajectory",
+    "points, every frame) and to drawing the trajectory; the episode row includes the steps.",
+]
+
+
 def _time(call: Callable[[], Any]) -> float:
     start = time.perf_counter()
     call()
@@ -248,6 +257,7 @@ def main() -> None:
     ]
     for name, seconds in setups.items():
         lines.append(f"- 16 rows tiled, {name}: {1e3 * seconds:.0f} ms (the first `render()`)")
+    lines += ["", *NOTES]
     report = "\n".join(lines) + "\n"
     print(report)
     if args.output:
