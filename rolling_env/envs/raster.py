@@ -7,7 +7,10 @@ splatted into a z-buffer (the nearest sample of each pixel wins) and Lambert-sha
 (:func:`draw_frame`) then copies that image and draws the few moving things with depth tests
 against the object's depth: the contact trajectory (lines), the contact (a dot), the sphere
 (an exact impostor: the orthographic projection of a sphere is a disc whose depth and normal
-are known per pixel) and the goal (a marker, drawn as a ring where the object hides it).
+are known per pixel; its body orientation shown as a darker half and a band) and the goal
+(a marker, drawn as a ring where the object hides it). The object's image samples the
+surface on a base grid evaluated exactly and refined by bilinear interpolation (cells of a
+few pixels), so building it takes a few thousand surface evaluations.
 
 The camera (:func:`frame_camera`) is orthographic, looks at the object from 25 degrees
 above its plane of largest extent and 20 degrees along its longest axis (so the ends
@@ -51,6 +54,10 @@ OBJECT_COLOUR = np.array([0xD9, 0xA0, 0x66], np.float64) / 255.0
 SPHERE_COLOUR = np.array([0.62, 0.64, 0.68])
 SPHERE_ALPHA = 0.8
 """Opacity of the sphere (the trajectory and contact under it stay faintly visible)."""
+SPHERE_SHADOW = 0.7
+"""Brightness of the sphere's body half ``z_body < 0`` (the rolling cue)."""
+SPHERE_BAND = 0.06
+"""Half-width (unit-sphere coordinates) of the dark band on the body great circle x = 0."""
 PATH_COLOUR = np.array([0x1F, 0x77, 0xB4], np.uint8)
 GOAL_COLOUR = np.array([0xD6, 0x27, 0x28], np.uint8)
 GOAL_EDGE = np.array([0x70, 0x10, 0x10], np.uint8)
@@ -309,8 +316,17 @@ def _polyline(obj: ObjectImage, image: Image, path: FloatArray, width: int) -> N
             image[iy[keep], ix[keep]] = PATH_COLOUR
 
 
-def _sphere(obj: ObjectImage, image: Image, centre: FloatArray, radius: float) -> None:
-    """Blend the shaded sphere over ``image`` where it is in front of the object."""
+def _sphere(
+    obj: ObjectImage,
+    image: Image,
+    centre: FloatArray,
+    radius: float,
+    rotation: FloatArray | None = None,
+) -> None:
+    """Blend the shaded sphere over ``image`` where it is in front of the object; with a
+    ``rotation`` (3, 3, sphere body -> world) its body half ``z_body < 0`` is drawn
+    :data:`SPHERE_SHADOW` darker and a dark band marks its great circle ``x_body = 0``, so
+    rolling shows."""
     cam = obj.camera
     x, y, d = (float(c) for c in cam.project(centre))
     r = radius * cam.scale
@@ -330,6 +346,10 @@ def _sphere(obj: ObjectImage, image: Image, centre: FloatArray, radius: float) -
         return
     normals = np.stack([nx[show], ny[show], nz[show]], axis=-1)
     shaded = 255.0 * _shade(normals, SPHERE_COLOUR)
+    if rotation is not None:  # camera -> world -> body normals
+        body = normals @ cam.axes @ np.asarray(rotation, np.float64)
+        shaded[body[:, 2] < 0.0] *= SPHERE_SHADOW
+        shaded[np.abs(body[:, 0]) < SPHERE_BAND] *= 0.5
     edge = rho2[show] > 0.9  # a darker rim outlines the sphere against the object
     shaded[edge] *= 0.6
     window = image[i0:i1, j0:j1]
@@ -344,6 +364,7 @@ def draw_frame(
     sphere_radius: float,
     goal: FloatArray,
     path: FloatArray,
+    sphere_rotation: FloatArray | None = None,
 ) -> Image:
     """One frame: the object, the trajectory, the contact, the sphere and the goal.
 
@@ -353,6 +374,8 @@ def draw_frame(
     :param sphere_radius: metres.
     :param goal: (3,) goal contact point on the surface (metres).
     :param path: (K, 3) contact trajectory (K may be 0).
+    :param sphere_rotation: (3, 3) the sphere's orientation (body -> world), drawn as a
+        two-tone ball with a band; None: a plain ball.
     :return: (H, W, 3) uint8 frame.
     """
     image = obj.colour.copy()
@@ -362,7 +385,7 @@ def draw_frame(
     x, y, d = (np.atleast_1d(c) for c in cam.project(contact))
     if _visible(obj, x, y, d)[0]:
         _disc(image, float(x[0]), float(y[0]), 1.2 * unit, PATH_COLOUR)
-    _sphere(obj, image, np.asarray(sphere_centre, np.float64), sphere_radius)
+    _sphere(obj, image, np.asarray(sphere_centre, np.float64), sphere_radius, sphere_rotation)
     x, y, d = (np.atleast_1d(c) for c in cam.project(goal))
     outer = 2.5 * unit
     _disc(image, float(x[0]), float(y[0]), outer, GOAL_EDGE)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +29,8 @@ from rolling_env.envs import raster
 from rolling_env.envs.arguments import RENDER_MODES
 from rolling_env.envs.config import RollingContactConfig
 from rolling_env.errors import EnvConfigurationError
+from rolling_env.kinematics.exact import contact_geometry
+from rolling_env.kinematics.orientation import quaternion_to_rotation
 
 FRAME_SIZE = (480, 480)  # pixels (width, height)
 RENDER_ROWS = 16
@@ -123,28 +125,48 @@ def object_image(config: RollingContactConfig, size: tuple[int, int]) -> raster.
     return image
 
 
+class _Markers(NamedTuple):
+    """What moves in the frames of n rows on one object (metres; rotations body -> world)."""
+
+    contacts: NDArray[np.float64]  # (n, 3)
+    centres: NDArray[np.float64]  # (n, 3) sphere centres
+    rotations: NDArray[np.float64]  # (n, 3, 3) sphere orientations
+    goals: NDArray[np.float64]  # (n, 3) goal contacts
+    path: NDArray[np.float64]  # (K, 3) trajectory
+
+
 def _marker_points(
     config: RollingContactConfig, poses: Any, goal_states: Any, trajectory: Any = ()
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Contacts, sphere centres, goals (each (n, 3), metres) of n rows on one object, and a
-    trajectory's points (K, 3), from one surface evaluation of points and one of normals.
+) -> _Markers:
+    """The moving parts of n rows' frames, from one surface evaluation of points and one of
+    the contact frames.
 
-    :param poses: (n, >= 2) ``[u_g, v_g, ...]`` (``v_g`` clipped to the valid range).
+    The pose quaternion is the rotation ``A`` from sphere-body to contact-frame coordinates
+    (:mod:`rolling_env.kinematics.orientation`); the world orientation is ``F^T A`` with the
+    rows ``F = (x_g, y_g, z_g)`` of the exact model's contact frame
+    (:func:`rolling_env.kinematics.exact.contact_geometry`: ``x_g`` along ``X_u``, ``z_g`` the
+    outward normal). That is the frame of the v1 (exact) model; the paper model's frame of
+    the local straight slice differs from it where the skeleton bends, which only turns the
+    drawn ball a little there.
+
+    :param poses: (n, 6) ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (``v_g`` clipped to the range).
     :param goal_states: (n, >= 2) ``[u_g, v_g, ...]`` of the goals.
     :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` (K may be 0).
     """
     surface = config.surface
-    poses = np.asarray(poses, np.float64).reshape(-1, np.shape(poses)[-1])
+    poses = np.asarray(poses, np.float64).reshape(-1, 6)
     goals = np.asarray(goal_states, np.float64).reshape(-1, np.shape(goal_states)[-1])
     n = len(poses)
     u, v = poses[:, 0], np.clip(poses[:, 1], *config.v_range)
+    geometry = contact_geometry(surface, u, v)
+    contacts = geometry.point
+    centres = contacts + config.sphere_radius * geometry.frame[:, 2]
+    rotations = np.swapaxes(geometry.frame, -1, -2) @ quaternion_to_rotation(poses[:, 2:])
     coords = np.asarray(trajectory, np.float64).reshape(-1, 2)
     points = surface.point(
-        np.concatenate([u, goals[:, 0], coords[:, 0]]),
-        np.concatenate([v, goals[:, 1], coords[:, 1]]),
+        np.concatenate([goals[:, 0], coords[:, 0]]), np.concatenate([goals[:, 1], coords[:, 1]])
     )
-    centres = points[:n] + config.sphere_radius * surface.normal(u, v)
-    return points[:n], centres, points[n : 2 * n], points[2 * n :]
+    return _Markers(contacts, centres, rotations, points[:n], points[n:])
 
 
 def contact_frame(
@@ -157,15 +179,22 @@ def contact_frame(
     """One rgb_array frame of a rolling contact.
 
     :param config: the configuration (surface, sphere radius) of the row's object.
-    :param pose: ``[u_g, v_g, ...]`` (``v_g`` is clipped to the valid range for drawing).
+    :param pose: ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (``v_g`` is clipped to the valid range
+        for drawing; the quaternion turns the drawn ball).
     :param goal_state: ``[u_g, v_g, ...]`` of the goal.
     :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` so far (K may be 0).
     :param size: (width, height) pixels.
     :return: (height, width, 3) uint8.
     """
-    contact, centre, goal, path = _marker_points(config, pose, goal_state, trajectory)
+    m = _marker_points(config, pose, goal_state, trajectory)
     return raster.draw_frame(
-        object_image(config, size), contact[0], centre[0], config.sphere_radius, goal[0], path
+        object_image(config, size),
+        m.contacts[0],
+        m.centres[0],
+        config.sphere_radius,
+        m.goals[0],
+        m.path,
+        m.rotations[0],
     )
 
 
@@ -265,12 +294,16 @@ def render_rows(engine: RollingContactEngine, count: int = RENDER_ROWS) -> NDArr
     for k in np.unique(index).tolist():  # one surface evaluation per object
         rows = np.flatnonzero(index == k)
         config = engine.configs[k]
-        contacts, centres, goals, _ = _marker_points(
-            config, engine.poses[rows], engine.goal_states[rows]
-        )
+        m = _marker_points(config, engine.poses[rows], engine.goal_states[rows])
         obj = object_image(config, (side, side))
         for j, row in enumerate(rows.tolist()):
             frames[row] = raster.draw_frame(
-                obj, contacts[j], centres[j], config.sphere_radius, goals[j], np.empty((0, 3))
+                obj,
+                m.contacts[j],
+                m.centres[j],
+                config.sphere_radius,
+                m.goals[j],
+                m.path,
+                m.rotations[j],
             )
     return raster.tile(frames, columns, TILE_GAP)

@@ -291,3 +291,58 @@ def test_sb3_vec_env_renders_its_first_rows_tiled(prism: FourierSurface) -> None
     images = venv.get_images()  # SB3's per-sub-env frames: all of them, full size
     assert len(images) == 6 and images[5].shape == (480, 480, 3)
     np.testing.assert_array_equal(images[5], render_row(venv.engine, 5))
+
+
+def test_the_drawn_ball_turns_with_the_sphere_and_rolls_without_slipping(
+    prism: FourierSurface,
+) -> None:
+    from rolling_env.envs.tasks import sphere_point
+
+    env = RollingContactEnv(object=prism, task="full", model="exact")
+    env.reset(seed=4)
+    cfg = env.config
+    radius = cfg.sphere_radius
+    for _ in range(5):
+        before = rendering._marker_points(cfg, env.pose, env.goal_state)
+        state = env.state
+        # the body point touching the object (sphere_point of the chart's u_s, v_s) points
+        # from the centre along the inward normal of the object (surface.normal, not the
+        # contact frame the rotation is built from); rounding only
+        touching = before.rotations[0] @ sphere_point(state[2], state[3])
+        np.testing.assert_allclose(touching, -prism.normal(state[0], state[1]), atol=1e-9)
+        env.step(np.array([0.3, -0.2, 0.1], np.float32))
+        after = rendering._marker_points(cfg, env.pose, env.goal_state)
+        # pure rolling: that body point is at rest, so over a step it moves O(dt^2) (the
+        # ball turns by ~0.1 rad: ~5 % of the centre's O(dt) move) where a wrong frame or
+        # a transposed rotation would move it as far as the centre or more
+        body = sphere_point(state[2], state[3])
+        moved = (after.centres[0] + radius * after.rotations[0] @ body) - before.contacts[0]
+        travel = np.linalg.norm(after.centres[0] - before.centres[0])
+        assert travel > 1e-3 * radius
+        assert np.linalg.norm(moved) < 0.15 * travel
+
+
+def test_the_body_half_z_below_zero_is_darker(cylinder) -> None:
+    surface, obj = cylinder
+    r = 0.01
+    u = _front_u(obj, 1.0)
+    contact = surface.point(u, math.pi / 2)
+    centre = contact + r * surface.normal(u, math.pi / 2)
+    cam = obj.camera
+    x, y, _ = cam.project(centre)
+    i = int(y)
+    # a pixel beside the band (body x = 0 runs through the centre: body x along the view's
+    # right), its normal from the impostor's geometry (pixel centre relative to the disc)
+    j = int(x) + int(np.ceil(2 * raster.SPHERE_BAND * r * cam.scale)) + 1
+    n = np.array([j + 0.5 - x, -(i + 0.5 - y), 0.0]) / (r * cam.scale)
+    n[2] = math.sqrt(1.0 - n[0] ** 2 - n[1] ** 2)
+    lambert = np.clip(n @ raster.LIGHT, 0.0, 1.0)
+    shade = 255.0 * raster.SPHERE_COLOUR * (raster.AMBIENT + (1 - raster.AMBIENT) * lambert)
+    for sign, tone in ((1.0, 1.0), (-1.0, raster.SPHERE_SHADOW)):
+        z = sign * cam.axes[2]  # body z toward (lit half) or away from the viewer (dark)
+        rotation = np.stack([cam.axes[0], np.cross(z, cam.axes[0]), z], axis=1)  # body -> world
+        frame = raster.draw_frame(obj, contact, centre, r, contact, np.empty((0, 3)), rotation)
+        expected = raster.SPHERE_ALPHA * tone * shade + (1 - raster.SPHERE_ALPHA) * obj.colour[
+            i, j
+        ].astype(float)
+        np.testing.assert_allclose(frame[i, j].astype(float), expected, atol=2.0)  # rounding
