@@ -40,6 +40,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
+import filelock
 import numpy as np
 import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -125,9 +126,8 @@ STALE_TEMPORARY_SECONDS = 3600.0
 to the file it was writing counts as left by a killed process (a younger one may belong to
 a write in progress in another process)."""
 
-#: The temporary files this module creates: atomic writes and the lock's staging file.
+#: The temporary files of atomic writes.
 _TEMPORARY = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
-_LOCK_TEMPORARY = re.compile(rf"^{re.escape(LOCK_FILE)}\.[A-Za-z0-9_]{{8}}$")
 
 
 def remove_stale_temporaries(
@@ -146,9 +146,7 @@ def remove_stale_temporaries(
     with contextlib.suppress(OSError):
         for entry in Path(folder).iterdir():
             match = _TEMPORARY.match(entry.name)
-            ours = (match is not None and (name is None or match["name"] == name)) or (
-                name is None and _LOCK_TEMPORARY.match(entry.name) is not None
-            )
+            ours = match is not None and (name is None or match["name"] == name)
             if not ours or not entry.is_file():
                 continue
             with contextlib.suppress(OSError):
@@ -575,48 +573,46 @@ def suffixed_run_dir(run_dir: str | Path) -> Path:
     raise RunDirectoryError(f"no free suffixed run directory next to {str(run_dir)!r}")
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, owned by someone else
-        return True
-    return True
-
-
 class RunLock:
-    """An exclusive lock file ``run_dir/.train.lock`` (pid, host, start time).
+    """An exclusive lock of ``run_dir/.train.lock`` (:mod:`filelock`: ``flock`` on the file).
 
-    Created atomically (a complete temporary file hard-linked to the lock name, which fails
-    if it exists). A lock left by a dead process on this host is stale and taken over with a
-    warning; a lock of a live process, or of another host, raises :class:`RunDirectoryError`.
+    The holder writes its pid, host and start time into the file, which names it in the error
+    a second process gets. The operating system drops the lock when its process dies, so a
+    lock file left by a killed process holds no lock: it is taken over with a warning naming
+    that process. The file is removed on release.
     """
 
     def __init__(self, run_dir: str | Path) -> None:
         self.path = Path(run_dir) / LOCK_FILE
-        self._held = False
+        self._lock = filelock.FileLock(
+            self.path, timeout=0, fallback_to_soft=False, on_acquired=self._take
+        )
 
-    def acquire(self) -> RunLock:
+    def _take(self, fd: int) -> None:
+        """Called by filelock with the locked file: warn about a stale holder, record us."""
+        holder = _json_dict(os.pread(fd, 4096, 0))
+        if holder:
+            warnings.warn(
+                f"removing stale lock {str(self.path)!r} of process {holder.get('pid')} "
+                f"(no longer running)",
+                stacklevel=2,
+            )
         payload = {
             "pid": os.getpid(),
             "host": socket.gethostname(),
             "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
-        for _attempt in range(3):
-            if self._try_create(payload):
-                self._held = True
-                return self
-            holder = self._holder()
-            if holder is not None and self._is_stale(holder):
-                warnings.warn(
-                    f"removing stale lock {str(self.path)!r} of process {holder.get('pid')} "
-                    f"(no longer running)",
-                    stacklevel=2,
-                )
-                with contextlib.suppress(FileNotFoundError):
-                    self.path.unlink()
-                continue
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(payload).encode(), 0)
+
+    def acquire(self) -> RunLock:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._lock.acquire()
+        except filelock.Timeout:
+            holder: dict[str, Any] = {}
+            with contextlib.suppress(OSError):
+                holder = _json_dict(self.path.read_bytes())
             who = (
                 f"process {holder.get('pid')} on {holder.get('host')} since "
                 f"{holder.get('started_utc')}"
@@ -625,68 +621,36 @@ class RunLock:
             )
             raise RunDirectoryError(
                 f"run directory {str(self.path.parent)!r} is in use by {who} (lock file "
-                f"{str(self.path)!r}); wait for it to finish, choose another --run-dir, or "
-                f"delete the lock file if that process is gone"
-            )
-        raise RunDirectoryError(f"could not take the lock {str(self.path)!r}")
-
-    def _try_create(self, payload: dict[str, Any]) -> bool:
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f"{LOCK_FILE}.", dir=self.path.parent)
+                f"{str(self.path)!r}); wait for it to finish or choose another --run-dir"
+            ) from None
         except OSError as exc:
             raise RunDirectoryError(
-                f"cannot create files in run directory {str(self.path.parent)!r}: "
-                f"{exc.strerror or exc}"
+                f"cannot lock run directory {str(self.path.parent)!r} (lock file "
+                f"{str(self.path)!r}): {exc.strerror or exc}"
             ) from exc
-        try:
-            with os.fdopen(fd, "w") as handle:
-                json.dump(payload, handle)
-            try:
-                os.link(tmp, self.path)  # atomic, and the lock is complete when it appears
-            except FileExistsError:
-                return False
-            except OSError:  # no hard links on this filesystem: exclusive create instead
-                try:
-                    lock_fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-                except FileExistsError:
-                    return False
-                with os.fdopen(lock_fd, "w") as handle:
-                    json.dump(payload, handle)
-        finally:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-        return True
-
-    def _holder(self) -> dict[str, Any] | None:
-        try:
-            data = json.loads(self.path.read_text())
-        except FileNotFoundError:
-            return {}  # released meanwhile: retry
-        except (OSError, ValueError):
-            return None
-        return data if isinstance(data, dict) else None
-
-    @staticmethod
-    def _is_stale(holder: dict[str, Any]) -> bool:
-        if not holder:
-            return True
-        pid = holder.get("pid")
-        if holder.get("host") != socket.gethostname() or not isinstance(pid, int):
-            return False
-        return not _pid_alive(pid)
+        return self
 
     def release(self) -> None:
-        if self._held:
+        if self._lock.is_locked:
+            # unlinked while still held: filelock makes a waiter that opened this file retry
             with contextlib.suppress(FileNotFoundError):
                 self.path.unlink()
-            self._held = False
+            self._lock.release()
 
     def __enter__(self) -> RunLock:
         return self.acquire()
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def _json_dict(data: bytes) -> dict[str, Any]:
+    """A JSON object's content, or {} for anything else (empty, partial, not JSON)."""
+    try:
+        value = json.loads(data)
+    except ValueError:
+        return {}
+    return value if isinstance(value, dict) else {}
 
 
 @contextlib.contextmanager

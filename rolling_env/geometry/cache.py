@@ -1,10 +1,11 @@
 """On-disk cache of fitted surfaces, keyed by a hash of the fitted points and the options.
 
 The cache directory is, in order: the ``cache_dir`` argument, the environment variable
-``ROLLING_ENV_CACHE_DIR``, or the user cache directory (``$XDG_CACHE_HOME/rolling_env``,
-``~/.cache/rolling_env`` on Linux, ``~/Library/Caches/rolling_env`` on macOS,
-``%LOCALAPPDATA%\\rolling_env\\Cache`` on Windows). Entries are ``<sha256>.npz`` files
-written atomically; delete the directory to clear the cache.
+``ROLLING_ENV_CACHE_DIR``, or the user cache directory of :mod:`platformdirs`
+(``$XDG_CACHE_HOME/rolling_env``, ``~/.cache/rolling_env`` on Linux,
+``~/Library/Caches/rolling_env`` on macOS, ``%LOCALAPPDATA%\\rolling_env\\Cache`` on
+Windows). Entries are ``<sha256>.npz`` files written atomically; delete the directory to
+clear the cache.
 
 The key is the SHA-256 of the points that are fitted (after loading, so a built-in name,
 its file, and the array of :func:`load_points` all share one entry), the complete fit
@@ -24,13 +25,13 @@ import dataclasses
 import hashlib
 import json
 import os
-import sys
 import time
 import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import platformdirs
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import GeometryError, SurfaceFileError
@@ -61,12 +62,7 @@ def default_cache_dir() -> Path:
     override = os.environ.get(CACHE_ENV_VAR)
     if override:
         return Path(override).expanduser()
-    if sys.platform == "win32":
-        base = Path(os.environ.get("LOCALAPPDATA", Path.home() / "AppData" / "Local"))
-        return base / "rolling_env" / "Cache"
-    if sys.platform == "darwin":
-        return Path.home() / "Library" / "Caches" / "rolling_env"
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "rolling_env"
+    return platformdirs.user_cache_path("rolling_env", appauthor=False)
 
 
 def cache_key(points: NDArray[np.float64], options: dict[str, Any]) -> str:

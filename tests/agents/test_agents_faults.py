@@ -597,6 +597,24 @@ def test_the_lock_is_exclusive_without_hard_links(tmp_path, monkeypatch):
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == []  # no temporary files
 
 
+def test_a_filesystem_without_flock_is_named(tmp_path, monkeypatch):
+    import fcntl
+
+    def no_flock(*_args):
+        raise OSError(errno.ENOSYS, "Function not implemented")
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    with pytest.raises(RunDirectoryError, match=r"cannot lock run directory .*\.train\.lock"):
+        artifacts.RunLock(tmp_path / "run").acquire()
+
+
+def test_a_released_lock_can_be_taken_again_without_a_warning(tmp_path, recwarn):
+    for _ in range(2):
+        with artifacts.locked(tmp_path / "run"):
+            pass
+    assert not recwarn.list and not (tmp_path / "run" / artifacts.LOCK_FILE).exists()
+
+
 def test_a_truncated_replay_buffer_is_named_on_resume(train_main, tiny_config, tmp_path, capsys):
     hyper = {"n_timesteps": 512, "learning_starts": 1000, "buffer_size": 1000}  # no updates
     config = tiny_config(tmp_path, name="sac", algo="sac", hyperparams=hyper)

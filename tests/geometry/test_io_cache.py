@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import sys
 import warnings
 
 import numpy as np
@@ -116,6 +117,16 @@ def test_resolve_surface_uses_the_cache(tmp_path, monkeypatch):
     # Different options are a different entry.
     with pytest.raises(AssertionError, match="must not fit"):
         resolve_surface("egg", cache_dir=tmp_path, n_points=3000, n_slices=40)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the XDG layout is Linux's")
+def test_default_cache_dir_follows_xdg_on_linux(tmp_path, monkeypatch):
+    monkeypatch.delenv(CACHE_ENV_VAR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert default_cache_dir() == tmp_path / "xdg" / "rolling_env"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert default_cache_dir() == tmp_path / "home" / ".cache" / "rolling_env"
 
 
 def test_cache_dir_from_environment_and_corrupt_entries(tmp_path, monkeypatch):
