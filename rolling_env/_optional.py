@@ -23,6 +23,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "render": ("matplotlib", "imageio", "moviepy"),
     "sweep": ("ray.tune",),
     "results": ("rliable",),
+    "mesh": ("potpourri3d", "pygeodesic"),
 }
 
 #: core dependencies that are imported lazily (missing only in a broken install).

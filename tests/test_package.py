@@ -548,7 +548,7 @@ def test_test_extra_declares_every_package_the_tests_import() -> None:
     project = _pyproject()["project"]
     extras = project["optional-dependencies"]
     declared = {n.split("[")[0] for n in _requirement_names(project["dependencies"])}
-    for extra in ("io", "open3d", "train", "render", "sweep", "test"):
+    for extra in ("io", "open3d", "train", "render", "sweep", "mesh", "test"):
         declared |= {n.split("[")[0] for n in _requirement_names(extras[extra])}
     imported: set[str] = set()
     for path in (ROOT / "tests").rglob("*.py"):
