@@ -72,6 +72,10 @@ class GeodesicDomainError(GeometryError):
     """A surface coordinate outside the chart (v out of range) or not finite."""
 
 
+class MeshError(GeometryError):
+    """A malformed triangle mesh, surface point or option of the mesh geodesics."""
+
+
 class CompactObjectError(SkeletonError):
     """The object is not elongated (aspect ratio too low): it has no curve skeleton."""
 

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env._optional import require
-from rolling_env.errors import GeometryError
+from rolling_env.errors import MeshError
 from rolling_env.geometry.geodesic import chart_mesh
 from rolling_env.surfaces import EmbeddedSurfaceLike
 
@@ -47,14 +47,12 @@ vertex; one closer than this to an edge is moved into the face to this distance 
 barycentric units: at most 1e-3 of the face's size), so no inserted triangle is a sliver."""
 
 
-class MeshError(GeometryError):
-    """A malformed triangle mesh, surface point or option of the mesh geodesics."""
-
-
 def _finite_array(value: ArrayLike, name: str, dtype: Any, ndim: int) -> NDArray[Any]:
     array = np.asarray(value, dtype=dtype)
     if array.ndim != ndim or (ndim == 2 and array.shape[1] != 3):
-        raise MeshError(f"{name} must have shape {'(N, 3)' if ndim == 2 else '(N,)'}, got {array.shape}")
+        raise MeshError(
+            f"{name} must have shape {'(N, 3)' if ndim == 2 else '(N,)'}, got {array.shape}"
+        )
     if array.dtype.kind == "f" and not np.isfinite(array).all():
         raise MeshError(f"{name} must be finite, got {array[~np.isfinite(array)].flat[0]}")
     return np.ascontiguousarray(array)
@@ -164,7 +162,9 @@ class ChartGridLocator:
             raise MeshError("chart coordinates must be finite")
         if np.any((v_arr < v_min) | (v_arr > v_max)):
             bad = v_arr[(v_arr < v_min) | (v_arr > v_max)][0]
-            raise MeshError(f"v = {bad:.6g} is outside the mesh's v range [{v_min:.6g}, {v_max:.6g}]")
+            raise MeshError(
+                f"v = {bad:.6g} is outside the mesh's v range [{v_min:.6g}, {v_max:.6g}]"
+            )
         s = np.mod(u_arr, 2.0 * math.pi) * (self.n_u / (2.0 * math.pi))
         t = (v_arr - v_min) * ((self.n_v - 1) / (v_max - v_min))
         j = np.minimum(np.floor(s).astype(np.int64), self.n_u - 1)
@@ -225,7 +225,9 @@ def insert_sites(mesh: TriangleMesh, points: SurfacePoints) -> tuple[TriangleMes
     sites = np.empty(len(points), np.int64)
     for n, (origin, position) in enumerate(zip(points.face, mesh.position(points), strict=True)):
         pieces = children.setdefault(int(origin), [int(origin)])
-        weights = [_barycentric(np.array([vertices[k] for k in faces[f]]), position) for f in pieces]
+        weights = [
+            _barycentric(np.array([vertices[k] for k in faces[f]]), position) for f in pieces
+        ]
         best = int(np.argmax([w.min() for w in weights]))
         face, w = pieces[best], np.clip(weights[best], 0.0, None)
         w = w / w.sum()
@@ -268,7 +270,9 @@ class MeshGeodesics:
     def distances(self, source: int) -> FloatArray:
         """Geodesic distance (metres) from vertex ``source`` to every vertex, shape (V,)."""
         if not 0 <= int(source) < len(self.mesh.vertices):
-            raise MeshError(f"source vertex {source} is outside the {len(self.mesh.vertices)} vertices")
+            raise MeshError(
+                f"source vertex {source} is outside the {len(self.mesh.vertices)} vertices"
+            )
         if self.method == "exact":
             distance, _ = self._exact.geodesicDistances(np.array([int(source)]), None)
         else:

@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
+from rolling_env.errors import MeshError
 from rolling_env.geometry import resolve_surface
 from rolling_env.geometry.geodesic import build_geodesic_table, geodesic_distance
 from rolling_env.geometry.mesh_geodesic import (
     SITE_TOLERANCE,
-    MeshError,
     MeshGeodesics,
     SurfacePoints,
     TriangleMesh,
@@ -196,7 +196,7 @@ def test_bad_input_is_a_mesh_error_naming_it():
         TriangleMesh(np.zeros((3, 3)), np.array([[0, 1, 2]]))
     with pytest.raises(MeshError, match="sum to 1"):
         SurfacePoints(np.array([0]), np.array([[0.5, 0.2, 0.2]]))
-    with pytest.raises(MeshError, match="v = 3.5 is outside the mesh's v range"):
+    with pytest.raises(MeshError, match=r"v = 3\.5 is outside the mesh's v range"):
         locator.locate(0.0, 3.5)
     with pytest.raises(MeshError, match="face 100000 is outside the mesh's"):
         insert_sites(mesh, SurfacePoints(np.array([100_000]), np.array([[1.0, 0.0, 0.0]])))
