@@ -18,11 +18,11 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
+from bench_geometry import _machine  # benchmarks/ is the script's folder
 
 from rolling_env.geometry import resolve_surface
 from rolling_env.geometry.geodesic import DEFAULT_OPTIONS, build_geodesic_table, geodesic_distance
@@ -39,17 +39,6 @@ TABLE_SOURCES = DEFAULT_OPTIONS["n_u"] * (DEFAULT_OPTIONS["n_v"] + 1)
 
 def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
-def cpu_model() -> str:
-    """The CPU's model name (Linux /proc/cpuinfo), else the machine type."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.machine()
 
 
 def cpu(function):
@@ -149,10 +138,8 @@ def main() -> None:
         f"- command: `python benchmarks/bench_mesh_geodesic.py --grid {args.grid} "
         f"--sources {args.sources}`",
         f"- date: {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC",
-        f"- machine: {cpu_model()}, {platform.system()}, "
-        f"Python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs",
-        f"- load average (1, 5, 15 min) at start: {load()} (shared machine; every time "
-        "below is CPU seconds of this process)",
+        f"- machine: {_machine()} (shared machine; every time below is CPU seconds of this "
+        f"process), numpy {np.__version__}",
         "",
     ]
     cost_rows, error_rows = [], []
