@@ -15,9 +15,10 @@ them are those of the solver between vertices, with nothing interpolated:
   factorisation per mesh, then two back-substitutions per source; approximate (its error on
   the built-in objects is in benchmarks/results/mesh_geodesic.md).
 
-:func:`log_map` is potpourri3d's vector heat log map (Sharp et al. 2019): for every target,
-the tangent vector at the source whose exponential reaches it (length = geodesic distance),
-returned in 3-D (metres). The env ids' distances do not use this module (they use the tables
+:func:`log_map` is potpourri3d's log map (``MeshVectorHeatSolver.compute_log_map``, strategy
+``"AffineLocal"``): for every target, the tangent vector at the source whose exponential
+reaches it (length = geodesic distance inside the injectivity radius), returned in 3-D
+(metres). The env ids' distances do not use this module (they use the tables
 of :mod:`rolling_env.geometry.geodesic`, unchanged for v0/v1). Nothing here imports
 Gymnasium.
 """
@@ -48,13 +49,22 @@ barycentric units: at most 1e-3 of the face's size), so no inserted triangle is 
 
 
 def _finite_array(value: ArrayLike, name: str, dtype: Any, ndim: int) -> NDArray[Any]:
-    array = np.asarray(value, dtype=dtype)
+    """``value`` as a finite C-contiguous array of ``dtype`` (float64 or int64), shape (N, 3)
+    for ``ndim = 2`` or (N,), else :class:`MeshError` naming ``name`` and the problem."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:  # strings, ragged lists
+        raise MeshError(f"{name} must be an array of numbers ({exc})") from None
     if array.ndim != ndim or (ndim == 2 and array.shape[1] != 3):
         raise MeshError(
             f"{name} must have shape {'(N, 3)' if ndim == 2 else '(N,)'}, got {array.shape}"
         )
-    if array.dtype.kind == "f" and not np.isfinite(array).all():
+    if not np.isfinite(array).all():
         raise MeshError(f"{name} must be finite, got {array[~np.isfinite(array)].flat[0]}")
+    if np.dtype(dtype).kind == "i":
+        if np.any(array != np.round(array)):
+            raise MeshError(f"{name} must be whole numbers (indices)")
+        return np.ascontiguousarray(array, dtype=np.int64)
     return np.ascontiguousarray(array)
 
 
@@ -188,8 +198,8 @@ def chart_grid_mesh(
 
     :param n_u: vertices per row; :param n_v: rows over the whole ``v_range``.
     """
-    if n_u < 3 or n_v < 2:
-        raise MeshError(f"a chart grid needs n_u >= 3 and n_v >= 2, got {n_u} x {n_v}")
+    if not (isinstance(n_u, int) and isinstance(n_v, int) and n_u >= 3 and n_v >= 2):
+        raise MeshError(f"a chart grid needs integers n_u >= 3 and n_v >= 2, got {n_u!r} x {n_v!r}")
     points, faces, _, _ = chart_mesh(surface, n_u, n_v)
     v_range = (float(surface.v_range[0]), float(surface.v_range[1]))
     return TriangleMesh(points, faces.astype(np.int64)), ChartGridLocator(n_u, n_v, v_range)
@@ -246,6 +256,11 @@ def insert_sites(mesh: TriangleMesh, points: SurfacePoints) -> tuple[TriangleMes
 
 
 # ---------------------------------------------------------------------- solvers
+LOG_MAP_STRATEGY = "AffineLocal"
+"""potpourri3d's log-map strategy (its default in 1.4), named so a new default cannot change
+:func:`log_map`."""
+
+
 class MeshGeodesics:
     """Geodesic distances from vertices of one mesh, with the solver built once.
 
@@ -301,7 +316,8 @@ def log_map(mesh: TriangleMesh, source: SurfacePoints, targets: SurfacePoints) -
     """The log map at one surface point: tangent vectors (metres, 3-D) to each target.
 
     ``exp_source(result[k])`` reaches ``targets[k]`` along a geodesic and ``|result[k]|`` is
-    its length (vector heat method, potpourri3d; accurate within the injectivity radius).
+    its length (potpourri3d's ``"AffineLocal"`` strategy; a distance only inside the
+    injectivity radius: beyond the cut locus it is shorter).
 
     :return: shape (len(targets), 3), in the tangent plane at the source.
     """
@@ -310,7 +326,7 @@ def log_map(mesh: TriangleMesh, source: SurfacePoints, targets: SurfacePoints) -
     pp3d = require("potpourri3d", "the log map")
     refined, sites = insert_sites(mesh, _concatenate(source, targets))
     solver = pp3d.MeshVectorHeatSolver(refined.vertices, refined.faces)
-    coordinates = solver.compute_log_map(int(sites[0]))[sites[1:]]  # (T, 2)
+    coordinates = solver.compute_log_map(int(sites[0]), LOG_MAP_STRATEGY)[sites[1:]]  # (T, 2)
     basis_x, basis_y, _ = solver.get_tangent_frames()
     frame = np.stack([basis_x[sites[0]], basis_y[sites[0]]])  # (2, 3)
     return np.asarray(coordinates @ frame, np.float64)

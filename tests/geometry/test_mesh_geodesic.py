@@ -192,8 +192,14 @@ def test_bad_input_is_a_mesh_error_naming_it():
         TriangleMesh(np.eye(3), np.array([[0, 1, 99]]))
     with pytest.raises(MeshError, match="vertices must be finite, got nan"):
         TriangleMesh(np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]), np.array([[0, 1, 2]]))
+    with pytest.raises(MeshError, match="faces must be finite, got nan"):
+        TriangleMesh(np.eye(3), np.array([[0.0, 1.0, np.nan]]))
+    with pytest.raises(MeshError, match="vertices must be an array of numbers"):
+        TriangleMesh([["a", "b", "c"]], np.array([[0, 1, 2]]))
     with pytest.raises(MeshError, match="face 0 is degenerate"):
         TriangleMesh(np.zeros((3, 3)), np.array([[0, 1, 2]]))
+    with pytest.raises(MeshError, match=r"integers n_u >= 3 and n_v >= 2, got 2 x 10\.0"):
+        chart_grid_mesh(Cylinder(), 2, 10.0)  # type: ignore[arg-type]
     with pytest.raises(MeshError, match="sum to 1"):
         SurfacePoints(np.array([0]), np.array([[0.5, 0.2, 0.2]]))
     with pytest.raises(MeshError, match=r"v = 3\.5 is outside the mesh's v range"):
