@@ -8,8 +8,9 @@ Per built-in object, on the ``--grid`` x ``--grid`` chart-grid triangulation of 
 query points inserted as vertices: the error against exact polyhedral geodesics (MMP,
 pygeodesic) of the env's geodesic table (rolling_env.geometry.geodesic), of the heat method
 (potpourri3d) and of the length of potpourri3d's log map, for env-like long pairs and short
-pairs (a few grid steps); and the cost of each (CPU seconds of this process): the table's
-build, each solver's set-up and one source. A mesh-based table would need one solve per
+pairs (a few grid steps), and of potpourri3d's edge-flip geodesic paths on a few long pairs;
+and the cost of each (CPU seconds of this process): the table's build, each solver's set-up
+and one source (one path for edge flips). A mesh-based table would need one solve per
 coarse table node (``n_u (n_v + 1)`` = 416 sources); that column is set-up + 416 solves.
 """
 
@@ -27,6 +28,7 @@ from bench_geometry import _machine  # benchmarks/ is the script's folder
 from rolling_env.geometry import resolve_surface
 from rolling_env.geometry.geodesic import DEFAULT_OPTIONS, build_geodesic_table, geodesic_distance
 from rolling_env.geometry.mesh_geodesic import (
+    LOG_MAP_STRATEGY,
     MeshGeodesics,
     chart_grid_mesh,
     insert_sites,
@@ -34,7 +36,9 @@ from rolling_env.geometry.mesh_geodesic import (
 
 V_MARGIN = 0.1
 N_LONG, N_SHORT, SHORT_STEPS = 500, 300, 6
+N_FLIP = 30  # long targets per source traced by edge flips (about 10 ms each)
 TABLE_SOURCES = DEFAULT_OPTIONS["n_u"] * (DEFAULT_OPTIONS["n_v"] + 1)
+TABLE_PAIRS = TABLE_SOURCES * (TABLE_SOURCES - 1) // 2
 
 
 def load() -> str:
@@ -83,7 +87,9 @@ def measure(surface, grid: int, n_sources: int, rng) -> dict:
     import potpourri3d as pp3d
 
     vector, log_setup = cpu(lambda: pp3d.MeshVectorHeatSolver(refined.vertices, refined.faces))
+    flip = pp3d.EdgeFlipGeodesicSolver(refined.vertices, refined.faces)
     out: dict = {"table": {}, "heat": {}, "log": {}, "exact_s": [], "heat_s": [], "log_s": []}
+    out.update(flip_s=[], flip=[])
     block = 1 + N_LONG + N_SHORT
     for k, (u0, v0, targets) in enumerate(pairs):
         source = sites[k * block]
@@ -91,8 +97,13 @@ def measure(surface, grid: int, n_sources: int, rng) -> dict:
         out["exact_s"].append(seconds)
         heat_d, seconds = cpu(lambda s=source: heat.distances(s))
         out["heat_s"].append(seconds)
-        log, seconds = cpu(lambda s=source: vector.compute_log_map(int(s)))
+        log, seconds = cpu(lambda s=source: vector.compute_log_map(int(s), LOG_MAP_STRATEGY))
         out["log_s"].append(seconds)
+        for target in sites[k * block + 1 : k * block + 1 + N_FLIP]:
+            path, seconds = cpu(lambda s=source, t=target: flip.find_geodesic_path(s, t))
+            out["flip_s"].append(seconds)
+            length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
+            out["flip"].append(length / reference[target] - 1.0)
         start = k * block + 1
         for name, (tu, tv) in targets.items():
             n = len(tu)
@@ -110,6 +121,7 @@ def measure(surface, grid: int, n_sources: int, rng) -> dict:
                 out[method].setdefault(f"{name}_ref", []).append(ref[keep])
     for method in ("table", "heat", "log"):
         out[method] = {k: np.concatenate(v) for k, v in out[method].items()}
+    out["flip"] = np.array(out["flip"])
     out.update(
         vertices=len(refined.vertices),
         insert_s=insert_s,
@@ -142,7 +154,7 @@ def main() -> None:
         f"process), numpy {np.__version__}",
         "",
     ]
-    cost_rows, error_rows = [], []
+    cost_rows, error_rows, flip_rows = [], [], []
     for name in ("carrot", "banana", "egg"):
         r = measure(resolve_surface(name), args.grid, args.sources, rng)
         exact_s, heat_s, log_s = (float(np.median(r[k])) for k in ("exact_s", "heat_s", "log_s"))
@@ -152,6 +164,11 @@ def main() -> None:
             f"{r['log_setup']:.2f} + {log_s:.2f} | "
             f"{r['exact_setup'] + TABLE_SOURCES * exact_s:.0f} | "
             f"{r['heat_setup'] + TABLE_SOURCES * heat_s:.1f} |"
+        )
+        flip_s = float(np.median(r["flip_s"]))
+        flip_rows.append(
+            f"| {name} | {len(r['flip'])} | {flip_s * 1e3:.1f} | {summary(r['flip'])} | "
+            f"{TABLE_PAIRS * flip_s / 60:.0f} |"
         )
         for pairs in ("long", "short"):
             ref = r["table"][f"{pairs}_ref"] * 1e3
@@ -184,6 +201,19 @@ def main() -> None:
         "| object | pairs | d_MMP range mm | geodesic table | heat method | log map length |",
         "| --- | --- | --- | --- | --- | --- |",
         *error_rows,
+        "",
+        "## Edge-flip geodesics",
+        "",
+        f"potpourri3d's `EdgeFlipGeodesicSolver.find_geodesic_path` from each source to its "
+        f"first {N_FLIP} long targets: a path that edge flips shorten from the Dijkstra path "
+        "until it is locally shortest, which need not be the shortest (the max column). A "
+        f"table would need one path per pair of its {TABLE_SOURCES} nodes ({TABLE_PAIRS} "
+        "pairs) and still only one of the two sheets.",
+        "",
+        "| object | paths | CPU ms per path | length / d_MMP - 1: min / median of abs / max "
+        "| table of pairs, minutes |",
+        "| --- | ---: | ---: | --- | ---: |",
+        *flip_rows,
         "",
         f"- load average at end: {load()}",
     ]
