@@ -578,8 +578,9 @@ class RunLock:
 
     The holder writes its pid, host and start time into the file, which names it in the error
     a second process gets. The operating system drops the lock when its process dies, so a
-    lock file left by a killed process holds no lock: it is taken over with a warning naming
-    that process. The file is removed on release.
+    lock file left by a killed process of this host holds no lock: it is taken over with a
+    warning naming that process. One written on another host is never taken over (a network
+    filesystem may not share ``flock`` between hosts). The file is removed on release.
     """
 
     def __init__(self, run_dir: str | Path) -> None:
@@ -591,6 +592,12 @@ class RunLock:
     def _take(self, fd: int) -> None:
         """Called by filelock with the locked file: warn about a stale holder, record us."""
         holder = _json_dict(os.pread(fd, 4096, 0))
+        if holder and holder.get("host") != socket.gethostname():
+            raise self._in_use(
+                holder,
+                "a lock of another host is never taken over: delete the "
+                "lock file if that process is gone",
+            )
         if holder:
             warnings.warn(
                 f"removing stale lock {str(self.path)!r} of process {holder.get('pid')} "
@@ -613,15 +620,8 @@ class RunLock:
             holder: dict[str, Any] = {}
             with contextlib.suppress(OSError):
                 holder = _json_dict(self.path.read_bytes())
-            who = (
-                f"process {holder.get('pid')} on {holder.get('host')} since "
-                f"{holder.get('started_utc')}"
-                if holder
-                else "another process"
-            )
-            raise RunDirectoryError(
-                f"run directory {str(self.path.parent)!r} is in use by {who} (lock file "
-                f"{str(self.path)!r}); wait for it to finish or choose another --run-dir"
+            raise self._in_use(
+                holder, "wait for it to finish or choose another --run-dir"
             ) from None
         except OSError as exc:
             raise RunDirectoryError(
@@ -629,6 +629,17 @@ class RunLock:
                 f"{str(self.path)!r}): {exc.strerror or exc}"
             ) from exc
         return self
+
+    def _in_use(self, holder: dict[str, Any], advice: str) -> RunDirectoryError:
+        who = (
+            f"process {holder.get('pid')} on {holder.get('host')} since {holder.get('started_utc')}"
+            if holder
+            else "another process"
+        )
+        return RunDirectoryError(
+            f"run directory {str(self.path.parent)!r} is in use by {who} (lock file "
+            f"{str(self.path)!r}); {advice}"
+        )
 
     def release(self) -> None:
         if self._lock.is_locked:

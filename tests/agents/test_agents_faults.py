@@ -608,6 +608,64 @@ def test_a_filesystem_without_flock_is_named(tmp_path, monkeypatch):
         artifacts.RunLock(tmp_path / "run").acquire()
 
 
+_CONTENDER = """
+import json, os, sys, time, warnings
+from agents.artifacts import RunLock
+from rolling_env.errors import RunDirectoryError
+run, taken, overlaps = sys.argv[1], 0, 0
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    for _ in range(400):
+        lock = RunLock(run)
+        try:
+            lock.acquire()
+        except RunDirectoryError:
+            continue
+        taken += 1
+        try:
+            os.close(os.open(os.path.join(run, "inside"), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            overlaps += 1
+        else:
+            time.sleep(0.0005)
+            os.unlink(os.path.join(run, "inside"))
+        lock.release()
+print(json.dumps([taken, overlaps, len(caught)]))
+"""
+
+
+def test_contending_processes_never_hold_the_lock_together(tmp_path):
+    # the lock file is unlinked while held (release): a contender that opened it before must
+    # not hold the unlinked inode while the releaser locks a new file (filelock retries); two
+    # processes are enough for that race (each import of agents costs seconds)
+    run = tmp_path / "run"
+    run.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _CONTENDER, str(run)], stdout=subprocess.PIPE, env=env
+        )
+        for _ in range(2)
+    ]
+    results = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
+    assert sum(r[0] for r in results) > 0, results
+    assert all(r[1] == 0 for r in results), f"two holders at once: {results}"
+    assert all(r[2] == 0 for r in results), f"a live holder's lock was called stale: {results}"
+    assert sorted(p.name for p in run.iterdir()) == []
+
+
+def test_a_lock_file_of_another_host_is_never_taken_over(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    lock = {"pid": 1, "host": "elsewhere.example", "started_utc": "then"}
+    (run / artifacts.LOCK_FILE).write_text(json.dumps(lock))
+    with pytest.raises(
+        RunDirectoryError, match=r"in use by process 1 on elsewhere\.example .*never taken over"
+    ):
+        artifacts.RunLock(run).acquire()
+    assert json.loads((run / artifacts.LOCK_FILE).read_text()) == lock  # left as it was
+
+
 def test_a_released_lock_can_be_taken_again_without_a_warning(tmp_path, recwarn):
     for _ in range(2):
         with artifacts.locked(tmp_path / "run"):
