@@ -138,6 +138,23 @@ def test_heat_distances_against_exact_mmp_on_the_carrot(carrot_mesh):
     assert np.median(error) < 0.05 and error.max() < 0.15, (np.median(error), error.max())
 
 
+def test_log_map_lengths_are_mmp_distances_near_the_source_on_the_carrot(carrot_mesh):
+    surface, mesh, locator = carrot_mesh
+    rng = np.random.default_rng(5)
+    v_min, v_max = surface.v_range
+    u0, v0 = 1.0, (v_min + v_max) / 2
+    step_u, step_v = 2 * np.pi / 64, (v_max - v_min) / 63
+    # within 6 grid steps (up to 15 mm here): well inside the injectivity radius
+    u = u0 + step_u * rng.uniform(-6, 6, 60)
+    v = v0 + step_v * rng.uniform(-6, 6, 60)
+    source, targets = locator.locate(u0, v0), locator.locate(u, v)
+    exact = distances(mesh, source, targets, method="exact")[0]
+    lengths = np.linalg.norm(log_map(mesh, source, targets), axis=1)
+    # measured -0.08 % .. +0.15 % on this mesh (0.06 % at most on the 160 x 160 meshes of
+    # benchmarks/results/mesh_geodesic.md); 0.5 % fails a log map scaled by a wrong metric
+    np.testing.assert_allclose(lengths, exact, rtol=5e-3)
+
+
 # ------------------------------------------------------------------------ sites and locator
 def test_inserting_sites_keeps_the_surface_and_the_original_vertices():
     mesh, locator = chart_grid_mesh(Cylinder(), N_U, N_V)
