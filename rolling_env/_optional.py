@@ -24,6 +24,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "sweep": ("ray.tune",),
     "results": ("rliable",),
     "data": ("minari", "h5py"),
+    "mesh": ("potpourri3d", "pygeodesic"),
 }
 
 #: core dependencies that are imported lazily (missing only in a broken install).

@@ -90,6 +90,10 @@ class GeodesicDomainError(GeometryError):
     """A surface coordinate outside the chart (v out of range) or not finite."""
 
 
+class MeshError(GeometryError):
+    """A malformed triangle mesh, surface point or option of the mesh geodesics."""
+
+
 class CompactObjectError(SkeletonError):
     """The object is not elongated (aspect ratio too low): it has no curve skeleton."""
 
@@ -203,6 +207,7 @@ __all__ = [
     "GoalSamplingError",
     "KinematicsError",
     "LoopError",
+    "MeshError",
     "MissingDependencyError",
     "ObjectSetError",
     "ObjectSetWarning",
@@ -218,6 +223,7 @@ __all__ = [
     "SurfaceError",
     "SurfaceFileError",
     "UnitsWarning",
+    "UnknownEnvArgumentError",
     "UnknownObjectError",
     "UntrustedFileError",
 ]

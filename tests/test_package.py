@@ -193,8 +193,8 @@ def test_extras_table_matches_pyproject() -> None:
             assert distribution in declared, f"{module} of [{extra}]: {sorted(declared)}"
     assert set(_optional.EXTRAS) <= set(extras)
     test_extra = " ".join(extras["test"])
-    assert "rolling-env[io,open3d,train,render,sweep,results,data]" in test_extra
-    assert "rolling-env[io,open3d,train,render,sweep,results,data]" in extras["all"]
+    assert "rolling-env[io,open3d,train,render,sweep,results,data,mesh]" in test_extra
+    assert "rolling-env[io,open3d,train,render,sweep,results,data,mesh]" in extras["all"]
 
 
 @pytest.mark.parametrize(
@@ -549,7 +549,7 @@ def test_test_extra_declares_every_package_the_tests_import() -> None:
     project = _pyproject()["project"]
     extras = project["optional-dependencies"]
     declared = {n.split("[")[0] for n in _requirement_names(project["dependencies"])}
-    for extra in ("io", "open3d", "train", "render", "sweep", "test"):
+    for extra in ("io", "open3d", "train", "render", "sweep", "data", "mesh", "test"):
         declared |= {n.split("[")[0] for n in _requirement_names(extras[extra])}
     imported: set[str] = set()
     for path in (ROOT / "tests").rglob("*.py"):
