@@ -366,13 +366,14 @@ def _engine_configs(venv: VecEnv) -> list[Any]:
     while hasattr(inner, "venv"):
         inner = inner.venv
     engine = getattr(inner, "engine", None)
-    if engine is not None:
-        return [engine.config]
-    try:  # single envs in a DummyVecEnv: each holds a one-row engine
-        engines = inner.get_attr("engine")
-    except AttributeError:
-        return []
-    return [e.config for e in engines if hasattr(e, "config")]
+    engines = [engine] if engine is not None else []
+    if engine is None:
+        try:  # single envs in a DummyVecEnv: each holds a one-row engine
+            engines = inner.get_attr("engine")
+        except AttributeError:
+            return []
+    # every object and domain-randomisation variant (sphere radius, object scale) of each
+    return [c for e in engines if hasattr(e, "config") for c in getattr(e, "configs", [e.config])]
 
 
 def control_dt_of(venv: VecEnv) -> float | None:

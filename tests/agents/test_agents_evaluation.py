@@ -206,3 +206,18 @@ def test_tiers_match_the_env_success_at_the_same_tolerances(version, tier):
     row = records[0].to_dict()
     assert row[f"held_{tier}"] == row["held"]
     json.dumps(summary)
+
+
+def test_no_tiers_when_the_sphere_radius_is_randomised() -> None:
+    """The tiers scale with the sphere radius: with a radius range (domain randomisation)
+    the rows' spheres differ, so no single tier scorer applies (before, the lowest radius of
+    the range was used for every row)."""
+    from agents.evaluation import tier_scorer_of
+    from rolling_env.envs import RollingContactSB3VecEnv
+
+    fixed = RollingContactSB3VecEnv(2, seed=0, object="egg")
+    assert tier_scorer_of(fixed) is not None
+    varied = RollingContactSB3VecEnv(
+        2, seed=0, object="egg", sphere_radius_range=(0.008, 0.012), randomisation_levels=2
+    )
+    assert tier_scorer_of(varied) is None
