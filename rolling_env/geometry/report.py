@@ -176,3 +176,79 @@ class FitReport:
                 "  timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in self.timings.items())
             )
         return "\n".join(lines)
+
+
+@dataclass
+class ChartAccuracy:
+    """Distances (metres) from one chart's trusted region to the true surface.
+
+    :param name: the chart's name; ``area`` its trusted area (square metres).
+    :param mean: area-weighted mean distance; ``p95`` its 95th percentile; ``max``.
+    :param covers: fraction of the true surface's area within the tolerance of this chart.
+    """
+
+    name: str
+    area: float
+    mean: float
+    p95: float
+    max: float
+    covers: float = float("nan")
+
+
+@dataclass
+class AtlasReport:
+    """Accuracy of a whole-object fit (tube and caps) against ground truth.
+
+    :param source: what was fitted.
+    :param charts: one :class:`ChartAccuracy` per chart (tube first).
+    :param tolerance: the coverage distance (metres).
+    :param coverage: fraction of the true surface's area within ``tolerance`` of some chart.
+    :param mean: area-weighted mean distance of all charts to the truth (metres); ``p95``.
+    :param uncovered_p95: p95 of the true surface's distance to the nearest chart (metres).
+    :param caps: per end, the cap gate's figures (noise, residual RMS, error p95, support).
+    :param refused: per end, why a cap was left out.
+    :param timings: seconds per stage of the fit.
+    """
+
+    source: str = ""
+    charts: list[ChartAccuracy] = field(default_factory=list)
+    tolerance: float = 1e-3
+    coverage: float = float("nan")
+    mean: float = float("nan")
+    p95: float = float("nan")
+    uncovered_p95: float = float("nan")
+    caps: dict[str, dict[str, float]] = field(default_factory=dict)
+    refused: dict[str, str] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        """JSON text of the report."""
+        return json.dumps(asdict(self), allow_nan=False)
+
+    def __str__(self) -> str:
+        lines = [
+            f"atlas report for {self.source or 'a fit'}",
+            f"  coverage: {self.coverage:.1%} of the surface within "
+            f"{self.tolerance * 1e3:.1f} mm of a chart (p95 distance to the nearest chart "
+            f"{self.uncovered_p95 * 1e3:.2f} mm)",
+            f"  all charts: mean {self.mean * 1e3:.3f} mm, p95 {self.p95 * 1e3:.3f} mm",
+            "  chart       area cm^2   mean mm   p95 mm   max mm   covers",
+        ]
+        for row in self.charts:
+            lines.append(
+                f"  {row.name:10s} {row.area * 1e4:9.1f} {row.mean * 1e3:9.3f} "
+                f"{row.p95 * 1e3:8.3f} {row.max * 1e3:8.3f} {row.covers:8.1%}"
+            )
+        for end, figures in self.caps.items():
+            lines.append(
+                f"  cap {end}: noise {figures.get('noise', 0) * 1e3:.2f} mm, residual RMS "
+                f"{figures.get('residual_rms', 0) * 1e3:.2f} mm, error p95 "
+                f"{figures.get('error_p95', 0) * 1e3:.2f} mm, support "
+                f"{figures.get('support', 0):.0%}, cone {figures.get('max_angle_deg', 0):.1f} deg"
+            )
+        lines += [f"  refused {end}: {why}" for end, why in self.refused.items()]
+        if self.timings:
+            lines.append(
+                "  timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in self.timings.items())
+            )
+        return "\n".join(lines)

@@ -1,0 +1,362 @@
+"""Quality of the whole-object charts: a gate per cap, accuracy and coverage of the atlas.
+
+The cap gate judges residuals against the sensor noise estimated on the cap itself (the
+off-plane spread of local neighbourhoods, :func:`~.cleaning.estimate_noise`), so that
+Gaussian noise is accepted when the surface is right and a wrong surface is refused naming
+the cause:
+
+- ``error_p95``: the 95th percentile of the residual averaged over
+  :data:`SMOOTHING_NEIGHBOURS` neighbours (noise averages out, a misfit wider than a
+  neighbourhood does not) must not exceed ``cap_max_error_p95`` (1 mm, the tube's limit);
+- ``noise_ratio``: the raw residual RMS over the estimated noise must not exceed
+  ``cap_max_noise_ratio`` (a surface that is right leaves residuals of the noise's size);
+- ``support``: the fraction of the cap's trusted area with points near it must be at least
+  ``cap_min_support`` (else the cap is a guess over a hole of the scan).
+
+:func:`atlas_accuracy` measures a fit against ground truth (an exact surface or the scan
+mesh): per chart, the area-weighted mean and p95 distance of the chart's trusted region to
+the truth, and over the whole object the *coverage*: the fraction of the true surface's
+area within ``tolerance`` of some chart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from rolling_env.atlas.radial import RadialChart
+from rolling_env.geometry.cleaning import estimate_noise
+from rolling_env.geometry.fitted_surface import FittedSurface
+from rolling_env.geometry.objects import mesh_distance, sample_mesh
+from rolling_env.geometry.quality import local_limits
+from rolling_env.geometry.report import AtlasReport, ChartAccuracy
+
+FloatArray = NDArray[np.float64]
+
+SMOOTHING_NEIGHBOURS = 16
+COVERAGE_TOLERANCE = 1e-3
+"""Default distance (metres) within which a true surface point counts as covered: the
+fit's accuracy limit (the tube gate's ``max_error_p95``)."""
+
+
+@dataclass
+class CapQuality:
+    """Measurements of one cap against its own points (lengths in metres).
+
+    :param n_points: points in the trusted cone; ``noise`` their estimated noise std.
+    :param residual_rms: RMS of the raw point-to-chart distances; ``residual_p95`` their p95.
+    :param noise_ratio: ``residual_rms / noise`` (about 1 when the surface is right).
+    :param error_mean: mean |residual| averaged over neighbours; ``error_p95`` its p95.
+    :param worst_angle_deg: angle from the axis of the worst averaged residual.
+    :param support: fraction of the trusted area with points within 3 spacings;
+        ``largest_gap_deg`` the (angle from the axis, azimuth) of the emptiest grid cell.
+    :param max_angle_deg: the chart's trusted cone; ``stop_angle_deg`` where the tube stops.
+    """
+
+    n_points: int
+    noise: float
+    residual_rms: float
+    residual_p95: float
+    noise_ratio: float
+    error_mean: float
+    error_p95: float
+    worst_angle_deg: float
+    support: float
+    largest_gap_deg: tuple[float, float]
+    max_angle_deg: float
+    stop_angle_deg: float
+
+
+def chart_residuals(chart: RadialChart, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Angle from the axis (radians, (N,)) and signed first-order distance (metres, (N,)) of
+    ``points`` to a radial chart: ``(|p - c| - r(a, b)) |n . d|`` along the normal."""
+    a, b = chart.inverse(points)
+    jet = chart.embedding_derivatives(a, b)
+    normal = np.cross(jet.x_u, jet.x_v)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    offset = points - chart.centre
+    distance = np.linalg.norm(offset, axis=1)
+    ray = offset / distance[:, None]
+    r = chart.radius.jet(a, b)[0]
+    return np.arctan(np.hypot(a, b)), (distance - r) * np.abs(np.sum(normal * ray, axis=1))
+
+
+def cap_mesh(chart: RadialChart, n_theta: int = 48, n_phi: int = 96):
+    """Triangulation of a radial chart's trusted cone: vertices (V, 3), faces (F, 3).
+
+    A polar grid of directions (angle from the axis up to ``max_angle``, azimuth) with a
+    fan around the axis vertex.
+    """
+    theta = np.linspace(0.0, chart.max_angle, n_theta + 1)[1:]
+    phi = np.linspace(0.0, 2.0 * np.pi, n_phi, endpoint=False)
+    rho = np.tan(theta)[:, None]
+    a = np.concatenate([[0.0], (rho * np.cos(phi)).ravel()])
+    b = np.concatenate([[0.0], (rho * np.sin(phi)).ravel()])
+    vertices = chart.embedding_derivatives(a, b).x
+    index = 1 + np.arange(n_theta * n_phi).reshape(n_theta, n_phi)
+    right = np.roll(index, -1, axis=1)
+    fan = np.stack([np.zeros(n_phi, dtype=np.int64), index[0], right[0]], axis=1)
+    p, q, s, t = index[:-1], right[:-1], index[1:], right[1:]
+    quads = np.concatenate([np.stack([p, s, t], -1), np.stack([p, t, q], -1)]).reshape(-1, 3)
+    return vertices, np.concatenate([fan, quads]).astype(np.int64)
+
+
+def tube_mesh(tube: FittedSurface, n_u: int = 128, n_v: int = 160):
+    """Triangulation of the tube over its ``v_range``: vertices (V, 3), faces (F, 3)."""
+    u = np.linspace(-np.pi, np.pi, n_u, endpoint=False)
+    v = np.linspace(*tube.v_range, n_v)
+    vertices = tube.point(u[None, :], v[:, None]).reshape(-1, 3)
+    index = np.arange(n_v * n_u).reshape(n_v, n_u)
+    right = np.roll(index, -1, axis=1)
+    p, q, s, t = index[:-1], right[:-1], index[1:], right[1:]
+    faces = np.concatenate([np.stack([p, q, t], -1), np.stack([p, t, s], -1)]).reshape(-1, 3)
+    return vertices, faces.astype(np.int64)
+
+
+def measure_cap(cap: Any, cloud: FloatArray, tube_noise: float) -> CapQuality:
+    """The :class:`CapQuality` of a :class:`~.caps.CapFit` against its own points.
+
+    :param cloud: the cleaned cloud (N, 3), for the support measurement.
+    :param tube_noise: the tube fit's noise estimate (used if the cap has too few points).
+    """
+    chart = cap.chart
+    angle, distance = chart_residuals(chart, cap.points)
+    inside = angle <= chart.max_angle
+    points, distance, angle = cap.points[inside], distance[inside], angle[inside]
+    n = points.shape[0]
+    noise = estimate_noise(points) if n >= 64 else float(tube_noise)
+    if n >= SMOOTHING_NEIGHBOURS:
+        index = cKDTree(points).query(points, k=SMOOTHING_NEIGHBOURS)[1]
+        smooth = np.abs(distance[index].mean(axis=1))
+    else:
+        smooth = np.full(max(n, 1), np.inf)
+    raw = np.abs(distance) if n else np.array([np.inf])
+    rms = float(np.sqrt(np.mean(raw**2)))
+    worst = float(np.degrees(angle[int(np.argmax(smooth))])) if n else 0.0
+    support, gap = _cap_support(chart, cloud)
+    stop = math.degrees(math.atan2(cap.stop_radius, cap.stop_depth))
+    return CapQuality(
+        n_points=int(n),
+        noise=float(noise),
+        residual_rms=rms,
+        residual_p95=float(np.percentile(raw, 95)),
+        noise_ratio=rms / max(noise, 1e-9),
+        error_mean=float(np.mean(smooth)),
+        error_p95=float(np.percentile(smooth, 95)),
+        worst_angle_deg=worst,
+        support=support,
+        largest_gap_deg=gap,
+        max_angle_deg=math.degrees(chart.max_angle),
+        stop_angle_deg=stop,
+    )
+
+
+def _cap_support(chart: RadialChart, cloud: FloatArray) -> tuple[float, tuple[float, float]]:
+    """Area fraction of the trusted cone with cloud points within 3 point spacings."""
+    tree = cKDTree(cloud)
+    spacing = float(np.median(tree.query(cloud[:: max(1, cloud.shape[0] // 2000)], k=2)[0][:, 1]))
+    vertices, faces = cap_mesh(chart, 32, 64)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    centres = tri.mean(axis=1)
+    distance = tree.query(centres)[0]
+    supported = distance <= 3.0 * spacing
+    worst = centres[int(np.argmax(distance))]
+    a, b = chart.inverse(worst[None])
+    gap = (
+        float(np.degrees(np.arctan(np.hypot(a[0], b[0])))),
+        float(np.degrees(np.arctan2(b[0], a[0]))),
+    )
+    return float(np.sum(area[supported]) / max(np.sum(area), 1e-300)), gap
+
+
+def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
+    """What is wrong with a cap, naming the region and the likely cause ("" if fine)."""
+    problems: list[str] = []
+    measured = (
+        f"(residual RMS {quality.residual_rms * 1e3:.2f} mm against an estimated noise of "
+        f"{quality.noise * 1e3:.2f} mm; neighbour-averaged error p95 "
+        f"{quality.error_p95 * 1e3:.2f} mm; {quality.n_points} points; support "
+        f"{quality.support:.0%})"
+    )
+    if quality.support < opts["cap_min_support"]:
+        theta, phi = quality.largest_gap_deg
+        problems.append(
+            f"{1.0 - quality.support:.0%} of the cap has no points near it (need "
+            f"{opts['cap_min_support']:.0%} supported; largest gap {theta:.0f} degrees from "
+            f"the axis at azimuth {phi:.0f} degrees): holes in the scan of the end, the cap "
+            "there is a guess; scan the end from more sides or fill the holes"
+        )
+    misfit = quality.error_p95 > opts["cap_max_error_p95"]
+    noisy = quality.noise_ratio > opts["cap_max_noise_ratio"]
+    if misfit or noisy:
+        near_tube = abs(quality.worst_angle_deg - quality.stop_angle_deg) < 6.0
+        if near_tube:
+            cause = (
+                "the cap and the tube disagree where they overlap (the tube bends into the "
+                "end or the skeleton leaves the axis there)"
+            )
+        elif quality.worst_angle_deg > quality.max_angle_deg - 6.0:
+            cause = (
+                "the end is not star-shaped from the centre near the edge of the cone (a "
+                "recess or an undercut)"
+            )
+        else:
+            cause = (
+                "a feature of the end sharper than the cap resolves (an edge, a thin rim, a "
+                "recess or a step) or an end that is not star-shaped from the centre"
+            )
+        what = (
+            f"the cap misses its points (neighbour-averaged error p95 "
+            f"{quality.error_p95 * 1e3:.2f} mm against {opts['cap_max_error_p95'] * 1e3:.2f} "
+            "mm allowed)"
+            if misfit
+            else f"the residuals are {quality.noise_ratio:.1f} times the estimated sensor "
+            f"noise (allowed {opts['cap_max_noise_ratio']:g})"
+        )
+        problems.append(
+            f"{what}, worst {quality.worst_angle_deg:.0f} degrees from the axis; likely "
+            f"cause: {cause}"
+        )
+    return "; ".join(problems) + (" " + measured if problems else "")
+
+
+def trimmed_tube_problems(full: FittedSurface, tube: FittedSurface) -> str:
+    """Slices of the trimmed tube's range whose error exceeds the fit's per-slice limit."""
+    report = full.report
+    slice_v = np.asarray(report.slice_v, dtype=float)
+    p95 = np.asarray(report.slice_error_p95, dtype=float)
+    if slice_v.size == 0 or p95.size != slice_v.size:
+        return ""
+    v0, v1 = tube.v_range
+    radius = full.fourier_coefficients(np.clip(slice_v, *full.v_range))[..., 0]
+    limits = local_limits(
+        radius,
+        float(report.options.get("max_relative_error_p95", 0.03)),
+        float(report.options.get("max_error_p95", 1e-3)),
+        6e-4,
+    )
+    inside = (slice_v >= v0) & (slice_v <= v1)
+    over = np.flatnonzero(inside & (np.nan_to_num(p95, nan=0.0) > limits))
+    if not over.size:
+        return ""
+    worst = over[np.argmax(p95[over] / limits[over])]
+    return (
+        f"{over.size} slices inside the trusted range miss their points (worst at v = "
+        f"{slice_v[worst]:.3f}, p95 {p95[worst] * 1e3:.2f} mm against "
+        f"{limits[worst] * 1e3:.2f} mm); likely cause: the cross-sections there are not "
+        "smooth star-shaped curves (a fold, a branch, a second wall)"
+    )
+
+
+def _area_samples(vertices: FloatArray, faces: NDArray[np.int64], n: int, seed: int):
+    return sample_mesh(vertices, faces, n, np.random.default_rng(seed))
+
+
+def atlas_accuracy(
+    atlas: Any,
+    truth: Any,
+    tolerance: float = COVERAGE_TOLERANCE,
+    n_samples: int = 40_000,
+    seed: int = 0,
+    source: str = "",
+) -> AtlasReport:
+    """Accuracy of every chart and the coverage of the true surface (an :class:`AtlasReport`).
+
+    :param atlas: an :class:`~.caps.AtlasFit`.
+    :param truth: ground truth with ``mesh() -> (vertices, faces)`` and ``distance(points)``
+        (exact surfaces of the test objects, or :class:`MeshTruth` for a scan mesh).
+    :param tolerance: coverage distance (metres).
+    :param n_samples: area samples of the true surface (and per chart, its share).
+    """
+    meshes = [("tube", *tube_mesh(atlas.tube))]
+    meshes += [(cap.chart.name, *cap_mesh(cap.chart)) for cap in atlas.caps]
+    rows: list[ChartAccuracy] = []
+    areas = []
+    for name, vertices, faces in meshes:
+        tri = vertices[faces]
+        areas.append(
+            float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
+        )
+    total = max(sum(areas), 1e-300)
+    pooled_d, pooled_w = [], []
+    for (name, vertices, faces), area in zip(meshes, areas, strict=True):
+        n = max(2000, int(n_samples * area / total))
+        samples = _area_samples(vertices, faces, n, seed)
+        distance = np.asarray(truth.distance(samples), dtype=float)
+        rows.append(
+            ChartAccuracy(
+                name=name,
+                area=area,
+                mean=float(distance.mean()),
+                p95=float(np.percentile(distance, 95)),
+                max=float(distance.max()),
+            )
+        )
+        pooled_d.append(distance)
+        pooled_w.append(np.full(n, area / n))
+    d, w = np.concatenate(pooled_d), np.concatenate(pooled_w)
+    order = np.argsort(d)
+    cumulative = np.cumsum(w[order]) / w.sum()
+    p95_all = float(d[order][np.searchsorted(cumulative, 0.95)])
+    truth_vertices, truth_faces = truth.mesh()
+    truth_points = _area_samples(truth_vertices, truth_faces, n_samples, seed + 1)
+    nearest = np.full(n_samples, np.inf)
+    per_chart_cover = []
+    for _, vertices, faces in meshes:
+        to_chart = mesh_distance(truth_points, vertices, faces)
+        per_chart_cover.append(float(np.mean(to_chart <= tolerance)))
+        nearest = np.minimum(nearest, to_chart)
+    for row, share in zip(rows, per_chart_cover, strict=True):
+        row.covers = share
+    covered = nearest <= tolerance
+    return AtlasReport(
+        source=source,
+        charts=rows,
+        tolerance=tolerance,
+        coverage=float(np.mean(covered)),
+        mean=float(np.sum(d * w) / w.sum()),
+        p95=p95_all,
+        uncovered_p95=float(np.percentile(nearest, 95)),
+        timings=dict(getattr(atlas, "timings", {})),
+        caps={cap.end: _cap_summary(cap) for cap in atlas.caps},
+        refused=dict(getattr(atlas, "refused", {})),
+    )
+
+
+def _cap_summary(cap: Any) -> dict[str, float]:
+    q = cap.quality
+    if q is None:
+        return {}
+    return {
+        "noise": q.noise,
+        "residual_rms": q.residual_rms,
+        "error_p95": q.error_p95,
+        "support": q.support,
+        "max_angle_deg": q.max_angle_deg,
+        "points": float(q.n_points),
+    }
+
+
+@dataclass
+class MeshTruth:
+    """A triangle mesh as ground truth (a scan mesh): ``mesh()`` and ``distance()``.
+
+    :param vertices: (V, 3) metres; ``faces`` (F, 3) vertex indices.
+    """
+
+    vertices: FloatArray
+    faces: NDArray[np.int64]
+
+    def mesh(self) -> tuple[FloatArray, NDArray[np.int64]]:
+        """The mesh (vertices, faces)."""
+        return self.vertices, self.faces
+
+    def distance(self, points: FloatArray) -> FloatArray:
+        """Unsigned distance (metres) from ``points`` (..., 3) to the mesh."""
+        return mesh_distance(points, self.vertices, self.faces)

@@ -1,0 +1,194 @@
+"""A smooth radius ``r(a, b)`` for a radial cap chart: a penalised tensor cubic B-spline.
+
+The cap of a tube end is a :class:`~rolling_env.atlas.radial.RadialChart`
+``X = c + r(a, b) d(a, b)`` in gnomonic coordinates ``(a, b)``. :class:`SplineRadius` is
+its :class:`~rolling_env.atlas.radial.RadialFunction`: a tensor product of uniform cubic
+B-splines on the square ``[-A, A]^2``,
+
+    r(a, b) = sum_ij C_ij B_i(a) B_j(b),
+
+C^2 everywhere (a polynomial continuation outside the square), so the first and second
+derivatives of :meth:`SplineRadius.jet` are exact: each basis is a cubic of the local cell
+coordinate. :func:`fit_spline_radius` fits ``C`` to scattered ``(a, b, r)`` by penalised
+least squares (a P-spline: the data term plus ``lambda`` times the discrete thin-plate
+energy ``int r_aa^2 + 2 r_ab^2 + r_bb^2``), with ``lambda`` chosen by held-out validation
+from a short geometric ladder. The penalty bridges holes of the scan (its minimiser is
+linear in ``(a, b)`` there) and averages sensor noise.
+
+Why this basis (measured in ``benchmarks/bench_caps.py``): a global polynomial (or a
+Zernike-like disc basis) of the same size rings around the sharp rim of a flat lid (its
+error spreads over the whole cap); FITPACK's ``SmoothBivariateSpline`` chooses its own
+knots, which is slow and warns on dense clouds. A P-spline has local support (a rim
+perturbs only the cells it crosses), a sparse normal matrix and one smoothing knob.
+
+Units: ``a``, ``b`` dimensionless, ``r`` metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.linalg import splu
+
+from rolling_env.errors import GeometryError
+
+FloatArray = NDArray[np.float64]
+
+LAMBDA_LADDER = (1e-9, 1e-8, 1e-7, 1e-6, 1e-5)
+"""Relative smoothing weights tried by :func:`fit_spline_radius` (times the ratio of the
+data term's and the penalty's diagonal sizes)."""
+
+HOLDOUT_FRACTION = 0.15
+
+
+def _cell(x: FloatArray, lo: float, h: float, n: int) -> tuple[NDArray[np.intp], FloatArray]:
+    """Cell index (first of the 4 active bases) and local coordinate of ``x``."""
+    s = (x - lo) / h
+    m = np.clip(np.floor(s), 0, n - 4).astype(np.intp)
+    return m, s - m
+
+
+def _bases(u: FloatArray, h: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The 4 active uniform cubic B-splines and their first two derivatives, each (..., 4)."""
+    v = 1.0 - u
+    b = np.stack([v**3, 3 * u**3 - 6 * u**2 + 4, -3 * u**3 + 3 * u**2 + 3 * u + 1, u**3], -1)
+    d1 = np.stack([-3 * v**2, 9 * u**2 - 12 * u, -9 * u**2 + 6 * u + 3, 3 * u**2], -1)
+    d2 = np.stack([6 * v, 18 * u - 12, -18 * u + 6, 6 * u], -1)
+    return b / 6.0, d1 / (6.0 * h), d2 / (6.0 * h * h)
+
+
+@dataclass(frozen=True)
+class SplineRadius:
+    """``r(a, b)`` as a tensor cubic B-spline (see the module docstring).
+
+    :param half_width: ``A``: the spline's square is ``[-A, A]^2`` (gnomonic units).
+    :param coefficients: ``C``, shape (K, K), metres; ``K >= 4``.
+    """
+
+    half_width: float
+    coefficients: FloatArray
+
+    @property
+    def n(self) -> int:
+        """Bases per axis ``K``."""
+        return int(self.coefficients.shape[0])
+
+    @property
+    def spacing(self) -> float:
+        """Knot spacing ``h = 2 A / (K - 3)``."""
+        return 2.0 * self.half_width / (self.n - 3)
+
+    def jet(
+        self, a: FloatArray, b: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``r, r_a, r_b, r_aa, r_ab, r_bb`` at broadcast ``a``, ``b`` (each (...)), metres."""
+        a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+        shape = a.shape
+        a, b = a.ravel(), b.ravel()
+        h, n, lo = self.spacing, self.n, -self.half_width
+        ma, ua = _cell(a, lo, h, n)
+        mb, ub = _cell(b, lo, h, n)
+        ba, da, dda = _bases(ua, h)
+        bb, db, ddb = _bases(ub, h)
+        offsets = np.arange(4)
+        patch = self.coefficients[
+            (ma[:, None] + offsets)[:, :, None], (mb[:, None] + offsets)[:, None, :]
+        ]  # (N, 4, 4)
+
+        def contract(x: FloatArray, y: FloatArray) -> FloatArray:
+            return np.einsum("ni,nij,nj->n", x, patch, y).reshape(shape)
+
+        return (
+            contract(ba, bb),
+            contract(da, bb),
+            contract(ba, db),
+            contract(dda, bb),
+            contract(da, db),
+            contract(ba, ddb),
+        )
+
+
+def design_matrix(a: FloatArray, b: FloatArray, half_width: float, n: int) -> sp.csr_matrix:
+    """Sparse (N, K^2) matrix of the tensor bases at the points (16 non-zeros per row)."""
+    h = 2.0 * half_width / (n - 3)
+    ma, ua = _cell(a, -half_width, h, n)
+    mb, ub = _cell(b, -half_width, h, n)
+    ba, bb = _bases(ua, h)[0], _bases(ub, h)[0]
+    offsets = np.arange(4)
+    cols = ((ma[:, None] + offsets)[:, :, None] * n + (mb[:, None] + offsets)[:, None, :]).reshape(
+        a.size, 16
+    )
+    values = (ba[:, :, None] * bb[:, None, :]).reshape(a.size, 16)
+    rows = np.repeat(np.arange(a.size), 16)
+    return sp.csr_matrix((values.ravel(), (rows, cols.ravel())), shape=(a.size, n * n))
+
+
+def thin_plate_penalty(n: int, h: float) -> sp.csr_matrix:
+    """Discrete ``int r_aa^2 + 2 r_ab^2 + r_bb^2 da db`` on the coefficients, (K^2, K^2)."""
+    eye = sp.identity(n, format="csr")
+    d1 = sp.diags([-1.0, 1.0], [0, 1], shape=(n - 1, n)) / h
+    d2 = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n)) / h**2
+    p2, p1 = (d2.T @ d2).tocsr(), (d1.T @ d1).tocsr()
+    return ((sp.kron(p2, eye) + sp.kron(eye, p2) + 2.0 * sp.kron(p1, p1)) * h * h).tocsr()
+
+
+def _solve(
+    normal: sp.csr_matrix, rhs: FloatArray, penalty: sp.csr_matrix, lam: float
+) -> FloatArray:
+    matrix = (normal + lam * penalty + 1e-12 * sp.identity(normal.shape[0])).tocsc()
+    return np.asarray(splu(matrix).solve(rhs))
+
+
+def fit_spline_radius(
+    a: FloatArray,
+    b: FloatArray,
+    r: FloatArray,
+    half_width: float,
+    n: int,
+    weights: FloatArray | None = None,
+    lam: float | None = None,
+    seed: int = 0,
+) -> tuple[SplineRadius, float]:
+    """Penalised least-squares :class:`SplineRadius` through scattered ``(a, b, r)``.
+
+    :param a, b: gnomonic coordinates (N,); ``r`` the radii (N,), metres.
+    :param half_width: ``A`` of the square; ``n`` bases per axis (``K``, 4..200).
+    :param weights: per-point weights (N,), default 1.
+    :param lam: relative smoothing weight; None chooses it from :data:`LAMBDA_LADDER` by
+        the error on a held-out :data:`HOLDOUT_FRACTION` of the points.
+    :return: the spline and the relative ``lambda`` used.
+    :raises GeometryError: too few points, non-finite data or a bad size.
+    """
+    a, b, r = (np.asarray(x, dtype=float).ravel() for x in (a, b, r))
+    if not 4 <= n <= 200:
+        raise GeometryError(f"the cap spline needs 4..200 bases per axis, got {n}")
+    if a.size < 16 or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise GeometryError(f"the cap spline needs >= 16 finite points, got {a.size}")
+    if not np.all(np.isfinite(r)):
+        raise GeometryError("the cap radii are not finite")
+    w = np.ones_like(r) if weights is None else np.asarray(weights, dtype=float).ravel()
+    design = design_matrix(a, b, half_width, n)
+    penalty = thin_plate_penalty(n, 2.0 * half_width / (n - 3))
+    scale = float(np.sum(w)) / max(a.size, 1)  # the data term's diagonal is ~ sum(w) / K^2
+
+    def normal_of(mask: NDArray[np.bool_]) -> tuple[sp.csr_matrix, FloatArray]:
+        weighted = design[mask].multiply(w[mask][:, None]).tocsr()
+        return (design[mask].T @ weighted).tocsr(), design[mask].T @ (w[mask] * r[mask])
+
+    if lam is None:
+        rng = np.random.default_rng(seed)
+        held = rng.random(a.size) < HOLDOUT_FRACTION
+        normal, rhs = normal_of(~held)
+        errors = []
+        for candidate in LAMBDA_LADDER:
+            c = _solve(normal, rhs, penalty, candidate * scale * a.size)
+            errors.append(float(np.mean(w[held] * (design[held] @ c - r[held]) ** 2)))
+        lam = LAMBDA_LADDER[int(np.argmin(errors))]
+    normal, rhs = normal_of(np.ones(a.size, dtype=bool))
+    c = _solve(normal, rhs, penalty, lam * scale * a.size)
+    if not np.all(np.isfinite(c)):
+        raise GeometryError("the cap spline's coefficients are not finite")
+    return SplineRadius(float(half_width), c.reshape(n, n)), float(lam)
