@@ -3,9 +3,10 @@
 The cap of a tube end is a :class:`~rolling_env.atlas.radial.RadialChart`
 ``X = c + r(a, b) d(a, b)`` in gnomonic coordinates ``(a, b)``. :class:`SplineRadius` is
 its :class:`~rolling_env.atlas.radial.RadialFunction`: a tensor product of uniform cubic
-B-splines on the square ``[-A, A]^2``,
+B-splines of the azimuthal-equidistant coordinates ``q = (a, b) atan(rho) / rho`` (``|q|``
+the angle from the axis, so the knots resolve every direction alike) on ``[-A, A]^2``,
 
-    r(a, b) = sum_ij C_ij B_i(a) B_j(b),
+    r(a, b) = sum_ij C_ij B_i(q_1) B_j(q_2),
 
 C^2 everywhere (a polynomial continuation outside the square), so the first and second
 derivatives of :meth:`SplineRadius.jet` are exact: each basis is a cubic of the local cell
@@ -60,11 +61,41 @@ def _bases(u: FloatArray, h: float) -> tuple[FloatArray, FloatArray, FloatArray]
     return b / 6.0, d1 / (6.0 * h), d2 / (6.0 * h * h)
 
 
+def angular_coordinates(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Azimuthal-equidistant coordinates ``q = (a, b) atan(rho) / rho`` (rho = |(a, b)|),
+    shape (..., 2): ``|q|`` is the angle from the axis (radians), so uniform knots in ``q``
+    resolve every direction alike (gnomonic knots would be coarse near the axis)."""
+    rho = np.hypot(a, b)
+    f = _warp(rho)[0]
+    return np.stack([a * f, b * f], axis=-1)
+
+
+def _warp(rho: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``f = atan(rho) / rho``, ``g = f' / rho`` and ``h = g' / rho`` (each (...)).
+
+    Closed forms above 0.05, Taylor series below (the closed forms cancel there).
+    """
+    rho = np.asarray(rho, dtype=float)
+    small = rho < 0.05
+    x = np.where(small, 0.1, rho)  # the closed forms are evaluated away from 0 only
+    x2, at = x * x, np.arctan(x)
+    f = at / x
+    g = 1.0 / (x2 * (1.0 + x2)) - at / (x2 * x)
+    h = (-3.0 / (x2 * x * (1.0 + x2)) - 2.0 / (x * (1.0 + x2) ** 2) + 3.0 * at / (x2 * x2)) / x
+    p = rho * rho
+    fs = 1.0 - p / 3.0 + p * p / 5.0 - p**3 / 7.0
+    gs = -2.0 / 3.0 + 4.0 * p / 5.0 - 6.0 * p * p / 7.0 + 8.0 * p**3 / 9.0
+    hs = 8.0 / 5.0 - 24.0 * p / 7.0 + 48.0 * p * p / 9.0 - 80.0 * p**3 / 11.0
+    return np.where(small, fs, f), np.where(small, gs, g), np.where(small, hs, h)
+
+
 @dataclass(frozen=True)
 class SplineRadius:
-    """``r(a, b)`` as a tensor cubic B-spline (see the module docstring).
+    """``r(a, b) = S(q(a, b))``: a tensor cubic B-spline ``S`` of the angular coordinates
+    ``q`` (:func:`angular_coordinates`) on the square ``[-A, A]^2`` (see the module
+    docstring); its derivatives in ``(a, b)`` follow by the chain rule through ``q``.
 
-    :param half_width: ``A``: the spline's square is ``[-A, A]^2`` (gnomonic units).
+    :param half_width: ``A``, radians (the largest angle from the axis fitted).
     :param coefficients: ``C``, shape (K, K), metres; ``K >= 4``.
     """
 
@@ -78,37 +109,69 @@ class SplineRadius:
 
     @property
     def spacing(self) -> float:
-        """Knot spacing ``h = 2 A / (K - 3)``."""
+        """Knot spacing ``h = 2 A / (K - 3)`` (radians)."""
         return 2.0 * self.half_width / (self.n - 3)
 
-    def jet(
-        self, a: FloatArray, b: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``r, r_a, r_b, r_aa, r_ab, r_bb`` at broadcast ``a``, ``b`` (each (...)), metres."""
-        a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
-        shape = a.shape
-        a, b = a.ravel(), b.ravel()
+    def spline_jet(self, q1: FloatArray, q2: FloatArray) -> tuple[FloatArray, ...]:
+        """``S, S_1, S_2, S_11, S_12, S_22`` at broadcast ``q1``, ``q2`` (each (...))."""
+        q1, q2 = np.broadcast_arrays(np.asarray(q1, dtype=float), np.asarray(q2, dtype=float))
+        shape = q1.shape
         h, n, lo = self.spacing, self.n, -self.half_width
-        ma, ua = _cell(a, lo, h, n)
-        mb, ub = _cell(b, lo, h, n)
-        ba, da, dda = _bases(ua, h)
-        bb, db, ddb = _bases(ub, h)
+        m1, u1 = _cell(q1.ravel(), lo, h, n)
+        m2, u2 = _cell(q2.ravel(), lo, h, n)
+        b1, d1, dd1 = _bases(u1, h)
+        b2, d2, dd2 = _bases(u2, h)
         offsets = np.arange(4)
         patch = self.coefficients[
-            (ma[:, None] + offsets)[:, :, None], (mb[:, None] + offsets)[:, None, :]
+            (m1[:, None] + offsets)[:, :, None], (m2[:, None] + offsets)[:, None, :]
         ]  # (N, 4, 4)
 
         def contract(x: FloatArray, y: FloatArray) -> FloatArray:
             return np.einsum("ni,nij,nj->n", x, patch, y).reshape(shape)
 
         return (
-            contract(ba, bb),
-            contract(da, bb),
-            contract(ba, db),
-            contract(dda, bb),
-            contract(da, db),
-            contract(ba, ddb),
+            contract(b1, b2),
+            contract(d1, b2),
+            contract(b1, d2),
+            contract(dd1, b2),
+            contract(d1, d2),
+            contract(b1, dd2),
         )
+
+    def jet(
+        self, a: FloatArray, b: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``r, r_a, r_b, r_aa, r_ab, r_bb`` at broadcast ``a``, ``b`` (each (...)), metres.
+
+        With ``q_i = f x_i`` (``x = (a, b)``): ``dq_i/dx_j = f d_ij + g x_i x_j`` and
+        ``d2q_i/dx_j dx_k = g (d_ij x_k + d_ik x_j + d_jk x_i) + h x_i x_j x_k``
+        (:func:`_warp`), so ``r_j = S_i dq_i/dx_j`` and
+        ``r_jk = S_il dq_i/dx_j dq_l/dx_k + S_i d2q_i/dx_j dx_k``.
+        """
+        a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+        f, g, h = _warp(np.hypot(a, b))
+        s, s1, s2, s11, s12, s22 = self.spline_jet(a * f, b * f)
+        # Jacobian J[i][j] = dq_i / dx_j (symmetric).
+        j11, j12, j22 = f + g * a * a, g * a * b, f + g * b * b
+        r_a = s1 * j11 + s2 * j12
+        r_b = s1 * j12 + s2 * j22
+        # Second derivatives of q: q1 = f a, q2 = f b.
+        q1_aa = g * 3.0 * a + h * a**3
+        q1_ab = g * b + h * a * a * b
+        q1_bb = g * a + h * a * b * b
+        q2_aa = g * b + h * a * a * b
+        q2_ab = g * a + h * a * b * b
+        q2_bb = g * 3.0 * b + h * b**3
+
+        def hess(j_first: tuple[FloatArray, FloatArray], j_second: tuple[FloatArray, FloatArray]):
+            (x1, x2), (y1, y2) = j_first, j_second  # dq/dx_j and dq/dx_k
+            return s11 * x1 * y1 + s12 * (x1 * y2 + x2 * y1) + s22 * x2 * y2
+
+        col_a, col_b = (j11, j12), (j12, j22)
+        r_aa = hess(col_a, col_a) + s1 * q1_aa + s2 * q2_aa
+        r_ab = hess(col_a, col_b) + s1 * q1_ab + s2 * q2_ab
+        r_bb = hess(col_b, col_b) + s1 * q1_bb + s2 * q2_bb
+        return s, r_a, r_b, r_aa, r_ab, r_bb
 
 
 def design_matrix(a: FloatArray, b: FloatArray, half_width: float, n: int) -> sp.csr_matrix:
@@ -155,7 +218,8 @@ def fit_spline_radius(
     """Penalised least-squares :class:`SplineRadius` through scattered ``(a, b, r)``.
 
     :param a, b: gnomonic coordinates (N,); ``r`` the radii (N,), metres.
-    :param half_width: ``A`` of the square; ``n`` bases per axis (``K``, 4..200).
+    :param half_width: ``A`` of the square of angular coordinates (radians); ``n`` bases
+        per axis (``K``, 4..200).
     :param weights: per-point weights (N,), default 1.
     :param lam: relative smoothing weight; None chooses it from :data:`LAMBDA_LADDER` by
         the error on a held-out :data:`HOLDOUT_FRACTION` of the points.
@@ -170,7 +234,8 @@ def fit_spline_radius(
     if not np.all(np.isfinite(r)):
         raise GeometryError("the cap radii are not finite")
     w = np.ones_like(r) if weights is None else np.asarray(weights, dtype=float).ravel()
-    design = design_matrix(a, b, half_width, n)
+    q = angular_coordinates(a, b)
+    design = design_matrix(q[:, 0], q[:, 1], half_width, n)
     penalty = thin_plate_penalty(n, 2.0 * half_width / (n - 3))
     scale = float(np.sum(w)) / max(a.size, 1)  # the data term's diagonal is ~ sum(w) / K^2
 

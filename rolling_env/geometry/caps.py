@@ -59,6 +59,7 @@ FloatArray = NDArray[np.float64]
 CAP_OPTIONS: dict[str, Any] = {
     "max_tube_slope_deg": 40.0,
     "stop_margin": 0.1,
+    "min_stop_noise": 5.0,
     "stop_angle_deg": 55.0,
     "max_angle_deg": 72.0,
     "fit_angle_deg": 77.0,
@@ -103,9 +104,12 @@ def cap_options(**options: Any) -> dict[str, Any]:
 
 
 def spline_size(n_points: int) -> int:
-    """Bases per axis of a cap spline for ``n_points`` cap points: about 4 points per
-    occupied cell (the data fill roughly half of the square), between 14 and 60."""
-    return int(np.clip(round(math.sqrt(n_points / 2.0)), 14, 60))
+    """Bases per axis of a cap spline for ``n_points`` cap points: about 2 points per
+    basis, between 28 and 60. The penalty (its weight chosen on held-out points) keeps a
+    fine grid from fitting noise, while a coarse one cannot follow a tip or a rim: on the
+    carrot's tip (360 points) 16 bases leave a 2.1 mm neighbour-averaged error, 30 bases
+    0.7 mm and 40 bases 0.45 mm."""
+    return int(np.clip(round(math.sqrt(n_points / 2.0)), 28, 60))
 
 
 @dataclass
@@ -185,6 +189,8 @@ def tube_stop(surface: FittedSurface, end: str, opts: dict[str, Any]) -> float:
     v0, v1 = surface.v_range
     v = np.linspace(v0, v1, 401)
     ok = _slopes(surface, v) <= math.tan(math.radians(opts["max_tube_slope_deg"]))
+    # A cap seen from a centre closer to its surface than a few noise deviations is noise.
+    ok &= _mean_radius(surface, v) >= opts["min_stop_noise"] * float(surface.report.noise)
     report = surface.report
     slice_v = np.asarray(report.slice_v, dtype=float)
     slice_p95 = np.asarray(report.slice_error_p95, dtype=float)
@@ -310,7 +316,7 @@ def fit_cap(
     chart0 = RadialChart(centre, tangent, _Constant(1.0), 0.5 * math.pi - 1e-6, name="tmp")
     a, b = chart0.inverse(data)
     r = np.linalg.norm(data - centre, axis=1)
-    half_width = math.tan(fit_angle) * 1.02
+    half_width = fit_angle * 1.02
     n = opts["spline_bases"] or spline_size(len(data))
     radius, lam = fit_spline_radius(a, b, r, half_width, n, weights)
     max_angle = math.radians(opts["max_angle_deg"])
