@@ -269,8 +269,9 @@ def atlas_accuracy(
     """Accuracy of every chart and the coverage of the true surface (an :class:`AtlasReport`).
 
     :param atlas: an :class:`~.caps.AtlasFit`.
-    :param truth: ground truth with ``mesh() -> (vertices, faces)`` and ``distance(points)``
-        (exact surfaces of the test objects, or :class:`MeshTruth` for a scan mesh).
+    :param truth: ground truth with ``distance(points)`` and either ``sample(n, rng)``
+        (area samples: :class:`~.cap_shapes.CapShapeTruth`) or ``mesh() -> (vertices,
+        faces)`` (the built-ins' truth, or :class:`MeshTruth` for a scan mesh).
     :param tolerance: coverage distance (metres).
     :param n_samples: area samples of the true surface (and per chart, its share).
     """
@@ -304,8 +305,10 @@ def atlas_accuracy(
     order = np.argsort(d)
     cumulative = np.cumsum(w[order]) / w.sum()
     p95_all = float(d[order][np.searchsorted(cumulative, 0.95)])
-    truth_vertices, truth_faces = truth.mesh()
-    truth_points = _area_samples(truth_vertices, truth_faces, n_samples, seed + 1)
+    if hasattr(truth, "sample"):
+        truth_points = truth.sample(n_samples, np.random.default_rng(seed + 1))
+    else:
+        truth_points = _area_samples(*truth.mesh(), n_samples, seed + 1)
     nearest = np.full(n_samples, np.inf)
     per_chart_cover = []
     for _, vertices, faces in meshes:
