@@ -5,9 +5,12 @@ off-plane spread of local neighbourhoods, :func:`~.cleaning.estimate_noise`), so
 Gaussian noise is accepted when the surface is right and a wrong surface is refused naming
 the cause:
 
-- ``error_p95``: the 95th percentile of the residual averaged over
+- ``error_p95``: the systematic error: the 95th percentile of the residual averaged over
   :data:`SMOOTHING_NEIGHBOURS` neighbours (noise averages out, a misfit wider than a
-  neighbourhood does not) must not exceed ``cap_max_error_p95`` (1 mm, the tube's limit);
+  neighbourhood does not), less in quadrature the part that noise of the residuals' own
+  RMS leaves in such an average (``1.96 RMS / sqrt(k)``), must not exceed
+  ``cap_max_error_p95`` (1 mm, the tube's limit). With 1 mm noise an average of 32 still
+  scatters by 0.18 mm: without the correction a right surface would read about 0.4 mm worse;
 - ``noise_ratio``: the raw residual RMS over the estimated noise must not exceed
   ``cap_max_noise_ratio`` (a surface that is right leaves residuals of the noise's size);
 - ``support``: the fraction of the cap's trusted area with points near it must be at least
@@ -38,7 +41,7 @@ from rolling_env.geometry.report import AtlasReport, ChartAccuracy
 
 FloatArray = NDArray[np.float64]
 
-SMOOTHING_NEIGHBOURS = 16
+SMOOTHING_NEIGHBOURS = 32
 COVERAGE_TOLERANCE = 1e-3
 """Default distance (metres) within which a true surface point counts as covered: the
 fit's accuracy limit (the tube gate's ``max_error_p95``)."""
@@ -51,7 +54,9 @@ class CapQuality:
     :param n_points: points in the trusted cone; ``noise`` their estimated noise std.
     :param residual_rms: RMS of the raw point-to-chart distances; ``residual_p95`` their p95.
     :param noise_ratio: ``residual_rms / noise`` (about 1 when the surface is right).
-    :param error_mean: mean |residual| averaged over neighbours; ``error_p95`` its p95.
+    :param error_mean: mean |residual| averaged over neighbours; ``averaged_p95`` its p95;
+        ``error_p95`` the systematic error (``averaged_p95`` less the noise's share in
+        quadrature, see the module docstring).
     :param worst_angle_deg: angle from the axis of the worst averaged residual.
     :param support: fraction of the trusted area with points within 3 spacings;
         ``largest_gap_deg`` the (angle from the axis, azimuth) of the emptiest grid cell.
@@ -64,6 +69,7 @@ class CapQuality:
     residual_p95: float
     noise_ratio: float
     error_mean: float
+    averaged_p95: float
     error_p95: float
     worst_angle_deg: float
     support: float
@@ -137,6 +143,8 @@ def measure_cap(cap: Any, cloud: FloatArray, tube_noise: float) -> CapQuality:
         smooth = np.full(max(n, 1), np.inf)
     raw = np.abs(distance) if n else np.array([np.inf])
     rms = float(np.sqrt(np.mean(raw**2)))
+    averaged_p95 = float(np.percentile(smooth, 95))
+    noise_share = 1.96 * rms / math.sqrt(SMOOTHING_NEIGHBOURS)
     worst = float(np.degrees(angle[int(np.argmax(smooth))])) if n else 0.0
     support, gap = _cap_support(chart, cloud)
     stop = math.degrees(math.atan2(cap.stop_radius, cap.stop_depth))
@@ -147,7 +155,8 @@ def measure_cap(cap: Any, cloud: FloatArray, tube_noise: float) -> CapQuality:
         residual_p95=float(np.percentile(raw, 95)),
         noise_ratio=rms / max(noise, 1e-9),
         error_mean=float(np.mean(smooth)),
-        error_p95=float(np.percentile(smooth, 95)),
+        averaged_p95=averaged_p95,
+        error_p95=math.sqrt(max(averaged_p95**2 - noise_share**2, 0.0)),
         worst_angle_deg=worst,
         support=support,
         largest_gap_deg=gap,
@@ -180,8 +189,8 @@ def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
     problems: list[str] = []
     measured = (
         f"(residual RMS {quality.residual_rms * 1e3:.2f} mm against an estimated noise of "
-        f"{quality.noise * 1e3:.2f} mm; neighbour-averaged error p95 "
-        f"{quality.error_p95 * 1e3:.2f} mm; {quality.n_points} points; support "
+        f"{quality.noise * 1e3:.2f} mm; neighbour-averaged residual p95 "
+        f"{quality.averaged_p95 * 1e3:.2f} mm; {quality.n_points} points; support "
         f"{quality.support:.0%})"
     )
     if quality.support < opts["cap_min_support"]:
@@ -212,7 +221,7 @@ def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
                 "recess or a step) or an end that is not star-shaped from the centre"
             )
         what = (
-            f"the cap misses its points (neighbour-averaged error p95 "
+            f"the cap misses its points (systematic error p95 "
             f"{quality.error_p95 * 1e3:.2f} mm against {opts['cap_max_error_p95'] * 1e3:.2f} "
             "mm allowed)"
             if misfit

@@ -75,6 +75,10 @@ spline from the number of cap points (:func:`spline_size`); the ``cap_*`` option
 quality gate's (:func:`~.cap_quality.check_cap`)."""
 
 
+END_ZONE = 0.2
+"""Fraction of the tube's length at each end where a misfitting slice stops the tube."""
+
+
 def cap_options(**options: Any) -> dict[str, Any]:
     """:data:`CAP_OPTIONS` updated with ``options``; unknown names or bad values raise
     :class:`GeometryError`."""
@@ -105,11 +109,11 @@ def cap_options(**options: Any) -> dict[str, Any]:
 
 def spline_size(n_points: int) -> int:
     """Bases per axis of a cap spline for ``n_points`` cap points: about 2 points per
-    basis, between 28 and 60. The penalty (its weight chosen on held-out points) keeps a
+    basis, between 28 and 48. The penalty (its weight chosen on held-out points) keeps a
     fine grid from fitting noise, while a coarse one cannot follow a tip or a rim: on the
     carrot's tip (360 points) 16 bases leave a 2.1 mm neighbour-averaged error, 30 bases
     0.7 mm and 40 bases 0.45 mm."""
-    return int(np.clip(round(math.sqrt(n_points / 2.0)), 28, 60))
+    return int(np.clip(round(math.sqrt(n_points / 2.0)), 28, 48))
 
 
 @dataclass
@@ -201,7 +205,11 @@ def tube_stop(surface: FittedSurface, end: str, opts: dict[str, Any]) -> float:
             float(report.options.get("max_error_p95", 1e-3)),
             6e-4,
         )
-        bad = np.flatnonzero(np.nan_to_num(slice_p95, nan=0.0) > limits)
+        # Only misfits near an end stop the tube (it bends into the end there); one in
+        # the middle is the tube gate's to judge (trimmed_tube_problems).
+        position = (slice_v - v0) / max(v1 - v0, 1e-12)
+        near_end = (position < END_ZONE) if end == "start" else (position > 1.0 - END_ZONE)
+        bad = np.flatnonzero((np.nan_to_num(slice_p95, nan=0.0) > limits) & near_end)
         if bad.size:
             nearest = np.abs(v[:, None] - slice_v[bad][None, :]).min(axis=1)
             ok &= nearest > 0.5 * float(np.median(np.diff(slice_v)))
