@@ -12,7 +12,8 @@ the cause:
   ``cap_max_error_p95`` (1 mm, the tube's limit). With 1 mm noise an average of 32 still
   scatters by 0.18 mm: without the correction a right surface would read about 0.4 mm worse;
 - ``noise_ratio``: the raw residual RMS over the estimated noise must not exceed
-  ``cap_max_noise_ratio`` (a surface that is right leaves residuals of the noise's size);
+  ``cap_max_noise_ratio`` (a surface that is right leaves residuals of the noise's size)
+  unless the excess ``sqrt(RMS^2 - noise^2)`` is within ``cap_max_error_p95``;
 - ``support``: the fraction of the cap's trusted area with points near it must be at least
   ``cap_min_support`` (else the cap is a guess over a hole of the scan).
 
@@ -36,7 +37,6 @@ from rolling_env.atlas.radial import RadialChart
 from rolling_env.geometry.cleaning import estimate_noise
 from rolling_env.geometry.fitted_surface import FittedSurface
 from rolling_env.geometry.objects import mesh_distance, sample_mesh
-from rolling_env.geometry.quality import local_limits
 from rolling_env.geometry.report import AtlasReport, ChartAccuracy
 
 FloatArray = NDArray[np.float64]
@@ -202,13 +202,17 @@ def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
             "there is a guess; scan the end from more sides or fill the holes"
         )
     misfit = quality.error_p95 > opts["cap_max_error_p95"]
-    noisy = quality.noise_ratio > opts["cap_max_noise_ratio"]
+    # Residuals far above the noise count only when their excess is itself above the
+    # accuracy limit: on a clean scan (0.1 mm noise) a sharp rim leaves 0.5 mm residuals
+    # that are many times the noise but well within the fit's accuracy.
+    excess = math.sqrt(max(quality.residual_rms**2 - quality.noise**2, 0.0))
+    noisy = quality.noise_ratio > opts["cap_max_noise_ratio"] and excess > opts["cap_max_error_p95"]
     if misfit or noisy:
         near_tube = abs(quality.worst_angle_deg - quality.stop_angle_deg) < 6.0
         if near_tube:
             cause = (
-                "the cap and the tube disagree where they overlap (the tube bends into the "
-                "end or the skeleton leaves the axis there)"
+                "where the tube stops: a sharp rim or edge there, or the tube bending into "
+                "the end so that cap and tube disagree over their overlap"
             )
         elif quality.worst_angle_deg > quality.max_angle_deg - 6.0:
             cause = (
@@ -236,30 +240,34 @@ def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
 
 
 def trimmed_tube_problems(full: FittedSurface, tube: FittedSurface) -> str:
-    """Slices of the trimmed tube's range whose error exceeds the fit's per-slice limit."""
+    """Slices of the trimmed tube's range whose systematic error exceeds the fit's limit.
+
+    The per-slice figure is the fit's neighbour-averaged residual p95 less, in quadrature,
+    the share noise leaves in an average of 32 (``1.96 sigma / sqrt(32)``, ``sigma`` from
+    the residuals' mean ``sqrt(pi / 2) mean|r|``); it is compared with ``max_error_p95``
+    (1 mm). Unlike :func:`fit_surface`'s per-slice 3 % of the radius, this holds for 1 mm
+    noise, where every slice of a right tube reads 0.6-0.8 mm.
+    """
     report = full.report
     slice_v = np.asarray(report.slice_v, dtype=float)
     p95 = np.asarray(report.slice_error_p95, dtype=float)
     if slice_v.size == 0 or p95.size != slice_v.size:
         return ""
     v0, v1 = tube.v_range
-    radius = full.fourier_coefficients(np.clip(slice_v, *full.v_range))[..., 0]
-    limits = local_limits(
-        radius,
-        float(report.options.get("max_relative_error_p95", 0.03)),
-        float(report.options.get("max_error_p95", 1e-3)),
-        6e-4,
-    )
+    sigma = math.sqrt(math.pi / 2.0) * float(np.nan_to_num(report.residual_mean, nan=0.0))
+    share = 1.96 * sigma / math.sqrt(32.0)
+    systematic = np.sqrt(np.clip(np.nan_to_num(p95, nan=0.0) ** 2 - share**2, 0.0, None))
+    limit = float(report.options.get("max_error_p95", 1e-3))
     inside = (slice_v >= v0) & (slice_v <= v1)
-    over = np.flatnonzero(inside & (np.nan_to_num(p95, nan=0.0) > limits))
+    over = np.flatnonzero(inside & (systematic > limit))
     if not over.size:
         return ""
-    worst = over[np.argmax(p95[over] / limits[over])]
+    worst = over[np.argmax(systematic[over])]
     return (
         f"{over.size} slices inside the trusted range miss their points (worst at v = "
-        f"{slice_v[worst]:.3f}, p95 {p95[worst] * 1e3:.2f} mm against "
-        f"{limits[worst] * 1e3:.2f} mm); likely cause: the cross-sections there are not "
-        "smooth star-shaped curves (a fold, a branch, a second wall)"
+        f"{slice_v[worst]:.3f}, systematic p95 {systematic[worst] * 1e3:.2f} mm against "
+        f"{limit * 1e3:.2f} mm); likely cause: the cross-sections there are not smooth "
+        "star-shaped curves (a fold, a branch, a second wall)"
     )
 
 

@@ -209,7 +209,11 @@ def tube_stop(surface: FittedSurface, end: str, opts: dict[str, Any]) -> float:
         # the middle is the tube gate's to judge (trimmed_tube_problems).
         position = (slice_v - v0) / max(v1 - v0, 1e-12)
         near_end = (position < END_ZONE) if end == "start" else (position > 1.0 - END_ZONE)
-        bad = np.flatnonzero((np.nan_to_num(slice_p95, nan=0.0) > limits) & near_end)
+        # Over the limit and clearly worse than the tube's typical slice: with 1 mm noise
+        # every slice reads about 0.6 mm, which is the noise, not an end.
+        typical = 1.5 * float(np.nanmedian(slice_p95)) if np.any(np.isfinite(slice_p95)) else 0.0
+        worse = np.nan_to_num(slice_p95, nan=0.0) > np.maximum(limits, typical)
+        bad = np.flatnonzero(worse & near_end)
         if bad.size:
             nearest = np.abs(v[:, None] - slice_v[bad][None, :]).min(axis=1)
             ok &= nearest > 0.5 * float(np.median(np.diff(slice_v)))
