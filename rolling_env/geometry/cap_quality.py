@@ -239,24 +239,32 @@ def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
     return "; ".join(problems) + (" " + measured if problems else "")
 
 
-def trimmed_tube_problems(full: FittedSurface, tube: FittedSurface) -> str:
-    """Slices of the trimmed tube's range whose systematic error exceeds the fit's limit.
+def systematic_slice_error(report: Any) -> FloatArray:
+    """Per-slice systematic error of a tube fit (metres, (K,); 0 where unmeasured).
 
-    The per-slice figure is the fit's neighbour-averaged residual p95 less, in quadrature,
-    the share noise leaves in an average of 32 (``1.96 sigma / sqrt(32)``, ``sigma`` from
-    the residuals' mean ``sqrt(pi / 2) mean|r|``); it is compared with ``max_error_p95``
-    (1 mm). Unlike :func:`fit_surface`'s per-slice 3 % of the radius, this holds for 1 mm
-    noise, where every slice of a right tube reads 0.6-0.8 mm.
+    The fit's neighbour-averaged residual p95 per slice less, in quadrature, the share
+    noise leaves in an average of 32 (``1.96 sigma / sqrt(32)``, ``sigma`` from the
+    residuals' mean as ``sqrt(pi / 2) mean|r|``). With 1 mm noise a right tube reads
+    0.6-0.8 mm per slice; this removes the noise's 0.35 mm.
+    """
+    p95 = np.nan_to_num(np.asarray(report.slice_error_p95, dtype=float), nan=0.0)
+    sigma = math.sqrt(math.pi / 2.0) * float(np.nan_to_num(report.residual_mean, nan=0.0))
+    share = 1.96 * sigma / math.sqrt(32.0)
+    return np.sqrt(np.clip(p95**2 - share**2, 0.0, None))
+
+
+def trimmed_tube_problems(full: FittedSurface, tube: FittedSurface) -> str:
+    """Slices of the trimmed tube's range whose systematic error
+    (:func:`systematic_slice_error`) exceeds the fit's ``max_error_p95`` (1 mm).
+
+    Unlike :func:`fit_surface`'s per-slice 3 % of the radius, this holds for 1 mm noise.
     """
     report = full.report
     slice_v = np.asarray(report.slice_v, dtype=float)
-    p95 = np.asarray(report.slice_error_p95, dtype=float)
-    if slice_v.size == 0 or p95.size != slice_v.size:
+    if slice_v.size == 0 or len(report.slice_error_p95) != slice_v.size:
         return ""
     v0, v1 = tube.v_range
-    sigma = math.sqrt(math.pi / 2.0) * float(np.nan_to_num(report.residual_mean, nan=0.0))
-    share = 1.96 * sigma / math.sqrt(32.0)
-    systematic = np.sqrt(np.clip(np.nan_to_num(p95, nan=0.0) ** 2 - share**2, 0.0, None))
+    systematic = systematic_slice_error(report)
     limit = float(report.options.get("max_error_p95", 1e-3))
     inside = (slice_v >= v0) & (slice_v <= v1)
     over = np.flatnonzero(inside & (systematic > limit))

@@ -7,7 +7,8 @@ an *end profile* (a meridian curve from the axis to the cylinder), one per cap k
 - ``dome``: a hemisphere (a capsule);
 - ``blunt``: a superellipse ``|x / (0.6 R)|^4 + |rho / R|^4 = 1`` (flat-nosed, smooth);
 - ``tip``: a pointed taper ``rho = R (2 d - d^2)`` over ``d = x / 60 mm`` whose apex is
-  rounded by a sphere of radius 1.5 mm tangent to it (carrot-like).
+  rounded by a sphere of radius 1.5 mm tangent to it (carrot-like);
+- ``cup`` (for refusals): a flat rim around a well 0.4 R deep, not star-shaped.
 
 The exact surface is the meridian ``(x(s), rho(s))`` revolved about x; it is kept as a
 dense polyline (:data:`MERIDIAN_SPACING` apart), so the distance of a point to the surface
@@ -49,7 +50,7 @@ def end_profile(kind: str, radius: float, fillet: float = 0.002) -> tuple[FloatA
 
     :param kind: ``"lid"``, ``"dome"``, ``"blunt"`` or ``"tip"`` (module docstring).
     :param radius: ``R`` (metres); ``fillet`` the lid's rim radius (metres).
-    :return: ``x`` (M,), ``rho`` (M,), increasing in x, ending at ``rho = R``.
+    :return: ``x`` (M,), ``rho`` (M,), from the axis to ``rho = R`` (at its largest ``x``).
     """
     phi = np.linspace(0.0, 0.5 * np.pi, 4000)
     if kind == "lid":
@@ -79,7 +80,14 @@ def end_profile(kind: str, radius: float, fillet: float = 0.002) -> tuple[FloatA
         x = np.concatenate([centre + rounding * np.cos(arc), xi[i + 1 :]])
         r = np.concatenate([rounding * np.sin(arc), rho[i + 1 :]])
         return x - x[0], r
-    raise GeometryError(f"unknown end kind {kind!r}; choose lid, dome, blunt or tip")
+    if kind == "cup":
+        # A recessed lid: a well 0.4 R deep and 0.75 R wide inside a flat rim (not
+        # star-shaped from any centre on the axis: rays cross the well's wall).
+        depth, inner = 0.4 * radius, 0.75 * radius
+        x = np.array([depth, depth, 0.0, 0.0])
+        rho = np.array([0.0, inner, inner, radius])
+        return x, rho
+    raise GeometryError(f"unknown end kind {kind!r}; choose lid, dome, blunt, tip or cup")
 
 
 @dataclass(frozen=True)
@@ -100,7 +108,7 @@ class RevolvedCapShape:
         """The dense meridian polyline from (0, 0) to (L, 0), (M,) each, metres."""
         x0, r0 = end_profile(self.ends[0], self.radius, self.fillet)
         x1, r1 = end_profile(self.ends[1], self.radius, self.fillet)
-        if x0[-1] + x1[-1] >= self.length:
+        if x0.max() + x1.max() >= self.length:
             raise GeometryError(f"{self.name}: the ends are longer than the object")
         x = np.concatenate([x0, (self.length - x1)[::-1]])
         rho = np.concatenate([r0, r1[::-1]])

@@ -48,6 +48,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.atlas.radial import RadialChart
 from rolling_env.errors import FitQualityError, FitQualityWarning, GeometryError
+from rolling_env.geometry.cap_quality import (
+    check_cap,
+    measure_cap,
+    systematic_slice_error,
+    trimmed_tube_problems,
+)
 from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
 from rolling_env.geometry.cleaning import clean_points
 from rolling_env.geometry.fit import fit_options, fit_surface
@@ -213,6 +219,7 @@ def tube_stop(surface: FittedSurface, end: str, opts: dict[str, Any]) -> float:
         # every slice reads about 0.6 mm, which is the noise, not an end.
         typical = 1.5 * float(np.nanmedian(slice_p95)) if np.any(np.isfinite(slice_p95)) else 0.0
         worse = np.nan_to_num(slice_p95, nan=0.0) > np.maximum(limits, typical)
+        worse |= systematic_slice_error(report) > float(report.options.get("max_error_p95", 1e-3))
         bad = np.flatnonzero(worse & near_end)
         if bad.size:
             nearest = np.abs(v[:, None] - slice_v[bad][None, :]).min(axis=1)
@@ -305,13 +312,17 @@ def fit_cap(
     distance = np.linalg.norm(offset, axis=1)
     seen = along > math.cos(fit_angle) * distance
     mine = cloud[beyond & seen]
-    past_end = np.count_nonzero(sign * (foot[beyond & seen] - t_stop) > 0.0)
+    # The end's face: points seen well inside the stop circle (an open, cut-off tube has
+    # points beyond the stop only along its wall, near the stop angle).
+    face_angle = math.radians(opts["stop_angle_deg"] - 15.0)
+    on_face = int(np.count_nonzero(beyond & (along > math.cos(face_angle) * distance)))
     where = f"the {end} of the tube (t = {t_stop * 1e3:.1f} mm of {curve.length * 1e3:.1f} mm)"
-    if past_end < opts["min_cap_points"]:
+    if on_face < opts["min_cap_points"]:
         raise FitQualityError(
-            f"only {past_end} points lie beyond {where} (need {opts['min_cap_points']}): the "
-            "scan is open there (the end was cut off or not scanned), so there is no cap to "
-            "fit; scan the end or leave it out (strict=False)",
+            f"only {on_face} points lie on the end beyond {where} (within "
+            f"{math.degrees(face_angle):.0f} degrees of its axis; need "
+            f"{opts['min_cap_points']}): the scan is open there (the end was cut off or not "
+            "scanned), so there is no cap to fit; scan the end or leave it out (strict=False)",
             None,
             surface,
         )
@@ -399,8 +410,6 @@ def fit_atlas_charts(
     :param options: :func:`fit_surface` options.
     :return: the :class:`AtlasFit`.
     """
-    from rolling_env.geometry.cap_quality import check_cap, measure_cap, trimmed_tube_problems
-
     cap_opts = cap_options(**(cap or {}))
     timings: dict[str, float] = {}
     start = time.perf_counter()
