@@ -39,6 +39,7 @@ nav:
           - Overview: project/benchmarks.md
           - Import: project/benchmarks/import.md
           - Geometry: project/benchmarks/geometry.md
+          - Whole object (caps): project/benchmarks/caps.md
           - Kinematics: project/benchmarks/kinematics.md
           - Environments: project/benchmarks/env.md
           - Environments before/after: project/benchmarks/env_compare.md

@@ -92,7 +92,10 @@ def chart_residuals(chart: RadialChart, points: FloatArray) -> tuple[FloatArray,
     return np.arctan(np.hypot(a, b)), (distance - r) * np.abs(np.sum(normal * ray, axis=1))
 
 
-def cap_mesh(chart: RadialChart, n_theta: int = 48, n_phi: int = 96):
+Mesh = tuple[FloatArray, NDArray[np.int64]]
+
+
+def cap_mesh(chart: RadialChart, n_theta: int = 48, n_phi: int = 96) -> Mesh:
     """Triangulation of a radial chart's trusted cone: vertices (V, 3), faces (F, 3).
 
     A polar grid of directions (angle from the axis up to ``max_angle``, azimuth) with a
@@ -112,7 +115,13 @@ def cap_mesh(chart: RadialChart, n_theta: int = 48, n_phi: int = 96):
     return vertices, np.concatenate([fan, quads]).astype(np.int64)
 
 
-def tube_mesh(tube: FittedSurface, n_u: int = 128, n_v: int = 160):
+def triangle_areas(vertices: FloatArray, faces: NDArray[np.int64]) -> FloatArray:
+    """Area of each triangle (F,), square metres."""
+    tri = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def tube_mesh(tube: FittedSurface, n_u: int = 128, n_v: int = 160) -> Mesh:
     """Triangulation of the tube over its ``v_range``: vertices (V, 3), faces (F, 3)."""
     u = np.linspace(-np.pi, np.pi, n_u, endpoint=False)
     v = np.linspace(*tube.v_range, n_v)
@@ -170,9 +179,8 @@ def _cap_support(chart: RadialChart, cloud: FloatArray) -> tuple[float, tuple[fl
     tree = cKDTree(cloud)
     spacing = float(np.median(tree.query(cloud[:: max(1, cloud.shape[0] // 2000)], k=2)[0][:, 1]))
     vertices, faces = cap_mesh(chart, 32, 64)
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    centres = tri.mean(axis=1)
+    area = triangle_areas(vertices, faces)
+    centres = vertices[faces].mean(axis=1)
     distance = tree.query(centres)[0]
     supported = distance <= 3.0 * spacing
     worst = centres[int(np.argmax(distance))]
@@ -279,7 +287,7 @@ def trimmed_tube_problems(full: FittedSurface, tube: FittedSurface) -> str:
     )
 
 
-def _area_samples(vertices: FloatArray, faces: NDArray[np.int64], n: int, seed: int):
+def _area_samples(vertices: FloatArray, faces: NDArray[np.int64], n: int, seed: int) -> FloatArray:
     return sample_mesh(vertices, faces, n, np.random.default_rng(seed))
 
 
@@ -300,15 +308,10 @@ def atlas_accuracy(
     :param tolerance: coverage distance (metres).
     :param n_samples: area samples of the true surface (and per chart, its share).
     """
-    meshes = [("tube", *tube_mesh(atlas.tube))]
+    meshes: list[tuple[str, FloatArray, NDArray[np.int64]]] = [("tube", *tube_mesh(atlas.tube))]
     meshes += [(cap.chart.name, *cap_mesh(cap.chart)) for cap in atlas.caps]
     rows: list[ChartAccuracy] = []
-    areas = []
-    for name, vertices, faces in meshes:
-        tri = vertices[faces]
-        areas.append(
-            float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
-        )
+    areas = [float(triangle_areas(vertices, faces).sum()) for _, vertices, faces in meshes]
     total = max(sum(areas), 1e-300)
     pooled_d, pooled_w = [], []
     for (name, vertices, faces), area in zip(meshes, areas, strict=True):
@@ -333,7 +336,8 @@ def atlas_accuracy(
     if hasattr(truth, "sample"):
         truth_points = truth.sample(n_samples, np.random.default_rng(seed + 1))
     else:
-        truth_points = _area_samples(*truth.mesh(), n_samples, seed + 1)
+        truth_vertices, truth_faces = truth.mesh()
+        truth_points = _area_samples(truth_vertices, truth_faces, n_samples, seed + 1)
     nearest = np.full(n_samples, np.inf)
     per_chart_cover = []
     for _, vertices, faces in meshes:

@@ -148,16 +148,15 @@ class CapShapeTruth:
             p, q = vertices[j0], vertices[j0 + 1]
             edge = q - p
             w = np.clip(
-                np.sum((query - p) * edge, axis=1) / np.maximum(np.sum(edge * edge, axis=1), 1e-300),
+                np.sum((query - p) * edge, axis=1)
+                / np.maximum(np.sum(edge * edge, axis=1), 1e-300),
                 0.0,
                 1.0,
             )
             best = np.minimum(best, np.linalg.norm(query - p - w[:, None] * edge, axis=1))
         return best.reshape(shape)
 
-    def sample(
-        self, n: int, rng: np.random.Generator, density_contrast: float = 1.0
-    ) -> FloatArray:
+    def sample(self, n: int, rng: np.random.Generator, density_contrast: float = 1.0) -> FloatArray:
         """``n`` points (n, 3) on the surface, by area (times a view-dependent density)."""
         x, rho = self._x, self._rho
         weight = 0.5 * (rho[1:] + rho[:-1]) * np.hypot(np.diff(x), np.diff(rho))
@@ -230,7 +229,9 @@ def cap_object(
     rng = np.random.default_rng(seed)
     points = truth.sample(n_points, rng, density_contrast)
     if missing_patch:
-        radial = points[:, 1:] / np.maximum(np.linalg.norm(points[:, 1:], axis=1, keepdims=True), 1e-300)
+        radial = points[:, 1:] / np.maximum(
+            np.linalg.norm(points[:, 1:], axis=1, keepdims=True), 1e-300
+        )
         hidden = np.array([-0.6, -0.8])
         middle = np.abs(points[:, 0] / shape.length - 0.5) < 0.3
         side = middle & (radial @ hidden > np.cos(np.radians(35.0)))

@@ -247,9 +247,7 @@ def tube_stop(surface: FittedSurface, end: str, opts: dict[str, Any]) -> float:
     return float(np.clip(t + margin if bad_before.size else t, lo, hi))
 
 
-def _overlap_samples(
-    surface: FittedSurface, t_from: float, t_to: float, n: int
-) -> FloatArray:
+def _overlap_samples(surface: FittedSurface, t_from: float, t_to: float, n: int) -> FloatArray:
     """About ``n`` points of the fitted tube over arc lengths ``[t_from, t_to]`` (metres)."""
     n_v = max(2, int(math.sqrt(n / 6.0)))
     n_u = max(8, n // n_v)
@@ -279,9 +277,7 @@ def _graze_limit(chart: RadialChart, max_angle: float, max_graze: float) -> floa
     return float(theta[max(first_bad - 1, 0)])
 
 
-def fit_cap(
-    surface: FittedSurface, cloud: FloatArray, end: str, **options: Any
-) -> CapFit:
+def fit_cap(surface: FittedSurface, cloud: FloatArray, end: str, **options: Any) -> CapFit:
     """Fit the radial cap chart of one end of a fitted tube (steps of the module docstring).
 
     :param surface: the tube (a :func:`fit_surface` result).
@@ -329,7 +325,7 @@ def fit_cap(
     # The tube over the overlap band (from the centre's foot to the stop), as extra data
     # about as dense as the cloud's points there.
     band_lo, band_hi = sorted((max(0.0, min(curve.length, t_centre)), t_stop))
-    in_band = np.count_nonzero(sign * (foot[beyond & seen] - t_stop) <= 0.0)
+    in_band = int(np.count_nonzero(sign * (foot[beyond & seen] - t_stop) <= 0.0))
     tube_points = _overlap_samples(surface, band_lo, band_hi, max(in_band, 200))
     tube_offset = tube_points - centre
     tube_seen = tube_offset @ tangent > math.cos(fit_angle) * np.linalg.norm(tube_offset, axis=1)

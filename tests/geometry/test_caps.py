@@ -207,7 +207,9 @@ def test_hole_in_a_lid_is_refused_naming_it():
     points, _ = cap_object("can_r2", n_points=20_000, seed=7)
     # Half of the first lid is missing (x < 1.5 mm: the lid and its rim, y > 0).
     holed = points[~((points[:, 0] < 0.0015) & (points[:, 1] > 0.0))]
-    with pytest.raises(FitQualityError, match=r"cap at the (start|end) .*holes in the scan of the end"):
+    with pytest.raises(
+        FitQualityError, match=r"cap at the (start|end) .*holes in the scan of the end"
+    ):
         atlas_of(holed, "holed")
 
 
@@ -220,7 +222,7 @@ def test_recessed_end_is_refused_as_not_star_shaped():
 
 
 def test_bad_cap_options_are_refused():
-    with pytest.raises(GeometryError, match="unknown cap option.*'bogus'"):
+    with pytest.raises(GeometryError, match=r"unknown cap option.*'bogus'"):
         cap_options(bogus=1)
     with pytest.raises(GeometryError, match="stop_angle_deg < max_angle_deg"):
         cap_options(stop_angle_deg=80.0)
