@@ -42,14 +42,12 @@ def _load() -> str:
     return os.getloadavg().__repr__() if hasattr(os, "getloadavg") else "?"
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+def _cpu_model() -> str:
+    """The CPU model (one definition: scripts/make_results.py)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from make_results import cpu_model
+
+    return cpu_model()
 
 
 def _objects(n_points: int, noise: float, patch: bool):
@@ -276,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{' --data ' + str(args.data) if args.data != DATA else ''}` (branch caps at {commit})",
         f"- Date: {started}; load average at start {load_start}, at end {_load()} "
         "(2 cores shared with other jobs: wall-clock times vary by up to 2x with the load)",
-        f"- Machine: {os.cpu_count()} cores ({_cpu()}), Python {platform.python_version()}",
+        f"- Machine: {os.cpu_count()} cores ({_cpu_model()}), Python {platform.python_version()}",
         "- Inputs: the cap test objects of `rolling_env.geometry.cap_shapes` (seed 1; exact "
         "meridian distance), the built-ins (exact surface), the YCB scans (distance to the "
         "scan mesh); 0.3 % outliers and a 3:1 view-dependent density on the synthetic ones.",

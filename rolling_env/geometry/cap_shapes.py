@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from rolling_env.errors import GeometryError, UnknownObjectError
-from rolling_env.geometry.objects import _VIEW_DIRECTION, add_scan_noise
+from rolling_env.geometry.objects import _VIEW_DIRECTION, add_scan_noise, check_scan_arguments
 
 FloatArray = NDArray[np.float64]
 
@@ -220,10 +220,7 @@ def cap_object(
         raise UnknownObjectError(
             f"unknown cap test object {name!r}; choose one of {', '.join(CAP_SHAPES)}"
         )
-    if not (isinstance(n_points, int | np.integer) and n_points >= 1):
-        raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
-    if not (np.isfinite(noise) and noise >= 0):
-        raise GeometryError(f"noise must be a non-negative length in metres, got {noise!r}")
+    check_scan_arguments(n_points, noise)
     shape = CAP_SHAPES[name]
     truth = CapShapeTruth(shape)
     rng = np.random.default_rng(seed)

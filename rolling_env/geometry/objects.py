@@ -296,10 +296,7 @@ def sample_shape(
     missing_patch: bool = False,
 ) -> FloatArray:
     """Scan-like samples (M, 3) of any :class:`TubeShape`; arguments as :func:`builtin_object`."""
-    if not (isinstance(n_points, int | np.integer) and n_points >= 1):
-        raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
-    if not (np.isfinite(noise) and noise >= 0):
-        raise GeometryError(f"noise must be a non-negative length in metres, got {noise!r}")
+    check_scan_arguments(n_points, noise)
     if not 0 <= outlier_fraction < 0.5:
         raise GeometryError(f"outlier_fraction must be in [0, 0.5), got {outlier_fraction!r}")
     if not density_contrast >= 1:
@@ -337,6 +334,15 @@ def sample_shape(
         keep = ~(in_middle & (outward @ hidden_direction > np.cos(np.radians(35.0))))
         points = points[keep]
     return add_scan_noise(points, rng, noise, outlier_fraction)
+
+
+def check_scan_arguments(n_points: object, noise: float) -> None:
+    """Refuse a non-positive or non-integer ``n_points`` and a negative or non-finite
+    ``noise`` (metres) with a :class:`GeometryError` naming the value."""
+    if not (isinstance(n_points, int | np.integer) and n_points >= 1):
+        raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
+    if not (np.isfinite(noise) and noise >= 0):
+        raise GeometryError(f"noise must be a non-negative length in metres, got {noise!r}")
 
 
 def add_scan_noise(
@@ -555,10 +561,7 @@ def procedural_object(
         sensor).
     :return: points (M, 3) in metres and the :class:`ProceduralTruth`.
     """
-    if not (isinstance(n_points, int | np.integer) and n_points >= 1):
-        raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
-    if not (np.isfinite(noise) and noise >= 0):
-        raise GeometryError(f"noise must be a non-negative length in metres, got {noise!r}")
+    check_scan_arguments(n_points, noise)
     rng = np.random.default_rng(seed)
     if name in REVOLVED_SHAPES:
         shape = REVOLVED_SHAPES[name]

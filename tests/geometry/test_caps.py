@@ -248,6 +248,26 @@ def _mesh_truth(path: Path) -> MeshTruth:
     return MeshTruth(np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64))
 
 
+@pytest.fixture(scope="module")
+def noisy_banana_atlas():
+    """The YCB banana scan (20k points) with 1 mm Gaussian noise (seed 0), fitted strictly."""
+    if not YCB_BANANA.is_file():
+        pytest.skip(f"YCB banana scan not found at {YCB_BANANA}")
+    points = load_points(YCB_BANANA, n_points=20_000)
+    points = points + np.random.default_rng(0).normal(scale=0.001, size=points.shape)
+    atlas = atlas_of(points, "ycb_banana_noisy")  # strict: an accepted fit
+    return atlas, atlas_accuracy(atlas, _mesh_truth(YCB_BANANA), n_samples=20_000)
+
+
+@pytest.fixture(scope="module")
+def ycb_can_atlas():
+    """The YCB master chef can scan (20k points, lids included) and its atlas report."""
+    if not YCB_CAN.is_file():
+        pytest.skip(f"YCB master chef can not found at {YCB_CAN}")
+    atlas = atlas_of(load_points(YCB_CAN, n_points=20_000), "ycb_can")
+    return atlas, atlas_accuracy(atlas, _mesh_truth(YCB_CAN), n_samples=20_000)
+
+
 @pytest.mark.skipif(not YCB_BANANA.is_file(), reason=f"YCB banana scan not found at {YCB_BANANA}")
 def test_ycb_banana_within_targets():
     atlas = atlas_of(load_points(YCB_BANANA, n_points=20_000), "ycb_banana")
@@ -255,36 +275,24 @@ def test_ycb_banana_within_targets():
     assert_targets(atlas_accuracy(atlas, _mesh_truth(YCB_BANANA), n_samples=20_000))
 
 
-@pytest.mark.skipif(not YCB_BANANA.is_file(), reason=f"YCB banana scan not found at {YCB_BANANA}")
-def test_ycb_banana_with_1mm_noise_is_accepted():
-    points = load_points(YCB_BANANA, n_points=20_000)
-    points = points + np.random.default_rng(0).normal(scale=0.001, size=points.shape)
-    atlas = atlas_of(points, "ycb_banana_noisy")  # strict: accepted
+def test_ycb_banana_with_1mm_noise_is_accepted(noisy_banana_atlas):
+    atlas, report = noisy_banana_atlas
     assert len(atlas.caps) == 2
-    report = atlas_accuracy(atlas, _mesh_truth(YCB_BANANA), n_samples=20_000)
     assert_targets(report)
 
 
 @pytest.mark.xfail(
     strict=True,
     reason="issue 23 target p95 < 0.5 mm missed: the tube of fit_surface (unchanged) is "
-    "0.57 mm p95 off the clean mesh at 1 mm noise and 20k points",
+    "0.57 mm p95 off the clean mesh at 1 mm noise and 20k points (0.51 mm at 100k)",
 )
-@pytest.mark.skipif(not YCB_BANANA.is_file(), reason=f"YCB banana scan not found at {YCB_BANANA}")
-def test_ycb_banana_with_1mm_noise_p95_below_half_a_millimetre():
-    points = load_points(YCB_BANANA, n_points=20_000)
-    points = points + np.random.default_rng(0).normal(scale=0.001, size=points.shape)
-    report = atlas_accuracy(
-        atlas_of(points, "ycb_banana_noisy"), _mesh_truth(YCB_BANANA), n_samples=20_000
-    )
-    assert report.p95 < 0.5 * MM
+def test_ycb_banana_with_1mm_noise_p95_below_half_a_millimetre(noisy_banana_atlas):
+    assert noisy_banana_atlas[1].p95 < 0.5 * MM
 
 
-@pytest.mark.skipif(not YCB_CAN.is_file(), reason=f"YCB master chef can not found at {YCB_CAN}")
-def test_ycb_can_lids_included():
-    atlas = atlas_of(load_points(YCB_CAN, n_points=20_000), "ycb_can")
+def test_ycb_can_lids_included(ycb_can_atlas):
+    atlas, report = ycb_can_atlas
     assert len(atlas.caps) == 2
-    report = atlas_accuracy(atlas, _mesh_truth(YCB_CAN), n_samples=20_000)
     # The rolled bead at the bottom rim is an undercut, not star-shaped from any centre on
     # the axis (the data README: singular for the sphere); it is what stays uncovered.
     assert_targets(report, coverage=0.96)
@@ -295,7 +303,5 @@ def test_ycb_can_lids_included():
     reason="issue 23 target 98 % missed: the can's bottom bead (an undercut) leaves 3 % of "
     "the area more than 1 mm from every chart",
 )
-@pytest.mark.skipif(not YCB_CAN.is_file(), reason=f"YCB master chef can not found at {YCB_CAN}")
-def test_ycb_can_coverage_98_percent():
-    atlas = atlas_of(load_points(YCB_CAN, n_points=20_000), "ycb_can")
-    assert atlas_accuracy(atlas, _mesh_truth(YCB_CAN), n_samples=20_000).coverage >= 0.98
+def test_ycb_can_coverage_98_percent(ycb_can_atlas):
+    assert ycb_can_atlas[1].coverage >= 0.98
