@@ -39,7 +39,7 @@ MM = 1e-3
 
 
 def _load() -> str:
-    return os.getloadavg().__repr__() if hasattr(os, "getloadavg") else "?"
+    return " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
 
 
 def _cpu_model() -> str:
@@ -86,7 +86,10 @@ def _fit(points: np.ndarray):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return fit_atlas_charts(points, strict=False)
+        cpu = time.process_time()
+        atlas = fit_atlas_charts(points, strict=False)
+        atlas.timings["cpu"] = time.process_time() - cpu
+        return atlas
 
 
 def accuracy_rows(n_points: int, noise: float, patch: bool) -> list[str]:
@@ -109,6 +112,7 @@ def accuracy_rows(n_points: int, noise: float, patch: bool) -> list[str]:
         refused = "; ".join(f"{end}: {why[:90]}" for end, why in atlas.refused.items())
         rows.append(
             f"| {label} | {atlas.timings['tube']:.2f} | {atlas.timings['caps']:.2f} | "
+            f"{atlas.timings['cpu']:.2f} | "
             f"{cell('tube')} | {cell('cap-start')} | {cell('cap-end')} | "
             f"{report.mean / MM:.3f} / {report.p95 / MM:.3f} | {report.coverage:.1%} | "
             f"{refused or '-'} |"
@@ -132,7 +136,7 @@ def size_rows(sizes: list[int]) -> list[str]:
             total = time.perf_counter() - start
             rows.append(
                 f"| {name} | {n:,} | {atlas.timings['tube']:.2f} | {atlas.timings['caps']:.2f} "
-                f"| {total:.2f} | {len(atlas.caps)} |"
+                f"| {total:.2f} | {atlas.timings['cpu']:.2f} | {len(atlas.caps)} |"
             )
             print(rows[-1], flush=True)
     return rows
@@ -231,9 +235,10 @@ def main(argv: list[str] | None = None) -> int:
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
     ).stdout.strip()
     header = (
-        "| object (ends) | tube fit s | caps s | tube mean / p95 mm | cap-start mean / p95 mm "
-        "| cap-end mean / p95 mm | all charts mean / p95 mm | coverage (1 mm) | caps refused |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|---|"
+        "| object (ends) | tube fit s | caps s | CPU s | tube mean / p95 mm "
+        "| cap-start mean / p95 mm | cap-end mean / p95 mm | all charts mean / p95 mm "
+        "| coverage (1 mm) | caps refused |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     )
     sections = ["## Accuracy and coverage, 20,000 points, 0.5 mm noise\n", header]
     sections += accuracy_rows(20_000, 0.0005, False)
@@ -254,8 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quick:
         sections += [
             "\n## Fit time by point count (whole fit: clean, tube, caps; 0.5 mm noise)\n",
-            "| object | points | tube s | caps s | total s | caps |",
-            "|---|---:|---:|---:|---:|---:|",
+            "| object | points | tube s | caps s | total s | CPU s | caps |",
+            "|---|---:|---:|---:|---:|---:|---:|",
             *size_rows(args.sizes),
             "\n## Cap basis: P-spline against a ridge polynomial (same points, 20k-point fits)\n",
             "Distances from the vertices of the cap's trusted cone (a polar grid) to the exact "
@@ -278,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
         "- Inputs: the cap test objects of `rolling_env.geometry.cap_shapes` (seed 1; exact "
         "meridian distance), the built-ins (exact surface), the YCB scans (distance to the "
         "scan mesh); 0.3 % outliers and a 3:1 view-dependent density on the synthetic ones.",
+        "- Times: wall-clock seconds of `fit_atlas_charts` (tube = `fit_surface`, caps = the "
+        "cap fits and gates); `CPU s` the process CPU time of the whole fit, which the load "
+        "of other jobs inflates much less than the wall clock.",
         "- Accuracy: area samples of each chart's trusted region (the tube over its trimmed "
         "range, each cap over its cone) against the truth; coverage: area samples of the true "
         "surface within 1 mm of some chart.",

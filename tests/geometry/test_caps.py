@@ -192,7 +192,7 @@ def test_fit_surface_is_unchanged(can_fit):
 
 # ------------------------------------------------------------------ refusals
 def test_open_end_is_refused_naming_it():
-    points, _ = cap_object("capsule", n_points=20_000, seed=6)
+    points, _ = cap_object("capsule", n_points=10_000, seed=6)
     cut = points[points[:, 0] < 0.12]  # the end beyond x = 120 mm was never scanned
     # (v = 0 is the thick end, so the cut end may be either.)
     with pytest.raises(FitQualityError, match=r"beyond the (start|end) .*scan is open there"):
@@ -204,7 +204,7 @@ def test_open_end_is_refused_naming_it():
 
 
 def test_hole_in_a_lid_is_refused_naming_it():
-    points, _ = cap_object("can_r2", n_points=20_000, seed=7)
+    points, _ = cap_object("can_r2", n_points=10_000, seed=7)
     # Half of the first lid is missing (x < 1.5 mm: the lid and its rim, y > 0).
     holed = points[~((points[:, 0] < 0.0015) & (points[:, 1] > 0.0))]
     with pytest.raises(
@@ -216,7 +216,7 @@ def test_hole_in_a_lid_is_refused_naming_it():
 def test_recessed_end_is_refused_as_not_star_shaped():
     truth = CapShapeTruth(RevolvedCapShape("cup", 0.12, 0.03, ("cup", "dome")))
     rng = np.random.default_rng(8)
-    points = truth.sample(20_000, rng) + rng.normal(scale=0.0005, size=(20_000, 3))
+    points = truth.sample(10_000, rng) + rng.normal(scale=0.0005, size=(10_000, 3))
     with pytest.raises(FitQualityError, match=r"cap at the (start|end) .*(not star-shaped|recess)"):
         atlas_of(points, "cup")
 
