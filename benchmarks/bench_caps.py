@@ -144,6 +144,8 @@ def size_rows(sizes: list[int]) -> list[str]:
 
 def basis_rows() -> list[str]:
     """P-spline against a ridge polynomial of about the same size on the same cap points."""
+    from scipy.interpolate import SmoothBivariateSpline
+
     from rolling_env.atlas import RadialChart
     from rolling_env.geometry.cap_quality import cap_mesh
     from rolling_env.geometry.cap_shapes import cap_object
@@ -168,15 +170,45 @@ def basis_rows() -> list[str]:
                 chart.centre, chart.frame[2], poly, chart.max_angle, reference=chart.frame[0]
             )
             poly_d = truth.distance(cap_mesh(poly_chart)[0])
+            # FITPACK's smoothing spline of the same coordinates, smoothing s = n (0.5 mm)^2.
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                start = time.perf_counter()
+                fitpack = _Fitpack(SmoothBivariateSpline(*q.T, r, s=r.size * 0.0005**2))
+                fitpack_time = time.perf_counter() - start
+            fitpack_chart = RadialChart(
+                chart.centre, chart.frame[2], fitpack, chart.max_angle, reference=chart.frame[0]
+            )
+            fitpack_d = truth.distance(cap_mesh(fitpack_chart)[0])
+            note = "; ".join(sorted({str(w.message)[:20] for w in caught})) or "-"
             rows.append(
                 f"| {name} {cap.end} | {cap.radius.n}x{cap.radius.n} | "
                 f"{spline_d.mean() / MM:.3f} / {np.percentile(spline_d, 95) / MM:.3f} | "
                 f"degree {degree} ({poly.n_terms} terms) | "
                 f"{poly_d.mean() / MM:.3f} / {np.percentile(poly_d, 95) / MM:.3f} | "
-                f"{poly_time:.2f} |"
+                f"{poly_time:.2f} | "
+                f"{fitpack_d.mean() / MM:.3f} / {np.percentile(fitpack_d, 95) / MM:.3f} | "
+                f"{fitpack_time:.2f} | {note} |"
             )
             print(rows[-1], flush=True)
     return rows
+
+
+class _Fitpack:
+    """A FITPACK ``SmoothBivariateSpline`` of the angular coordinates as a radius (value
+    only, as :class:`_RidgePolynomial`)."""
+
+    def __init__(self, spline) -> None:
+        self.spline = spline
+
+    def jet(self, a, b):
+        from rolling_env.geometry.cap_spline import angular_coordinates
+
+        a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+        q = angular_coordinates(a.ravel(), b.ravel())
+        value = self.spline.ev(q[:, 0], q[:, 1]).reshape(a.shape)
+        zero = np.zeros_like(value)
+        return value, zero, zero, zero, zero, zero
 
 
 class _RidgePolynomial:
@@ -218,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown report here")
     parser.add_argument("--sizes", type=int, nargs="+", default=[5_000, 20_000, 100_000])
     parser.add_argument("--quick", action="store_true", help="20k points only, no basis study")
+    parser.add_argument("--basis-only", action="store_true", help="only the cap-basis study")
     parser.add_argument(
         "--data", type=Path, default=DATA, help=f"folder of the YCB scans (default {DATA})"
     )
@@ -240,6 +273,9 @@ def main(argv: list[str] | None = None) -> int:
         "| coverage (1 mm) | caps refused |\n"
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     )
+    if args.basis_only:
+        print("\n".join(basis_rows()))
+        return 0
     sections = ["## Accuracy and coverage, 20,000 points, 0.5 mm noise\n", header]
     sections += accuracy_rows(20_000, 0.0005, False)
     sections += ["\n## 1 mm noise and missing patches (side and first end), 20,000 points\n"]
@@ -265,10 +301,12 @@ def main(argv: list[str] | None = None) -> int:
             "\n## Cap basis: P-spline against a ridge polynomial (same points, 20k-point fits)\n",
             "Distances from the vertices of the cap's trusted cone (a polar grid) to the exact "
             "surface, mean / p95 in mm. The polynomial is of the same angular coordinates with "
-            "about as many terms as the spline has coefficients and a 1e-8 relative ridge.\n",
+            "about as many terms as the spline has coefficients and a 1e-8 relative ridge; "
+            "FITPACK is scipy's `SmoothBivariateSpline` of the same coordinates (cubic, "
+            "smoothing `s = n (0.5 mm)^2`, its own knots).\n",
             "| cap | spline | spline mean / p95 mm | polynomial | polynomial mean / p95 mm "
-            "| polynomial fit s |",
-            "|---|---|---:|---|---:|---:|",
+            "| polynomial fit s | FITPACK mean / p95 mm | FITPACK fit s | FITPACK warnings |",
+            "|---|---|---:|---|---:|---:|---:|---:|---|",
             *basis_rows(),
         ]
     lines = [

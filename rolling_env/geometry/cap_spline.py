@@ -16,11 +16,13 @@ energy ``int r_aa^2 + 2 r_ab^2 + r_bb^2``), with ``lambda`` chosen by held-out v
 from a short geometric ladder. The penalty bridges holes of the scan (its minimiser is
 linear in ``(a, b)`` there) and averages sensor noise.
 
-Why this basis (measured in ``benchmarks/bench_caps.py``): a global polynomial (or a
-Zernike-like disc basis) of the same size rings around the sharp rim of a flat lid (its
-error spreads over the whole cap); FITPACK's ``SmoothBivariateSpline`` chooses its own
-knots, which is slow and warns on dense clouds. A P-spline has local support (a rim
-perturbs only the cells it crosses), a sparse normal matrix and one smoothing knob.
+Why this basis (measured in ``benchmarks/bench_caps.py``, the cap-basis table): a global
+ridge polynomial of the same size is 2-3 times worse around the sharp rim of a flat lid
+(0.72-0.78 mm p95 against 0.28-0.36 mm; its error spreads over the whole cap) and fails
+on a tip (45 mm p95); FITPACK's ``SmoothBivariateSpline`` chooses its own knots: as good
+on smooth ends but it gives up on every lid (``ier`` > 10, 1-8 mm mean error). A P-spline
+has local support (a rim perturbs only the cells it crosses), a sparse normal matrix and
+one smoothing knob.
 
 Units: ``a``, ``b`` dimensionless, ``r`` metres.
 """
