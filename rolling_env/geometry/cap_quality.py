@@ -61,6 +61,8 @@ class CapQuality:
     :param support: fraction of the trusted area with points within 3 spacings;
         ``largest_gap_deg`` the (angle from the axis, azimuth) of the emptiest grid cell.
     :param max_angle_deg: the chart's trusted cone; ``stop_angle_deg`` where the tube stops.
+    :param layered: fraction of the points on several layers along the same rays
+        (:func:`layers`); ``layered_angles_deg`` the range of their angles from the axis.
     """
 
     n_points: int
@@ -76,6 +78,46 @@ class CapQuality:
     largest_gap_deg: tuple[float, float]
     max_angle_deg: float
     stop_angle_deg: float
+    layered: float = 0.0
+    layered_angles_deg: tuple[float, float] = (0.0, 0.0)
+
+
+LAYER_RESIDUAL = 2e-3
+"""A residual beyond ``max(5 noise, LAYER_RESIDUAL)`` (metres) with one of the opposite sign
+along a neighbouring ray marks points on two layers of the surface (see :func:`layers`)."""
+
+
+def layers(
+    chart: RadialChart, points: FloatArray, distance: FloatArray, noise: float
+) -> tuple[float, tuple[float, float]]:
+    """Fraction of ``points`` (N, 3) on several layers along the same rays from the centre.
+
+    A star-shaped end meets each ray once, so its residuals (``distance`` (N,), metres)
+    are noise, or of one sign locally where the cap rounds a sharp rim. Where the end is
+    not star-shaped (a recess, an undercut, a fold) the ray crosses it two or three times:
+    points far outside and far inside the fitted surface share a direction. Such a point
+    has a residual beyond ``max(5 noise, LAYER_RESIDUAL)`` and, within three point
+    spacings in direction, one of the opposite sign beyond it too.
+
+    :return: that fraction and the range of their angles from the axis (degrees).
+    """
+    threshold = max(5.0 * noise, LAYER_RESIDUAL)
+    big = np.flatnonzero(np.abs(distance) > threshold)
+    if big.size < 2:
+        return 0.0, (0.0, 0.0)
+    offset = points - chart.centre
+    direction = offset / np.linalg.norm(offset, axis=1, keepdims=True)
+    spacing = float(np.median(cKDTree(direction).query(direction, k=2)[0][:, 1]))
+    tree = cKDTree(direction[big])
+    pairs = tree.query_pairs(3.0 * spacing, output_type="ndarray")
+    if pairs.size == 0:
+        return 0.0, (0.0, 0.0)
+    opposite = pairs[np.sign(distance[big][pairs[:, 0]]) != np.sign(distance[big][pairs[:, 1]])]
+    layered = np.unique(opposite.ravel())
+    if layered.size == 0:
+        return 0.0, (0.0, 0.0)
+    theta = np.degrees(np.arccos(np.clip(direction[big][layered] @ chart.frame[2], -1.0, 1.0)))
+    return layered.size / points.shape[0], (float(theta.min()), float(theta.max()))
 
 
 def chart_residuals(chart: RadialChart, points: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -157,7 +199,10 @@ def measure_cap(cap: Any, cloud: FloatArray, tube_noise: float) -> CapQuality:
     worst = float(np.degrees(angle[int(np.argmax(smooth))])) if n else 0.0
     support, gap = _cap_support(chart, cloud)
     stop = math.degrees(math.atan2(cap.stop_radius, cap.stop_depth))
+    layered, layered_angles = layers(chart, points, distance, noise) if n else (0.0, (0, 0))
     return CapQuality(
+        layered=layered,
+        layered_angles_deg=layered_angles,
         n_points=int(n),
         noise=float(noise),
         residual_rms=rms,
@@ -192,6 +237,11 @@ def _cap_support(chart: RadialChart, cloud: FloatArray) -> tuple[float, tuple[fl
     return float(np.sum(area[supported]) / max(np.sum(area), 1e-300)), gap
 
 
+MAX_LAYERED = 0.01
+"""Largest fraction of a cap's points on several layers (:func:`layers`) before a misfit is
+blamed on the end not being star-shaped."""
+
+
 def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
     """What is wrong with a cap, naming the region and the likely cause ("" if fine)."""
     problems: list[str] = []
@@ -217,7 +267,15 @@ def check_cap(quality: CapQuality, opts: dict[str, Any]) -> str:
     noisy = quality.noise_ratio > opts["cap_max_noise_ratio"] and excess > opts["cap_max_error_p95"]
     if misfit or noisy:
         near_tube = abs(quality.worst_angle_deg - quality.stop_angle_deg) < 6.0
-        if near_tube:
+        if quality.layered > MAX_LAYERED:
+            low, high = quality.layered_angles_deg
+            cause = (
+                f"the end is not star-shaped from the centre on its axis: "
+                f"{quality.layered:.1%} of its points lie on two or more layers along the same "
+                f"rays, {low:.0f}-{high:.0f} degrees from the axis (a recess, an undercut or a "
+                "fold); crop the scan before that end"
+            )
+        elif near_tube:
             cause = (
                 "where the tube stops: a sharp rim or edge there, or the tube bending into "
                 "the end so that cap and tube disagree over their overlap"

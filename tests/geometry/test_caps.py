@@ -217,7 +217,11 @@ def test_recessed_end_is_refused_as_not_star_shaped():
     truth = CapShapeTruth(RevolvedCapShape("cup", 0.12, 0.03, ("cup", "dome")))
     rng = np.random.default_rng(8)
     points = truth.sample(10_000, rng) + rng.normal(scale=0.0005, size=(10_000, 3))
-    with pytest.raises(FitQualityError, match=r"cap at the (start|end) .*(not star-shaped|recess)"):
+    with pytest.raises(
+        FitQualityError,
+        match=r"cap at the (start|end) .*not star-shaped from the centre on its axis: [0-9.]+% "
+        r"of its points lie on two or more layers",
+    ):
         atlas_of(points, "cup")
 
 
