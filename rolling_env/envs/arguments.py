@@ -133,6 +133,13 @@ class EnvArguments:
     substeps: int = field(
         default=1, metadata=_meta("-", "1..1000", "RK4 steps per control step", "substeps")
     )
+    step_tolerance: float | None = field(
+        default=None,
+        metadata=_meta(
+            "m", "None, > 0", "error-controlled steps (exact model): error per substep",
+            "step_tolerance",
+        ),
+    )  # fmt: skip
     max_angular_speed: float = field(
         default=5.0, metadata=_meta("rad/s", "> 0", "angular velocity of action 1.0", "positive")
     )
@@ -175,6 +182,7 @@ class EnvArguments:
         """A copy with every value checked and normalised (floats, ints, bools)."""
         values = {f.name: _check(f, getattr(self, f.name)) for f in dataclasses.fields(self)}
         arguments = EnvArguments(**values)
+        _check_step_tolerance(arguments)
         mgd = values["max_goal_distance"]
         smallest = min(arguments.term_tolerances_used())
         if mgd is not None and mgd <= smallest:
@@ -247,6 +255,21 @@ def tier_tolerances(tier: str, sphere_radius: float) -> tuple[float, float, floa
     return arguments.validated().term_tolerances()
 
 
+def _check_step_tolerance(arguments: EnvArguments) -> None:
+    """``step_tolerance`` needs a model with error-controlled kernels on the compiled path."""
+    if arguments.step_tolerance is None:
+        return
+    from rolling_env.kinematics.models import get_model
+
+    kernels = get_model(arguments.model).compiled
+    if kernels is None or kernels.error_controlled is None or arguments.backend == "numpy":
+        raise EnvConfigurationError(
+            f"step_tolerance={checks.plain(arguments.step_tolerance)} needs the compiled "
+            f"error-controlled steps of model='exact' (got model={arguments.model!r}, "
+            f"backend={arguments.backend!r})"
+        )
+
+
 def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
     """Check one argument by the ``check`` of its field metadata."""
     name, meta = spec.name, spec.metadata
@@ -263,6 +286,10 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
         )
     if kind == "substeps":
         return checks.integer(value, name, "an integer in [1, 1000]", err, low=1, high=1000)
+    if kind == "step_tolerance":
+        if value is None:
+            return None
+        return checks.positive_number(value, name, "None or a finite number > 0 (metres)", err)
     if kind == "bool":
         return checks.boolean(value, name, err)
     if kind == "goal_tolerance":

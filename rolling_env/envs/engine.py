@@ -63,7 +63,8 @@ INFO_FIELDS: tuple[tuple[str, int, type], ...] = (
     ("action_cost", kernels.X_COST, np.float64),
 )
 """The info schema: key, kernel column, dtype (metres for distances, radians for the spin
-error); every info also has ``state``, the chart state ``[u_g, v_g, u_s, v_s, psi]``."""
+error); every info also has ``state``, the chart state ``[u_g, v_g, u_s, v_s, psi]``, and
+with ``step_tolerance`` ``step_status`` and ``substeps`` (:attr:`RollingContactEngine.step_status`)."""
 INFO_KEYS = tuple(key for key, _, _ in INFO_FIELDS)
 _INFO_PLAN = tuple((key, column, dtype is np.bool_) for key, column, dtype in INFO_FIELDS)
 
@@ -208,6 +209,12 @@ class RollingContactEngine:
 
     _rk4: Callable[[], Any]
     _observe_all: Callable[[], Any]
+    step_status: NDArray[np.int8] | None = None
+    """With ``step_tolerance``: each row's outcome of its last step (``compiled_surface``
+    ``OK``, ``NON_FINITE``, ``STEP_LIMIT``; info key ``step_status``), else None."""
+    step_substeps: NDArray[np.int64] | None = None
+    """With ``step_tolerance``: each row's accepted substeps in its last step (info key
+    ``substeps``), else None."""
 
     def __init__(
         self,
@@ -244,14 +251,26 @@ class RollingContactEngine:
             cfg.substeps,
             backend=cfg.backend,
             model=cfg.model,
+            step_tolerance=cfg.step_tolerance,
         )
         self.compiled = self.stepper.compiled
         model_kernels = self.stepper.model.compiled
         if self.compiled and model_kernels is not None:  # a line before a first compilation
+            adaptive = self.stepper.step_tolerance is not None
             note_compiling(
-                model_kernels.pose_rk4_tracked, model_kernels.contact_terms, kernels.observe,
+                self.stepper._adaptive.pose_dopri_rows if adaptive
+                else model_kernels.pose_rk4_tracked,
+                model_kernels.contact_terms, kernels.observe,
                 what=f"the kernels of the {cfg.model!r} model and the env",
             )  # fmt: skip
+        if cfg.step_tolerance is not None:
+            if len(configs) > 1:
+                raise EnvConfigurationError(
+                    "step_tolerance is not available for multi-object envs yet (got "
+                    f"{len(configs)} objects); use one object or fixed substeps"
+                )
+            self.step_status = np.zeros(n, dtype=np.int8)
+            self.step_substeps = np.zeros(n, dtype=np.int64)
         self.surface_index = np.zeros(n, dtype=np.int64)  # the surface of each row
         self.steppers: tuple[PoseRK4, ...] = (self.stepper,)
         if self.n_objects > 1:
@@ -431,8 +450,9 @@ class RollingContactEngine:
             self._observe_all = _nothing
         else:
             self._rk4 = self.stepper.tracked_step(
-                self.poses, self._omega, self._slip, self.terms, self.poses, self._failed
-            )
+                self.poses, self._omega, self._slip, self.terms, self.poses, self._failed,
+                self.step_status, self.step_substeps,
+            )  # fmt: skip
         arc, perimeter, geodesic = self.config.distance_tables
         if self.n_objects == 1:
             self._observe_all = functools.partial(
@@ -575,6 +595,8 @@ class RollingContactEngine:
         self.elapsed[rows] = 0
         self._cost[rows] = 0.0
         self._failed[rows] = False
+        if self.step_status is not None and self.step_substeps is not None:
+            self.step_status[rows], self.step_substeps[rows] = 0, 0
         self._observe(rows, stepped=False)
 
     def _option_index(self, value: Any, count: int) -> NDArray[np.int64] | None:
@@ -827,6 +849,9 @@ class RollingContactEngine:
         info["state"] = self.states(rows)
         if self.n_objects > 1:
             info["object_index"] = self.surface_index[rows].copy()
+        if self.step_status is not None and self.step_substeps is not None:
+            info["step_status"] = self.step_status[rows].copy()
+            info["substeps"] = self.step_substeps[rows].copy()
         return info
 
     def info(self, row: int = 0) -> dict[str, Any]:
@@ -841,6 +866,9 @@ class RollingContactEngine:
         info["state"] = self.state(row)
         if self.n_objects > 1:
             info["object_index"] = self.surface_index[row]  # np.int64
+        if self.step_status is not None and self.step_substeps is not None:
+            info["step_status"] = self.step_status[row]  # np.int8 (compiled_surface codes)
+            info["substeps"] = self.step_substeps[row]  # np.int64
         return info
 
     def state(self, row: int = 0) -> FloatArray:

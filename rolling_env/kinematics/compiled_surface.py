@@ -34,6 +34,9 @@ from rolling_env.surfaces import HasCoefficientTables, HasVRange, SurfaceLike
 FloatArray = NDArray[np.float64]
 
 OK, BAD_INPUT, OUT_OF_RANGE, NON_FINITE = 0, 1, 2, 3
+STEP_LIMIT = 4
+"""Status of a row whose error-controlled step (:mod:`.exact_adaptive`) could not meet its
+tolerance within its maximum number of substeps."""
 
 # Columns of the contact terms carried by the tracked pose steppers.
 TERM_R, TERM_R_U, TERM_R_UU, TERM_SIN_U, TERM_COS_U, TERM_MARGIN, TERM_K_MAX = range(7)

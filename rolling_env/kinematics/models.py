@@ -73,6 +73,10 @@ class CompiledModel:
     """Whether these kernels can evaluate ``surface`` (else the numpy path)."""
     exact_margin: bool = False
     """Whether ``contact_terms`` fills ``TERM_MARGIN`` (the envs then use it)."""
+    error_controlled: Callable[[], Any] | None = None
+    """``() -> module`` with the error-controlled tracked step (``pose_dopri_rows``,
+    ``control_array``; :mod:`~rolling_env.kinematics.exact_adaptive`), imported (and
+    compiled) only when asked for; None: fixed RK4 substeps only."""
 
 
 @dataclass(frozen=True)
@@ -156,6 +160,13 @@ def _exact_margin(surface: SurfaceLike, u: FloatArray, v: FloatArray, rs: float)
     return rs * exact.principal_curvatures(surface, u, v)[..., 0]
 
 
+def _exact_adaptive() -> Any:
+    """The exact model's error-controlled kernels (imported on first use)."""
+    from rolling_env.kinematics import exact_adaptive
+
+    return exact_adaptive
+
+
 def _exact_model() -> RollingModel:
     """The exact 3-D model (:mod:`rolling_env.kinematics.exact`, numba kernels)."""
     from rolling_env.kinematics import exact, exact_kernels
@@ -176,6 +187,7 @@ def _exact_model() -> RollingModel:
             pack=_exact_pack,
             supports=_exact_supports,
             exact_margin=True,
+            error_controlled=_exact_adaptive,
         ),
         numpy_margin=_exact_margin,
         numpy_terms=exact.contact_terms,

@@ -3,7 +3,9 @@
 :class:`PoseRK4` validates ``(surface, R_s, dt, substeps, model, backend)`` once and then
 steps preallocated float64 arrays of poses ``[u_g, v_g, q_w, q_x, q_y, q_z]``, through the
 model's compiled kernels when the backend resolves to them and through
-:func:`~rolling_env.kinematics.rk4_step_pose` (numpy) otherwise.
+:func:`~rolling_env.kinematics.rk4_step_pose` (numpy) otherwise. With ``step_tolerance``
+its tracked step is error-controlled instead (adaptive substeps,
+:mod:`~rolling_env.kinematics.exact_adaptive`; the exact model's compiled path).
 """
 
 from __future__ import annotations
@@ -35,6 +37,9 @@ from rolling_env.kinematics.validation import validate_sphere_radius, validate_t
 from rolling_env.surfaces import SurfaceLike
 
 FloatArray = NDArray[np.float64]
+MAX_SUBSTEPS = 1000
+"""Default largest number of trial substeps (accepted and rejected) of one error-controlled
+control step; a row that needs more gets the status ``STEP_LIMIT``."""
 
 
 class PoseRK4:
@@ -55,6 +60,11 @@ class PoseRK4:
         ``"compiled"`` (required) or ``"numpy"`` (the reference path).
     :param model: the rolling model (a name of
         :data:`~rolling_env.kinematics.models.MODELS` or a RollingModel).
+    :param step_tolerance: None (``substeps`` fixed RK4 steps) or the error tolerance of
+        the tracked step in metres per substep (> 0): adaptive Dormand-Prince substeps
+        ending at ``dt`` (:mod:`~rolling_env.kinematics.exact_adaptive`; needs a model with
+        error-controlled kernels, the exact one, on the compiled path).
+    :param max_substeps: with ``step_tolerance``: the most trial substeps per control step.
     """
 
     def __init__(
@@ -65,6 +75,9 @@ class PoseRK4:
         substeps: int = 1,
         backend: str = "auto",
         model: str | RollingModel = "paper",
+        *,
+        step_tolerance: float | None = None,
+        max_substeps: int = MAX_SUBSTEPS,
     ) -> None:
         self.surface = surface
         self.model = get_model(model)
@@ -79,6 +92,14 @@ class PoseRK4:
         )
         if backend == "compiled" and not self.compiled:
             raise KinematicsError(f"model {self.model.name!r} has no compiled kernels")
+        self.step_tolerance = step_tolerance
+        self.control: FloatArray | None = None
+        """With ``step_tolerance``: the error-controlled kernels' control array (tolerance,
+        max_substeps, then the last call's counts, ``exact_adaptive.C_*``)."""
+        if step_tolerance is not None:
+            self.step_tolerance = _check_tolerance(step_tolerance, max_substeps, self)
+            self.control = np.zeros(0)  # filled by _bind
+            self._max_substeps = int(max_substeps)
         self._bind()
 
     def _bind(self) -> None:
@@ -91,6 +112,14 @@ class PoseRK4:
             if self._kernels is not None
             else None
         )
+        self._adaptive: Any = None
+        if self.step_tolerance is not None:
+            assert self._kernels is not None and self._kernels.error_controlled is not None
+            self._adaptive = self._kernels.error_controlled()
+            if self.control is None or self.control.size == 0:
+                self.control = self._adaptive.control_array(
+                    self.step_tolerance, self._max_substeps
+                )
 
     @property
     def packed_surface(self) -> FloatArray:
@@ -100,7 +129,8 @@ class PoseRK4:
         return self._params
 
     def __getstate__(self) -> dict[str, Any]:
-        return {k: v for k, v in self.__dict__.items() if k not in ("_params", "_kernels")}
+        skip = ("_params", "_kernels", "_adaptive")
+        return {k: v for k, v in self.__dict__.items() if k not in skip}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -180,12 +210,21 @@ class PoseRK4:
         terms: FloatArray,
         out: FloatArray,
         failed: NDArray[np.bool_],
+        status: NDArray[np.int8] | None = None,
+        substeps: NDArray[np.int64] | None = None,
     ) -> Callable[[], Any]:
         """:meth:`step_tracked` bound to fixed arrays, as a callable without arguments.
 
         For a hot loop that steps the same preallocated arrays every time (the env engine):
         the compiled kernel with its arguments bound, without a method call per step.
+        ``status`` and ``substeps`` (B,): see :meth:`step_tracked` (error control only).
         """
+        if self._adaptive is not None:
+            status, substeps = self._row_outputs(poses, status, substeps)
+            return functools.partial(
+                self._adaptive.pose_dopri_rows, poses, omega, slip, self._params,
+                self.control, terms, out, failed, status, substeps,
+            )  # fmt: skip
         if self._kernels is not None:
             return functools.partial(
                 self._kernels.pose_rk4_tracked, poses, omega, slip, self._params,
@@ -201,6 +240,8 @@ class PoseRK4:
         terms: FloatArray,
         out: FloatArray,
         failed: NDArray[np.bool_],
+        status: NDArray[np.int8] | None = None,
+        substeps: NDArray[np.int64] | None = None,
     ) -> int:
         """:meth:`step_batch` for a caller that carries the contact terms of its poses.
 
@@ -210,8 +251,22 @@ class PoseRK4:
         [-pi, pi). A row whose step met a singularity keeps its pose and terms and gets
         ``failed[i] = True`` (the others False); the other rows are stepped normally.
 
+        With ``step_tolerance`` the step is error-controlled: ``status`` (int8, B) receives
+        each row's outcome (``compiled_surface.OK``, ``NON_FINITE``: it met ``D = 0``,
+        ``STEP_LIMIT``: the tolerance needed more than ``max_substeps`` trials; both of the
+        latter are failed rows) and ``substeps`` (int64, B) its accepted substeps; the
+        call's counts are in :attr:`control`.
+
         :return: the number of failed rows.
         """
+        if self._adaptive is not None:
+            status, substeps = self._row_outputs(poses, status, substeps)
+            return int(
+                self._adaptive.pose_dopri_rows(
+                    poses, omega, slip, self._params, self.control, terms, out, failed,
+                    status, substeps,
+                )  # fmt: skip
+            )
         if self._kernels is not None:
             return int(
                 self._kernels.pose_rk4_tracked(
@@ -228,3 +283,34 @@ class PoseRK4:
             else:
                 out[i] = pose
         return int(np.count_nonzero(failed))
+
+    @staticmethod
+    def _row_outputs(
+        poses: FloatArray, status: NDArray[np.int8] | None, substeps: NDArray[np.int64] | None
+    ) -> tuple[NDArray[np.int8], NDArray[np.int64]]:
+        """The per-row outputs of the error-controlled step (fresh arrays where None)."""
+        n = poses.shape[0]
+        return (
+            np.zeros(n, np.int8) if status is None else status,
+            np.zeros(n, np.int64) if substeps is None else substeps,
+        )
+
+
+def _check_tolerance(tolerance: Any, max_substeps: Any, stepper: PoseRK4) -> float:
+    """``step_tolerance`` as a float (> 0, finite), after checking ``max_substeps`` and that
+    ``stepper`` has error-controlled kernels."""
+    from rolling_env import checks
+
+    tol = checks.positive_number(
+        tolerance, "step_tolerance", "None or a finite number > 0 (metres per substep)",
+        KinematicsError,
+    )  # fmt: skip
+    checks.integer(max_substeps, "max_substeps", "an integer >= 1", KinematicsError, low=1)
+    kernels = stepper.model.compiled
+    if not stepper.compiled or kernels is None or kernels.error_controlled is None:
+        raise KinematicsError(
+            f"step_tolerance needs error-controlled kernels: model {stepper.model.name!r} "
+            f"with backend {stepper.backend!r} has none on this surface (use model='exact' "
+            "with a FourierSurface/FittedSurface and backend 'auto' or 'compiled')"
+        )
+    return tol

@@ -1,0 +1,293 @@
+"""Error-controlled pose steps of the exact model: Dormand-Prince 5(4), compiled (numba).
+
+One control step of length ``dt`` (the packed surface's) of every row is integrated in
+adaptive substeps that end exactly at ``dt``; each row chooses its own substeps, so a row
+that needs many does not change the others' results. The stepper is the embedded pair of
+Dormand and Prince (RK5(4)7M, "DOPRI5", the method of scipy's ``RK45`` and MATLAB's
+``ode45``): 7 stages, the last at the new point (first-same-as-last: 6 surface evaluations
+per accepted substep), the 5th-order solution propagated (local extrapolation), the
+difference to the embedded 4th-order one the error estimate.
+
+**Error norm (metres).** For the difference ``e`` of the two solutions of a substep,
+
+    err = sqrt(|J (e_u, e_v)|^2 + (2 R_s |e_q|)^2),
+
+``|J (e_u, e_v)| = |M (e_u, e_v)|`` the displacement of the contact point on ``X`` (the
+chart's metric ``M = [[m11, m12], [0, m22]]`` at the substep's start,
+:class:`~rolling_env.kinematics.exact.ContactGeometry`) and ``2 |e_q|`` (quaternion
+components) the sphere's rotation error to first order, so ``2 R_s |e_q|`` is the arc it
+moves the sphere's material contact point by.
+
+**Tolerance (metres per substep).** A substep is accepted when ``err <= tol``; otherwise it
+is retried with a smaller step (the standard controller ``h (tol / err)^(1/5)``, safety
+0.9, factors clipped to [0.2, 5]). The criterion is per substep, not per unit time: the
+right-hand side jumps where the contact crosses a knot of the skeleton spline (its third
+derivative enters ``N_vv``), and a substep across a jump errs by ``O(h)``, which an
+allowance proportional to ``h`` could never meet; per substep, shrinking ``h`` does. A
+control step of ``n`` accepted substeps thus has an estimated local error of at most
+``n tol`` (n = 1 on smooth stretches at the recommended tolerances, see
+benchmarks/results/step_control.md). The first trial of each control step is the whole
+``dt``.
+
+**Outcomes** (per row, :data:`~rolling_env.kinematics.compiled_surface.OK`,
+``NON_FINITE``, :data:`~rolling_env.kinematics.compiled_surface.STEP_LIMIT`): a row whose
+trial step is not finite (it met ``D = 0``) or that needs more than ``max_substeps`` trials
+(accepted and rejected) keeps its pose and terms and is flagged ``failed`` (as the fixed
+RK4's singular rows), with its status saying which.
+
+The right-hand side is the one of :mod:`~rolling_env.kinematics.exact_kernels`
+(``surface_jet`` and ``_pose_rates``, inlined; a single call site in the stage loop). This
+module is imported (and its kernels compiled) only when a caller asks for error control.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rolling_env.kinematics.compiled_surface import (
+    NON_FINITE,
+    OK,
+    STEP_LIMIT,
+    TERM_COS_U,
+    TERM_GEOMETRY,
+    TERM_R,
+    TERM_R_U,
+    TERM_R_UU,
+    TERM_SIN_U,
+    all_finite,
+    kernel,
+)
+from rolling_env.kinematics.exact_kernels import (
+    _inline,
+    _pose_rates,
+    _write_terms,
+    surface_jet,
+    unpack,
+)
+from rolling_env.kinematics.paper_rk4 import _sincos_small, _wrap_angle
+
+__all__ = [
+    "CONTROL_SIZE",
+    "C_ACCEPTED",
+    "C_FAILED",
+    "C_LIMITED",
+    "C_MAX_SUBSTEPS",
+    "C_MOST",
+    "C_REJECTED",
+    "C_TOL",
+    "pose_dopri_tracked",
+    "pose_dopri_rows",
+]
+
+# Dormand-Prince 5(4) (Dormand & Prince 1980, Table 2; Hairer, Norsett & Wanner I, II.5):
+# stage i is at y + h sum_j A[i, j] k_j; row 6 of A is the 5th-order weights (FSAL);
+# E = b5 - b4 gives the error estimate h sum_j E_j k_j.
+A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+        [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+        [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+    ]
+)
+E = np.array(
+    [
+        71 / 57600,
+        0.0,
+        -71 / 16695,
+        71 / 1920,
+        -17253 / 339200,
+        22 / 525,
+        -1 / 40,
+    ]
+)
+N_STAGES = 7
+ORDER = 4
+"""Order of the embedded (lower-order) solution: the controller's exponent is 1/(ORDER+1)."""
+SAFETY, SHRINK_MIN, GROW_MAX = 0.9, 0.2, 5.0
+
+# The control array: inputs, then the call's counts (written by the kernels).
+C_TOL, C_MAX_SUBSTEPS = 0, 1
+C_ACCEPTED, C_REJECTED, C_FAILED, C_LIMITED, C_MOST = 2, 3, 4, 5, 6
+CONTROL_SIZE = 7
+"""``control`` (float64): ``[tol (m per substep), max_substeps (trials per control step)]``,
+then outputs summed over the call's rows: accepted and rejected substeps, rows failed
+(non-finite or step limit), rows that hit the step limit, and the most substeps one row
+took."""
+
+
+@_inline
+def _dopri_row(
+    y, su, cu, jet, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, params, tol,
+    max_trials, k,
+):  # fmt: skip
+    """One control step of one pose ``y`` (6-tuple) in error-controlled DOPRI5 substeps.
+
+    ``su, cu`` are ``sin u_g, cos u_g`` of ``y`` and ``jet`` its :func:`surface_jet` (the
+    carried terms: the first stage evaluates no surface). ``k`` is a (7, 6) scratch array.
+
+    :return: ``(status, y, su, cu, jet, accepted, rejected)`` with ``y``, ``su, cu`` and
+        ``jet`` at the end of the control step when ``status == OK``.
+    """
+    rs = params[1]
+    dt = params[2]
+    r2 = 2.0 * rs
+    geometry = (jet[3], jet[4], jet[5], jet[6], jet[7], jet[8], jet[9], jet[10])
+    k1 = _pose_rates(geometry, y[2], y[3], y[4], y[5], w_x, w_y, w_z, v_x, v_y, rs)
+    for c in range(6):
+        k[0, c] = k1[c]
+    t = 0.0
+    h = dt
+    accepted = 0
+    rejected = 0
+    start = jet
+    while True:
+        remaining = dt - t
+        last = h >= remaining * (1.0 - 1e-12)
+        if last:
+            h = remaining
+        if accepted + rejected == max_trials:
+            return STEP_LIMIT, y, su, cu, jet, accepted, rejected
+        z = y
+        for i in range(1, N_STAGES):  # one call site of the surface and of the rates
+            d = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            for j in range(i):
+                a = h * A[i, j]
+                d = (
+                    d[0] + a * k[j, 0], d[1] + a * k[j, 1], d[2] + a * k[j, 2],
+                    d[3] + a * k[j, 3], d[4] + a * k[j, 4], d[5] + a * k[j, 5],
+                )  # fmt: skip
+            z = (y[0] + d[0], y[1] + d[1], y[2] + d[2], y[3] + d[3], y[4] + d[4], y[5] + d[5])
+            sd, cd = _sincos_small(d[0])
+            s_i, c_i = su * cd + cu * sd, cu * cd - su * sd
+            jet = surface_jet(s_i, c_i, z[1], breaks, table, sk_breaks, sk_table)
+            geometry = (jet[3], jet[4], jet[5], jet[6], jet[7], jet[8], jet[9], jet[10])
+            rates = _pose_rates(geometry, z[2], z[3], z[4], z[5], w_x, w_y, w_z, v_x, v_y, rs)
+            for c in range(6):
+                k[i, c] = rates[c]
+        e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        for j in range(N_STAGES):
+            a = h * E[j]
+            e = (
+                e[0] + a * k[j, 0], e[1] + a * k[j, 1], e[2] + a * k[j, 2],
+                e[3] + a * k[j, 3], e[4] + a * k[j, 4], e[5] + a * k[j, 5],
+            )  # fmt: skip
+        # metres: the contact's displacement on X (metric at the substep's start) and the
+        # arc of the sphere's rotation error
+        m11, m12, m22 = start[3], start[4], start[5]
+        along_u = m11 * e[0] + m12 * e[1]
+        along_v = m22 * e[1]
+        rotation = r2 * math.sqrt(e[2] * e[2] + e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+        err = math.sqrt(along_u * along_u + along_v * along_v + rotation * rotation)
+        if not (math.isfinite(err) and all_finite(z)):
+            return NON_FINITE, y, su, cu, jet, accepted, rejected
+        if err <= tol:
+            accepted += 1
+            norm = math.sqrt(z[2] * z[2] + z[3] * z[3] + z[4] * z[4] + z[5] * z[5])
+            y = (z[0], z[1], z[2] / norm, z[3] / norm, z[4] / norm, z[5] / norm)
+            su, cu = math.sin(y[0]), math.cos(y[0])
+            start = jet  # the last stage's surface is the new point's (FSAL)
+            if last:
+                return OK, y, su, cu, jet, accepted, rejected
+            t += h
+            # the first stage of the next substep: the last stage's geometry, the
+            # renormalised quaternion (the rates are linear in q)
+            k1 = _pose_rates(geometry, y[2], y[3], y[4], y[5], w_x, w_y, w_z, v_x, v_y, rs)
+            for c in range(6):
+                k[0, c] = k1[c]
+            grow = GROW_MAX if err == 0.0 else SAFETY * (tol / err) ** (1.0 / (ORDER + 1))
+            h *= min(GROW_MAX, max(1.0, grow))
+        else:
+            rejected += 1
+            jet = start
+            h *= max(SHRINK_MIN, SAFETY * (tol / err) ** (1.0 / (ORDER + 1)))
+
+
+@_inline
+def _count(control, status, accepted, rejected):
+    """Add one row's outcome to the counts of ``control``."""
+    control[C_ACCEPTED] += accepted
+    control[C_REJECTED] += rejected
+    if status != OK:
+        control[C_FAILED] += 1.0
+    if status == STEP_LIMIT:
+        control[C_LIMITED] += 1.0
+    control[C_MOST] = max(control[C_MOST], accepted + rejected)
+
+
+@kernel
+def pose_dopri_rows(poses, omega, slip, surf, control, terms, out, failed, status, substeps):
+    """Error-controlled control step of poses (B, 6) carrying their contact terms
+    (B, N_TERMS): the contract of ``exact_kernels.pose_rk4_tracked`` with ``control``
+    (:data:`CONTROL_SIZE`,) in place of ``substeps``, and per row ``status[b]`` (int8: OK,
+    NON_FINITE or STEP_LIMIT) and ``substeps[b]`` (accepted substeps; int64).
+
+    ``out`` may be ``poses``; ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi). A row that
+    does not reach ``dt`` keeps its pose and terms and gets ``failed[b] = True``. The counts
+    of ``control`` are reset, then summed over the rows. Returns the number of failed rows.
+    """
+    breaks, table, sk_breaks, sk_table, params = unpack(surf)
+    tol = control[C_TOL]
+    max_trials = int(control[C_MAX_SUBSTEPS])
+    for c in range(C_ACCEPTED, CONTROL_SIZE):
+        control[c] = 0.0
+    k = np.empty((N_STAGES, 6))
+    n_failed = 0
+    for b in range(poses.shape[0]):
+        iw = b if omega.shape[0] > 1 else 0
+        iv = b if slip.shape[0] > 1 else 0
+        t = terms[b]
+        jet = (
+            t[TERM_R], t[TERM_R_U], t[TERM_R_UU], t[TERM_GEOMETRY], t[TERM_GEOMETRY + 1],
+            t[TERM_GEOMETRY + 2], t[TERM_GEOMETRY + 3], t[TERM_GEOMETRY + 4],
+            t[TERM_GEOMETRY + 5], t[TERM_GEOMETRY + 6], t[TERM_GEOMETRY + 7],
+        )  # fmt: skip
+        code, y, su, cu, jet, accepted, rejected = _dopri_row(
+            (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
+            t[TERM_SIN_U], t[TERM_COS_U], jet, omega[iw, 0], omega[iw, 1], omega[iw, 2],
+            slip[iv, 0], slip[iv, 1], breaks, table, sk_breaks, sk_table, params, tol,
+            max_trials, k,
+        )  # fmt: skip
+        if code == OK and not all_finite(jet):
+            code = NON_FINITE
+        _count(control, code, accepted, rejected)
+        status[b] = code
+        substeps[b] = accepted
+        failed[b] = code != OK
+        if code != OK:  # keeps its pose and terms
+            n_failed += 1
+            for c in range(6):
+                out[b, c] = poses[b, c]
+            continue
+        out[b, 0] = _wrap_angle(y[0])
+        for c in range(1, 6):
+            out[b, c] = y[c]
+        _write_terms(su, cu, jet, params[1], terms, b)
+    return n_failed
+
+
+@kernel
+def pose_dopri_tracked(poses, omega, slip, surf, control, terms, out, failed):
+    """:func:`pose_dopri_rows` without the per-row outputs: exactly the argument list of
+    ``exact_kernels.pose_rk4_tracked`` (``control`` for ``substeps``), for callers built
+    around that contract (the multi-object engine's fused step); ``control`` still gets
+    the counts."""
+    m = poses.shape[0]
+    return pose_dopri_rows(
+        poses, omega, slip, surf, control, terms, out, failed, np.empty(m, np.int8),
+        np.empty(m, np.int64),
+    )  # fmt: skip
+
+
+def control_array(tolerance: float, max_substeps: int) -> np.ndarray:
+    """A fresh ``control`` array for ``tolerance`` (metres per substep, > 0) and
+    ``max_substeps`` (trials per control step, >= 1); unchecked."""
+    control = np.zeros(CONTROL_SIZE)
+    control[C_TOL] = tolerance
+    control[C_MAX_SUBSTEPS] = max_substeps
+    return control
