@@ -19,6 +19,7 @@ BAD_VALUE = {
     "non_negative": -0.5,
     "fraction": 0.7,
     "substeps": 0,
+    "step_tolerance": 0.0,
     "bool": "yes",
     "max_goal_distance": 0.0,
     "goal_tolerance": -0.01,
