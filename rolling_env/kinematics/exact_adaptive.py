@@ -58,6 +58,7 @@ from rolling_env.kinematics.compiled_surface import (
     TERM_SIN_U,
     all_finite,
     kernel,
+    section_interval,
 )
 from rolling_env.kinematics.exact_kernels import (
     _inline,
@@ -106,10 +107,20 @@ E = np.array(
         -1 / 40,
     ]
 )
+B5 = np.append(A[6], 0.0)
+"""The propagated (5th-order) weights of the 7 stages."""
 N_STAGES = 7
 ORDER = 4
 """Order of the embedded (lower-order) solution: the controller's exponent is 1/(ORDER+1)."""
 SAFETY, SHRINK_MIN, GROW_MAX = 0.9, 0.2, 5.0
+PHASE_MAX = 1.0
+"""Largest turn (rad) of the section's highest harmonic ``n |u_g' - u_g|`` within one
+substep, and largest ``|v_g' - v_g|`` in (mean) intervals of the radius table: beyond them
+the contact geometry changes too much along the substep for the embedded estimate
+(measured 10-20x under the true error on the carrot at a turn of ~1.8 rad)."""
+KNOT_OFFSET = 1e-10
+"""v_g offset (rad) below a skeleton knot at which the piece below it is evaluated (the
+pieces agree to second order there: an O(1e-10) change of the smooth part)."""
 
 # The control array: inputs, then the call's counts (written by the kernels).
 C_TOL, C_MAX_SUBSTEPS = 0, 1
@@ -129,7 +140,8 @@ def _dopri_row(
     """One control step of one pose ``y`` (6-tuple) in error-controlled DOPRI5 substeps.
 
     ``su, cu`` are ``sin u_g, cos u_g`` of ``y`` and ``jet`` its :func:`surface_jet` (the
-    carried terms: the first stage evaluates no surface). ``k`` is a (7, 6) scratch array.
+    carried terms: the first stage evaluates no surface). ``k`` is a (7, 7) scratch array
+    (stage rates, then the stage's ``v_g``).
 
     :return: ``(status, y, su, cu, jet, accepted, rejected)`` with ``y``, ``su, cu`` and
         ``jet`` at the end of the control step when ``status == OK``.
@@ -137,10 +149,13 @@ def _dopri_row(
     rs = params[1]
     dt = params[2]
     r2 = 2.0 * rs
+    harmonics = (table.shape[2] - 1) // 2
+    piece = (breaks[breaks.shape[0] - 1] - breaks[0]) / (breaks.shape[0] - 1)
     geometry = (jet[3], jet[4], jet[5], jet[6], jet[7], jet[8], jet[9], jet[10])
     k1 = _pose_rates(geometry, y[2], y[3], y[4], y[5], w_x, w_y, w_z, v_x, v_y, rs)
     for c in range(6):
         k[0, c] = k1[c]
+    k[0, 6] = y[1]
     t = 0.0
     h = dt
     accepted = 0
@@ -170,6 +185,7 @@ def _dopri_row(
             rates = _pose_rates(geometry, z[2], z[3], z[4], z[5], w_x, w_y, w_z, v_x, v_y, rs)
             for c in range(6):
                 k[i, c] = rates[c]
+            k[i, 6] = z[1]
         e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         for j in range(N_STAGES):
             a = h * E[j]
@@ -177,14 +193,23 @@ def _dopri_row(
                 e[0] + a * k[j, 0], e[1] + a * k[j, 1], e[2] + a * k[j, 2],
                 e[3] + a * k[j, 3], e[4] + a * k[j, 4], e[5] + a * k[j, 5],
             )  # fmt: skip
-        # metres: the contact's displacement on X (metric at the substep's start) and the
-        # arc of the sphere's rotation error
-        m11, m12, m22 = start[3], start[4], start[5]
-        along_u = m11 * e[0] + m12 * e[1]
-        along_v = m22 * e[1]
-        rotation = r2 * math.sqrt(e[2] * e[2] + e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
-        err = math.sqrt(along_u * along_u + along_v * along_v + rotation * rotation)
-        if not (math.isfinite(err) and all_finite(z)):
+        smooth = _metres(start, e, r2)
+        if not (math.isfinite(smooth) and all_finite(z)):
+            return NON_FINITE, y, su, cu, jet, accepted, rejected
+        phase = max(abs(z[0] - y[0]) * harmonics, abs(z[1] - y[1]) / piece)
+        if phase > PHASE_MAX:  # beyond the estimate's validity: shorter, unconditionally
+            rejected += 1
+            jet = start
+            h *= max(SHRINK_MIN, SAFETY * PHASE_MAX / phase)
+            continue
+        knots = _knot_error(
+            y, z, su, cu, h, k, start, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks,
+            sk_table, rs,
+        )  # fmt: skip
+        err = smooth + knots
+        # the knots' part is first order in h: the controller's exponent then is 1
+        exponent = 1.0 if knots > smooth else 1.0 / (ORDER + 1)
+        if not math.isfinite(err):
             return NON_FINITE, y, su, cu, jet, accepted, rejected
         if err <= tol:
             accepted += 1
@@ -200,12 +225,75 @@ def _dopri_row(
             k1 = _pose_rates(geometry, y[2], y[3], y[4], y[5], w_x, w_y, w_z, v_x, v_y, rs)
             for c in range(6):
                 k[0, c] = k1[c]
-            grow = GROW_MAX if err == 0.0 else SAFETY * (tol / err) ** (1.0 / (ORDER + 1))
+            k[0, 6] = y[1]
+            grow = GROW_MAX if err == 0.0 else SAFETY * (tol / err) ** exponent
             h *= min(GROW_MAX, max(1.0, grow))
         else:
             rejected += 1
             jet = start
-            h *= max(SHRINK_MIN, SAFETY * (tol / err) ** (1.0 / (ORDER + 1)))
+            h *= max(SHRINK_MIN, SAFETY * (tol / err) ** exponent)
+
+
+@_inline
+def _metres(start, d, r2):
+    """The error norm (module doc) of a pose difference ``d`` (6-tuple), with the chart
+    metric of ``start`` (a :func:`surface_jet`) and ``r2 = 2 R_s``."""
+    along_u = start[3] * d[0] + start[4] * d[1]
+    along_v = start[5] * d[1]
+    rotation = r2 * math.sqrt(d[2] * d[2] + d[3] * d[3] + d[4] * d[4] + d[5] * d[5])
+    return math.sqrt(along_u * along_u + along_v * along_v + rotation * rotation)
+
+
+@_inline
+def _knot_error(
+    y, z, su, cu, h, k, start, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+):  # fmt: skip
+    """Error (metres) of a substep from ``y`` to ``z`` from the skeleton knots it crosses.
+
+    The skeleton spline's third derivative jumps at its knots, so the right-hand side jumps
+    by ``f+ - f-`` there (evaluated on both sides, at the crossing interpolated linearly in
+    the substep); a Runge-Kutta step that straddles the knot at fraction ``theta`` weights
+    ``f+`` by the weights of its stages past it instead of ``1 - theta``, an error of
+    ``h |f+ - f-| |sum_far b_i - (1 - theta)|`` that the embedded pair hardly sees (its
+    weights differ by ~1e-3 on the first stage). Summed over the crossed knots; 0 if none.
+    """
+    first, last = sk_breaks[0], sk_breaks[sk_breaks.shape[0] - 1]
+    v0, v1 = y[1], z[1]
+    i0 = section_interval(min(max(v0, first), last), sk_breaks)
+    i1 = section_interval(min(max(v1, first), last), sk_breaks)
+    if i0 == i1:
+        return 0.0
+    forward = i1 > i0
+    total = 0.0
+    for n in range(abs(i1 - i0)):
+        vk = sk_breaks[i0 + 1 + n] if forward else sk_breaks[i0 - n]
+        theta = (vk - v0) / (v1 - v0)
+        sd, cd = _sincos_small(theta * (z[0] - y[0]))
+        s_k, c_k = su * cd + cu * sd, cu * cd - su * sd
+        q = (
+            y[2] + theta * (z[2] - y[2]), y[3] + theta * (z[3] - y[3]),
+            y[4] + theta * (z[4] - y[4]), y[5] + theta * (z[5] - y[5]),
+        )  # fmt: skip
+        below = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        jump = below
+        for side in range(2):  # the pieces below and above the knot (one call site)
+            v = vk - KNOT_OFFSET if side == 0 else vk
+            jet = surface_jet(s_k, c_k, v, breaks, table, sk_breaks, sk_table)
+            geometry = (jet[3], jet[4], jet[5], jet[6], jet[7], jet[8], jet[9], jet[10])
+            rates = _pose_rates(geometry, q[0], q[1], q[2], q[3], w_x, w_y, w_z, v_x, v_y, rs)
+            if side == 0:
+                below = rates
+            else:
+                jump = (
+                    rates[0] - below[0], rates[1] - below[1], rates[2] - below[2],
+                    rates[3] - below[3], rates[4] - below[4], rates[5] - below[5],
+                )  # fmt: skip
+        far = 0.0
+        for i in range(N_STAGES):
+            if (k[i, 6] >= vk) == forward:
+                far += B5[i]
+        total += h * _metres(start, jump, 2.0 * rs) * abs(far - (1.0 - theta))
+    return total
 
 
 @_inline
@@ -236,7 +324,7 @@ def pose_dopri_rows(poses, omega, slip, surf, control, terms, out, failed, statu
     max_trials = int(control[C_MAX_SUBSTEPS])
     for c in range(C_ACCEPTED, CONTROL_SIZE):
         control[c] = 0.0
-    k = np.empty((N_STAGES, 6))
+    k = np.empty((N_STAGES, 7))  # stage rates, then the stage's v_g
     n_failed = 0
     for b in range(poses.shape[0]):
         iw = b if omega.shape[0] > 1 else 0
