@@ -26,8 +26,8 @@ derivative enters ``N_vv``), and a substep across a jump errs by ``O(h)``, which
 allowance proportional to ``h`` could never meet; per substep, shrinking ``h`` does. A
 control step of ``n`` accepted substeps thus has an estimated local error of at most
 ``n tol`` (n = 1 on smooth stretches at the recommended tolerances, see
-benchmarks/results/step_control.md). The first trial of each control step is the whole
-``dt``.
+benchmarks/results/step_control.md). The first trial of a control step is ``dt / n`` with
+``n`` the row's accepted substeps in its previous one.
 
 **Outcomes** (per row, :data:`~rolling_env.kinematics.compiled_surface.OK`,
 ``NON_FINITE``, :data:`~rolling_env.kinematics.compiled_surface.STEP_LIMIT`): a row whose
@@ -135,9 +135,12 @@ took."""
 @_inline
 def _dopri_row(
     y, su, cu, jet, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, params, tol,
-    max_trials, k,
+    max_trials, k, previous,
 ):  # fmt: skip
     """One control step of one pose ``y`` (6-tuple) in error-controlled DOPRI5 substeps.
+
+    The first trial substep is ``dt / previous`` (the row's accepted substeps in its last
+    control step; 0 or 1: the whole step).
 
     ``su, cu`` are ``sin u_g, cos u_g`` of ``y`` and ``jet`` its :func:`surface_jet` (the
     carried terms: the first stage evaluates no surface). ``k`` is a (7, 7) scratch array
@@ -157,11 +160,16 @@ def _dopri_row(
         k[0, c] = k1[c]
     k[0, 6] = y[1]
     t = 0.0
-    h = dt
+    h = dt / max(1, previous)
     accepted = 0
     rejected = 0
     start = jet
     while True:
+        # the turn the first stage's rates predict within PHASE_MAX (saves the trials that
+        # the check after the stages would reject)
+        speed = max(abs(k[0, 0]) * harmonics, abs(k[0, 1]) / piece)
+        if speed * h > PHASE_MAX:
+            h = SAFETY * PHASE_MAX / speed
         remaining = dt - t
         last = h >= remaining * (1.0 - 1e-12)
         if last:
@@ -313,7 +321,10 @@ def pose_dopri_rows(poses, omega, slip, surf, control, terms, out, failed, statu
     """Error-controlled control step of poses (B, 6) carrying their contact terms
     (B, N_TERMS): the contract of ``exact_kernels.pose_rk4_tracked`` with ``control``
     (:data:`CONTROL_SIZE`,) in place of ``substeps``, and per row ``status[b]`` (int8: OK,
-    NON_FINITE or STEP_LIMIT) and ``substeps[b]`` (accepted substeps; int64).
+    NON_FINITE or STEP_LIMIT) and ``substeps[b]`` (accepted substeps; int64). On entry
+    ``substeps[b]`` is the row's count of its previous control step (0 after a reset): the
+    first trial substep is ``dt / substeps[b]``, so a row that needed n substeps does not
+    retry the whole step first.
 
     ``out`` may be ``poses``; ``out[:, 0]`` is ``u_g`` wrapped to [-pi, pi). A row that
     does not reach ``dt`` keeps its pose and terms and gets ``failed[b] = True``. The counts
@@ -339,7 +350,7 @@ def pose_dopri_rows(poses, omega, slip, surf, control, terms, out, failed, statu
             (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
             t[TERM_SIN_U], t[TERM_COS_U], jet, omega[iw, 0], omega[iw, 1], omega[iw, 2],
             slip[iv, 0], slip[iv, 1], breaks, table, sk_breaks, sk_table, params, tol,
-            max_trials, k,
+            max_trials, k, substeps[b],
         )  # fmt: skip
         if code == OK and not all_finite(jet):
             code = NON_FINITE
@@ -367,8 +378,8 @@ def pose_dopri_tracked(poses, omega, slip, surf, control, terms, out, failed):
     the counts."""
     m = poses.shape[0]
     return pose_dopri_rows(
-        poses, omega, slip, surf, control, terms, out, failed, np.empty(m, np.int8),
-        np.empty(m, np.int64),
+        poses, omega, slip, surf, control, terms, out, failed, np.zeros(m, np.int8),
+        np.zeros(m, np.int64),
     )  # fmt: skip
 
 

@@ -254,8 +254,9 @@ class PoseRK4:
         With ``step_tolerance`` the step is error-controlled: ``status`` (int8, B) receives
         each row's outcome (``compiled_surface.OK``, ``NON_FINITE``: it met ``D = 0``,
         ``STEP_LIMIT``: the tolerance needed more than ``max_substeps`` trials; both of the
-        latter are failed rows) and ``substeps`` (int64, B) its accepted substeps; the
-        call's counts are in :attr:`control`.
+        latter are failed rows) and ``substeps`` (int64, B) its accepted substeps (read on
+        entry as those of the row's previous step: its first trial substep is ``dt /
+        substeps``; zeros for a fresh row); the call's counts are in :attr:`control`.
 
         :return: the number of failed rows.
         """
