@@ -136,7 +136,7 @@ class EnvArguments:
     step_tolerance: float | None = field(
         default=None,
         metadata=_meta(
-            "m", "None, > 0", "error-controlled steps (exact model): error per substep",
+            "m", "None, > 0", "adaptive steps (exact model): error per substep",
             "step_tolerance",
         ),
     )  # fmt: skip

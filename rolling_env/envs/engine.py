@@ -64,7 +64,8 @@ INFO_FIELDS: tuple[tuple[str, int, type], ...] = (
 )
 """The info schema: key, kernel column, dtype (metres for distances, radians for the spin
 error); every info also has ``state``, the chart state ``[u_g, v_g, u_s, v_s, psi]``, and
-with ``step_tolerance`` ``step_status`` and ``substeps`` (:attr:`RollingContactEngine.step_status`)."""
+with ``step_tolerance`` ``step_status`` and ``substeps``
+(:attr:`RollingContactEngine.step_status`)."""
 INFO_KEYS = tuple(key for key, _, _ in INFO_FIELDS)
 _INFO_PLAN = tuple((key, column, dtype is np.bool_) for key, column, dtype in INFO_FIELDS)
 

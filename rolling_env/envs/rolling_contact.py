@@ -139,7 +139,7 @@ class RollingContactEnv(RollingContactSingleEnv):
     | observation | 'default' | = | - | default, goal_frame | goal_frame: + action-frame errors |
     | control_dt | 0.05 | = | s | > 0 | simulated time per step |
     | substeps | 1 | = | - | 1..1000 | RK4 steps per control step |
-    | step_tolerance | None | = | m | None, > 0 | error-controlled steps (exact model): error per substep |
+    | step_tolerance | None | = | m | None, > 0 | adaptive steps (exact model): error per substep |
     | max_angular_speed | 5.0 | = | rad/s | > 0 | angular velocity of action 1.0 |
     | max_slip_speed | 0.05 | = | m/s | > 0 | slip velocity of action 1.0 |
     | action_cost | 0.0 | = | reward | >= 0 | dense-reward weight of mean(a**2) |

@@ -78,8 +78,8 @@ __all__ = [
     "C_MOST",
     "C_REJECTED",
     "C_TOL",
-    "pose_dopri_tracked",
     "pose_dopri_rows",
+    "pose_dopri_tracked",
 ]
 
 # Dormand-Prince 5(4) (Dormand & Prince 1980, Table 2; Hairer, Norsett & Wanner I, II.5):

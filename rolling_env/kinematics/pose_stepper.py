@@ -117,9 +117,7 @@ class PoseRK4:
             assert self._kernels is not None and self._kernels.error_controlled is not None
             self._adaptive = self._kernels.error_controlled()
             if self.control is None or self.control.size == 0:
-                self.control = self._adaptive.control_array(
-                    self.step_tolerance, self._max_substeps
-                )
+                self.control = self._adaptive.control_array(self.step_tolerance, self._max_substeps)
 
     @property
     def packed_surface(self) -> FloatArray:
@@ -264,9 +262,17 @@ class PoseRK4:
             status, substeps = self._row_outputs(poses, status, substeps)
             return int(
                 self._adaptive.pose_dopri_rows(
-                    poses, omega, slip, self._params, self.control, terms, out, failed,
-                    status, substeps,
-                )  # fmt: skip
+                    poses,
+                    omega,
+                    slip,
+                    self._params,
+                    self.control,
+                    terms,
+                    out,
+                    failed,
+                    status,
+                    substeps,
+                )
             )
         if self._kernels is not None:
             return int(

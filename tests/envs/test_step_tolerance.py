@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import rolling_env  # noqa: F401  (registers the ids)
-from rolling_env.envs.engine import RollingContactEngine
 from rolling_env.envs.config import make_config
+from rolling_env.envs.engine import RollingContactEngine
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.kinematics import exact_adaptive as ea
 from rolling_env.kinematics.compiled_surface import OK, STEP_LIMIT

@@ -7,6 +7,8 @@ simulation of tests/kinematics/reference_3d.py (the physics).
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -32,7 +34,8 @@ def batch(surface, n: int, seed: int = 0):
     lo, hi = surface.v_range
     states = np.column_stack(
         [
-            rng.uniform(-np.pi, np.pi, n), rng.uniform(lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo), n),
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo), n),
             rng.uniform(-1, 1, n), rng.uniform(-3, 3, n), rng.uniform(-3, 3, n),
         ]
     )  # fmt: skip
@@ -41,9 +44,7 @@ def batch(surface, n: int, seed: int = 0):
 
 def adaptive_step(surface, poses, omega, slip, tol, max_substeps=1000):
     """One error-controlled control step; returns (poses, status, substeps, stepper)."""
-    stepper = PoseRK4(
-        surface, RS, DT, model="exact", step_tolerance=tol, max_substeps=max_substeps
-    )
+    stepper = PoseRK4(surface, RS, DT, model="exact", step_tolerance=tol, max_substeps=max_substeps)
     out = poses.copy()
     terms = np.empty((len(poses), N_TERMS))
     stepper.contact_terms(out, terms)
@@ -92,7 +93,7 @@ def test_estimate_bounds_and_tracks_the_true_error_on_a_smooth_surface() -> None
         # headroom over the measured 1.06
         assert np.all(error <= 2.0 * substeps * tol), (tol, np.max(error / (substeps * tol)))
         largest.append(error.max())
-    assert all(a > b for a, b in zip(largest, largest[1:])), largest
+    assert all(a > b for a, b in itertools.pairwise(largest)), largest
 
 
 def test_tighter_tolerance_shrinks_the_error_on_a_fitted_object() -> None:
@@ -142,7 +143,9 @@ def test_rows_are_stepped_independently() -> None:
     assert np.all(status == OK)
     assert substeps[0] > np.max(substeps[1:])
     for i in range(1, 6):
-        alone, _, n, _ = adaptive_step(surface, poses[i : i + 1], omega[i : i + 1], slip[i : i + 1], tol)
+        alone, _, n, _ = adaptive_step(
+            surface, poses[i : i + 1], omega[i : i + 1], slip[i : i + 1], tol
+        )
         np.testing.assert_array_equal(alone[0], out[i])
         assert n[0] == substeps[i]
 
