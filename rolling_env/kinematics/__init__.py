@@ -26,6 +26,8 @@ Modules, by concern
 - :mod:`.paper_rhs`, :mod:`.paper_rk4`: the paper model's compiled right-hand sides and RK4;
 - :mod:`.fixed_step`: checked fixed-step derivatives and RK4 (both backends);
 - :mod:`.pose_stepper`: :class:`PoseRK4`, the unchecked stepper of the envs;
+- :mod:`.exact_adaptive`: error-controlled (Dormand-Prince) tracked steps of the exact
+  model, imported only when a stepper asks for them (``step_tolerance``);
 - :mod:`.adaptive`: :func:`integrate_adaptive` (scipy ``solve_ivp``);
 - :mod:`.orientation`, :mod:`.controllability`, :mod:`.validation`.
 
