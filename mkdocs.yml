@@ -39,6 +39,7 @@ nav:
           - Import: project/benchmarks/import.md
           - Geometry: project/benchmarks/geometry.md
           - Kinematics: project/benchmarks/kinematics.md
+          - Step control: project/benchmarks/step_control.md
           - Environments: project/benchmarks/env.md
           - Environments before/after: project/benchmarks/env_compare.md
           - Environments 2026-12-14: project/benchmarks/env_2026-12-14.md

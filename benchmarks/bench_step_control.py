@@ -146,15 +146,16 @@ def env_cost(kwargs_list, num_envs: int, repeats: int, number: int):
         if num_envs == 1:
             env = gym.make("RollingContact-v1", slip=True, **kwargs)
             env.reset(seed=0)
-            actions = np.random.default_rng(0).uniform(-1, 1, (number, 3)).astype(np.float32)
+            shape = (number, *env.action_space.shape)
+            actions = np.random.default_rng(0).uniform(-1, 1, shape).astype(np.float32)
         else:
             env = gym.make_vec(
                 "RollingContact-v1", num_envs=num_envs, vectorization_mode="vector_entry_point",
                 slip=True, **kwargs,
             )  # fmt: skip
             env.reset(seed=0)
-            actions = np.random.default_rng(0).uniform(-1, 1, (number, num_envs, 3))
-            actions = actions.astype(np.float32)
+            shape = (number, *env.action_space.shape)
+            actions = np.random.default_rng(0).uniform(-1, 1, shape).astype(np.float32)
         env.step(actions[0])  # compile / warm
         envs.append((env, actions))
     best = [np.inf] * len(envs)

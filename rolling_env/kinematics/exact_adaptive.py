@@ -51,10 +51,6 @@ from rolling_env.kinematics.compiled_surface import (
     OK,
     STEP_LIMIT,
     TERM_COS_U,
-    TERM_GEOMETRY,
-    TERM_R,
-    TERM_R_U,
-    TERM_R_UU,
     TERM_SIN_U,
     all_finite,
     kernel,
@@ -63,11 +59,12 @@ from rolling_env.kinematics.compiled_surface import (
 from rolling_env.kinematics.exact_kernels import (
     _inline,
     _pose_rates,
-    _write_terms,
+    carried_jet,
+    finish_row,
     surface_jet,
     unpack,
 )
-from rolling_env.kinematics.paper_rk4 import _sincos_small, _wrap_angle
+from rolling_env.kinematics.paper_rk4 import _sincos_small
 
 __all__ = [
     "CONTROL_SIZE",
@@ -210,10 +207,12 @@ def _dopri_row(
             jet = start
             h *= max(SHRINK_MIN, SAFETY * PHASE_MAX / phase)
             continue
-        knots = _knot_error(
-            y, z, su, cu, h, k, start, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks,
-            sk_table, rs,
-        )  # fmt: skip
+        knots = 0.0
+        for which in range(2):  # the skeleton's knots, then the radius table's breaks
+            knots += _knot_error(
+                sk_breaks if which == 0 else breaks, y, z, su, cu, h, k, start, w_x, w_y,
+                w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+            )  # fmt: skip
         err = smooth + knots
         # the knots' part is first order in h: the controller's exponent then is 1
         exponent = 1.0 if knots > smooth else 1.0 / (ORDER + 1)
@@ -254,27 +253,30 @@ def _metres(start, d, r2):
 
 @_inline
 def _knot_error(
-    y, z, su, cu, h, k, start, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+    knots, y, z, su, cu, h, k, start, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks,
+    sk_table, rs,
 ):  # fmt: skip
-    """Error (metres) of a substep from ``y`` to ``z`` from the skeleton knots it crosses.
+    """Error (metres) of a substep from ``y`` to ``z`` from the ``knots`` (the breaks of
+    one of the surface's splines in v) it crosses.
 
-    The skeleton spline's third derivative jumps at its knots, so the right-hand side jumps
-    by ``f+ - f-`` there (evaluated on both sides, at the crossing interpolated linearly in
-    the substep); a Runge-Kutta step that straddles the knot at fraction ``theta`` weights
-    ``f+`` by the weights of its stages past it instead of ``1 - theta``, an error of
+    The skeleton spline's third derivative jumps at its knots (and the radius table's
+    second derivative at some of its breaks), so the right-hand side jumps by ``f+ - f-``
+    there (evaluated on both sides, at the crossing interpolated linearly in the substep);
+    a Runge-Kutta step that straddles the knot at fraction ``theta`` weights ``f+`` by the
+    weights of its stages past it instead of ``1 - theta``, an error of
     ``h |f+ - f-| |sum_far b_i - (1 - theta)|`` that the embedded pair hardly sees (its
     weights differ by ~1e-3 on the first stage). Summed over the crossed knots; 0 if none.
     """
-    first, last = sk_breaks[0], sk_breaks[sk_breaks.shape[0] - 1]
+    first, last = knots[0], knots[knots.shape[0] - 1]
     v0, v1 = y[1], z[1]
-    i0 = section_interval(min(max(v0, first), last), sk_breaks)
-    i1 = section_interval(min(max(v1, first), last), sk_breaks)
+    i0 = section_interval(min(max(v0, first), last), knots)
+    i1 = section_interval(min(max(v1, first), last), knots)
     if i0 == i1:
         return 0.0
     forward = i1 > i0
     total = 0.0
     for n in range(abs(i1 - i0)):
-        vk = sk_breaks[i0 + 1 + n] if forward else sk_breaks[i0 - n]
+        vk = knots[i0 + 1 + n] if forward else knots[i0 - n]
         theta = (vk - v0) / (v1 - v0)
         sd, cd = _sincos_small(theta * (z[0] - y[0]))
         s_k, c_k = su * cd + cu * sd, cu * cd - su * sd
@@ -341,14 +343,9 @@ def pose_dopri_rows(poses, omega, slip, surf, control, terms, out, failed, statu
         iw = b if omega.shape[0] > 1 else 0
         iv = b if slip.shape[0] > 1 else 0
         t = terms[b]
-        jet = (
-            t[TERM_R], t[TERM_R_U], t[TERM_R_UU], t[TERM_GEOMETRY], t[TERM_GEOMETRY + 1],
-            t[TERM_GEOMETRY + 2], t[TERM_GEOMETRY + 3], t[TERM_GEOMETRY + 4],
-            t[TERM_GEOMETRY + 5], t[TERM_GEOMETRY + 6], t[TERM_GEOMETRY + 7],
-        )  # fmt: skip
         code, y, su, cu, jet, accepted, rejected = _dopri_row(
             (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
-            t[TERM_SIN_U], t[TERM_COS_U], jet, omega[iw, 0], omega[iw, 1], omega[iw, 2],
+            t[TERM_SIN_U], t[TERM_COS_U], carried_jet(t), omega[iw, 0], omega[iw, 1], omega[iw, 2],
             slip[iv, 0], slip[iv, 1], breaks, table, sk_breaks, sk_table, params, tol,
             max_trials, k, substeps[b],
         )  # fmt: skip
@@ -358,15 +355,7 @@ def pose_dopri_rows(poses, omega, slip, surf, control, terms, out, failed, statu
         status[b] = code
         substeps[b] = accepted
         failed[b] = code != OK
-        if code != OK:  # keeps its pose and terms
-            n_failed += 1
-            for c in range(6):
-                out[b, c] = poses[b, c]
-            continue
-        out[b, 0] = _wrap_angle(y[0])
-        for c in range(1, 6):
-            out[b, c] = y[c]
-        _write_terms(su, cu, jet, params[1], terms, b)
+        n_failed += finish_row(poses, out, terms, b, code == OK, y, su, cu, jet, params[1])
     return n_failed
 
 

@@ -650,29 +650,43 @@ def pose_rk4_tracked(poses, omega, slip, surf, substeps, terms, out, failed):
         iw = b if omega.shape[0] > 1 else 0
         iv = b if slip.shape[0] > 1 else 0
         t = terms[b]
-        jet = (
-            t[TERM_R], t[TERM_R_U], t[TERM_R_UU], t[TERM_GEOMETRY], t[TERM_GEOMETRY + 1],
-            t[TERM_GEOMETRY + 2], t[TERM_GEOMETRY + 3], t[TERM_GEOMETRY + 4],
-            t[TERM_GEOMETRY + 5], t[TERM_GEOMETRY + 6], t[TERM_GEOMETRY + 7],
-        )  # fmt: skip
         y, su, cu, jet = _pose_rk4_row(
             (poses[b, 0], poses[b, 1], poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]),
-            t[TERM_SIN_U], t[TERM_COS_U], jet, True, True,
+            t[TERM_SIN_U], t[TERM_COS_U], carried_jet(t), True, True,
             omega[iw, 0], omega[iw, 1], omega[iw, 2], slip[iv, 0], slip[iv, 1],
             breaks, table, sk_breaks, sk_table, params, substeps,
         )  # fmt: skip
         finite = all_finite(y) and all_finite(jet)
         failed[b] = not finite
-        if not finite:  # keeps its pose and terms
-            n_failed += 1
-            for c in range(6):
-                out[b, c] = poses[b, c]
-            continue
-        out[b, 0] = _wrap_angle(y[0])
-        for c in range(1, 6):
-            out[b, c] = y[c]
-        _write_terms(su, cu, jet, params[1], terms, b)
+        n_failed += finish_row(poses, out, terms, b, finite, y, su, cu, jet, params[1])
     return n_failed
+
+
+@_inline
+def carried_jet(t):
+    """The :func:`surface_jet` a row ``t`` of contact terms carries (compiled_surface
+    layout): what a tracked step's first stage uses instead of evaluating the surface."""
+    return (
+        t[TERM_R], t[TERM_R_U], t[TERM_R_UU], t[TERM_GEOMETRY], t[TERM_GEOMETRY + 1],
+        t[TERM_GEOMETRY + 2], t[TERM_GEOMETRY + 3], t[TERM_GEOMETRY + 4],
+        t[TERM_GEOMETRY + 5], t[TERM_GEOMETRY + 6], t[TERM_GEOMETRY + 7],
+    )  # fmt: skip
+
+
+@_inline
+def finish_row(poses, out, terms, b, ok, y, su, cu, jet, rs):
+    """Store tracked row ``b``'s step: if ``ok``, ``out[b] = y`` (``u_g`` wrapped to
+    [-pi, pi)) and its terms from ``su, cu, jet``; else ``out[b] = poses[b]`` and the terms
+    kept. Returns 0 if ``ok``, else 1 (a failed row)."""
+    if not ok:
+        for c in range(6):
+            out[b, c] = poses[b, c]
+        return 1
+    out[b, 0] = _wrap_angle(y[0])
+    for c in range(1, 6):
+        out[b, c] = y[c]
+    _write_terms(su, cu, jet, rs, terms, b)
+    return 0
 
 
 @kernel
