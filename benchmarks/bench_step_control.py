@@ -247,9 +247,13 @@ def main() -> None:
     for name, tol, worst, median, mean in calibration():
         print(f"| {name} | {tol:g} | {worst:.2f} | {median:.3f} | {mean:.2f} |")
     print()
-    n_same = matches.get(RECOMMENDED) or SUBSTEPS[-1]
-    settings = [{}, {"substeps": n_same}, {"step_tolerance": RECOMMENDED}]
-    labels = ["substeps=1", f"substeps={n_same}", f"step_tolerance={RECOMMENDED:g}"]
+    settings: list[dict[str, float]] = [{}]
+    for tol in (RECOMMENDED, 1e-7):  # each tolerance and the fixed substeps as accurate
+        n_same = matches.get(tol) or SUBSTEPS[-1]
+        if {"substeps": n_same} not in settings and n_same > 1:
+            settings.append({"substeps": n_same})
+        settings.append({"step_tolerance": tol})
+    labels = [", ".join(f"{k}={v:g}" for k, v in kw.items()) or "substeps=1" for kw in settings]
     print("## 2. Cost per env step (RollingContact-v1, slip, random actions; CPU time)\n")
     print("| setting | single env (us/step) | ratio | B = 4096 (ms/step) | ratio |")
     print("| --- | --- | --- | --- | --- |")

@@ -209,9 +209,11 @@ def _dopri_row(
             continue
         knots = 0.0
         for which in range(2):  # the skeleton's knots, then the radius table's breaks
+            if smooth + knots > tol:  # rejected anyway: no need to weigh the knots
+                break
             knots += _knot_error(
                 sk_breaks if which == 0 else breaks, y, z, su, cu, h, k, start, w_x, w_y,
-                w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs,
+                w_z, v_x, v_y, breaks, table, sk_breaks, sk_table, rs, tol - smooth - knots,
             )  # fmt: skip
         err = smooth + knots
         # the knots' part is first order in h: the controller's exponent then is 1
@@ -254,7 +256,7 @@ def _metres(start, d, r2):
 @_inline
 def _knot_error(
     knots, y, z, su, cu, h, k, start, w_x, w_y, w_z, v_x, v_y, breaks, table, sk_breaks,
-    sk_table, rs,
+    sk_table, rs, budget,
 ):  # fmt: skip
     """Error (metres) of a substep from ``y`` to ``z`` from the ``knots`` (the breaks of
     one of the surface's splines in v) it crosses.
@@ -265,7 +267,8 @@ def _knot_error(
     a Runge-Kutta step that straddles the knot at fraction ``theta`` weights ``f+`` by the
     weights of its stages past it instead of ``1 - theta``, an error of
     ``h |f+ - f-| |sum_far b_i - (1 - theta)|`` that the embedded pair hardly sees (its
-    weights differ by ~1e-3 on the first stage). Summed over the crossed knots; 0 if none.
+    weights differ by ~1e-3 on the first stage). Summed over the crossed knots (0 if none),
+    stopping once the sum exceeds ``budget`` (the substep is rejected then anyway).
     """
     first, last = knots[0], knots[knots.shape[0] - 1]
     v0, v1 = y[1], z[1]
@@ -303,6 +306,8 @@ def _knot_error(
             if (k[i, 6] >= vk) == forward:
                 far += B5[i]
         total += h * _metres(start, jump, 2.0 * rs) * abs(far - (1.0 - theta))
+        if total > budget:
+            break
     return total
 
 
