@@ -201,11 +201,17 @@ REFERENCE_RUNS = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("run", list(REFERENCE_RUNS))
+@pytest.mark.parametrize(
+    "run",
+    [  # the scan's reference runs took 12-34 s (load 5-10): slow
+        pytest.param(run, marks=pytest.mark.slow) if run.startswith("ycb") else run
+        for run in REFERENCE_RUNS
+    ],
+)
 def test_recommended_tolerance_against_the_3d_reference(run: str) -> None:
     """At the recommended tolerance the contact stays within 0.1 mm of the independent 3-D
-    simulation over 5 s (100 control steps, inputs held; measured <= 0.026 mm)."""
+    simulation over 5 s (100 control steps, inputs held; measured <= 0.0053 mm, where one
+    RK4 step per control step is off by 2.7 mm)."""
     name, frac, omega, u_g, slip = REFERENCE_RUNS[run]
     if name == "ycb_banana" and not YCB_BANANA.is_file():
         pytest.skip(f"real scan not found at {YCB_BANANA}")
