@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # the tests' reference helpers (tests/kinematics)
 RS, DT = 0.01, 0.05
 TOLERANCES = (1e-5, 1e-6, 1e-7, 1e-8)
 SUBSTEPS = (1, 2, 4, 8, 16, 32)
@@ -39,52 +40,19 @@ RECOMMENDED = 1e-6
 
 
 def rows(surface, n: int, seed: int = 0):
-    from rolling_env.kinematics import states_to_poses
+    """The tests' random rows (v_g in the middle 40 %), with ``w_x`` and ``v_y`` (which move
+    the contact along the skeleton) scaled by 0.2 so that 1 s stays on the surface."""
+    from tests.kinematics.test_exact_adaptive import batch
 
-    rng = np.random.default_rng(seed)
-    lo, hi = surface.v_range
-    states = np.column_stack(
-        [
-            rng.uniform(-np.pi, np.pi, n),
-            rng.uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo), n),
-            rng.uniform(-1, 1, n), rng.uniform(-3, 3, n), rng.uniform(-3, 3, n),
-        ]
-    )  # fmt: skip
-    omega = rng.uniform(-5, 5, (n, 3))
-    omega[:, 0] *= 0.2  # w_x moves the contact along the skeleton: stay on it for 1 s
-    return states_to_poses(states), omega, rng.uniform(-0.05, 0.05, (n, 2)) * [1.0, 0.2]
-
-
-def solve(surface, pose, omega, slip, t_final):
-    """The ODE's solution by DOP853 at rtol 1e-13 (unit quaternion)."""
-    from scipy.integrate import solve_ivp
-
-    from rolling_env.kinematics import exact
-
-    def rhs(t, y):
-        return exact.pose_derivative(y, omega, surface, RS, slip, check_range=False)
-
-    sol = solve_ivp(rhs, (0.0, t_final), pose, method="DOP853", rtol=1e-13, atol=1e-15)
-    y = sol.y[:, -1]
-    y[2:] /= np.linalg.norm(y[2:])
-    return y
-
-
-def error_metres(surface, poses, truth):
-    from rolling_env.kinematics import exact
-
-    metric = exact.contact_geometry(surface, truth[:, 0], truth[:, 1]).metric
-    d = poses - truth
-    d[:, 0] = (d[:, 0] + np.pi) % (2 * np.pi) - np.pi
-    along_u = metric[:, 0] * d[:, 0] + metric[:, 1] * d[:, 1]
-    return np.sqrt(
-        along_u**2 + (metric[:, 2] * d[:, 1]) ** 2 + (2 * RS) ** 2 * (d[:, 2:] ** 2).sum(1)
-    )
+    poses, omega, slip = batch(surface, n, seed, margin=0.3)
+    omega[:, 0] *= 0.2
+    return poses, omega, slip * [1.0, 0.2]
 
 
 def accuracy(surface, steps: int = 20):
     """Table 1: errors after ``steps`` control steps; returns the rows of the table."""
     from rolling_env.kinematics import N_TERMS, PoseRK4
+    from tests.kinematics.test_exact_adaptive import metres, solve
 
     poses, omega, slip = rows(surface, 64)
     truth = np.array([solve(surface, *row, steps * DT) for row in zip(poses, omega, slip)])
@@ -106,7 +74,7 @@ def accuracy(surface, steps: int = 20):
             total += (
                 int(counts.sum()) if "step_tolerance" in kwargs else kwargs["substeps"] * len(p)
             )
-        e = error_metres(surface, p, truth)
+        e = metres(surface, p, truth)
         results.append((label, float(np.max(e)), float(np.median(e)), total / (steps * len(p))))
     return results
 
@@ -116,6 +84,7 @@ def calibration(tolerances=(1e-5, 1e-6, 1e-7, 1e-8)):
     over one control step of 64 rows from scratch, truth DOP853 at rtol 1e-13."""
     from rolling_env.geometry import resolve_surface
     from rolling_env.kinematics import N_TERMS, PoseRK4
+    from tests.kinematics.test_exact_adaptive import metres, solve
 
     out = []
     for name in ("carrot", "banana", "egg"):
@@ -130,7 +99,7 @@ def calibration(tolerances=(1e-5, 1e-6, 1e-7, 1e-8)):
             stepper.contact_terms(p, terms)
             failed, counts = np.zeros(len(p), bool), np.zeros(len(p), np.int64)
             stepper.step_tracked(p, omega, slip, terms, p, failed, None, counts)
-            ratio = error_metres(surface, p, truth) / (counts * tol)
+            ratio = metres(surface, p, truth) / (counts * tol)
             out.append((name, tol, float(ratio.max()), float(np.median(ratio)), counts.mean()))
     return out
 
@@ -177,7 +146,6 @@ def constant(value: np.ndarray):
 
 def reference_table():
     """Table 3 rows: (run, method, error after 5 s in mm, mean substeps)."""
-    sys.path.insert(0, str(ROOT))
     from rolling_env.geometry import resolve_surface
     from rolling_env.kinematics import N_TERMS, PoseRK4, states_to_poses
     from tests.kinematics import reference_3d as ref

@@ -27,15 +27,15 @@ RS, DT = 0.01, 0.05
 RECOMMENDED = 1e-6  # metres per substep (benchmarks/results/step_control.md)
 
 
-def batch(surface, n: int, seed: int = 0):
-    """Random poses mid-range, omega up to 5 rad/s and slip up to 0.05 m/s (the env's
-    action bounds)."""
+def batch(surface, n: int, seed: int = 0, margin: float = 0.2):
+    """Random poses with ``v_g`` away from the ends by ``margin`` of the range, omega up to
+    5 rad/s and slip up to 0.05 m/s (the env's action bounds)."""
     rng = np.random.default_rng(seed)
     lo, hi = surface.v_range
     states = np.column_stack(
         [
             rng.uniform(-np.pi, np.pi, n),
-            rng.uniform(lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo), n),
+            rng.uniform(lo + margin * (hi - lo), hi - margin * (hi - lo), n),
             rng.uniform(-1, 1, n), rng.uniform(-3, 3, n), rng.uniform(-3, 3, n),
         ]
     )  # fmt: skip
@@ -69,9 +69,11 @@ def solve(surface, pose, omega, slip, t_final=DT):
 
 
 def metres(surface, poses, truth):
-    """The stepper's error norm of ``poses - truth`` (module doc of exact_adaptive)."""
+    """The stepper's error norm of ``poses - truth`` (module doc of exact_adaptive), the
+    ``u_g`` difference wrapped to [-pi, pi)."""
     metric = exact.contact_geometry(surface, truth[:, 0], truth[:, 1]).metric
     d = poses - truth
+    d[:, 0] = (d[:, 0] + np.pi) % (2 * np.pi) - np.pi
     along_u = metric[:, 0] * d[:, 0] + metric[:, 1] * d[:, 1]
     along_v = metric[:, 2] * d[:, 1]
     return np.sqrt(along_u**2 + along_v**2 + (2 * RS) ** 2 * np.sum(d[:, 2:] ** 2, axis=1))
