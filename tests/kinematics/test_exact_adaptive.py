@@ -237,3 +237,23 @@ def test_recommended_tolerance_against_the_3d_reference(run: str) -> None:
             point, _ = ref.model_configuration(surface, y[0])
             worst = max(worst, float(np.linalg.norm(point - reference.contact[k // 20])))
     assert worst < 1e-4, worst
+
+
+def test_tracked_contract_kernel_equals_the_per_row_one() -> None:
+    """``pose_dopri_tracked`` (the argument list of ``pose_rk4_tracked``, for fused callers)
+    steps exactly as ``pose_dopri_rows`` from fresh rows (same compiled row code)."""
+    surface = resolve_surface("banana")
+    poses, omega, slip = batch(surface, 8, seed=6)
+    expected, _, _, stepper = adaptive_step(surface, poses, omega, slip, RECOMMENDED)
+    out = poses.copy()
+    terms = np.empty((8, N_TERMS))
+    stepper.contact_terms(out, terms)
+    failed = np.ones(8, bool)
+    control = ea.control_array(RECOMMENDED, 1000)
+    n_failed = ea.pose_dopri_tracked(
+        out, omega, slip, stepper.packed_surface, control, terms, out, failed
+    )
+    assert n_failed == 0 and not failed.any()
+    out[:, 0] = poses[:, 0] + (out[:, 0] - poses[:, 0] + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_array_equal(out, expected)
+    assert control[ea.C_ACCEPTED] >= 8 and control[ea.C_FAILED] == 0
