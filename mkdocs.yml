@@ -41,6 +41,7 @@ nav:
           - Geometry: project/benchmarks/geometry.md
           - Whole object (caps): project/benchmarks/caps.md
           - Kinematics: project/benchmarks/kinematics.md
+          - Step control: project/benchmarks/step_control.md
           - Environments: project/benchmarks/env.md
           - Environments before/after: project/benchmarks/env_compare.md
           - Environments 2026-12-14: project/benchmarks/env_2026-12-14.md
