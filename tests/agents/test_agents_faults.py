@@ -38,6 +38,8 @@ from rolling_env.errors import (
     RunDirectoryError,
 )
 
+pytestmark = pytest.mark.fault  # the fault-run findings: `pytest -m fault`
+
 REPO = Path(__file__).resolve().parents[2]
 QUIET = ["--no-progress", "--no-final-eval"]
 

@@ -29,6 +29,8 @@ from rolling_env.surfaces import FourierSurface
 
 from .conftest import peanut_prism
 
+pytestmark = pytest.mark.fault  # the fault-run findings: `pytest -m fault`
+
 
 @pytest.mark.parametrize(
     ("env_id", "radius"),

@@ -33,6 +33,7 @@ def test_errors_are_reported_not_raised(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.fault
 def test_fit_reads_random_shape_names(tmp_path, capsys):
     """``rolling-env fit random-3`` fits random shape 3 (issue 25: one name reader)."""
     assert main(["fit", "random-3", "--cache-dir", str(tmp_path), "--json"]) == 0

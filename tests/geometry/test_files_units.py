@@ -232,6 +232,7 @@ def test_too_few_points_says_what_to_do():
 
 
 # ------------------------------------------------------------- issue 25: robust units
+@pytest.mark.fault
 def test_a_stray_point_does_not_hide_the_units(tmp_path, egg):
     """An egg in mm plus one point at 1e5: the central 99.8 % decide the units (mm), and
     the size error then names the stray points instead of taking the cloud as metres."""
@@ -247,6 +248,7 @@ def test_a_stray_point_does_not_hide_the_units(tmp_path, egg):
         fit_surface(stray)  # metres as given: the robust size (~58 units) is a mm egg
 
 
+@pytest.mark.fault
 def test_arrays_take_units_and_the_hint_follows_the_auto_rule(egg):
     carrot_cm = builtin_object("carrot", n_points=3000).points * 100.0
     with pytest.raises(DegenerateCloudError, match=r"it looks like cm.*units='cm'"):

@@ -485,6 +485,7 @@ def test_builtin_names_win_over_same_named_paths(tmp_path, monkeypatch, stored_e
 
 
 # ------------------------------------------ issue 25: content digests, one name reader
+@pytest.mark.fault
 def test_an_altered_cache_entry_is_refitted_with_a_warning(tmp_path, monkeypatch, stored_egg):
     """Coefficients x 1.3 pass every physical check (a plausible, bigger egg), but not the
     SHA-256 of the content stored with the entry; an entry without one is refitted too."""
@@ -522,6 +523,7 @@ def _write(path, members):
     return path
 
 
+@pytest.mark.fault
 def test_random_names_resolve_the_same_everywhere(tmp_path, monkeypatch):
     """``random-3`` is the env's random shape 3 in load_points, resolve_surface and the
     cache (one entry); a non-ASCII digit is no random-shape name."""
