@@ -28,6 +28,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from machine import cpu_model  # benchmarks/ is the script's folder
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
@@ -40,14 +41,6 @@ MM = 1e-3
 
 def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
-
-
-def _cpu_model() -> str:
-    """The CPU model (one definition: scripts/make_results.py)."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    from make_results import cpu_model
-
-    return cpu_model()
 
 
 def _objects(n_points: int, noise: float, patch: bool):
@@ -317,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{' --data ' + str(args.data) if args.data != DATA else ''}` (branch caps at {commit})",
         f"- Date: {started}; load average at start {load_start}, at end {_load()} "
         "(2 cores shared with other jobs: wall-clock times vary by up to 2x with the load)",
-        f"- Machine: {os.cpu_count()} cores ({_cpu_model()}), Python {platform.python_version()}",
+        f"- Machine: {os.cpu_count()} cores ({cpu_model()}), Python {platform.python_version()}",
         "- Inputs: the cap test objects of `rolling_env.geometry.cap_shapes` (seed 1; exact "
         "meridian distance), the built-ins (exact surface), the YCB scans (distance to the "
         "scan mesh); 0.3 % outliers and a 3:1 view-dependent density on the synthetic ones.",

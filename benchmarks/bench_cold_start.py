@@ -30,6 +30,8 @@ import time
 from datetime import datetime, timezone
 from typing import Any
 
+from machine import cpu_model  # benchmarks/ is the script's folder
+
 CHILD = r"""
 import json, os, sys, time
 wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -127,13 +129,7 @@ def describe(label: str, result: dict[str, Any]) -> str:
 
 
 def machine() -> str:
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as handle:
-            model = next(x.split(":", 1)[1].strip() for x in handle if x.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{model}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
+    return f"{cpu_model()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
 
 
 def main() -> None:

@@ -24,6 +24,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from machine import cpu_model  # benchmarks/ is the script's folder
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 YCB = DATA / "ycb_banana" / "banana_scan.obj"
@@ -138,14 +140,7 @@ def _run(code: str, *args: str) -> dict:
 
 
 def _machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     memory = ""
     try:
         kb = int(Path("/proc/meminfo").read_text().split()[1])

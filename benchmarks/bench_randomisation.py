@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import platform
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from bench_compare import single_runner  # benchmarks/ is the script's directory
+from machine import cpu_model  # benchmarks/ is the script's folder
 
 import rolling_env  # noqa: F401 - registers the ids
 
@@ -42,18 +42,6 @@ CASES: dict[str, dict[str, Any]] = {
     },
 }
 CASES["all of the above"] = {k: v for case in CASES.values() for k, v in case.items()}
-
-
-def _cpu() -> str:
-    """The CPU model name (/proc/cpuinfo), else the platform's."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _batched(
@@ -100,7 +88,7 @@ def main() -> None:
         "# Domain randomisation: step cost",
         "",
         f"`python benchmarks/bench_randomisation.py --repeats {args.repeats}`; "
-        f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {_cpu()}, "
+        f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {cpu_model()}, "
         f"{os.cpu_count()} cores, load {load_before:.1f} before and "
         f"{os.getloadavg()[0]:.1f} after (1-minute average). `{ENV_ID}` with `slip=True`; "
         f"best of {args.repeats} interleaved repeats.",

@@ -36,6 +36,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from machine import cpu_model  # benchmarks/ is the script's folder
 
 import rolling_env  # noqa: F401 - registers the ids
 from rolling_env.envs import raster, rendering
@@ -120,13 +121,7 @@ def _time(call: Callable[[], Any]) -> float:
 
 
 def _machine() -> str:
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as info:
-            model = next(line.split(":", 1)[1].strip() for line in info if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    return f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def _uptime() -> str:

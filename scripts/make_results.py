@@ -59,10 +59,10 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
-
 from agents import artifacts  # noqa: E402
 from agents import results as res  # noqa: E402
 from agents import sweep as sweep_mod  # noqa: E402
+from benchmarks.machine import cpu_model  # noqa: E402  (the repository root is on the path)
 from rolling_env.catalog import is_object_name, random_shape_seed  # noqa: E402
 from rolling_env.envs.arguments import TOLERANCE_TIERS  # noqa: E402
 from rolling_env.envs.registration import VERSIONS  # noqa: E402
@@ -101,17 +101,6 @@ def git_state() -> tuple[str, bool]:
     commit = git("rev-parse", "HEAD") or "unknown"
     dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
     return commit, dirty
-
-
-def cpu_model() -> str:
-    """The CPU model name (/proc/cpuinfo on Linux, else platform.processor())."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def package_versions() -> dict[str, str]:
