@@ -47,8 +47,10 @@ if TYPE_CHECKING:  # SB3 (and torch) load only when a class is asked for
 
     from .curriculum import Curriculum
 
-ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3")
-OFF_POLICY = frozenset({"ddpg", "sac", "td3"})
+ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3", "tqc")
+OFF_POLICY = frozenset({"ddpg", "sac", "td3", "tqc"})
+#: Algorithms of sb3-contrib (installed with the ``train`` extra), by key: their class names.
+CONTRIB_ALGORITHMS = {"tqc": "TQC"}
 
 TOP_LEVEL_KEYS = (
     "algo", "curriculum", "description", "env", "eval", "hyperparams", "name", "objects",
@@ -274,14 +276,19 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     """The Stable-Baselines3 class of an algorithm key.
 
     :param algo: one of :data:`ALGORITHMS` (case-insensitive).
-    :return: the SB3 class, e.g. ``stable_baselines3.PPO``.
+    :return: the SB3 class, e.g. ``stable_baselines3.PPO`` (``sb3_contrib.TQC`` for
+        ``"tqc"``).
     :raises ConfigError: for an unknown algorithm, naming the allowed ones.
     """
-    import stable_baselines3
-
     key = str(algo).lower()
     if key not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {algo!r}; allowed values: {', '.join(ALGORITHMS)}")
+    if key in CONTRIB_ALGORITHMS:
+        import sb3_contrib
+
+        return getattr(sb3_contrib, CONTRIB_ALGORITHMS[key])
+    import stable_baselines3
+
     return getattr(stable_baselines3, key.upper())
 
 

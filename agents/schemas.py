@@ -193,6 +193,7 @@ class PolicyKwargs(_Schema):
     share_features_extractor: StrictBool = True
     normalize_images: StrictBool = True
     n_critics: Count = 2
+    n_quantiles: Count = 25
     clip_mean: Positive = 2.0
     use_sde: StrictBool = False
     optimizer_class: Annotated[Any, BeforeValidator(_optimizer)] = "Adam"
@@ -262,6 +263,12 @@ class TD3Hyperparams(_OffPolicy):
     target_noise_clip: NonNegative = 0.5
 
 
+class TQCHyperparams(SACHyperparams):
+    """TQC (sb3-contrib ``TQC.__init__``: SAC's arguments plus the quantiles dropped)."""
+
+    top_quantiles_to_drop_per_net: NonNegativeCount = 2
+
+
 class DDPGHyperparams(_OffPolicy):
     """DDPG (SB3 ``DDPG.__init__``)."""
 
@@ -272,6 +279,7 @@ HYPERPARAM_SCHEMAS: dict[str, type[_Schema]] = {
     "ppo": PPOHyperparams,
     "sac": SACHyperparams,
     "td3": TD3Hyperparams,
+    "tqc": TQCHyperparams,
 }
 
 

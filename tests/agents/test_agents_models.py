@@ -19,7 +19,7 @@ from torch import nn
 from agents.artifacts import save_model, stats_path_for
 from agents.config import load_config, parse_config
 from agents.envs import make_training_env, make_vec_env, wrap_normalize
-from agents.models import build_model, check_spaces_match, load_model
+from agents.models import build_model, check_spaces_match, load_model, model_algorithms
 from rolling_env.errors import ConfigError
 
 TINY_GOAL_ID = "TinyGoal-v0"  # registered by conftest.py
@@ -96,7 +96,7 @@ def train_and_round_trip(raw: dict, tmp_path: Path, object_name: str | None = No
     return model
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "a2c"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "a2c", "tqc"])
 def test_each_algorithm_trains_and_round_trips_on_a_box_env(algo, tmp_path):
     hyper = {"normalize": True, "policy_kwargs": {"net_arch": [16, 16]}}
     if algo == "td3":
@@ -108,6 +108,20 @@ def test_sac_her_trains_and_round_trips_on_a_goal_env(tmp_path):
     model = train_and_round_trip(her_config(), tmp_path)
     assert isinstance(model.replay_buffer, HerReplayBuffer)
     assert model.replay_buffer.size() > 0
+
+
+def test_tqc_her_trains_and_round_trips_on_a_goal_env(tmp_path):
+    raw = her_config()
+    raw["algo"] = "tqc"
+    raw["hyperparams"].update(
+        top_quantiles_to_drop_per_net=1, policy_kwargs={"n_quantiles": 5, "net_arch": [8]}
+    )
+    model = train_and_round_trip(raw, tmp_path)
+    assert type(model).__name__ == "TQC"
+    assert isinstance(model.replay_buffer, HerReplayBuffer)
+    # the quantile settings reach the critics: 2 critics x 5 quantiles, 1 dropped per critic
+    assert model.policy.critic.n_quantiles == 5 and model.top_quantiles_to_drop_per_net == 1
+    assert model_algorithms(tmp_path / "model.zip") == frozenset({"tqc"})
 
 
 def test_model_building_details():
@@ -169,7 +183,7 @@ def test_mismatched_observation_space_is_a_config_error(tmp_path):
 
 
 @pytest.mark.usefixtures("need_rolling_env")
-@pytest.mark.parametrize("name", ["ppo", "sac", "td3", "sac_her"])
+@pytest.mark.parametrize("name", ["ppo", "sac", "td3", "sac_her", "tqc_her"])
 def test_shipped_configs_train_on_the_rolling_contact_variants(name, tmp_path):
     raw = load_config(CONFIG_DIR / f"{name}.yaml", object_name="egg").to_dict()
     hyper = raw["hyperparams"]
@@ -178,7 +192,7 @@ def test_shipped_configs_train_on_the_rolling_contact_variants(name, tmp_path):
         hyper.update(n_steps=64, batch_size=128, n_epochs=2)
     else:
         hyper.update(OFF_POLICY_SMOKE)
-    if name == "sac_her":
+    if name in ("sac_her", "tqc_her"):
         # HER samples only from finished episodes, which never end early in the goal variant
         raw["env"]["kwargs"]["max_episode_steps"] = 25
         hyper.update(learning_starts=128)
