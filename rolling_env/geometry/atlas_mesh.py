@@ -49,7 +49,14 @@ SEAM_BISECTIONS = 48
 """Bisection steps of a seam point (the bracket shrinks 2^-48: far below rounding of v)."""
 MATCH_TOLERANCE = 1e-8
 """Largest ``|X_c(inverse_c(p)) - p|`` (metres) for a mesh vertex ``p`` to count as a point of
-chart ``c``: the vertices are exact surface points, reproduced by an exact inverse to ~1e-15 m."""
+chart ``c``: the vertices are exact surface points, reproduced by an exact inverse to ~1e-15 m.
+An atlas whose charts agree only to a fit's accuracy states that as its ``tolerance``, which
+is used where larger (:func:`match_tolerance`)."""
+
+
+def match_tolerance(atlas: Atlas) -> float:
+    """How far (metres) a point of one chart may lie from another chart that holds it."""
+    return max(MATCH_TOLERANCE, atlas.tolerance)
 
 
 @dataclass(frozen=True)
@@ -104,7 +111,7 @@ class _Builder:
         return np.concatenate(self.points)[index]
 
 
-def _chart_margins(chart: Chart, points: FloatArray) -> FloatArray:
+def _chart_margins(chart: Chart, points: FloatArray, tolerance: float) -> FloatArray:
     """Margins (metres) of surface points (N, 3) in ``chart``; ``-inf`` where its inverse does
     not reproduce the point (not in the chart's domain)."""
     out = np.full(len(points), -np.inf)
@@ -117,19 +124,21 @@ def _chart_margins(chart: Chart, points: FloatArray) -> FloatArray:
         if not ok.any():
             continue
         x = chart.embedding_derivatives(np.where(ok, a, 0.0), np.where(ok, b, 0.0)).x
-        ok &= np.linalg.norm(x - block, axis=1) <= MATCH_TOLERANCE
+        ok &= np.linalg.norm(x - block, axis=1) <= tolerance
         margin = np.asarray(chart.margin(np.where(ok, a, 0.0), np.where(ok, b, 0.0)), float)
         out[start : start + len(block)] = np.where(ok, margin, -np.inf)
     return out
 
 
-def _seam(tube: TubeChart, other: Chart, u: FloatArray, v_end: float, v_inner: float) -> FloatArray:
+def _seam(
+    tube: TubeChart, other: Chart, u: FloatArray, v_end: float, v_inner: float, tolerance: float
+) -> FloatArray:
     """Per column ``u`` (n,), the ``v`` between ``v_inner`` and ``v_end`` where the tube's
     margin equals ``other``'s (the crossing nearest ``v_end``)."""
 
     def excess(v: FloatArray) -> FloatArray:
         x = tube.embedding_derivatives(u, v).x
-        return np.asarray(tube.margin(u, v), float) - _chart_margins(other, x)
+        return np.asarray(tube.margin(u, v), float) - _chart_margins(other, x, tolerance)
 
     outer = np.full_like(u, v_end)
     if np.any(excess(outer) >= 0.0):
@@ -271,7 +280,7 @@ def _neighbour(atlas: Atlas, k: int, point: FloatArray) -> int | None:
     best, where = 0.0, None
     for i, chart in enumerate(atlas.charts):
         if i != k:
-            m = float(_chart_margins(chart, point[None])[0])
+            m = float(_chart_margins(chart, point[None], match_tolerance(atlas))[0])
             if m > best:
                 best, where = m, i
     return where
@@ -330,7 +339,9 @@ def atlas_mesh(atlas: Atlas, spacing: float) -> AtlasMesh:
             if other is None:
                 ends.append(np.full(n_u, v_end))
             else:
-                ends.append(_seam(chart, atlas.charts[other], u, v_end, mid))
+                ends.append(
+                    _seam(chart, atlas.charts[other], u, v_end, mid, match_tolerance(atlas))
+                )
         length = _column_length(chart, u, ends[0], ends[1])
         rows = max(2, math.ceil(length / h))
         v = _arc_rows(chart, u, ends[0], ends[1], rows)
