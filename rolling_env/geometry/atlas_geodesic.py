@@ -14,7 +14,9 @@ appears in the distances, so they do not change at a chart switch):
    by farthest-point sampling, :func:`choose_sites`) to every vertex: ``distances`` (S, V).
 3. **Lookup** at a contact given in any chart ``(chart, a, b)``: the containing mesh face is
    found through a grid over that chart's coordinates (each face listed in the cells its chart
-   coordinates cover; periodic coordinates wrapped), the table distance is barycentric in it.
+   coordinates cover; periodic coordinates wrapped), and the table distance is barycentric in
+   it, with the weights of the contact point's projection on the face's plane (so two charts
+   that locate the same face give the same value).
    Within :attr:`AtlasGeodesics.near_radius` of the goal the distance is the local normal-section
    arc of the chord from the contact to the site (exact on a sphere, ``O(c^4)`` else), blended
    smoothly into the table over one more ``near_radius``.
@@ -85,8 +87,7 @@ class AtlasGeodesics:
     :ivar gradient: (E, 3) ``grad_i d = sum_j gradient[e] (d_j - d_i)`` over the stencil edges.
     :ivar grid: (C, 9) per chart: ``a0, b0, da, db, n_a, n_b, period_a, period_b, first cell``.
     :ivar cell_ptr, cell_entry: CSR of each grid cell's entries (all charts' cells in a row).
-    :ivar entry_face: (N,) the face of each entry; ``entry_coords`` (N, 3, 2) its corners'
-        chart coordinates (periodic ones unwrapped around the first corner).
+    :ivar entry_face: (N,) the face of each entry.
     :ivar near_radius: metres (:data:`NEAR_FACTOR` mean edge lengths).
     :ivar info: build statistics (seconds, sizes).
     """
@@ -107,7 +108,6 @@ class AtlasGeodesics:
     cell_ptr: IntArray
     cell_entry: IntArray
     entry_face: IntArray
-    entry_coords: FloatArray
     near_radius: float
     info: dict[str, float] = field(default_factory=dict)
 
@@ -116,7 +116,7 @@ class AtlasGeodesics:
         return (
             self.distances, self.vertices, self.faces, self.stencil_ptr, self.stencil_index,
             self.gradient, self.grid, self.cell_ptr, self.cell_entry, self.entry_face,
-            self.entry_coords, self.site_points, self.site_normals, self.near_radius,
+            self.site_points, self.site_normals, self.near_radius,
         )  # fmt: skip
 
 
@@ -236,16 +236,13 @@ def _unwrap(values: FloatArray, period: float) -> FloatArray:
     return first + np.mod(values - first + 0.5 * period, period) - 0.5 * period
 
 
-def _locator(
-    atlas: Atlas, result: AtlasMesh
-) -> tuple[FloatArray, IntArray, IntArray, IntArray, FloatArray]:
+def _locator(atlas: Atlas, result: AtlasMesh) -> tuple[FloatArray, IntArray, IntArray, IntArray]:
     """Per-chart cell grids over the chart coordinates, listing the faces over each cell."""
     faces = result.mesh.faces
     grid = np.zeros((len(atlas.charts), 9))
     cells: list[IntArray] = []
     entries: list[IntArray] = []
     entry_face: list[IntArray] = []
-    entry_coords: list[FloatArray] = []
     first_cell = first_entry = 0
     for k in range(len(atlas.charts)):
         a, b, ok = _chart_coordinates(atlas, k, result)
@@ -286,7 +283,6 @@ def _locator(
                 cells.append(first_cell + ia * n_b + jb)
                 entries.append(first_entry + np.flatnonzero(use))
         entry_face.append(mine)
-        entry_coords.append(np.stack([ca, cb], axis=2))
         first_cell += n_a * n_b
         first_entry += len(mine)
     cell = np.concatenate(cells)
@@ -294,7 +290,7 @@ def _locator(
     order = np.argsort(cell, kind="stable")
     ptr = np.zeros(first_cell + 1, np.int64)
     np.cumsum(np.bincount(cell, minlength=first_cell), out=ptr[1:])
-    return grid, ptr, entry[order], np.concatenate(entry_face), np.concatenate(entry_coords)
+    return grid, ptr, entry[order], np.concatenate(entry_face)
 
 
 def build_atlas_geodesics(
@@ -335,7 +331,7 @@ def build_atlas_geodesics(
     if not np.all(np.isfinite(table)):
         raise MeshError("the mesh is not connected: some vertices are unreachable from a site")
     gradient = _gradient_weights(points, normals, ptr, index)
-    grid, cell_ptr, cell_entry, entry_face, entry_coords = _locator(atlas, result)
+    grid, cell_ptr, cell_entry, entry_face = _locator(atlas, result)
     one = mesh.faces[:, [0, 1, 2]]
     mean_edge = float(
         np.mean(np.linalg.norm(points[one] - points[np.roll(one, 1, axis=1)], axis=2))
@@ -365,7 +361,6 @@ def build_atlas_geodesics(
         cell_ptr=cell_ptr,
         cell_entry=cell_entry,
         entry_face=entry_face,
-        entry_coords=entry_coords,
         near_radius=NEAR_FACTOR * mean_edge,
         info=info,
     )
@@ -381,18 +376,46 @@ def _wrap_near(x: float, centre: float, period: float) -> float:
 
 
 @_jit
+def _projected_weights(
+    face: int, p: FloatArray, vertices: FloatArray, faces: IntArray
+) -> tuple[float, float, float]:
+    """Barycentric weights (unclamped) of ``p``'s projection on the plane of face ``face``."""
+    i0, i1, i2 = faces[face, 0], faces[face, 1], faces[face, 2]
+    e0x = vertices[i1, 0] - vertices[i0, 0]
+    e0y = vertices[i1, 1] - vertices[i0, 1]
+    e0z = vertices[i1, 2] - vertices[i0, 2]
+    e1x = vertices[i2, 0] - vertices[i0, 0]
+    e1y = vertices[i2, 1] - vertices[i0, 1]
+    e1z = vertices[i2, 2] - vertices[i0, 2]
+    qx, qy, qz = p[0] - vertices[i0, 0], p[1] - vertices[i0, 1], p[2] - vertices[i0, 2]
+    d00 = e0x * e0x + e0y * e0y + e0z * e0z
+    d01 = e0x * e1x + e0y * e1y + e0z * e1z
+    d11 = e1x * e1x + e1y * e1y + e1z * e1z
+    d20 = qx * e0x + qy * e0y + qz * e0z
+    d21 = qx * e1x + qy * e1y + qz * e1z
+    det = d00 * d11 - d01 * d01
+    w1 = (d11 * d20 - d01 * d21) / det
+    w2 = (d00 * d21 - d01 * d20) / det
+    return 1.0 - w1 - w2, w1, w2
+
+
+@_jit
 def locate_kernel(
-    chart: int, a: float, b: float, grid: FloatArray, cell_ptr: IntArray,
-    cell_entry: IntArray, entry_face: IntArray, entry_coords: FloatArray,
+    chart: int, a: float, b: float, p: FloatArray, vertices: FloatArray, faces: IntArray,
+    grid: FloatArray, cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
 ) -> tuple[int, float, float, float]:  # fmt: skip
-    """The mesh face over chart point ``(a, b)`` and the point's barycentric weights in it
-    (affine in the chart coordinates): ``(face, w0, w1, w2)``; where no face of the nearest
-    non-empty cells contains the point, the closest one with clamped weights."""
+    """The mesh face under the contact ``p`` (3,) at chart point ``(a, b)`` and the weights of
+    ``p``'s projection on it: ``(face, w0, w1, w2)``.
+
+    The chart point picks the cell of the chart's grid; of the faces listed there, the one
+    whose projected weights are the least negative wins (the cell ring around it is searched
+    when the cell is empty), so two charts holding the point pick the same face and weights.
+    Weights are clamped to the face (a point a rounding outside it)."""
     a0, b0, da, db = grid[chart, 0], grid[chart, 1], grid[chart, 2], grid[chart, 3]
     n_a, n_b = int(grid[chart, 4]), int(grid[chart, 5])
     pa, pb, first = grid[chart, 6], grid[chart, 7], int(grid[chart, 8])
-    ia = int(math.floor((_wrap_near(a, a0 + 0.5 * pa, pa) - a0) / da))
-    jb = int(math.floor((_wrap_near(b, b0 + 0.5 * pb, pb) - b0) / db))
+    ia = math.floor((_wrap_near(a, a0 + 0.5 * pa, pa) - a0) / da)
+    jb = math.floor((_wrap_near(b, b0 + 0.5 * pb, pb) - b0) / db)
     ia = min(max(ia, 0), n_a - 1)
     jb = min(max(jb, 0), n_b - 1)
     best, best_score = -1, -np.inf
@@ -413,24 +436,11 @@ def locate_kernel(
                     continue
                 cell = first + ii * n_b + jj
                 for e in range(cell_ptr[cell], cell_ptr[cell + 1]):
-                    entry = cell_entry[e]
-                    x0, y0 = entry_coords[entry, 0, 0], entry_coords[entry, 0, 1]
-                    px = _wrap_near(a, x0, pa) - x0
-                    py = _wrap_near(b, y0, pb) - y0
-                    x1 = entry_coords[entry, 1, 0] - x0
-                    y1 = entry_coords[entry, 1, 1] - y0
-                    x2 = entry_coords[entry, 2, 0] - x0
-                    y2 = entry_coords[entry, 2, 1] - y0
-                    det = x1 * y2 - x2 * y1
-                    if det == 0.0:
-                        continue
-                    w1 = (px * y2 - x2 * py) / det
-                    w2 = (x1 * py - px * y1) / det
-                    w0 = 1.0 - w1 - w2
-                    score = min(w0, min(w1, w2))
+                    face = entry_face[cell_entry[e]]
+                    w = _projected_weights(face, p, vertices, faces)
+                    score = min(w[0], min(w[1], w[2]))
                     if score > best_score:
-                        best, best_score = entry_face[entry], score
-                        w_best = (w0, w1, w2)
+                        best, best_score, w_best = face, score, w
         if best >= 0 and (best_score >= -1e-9 or radius >= 1):
             break
     w0, w1, w2 = max(w_best[0], 0.0), max(w_best[1], 0.0), max(w_best[2], 0.0)
@@ -473,13 +483,13 @@ def atlas_distance_kernel(
     site: int, chart: int, a: float, b: float, p: FloatArray, n: FloatArray,
     distances: NDArray[np.float32], vertices: FloatArray, faces: IntArray,
     stencil_ptr: IntArray, stencil_index: IntArray, gradient: FloatArray, grid: FloatArray,
-    cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray, entry_coords: FloatArray,
+    cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
     site_points: FloatArray, site_normals: FloatArray, near: float,
 ) -> float:  # fmt: skip
     """Geodesic distance (metres) from goal site ``site`` to the contact ``(chart, a, b)``
     at point ``p`` (3,) with outward normal ``n`` (3,) (module docstring, step 3)."""
     face, w0, w1, w2 = locate_kernel(
-        chart, a, b, grid, cell_ptr, cell_entry, entry_face, entry_coords
+        chart, a, b, p, vertices, faces, grid, cell_ptr, cell_entry, entry_face
     )
     d = w0 * distances[site, faces[face, 0]] + w1 * distances[site, faces[face, 1]]
     d += w2 * distances[site, faces[face, 2]]
@@ -509,7 +519,7 @@ def atlas_log_kernel(
     site: int, chart: int, a: float, b: float, p: FloatArray, frame: FloatArray,
     shape: FloatArray, distances: NDArray[np.float32], vertices: FloatArray, faces: IntArray,
     stencil_ptr: IntArray, stencil_index: IntArray, gradient: FloatArray, grid: FloatArray,
-    cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray, entry_coords: FloatArray,
+    cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
     site_points: FloatArray, site_normals: FloatArray, near: float,
 ) -> tuple[float, float, float]:  # fmt: skip
     """The log map of goal site ``site`` at the contact ``(chart, a, b)``: ``(e_x, e_y, d)``
@@ -520,7 +530,7 @@ def atlas_log_kernel(
         positive where convex; :func:`rolling_env.kinematics.exact.contact_geometry`).
     """
     face, w0, w1, w2 = locate_kernel(
-        chart, a, b, grid, cell_ptr, cell_entry, entry_face, entry_coords
+        chart, a, b, p, vertices, faces, grid, cell_ptr, cell_entry, entry_face
     )
     d = w0 * distances[site, faces[face, 0]] + w1 * distances[site, faces[face, 1]]
     d += w2 * distances[site, faces[face, 2]]
@@ -570,14 +580,14 @@ def atlas_distances_kernel(
     n: FloatArray, out: FloatArray, distances: NDArray[np.float32], vertices: FloatArray,
     faces: IntArray, stencil_ptr: IntArray, stencil_index: IntArray, gradient: FloatArray,
     grid: FloatArray, cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
-    entry_coords: FloatArray, site_points: FloatArray, site_normals: FloatArray, near: float,
+    site_points: FloatArray, site_normals: FloatArray, near: float,
 ) -> None:  # fmt: skip
     """:func:`atlas_distance_kernel` over rows (1-D queries, (N, 3) points), into ``out``."""
     for k in range(len(site)):
         out[k] = atlas_distance_kernel(
             site[k], chart[k], a[k], b[k], p[k], n[k], distances, vertices, faces,
             stencil_ptr, stencil_index, gradient, grid, cell_ptr, cell_entry, entry_face,
-            entry_coords, site_points, site_normals, near,
+            site_points, site_normals, near,
         )  # fmt: skip
 
 
@@ -587,7 +597,7 @@ def atlas_logs_kernel(
     frame: FloatArray, shape: FloatArray, out: FloatArray, distances: NDArray[np.float32],
     vertices: FloatArray, faces: IntArray, stencil_ptr: IntArray, stencil_index: IntArray,
     gradient: FloatArray, grid: FloatArray, cell_ptr: IntArray, cell_entry: IntArray,
-    entry_face: IntArray, entry_coords: FloatArray, site_points: FloatArray,
+    entry_face: IntArray, site_points: FloatArray,
     site_normals: FloatArray, near: float,
 ) -> None:  # fmt: skip
     """:func:`atlas_log_kernel` over rows, into ``out`` (N, 3): ``e_x, e_y, d``."""
@@ -595,7 +605,7 @@ def atlas_logs_kernel(
         out[k, 0], out[k, 1], out[k, 2] = atlas_log_kernel(
             site[k], chart[k], a[k], b[k], p[k], frame[k], shape[k], distances, vertices,
             faces, stencil_ptr, stencil_index, gradient, grid, cell_ptr, cell_entry,
-            entry_face, entry_coords, site_points, site_normals, near,
+            entry_face, site_points, site_normals, near,
         )  # fmt: skip
 
 
