@@ -388,7 +388,7 @@ def _tube_between(
         coords.append((loop[order], u[order], v[order]))
     (lo_idx, u0, v0), (hi_idx, u1, v1) = sorted(coords, key=lambda c: float(np.mean(c[2])))
     shift = int(np.argmin(np.abs(wrap_pi(u1 - u0[0]))))
-    hi_idx, u1, v1 = (np.roll(x, -shift) for x in (hi_idx, u1, v1))
+    hi_idx, u1, v1 = np.roll(hi_idx, -shift), np.roll(u1, -shift), np.roll(v1, -shift)
     u1 = u0 + wrap_pi(u1 - u0)
     length = float(np.max(np.linalg.norm(points[hi_idx] - points[lo_idx], axis=1)))
     rows = max(2, math.ceil(1.2 * length / h))

@@ -57,13 +57,13 @@ def _random_contacts(atlas, n, rng):
     return np.concatenate(charts), np.concatenate(a), np.concatenate(b)
 
 
-def _geometry(atlas, chart, a, b):
-    """Point, frame, shape of each contact, from its own chart (kinematics, independent)."""
-    out = [contact_geometry(atlas.charts[k], a[chart == k], b[chart == k]) for k in range(3)]
-    order = np.argsort(np.argsort(chart, kind="stable"), kind="stable")
-    point = np.concatenate([g.point for g in out])[order]
-    frame = np.concatenate([g.frame for g in out])[order]
-    shape = np.concatenate([g.shape for g in out])[order]
+def _geometry_of(atlas, chart, a, b):
+    """Point, frame, shape of each contact from its own chart (kinematics, independent)."""
+    point, frame, shape = np.empty((len(a), 3)), np.empty((len(a), 3, 3)), np.empty((len(a), 3))
+    for k in np.unique(chart):
+        mine = chart == k
+        g = contact_geometry(atlas.charts[k], a[mine], b[mine])
+        point[mine], frame[mine], shape[mine] = g.point, g.frame, g.shape
     return point, frame, shape
 
 
@@ -76,7 +76,7 @@ def test_sphere_distances_and_log_map_match_great_circles(sphere):
     rng = np.random.default_rng(0)
     chart, a, b = _random_contacts(atlas, 600, rng)
     site = rng.integers(0, len(geo.sites), len(chart))
-    point, frame, shape = _geometry(atlas, chart, a, b)
+    point, frame, shape = _geometry_of(atlas, chart, a, b)
     goal = geo.site_points[site]
     exact = RADIUS * np.arccos(np.clip(np.sum(point * goal, 1) / RADIUS**2, -1, 1))
     d = atlas_distance(geo, site, chart, a, b, point, frame[:, 2])
@@ -110,7 +110,7 @@ def test_sphere_near_the_goal_is_exact(sphere):
     chart = np.array([atlas.locate(RADIUS * p).chart for p in unit])
     coords = [atlas.coordinates(c, RADIUS * p) for c, p in zip(chart, unit, strict=True)]
     a, b = np.array([c.a for c in coords]), np.array([c.b for c in coords])
-    point, frame, shape = _geometry(atlas, chart, a, b)
+    point, frame, shape = _geometry_of(atlas, chart, a, b)
     log = atlas_log_map(geo, site, chart, a, b, point, frame, shape)
     # the normal-section arc is exact on a circle: only rounding remains (1e-12 m)
     assert np.abs(log[:, 2] - RADIUS * theta).max() < 1e-12
@@ -135,7 +135,7 @@ def test_capsule_cylinder_side_matches_the_unrolled_plane(capsule):
     u = rng.uniform(-math.pi, math.pi, len(site))
     v = rng.uniform(0.1, 0.9, len(site)) * LENGTH / RADIUS
     chart = np.zeros(len(site), np.int64)
-    point, frame, shape = _geometry(atlas, chart, u, v)
+    point, frame, shape = _geometry_of(atlas, chart, u, v)
     du = _wrap(geo.site_a[site] - u)
     dz = RADIUS * (geo.site_b[site] - v)  # the tube's v is the axial length / r here
     plane = np.stack([RADIUS * du, dz], 1)  # x_g along X_u (around), y_g along the axis
@@ -160,7 +160,7 @@ def test_capsule_near_the_goal_uses_the_corrected_chord(capsule):
     u = geo.site_a[site] - step * np.cos(angle) / RADIUS
     v = geo.site_b[site] - step * np.sin(angle) / RADIUS
     chart = np.zeros(len(site), np.int64)
-    point, frame, shape = _geometry(atlas, chart, u, v)
+    point, frame, shape = _geometry_of(atlas, chart, u, v)
     log = atlas_log_map(geo, site, chart, u, v, point, frame, shape)
     corrected = np.abs(_wrap(np.arctan2(log[:, 1], log[:, 0]) - angle))
     plain = atlas_log_map(geo, site, chart, u, v, point, frame, np.zeros_like(shape))
@@ -183,13 +183,13 @@ def test_log_map_is_the_same_3d_vector_from_both_charts(capsule):
     u = rng.uniform(-math.pi, math.pi, n)
     v = top + rng.uniform(0.5, 0.9, n)  # 0.5..0.9 rad into the hemisphere (overlap 0.37..1.0)
     tube = np.zeros(n, np.int64)
-    point, frame, shape = _geometry(atlas, tube, u, v)
+    point, frame, shape = _geometry_of(atlas, tube, u, v)
     cap = atlas.index("cap+")
     coords = [atlas.coordinates(cap, p) for p in point]
     assert min(c.margin for c in coords) > 0 and atlas.charts[0].margin(u, v).min() > 0
     ca, cb = np.array([c.a for c in coords]), np.array([c.b for c in coords])
     capc = np.full(n, cap)
-    c_point, c_frame, c_shape = _geometry(atlas, capc, ca, cb)
+    c_point, c_frame, c_shape = _geometry_of(atlas, capc, ca, cb)
     assert np.abs(c_point - point).max() < 1e-12
     site = rng.integers(0, len(geo.sites), n)
     from_tube = atlas_log_map(geo, site, tube, u, v, point, frame, shape)
@@ -230,3 +230,57 @@ def test_bad_queries_are_refused(sphere):
         build_atlas_geodesics(atlas, atlas_mesh(atlas, 1 * MM), 4, rings=1)
     with pytest.raises(MeshError, match="count"):
         build_atlas_geodesics(atlas, atlas_mesh(atlas, 1 * MM), 0)
+
+
+@pytest.fixture(scope="module")
+def fitted_egg():
+    """The built-in egg's fitted tube and caps as an atlas, built here minimally (the fitted
+    charts agree only to the fit's accuracy, so the atlas states a 0.5 mm tolerance)."""
+    from rolling_env.atlas import Atlas, TubeChart
+    from rolling_env.geometry.caps import fit_atlas_charts
+    from rolling_env.geometry.objects import builtin_object
+
+    fit = fit_atlas_charts(builtin_object("egg", n_points=20_000).points, source="egg")
+    radius = min(cap.stop_radius for cap in fit.caps)
+    charts = [TubeChart(fit.tube, name="tube"), *(cap.chart for cap in fit.caps)]
+    atlas = Atlas(charts, 0.1 * radius, 0.03 * radius, tolerance=0.5 * MM)
+    result = atlas_mesh(atlas, 1.0 * MM)
+    return atlas, result, build_atlas_geodesics(atlas, result, 8)
+
+
+def test_fitted_egg_is_closed_and_its_distances_match_mmp(fitted_egg):
+    from rolling_env.geometry.atlas_mesh import boundary_edges, euler_characteristic
+
+    _, result, geo = fitted_egg
+    assert boundary_edges(result.mesh) == 0 and euler_characteristic(result.mesh) == 2
+    geodesic = pytest.importorskip("pygeodesic.geodesic")
+    solver = geodesic.PyGeodesicAlgorithmExact(result.mesh.vertices, result.mesh.faces)
+    exact, _ = solver.geodesicDistances(np.array([geo.sites[0]]), None)
+    far = exact > 5 * MM
+    error = geo.distances[0][far] / exact[far] - 1
+    # the stencil bias as on the analytic shapes (a coarser mesh, so 1.5 % at most)
+    assert error.min() > -1e-3 and np.median(error) < 3e-3 and error.max() < 1.5e-2
+
+
+def test_fitted_egg_switch_moves_the_distance_by_the_charts_gap_only(fitted_egg):
+    atlas, _, geo = fitted_egg
+    rng = np.random.default_rng(5)
+    tube = atlas.charts[0]
+    lo, hi = tube.trusted
+    n = 100
+    u = rng.uniform(-math.pi, math.pi, n)
+    v = np.where(rng.random(n) < 0.5, lo + 0.02 * (hi - lo), hi - 0.02 * (hi - lo))
+    chart = np.zeros(n, np.int64)
+    point, frame, shape = _geometry_of(atlas, chart, u, v)
+    other = [atlas.best(p, exclude=0) for p in point]
+    assert min(o.margin for o in other) > 0  # inside a cap too: the overlap
+    oc = np.array([o.chart for o in other])
+    oa, ob = np.array([o.a for o in other]), np.array([o.b for o in other])
+    o_point, o_frame, o_shape = _geometry_of(atlas, oc, oa, ob)
+    gap = np.linalg.norm(o_point - point, axis=1)  # the two fitted charts' disagreement
+    site = rng.integers(0, len(geo.sites), n)
+    here = atlas_log_map(geo, site, chart, u, v, point, frame, shape)
+    there = atlas_log_map(geo, site, oc, oa, ob, o_point, o_frame, o_shape)
+    # a distance moves at most by how far its end moves (plus the PL table's slope > 1 by
+    # its stencil bias, 1 %)
+    assert np.all(np.abs(here[:, 2] - there[:, 2]) <= 1.01 * gap + 1e-9)
