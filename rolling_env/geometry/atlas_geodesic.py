@@ -22,9 +22,10 @@ appears in the distances, so they do not change at a chart switch):
    smoothly into the table over one more ``near_radius``.
 4. **Log map**: the tangent vector at the contact along the shortest geodesic to the goal,
    length the distance, in the contact frame ``(x_g, y_g)``. Far from the goal its direction is
-   minus the gradient of the table's distance (a least-squares plane fit over each vertex's
-   stencil, precomputed as one 3-vector per stencil edge, interpolated barycentrically and
-   projected on the contact's tangent plane); near the goal the chord's tangent projection
+   minus the gradient of the table's distance (a least-squares quadratic over each vertex's
+   stencil, stored per site and vertex as an int16 angle in the vertex's tangent basis; the
+   corners' unit directions interpolated barycentrically and projected on the contact's
+   tangent plane); near the goal the chord's tangent projection
    ``t``, corrected to third order by the shape operator ``K`` (``exp_p(w) - p`` has tangent
    part ``w - (w.K w) K w / 6``, so ``w = t + (t.K t) K t / 6``), blended as the distance.
 
@@ -83,8 +84,9 @@ class AtlasGeodesics:
     :ivar site_points: (S, 3) the sites (metres); ``site_normals`` (S, 3) their normals.
     :ivar distances: (S, V) float32 graph distance (metres) from each site to each vertex.
     :ivar vertices: (V, 3); ``faces`` (F, 3) the mesh.
-    :ivar stencil_ptr, stencil_index: CSR of each vertex's stencil neighbours.
-    :ivar gradient: (E, 3) ``grad_i d = sum_j gradient[e] (d_j - d_i)`` over the stencil edges.
+    :ivar basis: (V, 2, 3) an orthonormal basis ``e1, e2`` of each vertex's tangent plane.
+    :ivar direction: (S, V) int16, the direction of minus the distance's gradient at each
+        vertex as the angle from ``e1`` towards ``e2`` in units of ``pi / 32767`` rad.
     :ivar grid: (C, 9) per chart: ``a0, b0, da, db, n_a, n_b, period_a, period_b, first cell``.
     :ivar cell_ptr, cell_entry: CSR of each grid cell's entries (all charts' cells in a row).
     :ivar entry_face: (N,) the face of each entry.
@@ -101,9 +103,8 @@ class AtlasGeodesics:
     distances: NDArray[np.float32]
     vertices: FloatArray
     faces: IntArray
-    stencil_ptr: IntArray
-    stencil_index: IntArray
-    gradient: FloatArray
+    basis: FloatArray
+    direction: NDArray[np.int16]
     grid: FloatArray
     cell_ptr: IntArray
     cell_entry: IntArray
@@ -114,9 +115,9 @@ class AtlasGeodesics:
     def arrays(self) -> tuple[Any, ...]:
         """The arrays of a lookup kernel, in its argument order (after the query)."""
         return (
-            self.distances, self.vertices, self.faces, self.stencil_ptr, self.stencil_index,
-            self.gradient, self.grid, self.cell_ptr, self.cell_entry, self.entry_face,
-            self.site_points, self.site_normals, self.near_radius,
+            self.distances, self.vertices, self.faces, self.basis, self.direction, self.grid,
+            self.cell_ptr, self.cell_entry, self.entry_face, self.site_points,
+            self.site_normals, self.near_radius,
         )  # fmt: skip
 
 
@@ -146,19 +147,19 @@ def stencil(faces: IntArray, n_vertices: int, rings: int) -> sp.csr_matrix:
 
 def _gradient_weights(
     points: FloatArray, normals: FloatArray, ptr: IntArray, index: IntArray
-) -> FloatArray:
-    """Per stencil edge ``(i, j)`` the 3-vector ``w_ij`` with ``grad_i d = sum_j w_ij (d_j -
-    d_i)``: the gradient of the least-squares quadratic ``d_i + g.x + x^T H x / 2`` of ``d``
-    over ``i``'s stencil in its tangent plane (a plane alone would take the distance's
-    curvature ``~1 / d`` for a gradient on an uneven stencil)."""
-    row = np.repeat(np.arange(len(points)), np.diff(ptr))
-    n = normals[row]
-    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    e1 = np.cross(n, helper)
+) -> tuple[FloatArray, FloatArray]:
+    """Each vertex's tangent basis (V, 2, 3) and per stencil edge ``(i, j)`` the weights (E, 2)
+    with ``grad_i d = sum_j w_ij (d_j - d_i)`` in that basis: the gradient of the least-squares
+    quadratic ``d_i + g.x + x^T H x / 2`` of ``d`` over ``i``'s stencil in its tangent plane (a
+    plane alone would take the distance's curvature ``~1 / d`` for a gradient on an uneven
+    stencil)."""
+    helper = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(normals, helper)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(n, e1)
+    e2 = np.cross(normals, e1)
+    row = np.repeat(np.arange(len(points)), np.diff(ptr))
     offset = points[index] - points[row]
-    x, y = np.sum(offset * e1, axis=1), np.sum(offset * e2, axis=1)
+    x, y = np.sum(offset * e1[row], axis=1), np.sum(offset * e2[row], axis=1)
     scale = np.sqrt(np.bincount(row, x * x + y * y, len(points)) / np.diff(ptr))[row]
     x, y = x / scale, y / scale  # dimensionless, so the normal equations are well scaled
     features = np.stack([x, y, 0.5 * x * x, x * y, 0.5 * y * y], axis=1)  # (E, 5)
@@ -171,8 +172,29 @@ def _gradient_weights(
     if np.any(np.diff(ptr) < 6) or np.any(np.linalg.cond(normal) > 1e10):
         raise MeshError("a vertex's stencil is too small or degenerate for the gradient fit")
     inverse = np.linalg.inv(normal)[:, :2, :]  # (V, 2, 5): the gradient rows
-    g = np.einsum("epk,ek->ep", inverse[row], features) / scale[:, None]
-    return np.asarray(g[:, :1] * e1 + g[:, 1:] * e2, np.float64)
+    weights = np.einsum("epk,ek->ep", inverse[row], features) / scale[:, None]
+    return np.stack([e1, e2], axis=1), np.asarray(weights, np.float64)
+
+
+ANGLE_UNIT = math.pi / 32767.0
+"""Radians per unit of :attr:`AtlasGeodesics.direction` (int16: 0.0055 degrees)."""
+
+
+def _directions(
+    table: NDArray[np.float32], ptr: IntArray, index: IntArray, weights: FloatArray
+) -> NDArray[np.int16]:
+    """Per site and vertex the angle of minus the fitted gradient in the vertex basis (S, V)."""
+    n = len(ptr) - 1
+    row = np.repeat(np.arange(n), np.diff(ptr))
+    d = table.astype(np.float64).T  # (V, S)
+    angle = np.empty(table.shape, np.int16)
+    components = []
+    for k in range(2):
+        w = sp.csr_matrix((weights[:, k], index, ptr), shape=(n, n))
+        total = np.bincount(row, weights[:, k], n)
+        components.append(np.asarray(w @ d) - total[:, None] * d)  # (V, S)
+    angle[:] = np.round(np.arctan2(-components[1], -components[0]).T / ANGLE_UNIT).astype(np.int16)
+    return angle
 
 
 def choose_sites(result: AtlasMesh, count: int, seed: int = 0) -> IntArray:
@@ -330,7 +352,8 @@ def build_atlas_geodesics(
     solve = time.perf_counter() - stage
     if not np.all(np.isfinite(table)):
         raise MeshError("the mesh is not connected: some vertices are unreachable from a site")
-    gradient = _gradient_weights(points, normals, ptr, index)
+    basis, weights = _gradient_weights(points, normals, ptr, index)
+    direction = _directions(table, ptr, index, weights)
     grid, cell_ptr, cell_entry, entry_face = _locator(atlas, result)
     one = mesh.faces[:, [0, 1, 2]]
     mean_edge = float(
@@ -354,9 +377,8 @@ def build_atlas_geodesics(
         distances=table,
         vertices=points,
         faces=mesh.faces,
-        stencil_ptr=ptr,
-        stencil_index=index,
-        gradient=gradient,
+        basis=basis,
+        direction=direction,
         grid=grid,
         cell_ptr=cell_ptr,
         cell_entry=cell_entry,
@@ -482,7 +504,7 @@ def _blend(d_table: float, near: float) -> float:
 def atlas_distance_kernel(
     site: int, chart: int, a: float, b: float, p: FloatArray, n: FloatArray,
     distances: NDArray[np.float32], vertices: FloatArray, faces: IntArray,
-    stencil_ptr: IntArray, stencil_index: IntArray, gradient: FloatArray, grid: FloatArray,
+    basis: FloatArray, direction: NDArray[np.int16], grid: FloatArray,
     cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
     site_points: FloatArray, site_normals: FloatArray, near: float,
 ) -> float:  # fmt: skip
@@ -500,25 +522,24 @@ def atlas_distance_kernel(
 
 
 @_jit
-def _vertex_gradient(
-    site: int, i: int, distances: NDArray[np.float32], stencil_ptr: IntArray,
-    stencil_index: IntArray, gradient: FloatArray,
-) -> tuple[float, float, float]:  # fmt: skip
-    di = distances[site, i]
-    gx = gy = gz = 0.0
-    for e in range(stencil_ptr[i], stencil_ptr[i + 1]):
-        delta = distances[site, stencil_index[e]] - di
-        gx += gradient[e, 0] * delta
-        gy += gradient[e, 1] * delta
-        gz += gradient[e, 2] * delta
-    return gx, gy, gz
+def _vertex_direction(
+    site: int, i: int, basis: FloatArray, direction: NDArray[np.int16]
+) -> tuple[float, float, float]:
+    """The 3-D unit direction of minus the distance's gradient stored at vertex ``i``."""
+    angle = direction[site, i] * ANGLE_UNIT
+    c, s = math.cos(angle), math.sin(angle)
+    return (
+        c * basis[i, 0, 0] + s * basis[i, 1, 0],
+        c * basis[i, 0, 1] + s * basis[i, 1, 1],
+        c * basis[i, 0, 2] + s * basis[i, 1, 2],
+    )
 
 
 @_jit
 def atlas_log_kernel(
     site: int, chart: int, a: float, b: float, p: FloatArray, frame: FloatArray,
     shape: FloatArray, distances: NDArray[np.float32], vertices: FloatArray, faces: IntArray,
-    stencil_ptr: IntArray, stencil_index: IntArray, gradient: FloatArray, grid: FloatArray,
+    basis: FloatArray, direction: NDArray[np.int16], grid: FloatArray,
     cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
     site_points: FloatArray, site_normals: FloatArray, near: float,
 ) -> tuple[float, float, float]:  # fmt: skip
@@ -554,14 +575,12 @@ def atlas_log_kernel(
     if w > 0.0:
         gx = gy = gz = 0.0
         for corner, weight in ((0, w0), (1, w1), (2, w2)):
-            vx, vy, vz = _vertex_gradient(
-                site, faces[face, corner], distances, stencil_ptr, stencil_index, gradient
-            )
+            vx, vy, vz = _vertex_direction(site, faces[face, corner], basis, direction)
             gx += weight * vx
             gy += weight * vy
             gz += weight * vz
-        ex = -(gx * frame[0, 0] + gy * frame[0, 1] + gz * frame[0, 2])
-        ey = -(gx * frame[1, 0] + gy * frame[1, 1] + gz * frame[1, 2])
+        ex = gx * frame[0, 0] + gy * frame[0, 1] + gz * frame[0, 2]
+        ey = gx * frame[1, 0] + gy * frame[1, 1] + gz * frame[1, 2]
         norm_t = math.sqrt(ex * ex + ey * ey)
         if norm_t > 1e-6:
             lx = (1.0 - w) * lx + w * ex / norm_t
@@ -578,7 +597,7 @@ def atlas_log_kernel(
 def atlas_distances_kernel(
     site: IntArray, chart: IntArray, a: FloatArray, b: FloatArray, p: FloatArray,
     n: FloatArray, out: FloatArray, distances: NDArray[np.float32], vertices: FloatArray,
-    faces: IntArray, stencil_ptr: IntArray, stencil_index: IntArray, gradient: FloatArray,
+    faces: IntArray, basis: FloatArray, direction: NDArray[np.int16],
     grid: FloatArray, cell_ptr: IntArray, cell_entry: IntArray, entry_face: IntArray,
     site_points: FloatArray, site_normals: FloatArray, near: float,
 ) -> None:  # fmt: skip
@@ -586,7 +605,7 @@ def atlas_distances_kernel(
     for k in range(len(site)):
         out[k] = atlas_distance_kernel(
             site[k], chart[k], a[k], b[k], p[k], n[k], distances, vertices, faces,
-            stencil_ptr, stencil_index, gradient, grid, cell_ptr, cell_entry, entry_face,
+            basis, direction, grid, cell_ptr, cell_entry, entry_face,
             site_points, site_normals, near,
         )  # fmt: skip
 
@@ -595,8 +614,8 @@ def atlas_distances_kernel(
 def atlas_logs_kernel(
     site: IntArray, chart: IntArray, a: FloatArray, b: FloatArray, p: FloatArray,
     frame: FloatArray, shape: FloatArray, out: FloatArray, distances: NDArray[np.float32],
-    vertices: FloatArray, faces: IntArray, stencil_ptr: IntArray, stencil_index: IntArray,
-    gradient: FloatArray, grid: FloatArray, cell_ptr: IntArray, cell_entry: IntArray,
+    vertices: FloatArray, faces: IntArray, basis: FloatArray, direction: NDArray[np.int16],
+    grid: FloatArray, cell_ptr: IntArray, cell_entry: IntArray,
     entry_face: IntArray, site_points: FloatArray,
     site_normals: FloatArray, near: float,
 ) -> None:  # fmt: skip
@@ -604,7 +623,7 @@ def atlas_logs_kernel(
     for k in range(len(site)):
         out[k, 0], out[k, 1], out[k, 2] = atlas_log_kernel(
             site[k], chart[k], a[k], b[k], p[k], frame[k], shape[k], distances, vertices,
-            faces, stencil_ptr, stencil_index, gradient, grid, cell_ptr, cell_entry,
+            faces, basis, direction, grid, cell_ptr, cell_entry,
             entry_face, site_points, site_normals, near,
         )  # fmt: skip
 
