@@ -55,6 +55,7 @@ nav:
           - PPO configs, speed-tuned: project/benchmarks/ppo_configs_speed_tuned.md
           - Geodesics: project/benchmarks/geodesic.md
           - Mesh geodesics: project/benchmarks/mesh_geodesic.md
+          - Atlas geodesics: project/benchmarks/atlas_geodesic.md
           - SB3 callbacks: project/benchmarks/sb3_callbacks.md
           - Random shapes: project/benchmarks/random_shapes.md
           - Sweeps: project/benchmarks/sweep.md

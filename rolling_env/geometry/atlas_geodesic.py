@@ -122,14 +122,6 @@ class AtlasGeodesics:
 
 
 # ---------------------------------------------------------------------- build
-def _arc(chord: FloatArray, normal_change: FloatArray) -> FloatArray:
-    """Normal-section arc lengths (metres) of chords (N, 3) with normal changes (N, 3)."""
-    c = np.linalg.norm(chord, axis=1)
-    k = np.abs(np.sum(normal_change * chord, axis=1)) / np.maximum(c * c, 1e-300)
-    kc = np.minimum(0.5 * k * c, 1.0)
-    return np.where(kc > 1e-8, 2.0 * np.arcsin(kc) / np.maximum(k, 1e-300), c)
-
-
 def stencil(faces: IntArray, n_vertices: int, rings: int) -> sp.csr_matrix:
     """The ``rings``-ring neighbourhoods (V, V) as a boolean CSR matrix, no diagonal."""
     f = faces
@@ -345,7 +337,11 @@ def build_atlas_geodesics(
     index = reach.indices.astype(np.int64)
     row = np.repeat(np.arange(n), np.diff(ptr))
     points, normals = mesh.vertices, result.normals
-    weight = _arc(points[index] - points[row], normals[index] - normals[row])
+    chord = points[index] - points[row]
+    weight = np.empty(len(index))
+    _arcs_kernel(
+        np.linalg.norm(chord, axis=1), np.sum((normals[index] - normals[row]) * chord, 1), weight
+    )
     graph = sp.csr_matrix((weight, index, ptr), shape=(n, n))
     stage = time.perf_counter()
     table = dijkstra(graph, directed=True, indices=site_index).astype(np.float32)
@@ -473,6 +469,28 @@ def locate_kernel(
 
 
 @_jit
+def normal_section_arc(chord: float, normal_dot: float) -> float:
+    """Arc ``2 asin(k c / 2) / k`` (metres) of the normal section through two surface points
+    ``chord`` = c apart, with ``normal_dot = (n_2 - n_1) . (x_2 - x_1)`` (``k = |normal_dot| /
+    c^2``, the normal curvature along the chord): exact on circles and spheres, the geodesic
+    length to ``O(c^4)`` on smooth surfaces (as in :mod:`rolling_env.geometry.geodesic`)."""
+    if chord <= 0.0:
+        return 0.0
+    k = abs(normal_dot) / (chord * chord)
+    kc = min(0.5 * k * chord, 1.0)
+    if kc <= 1e-8:
+        return chord
+    return 2.0 * math.asin(kc) / k
+
+
+@_jit
+def _arcs_kernel(chord: FloatArray, normal_dot: FloatArray, out: FloatArray) -> None:
+    """:func:`normal_section_arc` over arrays (the stencil graph's edge weights), into ``out``."""
+    for k in range(len(chord)):
+        out[k] = normal_section_arc(chord[k], normal_dot[k])
+
+
+@_jit
 def _local_arc(
     site_points: FloatArray, site_normals: FloatArray, site: int, p: FloatArray, n: FloatArray
 ) -> float:
@@ -480,17 +498,9 @@ def _local_arc(
     cx = site_points[site, 0] - p[0]
     cy = site_points[site, 1] - p[1]
     cz = site_points[site, 2] - p[2]
-    c2 = cx * cx + cy * cy + cz * cz
-    if c2 <= 0.0:
-        return 0.0
-    c = math.sqrt(c2)
     dn = (site_normals[site, 0] - n[0]) * cx + (site_normals[site, 1] - n[1]) * cy
     dn += (site_normals[site, 2] - n[2]) * cz
-    k = abs(dn) / c2
-    kc = min(0.5 * k * c, 1.0)
-    if kc <= 1e-8:
-        return c
-    return 2.0 * math.asin(kc) / k
+    return normal_section_arc(math.sqrt(cx * cx + cy * cy + cz * cz), dn)
 
 
 @_jit
