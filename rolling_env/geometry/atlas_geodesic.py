@@ -88,7 +88,8 @@ class AtlasGeodesics:
     :ivar direction: (S, V) int16, the direction of minus the distance's gradient at each
         vertex as the angle from ``e1`` towards ``e2`` in units of ``pi / 32767`` rad.
     :ivar grid: (C, 9) per chart: ``a0, b0, da, db, n_a, n_b, period_a, period_b, first cell``.
-    :ivar cell_ptr, cell_entry: CSR of each grid cell's entries (all charts' cells in a row).
+    :ivar cell_ptr: CSR row pointers of the grid cells (all charts' cells in a row).
+    :ivar cell_entry: the entries listed in each cell.
     :ivar entry_face: (N,) the face of each entry.
     :ivar near_radius: metres (:data:`NEAR_FACTOR` mean edge lengths).
     :ivar info: build statistics (seconds, sizes).

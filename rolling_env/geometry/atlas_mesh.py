@@ -446,12 +446,18 @@ def mesh_deviation(result: AtlasMesh, atlas: Atlas) -> float:
         0.5 * (p[f[:, 1]] + p[f[:, 2]]), 0.5 * (p[f[:, 2]] + p[f[:, 0]]),
     ])  # fmt: skip
     owner = np.tile(result.chart[f[:, 0]], 4)
+    near_a, near_b = np.tile(result.a[f[:, 0]], 4), np.tile(result.b[f[:, 0]], 4)
     worst = 0.0
     for k, chart in enumerate(atlas.charts):
-        mine = probes[owner == k]
-        for start in range(0, len(mine), 512):
-            block = mine[start : start + 512]
-            a, b = chart.inverse(block)
+        mask = owner == k
+        mine, guess_a, guess_b = probes[mask], near_a[mask], near_b[mask]
+        for start in range(0, len(mine), 4096):
+            block = mine[start : start + 4096]
+            if isinstance(chart, TubeChart):  # Newton from the face's first vertex
+                guess = (guess_a[start : start + 4096], guess_b[start : start + 4096])
+                a, b = chart.inverse(block, guess=guess)
+            else:
+                a, b = chart.inverse(block)
             x = chart.embedding_derivatives(a, b).x
             worst = max(worst, float(np.max(np.linalg.norm(x - block, axis=1), initial=0.0)))
     return worst

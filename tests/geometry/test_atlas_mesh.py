@@ -27,13 +27,14 @@ ATLASES = {
     "torus": (lambda: torus_atlas(8 * MM, 3 * MM), 0),
     "torus_split": (lambda: torus_atlas(8 * MM, 3 * MM, split=True), 0),
 }
+COARSE = {"torus_split": 0.6 * MM}  # its seams invert a tube chart by Newton: slower to build
 
 
 @pytest.fixture(scope="module", params=sorted(ATLASES))
 def case(request):
     make, chi = ATLASES[request.param]
     atlas = make()
-    return request.param, atlas, atlas_mesh(atlas, SPACING), chi
+    return request.param, atlas, atlas_mesh(atlas, COARSE.get(request.param, SPACING)), chi
 
 
 def test_closed_manifold_with_the_right_euler_characteristic(case):
