@@ -284,3 +284,32 @@ def test_fitted_egg_switch_moves_the_distance_by_the_charts_gap_only(fitted_egg)
     # a distance moves at most by how far its end moves (plus the PL table's slope > 1 by
     # its stencil bias, 1 %)
     assert np.all(np.abs(here[:, 2] - there[:, 2]) <= 1.01 * gap + 1e-9)
+
+
+@pytest.mark.parametrize("split", [False, True])
+def test_torus_lookup_at_vertices_returns_the_table_from_every_chart(split):
+    """Periodic coordinates (u, and v of a one-chart torus) wrap in the locator: at a mesh
+    vertex, seen from every chart that holds it, the lookup is that vertex's table value."""
+    from rolling_env.atlas import torus_atlas
+
+    atlas = torus_atlas(8 * MM, 3 * MM, split=split)
+    result = atlas_mesh(atlas, 0.6 * MM)
+    geo = build_atlas_geodesics(atlas, result, 6)
+    rng = np.random.default_rng(6)
+    vertex = rng.choice(len(result.mesh.vertices), 400, replace=False)
+    site = rng.integers(0, len(geo.sites), len(vertex))
+    table = geo.distances[site, vertex].astype(float)
+    far = table > 2.5 * geo.near_radius  # beyond the near-goal blend
+    checked = 0
+    for k in range(len(atlas.charts)):
+        coords = [atlas.coordinates(k, p) for p in result.mesh.vertices[vertex]]
+        held = np.array([c.margin > 0 for c in coords]) & far
+        a = np.array([c.a for c in coords])[held]
+        b = np.array([c.b for c in coords])[held]
+        chart = np.full(len(a), k)
+        point, frame, _ = _geometry_of(atlas, chart, a, b)
+        d = atlas_distance(geo, site[held], chart, a, b, point, frame[:, 2])
+        # weights (1, 0, 0) at a vertex: the stored float32 value, exactly
+        assert np.abs(d - table[held]).max() < 1e-12
+        checked += len(a)
+    assert checked >= len(vertex) * far.mean()  # every far vertex seen from some chart
