@@ -55,6 +55,8 @@ from rolling_env.atlas.chart import HasWrap
 from rolling_env.atlas.tube import TubeChart
 from rolling_env.errors import GeodesicDomainError, MeshError
 from rolling_env.geometry.atlas_mesh import AtlasMesh, match_tolerance
+from rolling_env.geometry.geodesic import arcs_kernel as _arcs_kernel
+from rolling_env.geometry.geodesic import normal_section_arc
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -467,28 +469,6 @@ def locate_kernel(
     if total <= 0.0:
         return best, 1.0, 0.0, 0.0
     return best, w0 / total, w1 / total, w2 / total
-
-
-@_jit
-def normal_section_arc(chord: float, normal_dot: float) -> float:
-    """Arc ``2 asin(k c / 2) / k`` (metres) of the normal section through two surface points
-    ``chord`` = c apart, with ``normal_dot = (n_2 - n_1) . (x_2 - x_1)`` (``k = |normal_dot| /
-    c^2``, the normal curvature along the chord): exact on circles and spheres, the geodesic
-    length to ``O(c^4)`` on smooth surfaces (as in :mod:`rolling_env.geometry.geodesic`)."""
-    if chord <= 0.0:
-        return 0.0
-    k = abs(normal_dot) / (chord * chord)
-    kc = min(0.5 * k * chord, 1.0)
-    if kc <= 1e-8:
-        return chord
-    return 2.0 * math.asin(kc) / k
-
-
-@_jit
-def _arcs_kernel(chord: FloatArray, normal_dot: FloatArray, out: FloatArray) -> None:
-    """:func:`normal_section_arc` over arrays (the stencil graph's edge weights), into ``out``."""
-    for k in range(len(chord)):
-        out[k] = normal_section_arc(chord[k], normal_dot[k])
 
 
 @_jit

@@ -575,17 +575,36 @@ def _graph(
 
 
 def _arc_length(offset: FloatArray, normal_change: FloatArray) -> FloatArray:
-    """Arc ``2 asin(k c / 2) / k`` of the normal section through two nearby surface points.
+    """:func:`normal_section_arc` of chords ``offset = X_2 - X_1`` (..., 3) with
+    ``normal_change = n_2 - n_1`` (..., 3), (...) metres."""
+    chord = np.ascontiguousarray(np.linalg.norm(offset, axis=-1), dtype=np.float64)
+    normal_dot = np.ascontiguousarray(np.sum(normal_change * offset, -1), dtype=np.float64)
+    out = np.empty(chord.shape)
+    arcs_kernel(chord.reshape(-1), normal_dot.reshape(-1), out.reshape(-1))
+    return out
 
-    :param offset: ``X_2 - X_1`` (..., 3); ``normal_change``: ``n_2 - n_1`` (..., 3).
-    ``k = |(n_2 - n_1) . (X_2 - X_1)| / c^2`` is the normal curvature along the chord ``c``
-    (exact on circles and spheres, the geodesic length to O(c^4) on smooth surfaces).
-    """
-    chord = np.linalg.norm(offset, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        half_angle = np.minimum(0.5 * np.abs(np.sum(normal_change * offset, -1)) / chord, 1.0)
-        ratio = np.where(half_angle > 1e-8, np.arcsin(half_angle) / half_angle, 1.0)
-    return chord * np.where(chord > 0.0, ratio, 1.0)
+
+@_jit
+def normal_section_arc(chord: float, normal_dot: float) -> float:
+    """Arc ``2 asin(k c / 2) / k`` (metres) of the normal section through two surface points
+    ``chord`` = c apart, with ``normal_dot = (n_2 - n_1) . (x_2 - x_1)`` (``k = |normal_dot| /
+    c^2``, the normal curvature along the chord): exact on circles and spheres, the geodesic
+    length to ``O(c^4)`` on smooth surfaces. The edge length of the chart tables here and of
+    the atlas tables (:mod:`rolling_env.geometry.atlas_geodesic`)."""
+    if chord <= 0.0:
+        return 0.0
+    k = abs(normal_dot) / (chord * chord)
+    kc = min(0.5 * k * chord, 1.0)
+    if kc <= 1e-8:
+        return chord
+    return 2.0 * math.asin(kc) / k
+
+
+@_jit
+def arcs_kernel(chord: FloatArray, normal_dot: FloatArray, out: FloatArray) -> None:
+    """:func:`normal_section_arc` over arrays (graph edge weights), into ``out``."""
+    for k in range(len(chord)):
+        out[k] = normal_section_arc(chord[k], normal_dot[k])
 
 
 def _validate_options(options: dict[str, Any]) -> dict[str, Any]:
