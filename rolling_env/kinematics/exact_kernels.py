@@ -173,7 +173,7 @@ def radius_jet_sincos(sin_u, cos_u, v, breaks, table):
 
 @_inline
 def skeleton_jet(v, sk_breaks, sk_table):
-    """``C_v, C_vv`` and ``N, N_v, N_vv``, ``B, B_v, B_vv`` at one v (tuples of 3-tuples)."""
+    """``C, C_v, C_vv`` and ``N, N_v, N_vv``, ``B, B_v, B_vv`` at one v (tuples of 3-tuples)."""
     # Clamped to the curve's ends like SkeletonCurve (only reached by RK4 stages of a step
     # that leaves v_range).
     v = min(max(v, sk_breaks[0]), sk_breaks[sk_breaks.shape[0] - 1])
@@ -182,6 +182,7 @@ def skeleton_jet(v, sk_breaks, sk_table):
     x = v - sk_breaks[lo]
     px, py, pz = _cubic(c, 0, x), _cubic(c, 1, x), _cubic(c, 2, x)
     mx, my, mz = _cubic(c, 3, x), _cubic(c, 4, x), _cubic(c, 5, x)
+    c0 = (px[0], py[0], pz[0])
     c1 = (px[1], py[1], pz[1])
     c2 = (px[2], py[2], pz[2])
     c3 = (px[3], py[3], pz[3])
@@ -201,7 +202,7 @@ def skeleton_jet(v, sk_breaks, sk_table):
     b0 = _cross(t0, n0)
     b1 = _lin(1.0, _cross(t1, n0), 1.0, _cross(t0, n1))
     b2 = _lin3(1.0, _cross(t2, n0), 2.0, _cross(t1, n1), 1.0, _cross(t0, n2))
-    return c1, c2, n0, n1, n2, b0, b1, b2
+    return c0, c1, c2, n0, n1, n2, b0, b1, b2
 
 
 @kernel
@@ -222,13 +223,35 @@ def surface_jet(su, cu, v, breaks, table, sk_breaks, sk_table):
     """``R, R_u, R_uu`` and the contact geometry ``m11, m12, m22, k_xx, k_xy, k_yy, c_u,
     c_v`` (exact.contact_geometry) at one contact with ``sin u = su``, ``cos u = cu``:
     everything the tracked stepper carries (:data:`N_JET` floats)."""
+    radius, jet = tube_jet(su, cu, v, breaks, table, sk_breaks, sk_table)
+    g = jet_geometry(jet[1], jet[2], jet[3], jet[4], jet[5])
+    return radius[0], radius[1], radius[2], g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7]
+
+
+@_inline
+def tube_jet(su, cu, v, breaks, table, sk_breaks, sk_table):
+    """``(R, R_u, R_uu)`` and the embedding jet ``(X, X_u, X_v, X_uu, X_uv, X_vv)`` (each a
+    3-tuple, metres) of the Fourier tube at one ``(u, v)`` with ``sin u = su``,
+    ``cos u = cu`` (FourierSurface.embedding_derivatives)."""
     r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet_sincos(su, cu, v, breaks, table)
-    c1, c2, n0, n1, n2, b0, b1, b2 = skeleton_jet(v, sk_breaks, sk_table)
+    c0, c1, c2, n0, n1, n2, b0, b1, b2 = skeleton_jet(v, sk_breaks, sk_table)
+    jet = embed_section(
+        su, cu, r, r_u, r_v, r_uu, r_uv, r_vv, c0, c1, c2, n0, n1, n2, b0, b1, b2
+    )
+    return (r, r_u, r_uu), jet
+
+
+@_inline
+def embed_section(su, cu, r, r_u, r_v, r_uu, r_uv, r_vv, c0, c1, c2, n0, n1, n2, b0, b1, b2):
+    """``X = C + R e``, ``e = cos u N + sin u B``, and its derivatives ``(X, X_u, X_v,
+    X_uu, X_uv, X_vv)`` at one point (surfaces.embed_sections): the radius jet, the
+    skeleton ``C, C_v, C_vv`` and the section axes ``N``, ``B`` with two v-derivatives."""
     e0 = _lin(cu, n0, su, b0)
     e1 = _lin(cu, n1, su, b1)
     e2 = _lin(cu, n2, su, b2)
     f0 = _lin(-su, n0, cu, b0)  # e_u
     f1 = _lin(-su, n1, cu, b1)
+    x = _lin(1.0, c0, r, e0)
     x_u = _lin(r_u, e0, r, f0)
     x_v = _lin3(1.0, c1, r_v, e0, r, e1)
     x_uu = _lin(r_uu - r, e0, 2.0 * r_u, f0)
@@ -236,6 +259,14 @@ def surface_jet(su, cu, v, breaks, table, sk_breaks, sk_table):
     x_uv = _lin(1.0, x_uv, r, f1)
     x_vv = _lin3(1.0, c2, r_vv, e0, 2.0 * r_v, e1)
     x_vv = _lin(1.0, x_vv, r, e2)
+    return x, x_u, x_v, x_uu, x_uv, x_vv
+
+
+@_inline
+def jet_geometry(x_u, x_v, x_uu, x_uv, x_vv):
+    """The contact geometry ``m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v`` and the frame
+    rows ``x_g, y_g, z_g`` (3-tuples) of a chart's first and second derivatives at one
+    point (exact.contact_geometry): the one definition for every chart kind."""
     m11 = math.sqrt(_dot(x_u, x_u))
     x_g = _lin(1.0 / m11, x_u, 0.0, x_u)
     z = _cross(x_u, x_v)
@@ -252,7 +283,7 @@ def surface_jet(su, cu, v, breaks, table, sk_breaks, sk_table):
     k_yy = -(ell * p12 * p12 + 2.0 * eff * p12 * p22 + enn * p22 * p22)
     c_u = _dot(y_g, x_uu) / m11
     c_v = _dot(y_g, x_uv) / m11
-    return r, r_u, r_uu, m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v
+    return m11, m12, m22, k_xx, k_xy, k_yy, c_u, c_v, x_g, y_g, z_g
 
 
 @_inline
