@@ -71,8 +71,10 @@ def _setup(name: str, fitted_atlas: Atlas | None):
         pose, omega, settings = _fitted_case(fitted_atlas)
         return fitted_atlas, pose, omega, settings, FIT_RS
     atlas, _, omega, local, settings = _case(name)
-    if name == "capsule":  # the numpy twin is RK4 (the reference test's DOP853 is not)
-        settings = {"dt": 2e-2, "substeps": 2}
+    if name == "capsule":  # the numpy twin is RK4 (the reference test's DOP853 is not);
+        # 1.5 times faster, for >= 3 switches in 5 s also with slip (0.09 m/s at most:
+        # 0.9 mm per 10 ms substep against the 3 mm leave margin)
+        omega, settings = 1.5 * omega, {"dt": 2e-2, "substeps": 2}
     pose = start_pose(atlas, CENTRE + ROTATION @ np.asarray(local, float))
     return atlas, pose, omega, settings, RS
 
@@ -107,9 +109,11 @@ def test_compiled_matches_the_numpy_roller(name, slipping, frame, request) -> No
     roller = CompiledAtlasRoller(atlas, rs, **settings)
     poses, switches = _compiled_rollout(roller, pose, n_steps, omega, slip, frame)
     assert len(expected.switches) >= 3
-    # the same switches at the same steps (the reference's times are (k + 1) * dt)
+    # the same switches in the same steps: a switch at substep j of step k (0-based) is
+    # at (k + j / substeps) dt, j = 1..substeps; the compiled rollout counts it as k + 1
     assert switches == [
-        (round(s.time / reference.dt), s.source, s.target) for s in expected.switches
+        (math.floor(s.time / reference.dt - 1e-9) + 1, s.source, s.target)
+        for s in expected.switches
     ]
     points = np.array([contact_view(atlas, p, rs).point for p in poses])
     assert np.abs(points - expected.point).max() < 1e-9  # see the module docstring
