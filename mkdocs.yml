@@ -42,6 +42,7 @@ nav:
           - Whole object (caps): project/benchmarks/caps.md
           - Kinematics: project/benchmarks/kinematics.md
           - Step control: project/benchmarks/step_control.md
+          - Atlas engine: project/benchmarks/atlas.md
           - Environments: project/benchmarks/env.md
           - Environments before/after: project/benchmarks/env_compare.md
           - Environments 2026-12-14: project/benchmarks/env_2026-12-14.md

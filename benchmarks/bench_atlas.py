@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # machine.py
-from machine import cpu_model  # noqa: E402
+from machine import cpu_model
 
 RS = 0.01
 DT = 0.01
@@ -67,7 +67,9 @@ def atlas_rows(atlas, n: int, seed: int = 0):
         chart = atlas.charts[rng.integers(len(atlas.charts))]
         if isinstance(chart, TubeChart):
             lo, hi = chart.trusted
-            point = chart.embedding_derivatives(rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)).x
+            point = chart.embedding_derivatives(
+                rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
+            ).x
         else:
             a, b = rng.uniform(-0.6, 0.6, 2)
             point = chart.embedding_derivatives(a, b).x

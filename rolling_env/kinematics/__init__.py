@@ -31,6 +31,8 @@ Modules, by concern
 - :mod:`.adaptive`: :func:`integrate_adaptive` (scipy ``solve_ivp``);
 - :mod:`.atlas_rolling`: the exact model's pose rolled across the charts of an
   :class:`~rolling_env.atlas.atlas.Atlas` (the whole closed surface; numpy reference);
+- :mod:`.atlas_charts`, :mod:`.atlas_kernels`: the same, compiled and batched, over the
+  charts packed as kind-coded tables (imported on first use);
 - :mod:`.orientation`, :mod:`.controllability`, :mod:`.validation`.
 
 Main entry points

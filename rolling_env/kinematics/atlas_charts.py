@@ -56,14 +56,18 @@ from rolling_env.atlas.analytic import (
     TorusTube,
 )
 from rolling_env.atlas.radial import RadialChart
-from rolling_env.atlas.tube import _GAUSS_NODES, _GAUSS_WEIGHTS, NEWTON_ITERATIONS, NEWTON_TOL
-from rolling_env.atlas.tube import TubeChart
+from rolling_env.atlas.tube import (
+    _GAUSS_NODES,
+    _GAUSS_WEIGHTS,
+    NEWTON_ITERATIONS,
+    NEWTON_TOL,
+    TubeChart,
+)
 from rolling_env.errors import KinematicsError
 from rolling_env.kinematics.compiled_surface import kernel
 from rolling_env.kinematics.exact_kernels import (
     _cross,
     _dot,
-
     _lin,
     _lin3,
     embed_section,
@@ -407,9 +411,9 @@ def stays(kind, table, a, b, leave):
     """``chart_margin(kind, table, a, b) > leave`` and that margin (NaN where a bound
     decided without it: a tube point at least ``leave / speed_min`` inside ``[v_lo,
     v_hi]``)."""
-    if kind < RADIAL_CONSTANT and table[4] == 0.0:
-        if (b - table[2]) * table[5] > leave and (table[3] - b) * table[5] > leave:
-            return True, math.nan
+    inside = (b - table[2]) * table[5] > leave and (table[3] - b) * table[5] > leave
+    if kind < RADIAL_CONSTANT and table[4] == 0.0 and inside:
+        return True, math.nan
     margin = chart_margin(kind, table, a, b)
     return margin > leave, margin
 

@@ -133,7 +133,9 @@ class AtlasState(NamedTuple):
 
     def copy(self) -> AtlasState:
         """A deep copy."""
-        return AtlasState(*(np.array(x, copy=True) for x in self))
+        return AtlasState(
+            self.chart.copy(), self.a.copy(), self.b.copy(), self.quaternion.copy()
+        )
 
 
 class AtlasStep(NamedTuple):
@@ -469,7 +471,9 @@ def raise_for_status(atlas: Atlas, result: AtlasStep, state: AtlasState) -> None
     if code == NON_FINITE:
         raise SingularityError(f"the exact model is singular (det(I + R_s K) = 0) in {where}")
     if code == OUTSIDE_ATLAS:
-        raise OutsideAtlasError(f"no chart holds the contact with a margin above enter_margin: {where}")
+        raise OutsideAtlasError(
+            f"no chart holds the contact with a margin above enter_margin: {where}"
+        )
     if code == OUT_OF_RANGE:
         raise KinematicsError(
             f"a substep left the domain of its chart in {where}: make dt smaller or the "

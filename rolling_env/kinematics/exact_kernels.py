@@ -235,9 +235,7 @@ def tube_jet(su, cu, v, breaks, table, sk_breaks, sk_table):
     ``cos u = cu`` (FourierSurface.embedding_derivatives)."""
     r, r_u, r_v, r_uu, r_uv, r_vv = radius_jet_sincos(su, cu, v, breaks, table)
     c0, c1, c2, n0, n1, n2, b0, b1, b2 = skeleton_jet(v, sk_breaks, sk_table)
-    jet = embed_section(
-        su, cu, r, r_u, r_v, r_uu, r_uv, r_vv, c0, c1, c2, n0, n1, n2, b0, b1, b2
-    )
+    jet = embed_section(su, cu, r, r_u, r_v, r_uu, r_uv, r_vv, c0, c1, c2, n0, n1, n2, b0, b1, b2)
     return (r, r_u, r_uu), jet
 
 

@@ -11,6 +11,7 @@ a frame mix-up at a switch) would show at 1e-6 m or more within one switch. The 
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import pytest
 
@@ -253,7 +254,9 @@ def test_bad_rows_get_a_status_and_keep_their_state() -> None:
 def test_singular_contacts_leaving_the_domain_and_the_atlas_are_statuses() -> None:
     # the torus's inner equator with R_s = R - r: det(I + R_s K) = 0 (test_atlas_rolling)
     torus = torus_atlas(0.05, 0.015)
-    inner = AtlasState(np.array([0]), np.array([math.pi]), np.array([0.3]), np.array([[1.0, 0, 0, 0]]))
+    inner = AtlasState(
+        np.array([0]), np.array([math.pi]), np.array([0.3]), np.array([[1.0, 0, 0, 0]])
+    )
     result = CompiledAtlasRoller(torus, 0.035, 0.01).step(inner, [0.0, 1.0, 0.0])
     assert result.status[0] == NON_FINITE and np.all(np.isfinite(result.state.a))
     with pytest.raises(SingularityError, match="singular"):
