@@ -15,7 +15,7 @@ Steps per second (rows x steps / CPU second) of one RK4 step per env step at B =
   ``RollingContact-Carrot-v1`` vector env (``gymnasium.make_vec``, random actions;
   observation, reward and resets included) at B = 64 and 4096.
 
-Usage: ``python benchmarks/bench_atlas.py [--repeats 3]`` (prints the markdown of
+Usage: ``python benchmarks/bench_atlas.py [--repeats 3] [--steps 20000]`` (prints the markdown of
 benchmarks/results/atlas.md's tables).
 """
 
@@ -55,30 +55,31 @@ def fitted():
 
 
 def atlas_rows(atlas, n: int, seed: int = 0):
-    """``n`` rows at random points of every chart's trusted region, random orientations
-    and world inputs (omega up to 3 rad/s, slip up to 0.01 m/s)."""
+    """``n`` rows at random coordinates well inside each chart's trusted region (margin
+    above ``enter_margin``), random orientations and world inputs (omega up to 3 rad/s,
+    slip up to 0.01 m/s)."""
     from rolling_env.atlas import TubeChart
     from rolling_env.kinematics.atlas_kernels import AtlasState
-    from rolling_env.kinematics.atlas_rolling import start_pose
 
     rng = np.random.default_rng(seed)
-    poses = []
-    while len(poses) < n:
-        chart = atlas.charts[rng.integers(len(atlas.charts))]
-        if isinstance(chart, TubeChart):
-            lo, hi = chart.trusted
-            point = chart.embedding_derivatives(
-                rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
-            ).x
+    chart, a, b = np.empty(n, np.int64), np.empty(n), np.empty(n)
+    k = 0
+    while k < n:
+        c = int(rng.integers(len(atlas.charts)))
+        here = atlas.charts[c]
+        if isinstance(here, TubeChart):
+            lo, hi = here.trusted
+            x, y = rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
         else:
-            a, b = rng.uniform(-0.6, 0.6, 2)
-            point = chart.embedding_derivatives(a, b).x
-        pose = start_pose(atlas, point)
-        q = rng.normal(size=4)
-        poses.append(pose._replace(quaternion=q / np.linalg.norm(q)))
+            x, y = rng.uniform(-0.8, 0.8, 2)
+        if float(here.margin(x, y)) > atlas.enter_margin:
+            chart[k], a[k], b[k] = c, x, y
+            k += 1
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
     omega = rng.uniform(-3.0, 3.0, (n, 3)) / math.sqrt(3.0)
     slip = rng.uniform(-0.01, 0.01, (n, 3)) / math.sqrt(3.0)
-    return AtlasState.from_poses(poses), omega, slip
+    return AtlasState(chart, a, b, q), omega, slip
 
 
 def best_rate(run, rows: int, steps: int, repeats: int) -> float:
@@ -165,11 +166,12 @@ def env_runner(rows: int):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=20_000, help="steps at B = 1")
     args = parser.parse_args()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; load {os.getloadavg()}\n")
     atlases = {"capsule": capsule(), "fitted blunt": fitted()}
-    steps = {1: 20_000, 64: 1_000, 4096: 30}
+    steps = {1: args.steps, 64: max(args.steps // 20, 1), 4096: max(args.steps // 400, 1)}
     table = []
     for rows in BATCHES:
         runners = {}
@@ -190,10 +192,12 @@ def main() -> None:
                 per = counts["switches"] / max(counts["steps"], 1)
                 extra = f"{per:.4f} switches/row-step, {counts['failed']} failed"
             table.append((rows, label, rates[label], rates[label] / v1, extra))
+            print(f"  B={rows} {label}: {rates[label] / 1e6:.3f} M/s ({extra})", flush=True)
     print("| B | engine | steps/s | ratio to v1 kernel | notes |")
     print("| --- | --- | --- | --- | --- |")
     for rows, label, rate, ratio, extra in table:
         print(f"| {rows} | {label} | {rate / 1e6:.3f} M | {ratio:.2f} | {extra} |")
+    sys.stdout.flush()
     print(f"\nload after: {os.getloadavg()}")
 
 
