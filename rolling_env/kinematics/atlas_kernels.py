@@ -133,9 +133,7 @@ class AtlasState(NamedTuple):
 
     def copy(self) -> AtlasState:
         """A deep copy."""
-        return AtlasState(
-            self.chart.copy(), self.a.copy(), self.b.copy(), self.quaternion.copy()
-        )
+        return AtlasState(self.chart.copy(), self.a.copy(), self.b.copy(), self.quaternion.copy())
 
 
 class AtlasStep(NamedTuple):
