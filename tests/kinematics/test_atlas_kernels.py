@@ -316,3 +316,20 @@ def test_charts_without_a_compiled_kind_are_named() -> None:
     chart = RadialChart(np.zeros(3), [0, 0, 1], Odd(), 1.0, name="odd")
     with pytest.raises(KinematicsError, match="no compiled chart kind"):
         CompiledAtlasRoller(Atlas([chart], 0.002, 0.001), RS, 0.01)
+
+
+def test_the_margin_bound_decides_as_the_margin(fitted) -> None:
+    """stays() skips the tube's arc-length integral where ``(v - v_lo) speed_min`` already
+    exceeds the leave margin: its decision must be the exact margin's everywhere."""
+    from rolling_env.atlas import capsule_atlas, ellipsoid_atlas
+
+    rng = np.random.default_rng(2)
+    for atlas in (ellipsoid_atlas((0.03, 0.025, 0.05)), capsule_atlas(0.02, 0.05), fitted):
+        chart = atlas.charts[0]
+        kind, table = atlas_charts.pack_chart(chart)
+        lo, hi = chart.trusted
+        for _ in range(300):
+            u, v = rng.uniform(-math.pi, math.pi), rng.uniform(lo - 0.1, hi + 0.1)
+            leave = rng.choice([atlas.leave_margin, atlas.enter_margin, 0.0])
+            stay, _ = atlas_charts.stays(kind, table, u, v, leave)
+            assert stay == (float(chart.margin(u, v)) > leave)
