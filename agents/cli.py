@@ -193,7 +193,8 @@ def _train_parser(prog: str = "train.py") -> argparse.ArgumentParser:
         "--seed",
         type=_seed,
         default=None,
-        help="0 .. 2**31-1 (default 0; for --resume the checkpoint's seed)",
+        help="0 .. 2**31-1 (default: the config's run.seed, 0 unless set; for --resume the "
+        "checkpoint's seed)",
     )
     parser.add_argument(
         "--total-timesteps", type=_count, default=None, help="override n_timesteps (e.g. 2e5)"
@@ -210,7 +211,10 @@ def _train_parser(prog: str = "train.py") -> argparse.ArgumentParser:
         "--set hyperparams.learning_rate=3e-4 env.kwargs.sphere_radius=0.015",
     )
     parser.add_argument(
-        "--run-dir", type=Path, default=None, help="default runs/<cfg>/<obj>/seed<N>"
+        "--run-dir",
+        type=Path,
+        default=None,
+        help="default <run.output, runs>/<cfg>/<obj>/seed<N>",
     )
     existing = parser.add_mutually_exclusive_group()
     existing.add_argument(
@@ -352,7 +356,8 @@ def run_train(argv: Sequence[str], prog: str = "train.py") -> int:
     seed = args.seed
     if seed is None:
         meta = artifacts.checkpoint_metadata(resume) if resume is not None else None
-        seed = int(meta["seed"]) if meta and isinstance(meta.get("seed"), int) else 0
+        recorded = meta.get("seed") if meta else None
+        seed = recorded if isinstance(recorded, int) else config.run.seed
     result = train(
         config,
         seed=seed,

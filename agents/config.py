@@ -51,21 +51,12 @@ ALGORITHMS = ("a2c", "ddpg", "ppo", "sac", "td3")
 OFF_POLICY = frozenset({"ddpg", "sac", "td3"})
 
 TOP_LEVEL_KEYS = (
-    "algo", "curriculum", "description", "env", "eval", "hyperparams", "name", "objects",
+    "algo", "curriculum", "description", "env", "eval", "hyperparams", "name", "objects", "run",
 )  # fmt: skip
 ENV_KEYS = ("id", "kwargs", "vec_env")
 VEC_ENV_KINDS = ("auto", "native", "dummy")
 #: Zoo-style keys handled by this package rather than passed to the algorithm class.
 ZOO_KEYS = ("n_envs", "n_timesteps", "noise_std", "noise_type", "normalize", "policy")
-NORMALIZE_KEYS = (
-    "clip_obs",
-    "clip_reward",
-    "epsilon",
-    "gamma",
-    "norm_obs",
-    "norm_obs_keys",
-    "norm_reward",
-)
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
 REPLAY_BUFFER_CLASSES = ("HerReplayBuffer", "ReplayBuffer")
 ACTIVATIONS = ("elu", "gelu", "leaky_relu", "relu", "silu", "tanh")
@@ -107,48 +98,198 @@ MAX_SEED = 2**31 - 1
 
 
 @dataclass(frozen=True)
-class ExperimentConfig:
-    """A fully resolved configuration: one algorithm, one environment, one object.
+class EnvSpec:
+    """The ``env`` section: which environment the run trains on.
 
-    :param name: configuration name (the YAML file stem), used for run directories.
-    :param algo: algorithm key, one of :data:`ALGORITHMS`.
-    :param env_id: Gymnasium id.
-    :param env_kwargs: keyword arguments of ``gymnasium.make`` (includes ``object``).
+    :param id: Gymnasium id (``RollingContact-v1``, ...).
+    :param kwargs: keyword arguments of ``gymnasium.make`` (includes ``object`` once resolved).
     :param vec_env: vectorisation backend, one of :data:`VEC_ENV_KINDS`.
-    :param n_envs: number of parallel training envs.
-    :param n_timesteps: training budget in env steps.
+    """
+
+    id: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    vec_env: str = "auto"
+
+
+@dataclass(frozen=True)
+class NormalizeSettings:
+    """``hyperparams.normalize``: VecNormalize keyword arguments; None leaves SB3's default.
+
+    :param norm_obs: normalise observations.
+    :param norm_reward: normalise rewards (by the discounted return's running std).
+    :param clip_obs: clip normalised observations to [-clip_obs, clip_obs] (> 0).
+    :param clip_reward: clip normalised rewards likewise (> 0).
+    :param gamma: discount of the reward normaliser, in [0, 1].
+    :param epsilon: added to the variances (> 0).
+    :param norm_obs_keys: Dict-observation keys to normalise.
+    """
+
+    norm_obs: bool | None = None
+    norm_reward: bool | None = None
+    clip_obs: float | None = None
+    clip_reward: float | None = None
+    gamma: float | None = None
+    epsilon: float | None = None
+    norm_obs_keys: tuple[str, ...] | None = None
+
+    def to_kwargs(self) -> dict[str, Any]:
+        """The VecNormalize keyword arguments that were set (what the YAML gave)."""
+        kwargs = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if self.norm_obs_keys is not None:
+            kwargs["norm_obs_keys"] = list(self.norm_obs_keys)
+        return {key: value for key, value in kwargs.items() if value is not None}
+
+
+#: The keys of ``hyperparams.normalize``: the fields of :class:`NormalizeSettings`.
+NORMALIZE_KEYS = tuple(f.name for f in dataclasses.fields(NormalizeSettings))
+
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """The learner: an SB3 algorithm, its policy and its keyword arguments.
+
+    :param name: algorithm key, one of :data:`ALGORITHMS`.
     :param policy: SB3 policy alias (``MlpPolicy`` or ``MultiInputPolicy``).
-    :param normalize: VecNormalize keyword arguments, or None for no normalisation.
+    :param kwargs: the remaining ``hyperparams`` (keyword arguments of the SB3 class, YAML
+        form: schedules as ``lin_<x>`` strings, activations and buffers by name; turned into
+        SB3 objects by :func:`agents.models.algo_kwargs_from_config`).
+    :param normalize: VecNormalize settings, or None for no normalisation.
     :param noise_type: action-noise type for off-policy algorithms, or None.
-    :param noise_std: action-noise standard deviation (fraction of the action range).
-    :param algo_kwargs: remaining keyword arguments of the SB3 algorithm class, raw YAML.
-    :param eval: evaluation settings.
-    :param object_name: the object this configuration was resolved for, or None.
-    :param source: file the configuration came from, or None.
-    :param curriculum: the training envs' tolerance schedule (:mod:`.curriculum`), or None.
+    :param noise_std: action-noise standard deviation (fraction of the action range),
+        one value or one per action dimension.
     """
 
     name: str
-    algo: str
-    env_id: str
-    env_kwargs: dict[str, Any]
-    vec_env: str = "auto"
-    n_envs: int = 1
-    n_timesteps: int = 100_000
     policy: str = "MlpPolicy"
-    normalize: dict[str, Any] | None = None
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    normalize: NormalizeSettings | None = None
     noise_type: str | None = None
     noise_std: float | list[float] = 0.1
-    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much the run trains: ``hyperparams.n_timesteps`` and ``hyperparams.n_envs``.
+
+    :param n_timesteps: training budget in env steps (>= 1).
+    :param n_envs: number of parallel training envs (>= 1).
+    """
+
+    n_timesteps: int = 100_000
+    n_envs: int = 1
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """The optional ``run`` section: defaults of ``--seed`` and of the run directory's root.
+
+    :param seed: training seed when ``--seed`` is not given, in [0, :data:`MAX_SEED`].
+    :param output: root of the default run directory ``<output>/<config>/<object>/seed<N>``.
+    """
+
+    seed: int = 0
+    output: str = "runs"
+
+
+#: The keys of the ``run`` section: the fields of :class:`RunSettings`.
+RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunSettings))
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A fully resolved configuration: one algorithm, one environment, one object.
+
+    The sections are typed (:class:`EnvSpec`, :class:`AlgorithmSpec`, :class:`Budget`,
+    :class:`EvalSettings`, :class:`~agents.curriculum.Curriculum`, :class:`RunSettings`);
+    the flat properties (``algo``, ``env_id``, ``n_envs``, ...) read them.
+
+    :param name: configuration name (the YAML file stem), used for run directories.
+    :param env: the environment.
+    :param algorithm: the SB3 algorithm and its arguments.
+    :param budget: env steps and parallel envs.
+    :param eval: evaluation settings.
+    :param curriculum: the training envs' tolerance schedule (:mod:`.curriculum`), or None.
+    :param run: default seed and output root.
+    :param object_name: the object this configuration was resolved for, or None.
+    :param source: file the configuration came from, or None.
+    :param description: the configuration's free-text description, or None.
+    """
+
+    name: str
+    env: EnvSpec
+    algorithm: AlgorithmSpec
+    budget: Budget = field(default_factory=Budget)
     eval: EvalSettings = field(default_factory=EvalSettings)
+    curriculum: Curriculum | None = None
+    run: RunSettings = field(default_factory=RunSettings)
     object_name: str | None = None
     source: str | None = None
-    curriculum: Curriculum | None = None
+    description: str | None = None
+
+    @property
+    def algo(self) -> str:
+        """Algorithm key (``algorithm.name``)."""
+        return self.algorithm.name
+
+    @property
+    def env_id(self) -> str:
+        """Gymnasium id (``env.id``)."""
+        return self.env.id
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``gymnasium.make`` (``env.kwargs``)."""
+        return self.env.kwargs
+
+    @property
+    def vec_env(self) -> str:
+        """Vectorisation backend (``env.vec_env``)."""
+        return self.env.vec_env
+
+    @property
+    def n_envs(self) -> int:
+        """Parallel training envs (``budget.n_envs``)."""
+        return self.budget.n_envs
+
+    @property
+    def n_timesteps(self) -> int:
+        """Training budget in env steps (``budget.n_timesteps``)."""
+        return self.budget.n_timesteps
+
+    @property
+    def policy(self) -> str:
+        """SB3 policy alias (``algorithm.policy``)."""
+        return self.algorithm.policy
+
+    @property
+    def normalize(self) -> dict[str, Any] | None:
+        """VecNormalize keyword arguments, or None for no normalisation."""
+        settings = self.algorithm.normalize
+        return None if settings is None else settings.to_kwargs()
+
+    @property
+    def noise_type(self) -> str | None:
+        """Action-noise type (``algorithm.noise_type``)."""
+        return self.algorithm.noise_type
+
+    @property
+    def noise_std(self) -> float | list[float]:
+        """Action-noise standard deviation (``algorithm.noise_std``)."""
+        return self.algorithm.noise_std
+
+    @property
+    def algo_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the SB3 class, YAML form (``algorithm.kwargs``)."""
+        return self.algorithm.kwargs
 
     @property
     def uses_her(self) -> bool:
         """True if the replay buffer is SB3's HerReplayBuffer (goal-conditioned env needed)."""
         return self.algo_kwargs.get("replay_buffer_class") == "HerReplayBuffer"
+
+    def with_env_kwargs(self, env_kwargs: dict[str, Any]) -> ExperimentConfig:
+        """This configuration with ``env.kwargs`` replaced."""
+        return dataclasses.replace(self, env=dataclasses.replace(self.env, kwargs=env_kwargs))
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved configuration in the YAML schema (object overrides already applied)."""
@@ -174,6 +315,8 @@ class ExperimentConfig:
         }
         if self.curriculum is not None:
             resolved["curriculum"] = self.curriculum.to_dict()
+        if self.run != RunSettings():  # written only when set: run files stay as before
+            resolved["run"] = dataclasses.asdict(self.run)
         return resolved
 
 
@@ -291,18 +434,70 @@ def allowed_algo_kwargs(algo: str) -> tuple[str, ...]:
     return tuple(sorted(p for p in params if p not in _RESERVED_ALGO_ARGS))
 
 
-def _parse_normalize(value: Any) -> dict[str, Any] | None:
+def _number(value: Any, where: str, *, low: float, high: float, low_open: bool) -> float:
+    """``value`` as a finite float in ``(low, high]`` (``low_open``) or ``[low, high]``."""
+    value = coerce_numbers(value)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where} must be a finite number, got {value!r}")
+    if (value <= low if low_open else value < low) or value > high:
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise ConfigError(f"{where} must be a number in {interval}, got {value!r}")
+    return float(value)
+
+
+def _parse_normalize(value: Any) -> NormalizeSettings | None:
+    """``hyperparams.normalize``: false/null (off), true (SB3's defaults) or a mapping."""
     if value is None or value is False:
         return None
     if value is True:
-        return {}
-    if isinstance(value, Mapping):
-        _check_keys(value, "hyperparams.normalize", NORMALIZE_KEYS)
-        return dict(value)
-    raise ConfigError(
-        f"hyperparams.normalize must be true, false or a mapping of VecNormalize arguments "
-        f"({', '.join(NORMALIZE_KEYS)}), got {value!r}"
-    )
+        return NormalizeSettings()
+    if not isinstance(value, Mapping):
+        raise ConfigError(
+            f"hyperparams.normalize must be true, false or a mapping of VecNormalize "
+            f"arguments ({', '.join(NORMALIZE_KEYS)}), got {value!r}"
+        )
+    _check_keys(value, "hyperparams.normalize", NORMALIZE_KEYS)
+    kwargs: dict[str, Any] = {}
+    for key, item in value.items():
+        where = f"hyperparams.normalize.{key}"
+        if key in ("norm_obs", "norm_reward"):
+            if not isinstance(item, bool):
+                raise ConfigError(f"{where} must be true or false, got {item!r}")
+            kwargs[key] = item
+        elif key == "norm_obs_keys":
+            if (
+                isinstance(item, str)
+                or not isinstance(item, list | tuple)
+                or not item
+                or not all(isinstance(k, str) and k for k in item)
+            ):
+                raise ConfigError(f"{where} must be a non-empty list of key names, got {item!r}")
+            kwargs[key] = tuple(item)
+        elif key == "gamma":
+            kwargs[key] = _number(item, where, low=0.0, high=1.0, low_open=False)
+        else:  # clip_obs, clip_reward, epsilon
+            kwargs[key] = _number(item, where, low=0.0, high=math.inf, low_open=True)
+    return NormalizeSettings(**kwargs)
+
+
+def _parse_run(section: Mapping[str, Any]) -> RunSettings:
+    """The optional ``run`` section (``seed``, ``output``)."""
+    _check_keys(section, "run", RUN_KEYS)
+    kwargs: dict[str, Any] = {}
+    if "seed" in section:
+        kwargs["seed"] = check_seed(section["seed"], "run.seed")
+    if "output" in section:
+        output = section["output"]
+        if not isinstance(output, str) or not output.strip():
+            raise ConfigError(f"run.output must be a directory path, got {output!r}")
+        kwargs["output"] = output
+    return RunSettings(**kwargs)
+
+
+def _optional_text(value: Any, where: str) -> str | None:
+    if value is None or isinstance(value, str):
+        return value
+    raise ConfigError(f"{where} must be text, got {type(value).__name__}: {value!r}")
 
 
 def _parse_eval(section: Mapping[str, Any]) -> EvalSettings:
@@ -557,8 +752,34 @@ def parse_config(
     :param n_envs: overrides ``hyperparams.n_envs`` if given.
     :param source: file name for messages and provenance.
     :return: the resolved, validated configuration.
-    :raises ConfigError: on any unknown key, missing field or invalid value.
+    :raises ConfigError: on any unknown key, wrong type or invalid value, naming the key, the
+        value and (with ``source``) the file.
     """
+    try:
+        return _parse_config(
+            raw,
+            name=name,
+            object_name=object_name,
+            total_timesteps=total_timesteps,
+            n_envs=n_envs,
+            source=source,
+        )
+    except ConfigError as exc:
+        if source is None or source in str(exc):
+            raise
+        raise type(exc)(f"{source}: {exc}") from None
+
+
+def _parse_config(
+    raw: Mapping[str, Any],
+    *,
+    name: str,
+    object_name: str | None,
+    total_timesteps: int | None,
+    n_envs: int | None,
+    source: str | None,
+) -> ExperimentConfig:
+    """:func:`parse_config` without the file name added to its errors."""
     where = f" in {source}" if source else ""
     raw = _as_mapping(raw, f"the configuration{where}")
     _check_keys(raw, f"the top level of the configuration{where}", TOP_LEVEL_KEYS)
@@ -630,23 +851,26 @@ def parse_config(
             f"got policy {policy!r}"
         )
 
-    return ExperimentConfig(
-        name=str(base.get("name", name)),
-        algo=algo,
-        env_id=env_id,
-        env_kwargs=env_kwargs,
-        vec_env=vec_env,
-        n_envs=n_envs_value,
-        n_timesteps=n_timesteps,
+    env_section = EnvSpec(id=env_id, kwargs=env_kwargs, vec_env=vec_env)
+    algorithm = AlgorithmSpec(
+        name=algo,
         policy=policy,
+        kwargs=hyper,
         normalize=normalize,
         noise_type=noise_type,
         noise_std=noise_std,
-        algo_kwargs=hyper,
+    )
+    return ExperimentConfig(
+        name=str(_optional_text(base.get("name", name), "name")),
+        env=env_section,
+        algorithm=algorithm,
+        budget=Budget(n_timesteps=n_timesteps, n_envs=n_envs_value),
         eval=_parse_eval(_as_mapping(base.get("eval"), "eval")),
+        curriculum=_parse_curriculum(base.get("curriculum")),
+        run=_parse_run(_as_mapping(base.get("run"), "run")),
         object_name=object_name if object_name is not None else _object_of(env_kwargs),
         source=source,
-        curriculum=_parse_curriculum(base.get("curriculum")),
+        description=_optional_text(base.get("description"), "description"),
     )
 
 

@@ -377,8 +377,7 @@ def validate_for_training(config: ExperimentConfig) -> ExperimentConfig:
     if object_name is not None and isinstance(env_kwargs.get("object"), str):
         object_name = env_kwargs["object"]
     return dataclasses.replace(
-        config,
-        env_kwargs=env_kwargs,
+        config.with_env_kwargs(env_kwargs),
         object_name=object_name,
         eval=dataclasses.replace(config.eval, eval_objects=eval_objects),
     )
@@ -532,7 +531,9 @@ def train(
         check_model_algorithm(resume_from, config.algo, trust_pickle=trust_pickle)
         check_resume_env(resume_from, config, allow_mismatch=allow_env_mismatch)
         run_dir = Path(run_dir) if run_dir is not None else artifacts.run_dir_for(resume_from)
-    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(config, seed)
+    run_dir = (
+        Path(run_dir) if run_dir is not None else default_run_dir(config, seed, config.run.output)
+    )
     in_place = resume_from is not None and run_dir.resolve() == artifacts.run_dir_for(resume_from)
     run_dir, lock, created = _claim_run_dir(
         run_dir, in_place=in_place, overwrite=overwrite, new_run_dir=new_run_dir, command=command
