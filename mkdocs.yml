@@ -53,6 +53,7 @@ nav:
           - Domain randomisation: project/benchmarks/randomisation.md
           - PPO configs: project/benchmarks/ppo_configs.md
           - PPO configs, speed-tuned: project/benchmarks/ppo_configs_speed_tuned.md
+          - Learner wall time: project/benchmarks/learners.md
           - Geodesics: project/benchmarks/geodesic.md
           - Mesh geodesics: project/benchmarks/mesh_geodesic.md
           - SB3 callbacks: project/benchmarks/sb3_callbacks.md
