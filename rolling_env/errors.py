@@ -118,6 +118,11 @@ class FitQualityError(GeometryError):
         self.surface = surface
 
 
+class NotStarShapedError(FitQualityError):
+    """A compact body that is not star-shaped from the best centre found (rays cross its
+    surface twice or graze it: a bowl, a cup, an undercut), so no radial atlas describes it."""
+
+
 class FitQualityWarning(UserWarning):
     """Warning issued instead of :class:`FitQualityError` when a fit runs with strict=False."""
 
@@ -209,6 +214,7 @@ __all__ = [
     "LoopError",
     "MeshError",
     "MissingDependencyError",
+    "NotStarShapedError",
     "ObjectSetError",
     "ObjectSetWarning",
     "OutsideAtlasError",

@@ -1,0 +1,55 @@
+"""Closest-point projection onto a fitted radial atlas, for the independent 3-D reference.
+
+:func:`tests.kinematics.reference_closed.simulate` needs only ``shape.project(c)``: the
+closest surface point to the sphere centre ``c``. Here the surface is a fitted compact
+atlas (``X = c0 + r(d) d`` on six charts), and the projection minimises ``|X(a, b) - c|^2``
+by Newton's method in the chart whose axis is nearest the direction of ``c`` (started at
+the surface point on the ray from the atlas's centre through ``c``). It uses the charts'
+embedding and its derivatives (the surface itself) and nothing of the rolling model
+(no contact frame, no shape operator, no Montana equations).
+
+:class:`ExactProjection` wraps an exact shape's closed-form ``closest`` (the rounded box
+of :mod:`rolling_env.geometry.compact_shapes`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class AtlasProjection:
+    """``project(c)``: the closest point of a radial atlas's surface to ``c`` (3,)."""
+
+    def __init__(self, atlas, centre: np.ndarray) -> None:
+        self.atlas = atlas
+        self.centre = np.asarray(centre, dtype=float)
+        self.axes = np.array([chart.frame[2] for chart in atlas.charts])
+
+    def project(self, c: np.ndarray) -> np.ndarray:
+        chart = self.atlas.charts[int(np.argmax(self.axes @ (c - self.centre)))]
+        a, b = (float(x) for x in chart.inverse(c))
+        for _ in range(60):
+            jet = chart.embedding_derivatives(a, b)
+            diff = jet.x - c
+            gradient = np.array([diff @ jet.x_u, diff @ jet.x_v])
+            hessian = np.array(
+                [
+                    [jet.x_u @ jet.x_u + diff @ jet.x_uu, jet.x_u @ jet.x_v + diff @ jet.x_uv],
+                    [jet.x_u @ jet.x_v + diff @ jet.x_uv, jet.x_v @ jet.x_v + diff @ jet.x_vv],
+                ]
+            )
+            step = np.linalg.solve(hessian, gradient)
+            a, b = a - step[0], b - step[1]
+            if np.abs(step).max() < 1e-15:
+                break
+        return chart.embedding_derivatives(a, b).x
+
+
+class ExactProjection:
+    """``project(c)`` of a shape with a closed-form ``closest(points) -> (point, normal)``."""
+
+    def __init__(self, shape) -> None:
+        self.shape = shape
+
+    def project(self, c: np.ndarray) -> np.ndarray:
+        return self.shape.closest(np.asarray(c, dtype=float)[None])[0][0]
