@@ -37,11 +37,11 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
 
 
-def _timed_fit(points: np.ndarray):
+def _timed_fit(points: np.ndarray, **options):
     from rolling_env.geometry.compact import fit_compact
 
     wall, cpu = time.perf_counter(), time.process_time()
-    fit = fit_compact(points)
+    fit = fit_compact(points, **options)
     return fit, time.perf_counter() - wall, time.process_time() - cpu
 
 
@@ -101,6 +101,22 @@ def _sizes() -> list[str]:
     return rows
 
 
+def _smoothing() -> list[str]:
+    from rolling_env.geometry.compact_shapes import compact_object
+
+    rows = [HEADER]
+    for noise in (0.0, 5e-4):
+        sample = compact_object("box_2mm", 20_000, noise=noise, seed=1)
+        truth, _ = sample.shape.sample(30_000, np.random.default_rng(7))
+        for smoothing in (None, 1e-7, 1e-6, 1e-5):
+            fit, wall, cpu = _timed_fit(sample.points, smoothing=smoothing)
+            label = f"box_2mm, noise {noise / MM:.1f} mm, smoothing {smoothing or 'held-out'}"
+            rows.append(_row(label, fit, wall, cpu,
+                             _accuracy(fit, sample.shape.signed_distance, truth)))  # fmt: skip
+            print(rows[-1], flush=True)
+    return rows
+
+
 def _bowl() -> str:
     from rolling_env.errors import RollingEnvError
     from rolling_env.geometry.compact import fit_compact
@@ -157,6 +173,8 @@ def main() -> None:
         ("1 mm noise and two missing patches (a face, an edge), 20,000 points",
          _shape_table(20_000, 1e-3, True)),
         ("Fit time and accuracy by cloud size (box, 2 mm edges, no noise)", _sizes()),
+        ("Smoothing against the largest sphere (box, 2 mm edges, 20,000 points)",
+         _smoothing()),
         ("Shared YCB gelatin box (measured against the scan mesh)", _gelatin(args.data)),
     ]  # fmt: skip
     bowl = _bowl()

@@ -75,7 +75,8 @@ COMPACT_OPTIONS: dict[str, Any] = {
     "fit_pad": 0.12,
     "max_angle_deg": 63.0,
     "spline_bases": None,
-    "max_graze_deg": 75.0,
+    "smoothing": None,
+    "max_graze_deg": 80.0,
     "max_layered": 0.01,
     "max_error_p95": 1e-3,
     "centre_quantile": 0.01,
@@ -87,8 +88,12 @@ COMPACT_OPTIONS: dict[str, Any] = {
 square and of its blend), ``fit_pad`` (extra half-width of the points fitted per face),
 the charts' trusted cone ``max_angle_deg`` (the cube corners lie at 54.7 degrees from
 three axes, so every direction is at least 8 degrees inside some chart), ``spline_bases``
-(None: :func:`face_bases`), the star-shapedness gates ``max_graze_deg`` and
-``max_layered`` (fraction of the points on two layers), the accuracy gate
+(None: :func:`face_bases`), ``smoothing`` (None: each face's relative spline smoothing
+chosen on held-out points, the most accurate; a fixed value from
+:data:`~.cap_spline.LAMBDA_LADDER` trades accuracy for a smoother surface that admits a
+larger sphere, see ``benchmarks/results/compact.md``), the star-shapedness gates ``max_graze_deg`` (the shared gelatin box's
+scanned edges, about 0.7 mm radius, are met at up to 75 degrees where the spline rounds
+them; a closed hollow bowl layers long before) and ``max_layered`` (fraction of the points on two layers), the accuracy gate
 ``max_error_p95`` (metres), the quantile of the centre search, the hysteresis margins as
 fractions of the smallest radius, and the grid per face side of the checks."""
 
@@ -470,7 +475,9 @@ def fit_compact(
     bases = int(opts["spline_bases"] or face_bases(int(np.median([len(f[0]) for f in per_face]))))
     splines, smoothing = [], []
     for k, (a, b, r) in enumerate(per_face):
-        spline, lam = fit_spline_radius(a, b, r, half_width, bases, seed=seed + k)
+        spline, lam = fit_spline_radius(
+            a, b, r, half_width, bases, lam=opts["smoothing"], seed=seed + k
+        )
         splines.append(spline)
         smoothing.append(lam)
     blended = BlendedRadius(

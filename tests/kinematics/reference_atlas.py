@@ -4,7 +4,8 @@
 closest surface point to the sphere centre ``c``. Here the surface is a fitted compact
 atlas (``X = c0 + r(d) d`` on six charts), and the projection minimises ``|X(a, b) - c|^2``
 by Newton's method in the chart whose axis is nearest the direction of ``c`` (started at
-the surface point on the ray from the atlas's centre through ``c``). It uses the charts'
+the surface point on the ray from the atlas's centre through ``c``, or at the previous call's foot in the same
+chart). It uses the charts'
 embedding and its derivatives (the surface itself) and nothing of the rolling model
 (no contact frame, no shape operator, no Montana equations).
 
@@ -24,10 +25,15 @@ class AtlasProjection:
         self.atlas = atlas
         self.centre = np.asarray(centre, dtype=float)
         self.axes = np.array([chart.frame[2] for chart in atlas.charts])
+        self.last: tuple[int, float, float] | None = None
 
     def project(self, c: np.ndarray) -> np.ndarray:
-        chart = self.atlas.charts[int(np.argmax(self.axes @ (c - self.centre)))]
-        a, b = (float(x) for x in chart.inverse(c))
+        k = int(np.argmax(self.axes @ (c - self.centre)))
+        chart = self.atlas.charts[k]
+        if self.last is not None and self.last[0] == k:  # warm start: the previous foot
+            a, b = self.last[1], self.last[2]
+        else:
+            a, b = (float(x) for x in chart.inverse(c))
         for _ in range(60):
             jet = chart.embedding_derivatives(a, b)
             diff = jet.x - c
@@ -40,8 +46,9 @@ class AtlasProjection:
             )
             step = np.linalg.solve(hessian, gradient)
             a, b = a - step[0], b - step[1]
-            if np.abs(step).max() < 1e-15:
+            if np.abs(step).max() < 1e-13:  # quadratic convergence: the next step ~1e-26
                 break
+        self.last = (k, a, b)
         return chart.embedding_derivatives(a, b).x
 
 
