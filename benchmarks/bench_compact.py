@@ -102,6 +102,7 @@ def _sizes() -> list[str]:
 
 
 def _smoothing() -> list[str]:
+    from rolling_env.errors import FitQualityError
     from rolling_env.geometry.compact_shapes import compact_object
 
     rows = [HEADER]
@@ -109,8 +110,13 @@ def _smoothing() -> list[str]:
         sample = compact_object("box_2mm", 20_000, noise=noise, seed=1)
         truth, _ = sample.shape.sample(30_000, np.random.default_rng(7))
         for smoothing in (None, 1e-7, 1e-6, 1e-5):
-            fit, wall, cpu = _timed_fit(sample.points, smoothing=smoothing)
             label = f"box_2mm, noise {noise / MM:.1f} mm, smoothing {smoothing or 'held-out'}"
+            try:
+                fit, wall, cpu = _timed_fit(sample.points, smoothing=smoothing)
+            except FitQualityError as exc:
+                rows.append(f"| {label} | refused: {exc} |")
+                print(rows[-1], flush=True)
+                continue
             rows.append(_row(label, fit, wall, cpu,
                              _accuracy(fit, sample.shape.signed_distance, truth)))  # fmt: skip
             print(rows[-1], flush=True)

@@ -91,9 +91,10 @@ three axes, so every direction is at least 8 degrees inside some chart), ``splin
 (None: :func:`face_bases`), ``smoothing`` (None: each face's relative spline smoothing
 chosen on held-out points, the most accurate; a fixed value from
 :data:`~.cap_spline.LAMBDA_LADDER` trades accuracy for a smoother surface that admits a
-larger sphere, see ``benchmarks/results/compact.md``), the star-shapedness gates ``max_graze_deg`` (the shared gelatin box's
-scanned edges, about 0.7 mm radius, are met at up to 75 degrees where the spline rounds
-them; a closed hollow bowl layers long before) and ``max_layered`` (fraction of the points on two layers), the accuracy gate
+larger sphere, see ``benchmarks/results/compact.md``), the star-shapedness gates
+``max_graze_deg`` (the shared gelatin box's scanned edges, about 0.7 mm radius, are met
+at up to 75 degrees where the spline rounds them; a closed hollow bowl layers long
+before) and ``max_layered`` (fraction of the points on two layers), the accuracy gate
 ``max_error_p95`` (metres), the quantile of the centre search, the hysteresis margins as
 fractions of the smallest radius, and the grid per face side of the checks."""
 
@@ -158,17 +159,16 @@ class BlendedRadius:
         n = w.shape[0]
         num = [np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3, 3))]
         den = [np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3, 3))]
-        for frame, spline in zip(self.frames, self.splines, strict=True):
-            e1, e2, t = frame
-            q = w @ t
-            local = np.where(q > 0, q, 1.0)
-            alpha, beta = (w @ e1) / local, (w @ e2) / local
-            held = np.flatnonzero(
-                (q > 0) & (np.abs(alpha) < self.outer) & (np.abs(beta) < self.outer)
-            )
-            if held.size == 0:
-                continue
-            a, b, qq = alpha[held], beta[held], q[held]
+        local = np.einsum("nj,fij->fni", w, self.frames)  # (F, N, 3): each face's coordinates
+        q = local[..., 2]
+        positive = np.where(q > 0, q, 1.0)
+        alpha, beta = local[..., 0] / positive, local[..., 1] / positive
+        inside = (q > 0) & (np.abs(alpha) < self.outer) & (np.abs(beta) < self.outer)
+        for f in np.flatnonzero(inside.any(axis=1)):
+            e1, e2, t = self.frames[f]
+            spline = self.splines[f]
+            held = np.flatnonzero(inside[f])
+            a, b, qq = alpha[f, held], beta[f, held], q[f, held]
             ga = (e1 - a[:, None] * t) / qq[:, None]
             gb = (e2 - b[:, None] * t) / qq[:, None]
             ha = -(ga[:, :, None] * t + t[:, None] * ga[:, None, :]) / qq[:, None, None]

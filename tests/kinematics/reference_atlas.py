@@ -4,10 +4,10 @@
 closest surface point to the sphere centre ``c``. Here the surface is a fitted compact
 atlas (``X = c0 + r(d) d`` on six charts), and the projection minimises ``|X(a, b) - c|^2``
 by Newton's method in the chart whose axis is nearest the direction of ``c`` (started at
-the surface point on the ray from the atlas's centre through ``c``, or at the previous call's foot in the same
-chart). It uses the charts'
-embedding and its derivatives (the surface itself) and nothing of the rolling model
-(no contact frame, no shape operator, no Montana equations).
+the previous call's foot when it was in the same chart, else at the surface point on the
+ray from the atlas's centre through ``c``). It uses the charts' embedding and its
+derivatives (the surface itself) and nothing of the rolling model (no contact frame, no
+shape operator, no Montana equations).
 
 :class:`ExactProjection` wraps an exact shape's closed-form ``closest`` (the rounded box
 of :mod:`rolling_env.geometry.compact_shapes`).
