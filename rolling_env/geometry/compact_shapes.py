@@ -29,17 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from rolling_env.atlas.analytic import _positive  # one check of a positive length
 from rolling_env.errors import GeometryError, UnknownObjectError
 from rolling_env.geometry.objects import add_scan_noise, check_scan_arguments
 
 FloatArray = NDArray[np.float64]
-
-
-def _positive(value: float, what: str) -> float:
-    x = float(value)
-    if not (math.isfinite(x) and x > 0.0):
-        raise GeometryError(f"{what} must be a positive length in metres, got {value!r}")
-    return x
 
 
 def _offset_distance(q: FloatArray) -> FloatArray:
