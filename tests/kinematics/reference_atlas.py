@@ -45,9 +45,14 @@ class AtlasProjection:
                 ]
             )
             step = np.linalg.solve(hessian, gradient)
+            size = float(np.abs(step).max())
+            if size > 0.02:  # damped far from the foot (a warm start across an edge)
+                step *= 0.02 / size
             a, b = a - step[0], b - step[1]
-            if np.abs(step).max() < 1e-13:  # quadratic convergence: the next step ~1e-26
+            if size < 1e-13:  # quadratic convergence: the next step ~1e-26
                 break
+        else:
+            raise RuntimeError(f"the projection of {c} did not converge")
         self.last = (k, a, b)
         return chart.embedding_derivatives(a, b).x
 
