@@ -421,7 +421,8 @@ def fit_compact(
         (:func:`~.cleaning.clean_points`).
     :param options: any of :data:`COMPACT_OPTIONS`.
     :return: the :class:`CompactFit` (``.atlas`` the charts).
-    :raises PointCloudError, DegenerateCloudError: an unusable cloud.
+    :raises PointCloudError: an unusable cloud (empty, non-finite).
+    :raises DegenerateCloudError: a flat or collinear cloud.
     :raises NotStarShapedError: rays from the best centre graze or cross the surface twice.
     :raises FitQualityError: the fit does not explain the points (error p95).
     :raises GeometryError: an unknown option.
