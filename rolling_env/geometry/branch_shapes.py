@@ -66,9 +66,7 @@ def smin(a: FloatArray, b: FloatArray, width: float) -> FloatArray:
     return np.minimum(a, b) - width * h**3 / 6.0
 
 
-def round_cone(
-    p: FloatArray, a: FloatArray, b: FloatArray, r_a: float, r_b: float
-) -> FloatArray:
+def round_cone(p: FloatArray, a: FloatArray, b: FloatArray, r_a: float, r_b: float) -> FloatArray:
     """Exact signed distance (metres) of ``p`` (N, 3) to the round cone a-b (radii r_a, r_b).
 
     Inigo Quilez's formula: the hull of the spheres (a, r_a) and (b, r_b).

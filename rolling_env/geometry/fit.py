@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -20,7 +20,7 @@ from rolling_env.errors import (
     LoopError,
     SectionError,
 )
-from rolling_env.geometry.cleaning import clean_points, estimate_noise
+from rolling_env.geometry.cleaning import CleaningStats, clean_points, estimate_noise
 from rolling_env.geometry.curve import SkeletonCurve, build_curve
 from rolling_env.geometry.fitted_surface import FittedSurface
 from rolling_env.geometry.fourier import N_MAX, N_MIN
@@ -31,6 +31,9 @@ from rolling_env.geometry.slicing import Slices, fit_slices
 from rolling_env.geometry.smoothing import smoothing_spline
 
 FloatArray = NDArray[np.float64]
+
+PATH_BRANCH = "branch-decomposition"
+"""``skeleton_method`` of a tube fitted along a given branch (:func:`fit_branch_tube`)."""
 
 DEFAULT_OPTIONS: dict[str, Any] = {
     "nonfinite": "raise",
@@ -328,6 +331,8 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         if bar is not None:
             bar.set_postfix_str(name)
             bar.update(1)
+            if name == "fit":
+                bar.close()
 
     with _timed(timings, "clean"):
         cloud, stats = clean_points(
@@ -343,6 +348,56 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
             cloud, n_samples=opts["skeleton_samples"], raise_branching=False
         )
     step("skeleton")
+    return _fit_tube(cloud, stats, skeleton, opts, source, units_note, timings, step)
+
+
+def _no_step(name: str) -> None:
+    """No progress bar."""
+
+
+def fit_branch_tube(
+    cloud: FloatArray, path: FloatArray, stats: CleaningStats, **options: Any
+) -> FittedSurface:
+    """The tube of one skeleton branch: the pipeline after the skeleton, along ``path``.
+
+    For a branch of a :func:`~.branching.decompose` decomposition: the curve, slices and
+    Fourier spline of :func:`fit_surface`, run on ``cloud`` (the branch's own points of an
+    already cleaned cloud) along the given ordered ``path``, without a new skeleton and
+    without the single-tube shape checks (the decomposition has judged the shape).
+
+    :param cloud: (N, 3) metres, cleaned (no new cleaning runs).
+    :param path: ordered skeleton chain (P, 3), metres.
+    :param stats: the cleaning statistics of the whole cloud (for the report).
+    :param options: :func:`fit_surface` options (``source`` too).
+    """
+    source = str(options.pop("source", "branch"))
+    opts = fit_options(**options)
+    path = np.asarray(path, dtype=np.float64)
+    skeleton = Skeleton(
+        path=path,
+        method=PATH_BRANCH,
+        contracted=path,
+        vertices=path,
+        edges=np.stack([np.arange(len(path) - 1), np.arange(1, len(path))], axis=1),
+        iterations=0,
+        path_length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
+    )
+    return _fit_tube(cloud, stats, skeleton, opts, source, "", {}, None, check_shape=False)
+
+
+def _fit_tube(
+    cloud: FloatArray,
+    stats: CleaningStats,
+    skeleton: Skeleton,
+    opts: dict[str, Any],
+    source: str,
+    units_note: str,
+    timings: dict[str, float],
+    step: Callable[[str], None] | None,
+    check_shape: bool = True,
+) -> FittedSurface:
+    """:func:`fit_surface` after the skeleton: curve, slices, spline, report, quality gate."""
+    step = step or _no_step
     slice_args = {
         k: opts[k] for k in ("n_slices", "n_min", "n_max", "epsilon", "ridge", "min_coverage")
     }
@@ -352,7 +407,8 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         slice_args["noise"] = noise
         path = _orient_thick_end_first(skeleton.path, cloud)
         curve, coordinates = _fit_to_cloud(build_curve(path, cloud, trim=2.0), cloud)
-        _check_shape(skeleton, curve, coordinates, cloud, opts)
+        if check_shape:
+            _check_shape(skeleton, curve, coordinates, cloud, opts)
         side, caps, along = _side_only(curve, coordinates, normals, cloud)
         slices = fit_slices(curve, *side, **slice_args, normal_along=along)
         for _ in range(opts["refine_iterations"]):
@@ -385,8 +441,6 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
         if not np.all(np.isfinite(coefficients)):
             raise SectionError("the smoothed Fourier coefficients are not finite")
     step("fit")
-    if bar is not None:
-        bar.close()
     coverage = slices.coverage[chosen]
     notes = list(skeleton.notes)
     if np.min(coverage) < 0.95:
