@@ -22,11 +22,16 @@ tree over the skeleton vertices):
    not a bump), and the radius used is at least a quarter of the parent's (a thin spur of
    contracted noise has a tiny radius). Otherwise it is pruned, the least protruding spur
    first, and the degrees are recomputed (a pruned spur can turn its junction into a plain
-   path vertex). The thresholds come from the noisy procedural objects
-   (:mod:`.branch_shapes`, 0.5-1 mm noise, missing patches, dome and lid ends) and the cap
-   objects: every real branch there protrudes by 2.4 or more of its radii (the 25 mm
-   nozzle on a 22 mm tube: about 4), every noise spur by less than 0.7 (see
-   ``tests/geometry/test_branching.py``).
+   path vertex). The threshold comes from the noisy procedural objects
+   (:mod:`.branch_shapes`: Y, T, fork, nozzle with dome, lid and mixed ends, 0.5 mm
+   noise, and 1 mm noise with missing patches, seed 1) and the objects without a junction
+   (built-ins, cap objects, flat-ended procedural objects, an open cone): every real
+   branch and tube end there reads 1.86 or more (the lowest: the 25 mm nozzle with a lid
+   end, 1 mm noise and patches), every noise spur 1.37 or less (the highest: a spur into
+   the rim of the 1 mm-fillet can's lid, 1 mm noise and patches, 57 mm long, which the
+   single-tube fit refuses as a branch). The margin is thin on both sides: a shorter real
+   branch than the nozzle's, or a sharper rim, can fall on the wrong side; the benchmark
+   (``benchmarks/bench_branches.py``) reruns the objects at a second seed.
 3. **Junctions.** Vertices of degree >= 3 after pruning; two of them joined by a chain
    shorter than :data:`JUNCTION_MERGE` times their larger radius are one junction (the
    contracted points of a hub spread over a few vertices). Each junction then moves to
