@@ -40,8 +40,8 @@ from numpy.typing import ArrayLike, NDArray
 from rolling_env.errors import FitQualityWarning, GeometryError
 from rolling_env.geometry.branching import Branch, Decomposition, decompose
 from rolling_env.geometry.cap_quality import COVERAGE_TOLERANCE, triangle_areas, tube_mesh
-from rolling_env.geometry.cleaning import CleaningStats, clean_points
-from rolling_env.geometry.fit import fit_branch_tube, fit_options
+from rolling_env.geometry.cleaning import CleaningStats
+from rolling_env.geometry.fit import clean_cloud, fit_branch_tube, fit_options
 from rolling_env.geometry.fitted_surface import FittedSurface
 from rolling_env.geometry.objects import mesh_distance, sample_mesh
 from rolling_env.geometry.skeleton import extract_skeleton
@@ -190,13 +190,7 @@ def fit_branches(points: ArrayLike, **options: Any) -> BranchedFit:
     options.pop("progress", None)
     opts = fit_options(**options)
     timings: dict[str, float] = {}
-    cloud, stats = clean_points(
-        points,
-        nonfinite=opts["nonfinite"],
-        outlier_neighbours=opts["outlier_neighbours"],
-        outlier_std_ratio=opts["outlier_std_ratio"],
-        voxel_size=opts["voxel_size"],
-    )
+    cloud, stats = clean_cloud(points, opts)
     timings["clean"] = time.perf_counter() - start
     stage = time.perf_counter()
     skeleton = extract_skeleton(cloud, n_samples=opts["skeleton_samples"], raise_branching=False)

@@ -55,8 +55,7 @@ from rolling_env.geometry.cap_quality import (
     trimmed_tube_problems,
 )
 from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
-from rolling_env.geometry.cleaning import clean_points
-from rolling_env.geometry.fit import fit_options, fit_surface
+from rolling_env.geometry.fit import clean_cloud, fit_options, fit_surface
 from rolling_env.geometry.fitted_surface import FittedSurface
 from rolling_env.geometry.quality import local_limits
 
@@ -416,13 +415,7 @@ def fit_atlas_charts(
         full = fit_surface(points, **{**options, "strict": False})
     timings["tube"] = time.perf_counter() - start
     opts = fit_options(**{k: v for k, v in options.items() if k not in ("progress", "source")})
-    cloud, _ = clean_points(
-        points,
-        nonfinite=opts["nonfinite"],
-        outlier_neighbours=opts["outlier_neighbours"],
-        outlier_std_ratio=opts["outlier_std_ratio"],
-        voxel_size=opts["voxel_size"],
-    )
+    cloud, _ = clean_cloud(points, opts)
     stage = time.perf_counter()
     caps: list[CapFit] = []
     refused: dict[str, str] = {}

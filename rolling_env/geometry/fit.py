@@ -135,6 +135,18 @@ def fit_options(**options: Any) -> dict[str, Any]:
     return merged
 
 
+def clean_cloud(points: ArrayLike, opts: dict[str, Any]) -> tuple[FloatArray, CleaningStats]:
+    """:func:`~.cleaning.clean_points` with the cleaning options of ``opts``
+    (:func:`fit_options`): the one cleaning every fit entry point runs."""
+    return clean_points(
+        points,
+        nonfinite=opts["nonfinite"],
+        outlier_neighbours=opts["outlier_neighbours"],
+        outlier_std_ratio=opts["outlier_std_ratio"],
+        voxel_size=opts["voxel_size"],
+    )
+
+
 @contextmanager
 def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
     start = time.perf_counter()
@@ -335,13 +347,7 @@ def fit_surface(points: ArrayLike, **options: Any) -> FittedSurface:
                 bar.close()
 
     with _timed(timings, "clean"):
-        cloud, stats = clean_points(
-            points,
-            nonfinite=opts["nonfinite"],
-            outlier_neighbours=opts["outlier_neighbours"],
-            outlier_std_ratio=opts["outlier_std_ratio"],
-            voxel_size=opts["voxel_size"],
-        )
+        cloud, stats = clean_cloud(points, opts)
     step("clean")
     with _timed(timings, "skeleton"):
         skeleton = extract_skeleton(

@@ -44,8 +44,7 @@ from scipy.spatial import ConvexHull
 
 from rolling_env.errors import GeometryError
 from rolling_env.geometry.branching import Decomposition, decompose
-from rolling_env.geometry.cleaning import clean_points
-from rolling_env.geometry.fit import fit_options
+from rolling_env.geometry.fit import clean_cloud, fit_options
 from rolling_env.geometry.skeleton import extract_skeleton
 
 FloatArray = NDArray[np.float64]
@@ -144,13 +143,7 @@ def choose_representation(
         raise GeometryError(f"unknown representation kind {kind!r}; choose one of {KINDS}")
     options = {k: v for k, v in options.items() if k not in ("source", "progress")}
     opts = fit_options(**options)
-    cloud, _ = clean_points(
-        points,
-        nonfinite=opts["nonfinite"],
-        outlier_neighbours=opts["outlier_neighbours"],
-        outlier_std_ratio=opts["outlier_std_ratio"],
-        voxel_size=opts["voxel_size"],
-    )
+    cloud, _ = clean_cloud(points, opts)
     skeleton = extract_skeleton(cloud, n_samples=opts["skeleton_samples"], raise_branching=False)
     decomposition = decompose(skeleton, cloud)
     automatic, reason, aspect = _rules(decomposition, cloud, opts)
