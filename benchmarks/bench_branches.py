@@ -36,12 +36,15 @@ from machine import cpu_model  # benchmarks/ is the script's folder
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
-SCANS = {
-    "YCB power drill": DATA / "ycb_powerdrill" / "scan.obj",
-    "YCB gelatin box": DATA / "ycb_gelatinbox" / "scan.obj",
-    "YCB master chef can": DATA / "ycb_masterchefcan" / "scan.obj",
-    "YCB banana": DATA / "ycb_banana" / "banana_scan.obj",
-}
+
+
+def _scans(data: Path) -> dict[str, Path]:
+    return {
+        "YCB power drill": data / "ycb_powerdrill" / "scan.obj",
+        "YCB gelatin box": data / "ycb_gelatinbox" / "scan.obj",
+        "YCB master chef can": data / "ycb_masterchefcan" / "scan.obj",
+        "YCB banana": data / "ycb_banana" / "banana_scan.obj",
+    }
 
 
 def _load() -> str:
@@ -163,14 +166,14 @@ def fit_table(n_points: int, names: list[str]) -> list[str]:
     return rows
 
 
-def scan_section() -> list[str]:
+def scan_section(data: Path) -> list[str]:
     from rolling_env.geometry.io import load_points
     from rolling_env.geometry.representation import choose_representation
 
     lines: list[str] = []
-    present = {k: p for k, p in SCANS.items() if p.is_file()}
+    present = {k: p for k, p in _scans(data).items() if p.is_file()}
     if not present:
-        return [f"The YCB scans are not present ({DATA}): skipped."]
+        return [f"The YCB scans are not present ({data}): skipped."]
     lines += ["| scan | representation | reason |", "|---|---|---|"]
     for label, path in present.items():
         points = np.asarray(load_points(path))
@@ -207,6 +210,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument(
+        "--data", type=Path, default=DATA, help="folder of the YCB scans (../shared/data)"
+    )
     args = parser.parse_args()
     seeds = [1] if args.quick else [1, 2]
     start = dt.datetime.now(dt.timezone.utc)
@@ -222,13 +228,13 @@ def main() -> None:
         table = fit_table(5_000, ["y"]) + fit_table(100_000, ["y"])[2:]
         sections += table
     sections += ["", "## 4. YCB scans", ""]
-    sections += scan_section()
+    sections += scan_section(args.data)
     header = [
         "# Branched objects: decomposition and per-branch tubes (issue 24)",
         "",
         "- Command: `python benchmarks/bench_branches.py"
         + (" --quick" if args.quick else "")
-        + " --out benchmarks/results/branches.md`",
+        + f" --data {args.data} --out benchmarks/results/branches.md`",
         f"- Date: {start:%Y-%m-%d %H:%M} UTC; load average at start {load0}, at end {_load()} "
         "(2 cores shared with other jobs: wall-clock times vary by several times with the "
         "load; CPU s is the process CPU time of the fit)",
