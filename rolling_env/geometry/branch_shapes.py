@@ -44,7 +44,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import GeometryError, UnknownObjectError
-from rolling_env.geometry.objects import _VIEW_DIRECTION, add_scan_noise, check_scan_arguments
+from rolling_env.geometry.objects import (
+    _VIEW_DIRECTION,
+    add_scan_noise,
+    check_scan_arguments,
+    check_scan_options,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -400,10 +405,7 @@ def branched_object(
         first junction), as an incomplete scan leaves.
     """
     check_scan_arguments(n_points, noise)
-    if not 0 <= outlier_fraction < 0.5:
-        raise GeometryError(f"outlier_fraction must be in [0, 0.5), got {outlier_fraction!r}")
-    if not density_contrast >= 1:
-        raise GeometryError(f"density_contrast must be >= 1, got {density_contrast!r}")
+    check_scan_options(outlier_fraction, density_contrast)
     shape = make_shape(name, ends)
     truth = BranchTruth(shape)
     rng = np.random.default_rng(seed)

@@ -297,10 +297,7 @@ def sample_shape(
 ) -> FloatArray:
     """Scan-like samples (M, 3) of any :class:`TubeShape`; arguments as :func:`builtin_object`."""
     check_scan_arguments(n_points, noise)
-    if not 0 <= outlier_fraction < 0.5:
-        raise GeometryError(f"outlier_fraction must be in [0, 0.5), got {outlier_fraction!r}")
-    if not density_contrast >= 1:
-        raise GeometryError(f"density_contrast must be >= 1, got {density_contrast!r}")
+    check_scan_options(outlier_fraction, density_contrast)
     rng = np.random.default_rng(seed)
     vertices, triangles, grid_s, grid_theta = shape.grid_mesh(160, 96)
     tri = vertices[triangles]
@@ -343,6 +340,15 @@ def check_scan_arguments(n_points: object, noise: float) -> None:
         raise GeometryError(f"n_points must be a positive integer, got {n_points!r}")
     if not (np.isfinite(noise) and noise >= 0):
         raise GeometryError(f"noise must be a non-negative length in metres, got {noise!r}")
+
+
+def check_scan_options(outlier_fraction: float, density_contrast: float) -> None:
+    """Refuse an ``outlier_fraction`` outside [0, 0.5) and a ``density_contrast`` below 1
+    with a :class:`GeometryError` naming the value."""
+    if not 0 <= outlier_fraction < 0.5:
+        raise GeometryError(f"outlier_fraction must be in [0, 0.5), got {outlier_fraction!r}")
+    if not density_contrast >= 1:
+        raise GeometryError(f"density_contrast must be >= 1, got {density_contrast!r}")
 
 
 def add_scan_noise(
