@@ -38,8 +38,9 @@ tree over the skeleton vertices):
    the least-squares meeting point of its branches' axes (the contracted hub is pulled
    towards the thicker or more oblique branch; the axes meet where the tubes do), if that
    point lies within :data:`JUNCTION_MAX_MOVE` junction radii of the hub. Measured on the
-   procedural objects, a junction lies within about one junction radius of the true one
-   (up to 0.97 radii on the oblique fork with 1 mm noise and missing patches).
+   procedural objects, a junction lies 0.04-1.0 junction radii from the true one, up to
+   1.8 radii on the oblique fork (mixed ends, 1 mm noise and missing patches, 20k points):
+   the blend of a hub has no sharper location in the contracted skeleton.
 4. **Branches.** The chains between leaves and junctions, each an ordered point chain
    (the skeleton vertices, the junction's centre at a junction end), ready for
    :func:`~.curve.build_curve`.

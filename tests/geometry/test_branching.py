@@ -108,9 +108,9 @@ def test_branches_and_junctions_found(name, noisy):
     assert len(d.junctions) == len(shape.junctions), d.summary()
     truth = np.array(shape.junctions)
     for junction in d.junctions:
-        # Within about one junction radius (measured: up to 0.97 radii on the oblique fork
-        # with 1 mm noise): the blend of the hub spreads the contracted points over that
-        # region, and neither the hub vertex nor the axes' meeting point does better.
+        # Within about one junction radius on these inputs (measured here: up to 0.97 radii,
+        # the oblique fork with 1 mm noise; the benchmark saw 1.8 at 20k points): the hub's
+        # blend spreads the contracted points, and the axes' meeting point does no better.
         error = np.min(np.linalg.norm(truth - junction.position, axis=1))
         assert error < 1.25 * junction.radius, (error, junction.radius)
     for branch in d.branches:
