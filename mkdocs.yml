@@ -41,6 +41,7 @@ nav:
           - Geometry: project/benchmarks/geometry.md
           - Whole object (caps): project/benchmarks/caps.md
           - Compact bodies: project/benchmarks/compact.md
+          - Branched objects: project/benchmarks/branches.md
           - Kinematics: project/benchmarks/kinematics.md
           - Step control: project/benchmarks/step_control.md
           - Atlas engine: project/benchmarks/atlas.md
