@@ -1,0 +1,193 @@
+"""The fitted object as one :class:`~rolling_env.atlas.Atlas`: the tube and blended caps.
+
+:func:`atlas_from_fit` turns an :class:`~.caps.AtlasFit` into an atlas that is one C^2
+surface: the tube chart (:class:`~rolling_env.atlas.TubeChart` over ``fit.tube``) and, at
+each fitted end, a :class:`~.blended_cap.BlendedCapChart` whose radius is the fitted spline
+near the axis and the tube itself beyond ``theta_b`` (:mod:`.blended_cap`). The angles, per
+cap (from its centre ``c`` and axis ``t``; the tube's stop section is seen at about
+``stop_angle_deg`` = 55 degrees, :data:`~.caps.CAP_OPTIONS`):
+
+- ``theta_a`` = the stop section's largest angle + :data:`BLEND_START_DEG`: inside it the
+  cap is the spline; the rays beyond it meet the tube within its trusted (trimmed) range;
+- ``theta_b`` = ``theta_a`` + ``blend_deg``: beyond it the cap is the tube exactly;
+- the tube is trusted up to the section whose smallest angle is ``theta_b`` +
+  :data:`TUBE_END_DEG`, so the tube chart is never used where the two differ;
+- the cap is trusted to ``cap_max_deg`` (default 80 degrees: beyond ``theta_b`` it is the
+  tube seen along rays well away from grazing; less if the rays graze, checked as in
+  :mod:`.caps`), defined to ``cap_max_deg`` + :data:`DOMAIN_PAD_DEG`.
+
+Both charts are trusted and identical over the overlap band between the tube's trusted end
+and the cap's cone; its width ``W`` (the smallest arc length across it along the tube's
+``v`` lines, over both caps) sets the hysteresis: ``enter_margin = enter_fraction W``,
+``leave_margin = leave_fraction W`` (defaults 0.5 and 0.2: a contact leaving one chart at
+``leave_margin`` from its edge is ``W - leave_margin >= enter_margin`` inside the other,
+with 30 % of ``W`` to spare for the cap margin's approximation of arc length). Every switch
+therefore happens where the charts agree to the ray solve's rounding (~1e-15 m), and the
+path does not depend on where in the band it happens.
+
+An end whose cap was refused keeps the tube's boundary there (trusted to its end).
+Units: metres, angles in degrees where the name says ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from rolling_env.atlas import Atlas, TubeChart
+from rolling_env.errors import AtlasError
+from rolling_env.geometry.blended_cap import BlendedCapChart, BlendedRadius
+from rolling_env.geometry.caps import AtlasFit, CapFit, _graze_limit
+
+BLEND_START_DEG = 1.0
+"""Degrees between the tube's stop section (its largest angle) and the blend's start."""
+TUBE_END_DEG = 1.0
+"""Degrees between the blend's end and the tube's trusted end (its smallest angle)."""
+DOMAIN_PAD_DEG = 4.0
+"""Degrees beyond the cap's trusted cone where its radius is still defined."""
+MAX_GRAZE_DEG = 84.0
+"""Largest angle between a cap ray and the surface normal in the trusted cone (as caps)."""
+
+
+class CapPlan(NamedTuple):
+    """The angles and overlap of one blended cap.
+
+    :ivar end: ``"start"`` or ``"end"``.
+    :ivar chart: the :class:`~.blended_cap.BlendedCapChart`.
+    :ivar theta_a_deg, theta_b_deg: the blend's start and end (degrees).
+    :ivar max_angle_deg: the cap's trusted cone (degrees).
+    :ivar tube_end: ``v`` of the tube's trusted end on this side (radians).
+    :ivar overlap: the smallest arc length across the overlap band (metres).
+    """
+
+    end: str
+    chart: BlendedCapChart
+    theta_a_deg: float
+    theta_b_deg: float
+    max_angle_deg: float
+    tube_end: float
+    overlap: float
+
+
+def _section_angles(fit: AtlasFit, cap: CapFit, v: np.ndarray, n_u: int = 96) -> np.ndarray:
+    """Angles (radians) from the cap's axis of the tube's sections at ``v`` (K,), (K, n_u)."""
+    u = np.linspace(-math.pi, math.pi, n_u, endpoint=False)
+    x = fit.tube.embedding_derivatives(u[None, :], v[:, None]).x
+    local = (x - cap.chart.centre) @ cap.chart.frame.T
+    return np.arctan2(np.hypot(local[..., 0], local[..., 1]), local[..., 2])
+
+
+def plan_cap(fit: AtlasFit, cap: CapFit, blend_deg: float, cap_max_deg: float) -> CapPlan:
+    """The blended cap of ``cap`` and the tube's trusted end on its side (module docstring).
+
+    :raises AtlasError: the tube or the cap's star-shaped cone is too short for the blend
+        and an overlap beyond it.
+    """
+    v0, v1 = fit.tube.v_range
+    stop = v0 if cap.end == "start" else v1
+    theta_stop = float(_section_angles(fit, cap, np.array([stop])).max())
+    theta_a = theta_stop + math.radians(BLEND_START_DEG)
+    theta_b = theta_a + math.radians(blend_deg)
+    theta_max = math.radians(cap_max_deg)
+    domain = theta_max + math.radians(DOMAIN_PAD_DEG)
+    if not theta_b + math.radians(TUBE_END_DEG + 2.0) < theta_max < domain < 0.5 * math.pi:
+        raise AtlasError(
+            f"the cap at the {cap.end} cannot blend into the tube: stop at "
+            f"{math.degrees(theta_stop):.1f} deg, blend to {math.degrees(theta_b):.1f} deg, "
+            f"cap cone {cap_max_deg:g} deg (need blend end + {TUBE_END_DEG + 2.0:g} < cone < 86)"
+        )
+    radius = BlendedRadius(
+        cap.chart.radius, fit.tube, cap.chart.centre, cap.chart.frame,
+        theta_a, theta_b, domain, fit.tube.v_range,
+    )  # fmt: skip
+    name = cap.chart.name
+    chart = BlendedCapChart(
+        cap.chart.centre, cap.chart.frame[2], radius, theta_max, cap.chart.frame[0], name
+    )
+    limit = _graze_limit(chart, theta_max, math.radians(MAX_GRAZE_DEG))
+    if limit < theta_b + math.radians(TUBE_END_DEG + 2.0):
+        raise AtlasError(
+            f"the blended cap at the {cap.end} grazes its rays at {math.degrees(limit):.1f} "
+            f"deg, before the blend's end at {math.degrees(theta_b):.1f} deg"
+        )
+    if limit < theta_max:
+        theta_max = limit
+        chart = BlendedCapChart(
+            cap.chart.centre, cap.chart.frame[2], radius, theta_max, cap.chart.frame[0], name
+        )
+    # The tube's trusted end: the first section, walking in from the stop, all of whose
+    # points are seen beyond theta_b + TUBE_END_DEG; and the band up to the cap's cone.
+    v = np.linspace(stop, 0.5 * (v0 + v1), 2001)
+    angles = _section_angles(fit, cap, v)
+    beyond = np.flatnonzero(angles.min(axis=1) >= theta_b + math.radians(TUBE_END_DEG))
+    inside = np.flatnonzero(angles.max(axis=1) >= theta_max)
+    if beyond.size == 0 or inside.size == 0:
+        raise AtlasError(f"the tube is too short for the blend of the cap at the {cap.end}")
+    i_end, i_cone = int(beyond[0]), int(inside[0])
+    # arc length along each v line from the tube's trusted end to the cap's cone
+    u = np.linspace(-math.pi, math.pi, 96, endpoint=False)
+    x = fit.tube.embedding_derivatives(u[None, :], v[:, None]).x
+    step = np.linalg.norm(np.diff(x, axis=0), axis=-1)  # (K - 1, n_u)
+    arc = np.cumsum(np.vstack([np.zeros((1, u.size)), step]), axis=0)
+    past_cone = angles >= theta_max
+    first = np.argmax(past_cone, axis=0)  # per u: first v (walking in) beyond the cone
+    overlap = float(np.min(arc[first, np.arange(u.size)] - arc[i_end]))
+    if i_cone <= i_end or overlap <= 0.0:
+        raise AtlasError(
+            f"the cap at the {cap.end} (cone {math.degrees(theta_max):.1f} deg) does not "
+            f"reach past the tube's trusted end (sections beyond "
+            f"{math.degrees(theta_b) + TUBE_END_DEG:.1f} deg): no overlap"
+        )
+    return CapPlan(
+        cap.end, chart, math.degrees(theta_a), math.degrees(theta_b),
+        math.degrees(theta_max), float(v[i_end]), overlap,
+    )  # fmt: skip
+
+
+def plan_atlas(
+    fit: AtlasFit, blend_deg: float = 12.0, cap_max_deg: float = 80.0
+) -> tuple[TubeChart, list[CapPlan]]:
+    """The tube chart (trusted between the caps' blends) and the blended caps of ``fit``.
+
+    :param blend_deg: the blend's width ``theta_b - theta_a`` (degrees).
+    :param cap_max_deg: the caps' trusted cone (degrees, before the graze check).
+    """
+    plans = [plan_cap(fit, cap, blend_deg, cap_max_deg) for cap in fit.caps]
+    lo, hi = fit.tube.v_range
+    for plan in plans:
+        if plan.end == "start":
+            lo = plan.tube_end
+        else:
+            hi = plan.tube_end
+    return TubeChart(fit.tube, trusted=(lo, hi)), plans
+
+
+def atlas_from_fit(
+    fit: AtlasFit,
+    enter_fraction: float = 0.5,
+    leave_fraction: float = 0.2,
+    blend_deg: float = 12.0,
+    cap_max_deg: float = 80.0,
+) -> Atlas:
+    """The fitted object's :class:`~rolling_env.atlas.Atlas` (module docstring).
+
+    :param fit: a :func:`~.caps.fit_atlas_charts` result.
+    :param enter_fraction, leave_fraction: the hysteresis margins as fractions of the
+        narrowest overlap band (``0 <= leave < enter``, ``enter + leave < 1``).
+    :param blend_deg, cap_max_deg: see :func:`plan_atlas`.
+    :raises AtlasError: bad fractions, or a cap that cannot blend into the tube.
+    """
+    if not (0.0 <= leave_fraction < enter_fraction and enter_fraction + leave_fraction < 1.0):
+        raise AtlasError(
+            "the margins need 0 <= leave_fraction < enter_fraction and enter + leave < 1, "
+            f"got enter_fraction={enter_fraction!r}, leave_fraction={leave_fraction!r}"
+        )
+    tube, plans = plan_atlas(fit, blend_deg, cap_max_deg)
+    if not plans:  # no caps: a tube with two boundaries; margins as a tenth of its radius
+        width = 0.1 * float(np.mean(fit.tube.fourier_coefficients(np.array(fit.tube.v_range))[:, 0]))
+    else:
+        width = min(plan.overlap for plan in plans)
+    charts = [tube, *(plan.chart for plan in plans)]
+    return Atlas(charts, enter_fraction * width, leave_fraction * width)
