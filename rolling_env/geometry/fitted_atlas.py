@@ -39,7 +39,8 @@ import numpy as np
 from rolling_env.atlas import Atlas, TubeChart
 from rolling_env.errors import AtlasError
 from rolling_env.geometry.blended_cap import BlendedCapChart, BlendedRadius
-from rolling_env.geometry.caps import AtlasFit, CapFit, _graze_limit
+from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
+from rolling_env.geometry.caps import CAP_OPTIONS, AtlasFit, CapFit, _graze_limit
 
 BLEND_START_DEG = 1.0
 """Degrees between the tube's stop section (its largest angle) and the blend's start."""
@@ -49,6 +50,42 @@ DOMAIN_PAD_DEG = 4.0
 """Degrees beyond the cap's trusted cone where its radius is still defined."""
 MAX_GRAZE_DEG = 84.0
 """Largest angle between a cap ray and the surface normal in the trusted cone (as caps)."""
+TUBE_WEIGHT = 20.0
+"""Weight of a tube sample against a cloud point in the spline's refit (:func:`refit_spline`)."""
+
+
+def refit_spline(fit: AtlasFit, cap: CapFit, theta_a: float) -> SplineRadius:
+    """The cap's spline refitted to the cloud inside ``theta_a`` and to the tube beyond it.
+
+    The fitted spline (:func:`~.caps.fit_cap`) meets the tube in the overlap only to fit
+    accuracy (0.04-0.16 mm RMS on the built-ins, up to 0.9 mm near the carrot's tip), and
+    the blend turns that mismatch ``d`` into a curvature error of about ``d W''`` (up to
+    300 1/m on the carrot: a concave dent a 10 mm sphere cannot roll over). Refitted with
+    the tube as heavily weighted data beyond ``theta_a`` (and the cloud's points only
+    inside it), the spline follows the tube there to its own resolution, so the blend has
+    little left to remove. Same bases and size as the fitted spline; smoothing chosen as in
+    :func:`~.cap_spline.fit_spline_radius`.
+    """
+    chart = cap.chart
+    spline = chart.radius
+    if not isinstance(spline, SplineRadius):
+        raise AtlasError(f"the cap at the {cap.end} has no spline radius to refit")
+    a, b = chart.inverse(cap.points)
+    keep = np.isfinite(a) & (np.arctan(np.hypot(a, b)) < theta_a)
+    fit_angle = math.radians(float(CAP_OPTIONS["fit_angle_deg"]))
+    v0, v1 = fit.tube.v_range
+    v = np.linspace(v0, v1, 1201)
+    u = np.linspace(-math.pi, math.pi, 144, endpoint=False)
+    x = fit.tube.embedding_derivatives(u[None, :], v[:, None]).x.reshape(-1, 3)
+    ta, tb = chart.inverse(x)
+    theta = np.arctan(np.hypot(ta, tb))
+    band = np.isfinite(theta) & (theta > theta_a - math.radians(2.0)) & (theta < fit_angle)
+    points = np.concatenate([cap.points[keep], x[band]])
+    weights = np.concatenate([np.ones(int(keep.sum())), np.full(int(band.sum()), TUBE_WEIGHT)])
+    ra, rb = np.concatenate([a[keep], ta[band]]), np.concatenate([b[keep], tb[band]])
+    r = np.linalg.norm(points - chart.centre, axis=1)
+    refitted, _ = fit_spline_radius(ra, rb, r, spline.half_width, spline.n, weights)
+    return refitted
 
 
 class CapPlan(NamedTuple):
@@ -79,8 +116,13 @@ def _section_angles(fit: AtlasFit, cap: CapFit, v: np.ndarray, n_u: int = 96) ->
     return np.arctan2(np.hypot(local[..., 0], local[..., 1]), local[..., 2])
 
 
-def plan_cap(fit: AtlasFit, cap: CapFit, blend_deg: float, cap_max_deg: float) -> CapPlan:
+def plan_cap(
+    fit: AtlasFit, cap: CapFit, blend_deg: float, cap_max_deg: float, refit: bool = True
+) -> CapPlan:
     """The blended cap of ``cap`` and the tube's trusted end on its side (module docstring).
+
+    :param refit: blend a spline refitted to the tube beyond ``theta_a``
+        (:func:`refit_spline`) instead of the fitted one.
 
     :raises AtlasError: the tube or the cap's star-shaped cone is too short for the blend
         and an overlap beyond it.
@@ -98,8 +140,9 @@ def plan_cap(fit: AtlasFit, cap: CapFit, blend_deg: float, cap_max_deg: float) -
             f"{math.degrees(theta_stop):.1f} deg, blend to {math.degrees(theta_b):.1f} deg, "
             f"cap cone {cap_max_deg:g} deg (need blend end + {TUBE_END_DEG + 2.0:g} < cone < 86)"
         )
+    spline = refit_spline(fit, cap, theta_a) if refit else cap.chart.radius
     radius = BlendedRadius(
-        cap.chart.radius, fit.tube, cap.chart.centre, cap.chart.frame,
+        spline, fit.tube, cap.chart.centre, cap.chart.frame,
         theta_a, theta_b, domain, fit.tube.v_range,
     )  # fmt: skip
     name = cap.chart.name
@@ -147,14 +190,15 @@ def plan_cap(fit: AtlasFit, cap: CapFit, blend_deg: float, cap_max_deg: float) -
 
 
 def plan_atlas(
-    fit: AtlasFit, blend_deg: float = 12.0, cap_max_deg: float = 80.0
+    fit: AtlasFit, blend_deg: float = 12.0, cap_max_deg: float = 80.0, refit: bool = True
 ) -> tuple[TubeChart, list[CapPlan]]:
     """The tube chart (trusted between the caps' blends) and the blended caps of ``fit``.
 
     :param blend_deg: the blend's width ``theta_b - theta_a`` (degrees).
     :param cap_max_deg: the caps' trusted cone (degrees, before the graze check).
+    :param refit: see :func:`plan_cap`.
     """
-    plans = [plan_cap(fit, cap, blend_deg, cap_max_deg) for cap in fit.caps]
+    plans = [plan_cap(fit, cap, blend_deg, cap_max_deg, refit) for cap in fit.caps]
     lo, hi = fit.tube.v_range
     for plan in plans:
         if plan.end == "start":
@@ -170,13 +214,14 @@ def atlas_from_fit(
     leave_fraction: float = 0.2,
     blend_deg: float = 12.0,
     cap_max_deg: float = 80.0,
+    refit: bool = True,
 ) -> Atlas:
     """The fitted object's :class:`~rolling_env.atlas.Atlas` (module docstring).
 
     :param fit: a :func:`~.caps.fit_atlas_charts` result.
     :param enter_fraction, leave_fraction: the hysteresis margins as fractions of the
         narrowest overlap band (``0 <= leave < enter``, ``enter + leave < 1``).
-    :param blend_deg, cap_max_deg: see :func:`plan_atlas`.
+    :param blend_deg, cap_max_deg, refit: see :func:`plan_atlas`.
     :raises AtlasError: bad fractions, or a cap that cannot blend into the tube.
     """
     if not (0.0 <= leave_fraction < enter_fraction and enter_fraction + leave_fraction < 1.0):
@@ -184,7 +229,7 @@ def atlas_from_fit(
             "the margins need 0 <= leave_fraction < enter_fraction and enter + leave < 1, "
             f"got enter_fraction={enter_fraction!r}, leave_fraction={leave_fraction!r}"
         )
-    tube, plans = plan_atlas(fit, blend_deg, cap_max_deg)
+    tube, plans = plan_atlas(fit, blend_deg, cap_max_deg, refit)
     if not plans:  # no caps: a tube with two boundaries; margins as a tenth of its radius
         width = 0.1 * float(np.mean(fit.tube.fourier_coefficients(np.array(fit.tube.v_range))[:, 0]))
     else:
