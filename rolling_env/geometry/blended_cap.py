@@ -106,7 +106,12 @@ def _solve3(columns: tuple[FloatArray, FloatArray, FloatArray], rhs: FloatArray)
 
 
 def ray_newton_step(
-    x: FloatArray, x_u: FloatArray, x_v: FloatArray, centre: FloatArray, s: FloatArray, w: FloatArray
+    x: FloatArray,
+    x_u: FloatArray,
+    x_v: FloatArray,
+    centre: FloatArray,
+    s: FloatArray,
+    w: FloatArray,
 ) -> FloatArray:
     """The Newton step ``-J^{-1} G`` (..., 3) in ``(u, v, s)`` of ``G = X - c - s w``.
 
@@ -266,7 +271,8 @@ class BlendedRadius:
         x = self.tube.embedding_derivatives(uu, vv).x.reshape(-1, 3) - self.centre
         unit = x / np.linalg.norm(x, axis=1, keepdims=True)
         w = ray_direction(self.frame, a, b)
-        _, nearest = cKDTree(unit).query((w / np.linalg.norm(w, axis=-1, keepdims=True)).reshape(-1, 3))
+        rays = (w / np.linalg.norm(w, axis=-1, keepdims=True)).reshape(-1, 3)
+        _, nearest = cKDTree(unit).query(rays)
         u0, v0 = uu.ravel()[nearest].reshape(a.shape), vv.ravel()[nearest].reshape(a.shape)
         s0 = np.linalg.norm(x[nearest], axis=1).reshape(a.shape) / np.linalg.norm(w, axis=-1)
         u, v, s, ok = self._newton(a, b, u0, v0, s0)

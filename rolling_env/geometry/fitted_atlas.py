@@ -31,6 +31,7 @@ Units: metres, angles in degrees where the name says ``_deg``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -40,7 +41,7 @@ from rolling_env.atlas import Atlas, TubeChart
 from rolling_env.errors import AtlasError
 from rolling_env.geometry.blended_cap import BlendedCapChart, BlendedRadius
 from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
-from rolling_env.geometry.caps import CAP_OPTIONS, AtlasFit, CapFit, _graze_limit
+from rolling_env.geometry.caps import CAP_OPTIONS, AtlasFit, CapFit, _graze_limit, trimmed_tube
 
 BLEND_START_DEG = 1.0
 """Degrees between the tube's stop section (its largest angle) and the blend's start."""
@@ -231,8 +232,18 @@ def atlas_from_fit(
         )
     tube, plans = plan_atlas(fit, blend_deg, cap_max_deg, refit)
     if not plans:  # no caps: a tube with two boundaries; margins as a tenth of its radius
-        width = 0.1 * float(np.mean(fit.tube.fourier_coefficients(np.array(fit.tube.v_range))[:, 0]))
+        ends = fit.tube.fourier_coefficients(np.array(fit.tube.v_range))
+        width = 0.1 * float(np.mean(ends[:, 0]))
     else:
         width = min(plan.overlap for plan in plans)
     charts = [tube, *(plan.chart for plan in plans)]
     return Atlas(charts, enter_fraction * width, leave_fraction * width)
+
+
+def blended_fit(fit: AtlasFit, tube: TubeChart, plans: list[CapPlan]) -> AtlasFit:
+    """``fit`` with the atlas's charts (for :func:`~.cap_quality.atlas_accuracy`): the tube
+    trimmed to the tube chart's trusted range, each cap's chart its blended chart."""
+    lo, hi = (v * fit.tube.alpha for v in tube.trusted)
+    by_end = {plan.end: plan.chart for plan in plans}
+    caps = [dataclasses.replace(cap, chart=by_end[cap.end]) for cap in fit.caps]
+    return dataclasses.replace(fit, tube=trimmed_tube(fit.full_tube, (lo, hi)), caps=caps)

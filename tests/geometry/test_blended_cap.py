@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import warnings
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -20,8 +19,8 @@ from rolling_env.errors import AtlasError
 from rolling_env.geometry.blended_cap import blend_weight_jet, step_jet
 from rolling_env.geometry.cap_quality import atlas_accuracy
 from rolling_env.geometry.cap_shapes import cap_object
-from rolling_env.geometry.caps import fit_atlas_charts, trimmed_tube
-from rolling_env.geometry.fitted_atlas import atlas_from_fit, plan_atlas
+from rolling_env.geometry.caps import fit_atlas_charts
+from rolling_env.geometry.fitted_atlas import atlas_from_fit, blended_fit, plan_atlas
 from rolling_env.geometry.objects import builtin_object
 
 MM = 1e-3
@@ -87,7 +86,7 @@ def test_radius_derivatives_by_finite_differences(egg) -> None:
         jet = radius.jet(a, b)
         h = 1e-5
 
-        def at(da: float, db: float, k: int) -> np.ndarray:
+        def at(da: float, db: float, k: int, radius=radius, a=a, b=b) -> np.ndarray:
             return radius.jet(a + da, b + db)[k]
 
         # Central differences of h = 1e-5: truncation h^2 r''' / 6 ~ 1e-10 x 1e-2 m and
@@ -111,7 +110,7 @@ def test_the_cap_is_the_tube_beyond_the_blend(request, case: str) -> None:
     """Tube points seen beyond theta_b: the cap's chart point of their direction is the
     tube point itself (1e-12 m: the ray solve converges to rounding, ~1e-17 m), and the
     normals and second fundamental forms agree (the same surface)."""
-    _, fit, (tube, plans) = request.getfixturevalue(case)
+    _, fit, (_, plans) = request.getfixturevalue(case)
     for plan in plans:
         v = np.linspace(*fit.tube.v_range, 600)
         u = np.linspace(-math.pi, math.pi, 40, endpoint=False)
@@ -131,7 +130,7 @@ def test_every_switch_happens_where_the_charts_agree(egg) -> None:
     """Where the atlas can switch (a margin below leave_margin in one chart, above
     enter_margin in the other), the point lies beyond both caps' theta_b, and the tube is
     never trusted inside theta_b."""
-    _, fit, (tube, plans) = egg
+    _, fit, (_, plans) = egg
     atlas = atlas_from_fit(fit)
     u = np.linspace(-math.pi, math.pi, 24, endpoint=False)
     for plan in plans:
@@ -150,25 +149,19 @@ def test_every_switch_happens_where_the_charts_agree(egg) -> None:
         assert leave_cap.any() and np.all(tube_margin[leave_cap] > atlas.enter_margin)
 
 
-def _blended_view(fit, tube, plans):
-    """An AtlasFit-like record of the atlas's charts for atlas_accuracy (the tube over its
-    trusted range, the blended caps over their cones)."""
-    lo, hi = (t * fit.tube.alpha for t in tube.trusted)
-    caps = [SimpleNamespace(chart=p.chart, end=p.end, quality=None) for p in plans]
-    return SimpleNamespace(tube=trimmed_tube(fit.full_tube, (lo, hi)), caps=caps)
-
-
 @pytest.mark.parametrize("case", ["egg", "tip"])
 def test_accuracy_not_worse_than_the_fitted_caps(request, case: str) -> None:
     truth, fit, (tube, plans) = request.getfixturevalue(case)
     truth = truth.truth if hasattr(truth, "truth") else truth
     before = atlas_accuracy(fit, truth, n_samples=20_000)
-    after = atlas_accuracy(_blended_view(fit, tube, plans), truth, n_samples=20_000)
-    # the blend is a convex combination of the spline and the tube along each ray, the
-    # refit moves the spline towards the tube: the pooled figures stay within 10 % (or
-    # 0.01 mm) of the fitted caps', and the issue's targets hold
-    assert after.mean < max(1.1 * before.mean, before.mean + 0.01 * MM), (before, after)
-    assert after.p95 < max(1.1 * before.p95, before.p95 + 0.01 * MM), (before, after)
+    after = atlas_accuracy(blended_fit(fit, tube, plans), truth, n_samples=20_000)
+    # The blend is a convex combination of the spline and the tube along each ray; beyond
+    # theta_a the (refitted) cap follows the tube, which near its stop is up to ~0.15 mm
+    # off on the tip object (against the fitted spline's ~0.07 mm): measured there, the
+    # pooled mean moves by +0.001 mm and the p95 by +0.015 mm (benchmarks/results/
+    # blended_caps.md). Bounds: +0.005 mm mean, +0.03 mm p95, and the issue's targets.
+    assert after.mean < before.mean + 0.005 * MM, (before, after)
+    assert after.p95 < before.p95 + 0.03 * MM, (before, after)
     assert after.coverage >= min(before.coverage, 0.99)
     assert after.mean < 0.3 * MM and after.p95 < 1.0 * MM
 

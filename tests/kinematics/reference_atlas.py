@@ -85,16 +85,19 @@ class AtlasProjector:
                     if np.isfinite(a) and np.isfinite(b):
                         self.guesses[k] = (float(a), float(b))
         best, best_margin, best_k = None, -np.inf, -1
+        tried = []
         for k, guess in list(self.guesses.items()):
             found = self._newton(k, c, *guess)
+            tried.append((k, guess, found))
             if found is None:
                 continue
             margin = float(self.charts[k].margin(*found))
+            tried[-1] = (k, guess, found, margin)
             if np.isfinite(margin) and margin > -1e-3:
                 self.guesses[k] = found  # keep tracking it while it is near its region
             if margin > best_margin:
                 best, best_margin, best_k = found, margin, k
-        assert best is not None and best_margin > 0.0, "no chart holds the contact"
+        assert best is not None and best_margin > 0.0, f"no chart holds the contact {c}: {tried}"
         self.current = best_k
         point = self.charts[best_k].embedding_derivatives(*best).x
         self.last = point
