@@ -40,6 +40,7 @@ nav:
           - Import: project/benchmarks/import.md
           - Geometry: project/benchmarks/geometry.md
           - Whole object (caps): project/benchmarks/caps.md
+          - Blended caps (one surface): project/benchmarks/blended_caps.md
           - Kinematics: project/benchmarks/kinematics.md
           - Step control: project/benchmarks/step_control.md
           - Environments: project/benchmarks/env.md

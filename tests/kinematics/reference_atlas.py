@@ -130,16 +130,16 @@ def simulate(
     rotation0: np.ndarray,
     sphere_radius: float,
     t_eval: np.ndarray,
-    omega: np.ndarray,
+    omega,
     rtol: float = 1e-10,
     atol: float = 1e-12,
 ) -> AtlasReference:
-    """Roll from ``contact0`` (normal ``normal0``), sphere at ``rotation0``; a constant world
-    ``omega``; sampled at ``t_eval``. Warm starts carry from one call to the next."""
-
-    w_sphere = -np.asarray(omega, dtype=float)
+    """Roll from ``contact0`` (normal ``normal0``), sphere at ``rotation0``; world ``omega``
+    (3,) or a callable of ``t``; sampled at ``t_eval``. Warm starts carry from one call to
+    the next."""
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        w_sphere = -np.asarray(omega(t) if callable(omega) else omega, dtype=float)
         c = y[:3]
         n = c - projector.project(c)[0]
         n /= np.linalg.norm(n)

@@ -1,7 +1,8 @@
-"""Rolling over the poles of the fitted egg on its blended atlas (issue 23).
+"""Rolling over the ends of fitted objects on their blended atlases (issue 23).
 
-The atlas is :func:`rolling_env.geometry.fitted_atlas.atlas_from_fit` of the built-in egg's
-fit: the tube and two blended caps that equal the tube where the switches happen. The
+The atlas is :func:`rolling_env.geometry.fitted_atlas.atlas_from_fit` of a fit (the
+built-in egg over both poles; the built-in carrot and the procedural capsule over one end
+and back): the tube and two blended caps that equal the tube where the switches happen. The
 reference (tests/kinematics/reference_atlas.py) is a rigid-body simulation whose contact is
 the closest point of the sphere's centre on the charts' embeddings (Newton on ``|c - X|``),
 with none of Montana's equations, frames or switching rules. Inputs are world-frame.
@@ -11,13 +12,16 @@ The 5 s rollouts (about a minute each here, the reference several) are ``slow``.
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 import pytest
 
+from rolling_env.atlas import Atlas
+from rolling_env.geometry.cap_shapes import cap_object
 from rolling_env.geometry.caps import fit_atlas_charts
-from rolling_env.geometry.fitted_atlas import atlas_from_fit
+from rolling_env.geometry.fitted_atlas import atlas_from_fit, plan_atlas
 from rolling_env.geometry.objects import builtin_object
 from rolling_env.kinematics.atlas_rolling import AtlasRoller, contact_view, start_pose
 
@@ -117,3 +121,64 @@ def test_no_slip_identity_across_switches(egg_atlas) -> None:
         for pose in trajectory.poses[k - 1 : k + 2]:
             on_object, on_sphere = _contact_velocities(atlas, roller, pose, omega, None)
             np.testing.assert_allclose(on_sphere, on_object, atol=1e-14)  # ~0.06 m/s
+
+
+def _over_the_start(fit, atlas, omega0: float, dt: float, lead: float = 0.006):
+    """Roll from ``lead`` metres of arc before the tube's trusted start over the start cap
+    to the far side and back: world ``omega = -omega0 cos(pi t / 5) B`` (``B`` the tube's
+    binormal there), which moves the contact towards ``v_min`` for 2.5 s, then back."""
+    tube = atlas.charts[0]
+    v = tube.trusted[0] + lead / fit.tube.alpha
+    _, _, binormal = fit.tube.frame(np.array(v))
+
+    def omega(t: float) -> np.ndarray:
+        return -omega0 * math.cos(math.pi * t / T_FINAL) * binormal
+
+    roller = AtlasRoller(atlas, RS, dt=dt, frame="world")
+    pose = start_pose(atlas, fit.tube.point(0.0, v))
+    return omega, roller.rollout(pose, round(T_FINAL / dt), omega)
+
+
+def _start_cap_atlas(fit) -> Atlas:
+    """The atlas with margins from the start cap's overlap only (the contact stays away
+    from the other end; the carrot's tip band is 0.36 mm wide, its start's 1.95 mm)."""
+    tube, plans = plan_atlas(fit)
+    width = next(p.overlap for p in plans if p.end == "start")
+    return Atlas([tube, *(p.chart for p in plans)], 0.5 * width, 0.2 * width)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "case",
+    [
+        # carrot: the thick end (its tip's tube has |curvature| up to 1e4 1/m: not rollable
+        # by a 10 mm sphere); omega0 6 rad/s moves the contact <= 0.031 m/s, 0.16 mm/step
+        ("carrot", 6.0, 0.005),
+        # procedural capsule (R 20 mm): over one dome and back, <= 0.047 m/s, 0.47 mm/step
+        ("capsule", 7.0, 0.01),
+    ],
+)
+def test_over_an_end_and_back_matches_the_reference(case) -> None:
+    name, omega0, dt = case
+    if name == "capsule":
+        points, _ = cap_object("capsule", n_points=20_000, seed=1)
+    else:
+        points = builtin_object(name, n_points=20_000).points
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_atlas_charts(points, source=name)
+    atlas = _start_cap_atlas(fit)
+    omega, trajectory = _over_the_start(fit, atlas, omega0, dt)
+    names = [atlas.charts[s.target].name for s in trajectory.switches]
+    assert len(names) >= 3 and "cap-start" in names, names
+    start = contact_view(atlas, trajectory.poses[0], RS)
+    projector = AtlasProjector(atlas.charts)
+    projector.seed(0, trajectory.poses[0].a, trajectory.poses[0].b)
+    reference = simulate(
+        projector, start.point, start.normal, start.rotation, RS, trajectory.t, omega,
+        rtol=1e-9, atol=1e-11,
+    )  # fmt: skip
+    assert reference.gap < 1e-9
+    error = np.linalg.norm(trajectory.point - reference.contact, axis=1)
+    assert error.max() < 1e-6, error.max()
+    assert trajectory.min_margin > 0.0
