@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rolling_env.atlas import Atlas, TubeChart
+from rolling_env.atlas import Atlas, Chart, TubeChart
 from rolling_env.errors import AtlasError
 from rolling_env.geometry.blended_cap import BlendedCapChart, BlendedRadius
 from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
@@ -236,7 +236,7 @@ def atlas_from_fit(
         width = 0.1 * float(np.mean(ends[:, 0]))
     else:
         width = min(plan.overlap for plan in plans)
-    charts = [tube, *(plan.chart for plan in plans)]
+    charts: list[Chart] = [tube, *(plan.chart for plan in plans)]
     return Atlas(charts, enter_fraction * width, leave_fraction * width)
 
 
