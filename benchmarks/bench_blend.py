@@ -49,18 +49,16 @@ def _objects():
         yield f"built-in {name}", obj.points, obj.truth
 
 
-def _principal(jet) -> tuple[np.ndarray, np.ndarray]:
-    """Principal curvatures (1/m) of a chart's jet (sign: the outward normal's)."""
-    n = jet.normal()
-    e, f, g = (
-        np.sum(x * y, -1) for x, y in ((jet.x_u, jet.x_u), (jet.x_u, jet.x_v), (jet.x_v, jet.x_v))
+def _principal(chart, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Principal curvatures (..., 2) of a chart (1/m, positive where convex): the
+    eigenvalues of the exact model's shape operator (one definition)."""
+    from rolling_env.kinematics.exact import contact_geometry
+
+    k = contact_geometry(chart, a, b).shape
+    matrix = np.stack(
+        [np.stack([k[..., 0], k[..., 1]], -1), np.stack([k[..., 1], k[..., 2]], -1)], -2
     )
-    l_, m, n_ = (np.sum(x * n, -1) for x in (jet.x_uu, jet.x_uv, jet.x_vv))
-    det = e * g - f * f
-    mean = (e * n_ - 2 * f * m + g * l_) / (2 * det)
-    gauss = (l_ * n_ - m * m) / det
-    root = np.sqrt(np.maximum(mean * mean - gauss, 0.0))
-    return mean + root, mean - root
+    return np.linalg.eigvalsh(matrix)
 
 
 def _band(plan):
@@ -90,9 +88,7 @@ def cap_figures(fit, plan, fitted_chart) -> dict[str, float]:
         plan.chart.centre, plan.chart.frame[2], radius.spline, plan.chart.max_angle,
         plan.chart.frame[0],
     )  # fmt: skip
-    k_blend = _principal(plan.chart.embedding_derivatives(a, b))
-    k_spline = _principal(spline_only.embedding_derivatives(a, b))
-    dk = max(float(np.abs(kb - ks).max()) for kb, ks in zip(k_blend, k_spline, strict=True))
+    dk = float(np.abs(_principal(plan.chart, a, b) - _principal(spline_only, a, b)).max())
     return {
         "before_rms": float(np.sqrt(np.mean(before**2))),
         "before_max": float(np.abs(before).max()),

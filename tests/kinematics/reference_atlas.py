@@ -22,7 +22,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 ITERATIONS = 50
-TOL = 1e-15
+TOL = 1e-14  # chart coordinates (radians or tan): ~1e-16 m on these objects
 
 
 @dataclass
@@ -39,9 +39,11 @@ class AtlasProjector:
     last: np.ndarray | None = None
 
     def _newton(self, k: int, c: np.ndarray, a: float, b: float) -> tuple[float, float] | None:
+        """Newton on ``grad |X(a, b) - c|^2 / 2 = 0`` from ``(a, b)``; a step that leaves the
+        chart's domain (non-finite ``X``) is halved until it does not (None if it cannot)."""
         chart = self.charts[k]
+        jet = chart.embedding_derivatives(a, b)
         for _ in range(ITERATIONS):
-            jet = chart.embedding_derivatives(a, b)
             d = jet.x - c
             g = np.array([d @ jet.x_u, d @ jet.x_v])
             h = np.array(
@@ -56,7 +58,14 @@ class AtlasProjector:
                 return None
             if not np.all(np.isfinite(step)):
                 return None
-            a, b = a + float(step[0]), b + float(step[1])
+            for _ in range(30):
+                trial = chart.embedding_derivatives(a + float(step[0]), b + float(step[1]))
+                if np.all(np.isfinite(trial.x)) and np.all(np.isfinite(trial.x_vv)):
+                    break
+                step = 0.5 * step
+            else:
+                return None
+            a, b, jet = a + float(step[0]), b + float(step[1]), trial
             if np.abs(step).max() < TOL:
                 break
         return a, b
@@ -79,11 +88,10 @@ class AtlasProjector:
                 self.last = self.charts[self.current].embedding_derivatives(*found).x
                 return self.last, self.current
         if self.last is not None:  # restart the other charts from the last contact
-            for k, chart in enumerate(self.charts):
-                if k != self.current:
-                    a, b = chart.inverse(self.last)
-                    if np.isfinite(a) and np.isfinite(b):
-                        self.guesses[k] = (float(a), float(b))
+            for k, chart in enumerate(self.charts):  # the current one too: it may be stale
+                a, b = chart.inverse(self.last)
+                if np.isfinite(a) and np.isfinite(b):
+                    self.guesses[k] = (float(a), float(b))
         best, best_margin, best_k = None, -np.inf, -1
         tried = []
         for k, guess in list(self.guesses.items()):

@@ -84,8 +84,12 @@ def test_matches_the_independent_reference_over_both_poles(egg_atlas) -> None:
     # RK4 at 10 ms (h^4 error ~1e-9 m per unit length on curvatures <= 90 1/m) against
     # DOP853 at rtol 1e-9: both ~1e-8 m; 1e-6 m is the target
     error = np.linalg.norm(trajectory.point - reference.contact, axis=1)
-    assert error.max() < 1e-6, error.max()
     angle = np.linalg.norm(trajectory.rotation - reference.rotation, axis=(1, 2))
+    print(  # the figures of benchmarks/results/blended_caps.md (pytest -s shows them)
+        f"egg: {len(names)} switches {names}, contact error max {error.max():.2e} m, "
+        f"rotation error max {angle.max():.2e}, min margin {trajectory.min_margin:.2e} m"
+    )
+    assert error.max() < 1e-6, error.max()
     assert angle.max() < 1e-6, angle.max()
     assert trajectory.min_margin > 0.0
 
@@ -99,6 +103,10 @@ def test_the_path_does_not_depend_on_where_the_switch_happens(egg_atlas) -> None
     _, other = _roll(fit, other_atlas)
     times = [s.time for s in trajectory.switches]
     other_times = [s.time for s in other.switches]
+    print(
+        f"egg switch times {times} and with other margins {other_times}; path difference "
+        f"{np.abs(other.point - trajectory.point).max():.2e} m"
+    )
     assert len(other_times) == len(times) >= 3
     # the switches moved by several steps (0.15 x the band is ~0.6 mm of path, 2 steps)
     assert min(abs(a - b) for a, b in zip(times, other_times, strict=True)) >= DT
@@ -180,5 +188,6 @@ def test_over_an_end_and_back_matches_the_reference(case) -> None:
     )  # fmt: skip
     assert reference.gap < 1e-9
     error = np.linalg.norm(trajectory.point - reference.contact, axis=1)
+    print(f"{name}: {len(names)} switches {names}, contact error max {error.max():.2e} m")
     assert error.max() < 1e-6, error.max()
     assert trajectory.min_margin > 0.0
