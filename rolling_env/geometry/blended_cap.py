@@ -115,7 +115,8 @@ def ray_newton_step(
 ) -> FloatArray:
     """The Newton step ``-J^{-1} G`` (..., 3) in ``(u, v, s)`` of ``G = X - c - s w``.
 
-    :param x, x_u, x_v: the tube's point and first derivatives at ``(u, v)``, (..., 3).
+    :param x: the tube's point at ``(u, v)``, (..., 3).
+    :param x_u: its first derivative in ``u``; ``x_v`` in ``v``.
     :param centre: (3,) ``c``; ``s`` (...) the ray parameter; ``w`` (..., 3) the ray.
     """
     residual = x - centre - s[..., None] * w
@@ -194,7 +195,9 @@ class RayTable(NamedTuple):
 
     :ivar theta0: angle of the first row (radians); ``d_theta`` the row spacing.
     :ivar n_phi: columns over the azimuth ``phi`` in [0, 2 pi) (``atan2(b, a)``).
-    :ivar u, v, s: (n_theta, n_phi) the solution at each node (radians, radians, metres).
+    :ivar u: (n_theta, n_phi) the solution's ``u`` at each node (radians).
+    :ivar v: its ``v`` (radians).
+    :ivar s: its ray parameter ``s`` (metres).
     """
 
     theta0: float

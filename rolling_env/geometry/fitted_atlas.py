@@ -94,7 +94,8 @@ class CapPlan(NamedTuple):
 
     :ivar end: ``"start"`` or ``"end"``.
     :ivar chart: the :class:`~.blended_cap.BlendedCapChart`.
-    :ivar theta_a_deg, theta_b_deg: the blend's start and end (degrees).
+    :ivar theta_a_deg: the blend's start (degrees).
+    :ivar theta_b_deg: the blend's end (degrees).
     :ivar max_angle_deg: the cap's trusted cone (degrees).
     :ivar tube_end: ``v`` of the tube's trusted end on this side (radians).
     :ivar overlap: the smallest arc length across the overlap band (metres).
@@ -220,9 +221,12 @@ def atlas_from_fit(
     """The fitted object's :class:`~rolling_env.atlas.Atlas` (module docstring).
 
     :param fit: a :func:`~.caps.fit_atlas_charts` result.
-    :param enter_fraction, leave_fraction: the hysteresis margins as fractions of the
-        narrowest overlap band (``0 <= leave < enter``, ``enter + leave < 1``).
-    :param blend_deg, cap_max_deg, refit: see :func:`plan_atlas`.
+    :param enter_fraction: the enter margin as a fraction of the narrowest overlap band.
+    :param leave_fraction: the leave margin as such a fraction (``0 <= leave < enter``,
+        ``enter + leave < 1``).
+    :param blend_deg: see :func:`plan_atlas`.
+    :param cap_max_deg: see :func:`plan_atlas`.
+    :param refit: see :func:`plan_atlas`.
     :raises AtlasError: bad fractions, or a cap that cannot blend into the tube.
     """
     if not (0.0 <= leave_fraction < enter_fraction and enter_fraction + leave_fraction < 1.0):
