@@ -16,6 +16,7 @@ at ``c_dot = R_s w_sph x n`` (``n = (c - p) / |c - p|``) and ``Q_dot = [w_sph]_x
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -155,13 +156,16 @@ def simulate(
         return np.concatenate([c_dot, (_hat(w_sphere) @ y[3:].reshape(3, 3)).ravel()])
 
     y0 = np.concatenate([contact0 + sphere_radius * normal0, np.asarray(rotation0).ravel()])
+    # the samples are projected afterwards in time order from the starting warm starts
+    # (the projector's state at the end of the integration belongs to the last sample)
+    sampler = copy.deepcopy(projector)
     sol = solve_ivp(
         rhs, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol
     )
     assert sol.success, sol.message
     contacts, charts, rotations, centres = [], [], [], []
     for y in sol.y.T:
-        p, chart = projector.project(y[:3])
+        p, chart = sampler.project(y[:3])
         contacts.append(p)
         charts.append(chart)
         rotations.append(y[3:].reshape(3, 3))

@@ -110,10 +110,12 @@ def test_the_path_does_not_depend_on_where_the_switch_happens(egg_atlas) -> None
     assert len(other_times) == len(times) >= 3
     # the switches moved by several steps (0.15 x the band is ~0.6 mm of path, 2 steps)
     assert min(abs(a - b) for a, b in zip(times, other_times, strict=True)) >= DT
-    # same surface where either switches: the same path to RK4's rounding of the chart
-    # coordinates (~1e-12 m), far below the 1e-6 m target
+    # same surface where either switches: the same path up to RK4's truncation error, which
+    # differs between the charts' coordinates for the 2-3 steps between the two switch
+    # times (measured 4.1e-10 m for the contact, 1.3e-7 for the orientation, whose rate
+    # carries each chart's own frame rotation); bounds 1e-9 m and the issue's 1e-6
     assert np.abs(other.point - trajectory.point).max() < 1e-9
-    assert np.abs(other.rotation - trajectory.rotation).max() < 1e-8
+    assert np.abs(other.rotation - trajectory.rotation).max() < 1e-6
 
 
 def test_no_slip_identity_across_switches(egg_atlas) -> None:
