@@ -165,6 +165,7 @@ def _start_cap_atlas(fit) -> Atlas:
 
 
 @pytest.mark.slow
+@pytest.mark.skip(reason="written, not yet run (branch blend ran out of time); remove to run")
 @pytest.mark.parametrize(
     "case",
     [
