@@ -42,6 +42,7 @@ nav:
           - Whole object (caps): project/benchmarks/caps.md
           - Compact bodies: project/benchmarks/compact.md
           - Branched objects: project/benchmarks/branches.md
+          - Blended caps (one surface): project/benchmarks/blended_caps.md
           - Kinematics: project/benchmarks/kinematics.md
           - Step control: project/benchmarks/step_control.md
           - Atlas engine: project/benchmarks/atlas.md

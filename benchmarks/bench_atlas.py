@@ -48,7 +48,7 @@ def capsule():
 def fitted():
     from rolling_env.geometry.cap_shapes import cap_object
     from rolling_env.geometry.caps import fit_atlas_charts
-    from rolling_env.geometry.fit_atlas import atlas_from_fit
+    from rolling_env.geometry.fitted_atlas import unblended_atlas as atlas_from_fit
 
     points, _ = cap_object("blunt", n_points=20_000, seed=0)
     return atlas_from_fit(fit_atlas_charts(points, source="blunt"), tolerance=1e-3)

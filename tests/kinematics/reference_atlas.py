@@ -1,67 +1,175 @@
-"""Closest-point projection onto a fitted radial atlas, for the independent 3-D reference.
+"""An independent 3-D simulation of a sphere rolling on an atlas surface, no Montana equations.
 
-:func:`tests.kinematics.reference_closed.simulate` needs only ``shape.project(c)``: the
-closest surface point to the sphere centre ``c``. Here the surface is a fitted compact
-atlas (``X = c0 + r(d) d`` on six charts), and the projection minimises ``|X(a, b) - c|^2``
-by Newton's method in the chart whose axis is nearest the direction of ``c`` (started at
-the previous call's foot when it was in the same chart, else at the surface point on the
-ray from the atlas's centre through ``c``). It uses the charts' embedding and its
-derivatives (the surface itself) and nothing of the rolling model (no contact frame, no
-shape operator, no Montana equations).
+The pattern of :mod:`tests.kinematics.reference_closed` (sphere centre ``c`` and rotation
+``Q`` as a rigid body, contact by closest-point projection of ``c``), for a surface known
+only through its charts' embeddings ``X(a, b)`` (e.g. a fitted object's atlas): the contact
+is the point minimising ``|c - X(a, b)|``, found here by Newton's method on the gradient of
+``|X - c|^2 / 2`` with its exact Hessian (the charts' first and second derivatives), in
+every chart whose trusted region holds the solution, warm-started from the last solution
+in that chart. Where several charts hold it (their overlap), the one with the largest
+margin is used; the charts must agree there (the point of the blended caps), so which one
+does not matter. The rolling model's frames, rates and switching logic are not used.
 
-:class:`ExactProjection` wraps an exact shape's closed-form ``closest`` (the rounded box
-of :mod:`rolling_env.geometry.compact_shapes`).
+Inputs are in world coordinates: the sphere spins at ``w_sph = -omega``, its centre moves
+at ``c_dot = R_s w_sph x n`` (``n = (c - p) / |c - p|``) and ``Q_dot = [w_sph]_x Q``.
 """
 
 from __future__ import annotations
 
+import copy
+from dataclasses import dataclass, field
+
 import numpy as np
+from scipy.integrate import solve_ivp
+
+ITERATIONS = 50
+TOL = 1e-14  # chart coordinates (radians or tan): ~1e-16 m on these objects
 
 
-class AtlasProjection:
-    """``project(c)``: the closest point of a radial atlas's surface to ``c`` (3,)."""
+@dataclass
+class AtlasProjector:
+    """Closest-point projection onto the union of an atlas's trusted regions.
 
-    def __init__(self, atlas, centre: np.ndarray) -> None:
-        self.atlas = atlas
-        self.centre = np.asarray(centre, dtype=float)
-        self.axes = np.array([chart.frame[2] for chart in atlas.charts])
-        self.last: tuple[int, float, float] | None = None
+    :param charts: objects with ``embedding_derivatives(a, b)`` and ``margin(a, b)``.
+    :param guesses: per chart, the last solution's ``(a, b)`` (set by :meth:`seed`).
+    """
 
-    def project(self, c: np.ndarray) -> np.ndarray:
-        k = int(np.argmax(self.axes @ (c - self.centre)))
-        chart = self.atlas.charts[k]
-        if self.last is not None and self.last[0] == k:  # warm start: the previous foot
-            a, b = self.last[1], self.last[2]
-        else:
-            a, b = (float(x) for x in chart.inverse(c))
-        for _ in range(60):
-            jet = chart.embedding_derivatives(a, b)
-            diff = jet.x - c
-            gradient = np.array([diff @ jet.x_u, diff @ jet.x_v])
-            hessian = np.array(
+    charts: tuple
+    guesses: dict[int, tuple[float, float]] = field(default_factory=dict)
+    current: int = -1
+    last: np.ndarray | None = None
+
+    def _newton(self, k: int, c: np.ndarray, a: float, b: float) -> tuple[float, float] | None:
+        """Newton on ``grad |X(a, b) - c|^2 / 2 = 0`` from ``(a, b)``; a step that leaves the
+        chart's domain (non-finite ``X``) is halved until it does not (None if it cannot)."""
+        chart = self.charts[k]
+        jet = chart.embedding_derivatives(a, b)
+        for _ in range(ITERATIONS):
+            d = jet.x - c
+            g = np.array([d @ jet.x_u, d @ jet.x_v])
+            h = np.array(
                 [
-                    [jet.x_u @ jet.x_u + diff @ jet.x_uu, jet.x_u @ jet.x_v + diff @ jet.x_uv],
-                    [jet.x_u @ jet.x_v + diff @ jet.x_uv, jet.x_v @ jet.x_v + diff @ jet.x_vv],
+                    [jet.x_u @ jet.x_u + d @ jet.x_uu, jet.x_u @ jet.x_v + d @ jet.x_uv],
+                    [jet.x_u @ jet.x_v + d @ jet.x_uv, jet.x_v @ jet.x_v + d @ jet.x_vv],
                 ]
             )
-            step = np.linalg.solve(hessian, gradient)
-            size = float(np.abs(step).max())
-            if size > 0.02:  # damped far from the foot (a warm start across an edge)
-                step *= 0.02 / size
-            a, b = a - step[0], b - step[1]
-            if size < 1e-13:  # quadratic convergence: the next step ~1e-26
+            try:
+                step = -np.linalg.solve(h, g)
+            except np.linalg.LinAlgError:
+                return None
+            if not np.all(np.isfinite(step)):
+                return None
+            for _ in range(30):
+                trial = chart.embedding_derivatives(a + float(step[0]), b + float(step[1]))
+                if np.all(np.isfinite(trial.x)) and np.all(np.isfinite(trial.x_vv)):
+                    break
+                step = 0.5 * step
+            else:
+                return None
+            a, b, jet = a + float(step[0]), b + float(step[1]), trial
+            if np.abs(step).max() < TOL:
                 break
-        else:
-            raise RuntimeError(f"the projection of {c} did not converge")
-        self.last = (k, a, b)
-        return chart.embedding_derivatives(a, b).x
+        return a, b
+
+    def seed(self, k: int, a: float, b: float) -> None:
+        """Start chart ``k``'s Newton from ``(a, b)``."""
+        self.guesses[k] = (float(a), float(b))
+
+    def project(self, c: np.ndarray) -> tuple[np.ndarray, int]:
+        """The closest surface point to ``c`` (3,) and the chart it was found in.
+
+        The chart of the last projection is tried first and kept while the solution lies
+        in its trusted region; otherwise every seeded chart is tried and the one with the
+        largest margin is taken.
+        """
+        if self.current in self.guesses:
+            found = self._newton(self.current, c, *self.guesses[self.current])
+            if found is not None and float(self.charts[self.current].margin(*found)) > 0.0:
+                self.guesses[self.current] = found
+                self.last = self.charts[self.current].embedding_derivatives(*found).x
+                return self.last, self.current
+        if self.last is not None:  # restart the other charts from the last contact
+            for k, chart in enumerate(self.charts):  # the current one too: it may be stale
+                a, b = chart.inverse(self.last)
+                if np.isfinite(a) and np.isfinite(b):
+                    self.guesses[k] = (float(a), float(b))
+        best, best_margin, best_k = None, -np.inf, -1
+        tried = []
+        for k, guess in list(self.guesses.items()):
+            found = self._newton(k, c, *guess)
+            tried.append((k, guess, found))
+            if found is None:
+                continue
+            margin = float(self.charts[k].margin(*found))
+            tried[-1] = (k, guess, found, margin)
+            if np.isfinite(margin) and margin > -1e-3:
+                self.guesses[k] = found  # keep tracking it while it is near its region
+            if margin > best_margin:
+                best, best_margin, best_k = found, margin, k
+        assert best is not None and best_margin > 0.0, f"no chart holds the contact {c}: {tried}"
+        self.current = best_k
+        point = self.charts[best_k].embedding_derivatives(*best).x
+        self.last = point
+        return point, best_k
+
+    def seed_all(self, point: np.ndarray, inverses) -> None:
+        """Seed every chart from its inverse of a surface point (``inverses[k](p)``)."""
+        for k, inverse in enumerate(inverses):
+            a, b = inverse(point)
+            if np.isfinite(a) and np.isfinite(b):
+                self.seed(k, float(a), float(b))
 
 
-class ExactProjection:
-    """``project(c)`` of a shape with a closed-form ``closest(points) -> (point, normal)``."""
+def _hat(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
-    def __init__(self, shape) -> None:
-        self.shape = shape
 
-    def project(self, c: np.ndarray) -> np.ndarray:
-        return self.shape.closest(np.asarray(c, dtype=float)[None])[0][0]
+@dataclass
+class AtlasReference:
+    contact: np.ndarray  # (N, 3) m
+    rotation: np.ndarray  # (N, 3, 3) body -> world
+    chart: np.ndarray  # (N,) the chart each contact was found in
+    gap: float  # max | |c - p| - R_s | (m)
+
+
+def simulate(
+    projector: AtlasProjector,
+    contact0: np.ndarray,
+    normal0: np.ndarray,
+    rotation0: np.ndarray,
+    sphere_radius: float,
+    t_eval: np.ndarray,
+    omega,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> AtlasReference:
+    """Roll from ``contact0`` (normal ``normal0``), sphere at ``rotation0``; world ``omega``
+    (3,) or a callable of ``t``; sampled at ``t_eval``. Warm starts carry from one call to
+    the next."""
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        w_sphere = -np.asarray(omega(t) if callable(omega) else omega, dtype=float)
+        c = y[:3]
+        n = c - projector.project(c)[0]
+        n /= np.linalg.norm(n)
+        c_dot = sphere_radius * np.cross(w_sphere, n)
+        return np.concatenate([c_dot, (_hat(w_sphere) @ y[3:].reshape(3, 3)).ravel()])
+
+    y0 = np.concatenate([contact0 + sphere_radius * normal0, np.asarray(rotation0).ravel()])
+    # the samples are projected afterwards in time order from the starting warm starts
+    # (the projector's state at the end of the integration belongs to the last sample)
+    sampler = copy.deepcopy(projector)
+    sol = solve_ivp(
+        rhs, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol
+    )
+    assert sol.success, sol.message
+    contacts, charts, rotations, centres = [], [], [], []
+    for y in sol.y.T:
+        p, chart = sampler.project(y[:3])
+        contacts.append(p)
+        charts.append(chart)
+        rotations.append(y[3:].reshape(3, 3))
+        centres.append(y[:3])
+    contact = np.array(contacts)
+    gap = np.abs(np.linalg.norm(np.array(centres) - contact, axis=1) - sphere_radius).max()
+    return AtlasReference(contact, np.array(rotations), np.array(charts), float(gap))

@@ -45,7 +45,7 @@ def fitted():
     tube of fit_atlas_charts plus its two spline caps."""
     from rolling_env.geometry.cap_shapes import cap_object
     from rolling_env.geometry.caps import fit_atlas_charts
-    from rolling_env.geometry.fit_atlas import atlas_from_fit
+    from rolling_env.geometry.fitted_atlas import unblended_atlas as atlas_from_fit
 
     points, _ = cap_object("blunt", n_points=20_000, seed=0)
     fit = fit_atlas_charts(points, source="blunt")

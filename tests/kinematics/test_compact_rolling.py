@@ -8,7 +8,7 @@ round the box over its edges (a switch of chart at each).
 
 - :class:`AtlasRoller` on the fitted atlas against the rigid-body reference of
   ``tests/kinematics/reference_closed.py`` whose contact is the closest point of the
-  *fitted* surface, found by Newton's method in a chart (``reference_atlas.py``): the same
+  *fitted* surface, found by Newton's method in a chart (``reference_radial.py``): the same
   surface, none of the rolling model.
 - The same rollout against the reference on the *exact* rounded box (closed-form closest
   point): they differ by the fit's error and what it makes the path drift.
@@ -28,7 +28,7 @@ from rolling_env.geometry.compact import fit_compact
 from rolling_env.geometry.compact_shapes import compact_object
 from rolling_env.kinematics.atlas_rolling import AtlasRoller, contact_view, start_pose
 
-from .reference_atlas import AtlasProjection, ExactProjection
+from .reference_radial import AtlasProjection, ExactProjection
 from .reference_closed import simulate
 
 RS = 0.01  # sphere radius (m)

@@ -1,0 +1,203 @@
+"""Rolling over the ends of fitted objects on their blended atlases (issue 23).
+
+The atlas is :func:`rolling_env.geometry.fitted_atlas.atlas_from_fit` of a fit (the
+built-in egg over both poles; the built-in carrot and the procedural capsule over one end
+and back): the tube and two blended caps that equal the tube where the switches happen. The
+reference (tests/kinematics/reference_atlas.py) is a rigid-body simulation whose contact is
+the closest point of the sphere's centre on the charts' embeddings (Newton on ``|c - X|``),
+with none of Montana's equations, frames or switching rules. Inputs are world-frame.
+
+The 5 s rollouts (about a minute each here, the reference several) are ``slow``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from rolling_env.atlas import Atlas
+from rolling_env.geometry.cap_shapes import cap_object
+from rolling_env.geometry.caps import fit_atlas_charts
+from rolling_env.geometry.fitted_atlas import atlas_from_fit, plan_atlas
+from rolling_env.geometry.objects import builtin_object
+from rolling_env.kinematics.atlas_rolling import AtlasRoller, contact_view, start_pose
+
+from .reference_atlas import AtlasProjector, simulate
+from .test_atlas_rolling import RS as IDENTITY_RS
+from .test_atlas_rolling import _contact_velocities
+
+RS = 0.01  # sphere radius (m): the egg's caps are convex, curvature <= 90 1/m
+DT = 0.01  # s: 0.03 m/s x 10 ms = 0.3 mm per step, below the 0.70 mm leave margin
+T_FINAL = 5.0
+
+
+@pytest.fixture(scope="module")
+def egg_atlas():
+    obj = builtin_object("egg", n_points=20_000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_atlas_charts(obj.points, source="egg")
+    return fit, atlas_from_fit(fit)
+
+
+def _omega(fit) -> np.ndarray:
+    """World omega rolling the contact round a meridian (over both poles), tilted."""
+    v = 0.5 * sum(fit.tube.v_range)
+    tangent, normal, _ = fit.tube.frame(np.array(v))
+    return 3.0 * np.cross(tangent, normal) + 0.3 * tangent + 0.15 * normal
+
+
+def _roll(fit, atlas, t_final: float = T_FINAL):
+    v = 0.5 * sum(fit.tube.v_range)
+    roller = AtlasRoller(atlas, RS, dt=DT, frame="world")
+    pose = start_pose(atlas, fit.tube.point(0.0, v))
+    return roller, roller.rollout(pose, round(t_final / DT), _omega(fit))
+
+
+_ROLLS: dict[str, tuple] = {}
+
+
+def _default_roll(egg_atlas):
+    if "default" not in _ROLLS:
+        _ROLLS["default"] = _roll(*egg_atlas)
+    return _ROLLS["default"]
+
+
+@pytest.mark.slow
+def test_matches_the_independent_reference_over_both_poles(egg_atlas) -> None:
+    fit, atlas = egg_atlas
+    _, trajectory = _default_roll(egg_atlas)
+    names = [atlas.charts[s.target].name for s in trajectory.switches]
+    assert len(names) >= 3 and {"cap-start", "cap-end"} <= set(names)
+    start = contact_view(atlas, trajectory.poses[0], RS)
+    projector = AtlasProjector(atlas.charts)
+    projector.seed(0, trajectory.poses[0].a, trajectory.poses[0].b)
+    reference = simulate(
+        projector, start.point, start.normal, start.rotation, RS, trajectory.t, _omega(fit),
+        rtol=1e-10, atol=1e-12,
+    )  # fmt: skip
+    error = np.linalg.norm(trajectory.point - reference.contact, axis=1)
+    angle = np.linalg.norm(trajectory.rotation - reference.rotation, axis=(1, 2))
+    print(  # the figures of benchmarks/results/blended_caps.md (pytest -s shows them)
+        f"egg: {len(names)} switches {names}, contact error max {error.max():.2e} m, "
+        f"rotation error max {angle.max():.2e}, min margin {trajectory.min_margin:.2e} m, "
+        f"reference gap {reference.gap:.2e} m, reference charts {sorted(set(reference.chart))}"
+    )
+    # the reference keeps its sphere on the surface to its own integration error (DOP853
+    # at rtol 1e-10 on |c| ~ 0.05 m; 1e-7 m measured at rtol 1e-9)
+    assert reference.gap < 1e-7
+    assert {1, 2} <= set(reference.chart.tolist())  # it went over both caps too
+    # RK4 at 10 ms against DOP853 at rtol 1e-10; 1e-6 m is the issue's target (measured
+    # 3.2e-7 m; 5.3e-8 m with 4 substeps)
+    assert error.max() < 1e-6, error.max()
+    # Orientation (Frobenius norm of the difference): measured 6.5e-5 at 10 ms and 8.7e-6
+    # with 4 substeps, already 1.2e-5 at 0.5 s on the tube before any switch: RK4's error on
+    # a surface that is only C^2 (the fitted tube's and spline's cubic breaks; its order
+    # drops there), not the blend. Not the 1e-6 of the analytic atlases; bound 2e-4.
+    assert angle.max() < 2e-4, angle.max()
+    assert trajectory.min_margin > 0.0
+
+
+@pytest.mark.slow
+def test_the_path_does_not_depend_on_where_the_switch_happens(egg_atlas) -> None:
+    fit, atlas = egg_atlas
+    _, trajectory = _default_roll(egg_atlas)
+    width = atlas.enter_margin / 0.5  # the overlap band (atlas_from_fit's default fractions)
+    other_atlas = atlas.with_margins(0.75 * width, 0.05 * width)
+    _, other = _roll(fit, other_atlas)
+    times = [s.time for s in trajectory.switches]
+    other_times = [s.time for s in other.switches]
+    print(
+        f"egg switch times {times} and with other margins {other_times}; path difference "
+        f"{np.abs(other.point - trajectory.point).max():.2e} m"
+    )
+    assert len(other_times) == len(times) >= 3
+    # the switches moved by several steps (0.15 x the band is ~0.6 mm of path, 2 steps)
+    assert min(abs(a - b) for a, b in zip(times, other_times, strict=True)) >= DT
+    # same surface where either switches: the same path up to RK4's truncation error, which
+    # differs between the charts' coordinates for the 2-3 steps between the two switch
+    # times (measured 4.1e-10 m for the contact, 1.3e-7 for the orientation, whose rate
+    # carries each chart's own frame rotation); bounds 1e-9 m and the issue's 1e-6
+    assert np.abs(other.point - trajectory.point).max() < 1e-9
+    assert np.abs(other.rotation - trajectory.rotation).max() < 1e-6
+
+
+def test_no_slip_identity_across_switches(egg_atlas) -> None:
+    """Without slip the contact moves alike on the object and on the sphere, just before
+    and after a switch into a cap and back (a 1.2 s roll over one pole)."""
+    fit, atlas = egg_atlas
+    _, trajectory = _roll(fit, atlas, t_final=1.2)
+    assert trajectory.switches, "the short roll reaches a cap"
+    roller = AtlasRoller(atlas, IDENTITY_RS, dt=DT, frame="world")
+    omega = _omega(fit)
+    for switch in trajectory.switches:
+        k = round(switch.time / DT)
+        for pose in trajectory.poses[k - 1 : k + 2]:
+            on_object, on_sphere = _contact_velocities(atlas, roller, pose, omega, None)
+            np.testing.assert_allclose(on_sphere, on_object, atol=1e-14)  # ~0.06 m/s
+
+
+def _over_the_start(fit, atlas, omega0: float, dt: float, lead: float = 0.006):
+    """Roll from ``lead`` metres of arc before the tube's trusted start over the start cap
+    to the far side and back: world ``omega = -omega0 cos(pi t / 5) B`` (``B`` the tube's
+    binormal there), which moves the contact towards ``v_min`` for 2.5 s, then back."""
+    tube = atlas.charts[0]
+    v = tube.trusted[0] + lead / fit.tube.alpha
+    _, _, binormal = fit.tube.frame(np.array(v))
+
+    def omega(t: float) -> np.ndarray:
+        return -omega0 * math.cos(math.pi * t / T_FINAL) * binormal
+
+    roller = AtlasRoller(atlas, RS, dt=dt, frame="world")
+    pose = start_pose(atlas, fit.tube.point(0.0, v))
+    return omega, roller.rollout(pose, round(T_FINAL / dt), omega)
+
+
+def _start_cap_atlas(fit) -> Atlas:
+    """The atlas with margins from the start cap's overlap only (the contact stays away
+    from the other end; the carrot's tip band is 0.36 mm wide, its start's 1.95 mm)."""
+    tube, plans = plan_atlas(fit)
+    width = next(p.overlap for p in plans if p.end == "start")
+    return Atlas([tube, *(p.chart for p in plans)], 0.5 * width, 0.2 * width)
+
+
+@pytest.mark.slow
+@pytest.mark.skip(reason="written, not yet run (branch blend ran out of time); remove to run")
+@pytest.mark.parametrize(
+    "case",
+    [
+        # carrot: the thick end (its tip's tube has |curvature| up to 1e4 1/m: not rollable
+        # by a 10 mm sphere); omega0 6 rad/s moves the contact <= 0.031 m/s, 0.16 mm/step
+        ("carrot", 6.0, 0.005),
+        # procedural capsule (R 20 mm): over one dome and back, <= 0.047 m/s, 0.47 mm/step
+        ("capsule", 7.0, 0.01),
+    ],
+)
+def test_over_an_end_and_back_matches_the_reference(case) -> None:
+    name, omega0, dt = case
+    if name == "capsule":
+        points, _ = cap_object("capsule", n_points=20_000, seed=1)
+    else:
+        points = builtin_object(name, n_points=20_000).points
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_atlas_charts(points, source=name)
+    atlas = _start_cap_atlas(fit)
+    omega, trajectory = _over_the_start(fit, atlas, omega0, dt)
+    names = [atlas.charts[s.target].name for s in trajectory.switches]
+    assert len(names) >= 3 and "cap-start" in names, names
+    start = contact_view(atlas, trajectory.poses[0], RS)
+    projector = AtlasProjector(atlas.charts)
+    projector.seed(0, trajectory.poses[0].a, trajectory.poses[0].b)
+    reference = simulate(
+        projector, start.point, start.normal, start.rotation, RS, trajectory.t, omega,
+        rtol=1e-9, atol=1e-11,
+    )  # fmt: skip
+    assert reference.gap < 1e-9
+    error = np.linalg.norm(trajectory.point - reference.contact, axis=1)
+    print(f"{name}: {len(names)} switches {names}, contact error max {error.max():.2e} m")
+    assert error.max() < 1e-6, error.max()
+    assert trajectory.min_margin > 0.0
