@@ -278,9 +278,10 @@ def unblended_atlas(
     (:mod:`rolling_env.kinematics.atlas_kernels`) rolls on until the blended cap is one of
     its chart kinds; :func:`atlas_from_fit` is the one surface.
 
-    :param enter_margin, leave_margin: hysteresis (metres); by default
-        :data:`UNBLENDED_ENTER_FRACTION` and :data:`UNBLENDED_LEAVE_FRACTION` of the smallest cap's stop radius
-        (of the tube's mean radius at its middle if no cap was fitted).
+    :param enter_margin: hysteresis (metres); by default :data:`UNBLENDED_ENTER_FRACTION`
+        of the smallest cap's stop radius (of the tube's mean radius at its middle if no
+        cap was fitted).
+    :param leave_margin: likewise, :data:`UNBLENDED_LEAVE_FRACTION` of it by default.
     :param tolerance: the atlas's transition tolerance (metres; see the module docstring).
     :raises AtlasError: a fit that is not an :class:`~.caps.AtlasFit`, or bad margins.
     """

@@ -28,8 +28,8 @@ from rolling_env.geometry.compact import fit_compact
 from rolling_env.geometry.compact_shapes import compact_object
 from rolling_env.kinematics.atlas_rolling import AtlasRoller, contact_view, start_pose
 
-from .reference_radial import AtlasProjection, ExactProjection
 from .reference_closed import simulate
+from .reference_radial import AtlasProjection, ExactProjection
 
 RS = 0.01  # sphere radius (m)
 DT = 5e-3  # s: the contact moves <= 0.1 m/s x 5 ms = 0.5 mm, below the 0.67 mm leave margin
