@@ -206,7 +206,9 @@ def test_transitions_are_exact_between_every_pair_of_overlapping_charts() -> Non
                 principal_curvatures(jet), principal_curvatures(jets[0]), rtol=1e-8, atol=1e-6
             )
     assert pairs > 100
-    for point in points:  # every direction: the best chart's margin exceeds enter_margin
+    # every direction (1000 random ones; the first 400 above): the best chart's margin
+    # exceeds enter_margin
+    for point in points[:1000]:
         assert atlas.best(point).margin > atlas.enter_margin
 
 

@@ -95,9 +95,29 @@ def _compiled_rollout(roller, pose, n_steps, omega, slip, frame):
     return poses, switches
 
 
-@pytest.mark.parametrize("frame", ["world", "contact"])
-@pytest.mark.parametrize("slipping", [False, True])
-@pytest.mark.parametrize("name", ["ellipsoid", "capsule", "torus", "fitted"])
+# Every atlas in both frames with and without slip; by default one case per analytic atlas
+# and two on the fitted one cover each atlas, each frame and slip (the full 16 with -m slow:
+# the numpy roller makes each case 3-16 s).
+_DEFAULT_CASES = {
+    ("ellipsoid", False, "world"),
+    ("capsule", True, "contact"),
+    ("torus", True, "world"),
+    ("fitted", False, "contact"),
+    ("fitted", True, "world"),
+}
+_ROLLER_CASES = [
+    pytest.param(
+        name, slipping, frame,
+        marks=() if (name, slipping, frame) in _DEFAULT_CASES else pytest.mark.slow,
+        id=f"{name}-{slipping}-{frame}",
+    )
+    for name in ("ellipsoid", "capsule", "torus", "fitted")
+    for slipping in (False, True)
+    for frame in ("world", "contact")
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "slipping", "frame"), _ROLLER_CASES)
 def test_compiled_matches_the_numpy_roller(name, slipping, frame, request) -> None:
     fitted_atlas = request.getfixturevalue("fitted") if name == "fitted" else None
     atlas, pose, omega, settings, rs = _setup(name, fitted_atlas)
