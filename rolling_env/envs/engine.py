@@ -10,8 +10,9 @@ env of the package (the single Box and goal envs are B = 1 clients, the Gymnasiu
   tracked pose RK4 (:class:`~rolling_env.kinematics.PoseRK4`, model and backend from the
   arguments), then one compiled pass (:func:`.kernels.observe`) for observation,
   distances, reward, termination and truncation;
-- the info schema (:data:`INFO_FIELDS`), the observations (Box or Dict layout) and
-  ``compute_reward`` (the goal variant's reward, the same compiled code as the step's);
+- the info schema (:data:`INFO_FIELDS`), the observations (Box or Dict layout),
+  ``compute_reward`` (the goal variant's reward, the same compiled code as the step's) and
+  ``relabel_observations`` (HER: the goal-frame block towards another goal, likewise);
 - autoreset, in both Gymnasium 1.x conventions (``NEXT_STEP``, ``SAME_STEP``) or none.
 
 Row ``i`` reset from a generator seeded with ``s`` is exactly the single env's
@@ -1132,6 +1133,80 @@ class RollingContactEngine:
             *self.config.distance_tables, self.consts, out,
         )  # fmt: skip
         return out.item() if shape == () else out.reshape(shape)
+
+    def relabel_observations(
+        self, observation: ArrayLike, desired_goal: ArrayLike, info: Any = None
+    ) -> NDArray[np.float32]:
+        """Stored ``observation`` values (..., 12 + w) with their goal-frame block recomputed
+        towards ``desired_goal`` (..., g): what the step would have observed in the same
+        configuration with that goal (HER relabelling; float32, a new array).
+
+        The configuration comes from the stored features themselves: ``(u_g, v_g)`` from
+        features 0-2, ``n_s`` from 3-5 and ``psi`` from 6-7 (they fix the orientation), by
+        :func:`.kernels.decode_states`; the block is the step's compiled code
+        (:func:`.kernels.goal_frame_rows`, :func:`.kernels.goal_frame_features`) on the
+        contact terms of that configuration. It equals the step's block up to the float32
+        rounding of the stored features and goal; features 0-11 are returned unchanged.
+        With observation noise the block is computed from the noisy features and carries
+        no noise of its own. Without ``observation="goal_frame"`` the observation is
+        returned as is (a float32 copy). A multi-object env needs ``info`` (as
+        :meth:`compute_reward`: a dict or one dict per row with ``object_index``).
+
+        :raises EnvConfigurationError: a Box (not goal-conditioned) engine; shapes that
+            do not fit the layout; non-finite values; a task with the spin term but not the
+            sphere term (its goal encoding does not fix the goal's sphere chart).
+        """
+        if not self.goal_conditioned:
+            raise EnvConfigurationError(
+                "relabel_observations is for the goal-conditioned (Dict) variant; this "
+                "engine has Box observations"
+            )
+        cfg = self.config
+        g, frame = cfg.task.goal_dim, goal_frame_width(cfg)
+        width = N_FEATURES + frame
+        obs = np.asarray(observation)
+        goals = np.asarray(desired_goal)
+        if (
+            obs.ndim == 0 or goals.ndim == 0 or obs.shape[-1] != width
+            or goals.shape[-1] != g or obs.shape[:-1] != goals.shape[:-1]
+        ):  # fmt: skip
+            raise EnvConfigurationError(
+                f"relabel_observations needs observations (..., {width}) and desired goals "
+                f"(..., {g}) with the same leading shape, got {obs.shape} and {goals.shape}"
+            )
+        out = np.array(obs, dtype=np.float32)  # a new C-contiguous array
+        if frame == 0:
+            return out
+        if cfg.task.uses_spin and not cfg.task.uses_sphere:
+            raise EnvConfigurationError(
+                f"relabel_observations cannot rebuild the spin error of task "
+                f"{cfg.task.name!r}: its goal has no sphere point"
+            )
+        if not (np.isfinite(obs).all() and np.isfinite(goals).all()):
+            raise EnvConfigurationError("observation and desired_goal must be finite")
+        rows = out.reshape(-1, width)
+        features = np.ascontiguousarray(rows[:, :N_FEATURES], dtype=np.float64)
+        codes = np.ascontiguousarray(goals.reshape(-1, g), dtype=np.float64)
+        if self.n_objects > 1:
+            index = self._object_index(info, obs.shape[:-1])
+        else:
+            index = np.zeros(rows.shape[0], dtype=np.int64)
+        block = np.empty((rows.shape[0], frame))
+        for k, part in self._groups(index):
+            consts = self.consts if self.n_objects == 1 else self._consts_bank[k]
+            states = np.empty((part.size, 5))
+            kernels.decode_states(features[part], consts, states)
+            poses = states_to_poses(states)
+            terms = np.empty((part.size, N_TERMS))
+            self.steppers[k].contact_terms(poses, terms)
+            chunk = np.empty((part.size, frame))
+            arc, perimeter, geodesic = self.configs[k].distance_tables
+            kernels.goal_frame_rows(
+                poses, terms, codes[part], arc, perimeter, geodesic, consts, chunk
+            )
+            block[part] = chunk
+        rows[:, N_FEATURES:] = block
+        return out
 
     def _object_index(self, info: Any, shape: tuple[int, ...]) -> NDArray[np.int64]:
         """The bank index of goals of ``shape`` from ``info["object_index"]`` (a dict or a

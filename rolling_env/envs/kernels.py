@@ -247,13 +247,21 @@ def _code_distances(
     """:func:`_distances` between two goal encodings given term by term (``cos u, sin u,
     v_n``, ``n_s``, ``cos psi, sin psi``; unused terms 0): the definition behind
     compute_reward."""
-    half = 0.5 * (consts[C_V_MAX] - consts[C_V_MIN])
-    v_min = consts[C_V_MIN]
+    u_a, v_a = decode_object(a0, a1, a2, consts)
+    u_d, v_d = decode_object(d0, d1, d2, consts)
     return _distances(
-        math.atan2(a1, a0), v_min + (a2 + 1.0) * half, n_x, n_y, n_z, c, s,
-        math.atan2(d1, d0), v_min + (d2 + 1.0) * half, g_x, g_y, g_z, g_c, g_s,
+        u_a, v_a, n_x, n_y, n_z, c, s, u_d, v_d, g_x, g_y, g_z, g_c, g_s,
         arc, perimeter, geodesic, consts,
     )  # fmt: skip
+
+
+@_jit
+def decode_object(c: float, s: float, v_n: float, consts: FloatArray) -> tuple[float, float]:
+    """The object contact ``(u_g, v_g)`` (radians, chart units) of its encoding ``(cos u_g,
+    sin u_g, v_n)`` (features 0-2, a goal's object term): the inverse of the encoding, as
+    ``compute_reward`` reads it."""
+    half = 0.5 * (consts[C_V_MAX] - consts[C_V_MIN])
+    return math.atan2(s, c), consts[C_V_MIN] + (v_n + 1.0) * half
 
 
 @_jit
@@ -692,6 +700,92 @@ def goal_frame_features(
     o[j + 2] = _squash(c_yy)
 
 
+# ----------------------------------------------------------------------------- relabelling
+# HER replaces an observation's desired goal; the goal-frame block must then be recomputed
+# towards the new goal (RollingContactEngine.relabel_observations). The stored features
+# carry the whole configuration: (u_g, v_g) in features 0-2, n_s in 3-5, psi in 6-7 (the
+# orientation A is fixed by n_s and psi: A n_s = -z_g, A x_s = (cos psi, -sin psi, 0)).
+@_jit
+def decode_states(features: FloatArray, consts: FloatArray, out: FloatArray) -> None:
+    """Chart states ``[u_g, v_g, u_s, v_s, psi]`` (N, 5) of observation features (N, >= 8).
+
+    ``u_g, v_g`` by :func:`decode_object` (``v_g`` clipped to the v range: the feature is
+    clipped too); the sphere chart angles in the canonical chart the step reads them in
+    (:func:`sphere_read_off`: ``u_s = atan2(n_z, |(n_x, n_y)|)`` in [-pi/2, pi/2], well
+    conditioned near the poles, ``v_s = atan2(-n_y, n_x)``); ``psi = atan2(sin, cos)``.
+    """
+    v_min, v_max = consts[C_V_MIN], consts[C_V_MAX]
+    for b in range(features.shape[0]):
+        f = features[b]
+        u, v = decode_object(f[0], f[1], f[2], consts)
+        out[b, 0] = u
+        out[b, 1] = min(max(v, v_min), v_max)
+        out[b, 2] = math.atan2(f[5], math.sqrt(f[3] * f[3] + f[4] * f[4]))
+        out[b, 3] = math.atan2(-f[4], f[3])
+        out[b, 4] = math.atan2(f[7], f[6])
+
+
+@_jit
+def decode_goal(code: FloatArray, consts: FloatArray, goal: FloatArray) -> None:
+    """The goal row (the ``G_*`` columns, written into ``goal``) of a goal encoding in the
+    task's layout: the object term by :func:`decode_object`; the sphere point normalised,
+    its chart angles as :func:`decode_states` reads them; the spin's cosine and sine. Terms
+    the task ignores are 0 (the goal-frame block does not read them)."""
+    for j in range(N_GOAL):
+        goal[j] = 0.0
+    o, p, q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
+    if o >= 0.0:
+        i = int(o)
+        goal[G_U], goal[G_V] = decode_object(code[i], code[i + 1], code[i + 2], consts)
+    if p >= 0.0:
+        i = int(p)
+        g_x, g_y, g_z = code[i], code[i + 1], code[i + 2]
+        norm = math.sqrt(g_x * g_x + g_y * g_y + g_z * g_z)
+        if norm > 0.0:
+            g_x, g_y, g_z = g_x / norm, g_y / norm, g_z / norm
+        goal[G_NX], goal[G_NY], goal[G_NZ] = g_x, g_y, g_z
+        goal[G_US] = math.atan2(g_z, math.sqrt(g_x * g_x + g_y * g_y))
+        goal[G_VS] = math.atan2(-g_y, g_x)
+    if q >= 0.0:
+        i = int(q)
+        goal[G_COS], goal[G_SIN] = code[i], code[i + 1]
+        goal[G_PSI] = math.atan2(code[i + 1], code[i])
+
+
+@_jit
+def goal_frame_rows(
+    poses: FloatArray, terms: FloatArray, goal_codes: FloatArray, arc: FloatArray,
+    perimeter: FloatArray, geodesic: GeodesicArrays, consts: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """The goal-frame blocks (N, :func:`goal_frame_width`) of poses (N, 6) with their
+    contact terms (N, N_TERMS) towards goal encodings (N, g) (:func:`decode_goal`): the
+    sphere read-off, section terms and :func:`goal_frame_features` of :func:`observe`, so
+    a relabelled block is the step's towards that goal (up to the float32 rounding of the
+    stored features and goal)."""
+    rs = consts[C_RS]
+    goal = np.empty(N_GOAL)
+    for b in range(poses.shape[0]):
+        w, x, y, z = poses[b, 2], poses[b, 3], poses[b, 4], poses[b, 5]
+        _, _, n_x, n_y, n_z, _, _ = sphere_read_off(w, x, y, z)
+        _, root, k = section_terms(terms[b, 0], terms[b, 1], terms[b, 2], rs)
+        decode_goal(goal_codes[b], consts, goal)
+        goal_frame_features(
+            out[b], 0, poses[b, 0], poses[b, 1], poses[b], n_x, n_y, n_z, terms[b], root, k,
+            goal, arc, perimeter, geodesic, consts,
+        )  # fmt: skip
+
+
+@_jit
+def section_terms(r: float, r_u: float, r_uu: float, rs: float) -> tuple[float, float, float]:
+    """``(R, sqrt(S1), R_s k_nu)`` of the section at a contact from its radius terms ``R,
+    R_u, R_uu`` (metres; ``R`` floored at 0, ``S1 = R^2 + R_u^2`` at 1e-200 so that ``S1
+    S1^(1/2)`` never underflows to 0 at a degenerate section, ``R = R_u = 0``)."""
+    r = max(r, 0.0)
+    s1 = max(r * r + r_u * r_u, 1e-200)
+    root = math.sqrt(s1)
+    return r, root, rs * (r * r - r * r_uu + 2.0 * r_u * r_u) / (s1 * root)
+
+
 @_jit
 def observe(
     poses: FloatArray, terms: FloatArray, goals: FloatArray, goal_codes: FloatArray,
@@ -748,11 +842,7 @@ def observe(
             r, r_u, r_uu = radius_terms_sincos(sin_u, cos_u, v_c, breaks, table)
         else:
             r, r_u, r_uu = terms[b, 0], terms[b, 1], terms[b, 2]
-        r = max(r, 0.0)
-        # floor: S1 S1^(1/2) must not underflow to 0 at a degenerate section (R = R_u = 0)
-        s1 = max(r * r + r_u * r_u, 1e-200)
-        root = math.sqrt(s1)
-        k = rs * (r * r - r * r_uu + 2.0 * r_u * r_u) / (s1 * root)
+        r, root, k = section_terms(r, r_u, r_uu, rs)
         su, cu, n_x, n_y, n_z, cos_psi, sin_psi = sphere_read_off(w, x, y, z)
         o = out[b]
         o[0] = cos_u

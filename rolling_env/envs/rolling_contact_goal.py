@@ -38,8 +38,10 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
     (:mod:`rolling_env.envs.tasks`). With ``observation="goal_frame"``, ``observation`` is
     ``(12 + w,)``: the goal-frame block of :class:`~rolling_env.envs.RollingContactEnv`
     follows the features (bounds +-5 for the errors); the goals are unchanged, so
-    ``compute_reward`` stays exact. A HER-relabelled transition keeps the episode's own
-    goal-frame errors (HER replaces only ``desired_goal``).
+    ``compute_reward`` stays exact. HER replaces only ``desired_goal``, so a relabelled
+    transition would keep the errors towards the episode's own goal:
+    :meth:`relabel_observations` recomputes the block towards the new goal (what
+    ``agents.her.GoalFrameHerReplayBuffer`` calls).
 
     ## Rewards
 
@@ -84,6 +86,16 @@ class RollingContactGoalEnv(RollingContactSingleEnv):
         """
         reward: FloatArray | float = self.engine.compute_reward(achieved_goal, desired_goal, info)
         return reward
+
+    def relabel_observations(
+        self, observation: ArrayLike, desired_goal: ArrayLike, info: Any = None
+    ) -> NDArray[np.float32]:
+        """Stored ``observation`` values (..., 12 + w) with the goal-frame block recomputed
+        towards ``desired_goal`` (..., g), as the step would observe them (float32; a copy
+        unchanged without ``observation="goal_frame"``). ``info`` as
+        :meth:`compute_reward` (a multi-object env needs ``object_index``). See
+        :meth:`rolling_env.envs.engine.RollingContactEngine.relabel_observations`."""
+        return self.engine.relabel_observations(observation, desired_goal, info)
 
     def compute_terminated(
         self, achieved_goal: ArrayLike, desired_goal: ArrayLike, info: Any

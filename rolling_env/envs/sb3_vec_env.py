@@ -7,7 +7,8 @@ episode; the last one is in ``infos[i]["terminal_observation"]``), ``infos[i]
 ["TimeLimit.truncated"]``, float32 rewards, and ``get_attr`` / ``set_attr`` /
 ``env_method`` / ``env_is_wrapped`` over sub-envs that share one configuration. SB3's
 ``HerReplayBuffer`` calls ``env_method("compute_reward", achieved, desired, infos,
-indices=[0])``, which is supported.
+indices=[0])``, which is supported, and ``env_method("relabel_observations", ...)``
+(``agents.her.GoalFrameHerReplayBuffer``).
 """
 
 from __future__ import annotations
@@ -196,8 +197,9 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
     def env_method(
         self, method_name: str, *args: Any, indices: sb3.VecEnvIndices = None, **kwargs: Any
     ) -> list[Any]:
-        """Call a sub-env method (``compute_reward``, ``compute_terminated``,
-        ``compute_truncated``, ``render``, ``set_tolerances``) for each selected sub-env.
+        """Call a sub-env method (``compute_reward``, ``relabel_observations``,
+        ``compute_terminated``, ``compute_truncated``, ``render``, ``set_tolerances``) for
+        each selected sub-env.
         ``set_tolerances`` (a curriculum's setter) changes all sub-envs at once (they share
         one configuration) and returns None per selected sub-env."""
         rows = list(self._get_indices(indices))
@@ -208,6 +210,7 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
             return [None for _ in rows]
         methods = {
             "compute_reward": self.engine.compute_reward,
+            "relabel_observations": self.engine.relabel_observations,
             "compute_terminated": engine_module.failed_flags,
             "compute_truncated": engine_module.never_truncated,
         }

@@ -146,6 +146,11 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         """Vectorised goal reward (see :class:`~rolling_env.envs.RollingContactGoalEnv`)."""
         return self.engine.compute_reward(achieved_goal, desired_goal, info)
 
+    def relabel_observations(self, observation: Any, desired_goal: Any, info: Any = None) -> Any:
+        """Goal-frame block recomputed towards ``desired_goal`` (see
+        :meth:`~rolling_env.envs.RollingContactGoalEnv.relabel_observations`)."""
+        return self.engine.relabel_observations(observation, desired_goal, info)
+
     def render(self) -> tuple[Any, ...] | None:
         """One ``rgb_array`` frame of the first :attr:`render_rows` sub-envs tiled in a grid
         (:func:`~rolling_env.envs.rendering.render_rows`), as a 1-tuple; None without a
