@@ -60,7 +60,10 @@ VEC_ENV_KINDS = ("auto", "native", "dummy")
 #: Zoo-style keys handled by this package rather than passed to the algorithm class.
 ZOO_KEYS = ("n_envs", "n_timesteps", "noise_std", "noise_type", "normalize", "policy")
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
-REPLAY_BUFFER_CLASSES = ("HerReplayBuffer", "ReplayBuffer")
+REPLAY_BUFFER_CLASSES = ("GoalFrameHerReplayBuffer", "HerReplayBuffer", "ReplayBuffer")
+#: The hindsight replay buffers (goal-conditioned env and MultiInputPolicy needed):
+#: SB3's, and :class:`agents.her.GoalFrameHerReplayBuffer` (relabels the goal-frame block).
+HER_BUFFER_CLASSES = ("GoalFrameHerReplayBuffer", "HerReplayBuffer")
 ACTIVATIONS = ("elu", "gelu", "leaky_relu", "relu", "silu", "tanh")
 #: Arguments of the SB3 algorithm classes that train.py sets itself.
 _RESERVED_ALGO_ARGS = frozenset(
@@ -286,8 +289,9 @@ class ExperimentConfig:
 
     @property
     def uses_her(self) -> bool:
-        """True if the replay buffer is SB3's HerReplayBuffer (goal-conditioned env needed)."""
-        return self.algo_kwargs.get("replay_buffer_class") == "HerReplayBuffer"
+        """True if the replay buffer is a hindsight one (:data:`HER_BUFFER_CLASSES`:
+        goal-conditioned env needed)."""
+        return self.algo_kwargs.get("replay_buffer_class") in HER_BUFFER_CLASSES
 
     def with_env_kwargs(self, env_kwargs: dict[str, Any]) -> ExperimentConfig:
         """This configuration with ``env.kwargs`` replaced."""
@@ -852,9 +856,10 @@ def _parse_config(
     _validate_algo_kwargs(algo, hyper)
     if "policy_kwargs" in hyper:
         _validate_policy_kwargs(algo, policy, hyper["policy_kwargs"])
-    if hyper.get("replay_buffer_class") == "HerReplayBuffer" and policy != "MultiInputPolicy":
+    buffer = hyper.get("replay_buffer_class")
+    if buffer in HER_BUFFER_CLASSES and policy != "MultiInputPolicy":
         raise ConfigError(
-            f"HerReplayBuffer needs a Dict observation and hyperparams.policy: MultiInputPolicy, "
+            f"{buffer} needs a Dict observation and hyperparams.policy: MultiInputPolicy, "
             f"got policy {policy!r}"
         )
 

@@ -115,6 +115,10 @@ def algo_kwargs_from_config(config: ExperimentConfig, env: VecEnv) -> dict[str, 
         from stable_baselines3 import HerReplayBuffer
 
         kwargs["replay_buffer_class"] = HerReplayBuffer
+    elif kwargs.get("replay_buffer_class") == "GoalFrameHerReplayBuffer":
+        from .her import GoalFrameHerReplayBuffer
+
+        kwargs["replay_buffer_class"] = GoalFrameHerReplayBuffer
     elif kwargs.get("replay_buffer_class") == "ReplayBuffer":
         kwargs.pop("replay_buffer_class")
     if "train_freq" in kwargs and isinstance(kwargs["train_freq"], list):

@@ -1,9 +1,12 @@
 # TQC (sb3-contrib: SAC with truncated quantile critics) + HER on the goal-conditioned variant
-# (Dict observations, sparse reward), "contacts" task; critic and batch sizes of the RL Zoo's
+# (Dict observations, sparse reward), "contacts" task, with the goal-frame observation
+# (observation="goal_frame") and the replay buffer that recomputes its goal-frame block for
+# relabelled goals (GoalFrameHerReplayBuffer, agents/her.py; SB3's HerReplayBuffer would keep
+# the errors towards the episode's own goal); critic and batch sizes of the RL Zoo's
 # TQC+HER robotics settings scaled to this env (3x256 networks instead of 3x512, batch 512 instead of 2048: CPU budget), 25 quantiles,
 # 2 critics, 2 of 25 top quantiles dropped per critic, tau 0.05, gamma 0.95, lr 1e-3.
 #   python train.py --config configs/tqc_her.yaml --object carrot --seed 0
-description: TQC with hindsight experience replay, sparse reward, "contacts" task
+description: TQC with hindsight experience replay (goal-frame relabelling), goal-frame observation, sparse reward, "contacts" task
 algo: tqc
 env:
   id: RollingContactGoal-v1
@@ -20,12 +23,13 @@ env:
     spin_tolerance: 0.2
     task: contacts
     reward_type: sparse
+    observation: goal_frame
 hyperparams:
   n_envs: 8
   n_timesteps: !!float 3e5
   policy: MultiInputPolicy
   normalize: false
-  replay_buffer_class: HerReplayBuffer
+  replay_buffer_class: GoalFrameHerReplayBuffer
   replay_buffer_kwargs:
     n_sampled_goal: 4
     goal_selection_strategy: future

@@ -1,0 +1,174 @@
+"""GoalFrameHerReplayBuffer (agents/her.py): relabelled transitions with a consistent
+goal-frame block (issue 22).
+
+Independent reference for the relabelled block: a fresh goal env reset to the transition's
+configuration (``info["state"]``, stored with ``copy_info_dict``) and to the new goal decoded
+here in numpy from its encoding; its observation is the step's block towards that goal.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import SAC, HerReplayBuffer
+
+from agents.config import load_config
+from agents.envs import make_training_env
+from agents.her import GoalFrameHerReplayBuffer
+from agents.models import build_model
+from rolling_env.envs import kernels
+from rolling_env.envs.registration import VERSIONS
+from rolling_env.envs.sb3_vec_env import RollingContactSB3VecEnv
+
+# The block of a stored float32 observation relabelled vs the step's (both float32): see
+# tests/envs/test_goal_frame_relabel.py (one output ulp measured, 1e-5 allowed).
+ATOL = 1e-5
+KWARGS = {"task": "full", **VERSIONS["v1"]}
+
+
+def _venv(**kwargs: Any) -> RollingContactSB3VecEnv:
+    return RollingContactSB3VecEnv(
+        3, goal_conditioned=True, seed=0, max_episode_steps=15, **{**KWARGS, **kwargs}
+    )
+
+
+def _fill(venv: RollingContactSB3VecEnv, buffers: list[HerReplayBuffer], steps: int) -> None:
+    """Random-action transitions stored as SB3's off-policy loop stores them."""
+    rng = np.random.default_rng(0)
+    obs = venv.reset()
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, (venv.num_envs, 3)).astype(np.float32)
+        new_obs, reward, done, infos = venv.step(action)
+        next_obs = copy.deepcopy(new_obs)
+        for i, info in enumerate(infos):
+            if done[i] and info.get("terminal_observation") is not None:
+                for key in next_obs:
+                    next_obs[key][i] = info["terminal_observation"][key]
+        for buffer in buffers:
+            buffer.add(obs, next_obs, action, reward, done, infos)
+        obs = new_obs
+
+
+def _buffer(cls: type, venv: RollingContactSB3VecEnv) -> HerReplayBuffer:
+    buffer: HerReplayBuffer = cls(
+        600, venv.observation_space, venv.action_space, env=venv, n_envs=venv.num_envs,
+        n_sampled_goal=4, goal_selection_strategy="future", copy_info_dict=True,
+    )  # fmt: skip
+    return buffer
+
+
+def _goal_state(code: np.ndarray, v_range: tuple[float, float]) -> np.ndarray:
+    """Chart state of a "full" goal encoding ``cos u, sin u, v_n, n_s, cos psi, sin psi``."""
+    half = 0.5 * (v_range[1] - v_range[0])
+    n = code[3:6] / np.linalg.norm(code[3:6])
+    return np.array(
+        [
+            np.arctan2(code[1], code[0]),
+            v_range[0] + (code[2] + 1.0) * half,
+            np.arcsin(np.clip(n[2], -1, 1)),
+            np.arctan2(-n[1], n[0]),
+            np.arctan2(code[7], code[6]),
+        ]
+    )
+
+
+def test_relabelled_transitions_are_consistent() -> None:
+    venv = _venv(observation="goal_frame")
+    buffer = _buffer(GoalFrameHerReplayBuffer, venv)
+    _fill(venv, [buffer], 60)
+    np.random.seed(0)
+    valid = np.flatnonzero(buffer.ep_length > 0)
+    picked = np.random.choice(valid, size=40)
+    batch, env_index = np.unravel_index(picked, buffer.ep_length.shape)
+    data = buffer._get_virtual_samples(batch, env_index)
+    obs = {k: v.numpy() for k, v in data.observations.items()}
+    nxt = {k: v.numpy() for k, v in data.next_observations.items()}
+    stored = buffer.next_observations["observation"][batch, env_index]
+    infos = buffer.infos[batch, env_index]
+    check = gym.make("RollingContactGoal-Carrot-v1", task="full", observation="goal_frame")
+    v_range = venv.engine.config.v_range
+    changed = 0
+    for i in range(len(batch)):
+        goal = _goal_state(nxt["desired_goal"][i], v_range)
+        reference, _ = check.reset(options={"initial_state": infos[i]["state"], "goal": goal})
+        np.testing.assert_allclose(nxt["observation"][i], reference["observation"], atol=ATOL)
+        np.testing.assert_allclose(nxt["achieved_goal"][i], reference["achieved_goal"], atol=1e-6)
+        changed += np.abs(stored[i] - nxt["observation"][i]).max() > 1e-3
+    assert changed >= len(batch) // 2, changed  # most relabelled goals are other goals
+    # the observation (the state before the step) likewise, through the env's method
+    again = venv.engine.relabel_observations(
+        buffer.observations["observation"][batch, env_index], obs["desired_goal"], list(infos)
+    )
+    np.testing.assert_array_equal(obs["observation"], again)
+    np.testing.assert_array_equal(obs["desired_goal"], nxt["desired_goal"])
+    # the reward pays the new goal: compute_reward of the next achieved goal
+    rewards = venv.engine.compute_reward(nxt["achieved_goal"], nxt["desired_goal"], list(infos))
+    np.testing.assert_array_equal(data.rewards.numpy()[:, 0], rewards.astype(np.float32))
+
+
+def test_default_observation_samples_exactly_as_her() -> None:
+    venv = _venv()
+    plain, framed = _buffer(HerReplayBuffer, venv), _buffer(GoalFrameHerReplayBuffer, venv)
+    _fill(venv, [plain, framed], 60)
+    np.random.seed(1)
+    a = plain.sample(64)
+    np.random.seed(1)
+    b = framed.sample(64)
+    for key in a.observations:
+        torch.testing.assert_close(a.observations[key], b.observations[key], rtol=0, atol=0)
+        torch.testing.assert_close(
+            a.next_observations[key], b.next_observations[key], rtol=0, atol=0
+        )
+    for name in ("actions", "rewards", "dones"):
+        torch.testing.assert_close(getattr(a, name), getattr(b, name), rtol=0, atol=0)
+
+
+def test_config_selects_the_buffer_and_trains() -> None:
+    config = load_config("configs/tqc_her.yaml", object_name="carrot")
+    assert config.algo_kwargs["replay_buffer_class"] == "GoalFrameHerReplayBuffer"
+    assert config.env_kwargs["observation"] == "goal_frame"
+    assert config.uses_her
+    # episodes are 200 steps: 2 envs end their first ones at 400 steps, then training starts
+    small = {"learning_starts": 450, "batch_size": 32, "buffer_size": 2000, "n_envs": 2}
+    raw = config.to_dict()
+    raw["hyperparams"].update(small)
+    raw["hyperparams"]["policy_kwargs"] = {"net_arch": [16], "n_critics": 2, "n_quantiles": 5}
+    from agents.config import parse_config
+
+    tiny = parse_config(raw)
+    env = make_training_env(tiny, seed=0)
+    model = build_model(tiny, env, seed=0)
+    assert isinstance(model.replay_buffer, GoalFrameHerReplayBuffer)
+    model.learn(600)
+    assert model.replay_buffer.size() > 0
+
+
+@pytest.mark.parametrize("name", ["HerReplayBuffer", "GoalFrameHerReplayBuffer"])
+def test_her_buffers_need_multi_input_policy(name: str) -> None:
+    from agents.config import parse_config
+    from rolling_env.errors import ConfigError
+
+    raw = {
+        "algo": "sac",
+        "env": {"id": "RollingContactGoal-Carrot-v1"},
+        "hyperparams": {"policy": "MlpPolicy", "replay_buffer_class": name},
+    }
+    with pytest.raises(ConfigError, match=f"{name} needs a Dict observation"):
+        parse_config(raw)
+
+
+def test_sac_builds_with_the_class_directly() -> None:
+    venv = _venv(observation="goal_frame")
+    model = SAC(
+        "MultiInputPolicy", venv, replay_buffer_class=GoalFrameHerReplayBuffer,
+        learning_starts=10**6, buffer_size=500, policy_kwargs={"net_arch": [8]}, device="cpu",
+    )  # fmt: skip
+    model.learn(60)
+    sample = model.replay_buffer.sample(8)
+    width = kernels.N_FEATURES + kernels.goal_frame_width(True, True)
+    assert sample.observations["observation"].shape == (8, width)
