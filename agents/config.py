@@ -8,6 +8,7 @@ environment made explicit and per-object overrides::
       id: RollingContact-v0         # any registered Gymnasium id
       kwargs: {task: object}        # keyword arguments of gymnasium.make
       vec_env: auto                 # auto | native | dummy
+      residual: {scale: 0.3}        # optional: scripted action + learned correction
     hyperparams:                    # Zoo keys: n_envs, n_timesteps, policy, normalize,
       n_envs: 16                    # policy_kwargs, noise_type, noise_std, plus any
       n_timesteps: 1.0e5            # keyword argument of the SB3 algorithm class
@@ -55,7 +56,8 @@ CONTRIB_ALGORITHMS = {"tqc": "TQC"}
 TOP_LEVEL_KEYS = (
     "algo", "curriculum", "description", "env", "eval", "hyperparams", "name", "objects", "run",
 )  # fmt: skip
-ENV_KEYS = ("id", "kwargs", "vec_env")
+ENV_KEYS = ("id", "kwargs", "vec_env", "residual")
+RESIDUAL_KEYS = ("scale",)
 VEC_ENV_KINDS = ("auto", "native", "dummy")
 #: Zoo-style keys handled by this package rather than passed to the algorithm class.
 ZOO_KEYS = ("n_envs", "n_timesteps", "noise_std", "noise_type", "normalize", "policy")
@@ -109,11 +111,14 @@ class EnvSpec:
     :param id: Gymnasium id (``RollingContact-v1``, ...).
     :param kwargs: keyword arguments of ``gymnasium.make`` (includes ``object`` once resolved).
     :param vec_env: vectorisation backend, one of :data:`VEC_ENV_KINDS`.
+    :param residual: residual RL (``env.residual``): the scale of the learned correction
+        added to the scripted reference action (:mod:`agents.residual`), or None (pure RL).
     """
 
     id: str
     kwargs: dict[str, Any] = field(default_factory=dict)
     vec_env: str = "auto"
+    residual: float | None = None
 
 
 @dataclass(frozen=True)
@@ -252,6 +257,11 @@ class ExperimentConfig:
         return self.env.vec_env
 
     @property
+    def residual(self) -> float | None:
+        """Scale of the residual correction (``env.residual``), None for pure RL."""
+        return self.env.residual
+
+    @property
     def n_envs(self) -> int:
         """Parallel training envs (``budget.n_envs``)."""
         return self.budget.n_envs
@@ -319,6 +329,8 @@ class ExperimentConfig:
                 for key, value in dataclasses.asdict(self.eval).items()
             },
         }
+        if self.residual is not None:  # written only when set: run files stay as before
+            resolved["env"]["residual"] = {"scale": self.residual}
         if self.curriculum is not None:
             resolved["curriculum"] = self.curriculum.to_dict()
         if self.run != RunSettings():  # written only when set: run files stay as before
@@ -489,6 +501,24 @@ def _parse_normalize(value: Any) -> NormalizeSettings | None:
         else:  # clip_obs, clip_reward, epsilon
             kwargs[key] = _number(item, where, low=0.0, high=math.inf, low_open=True)
     return NormalizeSettings(**kwargs)
+
+
+def _parse_residual(value: Any) -> float | None:
+    """``env.residual``: absent, null or false (pure RL), true (scale 1) or ``{scale: x}``
+    with a finite ``x > 0``; the scale of the correction (:mod:`agents.residual`)."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        return 1.0
+    section = _as_mapping(value, "env.residual")
+    _check_keys(section, "env.residual", RESIDUAL_KEYS)
+    scale = section.get("scale", 1.0)
+    if (
+        isinstance(scale, bool) or not isinstance(scale, int | float)
+        or not math.isfinite(scale) or scale <= 0
+    ):  # fmt: skip
+        raise ConfigError(f"env.residual.scale must be a finite number > 0, got {scale!r}")
+    return float(scale)
 
 
 def _parse_run(section: Mapping[str, Any]) -> RunSettings:
@@ -818,6 +848,7 @@ def _parse_config(
             f"env.vec_env {vec_env!r} is not supported; allowed values: {', '.join(VEC_ENV_KINDS)}"
         )
     env_id, env_kwargs = _resolve_object(env["id"], env_kwargs, object_name)
+    residual = _parse_residual(env.get("residual"))
 
     hyper = coerce_numbers(_as_mapping(base.get("hyperparams"), "hyperparams"))
     if total_timesteps is not None:
@@ -863,7 +894,12 @@ def _parse_config(
             f"got policy {policy!r}"
         )
 
-    env_section = EnvSpec(id=env_id, kwargs=env_kwargs, vec_env=vec_env)
+    if residual is not None and buffer in HER_BUFFER_CLASSES:
+        raise ConfigError(
+            f"env.residual cannot be combined with {buffer}: a relabelled goal changes the "
+            "scripted reference action of a stored transition; use a ReplayBuffer or PPO"
+        )
+    env_section = EnvSpec(id=env_id, kwargs=env_kwargs, vec_env=vec_env, residual=residual)
     algorithm = AlgorithmSpec(
         name=algo,
         policy=policy,

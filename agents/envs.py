@@ -158,6 +158,7 @@ def make_vec_env(
     seed: int | None,
     vec_env: str = "auto",
     render_mode: str | None = None,
+    residual: float | None = None,
 ) -> VecEnv:
     """Build ``n_envs`` copies of an environment as one SB3 VecEnv (with a VecMonitor).
 
@@ -167,6 +168,9 @@ def make_vec_env(
     :param seed: base seed (env ``i`` gets ``seed + i``), or None.
     :param vec_env: "auto" (native batched env for RollingContact ids), "native" or "dummy".
     :param render_mode: passed to the env (forces DummyVecEnv, which renders env 0).
+    :param residual: the scale of a residual correction (``env.residual``): the env then
+        executes the scripted reference plus it (:class:`agents.residual.ResidualVecEnv`,
+        inside the VecMonitor); None for pure RL.
     :return: the monitored VecEnv, already seeded (call ``reset()`` to start).
     """
     _check_env_id(env_id)
@@ -193,6 +197,10 @@ def make_vec_env(
         venv = DummyVecEnv([make_one] * n_envs)
         if seed is not None:
             venv.seed(seed)
+    if residual is not None:
+        from .residual import ResidualVecEnv
+
+        venv = ResidualVecEnv(venv, residual)
     return VecMonitor(venv)
 
 
@@ -296,6 +304,7 @@ def make_training_env(config: ExperimentConfig, *, seed: int | None) -> VecEnv:
         config.n_envs,
         seed=seed,
         vec_env=config.vec_env,
+        residual=config.residual,
     )
     gamma = float(config.algo_kwargs.get("gamma", 0.99))
     return wrap_normalize(venv, config.normalize, gamma=gamma)

@@ -392,10 +392,18 @@ class ScriptedController:
     def for_vec_env(cls, venv: Any, gains: ControllerGains | None = None) -> ScriptedController:
         """Attach to a VecEnv of RollingContact envs (native batched or DummyVecEnv).
 
-        :raises ConfigError: if the env exposes no kinematic state (not a RollingContact env).
+        :raises ConfigError: if the env exposes no kinematic state (not a RollingContact env),
+            or is a residual env (:class:`agents.residual.ResidualVecEnv` already adds this
+            controller's actions: a second one would add them twice).
         """
         base = venv
         while hasattr(base, "venv"):
+            if getattr(type(base), "is_residual", False):
+                raise ConfigError(
+                    "the scripted controller cannot drive a residual env (env.residual): it "
+                    "already executes the scripted action plus the given correction; "
+                    "evaluate the reference on the configuration without env.residual"
+                )
             base = base.venv
         engine = getattr(base, "engine", None)
         config = getattr(engine, "config", None) or _first_attr(base, "config")

@@ -179,6 +179,7 @@ def make_eval_env(
         seed=seed,
         vec_env=config.vec_env,
         render_mode=render_mode,
+        residual=config.residual,
     )
     gamma = float(config.algo_kwargs.get("gamma", 0.99))
     return wrap_normalize(
@@ -556,6 +557,7 @@ def train(
             config.n_envs,
             seed=seed,
             vec_env=config.vec_env,
+            residual=config.residual,
         )
         try:
             return _train_with_env(
