@@ -319,18 +319,21 @@ class ExperimentConfig:
             hyperparams["noise_type"] = self.noise_type
             hyperparams["noise_std"] = self.noise_std
         hyperparams.update(copy.deepcopy(self.algo_kwargs))
+        env: dict[str, Any] = {
+            "id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env,
+        }  # fmt: skip
+        if self.residual is not None:  # written only when set: run files stay as before
+            env["residual"] = {"scale": self.residual}
         resolved = {
             "name": self.name,
             "algo": self.algo,
-            "env": {"id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env},
+            "env": env,
             "hyperparams": hyperparams,
             "eval": {
                 key: list(value) if isinstance(value, tuple) else value
                 for key, value in dataclasses.asdict(self.eval).items()
             },
         }
-        if self.residual is not None:  # written only when set: run files stay as before
-            resolved["env"]["residual"] = {"scale": self.residual}
         if self.curriculum is not None:
             resolved["curriculum"] = self.curriculum.to_dict()
         if self.run != RunSettings():  # written only when set: run files stay as before

@@ -36,9 +36,7 @@ class GoalFrameHerReplayBuffer(HerReplayBuffer):
     recomputed towards the new goal (see the module docstring); the arguments are
     ``HerReplayBuffer``'s."""
 
-    def relabel(
-        self, observation: np.ndarray, desired_goal: np.ndarray, infos: Any
-    ) -> np.ndarray:
+    def relabel(self, observation: np.ndarray, desired_goal: np.ndarray, infos: Any) -> np.ndarray:
         """``observation`` values (n, obs_dim) with the goal-frame block towards
         ``desired_goal`` (n, goal_dim), from the env's ``relabel_observations``."""
         assert self.env is not None, "GoalFrameHerReplayBuffer needs its VecEnv (set_env)"

@@ -50,8 +50,10 @@ class ResidualVecEnv(VecEnvWrapper):
     def __init__(
         self, venv: VecEnv, scale: float = 1.0, gains: ControllerGains | None = None
     ) -> None:
-        if isinstance(scale, bool) or not isinstance(scale, int | float) or not (
-            np.isfinite(scale) and scale > 0
+        if (
+            isinstance(scale, bool)
+            or not isinstance(scale, int | float)
+            or not (np.isfinite(scale) and scale > 0)
         ):
             raise ConfigError(f"the residual scale must be a finite number > 0, got {scale!r}")
         super().__init__(venv)

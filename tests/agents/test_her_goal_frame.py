@@ -81,9 +81,9 @@ def test_relabelled_transitions_are_consistent() -> None:
     venv = _venv(observation="goal_frame")
     buffer = _buffer(GoalFrameHerReplayBuffer, venv)
     _fill(venv, [buffer], 60)
-    np.random.seed(0)
+    np.random.seed(0)  # noqa: NPY002  (SB3 draws the future goals from numpy's global state)
     valid = np.flatnonzero(buffer.ep_length > 0)
-    picked = np.random.choice(valid, size=40)
+    picked = np.random.default_rng(0).choice(valid, size=40)
     batch, env_index = np.unravel_index(picked, buffer.ep_length.shape)
     data = buffer._get_virtual_samples(batch, env_index)
     obs = {k: v.numpy() for k, v in data.observations.items()}
@@ -115,9 +115,10 @@ def test_default_observation_samples_exactly_as_her() -> None:
     venv = _venv()
     plain, framed = _buffer(HerReplayBuffer, venv), _buffer(GoalFrameHerReplayBuffer, venv)
     _fill(venv, [plain, framed], 60)
-    np.random.seed(1)
+    # SB3 draws transitions and goals from numpy's global state: the same seed, the same draws
+    np.random.seed(1)  # noqa: NPY002
     a = plain.sample(64)
-    np.random.seed(1)
+    np.random.seed(1)  # noqa: NPY002
     b = framed.sample(64)
     for key in a.observations:
         torch.testing.assert_close(a.observations[key], b.observations[key], rtol=0, atol=0)
@@ -172,3 +173,19 @@ def test_sac_builds_with_the_class_directly() -> None:
     sample = model.replay_buffer.sample(8)
     width = kernels.N_FEATURES + kernels.goal_frame_width(True, True)
     assert sample.observations["observation"].shape == (8, width)
+
+
+def test_dummy_vec_env_of_goal_envs_relabels_as_the_native_env() -> None:
+    """HER calls ``env_method(..., indices=[0])``: through a DummyVecEnv of gymnasium.make
+    goal envs (wrappers included) it reaches the same engine method."""
+    from agents.envs import make_vec_env
+
+    kwargs = {"task": "full", "observation": "goal_frame"}
+    dummy = make_vec_env("RollingContactGoal-Carrot-v1", kwargs, 2, seed=0, vec_env="dummy")
+    native = make_vec_env("RollingContactGoal-Carrot-v1", kwargs, 2, seed=0, vec_env="native")
+    obs = native.reset()
+    goals = obs["desired_goal"][::-1].copy()
+    a = dummy.env_method("relabel_observations", obs["observation"], goals, None, indices=[0])
+    b = native.env_method("relabel_observations", obs["observation"], goals, None, indices=[0])
+    np.testing.assert_array_equal(a[0], b[0])
+    assert np.abs(a[0] - obs["observation"]).max() > 1e-3  # the goals differ

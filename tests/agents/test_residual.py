@@ -89,7 +89,7 @@ def test_config_section() -> None:
     assert parse_config(config.to_dict()).residual == 0.25  # the run file keeps it
     assert "residual" not in parse_config(_raw()).to_dict()["env"]
     for bad in (0, -1.0, float("nan"), "x", True):
-        with pytest.raises(ConfigError, match="env.residual.scale"):
+        with pytest.raises(ConfigError, match=r"env\.residual\.scale"):
             parse_config(_raw(residual={"scale": bad}))
     with pytest.raises(ConfigError, match="gain"):
         parse_config(_raw(residual={"gain": 1.0}))
@@ -98,7 +98,7 @@ def test_config_section() -> None:
         "env": {"id": "RollingContactGoal-Carrot-v1", "residual": True},
         "hyperparams": {"policy": "MultiInputPolicy", "replay_buffer_class": "HerReplayBuffer"},
     }
-    with pytest.raises(ConfigError, match="env.residual cannot be combined with HerReplayBuffer"):
+    with pytest.raises(ConfigError, match=r"env\.residual cannot be combined with HerReplayBuffer"):
         parse_config(her)
 
 
