@@ -11,7 +11,10 @@ One definition of each quantity, shared by every env (single, goal, batched, SB3
 - :func:`goal_distances` / :func:`goal_rewards`: the same distance and reward code on goal
   encodings, which is ``compute_reward`` (HER's relabelling); the goal-conditioned step
   reward is this code on the float32 observation, so both agree bit for bit;
-- :func:`sphere_read_off`: sphere contact and spin angle of a unit quaternion.
+- :func:`sphere_read_off`: sphere contact and spin angle of a unit quaternion;
+- :func:`goal_frame_rows` (with :func:`decode_states`, :func:`decode_goal`): the goal-frame
+  block of stored observation features towards another goal, the step's code (HER
+  relabelling, ``RollingContactEngine.relabel_observations``).
 
 Observation features of a configuration (12 values, all in [-1, 1]):
 
