@@ -8,6 +8,7 @@ environment made explicit and per-object overrides::
       id: RollingContact-v0         # any registered Gymnasium id
       kwargs: {task: object}        # keyword arguments of gymnasium.make
       vec_env: auto                 # auto | native | dummy
+      residual: {scale: 0.3}        # optional: scripted action + learned correction
     hyperparams:                    # Zoo keys: n_envs, n_timesteps, policy, normalize,
       n_envs: 16                    # policy_kwargs, noise_type, noise_std, plus any
       n_timesteps: 1.0e5            # keyword argument of the SB3 algorithm class
@@ -55,12 +56,16 @@ CONTRIB_ALGORITHMS = {"tqc": "TQC"}
 TOP_LEVEL_KEYS = (
     "algo", "curriculum", "description", "env", "eval", "hyperparams", "name", "objects", "run",
 )  # fmt: skip
-ENV_KEYS = ("id", "kwargs", "vec_env")
+ENV_KEYS = ("id", "kwargs", "vec_env", "residual")
+RESIDUAL_KEYS = ("scale",)
 VEC_ENV_KINDS = ("auto", "native", "dummy")
 #: Zoo-style keys handled by this package rather than passed to the algorithm class.
 ZOO_KEYS = ("n_envs", "n_timesteps", "noise_std", "noise_type", "normalize", "policy")
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
-REPLAY_BUFFER_CLASSES = ("HerReplayBuffer", "ReplayBuffer")
+REPLAY_BUFFER_CLASSES = ("GoalFrameHerReplayBuffer", "HerReplayBuffer", "ReplayBuffer")
+#: The hindsight replay buffers (goal-conditioned env and MultiInputPolicy needed):
+#: SB3's, and :class:`agents.her.GoalFrameHerReplayBuffer` (relabels the goal-frame block).
+HER_BUFFER_CLASSES = ("GoalFrameHerReplayBuffer", "HerReplayBuffer")
 ACTIVATIONS = ("elu", "gelu", "leaky_relu", "relu", "silu", "tanh")
 #: Arguments of the SB3 algorithm classes that train.py sets itself.
 _RESERVED_ALGO_ARGS = frozenset(
@@ -106,11 +111,14 @@ class EnvSpec:
     :param id: Gymnasium id (``RollingContact-v1``, ...).
     :param kwargs: keyword arguments of ``gymnasium.make`` (includes ``object`` once resolved).
     :param vec_env: vectorisation backend, one of :data:`VEC_ENV_KINDS`.
+    :param residual: residual RL (``env.residual``): the scale of the learned correction
+        added to the scripted reference action (:mod:`agents.residual`), or None (pure RL).
     """
 
     id: str
     kwargs: dict[str, Any] = field(default_factory=dict)
     vec_env: str = "auto"
+    residual: float | None = None
 
 
 @dataclass(frozen=True)
@@ -249,6 +257,11 @@ class ExperimentConfig:
         return self.env.vec_env
 
     @property
+    def residual(self) -> float | None:
+        """Scale of the residual correction (``env.residual``), None for pure RL."""
+        return self.env.residual
+
+    @property
     def n_envs(self) -> int:
         """Parallel training envs (``budget.n_envs``)."""
         return self.budget.n_envs
@@ -286,8 +299,9 @@ class ExperimentConfig:
 
     @property
     def uses_her(self) -> bool:
-        """True if the replay buffer is SB3's HerReplayBuffer (goal-conditioned env needed)."""
-        return self.algo_kwargs.get("replay_buffer_class") == "HerReplayBuffer"
+        """True if the replay buffer is a hindsight one (:data:`HER_BUFFER_CLASSES`:
+        goal-conditioned env needed)."""
+        return self.algo_kwargs.get("replay_buffer_class") in HER_BUFFER_CLASSES
 
     def with_env_kwargs(self, env_kwargs: dict[str, Any]) -> ExperimentConfig:
         """This configuration with ``env.kwargs`` replaced."""
@@ -305,10 +319,15 @@ class ExperimentConfig:
             hyperparams["noise_type"] = self.noise_type
             hyperparams["noise_std"] = self.noise_std
         hyperparams.update(copy.deepcopy(self.algo_kwargs))
+        env: dict[str, Any] = {
+            "id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env,
+        }  # fmt: skip
+        if self.residual is not None:  # written only when set: run files stay as before
+            env["residual"] = {"scale": self.residual}
         resolved = {
             "name": self.name,
             "algo": self.algo,
-            "env": {"id": self.env_id, "kwargs": dict(self.env_kwargs), "vec_env": self.vec_env},
+            "env": env,
             "hyperparams": hyperparams,
             "eval": {
                 key: list(value) if isinstance(value, tuple) else value
@@ -485,6 +504,24 @@ def _parse_normalize(value: Any) -> NormalizeSettings | None:
         else:  # clip_obs, clip_reward, epsilon
             kwargs[key] = _number(item, where, low=0.0, high=math.inf, low_open=True)
     return NormalizeSettings(**kwargs)
+
+
+def _parse_residual(value: Any) -> float | None:
+    """``env.residual``: absent, null or false (pure RL), true (scale 1) or ``{scale: x}``
+    with a finite ``x > 0``; the scale of the correction (:mod:`agents.residual`)."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        return 1.0
+    section = _as_mapping(value, "env.residual")
+    _check_keys(section, "env.residual", RESIDUAL_KEYS)
+    scale = section.get("scale", 1.0)
+    if (
+        isinstance(scale, bool) or not isinstance(scale, int | float)
+        or not math.isfinite(scale) or scale <= 0
+    ):  # fmt: skip
+        raise ConfigError(f"env.residual.scale must be a finite number > 0, got {scale!r}")
+    return float(scale)
 
 
 def _parse_run(section: Mapping[str, Any]) -> RunSettings:
@@ -814,6 +851,7 @@ def _parse_config(
             f"env.vec_env {vec_env!r} is not supported; allowed values: {', '.join(VEC_ENV_KINDS)}"
         )
     env_id, env_kwargs = _resolve_object(env["id"], env_kwargs, object_name)
+    residual = _parse_residual(env.get("residual"))
 
     hyper = coerce_numbers(_as_mapping(base.get("hyperparams"), "hyperparams"))
     if total_timesteps is not None:
@@ -852,13 +890,19 @@ def _parse_config(
     _validate_algo_kwargs(algo, hyper)
     if "policy_kwargs" in hyper:
         _validate_policy_kwargs(algo, policy, hyper["policy_kwargs"])
-    if hyper.get("replay_buffer_class") == "HerReplayBuffer" and policy != "MultiInputPolicy":
+    buffer = hyper.get("replay_buffer_class")
+    if buffer in HER_BUFFER_CLASSES and policy != "MultiInputPolicy":
         raise ConfigError(
-            f"HerReplayBuffer needs a Dict observation and hyperparams.policy: MultiInputPolicy, "
+            f"{buffer} needs a Dict observation and hyperparams.policy: MultiInputPolicy, "
             f"got policy {policy!r}"
         )
 
-    env_section = EnvSpec(id=env_id, kwargs=env_kwargs, vec_env=vec_env)
+    if residual is not None and buffer in HER_BUFFER_CLASSES:
+        raise ConfigError(
+            f"env.residual cannot be combined with {buffer}: a relabelled goal changes the "
+            "scripted reference action of a stored transition; use a ReplayBuffer or PPO"
+        )
+    env_section = EnvSpec(id=env_id, kwargs=env_kwargs, vec_env=vec_env, residual=residual)
     algorithm = AlgorithmSpec(
         name=algo,
         policy=policy,
