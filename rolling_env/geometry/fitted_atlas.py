@@ -36,6 +36,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from rolling_env.atlas import Atlas, Chart, TubeChart
 from rolling_env.atlas.atlas import TRANSITION_TOLERANCE
@@ -43,6 +44,7 @@ from rolling_env.errors import AtlasError
 from rolling_env.geometry.blended_cap import BlendedCapChart, BlendedRadius
 from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
 from rolling_env.geometry.caps import CAP_OPTIONS, AtlasFit, CapFit, _graze_limit, trimmed_tube
+from rolling_env.geometry.fitted_surface import FittedSurface
 
 BLEND_START_DEG = 1.0
 """Degrees between the tube's stop section (its largest angle) and the blend's start."""
@@ -54,6 +56,35 @@ MAX_GRAZE_DEG = 84.0
 """Largest angle between a cap ray and the surface normal in the trusted cone (as caps)."""
 TUBE_WEIGHT = 20.0
 """Weight of a tube sample against a cloud point in the spline's refit (:func:`refit_spline`)."""
+
+
+def _rows_in_front(fit: AtlasFit, cap: CapFit, v: np.ndarray) -> NDArray[np.bool_]:
+    """Which sections at ``v`` (K,) may have points in front of the cap's centre.
+
+    A section ``C + R e`` (``e`` a unit vector normal to the skeleton tangent ``T``) lies
+    entirely behind the plane through the centre ``c`` normal to the cap's axis ``t``
+    (every point more than 90 degrees from the axis) when ``(C - c) . t + R_max
+    sqrt(1 - (T . t)^2) < 0``, ``R_max`` bounded by the Fourier coefficients' absolute sum
+    (:func:`fourier_radius_bound`). Only the other sections need evaluating: the choice is
+    conservative, so the points kept are exactly those a full grid would keep.
+    """
+    centre, axis = cap.chart.centre, cap.chart.frame[2]
+    tangent = fit.tube.frame(v)[0]
+    along = (fit.tube.axis_point(v) - centre) @ axis
+    sideways = np.sqrt(np.clip(1.0 - (tangent @ axis) ** 2, 0.0, 1.0))
+    return np.asarray(along + fourier_radius_bound(fit.tube, v) * sideways >= 0.0)
+
+
+def fourier_radius_bound(tube: FittedSurface, v: np.ndarray) -> np.ndarray:
+    """An upper bound of ``R(u, v)`` over ``u`` at each ``v`` (K,), metres:
+    ``a_0 + sum |a_k| + |b_k|`` (with 1 % and 1 um added for rounding)."""
+    coefficients = tube.fourier_coefficients(v)
+    bound = coefficients[..., 0] + np.sum(np.abs(coefficients[..., 1:]), axis=-1)
+    return np.asarray(1.01 * bound + 1e-6)
+
+
+SECTION_CHUNK = 64
+"""Sections evaluated at a time by the walk of :func:`plan_cap` from the tube's stop."""
 
 
 def refit_spline(fit: AtlasFit, cap: CapFit, theta_a: float) -> SplineRadius:
@@ -78,7 +109,8 @@ def refit_spline(fit: AtlasFit, cap: CapFit, theta_a: float) -> SplineRadius:
     v0, v1 = fit.tube.v_range
     v = np.linspace(v0, v1, 1201)
     u = np.linspace(-math.pi, math.pi, 144, endpoint=False)
-    x = fit.tube.embedding_derivatives(u[None, :], v[:, None]).x.reshape(-1, 3)
+    rows = v[_rows_in_front(fit, cap, v)]  # the others are all beyond 90 degrees
+    x = fit.tube.embedding_derivatives(u[None, :], rows[:, None]).x.reshape(-1, 3)
     ta, tb = chart.inverse(x)
     theta = np.arctan(np.hypot(ta, tb))
     band = np.isfinite(theta) & (theta > theta_a - math.radians(2.0)) & (theta < fit_angle)
@@ -114,9 +146,37 @@ class CapPlan(NamedTuple):
 def _section_angles(fit: AtlasFit, cap: CapFit, v: np.ndarray, n_u: int = 96) -> np.ndarray:
     """Angles (radians) from the cap's axis of the tube's sections at ``v`` (K,), (K, n_u)."""
     u = np.linspace(-math.pi, math.pi, n_u, endpoint=False)
-    x = fit.tube.embedding_derivatives(u[None, :], v[:, None]).x
+    return _angles_of(cap, fit.tube.embedding_derivatives(u[None, :], v[:, None]).x)
+
+
+def _angles_of(cap: CapFit, x: np.ndarray) -> np.ndarray:
+    """Angles (radians) from the cap's axis of points ``x`` (..., 3) seen from its centre."""
     local = (x - cap.chart.centre) @ cap.chart.frame.T
     return np.arctan2(np.hypot(local[..., 0], local[..., 1]), local[..., 2])
+
+
+def _walk_sections(
+    fit: AtlasFit, cap: CapFit, v: np.ndarray, u: np.ndarray, end_angle: float, cone: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tube's points (K', n_u, 3) and their angles (K', n_u) at the first ``K'`` of the
+    sections ``v`` (walking in from the stop), :data:`SECTION_CHUNK` at a time, until a
+    section lies wholly beyond ``end_angle`` and every ``u`` line has passed ``cone``
+    (radians): the prefix :func:`plan_cap` reads of the whole grid (all of it if never)."""
+    xs: list[np.ndarray] = []
+    angles: list[np.ndarray] = []
+    found_end = False
+    passed = np.zeros(u.size, dtype=bool)
+    for start in range(0, v.size, SECTION_CHUNK):
+        rows = v[start : start + SECTION_CHUNK]
+        x = fit.tube.embedding_derivatives(u[None, :], rows[:, None]).x
+        theta = _angles_of(cap, x)
+        xs.append(x)
+        angles.append(theta)
+        found_end = found_end or bool(np.any(theta.min(axis=1) >= end_angle))
+        passed |= np.any(theta >= cone, axis=0)
+        if found_end and passed.all():
+            break
+    return np.concatenate(xs), np.concatenate(angles)
 
 
 def plan_cap(
@@ -166,15 +226,14 @@ def plan_cap(
     # The tube's trusted end: the first section, walking in from the stop, all of whose
     # points are seen beyond theta_b + TUBE_END_DEG; and the band up to the cap's cone.
     v = np.linspace(stop, 0.5 * (v0 + v1), 2001)
-    angles = _section_angles(fit, cap, v)
+    u = np.linspace(-math.pi, math.pi, 96, endpoint=False)
+    x, angles = _walk_sections(fit, cap, v, u, theta_b + math.radians(TUBE_END_DEG), theta_max)
     beyond = np.flatnonzero(angles.min(axis=1) >= theta_b + math.radians(TUBE_END_DEG))
     inside = np.flatnonzero(angles.max(axis=1) >= theta_max)
     if beyond.size == 0 or inside.size == 0:
         raise AtlasError(f"the tube is too short for the blend of the cap at the {cap.end}")
     i_end, i_cone = int(beyond[0]), int(inside[0])
     # arc length along each v line from the tube's trusted end to the cap's cone
-    u = np.linspace(-math.pi, math.pi, 96, endpoint=False)
-    x = fit.tube.embedding_derivatives(u[None, :], v[:, None]).x
     step = np.linalg.norm(np.diff(x, axis=0), axis=-1)  # (K - 1, n_u)
     arc = np.cumsum(np.vstack([np.zeros((1, u.size)), step]), axis=0)
     past_cone = angles >= theta_max
