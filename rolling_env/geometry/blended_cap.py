@@ -232,6 +232,8 @@ class BlendedRadius:
         ray solve's table reaches it); beyond it the radius is NaN.
     :param v_range: the ``v`` interval of the tube the rays must hit (radians).
     :param grid: ``(n_theta, n_phi)`` nodes of the guess table.
+    :param table: the guess table this radius built before (its :attr:`table`, stored with
+        it: :mod:`.atlas_cache`), used instead of building it; None builds it.
     :raises SurfaceError: bad angles, or a ray of the table that misses the tube.
     """
 
@@ -246,6 +248,7 @@ class BlendedRadius:
         theta_domain: float,
         v_range: tuple[float, float],
         grid: tuple[int, int] = (60, 180),
+        table: RayTable | None = None,
     ) -> None:
         if not (0.0 < theta_a < theta_b < theta_domain < 0.5 * math.pi):
             raise SurfaceError(
@@ -258,7 +261,7 @@ class BlendedRadius:
         self.theta_a, self.theta_b, self.theta_domain = theta_a, theta_b, theta_domain
         self.sigma_a, self.sigma_b = math.tan(theta_a) ** 2, math.tan(theta_b) ** 2
         self.v_range = (float(v_range[0]), float(v_range[1]))
-        self.table = self._build_table(*grid)
+        self.table = self._build_table(*grid) if table is None else table
 
     def _build_table(self, n_theta: int, n_phi: int) -> RayTable:
         """Solve the rays of a polar grid over ``[theta_a, theta_domain]``, each

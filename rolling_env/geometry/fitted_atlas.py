@@ -179,6 +179,13 @@ def _walk_sections(
     return np.concatenate(xs), np.concatenate(angles)
 
 
+def blended_cap_chart(radius: BlendedRadius, max_angle: float, name: str) -> BlendedCapChart:
+    """The cap chart over a blended radius: centre, axis and reference of the radius's
+    frame, trusted within ``max_angle`` (radians). The one constructor of the atlas's caps
+    (:func:`plan_cap`, and :mod:`.atlas_cache` rebuilding a stored atlas)."""
+    return BlendedCapChart(radius.centre, radius.frame[2], radius, max_angle, radius.frame[0], name)
+
+
 def plan_cap(
     fit: AtlasFit, cap: CapFit, blend_deg: float, cap_max_deg: float, refit: bool = True
 ) -> CapPlan:
@@ -209,9 +216,7 @@ def plan_cap(
         theta_a, theta_b, domain, fit.tube.v_range,
     )  # fmt: skip
     name = cap.chart.name
-    chart = BlendedCapChart(
-        cap.chart.centre, cap.chart.frame[2], radius, theta_max, cap.chart.frame[0], name
-    )
+    chart = blended_cap_chart(radius, theta_max, name)
     limit = _graze_limit(chart, theta_max, math.radians(MAX_GRAZE_DEG))
     if limit < theta_b + math.radians(TUBE_END_DEG + 2.0):
         raise AtlasError(
@@ -220,9 +225,7 @@ def plan_cap(
         )
     if limit < theta_max:
         theta_max = limit
-        chart = BlendedCapChart(
-            cap.chart.centre, cap.chart.frame[2], radius, theta_max, cap.chart.frame[0], name
-        )
+        chart = blended_cap_chart(radius, theta_max, name)
     # The tube's trusted end: the first section, walking in from the stop, all of whose
     # points are seen beyond theta_b + TUBE_END_DEG; and the band up to the cap's cone.
     v = np.linspace(stop, 0.5 * (v0 + v1), 2001)

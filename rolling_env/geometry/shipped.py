@@ -91,7 +91,10 @@ def is_current(data: dict[str, Any]) -> bool:
 
 
 def find_entry(
-    points: NDArray[np.float64], options: dict[str, Any], kind: str = "entries"
+    points: NDArray[np.float64],
+    options: dict[str, Any],
+    kind: str = "entries",
+    data: dict[str, Any] | None = None,
 ) -> dict[str, Any] | None:
     """The manifest record of a cloud and complete fit options, or None (module docstring).
 
@@ -99,8 +102,10 @@ def find_entry(
     :param options: complete fit options (:func:`~rolling_env.geometry.fit.fit_options`).
     :param kind: ``"entries"`` (shipped surfaces) or ``"rejected"`` (clouds whose fit the
         quality gate rejects, with the error's message).
+    :param data: another manifest of the same layout (default: the shipped surfaces'; the
+        shipped atlases have their own, :mod:`.atlas_cache`).
     """
-    data = manifest()
+    data = manifest() if data is None else data
     records = data.get(kind) or []
     if not records or not is_current(data):
         return None
