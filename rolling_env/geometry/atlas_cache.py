@@ -398,3 +398,10 @@ def resolve_atlas(
     if use_cache:
         store_atlas(atlas, entry)
     return atlas
+
+
+if __name__ == "__main__":  # python -m rolling_env.geometry.atlas_cache: rewrite the shipped data
+    from rolling_env.geometry.objects import BUILTIN_NAMES
+
+    for record in ship_atlases(list(BUILTIN_NAMES)):
+        print(f"shipped {record['source']}: {record['file']}")
