@@ -88,26 +88,21 @@ signature: one definition)."""
 SHIPPED_DIR = DATA_DIR / "atlases"
 """Directory of the shipped atlases and their ``manifest.json``."""
 
-FIT_NOTE_SECONDS = 3.0
-"""A fit expected to take longer than this (seconds, on an idle core) prints a note."""
-
 
 def expected_fit_seconds(n_points: int) -> float:
     """Rough wall-clock seconds of a whole atlas fit of ``n_points`` on one idle core:
-    about 2.5 s plus 0.1 s per 1000 points (5.0-5.5 s at 20k points:
+    about 2.5 s plus 0.1 s per 1000 points (3-5 s at 5k-20k points:
     benchmarks/results/atlas_fit.md); two to six times that on a loaded machine."""
     return 2.5 + 1e-4 * n_points
 
 
-def note_fitting(source: str, n_points: int, directory: Path | None) -> bool:
-    """Print one line on stderr before a fit expected to take over :data:`FIT_NOTE_SECONDS`.
+def note_fitting(source: str, n_points: int, directory: Path | None) -> None:
+    """Print one line on stderr before a fit (every fit takes seconds, :func:`expected_fit_seconds`,
+    so that the wait is not a silent hang; a cached or shipped atlas prints nothing).
 
     :param directory: the cache directory the result goes to (None: not cached).
-    :return: whether the note was printed.
     """
     seconds = expected_fit_seconds(n_points)
-    if seconds <= FIT_NOTE_SECONDS:
-        return False
     where = f"once: cached in {directory}" if directory is not None else "not cached"
     print(
         f"rolling_env: fitting the whole-object atlas of {source} ({n_points} points; about "
@@ -115,7 +110,6 @@ def note_fitting(source: str, n_points: int, directory: Path | None) -> bool:
         file=sys.stderr,
         flush=True,
     )
-    return True
 
 
 def split_options(options: dict[str, Any]) -> tuple[dict[str, Any], ...]:

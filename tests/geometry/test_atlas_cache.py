@@ -103,25 +103,48 @@ def test_a_cached_atlas_rebuilds_to_the_same_charts(fitted_and_stored, small_egg
     assert load_atlas(entry).charts[1].radius.theta_b == fitted.charts[1].radius.theta_b
 
 
-def test_options_are_part_of_the_key(fitted_and_stored, small_egg):
+class _Fitted(Exception):
+    """Raised by a stand-in fit: the call would have fitted."""
+
+
+def _serve(monkeypatch: pytest.MonkeyPatch, atlas: Atlas | None) -> None:
+    """Replace the fit by a stand-in returning ``atlas`` (None: raising :class:`_Fitted`)."""
+
+    def fit(*args: object, **kwargs: object) -> None:
+        if atlas is None:
+            raise _Fitted
+
+    monkeypatch.setattr(atlas_cache, "fit_atlas_charts", fit)
+    monkeypatch.setattr(atlas_cache, "atlas_from_fit", lambda fit, **options: atlas)
+
+
+def test_options_are_part_of_the_key(fitted_and_stored, small_egg, monkeypatch):
+    _, directory = fitted_and_stored
+    _serve(monkeypatch, None)
+    assert resolve_atlas(small_egg, cache_dir=directory) is not None  # the entry
+    for options in ({"enter_fraction": 0.4}, {"blend_deg": 10.0}, {"max_angle_deg": 70.0}):
+        with pytest.raises(_Fitted):  # another entry: a fit
+            resolve_atlas(small_egg, cache_dir=directory, **options)
+    with pytest.raises(_Fitted):
+        resolve_atlas(small_egg, cache_dir=directory, strict=False)
+    with pytest.raises(_Fitted):  # another cloud
+        resolve_atlas(small_egg[::-1], cache_dir=directory)
+
+
+def test_a_bad_entry_is_refitted_with_a_warning_naming_the_file(
+    tmp_path, fitted_and_stored, small_egg, monkeypatch
+):
     fitted, directory = fitted_and_stored
-    other = resolve_atlas(small_egg, cache_dir=directory, enter_fraction=0.4)
-    assert len(list(directory.glob("atlas-*.npz"))) == 2
-    ratio = other.enter_margin / fitted.enter_margin
-    assert ratio == pytest.approx(0.4 / 0.5, rel=1e-12)  # same band, other fraction
-    assert other.leave_margin == fitted.leave_margin
-
-
-def test_a_bad_entry_is_refitted_with_a_warning_naming_the_file(tmp_path, small_egg):
-    resolve_atlas(small_egg, cache_dir=tmp_path)
-    (entry,) = tmp_path.glob("atlas-*.npz")
-    data = bytearray(entry.read_bytes())
+    (stored,) = directory.glob("atlas-*.npz")
+    entry = tmp_path / stored.name
+    data = bytearray(stored.read_bytes())
     data[len(data) // 2] ^= 0xFF
     entry.write_bytes(bytes(data))
+    _serve(monkeypatch, fitted)
     with pytest.warns(CacheWarning, match=entry.name):
         atlas = resolve_atlas(small_egg, cache_dir=tmp_path)
-    assert isinstance(atlas, Atlas)
-    load_atlas(entry)  # replaced by a good one
+    assert atlas is fitted
+    _assert_same_atlas(load_atlas(entry), fitted)  # replaced by a good one
 
 
 def test_bad_options_and_arrays_are_named_before_any_fit(tmp_path, monkeypatch):
@@ -142,11 +165,15 @@ def test_an_atlas_passes_through(fitted_and_stored):
     assert resolve_atlas(fitted) is fitted
 
 
-def test_a_fit_prints_one_note_and_a_load_none(tmp_path, small_egg, capsys):
+def test_a_fit_prints_one_note_and_a_load_none(
+    tmp_path, fitted_and_stored, small_egg, monkeypatch, capsys
+):
+    fitted, _ = fitted_and_stored
+    _serve(monkeypatch, fitted)
     resolve_atlas(small_egg, cache_dir=tmp_path)
     note = capsys.readouterr().err.strip().splitlines()
     assert len(note) == 1 and "fitting the whole-object atlas" in note[0], note
-    assert str(tmp_path) in note[0]
+    assert str(tmp_path) in note[0] and f"({small_egg.shape[0]} points" in note[0]
     resolve_atlas(small_egg, cache_dir=tmp_path)
     assert capsys.readouterr().err == ""
 
