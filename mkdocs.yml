@@ -43,6 +43,7 @@ nav:
           - Compact bodies: project/benchmarks/compact.md
           - Branched objects: project/benchmarks/branches.md
           - Blended caps (one surface): project/benchmarks/blended_caps.md
+          - Fitted atlas (time, coverage): project/benchmarks/atlas_fit.md
           - Kinematics: project/benchmarks/kinematics.md
           - Step control: project/benchmarks/step_control.md
           - Atlas engine: project/benchmarks/atlas.md
