@@ -221,6 +221,7 @@ def fit_spline_radius(
     weights: FloatArray | None = None,
     lam: float | None = None,
     seed: int = 0,
+    smoothest_within_error: bool = False,
 ) -> tuple[SplineRadius, float]:
     """Penalised least-squares :class:`SplineRadius` through scattered ``(a, b, r)``.
 
@@ -231,6 +232,12 @@ def fit_spline_radius(
     :param lam: relative smoothing weight; None chooses it from :data:`LAMBDA_LADDER` by
         the error on a held-out :data:`HOLDOUT_FRACTION` of the points (a descent from
         the ladder's middle).
+    :param smoothest_within_error: with ``lam`` None, then take the largest weight of the
+        ladder whose held-out error is within one standard error of the smallest (the
+        "one standard error" rule: as good a fit within its own uncertainty, and the
+        smoothest such). The smallest error alone weighs the radius only; its second
+        derivatives, the surface's curvature, can carry noise that costs nothing in
+        distance (on the carrot's thin end: dents of -27,000 1/m; :mod:`.fitted_atlas`).
     :return: the spline and the relative ``lambda`` used.
     :raises GeometryError: too few points, non-finite data or a bad size.
     """
@@ -255,13 +262,16 @@ def fit_spline_radius(
         rng = np.random.default_rng(seed)
         held = rng.random(a.size) < HOLDOUT_FRACTION
         normal, rhs = normal_of(~held)
-        cache: dict[int, float] = {}
+        cache: dict[int, FloatArray] = {}
 
-        def held_error(i: int) -> float:
+        def held_errors(i: int) -> FloatArray:
             if i not in cache:
                 c = _solve(normal, rhs, penalty, LAMBDA_LADDER[i] * scale * a.size)
-                cache[i] = float(np.mean(w[held] * (design[held] @ c - r[held]) ** 2))
+                cache[i] = w[held] * (design[held] @ c - r[held]) ** 2
             return cache[i]
+
+        def held_error(i: int) -> float:
+            return float(np.mean(held_errors(i)))
 
         # Walk down the ladder from its middle while the held-out error falls (it is
         # unimodal in lambda in practice): 3-4 solves instead of the whole ladder.
@@ -269,6 +279,11 @@ def fit_spline_radius(
         step = -1 if held_error(i - 1) < held_error(i) else 1
         while 0 <= i + step < len(LAMBDA_LADDER) and held_error(i + step) < held_error(i):
             i += step
+        if smoothest_within_error:
+            errors = held_errors(i)
+            limit = held_error(i) + float(np.std(errors)) / np.sqrt(max(errors.size, 1))
+            while i + 1 < len(LAMBDA_LADDER) and held_error(i + 1) <= limit:
+                i += 1
         lam = LAMBDA_LADDER[i]
     normal, rhs = normal_of(np.ones(a.size, dtype=bool))
     c = _solve(normal, rhs, penalty, lam * scale * a.size)

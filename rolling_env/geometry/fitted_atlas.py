@@ -97,7 +97,12 @@ def refit_spline(fit: AtlasFit, cap: CapFit, theta_a: float) -> SplineRadius:
     the tube as heavily weighted data beyond ``theta_a`` (and the cloud's points only
     inside it), the spline follows the tube there to its own resolution, so the blend has
     little left to remove. Same bases and size as the fitted spline; smoothing chosen as in
-    :func:`~.cap_spline.fit_spline_radius`.
+    :func:`~.cap_spline.fit_spline_radius`, then the smoothest within one standard error of
+    the best held-out error (``smoothest_within_error``): the atlas is rolled on, so its
+    curvature matters, and the best held-out error alone left noise in the second
+    derivatives (benchmarks/results/atlas_fit.md: on the carrot's thin end concave dents of
+    -27,000 1/m against the truth's -9 1/m, -446 1/m with the rule; on the banana's start
+    -488 against -34 1/m; on the egg curvature errors of 19-34 against 4-6 1/m).
     """
     chart = cap.chart
     spline = chart.radius
@@ -118,7 +123,9 @@ def refit_spline(fit: AtlasFit, cap: CapFit, theta_a: float) -> SplineRadius:
     weights = np.concatenate([np.ones(int(keep.sum())), np.full(int(band.sum()), TUBE_WEIGHT)])
     ra, rb = np.concatenate([a[keep], ta[band]]), np.concatenate([b[keep], tb[band]])
     r = np.linalg.norm(points - chart.centre, axis=1)
-    refitted, _ = fit_spline_radius(ra, rb, r, spline.half_width, spline.n, weights)
+    refitted, _ = fit_spline_radius(
+        ra, rb, r, spline.half_width, spline.n, weights, smoothest_within_error=True
+    )
     return refitted
 
 
