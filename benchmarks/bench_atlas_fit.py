@@ -163,56 +163,15 @@ def _principal(chart, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.eigvalsh(matrix)
 
 
-def _truth_jet(shape, s: np.ndarray, t: np.ndarray, hs: float = 2e-6, ht: float = 2e-4):
-    """Point and central-difference derivatives of the exact surface ``p(s, theta)``."""
-    f = shape.surface
-    p = f(s, t)
-    f_s = (f(s + hs, t) - f(s - hs, t)) / (2 * hs)
-    f_t = (f(s, t + ht) - f(s, t - ht)) / (2 * ht)
-    f_ss = (f(s + hs, t) - 2 * p + f(s - hs, t)) / hs**2
-    f_tt = (f(s, t + ht) - 2 * p + f(s, t - ht)) / ht**2
-    f_st = (f(s + hs, t + ht) - f(s + hs, t - ht) - f(s - hs, t + ht) + f(s - hs, t - ht)) / (
-        4 * hs * ht
-    )
-    return p, f_s, f_t, f_ss, f_st, f_tt
-
-
-def truth_principal(shape, s: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Principal curvatures (..., 2) of the exact surface (1/m, positive where convex)."""
-    p, f_s, f_t, f_ss, f_st, f_tt = _truth_jet(shape, s, t)
-    n = np.cross(f_s, f_t)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    n *= np.sign(np.sum(n * (p - shape.centreline(s)[0]), axis=-1))[..., None]  # outward
-    e, f, g = (np.sum(x * y, -1) for x, y in ((f_s, f_s), (f_s, f_t), (f_t, f_t)))
-    ell, m, nn = (np.sum(x * n, -1) for x in (f_ss, f_st, f_tt))
-    first = np.stack([np.stack([e, f], -1), np.stack([f, g], -1)], -2)
-    second = np.stack([np.stack([ell, m], -1), np.stack([m, nn], -1)], -2)
-    return np.sort(np.linalg.eigvals(-np.linalg.solve(first, second)).real, axis=-1)
-
-
-def closest_parameters(shape, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(s, theta)`` of the exact surface's closest point to ``x`` (N, 3): the nearest
-    vertex of a fine grid, then Gauss-Newton steps."""
-    from scipy.spatial import cKDTree
-
-    vertices, _, ss, tt = shape.grid_mesh(800, 256)
-    i = cKDTree(vertices).query(x)[1]
-    s, t = ss[i].copy(), tt[i].copy()
-    for _ in range(8):
-        p, f_s, f_t, *_ = _truth_jet(shape, s, t)
-        jac = np.stack([f_s, f_t], -1)
-        normal = np.einsum("nki,nkj->nij", jac, jac) + 1e-16 * np.eye(2)
-        step = np.linalg.solve(normal, np.einsum("nki,nk->ni", jac, x - p)[..., None])[..., 0]
-        s = np.clip(s + step[:, 0], 1e-5, shape.length - 1e-5)
-        t = t + step[:, 1]
-    return s, t
-
-
 def carrot_tip_rows(fit) -> list[str]:
     """Ring by ring over each cap of the carrot: the most concave principal curvature of the
     blended cap and of the truth, and the largest curvature error of the blended cap, its
     spline alone and the tube along the same rays (1/m)."""
     from rolling_env.atlas import RadialChart
+    from rolling_env.geometry.cap_quality import (
+        closest_shape_parameters,
+        shape_principal_curvatures,
+    )
     from rolling_env.geometry.fitted_atlas import plan_atlas
     from rolling_env.geometry.objects import SHAPES
 
@@ -231,8 +190,8 @@ def carrot_tip_rows(fit) -> list[str]:
             a, b = (np.tan(theta) * np.cos(phi)).ravel(), (np.tan(theta) * np.sin(phi)).ravel()
             k_atlas, k_spline = _principal(chart, a, b), _principal(spline, a, b)
             x = chart.embedding_derivatives(a, b).x
-            s, t = closest_parameters(shape, x)
-            k_true = truth_principal(shape, s, t)
+            s, t = closest_shape_parameters(shape, x)
+            k_true = shape_principal_curvatures(shape, s, t)
             u, v, _ = radius.tube_ray(a, b)
             on_tube = np.isfinite(u)
             tube = "-"

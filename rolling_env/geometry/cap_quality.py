@@ -450,3 +450,54 @@ class MeshTruth:
     def distance(self, points: FloatArray) -> FloatArray:
         """Unsigned distance (metres) from ``points`` (..., 3) to the mesh."""
         return mesh_distance(points, self.vertices, self.faces)
+
+
+def _shape_jet(shape: Any, s: FloatArray, t: FloatArray) -> tuple[FloatArray, ...]:
+    """Point and central-difference derivatives ``p, p_s, p_t, p_ss, p_st, p_tt`` of a
+    built-in's exact surface ``shape.surface(s, theta)`` (steps 2 um and 2e-4 rad: the
+    second differences' truncation ~1e-6 relative, their rounding ~1e-16 m / (2e-6 m)^2 *
+    |p| ~ 3e-3 relative at 0.1 m)."""
+    hs, ht = 2e-6, 2e-4
+    f = shape.surface
+    p = f(s, t)
+    p_s = (f(s + hs, t) - f(s - hs, t)) / (2 * hs)
+    p_t = (f(s, t + ht) - f(s, t - ht)) / (2 * ht)
+    p_ss = (f(s + hs, t) - 2 * p + f(s - hs, t)) / hs**2
+    p_tt = (f(s, t + ht) - 2 * p + f(s, t - ht)) / ht**2
+    p_st = (f(s + hs, t + ht) - f(s + hs, t - ht) - f(s - hs, t + ht) + f(s - hs, t - ht)) / (
+        4 * hs * ht
+    )
+    return p, p_s, p_t, p_ss, p_st, p_tt
+
+
+def shape_principal_curvatures(shape: Any, s: FloatArray, theta: FloatArray) -> FloatArray:
+    """Principal curvatures (..., 2), ascending, of a built-in's exact surface (a
+    :class:`~.objects.TubeShape`) at ``(s, theta)`` (1/m, positive where convex), from the
+    fundamental forms of its parametric surface by finite differences: an independent check
+    of a fitted chart's curvature."""
+    p, p_s, p_t, p_ss, p_st, p_tt = _shape_jet(shape, s, theta)
+    n = np.cross(p_s, p_t)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    n *= np.sign(np.sum(n * (p - shape.centreline(s)[0]), axis=-1))[..., None]  # outward
+    e, f, g = (np.sum(x * y, -1) for x, y in ((p_s, p_s), (p_s, p_t), (p_t, p_t)))
+    ell, m, nn = (np.sum(x * n, -1) for x in (p_ss, p_st, p_tt))
+    first = np.stack([np.stack([e, f], -1), np.stack([f, g], -1)], -2)
+    second = np.stack([np.stack([ell, m], -1), np.stack([m, nn], -1)], -2)
+    return np.sort(np.linalg.eigvals(-np.linalg.solve(first, second)).real, axis=-1)
+
+
+def closest_shape_parameters(shape: Any, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(s, theta)`` (each (N,)) of the closest points of a built-in's exact surface to
+    ``points`` (N, 3): the nearest vertex of a fine grid, then 8 Gauss-Newton steps."""
+    vertices, _, ss, tt = shape.grid_mesh(800, 256)
+    index = cKDTree(vertices).query(points)[1]
+    s, t = ss[index].copy(), tt[index].copy()
+    for _ in range(8):
+        p, p_s, p_t, *_ = _shape_jet(shape, s, t)
+        jac = np.stack([p_s, p_t], -1)
+        normal = np.einsum("nki,nkj->nij", jac, jac) + 1e-16 * np.eye(2)
+        rhs = np.einsum("nki,nk->ni", jac, points - p)[..., None]
+        step = np.linalg.solve(normal, rhs)[..., 0]
+        s = np.clip(s + step[:, 0], 1e-5, shape.length - 1e-5)  # the ends are singular
+        t = t + step[:, 1]
+    return s, t

@@ -54,8 +54,12 @@ DOMAIN_PAD_DEG = 4.0
 """Degrees beyond the cap's trusted cone where its radius is still defined."""
 MAX_GRAZE_DEG = 84.0
 """Largest angle between a cap ray and the surface normal in the trusted cone (as caps)."""
-TUBE_WEIGHT = 20.0
-"""Weight of a tube sample against a cloud point in the spline's refit (:func:`refit_spline`)."""
+TUBE_WEIGHT = 100.0
+"""Weight of a tube sample against a cloud point in the spline's refit (:func:`refit_spline`).
+With the smoothest-within-one-standard-error spline, 20 left the spline 0.1 mm off the tube
+in the blend band of the banana's end, which the blend turned into a -160 1/m dent; 100
+leaves -35 1/m (and the caps' distance to the truth a little smaller;
+benchmarks/results/atlas_fit.md); 500 overrides the cloud inside the band."""
 
 
 def _rows_in_front(fit: AtlasFit, cap: CapFit, v: np.ndarray) -> NDArray[np.bool_]:
@@ -100,9 +104,9 @@ def refit_spline(fit: AtlasFit, cap: CapFit, theta_a: float) -> SplineRadius:
     :func:`~.cap_spline.fit_spline_radius`, then the smoothest within one standard error of
     the best held-out error (``smoothest_within_error``): the atlas is rolled on, so its
     curvature matters, and the best held-out error alone left noise in the second
-    derivatives (benchmarks/results/atlas_fit.md: on the carrot's thin end concave dents of
-    -27,000 1/m against the truth's -9 1/m, -446 1/m with the rule; on the banana's start
-    -488 against -34 1/m; on the egg curvature errors of 19-34 against 4-6 1/m).
+    derivatives (against the exact built-ins, benchmarks/results/atlas_fit.md: concave dents
+    of -488 1/m on the banana's start where the truth has none, -16 1/m with the rule and
+    :data:`TUBE_WEIGHT`; curvature errors on the egg 19-34 1/m, then 4-9 1/m).
     """
     chart = cap.chart
     spline = chart.radius
