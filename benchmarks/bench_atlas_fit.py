@@ -39,6 +39,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from bench_blend import _principal  # principal curvatures of a chart (one definition)
 from machine import cpu_model  # benchmarks/ is the script's folder
 
 MM = 1e-3
@@ -149,18 +150,6 @@ def accuracy_row(label: str, fit, atlas, messages: list[str], truth) -> str:
         f"{cell('tube')} | {cell('cap-start')} | {cell('cap-end')} | "
         f"{report.uncovered_p95 / MM:.2f} | {accepted} | {'yes' if met else 'NO'} |"
     )
-
-
-def _principal(chart, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Principal curvatures (..., 2) of a chart (1/m, positive where convex), from the
-    exact model's shape operator (one definition)."""
-    from rolling_env.kinematics.exact import contact_geometry
-
-    k = contact_geometry(chart, a, b).shape
-    matrix = np.stack(
-        [np.stack([k[..., 0], k[..., 1]], -1), np.stack([k[..., 1], k[..., 2]], -1)], -2
-    )
-    return np.linalg.eigvalsh(matrix)
 
 
 def carrot_tip_rows(fit) -> list[str]:

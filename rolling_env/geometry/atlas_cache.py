@@ -187,19 +187,20 @@ def atlas_arrays(atlas: Atlas) -> tuple[FittedSurface, dict[str, np.ndarray]]:
         "caps": np.array([cap.name for cap in caps], dtype=str),
     }
     for i, cap in enumerate(caps):
-        radius = cap.radius if isinstance(cap, BlendedCapChart) else None
-        if (
-            radius is None
-            or not isinstance(radius.spline, SplineRadius)
-            or radius.tube is not tube.surface
+        if not (
+            isinstance(cap, BlendedCapChart)
+            and isinstance(cap.radius.spline, SplineRadius)
+            and cap.radius.tube is tube.surface
         ):
             raise GeometryError(f"chart {cap.name!r} is not a blended cap over the atlas's tube")
+        radius, spline = cap.radius, cap.radius.spline
+        assert isinstance(spline, SplineRadius)  # checked above; for the type checker
         arrays[f"cap{i}_centre"] = radius.centre
         arrays[f"cap{i}_frame"] = radius.frame
-        arrays[f"cap{i}_spline"] = radius.spline.coefficients
+        arrays[f"cap{i}_spline"] = spline.coefficients
         arrays[f"cap{i}_angles"] = np.array(
             [
-                radius.spline.half_width,
+                spline.half_width,
                 radius.theta_a,
                 radius.theta_b,
                 radius.theta_domain,
