@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
+from typing import Any, NamedTuple
 
 import pytest
 
@@ -30,3 +32,31 @@ def without_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
     for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, "matplotlib", None)
+
+
+class FittedEgg(NamedTuple):
+    """The built-in egg (20k points), its :func:`~rolling_env.geometry.caps.fit_atlas_charts`
+    fit, the :func:`~rolling_env.geometry.fitted_atlas.plan_atlas` plan ``(tube, plans)`` and
+    the blended atlas :func:`~rolling_env.geometry.fitted_atlas.atlas_from_fit` of that plan."""
+
+    obj: Any
+    fit: Any
+    plan: tuple[Any, list[Any]]
+    atlas: Any
+
+
+@pytest.fixture(scope="session")
+def fitted_egg() -> FittedEgg:
+    """The fitted egg and its blended atlas, built once for the suite (tests/geometry/
+    test_blended_cap.py, tests/kinematics/test_fitted_atlas_rolling.py and
+    test_blended_kind.py; about 10 s)."""
+    from rolling_env.geometry.caps import fit_atlas_charts
+    from rolling_env.geometry.fitted_atlas import atlas_from_fit, plan_atlas
+    from rolling_env.geometry.objects import builtin_object
+
+    obj = builtin_object("egg", n_points=20_000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_atlas_charts(obj.points, source="egg")
+    plan = plan_atlas(fit)
+    return FittedEgg(obj, fit, plan, atlas_from_fit(fit, plan=plan))

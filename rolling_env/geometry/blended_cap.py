@@ -31,9 +31,13 @@ Exact derivatives of ``r_tube`` by the implicit function theorem (:func:`ray_jet
 ``Q(p, q) = X_uu p_u q_u + X_uv (p_u q_v + p_v q_u) + X_vv p_v q_v``.
 
 The math is in plain numpy functions over arrays (the tube's jet, the ray, the blend
-angles, the spline's values) so that a compiled chart kernel can reuse it with its own
-tube and spline evaluations; :class:`BlendedRadius` composes them with the numpy tube
-surface and spline. Units: metres; ``a``, ``b`` dimensionless; ``u``, ``v`` radians.
+angles, the spline's values); :class:`BlendedRadius` composes them with the numpy tube
+surface and spline. It is the reference of the compiled chart kind ``RADIAL_BLENDED``
+(:mod:`rolling_env.kinematics.atlas_charts`, which evaluates the same formulas in the same
+order at one point, reading the radius's attributes and its :class:`RaySolve` settings;
+geometry does not import kinematics, so the two are kept equal by
+tests/kinematics/test_blended_kind.py to rounding). Units: metres; ``a``, ``b``
+dimensionless; ``u``, ``v`` radians.
 """
 
 from __future__ import annotations
@@ -59,6 +63,29 @@ NEWTON_TOL = 1e-14
 RAY_RESIDUAL = 1e-11
 """Largest ``|X_t(u, v) - c - s w|`` (metres) of a converged ray solve; above it (a ray
 that misses the tube) the radius is NaN."""
+
+
+class RaySolve(NamedTuple):
+    """The ray solve's settings (one record, read by the compiled chart kind too).
+
+    :ivar iterations: most Newton steps (:data:`NEWTON_ITERATIONS`).
+    :ivar tol: the stopping step (:data:`NEWTON_TOL`).
+    :ivar residual: the largest residual of a converged solve (:data:`RAY_RESIDUAL`, m).
+    :ivar clip: the largest Newton step in ``u`` and ``v`` (radians).
+    :ivar v_pad: the ``v`` range's widening for rounding, as a fraction of its length.
+    :ivar domain_pad: radians beyond ``theta_domain`` still solved (rounding of ``theta``).
+    """
+
+    iterations: int = NEWTON_ITERATIONS
+    tol: float = NEWTON_TOL
+    residual: float = RAY_RESIDUAL
+    clip: float = 0.3
+    v_pad: float = 1e-9
+    domain_pad: float = 1e-12
+
+
+RAY_SOLVE = RaySolve()
+"""The settings of every :class:`BlendedRadius`."""
 
 
 def step_jet(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -258,6 +285,7 @@ class BlendedRadius:
         self.theta_a, self.theta_b, self.theta_domain = theta_a, theta_b, theta_domain
         self.sigma_a, self.sigma_b = math.tan(theta_a) ** 2, math.tan(theta_b) ** 2
         self.v_range = (float(v_range[0]), float(v_range[1]))
+        self.solve = RAY_SOLVE
         self.table = self._build_table(*grid)
 
     def _build_table(self, n_theta: int, n_phi: int) -> RayTable:
@@ -297,23 +325,24 @@ class BlendedRadius:
         u, v, s = (np.array(x, dtype=float).ravel() for x in (u, v, s))
         w = ray_direction(self.frame, a, b)
         active = np.ones(a.shape, dtype=bool)
-        for _ in range(NEWTON_ITERATIONS):
+        solve = self.solve
+        for _ in range(solve.iterations):
             jet = self.tube.embedding_derivatives(u[active], v[active])
             step = ray_newton_step(jet.x, jet.x_u, jet.x_v, self.centre, s[active], w[active])
             step = np.nan_to_num(step, nan=0.0)
-            step[..., :2] = np.clip(step[..., :2], -0.3, 0.3)
+            step[..., :2] = np.clip(step[..., :2], -solve.clip, solve.clip)
             u[active] += step[..., 0]
             v[active] += step[..., 1]
             s[active] += step[..., 2]
             scale = np.linalg.norm(w[active], axis=-1) / np.maximum(s[active], 1e-300)
             done = np.maximum(np.abs(step[..., :2]).max(-1), np.abs(step[..., 2]) * scale)
-            active[np.flatnonzero(active)[done < NEWTON_TOL]] = False
+            active[np.flatnonzero(active)[done < solve.tol]] = False
             if not active.any():
                 break
         x = self.tube.embedding_derivatives(u, v).x
         miss = np.linalg.norm(x - self.centre - s[..., None] * w, axis=-1)
-        pad = 1e-9 * (self.v_range[1] - self.v_range[0])
-        ok = (miss < RAY_RESIDUAL) & (v >= self.v_range[0] - pad) & (v <= self.v_range[1] + pad)
+        pad = solve.v_pad * (self.v_range[1] - self.v_range[0])
+        ok = (miss < solve.residual) & (v >= self.v_range[0] - pad) & (v <= self.v_range[1] + pad)
         ok &= s > 0.0
         return u.reshape(shape), v.reshape(shape), s.reshape(shape), ok.reshape(shape)
 
@@ -322,7 +351,7 @@ class BlendedRadius:
         outside the table's directions)."""
         a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
         theta = np.arctan(np.hypot(a, b))
-        inside = theta <= self.theta_domain + 1e-12
+        inside = theta <= self.theta_domain + self.solve.domain_pad
         u0, v0, s0 = table_guess(self.table, a, b)
         u, v, s, ok = self._newton(a, b, u0, v0, s0)
         bad = ~(ok & inside)

@@ -218,6 +218,7 @@ def atlas_from_fit(
     blend_deg: float = 12.0,
     cap_max_deg: float = 80.0,
     refit: bool = True,
+    plan: tuple[TubeChart, list[CapPlan]] | None = None,
 ) -> Atlas:
     """The fitted object's :class:`~rolling_env.atlas.Atlas` (module docstring).
 
@@ -228,6 +229,8 @@ def atlas_from_fit(
     :param blend_deg: see :func:`plan_atlas`.
     :param cap_max_deg: see :func:`plan_atlas`.
     :param refit: see :func:`plan_atlas`.
+    :param plan: a :func:`plan_atlas` result of ``fit`` to reuse (``blend_deg``,
+        ``cap_max_deg`` and ``refit`` are then those it was made with).
     :raises AtlasError: bad fractions, or a cap that cannot blend into the tube.
     """
     if not (0.0 <= leave_fraction < enter_fraction and enter_fraction + leave_fraction < 1.0):
@@ -235,7 +238,7 @@ def atlas_from_fit(
             "the margins need 0 <= leave_fraction < enter_fraction and enter + leave < 1, "
             f"got enter_fraction={enter_fraction!r}, leave_fraction={leave_fraction!r}"
         )
-    tube, plans = plan_atlas(fit, blend_deg, cap_max_deg, refit)
+    tube, plans = plan_atlas(fit, blend_deg, cap_max_deg, refit) if plan is None else plan
     if not plans:  # no caps: a tube with two boundaries; margins as a tenth of its radius
         ends = fit.tube.fourier_coefficients(np.array(fit.tube.v_range))
         width = 0.1 * float(np.mean(ends[:, 0]))

@@ -80,17 +80,19 @@ from rolling_env.kinematics.exact_kernels import (
 FloatArray = NDArray[np.float64]
 
 TUBE_FOURIER, TUBE_ELLIPSOID, TUBE_CAPSULE, TUBE_TORUS = 0, 1, 2, 3
-RADIAL_CONSTANT, RADIAL_QUADRIC, RADIAL_SPLINE = 10, 11, 12
+RADIAL_CONSTANT, RADIAL_QUADRIC, RADIAL_SPLINE, RADIAL_BLENDED = 10, 11, 12, 13
 KIND_NAMES = {
     TUBE_FOURIER: "tube (Fourier)", TUBE_ELLIPSOID: "tube (ellipsoid)",
     TUBE_CAPSULE: "tube (capsule)", TUBE_TORUS: "tube (torus)",
     RADIAL_CONSTANT: "radial (constant)", RADIAL_QUADRIC: "radial (quadric)",
-    RADIAL_SPLINE: "radial (spline)",
+    RADIAL_SPLINE: "radial (spline)", RADIAL_BLENDED: "radial (blended cap)",
 }  # fmt: skip
 """The kind codes and their names."""
 
 TUBE_HEAD = 8
 RADIAL_HEAD = 13
+BLEND_HEAD = 29
+"""Floats of a blended radius's body before its guess table (layout in :func:`_pack_blended`)."""
 SPEED_SAFETY = 0.5
 """``speed_min`` is this times the smallest ``|X_v|`` on a 64 x 257 grid of the trusted band:
 ``|X_v|`` of a smooth tube does not halve within one grid cell."""
@@ -109,6 +111,33 @@ class TensorSplineRadius(Protocol):
     coefficients: FloatArray
 
     def spline_jet(self, q1: FloatArray, q2: FloatArray) -> tuple[FloatArray, ...]: ...
+
+
+@runtime_checkable
+class RayBlendedRadius(Protocol):
+    """The interface of the blended cap's radius (``geometry.blended_cap.BlendedRadius``):
+    ``r = W r_spline + (1 - W) r_tube`` with ``W`` the quintic step in ``sigma = a^2 + b^2``
+    from 1 at ``sigma_a`` to 0 at ``sigma_b`` and ``r_tube`` the ray solve on ``tube``
+    (the formulas are that module's; :data:`RADIAL_BLENDED` evaluates them compiled).
+
+    :ivar spline: the cap spline (a :class:`TensorSplineRadius`).
+    :ivar tube: the tube surface (a FourierSurface/FittedSurface).
+    :ivar centre: (3,) the rays' origin; ``frame`` (3, 3) rows ``e1, e2, t``.
+    :ivar table: the guess table (``theta0, d_theta, n_phi, u, v, s``).
+    :ivar solve: the ray solve's settings (``iterations, tol, residual, clip, v_pad,
+        domain_pad``).
+    """
+
+    spline: object
+    tube: object
+    centre: FloatArray
+    frame: FloatArray
+    sigma_a: float
+    sigma_b: float
+    theta_domain: float
+    v_range: tuple[float, float]
+    table: object
+    solve: tuple[float, ...]
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -322,6 +351,189 @@ def _spline_radius(body, a, b):
     )  # fmt: skip
 
 
+# ----------------------------------------------------------------------------- blended cap
+# geometry.blended_cap.BlendedRadius at one point: the same formulas in the same order
+# (each function names its numpy twin there; tests/kinematics/test_blended_kind.py).
+@kernel
+def step_jet(x):
+    """blended_cap.step_jet: ``S = 10 x^3 - 15 x^4 + 6 x^5`` on [0, 1], ``S'``, ``S''``."""
+    x = min(max(x, 0.0), 1.0)
+    x2 = x * x
+    return (
+        x2 * x * (10.0 - 15.0 * x + 6.0 * x2),
+        30.0 * x2 * (1.0 - x) ** 2,
+        60.0 * x * (1.0 - x) * (1.0 - 2.0 * x),
+    )
+
+
+@kernel
+def blend_weight_jet(a, b, sigma_a, sigma_b):
+    """blended_cap.blend_weight_jet: ``W, W_a, W_b, W_aa, W_ab, W_bb``."""
+    width = sigma_b - sigma_a
+    s, s1, s2 = step_jet((sigma_b - (a * a + b * b)) / width)
+    d1 = -s1 / width
+    d2 = s2 / (width * width)
+    return (
+        s, 2.0 * a * d1, 2.0 * b * d1, 4.0 * a * a * d2 + 2.0 * d1, 4.0 * a * b * d2,
+        4.0 * b * b * d2 + 2.0 * d1,
+    )  # fmt: skip
+
+
+@kernel
+def _solve3(c0, c1, c2, rhs):
+    """blended_cap._solve3: ``[c0 c1 c2] x = rhs`` by Cramer's rule."""
+    k = _cross(c1, c2)
+    det = _dot(c0, k)
+    return _dot(rhs, k) / det, _dot(c0, _cross(rhs, c2)) / det, _dot(c0, _cross(c1, rhs)) / det
+
+
+@kernel
+def _finite_step(x):
+    """numpy.nan_to_num of one float (NaN -> 0, +-inf -> the largest float)."""
+    if math.isnan(x):
+        return 0.0
+    if math.isinf(x):
+        return 1.7976931348623157e308 if x > 0.0 else -1.7976931348623157e308
+    return x
+
+
+@kernel
+def _ray_w(body, a, b):
+    """blended_cap.ray_direction: ``w = t + a e1 + b e2`` of the radius's frame."""
+    return (
+        body[26] + a * body[20] + b * body[23],
+        body[27] + a * body[21] + b * body[24],
+        body[28] + a * body[22] + b * body[25],
+    )
+
+
+@kernel
+def ray_guess(body, a, b):
+    """blended_cap.table_guess: ``(u, v, s)`` of the guess table's node nearest ``(a, b)``."""
+    n_theta, n_phi = int(body[7]), int(body[8])
+    theta = math.atan(math.hypot(a, b))
+    i = min(max(np.rint((theta - body[5]) / body[6]), 0.0), n_theta - 1.0)
+    phi = math.atan2(b, a) % (2.0 * math.pi)
+    j = np.rint(phi / (2.0 * math.pi / n_phi)) % n_phi
+    if not (i >= 0.0 and j >= 0.0):  # a non-finite direction: any node (the caller refuses it)
+        i = j = 0.0
+    k = int(i) * n_phi + int(j)
+    size = n_theta * n_phi
+    return body[BLEND_HEAD + k], body[BLEND_HEAD + size + k], body[BLEND_HEAD + 2 * size + k]
+
+
+@kernel
+def ray_solve(body, a, b, u, v, s):
+    """BlendedRadius._newton for one ray from ``(u, v, s)``: ``(ok, u, v, s)`` and the tube's
+    jet at the solution (``ok``: converged onto the tube within ``v_range``, ``s > 0``)."""
+    tube = body[int(body[16]) :]
+    c = (body[17], body[18], body[19])
+    w = _ray_w(body, a, b)
+    norm_w = math.sqrt(_dot(w, w))
+    minus_w = (-w[0], -w[1], -w[2])
+    clip = body[12]
+    for _ in range(int(body[9])):
+        x, x_u, x_v, _, _, _ = _fourier_jet(tube, u, v)
+        residual = (x[0] - c[0] - s * w[0], x[1] - c[1] - s * w[1], x[2] - c[2] - s * w[2])
+        z0, z1, z2 = _solve3(x_u, x_v, minus_w, residual)
+        du = min(max(_finite_step(-z0), -clip), clip)
+        dv = min(max(_finite_step(-z1), -clip), clip)
+        ds = _finite_step(-z2)
+        u += du
+        v += dv
+        s += ds
+        scale = norm_w / max(s, 1e-300)
+        if max(max(abs(du), abs(dv)), abs(ds) * scale) < body[10]:
+            break
+    jet = _fourier_jet(tube, u, v)
+    x = jet[0]
+    d = (x[0] - c[0] - s * w[0], x[1] - c[1] - s * w[1], x[2] - c[2] - s * w[2])
+    pad = body[13] * (body[4] - body[3])
+    ok = math.sqrt(_dot(d, d)) < body[11] and body[3] - pad <= v <= body[4] + pad and s > 0.0
+    return ok, u, v, s, jet
+
+
+@kernel
+def _ray_s_jet(jet, s, w, e1, e2):
+    """blended_cap.ray_jet's ``s`` jet: the implicit-function derivatives of the ray solve
+    (``J z_a = s e1``, ``J z_aa = 2 s_a e1 - Q(z_a, z_a)``, ...; J = [X_u, X_v, -w])."""
+    _, x_u, x_v, x_uu, x_uv, x_vv = jet
+    c2 = (-w[0], -w[1], -w[2])
+    za = _solve3(x_u, x_v, c2, _lin(s, e1, 0.0, e1))
+    zb = _solve3(x_u, x_v, c2, _lin(s, e2, 0.0, e2))
+    q_aa = _lin3(za[0] * za[0], x_uu, za[0] * za[1] + za[1] * za[0], x_uv, za[1] * za[1], x_vv)
+    q_ab = _lin3(za[0] * zb[0], x_uu, za[0] * zb[1] + za[1] * zb[0], x_uv, za[1] * zb[1], x_vv)
+    q_bb = _lin3(zb[0] * zb[0], x_uu, zb[0] * zb[1] + zb[1] * zb[0], x_uv, zb[1] * zb[1], x_vv)
+    s_a, s_b = za[2], zb[2]
+    s_aa = _solve3(x_u, x_v, c2, _lin(2.0 * s_a, e1, -1.0, q_aa))[2]
+    s_ab = _solve3(x_u, x_v, c2, _lin3(s_a, e2, s_b, e1, -1.0, q_ab))[2]
+    s_bb = _solve3(x_u, x_v, c2, _lin(2.0 * s_b, e2, -1.0, q_bb))[2]
+    return s, s_a, s_b, s_aa, s_ab, s_bb
+
+
+@kernel
+def _radius_of_ray(a, b, s_jet):
+    """blended_cap.radius_of_ray: the jet of ``r = s |w|``."""
+    s, s_a, s_b, s_aa, s_ab, s_bb = s_jet
+    m = math.sqrt(1.0 + a * a + b * b)
+    m3 = m**3
+    m_a, m_b = a / m, b / m
+    m_aa, m_ab, m_bb = 1.0 / m - a * a / m3, -a * b / m3, 1.0 / m - b * b / m3
+    return (
+        s * m, s_a * m + s * m_a, s_b * m + s * m_b, s_aa * m + 2.0 * s_a * m_a + s * m_aa,
+        s_ab * m + s_a * m_b + s_b * m_a + s * m_ab, s_bb * m + 2.0 * s_b * m_b + s * m_bb,
+    )  # fmt: skip
+
+
+@kernel
+def _blend_jets(weight, inner, outer):
+    """blended_cap.blend_jets: the jet of ``g + W (f - g)``."""
+    w, w_a, w_b, w_aa, w_ab, w_bb = weight
+    d0, d1, d2 = inner[0] - outer[0], inner[1] - outer[1], inner[2] - outer[2]
+    d3, d4, d5 = inner[3] - outer[3], inner[4] - outer[4], inner[5] - outer[5]
+    return (
+        outer[0] + w * d0, outer[1] + w * d1 + w_a * d0, outer[2] + w * d2 + w_b * d0,
+        outer[3] + w * d3 + 2.0 * w_a * d1 + w_aa * d0,
+        outer[4] + w * d4 + w_a * d2 + w_b * d1 + w_ab * d0,
+        outer[5] + w * d5 + 2.0 * w_b * d2 + w_bb * d0,
+    )  # fmt: skip
+
+
+_NAN6 = (math.nan, math.nan, math.nan, math.nan, math.nan, math.nan)
+
+
+@kernel
+def _tube_radius(body, a, b):
+    """BlendedRadius.tube_jet: ``r_tube`` and its derivatives (NaN where the ray misses or
+    lies beyond ``theta_domain``)."""
+    if not math.atan(math.hypot(a, b)) <= body[2] + body[14]:
+        return _NAN6
+    u, v, s = ray_guess(body, a, b)
+    ok, u, v, s, jet = ray_solve(body, a, b, u, v, s)
+    if not ok:
+        return _NAN6
+    e1 = (body[20], body[21], body[22])
+    e2 = (body[23], body[24], body[25])
+    return _radius_of_ray(a, b, _ray_s_jet(jet, s, _ray_w(body, a, b), e1, e2))
+
+
+@kernel
+def blended_radius(body, a, b):
+    """BlendedRadius.jet at one point: ``r, r_a, r_b, r_aa, r_ab, r_bb`` (metres)."""
+    sigma = a * a + b * b
+    inner, outer = sigma < body[1], sigma > body[0]
+    spline = body[int(body[15]) : int(body[16])]
+    if inner and not outer:
+        return _spline_radius(spline, a, b)
+    if not outer:
+        return _NAN6
+    tube = _tube_radius(body, a, b)
+    if not inner:
+        return tube
+    weight = blend_weight_jet(a, b, body[0], body[1])
+    return _blend_jets(weight, _spline_radius(spline, a, b), tube)
+
+
 @kernel
 def _radius(kind, table, a, b):
     """``r, r_a, r_b, r_aa, r_ab, r_bb`` of a radial chart."""
@@ -330,6 +542,8 @@ def _radius(kind, table, a, b):
         return body[0], 0.0, 0.0, 0.0, 0.0, 0.0
     if kind == RADIAL_QUADRIC:
         return _quadric_radius(table, body, a, b)
+    if kind == RADIAL_BLENDED:
+        return blended_radius(body, a, b)
     return _spline_radius(body, a, b)
 
 
@@ -396,7 +610,10 @@ def chart_margin(kind, table, a, b):
         rho = math.hypot(a, b)
         if not math.isfinite(rho):
             return -math.inf
-        return _radius(kind, table, a, b)[0] * (table[12] - math.atan(rho))
+        theta = math.atan(rho)
+        if kind == RADIAL_BLENDED and not theta <= table[RADIAL_HEAD + 2]:
+            return -math.inf  # BlendedCapChart.margin: no chart point beyond theta_domain
+        return _radius(kind, table, a, b)[0] * (table[12] - theta)
     if not (math.isfinite(a) and math.isfinite(b)):
         return -math.inf
     if table[4] != 0.0:
@@ -531,6 +748,65 @@ def _pack_tube(chart: TubeChart) -> tuple[int, FloatArray]:
     return kind, table
 
 
+def _spline_body(radius: TensorSplineRadius) -> FloatArray:
+    c = np.asarray(radius.coefficients, dtype=np.float64)
+    if c.ndim != 2 or c.shape[0] != c.shape[1] or c.shape[0] < 4:
+        raise KinematicsError(f"spline coefficients must be (K, K), K >= 4, got {c.shape}")
+    return np.concatenate([[radius.half_width, c.shape[0]], c.ravel()])
+
+
+def _pack_blended(chart: RadialChart, radius: RayBlendedRadius) -> FloatArray:
+    """The body of a :data:`RADIAL_BLENDED` chart: ``[sigma_a, sigma_b, theta_domain, v_0,
+    v_1, theta0, d_theta, n_theta, n_phi, iterations, tol, residual, clip, v_pad,
+    domain_pad, spline_start, tube_start, centre (3), frame (9)]`` (:data:`BLEND_HEAD`
+    floats), the guess table's ``u, v, s`` (each n_theta x n_phi, row-major), the spline's
+    body (as :data:`RADIAL_SPLINE`'s) and the tube's packed surface (as
+    :data:`TUBE_FOURIER`'s); starts relative to the body."""
+    if not isinstance(radius.spline, TensorSplineRadius):
+        raise KinematicsError(
+            f"the blended radius of chart {chart.name!r} has a {type(radius.spline).__name__} "
+            "inner radius: the compiled kind takes the cap spline (SplineRadius)"
+        )
+    if not (
+        np.allclose(radius.frame, chart.frame, rtol=0.0, atol=1e-12)
+        and np.allclose(radius.centre, chart.centre, rtol=0.0, atol=1e-12)
+    ):
+        raise KinematicsError(
+            f"the blended radius of chart {chart.name!r} is not bound to the chart's centre "
+            "and frame"
+        )
+    tables = exact_tables(radius.tube)  # type: ignore[arg-type]  # None for other tubes
+    if tables is None:
+        raise KinematicsError(
+            f"the blended radius of chart {chart.name!r} rays onto a "
+            f"{type(radius.tube).__name__}: the compiled kind takes a FourierSurface/"
+            "FittedSurface tube"
+        )
+    tube = radius.tube
+    alpha = float(tube.alpha)  # type: ignore[attr-defined]  # a FourierSurface has it
+    tube_body = pack_exact_surface(tables, alpha, 0.0, 0.0, tuple(tube.v_range))  # type: ignore[attr-defined]
+    guess = radius.table
+    u, v, s = (np.asarray(getattr(guess, k), np.float64) for k in ("u", "v", "s"))
+    n_theta, n_phi = u.shape
+    if int(guess.n_phi) != n_phi or v.shape != u.shape or s.shape != u.shape:  # type: ignore[attr-defined]
+        raise KinematicsError(f"the guess table of chart {chart.name!r} is not (n_theta, n_phi)")
+    spline = _spline_body(radius.spline)
+    iterations, tol, residual, clip, v_pad, domain_pad = (float(x) for x in radius.solve)
+    spline_start = BLEND_HEAD + 3 * u.size
+    head = [
+        radius.sigma_a, radius.sigma_b, radius.theta_domain, *radius.v_range,
+        guess.theta0, guess.d_theta, n_theta, n_phi,  # type: ignore[attr-defined]
+        iterations, tol, residual, clip, v_pad, domain_pad,
+        spline_start, spline_start + spline.size,
+        *np.asarray(radius.centre, np.float64).tolist(),
+        *np.asarray(radius.frame, np.float64).ravel().tolist(),
+    ]  # fmt: skip
+    assert len(head) == BLEND_HEAD
+    return np.concatenate(
+        [np.asarray(head, np.float64), u.ravel(), v.ravel(), s.ravel(), spline, tube_body]
+    )
+
+
 def _pack_radial(chart: RadialChart) -> tuple[int, FloatArray]:
     radius = chart.radius
     if type(radius) is ConstantRadius:
@@ -542,14 +818,14 @@ def _pack_radial(chart: RadialChart) -> tuple[int, FloatArray]:
             )
         kind, body = RADIAL_QUADRIC, radius.quadric.ravel()
     elif isinstance(radius, TensorSplineRadius):
-        c = np.asarray(radius.coefficients, dtype=np.float64)
-        if c.ndim != 2 or c.shape[0] != c.shape[1] or c.shape[0] < 4:
-            raise KinematicsError(f"spline coefficients must be (K, K), K >= 4, got {c.shape}")
-        kind, body = RADIAL_SPLINE, np.concatenate([[radius.half_width, c.shape[0]], c.ravel()])
+        kind, body = RADIAL_SPLINE, _spline_body(radius)
+    elif isinstance(radius, RayBlendedRadius):
+        kind, body = RADIAL_BLENDED, _pack_blended(chart, radius)
     else:
         raise KinematicsError(
             f"no compiled chart kind for a RadialChart with a {type(radius).__name__} radius: "
-            "supported are ConstantRadius, QuadricRadius and the cap spline (SplineRadius)"
+            "supported are ConstantRadius, QuadricRadius, the cap spline (SplineRadius) and "
+            "the blended cap (BlendedRadius)"
         )
     head = [*chart.centre.tolist(), *chart.frame.ravel().tolist(), chart.max_angle]
     return kind, np.concatenate([np.asarray(head, np.float64), np.asarray(body, np.float64)])

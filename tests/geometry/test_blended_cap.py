@@ -21,18 +21,14 @@ from rolling_env.geometry.cap_quality import atlas_accuracy
 from rolling_env.geometry.cap_shapes import cap_object
 from rolling_env.geometry.caps import fit_atlas_charts
 from rolling_env.geometry.fitted_atlas import atlas_from_fit, blended_fit, plan_atlas
-from rolling_env.geometry.objects import builtin_object
 
 MM = 1e-3
 
 
 @pytest.fixture(scope="module")
-def egg():
-    obj = builtin_object("egg", n_points=20_000)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fit = fit_atlas_charts(obj.points, source="egg")
-    return obj, fit, plan_atlas(fit)
+def egg(fitted_egg):
+    """The egg of the session fixture (tests/conftest.py) as ``(obj, fit, plan)``."""
+    return fitted_egg.obj, fitted_egg.fit, fitted_egg.plan
 
 
 @pytest.fixture(scope="module")
@@ -126,12 +122,11 @@ def test_the_cap_is_the_tube_beyond_the_blend(request, case: str) -> None:
         assert np.abs(jet_c.normal() - n_t).max() < 1e-9  # unit vectors
 
 
-def test_every_switch_happens_where_the_charts_agree(egg) -> None:
+def test_every_switch_happens_where_the_charts_agree(fitted_egg) -> None:
     """Where the atlas can switch (a margin below leave_margin in one chart, above
     enter_margin in the other), the point lies beyond both caps' theta_b, and the tube is
     never trusted inside theta_b."""
-    _, fit, (_, plans) = egg
-    atlas = atlas_from_fit(fit)
+    fit, (_, plans), atlas = fitted_egg.fit, fitted_egg.plan, fitted_egg.atlas
     u = np.linspace(-math.pi, math.pi, 24, endpoint=False)
     for plan in plans:
         inward = 1.0 if plan.end == "start" else -1.0

@@ -41,7 +41,11 @@ class AtlasProjector:
 
     def _newton(self, k: int, c: np.ndarray, a: float, b: float) -> tuple[float, float] | None:
         """Newton on ``grad |X(a, b) - c|^2 / 2 = 0`` from ``(a, b)``; a step that leaves the
-        chart's domain (non-finite ``X``) is halved until it does not (None if it cannot)."""
+        chart's domain (non-finite ``X``) or increases the distance is halved until it does
+        not (None if it cannot). The distance check keeps a guess from a far contact (e.g.
+        after a rejected solver step) from jumping off where ``I + R_s K`` is nearly
+        singular (a concave groove about as curved as the sphere, the carrot's thick end);
+        near the solution the full step decreases the distance, so it is plain Newton."""
         chart = self.charts[k]
         jet = chart.embedding_derivatives(a, b)
         for _ in range(ITERATIONS):
@@ -59,10 +63,14 @@ class AtlasProjector:
                 return None
             if not np.all(np.isfinite(step)):
                 return None
+            distance = float(d @ d)
             for _ in range(30):
                 trial = chart.embedding_derivatives(a + float(step[0]), b + float(step[1]))
                 if np.all(np.isfinite(trial.x)) and np.all(np.isfinite(trial.x_vv)):
-                    break
+                    moved = trial.x - c
+                    # rounding of |d|^2 near the solution: 1e-12 of it, far below any step
+                    if float(moved @ moved) <= distance * (1.0 + 1e-12):
+                        break
                 step = 0.5 * step
             else:
                 return None

@@ -21,8 +21,9 @@ import pytest
 from rolling_env.atlas import Atlas
 from rolling_env.geometry.cap_shapes import cap_object
 from rolling_env.geometry.caps import fit_atlas_charts
-from rolling_env.geometry.fitted_atlas import atlas_from_fit, plan_atlas
+from rolling_env.geometry.fitted_atlas import plan_atlas
 from rolling_env.geometry.objects import builtin_object
+from rolling_env.kinematics.atlas_kernels import AtlasState, CompiledAtlasRoller, raise_for_status
 from rolling_env.kinematics.atlas_rolling import AtlasRoller, contact_view, start_pose
 
 from .reference_atlas import AtlasProjector, simulate
@@ -35,12 +36,9 @@ T_FINAL = 5.0
 
 
 @pytest.fixture(scope="module")
-def egg_atlas():
-    obj = builtin_object("egg", n_points=20_000)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        fit = fit_atlas_charts(obj.points, source="egg")
-    return fit, atlas_from_fit(fit)
+def egg_atlas(fitted_egg):
+    """The fit and blended atlas of the session fixture (tests/conftest.py)."""
+    return fitted_egg.fit, fitted_egg.atlas
 
 
 def _omega(fit) -> np.ndarray:
@@ -66,19 +64,96 @@ def _default_roll(egg_atlas):
     return _ROLLS["default"]
 
 
+def _default_reference(egg_atlas):
+    """The independent reference of the default roll (several minutes: computed once)."""
+    if "reference" not in _ROLLS:
+        fit, atlas = egg_atlas
+        _, trajectory = _default_roll(egg_atlas)
+        start = contact_view(atlas, trajectory.poses[0], RS)
+        projector = AtlasProjector(atlas.charts)
+        projector.seed(0, trajectory.poses[0].a, trajectory.poses[0].b)
+        _ROLLS["reference"] = simulate(
+            projector, start.point, start.normal, start.rotation, RS, trajectory.t,
+            _omega(fit), rtol=1e-10, atol=1e-12,
+        )  # fmt: skip
+    return _ROLLS["reference"]
+
+
+def _compiled_roll(atlas, pose, dt: float, n_steps: int, omega, slip=None):
+    """The compiled engine's rollout (world inputs): contact points (N + 1, 3), rotations
+    (N + 1, 3, 3) and the switches ``(step, source, target)``. A callable ``omega`` is held
+    at its value at each step's middle (the engine's input is constant over a step, as an
+    env's action)."""
+    roller = CompiledAtlasRoller(atlas, RS, dt)
+    state = AtlasState.from_poses([pose])
+    views = [contact_view(atlas, pose, RS)]
+    switches = []
+    for k in range(n_steps):
+        w = omega((k + 0.5) * dt) if callable(omega) else omega
+        result = roller.step(state, w, slip, "world")
+        raise_for_status(atlas, result, state)
+        if result.switches[0]:
+            switches.append((k + 1, int(state.chart[0]), int(result.state.chart[0])))
+        state = result.state
+        views.append(contact_view(atlas, state.pose(0), RS))
+    points = np.array([view.point for view in views])
+    return points, np.array([view.rotation for view in views]), switches
+
+
+def _numpy_switches(trajectory, dt: float):
+    """The numpy rollout's switches as ``(step, source, target)`` (test_atlas_kernels)."""
+    return [
+        (math.floor(s.time / dt - 1e-9) + 1, s.source, s.target) for s in trajectory.switches
+    ]
+
+
+def test_compiled_engine_matches_the_numpy_roller_over_a_pole(egg_atlas) -> None:
+    """The compiled engine (the blended caps as chart kind RADIAL_BLENDED) against the
+    numpy AtlasRoller over one pole and back with slip (3.2 s): the same formulas, so the
+    same switches in the same steps and the same path to rounding (~1e-16 m per step; 1e-9
+    as in test_atlas_kernels.py)."""
+    fit, atlas = egg_atlas
+    v = 0.5 * sum(fit.tube.v_range)
+    pose = start_pose(atlas, fit.tube.point(0.0, v))
+    slip = np.array([0.002, -0.003, 0.001])  # m/s, its normal part dropped
+    n_steps = round(3.2 / DT)
+    expected = AtlasRoller(atlas, RS, dt=DT, frame="world").rollout(
+        pose, n_steps, _omega(fit), slip
+    )
+    points, rotations, switches = _compiled_roll(atlas, pose, DT, n_steps, _omega(fit), slip)
+    assert len(switches) >= 2 and switches == _numpy_switches(expected, DT)
+    assert np.abs(points - expected.point).max() < 1e-9
+    assert np.abs(rotations - expected.rotation).max() < 1e-9
+
+
+@pytest.mark.slow
+def test_compiled_engine_over_both_poles_matches_numpy_and_the_reference(egg_atlas) -> None:
+    """The default 5 s roll over both poles in the compiled engine: the numpy roller's path
+    to rounding (1e-9 m) and the independent reference to the issue's 1e-6 m (RK4 at 10 ms,
+    as the numpy roller's 3.2e-7 m below)."""
+    fit, atlas = egg_atlas
+    _, trajectory = _default_roll(egg_atlas)
+    reference = _default_reference(egg_atlas)
+    pose = trajectory.poses[0]
+    points, rotations, switches = _compiled_roll(atlas, pose, DT, len(trajectory.t) - 1,
+                                                 _omega(fit))  # fmt: skip
+    names = [atlas.charts[target].name for _, _, target in switches]
+    assert len(names) >= 3 and {"cap-start", "cap-end"} <= set(names)
+    assert switches == _numpy_switches(trajectory, DT)
+    assert np.abs(points - trajectory.point).max() < 1e-9
+    assert np.abs(rotations - trajectory.rotation).max() < 1e-9
+    error = np.linalg.norm(points - reference.contact, axis=1)
+    print(f"egg, compiled: {len(names)} switches {names}, contact error max {error.max():.2e} m")
+    assert error.max() < 1e-6, error.max()
+
+
 @pytest.mark.slow
 def test_matches_the_independent_reference_over_both_poles(egg_atlas) -> None:
     fit, atlas = egg_atlas
     _, trajectory = _default_roll(egg_atlas)
     names = [atlas.charts[s.target].name for s in trajectory.switches]
     assert len(names) >= 3 and {"cap-start", "cap-end"} <= set(names)
-    start = contact_view(atlas, trajectory.poses[0], RS)
-    projector = AtlasProjector(atlas.charts)
-    projector.seed(0, trajectory.poses[0].a, trajectory.poses[0].b)
-    reference = simulate(
-        projector, start.point, start.normal, start.rotation, RS, trajectory.t, _omega(fit),
-        rtol=1e-10, atol=1e-12,
-    )  # fmt: skip
+    reference = _default_reference(egg_atlas)
     error = np.linalg.norm(trajectory.point - reference.contact, axis=1)
     angle = np.linalg.norm(trajectory.rotation - reference.rotation, axis=(1, 2))
     print(  # the figures of benchmarks/results/blended_caps.md (pytest -s shows them)
