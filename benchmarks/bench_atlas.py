@@ -10,12 +10,19 @@ Steps per second (rows x steps / CPU second) of one RK4 step per env step at B =
   over the whole surface so that they switch charts; through ``step`` (the checked
   Python entry) and the bare kernel ``atlas_rk4`` (what an env would call with its own
   buffers);
+- the fitted built-in egg (20k points, ``fit_atlas_charts``) as its one-surface blended
+  atlas (``atlas_from_fit``: the tube and two blended caps, chart kind ``RADIAL_BLENDED``,
+  whose radius solves a ray onto the tube beyond ``theta_a``) and as the unblended atlas
+  (``unblended_atlas``: the tube and the two fitted spline caps), the rows of both spread
+  alike (radial rows uniform over the disc of the cap's cone in ``(a, b)``, so many lie in
+  the blend and beyond it; the notes give the share of cap rows there);
 - v1: the exact model's compiled batched RK4 (``exact_kernels.pose_rk4``, one substep, the
   kernel of ``RollingContact-*-v1``) on the fitted carrot, and the
   ``RollingContact-Carrot-v1`` vector env (``gymnasium.make_vec``, random actions;
   observation, reward and resets included) at B = 64 and 4096.
 
-Usage: ``python benchmarks/bench_atlas.py [--repeats 3] [--steps 20000]`` (prints the markdown of
+Usage: ``python benchmarks/bench_atlas.py [--repeats 3] [--steps 20000] [--batches 1,64,4096]
+[--atlases capsule,blunt,egg,egg-unblended] [--no-env]`` (prints the markdown of
 benchmarks/results/atlas.md's tables).
 """
 
@@ -36,7 +43,6 @@ from machine import cpu_model
 
 RS = 0.01
 DT = 0.01
-BATCHES = (1, 64, 4096)
 
 
 def capsule():
@@ -54,10 +60,52 @@ def fitted():
     return atlas_from_fit(fit_atlas_charts(points, source="blunt"), tolerance=1e-3)
 
 
-def atlas_rows(atlas, n: int, seed: int = 0):
+def egg_fit():
+    import warnings
+
+    from rolling_env.geometry.caps import fit_atlas_charts
+    from rolling_env.geometry.objects import builtin_object
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_atlas_charts(builtin_object("egg", n_points=20_000).points, source="egg")
+
+
+def egg_blended(fit):
+    from rolling_env.geometry.fitted_atlas import atlas_from_fit
+
+    return atlas_from_fit(fit)
+
+
+def egg_unblended(fit):
+    from rolling_env.geometry.fitted_atlas import unblended_atlas
+
+    return unblended_atlas(fit, tolerance=1e-3)
+
+
+def blend_shares(atlas, state) -> str:
+    """The share of rows in blended caps inside ``theta_a``, in the blend, beyond it."""
+    charts = enumerate(atlas.charts)
+    radial = [(i, c.radius) for i, c in charts if hasattr(getattr(c, "radius", None), "sigma_b")]
+    if not radial:
+        return ""
+    counts = np.zeros(3)
+    for i, radius in radial:
+        sigma = (state.a**2 + state.b**2)[state.chart == i]
+        counts += [
+            np.count_nonzero(sigma <= radius.sigma_a),
+            np.count_nonzero((sigma > radius.sigma_a) & (sigma < radius.sigma_b)),
+            np.count_nonzero(sigma >= radius.sigma_b),
+        ]
+    n = state.chart.size
+    return "rows: {:.0%} spline, {:.0%} blend, {:.0%} tube-part of the caps; ".format(*(counts / n))
+
+
+def atlas_rows(atlas, n: int, seed: int = 0, disc: bool = False):
     """``n`` rows at random coordinates well inside each chart's trusted region (margin
     above ``enter_margin``), random orientations and world inputs (omega up to 3 rad/s,
-    slip up to 0.01 m/s)."""
+    slip up to 0.01 m/s). Radial rows uniform in ``[-0.8, 0.8]^2`` or (``disc``) over the
+    disc ``a^2 + b^2 < tan^2(max_angle)``."""
     from rolling_env.atlas import TubeChart
     from rolling_env.kinematics.atlas_kernels import AtlasState
 
@@ -70,6 +118,10 @@ def atlas_rows(atlas, n: int, seed: int = 0):
         if isinstance(here, TubeChart):
             lo, hi = here.trusted
             x, y = rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
+        elif disc:
+            rho = math.tan(here.max_angle) * math.sqrt(rng.uniform())
+            phi = rng.uniform(0.0, 2.0 * math.pi)
+            x, y = rho * math.cos(phi), rho * math.sin(phi)
         else:
             x, y = rng.uniform(-0.8, 0.8, 2)
         if float(here.margin(x, y)) > atlas.enter_margin:
@@ -93,14 +145,14 @@ def best_rate(run, rows: int, steps: int, repeats: int) -> float:
     return rows * steps / best
 
 
-def atlas_runner(atlas, rows: int, bare: bool):
+def atlas_runner(atlas, rows: int, bare: bool, disc: bool = False):
     from rolling_env.kinematics.atlas_kernels import CompiledAtlasRoller, atlas_rk4
 
     roller = CompiledAtlasRoller(atlas, RS, DT)
-    state, omega, slip = atlas_rows(atlas, rows)
+    state, omega, slip = atlas_rows(atlas, rows, disc=disc)
     status = np.empty(rows, np.int8)
     switches = np.empty(rows, np.int64)
-    counts = {"switches": 0, "failed": 0, "steps": 0}
+    counts = {"switches": 0, "failed": 0, "steps": 0, "shares": blend_shares(atlas, state)}
 
     def run(steps: int) -> None:
         for _ in range(steps):
@@ -167,19 +219,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, default=20_000, help="steps at B = 1")
+    parser.add_argument("--batches", default="1,64,4096", help="comma-separated B")
+    parser.add_argument(
+        "--atlases", default="capsule,blunt,egg,egg-unblended", help="comma-separated atlases"
+    )
+    parser.add_argument("--no-env", action="store_true", help="without the v1 vector env")
     args = parser.parse_args()
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print(f"date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; load {os.getloadavg()}\n")
-    atlases = {"capsule": capsule(), "fitted blunt": fitted()}
-    steps = {1: args.steps, 64: max(args.steps // 20, 1), 4096: max(args.steps // 400, 1)}
+    wanted = args.atlases.split(",")
+    atlases = {}  # name -> (atlas, rows over the cone's disc)
+    if "capsule" in wanted:
+        atlases["capsule"] = (capsule(), False)
+    if "blunt" in wanted:
+        atlases["fitted blunt"] = (fitted(), False)
+    if "egg" in wanted or "egg-unblended" in wanted:
+        fit = egg_fit()
+        if "egg" in wanted:
+            atlases["fitted egg, blended caps"] = (egg_blended(fit), True)
+        if "egg-unblended" in wanted:
+            atlases["fitted egg, unblended caps"] = (egg_unblended(fit), True)
+    batches = [int(b) for b in args.batches.split(",")]
+    # as many steps at B = 1, a twentieth at B <= 64, a 400th beyond
+    steps = {b: max(args.steps // (1 if b == 1 else 20 if b <= 64 else 400), 1) for b in batches}
     table = []
-    for rows in BATCHES:
+    for rows in batches:
         runners = {}
-        for name, atlas in atlases.items():
-            runners[f"atlas {name}, step()"] = atlas_runner(atlas, rows, bare=False)
-            runners[f"atlas {name}, kernel"] = atlas_runner(atlas, rows, bare=True)
+        for name, (atlas, disc) in atlases.items():
+            runners[f"atlas {name}, step()"] = atlas_runner(atlas, rows, bare=False, disc=disc)
+            runners[f"atlas {name}, kernel"] = atlas_runner(atlas, rows, bare=True, disc=disc)
         runners["v1 exact_kernels.pose_rk4 (carrot)"] = (v1_runner(rows), None)
-        if rows > 1:
+        if rows > 1 and not args.no_env:
             runners["v1 RollingContact-Carrot-v1 vector env"] = (env_runner(rows), None)
         rates = {label: 0.0 for label in runners}
         for _ in range(args.repeats):  # interleaved
@@ -190,7 +260,7 @@ def main() -> None:
             extra = ""
             if counts is not None:
                 per = counts["switches"] / max(counts["steps"], 1)
-                extra = f"{per:.4f} switches/row-step, {counts['failed']} failed"
+                extra = f"{counts['shares']}{per:.4f} switches/row-step, {counts['failed']} failed"
             table.append((rows, label, rates[label], rates[label] / v1, extra))
             print(f"  B={rows} {label}: {rates[label] / 1e6:.3f} M/s ({extra})", flush=True)
     print("| B | engine | steps/s | ratio to v1 kernel | notes |")

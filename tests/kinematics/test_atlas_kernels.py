@@ -209,9 +209,10 @@ def test_rows_are_independent(fitted) -> None:
     assert total >= 3  # switches happened within batched steps
 
 
-def test_chart_kinds_match_the_numpy_charts(fitted) -> None:
+def test_chart_kinds_match_the_numpy_charts(fitted, fitted_egg) -> None:
     """Jets, margins and inverses of every kind against the numpy charts: the same
-    formulas, so rounding only (1e-12 of the object's size)."""
+    formulas, so rounding only (1e-12 of the object's size). The blended caps (the egg's
+    atlas_from_fit) in more detail in test_blended_kind.py."""
     from rolling_env.atlas import capsule_atlas, ellipsoid_atlas
 
     atlases = [
@@ -220,6 +221,7 @@ def test_chart_kinds_match_the_numpy_charts(fitted) -> None:
         torus_atlas(0.05, 0.015, CENTRE, ROTATION, split=True),
         torus_atlas(0.05, 0.015, CENTRE, ROTATION),
         fitted,
+        fitted_egg.atlas,
     ]
     rng = np.random.default_rng(0)
     seen = set()

@@ -102,9 +102,7 @@ def _compiled_roll(atlas, pose, dt: float, n_steps: int, omega, slip=None):
 
 def _numpy_switches(trajectory, dt: float):
     """The numpy rollout's switches as ``(step, source, target)`` (test_atlas_kernels)."""
-    return [
-        (math.floor(s.time / dt - 1e-9) + 1, s.source, s.target) for s in trajectory.switches
-    ]
+    return [(math.floor(s.time / dt - 1e-9) + 1, s.source, s.target) for s in trajectory.switches]
 
 
 def test_compiled_engine_matches_the_numpy_roller_over_a_pole(egg_atlas) -> None:
@@ -149,7 +147,7 @@ def test_compiled_engine_over_both_poles_matches_numpy_and_the_reference(egg_atl
 
 @pytest.mark.slow
 def test_matches_the_independent_reference_over_both_poles(egg_atlas) -> None:
-    fit, atlas = egg_atlas
+    _, atlas = egg_atlas
     _, trajectory = _default_roll(egg_atlas)
     names = [atlas.charts[s.target].name for s in trajectory.switches]
     assert len(names) >= 3 and {"cap-start", "cap-end"} <= set(names)
