@@ -31,8 +31,16 @@ Kinds come in two families that share their margin and inverse:
   ``body``: :data:`RADIAL_CONSTANT` (ConstantRadius: ``[r]``), :data:`RADIAL_QUADRIC`
   (QuadricRadius: ``D (3, 3)``), :data:`RADIAL_SPLINE` (the cap spline
   ``geometry.cap_spline.SplineRadius``: ``[A, K, C (K, K)]``, recognised by its interface
-  :class:`TensorSplineRadius`, so kinematics does not import geometry). Margin and inverse
-  in closed form.
+  :class:`TensorSplineRadius`, so kinematics does not import geometry),
+  :data:`RADIAL_BLENDED` (the blended cap ``geometry.blended_cap.BlendedRadius``,
+  recognised by :class:`RayBlendedRadius`: the spline near the axis, the tube itself along
+  each ray beyond ``theta_b``, the quintic blend between; the body of
+  :func:`_pack_blended` holds the spline's and the tube's packed bodies, so it reuses
+  :func:`_spline_radius` and the exact model's :func:`~.exact_kernels.tube_jet`, and the
+  ray solve starts from the numpy radius's own guess table: the same Newton iterates).
+  Margin and inverse in closed form (a blended cap's margin is ``-inf`` beyond its
+  ``theta_domain``, and :func:`stays` skips its ray solve where ``r_min (max_angle -
+  theta)`` decides).
 
 **Adding a chart kind is this module only**: a code, its compiled jet (and, outside the two
 families, its margin and inverse), one branch in each dispatch function, and its packer in
@@ -91,8 +99,12 @@ KIND_NAMES = {
 
 TUBE_HEAD = 8
 RADIAL_HEAD = 13
-BLEND_HEAD = 29
+BLEND_HEAD = 30
 """Floats of a blended radius's body before its guess table (layout in :func:`_pack_blended`)."""
+RADIUS_SAFETY = 0.5
+"""A blended cap's ``r_min`` is this times the smallest radius on a 48 x 96 polar grid of its
+cone: a smooth radius does not halve within one grid cell. :func:`stays` keeps a contact
+where ``r_min (max_angle - theta)`` already exceeds the leave margin, without the ray solve."""
 SPEED_SAFETY = 0.5
 """``speed_min`` is this times the smallest ``|X_v|`` on a 64 x 257 grid of the trusted band:
 ``|X_v|`` of a smooth tube does not halve within one grid cell."""
@@ -138,6 +150,8 @@ class RayBlendedRadius(Protocol):
     v_range: tuple[float, float]
     table: object
     solve: tuple[float, ...]
+
+    def jet(self, a: FloatArray, b: FloatArray) -> tuple[FloatArray, ...]: ...
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -627,10 +641,14 @@ def chart_margin(kind, table, a, b):
 def stays(kind, table, a, b, leave):
     """``chart_margin(kind, table, a, b) > leave`` and that margin (NaN where a bound
     decided without it: a tube point at least ``leave / speed_min`` inside ``[v_lo,
-    v_hi]``)."""
-    inside = (b - table[2]) * table[5] > leave and (table[3] - b) * table[5] > leave
-    if kind < RADIAL_CONSTANT and table[4] == 0.0 and inside:
-        return True, math.nan
+    v_hi]``, a blended cap's point at least ``leave / r_min`` inside its cone)."""
+    if kind == RADIAL_BLENDED:
+        if (table[12] - math.atan(math.hypot(a, b))) * table[RADIAL_HEAD + 29] > leave:
+            return True, math.nan
+    elif kind < RADIAL_CONSTANT and table[4] == 0.0:
+        inside = (b - table[2]) * table[5] > leave and (table[3] - b) * table[5] > leave
+        if inside:
+            return True, math.nan
     margin = chart_margin(kind, table, a, b)
     return margin > leave, margin
 
@@ -758,10 +776,11 @@ def _spline_body(radius: TensorSplineRadius) -> FloatArray:
 def _pack_blended(chart: RadialChart, radius: RayBlendedRadius) -> FloatArray:
     """The body of a :data:`RADIAL_BLENDED` chart: ``[sigma_a, sigma_b, theta_domain, v_0,
     v_1, theta0, d_theta, n_theta, n_phi, iterations, tol, residual, clip, v_pad,
-    domain_pad, spline_start, tube_start, centre (3), frame (9)]`` (:data:`BLEND_HEAD`
-    floats), the guess table's ``u, v, s`` (each n_theta x n_phi, row-major), the spline's
-    body (as :data:`RADIAL_SPLINE`'s) and the tube's packed surface (as
-    :data:`TUBE_FOURIER`'s); starts relative to the body."""
+    domain_pad, spline_start, tube_start, centre (3), frame (9), r_min]``
+    (:data:`BLEND_HEAD` floats; ``r_min`` of :data:`RADIUS_SAFETY`), the guess table's
+    ``u, v, s`` (each n_theta x n_phi, row-major), the spline's body (as
+    :data:`RADIAL_SPLINE`'s) and the tube's packed surface (as :data:`TUBE_FOURIER`'s);
+    starts relative to the body."""
     if not isinstance(radius.spline, TensorSplineRadius):
         raise KinematicsError(
             f"the blended radius of chart {chart.name!r} has a {type(radius.spline).__name__} "
@@ -792,6 +811,12 @@ def _pack_blended(chart: RadialChart, radius: RayBlendedRadius) -> FloatArray:
         raise KinematicsError(f"the guess table of chart {chart.name!r} is not (n_theta, n_phi)")
     spline = _spline_body(radius.spline)
     iterations, tol, residual, clip, v_pad, domain_pad = (float(x) for x in radius.solve)
+    theta = np.linspace(0.0, chart.max_angle, 48)
+    phi = np.linspace(0.0, 2.0 * math.pi, 96, endpoint=False)
+    rho = np.tan(theta)[:, None]
+    radii = radius.jet(rho * np.cos(phi), rho * np.sin(phi))[0]
+    if not np.all(np.isfinite(radii)) or radii.min() <= 0.0:
+        raise KinematicsError(f"the blended radius of chart {chart.name!r} is not positive")
     spline_start = BLEND_HEAD + 3 * u.size
     head = [
         radius.sigma_a, radius.sigma_b, radius.theta_domain, *radius.v_range,
@@ -800,6 +825,7 @@ def _pack_blended(chart: RadialChart, radius: RayBlendedRadius) -> FloatArray:
         spline_start, spline_start + spline.size,
         *np.asarray(radius.centre, np.float64).tolist(),
         *np.asarray(radius.frame, np.float64).ravel().tolist(),
+        RADIUS_SAFETY * float(radii.min()),
     ]  # fmt: skip
     assert len(head) == BLEND_HEAD
     return np.concatenate(

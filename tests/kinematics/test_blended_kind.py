@@ -194,3 +194,21 @@ def test_blended_charts_without_a_compiled_kind_are_named(fitted_egg) -> None:
     bad = type(atlas)([atlas.charts[0], odd], atlas.enter_margin, atlas.leave_margin)
     with pytest.raises(KinematicsError, match="FourierSurface"):
         CompiledAtlasRoller(bad, 0.01, 0.01)
+
+
+def test_the_margin_bound_decides_as_the_margin(packed, fitted_egg) -> None:
+    """stays() skips a blended cap's ray solve where ``r_min (max_angle - theta)`` already
+    exceeds the leave margin: its decision must be the exact margin's everywhere (also at
+    the atlas's own margins, and beyond the cone and the domain)."""
+    atlas = fitted_egg.atlas
+    rng = np.random.default_rng(3)
+    for plan, kind, table in packed:
+        a, b = _directions(plan, 400, seed=30)
+        margins = plan.chart.margin(a, b)
+        skipped = 0
+        for k in range(a.size):
+            leave = rng.choice([atlas.leave_margin, atlas.enter_margin, 0.0, 0.01])
+            stay, margin = atlas_charts.stays(kind, table, a[k], b[k], leave)
+            assert stay == (margins[k] > leave)
+            skipped += int(np.isnan(margin))
+        assert skipped > 100  # the bound decided most of the cone
