@@ -58,8 +58,12 @@ Jet = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArr
 
 NEWTON_ITERATIONS = 30
 """Most Newton steps of the ray solve (from the table's guess it takes 3-5)."""
-NEWTON_TOL = 1e-14
-"""The ray solve stops once ``|du|, |dv|`` (radians) and ``|ds| |w|`` / ``s`` are below this."""
+NEWTON_TOL = 1e-8
+"""The ray solve stops after a step whose ``|du|, |dv|`` (radians) and ``|ds| |w|`` / ``s``
+are below this. Newton's method converges quadratically: on the egg's caps, from the
+table's guess, the third step is <= 5.8e-9 and the fourth (the error left after the third)
+<= 3.3e-15 rad, i.e. <= 1e-16 m on the surface. So the solve takes 3 steps (4 tube jets
+with the final one) where a 1e-14 tolerance takes 4 (5 jets) for no change above rounding."""
 RAY_RESIDUAL = 1e-11
 """Largest ``|X_t(u, v) - c - s w|`` (metres) of a converged ray solve; above it (a ray
 that misses the tube) the radius is NaN."""
