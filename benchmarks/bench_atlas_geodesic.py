@@ -1,22 +1,31 @@
-"""Benchmark of the whole-surface distances and log map (rolling_env.geometry.atlas_geodesic).
+"""Benchmark of the whole-surface distances and log map between any two contacts
+(rolling_env.geometry.atlas_geodesic).
 
 Usage (from the repository root)::
 
     python benchmarks/bench_atlas_geodesic.py --out benchmarks/results/atlas_geodesic.md
 
-Per analytic atlas (a sphere, a triaxial ellipsoid, a capsule; 1-2 cm objects), at the
-``--spacing`` that gives about 20k vertices: the mesh (atlas_mesh: vertices, Euler
-characteristic, deviation from the surface, seconds), the table's build (``--sites`` goal sites;
-seconds, of which Dijkstra), the lookup throughput at B = ``--batch`` contacts (distance and log
-map kernels, median of 20 calls), and the errors:
+Per atlas (a sphere, a triaxial ellipsoid, a capsule, a torus: 1-2 cm objects; and the
+built-in egg's fitted atlas, about 4 x 6 cm), on a mesh of about ``--vertices`` vertices
+(:func:`pair_mesh`): the build (seconds, of which the all-pairs search; table megabytes), the
+lookup throughput at B = ``--batch`` random contact pairs (numpy entry points, median of 10
+calls), and the errors of the distance between random contacts (inside faces, in every chart):
 
-- against exact smooth geodesics at random contacts in every chart: the sphere's great circles
-  (distance and log-map direction) and the capsule's cylinder side unrolled into a plane;
-- against exact polyhedral geodesics (MMP, pygeodesic, the [mesh] extra) on the same mesh from
-  ``--mmp-sources`` sites, at every vertex farther than 2 mm (the table's own vertex values).
+- against exact smooth geodesics: the sphere's great circles (distance and log-map direction)
+  and the capsule's cylinder side unrolled into a plane;
+- against exact polyhedral geodesics (MMP, pygeodesic, the [mesh] extra) on a FINE mesh of the
+  same atlas (``--fine-spacing``; its vertices are exact surface points, and MMP on it is the
+  smooth geodesic to about its deviation): the distance between ``--mmp-sources`` fine vertices
+  and every fine vertex, each given as a contact in its own chart, so the table's coarse
+  vertices, the interpolation at both ends and the near-goal blend are all in the error;
+- the table itself at its own vertices against MMP on its own mesh (the number issue 26 asks
+  about, comparable with the earlier site tables).
 
-Times are wall seconds on a shared machine (load stated); they include numpy work around the
-compiled parts.
+Errors are reported for pairs farther than ``--far`` metres (relative error is not meaningful
+near zero; the near-goal absolute error is reported separately) and away from the cut locus
+(where two geodesics tie and the distance has a kink that a table interpolates across: within
+``--cut-band`` mean edges of it), and over all far pairs. Times are wall seconds on a shared
+machine (load stated).
 """
 
 from __future__ import annotations
@@ -31,145 +40,182 @@ from pathlib import Path
 import numpy as np
 from bench_geometry import _machine  # benchmarks/ is the script's folder
 
-from rolling_env.atlas import capsule_atlas, ellipsoid_atlas
+from rolling_env.atlas import capsule_atlas, ellipsoid_atlas, torus_atlas
 from rolling_env.geometry.atlas_geodesic import (
-    atlas_distances_kernel,
-    atlas_logs_kernel,
+    Contacts,
+    atlas_distance,
+    atlas_log_map,
     build_atlas_geodesics,
+    pair_mesh,
 )
-from rolling_env.geometry.atlas_mesh import atlas_mesh, euler_characteristic, mesh_deviation
+from rolling_env.geometry.atlas_mesh import atlas_mesh, mesh_deviation
 from rolling_env.kinematics.exact import contact_geometry
 
 MM = 1e-3
 R_SPHERE = 6 * MM
 CAPSULE = (5 * MM, 10 * MM)
 ELLIPSOID = (4 * MM, 5 * MM, 8 * MM)
+TORUS = (8 * MM, 3 * MM)
 
 
 def _wrap(x):
     return (x + math.pi) % (2 * math.pi) - math.pi
 
 
+def _geometry(atlas, chart, a, b):
+    point, frame, shape = np.empty((len(a), 3)), np.empty((len(a), 3, 3)), np.empty((len(a), 3))
+    for k in np.unique(chart):
+        mine = chart == k
+        g = contact_geometry(atlas.charts[k], a[mine], b[mine])
+        point[mine], frame[mine], shape[mine] = g.point, g.frame, g.shape
+    return Contacts(chart, a, b, point, frame=frame, shape=shape)
+
+
 def _contacts(atlas, n, rng):
-    """``n`` random contacts per chart: chart, a, b, point, frame, shape."""
-    rows = []
+    """``n`` random contacts per chart (trusted region), as Contacts with frame and shape."""
+    charts, a, b = [], [], []
     for k, chart in enumerate(atlas.charts):
         if hasattr(chart, "trusted"):
-            a, b = rng.uniform(-math.pi, math.pi, n), rng.uniform(*chart.trusted, n)
+            a.append(rng.uniform(-math.pi, math.pi, n))
+            b.append(rng.uniform(*chart.trusted, n))
         else:
             rho, phi = np.tan(rng.uniform(0, chart.max_angle, n)), rng.uniform(0, 2 * math.pi, n)
-            a, b = rho * np.cos(phi), rho * np.sin(phi)
-        g = contact_geometry(chart, a, b)
-        rows.append((np.full(n, k), a, b, g.point, g.frame, g.shape))
-    return tuple(np.concatenate([r[i] for r in rows]) for i in range(6))
+            a.append(rho * np.cos(phi))
+            b.append(rho * np.sin(phi))
+        charts.append(np.full(n, k))
+    chart, a, b = (np.concatenate(x) for x in (charts, a, b))
+    order = rng.permutation(len(a))
+    return _geometry(atlas, chart[order], a[order], b[order])
 
 
-def _query(geo, site, chart, a, b, point, frame, shape):
-    dist = np.empty(len(site))
-    log = np.empty((len(site), 3))
-    arrays = geo.arrays()
-    args = (site, chart, a, b, point)
-    atlas_distances_kernel(*args, np.ascontiguousarray(frame[:, 2]), dist, *arrays)
-    atlas_logs_kernel(*args, frame, shape, log, *arrays)
-    return dist, log
+def _vertex_contacts(atlas, result, index):
+    return _geometry(atlas, result.chart[index], result.a[index], result.b[index])
 
 
-def _throughput(geo, batch, rng, atlas):
-    chart, a, b, point, frame, shape = _contacts(atlas, batch // len(atlas.charts) + 1, rng)
-    chart, a, b, point, frame, shape = (x[:batch] for x in (chart, a, b, point, frame, shape))
-    site = rng.integers(0, len(geo.sites), batch)
-    normal = np.ascontiguousarray(frame[:, 2])
-    dist, log = np.empty(batch), np.empty((batch, 3))
-    arrays = geo.arrays()
+def _stats(rel):
+    return (
+        f"{100 * np.median(np.abs(rel)):.3f} % / {100 * np.percentile(np.abs(rel), 99):.3f} % / "
+        f"{100 * np.abs(rel).max():.3f} %"
+    )
+
+
+def _throughput(atlas, geo, batch, rng):
+    p, q = _contacts(atlas, batch, rng), _contacts(atlas, batch, rng)
     timings = {}
-    query = (site, chart, a, b, point)
     for name, call in (
-        ("distance", lambda: atlas_distances_kernel(*query, normal, dist, *arrays)),
-        ("log map", lambda: atlas_logs_kernel(*query, frame, shape, log, *arrays)),
+        ("distance", lambda: atlas_distance(geo, p, q)),
+        ("log map", lambda: atlas_log_map(geo, p, q)),
     ):
         call()
         seconds = []
-        for _ in range(20):
+        for _ in range(10):
             start = time.perf_counter()
             call()
             seconds.append(time.perf_counter() - start)
-        timings[name] = float(np.median(seconds))
+        timings[name] = float(np.median(seconds)) * batch / len(np.asarray(p.a))
     return timings
 
 
-def _exact_errors(name, atlas, geo, rng):
-    """Rows of errors against the smooth surface's exact geodesics (sphere, cylinder side)."""
+def _exact_row(name, atlas, geo, rng, far, band):
+    """Errors against the smooth surface's exact geodesics (sphere, capsule's cylinder side)."""
+    edge = geo.info["mean_edge"]
     if name == "sphere":
-        chart, a, b, point, frame, shape = _contacts(atlas, 4000, rng)
-        site = rng.integers(0, len(geo.sites), len(chart))
-        goal = geo.site_points[site]
-        exact = R_SPHERE * np.arccos(np.clip(np.sum(point * goal, 1) / R_SPHERE**2, -1, 1))
-        chord = goal - point
+        p, q = _contacts(atlas, 4000, rng), _contacts(atlas, 4000, rng)
+        pp, qp = np.asarray(p.point), np.asarray(q.point)
+        exact = R_SPHERE * np.arccos(np.clip(np.sum(pp * qp, 1) / R_SPHERE**2, -1, 1))
+        chord = qp - pp
+        frame = np.asarray(p.frame)
         ex, ey = np.sum(chord * frame[:, 0], 1), np.sum(chord * frame[:, 1], 1)
-        keep = exact < 0.9 * math.pi * R_SPHERE
-        what = "great circle, random contacts in all 3 charts"
+        cut = math.pi * R_SPHERE - exact  # distance from the cut locus (the antipode)
+        what = "great circle, random contact pairs in all 3 charts"
     else:
         r, length = CAPSULE
         top = length / r
-        sites = np.flatnonzero(
-            (geo.site_chart == 0) & (geo.site_b > 0.1 * top) & (geo.site_b < 0.9 * top)
-        )
-        site = rng.choice(sites, 8000)
-        a = rng.uniform(-math.pi, math.pi, len(site))
-        b = rng.uniform(0.1, 0.9, len(site)) * top
-        chart = np.zeros(len(site), np.int64)
-        g = contact_geometry(atlas.charts[0], a, b)
-        point, frame, shape = g.point, g.frame, g.shape
-        du = _wrap(geo.site_a[site] - a)
-        ex, ey = r * du, r * (geo.site_b[site] - b)
+        n = 8000
+        u1, u2 = rng.uniform(-math.pi, math.pi, (2, n))
+        v1, v2 = rng.uniform(0.1, 0.9, (2, n)) * top
+        chart = np.zeros(n, np.int64)
+        p, q = _geometry(atlas, chart, u1, v1), _geometry(atlas, chart, u2, v2)
+        du = _wrap(u2 - u1)
+        ex, ey = r * du, r * (v2 - v1)
         exact = np.hypot(ex, ey)
-        keep = np.abs(du) < 0.85 * math.pi
-        what = "unrolled cylinder, contacts and sites on the cylinder side"
-    dist, log = _query(geo, site, chart, a, b, point, frame, shape)
-    rel = np.abs(dist - exact) / np.maximum(exact, 1e-12)
+        cut = r * (math.pi - np.abs(du))  # from the line du = pi (both ways round tie)
+        what = "unrolled cylinder, both contacts on the cylinder side"
+    log = atlas_log_map(geo, p, q)
+    dist = log[:, 2]
+    rel = (dist - exact) / np.maximum(exact, 1e-12)
     angle = np.degrees(np.abs(_wrap(np.arctan2(log[:, 1], log[:, 0]) - np.arctan2(ey, ex))))
+    keep = (exact > far) & (cut > band * edge)
     near = exact < 2 * geo.near_radius
     return {
         "object": name,
         "reference": what,
-        "pairs": len(site),
-        "abs max mm": f"{np.abs(dist - exact).max() / MM:.4f}",
-        "rel median": f"{100 * np.median(rel):.3f} %",
-        "rel p99 (d > 5 mm)": f"{100 * np.percentile(rel[exact > 5 * MM], 99):.3f} %",
-        "near-goal abs max mm": f"{np.abs(dist - exact)[near].max() / MM:.5f}"
-        if near.any()
-        else "-",
-        "direction median / p99 / max deg": (
+        "pairs": len(dist),
+        f"rel median / p99 / max (d > {far / MM:g} mm, off cut)": _stats(rel[keep]),
+        "rel max, all far pairs": f"{100 * np.abs(rel[exact > far]).max():.3f} %",
+        "near-goal abs max mm": f"{np.abs(dist - exact)[near].max() / MM:.5f}",
+        "direction median / p99 / max deg (off cut)": (
             f"{np.median(angle[keep]):.3f} / {np.percentile(angle[keep], 99):.3f} / "
             f"{angle[keep].max():.3f}"
         ),
     }
 
 
-def _mmp_errors(name, result, geo, sources):
+def _mmp_rows(name, atlas, result, geo, fine_spacing, sources, rng, far):
+    """Pair distances at fine-mesh vertices vs MMP on the fine mesh, and the table at its own
+    vertices vs MMP on its own mesh; None without pygeodesic."""
     try:
         from pygeodesic import geodesic
     except ImportError:
         return None
-    solver = geodesic.PyGeodesicAlgorithmExact(result.mesh.vertices, result.mesh.faces)
+    fine = atlas_mesh(atlas, fine_spacing)
+    solver = geodesic.PyGeodesicAlgorithmExact(fine.mesh.vertices, fine.mesh.faces)
     errors, seconds = [], []
-    for k in range(sources):
+    targets = np.arange(len(fine.mesh.vertices))
+    q = _vertex_contacts(atlas, fine, targets)
+    for s in rng.choice(len(fine.mesh.vertices), sources, replace=False):
         start = time.perf_counter()
-        exact, _ = solver.geodesicDistances(np.array([geo.sites[k]]), None)
+        exact, _ = solver.geodesicDistances(np.array([s]), None)
         seconds.append(time.perf_counter() - start)
-        far = exact > 2 * MM
-        errors.append(geo.distances[k][far] / exact[far] - 1)
+        p = _vertex_contacts(atlas, fine, np.full(len(targets), s))
+        d = atlas_distance(geo, p, q)
+        keep = exact > far
+        errors.append(d[keep] / exact[keep] - 1)
     e = np.concatenate(errors)
+    coarse = geodesic.PyGeodesicAlgorithmExact(result.mesh.vertices, result.mesh.faces)
+    table = []
+    for s in rng.choice(len(result.mesh.vertices), sources, replace=False):
+        exact, _ = coarse.geodesicDistances(np.array([s]), None)
+        keep = exact > far
+        table.append(geo.distances[s][keep] / exact[keep] - 1)
+    t = np.concatenate(table)
     return {
         "object": name,
-        "sources": sources,
-        "vertices compared": len(e),
-        "rel min / median / p99 / max": (
+        "fine mesh vertices (deviation um)": (
+            f"{len(fine.mesh.vertices)} ({mesh_deviation(fine, atlas) * 1e6:.2f})"
+        ),
+        "pairs": len(e),
+        "pair distance rel min / median / p99 / max": (
             f"{100 * e.min():+.3f} % / {100 * np.median(e):+.3f} % / "
             f"{100 * np.percentile(e, 99):+.3f} % / {100 * e.max():+.3f} %"
         ),
-        "MMP seconds per source": f"{np.median(seconds):.1f}",
+        "table at its vertices rel min / median / max": (
+            f"{100 * t.min():+.3f} % / {100 * np.median(t):+.3f} % / {100 * t.max():+.3f} %"
+        ),
+        "MMP s per source": f"{np.median(seconds):.1f}",
     }
+
+
+def _fitted_egg():
+    """The built-in egg's fitted tube and caps as an atlas (as in the tests)."""
+    from rolling_env.atlas import Atlas, TubeChart
+    from rolling_env.geometry.caps import fit_atlas_charts
+    from rolling_env.geometry.objects import builtin_object
+
+    fit = fit_atlas_charts(builtin_object("egg", n_points=20_000).points, source="egg")
+    radius = min(cap.stop_radius for cap in fit.caps)
+    charts = [TubeChart(fit.tube, name="tube"), *(cap.chart for cap in fit.caps)]
+    return Atlas(charts, 0.1 * radius, 0.03 * radius, tolerance=0.5 * MM)
 
 
 def _table(rows):
@@ -181,10 +227,13 @@ def _table(rows):
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--spacing", type=float, default=0.185e-3, help="metres (~20k vertices)")
-    parser.add_argument("--sites", type=int, default=256)
+    parser.add_argument("--vertices", type=int, default=3000)
     parser.add_argument("--batch", type=int, default=4096)
-    parser.add_argument("--mmp-sources", type=int, default=2)
+    parser.add_argument("--fine-spacing", type=float, default=0.2e-3, help="metres")
+    parser.add_argument("--mmp-sources", type=int, default=3)
+    parser.add_argument("--far", type=float, default=3e-3, help="metres")
+    parser.add_argument("--cut-band", type=float, default=2.0, help="mean edges")
+    parser.add_argument("--objects", nargs="+", default=None)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     machine = _machine()
@@ -192,63 +241,78 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     build_rows, exact_rows, mmp_rows = [], [], []
     objects = {
-        "sphere": ellipsoid_atlas((R_SPHERE,) * 3),
-        "ellipsoid": ellipsoid_atlas(ELLIPSOID),
-        "capsule": capsule_atlas(*CAPSULE),
+        "sphere": lambda: ellipsoid_atlas((R_SPHERE,) * 3),
+        "ellipsoid": lambda: ellipsoid_atlas(ELLIPSOID),
+        "capsule": lambda: capsule_atlas(*CAPSULE),
+        "torus": lambda: torus_atlas(*TORUS),
+        "egg (fitted)": _fitted_egg,
     }
-    for name, atlas in objects.items():
+    for name, make in objects.items():
+        if args.objects and name.split()[0] not in args.objects:
+            continue
+        atlas = make()
         start = time.perf_counter()
-        result = atlas_mesh(atlas, args.spacing)
+        result = pair_mesh(atlas, args.vertices)
         mesh_seconds = time.perf_counter() - start
-        geo = build_atlas_geodesics(atlas, result, args.sites)
-        timings = _throughput(geo, args.batch, rng, atlas)
+        geo = build_atlas_geodesics(atlas, result)
+        timings = _throughput(atlas, geo, args.batch, rng)
         build_rows.append({
             "object": name,
             "vertices": len(result.mesh.vertices),
-            "Euler": euler_characteristic(result.mesh),
-            "deviation um": f"{mesh_deviation(result, atlas) * 1e6:.2f}",
+            "mean edge mm": f"{geo.info['mean_edge'] / MM:.3f}",
             "mesh s": f"{mesh_seconds:.1f}",
-            "table s (Dijkstra)": f"{geo.info['seconds']:.1f} ({geo.info['dijkstra_seconds']:.1f})",
-            "table MB": f"{geo.distances.nbytes / 2**20:.1f}",
+            "build s (all pairs)": (
+                f"{geo.info['seconds']:.1f} ({geo.info['dijkstra_seconds']:.1f})"
+            ),
+            "tables MB": f"{geo.info['megabytes']:.1f}",
             f"distance, B={args.batch}": f"{timings['distance'] * 1e3:.2f} ms",
             f"log map, B={args.batch}": f"{timings['log map'] * 1e3:.2f} ms",
         })  # fmt: skip
         print(build_rows[-1], flush=True)
         if name in ("sphere", "capsule"):
-            exact_rows.append(_exact_errors(name, atlas, geo, rng))
+            exact_rows.append(_exact_row(name, atlas, geo, rng, args.far, args.cut_band))
             print(exact_rows[-1], flush=True)
-        if args.mmp_sources > 0 and name in ("ellipsoid", "capsule"):
-            row = _mmp_errors(name, result, geo, args.mmp_sources)
+        if args.mmp_sources > 0 and name != "sphere":
+            spacing = args.fine_spacing * (4.0 if name.startswith("egg") else 1.0)
+            row = _mmp_rows(name, atlas, result, geo, spacing, args.mmp_sources, rng, args.far)
             if row is not None:
                 mmp_rows.append(row)
                 print(row, flush=True)
+    command = (
+        f"python benchmarks/bench_atlas_geodesic.py --vertices {args.vertices} --batch "
+        f"{args.batch} --fine-spacing {args.fine_spacing} --mmp-sources {args.mmp_sources} "
+        f"--far {args.far} --cut-band {args.cut_band}"
+    )
     text = "\n".join([
-        "# Whole-surface geodesics on an atlas mesh",
+        "# Whole-surface geodesics between any two contacts on an atlas mesh",
         "",
-        f"- command: `python benchmarks/bench_atlas_geodesic.py --spacing {args.spacing} "
-        f"--sites {args.sites} --batch {args.batch} --mmp-sources {args.mmp_sources}`",
+        f"- command: `{command}`",
         f"- date: {started}",
         f"- machine: {machine}",
-        "- method: rolling_env/geometry/atlas_geodesic.py (5-ring stencil Dijkstra on the "
-        "closed mesh of atlas_mesh, normal-section edge arcs; lookups as numba kernels)",
+        "- method: rolling_env/geometry/atlas_geodesic.py (all-pairs tables on a mesh of "
+        "about the given vertex count: 5-ring stencil Dijkstra with predecessor shortcuts, "
+        "normal-section arcs; squared distances interpolated at both ends with the corners' "
+        "spread removed; the chord's normal-section arc near the goal; numba kernels)",
         "",
-        "## Build and lookup (wall seconds)",
+        "## Build and lookup (wall seconds; lookups through the validated numpy entries)",
         "",
         _table(build_rows),
         "",
         "## Against exact geodesics of the smooth surface",
         "",
-        "Distance error `|d - d_exact|` (relative: divided by d_exact) and the log map's direction "
-        "error; directions leave out pairs near the cut locus (sphere: beyond 0.9 pi R; cylinder: "
-        "|du| > 0.85 pi), where both ways round are nearly shortest.",
+        f"Relative distance error between random contacts (inside faces, any chart) for pairs "
+        f"farther than {args.far / MM:g} mm and more than {args.cut_band:g} mean edges from the "
+        "cut locus (sphere: the antipode; cylinder: |du| = pi), and over all far pairs; the "
+        "log map's direction error off the cut locus.",
         "",
-        _table(exact_rows),
+        _table(exact_rows) if exact_rows else "(not run)",
         "",
-        "## Against exact polyhedral geodesics (MMP) on the same mesh",
+        "## Against exact polyhedral geodesics (MMP)",
         "",
-        "The table's vertex values `d / d_MMP - 1` at every vertex farther than 2 mm from the "
-        "source (the mesh lies within the deviation above of the surface, so MMP on it is the "
-        "smooth geodesic to about that).",
+        "Pair distances from the tables at the vertices of a fine mesh of the same atlas, each "
+        "vertex a contact in its own chart, against MMP on that fine mesh (pairs farther than "
+        f"{args.far / MM:g} mm, cut locus included); and the table's own vertex values against "
+        "MMP on the table's mesh. The egg's fine mesh is 4x coarser (its MMP is slow).",
         "",
         _table(mmp_rows) if mmp_rows else "(pygeodesic not installed)",
         "",
