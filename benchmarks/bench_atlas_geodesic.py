@@ -127,6 +127,7 @@ def _exact_row(name, atlas, geo, rng, far, band):
         frame = np.asarray(p.frame)
         ex, ey = np.sum(chord * frame[:, 0], 1), np.sum(chord * frame[:, 1], 1)
         cut = math.pi * R_SPHERE - exact  # distance from the cut locus (the antipode)
+        aim = exact < 0.9 * math.pi * R_SPHERE  # directions: all nearly shortest beyond
         what = "great circle, random contact pairs in all 3 charts"
     else:
         r, length = CAPSULE
@@ -140,12 +141,14 @@ def _exact_row(name, atlas, geo, rng, far, band):
         ex, ey = r * du, r * (v2 - v1)
         exact = np.hypot(ex, ey)
         cut = r * (math.pi - np.abs(du))  # from the line du = pi (both ways round tie)
+        aim = np.abs(du) < 0.85 * math.pi
         what = "unrolled cylinder, both contacts on the cylinder side"
     log = atlas_log_map(geo, p, q)
     dist = log[:, 2]
     rel = (dist - exact) / np.maximum(exact, 1e-12)
     angle = np.degrees(np.abs(_wrap(np.arctan2(log[:, 1], log[:, 0]) - np.arctan2(ey, ex))))
     keep = (exact > far) & (cut > band * edge)
+    aim &= exact > far
     near = exact < 2 * geo.near_radius
     return {
         "object": name,
@@ -154,9 +157,9 @@ def _exact_row(name, atlas, geo, rng, far, band):
         f"rel median / p99 / max (d > {far / MM:g} mm, off cut)": _stats(rel[keep]),
         "rel max, all far pairs": f"{100 * np.abs(rel[exact > far]).max():.3f} %",
         "near-goal abs max mm": f"{np.abs(dist - exact)[near].max() / MM:.5f}",
-        "direction median / p99 / max deg (off cut)": (
-            f"{np.median(angle[keep]):.3f} / {np.percentile(angle[keep], 99):.3f} / "
-            f"{angle[keep].max():.3f}"
+        "direction median / p99 / max deg (away from the cut)": (
+            f"{np.median(angle[aim]):.3f} / {np.percentile(angle[aim], 99):.3f} / "
+            f"{angle[aim].max():.3f}"
         ),
     }
 
@@ -247,6 +250,9 @@ def main(argv=None) -> int:
         "torus": lambda: torus_atlas(*TORUS),
         "egg (fitted)": _fitted_egg,
     }
+    warm = ellipsoid_atlas((R_SPHERE,) * 3)  # compile the kernels outside the timings
+    warm_geo = build_atlas_geodesics(warm, pair_mesh(warm, 100))
+    _throughput(warm, warm_geo, 8, rng)
     for name, make in objects.items():
         if args.objects and name.split()[0] not in args.objects:
             continue
@@ -303,7 +309,8 @@ def main(argv=None) -> int:
         f"Relative distance error between random contacts (inside faces, any chart) for pairs "
         f"farther than {args.far / MM:g} mm and more than {args.cut_band:g} mean edges from the "
         "cut locus (sphere: the antipode; cylinder: |du| = pi), and over all far pairs; the "
-        "log map's direction error off the cut locus.",
+        "log map's direction error away from the cut locus, where both ways round are nearly "
+        "shortest (sphere: d < 0.9 pi R; cylinder: |du| < 0.85 pi).",
         "",
         _table(exact_rows) if exact_rows else "(not run)",
         "",

@@ -4,20 +4,23 @@ Built on a closed mesh of the atlas (:func:`~rolling_env.geometry.atlas_mesh.atl
 :func:`pair_mesh` picks its spacing from a vertex budget). No chart appears in the
 distances, so they do not change at a chart switch:
 
-1. **Stencil graph.** Each vertex is joined to every vertex within ``rings`` edge hops (the
-   ``rings``-ring), each edge weighted by the normal-section arc ``2 asin(k c / 2) / k`` of its
+1. **Stencil graph.** Each vertex is joined to its mesh neighbours and to every vertex within
+   ``rings`` edge hops (the ``rings``-ring) where the arc formula holds for the chord (as a
+   shortcut below), each edge weighted by the normal-section arc ``2 asin(k c / 2) / k`` of its
    chord ``c`` (``k = |(n_j - n_i) . (x_j - x_i)| / c^2`` from the exact vertex normals; the
    formula of :mod:`rolling_env.geometry.geodesic`, exact on circles).
 2. **All pairs, with shortcuts** (:func:`all_pairs_kernel`). Dijkstra from every vertex, where a
    vertex ``v`` reached from ``u`` may instead hang directly off ``u``'s own predecessor ``a``
    with the normal-section arc of the chord ``a v`` (any-angle search, "Theta*"): a graph path
-   can only turn between stencil directions (up to +1 % for 5 rings), the shortcut follows the
-   geodesic's own direction. A shortcut is taken only where the arc formula holds: a short
-   chord (:data:`SHORTCUT_EDGES` mean edges), nearly flat (arc / chord - 1 <=
-   :data:`SHORTCUT_BEND`), both ends bending alike (:data:`SHORTCUT_ASYMMETRY`: the curvature
-   does not change much along it), and no detour away from the path through ``u`` (shorter
-   by at most :data:`SHORTCUT_DETOUR`, so it cannot jump a gap). The
-   table ``distances`` (V, V) float32 is made exactly symmetric (the shorter of both ways).
+   can only turn between stencil directions (up to +0.6 % for 5 rings), the shortcut follows
+   the geodesic's own direction. A shortcut is taken only where the arc formula holds
+   (:func:`_shortcut_arc`): a chord of at most :data:`SHORTCUT_EDGES` mean edges and
+   :data:`SHORTCUT_REACH` radii of curvature at either end (so it cannot span a torus's hole),
+   nearly flat (arc / chord - 1 <= :data:`SHORTCUT_BEND`), both ends bending alike
+   (:data:`SHORTCUT_ASYMMETRY`: the curvature does not change much along it, unlike across a
+   cylinder's seam with its cap), and no detour away from the path through ``u`` (shorter by at
+   most :data:`SHORTCUT_DETOUR`). The table ``distances`` (V, V) float32 is made exactly
+   symmetric (the shorter of both ways).
 3. **Lookup** of a contact given in any chart ``(chart, a, b)`` with its 3-D point: the
    containing mesh face is found through a grid over that chart's coordinates (each face listed
    in the cells its chart coordinates cover; periodic coordinates wrapped) and the face under
@@ -48,7 +51,13 @@ Everything a lookup needs is plain arrays, handed to the kernels as one named tu
 (:func:`atlas_distance_kernel`, :func:`atlas_log_kernel`) that other compiled code can call,
 and :func:`atlas_distance` / :func:`atlas_log_map` are the validated numpy entry points that
 call them. Memory is ``6 V^2`` bytes (3000 vertices: 54 MB), so the mesh is coarser than a
-rendering mesh. No optional dependency and nothing of Gymnasium is imported.
+rendering mesh, and the build is ``O(V^2 log V)`` (all sources; numba threads).
+
+Accuracy (benchmarks/results/atlas_geodesic.md) scales with the mesh edge ``h`` against the
+radii of curvature. The limit is the cut locus, where two geodesics of equal length meet and
+the distance has a kink: an interpolation from vertex values cuts across it, up to about
+``h / 2`` short within about ``h`` of it (on a sphere, near the antipode). No optional
+dependency and nothing of Gymnasium is imported.
 
 Units: metres; chart coordinates in the chart kind's unit.
 """
