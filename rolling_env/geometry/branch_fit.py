@@ -9,8 +9,8 @@ pipeline (:func:`~.fit.fit_branch_tube`: curve, slices, Fourier spline), on its 
   one tube is a closed star-shaped curve, so each branch stops at :func:`junction_stop`
   from the junction: where its cross-section disc no longer meets the tube of any other
   branch there, plus :data:`JUNCTION_MARGIN` of its radius for the blend's fillet. The
-  points nearer the junction than that are **left for a junction chart** (not part of
-  this module: a later piece of issue 24); their area is reported as uncovered.
+  points nearer the junction than that are **left for the junction chart**
+  (:mod:`.junction`).
 
 For two branches leaving the junction in directions ``d_i``, ``d_k`` at angle ``theta``
 with radii ``r_i``, ``r_k``: the plane of branch ``i``'s cross-section at distance ``s``
@@ -20,10 +20,11 @@ that direction, so the two are disjoint for ``s > (r_i cos(theta) + r_k) / sin(t
 (``theta < 90`` degrees); beyond 90 degrees ``k``'s tube reaches only ``r_k sin(theta)``
 along ``d_i``.
 
-:func:`branch_accuracy` measures the fit against ground truth: per branch the mean and p95
-distance of its tube to the true surface and its area, and the fraction of the true
-surface within 1 mm of some tube (the coverage; the rest is the junction gaps and the
-ends, which caps would close). Lengths in metres.
+:func:`branch_accuracy` measures the tubes alone against ground truth
+(:func:`~.cap_quality.atlas_accuracy`: per tube the mean and p95 distance to the true
+surface and its area, and the fraction of the true surface within 1 mm of some tube; the
+rest is the junction gaps and the ends). :mod:`.branch_atlas` adds the leaf caps and the
+junction charts (:mod:`.junction`) and closes them. Lengths in metres.
 """
 
 from __future__ import annotations
@@ -39,11 +40,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.errors import FitQualityWarning, GeometryError
 from rolling_env.geometry.branching import Branch, Decomposition, decompose
-from rolling_env.geometry.cap_quality import COVERAGE_TOLERANCE, triangle_areas, tube_mesh
+from rolling_env.geometry.cap_quality import COVERAGE_TOLERANCE, atlas_accuracy, tube_mesh
 from rolling_env.geometry.cleaning import CleaningStats
 from rolling_env.geometry.fit import clean_cloud, fit_branch_tube, fit_options
 from rolling_env.geometry.fitted_surface import FittedSurface
-from rolling_env.geometry.objects import mesh_distance, sample_mesh
+from rolling_env.geometry.report import AtlasReport
 from rolling_env.geometry.skeleton import extract_skeleton
 
 FloatArray = NDArray[np.float64]
@@ -86,6 +87,7 @@ class BranchedFit:
     :param tubes: one :class:`BranchTube` per branch.
     :param cloud: the cleaned cloud (N, 3).
     :param junction_points: mask (N,) of the points left for the junction charts.
+    :param owner: (N,) index of the branch whose chain is nearest each point.
     :param timings: seconds per stage (``clean``, ``skeleton``, ``decompose``, ``tubes``,
         ``total``).
     """
@@ -94,6 +96,7 @@ class BranchedFit:
     tubes: list[BranchTube]
     cloud: FloatArray
     junction_points: NDArray[np.bool_]
+    owner: NDArray[np.intp]
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -199,10 +202,10 @@ def fit_branches(points: ArrayLike, **options: Any) -> BranchedFit:
     decomposition = decompose(skeleton, cloud)
     timings["decompose"] = time.perf_counter() - stage
     stage = time.perf_counter()
-    tubes, junction_points = _fit_tubes(decomposition, cloud, stats, source, options)
+    tubes, junction_points, owner = _fit_tubes(decomposition, cloud, stats, source, options)
     timings["tubes"] = time.perf_counter() - stage
     timings["total"] = time.perf_counter() - start
-    return BranchedFit(decomposition, tubes, cloud, junction_points, timings)
+    return BranchedFit(decomposition, tubes, cloud, junction_points, owner, timings)
 
 
 def _fit_tubes(
@@ -211,8 +214,9 @@ def _fit_tubes(
     stats: CleaningStats,
     source: str,
     options: dict[str, Any],
-) -> tuple[list[BranchTube], NDArray[np.bool_]]:
-    """The tube of every branch and the mask of the points left for the junctions."""
+) -> tuple[list[BranchTube], NDArray[np.bool_], NDArray[np.intp]]:
+    """The tube of every branch, the mask of the points left for the junctions and the
+    branch owning each point."""
     branches = decomposition.branches
     chains = [_resample(b.path, CHAIN_STEP) for b in branches]
     feet = [_foot(cloud, chain, arc) for chain, arc in chains]
@@ -250,33 +254,21 @@ def _fit_tubes(
             except GeometryError as error:
                 surface, problem = None, f"{type(error).__name__}: {error}"
         tubes.append(BranchTube(i, branch, surface, stop, n, problem))
-    return tubes, junction
+    return tubes, junction, owner
 
 
 @dataclass
-class BranchAccuracy:
-    """A branched fit against ground truth (lengths in metres, areas in square metres).
+class TubeMeshes:
+    """The fitted tubes of a branched fit as meshes (``meshes()``, for
+    :func:`~.cap_quality.atlas_accuracy`): ``tube-<i>`` over each tube's ``v_range``."""
 
-    :param branches: per branch ``(area, mean, p95)`` of its tube (NaN for a missing one).
-    :param coverage: fraction of the true surface within ``tolerance`` of some tube.
-    :param area: the true surface's area; ``uncovered`` the area not covered.
-    :param uncovered_junction: the uncovered area within :data:`JUNCTION_REACH` junction
-        radii of a junction (the junction charts' share); the rest of ``uncovered`` lies at
-        the leaves (caps) or elsewhere.
-    :param mean: area-weighted mean over all tubes; ``p95`` likewise.
-    """
+    fit: BranchedFit
 
-    branches: list[tuple[float, float, float]]
-    coverage: float
-    area: float
-    uncovered: float
-    uncovered_junction: float
-    mean: float
-    p95: float
-    tolerance: float = COVERAGE_TOLERANCE
-
-
-JUNCTION_REACH = 3.0
+    def meshes(self) -> list[tuple[str, FloatArray, NDArray[np.int64]]]:
+        """``(name, vertices, faces)`` of every fitted tube."""
+        return [
+            (f"tube-{t.index}", *tube_mesh(t.surface)) for t in self.fit.tubes if t.surface is not None
+        ]
 
 
 def branch_accuracy(
@@ -285,60 +277,12 @@ def branch_accuracy(
     tolerance: float = COVERAGE_TOLERANCE,
     n_samples: int = 20_000,
     seed: int = 0,
-) -> BranchAccuracy:
-    """Accuracy of every tube and the coverage of the true surface.
+) -> AtlasReport:
+    """Accuracy of every tube and the coverage of the true surface by the tubes alone:
+    :func:`~.cap_quality.atlas_accuracy` of :class:`TubeMeshes` (the junction gaps and
+    the ends count as uncovered; :func:`~.branch_atlas.atlas_from_branches` closes them).
 
-    :param truth: ``distance(points)``, ``sample(n, rng)`` and ``area()`` (a
-        :class:`~.branch_shapes.BranchTruth`), or ``mesh()`` and ``distance()`` (a
-        :class:`~.cap_quality.MeshTruth`).
+    :param truth: as :func:`~.cap_quality.atlas_accuracy` (a
+        :class:`~.branch_shapes.BranchTruth`, or a :class:`~.cap_quality.MeshTruth`).
     """
-    rows: list[tuple[float, float, float]] = []
-    pooled_d: list[FloatArray] = []
-    pooled_w: list[FloatArray] = []
-    meshes = []
-    rng = np.random.default_rng(seed)
-    for tube in fit.tubes:
-        if tube.surface is None:
-            rows.append((0.0, math.nan, math.nan))
-            continue
-        vertices, faces = tube_mesh(tube.surface)
-        meshes.append((vertices, faces))
-        area = float(triangle_areas(vertices, faces).sum())
-        samples = sample_mesh(vertices, faces, max(2000, n_samples // 4), rng)
-        d = np.asarray(truth.distance(samples), dtype=float)
-        rows.append((area, float(d.mean()), float(np.percentile(d, 95))))
-        pooled_d.append(d)
-        pooled_w.append(np.full(len(d), area / len(d)))
-    if hasattr(truth, "sample"):
-        truth_points = truth.sample(n_samples, np.random.default_rng(seed + 1))
-        total = float(truth.area())
-    else:
-        tv, tf = truth.mesh()
-        truth_points = sample_mesh(tv, tf, n_samples, np.random.default_rng(seed + 1))
-        total = float(triangle_areas(tv, tf).sum())
-    nearest = np.full(n_samples, np.inf)
-    for vertices, faces in meshes:
-        nearest = np.minimum(nearest, mesh_distance(truth_points, vertices, faces))
-    covered = nearest <= tolerance
-    near_junction = np.zeros(n_samples, dtype=bool)
-    for j in fit.decomposition.junctions:
-        reach = JUNCTION_REACH * j.radius
-        near_junction |= np.linalg.norm(truth_points - j.position, axis=1) < reach
-    if pooled_d:
-        d, w = np.concatenate(pooled_d), np.concatenate(pooled_w)
-        order = np.argsort(d)
-        cumulative = np.cumsum(w[order]) / w.sum()
-        p95 = float(d[order][min(int(np.searchsorted(cumulative, 0.95)), len(d) - 1)])
-        mean = float(np.sum(d * w) / w.sum())
-    else:
-        mean = p95 = math.nan
-    return BranchAccuracy(
-        branches=rows,
-        coverage=float(np.mean(covered)),
-        area=total,
-        uncovered=total * float(np.mean(~covered)),
-        uncovered_junction=total * float(np.mean(~covered & near_junction)),
-        mean=mean,
-        p95=p95,
-        tolerance=tolerance,
-    )
+    return atlas_accuracy(TubeMeshes(fit), truth, tolerance, n_samples, seed)

@@ -359,15 +359,21 @@ def atlas_accuracy(
 ) -> AtlasReport:
     """Accuracy of every chart and the coverage of the true surface (an :class:`AtlasReport`).
 
-    :param atlas: an :class:`~.caps.AtlasFit`.
+    :param atlas: an :class:`~.caps.AtlasFit`, or anything with ``meshes()`` returning
+        ``(name, vertices, faces)`` of each chart's trusted region (a
+        :class:`~.branch_atlas.BranchedAtlas`).
     :param truth: ground truth with ``distance(points)`` and either ``sample(n, rng)``
         (area samples: :class:`~.cap_shapes.CapShapeTruth`) or ``mesh() -> (vertices,
         faces)`` (the built-ins' truth, or :class:`MeshTruth` for a scan mesh).
     :param tolerance: coverage distance (metres).
     :param n_samples: area samples of the true surface (and per chart, its share).
     """
-    meshes: list[tuple[str, FloatArray, NDArray[np.int64]]] = [("tube", *tube_mesh(atlas.tube))]
-    meshes += [(cap.chart.name, *cap_mesh(cap.chart)) for cap in atlas.caps]
+    meshes: list[tuple[str, FloatArray, NDArray[np.int64]]]
+    if callable(getattr(atlas, "meshes", None)):  # any atlas that triangulates its charts
+        meshes = atlas.meshes()
+    else:
+        meshes = [("tube", *tube_mesh(atlas.tube))]
+        meshes += [(cap.chart.name, *cap_mesh(cap.chart)) for cap in atlas.caps]
     rows: list[ChartAccuracy] = []
     areas = [float(triangle_areas(vertices, faces).sum()) for _, vertices, faces in meshes]
     total = max(sum(areas), 1e-300)
@@ -414,7 +420,7 @@ def atlas_accuracy(
         p95=p95_all,
         uncovered_p95=float(np.percentile(nearest, 95)),
         timings=dict(getattr(atlas, "timings", {})),
-        caps={cap.end: _cap_summary(cap) for cap in atlas.caps},
+        caps={cap.end: _cap_summary(cap) for cap in getattr(atlas, "caps", [])},
         refused=dict(getattr(atlas, "refused", {})),
     )
 

@@ -384,6 +384,51 @@ def trimmed_tube(surface: FittedSurface, t_range: tuple[float, float]) -> Fitted
     return tube
 
 
+def fit_end_caps(
+    full: FittedSurface,
+    cloud: FloatArray,
+    ends: tuple[str, ...],
+    cap_opts: dict[str, Any],
+    strict: bool,
+    source: str,
+) -> tuple[list[CapFit], dict[str, str], FittedSurface]:
+    """The gated caps of a fitted tube at ``ends`` and the tube trimmed to their stops.
+
+    Each end gets a :func:`fit_cap` judged by :func:`~.cap_quality.check_cap`; a refused
+    cap raises (``strict``) or is left out with its reason (and a warning). Used by
+    :func:`fit_atlas_charts` (both ends) and by the branched atlas (the leaf ends).
+
+    :param full: the tube (a :func:`fit_surface` or branch tube fit).
+    :param cloud: the cleaned points (N, 3) the caps are fitted to (metres).
+    :param ends: some of ``"start"``, ``"end"``.
+    :param cap_opts: :func:`cap_options` output.
+    :return: the caps, end -> refusal message, and the tube trimmed at the caps' stops.
+    """
+    caps: list[CapFit] = []
+    refused: dict[str, str] = {}
+    stops: dict[str, float] = {}
+    for end in ends:
+        try:
+            fitted = fit_cap(full, cloud, end, **cap_opts)
+            fitted.quality = measure_cap(fitted, cloud, full.report.noise)
+            problems = check_cap(fitted.quality, cap_opts)
+            if problems:
+                raise FitQualityError(
+                    f"the cap at the {end} of {source} is not trustworthy: {problems}",
+                    fitted.quality,
+                    full,
+                )
+            caps.append(fitted)
+            stops[end] = fitted.t_stop
+        except FitQualityError as error:
+            if strict:
+                raise
+            refused[end] = str(error)
+            warnings.warn(str(error), FitQualityWarning, stacklevel=2)
+    t0, t1 = (v * full.alpha for v in full.v_range)
+    return caps, refused, trimmed_tube(full, (stops.get("start", t0), stops.get("end", t1)))
+
+
 def fit_atlas_charts(
     points: ArrayLike,
     *,
@@ -417,30 +462,8 @@ def fit_atlas_charts(
     opts = fit_options(**{k: v for k, v in options.items() if k not in ("progress", "source")})
     cloud, _ = clean_cloud(points, opts)
     stage = time.perf_counter()
-    caps: list[CapFit] = []
-    refused: dict[str, str] = {}
-    stops: dict[str, float] = {}
-    for end in ("start", "end"):
-        try:
-            fitted = fit_cap(full, cloud, end, **cap_opts)
-            fitted.quality = measure_cap(fitted, cloud, full.report.noise)
-            problems = check_cap(fitted.quality, cap_opts)
-            if problems:
-                raise FitQualityError(
-                    f"the cap at the {end} of {source} is not trustworthy: {problems}",
-                    fitted.quality,
-                    full,
-                )
-            caps.append(fitted)
-            stops[end] = fitted.t_stop
-        except FitQualityError as error:
-            if strict:
-                raise
-            refused[end] = str(error)
-            warnings.warn(str(error), FitQualityWarning, stacklevel=2)
+    caps, refused, tube = fit_end_caps(full, cloud, ("start", "end"), cap_opts, strict, source)
     timings["caps"] = time.perf_counter() - stage
-    t0, t1 = (v * full.alpha for v in full.v_range)
-    tube = trimmed_tube(full, (stops.get("start", t0), stops.get("end", t1)))
     problems = trimmed_tube_problems(full, tube)
     if problems:
         message = f"the tube of {source} is not trustworthy over its trusted range: {problems}"

@@ -250,13 +250,13 @@ def test_branch_tubes_accuracy_and_junction_gap(t_fit):
     obj, fit = t_fit
     acc = branch_accuracy(fit, obj.truth, n_samples=10_000)
     assert len(fit.tubes) == 3 and all(t.surface is not None for t in fit.tubes)
-    for area, mean, p95 in acc.branches:
+    assert [row.name for row in acc.charts] == ["tube-0", "tube-1", "tube-2"]
+    for row in acc.charts:
         # The targets for the fitted area (0.5 mm noise).
-        assert mean < 3e-4 and p95 < 1e-3 and area > 0
-    # The junction region is left uncovered: a gap there, most of the uncovered area.
+        assert row.mean < 3e-4 and row.p95 < 1e-3 and row.area > 0
+    # The tubes alone leave the junction and the ends uncovered.
     assert fit.junction_points.sum() > 100
     assert 0.6 < acc.coverage < 0.99
-    assert acc.uncovered_junction > 0.5 * acc.uncovered
     junction = fit.decomposition.junctions[0]
     for tube in fit.tubes:
         samples = tube.surface.sample(32, 32).reshape(-1, 3)
