@@ -86,10 +86,10 @@ class BranchedAtlas:
         """``(name, vertices, faces)`` of every chart's trusted region."""
         out: list[Mesh] = []
         for i, chart in self.tubes.items():
-            surface = chart.surface
-            alpha = float(surface.alpha)  # type: ignore[attr-defined]
-            lo, hi = chart.trusted
-            out.append((chart.name, *tube_mesh(trimmed_tube(surface, (lo * alpha, hi * alpha)))))  # type: ignore[arg-type]
+            surface = self.fit.tubes[i].surface
+            assert surface is not None
+            lo, hi = (v * surface.alpha for v in chart.trusted)
+            out.append((chart.name, *tube_mesh(trimmed_tube(surface, (lo, hi)))))
         for _, _, cap in self.leaf_caps:
             out.append((cap.name, *cap_mesh(cap)))
         for plan in self.junctions:
@@ -155,8 +155,8 @@ def atlas_from_branches(
     :param fit: a :func:`~.branch_fit.fit_branches` result.
     :param enter_fraction: the enter margin as a fraction of the narrowest overlap band;
         ``leave_fraction`` the leave margin (``0 <= leave < enter``, ``enter + leave < 1``).
-    :param blend_deg: the leaf caps' blend (:func:`~.fitted_atlas.plan_cap`); ``cap_max_deg``
-        their trusted cone.
+    :param blend_deg: the leaf caps' blend (:func:`~.fitted_atlas.plan_cap`; half of it is
+        tried where the full blend leaves no overlap); ``cap_max_deg`` their trusted cone.
     :param junction_blend_deg: the junctions' blend; ``junction_band_deg`` their overlap
         band (:func:`~.junction.plan_junction`).
     :param cap: cap fit options (:data:`~.caps.CAP_OPTIONS`).
@@ -190,11 +190,16 @@ def atlas_from_branches(
             refused[f"cap-{i}-{end}"] = message
         atlas_fit = AtlasFit(trimmed, surface, caps, own, float(surface.report.noise))
         for fitted in caps:
-            try:
-                plan = plan_cap(atlas_fit, fitted, blend_deg, cap_max_deg)
-            except (AtlasError, GeometryError) as error:
-                refused[f"cap-{i}-{fitted.end}"] = str(error)
+            plan = None
+            for blend in (blend_deg, 0.5 * blend_deg):  # a narrower blend leaves more overlap
+                try:
+                    plan = plan_cap(atlas_fit, fitted, blend, cap_max_deg)
+                    break
+                except (AtlasError, GeometryError) as error:
+                    refused[f"cap-{i}-{fitted.end}"] = str(error)
+            if plan is None:
                 continue
+            refused.pop(f"cap-{i}-{fitted.end}", None)
             chart = BlendedCapChart(
                 plan.chart.centre, plan.chart.frame[2], plan.chart.radius,
                 plan.chart.max_angle, plan.chart.frame[0], f"cap-{i}-{fitted.end}",
@@ -210,18 +215,18 @@ def atlas_from_branches(
         incident = [b for b, _, _ in ends_in]
         mask = np.isin(fit.owner, incident) | fit.junction_points
         try:
-            plan = plan_junction(
+            jplan = plan_junction(
                 j, ends_in, fit.cloud[mask], junction.position, junction_blend_deg,
                 junction_band_deg, name=f"junction-{j}",
             )  # fmt: skip
         except (AtlasError, GeometryError) as error:
             refused[f"junction-{j}"] = str(error)
             continue
-        plans.append(plan)
-        for end in plan.ends:
-            trusted[end.branch][end.side] = end.tube_end
-            widths[f"junction-{j}/tube-{end.branch}"] = end.overlap
-        widths[f"junction-{j} faces"] = plan.face_overlap
+        plans.append(jplan)
+        for branch_end in jplan.ends:
+            trusted[branch_end.branch][branch_end.side] = branch_end.tube_end
+            widths[f"junction-{j}/tube-{branch_end.branch}"] = branch_end.overlap
+        widths[f"junction-{j} faces"] = jplan.face_overlap
     timings["junctions"] = time.perf_counter() - stage
     stage = time.perf_counter()
     tubes: dict[int, TubeChart] = {}
@@ -234,15 +239,13 @@ def atlas_from_branches(
             continue
         tubes[tube.index] = TubeChart(tube.surface, trusted=(lo, hi), name=f"tube-{tube.index}")
     charts: list[Chart] = [*tubes.values(), *(c for _, _, c in leaf_caps)]
-    for plan in plans:
-        charts.extend(plan.charts)
+    for jplan in plans:
+        charts.extend(jplan.charts)
     if not tubes:
         raise AtlasError(f"no branch of the fit could be charted: {refused}")
     width = min(widths.values()) if widths else 1e-3
     atlas = Atlas(charts, enter_fraction * width, leave_fraction * width)
-    curvature = [junction_curvature(plan) for plan in plans]
+    curvature = [junction_curvature(jplan) for jplan in plans]
     timings["curvature"] = time.perf_counter() - stage
     timings["total"] = time.perf_counter() - start
-    return BranchedAtlas(
-        atlas, fit, tubes, leaf_caps, plans, curvature, widths, refused, timings
-    )
+    return BranchedAtlas(atlas, fit, tubes, leaf_caps, plans, curvature, widths, refused, timings)

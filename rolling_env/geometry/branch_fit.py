@@ -267,7 +267,9 @@ class TubeMeshes:
     def meshes(self) -> list[tuple[str, FloatArray, NDArray[np.int64]]]:
         """``(name, vertices, faces)`` of every fitted tube."""
         return [
-            (f"tube-{t.index}", *tube_mesh(t.surface)) for t in self.fit.tubes if t.surface is not None
+            (f"tube-{t.index}", *tube_mesh(t.surface))
+            for t in self.fit.tubes
+            if t.surface is not None
         ]
 
 

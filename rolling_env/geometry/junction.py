@@ -33,8 +33,8 @@ fit into every branch tube:
 Angles per branch end (:func:`plan_junction`), seen from ``J`` along ``d_i``:
 ``theta_top`` = the tube's end section's smallest angle less :data:`BLEND_START_DEG` (rays
 below it meet the fitted tube); ``theta_bot = theta_top - blend``; (blend and band shrink
-together, to at most half of ``theta_top``, and so that the band's rays meet the tube's
-nearer half: a short tube between two junctions); the tube is trusted up
+together, to at most half of ``theta_top``, and so that the band's rays meet the tube
+within :data:`RAY_REACH` of its length: a short tube); the tube is trusted up
 to the first section all of whose points are seen below ``theta_bot -``
 :data:`TUBE_END_DEG`; the junction is trusted for ``theta_i >= theta_min = theta_bot -
 band`` (its margin there is the arc along the tube's axis lines, :meth:`JunctionChart.margin`).
@@ -83,6 +83,8 @@ TUBE_END_DEG = 1.0
 """Degrees between the blend's tube side and the tube's trusted end (its largest angle)."""
 RAY_PAD_DEG = 3.0
 """Degrees below ``theta_min`` where the tube ray is still solved (the chart's domain)."""
+RAY_REACH = 0.75
+"""Fraction of a tube's length (from its junction end) the junction's rays may reach."""
 MIN_BLEND_BAND_DEG = 4.0
 """Smallest blend plus overlap band (degrees) of a branch end; less refuses the junction."""
 TUBE_WEIGHT = 20.0
@@ -280,7 +282,9 @@ def branch_axis(tube: FittedSurface, side: int) -> tuple[FloatArray, FloatArray]
     (the skeleton curve bends towards the other branches in its last slices, its end
     tangent is off by up to 10 degrees on the T)."""
     v0, v1 = tube.v_range
-    v_end, v_in = (v0, v0 + AXIS_REACH * (v1 - v0)) if side == 0 else (v1, v1 - AXIS_REACH * (v1 - v0))
+    v_end, v_in = (
+        (v0, v0 + AXIS_REACH * (v1 - v0)) if side == 0 else (v1, v1 - AXIS_REACH * (v1 - v0))
+    )
     anchor, inner = tube.axis_point(np.array([v_end, v_in]))
     return anchor, _unit(inner - anchor)
 
@@ -306,11 +310,12 @@ def plan_end(
     v0, v1 = tube.v_range
     v_end = v0 if side == 0 else v1
     axis = branch_axis(tube, side)[1]
-    ends = section_angles(tube, centre, axis, np.array([v_end, 0.5 * (v0 + v1)]))
+    v_far = v_end + RAY_REACH * ((v1 if side == 0 else v0) - v_end)
+    ends = section_angles(tube, centre, axis, np.array([v_end, v_far]))
     theta_end = float(ends[0].min())
     theta_top = theta_end - math.radians(BLEND_START_DEG)
-    # the rays of the band must meet the tube's nearer half (its middle section's largest
-    # angle): a short tube (between two junctions) narrows the blend and band alike
+    # the rays of the band must meet the tube within RAY_REACH of its length from this end
+    # (that section's largest angle): a short tube narrows the blend and band alike
     floor = float(ends[1].max()) + math.radians(RAY_PAD_DEG + 1.0)
     blend, band = math.radians(blend_deg), math.radians(band_deg)
     scale = min(1.0, 0.5 * theta_top / (blend + band), (theta_top - floor) / (blend + band))
@@ -318,7 +323,8 @@ def plan_end(
     if scale * (blend + band) < math.radians(MIN_BLEND_BAND_DEG):
         raise AtlasError(
             f"{where}: the tube's end section is seen at {math.degrees(theta_end):.1f} "
-            f"degrees from the junction's node and its middle at {math.degrees(floor):.1f} "
+            f"degrees from the junction's node and at {RAY_REACH:.0%} of its length at "
+            f"{math.degrees(floor):.1f} "
             f"(with {RAY_PAD_DEG + 1.0:g} degrees to spare): no room for a blend and an "
             f"overlap of {MIN_BLEND_BAND_DEG:g} degrees (the tube is too short or too near "
             "its axis)"
@@ -496,7 +502,7 @@ def plan_junction(
     r_min = float(np.percentile(np.linalg.norm(cloud, axis=1), 5)) if len(cloud) else 0.0
     face_overlap = r_min * (max_angle - math.atan(math.sqrt(2.0)))
     moved = float(np.linalg.norm(centre - np.asarray(estimate, dtype=float)))
-    return JunctionPlan(index, centre, ends, charts, int(len(cloud)), face_overlap, moved)
+    return JunctionPlan(index, centre, ends, charts, len(cloud), face_overlap, moved)
 
 
 def face_grid(chart: JunctionChart, n: int = 48) -> tuple[FloatArray, FloatArray]:

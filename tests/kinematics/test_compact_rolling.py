@@ -7,11 +7,12 @@ the fitted surface) is spun about an axis near the box's long axis, so the conta
 round the box over its edges (a switch of chart at each).
 
 - :class:`AtlasRoller` on the fitted atlas against the rigid-body reference of
-  ``tests/kinematics/reference_closed.py`` whose contact is the closest point of the
-  *fitted* surface, found by Newton's method in a chart (``reference_radial.py``): the same
-  surface, none of the rolling model.
-- The same rollout against the reference on the *exact* rounded box (closed-form closest
-  point): they differ by the fit's error and what it makes the path drift.
+  ``tests/kinematics/reference_atlas.py`` whose contact is the closest point of the
+  *fitted* surface, found by Newton's method in the charts' embeddings: the same surface,
+  none of the rolling model.
+- The same rollout against the reference of ``tests/kinematics/reference_closed.py`` on
+  the *exact* rounded box (its closed-form closest point): they differ by the fit's error
+  and what it makes the path drift.
 
 The cubic spline's curvature has kinks at its knots, so both sides integrate with
 DOP853 (error control resolves them; a fixed RK4 step leaves ~1e-5 m there); that makes
@@ -28,12 +29,24 @@ from rolling_env.geometry.compact import fit_compact
 from rolling_env.geometry.compact_shapes import compact_object
 from rolling_env.kinematics.atlas_rolling import AtlasRoller, contact_view, start_pose
 
+from .reference_atlas import AtlasProjector
+from .reference_atlas import simulate as simulate_atlas
 from .reference_closed import simulate
-from .reference_radial import AtlasProjection, ExactProjection
 
 RS = 0.01  # sphere radius (m)
 DT = 5e-3  # s: the contact moves <= 0.1 m/s x 5 ms = 0.5 mm, below the 0.67 mm leave margin
 _ROLLS: dict[float, tuple] = {}
+
+
+class ExactProjection:
+    """``project(c)`` of a shape with a closed-form ``closest(points) -> (point, normal)``
+    (the rounded box of :mod:`rolling_env.geometry.compact_shapes`)."""
+
+    def __init__(self, shape) -> None:
+        self.shape = shape
+
+    def project(self, c: np.ndarray) -> np.ndarray:
+        return self.shape.closest(np.asarray(c, dtype=float)[None])[0][0]
 
 
 def _rolled(t_final: float):
@@ -54,9 +67,11 @@ def _rolled(t_final: float):
 
 def _check_against_fitted_reference(t_final: float, min_switches: int) -> None:
     sample, fit, omega, trajectory, view = _rolled(t_final)
-    ref = simulate(
-        AtlasProjection(fit.atlas, fit.centre), view.point, view.normal, view.rotation, RS,
-        trajectory.t, lambda t: omega, rtol=1e-10, atol=1e-12,
+    projector = AtlasProjector(fit.atlas.charts)
+    projector.seed(trajectory.poses[0].chart, trajectory.poses[0].a, trajectory.poses[0].b)
+    ref = simulate_atlas(
+        projector, view.point, view.normal, view.rotation, RS, trajectory.t, omega,
+        rtol=1e-10, atol=1e-12,
     )  # fmt: skip
     # the reference keeps the sphere on the fitted surface to its own integration error
     # (~1e-8 m: DOP853 error control across the spline's curvature kinks)
