@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from rolling_env.errors import GeometryError
 from rolling_env.geometry.skeleton import PATH_PRINCIPAL_AXIS, Skeleton
 
 FloatArray = NDArray[np.float64]
@@ -427,6 +428,31 @@ def _outer_radius(branch: Branch, vertex_radius: FloatArray, junctions: list[Jun
     return float(np.median(vertex_radius[far] if np.any(far) else vertex_radius))
 
 
+def lines_meet(
+    points: FloatArray,
+    directions: FloatArray,
+    anchor: FloatArray | None = None,
+    tie: float = 0.0,
+) -> FloatArray:
+    """The point (3,) minimising the summed squared distances to the lines ``points[k] + s
+    directions[k]`` (K, 3) plus ``tie`` times the squared distance to ``anchor``.
+
+    :raises GeometryError: fewer than two lines, or (without a tie) all parallel.
+    """
+    d = np.asarray(directions, dtype=float)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    if len(d) < 2:
+        raise GeometryError(f"a meeting point needs two or more lines, got {len(d)}")
+    projector = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+    lhs = projector.sum(axis=0) + tie * np.eye(3)
+    rhs = np.einsum("kij,kj->i", projector, np.asarray(points, dtype=float))
+    if tie > 0.0 and anchor is not None:
+        rhs = rhs + tie * np.asarray(anchor, dtype=float)
+    if np.linalg.cond(lhs) > 1e8:
+        raise GeometryError("the lines are parallel: no meeting point")
+    return np.asarray(np.linalg.solve(lhs, rhs), dtype=np.float64)
+
+
 def _refine_junction(j: int, junction: Junction, branches: list[Branch]) -> None:
     """Move a junction to the least-squares meeting point of its branches' axes.
 
@@ -449,14 +475,9 @@ def _refine_junction(j: int, junction: Junction, branches: list[Branch]) -> None
             lines.append((centre, direction))
     if len(lines) < 2:
         return
-    tie = 1e-3
-    a = tie * np.eye(3)
-    b = tie * junction.position
-    for centre, d in lines:
-        projector = np.eye(3) - np.outer(d, d)
-        a += projector
-        b += projector @ centre
-    new = np.linalg.solve(a, b)
+    new = lines_meet(
+        np.array([c for c, _ in lines]), np.array([d for _, d in lines]), junction.position, 1e-3
+    )
     if np.linalg.norm(new - junction.position) > JUNCTION_MAX_MOVE * junction.radius:
         return  # the axes meet far away (curved branches): keep the hub
     junction.position = np.asarray(new, dtype=np.float64)

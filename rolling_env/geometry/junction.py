@@ -71,6 +71,7 @@ from rolling_env.geometry.blended_cap import (
     ray_jet,
     step_jet,
 )
+from rolling_env.geometry.branching import lines_meet
 from rolling_env.geometry.cap_spline import SplineRadius, fit_spline_radius
 from rolling_env.geometry.compact import BlendedRadius, FaceRadius, face_bases, principal_curvatures
 from rolling_env.geometry.fitted_surface import FittedSurface
@@ -107,21 +108,6 @@ def axis_frame(axis: FloatArray) -> FloatArray:
     ref = np.eye(3)[int(np.argmin(np.abs(t)))]
     e1 = _unit(ref - (ref @ t) * t)
     return np.stack([e1, np.cross(t, e1), t])
-
-
-def lines_meet(points: FloatArray, directions: FloatArray) -> FloatArray:
-    """The point (3,) nearest (least squares) to the lines ``points[k] + s directions[k]``.
-
-    :raises GeometryError: fewer than two lines, or all parallel.
-    """
-    d = _unit(np.asarray(directions, dtype=float))
-    if len(d) < 2:
-        raise GeometryError(f"a junction needs two or more branch axes, got {len(d)}")
-    projector = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
-    lhs = projector.sum(axis=0)
-    if np.linalg.cond(lhs) > 1e8:
-        raise GeometryError("the branch axes at the junction are parallel: no meeting point")
-    return np.asarray(np.linalg.solve(lhs, np.einsum("kij,kj->i", projector, points)))
 
 
 def cos_jet(frame: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray) -> Jet:

@@ -19,13 +19,9 @@ from rolling_env.geometry.blended_cap import step_jet
 from rolling_env.geometry.branch_atlas import atlas_from_branches
 from rolling_env.geometry.branch_fit import fit_branches
 from rolling_env.geometry.branch_shapes import branched_object
+from rolling_env.geometry.branching import lines_meet
 from rolling_env.geometry.cap_quality import atlas_accuracy
-from rolling_env.geometry.junction import (
-    axis_frame,
-    cos_jet,
-    lines_meet,
-    weight_jet,
-)
+from rolling_env.geometry.junction import axis_frame, cos_jet, weight_jet
 
 
 def _branched_atlas(name: str):
@@ -61,6 +57,9 @@ def test_lines_meet_recovers_a_known_point() -> None:
     np.testing.assert_allclose(lines_meet(anchors, directions), point, atol=1e-15)
     with pytest.raises(GeometryError, match="parallel"):
         lines_meet(anchors, np.tile(directions[:1], (3, 1)))
+    # a tie to an anchor keeps parallel lines (a T's bar) determined
+    tied = lines_meet(anchors[:2], np.tile(directions[:1], (2, 1)), point, 1e-3)
+    assert np.all(np.isfinite(tied))
     with pytest.raises(GeometryError, match="two or more"):
         lines_meet(anchors[:1], directions[:1])
 
