@@ -21,7 +21,7 @@ from rolling_env.geometry.branch_fit import fit_branches
 from rolling_env.geometry.branch_shapes import branched_object
 from rolling_env.geometry.branching import lines_meet
 from rolling_env.geometry.cap_quality import atlas_accuracy
-from rolling_env.geometry.junction import axis_frame, cos_jet, weight_jet
+from rolling_env.geometry.junction import axis_frame, cos_jet, plan_end, plan_junction, weight_jet
 
 
 def _branched_atlas(name: str):
@@ -198,3 +198,18 @@ def test_bad_margins_are_refused(y_atlas) -> None:
     _, ba = y_atlas
     with pytest.raises(AtlasError, match="leave_fraction"):
         atlas_from_branches(ba.fit, enter_fraction=0.2, leave_fraction=0.3)
+
+
+def test_a_junction_needs_two_tubes_and_room_for_its_blend(y_atlas) -> None:
+    _, ba = y_atlas
+    tube = ba.fit.tubes[0].surface
+    points = ba.fit.cloud[:100]
+    with pytest.raises(AtlasError, match="1 fitted tube"):
+        plan_junction(0, [(0, 0, tube)], points, np.zeros(3))
+    # a node far beyond the tube's end sees its end section almost along the axis: no
+    # room for a blend, refused naming the angles
+    plan = ba.junctions[0]
+    end = plan.ends[0]
+    far = plan.centre - 0.5 * end.axis
+    with pytest.raises(AtlasError, match="no room for a blend"):
+        plan_end(end.branch, end.side, end.tube, far, 8.0, 6.0)
