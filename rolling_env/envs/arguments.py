@@ -22,6 +22,7 @@ REWARD_TYPES = ("dense", "sparse")
 DENSE_SCALINGS = ("total", "per_term", "tolerance")
 OBJECT_DISTANCES = ("chart", "geodesic")
 OBSERVATIONS = ("default", "goal_frame")
+GEOMETRIES = ("tube", "atlas")
 RENDER_MODES = ("human", "rgb_array")
 
 
@@ -177,6 +178,13 @@ class EnvArguments:
     backend: str = field(
         default="auto", metadata=_meta("-", "auto, compiled, numpy", "kinematics path", "backend")
     )
+    geometry: str = field(
+        default="tube",
+        metadata=_meta(
+            "-", "tube, atlas", "atlas: the whole closed surface (v2)",
+            "geometry",
+        ),
+    )  # fmt: skip
     # --- domain randomisation (issue 26; docs/environments.md "Domain randomisation") ----
     sphere_radius_range: tuple[float, float] | None = field(
         default=None,
@@ -345,11 +353,12 @@ def _check(spec: dataclasses.Field[Any], value: Any) -> Any:
             value, name, "an angle in (0, pi] (radians)", err, low=0.0, high=math.pi,
             low_inclusive=False,
         )  # fmt: skip
-    if kind in ("object_distance", "dense_scaling", "observation"):
+    if kind in ("object_distance", "dense_scaling", "observation", "geometry"):
         allowed = {
             "object_distance": OBJECT_DISTANCES,
             "dense_scaling": DENSE_SCALINGS,
             "observation": OBSERVATIONS,
+            "geometry": GEOMETRIES,
         }[kind]
         if value not in allowed:
             raise err(f"{name} must be one of {list(allowed)}, got {checks.plain(value)}")

@@ -176,38 +176,65 @@ def make_consts(
     """
     args = config.arguments
     metric = config.metric
-    consts = np.zeros(kernels.N_CONSTS)
-    consts[kernels.C_RS] = args.sphere_radius
+    consts = task_consts(
+        args,
+        length_scale=metric.max_distance,
+        distance_scale=config.distance_scale,
+        goal_reward=goal_reward,
+        terminate_on_success=terminate_on_success,
+        max_episode_steps=max_episode_steps,
+        observation_tolerances=observation_tolerances,
+    )
     consts[kernels.C_V_MIN], consts[kernels.C_V_MAX] = metric.v_min, metric.v_max
     consts[kernels.C_H_V], consts[kernels.C_N_V] = metric.h_v, metric.n_v
     consts[kernels.C_H_U], consts[kernels.C_N_U] = metric.h_u, metric.n_u
     consts[kernels.C_ALPHA] = metric.alpha
-    slots = config.task.slots
+    consts[kernels.C_FEATURE_11] = config.feature_constant
+    consts[kernels.C_GEODESIC] = float(args.object_distance == "geodesic")
+    consts[kernels.C_CLAMP_TERMS] = float(clamp_terms)
+    consts[kernels.C_MODEL_MARGIN] = float(get_model(args.model).numpy_margin is not None)
+    return consts
+
+
+def task_consts(
+    args: EnvArguments,
+    *,
+    length_scale: float,
+    distance_scale: float,
+    goal_reward: bool = False,
+    terminate_on_success: bool = False,
+    max_episode_steps: int | None = None,
+    observation_tolerances: tuple[float, float, float] | None = None,
+) -> FloatArray:
+    """The surface-free part of the kernels' ``consts`` (task, tolerances, reward, actions,
+    episode ends, goal-frame units), shared by every engine: the arguments of
+    :func:`make_consts`, with the object's surface length scale ``length_scale`` (metres,
+    :func:`term_weights`) and the ``dense_scaling="total"`` divisor ``distance_scale``
+    (metres). The surface fields (``C_V_*``, ``C_H_*``, ``C_ALPHA``, ...) stay 0."""
+    consts = np.zeros(kernels.N_CONSTS)
+    consts[kernels.C_RS] = args.sphere_radius
+    slots = args.task.slots
     consts[kernels.C_SLOT_OBJECT], consts[kernels.C_SLOT_SPHERE] = slots[0], slots[1]
     consts[kernels.C_SLOT_SPIN] = slots[2]
-    consts[kernels.C_FEATURE_11] = config.feature_constant
     tol_object, tol_sphere, tol_spin = args.term_tolerances()
     consts[kernels.C_TOLERANCE] = tol_object
     consts[kernels.C_TOL_SPHERE] = tol_sphere
     consts[kernels.C_TOL_SPIN] = tol_spin
-    consts[kernels.C_GEODESIC] = float(args.object_distance == "geodesic")
     consts[kernels.C_PER_TERM] = float(args.dense_scaling != "total")
-    weights = dense_weights(config)
+    weights = term_weights(args, length_scale)
     consts[kernels.C_W_OBJECT], consts[kernels.C_W_SPHERE], consts[kernels.C_W_SPIN] = weights
     consts[kernels.C_BONUS] = args.success_bonus
     consts[kernels.C_STOP] = SINGULARITY_STOP
     consts[kernels.C_GOAL_REWARD] = float(goal_reward)
     consts[kernels.C_DENSE] = float(args.reward_type == "dense")
-    consts[kernels.C_SCALE] = config.distance_scale
+    consts[kernels.C_SCALE] = distance_scale
     consts[kernels.C_PENALTY] = args.off_surface_penalty
     consts[kernels.C_ACTION_COST] = args.action_cost
     consts[kernels.C_TERMINATE_ON_SUCCESS] = float(terminate_on_success)
     consts[kernels.C_MAX_STEPS] = 0.0 if max_episode_steps is None else float(max_episode_steps)
-    consts[kernels.C_CLAMP_TERMS] = float(clamp_terms)
     consts[kernels.C_W_SCALE] = args.max_angular_speed
     consts[kernels.C_V_SCALE] = args.max_slip_speed
     consts[kernels.C_SLIP] = float(args.slip)
-    consts[kernels.C_MODEL_MARGIN] = float(get_model(args.model).numpy_margin is not None)
     consts[kernels.C_PRECISION] = args.precision_bonus
     consts[kernels.C_GOAL_FRAME] = float(args.observation == "goal_frame")
     units = args.term_tolerances() if observation_tolerances is None else observation_tolerances
@@ -248,11 +275,16 @@ def dense_weights(config: RollingContactConfig) -> tuple[float, float, float]:
     ``1 / (n s_i)`` (each term over its range, averaged); ``"tolerance"`` by
     ``(1 / t_i) / sum_j (s_j / t_j)`` (each term in tolerances, the sum scaled to [0, 1]).
     """
-    args = config.arguments
-    task = config.task
+    return term_weights(config.arguments, config.metric.max_distance)
+
+
+def term_weights(args: EnvArguments, length_scale: float) -> tuple[float, float, float]:
+    """:func:`dense_weights` of validated arguments on an object whose surface length scale
+    (the largest object distance) is ``length_scale`` metres."""
+    task = args.task
     rs = float(args.sphere_radius)
     used = np.array([task.uses_object, task.uses_sphere, task.uses_spin], dtype=float)
-    ranges = np.array([config.metric.max_distance, np.pi * rs, np.pi])
+    ranges = np.array([length_scale, np.pi * rs, np.pi])
     tol_object, tol_sphere, tol_spin = args.term_tolerances()
     tolerances = np.array([tol_object, tol_sphere, tol_spin / rs])
     if args.dense_scaling == "tolerance":

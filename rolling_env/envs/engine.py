@@ -34,6 +34,7 @@ from rolling_env._compile_note import note_compiling
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.config import RollingContactConfig, make_configs, make_consts
+from rolling_env.envs.engine_base import EngineBase, row_dicts  # noqa: F401 - re-exported
 from rolling_env.envs.kernels import N_FEATURES
 from rolling_env.envs.randomisation import (
     Randomisation,
@@ -165,12 +166,6 @@ def never_truncated(achieved_goal: Any, desired_goal: Any, info: Any) -> BoolArr
     return np.zeros(shape, dtype=bool)
 
 
-def row_dicts(columns: dict[str, Any]) -> list[dict[str, Any]]:
-    """Per-row dicts of a dict of (n, ...) arrays (numpy scalars / row views)."""
-    n = len(next(iter(columns.values()))) if columns else 0
-    return [{key: values[k] for key, values in columns.items()} for k in range(n)]
-
-
 def observation_row(observations: Any, row: int) -> Any:
     """A copy of row ``row`` of batched observations (an array or a dict of arrays)."""
     if isinstance(observations, dict):
@@ -193,7 +188,7 @@ def _stacked(arrays: list[Any], what: str) -> NDArray[Any]:
     return np.ascontiguousarray(np.stack(arrays))
 
 
-class RollingContactEngine:
+class RollingContactEngine(EngineBase):
     """``num_envs`` rolling-contact episodes stepped together, on one surface or a bank.
 
     With K > 1 configurations (a multi-object env: ``object=[...]`` or ``"random"``) each
@@ -394,6 +389,11 @@ class RollingContactEngine:
             _stacked([t[2][2] for t in tables], "geodesic parameter"),
         )
 
+    @classmethod
+    def make_configs(cls, **env_kwargs: Any) -> tuple[RollingContactConfig, ...]:
+        """The configurations of the env keyword arguments (:func:`~.config.make_configs`)."""
+        return make_configs(**env_kwargs)
+
     @property
     def object_names(self) -> tuple[str, ...]:
         """Display names of the objects (index = ``info["object_index"]``; without geometry
@@ -417,45 +417,6 @@ class RollingContactEngine:
     def _bank_key(self) -> str:
         """The info key ``compute_reward`` reads a pair's bank configuration from."""
         return "object_index" if self._variants is None else "domain_index"
-
-    @classmethod
-    def batched(
-        cls,
-        num_envs: Any,
-        *,
-        goal_conditioned: Any,
-        autoreset_mode: Any,
-        max_episode_steps: Any,
-        seed: int | None,
-        **env_kwargs: Any,
-    ) -> RollingContactEngine:
-        """An engine for a vector adapter, from its (unchecked) arguments and the env's
-        keyword arguments; every error names the argument."""
-        from rolling_env import checks
-
-        err = EnvConfigurationError
-        num_envs = checks.integer(num_envs, "num_envs", "an integer >= 1", err, low=1)
-        max_episode_steps = checks.integer(
-            max_episode_steps, "max_episode_steps", "an integer >= 1", err, low=1
-        )
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise err(
-                "autoreset_mode must be AutoresetMode.NEXT_STEP or SAME_STEP, got "
-                f"{autoreset_mode!r}"
-            ) from None
-        configs = make_configs(**env_kwargs)
-        config = configs[0]
-        return cls(
-            configs,
-            num_envs,
-            goal_conditioned=checks.boolean(goal_conditioned, "goal_conditioned", err),
-            autoreset_mode=mode,
-            max_episode_steps=max_episode_steps,
-            terminate_on_success=config.terminate_on_success,
-            seed=seed,
-        )
 
     # ------------------------------------------------------------------ settings
     def _update_consts(self) -> None:
@@ -548,56 +509,7 @@ class RollingContactEngine:
             self._init_randomisation()
         self._bind()
 
-    @property
-    def max_episode_steps(self) -> int | None:
-        """Truncation length (None: never truncates)."""
-        return self._max_episode_steps
-
-    @max_episode_steps.setter
-    def max_episode_steps(self, value: int | None) -> None:
-        from rolling_env import checks
-
-        if value is not None:
-            value = checks.integer(
-                value, "max_episode_steps", "an integer >= 1", EnvConfigurationError, low=1
-            )
-        self._max_episode_steps = value
-        self._update_consts()
-
-    @property
-    def terminate_on_success(self) -> bool:
-        """Box variant: the episode ends when the goal is reached."""
-        return self._terminate_on_success
-
-    @terminate_on_success.setter
-    def terminate_on_success(self, value: bool) -> None:
-        from rolling_env import checks
-
-        value = checks.boolean(value, "terminate_on_success", EnvConfigurationError)
-        check_box_only({"terminate_on_success": value}, self.goal_conditioned)
-        self._terminate_on_success = value
-        self._update_consts()
-
     # ------------------------------------------------------------------ reset
-    def seed(self, seed: int | None) -> None:
-        """Reseed the ahead-sampled pool (rows no longer keep generators of their own)."""
-        self.rng = np.random.default_rng(seed)
-        self.row_rngs = None
-        self._pool = None
-        self._row_noise = None
-
-    def seed_rows(self, seeds: list[int | None]) -> None:
-        """Give every row a generator of its own, seeded like a single env's ``reset(seed)``:
-        from now on row ``i`` samples its episodes one at a time from ``seeds[i]``."""
-        if len(seeds) != self.num_envs:
-            raise EnvConfigurationError(
-                f"seed must be an int, None or a list of {self.num_envs} seeds, got "
-                f"{len(seeds)} seeds"
-            )
-        self.row_rngs = [np.random.default_rng(s) for s in seeds]
-        self._pool = None
-        self._row_noise = list(self.row_rngs)
-
     def reset(
         self,
         rows: Rows | None = None,
@@ -940,31 +852,6 @@ class RollingContactEngine:
         if self._obs_noise is not None:
             self._draw_observation_noise(self._live_rows())
 
-    def step(self) -> tuple[FloatArray, BoolArray, BoolArray]:
-        """Step every row with the actions of :meth:`set_actions`, then autoreset.
-
-        :return: copies of (reward, terminated, truncated), each (B,); with ``SAME_STEP``
-            the finished rows' last observation and info are in :attr:`final_observations`
-            / :attr:`final_infos` (rows :attr:`final_rows`) and the rows are reset.
-        """
-        self.advance()
-        mode = self.autoreset_mode
-        if mode is AutoresetMode.NEXT_STEP and self._autoreset_rows.size:
-            self.reset(self._autoreset_rows)  # were stepped with the others, result discarded
-        reward = self.extras[kernels.X_REWARD].copy()
-        terminated = self.extras[kernels.X_TERMINATED] > 0.0
-        truncated = self.extras[kernels.X_TRUNCATED] > 0.0
-        if mode is AutoresetMode.NEXT_STEP:
-            self._autoreset_rows = np.flatnonzero(terminated | truncated)
-        elif mode is AutoresetMode.SAME_STEP:
-            done = np.flatnonzero(terminated | truncated)
-            self.final_rows = done
-            if done.size:
-                self.final_observations = self.observations(done)
-                self.final_infos = self.infos(done)
-                self.reset(done)
-        return reward, terminated, truncated
-
     def _observe(self, rows: Any, stepped: bool) -> None:
         """Run :func:`.kernels.observe` on ``rows`` (indices or the full slice)."""
         every = isinstance(rows, slice)
@@ -1086,10 +973,6 @@ class RollingContactEngine:
         return np.array(
             (u, v, math.atan2(y_u, x_u), math.atan2(y_v, x_v), math.atan2(y_psi, x_psi))
         )
-
-    def info_dicts(self, rows: Any = slice(None)) -> list[dict[str, Any]]:
-        """Per-row info dicts of ``rows`` (numpy scalars: np.bool_, np.float64)."""
-        return row_dicts(self.infos(rows))
 
     @property
     def goal_states(self) -> FloatArray:

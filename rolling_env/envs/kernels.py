@@ -608,6 +608,28 @@ def sphere_log(
 
 
 @_jit
+def smallest_rotation(
+    a_x: float, a_y: float, a_z: float, n_x: float, n_y: float, n_z: float, b_x: float,
+    b_y: float, b_z: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """``b`` turned by the smallest rotation taking the unit vector ``a`` to the unit vector
+    ``n`` (Rodrigues: ``R b = c b + k x b + k (k . b) / (1 + c)``, ``k = a x n``, ``c = a .
+    n``); at the antipode (``1 + c <= 1e-9``: no unique smallest rotation) ``b`` itself.
+    The transport of a tangent vector along the shortest great circle (:func:`spin_log`)."""
+    c = a_x * n_x + a_y * n_y + a_z * n_z
+    if 1.0 + c > 1e-9:
+        k_x = a_y * n_z - a_z * n_y
+        k_y = a_z * n_x - a_x * n_z
+        k_z = a_x * n_y - a_y * n_x
+        kb = (k_x * b_x + k_y * b_y + k_z * b_z) / (1.0 + c)
+        t_x = c * b_x + (k_y * b_z - k_z * b_y) + k_x * kb
+        t_y = c * b_y + (k_z * b_x - k_x * b_z) + k_y * kb
+        t_z = c * b_z + (k_x * b_y - k_y * b_x) + k_z * kb
+        return t_x, t_y, t_z
+    return b_x, b_y, b_z
+
+
+@_jit
 def spin_log(
     w: float, x: float, y: float, z: float, n_x: float, n_y: float, n_z: float,
     goal: FloatArray,
@@ -616,24 +638,14 @@ def spin_log(
     phi)``, ``phi`` the angle of ``A t`` in ``(x_g, -y_g)`` as ``psi`` is read
     (:func:`sphere_read_off`), where ``t`` is the goal's sphere frame vector ``x_s*``
     (``d n_s / d u_s`` at the goal contact ``n*``) carried to the contact ``n`` by the
-    smallest rotation taking ``n*`` to ``n``. No chart at the current contact (no pole):
-    the goal's chart is the task's definition of its spin. At ``n = n*`` this is
-    ``wrap(psi* - psi)``, whose size is the task's ``spin_error``."""
+    smallest rotation taking ``n*`` to ``n`` (:func:`smallest_rotation`). No chart at the
+    current contact (no pole): the goal's chart is the task's definition of its spin. At
+    ``n = n*`` this is ``wrap(psi* - psi)``, whose size is the task's ``spin_error``."""
     su, cu = math.sin(goal[G_US]), math.cos(goal[G_US])
     sv, cv = math.sin(goal[G_VS]), math.cos(goal[G_VS])
-    b_x, b_y, b_z = -su * cv, su * sv, cu
-    a_x, a_y, a_z = goal[G_NX], goal[G_NY], goal[G_NZ]
-    c = a_x * n_x + a_y * n_y + a_z * n_z
-    if 1.0 + c > 1e-9:  # Rodrigues: R b = c b + k x b + k (k . b) / (1 + c), k = n* x n
-        k_x = a_y * n_z - a_z * n_y
-        k_y = a_z * n_x - a_x * n_z
-        k_z = a_x * n_y - a_y * n_x
-        kb = (k_x * b_x + k_y * b_y + k_z * b_z) / (1.0 + c)
-        t_x = c * b_x + (k_y * b_z - k_z * b_y) + k_x * kb
-        t_y = c * b_y + (k_z * b_x - k_x * b_z) + k_y * kb
-        t_z = c * b_z + (k_x * b_y - k_y * b_x) + k_z * kb
-    else:  # antipodal: no unique transport; the goal's vector itself
-        t_x, t_y, t_z = b_x, b_y, b_z
+    t_x, t_y, t_z = smallest_rotation(
+        goal[G_NX], goal[G_NY], goal[G_NZ], n_x, n_y, n_z, -su * cv, su * sv, cu
+    )
     image_0, image_1 = _to_contact_plane(w, x, y, z, t_x, t_y, t_z)
     cos_phi, sin_phi = image_0, -image_1  # unnormalised: atan2 needs only the direction
     gc, gs = goal[G_COS], goal[G_SIN]
@@ -670,22 +682,42 @@ def goal_frame_features(
         c_xx = rs * term[TERM_GEOMETRY + 3]
         c_xy = rs * term[TERM_GEOMETRY + 4]
         c_yy = rs * term[TERM_GEOMETRY + 5]
-    limit = GOAL_FRAME_CLIP
     e_x, e_y, _ = object_log(
         u, v, goal[G_U], goal[G_V], m11, m12, m22, arc, perimeter, geodesic, consts
     )
+    w, x, y, z = pose[2], pose[3], pose[4], pose[5]
+    s_x = s_y = spin = 0.0
+    if consts[C_SLOT_SPHERE] >= 0.0:
+        s_x, s_y = sphere_log(w, x, y, z, n_x, n_y, n_z, goal[G_NX], goal[G_NY], goal[G_NZ], rs)
+    if consts[C_SLOT_SPIN] >= 0.0:
+        spin = spin_log(w, x, y, z, n_x, n_y, n_z, goal)
+    write_goal_frame(o, start, e_x, e_y, s_x, s_y, spin, c_xx, c_xy, c_yy, consts)
+
+
+@_jit
+def write_goal_frame(
+    o: FloatArray, start: int, e_x: float, e_y: float, s_x: float, s_y: float, spin: float,
+    c_xx: float, c_xy: float, c_yy: float, consts: FloatArray,
+) -> None:  # fmt: skip
+    """Write a goal-frame block into ``o[start:]`` (the layout of :func:`goal_frame_width`)
+    from its raw values, the one definition of its units and bounds: the object error
+    ``(e_x, e_y)`` (metres, contact frame) in ``C_OBS_OBJECT`` units and the sphere error
+    ``(s_x, s_y)`` (metres) in ``C_OBS_SPHERE`` units, each clipped in norm to
+    :data:`GOAL_FRAME_CLIP`; the spin error ``spin`` (radians) in ``C_OBS_SPIN`` units clipped
+    to +-:data:`GOAL_FRAME_CLIP`; the shape operator ``c_xx, c_xy, c_yy`` (sphere units,
+    ``R_s k``) squashed as feature 10. Terms the task does not use (``C_SLOT_*`` < 0) are
+    left out, as the layout says."""
+    limit = GOAL_FRAME_CLIP
     scale = consts[C_OBS_OBJECT]
     o[start], o[start + 1] = _clip_norm(e_x / scale, e_y / scale, limit)
     j = start + 2
-    w, x, y, z = pose[2], pose[3], pose[4], pose[5]
     if consts[C_SLOT_SPHERE] >= 0.0:
-        s_x, s_y = sphere_log(w, x, y, z, n_x, n_y, n_z, goal[G_NX], goal[G_NY], goal[G_NZ], rs)
         scale = consts[C_OBS_SPHERE]
         o[j], o[j + 1] = _clip_norm(s_x / scale, s_y / scale, limit)
         j += 2
     if consts[C_SLOT_SPIN] >= 0.0:
-        spin = spin_log(w, x, y, z, n_x, n_y, n_z, goal) / consts[C_OBS_SPIN]
-        o[j] = min(max(spin, -limit), limit) if math.isfinite(spin) else 0.0
+        value = spin / consts[C_OBS_SPIN]
+        o[j] = min(max(value, -limit), limit) if math.isfinite(value) else 0.0
         j += 1
     o[j] = _squash(c_xx)
     o[j + 1] = _squash(c_xy)

@@ -150,6 +150,7 @@ class RollingContactEnv(RollingContactSingleEnv):
     | render_mode | None | = | - | None, rgb_array, human | Gymnasium render mode |
     | model | 'paper' | 'exact' | - | paper, exact | rolling model |
     | backend | 'auto' | = | - | auto, compiled, numpy | kinematics path |
+    | geometry | 'tube' | = | - | tube, atlas | atlas: the whole closed surface (v2) |
     | sphere_radius_range | None | = | m | None, (lo, hi), 0 < lo <= hi | per-episode R_s (levels) |
     | object_scale_range | None | = | - | None, (lo, hi), 0 < lo <= hi | per-episode object scale |
     | randomisation_levels | 5 | = | - | 1..32 | precomputed values per range above |

@@ -26,7 +26,8 @@ require("stable_baselines3", "RollingContactSB3VecEnv")
 from stable_baselines3.common.vec_env import base_vec_env as sb3  # noqa: E402
 
 from rolling_env.envs import engine as engine_module  # noqa: E402
-from rolling_env.envs.engine import RollingContactEngine, observation_row, row_dicts  # noqa: E402
+from rolling_env.envs.engine import observation_row  # noqa: E402
+from rolling_env.envs.engine_base import batched_engine, row_dicts  # noqa: E402
 from rolling_env.envs.registration import MAX_EPISODE_STEPS  # noqa: E402
 from rolling_env.envs.rendering import (  # noqa: E402
     RENDER_ROWS,
@@ -74,7 +75,7 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         **env_kwargs: Any,
     ) -> None:
         self.render_rows = check_render_rows(render_rows)
-        self.engine = RollingContactEngine.batched(
+        self.engine = batched_engine(
             num_envs,
             goal_conditioned=goal_conditioned,
             autoreset_mode=AutoresetMode.SAME_STEP,

@@ -11,8 +11,8 @@ from numpy.typing import NDArray
 
 from rolling_env.envs import kernels
 from rolling_env.envs.arguments import RENDER_MODES
-from rolling_env.envs.config import RollingContactConfig, make_configs
-from rolling_env.envs.engine import RollingContactEngine
+from rolling_env.envs.config import RollingContactConfig
+from rolling_env.envs.engine_base import single_engine
 from rolling_env.surfaces import FourierSurface
 
 FloatArray = NDArray[np.float64]
@@ -30,9 +30,10 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
     }
 
     def __init__(self, **kwargs: Any) -> None:
-        configs = make_configs(**kwargs)
-        self.configs: tuple[RollingContactConfig, ...] = configs
-        self.config: RollingContactConfig = configs[0]  # the arguments are shared
+        # the engine of the arguments (engine_base.engine_type: the tube or the atlas)
+        self.engine = engine = single_engine(kwargs, self.goal_conditioned)
+        self.configs: tuple[RollingContactConfig, ...] = engine.object_configs
+        self.config: RollingContactConfig = self.configs[0]  # the arguments are shared
         cfg = self.config
         self.render_mode = cfg.render_mode
         from rolling_env.envs.rendering import available_render_modes, check_render_mode
@@ -44,12 +45,6 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
             self.metadata, render_modes=modes, render_fps=round(1.0 / cfg.control_dt)
         )
         check_render_mode(self.render_mode, modes)
-        self.engine = RollingContactEngine(
-            configs,
-            1,
-            goal_conditioned=self.goal_conditioned,
-            terminate_on_success=cfg.terminate_on_success,
-        )
         self.action_space = self.engine.single_action_space
         self.observation_space = self.engine.single_observation_space
         self._extras_row = self.engine.extras[:, 0]

@@ -10,7 +10,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rolling_env.envs.engine import RollingContactEngine, observation_row
+from rolling_env.envs.engine import observation_row
+from rolling_env.envs.engine_base import batched_engine
 from rolling_env.envs.registration import MAX_EPISODE_STEPS
 from rolling_env.envs.rendering import (
     RENDER_ROWS,
@@ -67,7 +68,7 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         **env_kwargs: Any,
     ) -> None:
         self.render_rows = check_render_rows(render_rows)
-        self.engine = engine = RollingContactEngine.batched(
+        self.engine = engine = batched_engine(
             num_envs,
             goal_conditioned=goal_conditioned,
             autoreset_mode=autoreset_mode,

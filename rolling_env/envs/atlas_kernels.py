@@ -1,0 +1,568 @@
+"""Compiled (numba) per-row kernels of the atlas engine (the v2 ids): observation, distances,
+reward and episode ends of contacts anywhere on the closed surface of an atlas.
+
+After :class:`~rolling_env.kinematics.atlas_kernels.CompiledAtlasRoller` has stepped the
+rows (:class:`~rolling_env.kinematics.atlas_kernels.AtlasState`: chart, ``(a, b)``, the
+quaternion of ``A``, sphere body -> the chart's contact frame), :func:`observe_atlas` writes
+per row, in one pass, the observation (layout :data:`FEATURE_NAMES`, then the desired-goal
+encoding, then the goal-frame block of :func:`rolling_env.envs.kernels.write_goal_frame`),
+the task distances, success, the singular / left-surface flags, the reward
+(:func:`rolling_env.envs.kernels.reward`, the one definition) and the episode ends, into the
+same ``kernels.X_*`` rows as the tube engine.
+
+Chart-free quantities (continuous across chart switches): the contact point and normal in
+the object frame, the sphere contact ``n_s``, the sphere's orientation ``R = F^T A`` in the
+object frame (``F`` the contact frame rows), the principal curvatures, every distance and
+the spin error (:func:`spin_error`). Chart-dependent: the contact frame ``(x_g, y_g)`` the
+action uses (it turns about the normal by the switch angle at a chart switch; the goal-frame
+2-vectors and shape operator turn with it), ``psi`` (the paper's spin angle, read against the
+contact frame) and the chart's index and coordinates.
+
+Goal encodings (achieved and desired, chart-free): ``(p - c) / size`` (3; ``c``, ``size``
+the object's centre and radius, :class:`~rolling_env.envs.atlas_config.AtlasGeometry`),
+then with the sphere term ``n_s`` (3), then with spin the first two columns of ``R`` (6).
+:func:`encoded_terms` computes the distances of two encodings (``compute_reward``): the
+achieved contact is located on the atlas from its point (every chart's inverse, the largest
+margin: :func:`rolling_env.kinematics.atlas_kernels._locate`), the desired one is a goal
+site when its point is one (to :data:`SITE_MATCH` x size), and :func:`pair_distance` is the
+one call that measures the object term between them (the swap point for distances between
+any two contacts).
+
+Units: metres, radians.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from rolling_env.envs.kernels import (
+    C_GOAL_FRAME,
+    C_GOAL_REWARD,
+    C_MAX_STEPS,
+    C_RS,
+    C_SLOT_OBJECT,
+    C_SLOT_SPHERE,
+    C_SLOT_SPIN,
+    C_STOP,
+    C_TERMINATE_ON_SUCCESS,
+    C_TOL_SPHERE,
+    C_TOL_SPIN,
+    C_TOLERANCE,
+    X_COST,
+    X_D_OBJ,
+    X_D_SPH,
+    X_DISTANCE,
+    X_LEFT,
+    X_REWARD,
+    X_SINGULAR,
+    X_SPIN,
+    X_SUCCESS,
+    X_TERMINATED,
+    X_TRUNCATED,
+    _f32,
+    _squash,
+    reward,
+    smallest_rotation,
+    sphere_log,
+    sphere_read_off,
+    write_goal_frame,
+)
+from rolling_env.geometry.atlas_geodesic import atlas_distance_kernel, atlas_log_kernel
+from rolling_env.geometry.geodesic import normal_section_arc
+from rolling_env.kinematics.atlas_charts import chart_inverse, chart_jet
+from rolling_env.kinematics.atlas_kernels import OUTSIDE_ATLAS, _locate
+from rolling_env.kinematics.compiled_surface import NON_FINITE, OK, OUT_OF_RANGE
+from rolling_env.kinematics.exact_kernels import jet_geometry
+
+FloatArray = NDArray[np.float64]
+
+FEATURE_NAMES = (
+    "p_x", "p_y", "p_z", "n_x", "n_y", "n_z", "ns_x", "ns_y", "ns_z",
+    "r_00", "r_10", "r_20", "r_01", "r_11", "r_21", "cos_psi", "sin_psi", "k_1", "k_2",
+    "chart", "chart_a", "chart_b",
+)  # fmt: skip
+"""The observation features of the atlas engine (the env docstring's table)."""
+N_ATLAS_FEATURES = len(FEATURE_NAMES)
+F_P, F_N, F_NS, F_R, F_PSI, F_K, F_CHART = 0, 3, 6, 9, 15, 17, 19
+
+# Columns of the goal rows (B, N_GOAL_ATLAS): the goal site, its point and normal (object
+# frame), its sphere contact and the sphere's orientation R* (row-major, body -> object).
+GA_SITE, GA_P, GA_N, GA_NS, GA_R = 0, 1, 4, 7, 10
+N_GOAL_ATLAS = 19
+
+# The atlas constants (the ``aconsts`` array): the object's centre and size (metres), the
+# number of charts and the site-match distance (metres).
+A_CX, A_CY, A_CZ, A_SIZE, A_CHARTS, A_MATCH = range(6)
+N_ATLAS_CONSTS = 6
+SITE_MATCH = 1e-5
+"""A desired goal's point is the goal site nearest to it when closer than this times the
+object's size (float32 encodings round at about 6e-8 of it; the sites are millimetres
+apart)."""
+FAILED_STATUS = (OUTSIDE_ATLAS, OUT_OF_RANGE)
+"""Step statuses that end an episode as ``left_surface`` (no chart holds the contact, or a
+substep left its chart's domain); ``NON_FINITE`` is ``singular``."""
+
+
+def _jit(function: Any) -> Any:
+    # as envs.kernels: no fastmath, so that the step reward and compute_reward agree bit
+    # for bit (both run encoded_terms on the same float64 values)
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(function)
+
+
+# ----------------------------------------------------------------------------- geometry
+@_jit
+def contact_geometry(atlas: Any, c: int, a: float, b: float) -> Any:
+    """The contact point, the frame rows ``x_g, y_g, z_g`` and the shape operator ``k_xx,
+    k_xy, k_yy`` (1/m, positive where convex) of chart ``c`` at ``(a, b)``."""
+    kinds, starts, data, _ = atlas
+    jet = chart_jet(kinds[c], data[starts[c] : starts[c + 1]], a, b)
+    g = jet_geometry(jet[1], jet[2], jet[3], jet[4], jet[5])
+    return jet[0], g[8], g[9], g[10], g[3], g[4], g[5]
+
+
+@_jit
+def principal_curvatures(k_xx: float, k_xy: float, k_yy: float) -> tuple[float, float]:
+    """The eigenvalues ``k_1 <= k_2`` of the symmetric shape operator (1/m)."""
+    mean = 0.5 * (k_xx + k_yy)
+    half = math.sqrt(0.25 * (k_xx - k_yy) ** 2 + k_xy * k_xy)
+    return mean - half, mean + half
+
+
+@_jit
+def _rotation(w: float, x: float, y: float, z: float) -> Any:
+    """The rotation matrix of a unit quaternion as 9 floats (row-major)."""
+    return (
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+    )  # fmt: skip
+
+
+@_jit
+def object_orientation(x_g: Any, y_g: Any, z_g: Any, q: Any) -> Any:
+    """``R = F^T A`` (9 floats, row-major): the sphere's orientation, body -> object frame,
+    from the contact frame rows ``F`` and ``A`` (the quaternion ``q``, body -> contact
+    frame). Chart-free: a switch changes ``F`` and ``A`` together."""
+    m = _rotation(q[0], q[1], q[2], q[3])
+    return (
+        _entry(x_g, y_g, z_g, m, 0, 0), _entry(x_g, y_g, z_g, m, 0, 1),
+        _entry(x_g, y_g, z_g, m, 0, 2), _entry(x_g, y_g, z_g, m, 1, 0),
+        _entry(x_g, y_g, z_g, m, 1, 1), _entry(x_g, y_g, z_g, m, 1, 2),
+        _entry(x_g, y_g, z_g, m, 2, 0), _entry(x_g, y_g, z_g, m, 2, 1),
+        _entry(x_g, y_g, z_g, m, 2, 2),
+    )  # fmt: skip
+
+
+@_jit
+def _entry(x_g: Any, y_g: Any, z_g: Any, m: Any, i: int, j: int) -> float:
+    """``(F^T A)[i, j]`` for the frame rows ``x_g, y_g, z_g`` and row-major ``A = m``."""
+    return x_g[i] * m[j] + y_g[i] * m[3 + j] + z_g[i] * m[6 + j]
+
+
+@_jit
+def _apply(r: Any, v_x: float, v_y: float, v_z: float) -> tuple[float, float, float]:
+    """``r v`` for a row-major 3 x 3 ``r``."""
+    return (
+        r[0] * v_x + r[1] * v_y + r[2] * v_z,
+        r[3] * v_x + r[4] * v_y + r[5] * v_z,
+        r[6] * v_x + r[7] * v_y + r[8] * v_z,
+    )
+
+
+@_jit
+def spin_error(r_a: Any, n_a: Any, ns_a: Any, r_d: Any, n_d: Any, ns_d: Any) -> float:
+    """The spin error of configuration ``a`` against the goal ``d`` (radians, (-pi, pi]),
+    chart-free: a unit tangent ``e`` at the goal's sphere contact ``ns_d`` is carried on
+    the sphere to ``ns_a`` (:func:`~rolling_env.envs.kernels.smallest_rotation`) and turned
+    into the object frame by ``r_a``; its goal image ``r_d e`` is carried over the object
+    from the goal normal ``n_d`` to ``n_a`` by the smallest rotation of the normals. The
+    error is the angle from the second to the first about ``n_a``. Both carried vectors turn
+    alike when ``e`` turns about ``ns_d``, so the error does not depend on ``e`` (here: the
+    unit part of ``e_x``, or ``e_y`` where ``ns_d`` is near ``e_x``, orthogonal to ``ns_d``).
+    At the goal contacts it is the sphere's turn about the normal against the goal's, i.e.
+    v1's ``psi - psi*`` measured in the goal's chart, wherever the charts' frames point.
+
+    :param r_a: (9,) ``R`` of ``a`` (body -> object frame); ``n_a`` (3,) its unit normal,
+        ``ns_a`` (3,) its unit sphere contact; likewise ``r_d, n_d, ns_d`` of the goal.
+    """
+    h_x, h_y = (1.0, 0.0) if abs(ns_d[0]) < 0.9 else (0.0, 1.0)
+    dot = h_x * ns_d[0] + h_y * ns_d[1]
+    e_x, e_y, e_z = h_x - dot * ns_d[0], h_y - dot * ns_d[1], -dot * ns_d[2]
+    norm = math.sqrt(e_x * e_x + e_y * e_y + e_z * e_z)
+    e_x, e_y, e_z = e_x / norm, e_y / norm, e_z / norm
+    t = smallest_rotation(ns_d[0], ns_d[1], ns_d[2], ns_a[0], ns_a[1], ns_a[2], e_x, e_y, e_z)
+    s_x, s_y, s_z = _apply(r_a, t[0], t[1], t[2])
+    g = _apply(r_d, e_x, e_y, e_z)
+    w_x, w_y, w_z = smallest_rotation(
+        n_d[0], n_d[1], n_d[2], n_a[0], n_a[1], n_a[2], g[0], g[1], g[2]
+    )
+    c_x = w_y * s_z - w_z * s_y
+    c_y = w_z * s_x - w_x * s_z
+    c_z = w_x * s_y - w_y * s_x
+    sine = n_a[0] * c_x + n_a[1] * c_y + n_a[2] * c_z
+    cosine = w_x * s_x + w_y * s_y + w_z * s_z
+    return math.atan2(sine, cosine)
+
+
+# ----------------------------------------------------------------------------- distances
+@_jit
+def pair_distance(
+    site: int, c: int, a: float, b: float, p: FloatArray, n: FloatArray, p_d: Any, n_d: Any,
+    geo: Any,
+) -> float:  # fmt: skip
+    """The object term ``d_obj`` (metres) from the contact ``(c, a, b)`` at point ``p``
+    (normal ``n``) to the goal: the atlas geodesic table's distance from goal site ``site``
+    (:func:`~rolling_env.geometry.atlas_geodesic.atlas_distance_kernel`); for a goal that
+    is not a site (``site < 0``: a relabelled goal) the normal-section arc of the chord to
+    the goal point ``p_d`` (normal ``n_d``), exact near the goal and on spheres, an
+    approximation far from it, until distances between any two contacts are available.
+    The one place the object distance is measured (swap it for a pairwise geodesic)."""
+    if site >= 0:
+        return atlas_distance_kernel(
+            site, c, a, b, p, n, geo[0], geo[1], geo[2], geo[3], geo[4], geo[5], geo[6],
+            geo[7], geo[8], geo[9], geo[10], geo[11],
+        )  # fmt: skip
+    cx, cy, cz = p_d[0] - p[0], p_d[1] - p[1], p_d[2] - p[2]
+    dn = (n_d[0] - n[0]) * cx + (n_d[1] - n[1]) * cy + (n_d[2] - n[2]) * cz
+    return normal_section_arc(math.sqrt(cx * cx + cy * cy + cz * cz), dn)
+
+
+@_jit
+def _sphere_angle(n: Any, g: Any) -> float:
+    """Great-circle angle (radians) between two sphere contacts (any lengths)."""
+    cx = n[1] * g[2] - n[2] * g[1]
+    cy = n[2] * g[0] - n[0] * g[2]
+    cz = n[0] * g[1] - n[1] * g[0]
+    return math.atan2(
+        math.sqrt(cx * cx + cy * cy + cz * cz), n[0] * g[0] + n[1] * g[1] + n[2] * g[2]
+    )
+
+
+@_jit
+def terms(
+    d_obj: float, ns_a: Any, r_a: Any, n_a: Any, ns_d: Any, r_d: Any, n_d: Any,
+    consts: FloatArray,
+) -> tuple[float, float, float, float, bool]:  # fmt: skip
+    """Task distance terms and success (as :func:`rolling_env.envs.kernels._distances`):
+    ``(total, d_obj, d_sph, e_psi, success)`` from the object term ``d_obj`` (metres),
+    the sphere contacts (great-circle arc ``R_s theta``) and the spin (:func:`spin_error`,
+    its size; ``R_s e_psi`` counted); terms the task ignores are 0."""
+    rs = consts[C_RS]
+    total = 0.0
+    ok = True
+    d_sph = 0.0
+    spin = 0.0
+    if consts[C_SLOT_OBJECT] >= 0.0:
+        total = d_obj
+        ok = d_obj <= consts[C_TOLERANCE]
+    else:
+        d_obj = 0.0
+    if consts[C_SLOT_SPHERE] >= 0.0:
+        d_sph = rs * _sphere_angle(ns_a, ns_d)
+        total += d_sph
+        ok = ok and d_sph <= consts[C_TOL_SPHERE]
+    if consts[C_SLOT_SPIN] >= 0.0:
+        spin = abs(spin_error(r_a, n_a, ns_a, r_d, n_d, ns_d))
+        total += rs * spin
+        ok = ok and rs * spin <= consts[C_TOL_SPIN]
+    return total, d_obj, d_sph, spin, ok
+
+
+@_jit
+def _unit(x: float, y: float, z: float) -> tuple[float, float, float]:
+    norm = math.sqrt(x * x + y * y + z * z)
+    if not norm > 0.0:
+        return 0.0, 0.0, 1.0
+    return x / norm, y / norm, z / norm
+
+
+@_jit
+def _decode_rotation(code: FloatArray, k: int) -> Any:
+    """The rotation (row-major) of the 6 values ``code[k:k+6]`` (its first two columns;
+    Gram-Schmidt, then their cross product)."""
+    c0 = _unit(code[k], code[k + 1], code[k + 2])
+    d = c0[0] * code[k + 3] + c0[1] * code[k + 4] + c0[2] * code[k + 5]
+    c1 = _unit(code[k + 3] - d * c0[0], code[k + 4] - d * c0[1], code[k + 5] - d * c0[2])
+    c2 = (
+        c0[1] * c1[2] - c0[2] * c1[1], c0[2] * c1[0] - c0[0] * c1[2],
+        c0[0] * c1[1] - c0[1] * c1[0],
+    )  # fmt: skip
+    return (c0[0], c1[0], c2[0], c0[1], c1[1], c2[1], c0[2], c1[2], c2[2])
+
+
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+@_jit
+def encoded_terms(
+    achieved: FloatArray, desired: FloatArray, atlas: Any, geo: Any, consts: FloatArray,
+    aconsts: FloatArray, scratch: FloatArray,
+) -> tuple[float, float, float, float, bool]:  # fmt: skip
+    """:func:`terms` of two goal encodings (module docstring): the definition behind
+    ``compute_reward`` and the goal variant's step reward.
+
+    :param scratch: (2, 3) float64 work space (the located point and normal).
+    """
+    cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
+    use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
+    d_obj = 0.0
+    n_a = (0.0, 0.0, 1.0)
+    n_d = (0.0, 0.0, 1.0)
+    if consts[C_SLOT_OBJECT] >= 0.0 or use_q:
+        p_a = (cx + size * achieved[0], cy + size * achieved[1], cz + size * achieved[2])
+        p_d = (cx + size * desired[0], cy + size * desired[1], cz + size * desired[2])
+        c, ta, tb, margin = _locate(atlas, -1, 0.0, 0.0, p_a)
+        site = -1
+        best = aconsts[A_MATCH]
+        site_points, site_normals = geo[9], geo[10]
+        for s in range(site_points.shape[0]):
+            e0 = site_points[s, 0] - p_d[0]
+            e1 = site_points[s, 1] - p_d[1]
+            e2 = site_points[s, 2] - p_d[2]
+            dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            if dist <= best:
+                site, best = s, dist
+        if site >= 0:
+            n_d = (site_normals[site, 0], site_normals[site, 1], site_normals[site, 2])
+        else:
+            cd, da, db, margin_d = _locate(atlas, -1, 0.0, 0.0, p_d)
+            if cd >= 0 and margin_d > -math.inf:
+                n_d = contact_geometry(atlas, cd, da, db)[3]
+        if c >= 0 and margin > -math.inf:
+            x, _, _, z_g, _, _, _ = contact_geometry(atlas, c, ta, tb)
+            n_a = z_g
+            for j in range(3):
+                scratch[0, j] = x[j]
+                scratch[1, j] = z_g[j]
+            d_obj = pair_distance(site, c, ta, tb, scratch[0], scratch[1], p_d, n_d, geo)
+        else:  # a point no chart holds (not an env's encoding): the chord
+            e0, e1, e2 = p_d[0] - p_a[0], p_d[1] - p_a[1], p_d[2] - p_a[2]
+            d_obj = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    k = 3
+    ns_a = (0.0, 0.0, 1.0)
+    ns_d = (0.0, 0.0, 1.0)
+    if use_p:
+        ns_a = _unit(achieved[3], achieved[4], achieved[5])
+        ns_d = _unit(desired[3], desired[4], desired[5])
+        k = 6
+    r_a = _IDENTITY
+    r_d = _IDENTITY
+    if use_q:
+        r_a = _decode_rotation(achieved, k)
+        r_d = _decode_rotation(desired, k)
+        if not use_p:  # the sphere contacts follow from R and the normals: R n_s = -n
+            ns_a = (-(r_a[0] * n_a[0] + r_a[3] * n_a[1] + r_a[6] * n_a[2]),
+                    -(r_a[1] * n_a[0] + r_a[4] * n_a[1] + r_a[7] * n_a[2]),
+                    -(r_a[2] * n_a[0] + r_a[5] * n_a[1] + r_a[8] * n_a[2]))  # fmt: skip
+            ns_d = (-(r_d[0] * n_d[0] + r_d[3] * n_d[1] + r_d[6] * n_d[2]),
+                    -(r_d[1] * n_d[0] + r_d[4] * n_d[1] + r_d[7] * n_d[2]),
+                    -(r_d[2] * n_d[0] + r_d[5] * n_d[1] + r_d[8] * n_d[2]))  # fmt: skip
+    return terms(d_obj, ns_a, r_a, n_a, ns_d, r_d, n_d, consts)
+
+
+@_jit
+def encoded_rewards(
+    achieved: FloatArray, desired: FloatArray, cost: FloatArray, failed: FloatArray,
+    atlas: Any, geo: Any, consts: FloatArray, aconsts: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`~rolling_env.envs.kernels.reward` of goal encodings (N, g) with per-row
+    ``cost`` and ``failed`` (N,) (failed where > 0) into ``out`` (N,): ``compute_reward``."""
+    scratch = np.empty((2, 3))
+    for i in range(achieved.shape[0]):
+        total, d_obj, d_sph, e_psi, ok = encoded_terms(
+            achieved[i], desired[i], atlas, geo, consts, aconsts, scratch
+        )
+        out[i] = reward(total, d_obj, d_sph, e_psi, ok, cost[i], failed[i] > 0.0, consts)
+
+
+@_jit
+def encoded_distances(
+    achieved: FloatArray, desired: FloatArray, atlas: Any, geo: Any, consts: FloatArray,
+    aconsts: FloatArray, out: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`encoded_terms` of goal encodings (N, g) into ``out`` (N, 5): total, d_obj,
+    d_sph, spin, success."""
+    scratch = np.empty((2, 3))
+    for i in range(achieved.shape[0]):
+        total, d_obj, d_sph, e_psi, ok = encoded_terms(
+            achieved[i], desired[i], atlas, geo, consts, aconsts, scratch
+        )
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = total, d_obj, d_sph, e_psi
+        out[i, 4] = 1.0 if ok else 0.0
+
+
+# ----------------------------------------------------------------------------- observe
+@_jit
+def observe_atlas(
+    chart: NDArray[np.int64], a: FloatArray, b: FloatArray, quat: FloatArray,
+    status: NDArray[np.int8], goals: FloatArray, goal_codes: FloatArray, cost: FloatArray,
+    elapsed: NDArray[np.int64], stepped: bool, atlas: Any, geo: Any, chart_scales: FloatArray,
+    consts: FloatArray, aconsts: FloatArray, out: FloatArray, extras: FloatArray,
+) -> None:  # fmt: skip
+    """Per-row observation, distances, reward and episode ends (module docstring).
+
+    :param chart, a, b, quat: the rows' :class:`AtlasState` after the step (B,), (B, 4).
+    :param status: (B,) the step's statuses (``OK`` after a reset).
+    :param goals: (B, :data:`N_GOAL_ATLAS`) goal rows; ``goal_codes`` (B, g) their
+        encodings.
+    :param cost: (B,) action costs; ``elapsed`` (B,) steps, incremented if ``stepped``.
+    :param atlas: the :class:`~rolling_env.kinematics.atlas_kernels.PackedAtlas`;
+        ``geo`` the atlas geodesics' arrays (``AtlasGeodesics.arrays()``).
+    :param chart_scales: (C, 4) ``a0, a_half, b0, b_half``: chart coordinate features
+        ``(a - a0) / a_half``, ``(b - b0) / b_half`` (clipped to [-1, 1]).
+    :param consts: the ``kernels.C_*`` constants; ``aconsts`` the ``A_*`` ones.
+    :param out: (B, 22 + g [+ goal-frame width]) written; ``extras`` (N_EXTRAS, B).
+    """
+    rs = consts[C_RS]
+    g = goal_codes.shape[1]
+    cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
+    last_chart = max(aconsts[A_CHARTS] - 1.0, 1.0)
+    goal_frame = consts[C_GOAL_FRAME] > 0.0
+    goal_reward = consts[C_GOAL_REWARD] > 0.0
+    use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
+    max_steps = consts[C_MAX_STEPS]
+    frame = np.empty((3, 3))
+    shape = np.empty(3)
+    point = np.empty(3)
+    normal = np.empty(3)
+    scratch = np.empty((2, 3))
+    achieved = np.empty(g)
+    desired = np.empty(g)
+    for r in range(chart.shape[0]):
+        c = chart[r]
+        q = (quat[r, 0], quat[r, 1], quat[r, 2], quat[r, 3])
+        x, x_g, y_g, z_g, k_xx, k_xy, k_yy = contact_geometry(atlas, c, a[r], b[r])
+        k_1, k_2 = principal_curvatures(k_xx, k_xy, k_yy)
+        _, _, n_x, n_y, n_z, cos_psi, sin_psi = sphere_read_off(q[0], q[1], q[2], q[3])
+        rot = object_orientation(x_g, y_g, z_g, q)
+        o = out[r]
+        o[F_P] = min(max((x[0] - cx) / size, -1.0), 1.0)
+        o[F_P + 1] = min(max((x[1] - cy) / size, -1.0), 1.0)
+        o[F_P + 2] = min(max((x[2] - cz) / size, -1.0), 1.0)
+        for j in range(3):
+            o[F_N + j] = z_g[j]
+            o[F_R + j] = rot[3 * j]  # column 0
+            o[F_R + 3 + j] = rot[3 * j + 1]  # column 1
+        o[F_NS] = min(max(n_x, -1.0), 1.0)
+        o[F_NS + 1] = min(max(n_y, -1.0), 1.0)
+        o[F_NS + 2] = min(max(n_z, -1.0), 1.0)
+        o[F_PSI], o[F_PSI + 1] = cos_psi, sin_psi
+        o[F_K], o[F_K + 1] = _squash(rs * k_1), _squash(rs * k_2)
+        o[F_CHART] = 2.0 * c / last_chart - 1.0
+        o[F_CHART + 1] = min(max((a[r] - chart_scales[c, 0]) / chart_scales[c, 1], -1.0), 1.0)
+        o[F_CHART + 2] = min(max((b[r] - chart_scales[c, 2]) / chart_scales[c, 3], -1.0), 1.0)
+        gr = goals[r]
+        for j in range(g):
+            o[N_ATLAS_FEATURES + j] = goal_codes[r, j]
+        site = int(gr[GA_SITE])
+        for j in range(3):
+            point[j] = x[j]
+            normal[j] = z_g[j]
+            frame[0, j], frame[1, j], frame[2, j] = x_g[j], y_g[j], z_g[j]
+        shape[0], shape[1], shape[2] = k_xx, k_xy, k_yy
+        ns = (n_x, n_y, n_z)
+        ns_d = (gr[GA_NS], gr[GA_NS + 1], gr[GA_NS + 2])
+        n_d = (gr[GA_N], gr[GA_N + 1], gr[GA_N + 2])
+        r_d = (
+            gr[GA_R], gr[GA_R + 1], gr[GA_R + 2], gr[GA_R + 3], gr[GA_R + 4], gr[GA_R + 5],
+            gr[GA_R + 6], gr[GA_R + 7], gr[GA_R + 8],
+        )  # fmt: skip
+        e_x, e_y, d_obj = atlas_log_kernel(
+            site, c, a[r], b[r], point, frame, shape, geo[0], geo[1], geo[2], geo[3],
+            geo[4], geo[5], geo[6], geo[7], geo[8], geo[9], geo[10], geo[11],
+        )  # fmt: skip
+        if goal_frame:
+            s_x = s_y = spin = 0.0
+            if use_p:
+                s_x, s_y = sphere_log(
+                    q[0], q[1], q[2], q[3], n_x, n_y, n_z, ns_d[0], ns_d[1], ns_d[2], rs
+                )
+            if use_q:
+                spin = spin_error(rot, z_g, ns, r_d, n_d, ns_d)
+            write_goal_frame(
+                o, N_ATLAS_FEATURES + g, e_x, e_y, s_x, s_y, spin, rs * k_xx, rs * k_xy,
+                rs * k_yy, consts,
+            )  # fmt: skip
+        total, d_obj, d_sph, e_psi, ok = terms(d_obj, ns, rot, z_g, ns_d, r_d, n_d, consts)
+        code = status[r]
+        singular = code == NON_FINITE or 1.0 + rs * k_1 < consts[C_STOP]
+        left = code != OK and code != NON_FINITE  # OUTSIDE_ATLAS, OUT_OF_RANGE, BAD_INPUT
+        fail = singular or left
+        if stepped:
+            elapsed[r] += 1
+        if goal_reward:  # compute_reward of the float32 goals the agent observes
+            for j in range(3):
+                achieved[j] = _f32(o[F_P + j])
+            k = 3
+            if use_p:
+                for j in range(3):
+                    achieved[k + j] = _f32(o[F_NS + j])
+                k += 3
+            if use_q:
+                for j in range(6):
+                    achieved[k + j] = _f32(o[F_R + j])
+            for j in range(g):
+                desired[j] = _f32(goal_codes[r, j])
+            g_total, g_obj, g_sph, g_psi, g_ok = encoded_terms(
+                achieved, desired, atlas, geo, consts, aconsts, scratch
+            )
+            value = reward(g_total, g_obj, g_sph, g_psi, g_ok, cost[r], fail, consts)
+            terminated = fail
+        else:
+            value = reward(total, d_obj, d_sph, e_psi, ok, cost[r], fail, consts)
+            terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
+        truncated = (not terminated) and max_steps > 0.0 and elapsed[r] >= max_steps
+        extras[X_SUCCESS, r] = 1.0 if ok else 0.0
+        extras[X_DISTANCE, r] = total
+        extras[X_D_OBJ, r] = d_obj
+        extras[X_D_SPH, r] = d_sph
+        extras[X_SPIN, r] = e_psi
+        extras[X_SINGULAR, r] = 1.0 if singular else 0.0
+        extras[X_LEFT, r] = 1.0 if left else 0.0
+        extras[X_COST, r] = cost[r]
+        extras[X_REWARD, r] = value
+        extras[X_TERMINATED, r] = 1.0 if terminated else 0.0
+        extras[X_TRUNCATED, r] = 1.0 if truncated else 0.0
+
+
+# ----------------------------------------------------------------------------- sampling
+@_jit
+def project_points(
+    atlas: Any, points: FloatArray, hint: NDArray[np.int64], chart: NDArray[np.int64],
+    a: FloatArray, b: FloatArray, margin: FloatArray,
+) -> None:  # fmt: skip
+    """Points near the surface (N, 3) projected on it by chart ``hint[i]``'s inverse, then
+    located: the chart of largest margin over every chart that reproduces the projected
+    point to the atlas's tolerance, its coordinates there and that margin (``-inf``: no
+    chart holds it)."""
+    kinds, starts, data, _ = atlas
+    for i in range(points.shape[0]):
+        h = hint[i]
+        table = data[starts[h] : starts[h + 1]]
+        p = (points[i, 0], points[i, 1], points[i, 2])
+        ha, hb = chart_inverse(kinds[h], table, p)
+        if not (math.isfinite(ha) and math.isfinite(hb)):
+            chart[i], a[i], b[i], margin[i] = -1, math.nan, math.nan, -math.inf
+            continue
+        x = chart_jet(kinds[h], table, ha, hb)[0]
+        chart[i], a[i], b[i], margin[i] = _locate(atlas, -1, 0.0, 0.0, x)
+
+
+@_jit
+def contact_frames(
+    atlas: Any, chart: NDArray[np.int64], a: FloatArray, b: FloatArray, rs: float,
+    points: FloatArray, frames: FloatArray, margins: FloatArray,
+) -> None:  # fmt: skip
+    """Per contact its point (N, 3), frame rows (N, 3, 3) and curvature margin
+    ``min_i (1 + R_s k_i)`` (N,) (the singularity test of :func:`observe_atlas`)."""
+    for i in range(chart.shape[0]):
+        x, x_g, y_g, z_g, k_xx, k_xy, k_yy = contact_geometry(atlas, chart[i], a[i], b[i])
+        for j in range(3):
+            points[i, j] = x[j]
+            frames[i, 0, j], frames[i, 1, j], frames[i, 2, j] = x_g[j], y_g[j], z_g[j]
+        margins[i] = 1.0 + rs * principal_curvatures(k_xx, k_xy, k_yy)[0]
