@@ -52,9 +52,9 @@ sphere's margin at 0.52)."""
 FITTED_TOLERANCE = 0.5 * MM
 """Transition tolerance of a fitted (unblended) atlas: its tube and caps are separate fits
 that agree to the fit's accuracy (tenths of a millimetre) in their overlap."""
-MESH_SPACING = 1.5 * MM
+MESH_SPACING = 2.0 * MM
 """Vertex spacing of the distance mesh (metres): its flat faces deviate from the surface by
-about ``kappa h^2 / 8`` (0.01 mm at kappa = 50 1/m), far below the 5 mm tolerance."""
+about ``kappa h^2 / 8`` (0.025 mm at kappa = 50 1/m), far below the 5 mm tolerance."""
 GOAL_SITES = 256
 """Goal sites (farthest-point spread vertices): the goals until distances between any two
 contacts are available."""

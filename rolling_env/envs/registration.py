@@ -31,6 +31,33 @@ the three term tolerances (``object_tolerance``, ``sphere_tolerance``, ``spin_to
 the dense reward in units of the tolerances and a success bonus (CHANGELOG.md; "Version
 History" of the env classes)."""
 
+ATLAS_VERSIONS: dict[str, dict[str, Any]] = {
+    "v2": {
+        "geometry": "atlas",
+        "model": "exact",
+        "object_distance": "geodesic",
+        "goal_tolerance": None,
+        "dense_scaling": "tolerance",
+        "success_bonus": V1_SUCCESS_BONUS,
+        "observation": "goal_frame",
+        "precision_bonus": 1.0,
+    },
+}
+"""Keyword defaults of the id versions on the whole closed surface (``geometry="atlas"``:
+the atlas engine, :mod:`rolling_env.envs.atlas_engine`): v2 rolls anywhere on the object's
+atlas of charts, with v1's exact model, geodesic object distance, tolerances and dense
+reward, and the goal-frame observation and the precision bonus (1.0, the measured best of
+docs/training.md) as defaults (CHANGELOG.md; "Version History" of the v2 env classes).
+Kept apart from :data:`VERSIONS` (the tube ids) until the agents run on v2."""
+
+ATLAS_DEFAULT_OBJECT = "egg"
+"""The object of ``RollingContact-v2`` / ``RollingContactGoal-v2`` (the fitted egg)."""
+ATLAS_OBJECTS = ("egg",)
+"""Built-in objects with a ``-v2`` id: those whose fitted atlas the compiled engine rolls on
+over the whole surface today (the unblended fit: the carrot's tip cap does not overlap its
+tube all round, the banana's fitted charts leave gaps where episodes end as
+``left_surface``; both wait for the blended atlas as a compiled chart kind)."""
+
 RANDOM_VERSIONS = ("v1",)
 """Versions of the ``*-Random-*`` ids: ``object="random"`` (``random_objects`` = 64 shapes
 from ``random_seed`` = 0, drawn uniformly per episode; docs/environments.md)."""
@@ -50,6 +77,33 @@ _VARIANTS = {
 }
 
 
+_ATLAS_VARIANTS = {
+    "RollingContact": (
+        "rolling_env.envs.atlas_env:RollingContactAtlasEnv",
+        "rolling_env.envs.vector_env:RollingContactVectorEnv",
+    ),
+    "RollingContactGoal": (
+        "rolling_env.envs.atlas_env:RollingContactAtlasGoalEnv",
+        "rolling_env.envs.vector_env:goal_vector_env",
+    ),
+}
+
+
+def _atlas_ids() -> dict[str, tuple[str, str, dict[str, Any]]]:
+    """The ``-v2`` ids: id -> (entry point, vector entry point, keyword defaults)."""
+    ids: dict[str, tuple[str, str, dict[str, Any]]] = {}
+    for prefix, (entry_point, vector_entry_point) in _ATLAS_VARIANTS.items():
+        for version, defaults in ATLAS_VERSIONS.items():
+            base = {"object": ATLAS_DEFAULT_OBJECT, **defaults}
+            ids[f"{prefix}-{version}"] = (entry_point, vector_entry_point, base)
+            for name in ATLAS_OBJECTS:
+                kwargs = {**defaults, "object": name}
+                ids[f"{prefix}-{name.capitalize()}-{version}"] = (
+                    entry_point, vector_entry_point, kwargs,
+                )  # fmt: skip
+    return ids
+
+
 def register_envs() -> None:
     """Register every ``RollingContact*`` id with string entry points (imports nothing heavy)."""
     from gymnasium.envs.registration import register, registry
@@ -65,6 +119,15 @@ def register_envs() -> None:
         for env_id, kwargs in ids.items():
             if env_id in registry:
                 continue
+            register(
+                id=env_id,
+                entry_point=entry_point,
+                vector_entry_point=vector_entry_point,
+                max_episode_steps=MAX_EPISODE_STEPS,
+                kwargs=kwargs,
+            )
+    for env_id, (entry_point, vector_entry_point, kwargs) in _atlas_ids().items():
+        if env_id not in registry:
             register(
                 id=env_id,
                 entry_point=entry_point,

@@ -27,6 +27,7 @@ BAD_VALUE = {
     "object_distance": "straight",
     "dense_scaling": "sum",
     "observation": "pixels",
+    "geometry": "sphere",
     "reward_type": "shaped",
     "render_mode": "ascii",
     "task": "juggle",

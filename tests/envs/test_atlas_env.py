@@ -1,0 +1,273 @@
+"""The v2 envs on the whole closed surface (rolling_env/envs/atlas_engine.py): the Gymnasium
+API, the step against the compiled atlas roller, rolling over poles and caps with chart
+switches, whole-surface starts and goals, bounds, compute_reward, single == vector row."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from scipy.spatial.transform import Rotation
+
+import rolling_env  # noqa: F401 - registers the ids
+from rolling_env.envs import atlas_kernels as ak
+from rolling_env.envs.atlas_config import contact_frames
+from rolling_env.envs.atlas_engine import AtlasEngine
+from rolling_env.envs.engine import RollingContactEngine
+from rolling_env.envs.registration import ATLAS_VERSIONS
+from rolling_env.errors import EnvConfigurationError
+from rolling_env.kinematics.atlas_kernels import AtlasState, CompiledAtlasRoller
+
+V2 = ATLAS_VERSIONS["v2"]
+
+
+def _env(object_name: str = "capsule", goal: bool = False, **kwargs):
+    env_id = "RollingContactGoal-v2" if goal else "RollingContact-v2"
+    return gym.make(env_id, object=object_name, **kwargs)
+
+
+@pytest.mark.parametrize("goal", [False, True])
+@pytest.mark.parametrize("task", ["contacts", "full"])
+def test_check_env_on_the_v2_ids(goal, task):
+    env = _env("ellipsoid", goal, task=task)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert isinstance(env.unwrapped.engine, AtlasEngine)
+
+
+def test_v2_ids_are_registered_and_v1_keeps_its_engine():
+    for env_id in ("RollingContact-v2", "RollingContactGoal-v2", "RollingContact-Egg-v2"):
+        assert env_id in gym.registry
+        assert gym.registry[env_id].kwargs["geometry"] == "atlas"
+    assert gym.registry["RollingContact-v2"].kwargs["object"] == "egg"
+    v1 = gym.make("RollingContact-Egg-v1")
+    assert isinstance(v1.unwrapped.engine, RollingContactEngine)
+    assert v1.observation_space.shape == (20,)  # v1's layout, untouched
+
+
+def test_unsupported_arguments_are_refused_by_name():
+    with pytest.raises(EnvConfigurationError, match="max_goal_distance"):
+        _env("capsule", max_goal_distance=0.05)
+    with pytest.raises(EnvConfigurationError, match="object_scale_range"):
+        _env("capsule", object_scale_range=(0.9, 1.1))
+    with pytest.raises(EnvConfigurationError, match="object of an atlas env"):
+        _env("no-such-shape")
+
+
+def test_a_step_is_the_compiled_roller_step():
+    """The env's contact after a step equals CompiledAtlasRoller.step of the same state and
+    scaled action (the same kernel: identical numbers)."""
+    env = _env("capsule", task="full")
+    engine = env.unwrapped.engine
+    env.reset(seed=3)
+    roller = CompiledAtlasRoller(engine.config.atlas, 0.01, 0.05, 1)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        before = engine.state(0)
+        state = AtlasState(
+            np.array([int(before[0])]), before[1:2].copy(), before[2:3].copy(), before[None, 3:]
+        )
+        action = rng.uniform(-1, 1, 3).astype(np.float32)
+        env.step(action)
+        expected = roller.step(state, np.float64(action)[None] * 5.0).state
+        after = engine.state(0)
+        assert after[0] == expected.chart[0]
+        np.testing.assert_array_equal(after[1:3], [expected.a[0], expected.b[0]])
+        np.testing.assert_array_equal(after[3:], expected.quaternion[0])
+
+
+def _roll_over(object_name: str, start: np.ndarray, omega_world: np.ndarray, steps: int):
+    """Roll with a fixed world angular velocity (rad/s): each step's action is it in the
+    current chart's contact frame (the action frame turns at a switch)."""
+    env = _env(object_name, task="full")
+    engine = env.unwrapped.engine
+    obs, _ = env.reset(seed=0, options={"initial_state": start})
+    observations, switches, charts = [obs], [], [int(start[0])]
+    for _ in range(steps):
+        s = engine.state(0)
+        _, frame, _ = contact_frames(engine.config, np.array([int(s[0])]), s[1:2], s[2:3])
+        action = frame[0] @ omega_world / 5.0  # max_angular_speed
+        obs, _, terminated, _, info = env.step(action)
+        observations.append(obs)
+        switches.append(int(info["chart_switches"]))
+        charts.append(int(info["state"][0]))
+        assert not terminated
+    return engine, np.array(observations), np.array(switches), np.array(charts)
+
+
+@pytest.mark.parametrize("object_name", ["ellipsoid", "capsule"])
+def test_rolling_over_the_poles_switches_charts_and_stays_continuous(object_name):
+    """Rolling about the world x axis from the tube's side runs along the y-z meridian over
+    both poles: at least 3 switches visiting every chart, and the chart-free features move
+    at a switch step no more than at the other steps (the contact's 3-D state is carried
+    across; only the frame-dependent values jump)."""
+    engine = _env(object_name).unwrapped.engine
+    tube = engine.config.atlas.charts[0]
+    lo, hi = tube.trusted
+    q = Rotation.from_euler("x", 180, degrees=True).as_quat(scalar_first=True)
+    start = np.array([0.0, 0.5 * math.pi, 0.5 * (lo + hi), *q])  # u = pi/2: the +y side
+    _, obs, switches, charts = _roll_over(object_name, start, np.array([4.0, 0.0, 0.0]), 200)
+    assert switches.sum() >= 3 and set(charts) == {0, 1, 2}
+    free = np.r_[0:15, 17:19]  # point, normal, n_s, R, curvatures
+    jumps = np.abs(np.diff(obs[:, free], axis=0)).max(axis=1)
+    at_switch = jumps[switches > 0]
+    elsewhere = jumps[switches == 0]
+    # a switch changes no chart-free value: its step moves them as an ordinary step does
+    # (10 % above the largest ordinary step: the per-step motion varies with curvature)
+    assert at_switch.max() <= 1.1 * elsewhere.max()
+    # the contact point stays on the meridian plane x = 0 (x constant to float32 rounding
+    # of the feature, 6e-8 of the size; the feature's centre is the mesh's bounding box)
+    size = engine.config.geometry.size
+    assert np.ptp(obs[:, 0]) * size < 1e-8
+    assert obs[:, 2].max() * size > 0.99 * engine.config.geometry.mesh.mesh.vertices[:, 2].max()
+
+
+def test_starts_are_uniform_by_area_over_the_caps_too():
+    """On the capsule (radius r = 16 mm, cylinder L = 30 mm, centred) the hemispheres hold
+    2r / (2r + L) of the area; sampled starts land there at that rate (binomial: 20000
+    draws, std 0.0035; 0.015 allows 4 std plus the flat mesh's area bias, < 0.1 %)."""
+    engine = _env("capsule").unwrapped.engine
+    starts, goals = engine._sample(20_000, np.random.default_rng(0))
+    points, _, _ = contact_frames(
+        engine.config, starts[:, 0].astype(np.int64), starts[:, 1], starts[:, 2]
+    )
+    on_caps = np.mean(np.abs(points[:, 2]) > 0.015)
+    assert abs(on_caps - 32 / 62) < 0.015
+    # every chart is used, the caps' charts included
+    assert set(np.unique(starts[:, 0]).astype(int)) == {0, 1, 2}
+    # goals (the sites, farthest-point spread) cover the caps about by area as well
+    g_points, _, _ = contact_frames(
+        engine.config, goals[:, 0].astype(np.int64), goals[:, 1], goals[:, 2]
+    )
+    assert abs(np.mean(np.abs(g_points[:, 2]) > 0.015) - 32 / 62) < 0.06
+
+
+@pytest.mark.parametrize("object_name", ["capsule", "torus", "egg"])
+def test_long_random_runs_stay_in_bounds_without_nan(object_name):
+    from rolling_env.envs.vector_env import RollingContactVectorEnv
+
+    venv = RollingContactVectorEnv(32, seed=1, object=object_name, task="full", **V2)
+    obs, _ = venv.reset(seed=1)
+    space = venv.single_observation_space
+    rng = np.random.default_rng(2)
+    switches = 0
+    for _ in range(300):
+        obs, reward, terminated, _, info = venv.step(rng.uniform(-1, 1, (32, 3)))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+        assert np.all(obs >= space.low) and np.all(obs <= space.high)
+        assert not np.any(info["left_surface"])  # a closed surface has no edge
+        switches += int(info["chart_switches"].sum())
+    if object_name != "torus":  # the one-chart torus never switches
+        assert switches > 0
+
+
+def test_compute_reward_is_the_step_reward():
+    env = _env("capsule", goal=True, task="full")
+    unwrapped = env.unwrapped
+    obs, _ = env.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 3))
+        again = unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        assert again == reward
+    # a batch with relabelled (non-site) goals: finite, and a goal at itself succeeds
+    achieved = np.stack([obs["achieved_goal"]] * 3)
+    rewards = unwrapped.compute_reward(achieved, achieved, [info] * 3)
+    distance, success = unwrapped.engine.goal_distances(achieved, achieved)
+    assert np.all(np.isfinite(rewards)) and np.all(success) and np.all(distance < 1e-6)
+
+
+def test_the_goal_frame_errors_have_the_distances_lengths():
+    """The object and sphere errors are as long as distance_object and distance_sphere in
+    tolerances where not clipped (the same log map and arc as the distances)."""
+    env = _env("ellipsoid", task="contacts")
+    obs, info = env.reset(seed=9)
+    rng = np.random.default_rng(9)
+    g = 6
+    for _ in range(60):
+        block = obs[22 + g :]
+        d_obj = float(info["distance_object"]) / 0.005
+        if d_obj < 4.9:  # float32 observation: relative 1e-6
+            assert np.hypot(*block[:2]) == pytest.approx(d_obj, rel=1e-5)
+        d_sph = float(info["distance_sphere"]) / (0.01 * 0.3)
+        if d_sph < 4.9:
+            assert np.hypot(*block[2:4]) == pytest.approx(d_sph, rel=1e-5)
+        obs, _, _, _, info = env.step(rng.uniform(-1, 1, 3))
+
+
+def _random_rotation(rng):
+    return Rotation.random(random_state=rng).as_matrix()
+
+
+def _transport(a, n, b):
+    """``b`` turned by the smallest rotation taking unit ``a`` to unit ``n`` (scipy)."""
+    axis = np.cross(a, n)
+    angle = math.atan2(np.linalg.norm(axis), np.dot(a, n))
+    if np.linalg.norm(axis) < 1e-15:
+        return b
+    return Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).apply(b)
+
+
+def test_spin_error_matches_an_independent_transport_with_another_tangent():
+    """spin_error against scipy rotations, with a random tangent e at the goal's sphere
+    contact (the kernel takes its own): the error does not depend on e."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        r_a, r_d = _random_rotation(rng), _random_rotation(rng)
+        ns_a, ns_d = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 3)))
+        n_a, n_d = -r_a @ ns_a, -r_d @ ns_d
+        e = np.cross(ns_d, rng.normal(size=3))
+        e /= np.linalg.norm(e)
+        s = r_a @ _transport(ns_d, ns_a, e)
+        w = _transport(n_d, n_a, r_d @ e)
+        expected = math.atan2(np.dot(n_a, np.cross(w, s)), np.dot(w, s))
+        got = ak.spin_error(tuple(r_a.ravel()), tuple(n_a), tuple(ns_a), tuple(r_d.ravel()),
+                            tuple(n_d), tuple(ns_d))  # fmt: skip
+        assert got == pytest.approx(expected, abs=1e-9)
+
+
+def test_spin_error_at_the_goal_contact_is_the_turn_about_the_normal():
+    """Start at the goal's contacts with the sphere turned by beta about the normal: the
+    full task's spin_error is |beta| and nothing else differs."""
+    env = _env("capsule", task="full")
+    engine = env.unwrapped.engine
+    site = engine.goal_sites[7]
+    q = Rotation.from_euler("xz", [170, 20], degrees=True)
+    beta = 0.4
+    turned = Rotation.from_euler("z", beta) * q  # A' = R_z(beta) A: about z_g
+    goal = np.array([*site, *q.as_quat(scalar_first=True)])
+    start = np.array([*site, *turned.as_quat(scalar_first=True)])
+    _, info = env.reset(options={"initial_state": start, "goal": goal})
+    assert float(info["spin_error"]) == pytest.approx(beta, abs=1e-9)
+    assert float(info["distance_sphere"]) < 1e-9
+    assert float(info["distance_object"]) < 1e-6
+
+
+def test_single_env_equals_a_vector_row():
+    from rolling_env.envs.vector_env import RollingContactVectorEnv
+
+    seeds = [11, 12, 13]
+    venv = RollingContactVectorEnv(3, object="capsule", task="full", **V2)
+    v_obs, _ = venv.reset(seed=seeds)
+    singles = [_env("capsule", task="full") for _ in seeds]
+    s_obs = [env.reset(seed=s)[0] for env, s in zip(singles, seeds, strict=True)]
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        np.testing.assert_array_equal(v_obs, np.stack(s_obs))
+        actions = rng.uniform(-1, 1, (3, 3)).astype(np.float32)
+        v_obs, v_rew, v_term, v_trunc, _ = venv.step(actions)
+        outs = [env.step(a) for env, a in zip(singles, actions, strict=True)]
+        s_obs = [o[0] for o in outs]
+        np.testing.assert_array_equal(v_rew, [o[1] for o in outs])
+        if np.any(v_term | v_trunc):
+            break
+
+
+def test_reset_options_are_checked():
+    env = _env("capsule")
+    with pytest.raises(EnvConfigurationError, match="initial_state"):
+        env.reset(options={"initial_state": [9, 0, 0, 1, 0, 0, 0]})
+    with pytest.raises(EnvConfigurationError, match="goal site"):
+        env.reset(options={"goal": [0, 0.1, 0.77, 1, 0, 0, 0]})
