@@ -41,21 +41,25 @@ class RollingContactAtlasEnv(RollingContactEnv):
     bounds are [-1, 1] except the goal-frame errors, [-5, 5]. "Chart-free" values are
     continuous across chart switches.
 
-    | Num | Observation | Chart-free |
-    |-----|-------------|------------|
-    | 0-2 | contact point ``(p - c) / size`` in the object frame (``c``, ``size``: the object's bounding-box centre and radius) | yes |
-    | 3-5 | outward normal ``n`` at the contact (object frame) | yes |
-    | 6-8 | ``n_s``: unit contact point on the sphere (sphere body frame) | yes |
-    | 9-14 | first two columns of ``R``: the sphere's orientation (body -> object frame) | yes |
-    | 15-16 | ``cos psi, sin psi``: the paper's spin angle, read against the current chart's frame | no: jumps by the switch angle |
-    | 17-18 | ``k_i R_s / (1 + abs(k_i R_s))``: principal curvatures ``k_1 <= k_2`` at the contact (positive convex) | yes |
-    | 19 | chart index, ``2 chart / (C - 1) - 1`` | no |
-    | 20-21 | the contact's chart coordinates ``(a, b)`` scaled to [-1, 1] (tube: ``u / pi`` and ``v`` over its domain; cap: over ``tan`` of its cone) | no |
-    | 22 .. 21+g | desired goal encoding (below) | yes |
-    | 22+g, 23+g | object error: the log map towards the goal contact along the shortest surface path, in ``(x_g, y_g)``, as long as ``distance_object``, in object tolerances, clipped in norm to 5 | frame |
-    | next 2 (contacts, full) | sphere error: the great-circle log map on the sphere, rotated into ``(x_g, y_g)``, in sphere tolerances, clipped in norm to 5 | frame |
-    | next 1 (full) | spin error (below), in spin tolerances, clipped to [-5, 5] | yes |
-    | last 3 | shape operator ``k_xx, k_xy, k_yy`` in ``(x_g, y_g)``, ``R_s k`` squashed to [-1, 1] | frame |
+    | Num | Observation (chart-free unless marked) |
+    |-----|----------------------------------------|
+    | 0-2 | contact point ``(p - c) / size`` (``c``, ``size``: bounding-box centre, radius) |
+    | 3-5 | outward normal at the contact (object frame) |
+    | 6-8 | ``n_s``: unit contact point on the sphere (body frame) |
+    | 9-14 | first two columns of ``R = F^T A``: the sphere's orientation (body -> object) |
+    | 15-16 | ``cos psi, sin psi``: the paper's spin angle (chart frame: jumps at a switch) |
+    | 17-18 | principal curvatures ``k_1 <= k_2``, ``R_s k / (1 + abs(R_s k))`` |
+    | 19 | chart index ``2 chart / (C - 1) - 1`` (chart) |
+    | 20-21 | chart coordinates ``(a, b)`` scaled to [-1, 1] (chart) |
+    | 22 .. 21+g | the desired goal encoding (below) |
+    | 22+g, 23+g | object error: atlas log map to the goal in ``(x_g, y_g)`` (action frame) |
+    | +2 (contacts, full) | sphere error: great-circle log map in ``(x_g, y_g)`` (action frame) |
+    | +1 (full) | spin error (below) |
+    | last 3 | shape operator ``k_xx, k_xy, k_yy`` in ``(x_g, y_g)`` (action frame) |
+
+    The goal-frame block has v1's units and bounds: errors in tolerances, 2-vectors
+    clipped in norm to 5, the spin to [-5, 5], the shape operator ``R_s k`` squashed to
+    [-1, 1]; the object error is as long as ``distance_object``.
 
     Goal encodings (achieved and desired, chart-free): the contact point ``(p - c) / size``
     (3); with the sphere term ``n_s`` (3); with spin the first two columns of ``R`` (6).

@@ -154,7 +154,7 @@ def test_long_random_runs_stay_in_bounds_without_nan(object_name):
     rng = np.random.default_rng(2)
     switches = 0
     for _ in range(300):
-        obs, reward, terminated, _, info = venv.step(rng.uniform(-1, 1, (32, 3)))
+        obs, reward, _, _, info = venv.step(rng.uniform(-1, 1, (32, 3)))
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
         assert np.all(obs >= space.low) and np.all(obs <= space.high)
         assert not np.any(info["left_surface"])  # a closed surface has no edge
