@@ -164,7 +164,11 @@ def test_python_block_runs(block: Block, monkeypatch: pytest.MonkeyPatch) -> Non
         pytest.skip(f"{block}: {block.marker[1]}")
     monkeypatch.chdir(REPO)
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message=r".*is out of date", category=DeprecationWarning)
+        # a -v0 id in the docs is an error (v1 replaced it everywhere); -v1 stays where v2
+        # (the atlas engine) lacks the feature shown (multi-object, step_tolerance, ...)
+        warnings.filterwarnings(
+            "error", message=r".*-v0 is out of date", category=DeprecationWarning
+        )
         exec(code, {"__name__": "__main__"})
 
 

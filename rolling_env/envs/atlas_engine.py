@@ -236,12 +236,12 @@ class AtlasEngine(EngineBase):
     def _bind(self) -> None:
         """The hot-loop kernel calls with their arguments bound (again after unpickling)."""
         state, geometry = self.atlas_state, self.config.geometry
-        self._rk4 = functools.partial(
+        self._rk4 = ak.bound(
             atlas_rk4, geometry.packed, state, self._omega, self._slip, False,
             self.roller.sphere_radius, self.roller.dt, self.roller.substeps, state,
             self.step_status, self.chart_switches,
         )  # fmt: skip
-        self._observe_all = functools.partial(
+        self._observe_all = ak.bound(
             ak.observe_atlas, *state, self.step_status, self.goals, self.goal_codes,
             self._cost, self.elapsed, True, geometry.packed, geometry.geo,
             geometry.chart_scales, self.consts, self.aconsts, self.block, self.extras,

@@ -33,6 +33,7 @@ Units: metres, radians.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -112,6 +113,15 @@ def _jit(function: Any) -> Any:
     # as envs.kernels: no fastmath, so that the step reward and compute_reward agree bit
     # for bit (both run encoded_terms on the same float64 values)
     return numba.njit(cache=True, nogil=True, error_model="numpy")(function)
+
+
+def bound(dispatcher: Any, *args: Any) -> Any:
+    """A zero-argument call of the compiled ``dispatcher`` on ``args`` that skips numba's
+    per-call type dispatch (the compiled entry point of the arguments' types, compiled or
+    loaded from the cache here): the hot-loop calls of an engine bind arrays that never
+    change type, and the dispatch costs about as much as a single env's kernel run."""
+    entry = dispatcher.compile(tuple(numba.typeof(arg) for arg in args))
+    return functools.partial(entry, *args)
 
 
 # ----------------------------------------------------------------------------- geometry

@@ -271,3 +271,24 @@ def test_reset_options_are_checked():
         env.reset(options={"initial_state": [9, 0, 0, 1, 0, 0, 0]})
     with pytest.raises(EnvConfigurationError, match="goal site"):
         env.reset(options={"goal": [0, 0.1, 0.77, 1, 0, 0, 0]})
+
+
+def test_sb3_vec_env_and_pickling_run_the_atlas_engine():
+    import pickle
+
+    pytest.importorskip("stable_baselines3")
+    from rolling_env.envs import RollingContactSB3VecEnv
+
+    venv = RollingContactSB3VecEnv(4, seed=0, goal_conditioned=True, object="capsule", **V2)
+    assert isinstance(venv.engine, AtlasEngine)
+    obs = venv.reset()
+    venv.step_async(np.zeros((4, 3)))
+    obs, reward, _, infos = venv.step_wait()
+    rewards = venv.env_method("compute_reward", obs["achieved_goal"], obs["desired_goal"], infos)
+    np.testing.assert_array_equal(np.float32(rewards[0]), reward)  # SB3 rewards: float32
+    engine = pickle.loads(pickle.dumps(venv.engine))
+    engine.set_actions(np.zeros((4, 3)))
+    venv.engine.set_actions(np.zeros((4, 3)))
+    engine.advance()
+    venv.engine.advance()
+    np.testing.assert_array_equal(engine.block, venv.engine.block)
