@@ -18,12 +18,16 @@ import argparse
 import datetime
 import os
 import time
+import warnings
 
 import gymnasium as gym
 import numpy as np
 from machine import cpu_model
 
 import rolling_env  # noqa: F401 - registers the ids
+
+V1_REFERENCE = {"observation": "goal_frame", "precision_bonus": 1.0}
+"""The v1 egg with v2's observation and reward defaults."""
 
 
 def single_rate(env: gym.Env, steps: int, rng: np.random.Generator) -> float:
@@ -57,6 +61,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--output", help="also write the Markdown report to this file")
     args = parser.parse_args()
+    warnings.filterwarnings("ignore", ".*is out of date", DeprecationWarning)  # the v1 row
     rng = np.random.default_rng(0)
     load = os.getloadavg()
     lines = [
@@ -74,16 +79,19 @@ def main() -> None:
         f"| object | task | single env (steps/s) | batched B = {args.num_envs} (env-steps/s) |",
         "|---|---|---|---|",
     ]
-    for name in args.objects:
+    # v1 with the same observation and reward (the tube engine), measured in the same run
+    # under the same load, as the reference the speed targets were set against
+    runs = [("RollingContact-Egg-v1", "egg (v1 reference)", V1_REFERENCE)]
+    runs += [("RollingContact-v2", name, {"object": name}) for name in args.objects]
+    for env_id, label, kwargs in runs:
         for task in ("contacts", "full"):
-            single = gym.make("RollingContact-v2", object=name, task=task)
-            batched = gym.make_vec("RollingContact-v2", num_envs=args.num_envs, object=name,
-                                   task=task)  # fmt: skip
+            single = gym.make(env_id, task=task, **kwargs)
+            batched = gym.make_vec(env_id, num_envs=args.num_envs, task=task, **kwargs)
             single_rate(single, 200, rng)  # warm-up
             batched_rate(batched, 2, rng)
             s = max(single_rate(single, args.single_steps, rng) for _ in range(args.repeats))
             b = max(batched_rate(batched, args.batched_steps, rng) for _ in range(args.repeats))
-            lines.append(f"| {name} | {task} | {s:,.0f} | {b:,.0f} |")
+            lines.append(f"| {label} | {task} | {s:,.0f} | {b:,.0f} |")
             print(lines[-1], flush=True)
     load = os.getloadavg()
     lines += ["", f"- load average at end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"]

@@ -30,8 +30,13 @@ from rolling_env.atlas import torus_atlas as _torus_atlas
 from rolling_env.catalog import BUILTIN_OBJECTS
 from rolling_env.envs import atlas_kernels as ak
 from rolling_env.envs.arguments import EnvArguments
-from rolling_env.envs.config import SAMPLE_MAX_ABS_U_S, SINGULARITY_MARGIN, _arguments, task_consts
-from rolling_env.envs.tasks import Task
+from rolling_env.envs.config import (
+    SAMPLE_MAX_ABS_U_S,
+    SINGULARITY_MARGIN,
+    ArgumentsView,
+    _arguments,
+    task_consts,
+)
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.geometry.atlas_geodesic import AtlasGeodesics, build_atlas_geodesics
 from rolling_env.geometry.atlas_mesh import AtlasMesh, atlas_mesh
@@ -214,18 +219,12 @@ def atlas_geometry(atlas: Atlas) -> AtlasGeometry:
 
 # ----------------------------------------------------------------------------- config
 @dataclass(frozen=True, eq=False)
-class AtlasConfig:
+class AtlasConfig(ArgumentsView):
     """Validated arguments of an atlas env and the object's :class:`AtlasGeometry`."""
 
     arguments: EnvArguments
     geometry: AtlasGeometry
     object_name: str
-
-    def __getattr__(self, name: str) -> Any:
-        # the arguments read as attributes of the config (config.sphere_radius, ...)
-        if name != "arguments" and name in EnvArguments.__dataclass_fields__:
-            return getattr(self.arguments, name)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def atlas(self) -> Atlas:
@@ -236,17 +235,6 @@ class AtlasConfig:
     def surface(self) -> Atlas:
         """The object's surface: its atlas."""
         return self.geometry.atlas
-
-    @property
-    def task(self) -> Task:
-        """The task (a :class:`Task`)."""
-        task: Task = self.arguments.task
-        return task
-
-    @property
-    def action_dim(self) -> int:
-        """3 without slip, 5 with slip."""
-        return 5 if self.arguments.slip else 3
 
     @property
     def goal_dim(self) -> int:

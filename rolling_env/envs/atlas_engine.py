@@ -37,7 +37,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env.envs import atlas_kernels as ak
 from rolling_env.envs import kernels
-from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.atlas_config import (
     AtlasConfig,
     contact_frames,
@@ -51,7 +50,6 @@ from rolling_env.envs.engine import (
     INFO_FIELDS,
     SAMPLE_CHUNK,
     _info_values,
-    coerce_actions,
     failed_flags,
 )
 from rolling_env.envs.engine_base import EngineBase
@@ -131,12 +129,10 @@ class AtlasEngine(EngineBase):
         terminate_on_success: bool = False,
         seed: int | None = None,
     ) -> None:
-        check_box_only({"terminate_on_success": terminate_on_success}, goal_conditioned)
-        if autoreset_mode not in (None, AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise EnvConfigurationError(
-                "autoreset_mode must be AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or "
-                f"None, got {autoreset_mode!r}"
-            )
+        self._init_episodes(
+            num_envs, goal_conditioned, autoreset_mode, max_episode_steps,
+            terminate_on_success, seed,
+        )  # fmt: skip
         configs = (config,) if isinstance(config, AtlasConfig) else tuple(config)
         if len(configs) != 1:
             raise EnvConfigurationError(
@@ -144,11 +140,7 @@ class AtlasEngine(EngineBase):
             )
         self.config = cfg = configs[0]
         self.configs = self.object_configs = configs
-        self.num_envs = n = int(num_envs)
-        self.goal_conditioned = bool(goal_conditioned)
-        self.autoreset_mode = autoreset_mode
-        self._max_episode_steps = max_episode_steps
-        self._terminate_on_success = bool(terminate_on_success)
+        n = self.num_envs
         geometry = cfg.geometry
         self.roller = CompiledAtlasRoller(
             geometry.atlas, cfg.sphere_radius, cfg.control_dt, cfg.substeps
@@ -175,14 +167,6 @@ class AtlasEngine(EngineBase):
         self._omega = np.zeros((n, 3))
         self._slip = np.zeros((n, 2) if cfg.slip else (1, 2))
         self._cost = np.zeros(n)
-        self.rng = np.random.default_rng(seed)
-        self.row_rngs = None
-        self._row_noise = None
-        self._pool = None
-        self._autoreset_rows = np.zeros(0, dtype=np.intp)
-        self.final_rows = np.zeros(0, dtype=np.intp)
-        self.final_observations = None
-        self.final_infos = None
         task = cfg.task
         achieved = [*range(ak.F_P, ak.F_P + 3)]
         if task.uses_sphere:
@@ -260,22 +244,6 @@ class AtlasEngine(EngineBase):
         self._bind()
 
     # ------------------------------------------------------------------ step
-    def set_actions(self, actions: Any, name: str = "actions") -> None:
-        """Check ``actions`` (B, A) (or (A,) for ``name == "action"``), clip and scale them;
-        :class:`EnvConfigurationError` names a bad shape, dtype or value."""
-        single = name == "action"
-        shape = self._actions.shape[1:] if single else self._actions.shape
-        if not (
-            type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f"
-        ):
-            actions = coerce_actions(actions, shape, name)
-        bad = (self._prepare_one if single else self._prepare_batch)(actions)
-        if bad >= 0:
-            values = np.asarray(actions, dtype=np.float64).reshape(self._actions.shape)[bad]
-            raise EnvConfigurationError(
-                f"{name} must be finite, values in [-1, 1], got {values.tolist()!r}"
-            )
-
     def advance(self) -> None:
         """Step every row with the actions of :meth:`set_actions` (no autoreset)."""
         self._rk4()

@@ -54,23 +54,13 @@ from rolling_env.envs.kernels import (
     C_TOL_SPHERE,
     C_TOL_SPIN,
     C_TOLERANCE,
-    X_COST,
-    X_D_OBJ,
-    X_D_SPH,
-    X_DISTANCE,
-    X_LEFT,
-    X_REWARD,
-    X_SINGULAR,
-    X_SPIN,
-    X_SUCCESS,
-    X_TERMINATED,
-    X_TRUNCATED,
     _f32,
     _squash,
     reward,
     smallest_rotation,
     sphere_log,
     sphere_read_off,
+    write_extras,
     write_goal_frame,
 )
 from rolling_env.geometry.atlas_geodesic import atlas_distance_kernel, atlas_log_kernel
@@ -527,17 +517,10 @@ def observe_atlas(
             value = reward(total, d_obj, d_sph, e_psi, ok, cost[r], fail, consts)
             terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
         truncated = (not terminated) and max_steps > 0.0 and elapsed[r] >= max_steps
-        extras[X_SUCCESS, r] = 1.0 if ok else 0.0
-        extras[X_DISTANCE, r] = total
-        extras[X_D_OBJ, r] = d_obj
-        extras[X_D_SPH, r] = d_sph
-        extras[X_SPIN, r] = e_psi
-        extras[X_SINGULAR, r] = 1.0 if singular else 0.0
-        extras[X_LEFT, r] = 1.0 if left else 0.0
-        extras[X_COST, r] = cost[r]
-        extras[X_REWARD, r] = value
-        extras[X_TERMINATED, r] = 1.0 if terminated else 0.0
-        extras[X_TRUNCATED, r] = 1.0 if truncated else 0.0
+        write_extras(
+            extras, r, (total, d_obj, d_sph, e_psi, ok), singular, left, cost[r], value,
+            terminated, truncated,
+        )  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- sampling

@@ -89,18 +89,13 @@ def resolve_object(obj: Any) -> tuple[FourierSurface, str]:
     )
 
 
-@dataclass(frozen=True)
-class RollingContactConfig:
-    """Validated arguments of a rolling-contact environment and what follows from them."""
+class ArgumentsView:
+    """The validated arguments read as attributes of a configuration (``config.sphere_radius``,
+    ...), its task and action width: shared by the tube and atlas configurations."""
 
     arguments: EnvArguments
-    surface: FourierSurface
-    object_name: str
-    metric: ObjectMetric
-    goals: GoalSpace
 
     def __getattr__(self, name: str) -> Any:
-        # the arguments read as attributes of the config (config.sphere_radius, ...)
         if name != "arguments" and name in EnvArguments.__dataclass_fields__:
             return getattr(self.arguments, name)
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
@@ -115,6 +110,17 @@ class RollingContactConfig:
     def action_dim(self) -> int:
         """3 without slip, 5 with slip."""
         return 5 if self.arguments.slip else 3
+
+
+@dataclass(frozen=True)
+class RollingContactConfig(ArgumentsView):
+    """Validated arguments of a rolling-contact environment and what follows from them."""
+
+    arguments: EnvArguments
+    surface: FourierSurface
+    object_name: str
+    metric: ObjectMetric
+    goals: GoalSpace
 
     @property
     def v_range(self) -> tuple[float, float]:

@@ -32,9 +32,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from rolling_env._compile_note import note_compiling
 from rolling_env.envs import kernels
-from rolling_env.envs.arguments import check_box_only
 from rolling_env.envs.config import RollingContactConfig, make_configs, make_consts
-from rolling_env.envs.engine_base import EngineBase, row_dicts  # noqa: F401 - re-exported
+from rolling_env.envs.engine_base import (  # noqa: F401 - coerce_actions, row_dicts re-exported
+    EngineBase,
+    coerce_actions,
+    row_dicts,
+)
 from rolling_env.envs.kernels import N_FEATURES
 from rolling_env.envs.randomisation import (
     Randomisation,
@@ -117,24 +120,6 @@ def observation_space(config: RollingContactConfig, goal_conditioned: bool) -> s
         return spaces.Box(-1.0, 1.0, (N_FEATURES + g + 2,), np.float32)
     high = np.concatenate([np.ones(N_FEATURES + g + 2), high_frame]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
-
-
-def coerce_actions(action: Any, shape: tuple[int, ...], name: str = "action") -> NDArray[Any]:
-    """``action`` as a real array of ``shape``, or :class:`EnvConfigurationError`.
-
-    Non-finite values are reported by the engine's action kernel (which also clips).
-    """
-    array = np.asarray(action)
-    if array.dtype.kind not in "fiu":
-        raise EnvConfigurationError(
-            f"{name} must be a real (float or int) array of shape {shape} in [-1, 1], got "
-            f"dtype {array.dtype} ({action!r})"
-        )
-    if array.shape != shape:
-        raise EnvConfigurationError(
-            f"{name} must have shape {shape} (values in [-1, 1]), got shape {array.shape}"
-        )
-    return array
 
 
 def _info_values(info: Any, key: str, shape: tuple[int, ...]) -> FloatArray:
@@ -231,12 +216,10 @@ class RollingContactEngine(EngineBase):
         terminate_on_success: bool = False,
         seed: int | None = None,
     ) -> None:
-        check_box_only({"terminate_on_success": terminate_on_success}, goal_conditioned)
-        if autoreset_mode not in (None, AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise EnvConfigurationError(
-                "autoreset_mode must be AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or "
-                f"None, got {autoreset_mode!r}"
-            )
+        self._init_episodes(
+            num_envs, goal_conditioned, autoreset_mode, max_episode_steps,
+            terminate_on_success, seed,
+        )  # fmt: skip
         configs = (config,) if isinstance(config, RollingContactConfig) else tuple(config)
         if not configs:
             raise EnvConfigurationError("a multi-object engine needs at least one object")
@@ -251,11 +234,7 @@ class RollingContactEngine(EngineBase):
         self.configs: tuple[RollingContactConfig, ...] = configs
         self.n_objects = len(configs)
         self.config = cfg = configs[0]
-        self.num_envs = n = int(num_envs)
-        self.goal_conditioned = bool(goal_conditioned)
-        self.autoreset_mode = autoreset_mode
-        self._max_episode_steps = max_episode_steps
-        self._terminate_on_success = bool(terminate_on_success)
+        n = self.num_envs
         self.stepper = PoseRK4(
             cfg.surface,
             cfg.sphere_radius,
@@ -290,8 +269,6 @@ class RollingContactEngine(EngineBase):
         tables = surface_tables(cfg.surface) if self.compiled else None
         # placeholders when the observation gets clamped terms from the numpy path
         self._tables = tables if tables is not None else (np.zeros(2), np.zeros((1, 4, 1)))
-        self.rng = np.random.default_rng(seed)
-        self.row_rngs: list[np.random.Generator] | None = None
         self.single_action_space = spaces.Box(-1.0, 1.0, (cfg.action_dim,), np.float32)
         self.single_observation_space = observation_space(cfg, self.goal_conditioned)
 
@@ -315,11 +292,6 @@ class RollingContactEngine(EngineBase):
         self._slip = np.zeros((n, 2) if cfg.slip else (1, 2))
         self._cost = np.zeros(n)
         self._failed = np.zeros(n, dtype=bool)
-        self._pool: tuple[tuple[NDArray[Any], ...], int] | None = None
-        self._autoreset_rows: Rows = np.zeros(0, dtype=np.intp)
-        self.final_rows: Rows = np.zeros(0, dtype=np.intp)
-        self.final_observations: Any = None
-        self.final_infos: dict[str, Any] | None = None
         achieved = list(cfg.task.achieved_columns)
         block = range(N_FEATURES + g + 2, N_FEATURES + g + 2 + frame)  # after the Box row
         features = [*range(N_FEATURES), *block]
@@ -823,21 +795,8 @@ class RollingContactEngine(EngineBase):
         return tuple(a[used : used + count] for a in pool)
 
     # ------------------------------------------------------------------ step
-    def set_actions(self, actions: Any, name: str = "actions") -> None:
-        """Check ``actions`` (B, A) (or (A,) for B = 1 when ``name == "action"``), clip and
-        scale them; :class:`EnvConfigurationError` names a bad shape, dtype or value."""
-        single = name == "action"
-        shape = self._actions.shape[1:] if single else self._actions.shape
-        if not (
-            type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f"
-        ):
-            actions = coerce_actions(actions, shape, name)
-        bad = (self._prepare_one if single else self._prepare_batch)(actions)
-        if bad >= 0:
-            values = np.asarray(actions, dtype=np.float64).reshape(self._actions.shape)[bad]
-            raise EnvConfigurationError(
-                f"{name} must be finite, values in [-1, 1], got {values.tolist()!r}"
-            )
+    def _after_actions(self) -> None:
+        """The domain randomisation's applied velocities (delay, noise, slip speed)."""
         if self._dr_acts:
             self._randomise_actions()
 

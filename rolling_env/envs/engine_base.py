@@ -3,7 +3,7 @@
 An engine holds B episodes in arrays and steps them in compiled kernels; the single env, the
 Gymnasium ``VectorEnv`` and the SB3 ``VecEnv`` are thin views over its public interface:
 
-- ``set_actions(actions, name)``, ``advance()`` (one step, no autoreset) and :meth:`step`
+- :meth:`set_actions`, ``advance()`` (one step, no autoreset) and :meth:`step`
   (here: ``advance`` then autoreset in either Gymnasium 1.x convention);
 - ``reset(rows, rng=, options=)``, :meth:`seed`, :meth:`seed_rows` (here);
 - ``observations(rows)``, ``observation(row)``, ``infos(rows)``, ``info(row)``,
@@ -21,7 +21,7 @@ build it for the adapters.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,24 @@ def row_dicts(columns: dict[str, Any]) -> list[dict[str, Any]]:
     """Per-row dicts of a dict of (n, ...) arrays (numpy scalars / row views)."""
     n = len(next(iter(columns.values()))) if columns else 0
     return [{key: values[k] for key, values in columns.items()} for k in range(n)]
+
+
+def coerce_actions(action: Any, shape: tuple[int, ...], name: str = "action") -> NDArray[Any]:
+    """``action`` as a real array of ``shape``, or :class:`EnvConfigurationError`.
+
+    Non-finite values are reported by the engine's action kernel (which also clips).
+    """
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiu":
+        raise EnvConfigurationError(
+            f"{name} must be a real (float or int) array of shape {shape} in [-1, 1], got "
+            f"dtype {array.dtype} ({action!r})"
+        )
+    if array.shape != shape:
+        raise EnvConfigurationError(
+            f"{name} must have shape {shape} (values in [-1, 1]), got shape {array.shape}"
+        )
+    return array
 
 
 class EngineBase:
@@ -65,6 +83,40 @@ class EngineBase:
     final_rows: Rows
     final_observations: Any
     final_infos: dict[str, Any] | None
+    _actions: FloatArray
+    _prepare_one: Callable[[Any], int]
+    _prepare_batch: Callable[[Any], int]
+
+    def _init_episodes(
+        self,
+        num_envs: int,
+        goal_conditioned: bool,
+        autoreset_mode: AutoresetMode | None,
+        max_episode_steps: int | None,
+        terminate_on_success: bool,
+        seed: int | None,
+    ) -> None:
+        """Check and store the episode settings every engine takes, and start the samplers
+        and the autoreset bookkeeping empty."""
+        check_box_only({"terminate_on_success": terminate_on_success}, goal_conditioned)
+        if autoreset_mode not in (None, AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise EnvConfigurationError(
+                "autoreset_mode must be AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP or "
+                f"None, got {autoreset_mode!r}"
+            )
+        self.num_envs = int(num_envs)
+        self.goal_conditioned = bool(goal_conditioned)
+        self.autoreset_mode = autoreset_mode
+        self._max_episode_steps = max_episode_steps
+        self._terminate_on_success = bool(terminate_on_success)
+        self.rng = np.random.default_rng(seed)
+        self.row_rngs = None
+        self._row_noise = None
+        self._pool = None
+        self._autoreset_rows = np.zeros(0, dtype=np.intp)
+        self.final_rows = np.zeros(0, dtype=np.intp)
+        self.final_observations = None
+        self.final_infos = None
 
     def advance(self) -> None:  # pragma: no cover - every engine implements it
         raise NotImplementedError
@@ -88,6 +140,27 @@ class EngineBase:
         raise NotImplementedError
 
     # ------------------------------------------------------------------ step
+    def set_actions(self, actions: Any, name: str = "actions") -> None:
+        """Check ``actions`` (B, A) (or (A,) for B = 1 when ``name == "action"``), clip and
+        scale them (:func:`.kernels.prepare_actions`); :class:`EnvConfigurationError` names
+        a bad shape, dtype or value."""
+        single = name == "action"
+        shape = self._actions.shape[1:] if single else self._actions.shape
+        if not (
+            type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f"
+        ):
+            actions = coerce_actions(actions, shape, name)
+        bad = (self._prepare_one if single else self._prepare_batch)(actions)
+        if bad >= 0:
+            values = np.asarray(actions, dtype=np.float64).reshape(self._actions.shape)[bad]
+            raise EnvConfigurationError(
+                f"{name} must be finite, values in [-1, 1], got {values.tolist()!r}"
+            )
+        self._after_actions()
+
+    def _after_actions(self) -> None:
+        """What an engine does with the prepared actions before a step (nothing here)."""
+
     def step(self) -> tuple[FloatArray, BoolArray, BoolArray]:
         """Step every row with the actions of ``set_actions``, then autoreset.
 

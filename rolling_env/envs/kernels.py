@@ -851,17 +851,32 @@ def observe(
             value = reward(total, d_obj, d_sph, spin, ok, cost[b], fail, consts)
             terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
         truncated = (not terminated) and max_steps > 0.0 and elapsed[b] >= max_steps
-        extras[X_SUCCESS, b] = 1.0 if ok else 0.0
-        extras[X_DISTANCE, b] = total
-        extras[X_D_OBJ, b] = d_obj
-        extras[X_D_SPH, b] = d_sph
-        extras[X_SPIN, b] = spin
-        extras[X_SINGULAR, b] = 1.0 if singular else 0.0
-        extras[X_LEFT, b] = 1.0 if left else 0.0
-        extras[X_COST, b] = cost[b]
-        extras[X_REWARD, b] = value
-        extras[X_TERMINATED, b] = 1.0 if terminated else 0.0
-        extras[X_TRUNCATED, b] = 1.0 if truncated else 0.0
+        write_extras(
+            extras, b, (total, d_obj, d_sph, spin, ok), singular, left, cost[b], value,
+            terminated, truncated,
+        )  # fmt: skip
+
+
+@_jit
+def write_extras(
+    extras: FloatArray, b: int, distances: tuple[float, float, float, float, bool],
+    singular: bool, left: bool, cost: float, value: float, terminated: bool, truncated: bool,
+) -> None:  # fmt: skip
+    """Column ``b`` of the ``X_*`` rows: the distances ``(total, d_obj, d_sph, e_psi,
+    success)``, the flags, the action cost, the reward and the episode ends (every
+    engine's observation pass writes its per-row scalars through this)."""
+    total, d_obj, d_sph, spin, ok = distances
+    extras[X_SUCCESS, b] = 1.0 if ok else 0.0
+    extras[X_DISTANCE, b] = total
+    extras[X_D_OBJ, b] = d_obj
+    extras[X_D_SPH, b] = d_sph
+    extras[X_SPIN, b] = spin
+    extras[X_SINGULAR, b] = 1.0 if singular else 0.0
+    extras[X_LEFT, b] = 1.0 if left else 0.0
+    extras[X_COST, b] = cost
+    extras[X_REWARD, b] = value
+    extras[X_TERMINATED, b] = 1.0 if terminated else 0.0
+    extras[X_TRUNCATED, b] = 1.0 if truncated else 0.0
 
 
 # ----------------------------------------------------------------------------- surface banks

@@ -104,29 +104,29 @@ def _atlas_ids() -> dict[str, tuple[str, str, dict[str, Any]]]:
     return ids
 
 
+def _tube_ids() -> dict[str, tuple[str, str, dict[str, Any]]]:
+    """The ``-v0`` / ``-v1`` ids: id -> (entry point, vector entry point, keyword defaults)."""
+    ids: dict[str, tuple[str, str, dict[str, Any]]] = {}
+    for prefix, (entry_point, vector_entry_point) in _VARIANTS.items():
+        kwargs: dict[str, dict[str, Any]] = {}
+        for version, defaults in VERSIONS.items():
+            kwargs[f"{prefix}-{version}"] = dict(defaults)
+            for name in BUILTIN_OBJECTS:
+                kwargs[f"{prefix}-{name.capitalize()}-{version}"] = {"object": name, **defaults}
+        for version in RANDOM_VERSIONS:  # a bank of random shapes, one drawn per episode
+            kwargs[f"{prefix}-Random-{version}"] = {"object": "random", **VERSIONS[version]}
+        ids.update({k: (entry_point, vector_entry_point, v) for k, v in kwargs.items()})
+    return ids
+
+
 def register_envs() -> None:
     """Register every ``RollingContact*`` id with string entry points (imports nothing heavy)."""
     from gymnasium.envs.registration import register, registry
 
-    for prefix, (entry_point, vector_entry_point) in _VARIANTS.items():
-        ids: dict[str, dict[str, str]] = {}
-        for version, defaults in VERSIONS.items():
-            ids[f"{prefix}-{version}"] = dict(defaults)
-            for name in BUILTIN_OBJECTS:
-                ids[f"{prefix}-{name.capitalize()}-{version}"] = {"object": name, **defaults}
-        for version in RANDOM_VERSIONS:  # a bank of random shapes, one drawn per episode
-            ids[f"{prefix}-Random-{version}"] = {"object": "random", **VERSIONS[version]}
-        for env_id, kwargs in ids.items():
-            if env_id in registry:
-                continue
-            register(
-                id=env_id,
-                entry_point=entry_point,
-                vector_entry_point=vector_entry_point,
-                max_episode_steps=MAX_EPISODE_STEPS,
-                kwargs=kwargs,
-            )
-    for env_id, (entry_point, vector_entry_point, kwargs) in _atlas_ids().items():
+    for env_id, (entry_point, vector_entry_point, kwargs) in {
+        **_tube_ids(),
+        **_atlas_ids(),
+    }.items():
         if env_id not in registry:
             register(
                 id=env_id,

@@ -292,3 +292,23 @@ def test_sb3_vec_env_and_pickling_run_the_atlas_engine():
     engine.advance()
     venv.engine.advance()
     np.testing.assert_array_equal(engine.block, venv.engine.block)
+
+
+@pytest.mark.parametrize("object_name", ["capsule", "ellipsoid"])
+def test_rolling_along_the_object_error_reaches_the_goal_over_the_caps(object_name):
+    """The goal-frame object error is the direction to roll in, in the action's frame: the
+    law ``w_x = e_y, w_y = -e_x`` (rolling about x_g moves the contact along y_g, about
+    y_g along -x_g) takes the contact to goals anywhere on the surface, across charts, and
+    holds it there (task "object": success within the 5 mm tolerance)."""
+    env = _env(object_name, task="object")
+    reached = 0
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        for _ in range(200):
+            e_x, e_y = obs[22 + 3 : 22 + 5]
+            action = np.clip(np.array([e_y, -e_x, 0.0]) / 2.0, -1.0, 1.0)
+            obs, _, terminated, _, info = env.step(action)
+            assert not terminated
+        reached += bool(info["is_success"])
+        assert float(info["distance_object"]) < 0.005
+    assert reached == 6
