@@ -312,3 +312,39 @@ def test_rolling_along_the_object_error_reaches_the_goal_over_the_caps(object_na
         reached += bool(info["is_success"])
         assert float(info["distance_object"]) < 0.005
     assert reached == 6
+
+
+def test_an_atlas_with_a_boundary_ends_the_episode_as_left_surface():
+    """The capsule without its lower cap has a boundary: rolling down over the tube's open
+    end ends the episode with left_surface (and the penalty); the closed capsule never
+    does (test_long_random_runs_...)."""
+    from rolling_env.atlas import Atlas, capsule_atlas
+
+    closed = capsule_atlas(16e-3, 30e-3, centre=(0.0, 0.0, -15e-3))
+    tube, _, upper = closed.charts
+    atlas = Atlas([tube, upper], closed.enter_margin, closed.leave_margin)
+    env = gym.make("RollingContact-v2", object=atlas, task="object")
+    engine = env.unwrapped.engine
+    q = Rotation.from_euler("x", 180, degrees=True).as_quat(scalar_first=True)
+    lo, hi = tube.trusted
+    env.reset(seed=0, options={"initial_state": [0.0, 0.5 * math.pi, 0.5 * (lo + hi), *q]})
+    for _ in range(200):
+        s = engine.state(0)
+        _, frame, _ = contact_frames(engine.config, np.array([int(s[0])]), s[1:2], s[2:3])
+        # about -x: the contact on the +y side runs down (towards -z), to the open end
+        _, reward, terminated, _, info = env.step(frame[0] @ np.array([-4.0, 0.0, 0.0]) / 5.0)
+        if terminated:
+            break
+    assert terminated and info["left_surface"] and not info["singular"]
+    assert reward < -100.0  # off_surface_penalty (200) subtracted
+
+
+def test_set_tolerances_changes_success_not_the_observation_units():
+    env = _env("capsule", task="object")
+    obs, info = env.reset(seed=4)
+    d = float(info["distance_object"])
+    assert not info["is_success"]
+    env.unwrapped.set_tolerances(object_tolerance=1.5 * d)
+    obs2, _, _, _, info2 = env.step(np.zeros(3, np.float32))  # no motion: same contact
+    assert info2["is_success"]
+    np.testing.assert_array_equal(obs2[25:27], obs[25:27])  # goal-frame units kept
