@@ -406,7 +406,10 @@ def observe_atlas(
 ) -> None:  # fmt: skip
     """Per-row observation, distances, reward and episode ends (module docstring).
 
-    :param chart, a, b, quat: the rows' :class:`AtlasState` after the step (B,), (B, 4).
+    :param chart: (B,) chart index of each row's :class:`AtlasState` after the step.
+    :param a: (B,) first chart coordinate.
+    :param b: (B,) second chart coordinate.
+    :param quat: (B, 4) quaternion of ``A``.
     :param status: (B,) the step's statuses (``OK`` after a reset).
     :param goals: (B, :data:`N_GOAL_ATLAS`) goal rows; ``goal_codes`` (B, g) their
         encodings.
