@@ -44,23 +44,21 @@ from numpy.typing import NDArray
 from rolling_env.envs.kernels import (
     C_GOAL_FRAME,
     C_GOAL_REWARD,
-    C_MAX_STEPS,
     C_RS,
     C_SLOT_OBJECT,
     C_SLOT_SPHERE,
     C_SLOT_SPIN,
     C_STOP,
-    C_TERMINATE_ON_SUCCESS,
     C_TOL_SPHERE,
     C_TOL_SPIN,
     C_TOLERANCE,
     _f32,
     _squash,
+    finish_row,
     reward,
     smallest_rotation,
     sphere_log,
     sphere_read_off,
-    write_extras,
     write_goal_frame,
 )
 from rolling_env.geometry.atlas_geodesic import atlas_distance_kernel, atlas_log_kernel
@@ -428,7 +426,6 @@ def observe_atlas(
     goal_frame = consts[C_GOAL_FRAME] > 0.0
     goal_reward = consts[C_GOAL_REWARD] > 0.0
     use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
-    max_steps = consts[C_MAX_STEPS]
     frame = np.empty((3, 3))
     shape = np.empty(3)
     point = np.empty(3)
@@ -495,7 +492,6 @@ def observe_atlas(
         code = status[r]
         singular = code == NON_FINITE or 1.0 + rs * k_1 < consts[C_STOP]
         left = code != OK and code != NON_FINITE  # OUTSIDE_ATLAS, OUT_OF_RANGE, BAD_INPUT
-        fail = singular or left
         if stepped:
             elapsed[r] += 1
         if goal_reward:  # compute_reward of the float32 goals the agent observes
@@ -514,15 +510,12 @@ def observe_atlas(
             g_total, g_obj, g_sph, g_psi, g_ok = encoded_terms(
                 achieved, desired, atlas, geo, consts, aconsts, scratch
             )
-            value = reward(g_total, g_obj, g_sph, g_psi, g_ok, cost[r], fail, consts)
-            terminated = fail
+            goal_terms = (g_total, g_obj, g_sph, g_psi, g_ok)
         else:
-            value = reward(total, d_obj, d_sph, e_psi, ok, cost[r], fail, consts)
-            terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
-        truncated = (not terminated) and max_steps > 0.0 and elapsed[r] >= max_steps
-        write_extras(
-            extras, r, (total, d_obj, d_sph, e_psi, ok), singular, left, cost[r], value,
-            terminated, truncated,
+            goal_terms = (total, d_obj, d_sph, e_psi, ok)
+        finish_row(
+            extras, r, (total, d_obj, d_sph, e_psi, ok), goal_terms, singular, left, cost[r],
+            elapsed[r], consts,
         )  # fmt: skip
 
 

@@ -768,7 +768,6 @@ def observe(
     model_margin = consts[C_MODEL_MARGIN] > 0.0
     goal_reward = consts[C_GOAL_REWARD] > 0.0
     goal_frame = consts[C_GOAL_FRAME] > 0.0
-    max_steps = consts[C_MAX_STEPS]
     slot_o, slot_p, slot_q = consts[C_SLOT_OBJECT], consts[C_SLOT_SPHERE], consts[C_SLOT_SPIN]
     for b in range(poses.shape[0]):
         u, v = poses[b, 0], poses[b, 1]
@@ -826,7 +825,6 @@ def observe(
         # 1 + R_s k_i over both principal curvatures, carried by its stepper
         margin = terms[b, TERM_MARGIN] if model_margin else k
         singular = failed[b] or 1.0 + margin < consts[C_STOP]
-        fail = singular or left
         if stepped:
             elapsed[b] += 1
         if goal_reward:  # compute_reward of the float32 goals the agent observes
@@ -845,26 +843,38 @@ def observe(
                 _term(code, slot_q, 0, True), _term(code, slot_q, 1, True),
                 arc, perimeter, geodesic, consts,
             )  # fmt: skip
-            value = reward(g_total, g_obj, g_sph, g_psi, g_ok, cost[b], fail, consts)
-            terminated = fail
+            goal_terms = (g_total, g_obj, g_sph, g_psi, g_ok)
         else:
-            value = reward(total, d_obj, d_sph, spin, ok, cost[b], fail, consts)
-            terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
-        truncated = (not terminated) and max_steps > 0.0 and elapsed[b] >= max_steps
-        write_extras(
-            extras, b, (total, d_obj, d_sph, spin, ok), singular, left, cost[b], value,
-            terminated, truncated,
+            goal_terms = (total, d_obj, d_sph, spin, ok)
+        finish_row(
+            extras, b, (total, d_obj, d_sph, spin, ok), goal_terms, singular, left, cost[b],
+            elapsed[b], consts,
         )  # fmt: skip
 
 
 @_jit
-def write_extras(
+def finish_row(
     extras: FloatArray, b: int, distances: tuple[float, float, float, float, bool],
-    singular: bool, left: bool, cost: float, value: float, terminated: bool, truncated: bool,
+    goal_terms: tuple[float, float, float, float, bool], singular: bool, left: bool,
+    cost: float, elapsed: int, consts: FloatArray,
 ) -> None:  # fmt: skip
-    """Column ``b`` of the ``X_*`` rows: the distances ``(total, d_obj, d_sph, e_psi,
-    success)``, the flags, the action cost, the reward and the episode ends (every
-    engine's observation pass writes its per-row scalars through this)."""
+    """Column ``b`` of the ``X_*`` rows from a row's terms (every engine's observation pass
+    ends with it): the distances ``(total, d_obj, d_sph, e_psi, success)``, the flags, the
+    action cost, the reward (:func:`reward` of ``distances``, or with ``C_GOAL_REWARD`` of
+    ``goal_terms``, the terms of the float32 goal encodings) and the episode ends (failure;
+    success with ``C_TERMINATE_ON_SUCCESS`` on the Box variant; truncation after
+    ``C_MAX_STEPS`` steps, ``elapsed`` counted)."""
+    fail = singular or left
+    max_steps = consts[C_MAX_STEPS]
+    if consts[C_GOAL_REWARD] > 0.0:
+        g_total, g_obj, g_sph, g_psi, g_ok = goal_terms
+        value = reward(g_total, g_obj, g_sph, g_psi, g_ok, cost, fail, consts)
+        terminated = fail
+    else:
+        total, d_obj, d_sph, spin, ok = distances
+        value = reward(total, d_obj, d_sph, spin, ok, cost, fail, consts)
+        terminated = fail or (ok and consts[C_TERMINATE_ON_SUCCESS] > 0.0)
+    truncated = (not terminated) and max_steps > 0.0 and elapsed >= max_steps
     total, d_obj, d_sph, spin, ok = distances
     extras[X_SUCCESS, b] = 1.0 if ok else 0.0
     extras[X_DISTANCE, b] = total
