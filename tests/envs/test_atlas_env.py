@@ -348,3 +348,28 @@ def test_set_tolerances_changes_success_not_the_observation_units():
     obs2, _, _, _, info2 = env.step(np.zeros(3, np.float32))  # no motion: same contact
     assert info2["is_success"]
     np.testing.assert_array_equal(obs2[25:27], obs[25:27])  # goal-frame units kept
+
+
+def test_the_torus_inner_side_is_singular_for_a_large_sphere():
+    """A 25 mm sphere on the torus (tube radius 14 mm, inner equator curvature -1/21 mm):
+    1 + R_s k_1 = -0.19 on the inner equator, so random rolling reaches the stop margin
+    0.02 there; those episodes end as singular, never as left_surface, never with NaN."""
+    from rolling_env.envs.vector_env import RollingContactVectorEnv
+
+    venv = RollingContactVectorEnv(
+        64, seed=3, object="torus", task="object", sphere_radius=0.025, **V2
+    )
+    venv.reset(seed=3)
+    rng = np.random.default_rng(3)
+    singular = 0
+    for _ in range(200):
+        obs, reward, terminated, _, info = venv.step(rng.uniform(-1, 1, (64, 3)))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+        assert not np.any(info["left_surface"])
+        assert np.all(info["singular"] <= terminated)
+        singular += int(np.sum(info["singular"]))
+        # feature 17 is s = k / (1 + |k|), k = R_s k_1, so k = s / (1 - |s|): the rows
+        # still running keep their margin 1 + k above the stop (float32: 1e-4)
+        margin = 1.0 + obs[:, 17] / (1.0 - np.abs(obs[:, 17]))
+        assert np.all(margin[~terminated] >= 0.02 - 1e-4)
+    assert singular > 0
