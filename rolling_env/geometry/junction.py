@@ -86,9 +86,6 @@ RAY_PAD_DEG = 3.0
 """Degrees below ``theta_min`` where the tube ray is still solved (the chart's domain)."""
 RAY_REACH = 0.75
 """Fraction of a tube's length (from its junction end) the junction's rays may reach."""
-PLAN_SECTIONS = 401
-"""Sections along a tube where its trusted end and overlap are found (the trusted end is
-placed conservatively, up to one section spacing, ~0.3 mm on the test shapes, further in)."""
 MIN_BLEND_BAND_DEG = 4.0
 """Smallest blend plus overlap band (degrees) of a branch end; less refuses the junction."""
 TUBE_WEIGHT = 20.0
@@ -278,20 +275,13 @@ def branch_axis(tube: FittedSurface, side: int) -> tuple[FloatArray, FloatArray]
     return anchor, _unit(inner - anchor)
 
 
-def angles_from(x: FloatArray, centre: FloatArray, axis: FloatArray) -> FloatArray:
-    """Angles (radians, (...)) of the points ``x`` (..., 3) seen from ``centre`` against
-    the unit ``axis``."""
-    offset = x - centre
-    return np.arccos(np.clip((offset @ axis) / np.linalg.norm(offset, axis=-1), -1.0, 1.0))
-
-
-def section_angles(
-    tube: FittedSurface, centre: FloatArray, axis: FloatArray, v: FloatArray, n_u: int = 96
-) -> FloatArray:
+def section_angles(tube: FittedSurface, centre: FloatArray, axis: FloatArray, v: FloatArray,
+                   n_u: int = 96) -> FloatArray:  # fmt: skip
     """Angles (radians, (K, n_u)) from ``axis`` of the tube's sections at ``v`` (K,) seen
     from ``centre``."""
     u = np.linspace(-math.pi, math.pi, n_u, endpoint=False)
-    return angles_from(tube.embedding_derivatives(u[None, :], v[:, None]).x, centre, axis)
+    x = tube.embedding_derivatives(u[None, :], v[:, None]).x - centre
+    return np.arccos(np.clip((x @ axis) / np.linalg.norm(x, axis=-1), -1.0, 1.0))
 
 
 def plan_end(
@@ -328,16 +318,16 @@ def plan_end(
     theta_bot = theta_top - scale * blend
     theta_min = theta_bot - scale * band
     low = theta_min - math.radians(RAY_PAD_DEG)
-    v = np.linspace(v_end, v1 if side == 0 else v0, PLAN_SECTIONS)
-    u = np.linspace(-math.pi, math.pi, 96, endpoint=False)
-    x = tube.embedding_derivatives(u[None, :], v[:, None]).x
-    angles = angles_from(x, centre, axis)
+    v = np.linspace(v_end, v1 if side == 0 else v0, 1501)
+    angles = section_angles(tube, centre, axis, v)
     beyond = np.flatnonzero(angles.max(axis=1) <= theta_bot - math.radians(TUBE_END_DEG))
     if beyond.size == 0:
         raise AtlasError(f"{where}: the tube is too short for the junction's blend")
     i_end = int(beyond[0])
-    step = np.linalg.norm(np.diff(x, axis=0), axis=-1)
-    arc = np.cumsum(np.vstack([np.zeros((1, u.size)), step]), axis=0)
+    u = np.linspace(-math.pi, math.pi, 96, endpoint=False)
+    x = tube.embedding_derivatives(u[None, :], v[:, None]).x
+    arc = np.cumsum(np.vstack([np.zeros((1, u.size)), np.linalg.norm(np.diff(x, axis=0), axis=-1)]),
+                    axis=0)  # fmt: skip
     past = angles < theta_min
     if not past.any(axis=0).all():
         raise AtlasError(f"{where}: the tube ends before the junction's trusted edge")
@@ -349,7 +339,7 @@ def plan_end(
     try:
         ray = RaySolve(
             _NoSpline(), tube, centre, frame, low, theta_bot, theta_top + math.radians(0.5),
-            tube.v_range, grid=(24, 72),
+            tube.v_range, grid=(40, 120),
         )  # fmt: skip
     except SurfaceError as error:
         raise AtlasError(f"{where}: {error}") from error
@@ -470,10 +460,10 @@ def plan_junction(
     samples, sample_w = [], []
     for end in ends:
         v0, v1 = end.tube.v_range
-        v = np.linspace(v0, v1, 401)
-        u = np.linspace(-math.pi, math.pi, 96, endpoint=False)
+        v = np.linspace(v0, v1, 801)
+        u = np.linspace(-math.pi, math.pi, 120, endpoint=False)
         x = end.tube.embedding_derivatives(u[None, :], v[:, None]).x.reshape(-1, 3)
-        theta = angles_from(x, centre, end.axis)
+        theta = np.arccos(np.clip(_unit(x - centre) @ end.axis, -1.0, 1.0))
         band = (theta > end.theta_bot - math.radians(2.0)) & (theta <= end.theta_top + 0.02)
         samples.append(x[band] - centre)
         sample_w.append(np.full(int(band.sum()), TUBE_WEIGHT))
