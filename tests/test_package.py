@@ -23,6 +23,11 @@ GYM_IDS = [
     for suffix in ("", "-Carrot", "-Banana", "-Egg")
     for version in ("v0", "v1")  # v1: model="exact" (CHANGELOG.md)
 ] + [f"{prefix}-Random-v1" for prefix in ("RollingContact", "RollingContactGoal")]  # issue 14
+GYM_IDS += [  # v2: the whole closed surface (geometry="atlas", issue 23)
+    f"{prefix}{suffix}-v2"
+    for prefix in ("RollingContact", "RollingContactGoal")
+    for suffix in ("", "-Carrot", "-Banana", "-Egg")
+]
 
 
 def _run_python(code: str) -> subprocess.CompletedProcess[str]:

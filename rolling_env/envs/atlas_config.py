@@ -1,8 +1,9 @@
 """The validated configuration of an atlas env (``geometry="atlas"``, the v2 ids).
 
 :func:`resolve_atlas_object` turns the ``object`` argument into an
-:class:`~rolling_env.atlas.Atlas` (the one place objects are resolved: point it at a
-caching resolver when there is one); :func:`atlas_geometry` derives, once per atlas and
+:class:`~rolling_env.atlas.Atlas` (the one place objects are resolved; built-in objects and
+scans through :func:`~rolling_env.geometry.atlas_cache.resolve_atlas`);
+:func:`atlas_geometry` derives, once per atlas and
 memoised, what the engine needs: the packed charts, the closed mesh
 (:func:`~rolling_env.geometry.atlas_mesh.atlas_mesh`), the geodesic table from the goal
 sites (:func:`~rolling_env.geometry.atlas_geodesic.build_atlas_geodesics`), the object's
@@ -15,9 +16,10 @@ from __future__ import annotations
 
 import functools
 import math
-import warnings
+import os
 import weakref
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -54,9 +56,6 @@ ANALYTIC_OBJECTS: dict[str, Any] = {
 (long axis z), a capsule of radius 16 mm with a 30 mm cylinder, centred, and a torus of ring
 radius 35 mm and tube radius 14 mm (its inner equator's curvature -1/21 mm keeps the 10 mm
 sphere's margin at 0.52)."""
-FITTED_TOLERANCE = 0.5 * MM
-"""Transition tolerance of a fitted (unblended) atlas: its tube and caps are separate fits
-that agree to the fit's accuracy (tenths of a millimetre) in their overlap."""
 MESH_SPACING = 2.0 * MM
 """Vertex spacing of the distance mesh (metres): its flat faces deviate from the surface by
 about ``kappa h^2 / 8`` (0.025 mm at kappa = 50 1/m), far below the 5 mm tolerance."""
@@ -98,28 +97,27 @@ _ATLASES: dict[str, Atlas] = {}
 
 
 def fitted_atlas(name: str) -> Atlas:
-    """The built-in object ``name`` fitted as an atlas (tube and caps as fitted:
-    :func:`~rolling_env.geometry.fitted_atlas.unblended_atlas`, the kind the compiled
-    roller runs), memoised in the process."""
+    """The built-in object ``name`` as its fitted atlas of blended charts (tube and caps
+    blended into each other: :func:`~rolling_env.geometry.atlas_cache.resolve_atlas`, which
+    loads the package's shipped fit in milliseconds), memoised in the process."""
     if name not in _ATLASES:
-        from rolling_env.geometry.caps import fit_atlas_charts
-        from rolling_env.geometry.fitted_atlas import unblended_atlas
-        from rolling_env.geometry.objects import builtin_object
+        from rolling_env.geometry.atlas_cache import resolve_atlas
 
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the fit's quality notes
-            fit = fit_atlas_charts(builtin_object(name, n_points=20_000).points, source=name)
-        _ATLASES[name] = unblended_atlas(fit, tolerance=FITTED_TOLERANCE)
+        _ATLASES[name] = resolve_atlas(name)
     return _ATLASES[name]
 
 
 def resolve_atlas_object(obj: Any) -> tuple[Atlas, str]:
     """The ``object`` argument of an atlas env as ``(atlas, display name)``: an
     :class:`~rolling_env.atlas.Atlas` as is, an analytic test object by name
-    (:data:`ANALYTIC_OBJECTS`), or a built-in fitted object (:func:`fitted_atlas`).
+    (:data:`ANALYTIC_OBJECTS`), a built-in object (:func:`fitted_atlas`), or a scan: a
+    point-cloud or mesh file, or an (N, 3) array in metres, fitted as a blended atlas by
+    :func:`~rolling_env.geometry.atlas_cache.resolve_atlas` (cached on disk; a file is
+    resolved once per process).
 
-    :raises EnvConfigurationError: anything else (files and object lists are not atlas
-        objects yet).
+    :raises EnvConfigurationError: an object of another type, or several objects (the atlas
+        engine takes one per env).
+    :raises GeometryError: (subclasses) a file or array that cannot be read or fitted.
     """
     if isinstance(obj, Atlas):
         return obj, "atlas"
@@ -129,10 +127,20 @@ def resolve_atlas_object(obj: Any) -> tuple[Atlas, str]:
         return _ATLASES[obj], obj
     if isinstance(obj, str) and obj in BUILTIN_OBJECTS:
         return fitted_atlas(obj), obj
+    from rolling_env.geometry.atlas_cache import resolve_atlas
+
+    if isinstance(obj, str | os.PathLike):
+        path = Path(obj).expanduser().resolve()
+        key = f"file:{path}"
+        if key not in _ATLASES:
+            _ATLASES[key] = resolve_atlas(path)
+        return _ATLASES[key], path.stem
+    if isinstance(obj, np.ndarray) and obj.ndim == 2 and obj.shape[-1] == 3:
+        return resolve_atlas(obj), "points"
     raise EnvConfigurationError(
         "object of an atlas env (geometry='atlas', the v2 ids) must be a rolling_env.atlas."
-        f"Atlas, one of {sorted(ANALYTIC_OBJECTS)} or a built-in object {list(BUILTIN_OBJECTS)}, "
-        f"got {obj!r}"
+        f"Atlas, one of {sorted(ANALYTIC_OBJECTS)}, a built-in object {list(BUILTIN_OBJECTS)}, "
+        f"a scan's file path or an (N, 3) array of points, got {obj!r}"
     )
 
 

@@ -52,11 +52,9 @@ Kept apart from :data:`VERSIONS` (the tube ids) until the agents run on v2."""
 
 ATLAS_DEFAULT_OBJECT = "egg"
 """The object of ``RollingContact-v2`` / ``RollingContactGoal-v2`` (the fitted egg)."""
-ATLAS_OBJECTS = ("egg",)
-"""Built-in objects with a ``-v2`` id: those whose fitted atlas the compiled engine rolls on
-over the whole surface today (the unblended fit: the carrot's tip cap does not overlap its
-tube all round, the banana's fitted charts leave gaps where episodes end as
-``left_surface``; both wait for the blended atlas as a compiled chart kind)."""
+ATLAS_OBJECTS = BUILTIN_OBJECTS
+"""Built-in objects with a ``-v2`` id (``RollingContact-Carrot-v2``, ...): each the shipped
+fit of its blended atlas (:func:`~rolling_env.envs.atlas_config.fitted_atlas`)."""
 
 RANDOM_VERSIONS = ("v1",)
 """Versions of the ``*-Random-*`` ids: ``object="random"`` (``random_objects`` = 64 shapes
