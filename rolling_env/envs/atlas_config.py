@@ -3,10 +3,12 @@
 :func:`resolve_atlas_object` turns the ``object`` argument into an
 :class:`~rolling_env.atlas.Atlas` (the one place objects are resolved: point it at a
 caching resolver when there is one); :func:`atlas_geometry` derives, once per atlas and
-memoised, what the engine needs: the packed charts, the closed mesh
-(:func:`~rolling_env.geometry.atlas_mesh.atlas_mesh`), the geodesic table from the goal
-sites (:func:`~rolling_env.geometry.atlas_geodesic.build_atlas_geodesics`), the object's
-centre and size, and the area sampler of starts. :func:`make_atlas_configs` validates the
+memoised, what the engine needs: the packed charts, a closed mesh of the atlas
+(:func:`~rolling_env.geometry.atlas_geodesic.pair_mesh`, :data:`PAIR_VERTICES` vertices),
+its all-pairs geodesic tables
+(:func:`~rolling_env.geometry.atlas_geodesic.build_atlas_geodesics`: the distance and log
+map between any two contacts), the object's centre and size, and the area sampler of starts
+and goals. :func:`make_atlas_configs` validates the
 env arguments (:class:`~rolling_env.envs.arguments.EnvArguments`, one definition) and
 refuses those the atlas engine does not implement yet. No Gymnasium here.
 """
@@ -38,8 +40,13 @@ from rolling_env.envs.config import (
     task_consts,
 )
 from rolling_env.errors import EnvConfigurationError
-from rolling_env.geometry.atlas_geodesic import AtlasGeodesics, build_atlas_geodesics
-from rolling_env.geometry.atlas_mesh import AtlasMesh, atlas_mesh
+from rolling_env.geometry.atlas_geodesic import (
+    AtlasGeodesics,
+    GeodesicTables,
+    build_atlas_geodesics,
+    pair_mesh,
+)
+from rolling_env.geometry.atlas_mesh import AtlasMesh
 from rolling_env.kinematics.atlas_kernels import PackedAtlas, pack_atlas
 
 FloatArray = NDArray[np.float64]
@@ -57,14 +64,18 @@ sphere's margin at 0.52)."""
 FITTED_TOLERANCE = 0.5 * MM
 """Transition tolerance of a fitted (unblended) atlas: its tube and caps are separate fits
 that agree to the fit's accuracy (tenths of a millimetre) in their overlap."""
-MESH_SPACING = 2.0 * MM
-"""Vertex spacing of the distance mesh (metres): its flat faces deviate from the surface by
-about ``kappa h^2 / 8`` (0.025 mm at kappa = 50 1/m), far below the 5 mm tolerance."""
-GOAL_SITES = 256
-"""Goal sites (farthest-point spread vertices): the goals until distances between any two
-contacts are available."""
+PAIR_VERTICES = 2000
+"""Vertex budget of the mesh of the all-pairs geodesic tables (:func:`pair_mesh`; 6 V^2
+bytes: 23 MB). Measured (2 cores, load 3): 2.4 - 2.9 s to build on the test objects and
+the egg, against 5.9 - 6.2 s (52 MB) at the module's default 3000; the egg's and capsule's
+edges are about 2 mm (the old 2 mm env mesh had 1988 vertices on the egg), so its flat
+faces deviate from the surface by about ``kappa h^2 / 8`` (0.025 mm at kappa = 50 1/m),
+far below the 5 mm tolerance."""
 GEODESIC_RINGS = 3
-"""Stencil of the geodesic graph (about 1 % longer than the geodesic; atlas_geodesic.py)."""
+"""Stencil of the geodesic graph (the 3-ring). Measured on a 30 mm sphere at 2000 vertices
+(vertex pairs off the cut locus against great circles): 3 rings median +0.004 %, p99
+0.09 %, max 0.37 % in 2.8 s; the module's default 5 rings halves the errors in twice the
+build time (5.2 s)."""
 SIZE_MARGIN = 1.02
 """The object's size is this times the largest distance of a mesh vertex from its centre
 (points between vertices may lie a little farther out)."""
@@ -77,7 +88,7 @@ UNSUPPORTED: dict[str, str] = {
     "model": "the exact model",
     "backend": "the compiled kernels",
     "v_margin": "no v-range on an atlas",
-    "max_goal_distance": "goals at the geodesic table's sites",
+    "max_goal_distance": "goals uniform by area over the whole surface",
     "render_mode": "no renderer of the closed object yet",
     "sphere_radius_range": "no domain randomisation yet",
     "object_scale_range": "no domain randomisation yet",
@@ -142,13 +153,17 @@ class AtlasGeometry:
     """What the engine derives from an atlas (memoised per atlas: :func:`atlas_geometry`).
 
     :ivar atlas: the :class:`~rolling_env.atlas.Atlas`; ``packed`` its compiled tables.
-    :ivar mesh: its closed :class:`~rolling_env.geometry.atlas_mesh.AtlasMesh`.
-    :ivar geodesics: the :class:`~rolling_env.geometry.atlas_geodesic.AtlasGeodesics`.
+    :ivar mesh: its closed :class:`~rolling_env.geometry.atlas_mesh.AtlasMesh` (the
+        :func:`pair_mesh` of :data:`PAIR_VERTICES`: the geodesic tables' and the samplers').
+    :ivar geodesics: the all-pairs
+        :class:`~rolling_env.geometry.atlas_geodesic.AtlasGeodesics` of that mesh.
     :ivar centre: (3,) the mesh's bounding-box centre (metres); ``size`` the object's radius
         about it (metres, :data:`SIZE_MARGIN`): the scale of the contact point features.
-    :ivar face_cdf: (F,) cumulative face areas over the total (the start sampler).
-    :ivar length_scale: the largest tabulated geodesic distance (metres): the dense
-        reward's object range ``L``.
+    :ivar face_cdf: (F,) cumulative face areas over the total (the sampler of starts and
+        goals).
+    :ivar length_scale: the largest distance of the all-pairs table (metres; the mesh's
+        diameter, the longest geodesic between vertices): the dense reward's object range
+        ``L``.
     :ivar chart_scales: (C, 4) ``a0, a_half, b0, b_half`` of each chart's coordinates.
     """
 
@@ -163,9 +178,10 @@ class AtlasGeometry:
     chart_scales: FloatArray
 
     @functools.cached_property
-    def geo(self) -> tuple[Any, ...]:
-        """The geodesics' arrays in the lookup kernels' order."""
-        return self.geodesics.arrays()
+    def geo(self) -> GeodesicTables:
+        """The geodesic tables, the lookup kernels' one ``tables`` argument
+        (:meth:`~rolling_env.geometry.atlas_geodesic.AtlasGeodesics.tables`)."""
+        return self.geodesics.tables()
 
 
 def _chart_scales(atlas: Atlas) -> FloatArray:
@@ -186,14 +202,14 @@ _GEOMETRY: weakref.WeakKeyDictionary[Atlas, AtlasGeometry] = weakref.WeakKeyDict
 
 
 def atlas_geometry(atlas: Atlas) -> AtlasGeometry:
-    """The :class:`AtlasGeometry` of ``atlas`` (built once per atlas object: the mesh at
-    :data:`MESH_SPACING`, the table from :data:`GOAL_SITES` sites)."""
+    """The :class:`AtlasGeometry` of ``atlas`` (built once per atlas object: the mesh of
+    about :data:`PAIR_VERTICES` vertices and its all-pairs tables)."""
     cached = _GEOMETRY.get(atlas)
     if cached is not None:
         return cached
     packed = pack_atlas(atlas)
-    mesh = atlas_mesh(atlas, MESH_SPACING)
-    geodesics = build_atlas_geodesics(atlas, mesh, GOAL_SITES, rings=GEODESIC_RINGS)
+    mesh = pair_mesh(atlas, PAIR_VERTICES)
+    geodesics = build_atlas_geodesics(atlas, mesh, rings=GEODESIC_RINGS)
     vertices = mesh.mesh.vertices
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     size = SIZE_MARGIN * float(np.linalg.norm(vertices - centre, axis=1).max())
@@ -271,7 +287,6 @@ class AtlasConfig(ArgumentsView):
         out[ak.A_CX : ak.A_CZ + 1] = geometry.centre
         out[ak.A_SIZE] = geometry.size
         out[ak.A_CHARTS] = len(geometry.atlas.charts)
-        out[ak.A_MATCH] = ak.SITE_MATCH * geometry.size
         return out
 
 
@@ -325,7 +340,8 @@ SAMPLE_ATTEMPTS = 50
 
 
 def sample_contacts(config: AtlasConfig, rng: np.random.Generator, count: int) -> tuple[Any, ...]:
-    """``count`` object contacts uniform by area over the whole closed surface: a mesh face
+    """``count`` object contacts uniform by area over the whole closed surface (the starts
+    and the goals): a mesh face
     by area, a uniform point of it, projected on the surface by the chart of the face's
     first corner and located in the chart of largest margin;
     contacts with a curvature margin ``min_i (1 + R_s k_i)`` below ``SINGULARITY_MARGIN``

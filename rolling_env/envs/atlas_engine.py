@@ -15,10 +15,12 @@ quaternion of ``A``, sphere body -> the chart's contact frame) plus its goal row
   distances, success, reward, episode ends.
 
 It presents the engines' public interface (:mod:`.engine_base`), so the single, goal, vector
-and SB3 envs are the same thin views as over the tube engine. Starts are uniform by area
-over the whole surface; goals are the geodesic table's sites (farthest-point spread over
-the surface) with a sphere contact and spin sampled as v1's. Row ``i`` reset from a
-generator seeded with ``s`` is exactly the single env's ``reset(seed=s)``.
+and SB3 envs are the same thin views as over the tube engine. Starts and goal contacts are
+sampled alike, uniform by area over the whole surface
+(:func:`~rolling_env.envs.atlas_config.sample_contacts`), each with a sphere contact and
+spin sampled as v1's; the object distance between any two contacts is the atlas geodesic
+(:mod:`rolling_env.geometry.atlas_geodesic`). Row ``i`` reset from a generator seeded with
+``s`` is exactly the single env's ``reset(seed=s)``.
 
 State vectors (``info["state"]``, :meth:`AtlasEngine.state`, the reset options
 ``initial_state`` / ``goal``): ``[chart, a, b, q_w, q_x, q_y, q_z]`` (7,).
@@ -279,8 +281,9 @@ class AtlasEngine(EngineBase):
         :param rng: sample one episode at a time from this generator (a single env's
             ``np_random``); otherwise from the rows' own generators or the pool.
         :param options: ``{"initial_state": s0, "goal": s*}``, each a state vector
-            ``[chart, a, b, q_w, q_x, q_y, q_z]`` (7,) or one per row (len(rows), 7); the
-            goal's contact must be a goal site (:attr:`goal_sites`).
+            ``[chart, a, b, q_w, q_x, q_y, q_z]`` (7,) or one per row (len(rows), 7): any
+            contact inside its chart's trusted region, away from the singularity (the goal
+            too: the distance is measured between any two contacts).
         """
         if rows is None:
             self._autoreset_rows = np.zeros(0, dtype=np.intp)
@@ -317,25 +320,17 @@ class AtlasEngine(EngineBase):
         self._set_episodes(rows, start_rows, goal_rows)
 
     def _sample(self, count: int, rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
-        """Start and goal state vectors (count, 7): the start contact uniform by area, its
-        sphere contact and spin (:func:`sample_sphere`), the goal site uniform over the
-        sites, its sphere contact and spin, in this order from ``rng``."""
+        """Start and goal state vectors (count, 7), each a contact uniform by area over the
+        whole surface (:func:`sample_contacts`) with its sphere contact and spin
+        (:func:`sample_sphere`): the start's contact, sphere and spin, then the goal's, in
+        this order from ``rng``."""
         cfg = self.config
-        geo = cfg.geometry.geodesics
-        chart, a, b = sample_contacts(cfg, rng, count)
-        start = np.empty((count, STATE_WIDTH))
-        start[:, 0], start[:, 1], start[:, 2] = chart, a, b
-        sphere = sample_sphere(rng, count)
-        start[:, 3:] = rotation_to_quaternion(chart_to_rotation(*sphere.T))
-        site = rng.integers(len(geo.sites), size=count)
-        goal = np.empty((count, STATE_WIDTH))
-        goal[:, 0], goal[:, 1], goal[:, 2] = (
-            geo.site_chart[site],
-            geo.site_a[site],
-            geo.site_b[site],
-        )
-        sphere = sample_sphere(rng, count)
-        goal[:, 3:] = rotation_to_quaternion(chart_to_rotation(*sphere.T))
+        start, goal = np.empty((count, STATE_WIDTH)), np.empty((count, STATE_WIDTH))
+        for out in (start, goal):
+            chart, a, b = sample_contacts(cfg, rng, count)
+            out[:, 0], out[:, 1], out[:, 2] = chart, a, b
+            sphere = sample_sphere(rng, count)
+            out[:, 3:] = rotation_to_quaternion(chart_to_rotation(*sphere.T))
         return start, goal
 
     def _draw(self, count: int) -> tuple[FloatArray, FloatArray]:
@@ -363,9 +358,8 @@ class AtlasEngine(EngineBase):
         rotation = quaternion_to_rotation(goals[:, 3:])  # A*: body -> goal contact frame
         orientation = np.einsum("nki,nkj->nij", frames, rotation)  # R* = F^T A*
         sphere = -rotation[:, 2, :]  # n_s* = -A*^T e_z
-        site = self._site_of(points)
         out = np.empty((rows.size, ak.N_GOAL_ATLAS))
-        out[:, ak.GA_SITE] = site
+        out[:, ak.GA_CHART], out[:, ak.GA_A], out[:, ak.GA_B] = chart, goals[:, 1], goals[:, 2]
         out[:, ak.GA_P : ak.GA_P + 3] = points
         out[:, ak.GA_N : ak.GA_N + 3] = frames[:, 2]
         out[:, ak.GA_NS : ak.GA_NS + 3] = sphere
@@ -383,28 +377,6 @@ class AtlasEngine(EngineBase):
         self.step_status[rows] = 0
         self.chart_switches[rows] = 0
         self._observe(rows)
-
-    def _site_of(self, points: FloatArray) -> NDArray[np.int64]:
-        """The goal site at each point (its table row); :class:`EnvConfigurationError` for
-        a point that is not one."""
-        geo = self.config.geometry.geodesics
-        distance = np.linalg.norm(points[:, None, :] - geo.site_points[None], axis=2)
-        site = np.argmin(distance, axis=1)
-        far = distance[np.arange(len(site)), site] > self.aconsts[ak.A_MATCH]
-        if np.any(far):
-            raise EnvConfigurationError(
-                "options['goal']: the goal contact must be a goal site of the distance table "
-                "(the rows of env.unwrapped.engine.goal_sites), got a contact "
-                f"{float(distance[np.flatnonzero(far)[0]].min()):.3g} m from the nearest"
-            )
-        return site.astype(np.int64)
-
-    @property
-    def goal_sites(self) -> FloatArray:
-        """The goal sites as ``(chart, a, b)`` rows (S, 3): the contacts goals are drawn
-        from (a reset option ``goal`` takes one of them with a quaternion)."""
-        geo = self.config.geometry.geodesics
-        return np.stack([geo.site_chart, geo.site_a, geo.site_b], axis=1).astype(np.float64)
 
     def _option_states(self, value: Any, name: str, count: int) -> FloatArray | None:
         """A reset option as (count, 7) checked state vectors."""
@@ -430,14 +402,24 @@ class AtlasEngine(EngineBase):
                 f"finite and the quaternion of norm 1, got {bad.tolist()}"
             )
         cfg = self.config
-        _, _, margin = contact_frames(cfg, chart.astype(np.int64), states[:, 1], states[:, 2])
         inside = np.array(
-            [cfg.atlas.charts[int(c)].margin(a, b) > 0.0 for c, a, b in states[:, :3]]
+            [float(cfg.atlas.charts[int(c)].margin(a, b)) for c, a, b in states[:, :3]]
         )
-        if not np.all(inside & (margin > SINGULARITY_STOP)):
+        if not np.all(inside > 0.0):
+            row = int(np.flatnonzero(~(inside > 0.0))[0])
             raise EnvConfigurationError(
-                f"options[{name!r}]: the contact must lie inside its chart's trusted region and "
-                f"away from the singularity (min_i (1 + R_s k_i) > 0.02), got {states[0].tolist()}"
+                f"options[{name!r}]: the contact must lie inside its chart's trusted region "
+                f"(margin > 0), got chart {int(chart[row])} at (a, b) = "
+                f"({states[row, 1]!r}, {states[row, 2]!r}) with margin {inside[row]:.3g} "
+                f"(state {states[row].tolist()})"
+            )
+        _, _, margin = contact_frames(cfg, chart.astype(np.int64), states[:, 1], states[:, 2])
+        if not np.all(margin > SINGULARITY_STOP):
+            row = int(np.flatnonzero(~(margin > SINGULARITY_STOP))[0])
+            raise EnvConfigurationError(
+                f"options[{name!r}]: the contact must lie away from the singularity "
+                f"(min_i (1 + R_s k_i) > {SINGULARITY_STOP}), got {margin[row]:.3g} at "
+                f"{states[row].tolist()}"
             )
         states[:, 3:] /= norm[:, None]
         return states
@@ -539,11 +521,13 @@ class AtlasEngine(EngineBase):
         cost = np.ascontiguousarray(_info_values(info, "action_cost", shape), dtype=np.float64)
         failed = failed_flags(achieved_goal, desired_goal, info).astype(np.float64)
         out = np.empty(a2.shape[0])
+        located = np.empty(a2.shape[0], np.bool_)
         geometry = self.config.geometry
         ak.encoded_rewards(
             a2, d2, cost.reshape(-1), np.ascontiguousarray(failed).reshape(-1),
-            geometry.packed, geometry.geo, self.consts, self.aconsts, out,
+            geometry.packed, geometry.geo, self.consts, self.aconsts, out, located,
         )  # fmt: skip
+        self._check_located(located, a2, d2)
         return out.item() if shape == () else out.reshape(shape)
 
     def goal_distances(
@@ -551,10 +535,23 @@ class AtlasEngine(EngineBase):
     ) -> tuple[FloatArray, BoolArray]:
         """Task distance (metres) and success of goal encodings (..., goal_dim)."""
         shape, a2, d2 = self._pairs(achieved_goal, desired_goal)
-        out = np.empty((a2.shape[0], 5))
+        out = np.empty((a2.shape[0], 6))
         geometry = self.config.geometry
         ak.encoded_distances(a2, d2, geometry.packed, geometry.geo, self.consts, self.aconsts, out)
+        self._check_located(out[:, 5] > 0.0, a2, d2)
         return out[:, 0].reshape(shape), (out[:, 4] > 0.0).reshape(shape)
+
+    def _check_located(self, located: BoolArray, achieved: FloatArray, desired: FloatArray) -> None:
+        """Refuse goal encodings whose point is on no chart of the object (not an encoding
+        this env made: its object distance is undefined), naming the first such row."""
+        if np.all(located):
+            return
+        row = int(np.flatnonzero(~located)[0])
+        raise EnvConfigurationError(
+            f"goal encodings must be points on the object's surface (p - c) / size; row {row} "
+            f"(achieved {achieved[row, :3].tolist()}, desired {desired[row, :3].tolist()}) "
+            "has a point that no chart of the atlas holds"
+        )
 
 
 def _is_real(value: Any) -> bool:

@@ -10,6 +10,15 @@ the task distances, success, the singular / left-surface flags, the reward
 (:func:`rolling_env.envs.kernels.reward`, the one definition) and the episode ends, into the
 same ``kernels.X_*`` rows as the tube engine.
 
+The object term is the atlas geodesic between any two contacts
+(:mod:`rolling_env.geometry.atlas_geodesic`: all-pairs tables over a coarse mesh, looked up
+at a contact in any chart; :class:`~rolling_env.geometry.atlas_geodesic.GeodesicTables`,
+the kernels' ``geo`` argument). Each goal row carries the goal contact's chart and
+coordinates, so the step's object error is
+:func:`~rolling_env.geometry.atlas_geodesic.atlas_log_kernel` from the contact to the goal
+contact, and its length ``d_obj`` is that kernel's distance, the same operations as
+:func:`~rolling_env.geometry.atlas_geodesic.atlas_distance_kernel` (:func:`pair_distance`).
+
 Chart-free quantities (continuous across chart switches): the contact point and normal in
 the object frame, the sphere contact ``n_s``, the sphere's orientation ``R = F^T A`` in the
 object frame (``F`` the contact frame rows), the principal curvatures, every distance and
@@ -21,12 +30,13 @@ contact frame) and the chart's index and coordinates.
 Goal encodings (achieved and desired, chart-free): ``(p - c) / size`` (3; ``c``, ``size``
 the object's centre and radius, :class:`~rolling_env.envs.atlas_config.AtlasGeometry`),
 then with the sphere term ``n_s`` (3), then with spin the first two columns of ``R`` (6).
-:func:`encoded_terms` computes the distances of two encodings (``compute_reward``): the
-achieved contact is located on the atlas from its point (every chart's inverse, the largest
-margin: :func:`rolling_env.kinematics.atlas_kernels._locate`), the desired one is a goal
-site when its point is one (to :data:`SITE_MATCH` x size), and :func:`pair_distance` is the
-one call that measures the object term between them (the swap point for distances between
-any two contacts).
+:func:`encoded_terms` computes the distances of two encodings (``compute_reward``, HER):
+the achieved and the desired contact are each located on the atlas from their points the
+same way (every chart's inverse, the largest margin:
+:func:`rolling_env.kinematics.atlas_kernels._locate`), and :func:`pair_distance` measures
+the object term between them, so a relabelled goal anywhere on the surface gets the same
+geodesic as a sampled one. An encoding whose point no chart holds (not an encoding of this
+object) is reported as not located (the engine refuses it by name), never measured.
 
 Units: metres, radians.
 """
@@ -61,8 +71,11 @@ from rolling_env.envs.kernels import (
     sphere_read_off,
     write_goal_frame,
 )
-from rolling_env.geometry.atlas_geodesic import atlas_distance_kernel, atlas_log_kernel
-from rolling_env.geometry.geodesic import normal_section_arc
+from rolling_env.geometry.atlas_geodesic import (
+    GeodesicTables,
+    atlas_distance_kernel,
+    atlas_log_kernel,
+)
 from rolling_env.kinematics.atlas_charts import chart_inverse, chart_jet
 from rolling_env.kinematics.atlas_kernels import OUTSIDE_ATLAS, _locate
 from rolling_env.kinematics.compiled_surface import NON_FINITE, OK, OUT_OF_RANGE
@@ -79,19 +92,16 @@ FEATURE_NAMES = (
 N_ATLAS_FEATURES = len(FEATURE_NAMES)
 F_P, F_N, F_NS, F_R, F_PSI, F_K, F_CHART = 0, 3, 6, 9, 15, 17, 19
 
-# Columns of the goal rows (B, N_GOAL_ATLAS): the goal site, its point and normal (object
-# frame), its sphere contact and the sphere's orientation R* (row-major, body -> object).
-GA_SITE, GA_P, GA_N, GA_NS, GA_R = 0, 1, 4, 7, 10
-N_GOAL_ATLAS = 19
+# Columns of the goal rows (B, N_GOAL_ATLAS): the goal contact's chart and coordinates
+# (a, b) there, its point and normal (object frame), its sphere contact and the sphere's
+# orientation R* (row-major, body -> object).
+GA_CHART, GA_A, GA_B, GA_P, GA_N, GA_NS, GA_R = 0, 1, 2, 3, 6, 9, 12
+N_GOAL_ATLAS = 21
 
-# The atlas constants (the ``aconsts`` array): the object's centre and size (metres), the
-# number of charts and the site-match distance (metres).
-A_CX, A_CY, A_CZ, A_SIZE, A_CHARTS, A_MATCH = range(6)
-N_ATLAS_CONSTS = 6
-SITE_MATCH = 1e-5
-"""A desired goal's point is the goal site nearest to it when closer than this times the
-object's size (float32 encodings round at about 6e-8 of it; the sites are millimetres
-apart)."""
+# The atlas constants (the ``aconsts`` array): the object's centre and size (metres) and
+# the number of charts.
+A_CX, A_CY, A_CZ, A_SIZE, A_CHARTS = range(5)
+N_ATLAS_CONSTS = 5
 FAILED_STATUS = (OUTSIDE_ATLAS, OUT_OF_RANGE)
 """Step statuses that end an episode as ``left_surface`` (no chart holds the contact, or a
 substep left its chart's domain); ``NON_FINITE`` is ``singular``."""
@@ -210,24 +220,15 @@ def spin_error(r_a: Any, n_a: Any, ns_a: Any, r_d: Any, n_d: Any, ns_d: Any) -> 
 # ----------------------------------------------------------------------------- distances
 @_jit
 def pair_distance(
-    site: int, c: int, a: float, b: float, p: FloatArray, n: FloatArray, p_d: Any, n_d: Any,
-    geo: Any,
+    c: int, a: float, b: float, p: FloatArray, n: FloatArray,
+    c_d: int, a_d: float, b_d: float, p_d: FloatArray, n_d: FloatArray, geo: GeodesicTables,
 ) -> float:  # fmt: skip
     """The object term ``d_obj`` (metres) from the contact ``(c, a, b)`` at point ``p``
-    (normal ``n``) to the goal: the atlas geodesic table's distance from goal site ``site``
-    (:func:`~rolling_env.geometry.atlas_geodesic.atlas_distance_kernel`); for a goal that
-    is not a site (``site < 0``: a relabelled goal) the normal-section arc of the chord to
-    the goal point ``p_d`` (normal ``n_d``), exact near the goal and on spheres, an
-    approximation far from it, until distances between any two contacts are available.
-    The one place the object distance is measured (swap it for a pairwise geodesic)."""
-    if site >= 0:
-        return atlas_distance_kernel(
-            site, c, a, b, p, n, geo[0], geo[1], geo[2], geo[3], geo[4], geo[5], geo[6],
-            geo[7], geo[8], geo[9], geo[10], geo[11],
-        )  # fmt: skip
-    cx, cy, cz = p_d[0] - p[0], p_d[1] - p[1], p_d[2] - p[2]
-    dn = (n_d[0] - n[0]) * cx + (n_d[1] - n[1]) * cy + (n_d[2] - n[2]) * cz
-    return normal_section_arc(math.sqrt(cx * cx + cy * cy + cz * cz), dn)
+    (normal ``n``) to the goal contact ``(c_d, a_d, b_d)`` at ``p_d`` (normal ``n_d``), each
+    in a chart holding it: the atlas geodesic between them
+    (:func:`~rolling_env.geometry.atlas_geodesic.atlas_distance_kernel`; symmetric, zero at
+    the same contact). :func:`observe_atlas` takes the same value from the log map."""
+    return atlas_distance_kernel(c, a, b, p, n, c_d, a_d, b_d, p_d, n_d, geo)
 
 
 @_jit
@@ -298,49 +299,40 @@ _IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 @_jit
 def encoded_terms(
-    achieved: FloatArray, desired: FloatArray, atlas: Any, geo: Any, consts: FloatArray,
-    aconsts: FloatArray, scratch: FloatArray,
-) -> tuple[float, float, float, float, bool]:  # fmt: skip
+    achieved: FloatArray, desired: FloatArray, atlas: Any, geo: GeodesicTables,
+    consts: FloatArray, aconsts: FloatArray, scratch: FloatArray,
+) -> tuple[tuple[float, float, float, float, bool], bool]:  # fmt: skip
     """:func:`terms` of two goal encodings (module docstring): the definition behind
-    ``compute_reward`` and the goal variant's step reward.
+    ``compute_reward`` and the goal variant's step reward, and whether both encodings'
+    points lie on the surface (``False``: no chart holds one of them; the terms are then
+    those of ``d_obj = 0`` and must not be used).
 
-    :param scratch: (2, 3) float64 work space (the located point and normal).
+    :param scratch: (4, 3) float64 work space (the located points and normals).
     """
     cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
     use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
+    located = True
     d_obj = 0.0
     n_a = (0.0, 0.0, 1.0)
     n_d = (0.0, 0.0, 1.0)
     if consts[C_SLOT_OBJECT] >= 0.0 or use_q:
         p_a = (cx + size * achieved[0], cy + size * achieved[1], cz + size * achieved[2])
         p_d = (cx + size * desired[0], cy + size * desired[1], cz + size * desired[2])
+        # both contacts located alike: the chart of largest margin and the surface point
+        # X(a, b) there (an encoding is float32, a few nanometres off the surface)
         c, ta, tb, margin = _locate(atlas, -1, 0.0, 0.0, p_a)
-        site = -1
-        best = aconsts[A_MATCH]
-        site_points, site_normals = geo[9], geo[10]
-        for s in range(site_points.shape[0]):
-            e0 = site_points[s, 0] - p_d[0]
-            e1 = site_points[s, 1] - p_d[1]
-            e2 = site_points[s, 2] - p_d[2]
-            dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            if dist <= best:
-                site, best = s, dist
-        if site >= 0:
-            n_d = (site_normals[site, 0], site_normals[site, 1], site_normals[site, 2])
-        else:
-            cd, da, db, margin_d = _locate(atlas, -1, 0.0, 0.0, p_d)
-            if cd >= 0 and margin_d > -math.inf:
-                n_d = contact_geometry(atlas, cd, da, db)[3]
-        if c >= 0 and margin > -math.inf:
-            x, _, _, z_g, _, _, _ = contact_geometry(atlas, c, ta, tb)
-            n_a = z_g
+        cd, da, db, margin_d = _locate(atlas, -1, 0.0, 0.0, p_d)
+        located = margin > -math.inf and margin_d > -math.inf
+        if located:
+            x, _, _, z_a, _, _, _ = contact_geometry(atlas, c, ta, tb)
+            x_d, _, _, z_d, _, _, _ = contact_geometry(atlas, cd, da, db)
+            n_a, n_d = z_a, z_d
             for j in range(3):
-                scratch[0, j] = x[j]
-                scratch[1, j] = z_g[j]
-            d_obj = pair_distance(site, c, ta, tb, scratch[0], scratch[1], p_d, n_d, geo)
-        else:  # a point no chart holds (not an env's encoding): the chord
-            e0, e1, e2 = p_d[0] - p_a[0], p_d[1] - p_a[1], p_d[2] - p_a[2]
-            d_obj = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                scratch[0, j], scratch[1, j] = x[j], z_a[j]
+                scratch[2, j], scratch[3, j] = x_d[j], z_d[j]
+            d_obj = pair_distance(
+                c, ta, tb, scratch[0], scratch[1], cd, da, db, scratch[2], scratch[3], geo
+            )
     k = 3
     ns_a = (0.0, 0.0, 1.0)
     ns_d = (0.0, 0.0, 1.0)
@@ -360,38 +352,48 @@ def encoded_terms(
             ns_d = (-(r_d[0] * n_d[0] + r_d[3] * n_d[1] + r_d[6] * n_d[2]),
                     -(r_d[1] * n_d[0] + r_d[4] * n_d[1] + r_d[7] * n_d[2]),
                     -(r_d[2] * n_d[0] + r_d[5] * n_d[1] + r_d[8] * n_d[2]))  # fmt: skip
-    return terms(d_obj, ns_a, r_a, n_a, ns_d, r_d, n_d, consts)
+    return terms(d_obj, ns_a, r_a, n_a, ns_d, r_d, n_d, consts), located
 
 
 @_jit
 def encoded_rewards(
     achieved: FloatArray, desired: FloatArray, cost: FloatArray, failed: FloatArray,
-    atlas: Any, geo: Any, consts: FloatArray, aconsts: FloatArray, out: FloatArray,
+    atlas: Any, geo: GeodesicTables, consts: FloatArray, aconsts: FloatArray,
+    out: FloatArray, located: NDArray[np.bool_],
 ) -> None:  # fmt: skip
     """:func:`~rolling_env.envs.kernels.reward` of goal encodings (N, g) with per-row
-    ``cost`` and ``failed`` (N,) (failed where > 0) into ``out`` (N,): ``compute_reward``."""
-    scratch = np.empty((2, 3))
+    ``cost`` and ``failed`` (N,) (failed where > 0) into ``out`` (N,): ``compute_reward``;
+    ``located`` (N,) whether both encodings of a row lie on the surface (``out`` is 0
+    where not: the caller refuses such rows)."""
+    scratch = np.empty((4, 3))
     for i in range(achieved.shape[0]):
-        total, d_obj, d_sph, e_psi, ok = encoded_terms(
+        (total, d_obj, d_sph, e_psi, ok), found = encoded_terms(
             achieved[i], desired[i], atlas, geo, consts, aconsts, scratch
         )
-        out[i] = reward(total, d_obj, d_sph, e_psi, ok, cost[i], failed[i] > 0.0, consts)
+        located[i] = found
+        out[i] = 0.0
+        if found:
+            out[i] = reward(total, d_obj, d_sph, e_psi, ok, cost[i], failed[i] > 0.0, consts)
 
 
 @_jit
 def encoded_distances(
-    achieved: FloatArray, desired: FloatArray, atlas: Any, geo: Any, consts: FloatArray,
-    aconsts: FloatArray, out: FloatArray,
+    achieved: FloatArray, desired: FloatArray, atlas: Any, geo: GeodesicTables,
+    consts: FloatArray, aconsts: FloatArray, out: FloatArray,
 ) -> None:  # fmt: skip
-    """:func:`encoded_terms` of goal encodings (N, g) into ``out`` (N, 5): total, d_obj,
-    d_sph, spin, success."""
-    scratch = np.empty((2, 3))
+    """:func:`encoded_terms` of goal encodings (N, g) into ``out`` (N, 6): total, d_obj,
+    d_sph, spin, success, located (1 where both encodings lie on the surface, else 0 and
+    the other columns 0)."""
+    scratch = np.empty((4, 3))
     for i in range(achieved.shape[0]):
-        total, d_obj, d_sph, e_psi, ok = encoded_terms(
+        (total, d_obj, d_sph, e_psi, ok), found = encoded_terms(
             achieved[i], desired[i], atlas, geo, consts, aconsts, scratch
         )
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = total, d_obj, d_sph, e_psi
-        out[i, 4] = 1.0 if ok else 0.0
+        out[i, :] = 0.0
+        if found:
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = total, d_obj, d_sph, e_psi
+            out[i, 4] = 1.0 if ok else 0.0
+            out[i, 5] = 1.0
 
 
 # ----------------------------------------------------------------------------- observe
@@ -399,7 +401,8 @@ def encoded_distances(
 def observe_atlas(
     chart: NDArray[np.int64], a: FloatArray, b: FloatArray, quat: FloatArray,
     status: NDArray[np.int8], goals: FloatArray, goal_codes: FloatArray, cost: FloatArray,
-    elapsed: NDArray[np.int64], stepped: bool, atlas: Any, geo: Any, chart_scales: FloatArray,
+    elapsed: NDArray[np.int64], stepped: bool, atlas: Any, geo: GeodesicTables,
+    chart_scales: FloatArray,
     consts: FloatArray, aconsts: FloatArray, out: FloatArray, extras: FloatArray,
 ) -> None:  # fmt: skip
     """Per-row observation, distances, reward and episode ends (module docstring).
@@ -409,11 +412,12 @@ def observe_atlas(
     :param b: (B,) second chart coordinate.
     :param quat: (B, 4) quaternion of ``A``.
     :param status: (B,) the step's statuses (``OK`` after a reset).
-    :param goals: (B, :data:`N_GOAL_ATLAS`) goal rows; ``goal_codes`` (B, g) their
-        encodings.
+    :param goals: (B, :data:`N_GOAL_ATLAS`) goal rows (the goal contact's chart,
+        coordinates, point, normal; sphere contact, orientation); ``goal_codes`` (B, g)
+        their encodings.
     :param cost: (B,) action costs; ``elapsed`` (B,) steps, incremented if ``stepped``.
     :param atlas: the :class:`~rolling_env.kinematics.atlas_kernels.PackedAtlas`;
-        ``geo`` the atlas geodesics' arrays (``AtlasGeodesics.arrays()``).
+        ``geo`` the atlas geodesic tables (``AtlasGeodesics.tables()``).
     :param chart_scales: (C, 4) ``a0, a_half, b0, b_half``: chart coordinate features
         ``(a - a0) / a_half``, ``(b - b0) / b_half`` (clipped to [-1, 1]).
     :param consts: the ``kernels.C_*`` constants; ``aconsts`` the ``A_*`` ones.
@@ -429,8 +433,9 @@ def observe_atlas(
     frame = np.empty((3, 3))
     shape = np.empty(3)
     point = np.empty(3)
-    normal = np.empty(3)
-    scratch = np.empty((2, 3))
+    goal_point = np.empty(3)
+    goal_normal = np.empty(3)
+    scratch = np.empty((4, 3))
     achieved = np.empty(g)
     desired = np.empty(g)
     for r in range(chart.shape[0]):
@@ -459,11 +464,10 @@ def observe_atlas(
         gr = goals[r]
         for j in range(g):
             o[N_ATLAS_FEATURES + j] = goal_codes[r, j]
-        site = int(gr[GA_SITE])
         for j in range(3):
             point[j] = x[j]
-            normal[j] = z_g[j]
             frame[0, j], frame[1, j], frame[2, j] = x_g[j], y_g[j], z_g[j]
+            goal_point[j], goal_normal[j] = gr[GA_P + j], gr[GA_N + j]
         shape[0], shape[1], shape[2] = k_xx, k_xy, k_yy
         ns = (n_x, n_y, n_z)
         ns_d = (gr[GA_NS], gr[GA_NS + 1], gr[GA_NS + 2])
@@ -472,9 +476,11 @@ def observe_atlas(
             gr[GA_R], gr[GA_R + 1], gr[GA_R + 2], gr[GA_R + 3], gr[GA_R + 4], gr[GA_R + 5],
             gr[GA_R + 6], gr[GA_R + 7], gr[GA_R + 8],
         )  # fmt: skip
+        # the log map to the goal contact; its length is pair_distance's value (the same
+        # lookup and blend, frame[2] the normal), so d_obj is not measured twice
         e_x, e_y, d_obj = atlas_log_kernel(
-            site, c, a[r], b[r], point, frame, shape, geo[0], geo[1], geo[2], geo[3],
-            geo[4], geo[5], geo[6], geo[7], geo[8], geo[9], geo[10], geo[11],
+            c, a[r], b[r], point, frame, shape, int(gr[GA_CHART]), gr[GA_A], gr[GA_B],
+            goal_point, goal_normal, geo,
         )  # fmt: skip
         if goal_frame:
             s_x = s_y = spin = 0.0
@@ -507,10 +513,12 @@ def observe_atlas(
                     achieved[k + j] = _f32(o[F_R + j])
             for j in range(g):
                 desired[j] = _f32(goal_codes[r, j])
-            g_total, g_obj, g_sph, g_psi, g_ok = encoded_terms(
+            goal_terms, found = encoded_terms(
                 achieved, desired, atlas, geo, consts, aconsts, scratch
             )
-            goal_terms = (g_total, g_obj, g_sph, g_psi, g_ok)
+            if not found:  # never for the env's own encodings (on the surface to float32
+                # rounding, a few nm); a guard so that no unmeasured term is rewarded
+                goal_terms = (total, d_obj, d_sph, e_psi, ok)
         else:
             goal_terms = (total, d_obj, d_sph, e_psi, ok)
         finish_row(
