@@ -1,6 +1,7 @@
 """The v2 envs on the whole closed surface (rolling_env/envs/atlas_engine.py): the Gymnasium
 API, the step against the compiled atlas roller, rolling over poles and caps with chart
-switches, whole-surface starts and goals, bounds, compute_reward, single == vector row."""
+switches, whole-surface starts and goals, bounds, compute_reward and relabelled goals on the
+pairwise geodesic, single == vector row."""
 
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ from rolling_env.envs.atlas_engine import AtlasEngine
 from rolling_env.envs.engine import RollingContactEngine
 from rolling_env.envs.registration import ATLAS_VERSIONS
 from rolling_env.errors import EnvConfigurationError
+from rolling_env.geometry.atlas_geodesic import Contacts, atlas_distance
 from rolling_env.kinematics.atlas_kernels import AtlasState, CompiledAtlasRoller
+from rolling_env.kinematics.exact import contact_geometry
 
 V2 = ATLAS_VERSIONS["v2"]
 
@@ -124,24 +127,24 @@ def test_rolling_over_the_poles_switches_charts_and_stays_continuous(object_name
     assert obs[:, 2].max() * size > 0.99 * engine.config.geometry.mesh.mesh.vertices[:, 2].max()
 
 
-def test_starts_are_uniform_by_area_over_the_caps_too():
+def test_starts_and_goals_are_uniform_by_area_over_the_caps_too():
     """On the capsule (radius r = 16 mm, cylinder L = 30 mm, centred) the hemispheres hold
-    2r / (2r + L) of the area; sampled starts land there at that rate (binomial: 20000
-    draws, std 0.0035; 0.015 allows 4 std plus the flat mesh's area bias, < 0.1 %)."""
+    2r / (2r + L) of the area; sampled starts and goals (the same sampler) land there at
+    that rate (binomial: 20000 draws, std 0.0035; 0.015 allows 4 std plus the flat mesh's
+    area bias, < 0.2 % at its 2 mm edges) and are not the same contacts."""
     engine = _env("capsule").unwrapped.engine
     starts, goals = engine._sample(20_000, np.random.default_rng(0))
-    points, _, _ = contact_frames(
-        engine.config, starts[:, 0].astype(np.int64), starts[:, 1], starts[:, 2]
-    )
-    on_caps = np.mean(np.abs(points[:, 2]) > 0.015)
-    assert abs(on_caps - 32 / 62) < 0.015
-    # every chart is used, the caps' charts included
-    assert set(np.unique(starts[:, 0]).astype(int)) == {0, 1, 2}
-    # goals (the sites, farthest-point spread) cover the caps about by area as well
-    g_points, _, _ = contact_frames(
-        engine.config, goals[:, 0].astype(np.int64), goals[:, 1], goals[:, 2]
-    )
-    assert abs(np.mean(np.abs(g_points[:, 2]) > 0.015) - 32 / 62) < 0.06
+    for states in (starts, goals):
+        points, _, _ = contact_frames(
+            engine.config, states[:, 0].astype(np.int64), states[:, 1], states[:, 2]
+        )
+        on_caps = np.mean(np.abs(points[:, 2]) > 0.015)
+        assert abs(on_caps - 32 / 62) < 0.015
+        # every chart is used, the caps' charts included
+        assert set(np.unique(states[:, 0]).astype(int)) == {0, 1, 2}
+    assert not np.any(np.all(starts[:, :3] == goals[:, :3], axis=1))
+    # goals are spread over the surface, not a few sites: (almost) all distinct points
+    assert len(np.unique(goals[:, 1:3], axis=0)) == len(goals)
 
 
 @pytest.mark.parametrize("object_name", ["capsule", "torus", "egg"])
@@ -163,6 +166,18 @@ def test_long_random_runs_stay_in_bounds_without_nan(object_name):
         assert switches > 0
 
 
+def _points(atlas, states):
+    """Contacts of state rows ``[chart, a, b, ...]`` with points and normals from the numpy
+    charts (rolling_env.kinematics.exact: independent of the env's compiled chart jets)."""
+    chart = states[:, 0].astype(np.int64)
+    point, normal = np.empty((len(states), 3)), np.empty((len(states), 3))
+    for k in np.unique(chart):
+        mine = chart == k
+        g = contact_geometry(atlas.charts[k], states[mine, 1], states[mine, 2])
+        point[mine], normal[mine] = g.point, g.frame[:, 2]
+    return Contacts(chart, states[:, 1], states[:, 2], point, normal=normal)
+
+
 def test_compute_reward_is_the_step_reward():
     env = _env("capsule", goal=True, task="full")
     unwrapped = env.unwrapped
@@ -172,11 +187,102 @@ def test_compute_reward_is_the_step_reward():
         obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 3))
         again = unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
         assert again == reward
-    # a batch with relabelled (non-site) goals: finite, and a goal at itself succeeds
+    # a goal at the achieved contact succeeds: the same located contact, so the object term
+    # is the local arc of a zero chord, 0; the sphere and spin terms of equal encodings are
+    # atan2 of a cross product of rounding size (measured 7e-20 m in total; 1e-12 m bound)
     achieved = np.stack([obs["achieved_goal"]] * 3)
     rewards = unwrapped.compute_reward(achieved, achieved, [info] * 3)
     distance, success = unwrapped.engine.goal_distances(achieved, achieved)
-    assert np.all(np.isfinite(rewards)) and np.all(success) and np.all(distance < 1e-6)
+    assert np.all(np.isfinite(rewards)) and np.all(success) and np.all(distance < 1e-12)
+
+
+@pytest.mark.parametrize("task", ["object", "full"])
+def test_relabelled_goals_get_the_step_reward_of_an_env_with_that_goal(task):
+    """HER: two envs roll from one start with the same actions (the dynamics does not read
+    the goal: the same poses bit for bit), one towards goal A, one towards goal B anywhere
+    on the surface. compute_reward of the first env's achieved goal against B's desired
+    goal is the second env's step reward exactly (one definition, encoded_terms, on the
+    same float32 encodings), so a relabelled goal gets the true geodesic. Goals taken from
+    the episode's own achieved goals (HER's "future") are as finite."""
+    env_a, env_b = _env("capsule", goal=True, task=task), _env("capsule", goal=True, task=task)
+    env_a.reset(seed=1)
+    start = env_a.unwrapped.engine.state(0)
+    env_b.reset(seed=2)
+    goal_b = env_b.unwrapped.engine.goal_states[0].copy()
+    env_a.reset(options={"initial_state": start})
+    env_b.reset(options={"initial_state": start, "goal": goal_b})
+    rng = np.random.default_rng(1)
+    achieved_goals, infos = [], []
+    for _ in range(40):
+        action = rng.uniform(-1, 1, 3)
+        obs_a, _, _, _, info_a = env_a.step(action)
+        obs_b, reward_b, _, _, _ = env_b.step(action)
+        np.testing.assert_array_equal(obs_a["achieved_goal"], obs_b["achieved_goal"])
+        relabelled = env_a.unwrapped.compute_reward(
+            obs_a["achieved_goal"], obs_b["desired_goal"], info_a
+        )
+        assert relabelled == reward_b
+        achieved_goals.append(obs_a["achieved_goal"])
+        infos.append(info_a)
+    achieved = np.array(achieved_goals)
+    future = achieved[::-1].copy()  # every step relabelled with another step's contact
+    rewards = env_a.unwrapped.compute_reward(achieved, future, infos)
+    distance, _ = env_a.unwrapped.engine.goal_distances(achieved, future)
+    assert np.all(np.isfinite(rewards)) and np.all(np.isfinite(distance))
+    assert distance.max() > 0.0
+
+
+def test_the_object_distance_is_atlas_distance_between_the_contacts():
+    """info["distance_object"] (the log map's length in the compiled pass) is the numpy
+    atlas_distance between the contact and the goal contact, over the episode and from a
+    goal on another chart. Tolerance 1e-12 m: the env's points come from the compiled chart
+    jets, these from the numpy charts (rolling_env.kinematics.exact), the same formulas
+    rounded differently (~1e-17 m on a 3 cm object); the lookup is continuous in the point
+    (the interpolation weights move by ~1e-17 m / 2 mm edges times distances of centimetres);
+    measured: identical here, the bound is for other platforms' rounding."""
+    env = _env("capsule", task="object")
+    engine = env.unwrapped.engine
+    geo = engine.config.geometry.geodesics
+    atlas = engine.config.atlas
+    goal = np.array([1.0, 0.2, -0.1, 1.0, 0.0, 0.0, 0.0])  # on a cap: any contact
+    _, info = env.reset(seed=3, options={"goal": goal})
+    rng = np.random.default_rng(3)
+    distances, expected = [], []
+    for _ in range(40):
+        state = engine.state(0)[None]
+        d = atlas_distance(geo, _points(atlas, state), _points(atlas, goal[None]))[0]
+        distances.append(float(info["distance_object"]))
+        expected.append(d)
+        _, _, _, _, info = env.step(rng.uniform(-1, 1, 3))
+    np.testing.assert_allclose(distances, expected, rtol=0, atol=1e-12)
+    assert max(expected) > 0.02  # far from the goal too (metres)
+
+
+def test_a_goal_at_any_contact_and_the_start_there_succeeds():
+    """options["goal"] takes any contact inside its chart: a start at the goal's contact is
+    at distance 0 and succeeds; the same 3-D contact given in another chart is the same
+    goal (the distance does not depend on the chart)."""
+    env = _env("capsule", task="object")
+    engine = env.unwrapped.engine
+    goal = np.array([0.0, 1.3, 2.5, 1.0, 0.0, 0.0, 0.0])  # the tube chart, over the upper cap
+    _, info = env.reset(options={"initial_state": goal, "goal": goal})
+    assert float(info["distance_object"]) == 0.0 and info["is_success"]
+    np.testing.assert_array_equal(engine.goal_states[0], goal)
+    # the same point in the upper cap's chart (the atlas's inverse): the same distances
+    atlas = engine.config.atlas
+    point = contact_geometry(atlas.charts[0], np.array([1.3]), np.array([2.5])).point[0]
+    coords = atlas.coordinates(2, point)
+    assert coords.margin > 0.0  # the tube chart's end overlaps the cap's chart there
+    other = np.array([2.0, coords.a, coords.b, 1.0, 0.0, 0.0, 0.0])
+    start = np.array([1.0, 0.2, -0.1, 1.0, 0.0, 0.0, 0.0])  # on the lower cap
+    _, info_1 = env.reset(options={"initial_state": start, "goal": goal})
+    _, info_2 = env.reset(options={"initial_state": start, "goal": other})
+    assert float(info_1["distance_object"]) > 0.03  # across the object (metres)
+    # the two charts' points of one contact differ by rounding (~1e-17 m), which the
+    # lookup passes on about unamplified: 1e-12 m
+    assert float(info_1["distance_object"]) == pytest.approx(
+        float(info_2["distance_object"]), abs=1e-12
+    )
 
 
 def test_the_goal_frame_errors_have_the_distances_lengths():
@@ -232,8 +338,7 @@ def test_spin_error_at_the_goal_contact_is_the_turn_about_the_normal():
     """Start at the goal's contacts with the sphere turned by beta about the normal: the
     full task's spin_error is |beta| and nothing else differs."""
     env = _env("capsule", task="full")
-    engine = env.unwrapped.engine
-    site = engine.goal_sites[7]
+    site = np.array([1.0, 0.25, -0.15])  # any contact (here on the lower cap)
     q = Rotation.from_euler("xz", [170, 20], degrees=True)
     beta = 0.4
     turned = Rotation.from_euler("z", beta) * q  # A' = R_z(beta) A: about z_g
@@ -242,7 +347,7 @@ def test_spin_error_at_the_goal_contact_is_the_turn_about_the_normal():
     _, info = env.reset(options={"initial_state": start, "goal": goal})
     assert float(info["spin_error"]) == pytest.approx(beta, abs=1e-9)
     assert float(info["distance_sphere"]) < 1e-9
-    assert float(info["distance_object"]) < 1e-6
+    assert float(info["distance_object"]) == 0.0  # the same contact: the local arc, 0
 
 
 def test_single_env_equals_a_vector_row():
@@ -269,8 +374,12 @@ def test_reset_options_are_checked():
     env = _env("capsule")
     with pytest.raises(EnvConfigurationError, match="initial_state"):
         env.reset(options={"initial_state": [9, 0, 0, 1, 0, 0, 0]})
-    with pytest.raises(EnvConfigurationError, match="goal site"):
-        env.reset(options={"goal": [0, 0.1, 0.77, 1, 0, 0, 0]})
+    with pytest.raises(EnvConfigurationError, match=r"goal.*index in \[0, 2\].*5\.0"):
+        env.reset(options={"goal": [5, 0.1, 0.0, 1, 0, 0, 0]})
+    with pytest.raises(EnvConfigurationError, match=r"goal.*trusted region.*chart 1.*40\.0"):
+        env.reset(options={"goal": [1, 40.0, 0.0, 1, 0, 0, 0]})  # far outside the cap
+    with pytest.raises(EnvConfigurationError, match="no chart of the atlas holds"):
+        env.unwrapped.engine.goal_distances(np.zeros(6), np.full(6, 0.5))  # the centre
 
 
 def test_sb3_vec_env_and_pickling_run_the_atlas_engine():
