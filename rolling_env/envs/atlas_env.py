@@ -76,23 +76,28 @@ class RollingContactAtlasEnv(RollingContactEnv):
     features 0-14 and 19-21 hold the contact (point, chart and its coordinates, from which
     the frame and shape operator follow), the sphere contact and the orientation ``R``
     (``A = F R``), which with the goal's encoding is all the block needs
-    (:func:`rolling_env.envs.atlas_kernels.observe_atlas`).
+    (:func:`rolling_env.envs.atlas_kernels.observe_atlas`; the atlas engine has no
+    ``relabel_observations`` yet).
 
     ## Rewards
 
     As v1 (dense, ``dense_scaling="tolerance"``, ``success_bonus`` 1.0 per step within
     tolerance, ``off_surface_penalty`` when the episode fails), plus ``precision_bonus``
     1.0 times ``mean_i (1 - d_i / t_i)`` within tolerance. The object term ``d_obj`` is the
-    geodesic distance over the whole surface (the atlas geodesic table,
-    :mod:`rolling_env.geometry.atlas_geodesic`), ``L`` its largest tabulated value.
+    geodesic distance over the whole surface between the contact and the goal contact
+    (:mod:`rolling_env.geometry.atlas_geodesic`: all-pairs tables over a mesh of the atlas
+    of about 2000 vertices, looked up at both contacts in their charts; the same value from
+    any chart holding a contact), ``L`` the largest tabulated distance (the mesh's
+    diameter).
 
     ## Starting State and Goals
 
-    Start contacts uniform by area over the whole closed surface (caps included), redrawn
-    where ``min_i (1 + R_s k_i) < 0.25``; goals at the geodesic table's 256 goal sites
-    (farthest-point spread over the surface), each uniform over the sites; sphere contacts
+    Start and goal contacts sampled alike, uniform by area over the whole closed surface
+    (caps included), each redrawn where ``min_i (1 + R_s k_i) < 0.25``; sphere contacts
     and spins as v1. Reset options ``initial_state`` and ``goal``: state vectors ``[chart,
-    a, b, q_w, q_x, q_y, q_z]`` (the goal's contact one of ``engine.goal_sites``).
+    a, b, q_w, q_x, q_y, q_z]``, any contact inside its chart's trusted region and away
+    from the singularity (``min_i (1 + R_s k_i) > 0.02``); a bad chart index or
+    coordinates outside the chart raise ``EnvConfigurationError`` naming the value.
 
     ## Episode End
 
@@ -119,8 +124,8 @@ class RollingContactAtlasEnv(RollingContactEnv):
     - v2: the whole closed surface as an atlas of charts (ends, caps, poles, loops; no
       ``left_surface`` on a closed object), chart-free observation (contact point, normal,
       sphere orientation, curvatures) with the goal-frame block and the precision bonus as
-      defaults, whole-surface geodesic distances, starts uniform by area over the whole
-      surface, goals at the geodesic sites.
+      defaults, whole-surface geodesic distances between any two contacts, starts and goals
+      uniform by area over the whole surface.
     - v1, v0: :class:`~rolling_env.envs.RollingContactEnv` (unchanged).
     """
 
@@ -144,11 +149,12 @@ class RollingContactAtlasGoalEnv(RollingContactGoalEnv):
     ## Rewards
 
     ``compute_reward(achieved_goal, desired_goal, info)`` on any leading shape: the step
-    reward is exactly ``compute_reward`` of the step's float32 goals. The achieved contact
-    is located on the atlas from its point; a desired goal at a goal site uses the geodesic
-    table, any other desired goal (a relabelled one) the normal-section arc of the chord
-    (exact near the goal, an approximation far from it) until distances between any two
-    contacts are available (:func:`rolling_env.envs.atlas_kernels.pair_distance`).
+    reward is exactly ``compute_reward`` of the step's float32 goals. The achieved and the
+    desired contact are located on the atlas from their points alike, and the object term
+    is the whole-surface geodesic between them
+    (:func:`rolling_env.envs.atlas_kernels.pair_distance`), so a relabelled goal anywhere on
+    the surface gets the same geodesic as an env reset with that goal. An encoding whose
+    point no chart holds (not one of this object's) raises ``EnvConfigurationError``.
 
     ## Version History
 
