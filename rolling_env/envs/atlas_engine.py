@@ -541,6 +541,21 @@ class AtlasEngine(EngineBase):
         self._check_located(out[:, 5] > 0.0, a2, d2)
         return out[:, 0].reshape(shape), (out[:, 4] > 0.0).reshape(shape)
 
+    def relabel_observations(
+        self, observation: ArrayLike, desired_goal: ArrayLike, info: Any = None
+    ) -> NDArray[np.float32]:
+        """Not available on the atlas engine yet (the tube engine's
+        :meth:`~rolling_env.envs.engine.RollingContactEngine.relabel_observations`): the
+        stored features hold what the block needs (the env docstring), but no kernel
+        recomputes it yet.
+
+        :raises EnvConfigurationError: always.
+        """
+        raise EnvConfigurationError(
+            "relabel_observations is not available with geometry='atlas' (the v2 ids) yet; "
+            "compute_reward relabels goals exactly, the goal-frame block is not recomputed"
+        )
+
     def _check_located(self, located: BoolArray, achieved: FloatArray, desired: FloatArray) -> None:
         """Refuse goal encodings whose point is on no chart of the object (not an encoding
         this env made: its object distance is undefined), naming the first such row."""

@@ -76,8 +76,8 @@ class RollingContactAtlasEnv(RollingContactEnv):
     features 0-14 and 19-21 hold the contact (point, chart and its coordinates, from which
     the frame and shape operator follow), the sphere contact and the orientation ``R``
     (``A = F R``), which with the goal's encoding is all the block needs
-    (:func:`rolling_env.envs.atlas_kernels.observe_atlas`; the atlas engine has no
-    ``relabel_observations`` yet).
+    (:func:`rolling_env.envs.atlas_kernels.observe_atlas`; ``relabel_observations`` is not
+    implemented on the v2 ids yet and raises ``EnvConfigurationError``).
 
     ## Rewards
 

@@ -211,13 +211,10 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
             return [None for _ in rows]
         methods = {
             "compute_reward": self.engine.compute_reward,
+            "relabel_observations": self.engine.relabel_observations,
             "compute_terminated": engine_module.failed_flags,
             "compute_truncated": engine_module.never_truncated,
         }
-        # the tube engine's; the atlas engine (v2 ids) has none yet, so it is not listed
-        relabel = getattr(self.engine, "relabel_observations", None)
-        if relabel is not None:
-            methods["relabel_observations"] = relabel
         if method_name not in methods:
             raise AttributeError(
                 f"rolling-contact sub-envs have no method {method_name!r}; available: "
