@@ -120,6 +120,8 @@ class AtlasEngine(EngineBase):
     :param seed: seed of the ahead-sampled episode pool.
     """
 
+    renders = False
+
     def __init__(
         self,
         config: AtlasConfig | Sequence[AtlasConfig],

@@ -40,7 +40,7 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
 
         # The instance offers what works here ("rgb_array" always; "human": matplotlib and a
         # display); the class lists both modes.
-        modes = available_render_modes()
+        modes = available_render_modes() if engine.renders else []
         self.metadata = dict(
             self.metadata, render_modes=modes, render_fps=round(1.0 / cfg.control_dt)
         )

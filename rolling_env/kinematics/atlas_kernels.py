@@ -25,9 +25,12 @@ Each row gets a status (:mod:`.compiled_surface` codes): ``OK``; ``BAD_INPUT`` (
 non-finite input, a chart index out of range or a quaternion whose norm is off 1 by more
 than 1e-6); ``NON_FINITE`` (a stage met ``det(I + R_s K) = 0``: singular); ``OUT_OF_RANGE``
 (a substep ended outside its chart's domain: make ``dt`` smaller or ``leave_margin``
-larger); :data:`OUTSIDE_ATLAS` (no chart holds the contact). A failed row keeps the state it
-started the step with, so no NaN ever leaves the kernel; :func:`raise_for_status` turns a
-status into the reference's exception. Units: metres, radians, seconds.
+larger); :data:`OUTSIDE_ATLAS` (no chart holds the contact). A failing substep is first
+retried as two halves, down to ``1 / 2**SUBSTEP_SPLITS`` of it, as the reference does (a
+fast substep can step over a blended atlas's narrow overlap, or an RK4 stage evaluate a cap
+beyond its domain). A failed row keeps the state it started the step with, so no NaN ever
+leaves the kernel; :func:`raise_for_status` turns a status into the reference's exception.
+Units: metres, radians, seconds.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ from rolling_env.kinematics.atlas_charts import (
     stays,
     wrap_coordinates,
 )
-from rolling_env.kinematics.atlas_rolling import AtlasPose
+from rolling_env.kinematics.atlas_rolling import SUBSTEP_SPLITS, AtlasPose
 from rolling_env.kinematics.compiled_surface import (
     BAD_INPUT,
     NON_FINITE,
@@ -289,6 +292,31 @@ def _check_row(atlas, state, omega, slip, r):
 
 
 @kernel
+def _advance(atlas, c, y, w, s, world, rs, h, enter, leave):
+    """AtlasRoller._advance: one RK4 substep of ``h`` s in chart ``c``, then the chart
+    check; ``(status, chart, y, switches made)`` (``y`` unchanged unless OK)."""
+    kinds, starts, data, _ = atlas
+    table = data[starts[c] : starts[c + 1]]
+    ok, z = _rk4(kinds[c], table, y, w, s, world, rs, h)
+    if not ok:
+        return NON_FINITE, c, y, 0
+    a, b = wrap_coordinates(kinds[c], table, z[0], z[1])
+    norm = math.sqrt(z[2] * z[2] + z[3] * z[3] + z[4] * z[4] + z[5] * z[5])
+    q = (z[2] / norm, z[3] / norm, z[4] / norm, z[5] / norm)
+    stay, margin = stays(kinds[c], table, a, b, leave)
+    if stay:
+        return OK, c, (a, b, q[0], q[1], q[2], q[3]), 0
+    if margin == -math.inf:
+        return OUT_OF_RANGE, c, y, 0
+    point = chart_jet(kinds[c], table, a, b)[0]
+    target, ta, tb, best = _locate(atlas, c, a, b, point)
+    if not best > enter:
+        return OUTSIDE_ATLAS, c, y, 0
+    q, _ = _switch(atlas, c, a, b, target, ta, tb, q)
+    return OK, target, (ta, tb, q[0], q[1], q[2], q[3]), 1
+
+
+@kernel
 def atlas_rk4(atlas, state, omega, slip, world, rs, dt, substeps, out, status, switches):
     """One step of every row of ``state`` (module docstring) into ``out`` (may alias).
 
@@ -299,8 +327,9 @@ def atlas_rk4(atlas, state, omega, slip, world, rs, dt, substeps, out, status, s
     :param status: (B,) int8 out; ``switches``: (B,) int64 out.
     :return: the number of rows that failed.
     """
-    kinds, starts, data, margins = atlas
+    margins = atlas[3]
     enter, leave = margins[0], margins[1]
+    units = 1 << SUBSTEP_SPLITS
     chart_in, a_in, b_in, q_in = state
     chart_out, a_out, b_out, q_out = out
     h = dt / substeps
@@ -315,32 +344,20 @@ def atlas_rk4(atlas, state, omega, slip, world, rs, dt, substeps, out, status, s
         y = (a_in[r], b_in[r], q[0], q[1], q[2], q[3])
         made = 0
         for _ in range(substeps):
-            if code != OK:
-                break
-            table = data[starts[c] : starts[c + 1]]
-            ok, y = _rk4(kinds[c], table, y, w, s, world, rs, h)
-            if not ok:
-                code = NON_FINITE
-                break
-            a, b = wrap_coordinates(kinds[c], table, y[0], y[1])
-            norm = math.sqrt(y[2] * y[2] + y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
-            q = (y[2] / norm, y[3] / norm, y[4] / norm, y[5] / norm)
-            y = (a, b, q[0], q[1], q[2], q[3])
-            stay, margin = stays(kinds[c], table, a, b, leave)
-            if stay:
-                continue
-            if margin == -math.inf:
-                code = OUT_OF_RANGE
-                break
-            point = chart_jet(kinds[c], table, a, b)[0]
-            target, ta, tb, best = _locate(atlas, c, a, b, point)
-            if not best > enter:
-                code = OUTSIDE_ATLAS
-                break
-            q, _ = _switch(atlas, c, a, b, target, ta, tb, q)
-            c = target
-            y = (ta, tb, q[0], q[1], q[2], q[3])
-            made += 1
+            # as AtlasRoller._step: a substep that leaves every chart is retried as halves
+            done, piece = 0, units
+            while code == OK and done < units:
+                sub, c_new, y_new, switched = _advance(
+                    atlas, c, y, w, s, world, rs, h * (piece / units), enter, leave
+                )
+                if sub == OK:
+                    c, y = c_new, y_new
+                    done += piece
+                    made += switched
+                elif piece > 1:  # any failure: a stage may have left the chart's domain
+                    piece //= 2
+                else:
+                    code = sub
         status[r] = code
         if code != OK:
             n_failed += 1

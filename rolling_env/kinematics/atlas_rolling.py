@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from rolling_env.atlas import Atlas, Chart, ChartPoint, HasWrap
-from rolling_env.errors import KinematicsError, SingularityError
+from rolling_env.errors import KinematicsError, OutsideAtlasError, SingularityError
 from rolling_env.kinematics.adaptive import InputLike, _input_function
 from rolling_env.kinematics.exact import ContactGeometry, _pose_rates, contact_geometry
 from rolling_env.kinematics.orientation import (
@@ -55,6 +55,16 @@ from rolling_env.surfaces import EmbeddingDerivatives, ExactSurfaceLike
 FloatArray = NDArray[np.float64]
 InputFrame = Literal["contact", "world"]
 METHODS = ("rk4", "RK45", "DOP853")
+SUBSTEP_SPLITS = 6
+"""A substep that fails (no chart holds its end, it left its chart's domain, or a stage was
+singular) is retried as halves, at most this many times (down to 1/64 of it; the compiled
+engine splits alike). Without a failure the path is unchanged."""
+
+
+class _LeftDomain(Exception):
+    """A substep ended outside its chart's domain (retried as halves, else KinematicsError)."""
+
+
 """Integrators of a substep: classical RK4, or scipy ``solve_ivp`` with these methods."""
 
 
@@ -251,7 +261,9 @@ class AtlasRoller:
     :param sphere_radius: ``R_s`` (metres, > 0).
     :param dt: step length (s); a step is ``substeps`` substeps, and the chart is checked
         (:meth:`~rolling_env.atlas.Atlas.locate`) after each. A substep must travel less
-        than ``atlas.leave_margin`` (it is evaluated in its chart throughout).
+        than ``atlas.leave_margin`` (it is evaluated in its chart throughout); one that leaves
+        every chart (or fails otherwise) is retried as two halves, down to
+        ``1 / 2**SUBSTEP_SPLITS`` of it.
     :param substeps: substeps per step (int >= 1).
     :param method: ``"rk4"`` (one classical RK4 step per substep) or a ``solve_ivp``
         method (``"RK45"``, ``"DOP853"``) with ``rtol``/``atol`` over each substep (adaptive
@@ -377,31 +389,69 @@ class AtlasRoller:
         slip: Callable[[float], FloatArray] | None,
         t: float,
     ) -> tuple[AtlasPose, list[Switch], float]:
-        atlas, h = self.atlas, self.dt / self.substeps
+        h = self.dt / self.substeps
+        units = 1 << SUBSTEP_SPLITS
         switches: list[Switch] = []
         lowest = math.inf
         for k in range(self.substeps):
-            y = self._substep(
-                pose.chart, t + k * h, np.array([pose.a, pose.b, *pose.quaternion]), h, omega, slip
-            )
-            chart = atlas.charts[pose.chart]
-            a, b = float(y[0]), float(y[1])
-            if isinstance(chart, HasWrap):
-                a, b = (float(c) for c in chart.wrap(a, b))
-            pose = AtlasPose(pose.chart, a, b, y[2:] / np.linalg.norm(y[2:]))
-            margin = float(chart.margin(a, b))
-            if not math.isfinite(margin) and margin < 0:
-                raise KinematicsError(
-                    f"a substep of {h} s left the domain of chart {chart.name!r} (at (a, b) = "
-                    f"({a}, {b})): make dt smaller or the atlas's leave_margin larger"
-                )
-            lowest = min(lowest, margin)
-            here = ChartPoint(pose.chart, a, b, margin)
-            where = atlas.locate(None, here)  # the 3-D point is evaluated only on leaving
-            if where.chart != pose.chart:
-                pose, phi = switch_chart(atlas, pose, where)
-                switches.append(Switch(t + (k + 1) * h, here.chart, where.chart, phi))
+            # A substep that fails (it stepped over the charts' overlap, past its chart's
+            # domain, or a stage evaluated the chart beyond it) is retried as two halves, down
+            # to 1 / 2**SUBSTEP_SPLITS of it: a blended atlas's overlap can be narrower than
+            # a fast substep; a true singularity fails at every length.
+            done, piece = 0, units
+            while done < units:
+                start, length = t + (k + done / units) * h, h * (piece / units)
+                try:
+                    pose, switch, margin = self._advance(pose, start, length, omega, slip)
+                except (OutsideAtlasError, SingularityError, _LeftDomain) as failure:
+                    if piece > 1:
+                        piece //= 2
+                        continue
+                    if isinstance(failure, _LeftDomain):
+                        raise KinematicsError(str(failure)) from None
+                    raise
+                done += piece
+                lowest = min(lowest, margin)
+                if switch is not None:
+                    switches.append(switch)
         return pose, switches, lowest
+
+    def _advance(
+        self,
+        pose: AtlasPose,
+        t: float,
+        h: float,
+        omega: Callable[[float], FloatArray] | None,
+        slip: Callable[[float], FloatArray] | None,
+    ) -> tuple[AtlasPose, Switch | None, float]:
+        """One RK4 substep of ``h`` s from ``t``, then the chart check: the new pose, the
+        switch made (or None) and the margin it ended at in its old chart.
+
+        :raises _LeftDomain: the substep ended outside its chart's domain.
+        :raises OutsideAtlasError: no chart holds the contact.
+        """
+        atlas = self.atlas
+        y = self._substep(
+            pose.chart, t, np.array([pose.a, pose.b, *pose.quaternion]), h, omega, slip
+        )
+        chart = atlas.charts[pose.chart]
+        a, b = float(y[0]), float(y[1])
+        if isinstance(chart, HasWrap):
+            a, b = (float(c) for c in chart.wrap(a, b))
+        moved = AtlasPose(pose.chart, a, b, y[2:] / np.linalg.norm(y[2:]))
+        margin = float(chart.margin(a, b))
+        if not math.isfinite(margin) and margin < 0:
+            raise _LeftDomain(
+                f"a substep of {h} s left the domain of chart {chart.name!r} (at (a, b) = "
+                f"({a}, {b})) and so did its halves down to 1/{1 << SUBSTEP_SPLITS}: make dt "
+                "smaller or the atlas's leave_margin larger"
+            )
+        here = ChartPoint(moved.chart, a, b, margin)
+        where = atlas.locate(None, here)  # the 3-D point is evaluated only on leaving
+        if where.chart == moved.chart:
+            return moved, None, margin
+        moved, phi = switch_chart(atlas, moved, where)
+        return moved, Switch(t + h, here.chart, where.chart, phi), margin
 
     def rollout(
         self, pose: AtlasPose, n_steps: int, omega: InputLike, slip: InputLike = None

@@ -19,7 +19,7 @@ from rolling_env.envs.atlas_config import contact_frames
 from rolling_env.envs.atlas_engine import AtlasEngine
 from rolling_env.envs.engine import RollingContactEngine
 from rolling_env.envs.registration import ATLAS_VERSIONS
-from rolling_env.errors import EnvConfigurationError
+from rolling_env.errors import EnvConfigurationError, PointCloudFileError
 from rolling_env.geometry.atlas_geodesic import Contacts, atlas_distance
 from rolling_env.kinematics.atlas_kernels import AtlasState, CompiledAtlasRoller
 from rolling_env.kinematics.exact import contact_geometry
@@ -56,6 +56,9 @@ def test_unsupported_arguments_are_refused_by_name():
     with pytest.raises(EnvConfigurationError, match="object_scale_range"):
         _env("capsule", object_scale_range=(0.9, 1.1))
     with pytest.raises(EnvConfigurationError, match="object of an atlas env"):
+        _env(42)
+    # any other name is a scan's file, which must exist
+    with pytest.raises(PointCloudFileError, match="no-such-shape' does not exist"):
         _env("no-such-shape")
 
 
@@ -484,3 +487,30 @@ def test_the_torus_inner_side_is_singular_for_a_large_sphere():
         margin = 1.0 + obs[:, 17] / (1.0 - np.abs(obs[:, 17]))
         assert np.all(margin[~terminated] >= 0.02 - 1e-4)
     assert singular > 0
+
+
+@pytest.mark.parametrize("name", ["carrot", "banana", "egg"])
+def test_the_builtin_objects_roll_anywhere_on_their_blended_atlases(name: str) -> None:
+    """RollingContact-{Carrot,Banana,Egg}-v2 (the shipped blended atlases): random full-speed
+    actions for 400 steps of 64 envs (about 1.5-2.5 mm per step, more than the charts'
+    overlap: the steps are split as atlas_rolling.SUBSTEP_SPLITS says) never leave the
+    surface and never give a non-finite value; episodes end singular only on the carrot,
+    whose fitted thin-end cap has dents a 10 mm sphere cannot follow
+    (tests/geometry/test_fitted_atlas_curvature.py)."""
+    venv = gym.make_vec(
+        f"RollingContact-{name.capitalize()}-v2", num_envs=64,
+        vectorization_mode="vector_entry_point",
+    )  # fmt: skip
+    venv.reset(seed=5)
+    rng = np.random.default_rng(5)
+    switches = singular = 0
+    for _ in range(400):
+        obs, reward, _, _, info = venv.step(rng.uniform(-1, 1, (64, 3)).astype(np.float32))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+        assert not np.any(info["left_surface"])
+        switches += int(np.sum(info["chart_switches"]))
+        singular += int(np.sum(info["singular"]))
+    assert switches > 50  # the contacts do cross between the tube and the caps
+    if name != "carrot":
+        assert singular == 0
+    venv.close()

@@ -297,8 +297,9 @@ def test_singular_contacts_leaving_the_domain_and_the_atlas_are_statuses() -> No
     assert result.status[0] == OUTSIDE_ATLAS
     with pytest.raises(OutsideAtlasError, match="no chart holds"):
         raise_for_status(tube_only, result, state)
-    # one step far longer than the margins ends beyond the tube's domain
-    big = CompiledAtlasRoller(Atlas(full.charts[:1], full.enter_margin, 0.0), RS, 1.5)
+    # a step so long that even its 1/64 (SUBSTEP_SPLITS halvings) ends beyond the tube's
+    # domain: 96 s / 64 = 1.5 s at about 0.06 m/s
+    big = CompiledAtlasRoller(Atlas(full.charts[:1], full.enter_margin, 0.0), RS, 96.0)
     start = _pose_at(tube_only, CENTRE + ROTATION @ np.array([0.03, 0.0, 0.0]))
     result = big.step(start, omega, None, "world")
     assert result.status[0] == OUT_OF_RANGE

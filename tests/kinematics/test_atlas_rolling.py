@@ -250,9 +250,9 @@ def test_rolling_off_the_atlas_is_a_named_error() -> None:
     pose = start_pose(tube_only, [AXES[0], 0.0, 0.0])
     with pytest.raises(OutsideAtlasError, match="no chart holds"):
         roller.rollout(pose, 300, [0.0, 3.0, 0.0])  # rolls towards a pole within 1 s
-    # a step far longer than the margins (about 0.09 m at 0.06 m/s) ends beyond the tube's
-    # domain (v > pi - 0.15) before any check
-    big = AtlasRoller(Atlas(full.charts[:1], full.enter_margin, 0.0), RS, 1.5, frame="world")
+    # a step so long that even its 1/64 (SUBSTEP_SPLITS halvings: 1.5 s, about 0.09 m at
+    # 0.06 m/s) ends beyond the tube's domain (v > pi - 0.15) before any check
+    big = AtlasRoller(Atlas(full.charts[:1], full.enter_margin, 0.0), RS, 96.0, frame="world")
     with pytest.raises(KinematicsError, match="left the domain"):
         big.step(pose, [0.0, 3.0, 0.0])
 

@@ -284,3 +284,29 @@ def test_over_an_end_and_back_matches_the_reference(case) -> None:
     error = np.linalg.norm(points - reference.contact, axis=1)
     print(f"{name}: {len(names)} switches {names}, contact error max {error.max():.2e} m")
     assert error.max() < 1e-6, error.max()
+
+
+def test_steps_longer_than_the_overlap_are_split_alike_in_both_engines(
+    egg_atlas, monkeypatch
+) -> None:
+    """The env's step (50 ms) at 5/3 of the default roll's rate (5 rad/s, 1.5-2.5 mm per
+    step): more than the 0.70 mm a contact may travel past its tube's leave margin while
+    the blended cap still reproduces its point, so a step can land where no chart holds
+    it. Such a substep is retried as halves (atlas_rolling.SUBSTEP_SPLITS) in the numpy
+    roller and the compiled engine alike: the same switches in the same steps and the same
+    path to rounding (1e-9 m as above). Without the halving the numpy roller fails."""
+    from rolling_env.errors import KinematicsError, OutsideAtlasError
+    from rolling_env.kinematics import atlas_rolling
+
+    fit, atlas = egg_atlas
+    dt, n_steps = 0.05, 60
+    omega = (5.0 / 3.0) * _omega(fit)
+    pose = start_pose(atlas, fit.tube.point(0.0, 0.5 * sum(fit.tube.v_range)))
+    expected = AtlasRoller(atlas, RS, dt=dt, frame="world").rollout(pose, n_steps, omega)
+    points, rotations, switches = _compiled_roll(atlas, pose, dt, n_steps, omega)
+    assert len(switches) >= 2 and switches == _numpy_switches(expected, dt)
+    assert np.abs(points - expected.point).max() < 1e-9
+    assert np.abs(rotations - expected.rotation).max() < 1e-9
+    monkeypatch.setattr(atlas_rolling, "SUBSTEP_SPLITS", 0)
+    with pytest.raises((OutsideAtlasError, KinematicsError)):  # no chart, singular, domain
+        AtlasRoller(atlas, RS, dt=dt, frame="world").rollout(pose, n_steps, omega)
