@@ -22,8 +22,10 @@ class RollingContactAtlasEnv(RollingContactEnv):
     chart's edge (the 3-D contact, normal and sphere orientation carried across;
     :mod:`rolling_env.kinematics.atlas_kernels`). ``object``: an
     :class:`~rolling_env.atlas.Atlas`, an analytic test shape (``"ellipsoid"``,
-    ``"capsule"``, ``"torus"``) or a built-in fitted object (``"egg"``, ``"carrot"``,
-    ``"banana"``: tube and caps as fitted). Ids: ``RollingContact-v2`` (the egg),
+    ``"capsule"``, ``"torus"``), a built-in object (``"egg"``, ``"carrot"``,
+    ``"banana"``: the shipped blended atlas), or a scan's file or (N, 3) array of points
+    (metres), fitted and cached by :func:`~rolling_env.geometry.atlas_cache.resolve_atlas`.
+    Ids: ``RollingContact-v2`` (the egg),
     ``RollingContact-{Egg,Carrot,Banana}-v2``.
 
     ## Action Space

@@ -51,7 +51,9 @@ docs/training.md) as defaults (CHANGELOG.md; "Version History" of the v2 env cla
 Kept apart from :data:`VERSIONS` (the tube ids) until the agents run on v2."""
 
 ATLAS_DEFAULT_OBJECT = "egg"
-"""The object of ``RollingContact-v2`` / ``RollingContactGoal-v2`` (the fitted egg)."""
+"""The object of ``RollingContact-v2`` / ``RollingContactGoal-v2``: the egg, not v1's
+carrot, because the carrot's fitted thin-end cap has dents that end some episodes as
+singular (CHANGELOG.md)."""
 ATLAS_OBJECTS = BUILTIN_OBJECTS
 """Built-in objects with a ``-v2`` id (``RollingContact-Carrot-v2``, ...): each the shipped
 fit of its blended atlas (:func:`~rolling_env.envs.atlas_config.fitted_atlas`)."""
