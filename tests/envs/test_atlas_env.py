@@ -514,3 +514,29 @@ def test_the_builtin_objects_roll_anywhere_on_their_blended_atlases(name: str) -
     if name != "carrot":
         assert singular == 0
     venv.close()
+
+
+def test_a_scan_file_is_a_v2_object(tmp_path, monkeypatch) -> None:
+    """A user's scan (here another 20k-point scan of the egg, seed 1, saved as .npy: not the
+    shipped cloud, so it is fitted) as ``object=``: fitted as a blended atlas by
+    resolve_atlas into the cache, then rolled like a built-in; the same file again in the
+    process reuses the atlas (no second fit)."""
+    from rolling_env.envs import atlas_config
+    from rolling_env.geometry.cache import CACHE_ENV_VAR
+    from rolling_env.geometry.objects import builtin_object
+
+    monkeypatch.setenv(CACHE_ENV_VAR, str(tmp_path / "cache"))
+    scan = tmp_path / "my_egg.npy"
+    np.save(scan, builtin_object("egg", seed=1, n_points=20_000).points)
+    env = gym.make("RollingContact-v2", object=str(scan))
+    assert list((tmp_path / "cache").glob("atlas-*.npz"))  # the fit was cached
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward) and not info["left_surface"]
+        if terminated or truncated:
+            env.reset()
+    atlas = env.unwrapped.engine.config.geometry.atlas
+    assert atlas_config.resolve_atlas_object(scan)[0] is atlas
+    env.close()
