@@ -214,8 +214,9 @@ def test_off_policy_ranges_and_noise_are_checked():
 
 
 def test_every_shipped_config_is_on_v1_with_the_tight_tolerances_and_held_success():
-    """configs/*.yaml, the Zoo file and the configs the sweeps build on: a -v1 id, the v1
-    tolerances pinned (the tight tier) and episodes that do not end on success."""
+    """configs/*.yaml, the Zoo file and the configs the sweeps build on: a -v1 id (or -v2 in
+    the whole-surface configs, ppo_v2_*), the v1 tolerances pinned (the tight tier) and
+    episodes that do not end on success."""
     from pathlib import Path
 
     import yaml
@@ -238,7 +239,7 @@ def test_every_shipped_config_is_on_v1_with_the_tight_tolerances_and_held_succes
                            for k in experiment.get("set", {})), sweep.name  # fmt: skip
     assert {"ppo.yaml", "sac.yaml", "quickstart.yaml", "td3.yaml", "sac_her.yaml"} <= set(envs)
     for name, (env_id, kwargs) in envs.items():
-        assert env_id.endswith("-v1"), (name, env_id)
+        assert env_id.endswith("-v2" if name.startswith("ppo_v2_") else "-v1"), (name, env_id)
         assert {k: kwargs.get(k) for k in tight} == tight, name
         assert not kwargs.get("terminate_on_success", False), name
 
