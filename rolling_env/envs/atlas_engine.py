@@ -546,17 +546,80 @@ class AtlasEngine(EngineBase):
     def relabel_observations(
         self, observation: ArrayLike, desired_goal: ArrayLike, info: Any = None
     ) -> NDArray[np.float32]:
-        """Not available on the atlas engine yet (the tube engine's
-        :meth:`~rolling_env.envs.engine.RollingContactEngine.relabel_observations`): the
-        stored features hold what the block needs (the env docstring), but no kernel
-        recomputes it yet.
+        """Stored ``observation`` values (..., 22 + w) with their goal-frame block recomputed
+        towards ``desired_goal`` (..., g): what the step would have observed in the same
+        configuration with that goal (HER relabelling; float32, a new array; the contract
+        of the tube engine's
+        :meth:`~rolling_env.envs.engine.RollingContactEngine.relabel_observations`).
 
-        :raises EnvConfigurationError: always.
+        The configuration comes from the stored features themselves
+        (:func:`~rolling_env.envs.atlas_kernels.decode_configuration`): the chart from
+        feature 19 (exact), its coordinates ``(a, b)`` from features 20-21 used directly
+        (``a0 + a_half f``; where one is clipped at +-1, the chart's inverse of the stored
+        point, features 0-2), and ``A = F R`` from the chart's frame ``F`` there and ``R``
+        (features 9-14, orthonormalised). The chart is the step's own (not re-located: the
+        block is in that chart's contact frame). The goal's point is located on the atlas
+        as ``compute_reward`` locates it, its ``n_s`` and ``R`` decoded as there
+        (:func:`~rolling_env.envs.atlas_kernels.decode_goal_row`). The block is the step's
+        compiled code (:func:`~rolling_env.envs.atlas_kernels.goal_frame_block`, the one
+        definition :func:`~rolling_env.envs.atlas_kernels.observe_atlas` writes). Precision:
+        float32 keeps ``2^-24`` of each stored value, i.e. ``(a, b)`` to ``2^-24`` of the
+        chart's scale (2e-7 rad on a tube chart, a few nanometres on the object), ``R`` and
+        the goal's point, ``n_s`` and ``R`` to about 1e-7; the block's errors are in
+        millimetre tolerances, so the relabelled block equals the step's to about 1e-6 of
+        its units (tests/envs/test_atlas_relabel.py measures it). Features 0-21 are returned
+        unchanged. Without ``observation="goal_frame"`` the observation is returned as is
+        (a float32 copy). ``info`` is not read (one object).
+
+        :raises EnvConfigurationError: a Box (not goal-conditioned) engine; shapes that do
+            not fit the layout; non-finite values; a desired goal whose point no chart of
+            the atlas holds (not an encoding of this object; the first such row is named).
         """
-        raise EnvConfigurationError(
-            "relabel_observations is not available with geometry='atlas' (the v2 ids) yet; "
-            "compute_reward relabels goals exactly, the goal-frame block is not recomputed"
-        )
+        if not self.goal_conditioned:
+            raise EnvConfigurationError(
+                "relabel_observations is for the goal-conditioned (Dict) variant; this "
+                "engine has Box observations"
+            )
+        cfg = self.config
+        g, frame = cfg.goal_dim, goal_frame_width(cfg)
+        n_features = ak.N_ATLAS_FEATURES
+        width = n_features + frame
+        obs = np.asarray(observation)
+        goals = np.asarray(desired_goal)
+        if (
+            obs.ndim == 0 or goals.ndim == 0 or obs.shape[-1] != width
+            or goals.shape[-1] != g or obs.shape[:-1] != goals.shape[:-1]
+        ):  # fmt: skip
+            raise EnvConfigurationError(
+                f"relabel_observations needs observations (..., {width}) and desired goals "
+                f"(..., {g}) with the same leading shape, got {obs.shape} and {goals.shape}"
+            )
+        if not (_is_real(obs) and _is_real(goals)):
+            raise EnvConfigurationError("observation and desired_goal must be real arrays")
+        out = np.array(obs, dtype=np.float32)  # a new C-contiguous array
+        if frame == 0:
+            return out
+        if not (np.isfinite(obs).all() and np.isfinite(goals).all()):
+            raise EnvConfigurationError("observation and desired_goal must be finite")
+        rows = out.reshape(-1, width)
+        features = np.ascontiguousarray(rows[:, :n_features], dtype=np.float64)
+        codes = np.ascontiguousarray(goals.reshape(-1, g), dtype=np.float64)
+        block = np.empty((rows.shape[0], frame))
+        located = np.empty(rows.shape[0], np.bool_)
+        geometry = cfg.geometry
+        ak.relabel_atlas(
+            features, codes, geometry.packed, geometry.geo, geometry.chart_scales,
+            self.consts, self.aconsts, block, located,
+        )  # fmt: skip
+        if not np.all(located):
+            row = int(np.flatnonzero(~located)[0])
+            raise EnvConfigurationError(
+                f"desired goals must be points on the object's surface (p - c) / size; row "
+                f"{row} (desired {codes[row, :3].tolist()}) has a point that no chart of the "
+                "atlas holds"
+            )
+        rows[:, n_features:] = block
+        return out
 
     def _check_located(self, located: BoolArray, achieved: FloatArray, desired: FloatArray) -> None:
         """Refuse goal encodings whose point is on no chart of the object (not an encoding

@@ -396,6 +396,77 @@ def encoded_distances(
             out[i, 5] = 1.0
 
 
+
+# ----------------------------------------------------------------------------- goal frame
+@_jit
+def goal_frame_work() -> Any:
+    """Work arrays of :func:`goal_frame_block`: the contact point (3,), frame rows (3, 3),
+    shape operator (3,), the goal contact's point (3,) and normal (3,)."""
+    return np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
+
+
+@_jit
+def goal_row_terms(gr: FloatArray) -> Any:
+    """The goal contact's normal ``n_d`` (3), sphere contact ``ns_d`` (3) and orientation
+    ``r_d`` (9, row-major) of a goal row (the ``GA_*`` columns), as tuples."""
+    n_d = (gr[GA_N], gr[GA_N + 1], gr[GA_N + 2])
+    ns_d = (gr[GA_NS], gr[GA_NS + 1], gr[GA_NS + 2])
+    r_d = (
+        gr[GA_R], gr[GA_R + 1], gr[GA_R + 2], gr[GA_R + 3], gr[GA_R + 4], gr[GA_R + 5],
+        gr[GA_R + 6], gr[GA_R + 7], gr[GA_R + 8],
+    )  # fmt: skip
+    return n_d, ns_d, r_d
+
+
+@_jit
+def goal_frame_block(
+    o: FloatArray, start: int, c: int, a: float, b: float, q: Any, geometry: Any, ns: Any,
+    rot: Any, gr: FloatArray, geo: GeodesicTables, consts: FloatArray, work: Any,
+) -> float:  # fmt: skip
+    """The goal-frame block of one configuration towards one goal row, written into
+    ``o[start:]`` if ``consts[C_GOAL_FRAME]`` (:func:`~rolling_env.envs.kernels.write_goal_frame`:
+    the object error, the atlas log map of the goal contact; the sphere error,
+    :func:`~rolling_env.envs.kernels.sphere_log`; the spin error, :func:`spin_error`; the
+    shape operator), and the object term ``d_obj`` (metres, the log map's length, the value
+    of :func:`pair_distance`). The one definition behind the step (:func:`observe_atlas`)
+    and the relabelling (:func:`relabel_atlas`).
+
+    :param c: the contact's chart, ``a, b`` its coordinates there; ``q`` (4-tuple) the
+        quaternion of ``A`` (sphere body -> that chart's contact frame).
+    :param geometry: :func:`contact_geometry` at ``(c, a, b)``; ``ns`` the sphere contact
+        (:func:`~rolling_env.envs.kernels.sphere_read_off` of ``q``); ``rot`` ``R``
+        (:func:`object_orientation`).
+    :param gr: the goal row (``GA_*`` columns); ``work``: :func:`goal_frame_work`.
+    """
+    rs = consts[C_RS]
+    x, x_g, y_g, z_g, k_xx, k_xy, k_yy = geometry
+    point, frame, shape, goal_point, goal_normal = work
+    for j in range(3):
+        point[j] = x[j]
+        frame[0, j], frame[1, j], frame[2, j] = x_g[j], y_g[j], z_g[j]
+        goal_point[j], goal_normal[j] = gr[GA_P + j], gr[GA_N + j]
+    shape[0], shape[1], shape[2] = k_xx, k_xy, k_yy
+    n_d, ns_d, r_d = goal_row_terms(gr)
+    # the log map to the goal contact; its length is pair_distance's value (the same
+    # lookup and blend, frame[2] the normal), so d_obj is not measured twice
+    e_x, e_y, d_obj = atlas_log_kernel(
+        c, a, b, point, frame, shape, int(gr[GA_CHART]), gr[GA_A], gr[GA_B], goal_point,
+        goal_normal, geo,
+    )  # fmt: skip
+    if consts[C_GOAL_FRAME] > 0.0:
+        s_x = s_y = spin = 0.0
+        if consts[C_SLOT_SPHERE] >= 0.0:
+            s_x, s_y = sphere_log(
+                q[0], q[1], q[2], q[3], ns[0], ns[1], ns[2], ns_d[0], ns_d[1], ns_d[2], rs
+            )
+        if consts[C_SLOT_SPIN] >= 0.0:
+            spin = spin_error(rot, z_g, ns, r_d, n_d, ns_d)
+        write_goal_frame(
+            o, start, e_x, e_y, s_x, s_y, spin, rs * k_xx, rs * k_xy, rs * k_yy, consts
+        )
+    return d_obj
+
+
 # ----------------------------------------------------------------------------- observe
 @_jit
 def observe_atlas(
@@ -427,21 +498,17 @@ def observe_atlas(
     g = goal_codes.shape[1]
     cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
     last_chart = max(aconsts[A_CHARTS] - 1.0, 1.0)
-    goal_frame = consts[C_GOAL_FRAME] > 0.0
     goal_reward = consts[C_GOAL_REWARD] > 0.0
     use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
-    frame = np.empty((3, 3))
-    shape = np.empty(3)
-    point = np.empty(3)
-    goal_point = np.empty(3)
-    goal_normal = np.empty(3)
+    work = goal_frame_work()
     scratch = np.empty((4, 3))
     achieved = np.empty(g)
     desired = np.empty(g)
     for r in range(chart.shape[0]):
         c = chart[r]
         q = (quat[r, 0], quat[r, 1], quat[r, 2], quat[r, 3])
-        x, x_g, y_g, z_g, k_xx, k_xy, k_yy = contact_geometry(atlas, c, a[r], b[r])
+        geometry = contact_geometry(atlas, c, a[r], b[r])
+        x, x_g, y_g, z_g, k_xx, k_xy, k_yy = geometry
         k_1, k_2 = principal_curvatures(k_xx, k_xy, k_yy)
         _, _, n_x, n_y, n_z, cos_psi, sin_psi = sphere_read_off(q[0], q[1], q[2], q[3])
         rot = object_orientation(x_g, y_g, z_g, q)
@@ -464,36 +531,11 @@ def observe_atlas(
         gr = goals[r]
         for j in range(g):
             o[N_ATLAS_FEATURES + j] = goal_codes[r, j]
-        for j in range(3):
-            point[j] = x[j]
-            frame[0, j], frame[1, j], frame[2, j] = x_g[j], y_g[j], z_g[j]
-            goal_point[j], goal_normal[j] = gr[GA_P + j], gr[GA_N + j]
-        shape[0], shape[1], shape[2] = k_xx, k_xy, k_yy
         ns = (n_x, n_y, n_z)
-        ns_d = (gr[GA_NS], gr[GA_NS + 1], gr[GA_NS + 2])
-        n_d = (gr[GA_N], gr[GA_N + 1], gr[GA_N + 2])
-        r_d = (
-            gr[GA_R], gr[GA_R + 1], gr[GA_R + 2], gr[GA_R + 3], gr[GA_R + 4], gr[GA_R + 5],
-            gr[GA_R + 6], gr[GA_R + 7], gr[GA_R + 8],
-        )  # fmt: skip
-        # the log map to the goal contact; its length is pair_distance's value (the same
-        # lookup and blend, frame[2] the normal), so d_obj is not measured twice
-        e_x, e_y, d_obj = atlas_log_kernel(
-            c, a[r], b[r], point, frame, shape, int(gr[GA_CHART]), gr[GA_A], gr[GA_B],
-            goal_point, goal_normal, geo,
-        )  # fmt: skip
-        if goal_frame:
-            s_x = s_y = spin = 0.0
-            if use_p:
-                s_x, s_y = sphere_log(
-                    q[0], q[1], q[2], q[3], n_x, n_y, n_z, ns_d[0], ns_d[1], ns_d[2], rs
-                )
-            if use_q:
-                spin = spin_error(rot, z_g, ns, r_d, n_d, ns_d)
-            write_goal_frame(
-                o, N_ATLAS_FEATURES + g, e_x, e_y, s_x, s_y, spin, rs * k_xx, rs * k_xy,
-                rs * k_yy, consts,
-            )  # fmt: skip
+        d_obj = goal_frame_block(
+            o, N_ATLAS_FEATURES + g, c, a[r], b[r], q, geometry, ns, rot, gr, geo, consts, work
+        )
+        n_d, ns_d, r_d = goal_row_terms(gr)
         total, d_obj, d_sph, e_psi, ok = terms(d_obj, ns, rot, z_g, ns_d, r_d, n_d, consts)
         code = status[r]
         singular = code == NON_FINITE or 1.0 + rs * k_1 < consts[C_STOP]
@@ -525,6 +567,135 @@ def observe_atlas(
             extras, r, (total, d_obj, d_sph, e_psi, ok), goal_terms, singular, left, cost[r],
             elapsed[r], consts,
         )  # fmt: skip
+
+
+
+# ----------------------------------------------------------------------------- relabelling
+@_jit
+def _quaternion(m: Any) -> tuple[float, float, float, float]:
+    """The unit quaternion ``(w, x, y, z)`` of a rotation matrix (9 floats, row-major;
+    Shepperd's method: the largest of ``4 w^2, 4 x^2, 4 y^2, 4 z^2`` is the pivot)."""
+    trace = m[0] + m[4] + m[8]
+    if trace >= m[0] and trace >= m[4] and trace >= m[8]:
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        w, x, y, z = 0.25 * s, (m[7] - m[5]) / s, (m[2] - m[6]) / s, (m[3] - m[1]) / s
+    elif m[0] >= m[4] and m[0] >= m[8]:
+        s = 2.0 * math.sqrt(max(1.0 + m[0] - m[4] - m[8], 0.0))
+        w, x, y, z = (m[7] - m[5]) / s, 0.25 * s, (m[1] + m[3]) / s, (m[2] + m[6]) / s
+    elif m[4] >= m[8]:
+        s = 2.0 * math.sqrt(max(1.0 + m[4] - m[0] - m[8], 0.0))
+        w, x, y, z = (m[2] - m[6]) / s, (m[1] + m[3]) / s, 0.25 * s, (m[5] + m[7]) / s
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + m[8] - m[0] - m[4], 0.0))
+        w, x, y, z = (m[3] - m[1]) / s, (m[2] + m[6]) / s, (m[5] + m[7]) / s, 0.25 * s
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    return w / norm, x / norm, y / norm, z / norm
+
+
+@_jit
+def decode_configuration(
+    f: FloatArray, atlas: Any, chart_scales: FloatArray, aconsts: FloatArray
+) -> tuple[int, float, float, tuple[float, float, float, float]]:
+    """The configuration ``(chart, a, b, q)`` of stored observation features ``f``
+    (:data:`FEATURE_NAMES`, float32 values as float64): the chart index from feature 19
+    (``2 c / (C - 1) - 1``: exact in float32 for any practical ``C``); ``(a, b)`` from
+    features 20-21 used directly (``a0 + a_half f``; float32 keeps ``2^-24`` of ``a_half``:
+    about 2e-7 rad on a tube chart, 3 nm on a 2 cm object), or, where a feature is clipped
+    at +-1 (a coordinate outside its scale's range), by that chart's inverse of the stored
+    point (features 0-2, ``c + size f``: to ``2^-24 size`` per coordinate, projected on the
+    surface); ``q`` the quaternion of ``A = F R`` with ``F`` the chart's frame rows at
+    ``(a, b)`` and ``R`` the stored first two columns (features 9-14) completed by
+    Gram-Schmidt and their cross product (to about 1e-7 rad)."""
+    kinds, starts, data, _ = atlas
+    charts = int(aconsts[A_CHARTS])
+    last_chart = max(aconsts[A_CHARTS] - 1.0, 1.0)
+    c = min(max(int(round(0.5 * (f[F_CHART] + 1.0) * last_chart)), 0), charts - 1)
+    fa, fb = f[F_CHART + 1], f[F_CHART + 2]
+    if abs(fa) < 1.0 and abs(fb) < 1.0:
+        a = chart_scales[c, 0] + chart_scales[c, 1] * fa
+        b = chart_scales[c, 2] + chart_scales[c, 3] * fb
+    else:
+        cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
+        p = (cx + size * f[F_P], cy + size * f[F_P + 1], cz + size * f[F_P + 2])
+        a, b = chart_inverse(kinds[c], data[starts[c] : starts[c + 1]], p)
+    _, x_g, y_g, z_g, _, _, _ = contact_geometry(atlas, c, a, b)
+    r = _decode_rotation(f, F_R)
+    m = (
+        x_g[0] * r[0] + x_g[1] * r[3] + x_g[2] * r[6],
+        x_g[0] * r[1] + x_g[1] * r[4] + x_g[2] * r[7],
+        x_g[0] * r[2] + x_g[1] * r[5] + x_g[2] * r[8],
+        y_g[0] * r[0] + y_g[1] * r[3] + y_g[2] * r[6],
+        y_g[0] * r[1] + y_g[1] * r[4] + y_g[2] * r[7],
+        y_g[0] * r[2] + y_g[1] * r[5] + y_g[2] * r[8],
+        z_g[0] * r[0] + z_g[1] * r[3] + z_g[2] * r[6],
+        z_g[0] * r[1] + z_g[1] * r[4] + z_g[2] * r[7],
+        z_g[0] * r[2] + z_g[1] * r[5] + z_g[2] * r[8],
+    )  # A = F R
+    return c, a, b, _quaternion(m)
+
+
+@_jit
+def decode_goal_row(
+    code: FloatArray, atlas: Any, consts: FloatArray, aconsts: FloatArray, gr: FloatArray
+) -> bool:
+    """The goal row (``GA_*`` columns, into ``gr``) of a desired-goal encoding, decoded as
+    :func:`encoded_terms` decodes it: the point located on the atlas (every chart's inverse,
+    the largest margin: :func:`~rolling_env.kinematics.atlas_kernels._locate`) and the
+    surface point and normal there; ``n_s`` normalised (with the sphere term; else ``-R^T
+    n`` with spin); ``R`` by Gram-Schmidt of its first two columns (with spin; else the
+    identity). ``False`` (``gr`` not written): no chart holds the point."""
+    cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
+    use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
+    p_d = (cx + size * code[0], cy + size * code[1], cz + size * code[2])
+    cd, da, db, margin = _locate(atlas, -1, 0.0, 0.0, p_d)
+    if not margin > -math.inf:
+        return False
+    x_d, _, _, n_d, _, _, _ = contact_geometry(atlas, cd, da, db)
+    k = 3
+    ns_d = (0.0, 0.0, 1.0)
+    if use_p:
+        ns_d = _unit(code[3], code[4], code[5])
+        k = 6
+    r_d = _IDENTITY
+    if use_q:
+        r_d = _decode_rotation(code, k)
+        if not use_p:  # R n_s = -n
+            ns_d = (-(r_d[0] * n_d[0] + r_d[3] * n_d[1] + r_d[6] * n_d[2]),
+                    -(r_d[1] * n_d[0] + r_d[4] * n_d[1] + r_d[7] * n_d[2]),
+                    -(r_d[2] * n_d[0] + r_d[5] * n_d[1] + r_d[8] * n_d[2]))  # fmt: skip
+    gr[GA_CHART], gr[GA_A], gr[GA_B] = cd, da, db
+    for j in range(3):
+        gr[GA_P + j], gr[GA_N + j], gr[GA_NS + j] = x_d[j], n_d[j], ns_d[j]
+    for j in range(9):
+        gr[GA_R + j] = r_d[j]
+    return True
+
+
+@_jit
+def relabel_atlas(
+    features: FloatArray, codes: FloatArray, atlas: Any, geo: GeodesicTables,
+    chart_scales: FloatArray, consts: FloatArray, aconsts: FloatArray, out: FloatArray,
+    located: NDArray[np.bool_],
+) -> None:  # fmt: skip
+    """The goal-frame blocks (N, w) of stored observation features (N, 22) towards goal
+    encodings (N, g), into ``out``: each row's configuration by :func:`decode_configuration`,
+    its goal row by :func:`decode_goal_row`, then the step's :func:`goal_frame_block`
+    (``consts[C_GOAL_FRAME]`` must be set). ``located`` (N,): whether the goal's point lies
+    on the surface (``out`` is 0 where not: the caller refuses such rows)."""
+    work = goal_frame_work()
+    gr = np.zeros(N_GOAL_ATLAS)
+    for r in range(features.shape[0]):
+        out[r, :] = 0.0
+        located[r] = decode_goal_row(codes[r], atlas, consts, aconsts, gr)
+        if not located[r]:
+            continue
+        c, a, b, q = decode_configuration(features[r], atlas, chart_scales, aconsts)
+        geometry = contact_geometry(atlas, c, a, b)
+        _, _, n_x, n_y, n_z, _, _ = sphere_read_off(q[0], q[1], q[2], q[3])
+        rot = object_orientation(geometry[1], geometry[2], geometry[3], q)
+        goal_frame_block(
+            out[r], 0, c, a, b, q, geometry, (n_x, n_y, n_z), rot, gr, geo, consts, work
+        )
 
 
 # ----------------------------------------------------------------------------- sampling
