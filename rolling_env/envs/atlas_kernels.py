@@ -396,7 +396,6 @@ def encoded_distances(
             out[i, 5] = 1.0
 
 
-
 # ----------------------------------------------------------------------------- goal frame
 @_jit
 def goal_frame_work() -> Any:
@@ -569,7 +568,6 @@ def observe_atlas(
         )  # fmt: skip
 
 
-
 # ----------------------------------------------------------------------------- relabelling
 @_jit
 def _quaternion(m: Any) -> tuple[float, float, float, float]:
@@ -609,7 +607,7 @@ def decode_configuration(
     kinds, starts, data, _ = atlas
     charts = int(aconsts[A_CHARTS])
     last_chart = max(aconsts[A_CHARTS] - 1.0, 1.0)
-    c = min(max(int(round(0.5 * (f[F_CHART] + 1.0) * last_chart)), 0), charts - 1)
+    c = min(max(int(0.5 * (f[F_CHART] + 1.0) * last_chart + 0.5), 0), charts - 1)
     fa, fb = f[F_CHART + 1], f[F_CHART + 2]
     if abs(fa) < 1.0 and abs(fb) < 1.0:
         a = chart_scales[c, 0] + chart_scales[c, 1] * fa
