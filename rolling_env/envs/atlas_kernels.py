@@ -32,8 +32,8 @@ the object's centre and radius, :class:`~rolling_env.envs.atlas_config.AtlasGeom
 then with the sphere term ``n_s`` (3), then with spin the first two columns of ``R`` (6).
 :func:`encoded_terms` computes the distances of two encodings (``compute_reward``, HER):
 the achieved and the desired contact are each located on the atlas from their points the
-same way (every chart's inverse, the largest margin:
-:func:`rolling_env.kinematics.atlas_kernels._locate`), and :func:`pair_distance` measures
+same way (every chart's inverse, the largest margin, allowing for the float32 rounding of
+the encoding: :func:`locate_encoded`), and :func:`pair_distance` measures
 the object term between them, so a relabelled goal anywhere on the surface gets the same
 geodesic as a sampled one. An encoding whose point no chart holds (not an encoding of this
 object) is reported as not located (the engine refuses it by name), never measured.
@@ -77,7 +77,7 @@ from rolling_env.geometry.atlas_geodesic import (
     atlas_log_kernel,
 )
 from rolling_env.kinematics.atlas_charts import chart_inverse, chart_jet
-from rolling_env.kinematics.atlas_kernels import OUTSIDE_ATLAS, _locate
+from rolling_env.kinematics.atlas_kernels import OUTSIDE_ATLAS, _locate, locate_within
 from rolling_env.kinematics.compiled_surface import NON_FINITE, OK, OUT_OF_RANGE
 from rolling_env.kinematics.exact_kernels import jet_geometry
 
@@ -295,6 +295,21 @@ def _decode_rotation(code: FloatArray, k: int) -> Any:
 
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+ENCODING_SLACK = 2.0**-23
+"""How far (in units of the object's ``size``) beyond the atlas's own tolerance a goal
+encoding's point may lie off the surface and still be located: float32 rounds each
+coordinate of ``(p - c) / size`` (at most 1 in size) by up to ``2^-25``, so the point moves
+by up to ``sqrt(3) 2^-25 size`` (1.8 nm on the 3.6 cm ellipsoid, more than the atlas's
+1 nm); twice ``2^-24`` is allowed."""
+
+
+@_jit
+def locate_encoded(atlas: Any, point: Any, aconsts: FloatArray) -> Any:
+    """``(chart, a, b, margin)`` of a goal encoding's point (metres, object frame):
+    :func:`~rolling_env.kinematics.atlas_kernels._locate` over every chart with the atlas's
+    tolerance plus :data:`ENCODING_SLACK` ``size`` (``margin = -inf``: no chart holds it)."""
+    tolerance = atlas[3][2] + ENCODING_SLACK * aconsts[A_SIZE]
+    return locate_within(atlas, -1, 0.0, 0.0, point, tolerance)
 
 
 @_jit
@@ -319,9 +334,10 @@ def encoded_terms(
         p_a = (cx + size * achieved[0], cy + size * achieved[1], cz + size * achieved[2])
         p_d = (cx + size * desired[0], cy + size * desired[1], cz + size * desired[2])
         # both contacts located alike: the chart of largest margin and the surface point
-        # X(a, b) there (an encoding is float32, a few nanometres off the surface)
-        c, ta, tb, margin = _locate(atlas, -1, 0.0, 0.0, p_a)
-        cd, da, db, margin_d = _locate(atlas, -1, 0.0, 0.0, p_d)
+        # X(a, b) there (an encoding is float32, a few nanometres off the surface:
+        # locate_encoded allows for it)
+        c, ta, tb, margin = locate_encoded(atlas, p_a, aconsts)
+        cd, da, db, margin_d = locate_encoded(atlas, p_d, aconsts)
         located = margin > -math.inf and margin_d > -math.inf
         if located:
             x, _, _, z_a, _, _, _ = contact_geometry(atlas, c, ta, tb)
@@ -638,14 +654,14 @@ def decode_goal_row(
 ) -> bool:
     """The goal row (``GA_*`` columns, into ``gr``) of a desired-goal encoding, decoded as
     :func:`encoded_terms` decodes it: the point located on the atlas (every chart's inverse,
-    the largest margin: :func:`~rolling_env.kinematics.atlas_kernels._locate`) and the
+    the largest margin: :func:`locate_encoded`) and the
     surface point and normal there; ``n_s`` normalised (with the sphere term; else ``-R^T
     n`` with spin); ``R`` by Gram-Schmidt of its first two columns (with spin; else the
     identity). ``False`` (``gr`` not written): no chart holds the point."""
     cx, cy, cz, size = aconsts[A_CX], aconsts[A_CY], aconsts[A_CZ], aconsts[A_SIZE]
     use_p, use_q = consts[C_SLOT_SPHERE] >= 0.0, consts[C_SLOT_SPIN] >= 0.0
     p_d = (cx + size * code[0], cy + size * code[1], cz + size * code[2])
-    cd, da, db, margin = _locate(atlas, -1, 0.0, 0.0, p_d)
+    cd, da, db, margin = locate_encoded(atlas, p_d, aconsts)
     if not margin > -math.inf:
         return False
     x_d, _, _, n_d, _, _, _ = contact_geometry(atlas, cd, da, db)

@@ -232,7 +232,15 @@ def _locate(atlas, current, a, b, point):
     """Atlas.best over the charts but ``current``: ``(chart, a, b, margin)`` of the one
     where ``point`` has the largest margin (the first of equals; ``-inf`` where the chart's
     transition misses the point by more than the tolerance)."""
-    kinds, starts, data, margins = atlas
+    return locate_within(atlas, current, a, b, point, atlas[3][2])
+
+
+@kernel
+def locate_within(atlas, current, a, b, point, tolerance):
+    """:func:`_locate` with the tolerance (metres) by which a chart's inverse may miss the
+    point given, not the atlas's: a point known to a looser precision (a float32 goal
+    encoding, a few nanometres off the surface) is located the same way."""
+    kinds, starts, data, _ = atlas
     best, best_a, best_b, best_margin = -1, math.nan, math.nan, -math.inf
     for c in range(kinds.shape[0]):
         if c == current:
@@ -243,7 +251,7 @@ def _locate(atlas, current, a, b, point):
         if math.isfinite(ta) and math.isfinite(tb):
             x = chart_jet(kinds[c], table, ta, tb)[0]
             d = (x[0] - point[0], x[1] - point[1], x[2] - point[2])
-            if math.sqrt(_dot(d, d)) <= margins[2]:
+            if math.sqrt(_dot(d, d)) <= tolerance:
                 margin = chart_margin(kinds[c], table, ta, tb)
         if best < 0 or margin > best_margin:
             best, best_a, best_b, best_margin = c, ta, tb, margin

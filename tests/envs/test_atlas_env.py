@@ -398,8 +398,8 @@ def test_sb3_vec_env_and_pickling_run_the_atlas_engine():
     obs, reward, _, infos = venv.step_wait()
     rewards = venv.env_method("compute_reward", obs["achieved_goal"], obs["desired_goal"], infos)
     np.testing.assert_array_equal(np.float32(rewards[0]), reward)  # SB3 rewards: float32
-    with pytest.raises(EnvConfigurationError, match="relabel_observations is not available"):
-        venv.env_method("relabel_observations", obs["observation"], obs["desired_goal"])
+    again = venv.env_method("relabel_observations", obs["observation"], obs["desired_goal"])
+    np.testing.assert_allclose(again[0], obs["observation"], rtol=0, atol=2e-5)
     engine = pickle.loads(pickle.dumps(venv.engine))
     engine.set_actions(np.zeros((4, 3)))
     venv.engine.set_actions(np.zeros((4, 3)))
