@@ -22,7 +22,7 @@ from agents.envs import make_training_env
 from agents.her import GoalFrameHerReplayBuffer
 from agents.models import build_model
 from rolling_env.envs import kernels
-from rolling_env.envs.registration import VERSIONS
+from rolling_env.envs.registration import ATLAS_VERSIONS, VERSIONS
 from rolling_env.envs.sb3_vec_env import RollingContactSB3VecEnv
 
 # The block of a stored float32 observation relabelled vs the step's (both float32): see
@@ -183,6 +183,89 @@ def test_dummy_vec_env_of_goal_envs_relabels_as_the_native_env() -> None:
     kwargs = {"task": "full", "observation": "goal_frame"}
     dummy = make_vec_env("RollingContactGoal-Carrot-v1", kwargs, 2, seed=0, vec_env="dummy")
     native = make_vec_env("RollingContactGoal-Carrot-v1", kwargs, 2, seed=0, vec_env="native")
+    obs = native.reset()
+    goals = obs["desired_goal"][::-1].copy()
+    a = dummy.env_method("relabel_observations", obs["observation"], goals, None, indices=[0])
+    b = native.env_method("relabel_observations", obs["observation"], goals, None, indices=[0])
+    np.testing.assert_array_equal(a[0], b[0])
+    assert np.abs(a[0] - obs["observation"]).max() > 1e-3  # the goals differ
+
+
+# ----------------------------------------------------------------------------- v2 (atlas)
+# tests/envs/test_atlas_relabel.py: the atlas engine's relabelled block is the step's to
+# float32 storage (measured 5.2e-6 worst, 2e-5 allowed); here the reference goal is also
+# decoded from its float32 encoding (its point, n_s and R move by ~1e-7), the same order.
+ATOL_V2 = 2e-5
+
+
+def _v2_goal_state(engine: Any, code: np.ndarray) -> np.ndarray:
+    """The atlas state vector ``[chart, a, b, q]`` of a "full" goal encoding ``(p - c) /
+    size, n_s, R[:, 0], R[:, 1]``: the point located on the atlas (the kernels' locate),
+    the rest in numpy (``A* = F R*``, ``F`` the contact frame rows there)."""
+    from rolling_env.envs import atlas_kernels as ak
+    from rolling_env.envs.atlas_config import contact_frames
+    from rolling_env.kinematics.orientation import rotation_to_quaternion
+
+    geometry = engine.config.geometry
+    point = geometry.centre + geometry.size * code[:3].astype(np.float64)
+    chart, a, b, margin = ak.locate_encoded(geometry.packed, point, engine.aconsts)
+    assert margin > 0.0
+    _, frames, _ = contact_frames(engine.config, np.array([chart]), np.array([a]), np.array([b]))
+    c0 = code[6:9] / np.linalg.norm(code[6:9])
+    c1 = code[9:12] - (c0 @ code[9:12]) * c0
+    c1 /= np.linalg.norm(c1)
+    rotation = np.stack([c0, c1, np.cross(c0, c1)], axis=1)  # R* (body -> object frame)
+    quaternion = rotation_to_quaternion(frames[0] @ rotation)  # A* = F R*
+    return np.array([chart, a, b, *quaternion])
+
+
+def test_v2_relabelled_transitions_are_consistent() -> None:
+    """GoalFrameHerReplayBuffer on a v2 goal env (the atlas engine, the capsule): the
+    relabelled next observations are those of a fresh v2 env reset to the stored state and
+    the new goal, the rewards compute_reward's of the new goal."""
+    venv = RollingContactSB3VecEnv(
+        3, goal_conditioned=True, seed=0, max_episode_steps=15, object="capsule", task="full",
+        **ATLAS_VERSIONS["v2"],
+    )  # fmt: skip
+    buffer = _buffer(GoalFrameHerReplayBuffer, venv)
+    _fill(venv, [buffer], 60)
+    np.random.seed(0)  # noqa: NPY002  (SB3 draws the future goals from numpy's global state)
+    valid = np.flatnonzero(buffer.ep_length > 0)
+    picked = np.random.default_rng(0).choice(valid, size=30)
+    batch, env_index = np.unravel_index(picked, buffer.ep_length.shape)
+    data = buffer._get_virtual_samples(batch, env_index)
+    obs = {k: v.numpy() for k, v in data.observations.items()}
+    nxt = {k: v.numpy() for k, v in data.next_observations.items()}
+    stored = buffer.next_observations["observation"][batch, env_index]
+    infos = buffer.infos[batch, env_index]
+    check = gym.make("RollingContactGoal-v2", object="capsule", task="full")
+    changed = 0
+    for i in range(len(batch)):
+        goal = _v2_goal_state(venv.engine, nxt["desired_goal"][i])
+        reference, _ = check.reset(options={"initial_state": infos[i]["state"], "goal": goal})
+        np.testing.assert_allclose(reference["desired_goal"], nxt["desired_goal"][i], atol=1e-6)
+        np.testing.assert_allclose(
+            nxt["observation"][i], reference["observation"], rtol=0, atol=ATOL_V2
+        )
+        np.testing.assert_array_equal(nxt["achieved_goal"][i], reference["achieved_goal"])
+        changed += np.abs(stored[i] - nxt["observation"][i]).max() > 1e-3
+    assert changed >= len(batch) // 2, changed  # most relabelled goals are other goals
+    again = venv.engine.relabel_observations(
+        buffer.observations["observation"][batch, env_index], obs["desired_goal"], list(infos)
+    )
+    np.testing.assert_array_equal(obs["observation"], again)
+    rewards = venv.engine.compute_reward(nxt["achieved_goal"], nxt["desired_goal"], list(infos))
+    np.testing.assert_array_equal(data.rewards.numpy()[:, 0], rewards.astype(np.float32))
+    sample = buffer.sample(16)  # SB3's own sampling path (real and virtual) runs
+    assert sample.observations["observation"].shape == (16, venv.engine.obs_dim - 12)
+
+
+def test_v2_dummy_vec_env_of_goal_envs_relabels_as_the_native_env() -> None:
+    from agents.envs import make_vec_env
+
+    kwargs = {"object": "capsule", "task": "full"}
+    dummy = make_vec_env("RollingContactGoal-v2", kwargs, 2, seed=0, vec_env="dummy")
+    native = make_vec_env("RollingContactGoal-v2", kwargs, 2, seed=0, vec_env="native")
     obs = native.reset()
     goals = obs["desired_goal"][::-1].copy()
     a = dummy.env_method("relabel_observations", obs["observation"], goals, None, indices=[0])
