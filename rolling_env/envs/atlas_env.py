@@ -78,8 +78,9 @@ class RollingContactAtlasEnv(RollingContactEnv):
     features 0-14 and 19-21 hold the contact (point, chart and its coordinates, from which
     the frame and shape operator follow), the sphere contact and the orientation ``R``
     (``A = F R``), which with the goal's encoding is all the block needs
-    (:func:`rolling_env.envs.atlas_kernels.observe_atlas`; ``relabel_observations`` is not
-    implemented on the v2 ids yet and raises ``EnvConfigurationError``).
+    (:func:`rolling_env.envs.atlas_kernels.observe_atlas`); ``relabel_observations``
+    recomputes it from them
+    (:meth:`rolling_env.envs.atlas_engine.AtlasEngine.relabel_observations`).
 
     ## Rewards
 
@@ -157,6 +158,14 @@ class RollingContactAtlasGoalEnv(RollingContactGoalEnv):
     (:func:`rolling_env.envs.atlas_kernels.pair_distance`), so a relabelled goal anywhere on
     the surface gets the same geodesic as an env reset with that goal. An encoding whose
     point no chart holds (not one of this object's) raises ``EnvConfigurationError``.
+
+    ``relabel_observations(observation, desired_goal, info=None)`` (HER with the goal-frame
+    observation, :class:`agents.her.GoalFrameHerReplayBuffer`): stored observations with
+    their goal-frame block recomputed towards another desired goal by the step's own
+    compiled code (:func:`rolling_env.envs.atlas_kernels.goal_frame_block`), from the
+    configuration the stored features carry (the chart, its coordinates and ``R``); equal
+    to the block of an env reset there with that goal up to float32 storage (about 1e-6 of
+    the block's units; tests/envs/test_atlas_relabel.py).
 
     ## Version History
 
