@@ -566,10 +566,10 @@ class AtlasEngine(EngineBase):
         float32 keeps ``2^-24`` of each stored value, i.e. ``(a, b)`` to ``2^-24`` of the
         chart's scale (2e-7 rad on a tube chart, a few nanometres on the object), ``R`` and
         the goal's point, ``n_s`` and ``R`` to about 1e-7; the block's errors are in
-        millimetre tolerances, so the relabelled block equals the step's to about 1e-6 of
-        its units (tests/envs/test_atlas_relabel.py measures it). Features 0-21 are returned
-        unchanged. Without ``observation="goal_frame"`` the observation is returned as is
-        (a float32 copy). ``info`` is not read (one object).
+        millimetre tolerances, so the relabelled block equals the step's to a few 1e-6 of
+        its units (measured 5e-6 at worst, the spin error: tests/envs/test_atlas_relabel.py).
+        Features 0-21 are returned unchanged. Without ``observation="goal_frame"`` the
+        observation is returned as is (a float32 copy). ``info`` is not read (one object).
 
         :raises EnvConfigurationError: a Box (not goal-conditioned) engine; shapes that do
             not fit the layout; non-finite values; a desired goal whose point no chart of

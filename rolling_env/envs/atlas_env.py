@@ -164,7 +164,7 @@ class RollingContactAtlasGoalEnv(RollingContactGoalEnv):
     their goal-frame block recomputed towards another desired goal by the step's own
     compiled code (:func:`rolling_env.envs.atlas_kernels.goal_frame_block`), from the
     configuration the stored features carry (the chart, its coordinates and ``R``); equal
-    to the block of an env reset there with that goal up to float32 storage (about 1e-6 of
+    to the block of an env reset there with that goal up to float32 storage (a few 1e-6 of
     the block's units; tests/envs/test_atlas_relabel.py).
 
     ## Version History

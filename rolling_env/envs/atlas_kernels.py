@@ -38,6 +38,12 @@ the object term between them, so a relabelled goal anywhere on the surface gets 
 geodesic as a sampled one. An encoding whose point no chart holds (not an encoding of this
 object) is reported as not located (the engine refuses it by name), never measured.
 
+Relabelling (HER with the goal-frame observation): :func:`relabel_atlas` decodes a stored
+observation's configuration (:func:`decode_configuration`: the chart, its coordinates and
+``R``) and a desired goal's row (:func:`decode_goal_row`, located as :func:`encoded_terms`
+locates it) and runs :func:`goal_frame_block`, the part of :func:`observe_atlas` that
+writes the goal-frame block (one definition for the step and the relabelling).
+
 Units: metres, radians.
 """
 

@@ -21,6 +21,7 @@ from rolling_env.envs import atlas_kernels as ak
 from rolling_env.envs import kernels
 from rolling_env.envs.atlas_engine import AtlasEngine
 from rolling_env.envs.registration import ATLAS_VERSIONS
+from rolling_env.envs.tasks import OBJECT_AND_SPIN, Task
 from rolling_env.errors import EnvConfigurationError
 
 N = ak.N_ATLAS_FEATURES
@@ -31,15 +32,15 @@ N = ak.N_ATLAS_FEATURES
 # the goal's R, n_s to ~1e-7 rad after Gram-Schmidt, and it writes float32 (an ulp at 4-5
 # units: 4.8e-7). The spin error carries tangents by smallest rotations whose sensitivity
 # grows as 1 / (1 + cos) between far-apart normals or sphere contacts (x10 for random
-# goals): ~1e-6 rad, 5e-6 units of 0.2 rad. Measured worst cases over the checks below:
-# object and sphere errors 1.3e-6 (the capsule's and ellipsoid's sphere error), spin
-# 3.1e-6 (ellipsoid, full), own goal 5.2e-6 (ellipsoid, full; spin). 2e-5 (0.1 um on the
-# object, 4e-6 rad of spin) leaves room for the tails; the blocks of two goals differ by
-# far more than 10 ATOL.
+# goals): ~1e-6 rad, 5e-6 units of 0.2 rad. Measured worst cases over the checks below
+# (2026-12-24): against the fresh env 4.8e-6 (capsule, full), with the own goal 5.3e-6
+# (ellipsoid, full), both the spin error; the object and sphere errors up to 2.4e-6 (5
+# ulps at 4-5 units). 2e-5 (0.1 um on the object, 4e-6 rad of spin) leaves room for the
+# tails; the blocks of two goals differ by far more than 10 ATOL.
 ATOL = 2e-5
 
 
-def _make(object_name: str | None, task: str, slip: bool = False) -> Any:
+def _make(object_name: str | None, task: str | Task, slip: bool = False) -> Any:
     kwargs: dict[str, Any] = {"task": task, "slip": slip}
     if object_name is not None:
         kwargs["object"] = object_name
@@ -56,10 +57,11 @@ def _make(object_name: str | None, task: str, slip: bool = False) -> Any:
         ("capsule", "full", False),
         ("ellipsoid", "contacts", False),
         ("ellipsoid", "full", False),
+        ("capsule", OBJECT_AND_SPIN, False),  # spin without the sphere term: n_s = -R^T n
     ],
 )
 def test_relabelled_block_equals_a_fresh_env_reset_there_with_that_goal(
-    object_name: str | None, task: str, slip: bool
+    object_name: str | None, task: str | Task, slip: bool
 ) -> None:
     env, other, fresh = (_make(object_name, task, slip) for _ in range(3))
     base = env.unwrapped
