@@ -88,7 +88,6 @@ UNSUPPORTED: dict[str, str] = {
     "backend": "the compiled kernels",
     "v_margin": "no v-range on an atlas",
     "max_goal_distance": "goals uniform by area over the whole surface",
-    "render_mode": "no renderer of the closed object yet",
     "sphere_radius_range": "no domain randomisation yet",
     "object_scale_range": "no domain randomisation yet",
     "randomisation_levels": "no domain randomisation yet",

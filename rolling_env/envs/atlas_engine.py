@@ -120,8 +120,6 @@ class AtlasEngine(EngineBase):
     :param seed: seed of the ahead-sampled episode pool.
     """
 
-    renders = False
-
     def __init__(
         self,
         config: AtlasConfig | Sequence[AtlasConfig],

@@ -22,7 +22,7 @@ build it for the adapters.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
@@ -69,9 +69,6 @@ class EngineBase:
     implements ``advance``, ``reset``, ``observations``, ``infos`` and ``_update_consts``
     (rebuilding whatever the episode settings enter)."""
 
-    renders: ClassVar[bool] = True
-    """Whether the envs over this engine can draw frames (the atlas engine has no renderer
-    of the closed object yet, so its envs advertise no render mode)."""
     num_envs: int
     goal_conditioned: bool
     autoreset_mode: AutoresetMode | None

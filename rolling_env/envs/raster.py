@@ -118,17 +118,43 @@ def surface_grid(surface: EmbeddedSurfaceLike, n_u: int, n_v: int) -> tuple[Floa
     return surface.point(u, v), surface.normal(u, v)
 
 
-def frame_camera(
-    surface: EmbeddedSurfaceLike, sphere_radius: float, width: int, height: int
-) -> Camera:
-    """The camera that frames ``surface`` (see the module doc).
+@dataclass(frozen=True, eq=False)
+class ClosedMesh:
+    """A closed triangle mesh of an object (the v2 atlas objects): drawn by
+    :meth:`ObjectImage.build` from its triangles' interpolated samples.
 
-    :param surface: the object.
+    :ivar points: (V, 3) vertices (metres).
+    :ivar faces: (F, 3) vertex indices of the triangles.
+    :ivar normals: (V, 3) outward unit normals at the vertices (interpolated over the
+        triangles for the shading).
+    """
+
+    points: FloatArray
+    faces: NDArray[np.int64]
+    normals: FloatArray
+
+
+Drawable = EmbeddedSurfaceLike | ClosedMesh
+"""What :func:`frame_camera` frames and :meth:`ObjectImage.build` draws: a tube surface
+(sampled on its (u, v) grid) or a closed mesh."""
+
+
+def _object_points(obj: Drawable) -> FloatArray:
+    """(N, 3) points spread over the object: a 48 x 48 grid of a surface, a mesh's vertices."""
+    if isinstance(obj, ClosedMesh):
+        return np.asarray(obj.points, np.float64)
+    return surface_grid(obj, 48, 48)[0].reshape(-1, 3)
+
+
+def frame_camera(obj: Drawable, sphere_radius: float, width: int, height: int) -> Camera:
+    """The camera that frames ``obj`` (see the module doc).
+
+    :param obj: the object: a tube surface or a :class:`ClosedMesh`.
     :param sphere_radius: metres (padding for the sphere).
     :param width: frame width (pixels).
     :param height: frame height (pixels).
     """
-    points = surface_grid(surface, 48, 48)[0].reshape(-1, 3)
+    points = _object_points(obj)
     a1, a2, a3 = _principal_axes(points)
     toward = math.cos(ELEVATION) * a3 + math.sin(ELEVATION) * a2
     up = np.cross(toward, a1)
@@ -169,38 +195,17 @@ class ObjectImage:
     bias: float
 
     @classmethod
-    def build(cls, surface: EmbeddedSurfaceLike, camera: Camera) -> ObjectImage:
-        """Sample, project, z-buffer and shade ``surface`` (see the module doc).
-
-        The surface is evaluated exactly on a base grid whose cells project about
-        :data:`BASE_SPACING` pixels across; the dense samples are bilinear interpolations of
-        its points and normals (a cell is a few pixels, so the interpolation's error is far
-        below a pixel), which keeps the surface evaluations to a few thousand.
-        """
-        coarse = 48
-        points = surface_grid(surface, coarse, coarse)[0]
-        step_u, step_v = _steps(camera, points)
-        n_u = int(np.clip(math.ceil(coarse * step_u / BASE_SPACING), 24, 256))
-        n_v = int(np.clip(math.ceil((coarse - 1) * step_v / BASE_SPACING) + 1, 12, 256))
-        base, normals = surface_grid(surface, n_u, n_v)
-        base = np.concatenate([base, base[:, :1]], axis=1)  # close the u-period
-        normals = np.concatenate([normals, normals[:, :1]], axis=1)
-        step_u, step_v = _steps(camera, base)
-        k_u = max(1, math.ceil(step_u / SAMPLE_SPACING))
-        k_v = max(1, math.ceil(step_v / SAMPLE_SPACING))
-        while n_u * k_u * (n_v - 1) * k_v > MAX_SAMPLES and max(k_u, k_v) > 1:
-            k_u, k_v = max(1, k_u - 1), max(1, k_v - 1)
+    def build(cls, obj: Drawable, camera: Camera) -> ObjectImage:
+        """Sample, project, z-buffer and shade ``obj`` (see the module doc): a tube surface
+        (:func:`_splat_surface`) or a closed mesh (:func:`_splat_mesh`)."""
         width, height = camera.width, camera.height
         flat_depth = np.full(width * height, np.inf)
         flat_colour = np.zeros((width * height, 3))
-        s = np.arange(k_u) / k_u
-        t = np.arange(k_v + 1) / k_v
-        for i in range(n_v - 1):  # the dense samples of one row of base cells at a time
-            last = i == n_v - 2  # the final row also takes v = v_max
-            tt = t if last else t[:-1]
-            p = _bilinear(base[i : i + 2], s, tt)
-            n = _bilinear(normals[i : i + 2], s, tt) @ camera.axes.T
-            _splat(camera, p, n, flat_depth, flat_colour)
+        if isinstance(obj, ClosedMesh):
+            _splat_mesh(camera, obj, flat_depth, flat_colour)
+            points = np.asarray(obj.points, np.float64)
+        else:
+            points = _splat_surface(camera, obj, flat_depth, flat_colour)
         depth = flat_depth.reshape(height, width)
         colour = flat_colour.reshape(height, width, 3)
         _fill_pinholes(depth, colour)
@@ -211,6 +216,87 @@ class ObjectImage:
         image[hit] = np.round(255.0 * colour[hit]).astype(np.uint8)
         extent = float(np.ptp(points.reshape(-1, 3) @ camera.axes.T, axis=0).max())
         return cls(camera, image, depth32, DEPTH_BIAS * extent)
+
+
+def _splat_surface(
+    camera: Camera, surface: EmbeddedSurfaceLike, depth: FloatArray, colour: FloatArray
+) -> FloatArray:
+    """Splat a tube surface into the flat ``depth`` and ``colour`` (in place).
+
+    The surface is evaluated exactly on a base grid whose cells project about
+    :data:`BASE_SPACING` pixels across; the dense samples are bilinear interpolations of its
+    points and normals (a cell is a few pixels, so the interpolation's error is far below a
+    pixel), which keeps the surface evaluations to a few thousand.
+
+    :return: the (48, 48, 3) coarse grid of points (the object's extent).
+    """
+    coarse = 48
+    points = surface_grid(surface, coarse, coarse)[0]
+    step_u, step_v = _steps(camera, points)
+    n_u = int(np.clip(math.ceil(coarse * step_u / BASE_SPACING), 24, 256))
+    n_v = int(np.clip(math.ceil((coarse - 1) * step_v / BASE_SPACING) + 1, 12, 256))
+    base, normals = surface_grid(surface, n_u, n_v)
+    base = np.concatenate([base, base[:, :1]], axis=1)  # close the u-period
+    normals = np.concatenate([normals, normals[:, :1]], axis=1)
+    step_u, step_v = _steps(camera, base)
+    k_u = max(1, math.ceil(step_u / SAMPLE_SPACING))
+    k_v = max(1, math.ceil(step_v / SAMPLE_SPACING))
+    while n_u * k_u * (n_v - 1) * k_v > MAX_SAMPLES and max(k_u, k_v) > 1:
+        k_u, k_v = max(1, k_u - 1), max(1, k_v - 1)
+    s = np.arange(k_u) / k_u
+    t = np.arange(k_v + 1) / k_v
+    for i in range(n_v - 1):  # the dense samples of one row of base cells at a time
+        last = i == n_v - 2  # the final row also takes v = v_max
+        tt = t if last else t[:-1]
+        p = _bilinear(base[i : i + 2], s, tt)
+        n = _bilinear(normals[i : i + 2], s, tt) @ camera.axes.T
+        _splat(camera, p, n, depth, colour)
+    return points
+
+
+MESH_CHUNK = 1_000_000
+"""Dense samples of a mesh splatted at a time (memory)."""
+BACKFACE = 0.2
+"""A triangle is culled when all its vertex normals point this far (cosine) away from the
+camera: on a closed surface such a triangle is hidden behind the front sheet."""
+
+
+def _lattice(k: int) -> FloatArray:
+    """Barycentric weights (m, 3) of the level-``k`` lattice of a triangle (its corners,
+    ``k`` samples along each edge): ``(k + 1)(k + 2) / 2`` points."""
+    i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+    keep = i + j <= k
+    w1, w2 = i[keep] / k, j[keep] / k
+    return np.stack([1.0 - w1 - w2, w1, w2], axis=-1)
+
+
+def _splat_mesh(camera: Camera, mesh: ClosedMesh, depth: FloatArray, colour: FloatArray) -> None:
+    """Splat a closed mesh into the flat ``depth`` and ``colour`` (in place).
+
+    Each front-facing triangle (:data:`BACKFACE`) is sampled on a barycentric lattice whose
+    projected spacing is at most :data:`SAMPLE_SPACING` pixels (so a pixel whose centre lies
+    inside the projected mesh holds a sample: the silhouette has no pinholes), its points
+    and normals interpolated linearly from the corners (a mesh of about 2 mm edges
+    deviates from the surface by hundredths of a millimetre, below a pixel).
+    """
+    points = np.asarray(mesh.points, np.float64)
+    normals = np.asarray(mesh.normals, np.float64)
+    faces = np.asarray(mesh.faces, np.int64)
+    facing = normals @ camera.axes[2]
+    faces = faces[(facing[faces] > -BACKFACE).any(axis=1)]
+    x, y, _ = camera.project(points)
+    xy = np.stack([x, y], axis=-1)[faces]  # (F, 3, 2)
+    edge = np.linalg.norm(xy - np.roll(xy, 1, axis=1), axis=-1).max(axis=1)
+    level = np.maximum(1, np.ceil(edge / SAMPLE_SPACING)).astype(np.int64)
+    for k in np.unique(level).tolist():
+        weights = _lattice(k)
+        chosen = faces[level == k]
+        step = max(1, MESH_CHUNK // len(weights))
+        for start in range(0, len(chosen), step):
+            tri = chosen[start : start + step]
+            p = np.einsum("mj,fjc->fmc", weights, points[tri]).reshape(-1, 3)
+            n = np.einsum("mj,fjc->fmc", weights, normals[tri]).reshape(-1, 3)
+            _splat(camera, p, n @ camera.axes.T, depth, colour)
 
 
 def _steps(camera: Camera, grid: FloatArray) -> tuple[float, float]:

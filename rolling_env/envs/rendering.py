@@ -9,6 +9,11 @@ modes that work here (:func:`available_render_modes`), so
 
 A batched env renders its first rows tiled into one frame (:func:`render_rows`), each tile
 framed on its own row's object.
+
+The v1 and v0 objects (tubes) are drawn from their (u, v) surface; a v2 object (an atlas,
+:class:`~rolling_env.envs.atlas_config.AtlasConfig`) from its closed mesh
+(:func:`object_mesh`: the tube, the caps and any loop), its markers from the rows' atlas
+states ``[chart, a, b, q_w, q_x, q_y, q_z]`` (the chart's contact point and frame).
 """
 
 from __future__ import annotations
@@ -22,12 +27,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from rolling_env.envs.atlas_config import AtlasConfig
     from rolling_env.envs.engine import RollingContactEngine
 
 from rolling_env import _optional
 from rolling_env.envs import raster
 from rolling_env.envs.arguments import RENDER_MODES
-from rolling_env.envs.config import RollingContactConfig
 from rolling_env.errors import EnvConfigurationError
 from rolling_env.kinematics.exact import contact_geometry
 from rolling_env.kinematics.orientation import quaternion_to_rotation
@@ -105,24 +110,55 @@ def check_render_rows(render_rows: Any) -> int:
     return int(render_rows)
 
 
+def is_atlas(config: Any) -> bool:
+    """Whether ``config`` is a v2 (atlas) configuration (imported lazily: the tube envs
+    need none of the atlas modules)."""
+    from rolling_env.envs.atlas_config import AtlasConfig
+
+    return isinstance(config, AtlasConfig)
+
+
+def object_mesh(config: AtlasConfig) -> raster.ClosedMesh:
+    """The closed mesh that draws a v2 object: the atlas mesh of its geometry
+    (:attr:`~rolling_env.envs.atlas_config.AtlasGeometry.mesh`, about 2000 vertices of
+    about 2 mm edges on the built-in objects, with the exact outward normals at the
+    vertices; its flat triangles deviate from the surface by hundredths of a millimetre)."""
+    mesh = config.geometry.mesh
+    return raster.ClosedMesh(mesh.mesh.vertices, mesh.mesh.faces, mesh.normals)
+
+
 _IMAGES: dict[tuple[int, float, int, int], tuple[Any, raster.ObjectImage]] = {}
 
 
-def object_image(config: RollingContactConfig, size: tuple[int, int]) -> raster.ObjectImage:
+def object_image(config: Any, size: tuple[int, int]) -> raster.ObjectImage:
     """The shaded object of ``config`` framed for ``size`` (width, height) pixels, built once
     per surface, sphere radius and size (a bounded cache; the surface is kept with its image,
-    so its ``id`` is not reused while cached)."""
+    so its ``id`` is not reused while cached). A v2 (atlas) object is drawn from its closed
+    mesh (:func:`object_mesh`)."""
     surface = config.surface
     key = (id(surface), float(config.sphere_radius), int(size[0]), int(size[1]))
     hit = _IMAGES.get(key)
     if hit is not None:
         return hit[1]
-    camera = raster.frame_camera(surface, config.sphere_radius, key[2], key[3])
-    image = raster.ObjectImage.build(surface, camera)
+    drawn = object_mesh(config) if is_atlas(config) else surface
+    camera = raster.frame_camera(drawn, config.sphere_radius, key[2], key[3])
+    image = raster.ObjectImage.build(drawn, camera)
     if len(_IMAGES) >= _CACHE_SIZE:
         del _IMAGES[next(iter(_IMAGES))]
     _IMAGES[key] = (surface, image)
     return image
+
+
+def trajectory_entry(config: Any, pose: Any) -> tuple[float, ...]:
+    """What a single env keeps of its contact for drawing the trajectory: ``(u_g, v_g)``
+    (``v_g`` clipped to the valid range) of a tube pose, ``(chart, a, b)`` of an atlas
+    state."""
+    if is_atlas(config):
+        chart, a, b = (float(x) for x in pose[:3])
+        return chart, a, b
+    u, v = (float(x) for x in pose[:2])
+    v_min, v_max = config.v_range
+    return u, min(max(v, v_min), v_max)
 
 
 class _Markers(NamedTuple):
@@ -135,9 +171,7 @@ class _Markers(NamedTuple):
     path: NDArray[np.float64]  # (K, 3) trajectory
 
 
-def _marker_points(
-    config: RollingContactConfig, poses: Any, goal_states: Any, trajectory: Any = ()
-) -> _Markers:
+def _marker_points(config: Any, poses: Any, goal_states: Any, trajectory: Any = ()) -> _Markers:
     """The moving parts of n rows' frames, from one surface evaluation of points and one of
     the contact frames.
 
@@ -152,7 +186,11 @@ def _marker_points(
     :param poses: (n, 6) ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (``v_g`` clipped to the range).
     :param goal_states: (n, >= 2) ``[u_g, v_g, ...]`` of the goals.
     :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` (K may be 0).
+
+    A v2 (atlas) configuration's rows are atlas states instead (:func:`_atlas_markers`).
     """
+    if is_atlas(config):
+        return _atlas_markers(config, poses, goal_states, trajectory)
     surface = config.surface
     poses = np.asarray(poses, np.float64).reshape(-1, 6)
     goals = np.asarray(goal_states, np.float64).reshape(-1, np.shape(goal_states)[-1])
@@ -169,8 +207,39 @@ def _marker_points(
     return _Markers(contacts, centres, rotations, points[:n], points[n:])
 
 
+def _atlas_markers(
+    config: AtlasConfig, poses: Any, goal_states: Any, trajectory: Any = ()
+) -> _Markers:
+    """:func:`_marker_points` of a v2 (atlas) object, from one evaluation of the charts'
+    contact points and frames.
+
+    The quaternion is ``A``, sphere body -> the chart's contact frame, whose rows ``F =
+    (x_g, y_g, z_g)`` (``z_g`` the outward normal) are the chart's at ``(a, b)``
+    (:func:`rolling_env.envs.atlas_config.contact_frames`); the world orientation is
+    ``F^T A`` (:func:`rolling_env.kinematics.atlas_rolling.contact_view`).
+
+    :param poses: (n, 7) atlas states ``[chart, a, b, q_w, q_x, q_y, q_z]``.
+    :param goal_states: (n, 7) the goals' atlas states.
+    :param trajectory: (K, 3) contacts ``(chart, a, b)`` (K may be 0).
+    """
+    from rolling_env.envs.atlas_config import contact_frames
+
+    poses = np.asarray(poses, np.float64).reshape(-1, 7)
+    goals = np.asarray(goal_states, np.float64).reshape(-1, np.shape(goal_states)[-1])
+    coords = np.asarray(trajectory, np.float64).reshape(-1, 3)
+    n, m = len(poses), len(goals)
+    rows = np.concatenate([poses[:, :3], goals[:, :3], coords])
+    points, frames, _ = contact_frames(
+        config, np.rint(rows[:, 0]).astype(np.int64), rows[:, 1], rows[:, 2]
+    )
+    contacts, frame = points[:n], frames[:n]
+    centres = contacts + config.sphere_radius * frame[:, 2]
+    rotations = np.swapaxes(frame, -1, -2) @ quaternion_to_rotation(poses[:, 3:])
+    return _Markers(contacts, centres, rotations, points[n : n + m], points[n + m :])
+
+
 def contact_frame(
-    config: RollingContactConfig,
+    config: Any,
     pose: Any,
     goal_state: Any,
     trajectory: Any = (),
@@ -180,9 +249,11 @@ def contact_frame(
 
     :param config: the configuration (surface, sphere radius) of the row's object.
     :param pose: ``[u_g, v_g, q_w, q_x, q_y, q_z]`` (``v_g`` is clipped to the valid range
-        for drawing; the quaternion turns the drawn ball).
-    :param goal_state: ``[u_g, v_g, ...]`` of the goal.
-    :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` so far (K may be 0).
+        for drawing; the quaternion turns the drawn ball); on a v2 (atlas) object the state
+        ``[chart, a, b, q_w, q_x, q_y, q_z]``.
+    :param goal_state: ``[u_g, v_g, ...]`` of the goal (v2: its state).
+    :param trajectory: (K, 2) contact coordinates ``(u_g, v_g)`` so far (K may be 0; v2:
+        (K, 3) ``(chart, a, b)``, :func:`trajectory_entry`).
     :param size: (width, height) pixels.
     :return: (height, width, 3) uint8.
     """
@@ -209,7 +280,7 @@ class ContactRenderer:
     """
 
     def __init__(
-        self, config: RollingContactConfig, human: bool = False, size: tuple[int, int] = FRAME_SIZE
+        self, config: Any, human: bool = False, size: tuple[int, int] = FRAME_SIZE
     ) -> None:
         self.config = config
         self.human = human
@@ -234,7 +305,7 @@ class ContactRenderer:
         self,
         pose: Any,
         goal_state: NDArray[np.float64],
-        trajectory: list[tuple[float, float]],
+        trajectory: list[tuple[float, ...]],
         human: bool = False,
     ) -> NDArray[np.uint8] | None:
         """Draw the current frame; return it as (H, W, 3) uint8 unless ``human`` (then it is
@@ -244,9 +315,14 @@ class ContactRenderer:
             return frame
         import matplotlib.pyplot as plt
 
-        u, v = float(pose[0]), float(np.clip(pose[1], *self.config.v_range))
+        name = self.config.object_name
+        if is_atlas(self.config):
+            title = f"{name}: chart {round(float(pose[0]))}, a={pose[1]:+.2f}, b={pose[2]:+.2f}"
+        else:
+            u, v = float(pose[0]), float(np.clip(pose[1], *self.config.v_range))
+            title = f"{name}: u_g={u:+.2f}, v_g={v:.2f}"
         self._image.set_data(frame)
-        self._title.set_text(f"{self.config.object_name}: u_g={u:+.2f}, v_g={v:.2f}")
+        self._title.set_text(title)
         self._figure.canvas.draw_idle()
         plt.pause(1e-3)
         return None

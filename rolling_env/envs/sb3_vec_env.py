@@ -86,9 +86,7 @@ class RollingContactSB3VecEnv(sb3.VecEnv):
         )
         # Before VecEnv.__init__, which reads get_attr("render_mode") (and so the metadata).
         self.metadata = {
-            "render_modes": (
-                batch_render_modes(self.engine.config.render_mode) if self.engine.renders else []
-            ),
+            "render_modes": batch_render_modes(self.engine.config.render_mode),
             "render_fps": round(1.0 / self.engine.config.control_dt),
         }
         super().__init__(

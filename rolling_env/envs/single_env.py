@@ -36,11 +36,15 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         self.config: RollingContactConfig = self.configs[0]  # the arguments are shared
         cfg = self.config
         self.render_mode = cfg.render_mode
-        from rolling_env.envs.rendering import available_render_modes, check_render_mode
+        from rolling_env.envs.rendering import (
+            available_render_modes,
+            check_render_mode,
+            trajectory_entry,
+        )
 
         # The instance offers what works here ("rgb_array" always; "human": matplotlib and a
         # display); the class lists both modes.
-        modes = available_render_modes() if engine.renders else []
+        modes = available_render_modes()
         self.metadata = dict(
             self.metadata, render_modes=modes, render_fps=round(1.0 / cfg.control_dt)
         )
@@ -49,7 +53,8 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
         self.observation_space = self.engine.single_observation_space
         self._extras_row = self.engine.extras[:, 0]
         self._renderer: Any = None
-        self._trajectory: deque[tuple[float, float]] = deque(maxlen=TRAJECTORY_LENGTH)
+        self._trajectory: deque[tuple[float, ...]] = deque(maxlen=TRAJECTORY_LENGTH)
+        self._trajectory_entry = trajectory_entry
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -142,9 +147,10 @@ class RollingContactSingleEnv(gym.Env[Any, NDArray[np.float32]]):
     def _outputs(self) -> tuple[Any, dict[str, Any]]:
         info = self.engine.info(0)
         if self.render_mode is not None:
-            u, v = self.engine.poses[0, :2].tolist()
-            v_min, v_max = self.episode_config.v_range
-            self._trajectory.append((u, min(max(v, v_min), v_max)))
+            # (u_g, v_g) of a tube contact, (chart, a, b) of an atlas one
+            self._trajectory.append(
+                self._trajectory_entry(self.episode_config, self.engine.poses[0])
+            )
             if self.render_mode == "human":
                 self.render()
         return self.engine.observation(0), info

@@ -88,7 +88,7 @@ class RollingContactVectorEnv(VectorEnv[Any, Any, Any]):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metadata = dict(
             self.metadata,
-            render_modes=batch_render_modes(config.render_mode) if self.engine.renders else [],
+            render_modes=batch_render_modes(config.render_mode),
             render_fps=round(1.0 / config.control_dt),
             autoreset_mode=mode,
         )

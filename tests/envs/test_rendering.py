@@ -102,8 +102,9 @@ def test_check_env_passes_without_matplotlib(monkeypatch: pytest.MonkeyPatch, en
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = _make_checked(env_id)
-    # the v2 ids (the atlas engine) have no renderer of the closed object yet: no mode
-    assert env.metadata["render_modes"] == ([] if env_id.endswith("-v2") else ["rgb_array"])
+    # the v2 ids (the atlas engine) render their closed object too (they advertised no mode
+    # before its renderer: ``[] if env_id.endswith("-v2")``)
+    assert env.metadata["render_modes"] == ["rgb_array"]
     check_env(env.unwrapped)
     env.close()
 
@@ -135,7 +136,8 @@ def test_check_env_renders_where_matplotlib_is_installed(
     monkeypatch.delenv("DISPLAY", raising=False)  # headless: rgb_array only, no window
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = _make_checked(env_id)
-    # the v2 ids (the atlas engine) have no renderer of the closed object yet: no mode
-    assert env.metadata["render_modes"] == ([] if env_id.endswith("-v2") else ["rgb_array"])
+    # the v2 ids (the atlas engine) render their closed object too (they advertised no mode
+    # before its renderer: ``[] if env_id.endswith("-v2")``)
+    assert env.metadata["render_modes"] == ["rgb_array"]
     check_env(env.unwrapped)  # renders a frame in rgb_array and checks it
     env.close()
