@@ -8,14 +8,17 @@ splatted into a z-buffer (the nearest sample of each pixel wins) and Lambert-sha
 against the object's depth: the contact trajectory (lines), the contact (a dot), the sphere
 (an exact impostor: the orthographic projection of a sphere is a disc whose depth and normal
 are known per pixel; its body orientation shown as a darker half and a band) and the goal
-(a marker, drawn as a ring where the object hides it). The object's image samples the
+(a marker, drawn as a ring where the object hides it). The object's image samples a tube
 surface on a base grid evaluated exactly and refined by bilinear interpolation (cells of a
-few pixels), so building it takes a few thousand surface evaluations.
+few pixels), so building it takes a few thousand surface evaluations; a closed object (the
+v2 atlases: tube, caps, loops) is drawn from a closed triangle mesh (:class:`ClosedMesh`),
+each front-facing triangle sampled on a barycentric lattice as finely.
 
 The camera (:func:`frame_camera`) is orthographic, looks at the object from 25 degrees
 above its plane of largest extent and 20 degrees along its longest axis (so the ends
 show), and is scaled so that the object's projected bounding box, padded by the sphere's
-diameter (at most :data:`PAD` of the object's extent a side), fills :data:`FILL` of the frame.
+diameter (around a tube at most :data:`PAD` of the object's extent a side), fills
+:data:`FILL` of the frame.
 No antialiasing.
 """
 
@@ -150,7 +153,9 @@ def frame_camera(obj: Drawable, sphere_radius: float, width: int, height: int) -
     """The camera that frames ``obj`` (see the module doc).
 
     :param obj: the object: a tube surface or a :class:`ClosedMesh`.
-    :param sphere_radius: metres (padding for the sphere).
+    :param sphere_radius: metres (padding for the sphere: its diameter a side around a
+        closed mesh, where the sphere reaches the ends; at most :data:`PAD` of the extent
+        around a tube).
     :param width: frame width (pixels).
     :param height: frame height (pixels).
     """
@@ -164,7 +169,9 @@ def frame_camera(obj: Drawable, sphere_radius: float, width: int, height: int) -
     flat = points @ axes[:2].T
     lo, hi = flat.min(axis=0), flat.max(axis=0)
     extent = hi - lo
-    pad = min(2.0 * sphere_radius, PAD * float(extent.max()))
+    pad = 2.0 * sphere_radius
+    if not isinstance(obj, ClosedMesh):  # the sphere reaches no end of a tube: less padding
+        pad = min(pad, PAD * float(extent.max()))
     scale = FILL * min(width / (extent[0] + 2 * pad), height / (extent[1] + 2 * pad))
     mid = 0.5 * (lo + hi)
     centre = mid[0] * right + mid[1] * up + float(points.mean(axis=0) @ toward) * toward

@@ -3,17 +3,22 @@
 from __future__ import annotations
 
 import importlib.util
+import math
+import pickle
+import time
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scipy import ndimage
 
 import rolling_env  # noqa: F401 - registers the ids
 from rolling_env import _optional
-from rolling_env.envs import RollingContactEnv, RollingContactVectorEnv
+from rolling_env.envs import RollingContactEnv, RollingContactVectorEnv, raster, rendering
 from rolling_env.envs.rendering import display_available
 from rolling_env.errors import EnvConfigurationError, MissingDependencyError
+from rolling_env.kinematics.atlas_rolling import AtlasPose, contact_view
 from rolling_env.surfaces import FourierSurface
 
 
@@ -141,3 +146,202 @@ def test_check_env_renders_where_matplotlib_is_installed(
     assert env.metadata["render_modes"] == ["rgb_array"]
     check_env(env.unwrapped)  # renders a frame in rgb_array and checks it
     env.close()
+
+
+# ----------------------------------------------------------------------------- v2 (atlas)
+def _mesh_silhouette(mesh: raster.ClosedMesh, camera: raster.Camera) -> np.ndarray:
+    """(H, W) bool: the pixels whose centre lies inside a projected triangle of ``mesh``
+    (every triangle, front or back: the reference the splatted image must cover)."""
+    x, y, _ = camera.project(mesh.points)
+    inside = np.zeros((camera.height, camera.width), bool)
+    for tri in np.asarray(mesh.faces):
+        tx, ty = x[tri], y[tri]
+        j0, j1 = max(0, int(np.floor(tx.min()))), min(camera.width, int(np.ceil(tx.max())) + 1)
+        i0, i1 = max(0, int(np.floor(ty.min()))), min(camera.height, int(np.ceil(ty.max())) + 1)
+        if j0 >= j1 or i0 >= i1:
+            continue
+        yy, xx = np.mgrid[i0:i1, j0:j1] + 0.5
+        side = [
+            (tx[(k + 1) % 3] - tx[k]) * (yy - ty[k]) - (ty[(k + 1) % 3] - ty[k]) * (xx - tx[k])
+            for k in range(3)
+        ]
+        inside[i0:i1, j0:j1] |= np.all([s >= 0 for s in side], axis=0) | np.all(
+            [s <= 0 for s in side], axis=0
+        )
+    return inside
+
+
+def _assert_matches_mesh(obj: raster.ObjectImage, mesh: raster.ClosedMesh) -> np.ndarray:
+    """The object's pixels cover the mesh's projection (no pinhole) and reach at most one
+    pixel beyond it or its vertices' pixels (a sliver triangle at a tip, as the carrot's,
+    holds no pixel centre); returns the object's (H, W) mask."""
+    drawn = np.isfinite(obj.depth)
+    reference = _mesh_silhouette(mesh, obj.camera)
+    assert reference.sum() > 1000
+    assert not (reference & ~drawn).any()  # every pixel inside the projection is drawn
+    cam = obj.camera
+    x, y, _ = cam.project(mesh.points)
+    ix, iy = np.floor(x).astype(int), np.floor(y).astype(int)
+    ok = (ix >= 0) & (ix < cam.width) & (iy >= 0) & (iy < cam.height)
+    near = reference.copy()
+    near[iy[ok], ix[ok]] = True
+    assert not (drawn & ~ndimage.binary_dilation(near, np.ones((3, 3), bool))).any()
+    return drawn
+
+
+def _v2(env_id: str = "RollingContact-Egg-v2", **kwargs: object) -> gym.Env:
+    return gym.make(env_id, render_mode="rgb_array", **kwargs)
+
+
+@pytest.mark.parametrize("name", ["egg", "banana", "carrot", "torus"])
+def test_v2_object_image_is_the_whole_closed_mesh(name: str) -> None:
+    """The framed image of a v2 object is the projection of its closed mesh (caps and all,
+    the banana's concave side, the torus's hole), pixel for pixel up to the edge."""
+    env = _v2("RollingContact-v2", object=name)
+    config = env.unwrapped.config
+    mesh = rendering.object_mesh(config)
+    obj = rendering.object_image(config, rendering.FRAME_SIZE)
+    drawn = _assert_matches_mesh(obj, mesh)
+    # framed: the object and the sphere's diameter around it fit the frame
+    ys, xs = np.nonzero(drawn)
+    pad = 2 * config.sphere_radius * obj.camera.scale
+    assert xs.min() > pad - 2 and xs.max() < 480 - pad + 2
+    assert ys.min() > pad - 2 and ys.max() < 480 - pad + 2
+    if name == "torus":  # seen from 25 degrees above its plane: the hole shows
+        assert (ndimage.binary_fill_holes(drawn) & ~drawn).sum() > 100
+    else:
+        assert (ndimage.binary_fill_holes(drawn) == drawn).all()
+
+
+def test_v2_egg_seen_along_its_axis_shows_a_cap() -> None:
+    """Looking down the egg's long axis, the image is a full disc: the cap closes the tube
+    (a tube alone would show a ring with the background through its hole)."""
+    env = _v2()
+    config = env.unwrapped.config
+    mesh = rendering.object_mesh(config)
+    points = mesh.points
+    axis = np.argmax(np.ptp(points, axis=0))  # the egg's long axis (x)
+    toward = np.eye(3)[axis]
+    right = np.eye(3)[(axis + 1) % 3]
+    axes = np.stack([right, np.cross(toward, right), toward])
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    width = float(np.ptp(points @ axes[:2].T, axis=0).max())
+    camera = raster.Camera(axes, centre, 400.0 / width, 480, 480)
+    obj = raster.ObjectImage.build(mesh, camera)
+    drawn = _assert_matches_mesh(obj, mesh)
+    assert drawn[240, 240] and (ndimage.binary_fill_holes(drawn) == drawn).all()
+    radius = 0.5 * width * camera.scale
+    assert drawn.sum() == pytest.approx(math.pi * radius**2, rel=0.05)
+    # the front-most sheet is the near cap: its depth at the centre is the nearest point's
+    front = float((-(points - centre) @ toward).min())
+    assert obj.depth[240, 240] == pytest.approx(front, abs=2e-3 * width)
+
+
+def test_v2_frame_draws_the_contact_from_the_chart_state() -> None:
+    """A v2 frame is (480, 480, 3) uint8; the sphere and contact come from the row's chart
+    state (the world view of rolling_env.kinematics.atlas_rolling.contact_view), so moving
+    the contact from the tube onto a cap moves the sphere there."""
+    env = _v2(task="full")
+    config = env.unwrapped.config
+    atlas = config.atlas
+    q = np.array([0.8, 0.2, -0.4, 0.4])
+    q /= np.linalg.norm(q)
+    frames, centres = [], []
+    for state in ([0.0, 0.3, 1.5, *q], [1.0, 0.1, -0.05, *q]):  # the tube, then a cap
+        env.reset(seed=0, options={"initial_state": state})
+        pose = env.unwrapped.engine.state(0)
+        goal = env.unwrapped.engine.goal_states[0]
+        m = rendering._marker_points(config, pose, goal)
+        view = contact_view(
+            atlas, AtlasPose(int(pose[0]), pose[1], pose[2], pose[3:]), config.sphere_radius
+        )
+        np.testing.assert_allclose(m.contacts[0], view.point, atol=1e-9)
+        np.testing.assert_allclose(m.centres[0], view.centre, atol=1e-9)
+        np.testing.assert_allclose(m.rotations[0], view.rotation, atol=1e-9)
+        frame = env.render()
+        assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
+        frames.append(frame)
+        centres.append(m.centres[0])
+    obj = rendering.object_image(config, rendering.FRAME_SIZE)
+    (x0, x1), (y0, y1), _ = obj.camera.project(np.array(centres))
+    assert math.hypot(x1 - x0, y1 - y0) > 40  # the sphere moved across the frame
+    for frame, x, y in zip(frames, (x0, x1), (y0, y1), strict=True):
+        pixel = frame[int(y), int(x)].astype(int)  # the grey sphere at its projected centre
+        assert np.ptp(pixel) < 30 and 60 < pixel.mean() < 230
+    assert not np.array_equal(frames[0], frames[1])
+
+
+def test_v2_single_env_draws_its_trajectory() -> None:
+    """The single v2 env keeps (chart, a, b) of its contacts and draws them as a path; its
+    frames change as it rolls; it pickles."""
+    env = _v2(task="object")
+    env.reset(seed=2)
+    first = env.render()
+    for _ in range(25):
+        env.step(np.array([1.0, 0.4, 0.0], np.float32))
+    assert len(env.unwrapped._trajectory[0]) == 3
+    frame = env.render()
+    assert np.any(frame != first)
+    path = np.all(frame == raster.PATH_COLOUR, axis=-1)
+    assert path.sum() > 20
+    clone = pickle.loads(pickle.dumps(env.unwrapped))
+    np.testing.assert_array_equal(clone.render(), env.unwrapped.render())
+
+
+def test_v2_batched_env_tiles_16_rows() -> None:
+    vec = gym.make_vec(
+        "RollingContact-Egg-v2",
+        num_envs=16,
+        vectorization_mode="vector_entry_point",
+        render_mode="rgb_array",
+    )
+    assert vec.metadata["render_modes"] == ["rgb_array"]
+    vec.reset(seed=0)
+    (frame,) = vec.render()
+    columns, side = rendering.tile_layout(16)
+    assert (columns, side) == (4, 118)
+    assert frame.shape == (4 * 118 + 6, 4 * 118 + 6, 3) and frame.dtype == np.uint8
+    engine = vec.unwrapped.engine
+    tiles = []
+    for k in range(16):
+        i, j = divmod(k, columns)
+        tile = frame[i * 120 : i * 120 + 118, j * 120 : j * 120 + 118]
+        np.testing.assert_array_equal(tile, rendering.render_row(engine, k, (side, side)))
+        tiles.append(tile)
+    assert len({t.tobytes() for t in tiles}) == 16  # every row its own contact and goal
+    vec.close()
+
+
+def test_v2_sb3_vec_env_renders() -> None:
+    pytest.importorskip("stable_baselines3")
+    from rolling_env.envs import RollingContactSB3VecEnv
+    from rolling_env.envs.registration import ATLAS_VERSIONS
+
+    venv = RollingContactSB3VecEnv(
+        4, seed=0, render_mode="rgb_array", **{**ATLAS_VERSIONS["v2"], "object": "egg"}
+    )
+    assert "rgb_array" in venv.metadata["render_modes"]  # SB3 adds "human" (its window)
+    venv.reset()
+    assert venv.render().shape == (478, 478, 3)  # 2 x 2 tiles of 238 pixels
+    assert len(venv.get_images()) == 4
+
+
+@pytest.mark.parametrize("env_id", ["RollingContact-v2", "RollingContact-Banana-v2"])
+def test_v2_frame_time(capsys: pytest.CaptureFixture[str], env_id: str) -> None:
+    """Reported, not asserted: the first frame (building the object's image) and the next."""
+    env = _v2(env_id)
+    env.reset(seed=0)
+    env.render()  # compiles the contact-frame kernel, if not yet
+    rendering._IMAGES.clear()
+    start = time.perf_counter()
+    env.render()
+    first = time.perf_counter() - start
+    drawing = 0.0
+    for _ in range(20):  # frames of a rolling contact (its trajectory grows)
+        env.step(env.action_space.sample())
+        start = time.perf_counter()
+        env.render()
+        drawing += time.perf_counter() - start
+    per_frame = drawing / 20
+    with capsys.disabled():
+        print(f"\n{env_id}: first frame {first * 1e3:.0f} ms, then {per_frame * 1e3:.1f} ms")
