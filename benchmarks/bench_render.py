@@ -11,7 +11,10 @@ alike; the ratios are the figures to compare):
   the three built-ins as one multi-object bank), new vs 16 old matplotlib frames (what the
   old SB3 ``get_images`` drew per row) tiled;
 - the set-up of the first frame (the object image, once per surface and frame size);
-- a 200-step episode with a frame per step (steps + frames, no video encoding).
+- a 200-step episode with a frame per step (steps + frames, no video encoding);
+- the v2 rows (the closed object drawn from its atlas mesh, ``RollingContact-v2``: the
+  egg): a single frame with a 200-contact trajectory, 16 rows tiled and their first frames
+  (no matplotlib baseline: the old renderer drew tubes only).
 
 Targets: single frame <= 20 ms, 16-tile frame < 0.1 s.
 
@@ -172,6 +175,18 @@ def main() -> None:
             object=["carrot", "banana", "egg"],
         ),
     }
+    v2_id = "RollingContact-v2"
+    v2_env, _ = _episode(v2_id, 200)
+    v2_single = v2_env.unwrapped
+    v2_single.render()  # compiles the atlas contact-frame kernel outside the timing
+    rendering._IMAGES.clear()
+    setup_v2 = _time(v2_single.render)
+    v2_vec = gym.make_vec(
+        v2_id, num_envs=16, vectorization_mode="vector_entry_point", render_mode="rgb_array"
+    )
+    v2_vec.reset(seed=0)
+    setup_v2_tiles = _time(v2_vec.render)
+
     setups: dict[str, float] = {}
     olds: dict[str, list[MatplotlibRenderer]] = {}
     for name, vec in vectors.items():
@@ -192,7 +207,8 @@ def main() -> None:
         ]
         return raster.tile(frames, 4)
 
-    times: dict[str, list[float]] = {"new single": [], "old single": []}
+    times: dict[str, list[float]] = {"new single": [], "old single": [], "v2 single": []}
+    times["v2 tiles"] = []
     for name in vectors:
         times[f"new tiles {name}"] = []
         times[f"old tiles {name}"] = []
@@ -202,6 +218,8 @@ def main() -> None:
         for name, vec in vectors.items():
             times[f"new tiles {name}"].append(_time(vec.render))
             times[f"old tiles {name}"].append(_time(lambda name=name: old_tiles(name)))
+        times["v2 single"].append(_time(v2_single.render))
+        times["v2 tiles"].append(_time(v2_vec.render))
     median = {key: statistics.median(values) for key, values in times.items()}
 
     def episode(render: Callable[[], Any]) -> float:
@@ -244,6 +262,9 @@ def main() -> None:
     lines += [
         f"| 200-step episode, a frame per step (steps included) | {1e3 * episode_new:.0f} | "
         f"{1e3 * episode_old:.0f} | {episode_old / episode_new:.0f}x | |",
+        f"| v2 (`{v2_id}`, the egg's closed mesh): single frame, 200-contact trajectory | "
+        f"{1e3 * median['v2 single']:.1f} | - | - | <= 20 ms |",
+        f"| v2: 16 rows tiled | {1e3 * median['v2 tiles']:.1f} | - | - | < 100 ms |",
         "",
         "First frame (the object image: surface sampled, z-buffered and shaded once per surface, "
         "sphere radius and frame size; cached afterwards):",
@@ -252,6 +273,10 @@ def main() -> None:
     ]
     for name, seconds in setups.items():
         lines.append(f"- 16 rows tiled, {name}: {1e3 * seconds:.0f} ms (the first `render()`)")
+    lines += [
+        f"- v2 single env, 480 x 480 (the atlas mesh splatted): {1e3 * setup_v2:.0f} ms",
+        f"- v2, 16 rows tiled: {1e3 * setup_v2_tiles:.0f} ms (the first `render()`)",
+    ]
     lines += ["", *NOTES]
     report = "\n".join(lines) + "\n"
     print(report)
@@ -259,6 +284,8 @@ def main() -> None:
         with open(args.output, "w") as out:
             out.write(report)
     env.close()
+    v2_env.close()
+    v2_vec.close()
     for vec in vectors.values():
         vec.close()
     sys.stdout.flush()
