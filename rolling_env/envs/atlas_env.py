@@ -118,8 +118,16 @@ class RollingContactAtlasEnv(RollingContactEnv):
     ``model="exact"``, ``object_distance="geodesic"``, ``goal_tolerance=None``,
     ``dense_scaling="tolerance"``, ``success_bonus=1.0``, ``observation="goal_frame"``,
     ``precision_bonus=1.0``. Not available with ``geometry="atlas"`` yet (refused by name):
-    multi-object envs, domain randomisation, ``step_tolerance``, ``max_goal_distance``,
-    rendering (:data:`rolling_env.envs.atlas_config.UNSUPPORTED`).
+    multi-object envs, domain randomisation, ``step_tolerance``, ``max_goal_distance``
+    (:data:`rolling_env.envs.atlas_config.UNSUPPORTED`).
+
+    ## Rendering
+
+    As v1 (:mod:`rolling_env.envs.rendering`): ``render_mode="rgb_array"`` on every install
+    (``"human"`` with matplotlib and a display), the closed object drawn from its atlas
+    mesh (tube, caps and loops; :func:`~rolling_env.envs.rendering.object_mesh`), the
+    sphere, contact and trajectory from the chart states, a batched env's first
+    ``render_rows`` rows tiled.
 
     ## Version History
 
@@ -127,7 +135,8 @@ class RollingContactAtlasEnv(RollingContactEnv):
       ``left_surface`` on a closed object), chart-free observation (contact point, normal,
       sphere orientation, curvatures) with the goal-frame block and the precision bonus as
       defaults, whole-surface geodesic distances between any two contacts, starts and goals
-      uniform by area over the whole surface.
+      uniform by area over the whole surface. Rendering (the closed object) came later
+      without a version change: frames read the state only.
     - v1, v0: :class:`~rolling_env.envs.RollingContactEnv` (unchanged).
     """
 
