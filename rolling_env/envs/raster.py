@@ -284,7 +284,8 @@ def _splat_mesh(camera: Camera, mesh: ClosedMesh, depth: FloatArray, colour: Flo
     projected spacing is at most :data:`SAMPLE_SPACING` pixels (so a pixel whose centre lies
     inside the projected mesh holds a sample: the silhouette has no pinholes), its points
     and normals interpolated linearly from the corners (a mesh of about 2 mm edges
-    deviates from the surface by hundredths of a millimetre, below a pixel).
+    deviates from the surface by hundredths of a millimetre, below a pixel). More than
+    :data:`MAX_SAMPLES` samples (a very large frame) are thinned as a surface's are.
     """
     points = np.asarray(mesh.points, np.float64)
     normals = np.asarray(mesh.normals, np.float64)
@@ -295,6 +296,10 @@ def _splat_mesh(camera: Camera, mesh: ClosedMesh, depth: FloatArray, colour: Flo
     xy = np.stack([x, y], axis=-1)[faces]  # (F, 3, 2)
     edge = np.linalg.norm(xy - np.roll(xy, 1, axis=1), axis=-1).max(axis=1)
     level = np.maximum(1, np.ceil(edge / SAMPLE_SPACING)).astype(np.int64)
+    total = int(((level + 1) * (level + 2) // 2).sum())
+    if total > MAX_SAMPLES:  # a coarser lattice; its pinholes are filled from the neighbours
+        coarser = SAMPLE_SPACING * math.sqrt(total / MAX_SAMPLES)
+        level = np.maximum(1, np.ceil(edge / coarser)).astype(np.int64)
     for k in np.unique(level).tolist():
         weights = _lattice(k)
         chosen = faces[level == k]

@@ -237,6 +237,18 @@ def test_v2_egg_seen_along_its_axis_shows_a_cap() -> None:
     assert obj.depth[240, 240] == pytest.approx(front, abs=2e-3 * width)
 
 
+def test_v2_mesh_samples_are_capped(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above MAX_SAMPLES the lattice is coarser and the pinholes are filled: the image
+    still covers the mesh's projection but for a few pixels."""
+    config = _v2().unwrapped.config
+    mesh = rendering.object_mesh(config)
+    camera = raster.frame_camera(mesh, config.sphere_radius, 480, 480)
+    full = np.isfinite(raster.ObjectImage.build(mesh, camera).depth)
+    monkeypatch.setattr(raster, "MAX_SAMPLES", 250_000)  # about 0.9 pixels apart
+    thin = np.isfinite(raster.ObjectImage.build(mesh, camera).depth)
+    assert (thin ^ full).sum() < 0.01 * full.sum()
+
+
 def test_v2_frame_draws_the_contact_from_the_chart_state() -> None:
     """A v2 frame is (480, 480, 3) uint8; the sphere and contact come from the row's chart
     state (the world view of rolling_env.kinematics.atlas_rolling.contact_view), so moving
