@@ -120,6 +120,12 @@ def _make(env_id: str, env_kwargs: dict[str, Any]) -> Any:
             f"the viewer shows RollingContact envs, got env id {env_id!r}; registered: "
             f"{sorted(i for i in gym.registry if i.startswith('RollingContact'))[:4]} ..."
         )
+    geometry = env_kwargs.get("geometry", gym.registry[env_id].kwargs.get("geometry", "tube"))
+    if geometry == "atlas":  # poses are (chart, a, b, q): the viewer's frames take (u, v, q)
+        raise EnvConfigurationError(
+            f"the viewer shows the tube ids (-v0, -v1) yet, got {env_id!r} (geometry='atlas'); "
+            f'render its frames with gym.make({env_id!r}, render_mode="rgb_array")'
+        )
     return gym.make(env_id, render_mode="rgb_array", **env_kwargs)
 
 

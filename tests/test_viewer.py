@@ -62,6 +62,8 @@ def test_a_bad_rollout_file_is_a_clear_error(tmp_path: Path) -> None:
     ("kwargs", "message"),
     [
         ({"env_id": "CartPole-v1"}, "the viewer shows RollingContact envs"),
+        ({"env_id": "RollingContact-Egg-v2"}, r"the viewer shows the tube ids \(-v0, -v1\)"),
+        ({"env_id": "RollingContact-v1", "geometry": "atlas"}, "geometry='atlas'"),
         ({"policy": "greedy"}, "policy must be one of"),
         ({"steps": 0}, "steps must be a positive int"),
     ],
