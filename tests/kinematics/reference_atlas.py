@@ -150,10 +150,17 @@ def simulate(
     omega,
     rtol: float = 1e-10,
     atol: float = 1e-12,
+    slip=None,
+    max_step: float = np.inf,
 ) -> AtlasReference:
     """Roll from ``contact0`` (normal ``normal0``), sphere at ``rotation0``; world ``omega``
     (3,) or a callable of ``t``; sampled at ``t_eval``. Warm starts carry from one call to
-    the next."""
+    the next. ``slip`` (None, (3,) or a callable of ``t``): the object's contact-point
+    velocity relative to the sphere's (world, its normal part dropped; the atlas roller's
+    ``frame="world"`` input), so the sphere's contact point moves at ``-slip`` and its
+    centre at ``R_s w_sph x n - slip`` (as tests/kinematics/reference_closed.py).
+    ``max_step`` (s) bounds the solver's steps, so that no trial stage puts the centre so far
+    from the last contact that the projection's warm starts miss it."""
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         w_sphere = -np.asarray(omega(t) if callable(omega) else omega, dtype=float)
@@ -161,6 +168,9 @@ def simulate(
         n = c - projector.project(c)[0]
         n /= np.linalg.norm(n)
         c_dot = sphere_radius * np.cross(w_sphere, n)
+        if slip is not None:
+            s = np.asarray(slip(t) if callable(slip) else slip, dtype=float)
+            c_dot = c_dot - (s - (s @ n) * n)
         return np.concatenate([c_dot, (_hat(w_sphere) @ y[3:].reshape(3, 3)).ravel()])
 
     y0 = np.concatenate([contact0 + sphere_radius * normal0, np.asarray(rotation0).ravel()])
@@ -168,8 +178,9 @@ def simulate(
     # (the projector's state at the end of the integration belongs to the last sample)
     sampler = copy.deepcopy(projector)
     sol = solve_ivp(
-        rhs, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol
-    )
+        rhs, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol,
+        atol=atol, max_step=max_step,
+    )  # fmt: skip
     assert sol.success, sol.message
     contacts, charts, rotations, centres = [], [], [], []
     for y in sol.y.T:
