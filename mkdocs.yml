@@ -63,6 +63,7 @@ nav:
           - Mesh geodesics: project/benchmarks/mesh_geodesic.md
           - Atlas geodesics: project/benchmarks/atlas_geodesic.md
           - v2 envs (atlas engine): project/benchmarks/atlas_env.md
+          - v2 envs' accuracy (3-D reference): project/benchmarks/atlas_accuracy.md
           - SB3 callbacks: project/benchmarks/sb3_callbacks.md
           - Random shapes: project/benchmarks/random_shapes.md
           - Sweeps: project/benchmarks/sweep.md

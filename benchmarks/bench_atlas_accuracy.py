@@ -125,6 +125,34 @@ def engine_roll(
     )
 
 
+class Projector(AtlasProjector):
+    """The reference's projection with one more fallback: where no warm start finds a
+    chart holding the contact, every chart's Newton is tried from its inverse of the
+    sphere's centre and of the last contact (the blended caps' inverse is radial from the
+    cap's centre, so these are near the contact)."""
+
+    def project(self, c: np.ndarray) -> tuple[np.ndarray, int]:
+        try:
+            return super().project(c)
+        except AssertionError:
+            pass
+        best, best_margin = None, 0.0
+        for k, chart in enumerate(self.charts):
+            points = [c] if self.last is None else [c, self.last]
+            for point in points:
+                a, b = chart.inverse(point)
+                if not (np.isfinite(a) and np.isfinite(b)):
+                    continue
+                found = self._newton(k, c, float(a), float(b))
+                if found is not None and float(chart.margin(*found)) > best_margin:
+                    best, best_margin = (k, found), float(chart.margin(*found))
+        assert best is not None, f"no chart holds the contact {c} (fallback)"
+        k, found = best
+        self.guesses[k], self.current = found, k
+        self.last = self.charts[k].embedding_derivatives(*found).x
+        return self.last, k
+
+
 def reference_roll(
     atlas: Atlas,
     pose: AtlasPose,
@@ -135,12 +163,12 @@ def reference_roll(
 ) -> AtlasReference:
     """The independent reference sampled at the env steps."""
     start = contact_view(atlas, pose, RS)
-    projector = AtlasProjector(atlas.charts)
+    projector = Projector(atlas.charts)
     projector.seed(pose.chart, pose.a, pose.b)
     t = DT * np.arange(round(T_FINAL / DT) + 1)
     return simulate(
         projector, start.point, start.normal, start.rotation, RS, t, omega,
-        rtol=rtol, atol=atol, slip=slip, max_step=MAX_STEP,
+        rtol=rtol, atol=atol, slip=slip, max_step=MAX_STEP, partial=True,
     )  # fmt: skip
 
 
@@ -189,32 +217,39 @@ def main() -> None:
                 slipping = "yes" if slip is not None else "no"
                 path = f"{label} | over the {end}, {omega0:g} rad/s | {slipping}"
                 cells = []
+                ref_stop = None
+                if reference.failure is not None:
+                    ref_stop = f"reference stopped {reference.failure.split(':')[0]}"
+                    notes.append(f"- {label}, over the {end}, slip {slipping}: the reference "
+                                 f"stopped {reference.failure}")  # fmt: skip
                 for substeps in args.substeps:
                     roll = engine_roll(atlas, pose, omega, slip, substeps)
-                    k = roll.points.shape[0]
-                    error = np.linalg.norm(roll.points - reference.contact[:k], axis=1)
-                    angle = angle_deg(roll.rotations, reference.rotation[:k])
-                    at_end = "-" if roll.failure else f"{1e3 * error[-1]:.4f}"
-                    if roll.failure is None:
-                        worst[substeps] = max(worst.get(substeps, 0.0), float(error.max()))
-                        final[substeps] = max(final.get(substeps, 0.0), float(error[-1]))
-                    else:
+                    k = min(roll.points.shape[0], reference.contact.shape[0])
+                    error = np.linalg.norm(roll.points[:k] - reference.contact[:k], axis=1)
+                    angle = angle_deg(roll.rotations[:k], reference.rotation[:k])
+                    complete = roll.failure is None and ref_stop is None
+                    at_end = f"{1e3 * error[-1]:.4f}" if complete else "-"
+                    angle_end = f"{angle[-1]:.4f}" if complete else "-"
+                    stop = "; ".join(x for x in (roll.failure, ref_stop) if x)
+                    if roll.failure is not None:
                         worst[substeps] = final[substeps] = math.inf
-                    cells.append(
-                        f"{1e3 * error.max():.4f}" + (f" ({roll.failure})" if roll.failure else "")
-                    )
+                    else:  # up to where the reference stopped, if it did
+                        worst[substeps] = max(worst.get(substeps, 0.0), float(error.max()))
+                        if complete:
+                            final[substeps] = max(final.get(substeps, 0.0), float(error[-1]))
+                    cells.append(f"{1e3 * error.max():.4f}" + (f" ({stop})" if stop else ""))
                     if substeps == 1:
                         summary.append(
                             f"| {path} | {roll.switches} | {1e3 * error.max():.4f} | {at_end} "
-                            f"| {angle.max():.4f} | {'-' if roll.failure else f'{angle[-1]:.4f}'} "
-                            f"| {roll.failure or ''} | {1e3 * reference.gap:.1e} "
+                            f"| {angle.max():.4f} | {angle_end} | {stop} "
+                            f"| {1e3 * reference.gap:.1e} "
                             f"| {sorted(set(reference.chart.tolist()))} | {ref_seconds:.0f} |"
                         )
                     detail.append(
                         f"| {path} | {substeps} | {roll.switches} | {1e3 * error.max():.4f} "
                         f"| {at_end} | {angle.max():.4f} "
-                        f"| {1e6 * roll.seconds / max(k - 1, 1):.1f} "
-                        f"| {roll.failure or ''} |"
+                        f"| {1e6 * roll.seconds / max(roll.points.shape[0] - 1, 1):.1f} "
+                        f"| {stop} |"
                     )
                 print(f"{path}: max contact error (mm) by substeps {cells}; reference "
                       f"{ref_seconds:.0f} s", flush=True)  # fmt: skip
@@ -260,7 +295,7 @@ def main() -> None:
         "charts its contacts were found in (0 tube, 1 start cap, 2 end cap).",
         "",
         "| object | path | slip | switches | contact max (mm) | contact at 5 s (mm) "
-        "| orientation max (deg) | at 5 s (deg) | failure | ref. gap (mm) | ref. charts "
+        "| orientation max (deg) | at 5 s (deg) | stopped | ref. gap (mm) | ref. charts "
         "| ref. time (s) |",
         "|---|---|---|---:|---:|---:|---:|---:|---|---:|---|---:|",
         *summary,
@@ -272,7 +307,7 @@ def main() -> None:
         "call's fixed overhead).",
         "",
         "| object | path | slip | substeps | switches | contact max (mm) | at 5 s (mm) "
-        "| orientation max (deg) | time per step (us) | failure |",
+        "| orientation max (deg) | time per step (us) | stopped |",
         "|---|---|---|---:|---:|---:|---:|---:|---:|---|",
         *detail,
         "",

@@ -20,7 +20,7 @@ import copy
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853, solve_ivp
 
 ITERATIONS = 50
 TOL = 1e-14  # chart coordinates (radians or tan): ~1e-16 m on these objects
@@ -138,6 +138,7 @@ class AtlasReference:
     rotation: np.ndarray  # (N, 3, 3) body -> world
     chart: np.ndarray  # (N,) the chart each contact was found in
     gap: float  # max | |c - p| - R_s | (m)
+    failure: str | None = None  # why it stopped before the last sample (``partial``)
 
 
 def simulate(
@@ -152,6 +153,7 @@ def simulate(
     atol: float = 1e-12,
     slip=None,
     max_step: float = np.inf,
+    partial: bool = False,
 ) -> AtlasReference:
     """Roll from ``contact0`` (normal ``normal0``), sphere at ``rotation0``; world ``omega``
     (3,) or a callable of ``t``; sampled at ``t_eval``. Warm starts carry from one call to
@@ -160,7 +162,10 @@ def simulate(
     ``frame="world"`` input), so the sphere's contact point moves at ``-slip`` and its
     centre at ``R_s w_sph x n - slip`` (as tests/kinematics/reference_closed.py).
     ``max_step`` (s) bounds the solver's steps, so that no trial stage puts the centre so far
-    from the last contact that the projection's warm starts miss it."""
+    from the last contact that the projection's warm starts miss it. ``partial``: where
+    the projection finds no chart (e.g. the sphere meets the surface elsewhere, or the
+    distance has no local minimum near the contact: a groove more curved than the
+    sphere), stop and return the samples so far with ``failure`` set, instead of raising."""
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         w_sphere = -np.asarray(omega(t) if callable(omega) else omega, dtype=float)
@@ -177,13 +182,33 @@ def simulate(
     # the samples are projected afterwards in time order from the starting warm starts
     # (the projector's state at the end of the integration belongs to the last sample)
     sampler = copy.deepcopy(projector)
-    sol = solve_ivp(
-        rhs, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol,
-        atol=atol, max_step=max_step,
-    )  # fmt: skip
-    assert sol.success, sol.message
+    failure = None
+    if partial:  # step the solver by hand, keeping the samples up to a failure
+        solver = DOP853(rhs, t_eval[0], y0, t_eval[-1], rtol=rtol, atol=atol, max_step=max_step)
+        samples, i = [y0], 1
+        while i < len(t_eval):
+            try:
+                message = solver.step()
+            except AssertionError as error:
+                failure = f"at {solver.t:.3f} s: {str(error).split(':')[0]}"
+                break
+            if solver.status == "failed":
+                failure = f"at {solver.t:.3f} s: {message}"
+                break
+            dense = solver.dense_output()
+            while i < len(t_eval) and t_eval[i] <= solver.t:
+                samples.append(dense(t_eval[i]))
+                i += 1
+        states = np.array(samples)
+    else:
+        sol = solve_ivp(
+            rhs, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol,
+            atol=atol, max_step=max_step,
+        )  # fmt: skip
+        assert sol.success, sol.message
+        states = sol.y.T
     contacts, charts, rotations, centres = [], [], [], []
-    for y in sol.y.T:
+    for y in states:
         p, chart = sampler.project(y[:3])
         contacts.append(p)
         charts.append(chart)
@@ -191,4 +216,4 @@ def simulate(
         centres.append(y[:3])
     contact = np.array(contacts)
     gap = np.abs(np.linalg.norm(np.array(centres) - contact, axis=1) - sphere_radius).max()
-    return AtlasReference(contact, np.array(rotations), np.array(charts), float(gap))
+    return AtlasReference(contact, np.array(rotations), np.array(charts), float(gap), failure)
