@@ -208,8 +208,14 @@ def simulate(
         assert sol.success, sol.message
         states = sol.y.T
     contacts, charts, rotations, centres = [], [], [], []
-    for y in states:
-        p, chart = sampler.project(y[:3])
+    for i, y in enumerate(states):
+        try:
+            p, chart = sampler.project(y[:3])
+        except AssertionError as error:
+            if not partial:
+                raise
+            failure = f"at {t_eval[i]:.3f} s (sample): {str(error).split(':')[0]}"
+            break
         contacts.append(p)
         charts.append(chart)
         rotations.append(y[3:].reshape(3, 3))
