@@ -61,8 +61,8 @@ singular) is retried as halves, at most this many times (down to 1/64 of it; the
 engine splits alike). Without a failure the path is unchanged."""
 
 
-class _LeftDomain(Exception):
-    """A substep ended outside its chart's domain (retried as halves, else KinematicsError)."""
+class _LeftDomain(KinematicsError):
+    """A substep ended outside its chart's domain (retried as halves, else raised)."""
 
 
 """Integrators of a substep: classical RK4, or scipy ``solve_ivp`` with these methods."""
@@ -403,12 +403,10 @@ class AtlasRoller:
                 start, length = t + (k + done / units) * h, h * (piece / units)
                 try:
                     pose, switch, margin = self._advance(pose, start, length, omega, slip)
-                except (OutsideAtlasError, SingularityError, _LeftDomain) as failure:
+                except (OutsideAtlasError, SingularityError, _LeftDomain):
                     if piece > 1:
                         piece //= 2
                         continue
-                    if isinstance(failure, _LeftDomain):
-                        raise KinematicsError(str(failure)) from None
                     raise
                 done += piece
                 lowest = min(lowest, margin)
