@@ -77,19 +77,41 @@ def _goal_state(code: np.ndarray, v_range: tuple[float, float]) -> np.ndarray:
     )
 
 
-def test_relabelled_transitions_are_consistent() -> None:
-    venv = _venv(observation="goal_frame")
-    buffer = _buffer(GoalFrameHerReplayBuffer, venv)
-    _fill(venv, [buffer], 60)
+def _virtual_samples(buffer: Any, size: int) -> tuple[Any, ...]:
+    """``size`` relabelled transitions drawn reproducibly from the filled ``buffer``: the
+    samples, their (batch, env) indices, observations and next observations as numpy dicts,
+    the stored next observations and the infos."""
     np.random.seed(0)  # noqa: NPY002  (SB3 draws the future goals from numpy's global state)
     valid = np.flatnonzero(buffer.ep_length > 0)
-    picked = np.random.default_rng(0).choice(valid, size=40)
+    picked = np.random.default_rng(0).choice(valid, size=size)
     batch, env_index = np.unravel_index(picked, buffer.ep_length.shape)
     data = buffer._get_virtual_samples(batch, env_index)
     obs = {k: v.numpy() for k, v in data.observations.items()}
     nxt = {k: v.numpy() for k, v in data.next_observations.items()}
     stored = buffer.next_observations["observation"][batch, env_index]
-    infos = buffer.infos[batch, env_index]
+    return data, batch, env_index, obs, nxt, stored, buffer.infos[batch, env_index]
+
+
+def _check_observation_and_reward(
+    venv: Any, buffer: Any, data: Any, batch: Any, env_index: Any, obs: dict, nxt: dict,
+    infos: Any,
+) -> None:  # fmt: skip
+    """The relabelled observation (the state before the step) is the env's own
+    relabel_observations of the stored one, and the reward pays the new goal:
+    compute_reward of the next achieved goal."""
+    again = venv.engine.relabel_observations(
+        buffer.observations["observation"][batch, env_index], obs["desired_goal"], list(infos)
+    )
+    np.testing.assert_array_equal(obs["observation"], again)
+    rewards = venv.engine.compute_reward(nxt["achieved_goal"], nxt["desired_goal"], list(infos))
+    np.testing.assert_array_equal(data.rewards.numpy()[:, 0], rewards.astype(np.float32))
+
+
+def test_relabelled_transitions_are_consistent() -> None:
+    venv = _venv(observation="goal_frame")
+    buffer = _buffer(GoalFrameHerReplayBuffer, venv)
+    _fill(venv, [buffer], 60)
+    data, batch, env_index, obs, nxt, stored, infos = _virtual_samples(buffer, 40)
     check = gym.make("RollingContactGoal-Carrot-v1", task="full", observation="goal_frame")
     v_range = venv.engine.config.v_range
     changed = 0
@@ -100,15 +122,8 @@ def test_relabelled_transitions_are_consistent() -> None:
         np.testing.assert_allclose(nxt["achieved_goal"][i], reference["achieved_goal"], atol=1e-6)
         changed += np.abs(stored[i] - nxt["observation"][i]).max() > 1e-3
     assert changed >= len(batch) // 2, changed  # most relabelled goals are other goals
-    # the observation (the state before the step) likewise, through the env's method
-    again = venv.engine.relabel_observations(
-        buffer.observations["observation"][batch, env_index], obs["desired_goal"], list(infos)
-    )
-    np.testing.assert_array_equal(obs["observation"], again)
     np.testing.assert_array_equal(obs["desired_goal"], nxt["desired_goal"])
-    # the reward pays the new goal: compute_reward of the next achieved goal
-    rewards = venv.engine.compute_reward(nxt["achieved_goal"], nxt["desired_goal"], list(infos))
-    np.testing.assert_array_equal(data.rewards.numpy()[:, 0], rewards.astype(np.float32))
+    _check_observation_and_reward(venv, buffer, data, batch, env_index, obs, nxt, infos)
 
 
 def test_default_observation_samples_exactly_as_her() -> None:
@@ -229,15 +244,7 @@ def test_v2_relabelled_transitions_are_consistent() -> None:
     )  # fmt: skip
     buffer = _buffer(GoalFrameHerReplayBuffer, venv)
     _fill(venv, [buffer], 60)
-    np.random.seed(0)  # noqa: NPY002  (SB3 draws the future goals from numpy's global state)
-    valid = np.flatnonzero(buffer.ep_length > 0)
-    picked = np.random.default_rng(0).choice(valid, size=30)
-    batch, env_index = np.unravel_index(picked, buffer.ep_length.shape)
-    data = buffer._get_virtual_samples(batch, env_index)
-    obs = {k: v.numpy() for k, v in data.observations.items()}
-    nxt = {k: v.numpy() for k, v in data.next_observations.items()}
-    stored = buffer.next_observations["observation"][batch, env_index]
-    infos = buffer.infos[batch, env_index]
+    data, batch, env_index, obs, nxt, stored, infos = _virtual_samples(buffer, 30)
     check = gym.make("RollingContactGoal-v2", object="capsule", task="full")
     changed = 0
     for i in range(len(batch)):
@@ -250,12 +257,7 @@ def test_v2_relabelled_transitions_are_consistent() -> None:
         np.testing.assert_array_equal(nxt["achieved_goal"][i], reference["achieved_goal"])
         changed += np.abs(stored[i] - nxt["observation"][i]).max() > 1e-3
     assert changed >= len(batch) // 2, changed  # most relabelled goals are other goals
-    again = venv.engine.relabel_observations(
-        buffer.observations["observation"][batch, env_index], obs["desired_goal"], list(infos)
-    )
-    np.testing.assert_array_equal(obs["observation"], again)
-    rewards = venv.engine.compute_reward(nxt["achieved_goal"], nxt["desired_goal"], list(infos))
-    np.testing.assert_array_equal(data.rewards.numpy()[:, 0], rewards.astype(np.float32))
+    _check_observation_and_reward(venv, buffer, data, batch, env_index, obs, nxt, infos)
     sample = buffer.sample(16)  # SB3's own sampling path (real and virtual) runs
     assert sample.observations["observation"].shape == (16, venv.engine.obs_dim - 12)
 

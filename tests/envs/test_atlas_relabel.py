@@ -24,6 +24,8 @@ from rolling_env.envs.registration import ATLAS_VERSIONS
 from rolling_env.envs.tasks import OBJECT_AND_SPIN, Task
 from rolling_env.errors import EnvConfigurationError
 
+from .test_goal_frame_relabel import check_batched_relabelling
+
 N = ak.N_ATLAS_FEATURES
 # Tolerance, in the block's units (object error in 5 mm, sphere error in 3 mm, spin in 0.2
 # rad; the errors are clipped to 5). The relabelling starts from float32 features and goal,
@@ -150,18 +152,7 @@ def test_batched_call_equals_row_by_row_and_keeps_leading_shape() -> None:
     rng = np.random.default_rng(1)
     for _ in range(3):
         obs, *_ = venv.step(rng.uniform(-1, 1, (6, 3)).astype(np.float32))
-    goals = obs["desired_goal"][::-1].copy()  # every row gets another row's goal
-    batch = venv.env_method("relabel_observations", obs["observation"], goals, indices=[0])[0]
-    engine = venv.engine
-    for i in range(6):
-        one = engine.relabel_observations(obs["observation"][i], goals[i])
-        np.testing.assert_array_equal(batch[i], one)
-    grid = engine.relabel_observations(
-        obs["observation"].reshape(2, 3, -1), goals.reshape(2, 3, -1)
-    )
-    np.testing.assert_array_equal(grid.reshape(6, -1), batch)
-    same = engine.relabel_observations(obs["observation"], obs["desired_goal"])
-    np.testing.assert_allclose(same, obs["observation"], rtol=0, atol=ATOL)
+    batch = check_batched_relabelling(venv, obs, ATOL)
     assert np.abs(batch - obs["observation"]).max() > 10 * ATOL
 
 

@@ -89,14 +89,11 @@ def test_relabelled_block_equals_the_steps_block_for_that_goal(
     assert checked >= 30, checked
 
 
-def test_batched_call_equals_row_by_row_and_keeps_leading_shape() -> None:
-    venv = RollingContactSB3VecEnv(
-        6, goal_conditioned=True, seed=0, task="full", observation="goal_frame",
-        **VERSIONS["v1"],
-    )  # fmt: skip
-    obs = venv.reset()
-    for _ in range(3):
-        obs, *_ = venv.step(np.random.default_rng(1).uniform(-1, 1, (6, 3)).astype(np.float32))
+def check_batched_relabelling(venv: Any, obs: dict[str, Any], atol: float) -> Any:
+    """Of an SB3 vec env of 6 rows and its observation ``obs``: relabelling every row with
+    another row's goal through ``env_method`` equals row-by-row calls and a (2, 3, ...)
+    grid; each row's own goal gives its observation back (to ``atol``). Returns the
+    relabelled batch."""
     goals = obs["desired_goal"][::-1].copy()  # every row gets another row's goal
     batch = venv.env_method("relabel_observations", obs["observation"], goals, indices=[0])[0]
     engine = venv.engine
@@ -109,7 +106,19 @@ def test_batched_call_equals_row_by_row_and_keeps_leading_shape() -> None:
     np.testing.assert_array_equal(grid.reshape(6, -1), batch)
     # its own goal gives the step's block back
     same = engine.relabel_observations(obs["observation"], obs["desired_goal"])
-    np.testing.assert_allclose(same, obs["observation"], rtol=0, atol=ATOL)
+    np.testing.assert_allclose(same, obs["observation"], rtol=0, atol=atol)
+    return batch
+
+
+def test_batched_call_equals_row_by_row_and_keeps_leading_shape() -> None:
+    venv = RollingContactSB3VecEnv(
+        6, goal_conditioned=True, seed=0, task="full", observation="goal_frame",
+        **VERSIONS["v1"],
+    )  # fmt: skip
+    obs = venv.reset()
+    for _ in range(3):
+        obs, *_ = venv.step(np.random.default_rng(1).uniform(-1, 1, (6, 3)).astype(np.float32))
+    check_batched_relabelling(venv, obs, ATOL)
     vector = RollingContactVectorEnv(2, goal_conditioned=True, task="full",
                                      observation="goal_frame", **VERSIONS["v1"])  # fmt: skip
     obs_v, _ = vector.reset(seed=5)
